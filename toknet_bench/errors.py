@@ -1,0 +1,5 @@
+"""The package's own error type: bad input gets one clear line naming what is wrong."""
+
+
+class ToknetError(ValueError):
+    """Invalid input to toknet-bench (a ``ValueError``); its message is one line naming the culprit."""

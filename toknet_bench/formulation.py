@@ -1,0 +1,139 @@
+"""Formulation (5) of DESIGN §1: the per-step time-optimal QP in ``w = [θ̇; k]``.
+
+    minimize    ½ wᵀ ΥᵀΥ w − χᵀ w          Υ = [J, −ṙ_d],  χ = [0_n; 1]
+    subject to  Υ w = b,   θ̇⁻ ≤ θ̇ ≤ θ̇⁺,   0 ≤ k ≤ k_max
+
+plus the options of DESIGN §1: a feedback term ``b``, a finite ``k_max`` and a Tikhonov
+regularization ``(ρ/2)‖w‖²``. ``m`` is 3 (position rows) or 6 (orientation rows appended).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import qpsolvers
+
+from .errors import ToknetError
+
+
+def _vector(name: str, value: object, size: int | None = None) -> np.ndarray:
+    """Return ``value`` as a finite-or-inf float vector, or raise naming ``name``."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 1:
+        raise ToknetError(f"{name} must be a 1-D vector, got shape {arr.shape}")
+    if size is not None and arr.shape[0] != size:
+        raise ToknetError(f"{name} must have length {size}, got {arr.shape[0]}")
+    if np.isnan(arr).any():
+        raise ToknetError(f"{name} contains NaN")
+    return arr
+
+
+def _finite(name: str, arr: np.ndarray) -> np.ndarray:
+    if not np.isfinite(arr).all():
+        raise ToknetError(f"{name} contains NaN or inf")
+    return arr
+
+
+@dataclass(frozen=True)
+class KinematicQP:
+    """The data of one control step; everything a solver of (5) or a network needs.
+
+    Attributes:
+        J: end-effector Jacobian, (m, n), position rows first, world-aligned [m/rad].
+        rdot_d: nominal end-effector velocity ``dr_d/ds``, (m,) [m/s].
+        lower, upper: joint velocity limits θ̇⁻, θ̇⁺, (n,) [rad/s].
+        b: equality right-hand side, (m,) [m/s] (0 in the paper; ``K_p (r_d − r)`` with feedback).
+        k_max: upper bound on the speed factor k [-] (``inf`` in the paper).
+        rho: Tikhonov regularization weight ρ ≥ 0 of the optional ``(ρ/2)‖w‖²`` term.
+        pos_error: ``r_d(s) − r(θ)``, (m,) [m], used by the feedback comparison network (32).
+    """
+
+    J: np.ndarray
+    rdot_d: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    b: np.ndarray = field(default=None)  # type: ignore[assignment]
+    k_max: float = math.inf
+    rho: float = 0.0
+    pos_error: np.ndarray = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        J = np.asarray(self.J, dtype=float)
+        if J.ndim != 2:
+            raise ToknetError(f"J must be a 2-D matrix, got shape {J.shape}")
+        m, n = J.shape
+        _finite("J", J)
+        rdot = _finite("rdot_d", _vector("rdot_d", self.rdot_d, m))
+        lower = _vector("lower", self.lower, n)
+        upper = _vector("upper", self.upper, n)
+        if (lower > upper).any():
+            i = int(np.argmax(lower > upper))
+            raise ToknetError(f"lower > upper at joint {i}: {lower[i]} > {upper[i]}")
+        b = np.zeros(m) if self.b is None else _finite("b", _vector("b", self.b, m))
+        e = (
+            np.zeros(m)
+            if self.pos_error is None
+            else _finite("pos_error", _vector("pos_error", self.pos_error, m))
+        )
+        k_max = float(self.k_max)
+        if math.isnan(k_max) or k_max <= 0:
+            raise ToknetError(f"k_max must be > 0 (inf allowed), got {self.k_max}")
+        rho = float(self.rho)
+        if not math.isfinite(rho) or rho < 0:
+            raise ToknetError(f"rho must be a finite number >= 0, got {self.rho}")
+        for name, value in (
+            ("J", J), ("rdot_d", rdot), ("lower", lower), ("upper", upper), ("b", b),
+            ("pos_error", e), ("k_max", k_max), ("rho", rho),
+        ):
+            object.__setattr__(self, name, value)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.J.shape[1]
+
+    @property
+    def m(self) -> int:
+        """Number of task rows (3 or 6)."""
+        return self.J.shape[0]
+
+    @property
+    def upsilon(self) -> np.ndarray:
+        """``Υ = [J, −ṙ_d]``, (m, n+1)."""
+        return np.hstack([self.J, -self.rdot_d[:, None]])
+
+    @property
+    def lb(self) -> np.ndarray:
+        """Lower bounds on ``w``: ``[θ̇⁻; 0]``."""
+        return np.append(self.lower, 0.0)
+
+    @property
+    def ub(self) -> np.ndarray:
+        """Upper bounds on ``w``: ``[θ̇⁺; k_max]``."""
+        return np.append(self.upper, self.k_max)
+
+    @property
+    def chi(self) -> np.ndarray:
+        """``χ = [0_n; 1]``."""
+        chi = np.zeros(self.n + 1)
+        chi[-1] = 1.0
+        return chi
+
+    def to_problem(self) -> qpsolvers.Problem:
+        """Formulation (5) as a ``qpsolvers.Problem`` (P = ΥᵀΥ + ρI, q = −χ, A = Υ)."""
+        U = self.upsilon
+        P = U.T @ U
+        if self.rho > 0:
+            P = P + self.rho * np.eye(self.n + 1)
+        return qpsolvers.Problem(P, -self.chi, None, None, U, self.b.copy(), self.lb, self.ub)
+
+    def residuals(self, w: np.ndarray) -> tuple[float, float]:
+        """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf."""
+        w = np.asarray(w, dtype=float)
+        if w.shape != (self.n + 1,) or not np.isfinite(w).all():
+            return math.inf, math.inf
+        bound = float(max(0.0, np.max(self.lb - w), np.max(w - self.ub)))
+        eq = float(np.max(np.abs(self.upsilon @ w - self.b)))
+        return bound, eq
