@@ -1,0 +1,209 @@
+"""Desired end-effector paths ``r_d(s)``, ``s ∈ [0, S]`` in seconds of nominal time.
+
+``velocity(s) = dr_d/ds`` is the nominal end-effector velocity [m/s]; the controller moves at
+``k·ṙ_d`` and the path parameter advances as ``ds/dt = k``. Paths are placed relative to a
+start point (the robot's start end-effector position) in a plane given by two axes.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from .errors import ToknetError
+
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def plane_axes(plane: str | Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal in-plane axes (u, v) from ``"xy"``, ``"yz"``, ``"xz"``… or two 3-vectors."""
+    if isinstance(plane, str):
+        if len(plane) != 2 or plane[0] not in _AXES or plane[1] not in _AXES or plane[0] == plane[1]:
+            raise ToknetError(f"plane must be two distinct axes like 'xy' or 'yz', got {plane!r}")
+        u, v = np.array(_AXES[plane[0]]), np.array(_AXES[plane[1]])
+    else:
+        arr = np.asarray(plane, dtype=float)
+        if arr.shape != (2, 3) or not np.isfinite(arr).all():
+            raise ToknetError(f"plane must be two finite 3-vectors, got shape {arr.shape}")
+        u = arr[0] / np.linalg.norm(arr[0])
+        v = arr[1] - (arr[1] @ u) * u
+        if np.linalg.norm(v) < 1e-12:
+            raise ToknetError("plane axes must not be parallel")
+        v = v / np.linalg.norm(v)
+    return u, v
+
+
+def _point(name: str, value: object) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,) or not np.isfinite(arr).all():
+        raise ToknetError(f"{name} must be a finite 3-vector, got {value!r}")
+    return arr
+
+
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value <= 0:
+        raise ToknetError(f"{name} must be a finite number > 0, got {value}")
+    return value
+
+
+class Path(ABC):
+    """A desired end-effector path with nominal duration ``S`` [s]."""
+
+    #: Nominal duration S [s].
+    S: float
+    #: Short name for reports.
+    kind: str = "path"
+
+    @abstractmethod
+    def position(self, s: float | np.ndarray) -> np.ndarray:
+        """r_d(s) [m]: (3,) for scalar s, (len(s), 3) for an array; s is clipped to [0, S]."""
+
+    @abstractmethod
+    def velocity(self, s: float | np.ndarray) -> np.ndarray:
+        """ṙ_d(s) = dr_d/ds [m/s], same shapes as :meth:`position`; 0 outside [0, S)."""
+
+    def corners(self) -> np.ndarray:
+        """Path parameters [s] where the velocity jumps (empty for smooth paths)."""
+        return np.empty(0)
+
+    @property
+    def length(self) -> float:
+        """Arc length [m] (numerical for general paths)."""
+        s = np.linspace(0.0, self.S, 4001)
+        return float(np.sum(np.linalg.norm(np.diff(self.position(s), axis=0), axis=1)))
+
+
+class Circle(Path):
+    """A circle of ``radius`` [m] through ``start``, traversed once in ``S`` [s].
+
+    The centre lies at ``start − radius·u``; the motion starts along ``v`` (counter-clockwise
+    in the (u, v) plane).
+    """
+
+    kind = "circle"
+
+    def __init__(self, start: Sequence[float], radius: float, S: float,
+                 plane: str | Sequence[Sequence[float]] = "xy") -> None:
+        self.start = _point("start", start)
+        self.radius = _positive("radius", radius)
+        self.S = _positive("S", S)
+        self.u, self.v = plane_axes(plane)
+        self.center = self.start - self.radius * self.u
+
+    def position(self, s: float | np.ndarray) -> np.ndarray:
+        phi = 2 * math.pi * np.clip(s, 0.0, self.S) / self.S
+        c, sn = np.cos(phi), np.sin(phi)
+        return self.center + self.radius * (np.multiply.outer(c, self.u) + np.multiply.outer(sn, self.v))
+
+    def velocity(self, s: float | np.ndarray) -> np.ndarray:
+        s_arr = np.asarray(s, dtype=float)
+        phi = 2 * math.pi * np.clip(s_arr, 0.0, self.S) / self.S
+        w = 2 * math.pi * self.radius / self.S * ((s_arr >= 0) & (s_arr < self.S))
+        return np.multiply.outer(-w * np.sin(phi), self.u) + np.multiply.outer(w * np.cos(phi), self.v)
+
+
+class Polyline(Path):
+    """Straight segments through ``waypoints`` (absolute [m]) at constant speed, in ``S`` [s]."""
+
+    kind = "polyline"
+
+    def __init__(self, waypoints: Sequence[Sequence[float]], S: float) -> None:
+        pts = np.asarray(waypoints, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise ToknetError(f"waypoints must be at least two 3-vectors, got shape {pts.shape}")
+        if not np.isfinite(pts).all():
+            raise ToknetError("waypoints contain NaN or inf")
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        if (seg <= 0).any():
+            raise ToknetError("waypoints must not repeat consecutively (zero-length segment)")
+        self.S = _positive("S", S)
+        self.waypoints = pts
+        self._cum = np.concatenate([[0.0], np.cumsum(seg)]) / seg.sum() * self.S  # s at waypoints
+        self._vel = np.diff(pts, axis=0) / np.diff(self._cum)[:, None]
+
+    def corners(self) -> np.ndarray:
+        return self._cum[1:-1].copy()
+
+    def _segment(self, s: np.ndarray) -> np.ndarray:
+        return np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._vel) - 1)
+
+    def position(self, s: float | np.ndarray) -> np.ndarray:
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.S)
+        i = self._segment(s)
+        return self.waypoints[i] + (s - self._cum[i])[..., None] * self._vel[i]
+
+    def velocity(self, s: float | np.ndarray) -> np.ndarray:
+        s = np.asarray(s, dtype=float)
+        inside = ((s >= 0) & (s < self.S))[..., None]
+        return self._vel[self._segment(s)] * inside
+
+
+class Square(Polyline):
+    """A square of ``side`` [m] from ``start`` along u, v, −u, −v, in ``S`` [s].
+
+    The velocity jumps at the three inner corners (s = S/4, S/2, 3S/4).
+    """
+
+    kind = "square"
+
+    def __init__(self, start: Sequence[float], side: float, S: float,
+                 plane: str | Sequence[Sequence[float]] = "xy") -> None:
+        start = _point("start", start)
+        self.side = _positive("side", side)
+        u, v = plane_axes(plane)
+        L = self.side
+        super().__init__([start, start + L * u, start + L * (u + v), start + L * v, start], S)
+
+
+class CallablePath(Path):
+    """A path from user callables ``position(s) -> (3,)`` and ``velocity(s) -> (3,)`` [m, m/s].
+
+    Both are called with scalar ``s``; arrays are handled by looping.
+    """
+
+    kind = "custom"
+
+    def __init__(self, position: Callable[[float], Sequence[float]],
+                 velocity: Callable[[float], Sequence[float]], S: float) -> None:
+        self.S = _positive("S", S)
+        self._pos, self._vel = position, velocity
+
+    def _eval(self, fn: Callable[[float], Sequence[float]], s: float | np.ndarray) -> np.ndarray:
+        s_arr = np.asarray(s, dtype=float)
+        flat = [np.asarray(fn(float(x)), dtype=float) for x in np.atleast_1d(s_arr).ravel()]
+        if any(v.shape != (3,) for v in flat):
+            raise ToknetError("a custom path's callables must return 3-vectors")
+        out = np.array(flat)
+        return out[0] if s_arr.ndim == 0 else out.reshape(s_arr.shape + (3,))
+
+    def position(self, s: float | np.ndarray) -> np.ndarray:
+        return self._eval(self._pos, np.clip(s, 0.0, self.S))
+
+    def velocity(self, s: float | np.ndarray) -> np.ndarray:
+        s_arr = np.asarray(s, dtype=float)
+        inside = (s_arr >= 0) & (s_arr < self.S)
+        return self._eval(self._vel, np.clip(s_arr, 0.0, self.S)) * inside[..., None]
+
+
+PATH_KINDS = ("circle", "square", "polyline")
+
+
+def make_path(kind: str, start: Sequence[float], size: float, S: float,
+              plane: str | Sequence[Sequence[float]] = "xy",
+              waypoints: Sequence[Sequence[float]] | None = None) -> Path:
+    """A named path placed at ``start``: circle (size = radius), square (size = side) or
+    polyline (``waypoints`` are offsets from ``start`` [m]; size ignored)."""
+    if kind == "circle":
+        return Circle(start, size, S, plane)
+    if kind == "square":
+        return Square(start, size, S, plane)
+    if kind == "polyline":
+        if waypoints is None:
+            raise ToknetError("a polyline path needs waypoints")
+        offsets = np.asarray(waypoints, dtype=float)
+        return Polyline(_point("start", start) + offsets, S)
+    raise ToknetError(f"unknown path kind {kind!r}; known kinds: {', '.join(PATH_KINDS)}")

@@ -1,0 +1,193 @@
+"""The exact reference ``k*``: the linear program equivalent to formulation (5).
+
+On the feasible set ``Υw = b`` the quadratic term of (5) is the constant ½‖b‖², so (5) has the
+optimal ``k`` of the LP ``max k s.t. Jθ̇ − k ṙ_d = b, θ̇⁻ ≤ θ̇ ≤ θ̇⁺, 0 ≤ k ≤ k_max``
+(DESIGN §1). Two independent exact methods solve it: HiGHS's dual simplex (``highs``) and
+DAQP's active-set method (``daqp``); :func:`check_reference` runs both and compares.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from functools import cache
+
+import daqp
+import highspy
+import numpy as np
+
+from .errors import ToknetError
+from .formulation import KinematicQP
+
+METHODS = ("daqp", "highs")
+#: Feasibility tolerance of both exact methods [same units as the constraint].
+EXACT_TOL = 1e-10
+_DAQP_EQ = 5  # DAQP's "equality constraint" sense flag
+
+
+@dataclass(frozen=True)
+class ReferenceSolution:
+    """Result of one exact LP solve.
+
+    Attributes:
+        k: optimal speed factor k* (``inf`` when unbounded, ``nan`` when infeasible or on error).
+        w: a feasible optimal ``[θ̇; k*]`` (n+1,), ``None`` unless ``status == "optimal"``.
+        status: ``optimal`` | ``unbounded`` | ``infeasible`` | ``error``.
+        method: ``daqp`` or ``highs``.
+        message: the solver's status text.
+        time_s: wall time of the call [s].
+    """
+
+    k: float
+    w: np.ndarray | None
+    status: str
+    method: str
+    message: str
+    time_s: float
+
+
+@dataclass(frozen=True)
+class ReferenceCheck:
+    """Both exact methods on one LP and whether they agree."""
+
+    daqp: ReferenceSolution
+    highs: ReferenceSolution
+    rel_diff: float
+    agree: bool
+
+
+def _trivial(qp: KinematicQP, method: str, t0: float) -> ReferenceSolution | None:
+    """Handle ṙ_d = 0 with k_max = inf: the LP is unbounded if θ̇ can meet b at all."""
+    if np.any(qp.rdot_d != 0) or math.isfinite(qp.k_max):
+        return None
+    if not np.any(qp.b != 0) and (qp.lower <= 0).all() and (qp.upper >= 0).all():
+        return ReferenceSolution(math.inf, None, "unbounded", method,
+                                 "rdot_d = 0 and k_max = inf: k is unbounded",
+                                 time.perf_counter() - t0)
+    # b ≠ 0: feasibility decides; solve with k pinned to 0 to learn it
+    pinned = KinematicQP(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, k_max=1.0)
+    sol = solve_reference(pinned, method)
+    status = "unbounded" if sol.status == "optimal" else sol.status
+    k = math.inf if status == "unbounded" else math.nan
+    return ReferenceSolution(k, None, status, method, sol.message, time.perf_counter() - t0)
+
+
+def _solve_daqp(qp: KinematicQP) -> ReferenceSolution:
+    t0 = time.perf_counter()
+    trivial = _trivial(qp, "daqp", t0)
+    if trivial is not None:
+        return trivial
+    n1, m = qp.n + 1, qp.m
+    f = -qp.chi
+    upper = np.concatenate([qp.ub, qp.b])
+    lower = np.concatenate([qp.lb, qp.b])
+    sense = np.zeros(n1 + m, dtype=np.int32)
+    sense[n1:] = _DAQP_EQ
+    A = np.ascontiguousarray(qp.upsilon)
+    x, _, flag, _ = daqp.solve(None, f, A, upper, lower, sense,
+                               primal_tol=EXACT_TOL, iter_limit=10000)
+    dt = time.perf_counter() - t0
+    if flag == 1:
+        w = np.asarray(x, dtype=float).copy()
+        return ReferenceSolution(float(w[-1]), w, "optimal", "daqp", "optimal", dt)
+    if flag == -1:
+        return ReferenceSolution(math.nan, None, "infeasible", "daqp", "infeasible (exitflag -1)", dt)
+    if flag == -3:
+        return ReferenceSolution(math.inf, None, "unbounded", "daqp", "unbounded (exitflag -3)", dt)
+    return ReferenceSolution(math.nan, None, "error", "daqp", f"DAQP exitflag {flag}", dt)
+
+
+@cache
+def _highs() -> highspy.Highs:
+    """One quiet HiGHS instance per process, reused (each call passes a fresh model)."""
+    sys.stdout.flush()
+    saved = os.dup(1)  # HiGHS prints a banner from its constructor, before options apply
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            h = highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("solver", "simplex")
+    h.setOptionValue("primal_feasibility_tolerance", EXACT_TOL)
+    h.setOptionValue("dual_feasibility_tolerance", EXACT_TOL)
+    h.setOptionValue("time_limit", 10.0)
+    return h
+
+
+def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
+    t0 = time.perf_counter()
+    trivial = _trivial(qp, "highs", t0)
+    if trivial is not None:
+        return trivial
+    n1, m = qp.n + 1, qp.m
+    inf = highspy.kHighsInf
+    h = _highs()
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = n1, m
+    lp.col_cost_ = -qp.chi
+    lp.col_lower_ = qp.lb
+    lp.col_upper_ = np.where(np.isfinite(qp.ub), qp.ub, inf)
+    lp.row_lower_ = qp.b
+    lp.row_upper_ = qp.b
+    U = qp.upsilon
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = np.arange(0, m * n1 + 1, m, dtype=np.int32)
+    lp.a_matrix_.index_ = np.tile(np.arange(m, dtype=np.int32), n1)
+    lp.a_matrix_.value_ = U.T.ravel()
+    h.passModel(lp)
+    h.run()
+    status = h.getModelStatus()
+    text = h.modelStatusToString(status)
+    dt = time.perf_counter() - t0
+    if status == highspy.HighsModelStatus.kOptimal:
+        w = np.array(h.getSolution().col_value, dtype=float)
+        return ReferenceSolution(float(w[-1]), w, "optimal", "highs", text, dt)
+    if status == highspy.HighsModelStatus.kInfeasible:
+        return ReferenceSolution(math.nan, None, "infeasible", "highs", text, dt)
+    if status in (highspy.HighsModelStatus.kUnbounded,
+                  highspy.HighsModelStatus.kUnboundedOrInfeasible):
+        return ReferenceSolution(math.inf, None, "unbounded", "highs", text, dt)
+    return ReferenceSolution(math.nan, None, "error", "highs", text, dt)
+
+
+def solve_reference(qp: KinematicQP, method: str = "daqp") -> ReferenceSolution:
+    """Exact k* of ``qp``'s LP by one method (``daqp`` or ``highs``); never raises on the LP."""
+    if method == "daqp":
+        return _solve_daqp(qp)
+    if method == "highs":
+        return _solve_highs(qp)
+    raise ToknetError(f"unknown reference method {method!r}; known: {', '.join(METHODS)}")
+
+
+def relative_difference(a: float, b: float) -> float:
+    """|a − b| / max(|a|, |b|), 0 when both are equal (including both inf), inf if one is NaN."""
+    if a == b:
+        return 0.0
+    if math.isnan(a) or math.isnan(b) or math.isinf(a) or math.isinf(b):
+        return math.inf
+    scale = max(abs(a), abs(b))
+    return abs(a - b) / scale if scale > 0 else 0.0
+
+
+def check_reference(qp: KinematicQP, rtol: float = 1e-9) -> ReferenceCheck:
+    """Solve by both exact methods; ``agree`` when statuses match and k* within ``rtol``."""
+    d, h = _solve_daqp(qp), _solve_highs(qp)
+    rel = relative_difference(d.k, h.k) if d.status == h.status == "optimal" else (
+        0.0 if d.status == h.status else math.inf)
+    return ReferenceCheck(d, h, rel, rel <= rtol)
+
+
+def optimal_k(J: np.ndarray, rdot_d: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              b: np.ndarray | None = None, k_max: float = math.inf, method: str = "daqp") -> float:
+    """k* of formulation (5): ``inf`` if unbounded, ``nan`` if infeasible or on solver error.
+
+    Arguments are validated (shapes, NaN/inf, lower ≤ upper) and raise :class:`ToknetError`.
+    For w*, the status and the method, use :func:`solve_reference` on a :class:`KinematicQP`.
+    """
+    return solve_reference(KinematicQP(J, rdot_d, lower, upper, b, k_max), method).k
