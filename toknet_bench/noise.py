@@ -141,7 +141,7 @@ PRESETS: dict[str, HarmonicNoise] = {
 
 
 def noise_preset(name: str) -> HarmonicNoise:
-    """Return the preset called ``name`` (``none``, ``base``, ``level1``, ``level2``, ``level3``)."""
+    """Return the preset ``name``: ``none``, ``base``, ``level1``, ``level2`` or ``level3``."""
     try:
         return PRESETS[name]
     except (KeyError, TypeError):

@@ -1,0 +1,532 @@
+"""The six continuous-time solvers (paper's recurrent networks) and the lag model.
+
+Every class integrates its ODE with the compiled RK4 kernel of :mod:`.kernels`, one kernel
+call per control period, with the QP data held over the period. Their state (w, λ and the
+compensator states) persists across calls: the network is never reset between steps.
+
+========================  ======  ===========  =====================================
+name                      eq.     w            ξ
+========================  ======  ===========  =====================================
+``rnn``                   (9)     [θ̇; k]       w − P_Ω(w − (ΥᵀΥw − χ + Υᵀλ + ρw))
+``rnn-nt``                (11)    [θ̇; k]       same, with the harmonic compensator
+``pdnn-minnorm``          (31)    θ̇ (k ≡ 1)    θ̇ − P_Ω(Jᵀλ),  ελ̇ = ṙ_d + b − Jθ̇
+``pdnn-feedback``         (32)    θ̇ (k ≡ 1)    θ̇ − P_Ω(K_p Jᵀ(r_d − r) + Jᵀλ), ελ̇ = ṙ_d + b − JJᵀλ
+``pdnn-*-nt``             —       θ̇ (k ≡ 1)    same, with the compensator (their own ξ)
+========================  ======  ===========  =====================================
+
+``b`` is 0 in the paper; when a run enables position feedback in (5) the comparison networks
+track ``ṙ_d + b`` like (5) does. ``K_p`` (keyword ``kp``, default 1 as in the paper) scales the
+built-in feedback of (32).
+
+Noise (``state`` channel, eq. 10) enters every component of w: ``ẇ = (−ξ + φ̂)/ε + φ(t)``.
+
+**Step rule** (``h=None``): ``h = min(ε/(10·max(1, s² + s)), 1/(40 f_max), 0.25/|λ_c|)`` with
+``s = ‖M‖_F`` (M = Υ for rnn, J for pdnn, a cheap bound on the network's stiffness), ``f_max``
+the highest noise or design frequency [Hz] and ``|λ_c|`` the fastest mode of the compensator's
+error system; then rounded down so that a whole number of steps fills the control period.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ToknetError
+from ..formulation import KinematicQP
+from ..noise import HarmonicNoise
+from . import kernels
+from .gains import KAPPA, POINTS_PER_PERIOD, STEPS_PER_EPS, Gains, decay_rates, tune_gains
+
+__all__ = [
+    "Advance",
+    "NetworkSolver",
+    "RNN",
+    "RNNNT",
+    "PDNNMinNorm",
+    "PDNNFeedback",
+    "PDNNMinNormNT",
+    "PDNNFeedbackNT",
+    "LagFilter",
+    "NETWORKS",
+]
+
+_EMPTY = np.empty(0)
+
+
+@dataclass
+class Advance:
+    """What one control period of a continuous solver gives the simulator.
+
+    Attributes:
+        dtheta: ∫ θ̇ dt over the period, (n,) [rad].
+        ds: ∫ k dt over the period [s] (k ≡ 1 for pdnn-*: ds = dt).
+        w: command [θ̇; k] at the period's end, (n+1,) [rad/s; -].
+        thetadot_min, thetadot_max: extremes of the applied θ̇ over the fine steps, (n,) [rad/s].
+        lam: λ at the period's end, (m,).
+        fine_steps: RK4 steps taken.
+    """
+
+    dtheta: np.ndarray
+    ds: float
+    w: np.ndarray
+    thetadot_min: np.ndarray
+    thetadot_max: np.ndarray
+    lam: np.ndarray
+    fine_steps: int
+
+
+def _positive(name: str, value: float | None) -> float | None:
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ToknetError(f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ToknetError(f"{name} must be a finite number > 0, got {value}")
+    return v
+
+
+def _noise_arrays(noise: HarmonicNoise | None, size: int, full: int):
+    """(bias, amp, ω, phase, weights) arrays for the kernel; ``full`` = len of [θ̇; k]."""
+    if noise is None or noise.is_zero:
+        return 0.0, _EMPTY, _EMPTY, _EMPTY, np.zeros(size)
+    if noise.weights is not None and len(noise.weights) == full and size == full - 1:
+        wt = np.asarray(noise.weights[:size], dtype=float)  # k ≡ 1 networks: drop k's weight
+    else:
+        wt = noise.weight_vector(size)
+    return (
+        float(noise.bias),
+        np.asarray(noise.amplitudes, dtype=float),
+        2.0 * math.pi * np.asarray(noise.frequencies, dtype=float),
+        np.asarray(noise.phases, dtype=float),
+        wt,
+    )
+
+
+class NetworkSolver:
+    """Base class of the continuous-time solvers (see the module docstring for the table).
+
+    Args:
+        epsilon: convergence scale ε [s] (paper: 1e-4).
+        design_frequencies: the compensator's internal-model frequencies [Hz]; ``None`` =
+            the frequencies of the noise passed to the first :meth:`advance` (the paper's
+            assumption that they are known). Ignored by networks without compensator.
+        c0, c1: compensator gains; ``None`` = :func:`~.gains.tune_gains` for ε and the design
+            frequencies.
+        h: fine integration step [s]; ``None`` = the automatic rule (module docstring).
+        kp: position-feedback gain of (32) [1/s] (default 1, as the paper).
+        init_k: upper end of the uniform random initial k [-] (default 1; k(0) ~ U(0, init_k)).
+        init_lambda: half-width of the uniform random initial λ (default 1).
+    """
+
+    name: str = "network"
+    continuous = True
+    kind: int = kernels.RNN
+    compensated: bool = False
+    has_k: bool = True
+
+    _KNOWN = ("kp", "init_k", "init_lambda")
+
+    def __init__(
+        self,
+        epsilon: float = 1e-4,
+        design_frequencies: tuple[float, ...] | None = None,
+        c0: float | None = None,
+        c1: float | None = None,
+        h: float | None = None,
+        **kw: float,
+    ) -> None:
+        for key in kw:
+            if key not in self._KNOWN:
+                raise ToknetError(
+                    f"{self.name}: unknown option {key!r}; known: epsilon, design_frequencies, "
+                    f"c0, c1, h, {', '.join(self._KNOWN)}"
+                )
+        self.epsilon = _positive("epsilon", epsilon)
+        if design_frequencies is not None:
+            fs = tuple(float(f) for f in np.atleast_1d(np.asarray(design_frequencies, float)))
+            if any(not math.isfinite(f) or f <= 0 for f in fs):
+                raise ToknetError(f"design_frequencies must be finite and > 0 Hz, got {fs}")
+            design_frequencies = fs
+        self.design_frequencies: tuple[float, ...] | None = design_frequencies
+        self._c0_user = _positive("c0", c0)
+        self._c1_user = _positive("c1", c1)
+        self.h = _positive("h", h)
+        self.kp = float(kw.get("kp", 1.0))
+        if not math.isfinite(self.kp):
+            raise ToknetError(f"kp must be finite, got {self.kp}")
+        self.init_k = _positive("init_k", kw.get("init_k", 1.0))
+        self.init_lambda = _positive("init_lambda", kw.get("init_lambda", 1.0))
+        self.gains: Gains | None = None
+        self._x: np.ndarray | None = None
+        self._n = self._m = 0
+        self._p = 0
+        self._om2 = _EMPTY
+
+    # -- sizes ----------------------------------------------------------------------------------
+    @property
+    def N(self) -> int:
+        """Size of the network's w (n+1 with k, n for the k ≡ 1 networks)."""
+        return self._n + 1 if self.has_k else self._n
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(epsilon={self.epsilon}, h={self.h})"
+
+    # -- state ----------------------------------------------------------------------------------
+    def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
+        """Seeded random initial k ~ U(0, init_k) and λ ~ U(−init_lambda, init_lambda), θ̇ = 0,
+        compensator states 0 (as the paper)."""
+        if n < 1 or m < 1:
+            raise ToknetError(f"n and m must be >= 1, got n={n}, m={m}")
+        self._n, self._m = int(n), int(m)
+        N = self.N
+        x = np.zeros(N + m)
+        if self.has_k:
+            x[n] = rng.uniform(0.0, self.init_k)
+        x[N:N + m] = rng.uniform(-self.init_lambda, self.init_lambda, m)
+        self._x = x
+        self.gains = None
+        if self.compensated and self.design_frequencies is not None:
+            self._setup_compensator(self.design_frequencies)
+
+    def _setup_compensator(self, freqs: tuple[float, ...]) -> None:
+        """Resolve the design frequencies and gains, and allocate μ₀, μᵢ, ηᵢ (zeros)."""
+        self.design_frequencies = tuple(freqs)
+        p = len(freqs)
+        self._p = p
+        self._om2 = (2.0 * math.pi * np.asarray(freqs, dtype=float)) ** 2
+        if self._c0_user is not None and (self._c1_user is not None or p == 0):
+            c1 = self._c1_user or 0.0
+            slow, fast = decay_rates(self.epsilon, freqs, self._c0_user, c1)
+            self.gains = Gains(self._c0_user, c1, slow, fast, math.inf)
+        else:
+            g = tune_gains(self.epsilon, freqs, self.h)
+            c0 = self._c0_user if self._c0_user is not None else g.c0
+            c1 = self._c1_user if self._c1_user is not None else g.c1
+            slow, fast = decay_rates(self.epsilon, freqs, c0, c1)
+            self.gains = Gains(c0, c1, slow, fast, g.max_mode)
+        N, m = self.N, self._m
+        x = np.zeros(N + m + N + 2 * p * N)
+        x[: N + m] = self._x[: N + m]
+        self._x = x
+
+    def _require(self, qp: KinematicQP, noise: HarmonicNoise | None) -> None:
+        if self._x is None:
+            raise ToknetError(f"{self.name}: call reset(n, m, rng) before advance/snapshot")
+        if qp.n != self._n or qp.m != self._m:
+            raise ToknetError(
+                f"{self.name}: QP has n={qp.n}, m={qp.m} but the network was reset for "
+                f"n={self._n}, m={self._m}"
+            )
+        if self.compensated and self.gains is None:
+            freqs = () if noise is None else tuple(
+                f for a, f in zip(noise.amplitudes, noise.frequencies, strict=True)
+                if a != 0.0 and f > 0.0
+            )
+            self._setup_compensator(freqs)
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Copies of w ([θ̇; k], with k = 1 for pdnn-*), λ and the compensator states
+        μ₀ (N,), μ (p, N), η (p, N) (empty when off)."""
+        if self._x is None:
+            raise ToknetError(f"{self.name}: no state before reset()")
+        N, m, p = self.N, self._m, self._p
+        x = self._x
+        comp = x.shape[0] > N + m
+        out = {"w": self._w_full(), "lam": x[N:N + m].copy()}
+        if comp:
+            out["mu0"] = x[N + m:N + m + N].copy()
+            out["mu"] = x[2 * N + m:2 * N + m + p * N].reshape(p, N).copy()
+            out["eta"] = x[2 * N + m + p * N:].reshape(p, N).copy()
+        else:
+            out["mu0"] = np.zeros(0)
+            out["mu"] = np.zeros((0, N))
+            out["eta"] = np.zeros((0, N))
+        return out
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        """Set w and λ (and the compensator states when given) from a :meth:`state` dict."""
+        if self._x is None:
+            raise ToknetError(f"{self.name}: call reset(n, m, rng) before load_state")
+        N, m = self.N, self._m
+        w = np.asarray(state["w"], dtype=float)
+        if w.shape[0] not in (N, self._n + 1):
+            raise ToknetError(f"state w must have length {self._n + 1}, got {w.shape[0]}")
+        lam = np.asarray(state["lam"], dtype=float)
+        if lam.shape != (m,):
+            raise ToknetError(f"state lam must have length {m}, got {lam.shape}")
+        self._x[:N] = w[:N]
+        self._x[N:N + m] = lam
+        if self._x.shape[0] > N + m:
+            comp = self._x[N + m:]
+            comp[:] = 0.0
+            if "mu0" in state and np.size(state["mu0"]) == N:
+                p = self._p
+                comp[:N] = np.ravel(state["mu0"])
+                if np.size(state.get("mu", ())) == p * N:
+                    comp[N:N + p * N] = np.ravel(state["mu"])
+                    comp[N + p * N:] = np.ravel(state["eta"])
+
+    def _w_full(self) -> np.ndarray:
+        N = self.N
+        w = self._x[:N].copy()
+        return w if self.has_k else np.append(w, 1.0)
+
+    # -- data for the kernel ----------------------------------------------------------------------
+    def _data(self, qp: KinematicQP, target: np.ndarray | None = None):
+        """(M, v, g0, lb, ub) of the kernel for this network (see :mod:`.kernels`)."""
+        if self.kind == kernels.RNN:
+            M = np.ascontiguousarray(qp.upsilon)
+            return M, qp.b, qp.chi, qp.lb, qp.ub
+        M = np.ascontiguousarray(qp.J)
+        v = qp.rdot_d + qp.b
+        if self.kind == kernels.MINNORM:
+            g0 = np.zeros(qp.n)
+        else:
+            g0 = self.kp * (qp.J.T @ qp.pos_error)
+        return M, v, g0, qp.lower, qp.upper
+
+    def step_size(self, qp: KinematicQP, noise: HarmonicNoise | None) -> float:
+        """The fine step h [s] the automatic rule gives for this QP and noise (or the user's h)."""
+        if self.h is not None:
+            return self.h
+        M = qp.upsilon if self.kind in (kernels.RNN,) else qp.J
+        s = float(np.linalg.norm(M))
+        h = self.epsilon / (STEPS_PER_EPS * max(1.0, s * s + s))
+        fmax = 0.0 if noise is None else noise.max_frequency
+        if self.compensated and self.design_frequencies:
+            fmax = max(fmax, max(self.design_frequencies))
+        if fmax > 0:
+            h = min(h, 1.0 / (POINTS_PER_PERIOD * fmax))
+        if self.compensated and self.gains is not None and self.gains.fastest_mode > 0:
+            h = min(h, KAPPA / self.gains.fastest_mode)
+        return h
+
+    def _run(self, qp, t0, h, nsteps, noise, check_every, tol, target=None):
+        M, v, g0, lb, ub = self._data(qp, target)
+        bias, amp, om, ph, wt = _noise_arrays(noise, self.N, self._n + 1)
+        N, m = self.N, self._m
+        n_theta = self._n
+        comp = self._x.shape[0] > N + m
+        acc = np.zeros(N)
+        mn = self._x[:n_theta].copy()
+        mx = mn.copy()
+        res = np.full(3, math.inf)
+        g = self.gains
+        c0 = g.c0 if (comp and g is not None) else 0.0
+        c1 = g.c1 if (comp and g is not None) else 0.0
+        steps = kernels.integrate(
+            self.kind, comp, N, m, self._p if comp else 0, n_theta, M,
+            np.ascontiguousarray(v, dtype=float), np.ascontiguousarray(g0, dtype=float),
+            np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float),
+            float(qp.rho), self.epsilon, c0, c1, self._om2, bias, amp, om, ph, wt, self._x,
+            float(t0), float(h), int(nsteps), int(check_every), float(tol), acc, mn, mx, res,
+        )
+        return steps, acc, mn, mx, res
+
+    # -- public API -------------------------------------------------------------------------------
+    def advance(
+        self, qp: KinematicQP, t0: float, dt: float, noise: HarmonicNoise | None
+    ) -> Advance:
+        """Integrate one control period [t0, t0+dt] [s] with the QP data held.
+
+        Non-finite states are not raised: the returned arrays carry NaN and the runner
+        classifies the run as failed.
+        """
+        return self._advance(qp, t0, dt, noise, None)
+
+    def _advance(self, qp, t0, dt, noise, target) -> Advance:
+        self._require(qp, noise)
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise ToknetError(f"dt must be a finite number > 0, got {dt}")
+        h = self.step_size(qp, noise)
+        nsteps = max(1, math.ceil(dt / h - 1e-9))
+        steps, acc, mn, mx, _ = self._run(qp, t0, dt / nsteps, nsteps, noise, 0, 0.0, target)
+        n = self._n
+        if steps < 0:
+            acc[:] = np.nan
+        return Advance(
+            dtheta=acc[:n].copy(),
+            ds=float(acc[n]) if self.has_k else dt,
+            w=self._w_full(),
+            thetadot_min=mn,
+            thetadot_max=mx,
+            lam=self._x[self.N:self.N + self._m].copy(),
+            fine_steps=nsteps,
+        )
+
+    def snapshot(
+        self,
+        qp: KinematicQP,
+        tol: float,
+        budget_eps: float = 5e4,
+        start: dict[str, np.ndarray] | None = None,
+    ) -> dict:
+        """Snapshot mode: integrate the noise-free network on the frozen ``qp`` until its
+        fixed-point residuals (bound violation of w, ‖ελ̇‖∞, ‖ξ‖∞, checked every ε) are all
+        ≤ ``tol``, or ``budget_eps``·ε of simulated time has passed.
+
+        Args:
+            start: a :meth:`state` dict to start from (warm start); ``None`` = the current
+                state (after :meth:`reset`: a cold start; reset with seed 0 if never reset).
+
+        Returns a dict: ``settled`` (bool), ``status`` ("settled" | "budget" | "diverged"),
+        ``settle_time_s``, ``settle_time_eps`` (NaN when not settled), ``sim_time_s``,
+        ``wall_s``, ``fine_steps``, ``w`` (n+1), ``lam``, ``k``, ``primal_residual``
+        (max of bound violation and ‖ελ̇‖∞, for rnn ‖Υw − b‖∞), ``dual_residual`` (‖ξ‖∞).
+        The solver keeps the final state (so the next call can warm-start from it).
+        """
+        tol = float(tol)
+        if not (tol >= 0 and math.isfinite(tol)):
+            raise ToknetError(f"tol must be a finite number >= 0, got {tol}")
+        budget_eps = _positive("budget_eps", budget_eps)
+        if self._x is None or (qp.n, qp.m) != (self._n, self._m):
+            self.reset(qp.n, qp.m, np.random.default_rng(0))
+        self._require(qp, None)
+        if start is not None:
+            self.load_state(start)
+        h = self.step_size(qp, None)
+        per_eps = max(1, round(self.epsilon / h))
+        h = self.epsilon / per_eps
+        nsteps = max(1, math.ceil(budget_eps * per_eps))
+        t = time.perf_counter()
+        steps, _, _, _, res = self._run(qp, 0.0, h, nsteps, None, per_eps, tol)
+        wall = time.perf_counter() - t
+        settled = 0 <= steps and max(res) <= tol
+        status = "diverged" if steps < 0 else ("settled" if settled else "budget")
+        taken = steps if steps >= 0 else nsteps
+        w = self._w_full()
+        return {
+            "name": self.name,
+            "settled": bool(settled),
+            "status": status,
+            "settle_time_s": taken * h if settled else math.nan,
+            "settle_time_eps": taken * h / self.epsilon if settled else math.nan,
+            "sim_time_s": taken * h,
+            "wall_s": wall,
+            "fine_steps": int(taken),
+            "w": w,
+            "lam": self._x[self.N:self.N + self._m].copy(),
+            "k": float(w[-1]),
+            "primal_residual": float(max(res[0], res[1])),
+            "dual_residual": float(res[2]),
+        }
+
+
+class RNN(NetworkSolver):
+    """Time-optimal primal-dual network, paper eq. (9)."""
+
+    name = "rnn"
+    kind = kernels.RNN
+
+
+class RNNNT(RNN):
+    """Noise-tolerant time-optimal network, paper eq. (11)."""
+
+    name = "rnn-nt"
+    compensated = True
+
+
+class PDNNMinNorm(NetworkSolver):
+    """Comparison network (31): minimum velocity norm, k ≡ 1."""
+
+    name = "pdnn-minnorm"
+    kind = kernels.MINNORM
+    has_k = False
+
+
+class PDNNFeedback(NetworkSolver):
+    """Comparison network (32): with position feedback ``K_p Jᵀ(r_d − r)``, k ≡ 1."""
+
+    name = "pdnn-feedback"
+    kind = kernels.FEEDBACK
+    has_k = False
+
+
+class PDNNMinNormNT(PDNNMinNorm):
+    """(31) with the harmonic-noise compensator (its own ξ), as the paper runs it."""
+
+    name = "pdnn-minnorm-nt"
+    compensated = True
+
+
+class PDNNFeedbackNT(PDNNFeedback):
+    """(32) with the harmonic-noise compensator (its own ξ), as the paper runs it."""
+
+    name = "pdnn-feedback-nt"
+    compensated = True
+
+
+class LagFilter(NetworkSolver):
+    """First-order lag of a discrete solver's command under ``state`` noise (DESIGN §3):
+
+        ẇ = (w_QP − w)/ε + φ(t)         (no compensator)
+
+    so QP solvers and networks meet the noise identically. Same reset/advance/Advance API;
+    :meth:`advance` takes ``target=w_QP`` (n+1). ``reset`` sets w = 0 (θ̇ = 0, k = 0) unless
+    ``start_at_target=True``, then w jumps to the first target.
+    """
+
+    name = "lag"
+    continuous = False
+    kind = kernels.LAG
+    _KNOWN = ("start_at_target",)
+
+    def __init__(self, epsilon: float = 1e-4, h: float | None = None, **kw: float) -> None:
+        super().__init__(epsilon=epsilon, h=h, **kw)
+        self.start_at_target = bool(kw.get("start_at_target", False))
+        self._fresh = True
+
+    def reset(self, n: int, m: int, rng: np.random.Generator | None = None) -> None:
+        """w = 0, λ unused (kept 0 for the API)."""
+        if n < 1 or m < 1:
+            raise ToknetError(f"n and m must be >= 1, got n={n}, m={m}")
+        self._n, self._m = int(n), int(m)
+        self._x = np.zeros(self.N + m)
+        self._fresh = True
+
+    def _data(self, qp, target):
+        return np.zeros((qp.m, self.N)), np.zeros(qp.m), target, qp.lb, qp.ub
+
+    def step_size(self, qp: KinematicQP, noise: HarmonicNoise | None) -> float:
+        if self.h is not None:
+            return self.h
+        h = self.epsilon / STEPS_PER_EPS
+        fmax = 0.0 if noise is None else noise.max_frequency
+        if fmax > 0:
+            h = min(h, 1.0 / (POINTS_PER_PERIOD * fmax))
+        return h
+
+    def advance(  # type: ignore[override]
+        self,
+        qp: KinematicQP,
+        t0: float,
+        dt: float,
+        noise: HarmonicNoise | None,
+        target: np.ndarray | None = None,
+    ) -> Advance:
+        """Integrate the lag over [t0, t0+dt] toward ``target`` = w_QP (n+1)."""
+        if target is None:
+            raise ToknetError("LagFilter.advance needs target=w_QP")
+        target = np.asarray(target, dtype=float)
+        if target.shape != (qp.n + 1,):
+            raise ToknetError(f"target must have length {qp.n + 1}, got shape {target.shape}")
+        if self._x is not None and self._fresh and self.start_at_target:
+            self._x[: self.N] = target
+        self._fresh = False
+        return self._advance(qp, t0, dt, noise, np.ascontiguousarray(target))
+
+    def snapshot(self, *args, **kwargs) -> dict:  # pragma: no cover - not a solver
+        raise ToknetError("LagFilter has no snapshot mode")
+
+
+NETWORKS: dict[str, type[NetworkSolver]] = {
+    cls.name: cls
+    for cls in (RNN, RNNNT, PDNNMinNorm, PDNNFeedback, PDNNMinNormNT, PDNNFeedbackNT)
+}
+"""The six continuous-time solvers by their CLI names."""
