@@ -84,8 +84,14 @@ class KinematicQP:
         if not math.isfinite(rho) or rho < 0:
             raise ToknetError(f"rho must be a finite number >= 0, got {self.rho}")
         for name, value in (
-            ("J", J), ("rdot_d", rdot), ("lower", lower), ("upper", upper), ("b", b),
-            ("pos_error", e), ("k_max", k_max), ("rho", rho),
+            ("J", J),
+            ("rdot_d", rdot),
+            ("lower", lower),
+            ("upper", upper),
+            ("b", b),
+            ("pos_error", e),
+            ("k_max", k_max),
+            ("rho", rho),
         ):
             object.__setattr__(self, name, value)
 

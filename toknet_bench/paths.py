@@ -21,7 +21,12 @@ _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 def plane_axes(plane: str | Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
     """Orthonormal in-plane axes (u, v) from ``"xy"``, ``"yz"``, ``"xz"``… or two 3-vectors."""
     if isinstance(plane, str):
-        if len(plane) != 2 or plane[0] not in _AXES or plane[1] not in _AXES or plane[0] == plane[1]:
+        if (
+            len(plane) != 2
+            or plane[0] not in _AXES
+            or plane[1] not in _AXES
+            or plane[0] == plane[1]
+        ):
             raise ToknetError(f"plane must be two distinct axes like 'xy' or 'yz', got {plane!r}")
         u, v = np.array(_AXES[plane[0]]), np.array(_AXES[plane[1]])
     else:
@@ -86,8 +91,13 @@ class Circle(Path):
 
     kind = "circle"
 
-    def __init__(self, start: Sequence[float], radius: float, S: float,
-                 plane: str | Sequence[Sequence[float]] = "xy") -> None:
+    def __init__(
+        self,
+        start: Sequence[float],
+        radius: float,
+        S: float,
+        plane: str | Sequence[Sequence[float]] = "xy",
+    ) -> None:
         self.start = _point("start", start)
         self.radius = _positive("radius", radius)
         self.S = _positive("S", S)
@@ -97,13 +107,17 @@ class Circle(Path):
     def position(self, s: float | np.ndarray) -> np.ndarray:
         phi = 2 * math.pi * np.clip(s, 0.0, self.S) / self.S
         c, sn = np.cos(phi), np.sin(phi)
-        return self.center + self.radius * (np.multiply.outer(c, self.u) + np.multiply.outer(sn, self.v))
+        return self.center + self.radius * (
+            np.multiply.outer(c, self.u) + np.multiply.outer(sn, self.v)
+        )
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         s_arr = np.asarray(s, dtype=float)
         phi = 2 * math.pi * np.clip(s_arr, 0.0, self.S) / self.S
         w = 2 * math.pi * self.radius / self.S * ((s_arr >= 0) & (s_arr < self.S))
-        return np.multiply.outer(-w * np.sin(phi), self.u) + np.multiply.outer(w * np.cos(phi), self.v)
+        return np.multiply.outer(-w * np.sin(phi), self.u) + np.multiply.outer(
+            w * np.cos(phi), self.v
+        )
 
 
 class Polyline(Path):
@@ -150,8 +164,13 @@ class Square(Polyline):
 
     kind = "square"
 
-    def __init__(self, start: Sequence[float], side: float, S: float,
-                 plane: str | Sequence[Sequence[float]] = "xy") -> None:
+    def __init__(
+        self,
+        start: Sequence[float],
+        side: float,
+        S: float,
+        plane: str | Sequence[Sequence[float]] = "xy",
+    ) -> None:
         start = _point("start", start)
         self.side = _positive("side", side)
         u, v = plane_axes(plane)
@@ -167,8 +186,12 @@ class CallablePath(Path):
 
     kind = "custom"
 
-    def __init__(self, position: Callable[[float], Sequence[float]],
-                 velocity: Callable[[float], Sequence[float]], S: float) -> None:
+    def __init__(
+        self,
+        position: Callable[[float], Sequence[float]],
+        velocity: Callable[[float], Sequence[float]],
+        S: float,
+    ) -> None:
         self.S = _positive("S", S)
         self._pos, self._vel = position, velocity
 
@@ -192,9 +215,14 @@ class CallablePath(Path):
 PATH_KINDS = ("circle", "square", "polyline")
 
 
-def make_path(kind: str, start: Sequence[float], size: float, S: float,
-              plane: str | Sequence[Sequence[float]] = "xy",
-              waypoints: Sequence[Sequence[float]] | None = None) -> Path:
+def make_path(
+    kind: str,
+    start: Sequence[float],
+    size: float,
+    S: float,
+    plane: str | Sequence[Sequence[float]] = "xy",
+    waypoints: Sequence[Sequence[float]] | None = None,
+) -> Path:
     """A named path placed at ``start``: circle (size = radius), square (size = side) or
     polyline (``waypoints`` are offsets from ``start`` [m]; size ignored)."""
     if kind == "circle":

@@ -18,6 +18,7 @@ from functools import cache
 import daqp
 import highspy
 import numpy as np
+import scipy.linalg
 
 from .errors import ToknetError
 from .formulation import KinematicQP
@@ -64,15 +65,73 @@ def _trivial(qp: KinematicQP, method: str, t0: float) -> ReferenceSolution | Non
     if np.any(qp.rdot_d != 0) or math.isfinite(qp.k_max):
         return None
     if not np.any(qp.b != 0) and (qp.lower <= 0).all() and (qp.upper >= 0).all():
-        return ReferenceSolution(math.inf, None, "unbounded", method,
-                                 "rdot_d = 0 and k_max = inf: k is unbounded",
-                                 time.perf_counter() - t0)
+        return ReferenceSolution(
+            math.inf,
+            None,
+            "unbounded",
+            method,
+            "rdot_d = 0 and k_max = inf: k is unbounded",
+            time.perf_counter() - t0,
+        )
     # b ≠ 0: feasibility decides; solve with k pinned to 0 to learn it
     pinned = KinematicQP(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, k_max=1.0)
     sol = solve_reference(pinned, method)
     status = "unbounded" if sol.status == "optimal" else sol.status
     k = math.inf if status == "unbounded" else math.nan
     return ReferenceSolution(k, None, status, method, sol.message, time.perf_counter() - t0)
+
+
+def _polish_vertex(qp: KinematicQP, w: np.ndarray) -> np.ndarray:
+    """Move an LP solution to an optimal vertex (purification, as in a crossover step).
+
+    DAQP's proximal-point LP iterations can stop ~1e-9 relative short of the optimum, off a
+    vertex. While more variables are free than there are equalities, step along a null-space
+    direction of the free columns that does not decrease k until a bound becomes active; then
+    solve the m equalities for the free variables exactly. The vertex is kept only if it is
+    feasible and its reduced costs certify optimality; otherwise ``w`` is returned unchanged.
+    """
+    U, lb, ub, m = qp.upsilon, qp.lb, qp.ub, qp.m
+    tol = 1e-9
+    v = np.clip(w, lb, ub)
+    at_lb = np.abs(v - lb) <= tol * np.maximum(1.0, np.abs(lb))
+    at_ub = np.abs(v - ub) <= tol * np.maximum(1.0, np.abs(np.where(np.isfinite(ub), ub, 0)))
+    fixed = at_lb | at_ub
+    v[at_lb], v[at_ub] = lb[at_lb], ub[at_ub]
+    for _ in range(len(v)):
+        free = np.flatnonzero(~fixed)
+        if len(free) <= m:
+            break
+        d_free = scipy.linalg.null_space(U[:, free])[:, 0]
+        if free[-1] == len(v) - 1 and d_free[-1] < 0:  # never decrease k
+            d_free = -d_free
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(
+                d_free > 0,
+                (ub[free] - v[free]) / d_free,
+                np.where(d_free < 0, (lb[free] - v[free]) / d_free, np.inf),
+            )
+        j = int(np.argmin(room))
+        if not np.isfinite(room[j]):
+            return w
+        v[free] += room[j] * d_free
+        i = free[j]
+        v[i] = ub[i] if d_free[j] > 0 else lb[i]
+        fixed[i] = True
+    free = np.flatnonzero(~fixed)
+    if len(free) != m:
+        return w
+    cols = U[:, free]
+    try:
+        v[free] = np.linalg.solve(cols, qp.b - U[:, fixed] @ v[fixed])
+        y = np.linalg.solve(cols.T, -qp.chi[free])  # duals of the equalities (minimize −k)
+    except np.linalg.LinAlgError:
+        return w
+    reduced = -qp.chi - U.T @ y
+    optimal = (reduced[fixed & (v <= lb)] >= -tol).all() and (
+        reduced[fixed & (v >= ub)] <= tol
+    ).all()
+    bound, eq = qp.residuals(v)
+    return v if optimal and bound <= EXACT_TOL and eq <= EXACT_TOL and v[-1] >= w[-1] else w
 
 
 def _solve_daqp(qp: KinematicQP) -> ReferenceSolution:
@@ -83,18 +142,29 @@ def _solve_daqp(qp: KinematicQP) -> ReferenceSolution:
     n1, m = qp.n + 1, qp.m
     f = -qp.chi
     upper = np.concatenate([qp.ub, qp.b])
+    if not math.isfinite(qp.k_max):
+        # DAQP's proximal LP iterations need finite bounds. k‖ṙ_d‖ = ‖Jθ̇ − b‖ bounds k by
+        # (‖J‖₂‖θ̇‖_max + ‖b‖)/‖ṙ_d‖; twice that is a bound that can never be active.
+        vmax = np.linalg.norm(np.maximum(np.abs(qp.lower), np.abs(qp.upper)))
+        k_bound = (np.linalg.norm(qp.J, 2) * vmax + np.linalg.norm(qp.b)) / np.linalg.norm(
+            qp.rdot_d
+        )
+        upper[n1 - 1] = 2.0 * k_bound + 1.0
     lower = np.concatenate([qp.lb, qp.b])
     sense = np.zeros(n1 + m, dtype=np.int32)
     sense[n1:] = _DAQP_EQ
     A = np.ascontiguousarray(qp.upsilon)
-    x, _, flag, _ = daqp.solve(None, f, A, upper, lower, sense,
-                               primal_tol=EXACT_TOL, iter_limit=10000)
+    x, _, flag, _ = daqp.solve(
+        None, f, A, upper, lower, sense, primal_tol=EXACT_TOL, iter_limit=10000
+    )
     dt = time.perf_counter() - t0
     if flag == 1:
-        w = np.asarray(x, dtype=float).copy()
+        w = _polish_vertex(qp, np.asarray(x, dtype=float).copy())
         return ReferenceSolution(float(w[-1]), w, "optimal", "daqp", "optimal", dt)
     if flag == -1:
-        return ReferenceSolution(math.nan, None, "infeasible", "daqp", "infeasible (exitflag -1)", dt)
+        return ReferenceSolution(
+            math.nan, None, "infeasible", "daqp", "infeasible (exitflag -1)", dt
+        )
     if flag == -3:
         return ReferenceSolution(math.inf, None, "unbounded", "daqp", "unbounded (exitflag -3)", dt)
     return ReferenceSolution(math.nan, None, "error", "daqp", f"DAQP exitflag {flag}", dt)
@@ -150,8 +220,10 @@ def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
         return ReferenceSolution(float(w[-1]), w, "optimal", "highs", text, dt)
     if status == highspy.HighsModelStatus.kInfeasible:
         return ReferenceSolution(math.nan, None, "infeasible", "highs", text, dt)
-    if status in (highspy.HighsModelStatus.kUnbounded,
-                  highspy.HighsModelStatus.kUnboundedOrInfeasible):
+    if status in (
+        highspy.HighsModelStatus.kUnbounded,
+        highspy.HighsModelStatus.kUnboundedOrInfeasible,
+    ):
         return ReferenceSolution(math.inf, None, "unbounded", "highs", text, dt)
     return ReferenceSolution(math.nan, None, "error", "highs", text, dt)
 
@@ -178,13 +250,23 @@ def relative_difference(a: float, b: float) -> float:
 def check_reference(qp: KinematicQP, rtol: float = 1e-9) -> ReferenceCheck:
     """Solve by both exact methods; ``agree`` when statuses match and k* within ``rtol``."""
     d, h = _solve_daqp(qp), _solve_highs(qp)
-    rel = relative_difference(d.k, h.k) if d.status == h.status == "optimal" else (
-        0.0 if d.status == h.status else math.inf)
+    rel = (
+        relative_difference(d.k, h.k)
+        if d.status == h.status == "optimal"
+        else (0.0 if d.status == h.status else math.inf)
+    )
     return ReferenceCheck(d, h, rel, rel <= rtol)
 
 
-def optimal_k(J: np.ndarray, rdot_d: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-              b: np.ndarray | None = None, k_max: float = math.inf, method: str = "daqp") -> float:
+def optimal_k(
+    J: np.ndarray,
+    rdot_d: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    b: np.ndarray | None = None,
+    k_max: float = math.inf,
+    method: str = "daqp",
+) -> float:
     """k* of formulation (5): ``inf`` if unbounded, ``nan`` if infeasible or on solver error.
 
     Arguments are validated (shapes, NaN/inf, lower ≤ upper) and raise :class:`ToknetError`.

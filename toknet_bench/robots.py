@@ -161,8 +161,13 @@ def robot_from_dh(
 ) -> Robot:
     """A robot from a modified-DH table; its end-effector frame is ``ee`` at the last joint."""
     model = dh_model(dh)
-    return Robot(name, model, "ee", _limit_vector(f"robot {name!r}: velocity_limit",
-                                                  velocity_limit, model.nq), q0)
+    return Robot(
+        name,
+        model,
+        "ee",
+        _limit_vector(f"robot {name!r}: velocity_limit", velocity_limit, model.nq),
+        q0,
+    )
 
 
 def robot_from_urdf(
@@ -196,9 +201,13 @@ def robot_from_urdf(
         raise ToknetError(f"URDF {path.name}: end-effector frame {frame!r} not found")
     vel = model.velocityLimit if velocity_limit is None else velocity_limit
     return Robot(
-        name or path.stem, model, frame,
-        _limit_vector(f"URDF {path.name}: velocity_limit", vel, model.nq), q0,
-        model.lowerPositionLimit, model.upperPositionLimit,
+        name or path.stem,
+        model,
+        frame,
+        _limit_vector(f"URDF {path.name}: velocity_limit", vel, model.nq),
+        q0,
+        model.lowerPositionLimit,
+        model.upperPositionLimit,
     )
 
 
@@ -228,20 +237,29 @@ class _UrdfSpec:
 #: locked (grippers), nominal start pose [rad] away from singularities and joint limits.
 URDF_ROBOTS: dict[str, _UrdfSpec] = {
     "panda": _UrdfSpec(
-        "panda_description/urdf/panda.urdf", "panda_hand_tcp",
+        "panda_description/urdf/panda.urdf",
+        "panda_hand_tcp",
         ("panda_finger_joint1", "panda_finger_joint2"),
         (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785),
     ),
-    "ur3": _UrdfSpec("ur_description/urdf/ur3_robot.urdf", "tool0", (),
-                     (0.0, -1.571, 1.571, -1.571, -1.571, 0.0)),
-    "ur5": _UrdfSpec("ur_description/urdf/ur5_robot.urdf", "tool0", (),
-                     (0.0, -1.571, 1.571, -1.571, -1.571, 0.0)),
-    "ur10": _UrdfSpec("ur_description/urdf/ur10_robot.urdf", "tool0", (),
-                      (0.0, -1.571, 1.571, -1.571, -1.571, 0.0)),
-    "xarm7": _UrdfSpec("xarm_description/urdf/xarm7.urdf", "link_eef", (),
-                       (0.0, -0.3, 0.0, 0.8, 0.0, 1.1, 0.0)),
-    "z1": _UrdfSpec("z1_description/urdf/z1.urdf", "link06", ("jointGripper",),
-                    (0.0, 1.2, -1.2, 0.0, 0.0, 0.0)),
+    "ur3": _UrdfSpec(
+        "ur_description/urdf/ur3_robot.urdf", "tool0", (), (0.0, -1.571, 1.571, -1.571, -1.571, 0.0)
+    ),
+    "ur5": _UrdfSpec(
+        "ur_description/urdf/ur5_robot.urdf", "tool0", (), (0.0, -1.571, 1.571, -1.571, -1.571, 0.0)
+    ),
+    "ur10": _UrdfSpec(
+        "ur_description/urdf/ur10_robot.urdf",
+        "tool0",
+        (),
+        (0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
+    ),
+    "xarm7": _UrdfSpec(
+        "xarm_description/urdf/xarm7.urdf", "link_eef", (), (0.0, -0.3, 0.0, 0.8, 0.0, 1.1, 0.0)
+    ),
+    "z1": _UrdfSpec(
+        "z1_description/urdf/z1.urdf", "link06", ("jointGripper",), (0.0, 1.2, -1.2, 0.0, 0.0, 0.0)
+    ),
 }
 
 #: The paper's arm: limits ±0.3 rad/s (Sec. 3.1), nominal pose chosen away from singularities.
@@ -260,8 +278,9 @@ def _load(name: str) -> Robot:
     spec = URDF_ROBOTS.get(name)
     if spec is None:
         raise ToknetError(f"unknown robot {name!r}; known robots: {', '.join(robot_names())}")
-    return robot_from_urdf(example_robot_data_dir() / spec.urdf, spec.frame, name, spec.lock,
-                           spec.q0)
+    return robot_from_urdf(
+        example_robot_data_dir() / spec.urdf, spec.frame, name, spec.lock, spec.q0
+    )
 
 
 def load_robot(name: str) -> Robot:
@@ -270,5 +289,12 @@ def load_robot(name: str) -> Robot:
     Each call returns a fresh object (own pinocchio data), so robots can be used concurrently.
     """
     base = _load(name)
-    return Robot(base.name, base.model, base.frame, base.velocity_limit, base.q0,
-                 base.lower_position, base.upper_position)
+    return Robot(
+        base.name,
+        base.model,
+        base.frame,
+        base.velocity_limit,
+        base.q0,
+        base.lower_position,
+        base.upper_position,
+    )
