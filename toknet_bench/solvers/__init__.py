@@ -1,0 +1,27 @@
+"""Discrete QP solvers of formulation (5) behind one interface (see :mod:`.base`).
+
+``make_solver(name, profile)`` builds one; ``available_solvers()`` lists them all with their
+availability; ``register_solver`` adds user solvers; ``verify`` checks any answer
+independently of what the solver claims.
+"""
+
+from .base import (
+    QPSolver,
+    Solution,
+    available_solvers,
+    make_solver,
+    register_solver,
+    solver_names,
+)
+from .verify import Verification, verify
+
+__all__ = [
+    "QPSolver",
+    "Solution",
+    "Verification",
+    "available_solvers",
+    "make_solver",
+    "register_solver",
+    "solver_names",
+    "verify",
+]

@@ -1,0 +1,272 @@
+"""One interface for discrete QP solvers of formulation (5), and the solver registry.
+
+Every solver — a ``qpsolvers`` backend called cold, a native adapter that keeps its solver
+object across control steps, cvxpy, the exact reference — is a :class:`QPSolver` whose
+:meth:`QPSolver.solve` takes a :class:`~toknet_bench.formulation.KinematicQP` and returns a
+:class:`Solution`. ``solve`` never raises: exceptions, refusals (quadprog's "P is not positive
+definite"), iteration or time limits and NaN come back as ``found=False`` with a ``reason``.
+
+The registry maps the CLI names (``osqp``, ``osqp-native``, ``cvxpy:clarabel``, ...) to
+factories; :func:`available_solvers` says which are importable and why not;
+:func:`register_solver` adds user solvers from the library API.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import ToknetError
+from ..formulation import KinematicQP
+
+if TYPE_CHECKING:
+    from ..profiles import Profile
+
+
+@dataclass
+class Solution:
+    """What a discrete solver returns for one instance of (5).
+
+    Attributes:
+        w: the command ``[θ̇; k]``, (n+1,) [rad/s; -], or ``None`` when the solver gave nothing.
+        status: the solver's own status string.
+        found: whether the solver claims success.
+        solve_time_s: solver-only time [s].
+        build_time_s: time to build or update the problem data (matrices, setup/update calls) [s].
+        iterations: the solver's iteration count, when it reports one.
+        y: equality multipliers (m,), in qpsolvers' sign convention, when the solver gives them.
+        z_box: bound multipliers (n+1,), qpsolvers' convention (< 0 at a lower bound, > 0 at an
+            upper bound), when the solver gives them.
+        reason: ``""`` or why the solve failed (exception text, time limit, NaN, ...).
+        info: raw solver information (JSON-friendly scalars where possible).
+    """
+
+    w: np.ndarray | None
+    status: str
+    found: bool
+    solve_time_s: float = math.nan
+    build_time_s: float = math.nan
+    iterations: int | None = None
+    y: np.ndarray | None = None
+    z_box: np.ndarray | None = None
+    reason: str = ""
+    info: dict = field(default_factory=dict)
+
+    @property
+    def k(self) -> float:
+        """The speed factor ``k = w[-1]`` [-] (NaN without a solution)."""
+        if self.w is None or len(self.w) == 0:
+            return math.nan
+        return float(self.w[-1])
+
+
+def failure(status: str, reason: str, **kwargs: Any) -> Solution:
+    """A failed :class:`Solution` (``found=False``, no ``w`` unless given)."""
+    kwargs.setdefault("w", None)
+    return Solution(status=status, found=False, reason=reason or status, **kwargs)
+
+
+def one_line(exc: BaseException) -> str:
+    """``"ExcType: message"`` on one line, for ``Solution.reason``."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+class QPSolver(ABC):
+    """A discrete solver of formulation (5).
+
+    Subclasses implement :meth:`_solve`; :meth:`solve` wraps it so that nothing escapes and a
+    claimed solution with NaN or the wrong shape is turned into a failure.
+
+    Attributes:
+        name: registry name (``osqp``, ``osqp-native``, ...).
+        continuous: ``False`` for discrete solvers (the recurrent networks set ``True``).
+        settings: native solver settings (names of the solver's own documentation).
+    """
+
+    name: str = "solver"
+    continuous = False
+
+    def __init__(self, settings: dict | None = None) -> None:
+        self.settings: dict = dict(settings or {})
+
+    @classmethod
+    def valid_settings(cls) -> frozenset[str] | None:
+        """Native parameter names this solver accepts (``None``: not checkable)."""
+        return None
+
+    def reset(self) -> None:
+        """Forget warm-start state and any kept solver object (stateless solvers: nothing)."""
+        return None
+
+    @abstractmethod
+    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        """Solve one instance; may raise (the caller turns exceptions into failures)."""
+
+    def solve(self, qp: KinematicQP, warm_start: np.ndarray | None = None) -> Solution:
+        """Solve one instance of (5); never raises.
+
+        Args:
+            qp: the instance.
+            warm_start: an initial guess for ``w`` (n+1,), used by solvers that can.
+        """
+        t0 = time.perf_counter()
+        try:
+            sol = self._solve(qp, warm_start)
+        except Exception as exc:  # failures are data
+            self._after_failure()
+            return failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t0,
+                           build_time_s=0.0)
+        return _sanitize(sol, qp.n + 1)
+
+    def _after_failure(self) -> None:
+        """Hook after an exception: by default drop the kept solver state."""
+        try:
+            self.reset()
+        except Exception:  # pragma: no cover - reset must not raise either
+            pass
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"
+
+
+def _sanitize(sol: Solution, size: int) -> Solution:
+    """Normalize arrays and turn a claimed-but-invalid answer into a failure."""
+    if sol.w is not None:
+        sol.w = np.array(sol.w, dtype=float).reshape(-1)
+    for attr in ("y", "z_box"):
+        value = getattr(sol, attr)
+        if value is not None:
+            value = np.array(value, dtype=float).reshape(-1)
+            setattr(sol, attr, value if value.size else None)
+    if sol.found:
+        if sol.w is None:
+            sol.found, sol.reason = False, "solver claimed success but returned no solution"
+        elif sol.w.shape != (size,):
+            sol.found, sol.reason = False, f"solution has shape {sol.w.shape}, expected ({size},)"
+        elif not np.isfinite(sol.w).all():
+            sol.found, sol.reason = False, "NaN or inf in the solution"
+    elif not sol.reason:
+        sol.reason = f"solver status: {sol.status}"
+    return sol
+
+
+# --------------------------------------------------------------------------- registry
+
+
+@dataclass(frozen=True)
+class SolverEntry:
+    """A registered solver: how to build it and how to tell whether it can run here.
+
+    Attributes:
+        factory: ``factory(settings) -> QPSolver``.
+        modules: Python modules it needs (for :func:`available_solvers`).
+        cls: the solver class when known (gives :meth:`QPSolver.valid_settings`).
+        twin: the registry name whose profile settings it inherits when it has none.
+    """
+
+    factory: Callable[..., QPSolver]
+    modules: tuple[str, ...] = ()
+    cls: type[QPSolver] | None = None
+    twin: str | None = None
+
+
+_REGISTRY: dict[str, SolverEntry] = {}
+_BUILTINS_LOADED = False
+_BUILTIN_MODULES = (
+    "qpsolvers_backend", "osqp_native", "proxqp_native", "clarabel_native", "cvxpy_backend",
+    "exact",
+)
+
+
+def _load_builtins() -> None:
+    global _BUILTINS_LOADED
+    if _BUILTINS_LOADED:
+        return
+    _BUILTINS_LOADED = True
+    for mod in _BUILTIN_MODULES:
+        importlib.import_module(f"{__package__}.{mod}")
+
+
+def register_solver(name: str, factory: Callable[..., QPSolver], *,
+                    modules: tuple[str, ...] = (), cls: type[QPSolver] | None = None,
+                    twin: str | None = None) -> None:
+    """Register a solver under ``name`` (overwrites an existing entry of that name).
+
+    Args:
+        name: the registry/CLI name.
+        factory: ``factory(settings: dict | None) -> QPSolver``; a :class:`QPSolver` subclass
+            works as is.
+        modules: modules needed at run time (reported by :func:`available_solvers`).
+        cls: the solver class, if ``factory`` is not one (for settings validation).
+        twin: a registry name whose profile section is used when the profile has none for
+            ``name`` (native adapters inherit from their qpsolvers twin).
+    """
+    if not isinstance(name, str) or not name or any(c.isspace() for c in name):
+        raise ToknetError(f"solver name must be a non-empty string without spaces, got {name!r}")
+    if not callable(factory):
+        raise ToknetError(f"solver factory for {name!r} is not callable")
+    if cls is None and isinstance(factory, type) and issubclass(factory, QPSolver):
+        cls = factory
+    _REGISTRY[name] = SolverEntry(factory, tuple(modules), cls, twin)
+
+
+def solver_entry(name: str) -> SolverEntry:
+    """The registry entry of ``name``; unknown → :class:`ToknetError` listing known names."""
+    _load_builtins()
+    entry = _REGISTRY.get(name)
+    if entry is None and name.startswith("cvxpy:"):
+        from .cvxpy_backend import cvxpy_entry
+
+        entry = cvxpy_entry(name)
+    if entry is None:
+        raise ToknetError(f"unknown solver {name!r}; known solvers: {', '.join(solver_names())}")
+    return entry
+
+
+def solver_names() -> list[str]:
+    """Every registered solver name, in registration order."""
+    _load_builtins()
+    return list(_REGISTRY)
+
+
+def _importable(modules: tuple[str, ...]) -> tuple[bool, str]:
+    for mod in modules:
+        try:
+            importlib.import_module(mod)
+        except Exception as exc:  # ImportError, or a broken binary
+            return False, f"cannot import {mod}: {one_line(exc)}"
+    return True, ""
+
+
+def available_solvers() -> dict[str, tuple[bool, str]]:
+    """Every registered solver → (importable, reason if not)."""
+    return {name: _importable(solver_entry(name).modules) for name in solver_names()}
+
+
+def make_solver(name: str, profile: Profile | str = "default") -> QPSolver:
+    """Build solver ``name`` with its settings from ``profile`` (a name, path or Profile).
+
+    Raises:
+        ToknetError: unknown solver (the message lists the known ones), a solver whose package
+            is missing, or a bad profile.
+    """
+    from ..profiles import Profile, load_profile
+
+    entry = solver_entry(name)
+    ok, why = _importable(entry.modules)
+    if not ok:
+        raise ToknetError(f"solver {name!r} is not available: {why}")
+    prof = profile if isinstance(profile, Profile) else load_profile(profile)
+    settings = prof.settings_for(name)
+    solver = entry.factory(settings)
+    if not getattr(solver, "name", None) or solver.name == QPSolver.name:
+        solver.name = name
+    return solver

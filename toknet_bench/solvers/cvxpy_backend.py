@@ -1,0 +1,167 @@
+"""``cvxpy`` and ``cvxpy:<backend>``: (5) compiled ONCE by cvxpy with Parameters.
+
+The objective is written ``½‖Υw‖² − k (+ ρ/2 ‖w‖²)`` with ``Υ`` a Parameter (P = ΥᵀΥ), which
+is DPP, so cvxpy compiles the problem on the first call and each later step only sets
+parameter values (Υ, b, the bounds) and re-solves (``warm_start=True``). One compiled problem
+is kept per structure (m, n, ρ > 0, finite k_max). ``cvxpy`` alone uses Clarabel. Settings are
+the backend's native names (a ``cvxpy:<backend>`` profile section, else the backend's own
+section), passed through cvxpy's ``solve(**solver_opts)``.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from ..formulation import KinematicQP
+from .base import QPSolver, Solution, SolverEntry, register_solver
+from .qpsolvers_backend import TIME_LIMIT_KEY
+
+#: cvxpy backends registered by default (lower-case registry suffix → cvxpy solver name).
+CVXPY_BACKENDS = {
+    "clarabel": "CLARABEL", "osqp": "OSQP", "scs": "SCS", "highs": "HIGHS", "piqp": "PIQP",
+    "proxqp": "PROXQP", "daqp": "DAQP",
+}
+DEFAULT_BACKEND = "clarabel"
+
+
+class _Compiled:
+    """A parametrized cvxpy problem for one structure."""
+
+    def __init__(self, m: int, n: int, rho: bool, kmax: bool) -> None:
+        import cvxpy as cp
+
+        N = n + 1
+        self.w = cp.Variable(N)
+        self.U = cp.Parameter((m, N))
+        self.b = cp.Parameter(m)
+        self.lo = cp.Parameter(n)
+        self.hi = cp.Parameter(n)
+        obj = 0.5 * cp.sum_squares(self.U @ self.w) - self.w[n]
+        self.rho = cp.Parameter(nonneg=True) if rho else None
+        if self.rho is not None:
+            obj = obj + 0.5 * self.rho * cp.sum_squares(self.w)
+        self.eq = self.U @ self.w == self.b
+        self.c_lo = self.w[:n] >= self.lo
+        self.c_hi = self.w[:n] <= self.hi
+        self.c_k0 = self.w[n] >= 0
+        cons = [self.eq, self.c_lo, self.c_hi, self.c_k0]
+        self.kmax = cp.Parameter() if kmax else None
+        self.c_kmax = None
+        if self.kmax is not None:
+            self.c_kmax = self.w[n] <= self.kmax
+            cons.append(self.c_kmax)
+        self.problem = cp.Problem(cp.Minimize(obj), cons)
+
+    def set(self, qp: KinematicQP) -> None:
+        self.U.value = qp.upsilon
+        self.b.value = qp.b
+        self.lo.value = qp.lower
+        self.hi.value = qp.upper
+        if self.rho is not None:
+            self.rho.value = qp.rho
+        if self.kmax is not None:
+            self.kmax.value = qp.k_max
+
+    def multipliers(self, n: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(y, z_box) in qpsolvers' convention, or Nones when cvxpy has no duals."""
+        y = self.eq.dual_value
+        parts = [self.c_lo.dual_value, self.c_hi.dual_value, self.c_k0.dual_value]
+        if y is None or any(p is None for p in parts):
+            return None, None
+        z = np.zeros(n + 1)
+        z[:n] = np.asarray(self.c_hi.dual_value) - np.asarray(self.c_lo.dual_value)
+        z[n] = -float(np.asarray(self.c_k0.dual_value))
+        if self.c_kmax is not None and self.c_kmax.dual_value is not None:
+            z[n] += float(np.asarray(self.c_kmax.dual_value))
+        return np.asarray(y, dtype=float), z
+
+
+class CvxpySolver(QPSolver):
+    """(5) through cvxpy with a fixed backend, compiled once per structure."""
+
+    backend: str = DEFAULT_BACKEND
+
+    def __init__(self, settings: dict | None = None, backend: str | None = None) -> None:
+        super().__init__(settings)
+        if backend is not None:
+            self.backend = backend
+        self.name = "cvxpy" if backend is None and type(self) is CvxpySolver else \
+            f"cvxpy:{self.backend}"
+        self._compiled: dict[tuple, _Compiled] = {}
+
+    @classmethod
+    def valid_settings(cls) -> frozenset[str] | None:
+        from .qpsolvers_backend import native_settings
+
+        return native_settings(cls.backend)
+
+    def reset(self) -> None:
+        self._compiled.clear()
+
+    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        t0 = time.perf_counter()
+        key = (qp.m, qp.n, qp.rho > 0, bool(np.isfinite(qp.k_max)))
+        comp = self._compiled.get(key)
+        if comp is None:
+            comp = self._compiled[key] = _Compiled(*key)
+        comp.set(qp)
+        if warm_start is not None:
+            comp.w.value = np.asarray(warm_start, dtype=float)
+        t1 = time.perf_counter()
+        cvx_name = CVXPY_BACKENDS.get(self.backend, self.backend.upper())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            comp.problem.solve(solver=cvx_name, warm_start=True, verbose=False, **self.settings)
+        t2 = time.perf_counter()
+        stats = comp.problem.solver_stats
+        solver_time = getattr(stats, "solve_time", None)
+        if solver_time is None or not solver_time > 0:  # some interfaces report 0 or nothing
+            solver_time = None
+        solve_time = float(solver_time) if solver_time is not None else t2 - t1
+        status = str(comp.problem.status)
+        found = status == "optimal"
+        limit = self.settings.get(TIME_LIMIT_KEY.get(self.backend, ""), None)
+        reason = "" if found else f"cvxpy ({cvx_name}) status: {status}"
+        if not found and limit and (t2 - t1) >= 0.95 * float(limit):
+            reason = f"cvxpy ({cvx_name}): time limit of {float(limit):g} s reached ({status})"
+        w = comp.w.value
+        y, z_box = comp.multipliers(qp.n) if found else (None, None)
+        iters = getattr(stats, "num_iters", None)
+        return Solution(
+            w=None if w is None else np.array(w, dtype=float), status=status, found=found,
+            solve_time_s=solve_time, build_time_s=(t1 - t0) + max(0.0, (t2 - t1) - solve_time),
+            iterations=None if iters is None else int(iters), y=y, z_box=z_box,
+            reason=reason,
+            info={"status": status, "backend": cvx_name, "call_time_s": t2 - t1,
+                  "solver_time_reported": solver_time is not None},
+        )
+
+
+def _backend_class(backend: str) -> type[CvxpySolver]:
+    return type(f"Cvxpy_{backend}", (CvxpySolver,), {"backend": backend})
+
+
+def _cvxpy_module_check(backend: str) -> tuple[str, ...]:
+    from .qpsolvers_backend import _BACKEND_MODULE
+
+    return ("cvxpy", _BACKEND_MODULE.get(backend, backend))
+
+
+def cvxpy_entry(name: str) -> SolverEntry | None:
+    """A registry entry for any ``cvxpy:<backend>`` name not registered by default."""
+    backend = name.split(":", 1)[1].lower()
+    if not backend:
+        return None
+    cls = _backend_class(backend)
+    return SolverEntry(lambda settings=None: cls(settings, backend), _cvxpy_module_check(backend),
+                       cls, backend)
+
+
+register_solver("cvxpy", CvxpySolver, modules=_cvxpy_module_check(DEFAULT_BACKEND),
+                twin=DEFAULT_BACKEND)
+for _b in CVXPY_BACKENDS:
+    _cls = _backend_class(_b)
+    register_solver(f"cvxpy:{_b}", _cls, modules=_cvxpy_module_check(_b), twin=_b)

@@ -1,0 +1,115 @@
+"""``osqp-native``: OSQP called directly, one solver object kept across control steps.
+
+The constraint matrix is ``[Υ; I]`` with ``l = [b; lb]``, ``u = [b; ub]`` (the layout qpsolvers
+uses). The sparsity patterns are fixed: P's upper triangle is dense (n+1)², Υ is a dense
+m×(n+1) block; each step only writes new values (``update(Px=, Ax=, q=, l=, u=)``, which
+refactors the KKT matrix) and OSQP warm-starts from its previous primal-dual iterate (or from
+``warm_start`` when given). With ``warm=False`` the adapter sets OSQP up from scratch every
+call (the cold native path).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..formulation import KinematicQP
+from .base import QPSolver, Solution, register_solver
+
+
+def triu_pattern(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Dense upper-triangular CSC pattern of an N×N matrix: (rows, cols, indptr)."""
+    cols, rows = np.tril_indices(N)  # column-major upper triangle: row ≤ col
+    indptr = np.concatenate([[0], np.cumsum(np.arange(1, N + 1))])
+    return rows, cols, indptr
+
+
+def upsilon_identity_csc(U: np.ndarray) -> sp.csc_matrix:
+    """``[Υ; I]`` as CSC with every Υ entry stored (explicit zeros kept)."""
+    m, N = U.shape
+    data = np.vstack([U, np.ones((1, N))]).ravel(order="F")
+    rows = np.concatenate([np.r_[np.arange(m), m + j] for j in range(N)])
+    indptr = np.arange(0, (m + 1) * N + 1, m + 1)
+    return sp.csc_matrix((data, rows, indptr), shape=(m + N, N))
+
+
+def ax_values(U: np.ndarray) -> np.ndarray:
+    """The nonzero values of :func:`upsilon_identity_csc` in storage order."""
+    return np.vstack([U, np.ones((1, U.shape[1]))]).ravel(order="F")
+
+
+class OsqpNative(QPSolver):
+    """OSQP with a persistent solver object, data updates and warm starts."""
+
+    name = "osqp-native"
+
+    def __init__(self, settings: dict | None = None, warm: bool = True) -> None:
+        super().__init__(settings)
+        self.warm = warm
+        self._solver = None
+        self._shape: tuple[int, int] | None = None
+        self._pattern: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    @classmethod
+    def valid_settings(cls) -> frozenset[str] | None:
+        from .qpsolvers_backend import native_settings
+
+        return native_settings("osqp")
+
+    def reset(self) -> None:
+        self._solver = None
+        self._shape = None
+
+    def _data(self, qp: KinematicQP) -> tuple[np.ndarray, ...]:
+        U = qp.upsilon
+        P = U.T @ U
+        if qp.rho > 0:
+            P = P + qp.rho * np.eye(qp.n + 1)
+        rows, cols, _ = self._pattern  # type: ignore[misc]
+        l = np.concatenate([qp.b, qp.lb])
+        u = np.concatenate([qp.b, qp.ub])
+        return U, P, P[rows, cols], -qp.chi, l, u
+
+    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        import osqp
+
+        t0 = time.perf_counter()
+        N, m = qp.n + 1, qp.m
+        if self._pattern is None or len(self._pattern[2]) != N + 1:
+            self._pattern = triu_pattern(N)
+        fresh = (not self.warm) or self._solver is None or self._shape != (m, N)
+        if not fresh:
+            U, _, Px, q, l, u = self._data(qp)
+            self._solver.update(Px=Px, Ax=ax_values(U), q=q, l=l, u=u)
+            if warm_start is not None:
+                self._solver.warm_start(x=np.asarray(warm_start, dtype=float))
+        else:
+            U, _, Px, q, l, u = self._data(qp)
+            rows, _, indptr = self._pattern
+            P = sp.csc_matrix((Px, rows, indptr), shape=(N, N))
+            solver = osqp.OSQP()
+            solver.setup(P=P, q=q, A=upsilon_identity_csc(U), l=l, u=u,
+                         **{"verbose": False, **self.settings})
+            if warm_start is not None:
+                solver.warm_start(x=np.asarray(warm_start, dtype=float))
+            self._solver, self._shape = solver, (m, N)
+        t1 = time.perf_counter()
+        res = self._solver.solve(raise_error=False)
+        t2 = time.perf_counter()
+        info = res.info
+        found = info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        x = None if res.x is None else np.array(res.x, dtype=float)
+        y = None if res.y is None else np.array(res.y, dtype=float)
+        status = str(info.status)
+        return Solution(
+            w=x, status=status, found=found, solve_time_s=t2 - t1, build_time_s=t1 - t0,
+            iterations=int(info.iter), y=None if y is None else y[:m],
+            z_box=None if y is None else y[m:], reason="" if found else f"osqp status: {status}",
+            info={"status": status, "setup": fresh, "run_time_s": float(info.run_time),
+                  "obj_val": float(info.obj_val)},
+        )
+
+
+register_solver("osqp-native", OsqpNative, modules=("osqp",), twin="osqp")

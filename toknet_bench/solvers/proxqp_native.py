@@ -1,0 +1,96 @@
+"""``proxqp-native``: ProxQP's dense backend called directly, one QP object kept across steps.
+
+The model is ``proxqp.dense.QP(n+1, m, 0, box_constraints=True)``: H = ΥᵀΥ (+ρI), g = −χ,
+equalities (Υ, b), box (lb, ub). Each step calls ``update`` with the new data and solves with
+``initial_guess = WARM_START_WITH_PREVIOUS_RESULT`` (or ``WARM_START`` from ``warm_start``).
+With ``warm=False`` a new QP is initialized every call with ProxQP's default initial guess
+(as ``qpsolvers`` does): the cold native path. Infinite bounds (k_max = ∞) are passed as
+``±1e20``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..formulation import KinematicQP
+from .base import QPSolver, Solution, register_solver
+
+_BIG = 1e20
+
+
+class ProxqpNative(QPSolver):
+    """ProxQP dense with a persistent model, data updates and warm starts."""
+
+    name = "proxqp-native"
+
+    def __init__(self, settings: dict | None = None, warm: bool = True) -> None:
+        super().__init__(settings)
+        self.warm = warm
+        self._qp = None
+        self._shape: tuple[int, int] | None = None
+
+    @classmethod
+    def valid_settings(cls) -> frozenset[str] | None:
+        from proxsuite import proxqp
+
+        attrs = frozenset(a for a in dir(proxqp.Settings()) if not a.startswith("_"))
+        return attrs
+
+    def reset(self) -> None:
+        self._qp = None
+        self._shape = None
+
+    def _apply_settings(self, model: object) -> None:
+        settings = model.settings  # type: ignore[attr-defined]
+        settings.verbose = False
+        for key, value in self.settings.items():
+            setattr(settings, key, value)
+
+    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        from proxsuite import proxqp
+
+        t0 = time.perf_counter()
+        N, m = qp.n + 1, qp.m
+        U = qp.upsilon
+        H = U.T @ U
+        if qp.rho > 0:
+            H = H + qp.rho * np.eye(N)
+        g = -qp.chi
+        lb = np.clip(qp.lb, -_BIG, _BIG)
+        ub = np.clip(qp.ub, -_BIG, _BIG)
+        fresh = (not self.warm) or self._qp is None or self._shape != (m, N)
+        if fresh:
+            model = proxqp.dense.QP(N, m, 0, True)
+            self._apply_settings(model)
+            model.init(H, g, U, qp.b, None, None, None, lb, ub)
+            self._qp, self._shape = model, (m, N)
+        else:
+            model = self._qp
+            model.update(H=H, g=g, A=U, b=qp.b, l_box=lb, u_box=ub)
+        guess = proxqp.InitialGuess
+        t1 = time.perf_counter()
+        if warm_start is not None:
+            model.settings.initial_guess = guess.WARM_START
+            model.solve(np.asarray(warm_start, dtype=float), None, None)
+        else:
+            if not fresh:
+                model.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
+            model.solve()
+        t2 = time.perf_counter()
+        res = model.results
+        info = res.info
+        found = info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
+        status = str(info.status).split(".")[-1]
+        z = np.array(res.z, dtype=float)
+        return Solution(
+            w=np.array(res.x, dtype=float), status=status, found=found, solve_time_s=t2 - t1,
+            build_time_s=t1 - t0, iterations=int(info.iter), y=np.array(res.y, dtype=float),
+            z_box=z[-N:] if z.size >= N else None,
+            reason="" if found else f"proxqp status: {status}",
+            info={"status": status, "init": fresh, "iter_ext": int(info.iter_ext)},
+        )
+
+
+register_solver("proxqp-native", ProxqpNative, modules=("proxsuite",), twin="proxqp")

@@ -1,0 +1,121 @@
+"""Independent verification of a solver's answer to (5), whatever the solver says (DESIGN §6).
+
+``primal_residual`` = max(bound violation, ‖Υw − b‖∞); ``k_gap = (k* − k)/k*``; dual residual
+and duality gap in qpsolvers' definitions (``qpsolvers.Solution.dual_residual`` and
+``duality_gap``) when the solver gave multipliers, else NaN. ``success`` requires the solver's
+claim (``found``), every available measure under the tolerance, and a finite ``k``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..formulation import KinematicQP
+from .base import Solution
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Verified quality of one answer.
+
+    Attributes:
+        k: the answer's speed factor [-] (NaN without an answer).
+        k_star: the exact optimum [-] (``inf`` if unbounded, NaN if infeasible).
+        k_gap: ``(k* − k)/k*`` [-]; ``k* − k`` when ``k* = 0``; NaN when undefined.
+        primal_residual: max(bound violation, ‖Υw − b‖∞) [rad/s, m/s] (inf without an answer).
+        dual_residual: ‖Pw + q + Υᵀy + z_box‖∞, NaN without multipliers.
+        duality_gap: qpsolvers' duality gap, NaN without multipliers.
+        success: found, finite k, primal residual, |k_gap| and (when defined) dual residual and
+            duality gap all ≤ ``tol``.
+        reason: ``""`` when successful, else what failed (the solver's reason first).
+        tol: the tolerance used.
+    """
+
+    k: float
+    k_star: float
+    k_gap: float
+    primal_residual: float
+    dual_residual: float
+    duality_gap: float
+    success: bool
+    reason: str
+    tol: float
+
+    def as_dict(self) -> dict:
+        """The fields as a flat dict (snapshot CSV columns)."""
+        return {
+            "k": self.k, "k_star": self.k_star, "k_gap": self.k_gap,
+            "primal_residual": self.primal_residual, "dual_residual": self.dual_residual,
+            "duality_gap": self.duality_gap, "success": self.success,
+        }
+
+
+def k_gap(k: float, k_star: float) -> float:
+    """``(k* − k)/k*`` [-]; the absolute gap when ``k* = 0``; NaN if either is not finite."""
+    if not (math.isfinite(k) and math.isfinite(k_star)):
+        return math.nan
+    if k_star == 0.0:
+        return k_star - k
+    return (k_star - k) / k_star
+
+
+def _dual_measures(qp: KinematicQP, sol: Solution) -> tuple[float, float]:
+    n1 = qp.n + 1
+    if sol.w is None or sol.y is None or sol.z_box is None:
+        return math.nan, math.nan
+    if sol.y.shape != (qp.m,) or sol.z_box.shape != (n1,) or sol.w.shape != (n1,):
+        return math.nan, math.nan
+    if not (np.isfinite(sol.y).all() and np.isfinite(sol.z_box).all()):
+        return math.inf, math.inf
+    import qpsolvers
+
+    problem = qp.to_problem()
+    qs = qpsolvers.Solution(problem)
+    qs.x, qs.y, qs.z, qs.z_box = sol.w, sol.y, np.empty(0), sol.z_box
+    qs.found = True
+    try:
+        return float(qs.dual_residual()), float(qs.duality_gap())
+    except Exception:  # a malformed multiplier: report as undefined
+        return math.nan, math.nan
+
+
+def verify(qp: KinematicQP, sol: Solution, k_star: float, tol: float) -> Verification:
+    """Verify ``sol`` against ``qp`` and the exact optimum ``k_star`` at tolerance ``tol``.
+
+    Args:
+        qp: the instance.
+        sol: any solver's answer.
+        k_star: the exact optimal k of ``qp`` (from :mod:`toknet_bench.reference`).
+        tol: tolerance [-], absolute on residuals, relative on k (the profile's ``tolerance``).
+    """
+    w = sol.w
+    k = math.nan if w is None or len(w) != qp.n + 1 else float(w[-1])
+    bound, eq = qp.residuals(w) if w is not None else (math.inf, math.inf)
+    primal = max(bound, eq)
+    gap = k_gap(k, float(k_star))
+    dual, dgap = _dual_measures(qp, sol)
+    problems: list[str] = []
+    if not sol.found:
+        problems.append(sol.reason or f"solver status: {sol.status}")
+    if not math.isfinite(k):
+        problems.append("no finite k")
+    if not primal <= tol:
+        problems.append(f"primal_residual {primal:.3g} > tol {tol:g}")
+    if math.isnan(gap):
+        if not (math.isinf(k_star) and k_star > 0):
+            problems.append(f"k_gap undefined (k={k:.6g}, k*={k_star:.6g})")
+        else:
+            problems.append("k* is unbounded")
+    elif not abs(gap) <= tol:
+        problems.append(f"|k_gap| {abs(gap):.3g} > tol {tol:g}")
+    if not math.isnan(dual) and not dual <= tol:
+        problems.append(f"dual_residual {dual:.3g} > tol {tol:g}")
+    if not math.isnan(dgap) and not dgap <= tol:
+        problems.append(f"duality_gap {dgap:.3g} > tol {tol:g}")
+    return Verification(
+        k=k, k_star=float(k_star), k_gap=gap, primal_residual=primal, dual_residual=dual,
+        duality_gap=dgap, success=not problems, reason="; ".join(problems), tol=float(tol),
+    )
