@@ -46,10 +46,17 @@ MINNORM = 1
 FEEDBACK = 2
 LAG = 3
 
-_OPTS = {"cache": True, "error_model": "numpy", "nogil": True}
+# fastmath subset that keeps inf/NaN semantics (k_max = inf is a bound; NaN detects divergence):
+# FMA contraction, reciprocal instead of division, no signed-zero distinctions.
+_OPTS = {
+    "cache": True,
+    "error_model": "numpy",
+    "nogil": True,
+    "fastmath": {"contract", "arcp", "nsz"},
+}
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def phi_scalar(t: float, bias: float, amp: np.ndarray, om: np.ndarray, ph: np.ndarray) -> float:
     """φ(t) = bias + Σ amp·sin(om·t + ph), om in [rad/s]."""
     s = bias
@@ -58,19 +65,40 @@ def phi_scalar(t: float, bias: float, amp: np.ndarray, om: np.ndarray, ph: np.nd
     return s
 
 
-@njit(**_OPTS)
-def rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi, wt, x, dx, y, xi):
-    """Write dx = f(x) for the network ``kind``; ``y`` (m) and ``xi`` (N) are scratch/outputs.
-
-    On return ``xi`` holds ξ(w, λ) and ``dx[N:N+m]`` holds λ̇.
-    """
-    if kind == RNN:
+@njit(inline="always", **_OPTS)
+def _base_rnn(M, v, g0, lb, ub, rho, ie, x, dx, N, m, y):
+    """ξ of eq. (9) into dx[:N], λ̇ into dx[N:N+m]."""
+    if m == 3:
+        # fused three-row products (the common case): one pass for Υw, one for Υᵀ(Υw + λ)
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        for j in range(N):
+            xj = x[j]
+            t0 += M[0, j] * xj
+            t1 += M[1, j] * xj
+            t2 += M[2, j] * xj
+        dx[N] = (t0 - v[0]) * ie
+        dx[N + 1] = (t1 - v[1]) * ie
+        dx[N + 2] = (t2 - v[2]) * ie
+        y0 = t0 + x[N]
+        y1 = t1 + x[N + 1]
+        y2 = t2 + x[N + 2]
+        for j in range(N):
+            g = M[0, j] * y0 + M[1, j] * y1 + M[2, j] * y2 + rho * x[j] - g0[j]
+            z = x[j] - g
+            if z < lb[j]:
+                z = lb[j]
+            elif z > ub[j]:
+                z = ub[j]
+            dx[j] = x[j] - z
+    else:
         for i in range(m):
-            s = 0.0
+            t = 0.0
             for j in range(N):
-                s += M[i, j] * x[j]
-            dx[N + i] = (s - v[i]) / eps
-            y[i] = s + x[N + i]
+                t += M[i, j] * x[j]
+            dx[N + i] = (t - v[i]) * ie
+            y[i] = t + x[N + i]
         for j in range(N):
             g = rho * x[j] - g0[j]
             for i in range(m):
@@ -80,51 +108,69 @@ def rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi, wt, x
                 z = lb[j]
             elif z > ub[j]:
                 z = ub[j]
-            xi[j] = x[j] - z
-    elif kind == MINNORM or kind == FEEDBACK:
-        for j in range(N):
-            g = g0[j]
-            for i in range(m):
-                g += M[i, j] * x[N + i]
-            if kind == FEEDBACK:
-                dx[j] = g - g0[j]  # stash Jᵀλ (overwritten below)
-            if g < lb[j]:
-                g = lb[j]
-            elif g > ub[j]:
-                g = ub[j]
-            xi[j] = x[j] - g
+            dx[j] = x[j] - z
+
+
+@njit(inline="always", **_OPTS)
+def _base_pd(feedback, M, v, g0, lb, ub, ie, x, dx, N, m, tmp):
+    """ξ of (31) (``feedback`` False) or (32) into dx[:N], λ̇ into dx[N:N+m]."""
+    for j in range(N):
+        g = 0.0
         for i in range(m):
-            s = 0.0
-            if kind == MINNORM:
-                for j in range(N):
-                    s += M[i, j] * x[j]
-            else:
-                for j in range(N):
-                    s += M[i, j] * dx[j]
-            dx[N + i] = (v[i] - s) / eps
-    else:  # LAG
+            g += M[i, j] * x[N + i]
+        tmp[j] = g
+        g += g0[j]
+        if g < lb[j]:
+            g = lb[j]
+        elif g > ub[j]:
+            g = ub[j]
+        dx[j] = x[j] - g
+    for i in range(m):
+        t = 0.0
+        if feedback:
+            for j in range(N):
+                t += M[i, j] * tmp[j]
+        else:
+            for j in range(N):
+                t += M[i, j] * x[j]
+        dx[N + i] = (v[i] - t) * ie
+
+
+@njit(inline="always", **_OPTS)
+def rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi, wt, x, dx, tmp):
+    """Write dx = f(x) for the network ``kind`` (``tmp``: scratch of length ≥ max(N, m)).
+
+    ξ(w, λ) is formed in dx[:N] first, then turned into ẇ (with noise and compensator).
+    """
+    ie = 1.0 / eps
+    if kind == RNN:
+        _base_rnn(M, v, g0, lb, ub, rho, ie, x, dx, N, m, tmp)
+    elif kind == LAG:
         for j in range(N):
-            xi[j] = x[j] - g0[j]
+            dx[j] = x[j] - g0[j]
         for i in range(m):
             dx[N + i] = 0.0
+    else:
+        _base_pd(kind == FEEDBACK, M, v, g0, lb, ub, ie, x, dx, N, m, tmp)
     if comp:
         i0 = N + m
         imu = i0 + N
         ieta = imu + p * N
         for j in range(N):
+            xi = dx[j]
             smu = 0.0
             for k in range(p):
                 smu += x[imu + k * N + j]
             phihat = -c0 * eps * x[j] - c0 * x[i0 + j] - eps * smu
-            dx[j] = (phihat - xi[j]) / eps + wt[j] * phi
-            dx[i0 + j] = xi[j]
+            dx[j] = (phihat - xi) * ie + wt[j] * phi
+            dx[i0 + j] = xi
             base = c1 * (eps * x[j] + x[i0 + j])
             for k in range(p):
                 dx[imu + k * N + j] = x[ieta + k * N + j] + base
                 dx[ieta + k * N + j] = -om2[k] * x[imu + k * N + j]
     else:
         for j in range(N):
-            dx[j] = -xi[j] / eps + wt[j] * phi
+            dx[j] = wt[j] * phi - dx[j] * ie
 
 
 @njit(**_OPTS)
@@ -135,10 +181,9 @@ def residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, out):
     out[2] = ‖ξ‖∞ (stationarity residual). All three are 0 exactly at an equilibrium.
     """
     dx = np.empty(N + m)
-    y = np.empty(m)
-    xi = np.empty(N)
+    tmp = np.empty(max(N, m))
     rhs(kind, False, N, m, 0, M, v, g0, lb, ub, rho, eps, 0.0, 0.0, np.empty(0), 0.0,
-        np.zeros(N), x, dx, y, xi)
+        np.zeros(N), x, dx, tmp)
     bnd = 0.0
     for j in range(N):
         d = max(lb[j] - x[j], x[j] - ub[j])
@@ -151,7 +196,7 @@ def residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, out):
             eq = d
     st = 0.0
     for j in range(N):
-        d = abs(xi[j])
+        d = abs(dx[j]) * eps
         if d > st:
             st = d
     out[0] = bnd
@@ -171,14 +216,20 @@ def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, 
     every ``check_every`` steps and integration stops once max(res) ≤ tol; ``res`` (3) holds
     the last residuals. Returns the number of steps taken (−1 if the state became non-finite).
     """
+    if kind == RNN and m == 3 and check_every <= 0:
+        if comp:
+            return rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2, p, c0, c1, nz_bias, nz_amp,
+                            nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
+                            acc_max)
+        return rk4_rnn3(M, v, g0, lb, ub, rho, eps, None, p, c0, c1, nz_bias, nz_amp,
+                        nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min, acc_max)
     S = x.shape[0]
     k1 = np.empty(S)
     k2 = np.empty(S)
     k3 = np.empty(S)
     k4 = np.empty(S)
     xt = np.empty(S)
-    y = np.empty(m)
-    xi = np.empty(N)
+    tmp = np.empty(max(N, m))
     half = 0.5 * h
     sixth = h / 6.0
     noisy = nz_amp.shape[0] > 0 or nz_bias != 0.0
@@ -192,25 +243,25 @@ def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, 
             phi_b = 0.0
             phi_c = 0.0
         rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi_a, wt, x, k1,
-            y, xi)
+            tmp)
         for s in range(S):
             xt[s] = x[s] + half * k1[s]
         for j in range(N):
             acc_int[j] += sixth * (x[j] + 2.0 * xt[j])
         rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi_b, wt, xt, k2,
-            y, xi)
+            tmp)
         for s in range(S):
             xt[s] = x[s] + half * k2[s]
         for j in range(N):
             acc_int[j] += sixth * 2.0 * xt[j]
         rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi_b, wt, xt, k3,
-            y, xi)
+            tmp)
         for s in range(S):
             xt[s] = x[s] + h * k3[s]
         for j in range(N):
             acc_int[j] += sixth * xt[j]
         rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi_c, wt, xt, k4,
-            y, xi)
+            tmp)
         for s in range(S):
             x[s] += sixth * (k1[s] + 2.0 * (k2[s] + k3[s]) + k4[s])
         for j in range(n_theta):
@@ -229,4 +280,126 @@ def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, 
         return -1
     if check_every > 0:
         residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
+    return nsteps
+
+
+@njit(inline="always", **_OPTS)
+def _xi_rnn3(M, v, g0, lb, ub, rho, ie, x, dx, N):
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    for j in range(N):
+        xj = x[j]
+        t0 += M[0, j] * xj
+        t1 += M[1, j] * xj
+        t2 += M[2, j] * xj
+    dx[N] = (t0 - v[0]) * ie
+    dx[N + 1] = (t1 - v[1]) * ie
+    dx[N + 2] = (t2 - v[2]) * ie
+    y0 = t0 + x[N]
+    y1 = t1 + x[N + 1]
+    y2 = t2 + x[N + 2]
+    for j in range(N):
+        g = M[0, j] * y0 + M[1, j] * y1 + M[2, j] * y2 + rho * x[j] - g0[j]
+        z = x[j] - g
+        if z < lb[j]:
+            z = lb[j]
+        elif z > ub[j]:
+            z = ub[j]
+        dx[j] = x[j] - z
+
+@njit(inline="always", **_OPTS)
+def _fin(dx, N, ie, wt, phi):
+    for j in range(N):
+        dx[j] = wt[j] * phi - dx[j] * ie
+
+@njit(inline="always", **_OPTS)
+def _comp(N, m, p, eps, ie, c0, c1, om2, wt, phi, x, dx):
+    """Turn ξ (in dx[:N]) into ẇ with the compensator of eq. (11); write μ₀', μᵢ', ηᵢ'."""
+    i0 = N + m
+    imu = i0 + N
+    ieta = imu + p * N
+    for j in range(N):
+        xi = dx[j]
+        smu = 0.0
+        for k in range(p):
+            smu += x[imu + k * N + j]
+        phihat = -c0 * eps * x[j] - c0 * x[i0 + j] - eps * smu
+        dx[j] = (phihat - xi) * ie + wt[j] * phi
+        dx[i0 + j] = xi
+        base = c1 * (eps * x[j] + x[i0 + j])
+        for k in range(p):
+            dx[imu + k * N + j] = x[ieta + k * N + j] + base
+            dx[ieta + k * N + j] = -om2[k] * x[imu + k * N + j]
+
+
+@njit(**_OPTS)
+def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om, nz_ph,
+             wt, x, t0, h, nsteps, n_theta, acc, mn, mx):
+    """Fast path of :func:`integrate` for ``RNN`` with m = 3 (same semantics, no checks).
+
+    ``om2c`` is the compensator's ωᵢ² array, or ``None`` without compensator: numba prunes
+    the branch at compile time, so the plain network pays nothing for it.
+    """
+    N = M.shape[1]
+    S = x.shape[0]
+    ie = 1.0 / eps
+    k1 = np.empty(S)
+    k2 = np.empty(S)
+    k3 = np.empty(S)
+    k4 = np.empty(S)
+    xt = np.empty(S)
+    half = 0.5 * h
+    sixth = h / 6.0
+    noisy = nz_amp.shape[0] > 0 or nz_bias != 0.0
+    pa = phi_scalar(t0, nz_bias, nz_amp, nz_om, nz_ph) if noisy else 0.0
+    pb = 0.0
+    pc = 0.0
+    for step in range(nsteps):
+        if noisy:
+            t = t0 + step * h
+            pb = phi_scalar(t + half, nz_bias, nz_amp, nz_om, nz_ph)
+            pc = phi_scalar(t + h, nz_bias, nz_amp, nz_om, nz_ph)
+        _xi_rnn3(M, v, g0, lb, ub, rho, ie, x, k1, N)
+        if om2c is not None:
+            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pa, x, k1)
+        else:
+            _fin(k1, N, ie, wt, pa)
+        for i in range(S):
+            xt[i] = x[i] + half * k1[i]
+        for j in range(N):
+            acc[j] += sixth * (x[j] + 2.0 * xt[j])
+        _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k2, N)
+        if om2c is not None:
+            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k2)
+        else:
+            _fin(k2, N, ie, wt, pb)
+        for i in range(S):
+            xt[i] = x[i] + half * k2[i]
+        for j in range(N):
+            acc[j] += sixth * 2.0 * xt[j]
+        _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k3, N)
+        if om2c is not None:
+            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k3)
+        else:
+            _fin(k3, N, ie, wt, pb)
+        for i in range(S):
+            xt[i] = x[i] + h * k3[i]
+        for j in range(N):
+            acc[j] += sixth * xt[j]
+        _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k4, N)
+        if om2c is not None:
+            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pc, xt, k4)
+        else:
+            _fin(k4, N, ie, wt, pc)
+        for i in range(S):
+            x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+        for j in range(n_theta):
+            if x[j] < mn[j]:
+                mn[j] = x[j]
+            if x[j] > mx[j]:
+                mx[j] = x[j]
+        pa = pc
+    if not np.all(np.isfinite(x)):
+        return -1
     return nsteps

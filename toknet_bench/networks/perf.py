@@ -1,0 +1,103 @@
+"""Speed figures of the compiled integrator (wired into ``toknet-bench perf --json``).
+
+All figures on one core, on a frozen random QP shaped like the paper arm (n = 7, m = 3,
+limits ±0.3 rad/s, ε = 1e-4). Compilation is excluded (one warm-up call first; the kernels
+are cached on disk with ``cache=True``, so later processes only load them).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..formulation import KinematicQP
+from ..noise import noise_preset
+from .models import NETWORKS, LagFilter
+
+
+def _arm_like_qp(seed: int = 1) -> KinematicQP:
+    rng = np.random.default_rng(seed)
+    J = 0.2 * rng.standard_normal((3, 7))
+    return KinematicQP(J, np.array([0.05, -0.03, 0.02]), -0.3 * np.ones(7), 0.3 * np.ones(7))
+
+
+def _kernel_rate(net, qp, noise, seconds: float) -> float:
+    """Fine steps/s of one long kernel call (no per-period overhead)."""
+    h = net.step_size(qp, noise)
+    net._run(qp, 0.0, h, 10, noise, 0, 0.0)  # warm-up / compile or cache load
+    nsteps = max(1000, int(seconds / h))
+    best = math.inf
+    for _ in range(3):
+        t = time.perf_counter()
+        net._run(qp, 0.0, h, nsteps, noise, 0, 0.0)
+        best = min(best, time.perf_counter() - t)
+    return nsteps / best
+
+
+def _rollout(net, qp, noise, duration: float, dt: float = 1e-3, **kw) -> tuple[float, int]:
+    """Wall time [s] and fine steps of ``duration`` s of 1-ms ``advance`` calls."""
+    net.advance(qp, 0.0, dt, noise, **kw)  # warm-up
+    steps = 0
+    t0 = time.perf_counter()
+    for i in range(round(duration / dt)):
+        steps += net.advance(qp, i * dt, dt, noise, **kw).fine_steps
+    return time.perf_counter() - t0, steps
+
+
+def network_perf(quick: bool = False) -> dict:
+    """Integrator speed figures.
+
+    Keys: ``rnn_steps_per_s`` (plain rnn, kernel only, noise-free, n = 7),
+    ``rnn_nt_steps_per_s`` (rnn-nt, base-preset noise and its 3 design frequencies, kernel
+    only), ``rnn_advance_steps_per_s`` (rnn through ``advance`` with 1-ms periods, i.e. with
+    the per-period Python overhead), ``advance_overhead_us`` (per-call overhead of
+    ``advance`` beyond the kernel), ``rnn_nt_level3_12s_wall_s`` (wall time of a 12 s rnn-nt
+    segment at ``level3`` noise with 1-ms control periods on a frozen QP),
+    ``rnn_nt_level3_fine_step_s`` (its fine step), ``lag_level3_12s_wall_s``.
+    ``quick=True`` shortens the long measurements (for tests).
+    """
+    qp = _arm_like_qp()
+    rng = np.random.default_rng(0)
+    out: dict = {}
+
+    rnn = NETWORKS["rnn"]()
+    rnn.reset(qp.n, qp.m, rng)
+    out["rnn_steps_per_s"] = _kernel_rate(rnn, qp, None, 0.05 if quick else 0.5)
+
+    base = noise_preset("base")
+    nt = NETWORKS["rnn-nt"](design_frequencies=base.frequencies)
+    nt.reset(qp.n, qp.m, rng)
+    nt.advance(qp, 0.0, 1e-3, base)
+    out["rnn_nt_steps_per_s"] = _kernel_rate(nt, qp, base, 0.05 if quick else 0.5)
+
+    dur = 0.2 if quick else 2.0
+    wall, steps = _rollout(rnn, qp, None, dur)
+    out["rnn_advance_steps_per_s"] = steps / wall
+    calls = round(dur / 1e-3)
+    out["advance_overhead_us"] = max(
+        0.0, (wall - steps / out["rnn_steps_per_s"]) / calls * 1e6
+    )
+
+    lv3 = noise_preset("level3")
+    nt3 = NETWORKS["rnn-nt"](design_frequencies=lv3.frequencies)
+    nt3.reset(qp.n, qp.m, rng)
+    seg = 1.2 if quick else 12.0
+    wall, steps = _rollout(nt3, qp, lv3, seg)
+    out["rnn_nt_level3_12s_wall_s"] = wall * 12.0 / seg
+    out["rnn_nt_level3_fine_step_s"] = seg / steps
+
+    lag = LagFilter()
+    lag.reset(qp.n, qp.m)
+    target = np.append(np.zeros(qp.n), 0.5)
+    wall, _ = _rollout(lag, qp, lv3, seg, target=target)
+    out["lag_level3_12s_wall_s"] = wall * 12.0 / seg
+    out["quick"] = quick
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import json
+
+    print(json.dumps(network_perf()))
