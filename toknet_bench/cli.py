@@ -1,38 +1,183 @@
-"""The ``toknet-bench`` command line: run, report, list, export, perf (DESIGN §7)."""
+"""The ``toknet-bench`` command line: run, report, list, export, perf (DESIGN §7).
+
+Bad input exits non-zero with one line naming what is wrong (``--debug`` shows the traceback).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from .errors import ToknetError
 
+DEFAULT_SUITE = "paper"
 
-def _list(args: argparse.Namespace) -> int:
-    from .robots import load_robot, robot_names
 
+def _out_dir(args: argparse.Namespace, suite_name: str) -> Path:
+    return Path(args.out) if args.out else Path("reports") / suite_name
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .runner import run_suite
+    from .suite import load_suite
+
+    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()] if args.solvers else None
+    suite = load_suite(args.suite or DEFAULT_SUITE, solvers=solvers, profile=args.profile)
+    out = _out_dir(args, suite.name)
+    if args.jobs < 1:
+        raise ToknetError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.executor == "dask" and not args.scheduler:
+        raise ToknetError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+    snap = suite.snapshots
+    n_snap = len(snap.solvers) if snap.rollout_instances or snap.random_instances else 0
+    print(
+        f"toknet-bench: suite {suite.name!r}: {len(suite.runs)} runs, {n_snap} snapshot tasks"
+        f" -> {out}",
+        file=sys.stderr,
+    )
+    summary = run_suite(
+        suite,
+        out,
+        jobs=args.jobs,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        timeout_s=args.timeout,
+        progress=None if not args.quiet else False,
+    )
+    print(
+        f"done: {summary.done} tasks run, {summary.skipped} skipped (resume), "
+        f"{summary.failed} failed, in {summary.wall_s:.1f} s"
+    )
+    for line in summary.failures[:20]:
+        print(f"  failed: {line}")
+    print(f"results: {summary.out / 'runs.csv'}, {summary.out / 'snapshots.csv'}")
+    if summary.report:
+        print(f"report:  {summary.report}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .report import build_report
+    from .results import ResultsStore
+
+    store = ResultsStore.open_existing(args.dir)
+    if store.run_dir.is_dir():
+        store.rebuild_tables()
+    print(f"report: {build_report(store.root)}")
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
     what = args.what
     if what == "robots":
-        print(f"{'robot':<10} {'joints':>6}  velocity limits [rad/s]")
+        from .robots import load_robot, robot_names
+
+        print(f"{'robot':<10} {'joints':>6}  {'frame':<16} velocity limits [rad/s]")
         for name in robot_names():
             r = load_robot(name)
             lim = ", ".join(f"{v:g}" for v in r.velocity_limit)
-            print(f"{name:<10} {r.nq:>6}  ±[{lim}]")
-        return 0
-    raise ToknetError(f"unknown list topic {what!r}")
+            print(f"{name:<10} {r.nq:>6}  {r.frame:<16} ±[{lim}]")
+    elif what == "solvers":
+        from .controllers import controller_availability
+
+        print(f"{'solver':<20} {'family':<8} available")
+        for name, (ok, why, family) in controller_availability().items():
+            print(f"{name:<20} {family:<8} {'yes' if ok else 'no: ' + why}")
+    elif what == "paths":
+        from .paths import PATH_KINDS
+
+        for kind in PATH_KINDS:
+            print(kind)
+    elif what == "suites":
+        from .suite import load_suite, suite_names
+
+        for name in suite_names():
+            s = load_suite(name)
+            print(f"{name:<16} {len(s.runs):>4} runs  {s.description}")
+    elif what == "profiles":
+        from .profiles import load_profile, profile_names
+
+        for name in profile_names():
+            p = load_profile(name)
+            print(f"{name:<16} tolerance {p.tolerance:g}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .snapshots import export_instances, make_instances
+    from .suite import load_suite
+
+    suite = load_suite(args.suite)
+    path = export_instances(make_instances(suite), args.format, Path(args.out))
+    print(f"exported to {path}")
+    return 0
+
+
+def _cmd_perf(args: argparse.Namespace) -> int:
+    from .perf import collect_perf
+
+    figures = collect_perf(quick=args.quick)
+    if not args.json:
+        for key, value in figures.items():
+            print(f"{key:<40} {value:.6g}" if isinstance(value, float) else f"{key:<40} {value}")
+    else:
+        for key, value in figures.items():
+            print(f"# {key} = {value}", file=sys.stderr)
+        print(json.dumps(figures, sort_keys=True))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="toknet-bench",
-        description="Benchmark solvers for time-optimal kinematic control of manipulators.",
+        description="Benchmark solvers for time-optimal kinematic control of manipulators: "
+        "QP solvers and the recurrent networks of Kuang, Li & Li (2025) on formulation (5).",
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run a suite (default: the bundled 'paper' suite)")
+    p.add_argument("suite", nargs="?", help="bundled suite name or a TOML file (default: paper)")
+    p.add_argument("--out", help="results folder (default: reports/<suite>)")
+    p.add_argument("--solvers", help="comma-separated solver names (overrides the suite's)")
+    p.add_argument("--profile", help="solver settings profile (default, high-accuracy, ...)")
+    p.add_argument("--jobs", type=int, default=1, help="local worker processes (default 1)")
+    p.add_argument("--executor", choices=["local", "dask"], default="local")
+    p.add_argument("--scheduler", help="Dask scheduler address for --executor dask")
+    p.add_argument("--resume", action="store_true", help="skip runs already in --out")
+    p.add_argument(
+        "--timeout", type=float, default=900.0, help="per-run wall-time limit [s] (default 900)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("report", help="(re)build the HTML report of a results folder")
+    p.add_argument("dir", help="results folder")
+    p.set_defaults(func=_cmd_report)
+
     p = sub.add_parser("list", help="list what is available")
-    p.add_argument("what", nargs="?", default="robots", choices=["robots"])
-    p.set_defaults(func=_list)
+    p.add_argument(
+        "what",
+        nargs="?",
+        default="solvers",
+        choices=["solvers", "robots", "paths", "suites", "profiles"],
+    )
+    p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser("export", help="export a suite's snapshot instances")
+    p.add_argument("suite", help="bundled suite name or a TOML file")
+    p.add_argument("--format", choices=["qpbenchmark", "npz"], required=True)
+    p.add_argument("--out", required=True, help="output file (.parquet) or folder (npz)")
+    p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("perf", help="this library's own speed figures on this machine")
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
+    p.set_defaults(func=_cmd_perf)
     return parser
 
 
@@ -44,10 +189,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ToknetError as exc:
         if args.debug:
             raise
-        print(f"toknet-bench: error: {exc}", file=sys.stderr)
+        print(f"toknet-bench: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("toknet-bench: interrupted", file=sys.stderr)
+        print(
+            "toknet-bench: interrupted; results written so far are kept (use --resume)",
+            file=sys.stderr,
+        )
         return 130
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import qpsolvers
@@ -39,6 +40,9 @@ def _finite(name: str, arr: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class KinematicQP:
     """The data of one control step; everything a solver of (5) or a network needs.
+
+    Treat it and the arrays it returns (``upsilon``, ``lb``, ``ub``, ``chi`` are cached) as
+    read-only.
 
     Attributes:
         J: end-effector Jacobian, (m, n), position rows first, world-aligned [m/rad].
@@ -95,6 +99,21 @@ class KinematicQP:
         ):
             object.__setattr__(self, name, value)
 
+    @classmethod
+    def trusted(
+        cls, J: np.ndarray, rdot_d: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+        b: np.ndarray, k_max: float, rho: float, pos_error: np.ndarray,
+    ) -> KinematicQP:
+        """Build without validation, for the control loop's hot path (float arrays of the
+        right shapes, checked once by the caller)."""
+        qp = object.__new__(cls)
+        for name, value in (
+            ("J", J), ("rdot_d", rdot_d), ("lower", lower), ("upper", upper), ("b", b),
+            ("k_max", k_max), ("rho", rho), ("pos_error", pos_error),
+        ):
+            object.__setattr__(qp, name, value)
+        return qp
+
     @property
     def n(self) -> int:
         """Number of joints."""
@@ -105,22 +124,22 @@ class KinematicQP:
         """Number of task rows (3 or 6)."""
         return self.J.shape[0]
 
-    @property
+    @cached_property
     def upsilon(self) -> np.ndarray:
         """``Υ = [J, −ṙ_d]``, (m, n+1)."""
         return np.hstack([self.J, -self.rdot_d[:, None]])
 
-    @property
+    @cached_property
     def lb(self) -> np.ndarray:
         """Lower bounds on ``w``: ``[θ̇⁻; 0]``."""
         return np.append(self.lower, 0.0)
 
-    @property
+    @cached_property
     def ub(self) -> np.ndarray:
         """Upper bounds on ``w``: ``[θ̇⁺; k_max]``."""
         return np.append(self.upper, self.k_max)
 
-    @property
+    @cached_property
     def chi(self) -> np.ndarray:
         """``χ = [0_n; 1]``."""
         chi = np.zeros(self.n + 1)

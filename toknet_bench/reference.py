@@ -18,7 +18,6 @@ from functools import cache
 import daqp
 import highspy
 import numpy as np
-import scipy.linalg
 
 from .errors import ToknetError
 from .formulation import KinematicQP
@@ -91,33 +90,31 @@ def _polish_vertex(qp: KinematicQP, w: np.ndarray) -> np.ndarray:
     feasible and its reduced costs certify optimality; otherwise ``w`` is returned unchanged.
     """
     U, lb, ub, m = qp.upsilon, qp.lb, qp.ub, qp.m
+    last = len(w) - 1
     tol = 1e-9
-    v = np.clip(w, lb, ub)
-    at_lb = np.abs(v - lb) <= tol * np.maximum(1.0, np.abs(lb))
-    at_ub = np.abs(v - ub) <= tol * np.maximum(1.0, np.abs(np.where(np.isfinite(ub), ub, 0)))
+    v = np.minimum(np.maximum(w, lb), ub)
+    at_lb = v - lb <= tol * np.maximum(1.0, np.abs(lb))
+    at_ub = np.isfinite(ub) & (ub - v <= tol * np.maximum(1.0, np.abs(ub)))
+    v[at_lb] = lb[at_lb]
+    v[at_ub] = ub[at_ub]
     fixed = at_lb | at_ub
-    v[at_lb], v[at_ub] = lb[at_lb], ub[at_ub]
-    for _ in range(len(v)):
-        free = np.flatnonzero(~fixed)
-        if len(free) <= m:
-            break
-        d_free = scipy.linalg.null_space(U[:, free])[:, 0]
-        if free[-1] == len(v) - 1 and d_free[-1] < 0:  # never decrease k
-            d_free = -d_free
-        with np.errstate(divide="ignore", invalid="ignore"):
-            room = np.where(
-                d_free > 0,
-                (ub[free] - v[free]) / d_free,
-                np.where(d_free < 0, (lb[free] - v[free]) / d_free, np.inf),
-            )
+    free = np.flatnonzero(~fixed)
+    while len(free) > m:
+        d = np.linalg.svd(U[:, free])[2][-1]  # a null-space direction of the free columns
+        if free[-1] == last and d[-1] < 0:  # never decrease k
+            d = -d
+        room = np.full(len(free), np.inf)
+        pos, neg = d > 1e-14, d < -1e-14
+        room[pos] = (ub[free][pos] - v[free][pos]) / d[pos]
+        room[neg] = (lb[free][neg] - v[free][neg]) / d[neg]
         j = int(np.argmin(room))
         if not np.isfinite(room[j]):
             return w
-        v[free] += room[j] * d_free
+        v[free] += room[j] * d
         i = free[j]
-        v[i] = ub[i] if d_free[j] > 0 else lb[i]
+        v[i] = ub[i] if d[j] > 0 else lb[i]
         fixed[i] = True
-    free = np.flatnonzero(~fixed)
+        free = np.flatnonzero(~fixed)
     if len(free) != m:
         return w
     cols = U[:, free]
@@ -127,11 +124,11 @@ def _polish_vertex(qp: KinematicQP, w: np.ndarray) -> np.ndarray:
     except np.linalg.LinAlgError:
         return w
     reduced = -qp.chi - U.T @ y
-    optimal = (reduced[fixed & (v <= lb)] >= -tol).all() and (
-        reduced[fixed & (v >= ub)] <= tol
-    ).all()
-    bound, eq = qp.residuals(v)
-    return v if optimal and bound <= EXACT_TOL and eq <= EXACT_TOL and v[-1] >= w[-1] else w
+    if (reduced[fixed & (v <= lb)] < -tol).any() or (reduced[fixed & (v >= ub)] > tol).any():
+        return w
+    if (v < lb - EXACT_TOL).any() or (v > ub + EXACT_TOL).any() or v[-1] < w[-1]:
+        return w
+    return np.minimum(np.maximum(v, lb), ub)
 
 
 def _solve_daqp(qp: KinematicQP) -> ReferenceSolution:
@@ -144,11 +141,9 @@ def _solve_daqp(qp: KinematicQP) -> ReferenceSolution:
     upper = np.concatenate([qp.ub, qp.b])
     if not math.isfinite(qp.k_max):
         # DAQP's proximal LP iterations need finite bounds. k‖ṙ_d‖ = ‖Jθ̇ − b‖ bounds k by
-        # (‖J‖₂‖θ̇‖_max + ‖b‖)/‖ṙ_d‖; twice that is a bound that can never be active.
+        # (‖J‖_F‖θ̇‖_max + ‖b‖)/‖ṙ_d‖ (as ‖J‖₂ ≤ ‖J‖_F); twice that can never be active.
         vmax = np.linalg.norm(np.maximum(np.abs(qp.lower), np.abs(qp.upper)))
-        k_bound = (np.linalg.norm(qp.J, 2) * vmax + np.linalg.norm(qp.b)) / np.linalg.norm(
-            qp.rdot_d
-        )
+        k_bound = (np.linalg.norm(qp.J) * vmax + np.linalg.norm(qp.b)) / np.linalg.norm(qp.rdot_d)
         upper[n1 - 1] = 2.0 * k_bound + 1.0
     lower = np.concatenate([qp.lb, qp.b])
     sense = np.zeros(n1 + m, dtype=np.int32)

@@ -263,7 +263,7 @@ URDF_ROBOTS: dict[str, _UrdfSpec] = {
 }
 
 #: The paper's arm: limits ±0.3 rad/s (Sec. 3.1), nominal pose chosen away from singularities.
-PAPER_ARM_Q0: tuple[float, ...] = (0.0, 0.6, -0.8, 0.0, 0.9, 0.4, 0.0)
+PAPER_ARM_Q0: tuple[float, ...] = (0.0, -1.6, 1.4, -0.2, -1.9, -0.4, 0.0)
 
 
 def robot_names() -> list[str]:

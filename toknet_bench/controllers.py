@@ -1,0 +1,243 @@
+"""One interface over every solver, discrete or continuous, for the closed loop (DESIGN §5).
+
+A :class:`Controller` is asked, once per control period, for its command over that period:
+the joint displacement ∫θ̇ dt, the path progress ∫k dt, the command at the period's end and
+the extremes of the applied joint velocity. Discrete QP solvers hold their answer over the
+period (zero-order hold), or, under ``state`` noise, reach it through the ε-lag of DESIGN §3;
+the paper's networks integrate their ODE. The registry here knows both families and the
+user's own controllers (:func:`register_controller`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ToknetError
+from .formulation import KinematicQP
+from .noise import HarmonicNoise
+from .profiles import Profile
+from .solvers import QPSolver, Solution, available_solvers, make_solver
+
+
+@dataclass
+class StepOutput:
+    """A controller's command over one control period [t, t + dt].
+
+    Attributes:
+        dtheta: ∫θ̇ dt over the period, (n,) [rad].
+        ds: ∫k dt over the period [s].
+        w: command ``[θ̇; k]`` at the period's end (n+1,) (NaN when the solve failed).
+        thetadot_min, thetadot_max: extremes of the applied θ̇ in the period, (n,) [rad/s].
+        lam: dual state λ (m,) for networks, equality multipliers for QP solvers, else None.
+        ok: False when the solve failed (the command is then the safe stop w = 0).
+        status: the solver's own status text.
+        reason: why it failed ("" when ok).
+        solve_time_s, build_time_s: solver-only and problem-building time [s].
+        iterations: solver iterations, or fine integration steps for networks.
+    """
+
+    dtheta: np.ndarray
+    ds: float
+    w: np.ndarray
+    thetadot_min: np.ndarray
+    thetadot_max: np.ndarray
+    lam: np.ndarray | None
+    ok: bool
+    status: str
+    reason: str
+    solve_time_s: float
+    build_time_s: float
+    iterations: int | None
+
+
+class Controller(ABC):
+    """A solver driving the closed loop; state may persist across control periods."""
+
+    name: str = "controller"
+    #: True for continuous-time networks (their state integrates across periods).
+    continuous: bool = False
+
+    @abstractmethod
+    def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
+        """Start a new rollout with ``n`` joints and ``m`` task rows."""
+
+    @abstractmethod
+    def step(
+        self, qp: KinematicQP, t: float, dt: float, state_noise: HarmonicNoise | None
+    ) -> StepOutput:
+        """The command over [t, t + dt] [s] for the held QP data ``qp``."""
+
+
+class QPController(Controller):
+    """A discrete QP solver in the loop: solve (5) once per period, warm-started from the
+    previous answer, and apply it (zero-order hold, or the ε-lag under ``state`` noise).
+
+    A failed solve applies the safe stop ``w = 0`` (θ̇ = 0, k = 0) for that period.
+    """
+
+    continuous = False
+
+    def __init__(self, solver: QPSolver, epsilon: float = 1e-4) -> None:
+        from .networks import LagFilter
+
+        self.solver = solver
+        self.name = solver.name
+        self.epsilon = epsilon
+        self.lag = LagFilter(epsilon=epsilon, start_at_target=True)
+        self._prev: np.ndarray | None = None
+
+    def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
+        self.solver.reset()
+        self.lag.reset(n, m, rng)
+        self._prev = None
+
+    def step(
+        self, qp: KinematicQP, t: float, dt: float, state_noise: HarmonicNoise | None
+    ) -> StepOutput:
+        sol: Solution = self.solver.solve(qp, warm_start=self._prev)
+        w = sol.w
+        ok = bool(sol.found) and w is not None and bool(np.isfinite(w).all())
+        if ok:
+            self._prev = w
+            command = w
+        else:
+            command = np.zeros(qp.n + 1)
+        n = qp.n
+        if state_noise is not None and not state_noise.is_zero:
+            adv = self.lag.advance(qp, t, dt, state_noise, target=command)
+            dtheta, ds, w_end = adv.dtheta, adv.ds, adv.w
+            lo, hi = adv.thetadot_min, adv.thetadot_max
+        else:
+            dtheta, ds, w_end = command[:n] * dt, float(command[n]) * dt, command
+            lo = hi = command[:n]
+        return StepOutput(
+            dtheta=dtheta,
+            ds=ds,
+            w=w_end if ok else np.full(n + 1, np.nan),
+            thetadot_min=lo,
+            thetadot_max=hi,
+            lam=sol.y,
+            ok=ok,
+            status=sol.status,
+            reason="" if ok else (sol.reason or f"solver status {sol.status}"),
+            solve_time_s=sol.solve_time_s,
+            build_time_s=sol.build_time_s,
+            iterations=sol.iterations,
+        )
+
+
+class NetworkController(Controller):
+    """A continuous-time network in the loop (its state integrates across periods)."""
+
+    continuous = True
+
+    def __init__(self, network) -> None:  # a toknet_bench.networks.NetworkSolver
+        self.network = network
+        self.name = network.name
+
+    def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
+        self.network.reset(n, m, rng)
+
+    def step(
+        self, qp: KinematicQP, t: float, dt: float, state_noise: HarmonicNoise | None
+    ) -> StepOutput:
+        t0 = time.perf_counter()
+        adv = self.network.advance(qp, t, dt, state_noise)
+        elapsed = time.perf_counter() - t0
+        ok = bool(np.isfinite(adv.dtheta).all() and np.isfinite(adv.w).all())
+        return StepOutput(
+            dtheta=adv.dtheta,
+            ds=adv.ds,
+            w=adv.w,
+            thetadot_min=adv.thetadot_min,
+            thetadot_max=adv.thetadot_max,
+            lam=adv.lam,
+            ok=ok,
+            status="ok" if ok else "diverged",
+            reason="" if ok else "network state not finite",
+            solve_time_s=elapsed,
+            build_time_s=0.0,
+            iterations=adv.fine_steps,
+        )
+
+
+# -- registry ---------------------------------------------------------------------------------
+
+ControllerFactory = Callable[..., Controller]
+_USER: dict[str, ControllerFactory] = {}
+
+
+def register_controller(name: str, factory: ControllerFactory) -> None:
+    """Register a user controller by name; ``factory(profile=..., epsilon=..., **options)``.
+
+    For a discrete QP solver, :func:`toknet_bench.solvers.register_solver` is the simpler
+    route: it is wrapped in a :class:`QPController` automatically.
+    """
+    if not name or not isinstance(name, str):
+        raise ToknetError(f"controller name must be a non-empty string, got {name!r}")
+    _USER[name] = factory
+
+
+def _network_names() -> list[str]:
+    from .networks import NETWORKS
+
+    return list(NETWORKS)
+
+
+def controller_names() -> list[str]:
+    """Every solver name the runner accepts: QP solvers, networks, user controllers."""
+    return [*available_solvers(), *_network_names(), *_USER]
+
+
+def controller_availability() -> dict[str, tuple[bool, str, str]]:
+    """name → (available, reason if not, family: ``qp`` | ``network`` | ``user``)."""
+    out = {name: (ok, why, "qp") for name, (ok, why) in available_solvers().items()}
+    out.update({name: (True, "", "network") for name in _network_names()})
+    out.update({name: (True, "", "user") for name in _USER})
+    return out
+
+
+def is_continuous(name: str) -> bool:
+    """True for the networks (solver names of the continuous family)."""
+    return name in _network_names()
+
+
+def make_controller(
+    name: str,
+    profile: Profile | str = "default",
+    epsilon: float = 1e-4,
+    design_frequencies: tuple[float, ...] | None = None,
+    **options: float,
+) -> Controller:
+    """Build the controller ``name`` (unknown → :class:`ToknetError` listing the known ones).
+
+    Args:
+        profile: solver settings profile (discrete solvers).
+        epsilon: ε [s] of the networks and of the state-noise lag.
+        design_frequencies: the -nt compensators' frequencies [Hz] (None = the noise's own).
+        options: extra network options (c0, c1, h, kp, ...).
+    """
+    from .networks import NETWORKS
+
+    if name in _USER:
+        return _USER[name](profile=profile, epsilon=epsilon, **options)
+    if name in NETWORKS:
+        return NetworkController(
+            NETWORKS[name](epsilon=epsilon, design_frequencies=design_frequencies, **options)
+        )
+    if name not in available_solvers():
+        raise ToknetError(
+            f"unknown solver {name!r}; known solvers: {', '.join(controller_names())}"
+        )
+    return QPController(make_solver(name, profile), epsilon=epsilon)
+
+
+def finite_or_nan(x: float | None) -> float:
+    """``x`` as a float, NaN for None."""
+    return math.nan if x is None else float(x)

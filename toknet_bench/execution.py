@@ -1,0 +1,291 @@
+"""Executing runs: in-process, isolated in a forked child, on a local pool, or on Dask.
+
+Every task (a closed-loop run or one solver's snapshots) runs in a child process forked for
+it, so a solver that segfaults, aborts, raises or hangs past the time limit becomes a failed
+result with its reason, and the other tasks go on. The child sends back a small record plus
+the Parquet bytes of its table; the parent (or the Dask client) writes them to the store.
+Compiled kernels are inherited by the fork (and cached on disk by numba), so children do not
+recompile.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import select
+import signal
+import struct
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from .errors import ToknetError
+from .metrics import RUN_METRICS
+from .results import RUN_COLUMNS, SNAPSHOT_COLUMNS, parquet_bytes
+from .suite import RunConfig, Suite
+
+#: Default per-task wall-time limit [s].
+DEFAULT_TIMEOUT_S = 900.0
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One closed-loop run."""
+
+    config: RunConfig
+
+    @property
+    def key(self) -> str:
+        return self.config.run_id
+
+    @property
+    def label(self) -> str:
+        c = self.config
+        return f"{c.robot}/{c.path.name}/{c.noise.name}/{c.solver}"
+
+
+@dataclass(frozen=True)
+class SnapshotTask:
+    """Every snapshot instance of a suite with one solver, cold and warm."""
+
+    suite: Suite
+    solver: str
+    instances: tuple
+
+    @property
+    def key(self) -> str:
+        return f"snapshots:{self.suite.name}:{self.solver}"
+
+    @property
+    def label(self) -> str:
+        return f"snapshots/{self.solver}"
+
+
+Task = RunTask | SnapshotTask
+#: What a task yields: (record dict, Parquet bytes of its trace or table, or None).
+Outcome = tuple[dict, bytes | None]
+
+
+def execute(task: Task) -> Outcome:
+    """Run ``task`` in this process. Exceptions become a failed outcome with the reason."""
+    try:
+        if isinstance(task, RunTask):
+            return _execute_run(task.config)
+        return _execute_snapshots(task)
+    except Exception as exc:  # a solver or model raising is a result, not a crash of the run
+        reason = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+        return failure_outcome(task, reason, traceback.format_exc(limit=3)), None
+
+
+def _execute_run(cfg: RunConfig) -> Outcome:
+    from .controllers import make_controller
+    from .robots import load_robot
+    from .rollout import simulate
+
+    robot = load_robot(cfg.robot)
+    q0 = cfg.start(robot)
+    path = cfg.path.build(robot.position(q0))
+    ctrl = make_controller(cfg.solver, cfg.profile, cfg.epsilon, cfg.noise.design_frequencies)
+    res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, cfg.limits(robot))
+    record = {**cfg.keys, **res.metrics}
+    return record, parquet_bytes(res.trace)
+
+
+def _execute_snapshots(task: SnapshotTask) -> Outcome:
+    from .snapshots import run_snapshots
+
+    table = run_snapshots(task.suite, task.solver, list(task.instances))
+    table = table.reindex(columns=list(SNAPSHOT_COLUMNS))
+    return {"key": task.key, "rows": len(table), "status": "completed"}, parquet_bytes(table)
+
+
+def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
+    """The record of a task that produced no result (crash, hang, exception)."""
+    if isinstance(task, RunTask):
+        record = {c: math.nan for c in RUN_COLUMNS}
+        record.update(task.config.keys)
+        record.update(status="failed", reason=reason, failures=0, steps=0)
+        return record
+    return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
+
+
+def _signal_name(sig: int) -> str:
+    try:
+        return signal.Signals(sig).name
+    except ValueError:
+        return f"signal {sig}"
+
+
+# -- one isolated child ----------------------------------------------------------------------
+
+
+class _Child:
+    """A forked child running one task; its result arrives on a pipe (length-prefixed pickle)."""
+
+    def __init__(self, task: Task) -> None:
+        self.task = task
+        self.start = time.monotonic()
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # child
+            os.close(r)
+            code = 0
+            try:
+                signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+                blob = pickle.dumps(execute(task), protocol=pickle.HIGHEST_PROTOCOL)
+                data = struct.pack("<Q", len(blob)) + blob
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(w, view) :]
+            except BaseException:  # noqa: BLE001 - the child must never return into the parent
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(w)
+        self.pid, self.fd = pid, r
+        self.buf = bytearray()
+
+    def read(self) -> bool:
+        """Read what is available; True at end of file."""
+        chunk = os.read(self.fd, 1 << 20)
+        if not chunk:
+            return True
+        self.buf += chunk
+        return False
+
+    def finish(self) -> Outcome:
+        os.close(self.fd)
+        _, status = os.waitpid(self.pid, 0)
+        if len(self.buf) >= 8:
+            (size,) = struct.unpack("<Q", self.buf[:8])
+            if len(self.buf) - 8 == size:
+                return pickle.loads(bytes(self.buf[8:]))
+        if os.WIFSIGNALED(status):
+            reason = f"worker crashed: killed by {_signal_name(os.WTERMSIG(status))}"
+        else:
+            reason = f"worker crashed: exit code {os.WEXITSTATUS(status)} without a result"
+        return failure_outcome(self.task, reason), None
+
+    def kill(self, reason: str) -> Outcome:
+        try:
+            os.kill(self.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        os.close(self.fd)
+        os.waitpid(self.pid, 0)
+        return failure_outcome(self.task, reason), None
+
+
+def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
+    """Run ``task`` in a forked child and wait; crashes and hangs become failed outcomes.
+
+    Uses ``os.fork`` directly (not ``multiprocessing``), so it also works inside daemonic
+    Dask worker processes.
+    """
+    child = _Child(task)
+    deadline = child.start + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return child.kill(f"timed out after {timeout_s:g} s (hung or too slow)")
+        ready, _, _ = select.select([child.fd], [], [], min(left, 1.0))
+        if ready and child.read():
+            return child.finish()
+
+
+# -- executors ---------------------------------------------------------------------------------
+
+OnDone = Callable[[Task, Outcome, float], None]
+
+
+def run_local(
+    tasks: Iterable[Task], jobs: int, on_done: OnDone, timeout_s: float = DEFAULT_TIMEOUT_S
+) -> None:
+    """Run tasks in up to ``jobs`` isolated children at a time; ``on_done`` gets each outcome
+    as soon as it is known (in completion order). Ctrl-C kills the children in flight."""
+    if jobs < 1:
+        raise ToknetError(f"--jobs must be >= 1, got {jobs}")
+    pending = list(tasks)[::-1]
+    running: dict[int, _Child] = {}
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                child = _Child(pending.pop())
+                running[child.fd] = child
+            now = time.monotonic()
+            for fd, child in list(running.items()):
+                if now - child.start > timeout_s:
+                    del running[fd]
+                    outcome = child.kill(f"timed out after {timeout_s:g} s (hung or too slow)")
+                    on_done(child.task, outcome, now - child.start)
+            if not running:
+                continue
+            ready, _, _ = select.select(list(running), [], [], 0.5)
+            for fd in ready:
+                child = running[fd]
+                if child.read():
+                    del running[fd]
+                    on_done(child.task, child.finish(), time.monotonic() - child.start)
+    finally:
+        for child in running.values():
+            child.kill("interrupted")
+
+
+def run_dask(
+    tasks: Iterable[Task],
+    scheduler: str | None,
+    on_done: OnDone,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+    client=None,
+) -> None:
+    """Run tasks on a Dask distributed cluster (``scheduler`` address, or a given ``client``).
+
+    Each task runs isolated in a child of its Dask worker (:func:`run_isolated`); results come
+    back to this process, which writes them. Workers need only this package installed.
+    """
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise ToknetError(
+            "the dask executor needs dask[distributed]: pip install 'toknet-bench[dist]'"
+        ) from None
+    own = client is None
+    if own:
+        if not scheduler:
+            raise ToknetError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+        try:
+            client = Client(scheduler, timeout=10)
+        except (OSError, TimeoutError) as exc:
+            raise ToknetError(f"cannot connect to Dask scheduler {scheduler}: {exc}") from None
+    try:
+        task_list = list(tasks)
+        futures = {}
+        t0 = {}
+        for task in task_list:
+            fut = client.submit(run_isolated, task, timeout_s, pure=False, key=f"tb-{task.key}")
+            futures[fut] = task
+            t0[fut] = time.monotonic()
+        for fut in as_completed(futures):
+            task = futures[fut]
+            try:
+                outcome = fut.result()
+            except Exception as exc:  # a worker lost while running the task, etc.
+                outcome = failure_outcome(task, f"dask: {type(exc).__name__}: {exc}"), None
+            on_done(task, outcome, time.monotonic() - t0[fut])
+    finally:
+        if own:
+            client.close()
+
+
+__all__ = [
+    "DEFAULT_TIMEOUT_S",
+    "RUN_METRICS",
+    "RunTask",
+    "SnapshotTask",
+    "execute",
+    "run_dask",
+    "run_isolated",
+    "run_local",
+]

@@ -1,0 +1,178 @@
+"""Run a suite: expand, execute (local pool or Dask), store incrementally, report.
+
+Run / results / report are kept apart: this module only orchestrates. Every finished task is
+written to the results folder before the next result is awaited, so an interruption loses at
+most the tasks in flight; ``resume=True`` skips tasks whose result is already on disk.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import ToknetError
+from .execution import (
+    DEFAULT_TIMEOUT_S,
+    Outcome,
+    RunTask,
+    SnapshotTask,
+    Task,
+    run_dask,
+    run_local,
+)
+from .results import ResultsStore
+from .suite import Suite
+
+EXECUTORS = ("local", "dask")
+
+
+@dataclass
+class RunSummary:
+    """What a suite run did."""
+
+    out: Path
+    total: int = 0
+    skipped: int = 0
+    done: int = 0
+    failed: int = 0
+    wall_s: float = 0.0
+    report: Path | None = None
+    failures: list[str] = field(default_factory=list)
+
+
+class _Progress:
+    """A tqdm bar on a terminal, plain log lines otherwise."""
+
+    def __init__(self, total: int, enabled: bool | None) -> None:
+        self.total, self.count, self.failed = total, 0, 0
+        tty = sys.stderr.isatty() if enabled is None else enabled
+        self.bar = None
+        self.quiet = enabled is False
+        if tty and total:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="task", dynamic_ncols=True, file=sys.stderr)
+
+    def update(self, label: str, status: str, seconds: float) -> None:
+        self.count += 1
+        self.failed += status == "failed"
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"failed={self.failed} last={label}", refresh=False)
+            self.bar.update(1)
+        elif not self.quiet:
+            print(
+                f"[{self.count}/{self.total}] {label}: {status} ({seconds:.1f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def plan_tasks(suite: Suite, store: ResultsStore, resume: bool) -> tuple[list[Task], int]:
+    """The suite's tasks still to do (all of them unless ``resume``) and how many were skipped."""
+    tasks: list[Task] = []
+    skipped = 0
+    for cfg in suite.runs:
+        if resume and store.has_run(cfg.run_id):
+            skipped += 1
+        else:
+            tasks.append(RunTask(cfg))
+    snap = suite.snapshots
+    if snap.solvers and (snap.rollout_instances or snap.random_instances):
+        todo = [s for s in snap.solvers if not (resume and store.has_snapshots(suite.name, s))]
+        skipped += len(snap.solvers) - len(todo)
+        if todo:
+            from .snapshots import make_instances
+
+            instances = tuple(make_instances(suite))
+            tasks += [SnapshotTask(suite, s, instances) for s in todo]
+    return tasks, skipped
+
+
+def run_suite(
+    suite: Suite,
+    out: str | Path,
+    *,
+    jobs: int = 1,
+    executor: str = "local",
+    scheduler: str | None = None,
+    resume: bool = False,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+    progress: bool | None = None,
+    report: bool = True,
+    client=None,
+    on_result: Callable[[Task, Outcome], None] | None = None,
+) -> RunSummary:
+    """Run every task of ``suite`` into the results folder ``out`` and build the report.
+
+    Args:
+        jobs: local worker processes (``executor="local"``).
+        executor: ``local`` or ``dask`` (then ``scheduler`` address or a ``client``).
+        resume: skip tasks whose results are already in ``out``.
+        timeout_s: per-task wall-time limit [s]; a task past it is killed and recorded failed.
+        progress: progress bar (None: on a terminal only; False: silent).
+        report: build the HTML report at the end.
+    """
+    if executor not in EXECUTORS:
+        raise ToknetError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+    if not (timeout_s > 0):
+        raise ToknetError(f"timeout must be > 0 s, got {timeout_s}")
+    store = ResultsStore(out)
+    store.root.mkdir(parents=True, exist_ok=True)
+    store.write_meta({suite.name: suite.digest})
+    t0 = time.monotonic()
+    tasks, skipped = plan_tasks(suite, store, resume)
+    summary = RunSummary(store.root, total=len(tasks) + skipped, skipped=skipped)
+    bar = _Progress(len(tasks), progress)
+
+    def done(task: Task, outcome: Outcome, seconds: float) -> None:
+        record, payload = outcome
+        if isinstance(task, RunTask):
+            store.save_run(record, payload)
+        elif payload is not None:
+            store.save_snapshots(task.suite.name, task.solver, payload)
+        else:
+            from .snapshots import failed_snapshot_table
+
+            store.save_snapshots(
+                task.suite.name,
+                task.solver,
+                failed_snapshot_table(task, record.get("reason", "failed")),
+            )
+        status = record.get("status", "")
+        summary.done += 1
+        if status == "failed":
+            summary.failed += 1
+            summary.failures.append(f"{task.label}: {record.get('reason', '')}")
+        bar.update(task.label, status, seconds)
+        if on_result is not None:
+            on_result(task, outcome)
+
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def _term(signum, frame):  # SIGTERM behaves like Ctrl-C: stop, keep what is written
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _term)
+    try:
+        if executor == "local":
+            run_local(tasks, jobs, done, timeout_s)
+        else:
+            run_dask(tasks, scheduler, done, timeout_s, client=client)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        bar.close()
+        store.rebuild_tables()
+        summary.wall_s = time.monotonic() - t0
+    if report:
+        from .report import build_report
+
+        summary.report = build_report(store.root)
+    return summary

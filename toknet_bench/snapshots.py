@@ -1,0 +1,280 @@
+"""Open-loop snapshots (DESIGN §5): fixed QP instances, every solver, cold and warm.
+
+Instance sets come from the ``exact`` solver's noise-free rollout (states sampled evenly
+along it, in order, so ``warm`` mode warm-starts from the previous instance) and from random
+states (random configurations, random path directions at the path's speed). Each instance
+has an ``instance_id`` used in ``snapshots.csv`` and as ``name`` in the exports.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .controllers import NetworkController, QPController, make_controller
+from .errors import ToknetError
+from .formulation import KinematicQP
+from .profiles import load_profile
+from .reference import solve_reference
+from .robots import load_robot
+from .rollout import simulate
+from .solvers import verify
+from .suite import RunConfig, Suite
+
+MODES = ("cold", "warm")
+
+
+@dataclass(frozen=True)
+class Instance:
+    """One QP instance of (5) with its exact optimum."""
+
+    instance_id: str
+    set_id: str
+    robot: str
+    path: str
+    source: str  # "rollout" | "random"
+    qp: KinematicQP
+    k_star: float
+
+
+def _set_key(cfg: RunConfig) -> tuple:
+    return (cfg.robot, cfg.path, cfg.q0, cfg.velocity_limit, cfg.control_dt, cfg.epsilon)
+
+
+def instance_sets(suite: Suite) -> dict[str, list[RunConfig]]:
+    """Distinct (robot, path, limits, start) combinations of the suite → a representative
+    noise-free ``exact`` run config for each, keyed by a readable set id."""
+    out: dict[str, RunConfig] = {}
+    seen: set[tuple] = set()
+    for cfg in suite.runs:
+        key = _set_key(cfg)
+        if key in seen:
+            continue
+        seen.add(key)
+        vl = "robot" if cfg.velocity_limit is None else f"{np.max(cfg.velocity_limit):g}"
+        set_id = f"{cfg.robot}-{cfg.path.name}-vl{vl}"
+        if set_id in out:
+            set_id += "-" + hashlib.sha256(repr(key).encode()).hexdigest()[:6]
+        out[set_id] = cfg
+    return out
+
+
+def make_instances(suite: Suite) -> list[Instance]:
+    """The suite's snapshot instances (deterministic: same suite → same instances)."""
+    spec = suite.snapshots
+    instances: list[Instance] = []
+    if spec.rollout_instances == 0 and spec.random_instances == 0:
+        return instances
+    from .suite import NoiseCase
+
+    quiet = NoiseCase("none", "state", 0.0, (), (), ())
+    for set_id, cfg in instance_sets(suite).items():
+        robot = load_robot(cfg.robot)
+        q0 = cfg.start(robot)
+        upper = cfg.limits(robot)
+        path = cfg.path.build(robot.position(q0))
+        if spec.rollout_instances:
+            exact = RunConfig(**{**cfg.__dict__, "solver": "exact", "noise": quiet})
+            res = simulate(
+                robot, path, make_controller("exact"), exact.settings, None, q0, 0, upper
+            )
+            tr = res.trace
+            idx = np.unique(np.linspace(0, len(tr) - 1, spec.rollout_instances).round().astype(int))
+            theta = tr[[c for c in tr.columns if c.startswith("theta_")]].to_numpy()
+            for j, i in enumerate(idx):
+                J = robot.jacobian(theta[i])
+                qp = KinematicQP(
+                    J, path.velocity(min(tr["s"].iat[i], path.S - 1e-9)), -upper, upper
+                )
+                instances.append(_instance(f"{set_id}-roll-{j:03d}", set_id, cfg, "rollout", qp))
+        if spec.random_instances:
+            seed = int(hashlib.sha256(set_id.encode()).hexdigest()[:8], 16)
+            rng = np.random.default_rng(seed)
+            speed = float(
+                np.mean(
+                    np.linalg.norm(
+                        path.velocity(np.linspace(0, path.S, 64, endpoint=False)), axis=1
+                    )
+                )
+            )
+            j = 0
+            while j < spec.random_instances:
+                q = robot.random_configuration(rng)
+                d = rng.normal(size=3)
+                qp = KinematicQP(robot.jacobian(q), speed * d / np.linalg.norm(d), -upper, upper)
+                inst = _instance(f"{set_id}-rand-{j:03d}", set_id, cfg, "random", qp)
+                if math.isfinite(inst.k_star) and inst.k_star > 0:
+                    instances.append(inst)
+                    j += 1
+    return instances
+
+
+def _instance(iid: str, set_id: str, cfg: RunConfig, source: str, qp: KinematicQP) -> Instance:
+    ref = solve_reference(qp)
+    return Instance(
+        iid,
+        set_id,
+        cfg.robot,
+        cfg.path.name,
+        source,
+        qp,
+        ref.k if ref.status == "optimal" else math.nan,
+    )
+
+
+def run_snapshots(
+    suite: Suite, solver: str, instances: list[Instance], profile: str | None = None
+) -> pd.DataFrame:
+    """Every instance with ``solver``, cold and warm; one row per (instance, mode)."""
+    prof = load_profile(profile or suite.runs[0].profile)
+    tol = prof.tolerance
+    eps = suite.runs[0].epsilon
+    rows = []
+    by_set: dict[str, list[Instance]] = {}
+    for inst in instances:
+        by_set.setdefault(inst.set_id, []).append(inst)
+    for mode in MODES:
+        for set_insts in by_set.values():
+            ctrl = make_controller(solver, prof, eps)
+            for j, inst in enumerate(set_insts):
+                cold = mode == "cold" or j == 0
+                rows.append(_solve_one(suite, ctrl, inst, mode, cold, tol, prof.name))
+    return pd.DataFrame(rows)
+
+
+def _solve_one(
+    suite: Suite, ctrl, inst: Instance, mode: str, cold: bool, tol: float, profile: str
+) -> dict:
+    qp = inst.qp
+    row = {
+        "run_id": "",
+        "suite": suite.name,
+        "robot": inst.robot,
+        "path": inst.path,
+        "noise": "none",
+        "channel": "",
+        "instance_id": inst.instance_id,
+        "source": inst.source,
+        "solver": ctrl.name,
+        "profile": profile,
+        "mode": mode,
+    }
+    if isinstance(ctrl, QPController):
+        if cold:
+            ctrl.solver.reset()
+            ctrl._prev = None
+        sol = ctrl.solver.solve(qp, warm_start=None if cold else ctrl._prev)
+        if sol.w is not None and np.isfinite(sol.w).all():
+            ctrl._prev = sol.w
+        ver = verify(qp, sol, inst.k_star, tol)
+        row.update(ver.as_dict())
+        row.update(
+            solve_time_s=sol.solve_time_s,
+            build_time_s=sol.build_time_s,
+            iterations=sol.iterations,
+            status=sol.status,
+            reason=ver.reason,
+            settle_time_eps=math.nan,
+            settle_time_s=math.nan,
+        )
+    elif isinstance(ctrl, NetworkController):
+        net = ctrl.network
+        if cold:
+            net.reset(qp.n, qp.m, np.random.default_rng(0))
+        t0 = time.perf_counter()
+        snap = net.snapshot(qp, tol, budget_eps=suite.snapshots.budget_eps)
+        wall = time.perf_counter() - t0
+        k = float(snap["k"]) if net.has_k else math.nan
+        k_star = inst.k_star
+        gap = (k_star - k) / k_star if math.isfinite(k) and k_star > 0 else math.nan
+        success = bool(snap["settled"]) and (not net.has_k or abs(gap) <= tol)
+        row.update(
+            k=k,
+            k_star=k_star,
+            k_gap=gap,
+            primal_residual=snap["primal_residual"],
+            dual_residual=snap["dual_residual"],
+            duality_gap=math.nan,
+            success=success,
+            solve_time_s=wall,
+            build_time_s=0.0,
+            iterations=snap["fine_steps"],
+            status=snap["status"],
+            reason="" if success else snap["status"],
+            settle_time_eps=snap["settle_time_eps"],
+            settle_time_s=snap["settle_time_s"],
+        )
+    else:
+        raise ToknetError(f"solver {ctrl.name!r} has no snapshot mode")
+    row["run_id"] = hashlib.sha256(
+        f"{suite.name}|{inst.instance_id}|{ctrl.name}|{profile}|{mode}".encode()
+    ).hexdigest()[:12]
+    return row
+
+
+# -- export ------------------------------------------------------------------------------------
+
+EXPORT_FORMATS = ("qpbenchmark", "npz")
+
+
+def export_instances(instances: list[Instance], fmt: str, out: Path) -> Path:
+    """Write the instances as a qpbenchmark Parquet problem list (one file; columns P, q, G,
+    h, A, b, lb, ub, name; matrices flattened row-major) or as qpsolvers ``.npz`` files (one
+    per instance, in the folder ``out``)."""
+    if fmt not in EXPORT_FORMATS:
+        raise ToknetError(f"unknown export format {fmt!r}; known: {', '.join(EXPORT_FORMATS)}")
+    if not instances:
+        raise ToknetError("the suite defines no snapshot instances ([snapshots] section)")
+    out = Path(out)
+    if fmt == "qpbenchmark":
+        rows = {key: [] for key in ("P", "q", "G", "h", "A", "b", "lb", "ub", "name")}
+        for inst in instances:
+            pb = inst.qp.to_problem()
+            for key in ("P", "q", "A", "b", "lb", "ub"):
+                rows[key].append(np.asarray(getattr(pb, key), dtype=float).flatten())
+            rows["G"].append(None)
+            rows["h"].append(None)
+            rows["name"].append(inst.instance_id)
+        if out.suffix != ".parquet":
+            out = out.with_suffix(".parquet") if not out.is_dir() else out / "problems.parquet"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame(rows).to_parquet(out, engine="pyarrow", index=False)
+        return out
+    out.mkdir(parents=True, exist_ok=True)
+    for inst in instances:
+        inst.qp.to_problem().save(str(out / f"{inst.instance_id}.npz"))
+    return out
+
+
+def failed_snapshot_table(task, reason: str) -> bytes:
+    """Parquet rows (one per instance and mode) for a snapshot task that produced nothing."""
+    from .results import SNAPSHOT_COLUMNS, parquet_bytes
+
+    rows = []
+    for inst in task.instances:
+        for mode in MODES:
+            rows.append(
+                {
+                    "suite": task.suite.name,
+                    "robot": inst.robot,
+                    "path": inst.path,
+                    "noise": "none",
+                    "channel": "",
+                    "instance_id": inst.instance_id,
+                    "source": inst.source,
+                    "solver": task.solver,
+                    "profile": task.suite.runs[0].profile,
+                    "mode": mode,
+                    "k_star": inst.k_star,
+                    "status": "failed",
+                    "success": False,
+                    "reason": reason,
+                }
+            )
+    return parquet_bytes(pd.DataFrame(rows).reindex(columns=list(SNAPSHOT_COLUMNS)))
