@@ -2,4 +2,4 @@
 
 
 class ToknetError(ValueError):
-    """Invalid input to toknet-bench (a ``ValueError``); its message is one line naming the culprit."""
+    """Invalid input (a ``ValueError``); its message is one line naming the culprit."""
