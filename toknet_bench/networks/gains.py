@@ -21,7 +21,7 @@ Paper gives no values for c₀, c₁. :func:`tune_gains` picks them by a log-gri
 pairs whose fastest mode fits the integration step (``max|λ| ≤ κ/h``, κ = 0.25 for RK4), take
 the best slowest decay rate, then — for margin — the pair with the smallest fastest mode among
 those within 5 % of that best rate. The step it assumes by default is the one the networks
-need anyway without the compensator, ``h₀ = min(ε/10, 1/(40 f_max))`` (see
+need anyway without the compensator, ``h₀ = min(ε/20, 1/(40 f_max))`` (see
 :func:`base_step`), so the compensator never forces a smaller step. For ε = 1e-4 this gives
 (see :func:`default_gains_table`; 0.1-decade grid, ε = 1e-4):
 
@@ -54,12 +54,13 @@ from ..errors import ToknetError
 KAPPA = 0.25
 #: Fine steps per period of the fastest noise / design harmonic.
 POINTS_PER_PERIOD = 40
-#: Fine steps per ε for the network's own dynamics (scaled down by ‖Υ‖² when larger than 1).
-STEPS_PER_EPS = 10
+#: Fine steps per ε for the network's own dynamics (more when ‖Υ‖² > 1); 20 keeps RK4 within
+#: 1e-6 relative of solve_ivp (tests/test_networks.py).
+STEPS_PER_EPS = 20
 
 
 def base_step(epsilon: float, max_frequency: float = 0.0) -> float:
-    """Step [s] the networks need without a compensator: ``min(ε/10, 1/(40 f_max))``."""
+    """Step [s] the networks need without a compensator: ``min(ε/20, 1/(40 f_max))``."""
     h = epsilon / STEPS_PER_EPS
     if max_frequency > 0:
         h = min(h, 1.0 / (POINTS_PER_PERIOD * max_frequency))

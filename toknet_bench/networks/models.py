@@ -20,7 +20,7 @@ built-in feedback of (32).
 
 Noise (``state`` channel, eq. 10) enters every component of w: ``ẇ = (−ξ + φ̂)/ε + φ(t)``.
 
-**Step rule** (``h=None``): ``h = min(ε/(10·max(1, s² + s)), 1/(40 f_max), 0.25/|λ_c|)`` with
+**Step rule** (``h=None``): ``h = min(ε/(20·max(1, s² + s)), 1/(40 f_max), 0.25/|λ_c|)`` with
 ``s = ‖M‖_F`` (M = Υ for rnn, J for pdnn, a cheap bound on the network's stiffness), ``f_max``
 the highest noise or design frequency [Hz] and ``|λ_c|`` the fastest mode of the compensator's
 error system; then rounded down so that a whole number of steps fills the control period.

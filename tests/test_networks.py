@@ -1,0 +1,247 @@
+"""Continuous-time solvers: convergence, noise tolerance, integrator accuracy, API."""
+
+import math
+
+import numpy as np
+import pytest
+import qpsolvers
+from scipy.integrate import solve_ivp
+from scipy.optimize import linprog
+
+from toknet_bench.errors import ToknetError
+from toknet_bench.formulation import KinematicQP
+from toknet_bench.networks import NETWORKS, Advance, LagFilter
+from toknet_bench.noise import HarmonicNoise, noise_preset
+
+EPS = 1e-4
+DT = 1e-3
+
+
+def make_qp(seed: int = 1) -> KinematicQP:
+    rng = np.random.default_rng(seed)
+    J = 0.2 * rng.standard_normal((3, 7))
+    return KinematicQP(J, np.array([0.05, -0.03, 0.02]), -0.3 * np.ones(7), 0.3 * np.ones(7))
+
+
+def lp_solution(qp: KinematicQP) -> np.ndarray:
+    c = np.zeros(qp.n + 1)
+    c[-1] = -1.0
+    res = linprog(c, A_eq=qp.upsilon, b_eq=qp.b, bounds=list(zip(qp.lb, qp.ub, strict=True)),
+                  method="highs")
+    assert res.status == 0
+    return res.x
+
+
+def run(net, qp, T, noise=None, t0=0.0):
+    """Advance ``net`` for T seconds in 1-ms periods; return list of Advance."""
+    out = []
+    for i in range(round(T / DT)):
+        out.append(net.advance(qp, t0 + i * DT, DT, noise))
+    return out
+
+
+@pytest.fixture(scope="module")
+def qp():
+    return make_qp()
+
+
+@pytest.fixture(scope="module")
+def converged(qp):
+    """Noise-free rnn state after 3 s (≈ 3·10⁴ ε) from a random start."""
+    net = NETWORKS["rnn"]()
+    net.reset(qp.n, qp.m, np.random.default_rng(0))
+    run(net, qp, 3.0)
+    return net.state()
+
+
+# (a) ------------------------------------------------------------------------------------------
+def test_rnn_converges_to_k_star(qp, converged):
+    try:
+        from toknet_bench.reference import optimal_k
+
+        k_star = optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper)
+    except ImportError:  # pragma: no cover
+        k_star = lp_solution(qp)[-1]
+    assert abs(converged["w"][-1] - k_star) / k_star < 1e-6
+    bound, eq = qp.residuals(converged["w"])
+    assert bound < 1e-9 and eq < 1e-9
+
+
+# (b) ------------------------------------------------------------------------------------------
+def test_pdnn_minnorm_converges_to_its_qp(qp):
+    # (31) with a feasible nominal speed: ṙ_d scaled to 0.5 k* keeps it strictly feasible
+    k_star = lp_solution(qp)[-1]
+    qp31 = KinematicQP(qp.J, 0.5 * k_star * qp.rdot_d, qp.lower, qp.upper)
+    ref = qpsolvers.solve_qp(np.eye(7), np.zeros(7), A=qp31.J, b=qp31.rdot_d, lb=qp31.lower,
+                             ub=qp31.upper, solver="daqp")
+    net = NETWORKS["pdnn-minnorm"]()
+    net.reset(7, 3, np.random.default_rng(3))
+    adv = run(net, qp31, 0.5)[-1]
+    assert np.abs(adv.w[:7] - ref).max() < 1e-7
+    assert adv.ds == DT and adv.w[-1] == 1.0
+
+
+# (c), (d) -------------------------------------------------------------------------------------
+def steady_error(name, qp, start, noise, T=2.0, tail=0.2, **kw):
+    net = NETWORKS[name](**kw)
+    net.reset(qp.n, qp.m, np.random.default_rng(0))
+    net.load_state(start)
+    w_star = lp_solution(qp)
+    advs = run(net, qp, T, noise)
+    tail_advs = advs[-round(tail / DT):]
+    err = max(np.abs(a.w - w_star).max() for a in tail_advs)
+    ext = max(max(np.abs(a.thetadot_min).max(), np.abs(a.thetadot_max).max()) for a in advs)
+    return err, ext
+
+
+def test_rnn_nt_beats_rnn_under_base_noise_with_bias(qp, converged):
+    noise = noise_preset("base").with_bias(5.0)
+    e_rnn, _ = steady_error("rnn", qp, converged, noise)
+    e_nt, _ = steady_error("rnn-nt", qp, converged, noise)
+    print(f"steady-state max|w - w*|: rnn {e_rnn:.3e}, rnn-nt {e_nt:.3e}")
+    assert e_nt * 10 <= e_rnn
+
+
+def test_rnn_nt_bounded_with_detuned_design_frequencies(qp, converged):
+    noise = noise_preset("base").with_bias(5.0)
+    e_nt, _ = steady_error("rnn-nt", qp, converged, noise)
+    detuned = tuple(1.1 * f for f in noise.frequencies)
+    e_off, ext = steady_error("rnn-nt", qp, converged, noise, design_frequencies=detuned)
+    e_rnn, _ = steady_error("rnn", qp, converged, noise)
+    factor = e_off / e_nt
+    print(f"design +10 %: error {e_off:.3e} (tuned {e_nt:.3e}, rnn {e_rnn:.3e}); "
+          f"degradation factor {factor:.3g}")
+    assert math.isfinite(e_off) and e_off < 1.0 and ext < 1.0
+
+
+# (e) ------------------------------------------------------------------------------------------
+def reference_rhs(qp, noise, eps, gains=None, freqs=()):
+    """Independent numpy implementation of eqs. (9)-(11) for solve_ivp."""
+    U, b, chi, lb, ub = qp.upsilon, qp.b, qp.chi, qp.lb, qp.ub
+    N, m, p = qp.n + 1, qp.m, len(freqs)
+    om2 = (2 * np.pi * np.asarray(freqs)) ** 2
+
+    def f(t, x):
+        w, lam = x[:N], x[N:N + m]
+        xi = w - np.clip(w - (U.T @ (U @ w) - chi + U.T @ lam), lb, ub)
+        phi = 0.0 if noise is None else noise.value(t)
+        dlam = (U @ w - b) / eps
+        if gains is None:
+            return np.concatenate([-xi / eps + phi, dlam])
+        c0, c1 = gains
+        mu0 = x[N + m:2 * N + m]
+        mu = x[2 * N + m:2 * N + m + p * N].reshape(p, N)
+        eta = x[2 * N + m + p * N:].reshape(p, N)
+        phihat = -c0 * eps * w - c0 * mu0 - eps * mu.sum(axis=0)
+        dw = (-xi + phihat) / eps + phi
+        dmu = eta + c1 * (eps * w + mu0)
+        deta = -om2[:, None] * mu
+        return np.concatenate([dw, dlam, xi, dmu.ravel(), deta.ravel()])
+
+    return f
+
+
+@pytest.mark.parametrize(("name", "h", "rtol"), [
+    ("rnn", 2e-6, 1e-6), ("rnn-nt", 2e-6, 1e-6),  # converged step: 1e-6 relative
+    ("rnn", None, 5e-6), ("rnn-nt", None, 5e-6),  # default step (ε/20): ~1e-6 relative
+])
+def test_integrator_matches_solve_ivp(qp, name, h, rtol):
+    noise = noise_preset("base").with_bias(5.0)
+    net = NETWORKS[name](design_frequencies=noise.frequencies, h=h)
+    net.reset(qp.n, qp.m, np.random.default_rng(5))
+    run(net, qp, 0.01, noise)  # leave the initial transient, get non-trivial states
+    x0 = net._x.copy()
+    gains = (net.gains.c0, net.gains.c1) if net.compensated else None
+    f = reference_rhs(qp, noise, EPS, gains, noise.frequencies if gains else ())
+    t0, T = 0.01, 0.002
+    adv = [net.advance(qp, t0 + i * DT, DT, noise) for i in range(round(T / DT))]
+    sol = solve_ivp(f, (t0, t0 + T), x0, method="Radau", rtol=1e-10, atol=1e-12)
+    ref = sol.y[:, -1]
+    N = qp.n + 1
+    got = net._x
+    rel_w = np.abs(got[:N] - ref[:N]).max() / np.abs(ref[:N]).max()
+    rel_all = np.abs(got - ref).max() / np.abs(ref).max()
+    print(f"{name}: rel err w {rel_w:.2e}, whole state {rel_all:.2e}, "
+          f"fine steps/period {adv[0].fine_steps}")
+    assert rel_w < rtol and rel_all < rtol
+
+
+def test_dtheta_is_integral_of_w(qp):
+    """∫θ̇ over a period equals the trapezoid of a much finer sampling of the same path."""
+    net = NETWORKS["rnn"](h=1e-6)
+    net.reset(qp.n, qp.m, np.random.default_rng(2))
+    x0 = net._x.copy()
+    adv = net.advance(qp, 0.0, DT, None)
+    f = reference_rhs(qp, None, EPS)
+    sol = solve_ivp(f, (0.0, DT), x0, method="Radau", rtol=1e-10, atol=1e-12, dense_output=True)
+    ts = np.linspace(0.0, DT, 20001)
+    integral = np.trapezoid(sol.sol(ts)[: qp.n], ts, axis=1)
+    assert np.abs(adv.dtheta - integral).max() < 1e-9
+    assert adv.ds == pytest.approx(np.trapezoid(sol.sol(ts)[qp.n], ts), abs=1e-9)
+    assert np.all(adv.thetadot_min <= adv.w[:7] + 1e-15)
+    assert np.all(adv.thetadot_max >= adv.w[:7] - 1e-15)
+
+
+# API, lag, snapshot, errors ---------------------------------------------------------------------
+def test_all_networks_advance(qp):
+    noise = noise_preset("base")
+    assert set(NETWORKS) == {"rnn", "rnn-nt", "pdnn-minnorm", "pdnn-feedback",
+                             "pdnn-minnorm-nt", "pdnn-feedback-nt"}
+    for name, cls in NETWORKS.items():
+        net = cls()
+        assert net.name == name and net.continuous
+        net.reset(qp.n, qp.m, np.random.default_rng(0))
+        adv = net.advance(qp, 0.0, DT, noise)
+        assert isinstance(adv, Advance)
+        assert adv.dtheta.shape == (7,) and adv.w.shape == (8,) and adv.lam.shape == (3,)
+        assert np.isfinite(adv.w).all() and adv.fine_steps >= 1
+        st = net.state()
+        assert set(st) >= {"w", "lam", "mu0", "mu", "eta"}
+        if net.compensated:
+            assert st["mu"].shape == (3, net.N)
+
+
+def test_lag_filter_tracks_target(qp):
+    lag = LagFilter()
+    lag.reset(qp.n, qp.m)
+    target = lp_solution(qp)
+    for i in range(20):
+        adv = lag.advance(qp, i * DT, DT, None, target=target)
+    assert np.abs(adv.w - target).max() < 1e-12
+    noisy = LagFilter()
+    noisy.reset(qp.n, qp.m)
+    nz = HarmonicNoise(5.0)
+    for i in range(20):
+        adv = noisy.advance(qp, i * DT, DT, nz, target=target)
+    assert np.abs(adv.w - target - EPS * 5.0).max() < 1e-9  # bias offset εφ₀, as eq. (9)
+    with pytest.raises(ToknetError, match="target"):
+        noisy.advance(qp, 0.0, DT, nz)
+
+
+def test_snapshot_settles(qp, converged):
+    net = NETWORKS["rnn"]()
+    net.reset(qp.n, qp.m, np.random.default_rng(0))
+    cold = net.snapshot(qp, tol=1e-6, budget_eps=5e4)
+    assert cold["settled"] and cold["status"] == "settled"
+    assert cold["settle_time_eps"] == pytest.approx(cold["settle_time_s"] / EPS)
+    assert max(cold["primal_residual"], cold["dual_residual"]) <= 1e-6
+    warm = net.snapshot(qp, tol=1e-6, start=converged)
+    assert warm["settle_time_eps"] < cold["settle_time_eps"]
+    short = NETWORKS["rnn"]()
+    short.reset(qp.n, qp.m, np.random.default_rng(0))
+    assert short.snapshot(qp, tol=1e-12, budget_eps=10)["status"] == "budget"
+
+
+def test_bad_input(qp):
+    with pytest.raises(ToknetError, match="epsilon"):
+        NETWORKS["rnn"](epsilon=-1.0)
+    with pytest.raises(ToknetError, match="unknown option"):
+        NETWORKS["rnn"](gain=3)
+    with pytest.raises(ToknetError, match="design_frequencies"):
+        NETWORKS["rnn-nt"](design_frequencies=(0.0,))
+    net = NETWORKS["rnn"]()
+    with pytest.raises(ToknetError, match="reset"):
+        net.advance(qp, 0.0, DT, None)
+    net.reset(4, 3, np.random.default_rng(0))
+    with pytest.raises(ToknetError, match="n=7"):
+        net.advance(qp, 0.0, DT, None)
