@@ -245,3 +245,20 @@ def test_bad_input(qp):
     net.reset(4, 3, np.random.default_rng(0))
     with pytest.raises(ToknetError, match="n=7"):
         net.advance(qp, 0.0, DT, None)
+
+
+def test_exact_lag_matches_rk4_lag(qp):
+    noise = noise_preset("level3").with_bias(3.0)
+    target = lp_solution(qp)
+    exact, rk4 = LagFilter(), LagFilter(exact=False, h=5e-7)
+    for lag in (exact, rk4):
+        lag.reset(qp.n, qp.m)
+    for i in range(5):
+        tgt = target * (1.0 + 0.1 * i)
+        a = exact.advance(qp, i * DT, DT, noise, target=tgt)
+        b = rk4.advance(qp, i * DT, DT, noise, target=tgt)
+        assert np.abs(a.w - b.w).max() < 1e-9
+        assert np.abs(a.dtheta - b.dtheta).max() < 1e-12
+        assert a.ds == pytest.approx(b.ds, abs=1e-12)
+        assert np.abs(a.thetadot_max - b.thetadot_max).max() < 1e-4
+        assert np.abs(a.thetadot_min - b.thetadot_min).max() < 1e-4

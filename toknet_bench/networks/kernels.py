@@ -403,3 +403,65 @@ def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om
     if not np.all(np.isfinite(x)):
         return -1
     return nsteps
+
+
+@njit(**_OPTS)
+def lag_exact(eps, target, nz_bias, nz_amp, nz_om, nz_ph, wt, w, t0, dt, nsamples, n_theta,
+              acc_int, acc_min, acc_max):
+    """Exact solution of the lag ``ẇ = (w_QP − w)/ε + wt·φ(t)`` over [t0, t0+dt] (in place).
+
+    With φ = φ₀ + Σ Aᵢ sin(ωᵢt + ψᵢ) the solution is
+    ``w(t) = w_QP + wt·P(t) + (w(t0) − w_QP − wt·P(t0)) e^{−(t−t0)/ε}``,
+    ``P(t) = εφ₀ + Σ Aᵢ ε/(1 + ωᵢ²ε²) (sin θᵢ − ωᵢε cos θᵢ)``, θᵢ = ωᵢt + ψᵢ; its integral over
+    the period is analytic too. The extremes of θ̇ are taken over ``nsamples`` equally spaced
+    sample times (plus the start). Writes ∫w into ``acc_int``; returns ``nsamples``.
+    """
+    N = w.shape[0]
+    p = nz_amp.shape[0]
+    a = np.empty(p)
+    for i in range(p):
+        a[i] = nz_amp[i] * eps / (1.0 + (nz_om[i] * eps) ** 2)
+    # P(t0), P(t1) and ∫P
+    t1 = t0 + dt
+    P0 = eps * nz_bias
+    P1 = P0
+    IP = eps * nz_bias * dt
+    for i in range(p):
+        om = nz_om[i]
+        th0 = om * t0 + nz_ph[i]
+        th1 = om * t1 + nz_ph[i]
+        P0 += a[i] * (math.sin(th0) - om * eps * math.cos(th0))
+        P1 += a[i] * (math.sin(th1) - om * eps * math.cos(th1))
+        if om == 0.0:
+            IP += a[i] * math.sin(nz_ph[i]) * dt
+        else:
+            i_sin = (math.cos(th0) - math.cos(th1)) / om
+            i_cos = (math.sin(th1) - math.sin(th0)) / om
+            IP += a[i] * (i_sin - om * eps * i_cos)
+    decay = math.exp(-dt / eps)
+    c = np.empty(N)
+    for j in range(N):
+        c[j] = w[j] - target[j] - wt[j] * P0
+        acc_int[j] += target[j] * dt + wt[j] * IP + c[j] * eps * (1.0 - decay)
+    hs = dt / nsamples
+    for s in range(1, nsamples):
+        t = t0 + s * hs
+        P = eps * nz_bias
+        for i in range(p):
+            th = nz_om[i] * t + nz_ph[i]
+            P += a[i] * (math.sin(th) - nz_om[i] * eps * math.cos(th))
+        e = math.exp(-(s * hs) / eps)
+        for j in range(n_theta):
+            v = target[j] + wt[j] * P + c[j] * e
+            if v < acc_min[j]:
+                acc_min[j] = v
+            if v > acc_max[j]:
+                acc_max[j] = v
+    for j in range(N):
+        w[j] = target[j] + wt[j] * P1 + c[j] * decay
+    for j in range(n_theta):
+        if w[j] < acc_min[j]:
+            acc_min[j] = w[j]
+        if w[j] > acc_max[j]:
+            acc_max[j] = w[j]
+    return nsamples

@@ -152,6 +152,7 @@ class NetworkSolver:
             if any(not math.isfinite(f) or f <= 0 for f in fs):
                 raise ToknetError(f"design_frequencies must be finite and > 0 Hz, got {fs}")
             design_frequencies = fs
+        self._design_user: tuple[float, ...] | None = design_frequencies
         self.design_frequencies: tuple[float, ...] | None = design_frequencies
         self._c0_user = _positive("c0", c0)
         self._c1_user = _positive("c1", c1)
@@ -190,6 +191,9 @@ class NetworkSolver:
         x[N:N + m] = rng.uniform(-self.init_lambda, self.init_lambda, m)
         self._x = x
         self.gains = None
+        self._p = 0
+        self._om2 = _EMPTY
+        self.design_frequencies = self._design_user
         if self.compensated and self.design_frequencies is not None:
             self._setup_compensator(self.design_frequencies)
 
@@ -470,16 +474,22 @@ class LagFilter(NetworkSolver):
     so QP solvers and networks meet the noise identically. Same reset/advance/Advance API;
     :meth:`advance` takes ``target=w_QP`` (n+1). ``reset`` sets w = 0 (θ̇ = 0, k = 0) unless
     ``start_at_target=True``, then w jumps to the first target.
+
+    The lag is linear with harmonic forcing, so by default it is solved **exactly**
+    (:func:`.kernels.lag_exact`: closed-form w(t) and ∫w; θ̇ extremes sampled at the step
+    rule's points). ``exact=False`` integrates it with the RK4 kernel instead (used to
+    cross-check the two).
     """
 
     name = "lag"
     continuous = False
     kind = kernels.LAG
-    _KNOWN = ("start_at_target",)
+    _KNOWN = ("start_at_target", "exact")
 
     def __init__(self, epsilon: float = 1e-4, h: float | None = None, **kw: float) -> None:
         super().__init__(epsilon=epsilon, h=h, **kw)
         self.start_at_target = bool(kw.get("start_at_target", False))
+        self.exact = bool(kw.get("exact", True))
         self._fresh = True
 
     def reset(self, n: int, m: int, rng: np.random.Generator | None = None) -> None:
@@ -519,7 +529,26 @@ class LagFilter(NetworkSolver):
         if self._x is not None and self._fresh and self.start_at_target:
             self._x[: self.N] = target
         self._fresh = False
-        return self._advance(qp, t0, dt, noise, np.ascontiguousarray(target))
+        if not self.exact:
+            return self._advance(qp, t0, dt, noise, np.ascontiguousarray(target))
+        self._require(qp, noise)
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise ToknetError(f"dt must be a finite number > 0, got {dt}")
+        nsamples = max(1, math.ceil(dt / self.step_size(qp, noise) - 1e-9))
+        bias, amp, om, ph, wt = _noise_arrays(noise, self.N, self.N)
+        n = self._n
+        w = self._x[: self.N].copy()
+        acc = np.zeros(self.N)
+        mn = w[:n].copy()
+        mx = mn.copy()
+        kernels.lag_exact(self.epsilon, target, bias, amp, om, ph, wt, w, float(t0), dt,
+                          nsamples, n, acc, mn, mx)
+        self._x[: self.N] = w
+        return Advance(
+            dtheta=acc[:n].copy(), ds=float(acc[n]), w=w.copy(), thetadot_min=mn,
+            thetadot_max=mx, lam=np.zeros(self._m), fine_steps=nsamples,
+        )
 
     def snapshot(self, *args, **kwargs) -> dict:  # pragma: no cover - not a solver
         raise ToknetError("LagFilter has no snapshot mode")
