@@ -1,0 +1,359 @@
+"""Build the HTML report of a results folder: ``index.html`` + ``pages/<run_id>.html``.
+
+Fully offline: plotly.js is taken from the installed ``plotly`` package and written once as
+``plotly.min.js`` next to ``index.html``; every page references it (no CDN, no inlining).
+Output is deterministic (sorted rows, no timestamps other than meta.json's date) so reports
+of the same results diff cleanly.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from importlib import resources
+from pathlib import Path
+
+import jinja2
+import numpy as np
+import pandas as pd
+
+from ..results import COLUMN_DOC, RUN_COLUMNS, atomic_write_bytes
+from . import figures as F
+from .data import (
+    AGG_TEXT,
+    DEFAULT_PENALTY_S,
+    SGM_SHIFT_S,
+    SUMMARY_SPEC,
+    Results,
+    fmt,
+    fmt_int,
+    is_network,
+    load_results,
+    noise_order,
+    sgm_rows,
+    solver_order,
+    sort_key,
+    summary_rows,
+    unit,
+    velocity_limits,
+)
+
+#: Total budget [bytes] for the plot data of all run pages (plotly.min.js is ~4.8 MB more).
+RUN_PAGES_BUDGET = 13_000_000
+#: Per-page plot-data budget bounds [bytes].
+PAGE_BUDGET_MIN, PAGE_BUDGET_MAX = 60_000, 600_000
+STATIC_FILES = ("report.css", "report.js")
+
+_INT_COLS = {"failures", "steps", "kstar_checks", "kstar_disagreements", "seed"}
+
+
+def _env() -> jinja2.Environment:
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(Path(__file__).parent / "templates")),
+        autoescape=jinja2.select_autoescape(["html"]),
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+        undefined=jinja2.StrictUndefined,
+    )
+    env.filters["fmt"] = fmt
+    env.filters["fmt_int"] = fmt_int
+    env.filters["sortkey"] = sort_key
+    env.filters["pct"] = lambda v: "–" if v is None or (isinstance(v, float) and math.isnan(v)) \
+        else f"{100 * float(v):.0f} %"
+    return env
+
+
+def _static_text(name: str) -> bytes:
+    return (Path(__file__).parent / "static" / name).read_bytes()
+
+
+def _write_if_changed(path: Path, data: bytes) -> None:
+    if path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data:
+        return
+    atomic_write_bytes(path, data)
+
+
+def _write_assets(root: Path) -> None:
+    target = root / "plotly.min.js"
+    from plotly import __version__ as plotly_version
+    from plotly.offline import get_plotlyjs
+
+    stamp = root / ".plotly.version"
+    if not (target.is_file() and stamp.is_file() and stamp.read_text() == plotly_version):
+        atomic_write_bytes(target, get_plotlyjs().encode())
+        atomic_write_bytes(stamp, plotly_version.encode())
+    for name in STATIC_FILES:
+        _write_if_changed(root / name, _static_text(name))
+
+
+def _figs_json(figs: dict) -> str:
+    """JSON for a ``<script type="application/json">`` block (``</`` escaped)."""
+    text = json.dumps(figs, separators=(",", ":"), sort_keys=True, allow_nan=False,
+                      default=_json_default)
+    return text.replace("</", "<\\/")
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(type(o))
+
+
+def _clean_nan(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _clean_nan(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean_nan(v) for v in obj]
+    return obj
+
+
+def _value_text(col: str, v) -> str:
+    if col in _INT_COLS:
+        return fmt_int(v) if not isinstance(v, str) else v
+    if isinstance(v, str):
+        return v
+    return fmt(v, 6)
+
+
+def _run_label(run: pd.Series) -> str:
+    return f"{run['robot']} · {run['path']} · {run['noise']}/{run['channel']} · seed {run['seed']}"
+
+
+def _buckets(n_runs: int, n_series: int) -> int:
+    budget = min(PAGE_BUDGET_MAX, max(PAGE_BUDGET_MIN, RUN_PAGES_BUDGET / max(n_runs, 1)))
+    return int(min(2000, max(100, budget / (max(n_series, 1) * 2 * 10.7))))
+
+
+def _trace_columns(cols, prefix: str) -> list[str]:
+    return [c for c in cols if c.startswith(prefix)]
+
+
+def _has_values(tr: pd.DataFrame, cols: list[str]) -> bool:
+    return bool(cols) and bool(np.isfinite(tr[cols].to_numpy(float)).any())
+
+
+def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
+    lam = _trace_columns(tr.columns, "lam_")
+    comp = _trace_columns(tr.columns, "comp_")
+    nq = len(_trace_columns(tr.columns, "thetadot_"))
+    show_lam = _has_values(tr, lam)
+    show_comp = _has_values(tr, comp)
+    n_series = 4 + 1 + nq + 1 + 3 + 2 + (len(lam) if show_lam else 0) \
+        + (len(comp) if show_comp else 0)
+    buckets = _buckets(n_runs, n_series)
+    limits = velocity_limits(res, run)
+    figs = [
+        ("path", F.path_figure(tr, buckets)),
+        ("pos_err", F.pos_err_figure(tr, buckets)),
+        ("velocity", F.velocity_figure(tr, buckets, limits)),
+        ("k", F.k_figure(tr, buckets)),
+    ]
+    if show_lam:
+        title = ("Network state λ" if is_network(run["solver"])
+                 else "Equality multipliers λ (QP duals)")
+        figs.append(("lambda", F.state_figure(tr, buckets, "lam_", title, "λ")))
+    if show_comp:
+        figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states",
+                                            "state")))
+    figs.append(("solve_time", F.solve_time_figure(tr, buckets)))
+    return figs, buckets, limits
+
+
+def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], dict]:
+    figs: dict[str, dict] = {}
+    sections = []
+    penalty = _penalty(res)
+    for suite in sorted(set(res.runs.get("suite", [])) | set(res.snaps.get("suite", []))):
+        runs = res.runs[res.runs["suite"] == suite] if len(res.runs) else res.runs
+        snaps = res.snaps[res.snaps["suite"] == suite] if len(res.snaps) else res.snaps
+        slug = _slug(suite)
+        noise_figs = []
+        if len(runs):
+            solvers = solver_order(res, suite, runs["solver"])
+            for (robot, path), g in sorted(runs.groupby(["robot", "path"], sort=True)):
+                fid = f"noise-{slug}-{_slug(robot)}-{_slug(path)}"
+                noises = noise_order(res, suite, g["noise"])
+                figs[fid] = F.noise_figure(g, noises, solvers, colors,
+                                           f"Noise robustness — {robot}, path {path}")
+                noise_figs.append(fid)
+        acc_fig = None
+        if len(snaps):
+            fid = f"accuracy-{slug}"
+            figs[fid] = F.accuracy_figure(snaps, solver_order(res, suite, snaps["solver"]),
+                                          colors, "Snapshots: solve time vs accuracy")
+            acc_fig = fid
+        sections.append({
+            "name": suite,
+            "slug": slug,
+            "summary": summary_rows(res, suite) if len(runs) else [],
+            "noise_figs": noise_figs,
+            "acc_fig": acc_fig,
+            "sgm": sgm_rows(res, suite, penalty[suite]) if len(snaps) else [],
+            "penalty": penalty[suite],
+            "n_instances": int(snaps["instance_id"].nunique()) if len(snaps) else 0,
+        })
+    return sections, figs
+
+
+def _penalty(res: Results) -> dict[str, float]:
+    """Time charged to a failed snapshot solve: the profile's time limit [s]."""
+    out = {}
+    names = set(res.runs.get("suite", [])) | set(res.snaps.get("suite", []))
+    for suite in names:
+        profs = set()
+        for df in (res.runs, res.snaps):
+            if len(df) and "profile" in df.columns:
+                profs |= set(df.loc[df["suite"] == suite, "profile"]) - {""}
+        limit = None
+        for p in sorted(profs):
+            try:
+                from ..profiles import load_profile
+
+                tl = load_profile(p).time_limit_s
+            except Exception:  # noqa: BLE001
+                tl = None
+            if tl is not None:
+                limit = tl if limit is None else max(limit, tl)
+        out[suite] = float(limit) if limit is not None else DEFAULT_PENALTY_S
+    return out
+
+
+def _slug(text: str) -> str:
+    s = "".join(c if c.isalnum() else "-" for c in str(text).lower()).strip("-")
+    return s or hashlib.sha1(str(text).encode()).hexdigest()[:8]
+
+
+def _what_was_run(res: Results) -> list[dict]:
+    out = []
+    runs, snaps = res.runs, res.snaps
+    for suite in sorted(set(runs.get("suite", [])) | set(snaps.get("suite", []))):
+        r = runs[runs["suite"] == suite] if len(runs) else runs
+        s = snaps[snaps["suite"] == suite] if len(snaps) else snaps
+        parsed = res.suites.get(suite)
+        noise = []
+        for n in noise_order(res, suite, r["noise"] if len(r) else []):
+            ch = sorted(set(r.loc[r["noise"] == n, "channel"]) - {""})
+            vl = ""
+            if parsed is not None:
+                vals = sorted({c.velocity_limit for c in parsed.runs
+                               if c.noise.name == n and c.velocity_limit is not None},
+                              key=str)
+                vl = ", ".join(f"±{v:g} rad/s" if isinstance(v, float) else str(v)
+                               for v in vals)
+            noise.append({"name": n, "channels": ", ".join(ch), "limit": vl})
+        solvers = solver_order(res, suite, list(r["solver"] if len(r) else [])
+                               + list(s["solver"] if len(s) else []))
+        out.append({
+            "name": suite,
+            "digest": res.meta.get("suites", {}).get(suite, ""),
+            "description": parsed.description if parsed is not None else "",
+            "robots": sorted(set(r["robot"])) if len(r) else [],
+            "paths": sorted(set(r["path"])) if len(r) else [],
+            "noise": noise,
+            "solvers": solvers,
+            "profiles": sorted((set(r["profile"]) if len(r) else set())
+                               | (set(s["profile"]) if len(s) else set())),
+            "seeds": sorted(set(r["seed"]), key=lambda x: (len(x), x)) if len(r) else [],
+            "n_runs": len(r),
+            "n_snap": len(s),
+            "n_instances": int(s["instance_id"].nunique()) if len(s) else 0,
+            "modes": sorted(set(s["mode"])) if len(s) else [],
+        })
+    return out
+
+
+def _run_rows(res: Results) -> list[dict]:
+    rows = []
+    for _, run in res.runs.iterrows():
+        rows.append({
+            "run_id": run["run_id"],
+            "cols": [run[k] for k in ("suite", "robot", "path", "noise", "channel", "seed",
+                                      "solver", "profile")],
+            "status": run["status"],
+            "metrics": [(run.get(c), c) for c in RUN_TABLE_METRICS],
+            "has_page": True,
+        })
+    return rows
+
+
+RUN_TABLE_METRICS = ("task_time_s", "k_opt_mean", "k_opt_min", "pos_err_max_m",
+                     "vel_violation_max", "eq_residual_max", "solve_time_median_s", "failures")
+
+
+def build_report(root: Path | str) -> Path:
+    """Write ``index.html``, ``pages/<run_id>.html`` and the assets; return index.html."""
+    root = Path(root)
+    res = load_results(root)
+    env = _env()
+    _write_assets(root)
+    all_solvers = list(res.runs.get("solver", [])) + list(res.snaps.get("solver", []))
+    colors = F.colors_for(all_solvers)
+    sections, index_figs = _suite_sections(res, colors)
+    meta = res.meta
+    versions = sorted((k, v) for k, v in meta.get("versions", {}).items())
+    headers = [{"col": col, "unit": unit(col) if col != "completed" else "",
+                "agg": AGG_TEXT[how], "better": better,
+                "meaning": COLUMN_DOC.get(col, ("", "runs with status completed"))[1]}
+               for col, how, better in SUMMARY_SPEC]
+    files = [f for f in ("runs.csv", "snapshots.csv", "columns.csv", "meta.json")
+             if (root / f).is_file()]
+    index = env.get_template("index.html").render(
+        title="toknet-bench report",
+        prefix="",
+        meta=meta,
+        versions=versions,
+        suites=_what_was_run(res),
+        sections=sections,
+        headers=headers,
+        runs=_run_rows(res),
+        run_metrics=[(c, unit(c)) for c in RUN_TABLE_METRICS],
+        files=files,
+        shift=SGM_SHIFT_S,
+        log_floor=F.LOG_FLOOR,
+        figs_json=_figs_json(_clean_nan(index_figs)),
+    )
+    _write_if_changed(root / "index.html", index.encode())
+
+    pages = root / "pages"
+    pages.mkdir(exist_ok=True)
+    ids = list(res.runs["run_id"]) if len(res.runs) else []
+    run_tpl = env.get_template("run.html")
+    for i, (_, run) in enumerate(res.runs.iterrows()):
+        trace_path = root / "traces" / f"{run['run_id']}.parquet"
+        figs, buckets, limits, n_steps = [], None, None, 0
+        if trace_path.is_file():
+            tr = pd.read_parquet(trace_path)
+            n_steps = len(tr)
+            if n_steps:
+                figs, buckets, limits = _run_figures(res, run, tr, len(ids))
+        metrics = []
+        for col in [c for c in RUN_COLUMNS if c in run.index] + sorted(
+                c for c in run.index if c not in RUN_COLUMNS):
+            u, meaning = COLUMN_DOC.get(col, ("", ""))
+            metrics.append({"col": col, "value": _value_text(col, run[col]), "unit": u,
+                            "meaning": meaning})
+        html = run_tpl.render(
+            title=f"run {run['run_id']} — {run['solver']}",
+            prefix="../",
+            run=run,
+            label=_run_label(run),
+            metrics=metrics,
+            fig_ids=[f for f, _ in figs],
+            figs_json=_figs_json(_clean_nan(dict(figs))),
+            buckets=buckets,
+            n_steps=n_steps,
+            limits=None if limits is None else ", ".join(f"{v:g}" for v in limits),
+            prev_id=ids[i - 1] if i > 0 else None,
+            next_id=ids[i + 1] if i + 1 < len(ids) else None,
+            meta=meta,
+        )
+        _write_if_changed(pages / f"{run['run_id']}.html", html.encode())
+    keep = {f"{r}.html" for r in ids}
+    for old in pages.glob("*.html"):  # pages of runs no longer in runs.csv
+        if old.name not in keep:
+            old.unlink()
+    return root / "index.html"

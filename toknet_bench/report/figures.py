@@ -1,0 +1,276 @@
+"""Plotly figure specifications as plain dicts (rendered in the page by plotly.js).
+
+Arrays are shipped as plotly.js typed-array specs (``{"dtype": "f4", "bdata": base64}``):
+float32 is ample for plotting and keeps pages small. Only SVG trace types are used (no
+WebGL), so pages render in headless browsers without a GPU.
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+
+import numpy as np
+import pandas as pd
+
+from .downsample import minmax_indices
+
+PALETTE = (
+    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+    "#bcbd22", "#17becf", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd",
+    "#e6550d", "#31a354", "#756bb1", "#636363",
+)
+#: Values below this are drawn at it on log axes (zeros would vanish).
+LOG_FLOOR = 1e-16
+
+
+def arr(values) -> dict:
+    """A float32 typed-array spec for plotly.js."""
+    a = np.ascontiguousarray(np.asarray(values, dtype=np.float32))
+    return {"dtype": "f4", "bdata": base64.b64encode(a.tobytes()).decode("ascii")}
+
+
+def colors_for(solvers) -> dict[str, str]:
+    return {s: PALETTE[i % len(PALETTE)] for i, s in enumerate(sorted(set(solvers)))}
+
+
+def _axis(title: str, log: bool = False, **kw) -> dict:
+    ax = {"title": {"text": title}, "zeroline": False, "gridcolor": "#e5e5e5",
+          "linecolor": "#888", "showline": True, "ticks": "outside", "exponentformat": "power"}
+    if log:
+        ax["type"] = "log"
+    ax.update(kw)
+    return ax
+
+
+def layout(title: str, height: int = 340, **kw) -> dict:
+    lay = {
+        "title": {"text": title, "x": 0.01, "xanchor": "left", "font": {"size": 15}},
+        "height": height,
+        "margin": {"l": 70, "r": 20, "t": 70, "b": 50},
+        "paper_bgcolor": "#fff",
+        "plot_bgcolor": "#fff",
+        "font": {"family": "system-ui, sans-serif", "size": 12},
+        "legend": {"orientation": "h", "x": 0, "y": 1.0, "yanchor": "bottom"},
+        "hovermode": "closest",
+    }
+    lay.update(kw)
+    return lay
+
+
+def figure(data: list, lay: dict) -> dict:
+    return {"data": data, "layout": lay}
+
+
+def floor_log(values) -> np.ndarray:
+    v = np.abs(np.asarray(values, dtype=float))
+    return np.where(np.isfinite(v), np.maximum(v, LOG_FLOOR), np.nan)
+
+
+# -- per-run figures ---------------------------------------------------------------------------
+
+def _line(t, y, buckets: int, name: str, **style) -> dict:
+    idx = minmax_indices(y, buckets)
+    tr = {"type": "scatter", "mode": "lines", "name": name, "x": arr(np.asarray(t)[idx]),
+          "y": arr(np.asarray(y)[idx])}
+    tr.update(style)
+    return tr
+
+
+def path_figure(tr: pd.DataFrame, buckets: int) -> dict:
+    """Desired vs actual end-effector path in the two axes the desired path spans most."""
+    rd = tr[["rd_x", "rd_y", "rd_z"]].to_numpy(float)
+    r = tr[["r_x", "r_y", "r_z"]].to_numpy(float)
+    span = np.nanmax(rd, axis=0) - np.nanmin(rd, axis=0)
+    span = np.where(np.isfinite(span), span, -1)
+    a, b = sorted(np.argsort(-span, kind="stable")[:2])
+    names = "xyz"
+    idx = np.unique(np.concatenate([
+        minmax_indices(r[:, a], buckets), minmax_indices(r[:, b], buckets),
+        minmax_indices(tr["pos_err"].to_numpy(float), buckets),
+        np.linspace(0, len(tr) - 1, min(len(tr), buckets)).astype(int),
+    ]))
+    data = [
+        {"type": "scatter", "mode": "lines", "name": "desired r_d(s)", "x": arr(rd[idx, a]),
+         "y": arr(rd[idx, b]), "line": {"color": "#888", "dash": "dash", "width": 2}},
+        {"type": "scatter", "mode": "lines", "name": "actual r(θ)", "x": arr(r[idx, a]),
+         "y": arr(r[idx, b]), "line": {"color": "#1f77b4", "width": 1.5}},
+        {"type": "scatter", "mode": "markers", "name": "start", "x": [float(r[0, a])],
+         "y": [float(r[0, b])], "marker": {"color": "#2ca02c", "size": 9}},
+        {"type": "scatter", "mode": "markers", "name": "end", "x": [float(r[-1, a])],
+         "y": [float(r[-1, b])], "marker": {"color": "#d62728", "size": 9, "symbol": "x"}},
+    ]
+    lay = layout("End-effector path: desired vs actual", height=420,
+                 xaxis=_axis(f"{names[a]} [m]"),
+                 yaxis=_axis(f"{names[b]} [m]", scaleanchor="x", scaleratio=1))
+    return figure(data, lay)
+
+
+def pos_err_figure(tr: pd.DataFrame, buckets: int) -> dict:
+    t = tr["t"].to_numpy(float)
+    data = [_line(t, floor_log(tr["pos_err"]), buckets, "‖r_d(s) − r(θ)‖",
+                  line={"color": "#d62728", "width": 1.2})]
+    return figure(data, layout("Position error", xaxis=_axis("t [s]"),
+                               yaxis=_axis("position error [m] (log)", log=True),
+                               showlegend=False))
+
+
+def velocity_figure(tr: pd.DataFrame, buckets: int, limits: np.ndarray | None) -> dict:
+    t = tr["t"].to_numpy(float)
+    cols = sorted((c for c in tr.columns if c.startswith("thetadot_")),
+                  key=lambda c: int(c.split("_")[1]))
+    data = []
+    for i, c in enumerate(cols):
+        data.append(_line(t, tr[c].to_numpy(float), buckets, f"θ̇{_sub(c.split('_')[1])}",
+                          line={"color": PALETTE[i % len(PALETTE)], "width": 1}))
+    if cols:
+        env = np.nanmax(np.abs(tr[cols].to_numpy(float)), axis=1)
+        data.append(_line(t, env, buckets, "max |θ̇ᵢ|", line={"color": "#444", "width": 1,
+                                                              "dash": "dot"}))
+    title = "Joint velocities"
+    if limits is not None and len(limits):
+        t0, t1 = float(t[0]), float(t[-1])
+        uniq = np.unique(np.round(np.asarray(limits, float), 12))
+        for j, v in enumerate(uniq):
+            for sign in (1, -1):
+                data.append({"type": "scatter", "mode": "lines",
+                             "name": "limit ±θ̇⁺" if (j == 0 and sign == 1) else "",
+                             "showlegend": bool(j == 0 and sign == 1),
+                             "legendgroup": "limits", "x": [t0, t1],
+                             "y": [sign * float(v), sign * float(v)],
+                             "line": {"color": "#000", "width": 1.5, "dash": "dash"},
+                             "hoverinfo": "y"})
+        title += " with their limits"
+    else:
+        title += " (limits not recorded for this run: max |θ̇ᵢ| envelope shown)"
+    return figure(data, layout(title, height=380, xaxis=_axis("t [s]"),
+                               yaxis=_axis("θ̇ [rad/s]")))
+
+
+def k_figure(tr: pd.DataFrame, buckets: int) -> dict:
+    t = tr["t"].to_numpy(float)
+    data = [
+        _line(t, tr["k_star"].to_numpy(float), buckets, "k* (exact LP optimum)",
+              line={"color": "#000", "width": 2, "dash": "dash"}),
+        _line(t, tr["k"].to_numpy(float), buckets, "k applied",
+              line={"color": "#1f77b4", "width": 1.2}),
+    ]
+    if "k_cmd" in tr.columns:
+        data.append(_line(t, tr["k_cmd"].to_numpy(float), buckets, "k commanded",
+                          line={"color": "#ff7f0e", "width": 1}, visible="legendonly"))
+    return figure(data, layout("Speed factor k with k* overlaid", xaxis=_axis("t [s]"),
+                               yaxis=_axis("k [-]")))
+
+
+def state_figure(tr: pd.DataFrame, buckets: int, prefix: str, title: str, label: str) -> dict:
+    t = tr["t"].to_numpy(float)
+    cols = sorted((c for c in tr.columns if c.startswith(prefix)),
+                  key=lambda c: (len(c), c))
+    data = [_line(t, tr[c].to_numpy(float), buckets, c,
+                  line={"color": PALETTE[i % len(PALETTE)], "width": 1})
+            for i, c in enumerate(cols)]
+    return figure(data, layout(title, xaxis=_axis("t [s]"), yaxis=_axis(label)))
+
+
+def solve_time_figure(tr: pd.DataFrame, buckets: int) -> dict:
+    t = tr["t"].to_numpy(float)
+    data = [_line(t, floor_log(tr["solve_time_s"]), buckets, "solve time",
+                  line={"color": "#9467bd", "width": 1})]
+    if "build_time_s" in tr.columns and np.nanmax(np.abs(tr["build_time_s"].to_numpy(float)),
+                                                  initial=0) > 0:
+        data.append(_line(t, floor_log(tr["build_time_s"]), buckets, "build time",
+                          line={"color": "#8c564b", "width": 1}))
+    if "ok" in tr.columns:
+        bad = ~tr["ok"].to_numpy(bool)
+        if bad.any():
+            y = floor_log(tr["solve_time_s"])[bad]
+            data.append({"type": "scatter", "mode": "markers", "name": "failed solve",
+                         "x": arr(t[bad][:2000]), "y": arr(y[:2000]),
+                         "marker": {"color": "#d62728", "size": 6, "symbol": "x"}})
+    return figure(data, layout("Solver time per control step", xaxis=_axis("t [s]"),
+                               yaxis=_axis("time [s] (log)", log=True)))
+
+
+def _sub(digits: str) -> str:
+    return digits.translate(str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉"))
+
+
+# -- index figures -----------------------------------------------------------------------------
+
+def noise_figure(runs: pd.DataFrame, noises: list[str], solvers: list[str],
+                 colors: dict[str, str], title: str) -> dict:
+    """Position error and task time against the noise case, one line per solver.
+
+    Each point is the median over the runs of that (solver, noise case) (seeds, channels)."""
+    labels = []
+    for n in noises:
+        ch = sorted(set(runs.loc[runs["noise"] == n, "channel"]) - {""})
+        labels.append(f"{n} ({'/'.join(ch)})" if ch and n != "none" else n)
+    data = []
+    for s in solvers:
+        g = runs[runs["solver"] == s]
+        err, tt = [], []
+        for n in noises:
+            h = g[g["noise"] == n]
+            e = pd.to_numeric(h["pos_err_max_m"], errors="coerce").dropna()
+            t = pd.to_numeric(h.loc[h["status"] == "completed", "task_time_s"],
+                              errors="coerce").dropna()
+            err.append(float(max(np.median(e), LOG_FLOOR)) if len(e) else None)
+            tt.append(float(np.median(t)) if len(t) else None)
+        style = {"color": colors[s]}
+        data.append({"type": "scatter", "mode": "lines+markers", "name": s, "x": labels,
+                     "y": err, "line": style, "marker": style, "legendgroup": s,
+                     "xaxis": "x", "yaxis": "y"})
+        data.append({"type": "scatter", "mode": "lines+markers", "name": s, "x": labels,
+                     "y": tt, "line": style, "marker": style, "legendgroup": s,
+                     "showlegend": False, "xaxis": "x2", "yaxis": "y2"})
+    lay = layout(title, height=400,
+                 xaxis=_axis("noise case", domain=[0, 0.46], type="category"),
+                 yaxis=_axis("max position error [m] (log)", log=True),
+                 xaxis2=_axis("noise case", domain=[0.56, 1], type="category"),
+                 yaxis2=_axis("task time [s] (completed runs)", anchor="x2"),
+                 margin={"l": 70, "r": 20, "t": 90, "b": 60})
+    return figure(data, lay)
+
+
+def accuracy_figure(snaps: pd.DataFrame, solvers: list[str], colors: dict[str, str],
+                    title: str) -> dict:
+    """Snapshot solve time against |k_gap| and primal residual, per solver (log axes)."""
+    symbols = {"cold": "circle", "warm": "triangle-up"}
+    data = []
+    for s in solvers:
+        for mode in sorted(set(snaps["mode"])):
+            g = snaps[(snaps["solver"] == s) & (snaps["mode"] == mode)]
+            if not len(g):
+                continue
+            t = floor_log(pd.to_numeric(g["solve_time_s"], errors="coerce"))
+            gap = floor_log(pd.to_numeric(g["k_gap"], errors="coerce"))
+            res = floor_log(pd.to_numeric(g["primal_residual"], errors="coerce"))
+            ok = g["success"].to_numpy(bool)
+            marker = {"color": colors[s], "size": 7, "symbol": symbols.get(mode, "square"),
+                      "opacity": 0.75, "line": {"width": 0}}
+            text = [f"{i} · {'ok' if o else 'fail'}"
+                    for i, o in zip(g["instance_id"], ok, strict=True)]
+            common = {"type": "scatter", "mode": "markers", "marker": marker,
+                      "legendgroup": f"{s}-{mode}", "text": text,
+                      "hovertemplate": "%{text}<br>t=%{x:.3g} s<br>%{y:.3g}<extra>"
+                                       f"{s} ({mode})</extra>"}
+            data.append({**common, "name": f"{s} ({mode})", "x": arr(t), "y": arr(gap),
+                         "xaxis": "x", "yaxis": "y"})
+            data.append({**common, "name": f"{s} ({mode})", "x": arr(t), "y": arr(res),
+                         "showlegend": False, "xaxis": "x2", "yaxis": "y2"})
+    lay = layout(title, height=440,
+                 xaxis=_axis("solve time [s] (log)", log=True, domain=[0, 0.46]),
+                 yaxis=_axis("|k_gap| = |k* − k| / k* (log)", log=True),
+                 xaxis2=_axis("solve time [s] (log)", log=True, domain=[0.56, 1]),
+                 yaxis2=_axis("primal residual (log)", log=True, anchor="x2"),
+                 margin={"l": 70, "r": 20, "t": 110, "b": 60})
+    return figure(data, lay)
+
+
+def finite(v) -> float | None:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
