@@ -66,6 +66,29 @@ def phi_scalar(t: float, bias: float, amp: np.ndarray, om: np.ndarray, ph: np.nd
 
 
 @njit(inline="always", **_OPTS)
+def _phi_init(t, om, ph, h, sn, cs, ch, sh):
+    """sin/cos of every harmonic's phase at t, and of its half-step rotation ωh/2."""
+    for i in range(om.shape[0]):
+        th = om[i] * t + ph[i]
+        sn[i] = math.sin(th)
+        cs[i] = math.cos(th)
+        ch[i] = math.cos(0.5 * om[i] * h)
+        sh[i] = math.sin(0.5 * om[i] * h)
+
+
+@njit(inline="always", **_OPTS)
+def _phi_rotate(bias, amp, sn, cs, ch, sh):
+    """Advance every phase by ωh/2 (exact angle addition) and return φ at the new time."""
+    s = bias
+    for i in range(amp.shape[0]):
+        a = sn[i] * ch[i] + cs[i] * sh[i]
+        cs[i] = cs[i] * ch[i] - sn[i] * sh[i]
+        sn[i] = a
+        s += amp[i] * a
+    return s
+
+
+@njit(inline="always", **_OPTS)
 def _base_rnn(M, v, g0, lb, ub, rho, ie, x, dx, N, m, y):
     """ξ of eq. (9) into dx[:N], λ̇ into dx[N:N+m]."""
     if m == 3:
@@ -233,12 +256,17 @@ def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, 
     half = 0.5 * h
     sixth = h / 6.0
     noisy = nz_amp.shape[0] > 0 or nz_bias != 0.0
+    q = nz_amp.shape[0]
+    sn = np.empty(q)
+    cs = np.empty(q)
+    ch = np.empty(q)
+    sh = np.empty(q)
+    _phi_init(t0, nz_om, nz_ph, h, sn, cs, ch, sh)
     phi_a = phi_scalar(t0, nz_bias, nz_amp, nz_om, nz_ph) if noisy else 0.0
     for step in range(nsteps):
-        t = t0 + step * h
         if noisy:
-            phi_b = phi_scalar(t + half, nz_bias, nz_amp, nz_om, nz_ph)
-            phi_c = phi_scalar(t + h, nz_bias, nz_amp, nz_om, nz_ph)
+            phi_b = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
+            phi_c = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
         else:
             phi_b = 0.0
             phi_c = 0.0
@@ -352,14 +380,21 @@ def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om
     half = 0.5 * h
     sixth = h / 6.0
     noisy = nz_amp.shape[0] > 0 or nz_bias != 0.0
+    # harmonics by exact rotation (angle addition) from phases computed once per call:
+    # 2 rotations per step instead of 2p sin() calls; drift ~1e-16 per step, reset per call
+    q = nz_amp.shape[0]
+    sn = np.empty(q)
+    cs = np.empty(q)
+    ch = np.empty(q)
+    sh = np.empty(q)
+    _phi_init(t0, nz_om, nz_ph, h, sn, cs, ch, sh)
     pa = phi_scalar(t0, nz_bias, nz_amp, nz_om, nz_ph) if noisy else 0.0
     pb = 0.0
     pc = 0.0
-    for step in range(nsteps):
+    for _step in range(nsteps):
         if noisy:
-            t = t0 + step * h
-            pb = phi_scalar(t + half, nz_bias, nz_amp, nz_om, nz_ph)
-            pc = phi_scalar(t + h, nz_bias, nz_amp, nz_om, nz_ph)
+            pb = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
+            pc = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
         _xi_rnn3(M, v, g0, lb, ub, rho, ie, x, k1, N)
         if om2c is not None:
             _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pa, x, k1)

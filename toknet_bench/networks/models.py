@@ -90,8 +90,26 @@ def _positive(name: str, value: float | None) -> float | None:
     return v
 
 
+_NOISE_CACHE: dict[tuple[int, int, int], tuple] = {}
+
+
 def _noise_arrays(noise: HarmonicNoise | None, size: int, full: int):
-    """(bias, amp, ω, phase, weights) arrays for the kernel; ``full`` = len of [θ̇; k]."""
+    """(bias, amp, ω, phase, weights) arrays for the kernel; ``full`` = len of [θ̇; k].
+
+    Cached per noise object (HarmonicNoise is frozen): one control period costs µs.
+    """
+    key = (id(noise), size, full)
+    hit = _NOISE_CACHE.get(key)
+    if hit is not None and hit[0] is noise:
+        return hit[1]
+    out = _noise_arrays_uncached(noise, size, full)
+    if len(_NOISE_CACHE) > 64:
+        _NOISE_CACHE.clear()
+    _NOISE_CACHE[key] = (noise, out)
+    return out
+
+
+def _noise_arrays_uncached(noise: HarmonicNoise | None, size: int, full: int):
     if noise is None or noise.is_zero:
         return 0.0, _EMPTY, _EMPTY, _EMPTY, np.zeros(size)
     if noise.weights is not None and len(noise.weights) == full and size == full - 1:

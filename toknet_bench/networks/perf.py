@@ -8,6 +8,7 @@ are cached on disk with ``cache=True``, so later processes only load them).
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -24,12 +25,13 @@ def _arm_like_qp(seed: int = 1) -> KinematicQP:
 
 
 def _kernel_rate(net, qp, noise, seconds: float) -> float:
-    """Fine steps/s of one long kernel call (no per-period overhead)."""
+    """Fine steps/s of one long kernel call (no per-period overhead), best of 5 repeats (the
+    machine may be shared: best-of is the usual throughput estimate)."""
     h = net.step_size(qp, noise)
     net._run(qp, 0.0, h, 10, noise, 0, 0.0)  # warm-up / compile or cache load
-    nsteps = max(1000, int(seconds / h))
+    nsteps = max(1000, int(seconds / h / 5))
     best = math.inf
-    for _ in range(3):
+    for _ in range(5):
         t = time.perf_counter()
         net._run(qp, 0.0, h, nsteps, noise, 0, 0.0)
         best = min(best, time.perf_counter() - t)
@@ -55,7 +57,9 @@ def network_perf(quick: bool = False) -> dict:
     the per-period Python overhead), ``advance_overhead_us`` (per-call overhead of
     ``advance`` beyond the kernel), ``rnn_nt_level3_12s_wall_s`` (wall time of a 12 s rnn-nt
     segment at ``level3`` noise with 1-ms control periods on a frozen QP),
-    ``rnn_nt_level3_fine_step_s`` (its fine step), ``lag_level3_12s_wall_s``.
+    ``rnn_nt_level3_fine_step_s`` (its fine step), ``lag_level3_12s_wall_s`` (the exact lag
+    of discrete solvers under the same noise), ``load_average_1min`` (context: other load on
+    the machine slows every figure).
     ``quick=True`` shortens the long measurements (for tests).
     """
     qp = _arm_like_qp()
@@ -94,6 +98,7 @@ def network_perf(quick: bool = False) -> dict:
     wall, _ = _rollout(lag, qp, lv3, seg, target=target)
     out["lag_level3_12s_wall_s"] = wall * 12.0 / seg
     out["quick"] = quick
+    out["load_average_1min"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     return out
 
 
