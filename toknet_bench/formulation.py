@@ -107,11 +107,8 @@ class KinematicQP:
         """Build without validation, for the control loop's hot path (float arrays of the
         right shapes, checked once by the caller)."""
         qp = object.__new__(cls)
-        for name, value in (
-            ("J", J), ("rdot_d", rdot_d), ("lower", lower), ("upper", upper), ("b", b),
-            ("k_max", k_max), ("rho", rho), ("pos_error", pos_error),
-        ):
-            object.__setattr__(qp, name, value)
+        qp.__dict__.update(J=J, rdot_d=rdot_d, lower=lower, upper=upper, b=b, k_max=k_max,
+                           rho=rho, pos_error=pos_error)  # bypasses the frozen __setattr__
         return qp
 
     @property

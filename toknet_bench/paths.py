@@ -7,6 +7,7 @@ start point (the robot's start end-effector position) in a plane given by two ax
 
 from __future__ import annotations
 
+import bisect
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
@@ -105,6 +106,9 @@ class Circle(Path):
         self.center = self.start - self.radius * self.u
 
     def position(self, s: float | np.ndarray) -> np.ndarray:
+        if isinstance(s, float | int):  # scalar fast path (the control loop's call)
+            phi = 2 * math.pi * min(max(s, 0.0), self.S) / self.S
+            return self.center + self.radius * (math.cos(phi) * self.u + math.sin(phi) * self.v)
         phi = 2 * math.pi * np.clip(s, 0.0, self.S) / self.S
         c, sn = np.cos(phi), np.sin(phi)
         return self.center + self.radius * (
@@ -112,6 +116,12 @@ class Circle(Path):
         )
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
+        if isinstance(s, float | int):
+            if not 0.0 <= s < self.S:
+                return np.zeros(3)
+            phi = 2 * math.pi * s / self.S
+            w = 2 * math.pi * self.radius / self.S
+            return (-w * math.sin(phi)) * self.u + (w * math.cos(phi)) * self.v
         s_arr = np.asarray(s, dtype=float)
         phi = 2 * math.pi * np.clip(s_arr, 0.0, self.S) / self.S
         w = 2 * math.pi * self.radius / self.S * ((s_arr >= 0) & (s_arr < self.S))
@@ -138,6 +148,7 @@ class Polyline(Path):
         self.waypoints = pts
         self._cum = np.concatenate([[0.0], np.cumsum(seg)]) / seg.sum() * self.S  # s at waypoints
         self._vel = np.diff(pts, axis=0) / np.diff(self._cum)[:, None]
+        self._cum_list = [float(x) for x in self._cum]
 
     def corners(self) -> np.ndarray:
         return self._cum[1:-1].copy()
@@ -146,11 +157,20 @@ class Polyline(Path):
         return np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._vel) - 1)
 
     def position(self, s: float | np.ndarray) -> np.ndarray:
+        if isinstance(s, float | int):  # scalar fast path (the control loop's call)
+            sc = min(max(s, 0.0), self.S)
+            i = min(max(bisect.bisect_right(self._cum_list, sc) - 1, 0), len(self._vel) - 1)
+            return self.waypoints[i] + (sc - self._cum_list[i]) * self._vel[i]
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.S)
         i = self._segment(s)
         return self.waypoints[i] + (s - self._cum[i])[..., None] * self._vel[i]
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
+        if isinstance(s, float | int):
+            if not 0.0 <= s < self.S:
+                return np.zeros(3)
+            i = min(max(bisect.bisect_right(self._cum_list, s) - 1, 0), len(self._vel) - 1)
+            return self._vel[i].copy()
         s = np.asarray(s, dtype=float)
         inside = ((s >= 0) & (s < self.S))[..., None]
         return self._vel[self._segment(s)] * inside

@@ -17,6 +17,7 @@ from functools import cache
 
 import daqp
 import highspy
+import numba
 import numpy as np
 
 from .errors import ToknetError
@@ -80,6 +81,74 @@ def _trivial(qp: KinematicQP, method: str, t0: float) -> ReferenceSolution | Non
     return ReferenceSolution(k, None, status, method, sol.message, time.perf_counter() - t0)
 
 
+@numba.njit(cache=True)
+def _purify(U, lb, ub, b, w, tol, feas_tol):  # pragma: no cover - compiled
+    """Compiled core of :func:`_polish_vertex`; returns (vertex, ok)."""
+    m, N = U.shape
+    v = np.minimum(np.maximum(w.copy(), lb), ub)
+    fixed = np.zeros(N, dtype=np.bool_)
+    for i in range(N):
+        if v[i] - lb[i] <= tol * max(1.0, abs(lb[i])):
+            v[i] = lb[i]
+            fixed[i] = True
+        elif np.isfinite(ub[i]) and ub[i] - v[i] <= tol * max(1.0, abs(ub[i])):
+            v[i] = ub[i]
+            fixed[i] = True
+    for _ in range(N):
+        free = np.flatnonzero(~fixed)
+        nf = free.size
+        if nf <= m:
+            break
+        sub = np.ascontiguousarray(U[:, free])
+        full = np.zeros((nf, nf))  # pad to square so the SVD yields the whole null space
+        full[:m, :] = sub
+        d = np.linalg.svd(full)[2][nf - 1]
+        if free[nf - 1] == N - 1 and d[nf - 1] < 0:  # never decrease k
+            d = -d
+        best, j = np.inf, -1
+        for jj in range(nf):
+            i = free[jj]
+            if d[jj] > 1e-14:
+                room = (ub[i] - v[i]) / d[jj]
+            elif d[jj] < -1e-14:
+                room = (lb[i] - v[i]) / d[jj]
+            else:
+                continue
+            if room < best:
+                best, j = room, jj
+        if j < 0 or not np.isfinite(best):
+            return w, False
+        for jj in range(nf):
+            v[free[jj]] += best * d[jj]
+        i = free[j]
+        v[i] = ub[i] if d[j] > 0 else lb[i]
+        fixed[i] = True
+    free = np.flatnonzero(~fixed)
+    if free.size != m:
+        return w, False
+    fx = np.flatnonzero(fixed)
+    cols = np.ascontiguousarray(U[:, free])
+    rhs = b - np.ascontiguousarray(U[:, fx]) @ v[fx]
+    if abs(np.linalg.det(cols)) < 1e-14:
+        return w, False
+    v[free] = np.linalg.solve(cols, rhs)
+    c = np.zeros(N)
+    c[N - 1] = -1.0  # minimize −k
+    y = np.linalg.solve(np.ascontiguousarray(cols.T), c[free])
+    reduced = c - U.T @ y
+    for i in range(N):
+        if fixed[i]:
+            if v[i] <= lb[i] and reduced[i] < -tol:
+                return w, False
+            if v[i] >= ub[i] and reduced[i] > tol:
+                return w, False
+        if v[i] < lb[i] - feas_tol or v[i] > ub[i] + feas_tol:
+            return w, False
+    if v[N - 1] < w[N - 1]:
+        return w, False
+    return np.minimum(np.maximum(v, lb), ub), True
+
+
 def _polish_vertex(qp: KinematicQP, w: np.ndarray) -> np.ndarray:
     """Move an LP solution to an optimal vertex (purification, as in a crossover step).
 
@@ -89,46 +158,9 @@ def _polish_vertex(qp: KinematicQP, w: np.ndarray) -> np.ndarray:
     solve the m equalities for the free variables exactly. The vertex is kept only if it is
     feasible and its reduced costs certify optimality; otherwise ``w`` is returned unchanged.
     """
-    U, lb, ub, m = qp.upsilon, qp.lb, qp.ub, qp.m
-    last = len(w) - 1
-    tol = 1e-9
-    v = np.minimum(np.maximum(w, lb), ub)
-    at_lb = v - lb <= tol * np.maximum(1.0, np.abs(lb))
-    at_ub = np.isfinite(ub) & (ub - v <= tol * np.maximum(1.0, np.abs(ub)))
-    v[at_lb] = lb[at_lb]
-    v[at_ub] = ub[at_ub]
-    fixed = at_lb | at_ub
-    free = np.flatnonzero(~fixed)
-    while len(free) > m:
-        d = np.linalg.svd(U[:, free])[2][-1]  # a null-space direction of the free columns
-        if free[-1] == last and d[-1] < 0:  # never decrease k
-            d = -d
-        room = np.full(len(free), np.inf)
-        pos, neg = d > 1e-14, d < -1e-14
-        room[pos] = (ub[free][pos] - v[free][pos]) / d[pos]
-        room[neg] = (lb[free][neg] - v[free][neg]) / d[neg]
-        j = int(np.argmin(room))
-        if not np.isfinite(room[j]):
-            return w
-        v[free] += room[j] * d
-        i = free[j]
-        v[i] = ub[i] if d[j] > 0 else lb[i]
-        fixed[i] = True
-        free = np.flatnonzero(~fixed)
-    if len(free) != m:
-        return w
-    cols = U[:, free]
-    try:
-        v[free] = np.linalg.solve(cols, qp.b - U[:, fixed] @ v[fixed])
-        y = np.linalg.solve(cols.T, -qp.chi[free])  # duals of the equalities (minimize −k)
-    except np.linalg.LinAlgError:
-        return w
-    reduced = -qp.chi - U.T @ y
-    if (reduced[fixed & (v <= lb)] < -tol).any() or (reduced[fixed & (v >= ub)] > tol).any():
-        return w
-    if (v < lb - EXACT_TOL).any() or (v > ub + EXACT_TOL).any() or v[-1] < w[-1]:
-        return w
-    return np.minimum(np.maximum(v, lb), ub)
+    v, ok = _purify(np.ascontiguousarray(qp.upsilon), qp.lb, qp.ub, qp.b,
+                    np.ascontiguousarray(w, dtype=float), 1e-9, EXACT_TOL)
+    return v if ok else w
 
 
 def _solve_daqp(qp: KinematicQP) -> ReferenceSolution:

@@ -40,6 +40,7 @@ RUN_EXTRA = (
     "kstar_check_max_rel_diff",
     "harness_overhead_us_median",
     "s_final",
+    "velocity_limit",
 )
 RUN_COLUMNS = (*RUN_KEYS, *RUN_METRICS, *RUN_EXTRA)
 SNAPSHOT_COLUMNS = (
@@ -114,6 +115,7 @@ COLUMN_DOC: dict[str, tuple[str, str]] = {
     "kstar_check_max_rel_diff": ("-", "largest relative difference seen in the cross-checks"),
     "harness_overhead_us_median": ("us", "median time per step outside solver and k* reference"),
     "s_final": ("s", "path parameter at the end of the run"),
+    "velocity_limit": ("rad/s", "largest joint velocity limit of the run (symmetric ±)"),
     "instance_id": ("", "snapshot instance id (= 'name' in the qpbenchmark export)"),
     "source": ("", "instance source: rollout (exact rollout states) | random"),
     "mode": ("", "cold (solver reset per instance) | warm (warm-started from the previous)"),

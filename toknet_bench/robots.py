@@ -97,9 +97,13 @@ class Robot:
         """World-aligned end-effector Jacobian: (3, n) [m/rad], or (6, n) with angular rows."""
         return self.kinematics(q, orientation)[1]
 
-    def kinematics(self, q: np.ndarray, orientation: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Position (3,) [m] and Jacobian (3 or 6, n) in one pass (the control loop's call)."""
-        q = self._check_q(q)
+    def kinematics(
+        self, q: np.ndarray, orientation: bool = False, check: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) [m] and Jacobian (3 or 6, n) in one pass (the control loop's call;
+        ``check=False`` skips validating ``q``, for callers that guarantee a finite (n,) array)."""
+        if check:
+            q = self._check_q(q)
         J = pin.computeFrameJacobian(
             self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )
