@@ -227,6 +227,11 @@ def test_snapshot_settles(qp, converged):
     assert max(cold["primal_residual"], cold["dual_residual"]) <= 1e-6
     warm = net.snapshot(qp, tol=1e-6, start=converged)
     assert warm["settle_time_eps"] < cold["settle_time_eps"]
+    k_star = lp_solution(qp)[-1]
+    net.reset(qp.n, qp.m, np.random.default_rng(0))
+    strict = net.snapshot(qp, tol=1e-6, budget_eps=5e4, k_star=k_star)
+    assert strict["settled"] and abs(strict["k"] - k_star) <= 1e-6 * k_star
+    assert strict["settle_time_eps"] >= cold["settle_time_eps"]
     short = NETWORKS["rnn"]()
     short.reset(qp.n, qp.m, np.random.default_rng(0))
     assert short.snapshot(qp, tol=1e-12, budget_eps=10)["status"] == "budget"

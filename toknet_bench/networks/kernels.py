@@ -229,15 +229,16 @@ def residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, out):
 
 @njit(**_OPTS)
 def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, om2,
-              nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, check_every, tol,
+              nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, check_every, tol, k_ref,
               acc_int, acc_min, acc_max, res):
     """Advance ``x`` in place by up to ``nsteps`` RK4 steps of size ``h`` from time ``t0``.
 
     Accumulates into ``acc_int`` (N) the integral of w, and into ``acc_min``/``acc_max``
     (n_theta) the extremes of the first ``n_theta`` components of w over the step ends
     (callers initialize them). When ``check_every > 0`` the noise-free residuals are checked
-    every ``check_every`` steps and integration stops once max(res) ≤ tol; ``res`` (3) holds
-    the last residuals. Returns the number of steps taken (−1 if the state became non-finite).
+    every ``check_every`` steps and integration stops once max(res) ≤ tol and, when ``k_ref``
+    is not NaN, also ``|w[n_theta] − k_ref| ≤ tol·k_ref`` (the k-gap); ``res`` (3) holds the
+    last residuals. Returns the number of steps taken (−1 if the state became non-finite).
     """
     if kind == RNN and m == 3 and check_every <= 0:
         if comp:
@@ -303,7 +304,8 @@ def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, 
                 return -1
             residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
             if max(res[0], max(res[1], res[2])) <= tol:
-                return step + 1
+                if k_ref != k_ref or abs(x[n_theta] - k_ref) <= tol * k_ref:
+                    return step + 1
     if not np.all(np.isfinite(x)):
         return -1
     if check_every > 0:

@@ -328,7 +328,7 @@ class NetworkSolver:
             h = min(h, KAPPA / self.gains.fastest_mode)
         return h
 
-    def _run(self, qp, t0, h, nsteps, noise, check_every, tol, target=None):
+    def _run(self, qp, t0, h, nsteps, noise, check_every, tol, target=None, k_ref=math.nan):
         M, v, g0, lb, ub = self._data(qp, target)
         bias, amp, om, ph, wt = _noise_arrays(noise, self.N, self._n + 1)
         N, m = self.N, self._m
@@ -346,7 +346,8 @@ class NetworkSolver:
             np.ascontiguousarray(v, dtype=float), np.ascontiguousarray(g0, dtype=float),
             np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float),
             float(qp.rho), self.epsilon, c0, c1, self._om2, bias, amp, om, ph, wt, self._x,
-            float(t0), float(h), int(nsteps), int(check_every), float(tol), acc, mn, mx, res,
+            float(t0), float(h), int(nsteps), int(check_every), float(tol), float(k_ref), acc,
+            mn, mx, res,
         )
         return steps, acc, mn, mx, res
 
@@ -388,6 +389,7 @@ class NetworkSolver:
         tol: float,
         budget_eps: float = 5e4,
         start: dict[str, np.ndarray] | None = None,
+        k_star: float | None = None,
     ) -> dict:
         """Snapshot mode: integrate the noise-free network on the frozen ``qp`` until its
         fixed-point residuals (bound violation of w, ‖ελ̇‖∞, ‖ξ‖∞, checked every ε) are all
@@ -396,6 +398,9 @@ class NetworkSolver:
         Args:
             start: a :meth:`state` dict to start from (warm start); ``None`` = the current
                 state (after :meth:`reset`: a cold start; reset with seed 0 if never reset).
+            k_star: the exact optimum; when given (networks with k), settling also requires
+                ``|k − k*| ≤ tol·k*`` — small residuals alone do not bound the k-gap on
+                near-degenerate LPs (‖ξ‖∞ ≤ 1e-6 left k-gaps of ~1e-5 on the paper arm).
 
         Returns a dict: ``settled`` (bool), ``status`` ("settled" | "budget" | "diverged"),
         ``settle_time_s``, ``settle_time_eps`` (NaN when not settled), ``sim_time_s``,
@@ -417,9 +422,13 @@ class NetworkSolver:
         h = self.epsilon / per_eps
         nsteps = max(1, math.ceil(budget_eps * per_eps))
         t = time.perf_counter()
-        steps, _, _, _, res = self._run(qp, 0.0, h, nsteps, None, per_eps, tol)
+        k_ref = math.nan
+        if k_star is not None and self.has_k and math.isfinite(k_star) and k_star > 0:
+            k_ref = float(k_star)
+        steps, _, _, _, res = self._run(qp, 0.0, h, nsteps, None, per_eps, tol, k_ref=k_ref)
         wall = time.perf_counter() - t
-        settled = 0 <= steps and max(res) <= tol
+        k_ok = k_ref != k_ref or abs(self._x[self._n] - k_ref) <= tol * k_ref
+        settled = 0 <= steps and max(res) <= tol and k_ok
         status = "diverged" if steps < 0 else ("settled" if settled else "budget")
         taken = steps if steps >= 0 else nsteps
         w = self._w_full()
