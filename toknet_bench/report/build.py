@@ -145,7 +145,7 @@ def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
     n_series = 4 + 1 + nq + 1 + 3 + 2 + (len(lam) if show_lam else 0) \
         + (len(comp) if show_comp else 0)
     buckets = _buckets(n_runs, n_series)
-    limits = velocity_limits(res, run)
+    limits, limit_src = velocity_limits(res, run)
     figs = [
         ("path", F.path_figure(tr, buckets)),
         ("pos_err", F.pos_err_figure(tr, buckets)),
@@ -160,7 +160,7 @@ def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
         figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states",
                                             "state")))
     figs.append(("solve_time", F.solve_time_figure(tr, buckets)))
-    return figs, buckets, limits
+    return figs, buckets, (limits, limit_src)
 
 
 def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], dict]:
@@ -237,13 +237,7 @@ def _what_was_run(res: Results) -> list[dict]:
         noise = []
         for n in noise_order(res, suite, r["noise"] if len(r) else []):
             ch = sorted(set(r.loc[r["noise"] == n, "channel"]) - {""})
-            vl = ""
-            if parsed is not None:
-                vals = sorted({c.velocity_limit for c in parsed.runs
-                               if c.noise.name == n and c.velocity_limit is not None},
-                              key=str)
-                vl = ", ".join(f"±{v:g} rad/s" if isinstance(v, float) else str(v)
-                               for v in vals)
+            vl = parsed.noise_limits.get(n, "") if parsed is not None else ""
             noise.append({"name": n, "channels": ", ".join(ch), "limit": vl})
         solvers = solver_order(res, suite, list(r["solver"] if len(r) else [])
                                + list(s["solver"] if len(s) else []))
@@ -295,7 +289,7 @@ def build_report(root: Path | str) -> Path:
     sections, index_figs = _suite_sections(res, colors)
     meta = res.meta
     versions = sorted((k, v) for k, v in meta.get("versions", {}).items())
-    headers = [{"col": col, "unit": unit(col) if col != "completed" else "",
+    headers = [{"col": col, "label": col.replace("_", "_<wbr>"), "unit": unit(col) if col != "completed" else "",
                 "agg": AGG_TEXT[how], "better": better,
                 "meaning": COLUMN_DOC.get(col, ("", "runs with status completed"))[1]}
                for col, how, better in SUMMARY_SPEC]
@@ -324,12 +318,12 @@ def build_report(root: Path | str) -> Path:
     run_tpl = env.get_template("run.html")
     for i, (_, run) in enumerate(res.runs.iterrows()):
         trace_path = root / "traces" / f"{run['run_id']}.parquet"
-        figs, buckets, limits, n_steps = [], None, None, 0
+        figs, buckets, (limits, limit_src), n_steps = [], None, (None, ""), 0
         if trace_path.is_file():
             tr = pd.read_parquet(trace_path)
             n_steps = len(tr)
             if n_steps:
-                figs, buckets, limits = _run_figures(res, run, tr, len(ids))
+                figs, buckets, (limits, limit_src) = _run_figures(res, run, tr, len(ids))
         metrics = []
         for col in [c for c in RUN_COLUMNS if c in run.index] + sorted(
                 c for c in run.index if c not in RUN_COLUMNS):
@@ -347,6 +341,7 @@ def build_report(root: Path | str) -> Path:
             buckets=buckets,
             n_steps=n_steps,
             limits=None if limits is None else ", ".join(f"{v:g}" for v in limits),
+            limit_src=limit_src,
             prev_id=ids[i - 1] if i > 0 else None,
             next_id=ids[i + 1] if i + 1 < len(ids) else None,
             meta=meta,

@@ -39,7 +39,8 @@ class Results:
     runs: pd.DataFrame
     snaps: pd.DataFrame
     meta: dict
-    suites: dict = field(default_factory=dict)  # name -> parsed Suite or None
+    suites: dict = field(default_factory=dict)  # name -> SuiteInfo or None
+    full_suites: dict = field(default_factory=dict)  # name -> Suite or None (lazy)
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
@@ -91,23 +92,45 @@ def load_results(root: Path) -> Results:
     return res
 
 
-def _try_suite(name: str, runs: pd.DataFrame, meta: dict):
-    """The bundled suite ``name`` if its digest matches the one recorded in meta.json.
+@dataclass
+class SuiteInfo:
+    """What the report takes from a bundled suite file (order and labels only)."""
 
-    Used only for presentation details the CSVs lack (noise-case order, velocity limits);
-    ``None`` when the suite is not bundled or has changed since the run.
+    description: str
+    solvers: list[str]
+    noise: list[str]
+    noise_limits: dict[str, str]
+
+
+def _try_suite(name: str, runs: pd.DataFrame, meta: dict) -> SuiteInfo | None:
+    """Presentation details of the bundled suite ``name`` when its digest matches meta.json.
+
+    Only the TOML is read (cheap): solver and noise-case order, description, the noise
+    cases' velocity limits. ``None`` when the suite is not bundled or has changed since.
     """
-    try:
-        from ..suite import load_suite
+    import hashlib
+    import tomllib
 
-        solvers = sorted(set(runs.loc[runs["suite"] == name, "solver"])) if len(runs) else None
-        suite = load_suite(name, solvers=solvers or None)
+    try:
+        from ..suite import suites_dir
+
+        path = suites_dir() / f"{name}.toml"
+        data = tomllib.loads(path.read_text())
     except Exception:  # noqa: BLE001 - any failure only means "no extra details"
         return None
+    digest = hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
     want = meta.get("suites", {}).get(name)
-    if want and suite.digest and want != suite.digest:
+    if not want or not digest.startswith(want):
         return None
-    return suite
+    noise = [n.get("name", "") for n in data.get("noise", []) if isinstance(n, dict)]
+    limits = {}
+    for n in data.get("noise", []):
+        if isinstance(n, dict) and "velocity_limit" in n:
+            v = n["velocity_limit"]
+            vals = v if isinstance(v, list) else [v]
+            limits[n.get("name", "")] = "±" + "/".join(f"{float(x):g}" for x in vals) + " rad/s"
+    return SuiteInfo(str(data.get("description", "")), list(data.get("solvers", [])), noise,
+                     limits)
 
 
 def solver_order(res: Results, suite: str, names) -> list[str]:
@@ -124,7 +147,7 @@ def noise_order(res: Results, suite: str, names) -> list[str]:
     s = res.suites.get(suite)
     ref: list[str] = []
     if s is not None:
-        ref = [n for n in dict.fromkeys(r.noise.name for r in s.runs) if n in names]
+        ref = [n for n in s.noise if n in names]
     rest = sorted(n for n in names if n not in ref)
     if not ref and "none" in rest:  # noise-free first
         rest.remove("none")
@@ -132,27 +155,47 @@ def noise_order(res: Results, suite: str, names) -> list[str]:
     return ref + rest
 
 
-def velocity_limits(res: Results, run: pd.Series) -> np.ndarray | None:
-    """Joint velocity limits [rad/s] of a run: ``velocity_limit`` column, else the suite."""
-    v = run.get("velocity_limit")
-    if v is not None and not (isinstance(v, float) and math.isnan(v)) and v != "":
-        try:
-            vals = [float(x) for x in str(v).replace(";", " ").replace(",", " ").split()]
-            return np.asarray(vals)
-        except ValueError:
-            pass
-    suite = res.suites.get(run.get("suite"))
-    if suite is None:
+def _number(v) -> float | None:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
         return None
+    return x if math.isfinite(x) and x > 0 else None
+
+
+def velocity_limits(res: Results, run: pd.Series) -> tuple[np.ndarray | None, str]:
+    """Joint velocity limits [rad/s] of a run and where they come from.
+
+    The ``velocity_limit`` column of runs.csv (the largest limit, symmetric ±) when present;
+    otherwise the per-joint limits of the matching run of the bundled suite (loaded lazily,
+    only when its digest matches meta.json); else ``(None, "")``.
+    """
+    v = _number(run.get("velocity_limit"))
+    if v is not None:
+        return np.array([v]), "runs.csv velocity_limit (largest joint limit)"
+    name = run.get("suite")
+    if name not in res.full_suites:
+        res.full_suites[name] = None
+        if res.suites.get(name) is not None:
+            try:
+                from ..suite import load_suite
+
+                solvers = sorted(set(res.runs.loc[res.runs["suite"] == name, "solver"]))
+                res.full_suites[name] = load_suite(name, solvers=solvers)
+            except Exception:  # noqa: BLE001
+                pass
+    suite = res.full_suites[name]
+    if suite is None:
+        return None, ""
     for cfg in suite.runs:
         if cfg.run_id == run["run_id"]:
             try:
                 from ..robots import load_robot
 
-                return cfg.limits(load_robot(cfg.robot))
+                return cfg.limits(load_robot(cfg.robot)), "suite file (per joint)"
             except Exception:  # noqa: BLE001
-                return None
-    return None
+                return None, ""
+    return None, ""
 
 
 # -- summary table (runs) ----------------------------------------------------------------------
@@ -222,8 +265,9 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
                               "text": f"{n_ok}/{len(g)}"}
             else:
                 val = _agg(g[col], how) if col in g.columns else math.nan
-                cells[col] = {"value": val,
-                              "text": fmt_int(val) if col == "failures" else fmt(val)}
+                text = (fmt_int(val) if col == "failures"
+                        else fmt(val, 6) if col.startswith("k_opt") else fmt(val))
+                cells[col] = {"value": val, "text": text}
         rows.append({"solver": solver, "runs": len(g), "cells": cells})
     for col, _, better in SUMMARY_SPEC:
         flags = mark_best([r["cells"][col]["value"] for r in rows], better)

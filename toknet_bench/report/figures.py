@@ -53,6 +53,7 @@ def layout(title: str, height: int = 340, **kw) -> dict:
         "font": {"family": "system-ui, sans-serif", "size": 12},
         "legend": {"orientation": "h", "x": 0, "y": 1.0, "yanchor": "bottom"},
         "hovermode": "closest",
+        "autosize": True,
     }
     lay.update(kw)
     return lay
@@ -63,8 +64,15 @@ def figure(data: list, lay: dict) -> dict:
 
 
 def floor_log(values) -> np.ndarray:
+    """|values| with zeros (and anything below LOG_FLOOR) drawn at LOG_FLOOR (scatter plots)."""
     v = np.abs(np.asarray(values, dtype=float))
     return np.where(np.isfinite(v), np.maximum(v, LOG_FLOOR), np.nan)
+
+
+def positive(values) -> np.ndarray:
+    """Values with non-positive entries as gaps (NaN): time series on log axes."""
+    v = np.asarray(values, dtype=float)
+    return np.where(v > 0, v, np.nan)
 
 
 # -- per-run figures ---------------------------------------------------------------------------
@@ -108,7 +116,7 @@ def path_figure(tr: pd.DataFrame, buckets: int) -> dict:
 
 def pos_err_figure(tr: pd.DataFrame, buckets: int) -> dict:
     t = tr["t"].to_numpy(float)
-    data = [_line(t, floor_log(tr["pos_err"]), buckets, "‖r_d(s) − r(θ)‖",
+    data = [_line(t, positive(tr["pos_err"]), buckets, "‖r_d(s) − r(θ)‖",
                   line={"color": "#d62728", "width": 1.2})]
     return figure(data, layout("Position error", xaxis=_axis("t [s]"),
                                yaxis=_axis("position error [m] (log)", log=True),
@@ -143,8 +151,9 @@ def velocity_figure(tr: pd.DataFrame, buckets: int, limits: np.ndarray | None) -
         title += " with their limits"
     else:
         title += " (limits not recorded for this run: max |θ̇ᵢ| envelope shown)"
-    return figure(data, layout(title, height=380, xaxis=_axis("t [s]"),
-                               yaxis=_axis("θ̇ [rad/s]")))
+    return figure(data, layout(title, height=400, xaxis=_axis("t [s]"),
+                               yaxis=_axis("θ̇ [rad/s]"),
+                               margin={"l": 70, "r": 20, "t": 105, "b": 50}))
 
 
 def k_figure(tr: pd.DataFrame, buckets: int) -> dict:
@@ -174,11 +183,11 @@ def state_figure(tr: pd.DataFrame, buckets: int, prefix: str, title: str, label:
 
 def solve_time_figure(tr: pd.DataFrame, buckets: int) -> dict:
     t = tr["t"].to_numpy(float)
-    data = [_line(t, floor_log(tr["solve_time_s"]), buckets, "solve time",
+    data = [_line(t, positive(tr["solve_time_s"]), buckets, "solve time",
                   line={"color": "#9467bd", "width": 1})]
     if "build_time_s" in tr.columns and np.nanmax(np.abs(tr["build_time_s"].to_numpy(float)),
                                                   initial=0) > 0:
-        data.append(_line(t, floor_log(tr["build_time_s"]), buckets, "build time",
+        data.append(_line(t, positive(tr["build_time_s"]), buckets, "build time",
                           line={"color": "#8c564b", "width": 1}))
     if "ok" in tr.columns:
         bad = ~tr["ok"].to_numpy(bool)

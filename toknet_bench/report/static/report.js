@@ -16,6 +16,7 @@
     });
     Promise.all(pending).then(function () {
       document.body.setAttribute("data-plots-rendered", String(pending.length));
+      document.body.setAttribute("data-plots-ms", String(Math.round(performance.now())));
     });
   }
 
