@@ -186,7 +186,8 @@ def _solve_daqp(qp: KinematicQP) -> ReferenceSolution:
     )
     dt = time.perf_counter() - t0
     if flag == 1:
-        w = _polish_vertex(qp, np.asarray(x, dtype=float).copy())
+        # snap to the vertex; clip what DAQP returns into the box (a ≤ 1e-10 move)
+        w = np.clip(_polish_vertex(qp, np.asarray(x, dtype=float).copy()), qp.lb, qp.ub)
         return ReferenceSolution(float(w[-1]), w, "optimal", "daqp", "optimal", dt)
     if flag == -1:
         return ReferenceSolution(
