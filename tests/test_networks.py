@@ -267,3 +267,27 @@ def test_exact_lag_matches_rk4_lag(qp):
         assert a.ds == pytest.approx(b.ds, abs=1e-12)
         assert np.abs(a.thetadot_max - b.thetadot_max).max() < 1e-4
         assert np.abs(a.thetadot_min - b.thetadot_min).max() < 1e-4
+
+
+def test_network_perf_quick():
+    from toknet_bench.networks.perf import network_perf
+
+    perf = network_perf(quick=True)
+    for key in ("rnn_steps_per_s", "rnn_nt_steps_per_s", "rnn_nt_level3_12s_wall_s"):
+        assert perf[key] > 0 and math.isfinite(perf[key])
+
+
+def test_pdnn_fast_path_matches_generic(qp):
+    """The m = 3 fast kernels and the generic kernel (used for m = 6, snapshots) agree."""
+    noise = noise_preset("base")
+    for name in ("pdnn-feedback-nt", "rnn-nt"):
+        net = NETWORKS[name](design_frequencies=noise.frequencies)
+        net.reset(qp.n, qp.m, np.random.default_rng(4))
+        net.advance(qp, 0.0, DT, noise)
+        x0 = net._x.copy()
+        fast = net._run(qp, DT, 5e-6, 200, noise, 0, 0.0)
+        x_fast = net._x.copy()
+        net._x[:] = x0
+        slow = net._run(qp, DT, 5e-6, 200, noise, 10**9, -1.0)  # checks on → generic path
+        assert np.allclose(net._x, x_fast, rtol=1e-12, atol=1e-12)
+        assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-15)

@@ -247,6 +247,14 @@ def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, 
                             acc_max)
         return rk4_rnn3(M, v, g0, lb, ub, rho, eps, None, p, c0, c1, nz_bias, nz_amp,
                         nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min, acc_max)
+    if (kind == MINNORM or kind == FEEDBACK) and m == 3 and check_every <= 0:
+        fb = kind == FEEDBACK
+        if comp:
+            return rk4_pd3(fb, M, v, g0, lb, ub, rho, eps, om2, p, c0, c1, nz_bias, nz_amp,
+                           nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
+                           acc_max)
+        return rk4_pd3(fb, M, v, g0, lb, ub, rho, eps, None, p, c0, c1, nz_bias, nz_amp,
+                       nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min, acc_max)
     S = x.shape[0]
     k1 = np.empty(S)
     k2 = np.empty(S)
@@ -339,6 +347,32 @@ def _xi_rnn3(M, v, g0, lb, ub, rho, ie, x, dx, N):
         dx[j] = x[j] - z
 
 @njit(inline="always", **_OPTS)
+def _xi_pd3(feedback, M, v, g0, lb, ub, ie, x, dx, N):
+    """ξ of (31)/(32) into dx[:N], λ̇ into dx[N:N+3] (m = 3, fused rows)."""
+    l0 = x[N]
+    l1 = x[N + 1]
+    l2 = x[N + 2]
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    for j in range(N):
+        jl = M[0, j] * l0 + M[1, j] * l1 + M[2, j] * l2
+        g = jl + g0[j]
+        if g < lb[j]:
+            g = lb[j]
+        elif g > ub[j]:
+            g = ub[j]
+        dx[j] = x[j] - g
+        u = jl if feedback else x[j]
+        t0 += M[0, j] * u
+        t1 += M[1, j] * u
+        t2 += M[2, j] * u
+    dx[N] = (v[0] - t0) * ie
+    dx[N + 1] = (v[1] - t1) * ie
+    dx[N + 2] = (v[2] - t2) * ie
+
+
+@njit(inline="always", **_OPTS)
 def _fin(dx, N, ie, wt, phi):
     for j in range(N):
         dx[j] = wt[j] * phi - dx[j] * ie
@@ -366,7 +400,7 @@ def _comp(N, m, p, eps, ie, c0, c1, om2, wt, phi, x, dx):
 @njit(**_OPTS)
 def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om, nz_ph,
              wt, x, t0, h, nsteps, n_theta, acc, mn, mx):
-    """Fast path of :func:`integrate` for ``RNN`` with m = 3 (same semantics, no checks).
+    """Fast path of :func:`integrate` for ``RNN``, m = 3 (same semantics, no residual checks).
 
     ``om2c`` is the compensator's ωᵢ² array, or ``None`` without compensator: numba prunes
     the branch at compile time, so the plain network pays nothing for it.
@@ -425,6 +459,88 @@ def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om
         for j in range(N):
             acc[j] += sixth * xt[j]
         _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k4, N)
+        if om2c is not None:
+            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pc, xt, k4)
+        else:
+            _fin(k4, N, ie, wt, pc)
+        for i in range(S):
+            x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+        for j in range(n_theta):
+            if x[j] < mn[j]:
+                mn[j] = x[j]
+            if x[j] > mx[j]:
+                mx[j] = x[j]
+        pa = pc
+    if not np.all(np.isfinite(x)):
+        return -1
+    return nsteps
+
+
+@njit(**_OPTS)
+def rk4_pd3(feedback, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om, nz_ph,
+             wt, x, t0, h, nsteps, n_theta, acc, mn, mx):
+    """Fast path of :func:`integrate` for ``MINNORM``/``FEEDBACK``, m = 3.
+
+    The same loop as :func:`rk4_rnn3` with the ξ of (31)/(32): numba/LLVM optimize one ξ
+    per loop far better than a runtime branch between them (measured 4x), hence the copy.
+
+    ``om2c`` is the compensator's ωᵢ² array, or ``None`` without compensator: numba prunes
+    the branch at compile time, so the plain network pays nothing for it.
+    """
+    N = M.shape[1]
+    S = x.shape[0]
+    ie = 1.0 / eps
+    k1 = np.empty(S)
+    k2 = np.empty(S)
+    k3 = np.empty(S)
+    k4 = np.empty(S)
+    xt = np.empty(S)
+    half = 0.5 * h
+    sixth = h / 6.0
+    noisy = nz_amp.shape[0] > 0 or nz_bias != 0.0
+    # harmonics by exact rotation (angle addition) from phases computed once per call:
+    # 2 rotations per step instead of 2p sin() calls; drift ~1e-16 per step, reset per call
+    q = nz_amp.shape[0]
+    sn = np.empty(q)
+    cs = np.empty(q)
+    ch = np.empty(q)
+    sh = np.empty(q)
+    _phi_init(t0, nz_om, nz_ph, h, sn, cs, ch, sh)
+    pa = phi_scalar(t0, nz_bias, nz_amp, nz_om, nz_ph) if noisy else 0.0
+    pb = 0.0
+    pc = 0.0
+    for _step in range(nsteps):
+        if noisy:
+            pb = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
+            pc = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
+        _xi_pd3(feedback, M, v, g0, lb, ub, ie, x, k1, N)
+        if om2c is not None:
+            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pa, x, k1)
+        else:
+            _fin(k1, N, ie, wt, pa)
+        for i in range(S):
+            xt[i] = x[i] + half * k1[i]
+        for j in range(N):
+            acc[j] += sixth * (x[j] + 2.0 * xt[j])
+        _xi_pd3(feedback, M, v, g0, lb, ub, ie, xt, k2, N)
+        if om2c is not None:
+            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k2)
+        else:
+            _fin(k2, N, ie, wt, pb)
+        for i in range(S):
+            xt[i] = x[i] + half * k2[i]
+        for j in range(N):
+            acc[j] += sixth * 2.0 * xt[j]
+        _xi_pd3(feedback, M, v, g0, lb, ub, ie, xt, k3, N)
+        if om2c is not None:
+            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k3)
+        else:
+            _fin(k3, N, ie, wt, pb)
+        for i in range(S):
+            xt[i] = x[i] + h * k3[i]
+        for j in range(N):
+            acc[j] += sixth * xt[j]
+        _xi_pd3(feedback, M, v, g0, lb, ub, ie, xt, k4, N)
         if om2c is not None:
             _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pc, xt, k4)
         else:

@@ -25,16 +25,19 @@ def _arm_like_qp(seed: int = 1) -> KinematicQP:
 
 
 def _kernel_rate(net, qp, noise, seconds: float) -> float:
-    """Fine steps/s of one long kernel call (no per-period overhead), best of 5 repeats (the
-    machine may be shared: best-of is the usual throughput estimate)."""
+    """Fine steps per CPU-second of one long kernel call (no per-period overhead), best of 5.
+
+    CPU time of this thread (``time.thread_time``), not wall time, so that other load on a
+    shared machine does not count against the integrator; best-of-5 for the same reason.
+    """
     h = net.step_size(qp, noise)
     net._run(qp, 0.0, h, 10, noise, 0, 0.0)  # warm-up / compile or cache load
     nsteps = max(1000, int(seconds / h / 5))
     best = math.inf
     for _ in range(5):
-        t = time.perf_counter()
+        t = time.thread_time()
         net._run(qp, 0.0, h, nsteps, noise, 0, 0.0)
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.thread_time() - t)
     return nsteps / best
 
 
@@ -51,10 +54,12 @@ def _rollout(net, qp, noise, duration: float, dt: float = 1e-3, **kw) -> tuple[f
 def network_perf(quick: bool = False) -> dict:
     """Integrator speed figures.
 
-    Keys: ``rnn_steps_per_s`` (plain rnn, kernel only, noise-free, n = 7),
+    Keys (``*_steps_per_s`` per CPU-second of one core, ``*_wall_s`` wall clock):
+    ``rnn_steps_per_s`` (plain rnn, kernel only, noise-free, n = 7),
     ``rnn_nt_steps_per_s`` (rnn-nt, base-preset noise and its 3 design frequencies, kernel
-    only), ``rnn_advance_steps_per_s`` (rnn through ``advance`` with 1-ms periods, i.e. with
-    the per-period Python overhead), ``advance_overhead_us`` (per-call overhead of
+    only), ``pdnn_minnorm_steps_per_s``, ``rnn_advance_steps_per_s`` (rnn through
+    ``advance`` with 1-ms periods, i.e. with the per-period Python overhead),
+    ``advance_overhead_us`` (per-call overhead of
     ``advance`` beyond the kernel), ``rnn_nt_level3_12s_wall_s`` (wall time of a 12 s rnn-nt
     segment at ``level3`` noise with 1-ms control periods on a frozen QP),
     ``rnn_nt_level3_fine_step_s`` (its fine step), ``lag_level3_12s_wall_s`` (the exact lag
@@ -75,6 +80,10 @@ def network_perf(quick: bool = False) -> dict:
     nt.reset(qp.n, qp.m, rng)
     nt.advance(qp, 0.0, 1e-3, base)
     out["rnn_nt_steps_per_s"] = _kernel_rate(nt, qp, base, 0.05 if quick else 0.5)
+
+    pd = NETWORKS["pdnn-minnorm"]()
+    pd.reset(qp.n, qp.m, rng)
+    out["pdnn_minnorm_steps_per_s"] = _kernel_rate(pd, qp, None, 0.05 if quick else 0.5)
 
     dur = 0.2 if quick else 2.0
     wall, steps = _rollout(rnn, qp, None, dur)
