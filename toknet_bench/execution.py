@@ -10,6 +10,7 @@ recompile.
 
 from __future__ import annotations
 
+import faulthandler
 import math
 import os
 import pickle
@@ -134,6 +135,7 @@ class _Child:
             code = 0
             try:
                 signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+                faulthandler.disable()  # a crash is reported by the parent, in one line
                 blob = pickle.dumps(execute(task), protocol=pickle.HIGHEST_PROTOCOL)
                 data = struct.pack("<Q", len(blob)) + blob
                 view = memoryview(data)

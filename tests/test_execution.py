@@ -1,0 +1,143 @@
+"""Execution: crashes and hangs are isolated; interrupted suites resume to the same results;
+--jobs 2 equals --jobs 1; the Dask executor equals the local one."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from toknet_bench.results import TIMING_COLUMNS
+from toknet_bench.runner import run_suite
+from toknet_bench.solvers import QPSolver, register_solver
+from toknet_bench.suite import parse_suite
+
+
+class AbortSolver(QPSolver):
+    """Takes the whole process down, like a segfaulting native solver."""
+
+    name = "test-abort"
+
+    def _solve(self, qp, warm_start):
+        os.abort()
+
+
+class HangSolver(QPSolver):
+    """Never returns."""
+
+    name = "test-hang"
+
+    def _solve(self, qp, warm_start):
+        time.sleep(3600)
+
+
+class RaiseSolver(QPSolver):
+    """Raises from outside the solver's own error handling (at reset)."""
+
+    name = "test-raise"
+
+    def reset(self):
+        raise RuntimeError("boom at reset")
+
+    def _solve(self, qp, warm_start):  # never reached
+        raise AssertionError
+
+
+for cls in (AbortSolver, HangSolver, RaiseSolver):
+    register_solver(cls.name, cls)
+
+SUITE = {
+    "name": "exec",
+    "solvers": ["exact", "daqp"],
+    "t_max": 0.5,
+    "paths": [{"name": "c", "kind": "circle", "size": 0.005, "duration": 0.5}],
+    "noise": [{"name": "none", "velocity_limit": 0.3},
+              {"name": "base", "preset": "base", "velocity_limit": 0.3}],
+    "seeds": [0, 1],
+}
+
+
+def _runs(out):
+    df = pd.read_csv(out / "runs.csv")
+    return df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns]).sort_values(
+        "run_id").reset_index(drop=True)
+
+
+def _traces(out, run_ids):
+    cols = ["t", "s", "k", "k_star", "pos_err", "theta_0", "theta_6"]
+    return {r: pd.read_parquet(out / "traces" / f"{r}.parquet")[cols] for r in run_ids}
+
+
+def test_crash_hang_and_raise_are_isolated(tmp_path):
+    suite = parse_suite({**SUITE, "seeds": [0], "noise": SUITE["noise"][:1]},
+                        solvers=["test-abort", "test-hang", "test-raise", "exact"])
+    summary = run_suite(suite, tmp_path, jobs=2, timeout_s=8.0, report=False, progress=False)
+    df = pd.read_csv(tmp_path / "runs.csv").set_index("solver")
+    assert df.loc["exact", "status"] == "completed"
+    assert df.loc["test-abort", "status"] == "failed"
+    assert "SIGABRT" in df.loc["test-abort", "reason"]
+    assert df.loc["test-hang", "status"] == "failed"
+    assert "timed out after 8 s" in df.loc["test-hang", "reason"]
+    assert df.loc["test-raise", "status"] == "failed"
+    assert "boom at reset" in df.loc["test-raise", "reason"]
+    assert summary.failed == 3
+
+
+def test_jobs_2_equals_jobs_1(tmp_path):
+    suite = parse_suite(SUITE)
+    run_suite(suite, tmp_path / "a", jobs=1, report=False, progress=False)
+    run_suite(suite, tmp_path / "b", jobs=2, report=False, progress=False)
+    a, b = _runs(tmp_path / "a"), _runs(tmp_path / "b")
+    pd.testing.assert_frame_equal(a, b)
+    ta, tb = _traces(tmp_path / "a", a.run_id), _traces(tmp_path / "b", a.run_id)
+    for r in a.run_id:
+        pd.testing.assert_frame_equal(ta[r], tb[r])
+
+
+def test_sigkill_mid_suite_then_resume_equals_uninterrupted(tmp_path):
+    out = tmp_path / "killed"
+    suite_file = tmp_path / "exec.toml"
+    suite_file.write_text(
+        'name = "exec"\nsolvers = ["exact", "daqp", "piqp"]\nt_max = 0.5\nseeds = [0, 1, 2]\n'
+        '[[paths]]\nname = "c"\nkind = "circle"\nsize = 0.02\nduration = 0.5\n'
+        '[[noise]]\nname = "none"\nvelocity_limit = 0.3\n'
+    )
+    cmd = [sys.executable, "-m", "toknet_bench", "run", str(suite_file), "--out", str(out),
+           "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        done = list((out / "records" / "runs").glob("*.json")) if out.exists() else []
+        if len(done) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the runner and its children, mid-suite
+    proc.wait()
+    partial = len(list((out / "records" / "runs").glob("*.json")))
+    assert 2 <= partial < 9
+    subprocess.run([*cmd, "--resume"], check=True)
+    full = tmp_path / "full"
+    subprocess.run([*cmd[:-3], "--out", str(full), "--quiet"], check=True)
+    a, b = _runs(out), _runs(full)
+    assert len(a) == 9
+    pd.testing.assert_frame_equal(a, b)
+    for r in a.run_id:
+        pd.testing.assert_frame_equal(_traces(out, [r])[r], _traces(full, [r])[r])
+
+
+def test_dask_executor_equals_local(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    suite = parse_suite({**SUITE, "seeds": [0]})
+    run_suite(suite, tmp_path / "local", jobs=1, report=False, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
+                                  dashboard_address=None, processes=True) as cluster, \
+            distributed.Client(cluster) as client:
+        run_suite(suite, tmp_path / "dask", executor="dask", client=client, report=False,
+                  progress=False)
+    a, b = _runs(tmp_path / "local"), _runs(tmp_path / "dask")
+    pd.testing.assert_frame_equal(a, b)
+    assert np.isfinite(a["pos_err_max_m"]).all()
