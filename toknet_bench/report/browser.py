@@ -22,9 +22,16 @@ from pathlib import Path
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
 FLAGS = (
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run",
-    "--disable-default-apps", "--mute-audio", "--hide-scrollbars",
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-default-apps",
+    "--mute-audio",
+    "--hide-scrollbars",
 )
 
 #: JS run after the page's plots have rendered: what the checks look at.
@@ -42,7 +49,8 @@ PROBE_JS = """(() => {
     traces: document.querySelectorAll("div.plot g.trace").length,
     rendered: document.body.getAttribute("data-plots-rendered"),
     summaryTables: tables,
-    links: Array.from(document.querySelectorAll("a[href^='pages/']")).map(a => a.getAttribute("href")),
+    links: Array.from(document.querySelectorAll("a[href^='pages/']"))
+      .map(a => a.getAttribute("href")),
     height: document.documentElement.scrollHeight,
   });
 })()"""
@@ -93,10 +101,19 @@ class Browser:
             os.dup2(hi_w, 4)
 
         self.proc = subprocess.Popen(
-            [exe, *FLAGS, f"--user-data-dir={self.profile}", f"--window-size={width},{height}",
-             "--remote-debugging-pipe", "about:blank"],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-            pass_fds=(3, 4), preexec_fn=_child,  # noqa: PLW1509 - single-threaded test helper
+            [
+                exe,
+                *FLAGS,
+                f"--user-data-dir={self.profile}",
+                f"--window-size={width},{height}",
+                "--remote-debugging-pipe",
+                "about:blank",
+            ],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            pass_fds=(3, 4),
+            preexec_fn=_child,  # noqa: PLW1509 - single-threaded test helper
         )
         os.close(hi_r)
         os.close(hi_w)
@@ -107,13 +124,16 @@ class Browser:
         self.events: list[dict] = []
         self.width, self.height = width, height
         target = self.call("Target.createTarget", {"url": "about:blank"})["targetId"]
-        self.session = self.call("Target.attachToTarget",
-                                 {"targetId": target, "flatten": True})["sessionId"]
+        self.session = self.call("Target.attachToTarget", {"targetId": target, "flatten": True})[
+            "sessionId"
+        ]
         for domain in ("Page", "Runtime", "Log"):
             self.call(f"{domain}.enable", session=True)
-        self.call("Emulation.setDeviceMetricsOverride",
-                  {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False},
-                  session=True)
+        self.call(
+            "Emulation.setDeviceMetricsOverride",
+            {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False},
+            session=True,
+        )
 
     # -- protocol ------------------------------------------------------------------------------
     def _send(self, msg: dict) -> None:
@@ -138,8 +158,9 @@ class Browser:
         raw, self._buf = self._buf.split(b"\0", 1)
         return json.loads(raw)
 
-    def call(self, method: str, params: dict | None = None, session: bool = False,
-             timeout: float = 30.0) -> dict:
+    def call(
+        self, method: str, params: dict | None = None, session: bool = False, timeout: float = 30.0
+    ) -> dict:
         self._id += 1
         msg = {"id": self._id, "method": method, "params": params or {}}
         if session:
@@ -170,8 +191,9 @@ class Browser:
             self.events.append(ev)
 
     def evaluate(self, expression: str):
-        res = self.call("Runtime.evaluate", {"expression": expression, "returnByValue": True},
-                        session=True)
+        res = self.call(
+            "Runtime.evaluate", {"expression": expression, "returnByValue": True}, session=True
+        )
         if "exceptionDetails" in res:
             raise RuntimeError(f"evaluate failed: {res['exceptionDetails']}")
         return res.get("result", {}).get("value")
@@ -183,17 +205,22 @@ class Browser:
         ``load_s`` runs from the navigation command to the page's ``data-plots-rendered``
         marker (set by report.js when every figure drew), polled every 10 ms.
         """
-        url = Path(path).resolve().as_uri() if not str(path).startswith(("file:", "http")) \
+        url = (
+            Path(path).resolve().as_uri()
+            if not str(path).startswith(("file:", "http"))
             else str(path)
+        )
         self.events.clear()
         t0 = time.monotonic()
         self.call("Page.navigate", {"url": url}, session=True)
         self.wait_event("Page.loadEventFired", timeout)
         deadline = t0 + timeout
         while time.monotonic() < deadline:
-            done = self.evaluate("document.body && (document.body.getAttribute("
-                                 "'data-plots-rendered') !== null || "
-                                 "!document.getElementById('figures'))")
+            done = self.evaluate(
+                "document.body && (document.body.getAttribute("
+                "'data-plots-rendered') !== null || "
+                "!document.getElementById('figures'))"
+            )
             if done:
                 break
             time.sleep(0.01)
@@ -206,8 +233,9 @@ class Browser:
         for ev in self.events:
             m, p = ev.get("method"), ev.get("params", {})
             if m == "Runtime.consoleAPICalled":
-                text = " ".join(str(a.get("value", a.get("description", "")))
-                                for a in p.get("args", []))
+                text = " ".join(
+                    str(a.get("value", a.get("description", ""))) for a in p.get("args", [])
+                )
                 messages.append(f"{p.get('type')}: {text}")
                 if p.get("type") in ("error", "assert"):
                     errors.append(f"console.{p.get('type')}: {text}")
@@ -226,8 +254,10 @@ class Browser:
         params: dict = {"format": "png"}
         if full_page:
             h = int(self.evaluate("document.documentElement.scrollHeight"))
-            params.update(captureBeyondViewport=True,
-                          clip={"x": 0, "y": 0, "width": self.width, "height": h, "scale": 1})
+            params.update(
+                captureBeyondViewport=True,
+                clip={"x": 0, "y": 0, "width": self.width, "height": h, "scale": 1},
+            )
         data = self.call("Page.captureScreenshot", params, session=True)["data"]
         out = Path(out)
         out.write_bytes(base64.b64decode(data))

@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from importlib import resources
 from pathlib import Path
 
 import jinja2
@@ -60,8 +59,9 @@ def _env() -> jinja2.Environment:
     env.filters["fmt"] = fmt
     env.filters["fmt_int"] = fmt_int
     env.filters["sortkey"] = sort_key
-    env.filters["pct"] = lambda v: "–" if v is None or (isinstance(v, float) and math.isnan(v)) \
-        else f"{100 * float(v):.0f} %"
+    env.filters["pct"] = lambda v: (
+        "–" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * float(v):.0f} %"
+    )
     return env
 
 
@@ -90,8 +90,14 @@ def _write_assets(root: Path) -> None:
 
 def _figs_json(figs: dict) -> str:
     """JSON for a ``<script type="application/json">`` block (``</`` escaped)."""
-    text = json.dumps(figs, separators=(",", ":"), sort_keys=True, allow_nan=False,
-                      default=_json_default)
+    text = json.dumps(
+        figs,
+        separators=(",", ":"),
+        sort_keys=True,
+        allow_nan=False,
+        ensure_ascii=False,
+        default=_json_default,
+    )
     return text.replace("</", "<\\/")
 
 
@@ -142,8 +148,9 @@ def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
     nq = len(_trace_columns(tr.columns, "thetadot_"))
     show_lam = _has_values(tr, lam)
     show_comp = _has_values(tr, comp)
-    n_series = 4 + 1 + nq + 1 + 3 + 2 + (len(lam) if show_lam else 0) \
-        + (len(comp) if show_comp else 0)
+    n_series = (
+        4 + 1 + nq + 1 + 3 + 2 + (len(lam) if show_lam else 0) + (len(comp) if show_comp else 0)
+    )
     buckets = _buckets(n_runs, n_series)
     limits, limit_src = velocity_limits(res, run)
     figs = [
@@ -153,12 +160,12 @@ def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
         ("k", F.k_figure(tr, buckets)),
     ]
     if show_lam:
-        title = ("Network state λ" if is_network(run["solver"])
-                 else "Equality multipliers λ (QP duals)")
+        title = (
+            "Network state λ" if is_network(run["solver"]) else "Equality multipliers λ (QP duals)"
+        )
         figs.append(("lambda", F.state_figure(tr, buckets, "lam_", title, "λ")))
     if show_comp:
-        figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states",
-                                            "state")))
+        figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states", "state")))
     figs.append(("solve_time", F.solve_time_figure(tr, buckets)))
     return figs, buckets, (limits, limit_src)
 
@@ -177,25 +184,32 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
             for (robot, path), g in sorted(runs.groupby(["robot", "path"], sort=True)):
                 fid = f"noise-{slug}-{_slug(robot)}-{_slug(path)}"
                 noises = noise_order(res, suite, g["noise"])
-                figs[fid] = F.noise_figure(g, noises, solvers, colors,
-                                           f"Noise robustness — {robot}, path {path}")
+                figs[fid] = F.noise_figure(
+                    g, noises, solvers, colors, f"Noise robustness — {robot}, path {path}"
+                )
                 noise_figs.append(fid)
         acc_fig = None
         if len(snaps):
             fid = f"accuracy-{slug}"
-            figs[fid] = F.accuracy_figure(snaps, solver_order(res, suite, snaps["solver"]),
-                                          colors, "Snapshots: solve time vs accuracy")
+            figs[fid] = F.accuracy_figure(
+                snaps,
+                solver_order(res, suite, snaps["solver"]),
+                colors,
+                "Snapshots: solve time vs accuracy",
+            )
             acc_fig = fid
-        sections.append({
-            "name": suite,
-            "slug": slug,
-            "summary": summary_rows(res, suite) if len(runs) else [],
-            "noise_figs": noise_figs,
-            "acc_fig": acc_fig,
-            "sgm": sgm_rows(res, suite, penalty[suite]) if len(snaps) else [],
-            "penalty": penalty[suite],
-            "n_instances": int(snaps["instance_id"].nunique()) if len(snaps) else 0,
-        })
+        sections.append(
+            {
+                "name": suite,
+                "slug": slug,
+                "summary": summary_rows(res, suite) if len(runs) else [],
+                "noise_figs": noise_figs,
+                "acc_fig": acc_fig,
+                "sgm": sgm_rows(res, suite, penalty[suite]) if len(snaps) else [],
+                "penalty": penalty[suite],
+                "n_instances": int(snaps["instance_id"].nunique()) if len(snaps) else 0,
+            }
+        )
     return sections, figs
 
 
@@ -239,43 +253,69 @@ def _what_was_run(res: Results) -> list[dict]:
             ch = sorted(set(r.loc[r["noise"] == n, "channel"]) - {""})
             vl = parsed.noise_limits.get(n, "") if parsed is not None else ""
             noise.append({"name": n, "channels": ", ".join(ch), "limit": vl})
-        solvers = solver_order(res, suite, list(r["solver"] if len(r) else [])
-                               + list(s["solver"] if len(s) else []))
-        out.append({
-            "name": suite,
-            "digest": res.meta.get("suites", {}).get(suite, ""),
-            "description": parsed.description if parsed is not None else "",
-            "robots": sorted(set(r["robot"])) if len(r) else [],
-            "paths": sorted(set(r["path"])) if len(r) else [],
-            "noise": noise,
-            "solvers": solvers,
-            "profiles": sorted((set(r["profile"]) if len(r) else set())
-                               | (set(s["profile"]) if len(s) else set())),
-            "seeds": sorted(set(r["seed"]), key=lambda x: (len(x), x)) if len(r) else [],
-            "n_runs": len(r),
-            "n_snap": len(s),
-            "n_instances": int(s["instance_id"].nunique()) if len(s) else 0,
-            "modes": sorted(set(s["mode"])) if len(s) else [],
-        })
+        solvers = solver_order(
+            res, suite, list(r["solver"] if len(r) else []) + list(s["solver"] if len(s) else [])
+        )
+        out.append(
+            {
+                "name": suite,
+                "digest": res.meta.get("suites", {}).get(suite, ""),
+                "description": parsed.description if parsed is not None else "",
+                "robots": sorted(set(r["robot"])) if len(r) else [],
+                "paths": sorted(set(r["path"])) if len(r) else [],
+                "noise": noise,
+                "solvers": solvers,
+                "profiles": sorted(
+                    (set(r["profile"]) if len(r) else set())
+                    | (set(s["profile"]) if len(s) else set())
+                ),
+                "seeds": sorted(set(r["seed"]), key=lambda x: (len(x), x)) if len(r) else [],
+                "n_runs": len(r),
+                "n_snap": len(s),
+                "n_instances": int(s["instance_id"].nunique()) if len(s) else 0,
+                "modes": sorted(set(s["mode"])) if len(s) else [],
+            }
+        )
     return out
 
 
 def _run_rows(res: Results) -> list[dict]:
     rows = []
     for _, run in res.runs.iterrows():
-        rows.append({
-            "run_id": run["run_id"],
-            "cols": [run[k] for k in ("suite", "robot", "path", "noise", "channel", "seed",
-                                      "solver", "profile")],
-            "status": run["status"],
-            "metrics": [(run.get(c), c) for c in RUN_TABLE_METRICS],
-            "has_page": True,
-        })
+        rows.append(
+            {
+                "run_id": run["run_id"],
+                "cols": [
+                    run[k]
+                    for k in (
+                        "suite",
+                        "robot",
+                        "path",
+                        "noise",
+                        "channel",
+                        "seed",
+                        "solver",
+                        "profile",
+                    )
+                ],
+                "status": run["status"],
+                "metrics": [(run.get(c), c) for c in RUN_TABLE_METRICS],
+                "has_page": True,
+            }
+        )
     return rows
 
 
-RUN_TABLE_METRICS = ("task_time_s", "k_opt_mean", "k_opt_min", "pos_err_max_m",
-                     "vel_violation_max", "eq_residual_max", "solve_time_median_s", "failures")
+RUN_TABLE_METRICS = (
+    "task_time_s",
+    "k_opt_mean",
+    "k_opt_min",
+    "pos_err_max_m",
+    "vel_violation_max",
+    "eq_residual_max",
+    "solve_time_median_s",
+    "failures",
+)
 
 
 def build_report(root: Path | str) -> Path:
@@ -289,12 +329,20 @@ def build_report(root: Path | str) -> Path:
     sections, index_figs = _suite_sections(res, colors)
     meta = res.meta
     versions = sorted((k, v) for k, v in meta.get("versions", {}).items())
-    headers = [{"col": col, "label": col.replace("_", "_<wbr>"), "unit": unit(col) if col != "completed" else "",
-                "agg": AGG_TEXT[how], "better": better,
-                "meaning": COLUMN_DOC.get(col, ("", "runs with status completed"))[1]}
-               for col, how, better in SUMMARY_SPEC]
-    files = [f for f in ("runs.csv", "snapshots.csv", "columns.csv", "meta.json")
-             if (root / f).is_file()]
+    headers = [
+        {
+            "col": col,
+            "label": col.replace("_", "_<wbr>"),
+            "unit": unit(col) if col != "completed" else "",
+            "agg": AGG_TEXT[how],
+            "better": better,
+            "meaning": COLUMN_DOC.get(col, ("", "runs with status completed"))[1],
+        }
+        for col, how, better in SUMMARY_SPEC
+    ]
+    files = [
+        f for f in ("runs.csv", "snapshots.csv", "columns.csv", "meta.json") if (root / f).is_file()
+    ]
     index = env.get_template("index.html").render(
         title="toknet-bench report",
         prefix="",
@@ -326,10 +374,12 @@ def build_report(root: Path | str) -> Path:
                 figs, buckets, (limits, limit_src) = _run_figures(res, run, tr, len(ids))
         metrics = []
         for col in [c for c in RUN_COLUMNS if c in run.index] + sorted(
-                c for c in run.index if c not in RUN_COLUMNS):
+            c for c in run.index if c not in RUN_COLUMNS
+        ):
             u, meaning = COLUMN_DOC.get(col, ("", ""))
-            metrics.append({"col": col, "value": _value_text(col, run[col]), "unit": u,
-                            "meaning": meaning})
+            metrics.append(
+                {"col": col, "value": _value_text(col, run[col]), "unit": u, "meaning": meaning}
+            )
         html = run_tpl.render(
             title=f"run {run['run_id']} — {run['solver']}",
             prefix="../",

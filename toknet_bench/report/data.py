@@ -62,8 +62,13 @@ def _strings(df: pd.DataFrame, cols) -> pd.DataFrame:
 def _seed_str(df: pd.DataFrame) -> pd.DataFrame:
     if "seed" in df.columns:
         df["seed"] = df["seed"].map(
-            lambda v: "" if (isinstance(v, float) and math.isnan(v)) else str(int(v))
-            if isinstance(v, float) and v.is_integer() else str(v)
+            lambda v: (
+                ""
+                if (isinstance(v, float) and math.isnan(v))
+                else str(int(v))
+                if isinstance(v, float) and v.is_integer()
+                else str(v)
+            )
         )
     return df
 
@@ -74,8 +79,21 @@ def load_results(root: Path) -> Results:
     runs = _seed_str(_strings(_read_csv(root / "runs.csv"), _STR_RUN))
     snaps = _strings(
         _read_csv(root / "snapshots.csv"),
-        ("run_id", "suite", "robot", "path", "noise", "channel", "instance_id", "source",
-         "solver", "profile", "mode", "status", "reason"),
+        (
+            "run_id",
+            "suite",
+            "robot",
+            "path",
+            "noise",
+            "channel",
+            "instance_id",
+            "source",
+            "solver",
+            "profile",
+            "mode",
+            "status",
+            "reason",
+        ),
     )
     if "success" in snaps.columns:
         snaps["success"] = snaps["success"].map(
@@ -84,9 +102,11 @@ def load_results(root: Path) -> Results:
     meta_path = root / "meta.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     res = Results(root, runs, snaps, meta)
-    names = sorted(set(runs.get("suite", pd.Series(dtype=str))) |
-                   set(snaps.get("suite", pd.Series(dtype=str))) |
-                   set(meta.get("suites", {})))
+    names = sorted(
+        set(runs.get("suite", pd.Series(dtype=str)))
+        | set(snaps.get("suite", pd.Series(dtype=str)))
+        | set(meta.get("suites", {}))
+    )
     for name in names:
         res.suites[name] = _try_suite(name, runs, meta)
     return res
@@ -129,8 +149,7 @@ def _try_suite(name: str, runs: pd.DataFrame, meta: dict) -> SuiteInfo | None:
             v = n["velocity_limit"]
             vals = v if isinstance(v, list) else [v]
             limits[n.get("name", "")] = "±" + "/".join(f"{float(x):g}" for x in vals) + " rad/s"
-    return SuiteInfo(str(data.get("description", "")), list(data.get("solvers", [])), noise,
-                     limits)
+    return SuiteInfo(str(data.get("description", "")), list(data.get("solvers", [])), noise, limits)
 
 
 def solver_order(res: Results, suite: str, names) -> list[str]:
@@ -261,12 +280,19 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
         for col, how, _ in SUMMARY_SPEC:
             if how == "count":
                 n_ok = int((g["status"] == "completed").sum())
-                cells[col] = {"value": n_ok / len(g) if len(g) else math.nan,
-                              "text": f"{n_ok}/{len(g)}"}
+                cells[col] = {
+                    "value": n_ok / len(g) if len(g) else math.nan,
+                    "text": f"{n_ok}/{len(g)}",
+                }
             else:
                 val = _agg(g[col], how) if col in g.columns else math.nan
-                text = (fmt_int(val) if col == "failures"
-                        else fmt(val, 6) if col.startswith("k_opt") else fmt(val))
+                text = (
+                    fmt_int(val)
+                    if col == "failures"
+                    else fmt(val, 6)
+                    if col.startswith("k_opt")
+                    else fmt(val)
+                )
                 cells[col] = {"value": val, "text": text}
         rows.append({"solver": solver, "runs": len(g), "cells": cells})
     for col, _, better in SUMMARY_SPEC:
@@ -277,6 +303,7 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
 
 
 # -- snapshots: shifted geometric means --------------------------------------------------------
+
 
 def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SHIFT_S):
     """Per (mode, solver): instances, success rate, SGM of solve times (failures at
@@ -289,11 +316,13 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
         m = snaps[snaps["mode"] == mode]
         t = pd.to_numeric(m["solve_time_s"], errors="coerce").to_numpy(float)
         ok = m["success"].to_numpy(bool)
-        table = pd.DataFrame({
-            "solver": m["solver"].to_numpy(),
-            "pen": np.where(ok & np.isfinite(t), t, penalty_s),
-            "raw": t,
-        })
+        table = pd.DataFrame(
+            {
+                "solver": m["solver"].to_numpy(),
+                "pen": np.where(ok & np.isfinite(t), t, penalty_s),
+                "raw": t,
+            }
+        )
         norm_pen = normalized_sgm(table, "solver", "pen", shift_s)
         norm_raw = normalized_sgm(table[np.isfinite(table["raw"])], "solver", "raw", shift_s)
         rows = []
@@ -301,15 +330,17 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
             g = table[table["solver"] == solver]
             raw = g["raw"].to_numpy(float)
             raw = raw[np.isfinite(raw)]
-            rows.append({
-                "solver": solver,
-                "instances": len(g),
-                "success": float(ok[m["solver"].to_numpy() == solver].mean()),
-                "sgm_pen": shifted_geometric_mean(g["pen"].to_numpy(float), shift_s),
-                "sgm_raw": shifted_geometric_mean(raw, shift_s) if raw.size else math.nan,
-                "norm_pen": float(norm_pen.get(solver, math.nan)),
-                "norm_raw": float(norm_raw.get(solver, math.nan)),
-            })
+            rows.append(
+                {
+                    "solver": solver,
+                    "instances": len(g),
+                    "success": float(ok[m["solver"].to_numpy() == solver].mean()),
+                    "sgm_pen": shifted_geometric_mean(g["pen"].to_numpy(float), shift_s),
+                    "sgm_raw": shifted_geometric_mean(raw, shift_s) if raw.size else math.nan,
+                    "norm_pen": float(norm_pen.get(solver, math.nan)),
+                    "norm_raw": float(norm_raw.get(solver, math.nan)),
+                }
+            )
         for key, better in (("norm_pen", "low"), ("norm_raw", "low"), ("success", "high")):
             flags = mark_best([r[key] for r in rows], better)
             for r, f in zip(rows, flags, strict=True):
@@ -319,6 +350,7 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
 
 
 # -- formatting --------------------------------------------------------------------------------
+
 
 def fmt(v, digits: int = 4) -> str:
     """Compact, deterministic number formatting for tables."""

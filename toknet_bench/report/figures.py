@@ -16,9 +16,26 @@ import pandas as pd
 from .downsample import minmax_indices
 
 PALETTE = (
-    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-    "#bcbd22", "#17becf", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd",
-    "#e6550d", "#31a354", "#756bb1", "#636363",
+    "#1f77b4",
+    "#d62728",
+    "#2ca02c",
+    "#ff7f0e",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#bcbd22",
+    "#17becf",
+    "#393b79",
+    "#637939",
+    "#8c6d31",
+    "#843c39",
+    "#7b4173",
+    "#3182bd",
+    "#e6550d",
+    "#31a354",
+    "#756bb1",
+    "#636363",
 )
 #: Values below this are drawn at it on log axes (zeros would vanish).
 LOG_FLOOR = 1e-16
@@ -35,8 +52,15 @@ def colors_for(solvers) -> dict[str, str]:
 
 
 def _axis(title: str, log: bool = False, **kw) -> dict:
-    ax = {"title": {"text": title}, "zeroline": False, "gridcolor": "#e5e5e5",
-          "linecolor": "#888", "showline": True, "ticks": "outside", "exponentformat": "power"}
+    ax = {
+        "title": {"text": title},
+        "zeroline": False,
+        "gridcolor": "#e5e5e5",
+        "linecolor": "#888",
+        "showline": True,
+        "ticks": "outside",
+        "exponentformat": "power",
+    }
     if log:
         ax["type"] = "log"
     ax.update(kw)
@@ -77,10 +101,16 @@ def positive(values) -> np.ndarray:
 
 # -- per-run figures ---------------------------------------------------------------------------
 
+
 def _line(t, y, buckets: int, name: str, **style) -> dict:
     idx = minmax_indices(y, buckets)
-    tr = {"type": "scatter", "mode": "lines", "name": name, "x": arr(np.asarray(t)[idx]),
-          "y": arr(np.asarray(y)[idx])}
+    tr = {
+        "type": "scatter",
+        "mode": "lines",
+        "name": name,
+        "x": arr(np.asarray(t)[idx]),
+        "y": arr(np.asarray(y)[idx]),
+    }
     tr.update(style)
     return tr
 
@@ -93,111 +123,232 @@ def path_figure(tr: pd.DataFrame, buckets: int) -> dict:
     span = np.where(np.isfinite(span), span, -1)
     a, b = sorted(np.argsort(-span, kind="stable")[:2])
     names = "xyz"
-    idx = np.unique(np.concatenate([
-        minmax_indices(r[:, a], buckets), minmax_indices(r[:, b], buckets),
-        minmax_indices(tr["pos_err"].to_numpy(float), buckets),
-        np.linspace(0, len(tr) - 1, min(len(tr), buckets)).astype(int),
-    ]))
+    idx = np.unique(
+        np.concatenate(
+            [
+                minmax_indices(r[:, a], buckets),
+                minmax_indices(r[:, b], buckets),
+                minmax_indices(tr["pos_err"].to_numpy(float), buckets),
+                np.linspace(0, len(tr) - 1, min(len(tr), buckets)).astype(int),
+            ]
+        )
+    )
     data = [
-        {"type": "scatter", "mode": "lines", "name": "desired r_d(s)", "x": arr(rd[idx, a]),
-         "y": arr(rd[idx, b]), "line": {"color": "#888", "dash": "dash", "width": 2}},
-        {"type": "scatter", "mode": "lines", "name": "actual r(θ)", "x": arr(r[idx, a]),
-         "y": arr(r[idx, b]), "line": {"color": "#1f77b4", "width": 1.5}},
-        {"type": "scatter", "mode": "markers", "name": "start", "x": [float(r[0, a])],
-         "y": [float(r[0, b])], "marker": {"color": "#2ca02c", "size": 9}},
-        {"type": "scatter", "mode": "markers", "name": "end", "x": [float(r[-1, a])],
-         "y": [float(r[-1, b])], "marker": {"color": "#d62728", "size": 9, "symbol": "x"}},
+        {
+            "type": "scatter",
+            "mode": "lines",
+            "name": "desired r_d(s)",
+            "x": arr(rd[idx, a]),
+            "y": arr(rd[idx, b]),
+            "line": {"color": "#888", "dash": "dash", "width": 2},
+        },
+        {
+            "type": "scatter",
+            "mode": "lines",
+            "name": "actual r(θ)",
+            "x": arr(r[idx, a]),
+            "y": arr(r[idx, b]),
+            "line": {"color": "#1f77b4", "width": 1.5},
+        },
+        {
+            "type": "scatter",
+            "mode": "markers",
+            "name": "start",
+            "x": [float(r[0, a])],
+            "y": [float(r[0, b])],
+            "marker": {"color": "#2ca02c", "size": 9},
+        },
+        {
+            "type": "scatter",
+            "mode": "markers",
+            "name": "end",
+            "x": [float(r[-1, a])],
+            "y": [float(r[-1, b])],
+            "marker": {"color": "#d62728", "size": 9, "symbol": "x"},
+        },
     ]
-    lay = layout("End-effector path: desired vs actual", height=420,
-                 xaxis=_axis(f"{names[a]} [m]"),
-                 yaxis=_axis(f"{names[b]} [m]", scaleanchor="x", scaleratio=1))
+    lay = layout(
+        "End-effector path: desired vs actual",
+        height=420,
+        xaxis=_axis(f"{names[a]} [m]"),
+        yaxis=_axis(f"{names[b]} [m]", scaleanchor="x", scaleratio=1),
+    )
     return figure(data, lay)
 
 
 def pos_err_figure(tr: pd.DataFrame, buckets: int) -> dict:
     t = tr["t"].to_numpy(float)
-    data = [_line(t, positive(tr["pos_err"]), buckets, "‖r_d(s) − r(θ)‖",
-                  line={"color": "#d62728", "width": 1.2})]
-    return figure(data, layout("Position error", xaxis=_axis("t [s]"),
-                               yaxis=_axis("position error [m] (log)", log=True),
-                               showlegend=False))
+    data = [
+        _line(
+            t,
+            positive(tr["pos_err"]),
+            buckets,
+            "‖r_d(s) − r(θ)‖",
+            line={"color": "#d62728", "width": 1.2},
+        )
+    ]
+    return figure(
+        data,
+        layout(
+            "Position error",
+            xaxis=_axis("t [s]"),
+            yaxis=_axis("position error [m] (log)", log=True),
+            showlegend=False,
+        ),
+    )
 
 
 def velocity_figure(tr: pd.DataFrame, buckets: int, limits: np.ndarray | None) -> dict:
     t = tr["t"].to_numpy(float)
-    cols = sorted((c for c in tr.columns if c.startswith("thetadot_")),
-                  key=lambda c: int(c.split("_")[1]))
+    cols = sorted(
+        (c for c in tr.columns if c.startswith("thetadot_")), key=lambda c: int(c.split("_")[1])
+    )
     data = []
     for i, c in enumerate(cols):
-        data.append(_line(t, tr[c].to_numpy(float), buckets, f"θ̇{_sub(c.split('_')[1])}",
-                          line={"color": PALETTE[i % len(PALETTE)], "width": 1}))
+        data.append(
+            _line(
+                t,
+                tr[c].to_numpy(float),
+                buckets,
+                f"θ̇{_sub(c.split('_')[1])}",
+                line={"color": PALETTE[i % len(PALETTE)], "width": 1},
+            )
+        )
     if cols:
         env = np.nanmax(np.abs(tr[cols].to_numpy(float)), axis=1)
-        data.append(_line(t, env, buckets, "max |θ̇ᵢ|", line={"color": "#444", "width": 1,
-                                                              "dash": "dot"}))
+        data.append(
+            _line(t, env, buckets, "max |θ̇ᵢ|", line={"color": "#444", "width": 1, "dash": "dot"})
+        )
     title = "Joint velocities"
     if limits is not None and len(limits):
         t0, t1 = float(t[0]), float(t[-1])
         uniq = np.unique(np.round(np.asarray(limits, float), 12))
         for j, v in enumerate(uniq):
             for sign in (1, -1):
-                data.append({"type": "scatter", "mode": "lines",
-                             "name": "limit ±θ̇⁺" if (j == 0 and sign == 1) else "",
-                             "showlegend": bool(j == 0 and sign == 1),
-                             "legendgroup": "limits", "x": [t0, t1],
-                             "y": [sign * float(v), sign * float(v)],
-                             "line": {"color": "#000", "width": 1.5, "dash": "dash"},
-                             "hoverinfo": "y"})
+                data.append(
+                    {
+                        "type": "scatter",
+                        "mode": "lines",
+                        "name": "limit ±θ̇⁺" if (j == 0 and sign == 1) else "",
+                        "showlegend": bool(j == 0 and sign == 1),
+                        "legendgroup": "limits",
+                        "x": [t0, t1],
+                        "y": [sign * float(v), sign * float(v)],
+                        "line": {"color": "#000", "width": 1.5, "dash": "dash"},
+                        "hoverinfo": "y",
+                    }
+                )
         title += " with their limits"
     else:
         title += " (limits not recorded for this run: max |θ̇ᵢ| envelope shown)"
-    return figure(data, layout(title, height=400, xaxis=_axis("t [s]"),
-                               yaxis=_axis("θ̇ [rad/s]"),
-                               margin={"l": 70, "r": 20, "t": 105, "b": 50}))
+    return figure(
+        data,
+        layout(
+            title,
+            height=400,
+            xaxis=_axis("t [s]"),
+            yaxis=_axis("θ̇ [rad/s]"),
+            margin={"l": 70, "r": 20, "t": 105, "b": 50},
+        ),
+    )
 
 
 def k_figure(tr: pd.DataFrame, buckets: int) -> dict:
     t = tr["t"].to_numpy(float)
     data = [
-        _line(t, tr["k_star"].to_numpy(float), buckets, "k* (exact LP optimum)",
-              line={"color": "#000", "width": 2, "dash": "dash"}),
-        _line(t, tr["k"].to_numpy(float), buckets, "k applied",
-              line={"color": "#1f77b4", "width": 1.2}),
+        _line(
+            t,
+            tr["k_star"].to_numpy(float),
+            buckets,
+            "k* (exact LP optimum)",
+            line={"color": "#000", "width": 2, "dash": "dash"},
+        ),
+        _line(
+            t,
+            tr["k"].to_numpy(float),
+            buckets,
+            "k applied",
+            line={"color": "#1f77b4", "width": 1.2},
+        ),
     ]
     if "k_cmd" in tr.columns:
-        data.append(_line(t, tr["k_cmd"].to_numpy(float), buckets, "k commanded",
-                          line={"color": "#ff7f0e", "width": 1}, visible="legendonly"))
-    return figure(data, layout("Speed factor k with k* overlaid", xaxis=_axis("t [s]"),
-                               yaxis=_axis("k [-]")))
+        data.append(
+            _line(
+                t,
+                tr["k_cmd"].to_numpy(float),
+                buckets,
+                "k commanded",
+                line={"color": "#ff7f0e", "width": 1},
+                visible="legendonly",
+            )
+        )
+    return figure(
+        data, layout("Speed factor k with k* overlaid", xaxis=_axis("t [s]"), yaxis=_axis("k [-]"))
+    )
 
 
 def state_figure(tr: pd.DataFrame, buckets: int, prefix: str, title: str, label: str) -> dict:
     t = tr["t"].to_numpy(float)
-    cols = sorted((c for c in tr.columns if c.startswith(prefix)),
-                  key=lambda c: (len(c), c))
-    data = [_line(t, tr[c].to_numpy(float), buckets, c,
-                  line={"color": PALETTE[i % len(PALETTE)], "width": 1})
-            for i, c in enumerate(cols)]
+    cols = sorted((c for c in tr.columns if c.startswith(prefix)), key=lambda c: (len(c), c))
+    data = [
+        _line(
+            t,
+            tr[c].to_numpy(float),
+            buckets,
+            c,
+            line={"color": PALETTE[i % len(PALETTE)], "width": 1},
+        )
+        for i, c in enumerate(cols)
+    ]
     return figure(data, layout(title, xaxis=_axis("t [s]"), yaxis=_axis(label)))
 
 
 def solve_time_figure(tr: pd.DataFrame, buckets: int) -> dict:
     t = tr["t"].to_numpy(float)
-    data = [_line(t, positive(tr["solve_time_s"]), buckets, "solve time",
-                  line={"color": "#9467bd", "width": 1})]
-    if "build_time_s" in tr.columns and np.nanmax(np.abs(tr["build_time_s"].to_numpy(float)),
-                                                  initial=0) > 0:
-        data.append(_line(t, positive(tr["build_time_s"]), buckets, "build time",
-                          line={"color": "#8c564b", "width": 1}))
+    data = [
+        _line(
+            t,
+            positive(tr["solve_time_s"]),
+            buckets,
+            "solve time",
+            line={"color": "#9467bd", "width": 1},
+        )
+    ]
+    if (
+        "build_time_s" in tr.columns
+        and np.nanmax(np.abs(tr["build_time_s"].to_numpy(float)), initial=0) > 0
+    ):
+        data.append(
+            _line(
+                t,
+                positive(tr["build_time_s"]),
+                buckets,
+                "build time",
+                line={"color": "#8c564b", "width": 1},
+            )
+        )
     if "ok" in tr.columns:
         bad = ~tr["ok"].to_numpy(bool)
         if bad.any():
             y = floor_log(tr["solve_time_s"])[bad]
-            data.append({"type": "scatter", "mode": "markers", "name": "failed solve",
-                         "x": arr(t[bad][:2000]), "y": arr(y[:2000]),
-                         "marker": {"color": "#d62728", "size": 6, "symbol": "x"}})
-    return figure(data, layout("Solver time per control step", xaxis=_axis("t [s]"),
-                               yaxis=_axis("time [s] (log)", log=True)))
+            data.append(
+                {
+                    "type": "scatter",
+                    "mode": "markers",
+                    "name": "failed solve",
+                    "x": arr(t[bad][:2000]),
+                    "y": arr(y[:2000]),
+                    "marker": {"color": "#d62728", "size": 6, "symbol": "x"},
+                }
+            )
+    return figure(
+        data,
+        layout(
+            "Solver time per control step",
+            xaxis=_axis("t [s]"),
+            yaxis=_axis("time [s] (log)", log=True),
+        ),
+    )
 
 
 def _sub(digits: str) -> str:
@@ -206,8 +357,10 @@ def _sub(digits: str) -> str:
 
 # -- index figures -----------------------------------------------------------------------------
 
-def noise_figure(runs: pd.DataFrame, noises: list[str], solvers: list[str],
-                 colors: dict[str, str], title: str) -> dict:
+
+def noise_figure(
+    runs: pd.DataFrame, noises: list[str], solvers: list[str], colors: dict[str, str], title: str
+) -> dict:
     """Position error and task time against the noise case, one line per solver.
 
     Each point is the median over the runs of that (solver, noise case) (seeds, channels)."""
@@ -222,28 +375,56 @@ def noise_figure(runs: pd.DataFrame, noises: list[str], solvers: list[str],
         for n in noises:
             h = g[g["noise"] == n]
             e = pd.to_numeric(h["pos_err_max_m"], errors="coerce").dropna()
-            t = pd.to_numeric(h.loc[h["status"] == "completed", "task_time_s"],
-                              errors="coerce").dropna()
+            t = pd.to_numeric(
+                h.loc[h["status"] == "completed", "task_time_s"], errors="coerce"
+            ).dropna()
             err.append(float(max(np.median(e), LOG_FLOOR)) if len(e) else None)
             tt.append(float(np.median(t)) if len(t) else None)
         style = {"color": colors[s]}
-        data.append({"type": "scatter", "mode": "lines+markers", "name": s, "x": labels,
-                     "y": err, "line": style, "marker": style, "legendgroup": s,
-                     "xaxis": "x", "yaxis": "y"})
-        data.append({"type": "scatter", "mode": "lines+markers", "name": s, "x": labels,
-                     "y": tt, "line": style, "marker": style, "legendgroup": s,
-                     "showlegend": False, "xaxis": "x2", "yaxis": "y2"})
-    lay = layout(title, height=400,
-                 xaxis=_axis("noise case", domain=[0, 0.46], type="category"),
-                 yaxis=_axis("max position error [m] (log)", log=True),
-                 xaxis2=_axis("noise case", domain=[0.56, 1], type="category"),
-                 yaxis2=_axis("task time [s] (completed runs)", anchor="x2"),
-                 margin={"l": 70, "r": 20, "t": 90, "b": 60})
+        data.append(
+            {
+                "type": "scatter",
+                "mode": "lines+markers",
+                "name": s,
+                "x": labels,
+                "y": err,
+                "line": style,
+                "marker": style,
+                "legendgroup": s,
+                "xaxis": "x",
+                "yaxis": "y",
+            }
+        )
+        data.append(
+            {
+                "type": "scatter",
+                "mode": "lines+markers",
+                "name": s,
+                "x": labels,
+                "y": tt,
+                "line": style,
+                "marker": style,
+                "legendgroup": s,
+                "showlegend": False,
+                "xaxis": "x2",
+                "yaxis": "y2",
+            }
+        )
+    lay = layout(
+        title,
+        height=400,
+        xaxis=_axis("noise case", domain=[0, 0.46], type="category"),
+        yaxis=_axis("max position error [m] (log)", log=True),
+        xaxis2=_axis("noise case", domain=[0.56, 1], type="category"),
+        yaxis2=_axis("task time [s] (completed runs)", anchor="x2"),
+        margin={"l": 70, "r": 20, "t": 90, "b": 60},
+    )
     return figure(data, lay)
 
 
-def accuracy_figure(snaps: pd.DataFrame, solvers: list[str], colors: dict[str, str],
-                    title: str) -> dict:
+def accuracy_figure(
+    snaps: pd.DataFrame, solvers: list[str], colors: dict[str, str], title: str
+) -> dict:
     """Snapshot solve time against |k_gap| and primal residual, per solver (log axes)."""
     symbols = {"cold": "circle", "warm": "triangle-up"}
     data = []
@@ -256,24 +437,55 @@ def accuracy_figure(snaps: pd.DataFrame, solvers: list[str], colors: dict[str, s
             gap = floor_log(pd.to_numeric(g["k_gap"], errors="coerce"))
             res = floor_log(pd.to_numeric(g["primal_residual"], errors="coerce"))
             ok = g["success"].to_numpy(bool)
-            marker = {"color": colors[s], "size": 7, "symbol": symbols.get(mode, "square"),
-                      "opacity": 0.75, "line": {"width": 0}}
-            text = [f"{i} · {'ok' if o else 'fail'}"
-                    for i, o in zip(g["instance_id"], ok, strict=True)]
-            common = {"type": "scatter", "mode": "markers", "marker": marker,
-                      "legendgroup": f"{s}-{mode}", "text": text,
-                      "hovertemplate": "%{text}<br>t=%{x:.3g} s<br>%{y:.3g}<extra>"
-                                       f"{s} ({mode})</extra>"}
-            data.append({**common, "name": f"{s} ({mode})", "x": arr(t), "y": arr(gap),
-                         "xaxis": "x", "yaxis": "y"})
-            data.append({**common, "name": f"{s} ({mode})", "x": arr(t), "y": arr(res),
-                         "showlegend": False, "xaxis": "x2", "yaxis": "y2"})
-    lay = layout(title, height=440,
-                 xaxis=_axis("solve time [s] (log)", log=True, domain=[0, 0.46]),
-                 yaxis=_axis("|k_gap| = |k* − k| / k* (log)", log=True),
-                 xaxis2=_axis("solve time [s] (log)", log=True, domain=[0.56, 1]),
-                 yaxis2=_axis("primal residual (log)", log=True, anchor="x2"),
-                 margin={"l": 70, "r": 20, "t": 110, "b": 60})
+            marker = {
+                "color": colors[s],
+                "size": 7,
+                "symbol": symbols.get(mode, "square"),
+                "opacity": 0.75,
+                "line": {"width": 0},
+            }
+            text = [
+                f"{i} · {'ok' if o else 'fail'}" for i, o in zip(g["instance_id"], ok, strict=True)
+            ]
+            common = {
+                "type": "scatter",
+                "mode": "markers",
+                "marker": marker,
+                "legendgroup": f"{s}-{mode}",
+                "text": text,
+                "hovertemplate": "%{text}<br>t=%{x:.3g} s<br>%{y:.3g}<extra>"
+                f"{s} ({mode})</extra>",
+            }
+            data.append(
+                {
+                    **common,
+                    "name": f"{s} ({mode})",
+                    "x": arr(t),
+                    "y": arr(gap),
+                    "xaxis": "x",
+                    "yaxis": "y",
+                }
+            )
+            data.append(
+                {
+                    **common,
+                    "name": f"{s} ({mode})",
+                    "x": arr(t),
+                    "y": arr(res),
+                    "showlegend": False,
+                    "xaxis": "x2",
+                    "yaxis": "y2",
+                }
+            )
+    lay = layout(
+        title,
+        height=440,
+        xaxis=_axis("solve time [s] (log)", log=True, domain=[0, 0.46]),
+        yaxis=_axis("|k_gap| = |k* − k| / k* (log)", log=True),
+        xaxis2=_axis("solve time [s] (log)", log=True, domain=[0.56, 1]),
+        yaxis2=_axis("primal residual (log)", log=True, anchor="x2"),
+        margin={"l": 70, "r": 20, "t": 110, "b": 60},
+    )
     return figure(data, lay)
 
 

@@ -1,0 +1,338 @@
+"""The HTML report and the CSVs a script reads (issue 7).
+
+A real `quick` run (solvers exact, daqp, rnn-nt) is made once per session and shared with
+test_browser.py through :func:`quick_results`.
+"""
+
+from __future__ import annotations
+
+import html.parser
+import math
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from toknet_bench.metrics import RUN_METRICS
+from toknet_bench.report import build_report, downsample, minmax_indices
+from toknet_bench.report.data import load_results, mark_best, sgm_rows, summary_rows
+from toknet_bench.results import COLUMN_DOC, RUN_COLUMNS, RUN_KEYS, SNAPSHOT_COLUMNS
+
+QUICK_SOLVERS = ["exact", "daqp", "rnn-nt"]
+_CACHE: dict[str, Path] = {}
+
+
+def quick_results(tmp_path_factory) -> Path:
+    """A results folder of the `quick` suite with the report built (made once)."""
+    if "root" not in _CACHE:
+        from toknet_bench.runner import run_suite
+        from toknet_bench.suite import load_suite
+
+        root = tmp_path_factory.mktemp("quick-results")
+        run_suite(load_suite("quick", solvers=QUICK_SOLVERS), root, report=False, progress=False)
+        build_report(root)
+        _CACHE["root"] = root
+    return _CACHE["root"]
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory) -> Path:
+    return quick_results(tmp_path_factory)
+
+
+# -- downsampling ------------------------------------------------------------------------------
+
+
+def test_minmax_keeps_extremes_of_every_bucket():
+    rng = np.random.default_rng(1)
+    y = rng.normal(size=100_003)
+    y[12_345] = 40.0  # a one-sample spike
+    y[77_777] = -35.0
+    buckets = 250
+    idx = minmax_indices(y, buckets)
+    assert len(idx) <= 2 * buckets + 2
+    assert np.all(np.diff(idx) > 0)  # sorted, unique: time order kept
+    assert idx[0] == 0 and idx[-1] == len(y) - 1
+    assert 12_345 in idx and 77_777 in idx
+    assert y[idx].max() == y.max() and y[idx].min() == y.min()
+    edges = np.linspace(0, len(y), buckets + 1).astype(int)
+    kept = set(idx.tolist())
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        seg = y[a:b]
+        assert a + int(np.argmax(seg)) in kept
+        assert a + int(np.argmin(seg)) in kept
+
+
+def test_minmax_short_series_and_nan():
+    y = np.arange(10.0)
+    assert np.array_equal(minmax_indices(y, 5), np.arange(10))
+    y = np.full(1000, np.nan)
+    y[500] = 3.0
+    y[700] = -1.0
+    idx = minmax_indices(y, 10)
+    assert 500 in idx and 700 in idx
+    assert np.nanmax(y[idx]) == 3.0 and np.nanmin(y[idx]) == -1.0
+    x, yd = downsample(np.linspace(0, 1, 1000), y, 10)
+    assert len(x) == len(yd) == len(idx)
+    with pytest.raises(ValueError):
+        minmax_indices(y, 0)
+
+
+def test_mark_best_directions():
+    assert mark_best([3.0, 1.0, 1.0, math.nan], "low") == [False, True, True, False]
+    assert mark_best([0.5, 0.9, math.nan], "high") == [False, True, False]
+    assert mark_best([1.06, 0.999, 0.98], "one") == [False, True, False]
+    assert mark_best([math.nan, math.nan], "low") == [False, False]
+
+
+# -- CSVs --------------------------------------------------------------------------------------
+
+
+def test_runs_csv_columns_and_dtypes(results):
+    runs = pd.read_csv(results / "runs.csv")
+    cols = list(runs.columns)
+    assert cols[: len(RUN_KEYS) + len(RUN_METRICS)] == [*RUN_KEYS, *RUN_METRICS]
+    assert set(RUN_COLUMNS) <= set(cols)
+    assert len(runs) == 2 * len(QUICK_SOLVERS)  # noise none + base
+    assert sorted(set(runs["solver"])) == sorted(QUICK_SOLVERS)
+    assert runs["run_id"].is_unique
+    assert runs["run_id"].map(lambda s: bool(re.fullmatch(r"[0-9a-f]{12}", str(s)))).all()
+    for c in (
+        "run_id",
+        "suite",
+        "robot",
+        "path",
+        "noise",
+        "channel",
+        "solver",
+        "profile",
+        "status",
+    ):
+        assert runs[c].map(type).eq(str).all(), c
+    assert set(runs["status"]) <= {"completed", "timeout", "failed"}
+    for c in (
+        "task_time_s",
+        "k_opt_mean",
+        "k_opt_min",
+        "pos_err_max_m",
+        "pos_err_rms_m",
+        "vel_violation_max",
+        "eq_residual_max",
+        "solve_time_median_s",
+        "solve_time_p95_s",
+        "build_time_median_s",
+        "wall_s",
+    ):
+        assert pd.api.types.is_float_dtype(runs[c]), c
+    for c in ("seed", "failures", "steps"):
+        assert pd.api.types.is_integer_dtype(runs[c]), c
+    done = runs[runs["status"] == "completed"]
+    assert (done["pos_err_max_m"] >= done["pos_err_rms_m"]).all()
+    assert (runs["solve_time_p95_s"] >= runs["solve_time_median_s"]).all()
+    exact = runs[runs["solver"] == "exact"]
+    assert np.allclose(exact["k_opt_mean"], 1.0, atol=2e-3)
+    if "velocity_limit" in cols:
+        assert (runs["velocity_limit"] > 0).all()
+    # rows sorted by the keys: diff-friendly
+    keys = ["suite", "robot", "path", "noise", "channel", "seed", "solver", "run_id"]
+    assert list(runs["run_id"]) == list(runs.sort_values(keys, kind="stable")["run_id"])
+
+
+def test_snapshots_csv_columns_and_dtypes(results):
+    snaps = pd.read_csv(results / "snapshots.csv")
+    assert list(snaps.columns) == list(SNAPSHOT_COLUMNS)
+    assert len(snaps)
+    assert set(snaps["mode"]) == {"cold", "warm"}
+    assert sorted(set(snaps["solver"])) == sorted(QUICK_SOLVERS)
+    for c in (
+        "k",
+        "k_star",
+        "k_gap",
+        "primal_residual",
+        "dual_residual",
+        "duality_gap",
+        "solve_time_s",
+        "build_time_s",
+        "settle_time_eps",
+        "settle_time_s",
+    ):
+        assert pd.api.types.is_float_dtype(snaps[c]), c
+    assert pd.api.types.is_bool_dtype(snaps["success"])
+    ok = snaps[np.isfinite(snaps["k"]) & (snaps["k_star"] > 0)]
+    assert np.allclose(ok["k_gap"], (ok["k_star"] - ok["k"]) / ok["k_star"], atol=1e-9)
+    # one row per instance x solver x mode
+    assert not snaps.duplicated(["suite", "solver", "mode", "instance_id"]).any()
+
+
+def test_column_dictionary_covers_the_csvs(results):
+    doc = pd.read_csv(results / "columns.csv", keep_default_na=False)
+    assert list(doc.columns) == ["column", "unit", "meaning"]
+    named = set(doc["column"])
+    runs = pd.read_csv(results / "runs.csv", nrows=1)
+    snaps = pd.read_csv(results / "snapshots.csv", nrows=1)
+    assert set(runs.columns) <= named and set(snaps.columns) <= named
+    units = dict(zip(doc["column"], doc["unit"], strict=True))
+    assert units["pos_err_max_m"] == "m" and units["task_time_s"] == "s"
+    assert set(doc["column"]) == set(COLUMN_DOC)
+
+
+# -- the report --------------------------------------------------------------------------------
+
+
+class _Tables(html.parser.HTMLParser):
+    """Collects, per table id, the rows of its tbody (cells' text and classes)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tables: dict[str, list[list[tuple[str, str]]]] = {}
+        self.attrs: dict[str, dict] = {}
+        self._table = None
+        self._in_body = False
+        self._cell = None
+        self.scripts: list[dict] = []
+        self.links: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "table":
+            self._table = a.get("id", f"t{len(self.tables)}")
+            self.tables[self._table] = []
+            self.attrs[self._table] = a
+        elif tag == "tbody":
+            self._in_body = True
+        elif tag == "tr" and self._in_body and self._table:
+            self.tables[self._table].append([])
+        elif tag in ("td", "th") and self._in_body and self._table:
+            self._cell = [a.get("class", ""), ""]
+        elif tag == "script":
+            self.scripts.append(a)
+        elif tag in ("a", "link") and "href" in a:
+            self.links.append(a["href"])
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell[1] += data
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self.tables[self._table][-1].append((self._cell[0], self._cell[1].strip()))
+            self._cell = None
+        elif tag == "tbody":
+            self._in_body = False
+        elif tag == "table":
+            self._table = None
+
+
+def _parse(path: Path) -> _Tables:
+    p = _Tables()
+    p.feed(path.read_text())
+    return p
+
+
+def test_index_page(results):
+    index = results / "index.html"
+    assert index.is_file()
+    p = _parse(index)
+    summary = [t for t, a in p.attrs.items() if "summary" in a.get("class", "")]
+    assert summary == ["summary-quick"]
+    rows = p.tables["summary-quick"]
+    assert [r[0][1] for r in rows] == QUICK_SOLVERS  # one row per solver, suite order
+    assert all(len(r) == 12 for r in rows)  # solver + 11 aggregates
+    assert all(r[1][1] == "2/2" for r in rows)  # completed
+    # best marked in every numeric column that has a finite entry
+    for j in range(1, 12):
+        assert any("best" in r[j][0] for r in rows), j
+    # shifted geometric means: best = 1 per mode, shift stated
+    text = index.read_text()
+    assert "shift <b>sh = 1.000e-05 s</b>" in text
+    for mode in ("cold", "warm"):
+        sgm = p.tables[f"sgm-quick-{mode}"]
+        assert len(sgm) == len(QUICK_SOLVERS)
+        assert any(r[4][1] == "1" for r in sgm) and any(r[6][1] == "1" for r in sgm)
+    runs = p.tables["runs-table"]
+    assert len(runs) == 2 * len(QUICK_SOLVERS)
+    # every run page linked and present
+    linked = sorted(h for h in p.links if h.startswith("pages/"))
+    assert len(linked) == len(runs)
+    for href in linked:
+        assert (results / href).is_file()
+    # offline: plotly from the folder, no CDN, no inlined bundle
+    srcs = [s.get("src") for s in p.scripts if s.get("src")]
+    assert srcs == ["plotly.min.js", "report.js"]
+    assert "cdn" not in text.lower() and "https://" not in text
+    assert len(text) < 500_000
+
+
+def test_run_pages(results):
+    runs = pd.read_csv(results / "runs.csv")
+    for run_id, solver in zip(runs["run_id"], runs["solver"], strict=True):
+        page = results / "pages" / f"{run_id}.html"
+        text = page.read_text()
+        assert '<script src="../plotly.min.js"></script>' in text
+        for fid in ("path", "pos_err", "velocity", "k", "solve_time"):
+            assert f'<div class="plot" id="{fid}">' in text, (run_id, fid)
+        if solver == "rnn-nt":
+            assert 'id="lambda"' in text and "Network state λ" in text
+        assert "Joint velocities with their limits" in text
+        assert len(text) < 1_000_000
+    assert sorted(p.name for p in (results / "pages").glob("*.html")) == sorted(
+        f"{r}.html" for r in runs["run_id"]
+    )
+    # plotly.js written once, in the results folder
+    assert (results / "plotly.min.js").stat().st_size > 1_000_000
+    assert len(list(results.rglob("plotly*.js"))) == 1
+
+
+def test_report_is_deterministic(results, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(results, copy)
+    for f in list(copy.rglob("*.html")):
+        f.unlink()
+    build_report(copy)
+    for f in sorted(results.rglob("*.html")):
+        rel = f.relative_to(results)
+        assert (copy / rel).read_bytes() == f.read_bytes(), rel
+
+
+def test_aggregates(results):
+    res = load_results(results)
+    rows = summary_rows(res, "quick")
+    by = {r["solver"]: r["cells"] for r in rows}
+    runs = res.runs
+    exact = runs[runs["solver"] == "exact"]
+    assert by["exact"]["pos_err_max_m"]["value"] == pytest.approx(exact["pos_err_max_m"].max())
+    assert by["exact"]["k_opt_min"]["value"] == pytest.approx(exact["k_opt_min"].min())
+    assert by["exact"]["task_time_s"]["value"] == pytest.approx(exact["task_time_s"].median())
+    assert (
+        by["rnn-nt"]["failures"]["value"] == runs.loc[runs["solver"] == "rnn-nt", "failures"].sum()
+    )
+    for block in sgm_rows(res, "quick", penalty_s=1.0):
+        norms = [r["norm_pen"] for r in block["rows"]]
+        assert min(norms) == pytest.approx(1.0) and all(n >= 1.0 for n in norms)
+        for r in block["rows"]:
+            if r["success"] < 1.0:  # failures charged the time limit
+                assert r["sgm_pen"] >= r["sgm_raw"] or math.isnan(r["sgm_raw"])
+
+
+def test_report_without_snapshots_or_traces(results, tmp_path):
+    """A results folder with runs only (no snapshots, a missing trace) still builds."""
+    root = tmp_path / "partial"
+    root.mkdir()
+    shutil.copy(results / "runs.csv", root)
+    shutil.copy(results / "meta.json", root)
+    runs = pd.read_csv(root / "runs.csv")
+    (root / "traces").mkdir()
+    first = runs["run_id"].iloc[0]
+    shutil.copy(results / "traces" / f"{first}.parquet", root / "traces")
+    runs.drop(columns=[c for c in ("velocity_limit",) if c in runs.columns]).to_csv(
+        root / "runs.csv", index=False
+    )
+    index = build_report(root)
+    text = index.read_text()
+    assert "summary-quick" in text and "sgm-quick" not in text
+    other = runs["run_id"].iloc[1]
+    assert "No trace recorded" in (root / "pages" / f"{other}.html").read_text()
+    assert 'id="velocity"' in (root / "pages" / f"{first}.html").read_text()
