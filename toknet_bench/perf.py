@@ -1,0 +1,116 @@
+"""``toknet-bench perf``: this library's own speed figures on this machine.
+
+Collects the integrator figures (:func:`toknet_bench.networks.perf.network_perf`), the
+solver-only times on a 1,000-step circle sequence (:func:`toknet_bench.solvers.perf.solver_perf`)
+and the closed-loop figures measured here: the harness overhead per control step (time outside
+the solver and the k* reference), the exact reference's cost per method, and the wall time of
+12 s rollouts. Figures are medians of one run; the machine's load average is reported beside
+them because other load slows every figure.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import statistics
+import time
+
+import numpy as np
+
+
+def _median_us(fn, args_list) -> float:
+    times = []
+    for args in args_list:
+        t0 = time.perf_counter()
+        fn(*args)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e6
+
+
+def reference_perf(count: int = 300) -> dict:
+    """Median time [µs] to build one QP of (5) and to compute k* by each exact method."""
+    from .formulation import KinematicQP
+    from .reference import solve_reference
+    from .robots import load_robot
+
+    robot = load_robot("paper-arm")
+    rng = np.random.default_rng(0)
+    data = []
+    for _ in range(count):
+        q = robot.random_configuration(rng)
+        d = rng.normal(size=3)
+        data.append((robot.jacobian(q), 0.08 * d / np.linalg.norm(d)))
+    lim = robot.velocity_limit
+
+    def build(J, v):
+        KinematicQP(J, v, -lim, lim).to_problem()
+
+    qps = [KinematicQP(J, v, -lim, lim) for J, v in data]
+    solve_reference(qps[0], "daqp")  # compile / warm caches
+    solve_reference(qps[0], "highs")
+    return {
+        "qp_build_us_median": _median_us(build, data),
+        "kstar_daqp_us_median": _median_us(
+            lambda qp: solve_reference(qp, "daqp"), [(q,) for q in qps]
+        ),
+        "kstar_highs_us_median": _median_us(
+            lambda qp: solve_reference(qp, "highs"), [(q,) for q in qps]
+        ),
+    }
+
+
+def rollout_perf(seconds: float = 12.0) -> dict:
+    """Harness overhead per control step and the wall time of rollouts with T_max =
+    ``seconds`` [s] on the paper suite's circle (noise-free for daqp and osqp-native, level3
+    for rnn-nt); a run stops earlier when it completes the path (``rollout_steps_*``)."""
+    from .controllers import make_controller
+    from .noise import noise_preset
+    from .rollout import NoiseSpec, RolloutSettings, simulate
+    from .suite import load_suite
+
+    suite = load_suite("paper")
+    out: dict = {}
+    overheads = []
+    from .robots import load_robot
+
+    for solver, noise in (("daqp", "none"), ("osqp-native", "none"), ("rnn-nt", "level3")):
+        cfg = next(r for r in suite.runs if r.path.name == "circle" and r.noise.name == noise)
+        robot = load_robot(cfg.robot)
+        q0 = cfg.start(robot)
+        phi = noise_preset(noise)
+        ctrl = make_controller(solver, cfg.profile, cfg.epsilon, phi.frequencies or None)
+        settings = RolloutSettings(control_dt=cfg.control_dt, t_max=seconds, epsilon=cfg.epsilon)
+        t0 = time.perf_counter()
+        res = simulate(
+            robot,
+            cfg.path.build(robot.position(q0)),
+            ctrl,
+            settings,
+            NoiseSpec(phi, "state", noise),
+            q0,
+            0,
+            cfg.limits(robot),
+        )
+        out[f"rollout_wall_s_{solver}"] = time.perf_counter() - t0
+        out[f"rollout_steps_{solver}"] = res.metrics["steps"]
+        overheads.append(res.metrics["harness_overhead_us_median"])
+        out[f"harness_overhead_us_median_{solver}"] = res.metrics["harness_overhead_us_median"]
+    out["harness_overhead_us_median"] = float(np.median(overheads))
+    return out
+
+
+def collect_perf(quick: bool = False) -> dict:
+    """All figures as one flat dict (``toknet-bench perf --json`` prints it)."""
+    from .networks.perf import network_perf
+    from .solvers.perf import solver_perf
+
+    t0 = time.perf_counter()
+    figures: dict = {}
+    figures.update(reference_perf(100 if quick else 300))
+    figures.update(rollout_perf(1.2 if quick else 12.0))
+    figures.update(network_perf(quick=quick))
+    figures.update(solver_perf(steps=200 if quick else 1000))
+    figures["load_average_1min"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    figures["cpu_count"] = os.cpu_count()
+    figures["perf_total_wall_s"] = time.perf_counter() - t0
+    return figures
