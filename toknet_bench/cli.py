@@ -117,6 +117,17 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_claims(args: argparse.Namespace) -> int:
+    from .claims import claims_markdown, update_block
+
+    md = claims_markdown(args.dir, args.suite)
+    print(md)
+    if args.update:
+        update_block(args.update, md)
+        print(f"updated the claims block of {args.update}", file=sys.stderr)
+    return 0
+
+
 def _cmd_perf(args: argparse.Namespace) -> int:
     from .perf import collect_perf
 
@@ -173,6 +184,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=["qpbenchmark", "npz"], required=True)
     p.add_argument("--out", required=True, help="output file (.parquet) or folder (npz)")
     p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("claims", help="the paper's claims beside the measured figures")
+    p.add_argument("dir", help="results folder of a paper-suite run")
+    p.add_argument("--suite", default="paper", help="suite name in the folder (default paper)")
+    p.add_argument("--update", metavar="FILE", help="rewrite the claims block of FILE")
+    p.set_defaults(func=_cmd_claims)
 
     p = sub.add_parser("perf", help="this library's own speed figures on this machine")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
