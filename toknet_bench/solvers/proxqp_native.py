@@ -61,22 +61,30 @@ class ProxqpNative(QPSolver):
         lb = np.clip(qp.lb, -_BIG, _BIG)
         ub = np.clip(qp.ub, -_BIG, _BIG)
         fresh = (not self.warm) or self._qp is None or self._shape != (m, N)
+        guess = proxqp.InitialGuess
+        # The initial-guess mode must be set BEFORE init/update: switching it to
+        # WARM_START_WITH_PREVIOUS_RESULT only after an update left ProxQP 0.8 in a state where
+        # it ran 10,000 outer iterations (~100 s) on a feasible instance.
+        if warm_start is not None:
+            mode = guess.WARM_START
+        elif fresh:
+            mode = guess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+        else:
+            mode = guess.WARM_START_WITH_PREVIOUS_RESULT
         if fresh:
             model = proxqp.dense.QP(N, m, 0, True)
             self._apply_settings(model)
+            model.settings.initial_guess = mode
             model.init(H, g, U, qp.b, None, None, None, lb, ub)
             self._qp, self._shape = model, (m, N)
         else:
             model = self._qp
+            model.settings.initial_guess = mode
             model.update(H=H, g=g, A=U, b=qp.b, l_box=lb, u_box=ub)
-        guess = proxqp.InitialGuess
         t1 = time.perf_counter()
         if warm_start is not None:
-            model.settings.initial_guess = guess.WARM_START
             model.solve(np.asarray(warm_start, dtype=float), None, None)
         else:
-            if not fresh:
-                model.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
             model.solve()
         t2 = time.perf_counter()
         res = model.results
