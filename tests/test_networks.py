@@ -277,10 +277,12 @@ def test_network_perf_quick():
         assert perf[key] > 0 and math.isfinite(perf[key])
 
 
-def test_pdnn_fast_path_matches_generic(qp):
-    """The m = 3 fast kernels and the generic kernel (used for m = 6, snapshots) agree."""
+def test_fast_path_matches_generic(qp, monkeypatch):
+    """The m = 3 fast kernels and the generic kernel (used for m = 6) agree."""
+    from toknet_bench.networks import kernels
+
     noise = noise_preset("base")
-    for name in ("pdnn-feedback-nt", "rnn-nt"):
+    for name in ("pdnn-feedback-nt", "pdnn-minnorm", "rnn-nt", "rnn"):
         net = NETWORKS[name](design_frequencies=noise.frequencies)
         net.reset(qp.n, qp.m, np.random.default_rng(4))
         net.advance(qp, 0.0, DT, noise)
@@ -288,6 +290,23 @@ def test_pdnn_fast_path_matches_generic(qp):
         fast = net._run(qp, DT, 5e-6, 200, noise, 0, 0.0)
         x_fast = net._x.copy()
         net._x[:] = x0
-        slow = net._run(qp, DT, 5e-6, 200, noise, 10**9, -1.0)  # checks on → generic path
-        assert np.allclose(net._x, x_fast, rtol=1e-12, atol=1e-12)
-        assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-15)
+        with monkeypatch.context() as mp:
+            mp.setattr(kernels, "integrate", kernels.integrate_generic)
+            slow = net._run(qp, DT, 5e-6, 200, noise, 0, 0.0)
+        assert np.allclose(net._x, x_fast, rtol=1e-12, atol=1e-12), name
+        assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-15), name
+        assert np.allclose(fast[2], slow[2], rtol=1e-12, atol=1e-14), name
+        assert np.allclose(fast[3], slow[3], rtol=1e-12, atol=1e-14), name
+
+
+def test_m6_runs(qp):
+    """Orientation rows (m = 6) go through the generic kernel."""
+    rng = np.random.default_rng(7)
+    J6 = np.vstack([qp.J, 0.5 * rng.standard_normal((3, 7))])
+    qp6 = KinematicQP(J6, np.append(qp.rdot_d, np.zeros(3)), qp.lower, qp.upper)
+    net = NETWORKS["rnn"]()
+    net.reset(7, 6, np.random.default_rng(0))
+    snap = net.snapshot(qp6, tol=1e-6, budget_eps=2e4)
+    assert snap["status"] in ("settled", "budget") and np.isfinite(snap["w"]).all()
+    adv = net.advance(qp6, 0.0, DT, noise_preset("base"))
+    assert adv.lam.shape == (6,) and np.isfinite(adv.w).all()

@@ -159,7 +159,7 @@ def _base_pd(feedback, M, v, g0, lb, ub, ie, x, dx, N, m, tmp):
         dx[N + i] = (v[i] - t) * ie
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_OPTS)
 def rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi, wt, x, dx, tmp):
     """Write dx = f(x) for the network ``kind`` (``tmp``: scratch of length ≥ max(N, m)).
 
@@ -228,33 +228,10 @@ def residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, out):
 
 
 @njit(**_OPTS)
-def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, om2,
+def integrate_generic(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, om2,
               nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, check_every, tol, k_ref,
               acc_int, acc_min, acc_max, res):
-    """Advance ``x`` in place by up to ``nsteps`` RK4 steps of size ``h`` from time ``t0``.
-
-    Accumulates into ``acc_int`` (N) the integral of w, and into ``acc_min``/``acc_max``
-    (n_theta) the extremes of the first ``n_theta`` components of w over the step ends
-    (callers initialize them). When ``check_every > 0`` the noise-free residuals are checked
-    every ``check_every`` steps and integration stops once max(res) ≤ tol and, when ``k_ref``
-    is not NaN, also ``|w[n_theta] − k_ref| ≤ tol·k_ref`` (the k-gap); ``res`` (3) holds the
-    last residuals. Returns the number of steps taken (−1 if the state became non-finite).
-    """
-    if kind == RNN and m == 3 and check_every <= 0:
-        if comp:
-            return rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2, p, c0, c1, nz_bias, nz_amp,
-                            nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
-                            acc_max)
-        return rk4_rnn3(M, v, g0, lb, ub, rho, eps, None, p, c0, c1, nz_bias, nz_amp,
-                        nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min, acc_max)
-    if (kind == MINNORM or kind == FEEDBACK) and m == 3 and check_every <= 0:
-        fb = kind == FEEDBACK
-        if comp:
-            return rk4_pd3(fb, M, v, g0, lb, ub, rho, eps, om2, p, c0, c1, nz_bias, nz_amp,
-                           nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
-                           acc_max)
-        return rk4_pd3(fb, M, v, g0, lb, ub, rho, eps, None, p, c0, c1, nz_bias, nz_amp,
-                       nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min, acc_max)
+    """:func:`integrate` for any m (and the RK4 lag): the general loop, ``rhs`` not inlined."""
     S = x.shape[0]
     k1 = np.empty(S)
     k2 = np.empty(S)
@@ -319,6 +296,46 @@ def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, 
     if check_every > 0:
         residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
     return nsteps
+
+
+@njit(**_OPTS)
+def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, om2,
+              nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, check_every, tol, k_ref,
+              acc_int, acc_min, acc_max, res):
+    """Advance ``x`` in place by up to ``nsteps`` RK4 steps of size ``h`` from time ``t0``.
+
+    Accumulates into ``acc_int`` (N) the integral of w, and into ``acc_min``/``acc_max``
+    (n_theta) the extremes of the first ``n_theta`` components of w over the step ends
+    (callers initialize them). When ``check_every > 0`` the noise-free residuals are checked
+    every ``check_every`` steps and integration stops once max(res) ≤ tol and, when ``k_ref``
+    is not NaN, also ``|w[n_theta] − k_ref| ≤ tol·k_ref`` (the k-gap); ``res`` (3) holds the
+    last residuals. Returns the number of steps taken (−1 if the state became non-finite).
+    """
+    if m == 3 and kind != LAG:
+        # om2 or a literal None (no compensator): numba prunes the compensator branch
+        fb = kind == FEEDBACK
+        if kind == RNN and comp:
+            steps = rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2, p, c0, c1, nz_bias, nz_amp,
+                             nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
+                             acc_max, check_every, tol, k_ref, res)
+        elif kind == RNN:
+            steps = rk4_rnn3(M, v, g0, lb, ub, rho, eps, None, p, c0, c1, nz_bias, nz_amp,
+                             nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
+                             acc_max, check_every, tol, k_ref, res)
+        elif comp:
+            steps = rk4_pd3(fb, M, v, g0, lb, ub, rho, eps, om2, p, c0, c1, nz_bias, nz_amp,
+                            nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
+                            acc_max, check_every, tol, k_ref, res)
+        else:
+            steps = rk4_pd3(fb, M, v, g0, lb, ub, rho, eps, None, p, c0, c1, nz_bias, nz_amp,
+                            nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
+                            acc_max, check_every, tol, k_ref, res)
+        if check_every > 0 and steps == nsteps:
+            residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
+        return steps
+    return integrate_generic(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1,
+                             om2, nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps,
+                             check_every, tol, k_ref, acc_int, acc_min, acc_max, res)
 
 
 @njit(inline="always", **_OPTS)
@@ -398,9 +415,21 @@ def _comp(N, m, p, eps, ie, c0, c1, om2, wt, phi, x, dx):
 
 
 @njit(**_OPTS)
+def _check(kind, N, m, M, v, g0, lb, ub, rho, eps, x, tol, k_ref, n_theta, res):
+    """Snapshot stop test: 1 settled, −1 non-finite, 0 go on (not inlined: off the hot path)."""
+    if not np.isfinite(x[0]):
+        return -1
+    residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
+    if max(res[0], max(res[1], res[2])) <= tol:
+        if k_ref != k_ref or abs(x[n_theta] - k_ref) <= tol * k_ref:
+            return 1
+    return 0
+
+
+@njit(**_OPTS)
 def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om, nz_ph,
-             wt, x, t0, h, nsteps, n_theta, acc, mn, mx):
-    """Fast path of :func:`integrate` for ``RNN``, m = 3 (same semantics, no residual checks).
+             wt, x, t0, h, nsteps, n_theta, acc, mn, mx, check_every, tol, k_ref, res):
+    """Fast path of :func:`integrate` for ``RNN``, m = 3 (same semantics).
 
     ``om2c`` is the compensator's ωᵢ² array, or ``None`` without compensator: numba prunes
     the branch at compile time, so the plain network pays nothing for it.
@@ -471,14 +500,18 @@ def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om
             if x[j] > mx[j]:
                 mx[j] = x[j]
         pa = pc
+        if check_every > 0 and (_step + 1) % check_every == 0:
+            code = _check(RNN, N, 3, M, v, g0, lb, ub, rho, eps, x, tol, k_ref, n_theta, res)
+            if code != 0:
+                return _step + 1 if code > 0 else -1
     if not np.all(np.isfinite(x)):
         return -1
     return nsteps
 
 
 @njit(**_OPTS)
-def rk4_pd3(feedback, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om, nz_ph,
-             wt, x, t0, h, nsteps, n_theta, acc, mn, mx):
+def rk4_pd3(feedback, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om,
+            nz_ph, wt, x, t0, h, nsteps, n_theta, acc, mn, mx, check_every, tol, k_ref, res):
     """Fast path of :func:`integrate` for ``MINNORM``/``FEEDBACK``, m = 3.
 
     The same loop as :func:`rk4_rnn3` with the ξ of (31)/(32): numba/LLVM optimize one ξ
@@ -553,6 +586,11 @@ def rk4_pd3(feedback, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_a
             if x[j] > mx[j]:
                 mx[j] = x[j]
         pa = pc
+        if check_every > 0 and (_step + 1) % check_every == 0:
+            kind = FEEDBACK if feedback else MINNORM
+            code = _check(kind, N, 3, M, v, g0, lb, ub, rho, eps, x, tol, k_ref, n_theta, res)
+            if code != 0:
+                return _step + 1 if code > 0 else -1
     if not np.all(np.isfinite(x)):
         return -1
     return nsteps
