@@ -12,12 +12,12 @@ import json
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .bundled import suites_dir
 from .errors import ToknetError
 from .noise import HarmonicNoise, noise_preset
 from .paths import PATH_KINDS, make_path
@@ -59,22 +59,6 @@ _NOISE = {
     "design_frequency_scale",
 }
 _SNAP = {"rollout_instances", "random_instances", "solvers", "budget_eps"}
-
-
-def bundled_dir(package: str, folder: str) -> Path:
-    """The bundled data folder: the installed resource ``package``, else the repo's ``folder``."""
-    try:
-        path = Path(str(resources.files(package)))
-        if path.is_dir():
-            return path
-    except (ModuleNotFoundError, TypeError):
-        pass
-    return Path(__file__).resolve().parent.parent / folder
-
-
-def suites_dir() -> Path:
-    """Folder of the bundled suites (``problems/``)."""
-    return bundled_dir("toknet_bench.bundled_problems", "problems")
 
 
 def suite_names() -> list[str]:
