@@ -31,7 +31,17 @@ noise evaluated exactly at the stage times; it is stable for the undamped oscill
 (μᵢ, ηᵢ) as long as ``ωᵢ h < 2.8`` (RK4's imaginary-axis stability bound; explicit Euler has
 none) and the step rule of :mod:`.models` keeps ``|λ| h ≤ 0.25`` for every mode. Integrals of
 w over the period use the RK4-consistent quadrature ``h/6 (w₁ + 2w₂ + 2w₃ + w₄)`` of the
-stage states, i.e. exactly what RK4 would give for the augmented state ∫w.
+stage states, i.e. exactly what RK4 would give for the augmented state ∫w. The harmonics of
+φ(t) are advanced by exact angle-addition rotations from phases computed once per call (no
+sin() in the loop).
+
+Layout: :func:`integrate` is the entry point. For m = 3 (position rows, the common case) it
+dispatches to the hand-fused fast loops :func:`rk4_rnn3` / :func:`rk4_pd3` (≈ 5–7e6 RK4
+steps/s for n = 7 on one core here); any other m goes to :func:`integrate_generic`. Each fast
+loop serves one ξ only, and the compensator is switched by passing ``om2c=None`` (pruned at
+compile time): a runtime branch between ξ bodies inside one loop measured 4x slower.
+:func:`lag_exact` solves the lag model in closed form. Everything is ``cache=True``: the
+first process compiles (≈ 1 min on a loaded 2-core machine), later ones load from disk.
 """
 
 from __future__ import annotations

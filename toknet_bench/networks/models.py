@@ -24,6 +24,14 @@ Noise (``state`` channel, eq. 10) enters every component of w: ``ẇ = (−ξ + 
 ``s = ‖M‖_F`` (M = Υ for rnn, J for pdnn, a cheap bound on the network's stiffness), ``f_max``
 the highest noise or design frequency [Hz] and ``|λ_c|`` the fastest mode of the compensator's
 error system; then rounded down so that a whole number of steps fills the control period.
+With ε = 1e-4 this is ε/20 = 5 µs for the paper arm (200 RK4 steps per 1-ms period); RK4 with
+it matches ``solve_ivp`` (Radau, rtol 1e-10) to ~1e-6 relative over 2 ms, and to 1e-7 with
+h = 2 µs (the projection's kinks cost RK4 its full order: ~h²·³ observed).
+
+**Initial state** (``reset``): θ̇ = 0, k ~ U(0, 1), λ ~ U(−1, 1) from the given generator,
+compensator states 0. **Design frequencies** ``None``: resolved at the first ``advance`` from
+the noise passed (its harmonics with non-zero amplitude; none → a bias-only compensator with
+μ₀ alone), again after every ``reset``.
 """
 
 from __future__ import annotations
