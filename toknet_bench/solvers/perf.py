@@ -18,8 +18,8 @@ import numpy as np
 
 from ..formulation import KinematicQP
 
-#: Circle of the sequence: radius [m], nominal duration S [s], plane.
-CIRCLE_RADIUS_M = 0.05
+#: Circle of the sequence (as in the bundled `paper` suite): radius [m], duration S [s], plane.
+CIRCLE_RADIUS_M = 0.15
 CIRCLE_S = 12.0
 CIRCLE_PLANE = "xy"
 NATIVE = ("osqp-native", "proxqp-native", "clarabel-native")

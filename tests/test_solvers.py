@@ -1,0 +1,223 @@
+"""Discrete QP solvers: registry, failures as data, accuracy against k*, native vs cold twins."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import defaultdict
+from functools import cache
+
+import numpy as np
+import pytest
+
+from toknet_bench.errors import ToknetError
+from toknet_bench.formulation import KinematicQP
+from toknet_bench.profiles import load_profile
+from toknet_bench.reference import solve_reference
+from toknet_bench.solvers import (
+    QPSolver,
+    Solution,
+    available_solvers,
+    make_solver,
+    register_solver,
+    verify,
+)
+from toknet_bench.solvers.perf import circle_sequence, random_instances
+
+REQUIRED = (
+    "osqp", "clarabel", "proxqp", "daqp", "highs", "piqp", "scs", "quadprog",
+    "osqp-native", "proxqp-native", "clarabel-native", "cvxpy", "cvxpy:clarabel", "exact",
+)
+#: HiGHS's QP solver stalls with dual tolerance 1e-9 on the paper arm (DESIGN §5); the
+#: high-accuracy profile gives it 1 s per solve, shrunk here so the test stays fast. Running
+#: into the limit is the expected, recorded failure.
+TEST_TIME_LIMIT_S = 0.02
+
+
+@cache
+def instances() -> tuple[tuple[KinematicQP, float], ...]:
+    """200 random instances of (5) per robot (paper arm, Panda) with their exact k*."""
+    out = []
+    for robot, seed in (("paper-arm", 1), ("panda", 2)):
+        for qp in random_instances(robot, 200, seed=seed):
+            ref = solve_reference(qp, "daqp")
+            assert ref.status == "optimal", ref.message
+            out.append((qp, ref.k))
+    return tuple(out)
+
+
+@cache
+def sequence() -> tuple[KinematicQP, ...]:
+    return tuple(circle_sequence(1000))
+
+
+def one_instance() -> KinematicQP:
+    return instances()[0][0]
+
+
+def test_every_required_solver_is_registered_and_available():
+    avail = available_solvers()
+    for name in REQUIRED:
+        assert name in avail, name
+        assert avail[name] == (True, ""), (name, avail[name])
+    # every backend qpsolvers reports as installed is registered under its own name
+    import qpsolvers
+
+    for backend in qpsolvers.available_solvers:
+        assert backend in avail
+
+
+def test_unknown_solver_lists_known_names():
+    with pytest.raises(ToknetError) as exc:
+        make_solver("no-such-solver")
+    msg = str(exc.value)
+    assert "no-such-solver" in msg and "osqp-native" in msg and "\n" not in msg
+
+
+def test_register_user_solver_and_failures_are_data():
+    class Exploding(QPSolver):
+        def _solve(self, qp, warm_start):
+            raise RuntimeError("boom\nsecond line")
+
+    class NaNSolver(QPSolver):
+        def _solve(self, qp, warm_start):
+            return Solution(w=np.full(qp.n + 1, np.nan), status="ok", found=True)
+
+    register_solver("test-exploding", Exploding)
+    register_solver("test-nan", NaNSolver)
+    qp = one_instance()
+    sol = make_solver("test-exploding").solve(qp)
+    assert not sol.found and sol.w is None
+    assert sol.reason == "RuntimeError: boom second line"
+    sol = make_solver("test-nan").solve(qp)
+    assert not sol.found and "NaN" in sol.reason
+    assert "test-exploding" in available_solvers()
+
+
+def test_quadprog_refuses_singular_P_with_a_reason():
+    sol = make_solver("quadprog").solve(one_instance())
+    assert not sol.found
+    assert "positive definite" in sol.reason
+
+
+def test_daqp_accepts_read_only_arrays():
+    src = one_instance()
+    arrays = [np.array(a) for a in (src.J, src.rdot_d, src.lower, src.upper, src.b)]
+    for arr in arrays:
+        arr.setflags(write=False)
+    qp = KinematicQP(*arrays[:4], b=arrays[4])
+    assert not qp.J.flags.writeable
+    sol = make_solver("daqp", "high-accuracy").solve(qp)
+    assert sol.found, sol.reason
+    assert abs(sol.k - solve_reference(qp).k) <= 1e-6 * sol.k
+
+
+def test_solution_fields_and_timings():
+    qp = one_instance()
+    for name in ("osqp", "osqp-native", "proxqp-native", "clarabel-native", "cvxpy", "exact"):
+        sol = make_solver(name, "high-accuracy").solve(qp)
+        assert sol.found, (name, sol.reason)
+        assert sol.w.shape == (qp.n + 1,)
+        assert sol.solve_time_s > 0 and sol.build_time_s >= 0
+        if name != "exact":
+            assert sol.y.shape == (qp.m,) and sol.z_box.shape == (qp.n + 1,), name
+
+
+def test_time_limit_failure_is_reported():
+    prof = load_profile("high-accuracy").with_overrides("highs", time_limit=0.01)
+    # the paper arm instance where HiGHS stalls at dual tolerance 1e-9
+    qp = next(qp for qp, _ in instances())
+    sol = make_solver("highs", prof).solve(qp)
+    if not sol.found:
+        assert "time limit" in sol.reason
+
+
+def _high_accuracy_for_test():
+    prof = load_profile("high-accuracy")
+    for name in ("highs", "cvxpy:highs"):
+        prof = prof.with_overrides(name, time_limit=TEST_TIME_LIMIT_S)
+    return prof
+
+
+def test_high_accuracy_k_or_a_recorded_failure():
+    """Every solver under high-accuracy: k within 1e-6 relative of k*, or a failure with a
+    reason (never a silent miss), on 200 random instances of the paper arm and the Panda."""
+    prof = _high_accuracy_for_test()
+    names = [n for n, (ok, _) in available_solvers().items() if ok and not n.startswith("test-")]
+    counts: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    t0 = time.perf_counter()
+    for name in names:
+        solver = make_solver(name, prof)
+        for qp, k_star in instances():
+            sol = solver.solve(qp)
+            v = verify(qp, sol, k_star, prof.tolerance)
+            close = sol.found and abs(v.k_gap) <= 1e-6 and v.primal_residual <= 1e-6
+            counts[name][0 if close else 1] += 1
+            if not close:
+                # a miss is recorded: the solver said it failed and why, or verification did
+                assert not v.success
+                assert v.reason, (name, sol.status)
+                if not sol.found:
+                    assert sol.reason, (name, sol.status)
+            if v.success:
+                assert abs(v.k_gap) <= prof.tolerance
+    summary = {n: f"{c[0]}/{sum(c)}" for n, c in counts.items()}
+    print(f"\nhigh-accuracy k within 1e-6 ({time.perf_counter() - t0:.1f} s):", summary)
+    total = len(instances())
+    # the exact reference and the robust interior-point / active-set solvers get every one
+    for name in ("exact", "clarabel", "clarabel-native", "piqp"):
+        assert counts[name][0] == total, (name, summary[name])
+    assert counts["quadprog"][0] == 0  # P = ΥᵀΥ is singular
+
+
+@pytest.mark.parametrize("family", ["osqp", "proxqp", "clarabel"])
+def test_native_adapter_agrees_with_cold_twin_on_circle_sequence(family):
+    """Warm native adapter vs its cold qpsolvers twin on the 1,000-step circle sequence, at
+    the high-accuracy tolerance: where both claim success, each is within tol of k*, so they
+    agree within 2·tol (relative to max(1, |k|))."""
+    prof = load_profile("high-accuracy")
+    tol = prof.tolerance
+    twin, native = make_solver(family, prof), make_solver(f"{family}-native", prof)
+    seq = sequence()
+    assert len(seq) == 1000
+    both = 0
+    native_found = 0
+    for qp in seq:
+        a, b = twin.solve(qp), native.solve(qp)
+        assert a.found or a.reason
+        assert b.found or b.reason
+        native_found += b.found
+        if a.found and b.found:
+            both += 1
+            assert abs(a.k - b.k) <= 2 * tol * max(1.0, abs(a.k)), (family, a.k, b.k)
+            assert max(qp.residuals(b.w)) <= 10 * tol
+    assert both >= 0.5 * len(seq)
+    assert native_found >= 0.9 * len(seq)
+
+
+def test_native_warm_start_and_reset():
+    seq = sequence()
+    for name in ("osqp-native", "proxqp-native", "clarabel-native"):
+        solver = make_solver(name, "high-accuracy")
+        first = solver.solve(seq[0])
+        second = solver.solve(seq[1])
+        assert second.info.get("setup", second.info.get("init")) is False, name
+        solver.reset()
+        third = solver.solve(seq[1], warm_start=first.w)
+        assert third.found and math.isclose(third.k, second.k, rel_tol=1e-7), name
+
+
+def test_cvxpy_compiles_once_and_backends_agree():
+    seq = sequence()[:5]
+    for name in ("cvxpy", "cvxpy:osqp", "cvxpy:daqp"):
+        solver = make_solver(name, "high-accuracy")
+        for qp in seq:
+            sol = solver.solve(qp)
+            assert sol.found, (name, sol.reason)
+            assert abs(sol.k - solve_reference(qp).k) <= 1e-6 * sol.k
+        assert len(solver._compiled) == 1  # one compiled problem for the whole sequence
+    # a finite k_max is a new structure, still compiled once
+    qp = seq[0]
+    capped = KinematicQP(qp.J, qp.rdot_d, qp.lower, qp.upper, k_max=0.5)
+    sol = make_solver("cvxpy").solve(capped)
+    assert sol.found and abs(sol.k - 0.5) < 1e-6
