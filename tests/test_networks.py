@@ -291,7 +291,7 @@ def test_fast_path_matches_generic(qp, monkeypatch):
         x_fast = net._x.copy()
         net._x[:] = x0
         with monkeypatch.context() as mp:
-            mp.setattr(kernels, "integrate", kernels.integrate_generic)
+            mp.setattr(kernels, "run_kernel", kernels.integrate_generic)
             slow = net._run(qp, DT, 5e-6, 200, noise, 0, 0.0)
         assert np.allclose(net._x, x_fast, rtol=1e-12, atol=1e-12), name
         assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-15), name

@@ -35,9 +35,11 @@ stage states, i.e. exactly what RK4 would give for the augmented state ∫w. The
 φ(t) are advanced by exact angle-addition rotations from phases computed once per call (no
 sin() in the loop).
 
-Layout: :func:`integrate` is the entry point. For m = 3 (position rows, the common case) it
-dispatches to the hand-fused fast loops :func:`rk4_rnn3` / :func:`rk4_pd3` (≈ 5–7e6 RK4
-steps/s for n = 7 on one core here); any other m goes to :func:`integrate_generic`. Each fast
+Layout: :func:`run_kernel` (Python) and :func:`integrate` (compiled) are the entry points
+(same arguments; the Python one compiles only the kernels a process uses). For m = 3
+(position rows, the common case) they dispatch to the hand-fused fast loops
+:func:`rk4_rnn3` / :func:`rk4_pd3` (≈ 5–7e6 RK4 steps/s for n = 7 on one core here); any
+other m goes to :func:`integrate_generic`. Each fast
 loop serves one ξ only, and the compensator is switched by passing ``om2c=None`` (pruned at
 compile time): a runtime branch between ξ bodies inside one loop measured 4x slower.
 :func:`lag_exact` solves the lag model in closed form. Everything is ``cache=True``: the
@@ -666,3 +668,30 @@ def lag_exact(eps, target, nz_bias, nz_amp, nz_om, nz_ph, wt, w, t0, dt, nsample
         if w[j] > acc_max[j]:
             acc_max[j] = w[j]
     return nsamples
+
+
+def run_kernel(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, om2,
+               nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, check_every, tol, k_ref,
+               acc_int, acc_min, acc_max, res):
+    """Python-level twin of :func:`integrate` (same arguments and result).
+
+    Choosing the kernel here rather than inside a compiled dispatcher means a process
+    compiles (or loads from the cache) only the kernels it uses — :func:`integrate` would
+    type and compile all of them on its first call.
+    """
+    if m == 3 and kind != LAG:
+        om2c = om2 if comp else None
+        if kind == RNN:
+            steps = rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp,
+                             nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
+                             acc_max, check_every, tol, k_ref, res)
+        else:
+            steps = rk4_pd3(kind == FEEDBACK, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1,
+                            nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta,
+                            acc_int, acc_min, acc_max, check_every, tol, k_ref, res)
+        if check_every > 0 and steps == nsteps:
+            residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
+        return steps
+    return integrate_generic(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1,
+                             om2, nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps,
+                             check_every, tol, k_ref, acc_int, acc_min, acc_max, res)

@@ -349,7 +349,7 @@ class NetworkSolver:
         g = self.gains
         c0 = g.c0 if (comp and g is not None) else 0.0
         c1 = g.c1 if (comp and g is not None) else 0.0
-        steps = kernels.integrate(
+        steps = kernels.run_kernel(
             self.kind, comp, N, m, self._p if comp else 0, n_theta, M,
             np.ascontiguousarray(v, dtype=float), np.ascontiguousarray(g0, dtype=float),
             np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float),
