@@ -59,8 +59,9 @@ def network_perf(quick: bool = False) -> dict:
     ``rnn_nt_steps_per_s`` (rnn-nt, base-preset noise and its 3 design frequencies, kernel
     only), ``pdnn_minnorm_steps_per_s``, ``rnn_advance_steps_per_s`` (rnn through
     ``advance`` with 1-ms periods, i.e. with the per-period Python overhead),
-    ``advance_overhead_us`` (per-call overhead of
-    ``advance`` beyond the kernel), ``rnn_nt_level3_12s_wall_s`` (wall time of a 12 s rnn-nt
+    ``advance_overhead_us`` (CPU time of one ``advance`` call
+    with a single fine step, i.e. the Python overhead per control period),
+    ``rnn_nt_level3_12s_wall_s`` (wall time of a 12 s rnn-nt
     segment at ``level3`` noise with 1-ms control periods on a frozen QP),
     ``rnn_nt_level3_fine_step_s`` (its fine step), ``lag_level3_12s_wall_s`` (the exact lag
     of discrete solvers under the same noise), ``load_average_1min`` (context: other load on
@@ -88,10 +89,15 @@ def network_perf(quick: bool = False) -> dict:
     dur = 0.2 if quick else 2.0
     wall, steps = _rollout(rnn, qp, None, dur)
     out["rnn_advance_steps_per_s"] = steps / wall
-    calls = round(dur / 1e-3)
-    out["advance_overhead_us"] = max(
-        0.0, (wall - steps / out["rnn_steps_per_s"]) / calls * 1e6
-    )
+    # per-call overhead of advance (CPU time; one fine step per call, h = dt)
+    one = NETWORKS["rnn"](h=1e-3)
+    one.reset(qp.n, qp.m, rng)
+    one.advance(qp, 0.0, 1e-3, None)
+    calls = 500 if quick else 5000
+    t = time.thread_time()
+    for i in range(calls):
+        one.advance(qp, i * 1e-3, 1e-3, None)
+    out["advance_overhead_us"] = (time.thread_time() - t) / calls * 1e6
 
     lv3 = noise_preset("level3")
     nt3 = NETWORKS["rnn-nt"](design_frequencies=lv3.frequencies)
