@@ -31,7 +31,7 @@ REQUIRED = (
 #: HiGHS's QP solver stalls with dual tolerance 1e-9 on the paper arm (DESIGN §5); the
 #: high-accuracy profile gives it 1 s per solve, shrunk here so the test stays fast. Running
 #: into the limit is the expected, recorded failure.
-TEST_TIME_LIMIT_S = 0.02
+TEST_TIME_LIMIT_S = 0.005
 
 
 @cache
@@ -128,8 +128,9 @@ def test_time_limit_failure_is_reported():
     # the paper arm instance where HiGHS stalls at dual tolerance 1e-9
     qp = next(qp for qp, _ in instances())
     sol = make_solver("highs", prof).solve(qp)
-    if not sol.found:
-        assert "time limit" in sol.reason
+    assert not sol.found
+    assert "time limit of 0.01 s reached" in sol.reason
+    assert 0.009 <= sol.solve_time_s < 1.0
 
 
 def _high_accuracy_for_test():
