@@ -21,9 +21,9 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
+from .bundled import profiles_dir
 from .errors import ToknetError
 
 BUNDLED_PROFILES = ("default", "high-accuracy", "low-accuracy")
@@ -31,15 +31,8 @@ _TOP_KEYS = {"name", "description", "tolerance", "time_limit_s", "solvers"}
 
 
 def _bundled_dir() -> Path | None:
-    """Folder of the bundled profiles: the resource package, else the repo-root ``solvers/``."""
-    try:
-        root = resources.files("toknet_bench.bundled_profiles")
-        path = Path(str(root))
-        if path.is_dir():
-            return path
-    except (ModuleNotFoundError, TypeError):
-        pass
-    path = Path(__file__).resolve().parent.parent / "solvers"
+    """Folder of the bundled profiles (see :mod:`toknet_bench.bundled`)."""
+    path = profiles_dir()
     return path if path.is_dir() else None
 
 

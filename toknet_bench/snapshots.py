@@ -142,7 +142,9 @@ def run_snapshots(
     for mode in MODES:
         for set_insts in by_set.values():
             ctrl = make_controller(solver, prof, eps)
-            for j, inst in enumerate(set_insts):
+            # warm mode follows the rollout's order; random states are unrelated: cold only
+            seq = set_insts if mode == "cold" else [i for i in set_insts if i.source == "rollout"]
+            for j, inst in enumerate(seq):
                 cold = mode == "cold" or j == 0
                 rows.append(_solve_one(suite, ctrl, inst, mode, cold, tol, prof.name))
     return pd.DataFrame(rows)
