@@ -260,7 +260,7 @@ def failed_snapshot_table(task, reason: str) -> bytes:
 
     rows = []
     for inst in task.instances:
-        for mode in MODES:
+        for mode in MODES if inst.source == "rollout" else ("cold",):
             rows.append(
                 {
                     "suite": task.suite.name,
