@@ -271,7 +271,7 @@ def test_run_pages(results):
     for run_id, solver in zip(runs["run_id"], runs["solver"], strict=True):
         page = results / "pages" / f"{run_id}.html"
         text = page.read_text()
-        assert '<script src="../plotly.min.js"></script>' in text
+        assert '<script defer src="../plotly.min.js"></script>' in text
         for fid in ("path", "pos_err", "velocity", "k", "solve_time"):
             assert f'<div class="plot" id="{fid}">' in text, (run_id, fid)
         if solver == "rnn-nt":

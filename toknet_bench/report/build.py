@@ -39,9 +39,9 @@ from .data import (
 )
 
 #: Total budget [bytes] for the plot data of all run pages (plotly.min.js is ~4.8 MB more).
-RUN_PAGES_BUDGET = 13_000_000
+RUN_PAGES_BUDGET = 9_000_000
 #: Per-page plot-data budget bounds [bytes].
-PAGE_BUDGET_MIN, PAGE_BUDGET_MAX = 60_000, 600_000
+PAGE_BUDGET_MIN, PAGE_BUDGET_MAX = 40_000, 600_000
 STATIC_FILES = ("report.css", "report.js")
 
 _INT_COLS = {"failures", "steps", "kstar_checks", "kstar_disagreements", "seed"}
@@ -129,9 +129,15 @@ def _run_label(run: pd.Series) -> str:
     return f"{run['robot']} · {run['path']} · {run['noise']}/{run['channel']} · seed {run['seed']}"
 
 
-def _buckets(n_runs: int, n_series: int) -> int:
-    budget = min(PAGE_BUDGET_MAX, max(PAGE_BUDGET_MIN, RUN_PAGES_BUDGET / max(n_runs, 1)))
-    return int(min(2000, max(100, budget / (max(n_series, 1) * 2 * 10.7))))
+def _page_budget(n_runs: int) -> float:
+    """Bytes of plot data allowed per run page (the run pages share RUN_PAGES_BUDGET)."""
+    return min(PAGE_BUDGET_MAX, max(PAGE_BUDGET_MIN, RUN_PAGES_BUDGET / max(n_runs, 1)))
+
+
+def _buckets(budget: float, n_series: int) -> int:
+    """Downsampling buckets for ``n_series`` curves: 2 points per bucket, x and y as
+    base64 float32 (~10.7 bytes per point)."""
+    return int(min(2000, max(50, budget / (max(n_series, 1) * 2 * 10.7))))
 
 
 def _trace_columns(cols, prefix: str) -> list[str]:
@@ -151,8 +157,18 @@ def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
     n_series = (
         4 + 1 + nq + 1 + 3 + 2 + (len(lam) if show_lam else 0) + (len(comp) if show_comp else 0)
     )
-    buckets = _buckets(n_runs, n_series)
+    budget = _page_budget(n_runs)
+    buckets = _buckets(budget, n_series)
     limits, limit_src = velocity_limits(res, run)
+    figs = _figures_at(res, run, tr, buckets, limits, show_lam, show_comp)
+    size = len(_figs_json(_clean_nan(dict(figs))))
+    if size > 1.05 * budget and buckets > 50:  # estimate was off: rescale once
+        buckets = max(50, int(buckets * budget / size))
+        figs = _figures_at(res, run, tr, buckets, limits, show_lam, show_comp)
+    return figs, buckets, (limits, limit_src)
+
+
+def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp) -> list:
     figs = [
         ("path", F.path_figure(tr, buckets)),
         ("pos_err", F.pos_err_figure(tr, buckets)),
@@ -160,14 +176,14 @@ def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
         ("k", F.k_figure(tr, buckets)),
     ]
     if show_lam:
-        title = (
-            "Network state λ" if is_network(run["solver"]) else "Equality multipliers λ (QP duals)"
-        )
+        title = ("Network state λ" if is_network(run["solver"])
+                 else "Equality multipliers λ (QP duals)")
         figs.append(("lambda", F.state_figure(tr, buckets, "lam_", title, "λ")))
     if show_comp:
-        figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states", "state")))
+        figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states",
+                                            "state")))
     figs.append(("solve_time", F.solve_time_figure(tr, buckets)))
-    return figs, buckets, (limits, limit_src)
+    return figs
 
 
 def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], dict]:
