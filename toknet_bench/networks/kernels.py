@@ -66,6 +66,9 @@ _OPTS = {
     "nogil": True,
     "fastmath": {"contract", "arcp", "nsz"},
 }
+# the m = 3 fast loops may also reassociate sums (≈ +10 % here; results differ from the
+# generic kernel only in the last bits, see tests/test_networks.py)
+_OPTS_FAST = {**_OPTS, "fastmath": {"contract", "arcp", "nsz", "reassoc"}}
 
 
 @njit(inline="always", **_OPTS)
@@ -350,7 +353,7 @@ def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, 
                              check_every, tol, k_ref, acc_int, acc_min, acc_max, res)
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **_OPTS_FAST)
 def _xi_rnn3(M, v, g0, lb, ub, rho, ie, x, dx, N):
     t0 = 0.0
     t1 = 0.0
@@ -375,7 +378,7 @@ def _xi_rnn3(M, v, g0, lb, ub, rho, ie, x, dx, N):
             z = ub[j]
         dx[j] = x[j] - z
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **_OPTS_FAST)
 def _xi_pd3(feedback, M, v, g0, lb, ub, ie, x, dx, N):
     """ξ of (31)/(32) into dx[:N], λ̇ into dx[N:N+3] (m = 3, fused rows)."""
     l0 = x[N]
@@ -401,12 +404,12 @@ def _xi_pd3(feedback, M, v, g0, lb, ub, ie, x, dx, N):
     dx[N + 2] = (v[2] - t2) * ie
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **_OPTS_FAST)
 def _fin(dx, N, ie, wt, phi):
     for j in range(N):
         dx[j] = wt[j] * phi - dx[j] * ie
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **_OPTS_FAST)
 def _comp(N, m, p, eps, ie, c0, c1, om2, wt, phi, x, dx):
     """Turn ξ (in dx[:N]) into ẇ with the compensator of eq. (11); write μ₀', μᵢ', ηᵢ'."""
     i0 = N + m
@@ -438,7 +441,7 @@ def _check(kind, N, m, M, v, g0, lb, ub, rho, eps, x, tol, k_ref, n_theta, res):
     return 0
 
 
-@njit(**_OPTS)
+@njit(**_OPTS_FAST)
 def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om, nz_ph,
              wt, x, t0, h, nsteps, n_theta, acc, mn, mx, check_every, tol, k_ref, res):
     """Fast path of :func:`integrate` for ``RNN``, m = 3 (same semantics).
@@ -479,8 +482,6 @@ def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om
             _fin(k1, N, ie, wt, pa)
         for i in range(S):
             xt[i] = x[i] + half * k1[i]
-        for j in range(N):
-            acc[j] += sixth * (x[j] + 2.0 * xt[j])
         _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k2, N)
         if om2c is not None:
             _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k2)
@@ -488,8 +489,6 @@ def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om
             _fin(k2, N, ie, wt, pb)
         for i in range(S):
             xt[i] = x[i] + half * k2[i]
-        for j in range(N):
-            acc[j] += sixth * 2.0 * xt[j]
         _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k3, N)
         if om2c is not None:
             _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k3)
@@ -497,13 +496,14 @@ def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om
             _fin(k3, N, ie, wt, pb)
         for i in range(S):
             xt[i] = x[i] + h * k3[i]
-        for j in range(N):
-            acc[j] += sixth * xt[j]
         _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k4, N)
         if om2c is not None:
             _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pc, xt, k4)
         else:
             _fin(k4, N, ie, wt, pc)
+        # ∫w over the step, RK4-consistent: h/6 (w₁ + 2w₂ + 2w₃ + w₄) = h x + h²/6 (k₁+k₂+k₃)
+        for j in range(N):
+            acc[j] += h * x[j] + h * sixth * (k1[j] + k2[j] + k3[j])
         for i in range(S):
             x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
         for j in range(n_theta):
@@ -521,7 +521,7 @@ def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om
     return nsteps
 
 
-@njit(**_OPTS)
+@njit(**_OPTS_FAST)
 def rk4_pd3(feedback, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om,
             nz_ph, wt, x, t0, h, nsteps, n_theta, acc, mn, mx, check_every, tol, k_ref, res):
     """Fast path of :func:`integrate` for ``MINNORM``/``FEEDBACK``, m = 3.
@@ -565,8 +565,6 @@ def rk4_pd3(feedback, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_a
             _fin(k1, N, ie, wt, pa)
         for i in range(S):
             xt[i] = x[i] + half * k1[i]
-        for j in range(N):
-            acc[j] += sixth * (x[j] + 2.0 * xt[j])
         _xi_pd3(feedback, M, v, g0, lb, ub, ie, xt, k2, N)
         if om2c is not None:
             _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k2)
@@ -574,8 +572,6 @@ def rk4_pd3(feedback, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_a
             _fin(k2, N, ie, wt, pb)
         for i in range(S):
             xt[i] = x[i] + half * k2[i]
-        for j in range(N):
-            acc[j] += sixth * 2.0 * xt[j]
         _xi_pd3(feedback, M, v, g0, lb, ub, ie, xt, k3, N)
         if om2c is not None:
             _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k3)
@@ -583,13 +579,14 @@ def rk4_pd3(feedback, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_a
             _fin(k3, N, ie, wt, pb)
         for i in range(S):
             xt[i] = x[i] + h * k3[i]
-        for j in range(N):
-            acc[j] += sixth * xt[j]
         _xi_pd3(feedback, M, v, g0, lb, ub, ie, xt, k4, N)
         if om2c is not None:
             _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pc, xt, k4)
         else:
             _fin(k4, N, ie, wt, pc)
+        # ∫w over the step, RK4-consistent: h/6 (w₁ + 2w₂ + 2w₃ + w₄) = h x + h²/6 (k₁+k₂+k₃)
+        for j in range(N):
+            acc[j] += h * x[j] + h * sixth * (k1[j] + k2[j] + k3[j])
         for i in range(S):
             x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
         for j in range(n_theta):
