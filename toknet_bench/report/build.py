@@ -69,10 +69,17 @@ def _static_text(name: str) -> bytes:
     return (Path(__file__).parent / "static" / name).read_bytes()
 
 
+def _write(path: Path, data: bytes) -> None:
+    """Atomic write, world-readable (the report may be served by a web server)."""
+    atomic_write_bytes(path, data)
+    path.chmod(0o644)
+
+
 def _write_if_changed(path: Path, data: bytes) -> None:
     if path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data:
+        path.chmod(0o644)
         return
-    atomic_write_bytes(path, data)
+    _write(path, data)
 
 
 def _write_assets(root: Path) -> None:
@@ -82,8 +89,8 @@ def _write_assets(root: Path) -> None:
 
     stamp = root / ".plotly.version"
     if not (target.is_file() and stamp.is_file() and stamp.read_text() == plotly_version):
-        atomic_write_bytes(target, get_plotlyjs().encode())
-        atomic_write_bytes(stamp, plotly_version.encode())
+        _write(target, get_plotlyjs().encode())
+        _write(stamp, plotly_version.encode())
     for name in STATIC_FILES:
         _write_if_changed(root / name, _static_text(name))
 
@@ -176,12 +183,12 @@ def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp) -> list:
         ("k", F.k_figure(tr, buckets)),
     ]
     if show_lam:
-        title = ("Network state λ" if is_network(run["solver"])
-                 else "Equality multipliers λ (QP duals)")
+        title = (
+            "Network state λ" if is_network(run["solver"]) else "Equality multipliers λ (QP duals)"
+        )
         figs.append(("lambda", F.state_figure(tr, buckets, "lam_", title, "λ")))
     if show_comp:
-        figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states",
-                                            "state")))
+        figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states", "state")))
     figs.append(("solve_time", F.solve_time_figure(tr, buckets)))
     return figs
 
