@@ -91,6 +91,7 @@ def _write_assets(root: Path) -> None:
     if not (target.is_file() and stamp.is_file() and stamp.read_text() == plotly_version):
         _write(target, get_plotlyjs().encode())
         _write(stamp, plotly_version.encode())
+    target.chmod(0o644)
     for name in STATIC_FILES:
         _write_if_changed(root / name, _static_text(name))
 
