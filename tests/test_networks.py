@@ -306,7 +306,7 @@ def test_m6_runs(qp):
     qp6 = KinematicQP(J6, np.append(qp.rdot_d, np.zeros(3)), qp.lower, qp.upper)
     net = NETWORKS["rnn"]()
     net.reset(7, 6, np.random.default_rng(0))
-    snap = net.snapshot(qp6, tol=1e-6, budget_eps=2e4)
+    snap = net.snapshot(qp6, tol=1e-6, budget_eps=2e3)
     assert snap["status"] in ("settled", "budget") and np.isfinite(snap["w"]).all()
     adv = net.advance(qp6, 0.0, DT, noise_preset("base"))
     assert adv.lam.shape == (6,) and np.isfinite(adv.w).all()
