@@ -190,7 +190,8 @@ def _solve_one(
         if cold:
             net.reset(qp.n, qp.m, np.random.default_rng(0))
         t0 = time.perf_counter()
-        snap = net.snapshot(qp, tol, budget_eps=suite.snapshots.budget_eps)
+        k_ref = inst.k_star if net.has_k else None  # pdnn networks solve their own QP (k ≡ 1)
+        snap = net.snapshot(qp, tol, budget_eps=suite.snapshots.budget_eps, k_star=k_ref)
         wall = time.perf_counter() - t0
         k = float(snap["k"]) if net.has_k else math.nan
         k_star = inst.k_star
