@@ -456,6 +456,8 @@ def accuracy_figure(
                 "hovertemplate": "%{text}<br>t=%{x:.3g} s<br>%{y:.3g}<extra>"
                 f"{s} ({mode})</extra>",
             }
+            if mode != "cold":  # warm starts: one click on the legend away (lighter page)
+                common["visible"] = "legendonly"
             data.append(
                 {
                     **common,
