@@ -26,11 +26,17 @@ def test_bundled_suites_load():
 
 def test_paper_suite_expands_to_the_documented_run_count():
     suite = load_suite("paper")
-    # 2 paths × 5 noise cases × 1 seed × 19 solvers
-    assert len(suite.runs) == 190
-    assert len({r.run_id for r in suite.runs}) == 190
+    # 2 paths × 1 seed × (19 solvers for none and base + 12 for each of level1-3)
+    assert len(suite.runs) == 2 * (2 * 19 + 3 * 12) == 148
+    assert len({r.run_id for r in suite.runs}) == 148
+    per_noise = {n: sum(r.noise.name == n for r in suite.runs) for n in limits_names()}
+    assert per_noise == {"none": 38, "base": 38, "level1": 24, "level2": 24, "level3": 24}
     limits = {r.noise.name: r.velocity_limit for r in suite.runs}
     assert limits == {"none": 0.3, "base": 0.3, "level1": 0.6, "level2": 0.6, "level3": 0.6}
+
+
+def limits_names():
+    return ["none", "base", "level1", "level2", "level3"]
 
 
 def test_run_id_is_stable_across_processes():
@@ -70,6 +76,8 @@ def test_solvers_override_and_unknown_solver_lists_known():
         ({"noise": [{"name": "n", "velocity_limit": 1e-300}]}, "path infeasible"),
         ({"seeds": ["a"]}, "seeds: must be a non-empty list of integers"),
         ({"profile": "fastest"}, "profile: unknown profile 'fastest'"),
+        ({"failure_policy": "pray"}, "failure_policy: must be"),
+        ({"noise": [{"name": "n", "solvers": ["warp"]}]}, "unknown solver 'warp'"),
     ],
 )
 def test_bad_suites_name_the_problem(change, match):

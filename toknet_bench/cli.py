@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -156,7 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results folder (default: reports/<suite>)")
     p.add_argument("--solvers", help="comma-separated solver names (overrides the suite's)")
     p.add_argument("--profile", help="solver settings profile (default, high-accuracy, ...)")
-    p.add_argument("--jobs", type=int, default=1, help="local worker processes (default 1)")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                   help="tasks at a time on this machine (default: the CPU count, "
+                   f"{os.cpu_count()} here; use 1 for the least timing interference)")
     p.add_argument("--executor", choices=["local", "dask"], default="local")
     p.add_argument("--scheduler", help="Dask scheduler address for --executor dask")
     p.add_argument("--resume", action="store_true", help="skip runs already in --out")

@@ -74,17 +74,28 @@ class Controller(ABC):
         """The command over [t, t + dt] [s] for the held QP data ``qp``."""
 
 
+FAILURE_POLICIES = ("hold", "stop")
+
+
 class QPController(Controller):
     """A discrete QP solver in the loop: solve (5) once per period, warm-started from the
     previous answer, and apply it (zero-order hold, or the ε-lag under ``state`` noise).
 
-    A failed solve applies the safe stop ``w = 0`` (θ̇ = 0, k = 0) for that period.
+    A failed solve (the solver's own failure, or a NaN answer) applies, for that period,
+    ``failure_policy`` ``"hold"``: the last valid command (the safe stop w = 0 before any), as
+    a real controller would; or ``"stop"``: the safe stop ``w = 0`` (θ̇ = 0, k = 0).
     """
 
     continuous = False
 
-    def __init__(self, solver: QPSolver, epsilon: float = 1e-4) -> None:
+    def __init__(self, solver: QPSolver, epsilon: float = 1e-4, failure_policy: str = "hold"):
         from .networks import LagFilter
+
+        if failure_policy not in FAILURE_POLICIES:
+            raise ToknetError(
+                f"unknown failure_policy {failure_policy!r}; known: {', '.join(FAILURE_POLICIES)}"
+            )
+        self.failure_policy = failure_policy
 
         self.solver = solver
         self.name = solver.name
@@ -106,6 +117,8 @@ class QPController(Controller):
         if ok:
             self._prev = w
             command = w
+        elif self.failure_policy == "hold" and self._prev is not None:
+            command = self._prev
         else:
             command = np.zeros(qp.n + 1)
         n = qp.n
@@ -119,7 +132,7 @@ class QPController(Controller):
         return StepOutput(
             dtheta=dtheta,
             ds=ds,
-            w=w_end if ok else np.full(n + 1, np.nan),
+            w=w_end,
             thetadot_min=lo,
             thetadot_max=hi,
             lam=sol.y,
@@ -221,10 +234,12 @@ def make_controller(
         profile: solver settings profile (discrete solvers).
         epsilon: ε [s] of the networks and of the state-noise lag.
         design_frequencies: the -nt compensators' frequencies [Hz] (None = the noise's own).
-        options: extra network options (c0, c1, h, kp, ...).
+        options: ``failure_policy`` (QP solvers: ``hold`` | ``stop``) and the networks'
+            options (c0, c1, h, kp, ...).
     """
     from .networks import NETWORKS
 
+    policy = str(options.pop("failure_policy", "hold"))
     if name in _USER:
         return _USER[name](profile=profile, epsilon=epsilon, **options)
     if name in NETWORKS:
@@ -235,7 +250,9 @@ def make_controller(
         raise ToknetError(
             f"unknown solver {name!r}; known solvers: {', '.join(controller_names())}"
         )
-    return QPController(make_solver(name, profile), epsilon=epsilon)
+    if options:
+        raise ToknetError(f"solver {name!r} takes no options {sorted(options)}")
+    return QPController(make_solver(name, profile), epsilon=epsilon, failure_policy=policy)
 
 
 def finite_or_nan(x: float | None) -> float:

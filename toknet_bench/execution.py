@@ -88,7 +88,8 @@ def _execute_run(cfg: RunConfig) -> Outcome:
     robot = load_robot(cfg.robot)
     q0 = cfg.start(robot)
     path = cfg.path.build(robot.position(q0))
-    ctrl = make_controller(cfg.solver, cfg.profile, cfg.epsilon, cfg.noise.design_frequencies)
+    ctrl = make_controller(cfg.solver, cfg.profile, cfg.epsilon, cfg.noise.design_frequencies,
+                           failure_policy=cfg.failure_policy)
     res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, cfg.limits(robot))
     record = {**cfg.keys, **res.metrics, "velocity_limit": float(cfg.limits(robot).max())}
     return record, parquet_bytes(res.trace)

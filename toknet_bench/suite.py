@@ -42,6 +42,7 @@ _TOP = {
     "feedback_gain",
     "orientation",
     "snapshots",
+    "failure_policy",
 }
 _ROBOT = {"name", "q0", "velocity_limit", "paths"}
 _PATH = {"name", "kind", "size", "duration", "plane", "waypoints"}
@@ -57,6 +58,7 @@ _NOISE = {
     "velocity_limit",
     "t_max",
     "design_frequency_scale",
+    "solvers",
 }
 _SNAP = {"rollout_instances", "random_instances", "solvers", "budget_eps"}
 
@@ -95,6 +97,7 @@ class NoiseCase:
     velocity_limit: float | None = None
     t_max: float | None = None
     design_frequency_scale: float = 1.0
+    solvers: tuple[str, ...] | None = None  # only these of the suite's solvers (None = all)
 
     @property
     def noise(self) -> HarmonicNoise:
@@ -133,6 +136,7 @@ class RunConfig:
     orientation: bool = False
     q0: tuple[float, ...] | None = None
     velocity_limit: float | tuple[float, ...] | None = None
+    failure_policy: str = "hold"
 
     @property
     def run_id(self) -> str:
@@ -291,6 +295,8 @@ def _parse_path(ctx: _Ctx, where: str, table: Any) -> PathSpec:
 
 def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
     t = ctx.check_keys(where, table, _NOISE)
+    if "solvers" in t and not isinstance(t["solvers"], list):
+        raise ctx.fail(f"{where}.solvers", "must be a list of solver names")
     if "name" not in t:
         raise ctx.fail(where, "missing key 'name'")
     name = ctx.string(f"{where}.name", t["name"])
@@ -333,6 +339,7 @@ def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
         ctx.number(
             f"{where}.design_frequency_scale", t.get("design_frequency_scale", 1.0), positive=True
         ),
+        tuple(ctx.string(f"{where}.solvers", x) for x in t["solvers"]) if "solvers" in t else None,
     )
     try:
         case.noise  # noqa: B018 - validates lengths and values
@@ -423,7 +430,7 @@ def parse_suite(
         solver_list = known
     if not isinstance(solver_list, list) or not solver_list:
         raise ctx.fail("solvers", 'must be a non-empty list of solver names or "all"')
-    for s in solver_list:
+    for s in [*solver_list, *(x for n in noises for x in n.solvers or ())]:
         if s not in known:
             raise ctx.fail("solvers", f"unknown solver {s!r}; known solvers: {', '.join(known)}")
 
@@ -443,6 +450,9 @@ def parse_suite(
         "feedback_gain": ctx.number("feedback_gain", t.get("feedback_gain", 0.0), nonneg=True),
     }
     t_max = ctx.number("t_max", t.get("t_max", 12.0), positive=True)
+    policy = t.get("failure_policy", "hold")
+    if policy not in ("hold", "stop"):
+        raise ctx.fail("failure_policy", f"must be \"hold\" or \"stop\", got {policy!r}")
     orientation = t.get("orientation", False)
     if not isinstance(orientation, bool):
         raise ctx.fail("orientation", f"must be true or false, got {orientation!r}")
@@ -461,6 +471,8 @@ def parse_suite(
                 _check_feasible(ctx, robot, path, start_q, vl)
                 for seed in seeds_raw:
                     for solver in solver_list:
+                        if noise.solvers is not None and solver not in noise.solvers:
+                            continue
                         runs.append(
                             RunConfig(
                                 suite=name,
@@ -472,6 +484,7 @@ def parse_suite(
                                 profile=prof,
                                 t_max=noise.t_max if noise.t_max is not None else t_max,
                                 orientation=orientation,
+                                failure_policy=policy,
                                 q0=q0,
                                 velocity_limit=vl,
                                 **common,

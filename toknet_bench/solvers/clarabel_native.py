@@ -79,10 +79,17 @@ class ClarabelNative(QPSolver):
             P = P + qp.rho * np.eye(N)
         rows, cols, indptr = triu_pattern(N)
         Px = P[rows, cols]
-        A, b, m, iu, il = _constraints(qp)
+        iu = np.flatnonzero(np.isfinite(qp.ub))
+        il = np.flatnonzero(np.isfinite(qp.lb))
         key = (qp.m, N, tuple(iu), tuple(il))
         fresh = (not self.warm) or self._solver is None or self._key != key
+        m = qp.m
+        b = np.concatenate([qp.b, qp.ub[iu], -qp.lb[il]])
         if fresh:
+            A, b, m, iu, il = _constraints(qp)
+            # where Υ's entries sit in A's CSC data (column-major, Υ first in each column)
+            self._u_pos = np.concatenate([A.indptr[j] + np.arange(m) for j in range(N)])
+            self._a_data = A.data.copy()
             settings = clarabel.DefaultSettings()
             settings.verbose = False
             for k, v in self.settings.items():
@@ -96,7 +103,9 @@ class ClarabelNative(QPSolver):
             self._solver = clarabel.DefaultSolver(Pm, -qp.chi, A, b, cones, settings)
             self._key = key
         else:
-            self._solver.update(P=Px, q=-qp.chi, A=A.data, b=b)
+            a_data = self._a_data.copy()
+            a_data[self._u_pos] = U.ravel(order="F")  # the bound rows' ±1 entries stay
+            self._solver.update(P=Px, q=-qp.chi, A=a_data, b=b)
         t1 = time.perf_counter()
         res = self._solver.solve()
         t2 = time.perf_counter()
@@ -105,11 +114,17 @@ class ClarabelNative(QPSolver):
         x = np.array(res.x, dtype=float)
         z = np.array(res.z, dtype=float)
         z_box = np.zeros(N)
-        z_box[iu] += z[m:m + len(iu)]
-        z_box[il] -= z[m + len(iu):]
+        z_box[iu] += z[m : m + len(iu)]
+        z_box[il] -= z[m + len(iu) :]
         return Solution(
-            w=x, status=status, found=found, solve_time_s=t2 - t1, build_time_s=t1 - t0,
-            iterations=int(res.iterations), y=z[:m], z_box=z_box,
+            w=x,
+            status=status,
+            found=found,
+            solve_time_s=t2 - t1,
+            build_time_s=t1 - t0,
+            iterations=int(res.iterations),
+            y=z[:m],
+            z_box=z_box,
             reason="" if found else f"clarabel status: {status}",
             info={"status": status, "setup": fresh, "solver_solve_time_s": float(res.solve_time)},
         )

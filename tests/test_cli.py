@@ -1,0 +1,109 @@
+"""End to end through the command line: the quick suite's outputs, and bad input exits
+non-zero with one line naming the problem."""
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from toknet_bench.results import RUN_COLUMNS, SNAPSHOT_COLUMNS
+
+
+def cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "toknet_bench", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("quick")
+    res = cli("run", "quick", "--out", str(out), "--jobs", "2")
+    assert res.returncode == 0, res.stderr
+    return out, res
+
+
+def test_quick_run_outputs(quick_run):
+    out, res = quick_run
+    assert f"report:  {out / 'index.html'}" in res.stdout
+    runs = pd.read_csv(out / "runs.csv")
+    assert list(runs.columns) == list(RUN_COLUMNS)
+    assert len(runs) == 8 and set(runs.status) <= {"completed", "timeout", "failed"}
+    assert (runs[runs.solver == "exact"].status == "completed").all()
+    snaps = pd.read_csv(out / "snapshots.csv")
+    assert list(snaps.columns) == list(SNAPSHOT_COLUMNS)
+    assert set(snaps.solver) == {"exact", "daqp", "osqp-native", "rnn-nt"}
+    for run_id in runs.run_id:
+        assert (out / "traces" / f"{run_id}.parquet").is_file()
+        assert (out / "pages" / f"{run_id}.html").is_file()
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["versions"]["qpsolvers"] and "quick" in meta["suites"]
+
+
+def test_report_rebuilds_and_claims_need_paper_runs(quick_run):
+    out, _ = quick_run
+    res = cli("report", str(out))
+    assert res.returncode == 0 and "index.html" in res.stdout
+    res = cli("claims", str(out))
+    assert res.returncode == 2 and "no runs of suite 'paper'" in res.stderr
+
+
+def test_list_and_export(tmp_path):
+    res = cli("list", "solvers")
+    assert res.returncode == 0 and "osqp-native" in res.stdout and "rnn-nt" in res.stdout
+    for what in ("robots", "paths", "suites", "profiles"):
+        assert cli("list", what).returncode == 0
+    res = cli("export", "quick", "--format", "qpbenchmark", "--out", str(tmp_path / "q.parquet"))
+    assert res.returncode == 0, res.stderr
+    df = pd.read_parquet(tmp_path / "q.parquet")
+    assert list(df.columns) == ["P", "q", "G", "h", "A", "b", "lb", "ub", "name"]
+    n = df.q.iloc[0].size
+    assert df.P.iloc[0].size == n * n and df.A.iloc[0].size % n == 0
+    res = cli("export", "quick", "--format", "npz", "--out", str(tmp_path / "npz"))
+    assert res.returncode == 0
+    import qpsolvers
+
+    files = sorted((tmp_path / "npz").glob("*.npz"))
+    assert len(files) == len(df)
+    problem = qpsolvers.Problem.load(str(files[0]))
+    assert problem.P.shape == (n, n)
+
+
+BAD_SUITE = {
+    "broken TOML": ("name = 'x'\n[[paths]\n", "invalid TOML"),
+    "unknown key": ("name = 'x'\ncolour = 'red'\n", "unknown key 'colour'"),
+    "unknown solver": ("solvers = ['fastest']\n", "unknown solver 'fastest'; known solvers:"),
+    "negative control_dt": ("control_dt = -0.001\n", "control_dt: must be > 0"),
+    "NaN control_dt": ("control_dt = nan\n", "control_dt: must be a finite number"),
+    "zero t_max": ("t_max = 0\n", "t_max: must be > 0"),
+    "infeasible limits": ("[[noise]]\nname = 'n'\nvelocity_limit = 1e-300\n", "path infeasible"),
+}
+PATHS = "[[paths]]\nname = 'c'\nkind = 'circle'\nsize = 0.05\nduration = 1.0\n"
+
+
+@pytest.mark.parametrize("case", BAD_SUITE)
+def test_bad_suite_files(case, tmp_path):
+    text, message = BAD_SUITE[case]
+    f = tmp_path / "bad.toml"
+    f.write_text(text if case == "broken TOML" else text + PATHS)
+    res = cli("run", str(f), "--out", str(tmp_path / "out"))
+    assert res.returncode != 0
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], res.stderr
+    assert "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (("run", "/nonexistent/suite.toml"), "suite file not found"),
+    (("run", "nosuchsuite"), "unknown suite 'nosuchsuite'"),
+    (("run", "quick", "--solvers", "nope"), "unknown solver 'nope'"),
+    (("run", "quick", "--profile", "nope"), "unknown profile 'nope'"),
+    (("run", "quick", "--jobs", "0"), "--jobs must be >= 1"),
+    (("report", "/nonexistent/folder"), "results folder does not exist"),
+])
+def test_bad_arguments(args, message):
+    res = cli(*args)
+    assert res.returncode != 0
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], res.stderr
