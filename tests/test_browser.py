@@ -25,9 +25,10 @@ pytestmark = pytest.mark.skipif(
 
 #: Page budget of the issue [s] (navigation until every plot has drawn).
 MAX_LOAD_S = 3.0
-#: The very first page of a fresh browser profile also compiles the 4.8 MB plotly.js cold;
-#: on a loaded CI machine that alone can take seconds, so it gets a looser bound.
-MAX_COLD_LOAD_S = 15.0
+#: The very first page of a fresh browser profile also compiles the 1.2 MB plotly.js cold
+#: (≈ 1.9 s for the paper report's index on an idle 2-core machine); on a loaded CI machine
+#: that alone can take longer, so it gets a looser bound.
+MAX_COLD_LOAD_S = 6.0
 
 
 @pytest.fixture(scope="module")

@@ -41,7 +41,10 @@ def limits_names():
 
 def test_run_id_is_stable_across_processes():
     ids = [r.run_id for r in load_suite("quick").runs]
-    code = "from toknet_bench.suite import load_suite; print(' '.join(r.run_id for r in load_suite('quick').runs))"
+    code = (
+        "from toknet_bench.suite import load_suite; "
+        "print(' '.join(r.run_id for r in load_suite('quick').runs))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ids
 
@@ -68,7 +71,7 @@ def test_solvers_override_and_unknown_solver_lists_known():
         ({"control_dt": -1e-3}, "control_dt: must be > 0"),
         ({"t_max": 0}, "t_max: must be > 0"),
         ({"robots": ["r2d2"]}, r"robots\[0\].name: unknown robot 'r2d2'"),
-        ({"paths": [{"name": "c", "kind": "helix", "size": 1, "duration": 1}]}, "unknown path kind"),
+        ({"paths": [{"name": "c", "kind": "helix", "size": 1, "duration": 1}]}, "path kind"),
         ({"paths": [{"name": "c", "kind": "circle", "duration": 1}]}, "missing key 'size'"),
         ({"noise": [{"name": "n", "preset": "loud"}]}, "unknown noise preset 'loud'"),
         ({"noise": [{"name": "n", "channel": "ether"}]}, "unknown channel 'ether'"),

@@ -51,7 +51,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     print(
         f"done: {summary.done} tasks run, {summary.skipped} skipped (resume), "
-        f"{summary.failed} failed, in {summary.wall_s:.1f} s"
+        f"{summary.failed} failed, in {summary.wall_s:.1f} s "
+        f"(executor overhead per run: median {summary.overhead_median_s * 1e3:.0f} ms)"
     )
     for line in summary.failures[:20]:
         print(f"  failed: {line}")

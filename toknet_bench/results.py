@@ -162,7 +162,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 
 def parquet_bytes(df: pd.DataFrame) -> bytes:
     buf = io.BytesIO()
-    df.to_parquet(buf, engine="pyarrow", index=False)
+    df.to_parquet(buf, engine="pyarrow", index=False, compression="zstd")
     return buf.getvalue()
 
 

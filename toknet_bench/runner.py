@@ -42,6 +42,15 @@ class RunSummary:
     wall_s: float = 0.0
     report: Path | None = None
     failures: list[str] = field(default_factory=list)
+    #: per run: task wall time as the executor saw it minus the rollout's own wall time [s]
+    #: (fork, model set-up, trace serialization, transfer, writing)
+    overheads_s: list[float] = field(default_factory=list)
+
+    @property
+    def overhead_median_s(self) -> float:
+        """Median executor overhead per run [s] (NaN when no run finished)."""
+        vals = sorted(self.overheads_s)
+        return vals[len(vals) // 2] if vals else float("nan")
 
 
 class _Progress:
@@ -148,6 +157,9 @@ def run_suite(
             )
         status = record.get("status", "")
         summary.done += 1
+        wall = record.get("wall_s")
+        if isinstance(task, RunTask) and isinstance(wall, float) and wall == wall:
+            summary.overheads_s.append(seconds - wall)
         if status == "failed":
             summary.failed += 1
             summary.failures.append(f"{task.label}: {record.get('reason', '')}")

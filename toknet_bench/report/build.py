@@ -1,6 +1,6 @@
 """Build the HTML report of a results folder: ``index.html`` + ``pages/<run_id>.html``.
 
-Fully offline: plotly.js is taken from the installed ``plotly`` package and written once as
+Fully offline: plotly.js (its basic bundle, shipped in ``static/``) is written once as
 ``plotly.min.js`` next to ``index.html``; every page references it (no CDN, no inlining).
 Output is deterministic (sorted rows, no timestamps other than meta.json's date) so reports
 of the same results diff cleanly.
@@ -38,11 +38,15 @@ from .data import (
     velocity_limits,
 )
 
-#: Total budget [bytes] for the plot data of all run pages (plotly.min.js is ~4.8 MB more).
+#: Total budget [bytes] for the plot data of all run pages (plotly.min.js is ~1.2 MB more).
 RUN_PAGES_BUDGET = 9_000_000
 #: Per-page plot-data budget bounds [bytes].
 PAGE_BUDGET_MIN, PAGE_BUDGET_MAX = 40_000, 600_000
 STATIC_FILES = ("report.css", "report.js")
+#: plotly.js v4.1.1 basic bundle (npm ``plotly.js-basic-dist-min``, MIT, see
+#: ``static/plotly-basic.LICENSE``), the same plotly.js version as the ``plotly`` Python package
+#: ships in full; 1.2 MB instead of 4.8 MB, so a page opens in < 3 s in a fresh browser.
+PLOTLY_BUNDLE = "plotly-basic.min.js"
 
 _INT_COLS = {"failures", "steps", "kstar_checks", "kstar_disagreements", "seed"}
 
@@ -83,17 +87,12 @@ def _write_if_changed(path: Path, data: bytes) -> None:
 
 
 def _write_assets(root: Path) -> None:
-    target = root / "plotly.min.js"
-    from plotly import __version__ as plotly_version
-    from plotly.offline import get_plotlyjs
-
-    stamp = root / ".plotly.version"
-    if not (target.is_file() and stamp.is_file() and stamp.read_text() == plotly_version):
-        _write(target, get_plotlyjs().encode())
-        _write(stamp, plotly_version.encode())
-    target.chmod(0o644)
+    """plotly.js (the basic bundle: scatter only, which is all the report draws) as
+    ``plotly.min.js``, and the report's CSS and JS, next to ``index.html``."""
+    _write_if_changed(root / "plotly.min.js", _static_text(PLOTLY_BUNDLE))
     for name in STATIC_FILES:
         _write_if_changed(root / name, _static_text(name))
+    (root / ".plotly.version").unlink(missing_ok=True)  # stamp of earlier versions
 
 
 def _figs_json(figs: dict) -> str:
