@@ -47,8 +47,16 @@ class RaiseSolver(QPSolver):
         raise AssertionError
 
 
-for cls in (AbortSolver, HangSolver, RaiseSolver):
-    register_solver(cls.name, cls)
+@pytest.fixture
+def misbehaving_solvers():
+    """Registered only for the test that needs them (forked children inherit the registry)."""
+    from toknet_bench.solvers import base
+
+    for cls in (AbortSolver, HangSolver, RaiseSolver):
+        register_solver(cls.name, cls)
+    yield
+    for cls in (AbortSolver, HangSolver, RaiseSolver):
+        base._REGISTRY.pop(cls.name, None)
 
 SUITE = {
     "name": "exec",
@@ -72,7 +80,7 @@ def _traces(out, run_ids):
     return {r: pd.read_parquet(out / "traces" / f"{r}.parquet")[cols] for r in run_ids}
 
 
-def test_crash_hang_and_raise_are_isolated(tmp_path):
+def test_crash_hang_and_raise_are_isolated(tmp_path, misbehaving_solvers):
     suite = parse_suite({**SUITE, "seeds": [0], "noise": SUITE["noise"][:1]},
                         solvers=["test-abort", "test-hang", "test-raise", "exact"])
     summary = run_suite(suite, tmp_path, jobs=2, timeout_s=8.0, report=False, progress=False)
