@@ -220,15 +220,17 @@ def velocity_limits(res: Results, run: pd.Series) -> tuple[np.ndarray | None, st
 # -- summary table (runs) ----------------------------------------------------------------------
 
 #: (column, aggregate over a suite's runs of one solver, better: low | high | one).
+#: Tracking-quality columns aggregate over *completed* runs only: a run that failed at once
+#: (quadprog refuses (5)) never moved, and its zero error must not rank best.
 SUMMARY_SPEC = (
     ("completed", "count", "high"),
     ("task_time_s", "median", "low"),
-    ("k_opt_mean", "median", "one"),
-    ("k_opt_min", "min", "one"),
-    ("pos_err_max_m", "max", "low"),
-    ("pos_err_rms_m", "median", "low"),
-    ("vel_violation_max", "max", "low"),
-    ("eq_residual_max", "max", "low"),
+    ("k_opt_mean", "cmedian", "one"),
+    ("k_opt_min", "cmin", "one"),
+    ("pos_err_max_m", "cmax", "low"),
+    ("pos_err_rms_m", "cmedian", "low"),
+    ("vel_violation_max", "cmax", "low"),
+    ("eq_residual_max", "cmax", "low"),
     ("solve_time_median_s", "median", "low"),
     ("solve_time_p95_s", "median", "low"),
     ("failures", "sum", "low"),
@@ -240,6 +242,9 @@ AGG_TEXT = {
     "max": "max over runs",
     "min": "min over runs",
     "sum": "sum over runs",
+    "cmedian": "median over completed runs",
+    "cmax": "max over completed runs",
+    "cmin": "min over completed runs",
 }
 
 
@@ -285,7 +290,8 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
                     "text": f"{n_ok}/{len(g)}",
                 }
             else:
-                val = _agg(g[col], how) if col in g.columns else math.nan
+                src = g[g["status"] == "completed"] if how.startswith("c") else g
+                val = _agg(src[col], how.removeprefix("c")) if col in g.columns else math.nan
                 text = (
                     fmt_int(val)
                     if col == "failures"

@@ -75,7 +75,9 @@ def layout(title: str, height: int = 340, **kw) -> dict:
         "paper_bgcolor": "#fff",
         "plot_bgcolor": "#fff",
         "font": {"family": "system-ui, sans-serif", "size": 12},
-        "legend": {"orientation": "h", "x": 0, "y": 1.0, "yanchor": "bottom"},
+        # below the axes: a legend of many solvers wraps to several rows and would cover the
+        # title if it sat on top
+        "legend": {"orientation": "h", "x": 0, "y": -0.22, "yanchor": "top"},
         "hovermode": "closest",
         "autosize": True,
     }
@@ -245,10 +247,10 @@ def velocity_figure(tr: pd.DataFrame, buckets: int, limits: np.ndarray | None) -
         data,
         layout(
             title,
-            height=400,
+            height=460,
             xaxis=_axis("t [s]"),
             yaxis=_axis("θ̇ [rad/s]"),
-            margin={"l": 70, "r": 20, "t": 105, "b": 50},
+            margin={"l": 70, "r": 20, "t": 50, "b": 50},
         ),
     )
 
@@ -363,7 +365,8 @@ def noise_figure(
 ) -> dict:
     """Position error and task time against the noise case, one line per solver.
 
-    Each point is the median over the runs of that (solver, noise case) (seeds, channels)."""
+    Each point is the median over the completed runs of that (solver, noise case) (seeds,
+    channels); no completed run, no point."""
     labels = []
     for n in noises:
         ch = sorted(set(runs.loc[runs["noise"] == n, "channel"]) - {""})
@@ -374,10 +377,9 @@ def noise_figure(
         err, tt = [], []
         for n in noises:
             h = g[g["noise"] == n]
-            e = pd.to_numeric(h["pos_err_max_m"], errors="coerce").dropna()
-            t = pd.to_numeric(
-                h.loc[h["status"] == "completed", "task_time_s"], errors="coerce"
-            ).dropna()
+            done = h[h["status"] == "completed"]  # a run that never moved has no error to show
+            e = pd.to_numeric(done["pos_err_max_m"], errors="coerce").dropna()
+            t = pd.to_numeric(done["task_time_s"], errors="coerce").dropna()
             err.append(float(max(np.median(e), LOG_FLOOR)) if len(e) else None)
             tt.append(float(np.median(t)) if len(t) else None)
         style = {"color": colors[s]}
@@ -412,12 +414,12 @@ def noise_figure(
         )
     lay = layout(
         title,
-        height=400,
+        height=480,
         xaxis=_axis("noise case", domain=[0, 0.46], type="category"),
         yaxis=_axis("max position error [m] (log)", log=True),
         xaxis2=_axis("noise case", domain=[0.56, 1], type="category"),
         yaxis2=_axis("task time [s] (completed runs)", anchor="x2"),
-        margin={"l": 70, "r": 20, "t": 90, "b": 60},
+        margin={"l": 70, "r": 20, "t": 50, "b": 60},
     )
     return figure(data, lay)
 
@@ -481,12 +483,12 @@ def accuracy_figure(
             )
     lay = layout(
         title,
-        height=440,
+        height=520,
         xaxis=_axis("solve time [s] (log)", log=True, domain=[0, 0.46]),
         yaxis=_axis("|k_gap| = |k* − k| / k* (log)", log=True),
         xaxis2=_axis("solve time [s] (log)", log=True, domain=[0.56, 1]),
         yaxis2=_axis("primal residual (log)", log=True, anchor="x2"),
-        margin={"l": 70, "r": 20, "t": 110, "b": 60},
+        margin={"l": 70, "r": 20, "t": 50, "b": 60},
     )
     return figure(data, lay)
 
