@@ -42,7 +42,7 @@ def _verdict(ok: bool | None) -> str:
 
 
 def corner_jump_ratio(store: ResultsStore, run_id: str, corners: np.ndarray) -> float:
-    """Largest |Δk| per step within 1 % of S of a corner, over the largest elsewhere."""
+    """Largest step-to-step change of k within 1 % of S of a corner, over the largest elsewhere."""
     tr = store.trace(run_id)
     k, s = tr["k"].to_numpy(float), tr["s"].to_numpy(float)
     dk = np.abs(np.diff(k))
@@ -127,7 +127,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
             {
                 "claim": "k jumps at the square's corners",
                 "paper": "jumps (Fig.)",
-                "measured": f"exact: largest |Δk| near a corner = {_fmt(ratio)}× elsewhere",
+                "measured": f"exact: largest step of k near a corner = {_fmt(ratio)}× elsewhere",
                 "verdict": _verdict(bool(ratio > 10)),
             }
         )

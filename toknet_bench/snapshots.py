@@ -139,6 +139,9 @@ def run_snapshots(
     by_set: dict[str, list[Instance]] = {}
     for inst in instances:
         by_set.setdefault(inst.set_id, []).append(inst)
+    if instances:  # one untimed solve first: JIT compilation and imports are not solve time
+        _solve_one(suite, make_controller(solver, prof, eps), instances[0], "cold", True, tol,
+                   prof.name)
     for mode in MODES:
         for set_insts in by_set.values():
             ctrl = make_controller(solver, prof, eps)

@@ -325,7 +325,10 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
         table = pd.DataFrame(
             {
                 "solver": m["solver"].to_numpy(),
-                "pen": np.where(ok & np.isfinite(t), t, penalty_s),
+                # a failure costs the time limit, or its own time when it took longer
+                "pen": np.where(
+                    ok & np.isfinite(t), t, np.fmax(np.nan_to_num(t, nan=0.0), penalty_s)
+                ),
                 "raw": t,
             }
         )
