@@ -5,6 +5,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 from toknet_bench import ToknetError
@@ -123,3 +124,14 @@ def test_suite_file_round_trip(tmp_path):
     suite = load_suite(f)
     assert len(suite.runs) == 4 and {r.robot for r in suite.runs} == {"panda"}
     assert suite.runs[0].noise.channel == "actuation"
+
+
+def test_seeded_start_jitter():
+    from toknet_bench import load_robot
+
+    suite = parse_suite({**MINIMAL, "seeds": [0, 1], "q0_jitter": 0.05})
+    robot = load_robot("paper-arm")
+    a, b = (r.start(robot) for r in suite.runs)
+    assert not (a == b).all() and np.abs(a - robot.q0).max() < 0.3
+    np.testing.assert_array_equal(a, suite.runs[0].start(robot))  # deterministic per seed
+    assert (parse_suite(MINIMAL).runs[0].start(robot) == robot.q0).all()

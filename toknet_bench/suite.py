@@ -43,6 +43,7 @@ _TOP = {
     "orientation",
     "snapshots",
     "failure_policy",
+    "q0_jitter",
 }
 _ROBOT = {"name", "q0", "velocity_limit", "paths"}
 _PATH = {"name", "kind", "size", "duration", "plane", "waypoints"}
@@ -137,6 +138,7 @@ class RunConfig:
     q0: tuple[float, ...] | None = None
     velocity_limit: float | tuple[float, ...] | None = None
     failure_policy: str = "hold"
+    q0_jitter: float = 0.0
 
     @property
     def run_id(self) -> str:
@@ -177,7 +179,15 @@ class RunConfig:
         return np.broadcast_to(np.asarray(v, dtype=float), (robot.nq,)).copy()
 
     def start(self, robot: Robot) -> np.ndarray:
-        return robot.q0.copy() if self.q0 is None else np.asarray(self.q0, dtype=float)
+        """The start configuration [rad]: the robot's (or the suite's) nominal pose, perturbed
+        by a normal jitter of std ``q0_jitter`` seeded by the run's seed, within the position
+        limits. Whether the path can start from it is checked when the run starts."""
+        q = robot.q0.copy() if self.q0 is None else np.asarray(self.q0, dtype=float)
+        if self.q0_jitter > 0:
+            rng = np.random.default_rng([self.seed, 0x5EED])
+            q = q + rng.normal(0.0, self.q0_jitter, q.shape)
+            q = np.clip(q, robot.lower_position, robot.upper_position)
+        return q
 
 
 @dataclass(frozen=True)
@@ -450,6 +460,7 @@ def parse_suite(
         "feedback_gain": ctx.number("feedback_gain", t.get("feedback_gain", 0.0), nonneg=True),
     }
     t_max = ctx.number("t_max", t.get("t_max", 12.0), positive=True)
+    q0_jitter = ctx.number("q0_jitter", t.get("q0_jitter", 0.0), nonneg=True)
     policy = t.get("failure_policy", "hold")
     if policy not in ("hold", "stop"):
         raise ctx.fail("failure_policy", f"must be \"hold\" or \"stop\", got {policy!r}")
@@ -485,6 +496,7 @@ def parse_suite(
                                 t_max=noise.t_max if noise.t_max is not None else t_max,
                                 orientation=orientation,
                                 failure_policy=policy,
+                                q0_jitter=q0_jitter,
                                 q0=q0,
                                 velocity_limit=vl,
                                 **common,
