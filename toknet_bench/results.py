@@ -70,6 +70,22 @@ SNAPSHOT_COLUMNS = (
     "settle_time_eps",
     "settle_time_s",
 )
+#: Text columns of snapshots.csv (everything else is numeric or boolean).
+SNAPSHOT_STRING_COLUMNS = (
+    "run_id",
+    "suite",
+    "robot",
+    "path",
+    "noise",
+    "channel",
+    "instance_id",
+    "source",
+    "solver",
+    "profile",
+    "mode",
+    "status",
+    "reason",
+)
 #: Timing columns: they differ between otherwise identical runs.
 TIMING_COLUMNS = (
     "solve_time_median_s",

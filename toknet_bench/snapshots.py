@@ -140,8 +140,9 @@ def run_snapshots(
     for inst in instances:
         by_set.setdefault(inst.set_id, []).append(inst)
     if instances:  # one untimed solve first: JIT compilation and imports are not solve time
-        _solve_one(suite, make_controller(solver, prof, eps), instances[0], "cold", True, tol,
-                   prof.name)
+        _solve_one(
+            suite, make_controller(solver, prof, eps), instances[0], "cold", True, tol, prof.name
+        )
     for mode in MODES:
         for set_insts in by_set.values():
             ctrl = make_controller(solver, prof, eps)
@@ -153,23 +154,28 @@ def run_snapshots(
     return pd.DataFrame(rows)
 
 
-def _solve_one(
-    suite: Suite, ctrl, inst: Instance, mode: str, cold: bool, tol: float, profile: str
-) -> dict:
-    qp = inst.qp
-    row = {
+def _keys(suite: str, inst: Instance, solver: str, profile: str, mode: str) -> dict:
+    """The key columns of a snapshot row (open loop: noise-free, no channel)."""
+    return {
         "run_id": "",
-        "suite": suite.name,
+        "suite": suite,
         "robot": inst.robot,
         "path": inst.path,
         "noise": "none",
         "channel": "",
         "instance_id": inst.instance_id,
         "source": inst.source,
-        "solver": ctrl.name,
+        "solver": solver,
         "profile": profile,
         "mode": mode,
     }
+
+
+def _solve_one(
+    suite: Suite, ctrl, inst: Instance, mode: str, cold: bool, tol: float, profile: str
+) -> dict:
+    qp = inst.qp
+    row = _keys(suite.name, inst, ctrl.name, profile, mode)
     if isinstance(ctrl, QPController):
         if cold:
             ctrl.solver.reset()
@@ -265,22 +271,7 @@ def failed_snapshot_table(task, reason: str) -> bytes:
     rows = []
     for inst in task.instances:
         for mode in MODES if inst.source == "rollout" else ("cold",):
-            rows.append(
-                {
-                    "suite": task.suite.name,
-                    "robot": inst.robot,
-                    "path": inst.path,
-                    "noise": "none",
-                    "channel": "",
-                    "instance_id": inst.instance_id,
-                    "source": inst.source,
-                    "solver": task.solver,
-                    "profile": task.suite.runs[0].profile,
-                    "mode": mode,
-                    "k_star": inst.k_star,
-                    "status": "failed",
-                    "success": False,
-                    "reason": reason,
-                }
-            )
+            row = _keys(task.suite.name, inst, task.solver, task.suite.runs[0].profile, mode)
+            row.update(k_star=inst.k_star, status="failed", success=False, reason=reason)
+            rows.append(row)
     return parquet_bytes(pd.DataFrame(rows).reindex(columns=list(SNAPSHOT_COLUMNS)))

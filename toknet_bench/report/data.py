@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from ..metrics import normalized_sgm, shifted_geometric_mean
-from ..results import COLUMN_DOC, RUN_KEYS
+from ..results import COLUMN_DOC, RUN_KEYS, SNAPSHOT_STRING_COLUMNS
 
 #: Solver names that are recurrent networks (their traces carry the network state λ).
 NETWORK_PREFIXES = ("rnn", "pdnn")
@@ -77,24 +77,7 @@ def load_results(root: Path) -> Results:
     """Read runs.csv, snapshots.csv and meta.json (each may be missing or empty)."""
     root = Path(root)
     runs = _seed_str(_strings(_read_csv(root / "runs.csv"), _STR_RUN))
-    snaps = _strings(
-        _read_csv(root / "snapshots.csv"),
-        (
-            "run_id",
-            "suite",
-            "robot",
-            "path",
-            "noise",
-            "channel",
-            "instance_id",
-            "source",
-            "solver",
-            "profile",
-            "mode",
-            "status",
-            "reason",
-        ),
-    )
+    snaps = _strings(_read_csv(root / "snapshots.csv"), SNAPSHOT_STRING_COLUMNS)
     if "success" in snaps.columns:
         snaps["success"] = snaps["success"].map(
             lambda v: str(v).strip().lower() in ("true", "1", "1.0")
