@@ -22,3 +22,4 @@ def test_wheel_ships_suites_profiles_and_templates(tmp_path):
     for profile in (ROOT / "solvers").glob("*.toml"):
         assert f"toknet_bench/bundled_profiles/{profile.name}" in names
     assert any(n.startswith("toknet_bench/report/templates/") for n in names)
+    assert "toknet_bench/report/static/plotly-basic.min.js" in names
