@@ -149,3 +149,18 @@ def test_dask_executor_equals_local(tmp_path):
     a, b = _runs(tmp_path / "local"), _runs(tmp_path / "dask")
     pd.testing.assert_frame_equal(a, b)
     assert np.isfinite(a["pos_err_max_m"]).all()
+
+
+def test_stale_runs_of_an_edited_suite_are_removed(tmp_path):
+    base = {**SUITE, "seeds": [0], "noise": SUITE["noise"][:1]}
+    run_suite(parse_suite(base), tmp_path, report=False, progress=False)
+    edited = {**base, "control_dt": 5e-4}  # same suite name, other configuration
+    run_suite(parse_suite(edited), tmp_path, report=False, progress=False)
+    runs = pd.read_csv(tmp_path / "runs.csv")
+    assert sorted(runs.run_id) == sorted(r.run_id for r in parse_suite(edited).runs)
+    assert len(list((tmp_path / "traces").glob("*.parquet"))) == len(runs)
+    # a --solvers subset keeps the suite's other runs when told they belong to it
+    full = parse_suite(edited)
+    run_suite(parse_suite(edited, solvers=["exact"]), tmp_path, report=False, progress=False,
+              keep_run_ids={r.run_id for r in full.runs})
+    assert len(pd.read_csv(tmp_path / "runs.csv")) == len(full.runs)

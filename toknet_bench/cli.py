@@ -39,9 +39,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f" -> {out}",
         file=sys.stderr,
     )
+    # with --solvers, the suite's other runs (and snapshot tables) already in --out are kept
+    full = load_suite(args.suite or DEFAULT_SUITE, profile=args.profile) if solvers else None
     summary = run_suite(
         suite,
         out,
+        keep_run_ids={r.run_id for r in full.runs} if full else None,
+        keep_snapshot_solvers=set(full.snapshots.solvers) if full else None,
         jobs=args.jobs,
         executor=args.executor,
         scheduler=args.scheduler,
@@ -158,9 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results folder (default: reports/<suite>)")
     p.add_argument("--solvers", help="comma-separated solver names (overrides the suite's)")
     p.add_argument("--profile", help="solver settings profile (default, high-accuracy, ...)")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                   help="tasks at a time on this machine (default: the CPU count, "
-                   f"{os.cpu_count()} here; use 1 for the least timing interference)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="tasks at a time on this machine (default: the CPU count, "
+        f"{os.cpu_count()} here; use 1 for the least timing interference)",
+    )
     p.add_argument("--executor", choices=["local", "dask"], default="local")
     p.add_argument("--scheduler", help="Dask scheduler address for --executor dask")
     p.add_argument("--resume", action="store_true", help="skip runs already in --out")

@@ -221,6 +221,31 @@ class ResultsStore:
         blob = json.dumps({k: _clean(v) for k, v in record.items()}, sort_keys=True, indent=1)
         atomic_write_bytes(self.run_dir / f"{record['run_id']}.json", blob.encode())
 
+    def prune_suite(self, suite: str, profile: str, keep: set[str]) -> int:
+        """Remove the records and traces of ``suite`` run with ``profile`` whose run_id is not
+        in ``keep``: runs of an earlier version of the suite file, which would otherwise mix
+        into its tables (runs with another profile are kept). Returns how many were removed."""
+        removed = 0
+        for p in self.run_dir.glob("*.json"):
+            try:
+                rec = json.loads(p.read_text())
+            except (OSError, ValueError):
+                continue
+            stale = rec.get("run_id") not in keep and rec.get("profile") == profile
+            if rec.get("suite") == suite and stale:
+                (self.trace_dir / f"{rec.get('run_id')}.parquet").unlink(missing_ok=True)
+                p.unlink(missing_ok=True)
+                removed += 1
+        return removed
+
+    def prune_snapshots(self, suite: str, keep_solvers: set[str]) -> int:
+        """Remove ``suite``'s snapshot tables of solvers not in ``keep_solvers``."""
+        keep = {self.snapshot_path(suite, s).name for s in keep_solvers}
+        stale = [p for p in self.snap_dir.glob(f"{suite}__*.parquet") if p.name not in keep]
+        for p in stale:
+            p.unlink(missing_ok=True)
+        return len(stale)
+
     def run_records(self) -> pd.DataFrame:
         rows = []
         for p in sorted(self.run_dir.glob("*.json")):

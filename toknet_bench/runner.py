@@ -118,6 +118,8 @@ def run_suite(
     report: bool = True,
     client=None,
     on_result: Callable[[Task, Outcome], None] | None = None,
+    keep_run_ids: set[str] | None = None,
+    keep_snapshot_solvers: set[str] | None = None,
 ) -> RunSummary:
     """Run every task of ``suite`` into the results folder ``out`` and build the report.
 
@@ -128,6 +130,10 @@ def run_suite(
         timeout_s: per-task wall-time limit [s]; a task past it is killed and recorded failed.
         progress: progress bar (None: on a terminal only; False: silent).
         report: build the HTML report at the end.
+        keep_run_ids: run_ids of this suite to keep in ``out`` besides its own runs; any other
+            record of a suite of the same name and profile (an earlier version of the file)
+            is removed.
+        keep_snapshot_solvers: likewise for the suite's snapshot tables, by solver.
     """
     if executor not in EXECUTORS:
         raise ToknetError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
@@ -135,6 +141,16 @@ def run_suite(
         raise ToknetError(f"timeout must be > 0 s, got {timeout_s}")
     store = ResultsStore(out)
     store.root.mkdir(parents=True, exist_ok=True)
+    keep = {r.run_id for r in suite.runs} | (keep_run_ids or set())
+    pruned = store.prune_suite(suite.name, suite.runs[0].profile, keep) if suite.runs else 0
+    snap_keep = set(suite.snapshots.solvers) | (keep_snapshot_solvers or set())
+    if suite.snapshots.rollout_instances or suite.snapshots.random_instances:
+        pruned += store.prune_snapshots(suite.name, snap_keep)
+    if pruned and progress is not False:
+        print(
+            f"removed {pruned} stale results of an earlier version of suite {suite.name!r}",
+            file=sys.stderr,
+        )
     store.write_meta({suite.name: suite.digest})
     t0 = time.monotonic()
     tasks, skipped = plan_tasks(suite, store, resume)
