@@ -10,7 +10,6 @@ user's own controllers (:func:`register_controller`).
 
 from __future__ import annotations
 
-import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -216,11 +215,6 @@ def controller_availability() -> dict[str, tuple[bool, str, str]]:
     return out
 
 
-def is_continuous(name: str) -> bool:
-    """True for the networks (solver names of the continuous family)."""
-    return name in _network_names()
-
-
 def make_controller(
     name: str,
     profile: Profile | str = "default",
@@ -253,8 +247,3 @@ def make_controller(
     if options:
         raise ToknetError(f"solver {name!r} takes no options {sorted(options)}")
     return QPController(make_solver(name, profile), epsilon=epsilon, failure_policy=policy)
-
-
-def finite_or_nan(x: float | None) -> float:
-    """``x`` as a float, NaN for None."""
-    return math.nan if x is None else float(x)
