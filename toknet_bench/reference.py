@@ -165,9 +165,6 @@ def _polish_vertex(qp: KinematicQP, w: np.ndarray) -> np.ndarray:
 
 def _solve_daqp(qp: KinematicQP) -> ReferenceSolution:
     t0 = time.perf_counter()
-    trivial = _trivial(qp, "daqp", t0)
-    if trivial is not None:
-        return trivial
     n1, m = qp.n + 1, qp.m
     f = -qp.chi
     upper = np.concatenate([qp.ub, qp.b])
@@ -220,9 +217,6 @@ def _highs() -> highspy.Highs:
 
 def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
     t0 = time.perf_counter()
-    trivial = _trivial(qp, "highs", t0)
-    if trivial is not None:
-        return trivial
     n1, m = qp.n + 1, qp.m
     inf = highspy.kHighsInf
     h = _highs()
@@ -258,11 +252,12 @@ def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
 
 def solve_reference(qp: KinematicQP, method: str = "daqp") -> ReferenceSolution:
     """Exact k* of ``qp``'s LP by one method (``daqp`` or ``highs``); never raises on the LP."""
-    if method == "daqp":
-        return _solve_daqp(qp)
-    if method == "highs":
-        return _solve_highs(qp)
-    raise ToknetError(f"unknown reference method {method!r}; known: {', '.join(METHODS)}")
+    if method not in METHODS:
+        raise ToknetError(f"unknown reference method {method!r}; known: {', '.join(METHODS)}")
+    trivial = _trivial(qp, method, time.perf_counter())  # ṙ_d = 0 with k_max = inf
+    if trivial is not None:
+        return trivial
+    return _solve_daqp(qp) if method == "daqp" else _solve_highs(qp)
 
 
 def relative_difference(a: float, b: float) -> float:
@@ -277,7 +272,7 @@ def relative_difference(a: float, b: float) -> float:
 
 def check_reference(qp: KinematicQP, rtol: float = 1e-9) -> ReferenceCheck:
     """Solve by both exact methods; ``agree`` when statuses match and k* within ``rtol``."""
-    d, h = _solve_daqp(qp), _solve_highs(qp)
+    d, h = solve_reference(qp, "daqp"), solve_reference(qp, "highs")
     rel = (
         relative_difference(d.k, h.k)
         if d.status == h.status == "optimal"
