@@ -1,10 +1,18 @@
-"""Closed-loop rollout (DESIGN §5): a controller drives a simulated robot along a path.
+"""Closed-loop rollout (docs/design.md §5): a controller drives a simulated robot along a path.
 
-At each control step (period ``control_dt``): read θ (with measurement noise), build J, r,
-r_d(s), ṙ_d(s) and b; ask the controller for its command over the period; integrate θ and s;
-record a trace row. Stop when s ≥ S (completed), t ≥ T_max (timeout) or on NaN, divergence
-or repeated solver failures (failed). The exact optimum k* at the true state is computed at
-every step by DAQP and checked by HiGHS on every ``check_every``-th step.
+At each control step (period ``control_dt``): read θ (through the measurement channel), build
+J, r, r_d(s), ṙ_d(s) and b; ask the controller for its command over the period; integrate θ
+and s; record a trace row. Stop when s ≥ S (completed), t ≥ T_max (timeout) or on NaN,
+divergence or repeated solver failures (failed).
+
+The pieces :func:`simulate` loops over:
+
+* a :class:`NoiseChannel` (:class:`StateNoise`, :class:`ActuationNoise`,
+  :class:`MeasurementNoise`, or the noise-free base), built by :func:`make_channel`;
+* a :class:`ProblemBuilder`: the QP of (5) of one step;
+* a :class:`KStarTracker`: the exact optimum k* at the true state every step (DAQP), checked by
+  HiGHS on every ``check_every``-th step, independently of the controller's answer;
+* a :class:`TraceRecorder`: preallocated per-step buffers → the trace DataFrame.
 """
 
 from __future__ import annotations
@@ -16,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from .controllers import Controller
+from .controllers import Controller, StepOutput
 from .errors import ToknetError
 from .formulation import KinematicQP
 from .metrics import run_metrics
@@ -76,7 +84,7 @@ class RolloutSettings:
 
 @dataclass(frozen=True)
 class NoiseSpec:
-    """Where the noise goes and what it is (DESIGN §3).
+    """Where the noise goes and what it is (docs/design.md §3).
 
     Attributes:
         noise: the harmonic noise (units of its channel).
@@ -97,10 +105,226 @@ class NoiseSpec:
 
 @dataclass
 class RolloutResult:
-    """Run metrics (DESIGN §6 names) and the per-step trace."""
+    """Run metrics (docs/design.md §6 names) and the per-step trace."""
 
     metrics: dict
     trace: pd.DataFrame
+
+
+# -- noise channels (docs/design.md §3) ------------------------------------------------------
+
+
+class NoiseChannel:
+    """Where a noise enters the loop; this base class is the noise-free loop.
+
+    The loop asks a channel three things: the θ the controller sees (:meth:`measure`), the
+    noise its command meets on the way to the joints (:attr:`state_noise`: the ε-lag of QP
+    solvers, the networks' own ODE), and the applied motion (:meth:`actuate`).
+    """
+
+    #: The noise given to :meth:`Controller.step` (None = none).
+    state_noise: HarmonicNoise | None = None
+
+    def measure(self, q: np.ndarray, t: float) -> np.ndarray:
+        """The θ [rad] the controller sees at time ``t`` [s]: ``q`` itself (the same object)
+        when its view is exact."""
+        return q
+
+    def actuate(
+        self, out: StepOutput, t: float, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The applied ∫θ̇ dt [rad] over [t, t + dt] and the applied θ̇'s extremes [rad/s]."""
+        return out.dtheta, out.thetadot_min, out.thetadot_max
+
+
+class StateNoise(NoiseChannel):
+    """φ(t) added to the derivative of the command (paper eq. (10))."""
+
+    def __init__(self, noise: HarmonicNoise) -> None:
+        self.state_noise = noise
+
+
+class ActuationNoise(NoiseChannel):
+    """φ(t) [rad/s] added to the applied joint velocity, weighted per joint."""
+
+    def __init__(self, noise: HarmonicNoise, n: int, dt: float) -> None:
+        self.noise = noise
+        self.weights = noise.weight_vector(n)
+        #: Offsets [s] in a period where φ is sampled for the applied θ̇'s extremes.
+        self.samples = np.linspace(0.0, dt, max(9, math.ceil(dt * noise.max_frequency * 16) + 1))
+
+    def actuate(
+        self, out: StepOutput, t: float, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        w, phi = self.weights, self.noise
+        dtheta = out.dtheta + w * phi.integral(t, t + dt)
+        vals = phi.value(t + self.samples)
+        low, high = w * vals.min(), w * vals.max()
+        return (
+            dtheta,
+            out.thetadot_min + np.minimum(low, high),
+            out.thetadot_max + np.maximum(low, high),
+        )
+
+
+class MeasurementNoise(NoiseChannel):
+    """φ(t) [rad] added to the θ the controller sees, weighted per joint."""
+
+    def __init__(self, noise: HarmonicNoise, n: int) -> None:
+        self.noise = noise
+        self.weights = noise.weight_vector(n)
+
+    def measure(self, q: np.ndarray, t: float) -> np.ndarray:
+        return q + self.weights * self.noise.value(t)
+
+
+def make_channel(spec: NoiseSpec, n: int, dt: float) -> NoiseChannel:
+    """The channel of ``spec`` for ``n`` joints and control period ``dt`` [s]."""
+    phi = spec.noise
+    if phi.is_zero:
+        return NoiseChannel()
+    if spec.channel == "state":
+        return StateNoise(phi)
+    if spec.channel == "actuation":
+        return ActuationNoise(phi, n, dt)
+    return MeasurementNoise(phi, n)
+
+
+# -- the loop's parts ------------------------------------------------------------------------
+
+
+class ProblemBuilder:
+    """The QP of (5) at one control step (docs/design.md §1, §5), from r, J and the path."""
+
+    def __init__(
+        self, path: Path, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings, m: int
+    ) -> None:
+        self.path, self.S, self.m = path, float(path.S), m
+        self.lower, self.upper, self.k_max, self.rho = lower, upper, st.k_max, st.rho
+        self.kp = st.feedback_gain
+        self._zeros_m, self._zeros3 = np.zeros(m), np.zeros(3)
+
+    def __call__(
+        self, s: float, J: np.ndarray, r: np.ndarray, J_true: np.ndarray, r_true: np.ndarray
+    ) -> tuple[np.ndarray, KinematicQP, KinematicQP]:
+        """r_d(s) (3,) [m] at progress ``s`` [s] (clamped to S), the controller's QP from its
+        view (``J``, ``r`` [m]) and the QP at the true state (the same object when
+        ``J is J_true``)."""
+        sc = min(s, self.S)
+        rd, vd = self.path.position(sc), self.path.velocity(sc)
+        rdot = np.concatenate([vd, self._zeros3]) if self.m == 6 else vd
+        qp = self._qp(J, r, rd, rdot)
+        return rd, qp, qp if J is J_true else self._qp(J_true, r_true, rd, rdot)
+
+    def _qp(self, J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray) -> KinematicQP:
+        e = rd - r
+        pos_e = np.concatenate([e, self._zeros3]) if self.m == 6 else e
+        b = self.kp * pos_e if self.kp > 0 else self._zeros_m
+        return KinematicQP.trusted(J, rdot, self.lower, self.upper, b, self.k_max, self.rho, pos_e)
+
+
+class KStarTracker:
+    """The exact k* at the true state (DAQP) every step, cross-checked by HiGHS on every
+    ``check_every``-th step (docs/design.md §1, §8)."""
+
+    def __init__(self, check_every: int) -> None:
+        self.check_every = int(check_every)
+        self.checks = self.disagreements = 0
+        self.worst = 0.0
+        self._step = 0
+
+    def update(self, qp: KinematicQP) -> float:
+        """k* of ``qp`` (NaN unless optimal); every ``check_every``-th call also by HiGHS."""
+        if self._step % self.check_every == 0:
+            chk = check_reference(qp)
+            self.checks += 1
+            self.disagreements += not chk.agree
+            if math.isfinite(chk.rel_diff):
+                self.worst = max(self.worst, chk.rel_diff)
+            ref = chk.daqp
+        else:
+            ref = solve_reference(qp)
+        self._step += 1
+        return ref.k if ref.status == "optimal" else math.nan
+
+    def summary(self) -> dict:
+        """The metrics ``kstar_checks``, ``kstar_disagreements``, ``kstar_check_max_rel_diff``."""
+        return {
+            "kstar_checks": self.checks,
+            "kstar_disagreements": self.disagreements,
+            "kstar_check_max_rel_diff": self.worst,
+        }
+
+
+class TraceRecorder:
+    """Preallocated per-step buffers; one row per control step: the state at its start, the
+    command over it (docs/design.md §6 defines the columns)."""
+
+    def __init__(self, steps: int, n: int, m: int) -> None:
+        self.n, self.m, self.count = n, m, 0
+        self.T, self.S, self.K, self.KSTAR = (np.full(steps, np.nan) for _ in range(4))
+        self.TH, self.LO, self.HI = (np.empty((steps, n)) for _ in range(3))
+        self.R, self.RD = np.empty((steps, 3)), np.empty((steps, 3))
+        self.W = np.full((steps, n + 1), np.nan)  # command [θ̇; k] at each period's end
+        #: (J, ṙ_d, b) of each step's QP, by reference (a KinematicQP's arrays are read-only).
+        self.QP: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.SOLVE, self.BUILD = np.zeros(steps), np.zeros(steps)
+        self.ITERS, self.OK = np.full(steps, np.nan), np.zeros(steps, dtype=bool)
+        self.LAM = np.full((steps, m), np.nan)
+        self.STATUS: list[str] = []
+        #: Harness time per step [s]: the loop's own work, outside the solver and k*.
+        self.harness = np.zeros(steps)
+
+    def record(
+        self, t: float, s: float, q: np.ndarray, r: np.ndarray, rd: np.ndarray, k_star: float,
+        qp: KinematicQP, out: StepOutput, lo: np.ndarray, hi: np.ndarray, dt: float,
+    ) -> None:
+        """One step: time [s], progress [s], true θ and r, r_d, k*, the controller's QP, its
+        output and the applied θ̇'s extremes [rad/s]; ``dt`` the control period [s]."""
+        i = self.count
+        self.T[i], self.S[i], self.K[i], self.KSTAR[i] = t, s, out.ds / dt, k_star
+        self.TH[i], self.R[i], self.RD[i], self.W[i], self.LO[i], self.HI[i] = (
+            q, r, rd, out.w, lo, hi
+        )
+        self.QP.append((qp.J, qp.rdot_d, qp.b))
+        self.SOLVE[i], self.BUILD[i], self.OK[i] = out.solve_time_s, out.build_time_s, out.ok
+        self.ITERS[i] = np.nan if out.iterations is None else out.iterations
+        self.STATUS.append(out.status)
+        if out.lam is not None and len(out.lam) == self.m:
+            self.LAM[i] = out.lam
+        self.count = i + 1
+
+    def harness_median_us(self) -> float:
+        """Median harness time per step [µs] (NaN before any step)."""
+        return float(np.median(self.harness[: self.count]) * 1e6) if self.count else math.nan
+
+    def frame(self, lower: np.ndarray, upper: np.ndarray) -> pd.DataFrame:
+        """The trace; ``eq_residual`` ‖Jθ̇ − kṙ_d − b‖∞ and ``bound_violation`` of the applied
+        θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized."""
+        sl, n = slice(0, self.count), self.n
+        W, R, RD = self.W[sl], self.R[sl], self.RD[sl]
+        J = np.array([J for J, _, _ in self.QP], dtype=float).reshape(-1, self.m, n)
+        V = np.array([v for _, v, _ in self.QP], dtype=float).reshape(-1, self.m)
+        B = np.array([b for _, _, b in self.QP], dtype=float).reshape(-1, self.m)
+        eq = np.abs(np.einsum("tij,tj->ti", J, W[:, :n]) - W[:, n:] * V - B).max(axis=1)
+        viol = np.maximum(
+            0.0, np.maximum((lower - self.LO[sl]).max(axis=1), (self.HI[sl] - upper).max(axis=1))
+        )
+        cols: dict[str, np.ndarray | list] = {
+            "t": self.T[sl], "s": self.S[sl], "k": self.K[sl], "k_cmd": W[:, n],
+            "k_star": self.KSTAR[sl],
+        }
+        cols.update({f"theta_{j}": self.TH[sl, j] for j in range(n)})
+        cols.update({f"thetadot_{j}": W[:, j] for j in range(n)})
+        cols.update({f"r_{ax}": R[:, a] for a, ax in enumerate("xyz")})
+        cols.update({f"rd_{ax}": RD[:, a] for a, ax in enumerate("xyz")})
+        cols.update(
+            pos_err=np.linalg.norm(RD - R, axis=1), bound_violation=viol, eq_residual=eq,
+            solve_time_s=self.SOLVE[sl], build_time_s=self.BUILD[sl],
+            iterations=self.ITERS[sl], ok=self.OK[sl], status=self.STATUS,
+        )
+        cols.update({f"lam_{j}": self.LAM[sl, j] for j in range(self.m)})
+        return pd.DataFrame(cols)
 
 
 def check_reachable(
@@ -115,6 +339,36 @@ def check_reachable(
             f"path infeasible for robot {robot.name!r} with these limits: k* = {sol.k:g} "
             f"({sol.status}) at the start"
         )
+
+
+def _start(
+    robot: Robot, q0: np.ndarray | None, velocity_limit: np.ndarray | float | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The validated start θ [rad] and upper joint velocity limits [rad/s]."""
+    n = robot.nq
+    q = np.array(robot.q0 if q0 is None else q0, dtype=float)
+    if q.shape != (n,) or not np.isfinite(q).all():
+        raise ToknetError(f"q0 must be a finite vector of length {n}")
+    vmax = robot.velocity_limit if velocity_limit is None else velocity_limit
+    upper = np.broadcast_to(np.asarray(vmax, dtype=float), (n,)).copy()
+    if not (np.isfinite(upper).all() and (upper > 0).all()):
+        raise ToknetError(f"velocity_limit must be finite and > 0, got {vmax!r}")
+    return q, upper
+
+
+def _verdict(
+    i: int, q: np.ndarray, s: float, consecutive: int, out: StepOutput, st: RolloutSettings
+) -> tuple[str, str] | None:
+    """("failed", reason) when step ``i`` leaves θ or s diverged/non-finite (|θ| is checked
+    every 10 steps) or ends ``max_consecutive_failures`` failures in a row, else None."""
+    qmax = np.abs(q).max() if i % 10 == 0 else 0.0
+    if not (qmax < st.divergence_limit and math.isfinite(s)):  # NaN fails the comparison
+        if qmax >= st.divergence_limit:
+            return "failed", f"diverged: |theta| > {st.divergence_limit:g} rad"
+        return "failed", "state became NaN/inf"
+    if consecutive >= st.max_consecutive_failures:
+        return "failed", f"{consecutive} consecutive solver failures; last: {out.reason}"
+    return None
 
 
 def simulate(
@@ -140,147 +394,38 @@ def simulate(
         velocity_limit: symmetric joint velocity limit(s) [rad/s] overriding the robot's.
     """
     st = settings or RolloutSettings()
-    ns = noise or NoiseSpec()
-    n = robot.nq
-    q = np.array(robot.q0 if q0 is None else q0, dtype=float)
-    if q.shape != (n,) or not np.isfinite(q).all():
-        raise ToknetError(f"q0 must be a finite vector of length {n}")
-    vmax = robot.velocity_limit if velocity_limit is None else velocity_limit
-    upper = np.broadcast_to(np.asarray(vmax, dtype=float), (n,)).copy()
-    if not (np.isfinite(upper).all() and (upper > 0).all()):
-        raise ToknetError(f"velocity_limit must be finite and > 0, got {vmax!r}")
+    q, upper = _start(robot, q0, velocity_limit)
     lower = -upper
     check_reachable(robot, path, q, lower, upper)
-
-    m = 6 if st.orientation else 3
+    n, m, orient = robot.nq, 6 if st.orientation else 3, st.orientation
     dt, S = float(st.control_dt), float(path.S)
-    max_steps = int(math.ceil(st.t_max / dt - 1e-9))
-    phi = ns.noise
-    state_noise = phi if ns.channel == "state" and not phi.is_zero else None
-    act_noise = phi if ns.channel == "actuation" and not phi.is_zero else None
-    meas_noise = phi if ns.channel == "measurement" and not phi.is_zero else None
-    w_act = act_noise.weight_vector(n) if act_noise else None
-    w_meas = meas_noise.weight_vector(n) if meas_noise else None
-    act_samples = (
-        np.linspace(0.0, dt, max(9, int(math.ceil(dt * act_noise.max_frequency * 16)) + 1))
-        if act_noise
-        else None
-    )
-    reuse_exact = controller.name == "exact" and meas_noise is None
-
+    max_steps = math.ceil(st.t_max / dt - 1e-9)
+    channel = make_channel(noise or NoiseSpec(), n, dt)
+    build = ProblemBuilder(path, lower, upper, st, m)
+    kstar, rec = KStarTracker(st.check_every), TraceRecorder(max_steps, n, m)
     controller.reset(n, m, np.random.default_rng(seed))
-    zeros_m, zeros3 = np.zeros(m), np.zeros(3)
-    kp = st.feedback_gain
-
-    # trace buffers (one row per control step: the state at its start, the command over it)
-    T = np.empty(max_steps)
-    Ss, K, Kcmd, Kstar = (np.full(max_steps, np.nan) for _ in range(4))
-    TH = np.empty((max_steps, n))
-    R, RD = np.empty((max_steps, 3)), np.empty((max_steps, 3))
-    W = np.full((max_steps, n + 1), np.nan)  # command [θ̇; k] at each period's end
-    LO, HI = np.empty((max_steps, n)), np.empty((max_steps, n))  # applied θ̇ extremes
-    JS, VS, BS = np.empty((max_steps, m, n)), np.empty((max_steps, m)), np.zeros((max_steps, m))
-    SOLVE, BUILD, ITERS = np.zeros(max_steps), np.zeros(max_steps), np.full(max_steps, np.nan)
-    OK = np.zeros(max_steps, dtype=bool)
-    STATUS: list[str] = []
-    LAM = np.full((max_steps, m), np.nan)
-    harness = np.zeros(max_steps)
-
-    t, s = 0.0, 0.0
+    kinematics = robot.kinematics
+    t, s, consecutive = 0.0, 0.0, 0
     status, reason, task_time = "timeout", "", math.nan
-    consecutive = 0
-    checks = disagreements = 0
-    worst_check = 0.0
-    steps = 0
     wall0 = time.perf_counter()
     for i in range(max_steps):
         h0 = time.perf_counter()
-        r_true, J_true = robot.kinematics(q, st.orientation, check=False)
-        if meas_noise is not None:
-            q_meas = q + w_meas * meas_noise.value(t)
-            r_meas, J = robot.kinematics(q_meas, st.orientation, check=False)
-        else:
-            r_meas, J = r_true, J_true
-        sc = min(s, S)
-        rd = path.position(sc)
-        vd = path.velocity(sc)
-        e_meas = rd - r_meas
-        rdot = np.concatenate([vd, zeros3]) if m == 6 else vd
-        pos_e = np.concatenate([e_meas, zeros3]) if m == 6 else e_meas
-        b = kp * pos_e if kp > 0 else zeros_m
-        qp = KinematicQP.trusted(J, rdot, lower, upper, b, st.k_max, st.rho, pos_e)
-        if meas_noise is not None:
-            e_true = rd - r_true
-            pe_true = np.concatenate([e_true, zeros3]) if m == 6 else e_true
-            qp_true = KinematicQP.trusted(
-                J_true,
-                rdot,
-                lower,
-                upper,
-                kp * pe_true if kp > 0 else zeros_m,
-                st.k_max,
-                st.rho,
-                pe_true,
-            )
-        else:
-            qp_true = qp
+        r_true, J_true = kinematics(q, orient, check=False)
+        q_seen = channel.measure(q, t)
+        r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen, orient, check=False)
+        rd, qp, qp_true = build(s, J, r, J_true, r_true)
         h1 = time.perf_counter()
-
-        out = controller.step(qp, t, dt, state_noise)
-
-        if reuse_exact and out.ok:
-            k_star = float(out.w[-1])
-        else:
-            ref = solve_reference(qp_true)
-            k_star = ref.k if ref.status == "optimal" else math.nan
-        if i % st.check_every == 0:
-            chk = check_reference(qp_true)
-            checks += 1
-            disagreements += not chk.agree
-            if math.isfinite(chk.rel_diff):
-                worst_check = max(worst_check, chk.rel_diff)
+        out = controller.step(qp, t, dt, channel.state_noise)
+        k_star = kstar.update(qp_true)
         h3 = time.perf_counter()
-
-        dtheta = out.dtheta
-        lo, hi = out.thetadot_min, out.thetadot_max
-        if act_noise is not None:
-            dtheta = dtheta + w_act * act_noise.integral(t, t + dt)
-            vals = act_noise.value(t + act_samples)
-            lo = lo + np.minimum(w_act * vals.min(), w_act * vals.max())
-            hi = hi + np.maximum(w_act * vals.min(), w_act * vals.max())
-
-        T[i], Ss[i] = t, s
-        K[i] = out.ds / dt
-        TH[i], R[i], RD[i] = q, r_true, rd
-        Kstar[i] = k_star
-        W[i], LO[i], HI[i], JS[i], VS[i] = out.w, lo, hi, J, rdot
-        if kp > 0:
-            BS[i] = b
-        SOLVE[i], BUILD[i] = out.solve_time_s, out.build_time_s
-        ITERS[i] = np.nan if out.iterations is None else out.iterations
-        OK[i] = out.ok
-        STATUS.append(out.status)
-        if out.lam is not None and len(out.lam) == m:
-            LAM[i] = out.lam
-        steps = i + 1
-
+        dtheta, lo, hi = channel.actuate(out, t, dt)
+        rec.record(t, s, q, r_true, rd, k_star, qp, out, lo, hi, dt)
         consecutive = 0 if out.ok else consecutive + 1
-        s_prev = s
-        q = q + dtheta
-        s = s + out.ds
-        t = (i + 1) * dt
-        harness[i] = (h1 - h0) + (time.perf_counter() - h3)
-        qmax = np.abs(q).max() if i % 10 == 0 else 0.0  # divergence: checked every 10 steps
-        if not (qmax < st.divergence_limit and math.isfinite(s)):  # NaN fails the comparison
-            status = "failed"
-            reason = (
-                f"diverged: |theta| > {st.divergence_limit:g} rad" if qmax >= st.divergence_limit
-                else "state became NaN/inf"
-            )
-            break
-        if consecutive >= st.max_consecutive_failures:
-            status = "failed"
-            reason = f"{consecutive} consecutive solver failures; last: {out.reason}"
+        s_prev, q, s, t = s, q + dtheta, s + out.ds, (i + 1) * dt
+        rec.harness[i] = (h1 - h0) + (time.perf_counter() - h3)
+        verdict = _verdict(i, q, s, consecutive, out, st)
+        if verdict is not None:
+            status, reason = verdict
             break
         if s >= S - _S_TOL:
             status = "completed"
@@ -288,53 +433,12 @@ def simulate(
             task_time = i * dt + min(max(frac, 0.0), 1.0) * dt
             break
     wall = time.perf_counter() - wall0
-
-    # final state (after the last period) for the error metrics
-    final_err = math.nan
+    final_err = math.nan  # the final state (after the last period) for the error metrics
     if np.isfinite(q).all():
         final_err = float(np.linalg.norm(path.position(min(s, S)) - robot.position(q)))
-    sl = slice(0, steps)
-    # command residual ‖Jθ̇ − kṙ_d − b‖∞ and applied-velocity bound violation, vectorized
-    Wsl = W[sl]
-    EQ = np.abs(np.einsum("tij,tj->ti", JS[sl], Wsl[:, :n]) - Wsl[:, n:] * VS[sl] - BS[sl]).max(
-        axis=1
-    )
-    VIOL = np.maximum(0.0, np.maximum((lower - LO[sl]).max(axis=1), (HI[sl] - upper).max(axis=1)))
-    Kcmd = Wsl[:, n]
-    cols: dict[str, np.ndarray | list] = {
-        "t": T[sl],
-        "s": Ss[sl],
-        "k": K[sl],
-        "k_cmd": Kcmd,
-        "k_star": Kstar[sl],
-    }
-    for j in range(n):
-        cols[f"theta_{j}"] = TH[sl, j]
-    for j in range(n):
-        cols[f"thetadot_{j}"] = Wsl[:, j]
-    for a, ax in enumerate("xyz"):
-        cols[f"r_{ax}"] = R[sl, a]
-    for a, ax in enumerate("xyz"):
-        cols[f"rd_{ax}"] = RD[sl, a]
-    cols["pos_err"] = np.linalg.norm(RD[sl] - R[sl], axis=1)
-    cols["bound_violation"] = VIOL
-    cols["eq_residual"] = EQ
-    cols["solve_time_s"] = SOLVE[sl]
-    cols["build_time_s"] = BUILD[sl]
-    cols["iterations"] = ITERS[sl]
-    cols["ok"] = OK[sl]
-    cols["status"] = STATUS
-    for j in range(m):
-        cols[f"lam_{j}"] = LAM[sl, j]
-    trace = pd.DataFrame(cols)
+    trace = rec.frame(lower, upper)
     metrics = run_metrics(trace, status, task_time, final_err, wall)
-    metrics.update(
-        reason=reason,
-        kstar_checks=checks,
-        kstar_disagreements=disagreements,
-        kstar_check_max_rel_diff=worst_check,
-        harness_overhead_us_median=float(np.median(harness[sl]) * 1e6) if steps else math.nan,
-        s_final=float(s),
-        t_final=float(t),
-    )
+    metrics.update(reason=reason, **kstar.summary())
+    metrics.update(harness_overhead_us_median=rec.harness_median_us(), s_final=float(s),
+                   t_final=float(t))
     return RolloutResult(metrics, trace)
