@@ -1,16 +1,32 @@
 """Closed-loop rollouts: the exact controller is optimal and feasible; convergence in dt;
-noise channels; every registered solver completes a short rollout or records why not."""
+noise channels; k* independent of the controller; the trace's columns; the controllers'
+open-loop snapshot mode; every registered solver completes a short rollout or says why not."""
 
 import math
 
 import numpy as np
 import pytest
 from scipy.integrate import quad
+from scipy.optimize import linprog
 
-from toknet_bench import Circle, Square, ToknetError, load_robot
-from toknet_bench.controllers import controller_availability, make_controller
+from toknet_bench import Circle, KinematicQP, Square, ToknetError, load_robot
+from toknet_bench.controllers import (
+    Controller,
+    StepOutput,
+    controller_availability,
+    make_controller,
+)
 from toknet_bench.noise import HarmonicNoise, noise_preset
-from toknet_bench.rollout import NoiseSpec, RolloutSettings, simulate
+from toknet_bench.rollout import (
+    ActuationNoise,
+    MeasurementNoise,
+    NoiseChannel,
+    NoiseSpec,
+    RolloutSettings,
+    StateNoise,
+    make_channel,
+    simulate,
+)
 
 ROBOT = load_robot("paper-arm")
 START = ROBOT.position(ROBOT.q0)
@@ -18,6 +34,15 @@ START = ROBOT.position(ROBOT.q0)
 
 def _circle(radius=0.05, S=2.0):
     return Circle(START, radius, S, "xy")
+
+
+def _linprog_k(J, rdot, b, limit):
+    """max k s.t. Jθ̇ − kṙ_d = b, |θ̇| ≤ limit, k ≥ 0: the LP of (5), built here directly."""
+    m, n = J.shape
+    res = linprog(np.r_[np.zeros(n), -1.0], A_eq=np.hstack([J, -rdot[:, None]]), b_eq=b,
+                  bounds=[(-limit, limit)] * n + [(0, None)], method="highs")
+    assert res.status == 0
+    return res.x[-1]
 
 
 def test_exact_rollout_is_optimal_and_feasible():
@@ -114,3 +139,122 @@ def test_every_solver_completes_a_short_rollout_or_says_why(name):
         assert m["reason"]
     else:
         assert m["steps"] > 0 and math.isfinite(m["pos_err_max_m"])
+
+
+def test_noise_channels_from_the_spec():
+    n, dt = ROBOT.nq, 1e-3
+    phi = HarmonicNoise(0.002, (0.01,), (40.0,), (0.5,), weights=tuple(np.linspace(0.5, 2, n)))
+    assert type(make_channel(NoiseSpec(HarmonicNoise(), "actuation"), n, dt)) is NoiseChannel
+    state = make_channel(NoiseSpec(phi, "state"), n, dt)
+    assert isinstance(state, StateNoise) and state.state_noise is phi
+    q = np.linspace(-1, 1, n)
+    assert state.measure(q, 0.3) is q  # only the measurement channel distorts the view
+    meas = make_channel(NoiseSpec(phi, "measurement"), n, dt)
+    assert isinstance(meas, MeasurementNoise) and meas.state_noise is None
+    t = 0.0123
+    by_hand = q + np.linspace(0.5, 2, n) * (0.002 + 0.01 * math.sin(2 * math.pi * 40 * t + 0.5))
+    np.testing.assert_allclose(meas.measure(q, t), by_hand, rtol=0, atol=1e-15)
+    act = make_channel(NoiseSpec(phi, "actuation"), n, dt)
+    assert isinstance(act, ActuationNoise) and act.state_noise is None
+    v = np.full(n, 0.1)  # a controller holding θ̇ = 0.1 rad/s over the period
+    out = StepOutput(v * dt, dt, np.r_[v, 1.0], v, v, None, True, "ok", "", 0.0, 0.0, None)
+    dtheta, lo, hi = act.actuate(out, t, dt)
+    num, _ = quad(phi.value, t, t + dt, epsabs=1e-15)
+    np.testing.assert_allclose(dtheta, v * dt + np.linspace(0.5, 2, n) * num, rtol=1e-12)
+    ts = np.linspace(t, t + dt, 2001)  # the applied θ̇'s extremes over the period
+    vals = np.multiply.outer(phi.value(ts), np.linspace(0.5, 2, n)) + v
+    np.testing.assert_allclose(lo, vals.min(axis=0), atol=1e-9)
+    np.testing.assert_allclose(hi, vals.max(axis=0), atol=1e-9)
+
+
+def test_kstar_is_judged_at_the_true_state_whatever_the_controller():
+    """Under state noise the exact solver's applied command lags its answer: the trace's k* is
+    still the LP optimum at the true state, not the controller's k."""
+    res = simulate(ROBOT, _circle(), make_controller("exact"), RolloutSettings(t_max=0.05),
+                   NoiseSpec(noise_preset("base"), "state", "base"), velocity_limit=0.3)
+    tr, path = res.trace, _circle()
+    theta = tr[[f"theta_{j}" for j in range(ROBOT.nq)]].to_numpy()
+    for i in (0, 7, 23, 49):
+        k = _linprog_k(ROBOT.jacobian(theta[i]), path.velocity(tr["s"].iat[i]), np.zeros(3), 0.3)
+        assert tr["k_star"].iat[i] == pytest.approx(k, rel=1e-8)
+    assert np.abs(tr["k_cmd"] - tr["k_star"]).max() > 1e-3  # the lagged command is not k*
+
+
+def test_trace_columns_in_order():
+    res = simulate(ROBOT, _circle(), make_controller("daqp"),
+                   RolloutSettings(t_max=0.01, orientation=True), velocity_limit=0.3)
+    n = ROBOT.nq
+    assert list(res.trace.columns) == [
+        "t", "s", "k", "k_cmd", "k_star",
+        *[f"theta_{j}" for j in range(n)], *[f"thetadot_{j}" for j in range(n)],
+        "r_x", "r_y", "r_z", "rd_x", "rd_y", "rd_z", "pos_err", "bound_violation",
+        "eq_residual", "solve_time_s", "build_time_s", "iterations", "ok", "status",
+        *[f"lam_{j}" for j in range(6)],
+    ]
+    assert len(res.trace) == 10
+    assert list(res.metrics)[-7:] == [
+        "reason", "kstar_checks", "kstar_disagreements", "kstar_check_max_rel_diff",
+        "harness_overhead_us_median", "s_final", "t_final",
+    ]
+
+
+SNAPSHOT_FIELDS = [
+    "k", "k_star", "k_gap", "primal_residual", "dual_residual", "duality_gap", "success",
+    "solve_time_s", "build_time_s", "iterations", "status", "reason", "settle_time_eps",
+    "settle_time_s",
+]
+
+
+def _snapshot_qps():
+    rng = np.random.default_rng(5)
+    qps = []
+    q = ROBOT.q0.copy()
+    for _ in range(3):  # nearby states, as along a rollout
+        q = q + 0.01 * rng.normal(size=ROBOT.nq)
+        qps.append(KinematicQP(ROBOT.jacobian(q), np.array([0.05, 0.02, 0.0]), -0.3 * np.ones(7),
+                               0.3 * np.ones(7)))
+    return qps
+
+
+@pytest.mark.parametrize("name", ["daqp", "clarabel", "rnn"])
+def test_controller_snapshot_cold_and_warm(name):
+    ctrl = make_controller(name)
+    for j, qp in enumerate(_snapshot_qps()):
+        k_star = _linprog_k(qp.J, qp.rdot_d, qp.b, 0.3)
+        row = ctrl.snapshot(qp, k_star, 1e-6, cold=j == 0, budget_eps=5e4)
+        assert list(row) == SNAPSHOT_FIELDS
+        assert row["success"], row
+        assert row["k"] == pytest.approx(k_star, rel=1e-5) and row["k_star"] == k_star
+        assert row["primal_residual"] <= 1e-6 and row["solve_time_s"] > 0
+        assert math.isnan(row["settle_time_s"]) == (name != "rnn")
+
+
+def test_snapshot_warm_start_follows_the_previous_answer():
+    qps = _snapshot_qps()
+    ks = [_linprog_k(qp.J, qp.rdot_d, qp.b, 0.3) for qp in qps]
+    ctrl = make_controller("rnn")
+    ctrl.snapshot(qps[0], ks[0], 1e-6, cold=True, budget_eps=5e4)
+    warm = ctrl.snapshot(qps[1], ks[1], 1e-6, cold=False, budget_eps=5e4)
+    cold = ctrl.snapshot(qps[1], ks[1], 1e-6, cold=True, budget_eps=5e4)
+    assert warm["success"] and cold["success"]
+    assert warm["settle_time_s"] < cold["settle_time_s"]  # started near the answer
+    osqp = make_controller("osqp-native")  # ADMM: fewer iterations from the previous answer
+    osqp.snapshot(qps[0], ks[0], 1e-6, cold=True, budget_eps=1)
+    warm = osqp.snapshot(qps[1], ks[1], 1e-6, cold=False, budget_eps=1)
+    cold = osqp.snapshot(qps[1], ks[1], 1e-6, cold=True, budget_eps=1)
+    assert warm["iterations"] < cold["iterations"] / 2
+    assert math.isnan(warm["settle_time_eps"]) and math.isnan(cold["settle_time_eps"])
+
+
+def test_a_controller_without_snapshot_mode_says_so():
+    class Still(Controller):
+        name = "still"
+
+        def reset(self, n, m, rng):
+            pass
+
+        def step(self, qp, t, dt, state_noise):
+            raise AssertionError("not called")
+
+    with pytest.raises(ToknetError, match="solver 'still' has no snapshot mode"):
+        Still().snapshot(_snapshot_qps()[0], 1.0, 1e-6, cold=True, budget_eps=10)

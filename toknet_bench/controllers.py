@@ -1,15 +1,18 @@
-"""One interface over every solver, discrete or continuous, for the closed loop (DESIGN §5).
+"""One interface over every solver, discrete or continuous, for the closed loop and the
+open-loop snapshots (docs/design.md §5).
 
 A :class:`Controller` is asked, once per control period, for its command over that period:
 the joint displacement ∫θ̇ dt, the path progress ∫k dt, the command at the period's end and
 the extremes of the applied joint velocity. Discrete QP solvers hold their answer over the
-period (zero-order hold), or, under ``state`` noise, reach it through the ε-lag of DESIGN §3;
-the paper's networks integrate their ODE. The registry here knows both families and the
-user's own controllers (:func:`register_controller`).
+period (zero-order hold), or, under ``state`` noise, reach it through the ε-lag of
+docs/design.md §3; the paper's networks integrate their ODE. :meth:`Controller.snapshot`
+solves one frozen instance open-loop, cold or warm. The registry here knows both families
+and the user's own controllers (:func:`register_controller`).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -21,7 +24,7 @@ from .errors import ToknetError
 from .formulation import KinematicQP
 from .noise import HarmonicNoise
 from .profiles import Profile
-from .solvers import QPSolver, Solution, available_solvers, make_solver
+from .solvers import QPSolver, Solution, available_solvers, make_solver, verify
 
 
 @dataclass
@@ -59,8 +62,6 @@ class Controller(ABC):
     """A solver driving the closed loop; state may persist across control periods."""
 
     name: str = "controller"
-    #: True for continuous-time networks (their state integrates across periods).
-    continuous: bool = False
 
     @abstractmethod
     def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
@@ -72,6 +73,24 @@ class Controller(ABC):
     ) -> StepOutput:
         """The command over [t, t + dt] [s] for the held QP data ``qp``."""
 
+    def snapshot(
+        self, qp: KinematicQP, k_star: float, tol: float, *, cold: bool, budget_eps: float
+    ) -> dict:
+        """Solve one frozen instance open-loop (docs/design.md §5) and return the measured
+        fields of its snapshot row (docs/design.md §6): ``k``, ``k_star``, ``k_gap``,
+        ``primal_residual``, ``dual_residual``, ``duality_gap``, ``success``, ``solve_time_s``,
+        ``build_time_s``, ``iterations``, ``status``, ``reason``, ``settle_time_eps``,
+        ``settle_time_s``.
+
+        Args:
+            qp: the instance.
+            k_star: its exact optimum k* [-].
+            tol: the profile's tolerance (on residuals and on |k − k*|/k*).
+            cold: reset the solver's state first; else warm-start from the previous answer.
+            budget_eps: networks: the simulated-time budget in units of ε.
+        """
+        raise ToknetError(f"solver {self.name!r} has no snapshot mode")
+
 
 FAILURE_POLICIES = ("hold", "stop")
 
@@ -79,13 +98,12 @@ FAILURE_POLICIES = ("hold", "stop")
 class QPController(Controller):
     """A discrete QP solver in the loop: solve (5) once per period, warm-started from the
     previous answer, and apply it (zero-order hold, or the ε-lag under ``state`` noise).
+    ``epsilon`` [s] is the lag's ε.
 
     A failed solve (the solver's own failure, or a NaN answer) applies, for that period,
     ``failure_policy`` ``"hold"``: the last valid command (the safe stop w = 0 before any), as
     a real controller would; or ``"stop"``: the safe stop ``w = 0`` (θ̇ = 0, k = 0).
     """
-
-    continuous = False
 
     def __init__(self, solver: QPSolver, epsilon: float = 1e-4, failure_policy: str = "hold"):
         from .networks import LagFilter
@@ -95,10 +113,8 @@ class QPController(Controller):
                 f"unknown failure_policy {failure_policy!r}; known: {', '.join(FAILURE_POLICIES)}"
             )
         self.failure_policy = failure_policy
-
         self.solver = solver
         self.name = solver.name
-        self.epsilon = epsilon
         self.lag = LagFilter(epsilon=epsilon, start_at_target=True)
         self._prev: np.ndarray | None = None
 
@@ -143,11 +159,31 @@ class QPController(Controller):
             iterations=sol.iterations,
         )
 
+    def snapshot(
+        self, qp: KinematicQP, k_star: float, tol: float, *, cold: bool, budget_eps: float
+    ) -> dict:
+        """One solve, verified against ``k_star`` (:func:`toknet_bench.solvers.verify`)."""
+        if cold:
+            self.solver.reset()
+            self._prev = None
+        sol = self.solver.solve(qp, warm_start=None if cold else self._prev)
+        if sol.w is not None and np.isfinite(sol.w).all():
+            self._prev = sol.w
+        ver = verify(qp, sol, k_star, tol)
+        return {
+            **ver.as_dict(),
+            "solve_time_s": sol.solve_time_s,
+            "build_time_s": sol.build_time_s,
+            "iterations": sol.iterations,
+            "status": sol.status,
+            "reason": ver.reason,
+            "settle_time_eps": math.nan,
+            "settle_time_s": math.nan,
+        }
+
 
 class NetworkController(Controller):
     """A continuous-time network in the loop (its state integrates across periods)."""
-
-    continuous = True
 
     def __init__(self, network) -> None:  # a toknet_bench.networks.NetworkSolver
         self.network = network
@@ -177,6 +213,40 @@ class NetworkController(Controller):
             build_time_s=0.0,
             iterations=adv.fine_steps,
         )
+
+    def snapshot(
+        self, qp: KinematicQP, k_star: float, tol: float, *, cold: bool, budget_eps: float
+    ) -> dict:
+        """Integrate the noise-free network on ``qp`` until it settles
+        (:meth:`~toknet_bench.networks.NetworkSolver.snapshot`); cold: from the seed-0 start,
+        warm: from where the previous instance left it. Success needs settling and, for the
+        networks with k, |k − k*| ≤ ``tol``·k*; pdnn networks (k ≡ 1) report k = NaN."""
+        net = self.network
+        if cold:
+            net.reset(qp.n, qp.m, np.random.default_rng(0))
+        t0 = time.perf_counter()
+        k_ref = k_star if net.has_k else None  # pdnn networks solve their own QP (k ≡ 1)
+        snap = net.snapshot(qp, tol, budget_eps=budget_eps, k_star=k_ref)
+        wall = time.perf_counter() - t0
+        k = float(snap["k"]) if net.has_k else math.nan
+        gap = (k_star - k) / k_star if math.isfinite(k) and k_star > 0 else math.nan
+        success = bool(snap["settled"]) and (not net.has_k or abs(gap) <= tol)
+        return {
+            "k": k,
+            "k_star": k_star,
+            "k_gap": gap,
+            "primal_residual": snap["primal_residual"],
+            "dual_residual": snap["dual_residual"],
+            "duality_gap": math.nan,
+            "success": success,
+            "solve_time_s": wall,
+            "build_time_s": 0.0,
+            "iterations": snap["fine_steps"],
+            "status": snap["status"],
+            "reason": "" if success else snap["status"],
+            "settle_time_eps": snap["settle_time_eps"],
+            "settle_time_s": snap["settle_time_s"],
+        }
 
 
 # -- registry ---------------------------------------------------------------------------------

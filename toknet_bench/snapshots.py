@@ -10,21 +10,19 @@ from __future__ import annotations
 
 import hashlib
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .controllers import NetworkController, QPController, make_controller
+from .controllers import make_controller
 from .errors import ToknetError
 from .formulation import KinematicQP
 from .profiles import load_profile
 from .reference import solve_reference
 from .robots import load_robot
 from .rollout import simulate
-from .solvers import verify
 from .suite import RunConfig, Suite
 
 MODES = ("cold", "warm")
@@ -174,56 +172,10 @@ def _keys(suite: str, inst: Instance, solver: str, profile: str, mode: str) -> d
 def _solve_one(
     suite: Suite, ctrl, inst: Instance, mode: str, cold: bool, tol: float, profile: str
 ) -> dict:
-    qp = inst.qp
     row = _keys(suite.name, inst, ctrl.name, profile, mode)
-    if isinstance(ctrl, QPController):
-        if cold:
-            ctrl.solver.reset()
-            ctrl._prev = None
-        sol = ctrl.solver.solve(qp, warm_start=None if cold else ctrl._prev)
-        if sol.w is not None and np.isfinite(sol.w).all():
-            ctrl._prev = sol.w
-        ver = verify(qp, sol, inst.k_star, tol)
-        row.update(ver.as_dict())
-        row.update(
-            solve_time_s=sol.solve_time_s,
-            build_time_s=sol.build_time_s,
-            iterations=sol.iterations,
-            status=sol.status,
-            reason=ver.reason,
-            settle_time_eps=math.nan,
-            settle_time_s=math.nan,
-        )
-    elif isinstance(ctrl, NetworkController):
-        net = ctrl.network
-        if cold:
-            net.reset(qp.n, qp.m, np.random.default_rng(0))
-        t0 = time.perf_counter()
-        k_ref = inst.k_star if net.has_k else None  # pdnn networks solve their own QP (k ≡ 1)
-        snap = net.snapshot(qp, tol, budget_eps=suite.snapshots.budget_eps, k_star=k_ref)
-        wall = time.perf_counter() - t0
-        k = float(snap["k"]) if net.has_k else math.nan
-        k_star = inst.k_star
-        gap = (k_star - k) / k_star if math.isfinite(k) and k_star > 0 else math.nan
-        success = bool(snap["settled"]) and (not net.has_k or abs(gap) <= tol)
-        row.update(
-            k=k,
-            k_star=k_star,
-            k_gap=gap,
-            primal_residual=snap["primal_residual"],
-            dual_residual=snap["dual_residual"],
-            duality_gap=math.nan,
-            success=success,
-            solve_time_s=wall,
-            build_time_s=0.0,
-            iterations=snap["fine_steps"],
-            status=snap["status"],
-            reason="" if success else snap["status"],
-            settle_time_eps=snap["settle_time_eps"],
-            settle_time_s=snap["settle_time_s"],
-        )
-    else:
-        raise ToknetError(f"solver {ctrl.name!r} has no snapshot mode")
+    row.update(
+        ctrl.snapshot(inst.qp, inst.k_star, tol, cold=cold, budget_eps=suite.snapshots.budget_eps)
+    )
     row["run_id"] = hashlib.sha256(
         f"{suite.name}|{inst.instance_id}|{ctrl.name}|{profile}|{mode}".encode()
     ).hexdigest()[:12]
