@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -193,34 +194,30 @@ def make_channel(spec: NoiseSpec, n: int, dt: float) -> NoiseChannel:
 # -- the loop's parts ------------------------------------------------------------------------
 
 
-class ProblemBuilder:
-    """The QP of (5) at one control step (docs/design.md §1, §5), from r, J and the path."""
+def problem_builder(
+    path: Path, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings, m: int
+) -> Callable[..., tuple[np.ndarray, KinematicQP, KinematicQP]]:
+    """The QPs of (5) at one control step (docs/design.md §1, §5): a function
+    ``at(s, J, r, J_true, r_true) -> (r_d, qp, qp_true)`` giving r_d(s) (3,) [m] at progress
+    ``s`` [s] (clamped to S), the controller's QP from its view (``J``, ``r`` [m]) and the QP at
+    the true state (the same object when ``J is J_true``)."""
+    S, kp, k_max, rho = float(path.S), st.feedback_gain, st.k_max, st.rho
+    zeros_m, zeros3 = np.zeros(m), np.zeros(3)
+    position, velocity, trusted = path.position, path.velocity, KinematicQP.trusted
 
-    def __init__(
-        self, path: Path, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings, m: int
-    ) -> None:
-        self.path, self.S, self.m = path, float(path.S), m
-        self.lower, self.upper, self.k_max, self.rho = lower, upper, st.k_max, st.rho
-        self.kp = st.feedback_gain
-        self._zeros_m, self._zeros3 = np.zeros(m), np.zeros(3)
-
-    def __call__(
-        self, s: float, J: np.ndarray, r: np.ndarray, J_true: np.ndarray, r_true: np.ndarray
-    ) -> tuple[np.ndarray, KinematicQP, KinematicQP]:
-        """r_d(s) (3,) [m] at progress ``s`` [s] (clamped to S), the controller's QP from its
-        view (``J``, ``r`` [m]) and the QP at the true state (the same object when
-        ``J is J_true``)."""
-        sc = min(s, self.S)
-        rd, vd = self.path.position(sc), self.path.velocity(sc)
-        rdot = np.concatenate([vd, self._zeros3]) if self.m == 6 else vd
-        qp = self._qp(J, r, rd, rdot)
-        return rd, qp, qp if J is J_true else self._qp(J_true, r_true, rd, rdot)
-
-    def _qp(self, J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray) -> KinematicQP:
+    def qp(J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray) -> KinematicQP:
         e = rd - r
-        pos_e = np.concatenate([e, self._zeros3]) if self.m == 6 else e
-        b = self.kp * pos_e if self.kp > 0 else self._zeros_m
-        return KinematicQP.trusted(J, rdot, self.lower, self.upper, b, self.k_max, self.rho, pos_e)
+        pos_e = np.concatenate([e, zeros3]) if m == 6 else e
+        return trusted(J, rdot, lower, upper, kp * pos_e if kp > 0 else zeros_m, k_max, rho, pos_e)
+
+    def at(s: float, J: np.ndarray, r: np.ndarray, J_true: np.ndarray, r_true: np.ndarray):
+        sc = min(s, S)
+        rd, vd = position(sc), velocity(sc)
+        rdot = np.concatenate([vd, zeros3]) if m == 6 else vd
+        step_qp = qp(J, r, rd, rdot)
+        return rd, step_qp, step_qp if J is J_true else qp(J_true, r_true, rd, rdot)
+
+    return at
 
 
 class KStarTracker:
@@ -258,36 +255,39 @@ class KStarTracker:
 
 class TraceRecorder:
     """Preallocated per-step buffers; one row per control step: the state at its start, the
-    command over it (docs/design.md §6 defines the columns)."""
+    command over it (docs/design.md §6 defines the columns). Step i starts at t = i·dt [s];
+    ``feedback``: record the QP's b (else b = 0)."""
 
-    def __init__(self, steps: int, n: int, m: int) -> None:
-        self.n, self.m, self.count = n, m, 0
-        self.T, self.S, self.K, self.KSTAR = (np.full(steps, np.nan) for _ in range(4))
+    def __init__(self, steps: int, n: int, m: int, dt: float, feedback: bool) -> None:
+        self.n, self.m, self.dt, self.feedback, self.count = n, m, dt, feedback, 0
+        self.S, self.DS, self.KSTAR = (np.full(steps, np.nan) for _ in range(3))
         self.TH, self.LO, self.HI = (np.empty((steps, n)) for _ in range(3))
         self.R, self.RD = np.empty((steps, 3)), np.empty((steps, 3))
         self.W = np.full((steps, n + 1), np.nan)  # command [θ̇; k] at each period's end
-        #: (J, ṙ_d, b) of each step's QP, by reference (a KinematicQP's arrays are read-only).
-        self.QP: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.J, self.V, self.B = np.empty((steps, m, n)), np.empty((steps, m)), np.zeros((steps, m))
         self.SOLVE, self.BUILD = np.zeros(steps), np.zeros(steps)
         self.ITERS, self.OK = np.full(steps, np.nan), np.zeros(steps, dtype=bool)
         self.LAM = np.full((steps, m), np.nan)
         self.STATUS: list[str] = []
         #: Harness time per step [s]: the loop's own work, outside the solver and k*.
         self.harness = np.zeros(steps)
+        self._buffers = (self.S, self.DS, self.KSTAR, self.TH, self.R, self.RD, self.W, self.LO,
+                         self.HI, self.J, self.V, self.SOLVE, self.BUILD, self.OK)
 
     def record(
-        self, t: float, s: float, q: np.ndarray, r: np.ndarray, rd: np.ndarray, k_star: float,
-        qp: KinematicQP, out: StepOutput, lo: np.ndarray, hi: np.ndarray, dt: float,
+        self, s: float, q: np.ndarray, r: np.ndarray, rd: np.ndarray, k_star: float,
+        qp: KinematicQP, out: StepOutput, lo: np.ndarray, hi: np.ndarray,
     ) -> None:
-        """One step: time [s], progress [s], true θ and r, r_d, k*, the controller's QP, its
-        output and the applied θ̇'s extremes [rad/s]; ``dt`` the control period [s]."""
+        """One step: progress s [s], true θ [rad] and r [m], r_d [m], k*, the controller's QP,
+        its output and the applied θ̇'s extremes [rad/s]."""
         i = self.count
-        self.T[i], self.S[i], self.K[i], self.KSTAR[i] = t, s, out.ds / dt, k_star
-        self.TH[i], self.R[i], self.RD[i], self.W[i], self.LO[i], self.HI[i] = (
-            q, r, rd, out.w, lo, hi
-        )
-        self.QP.append((qp.J, qp.rdot_d, qp.b))
-        self.SOLVE[i], self.BUILD[i], self.OK[i] = out.solve_time_s, out.build_time_s, out.ok
+        S, DS, KSTAR, TH, R, RD, W, LO, HI, J, V, SOLVE, BUILD, OK = self._buffers  # hot path
+        S[i], DS[i], KSTAR[i] = s, out.ds, k_star
+        TH[i], R[i], RD[i], W[i], LO[i], HI[i] = q, r, rd, out.w, lo, hi
+        J[i], V[i] = qp.J, qp.rdot_d
+        if self.feedback:
+            self.B[i] = qp.b
+        SOLVE[i], BUILD[i], OK[i] = out.solve_time_s, out.build_time_s, out.ok
         self.ITERS[i] = np.nan if out.iterations is None else out.iterations
         self.STATUS.append(out.status)
         if out.lam is not None and len(out.lam) == self.m:
@@ -303,15 +303,14 @@ class TraceRecorder:
         θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized."""
         sl, n = slice(0, self.count), self.n
         W, R, RD = self.W[sl], self.R[sl], self.RD[sl]
-        J = np.array([J for J, _, _ in self.QP], dtype=float).reshape(-1, self.m, n)
-        V = np.array([v for _, v, _ in self.QP], dtype=float).reshape(-1, self.m)
-        B = np.array([b for _, _, b in self.QP], dtype=float).reshape(-1, self.m)
-        eq = np.abs(np.einsum("tij,tj->ti", J, W[:, :n]) - W[:, n:] * V - B).max(axis=1)
+        JW = np.einsum("tij,tj->ti", self.J[sl], W[:, :n])
+        eq = np.abs(JW - W[:, n:] * self.V[sl] - self.B[sl]).max(axis=1)
         viol = np.maximum(
             0.0, np.maximum((lower - self.LO[sl]).max(axis=1), (self.HI[sl] - upper).max(axis=1))
         )
         cols: dict[str, np.ndarray | list] = {
-            "t": self.T[sl], "s": self.S[sl], "k": self.K[sl], "k_cmd": W[:, n],
+            "t": np.arange(self.count) * self.dt, "s": self.S[sl], "k": self.DS[sl] / self.dt,
+            "k_cmd": W[:, n],
             "k_star": self.KSTAR[sl],
         }
         cols.update({f"theta_{j}": self.TH[sl, j] for j in range(n)})
@@ -401,8 +400,9 @@ def simulate(
     dt, S = float(st.control_dt), float(path.S)
     max_steps = math.ceil(st.t_max / dt - 1e-9)
     channel = make_channel(noise or NoiseSpec(), n, dt)
-    build = ProblemBuilder(path, lower, upper, st, m)
-    kstar, rec = KStarTracker(st.check_every), TraceRecorder(max_steps, n, m)
+    problems = problem_builder(path, lower, upper, st, m)
+    kstar = KStarTracker(st.check_every)
+    rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.reset(n, m, np.random.default_rng(seed))
     kinematics = robot.kinematics
     t, s, consecutive = 0.0, 0.0, 0
@@ -413,13 +413,13 @@ def simulate(
         r_true, J_true = kinematics(q, orient, check=False)
         q_seen = channel.measure(q, t)
         r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen, orient, check=False)
-        rd, qp, qp_true = build(s, J, r, J_true, r_true)
+        rd, qp, qp_true = problems(s, J, r, J_true, r_true)
         h1 = time.perf_counter()
         out = controller.step(qp, t, dt, channel.state_noise)
         k_star = kstar.update(qp_true)
         h3 = time.perf_counter()
         dtheta, lo, hi = channel.actuate(out, t, dt)
-        rec.record(t, s, q, r_true, rd, k_star, qp, out, lo, hi, dt)
+        rec.record(s, q, r_true, rd, k_star, qp, out, lo, hi)
         consecutive = 0 if out.ok else consecutive + 1
         s_prev, q, s, t = s, q + dtheta, s + out.ds, (i + 1) * dt
         rec.harness[i] = (h1 - h0) + (time.perf_counter() - h3)
