@@ -9,7 +9,7 @@ The pieces :func:`simulate` loops over:
 
 * a :class:`NoiseChannel` (:class:`StateNoise`, :class:`ActuationNoise`,
   :class:`MeasurementNoise`, or the noise-free base), built by :func:`make_channel`;
-* a :class:`ProblemBuilder`: the QP of (5) of one step;
+* :func:`problem_builder`: the QPs of (5) of one step;
 * a :class:`KStarTracker`: the exact optimum k* at the true state every step (DAQP), checked by
   HiGHS on every ``check_every``-th step, independently of the controller's answer;
 * a :class:`TraceRecorder`: preallocated per-step buffers → the trace DataFrame.
