@@ -1,4 +1,4 @@
-"""The paper's claims (DESIGN §4) beside this tool's measured figures, from a results folder.
+"""The paper's claims (docs/design.md §4) beside the measured figures of a results folder.
 
 ``toknet-bench claims DIR`` prints the table as Markdown; ``--update FILE`` rewrites the block
 between ``<!-- claims:begin -->`` and ``<!-- claims:end -->`` in FILE (the README), so the

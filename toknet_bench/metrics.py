@@ -1,4 +1,4 @@
-"""Metrics whose definitions are part of the contract (DESIGN §6)."""
+"""Metrics whose definitions are part of the contract (docs/design.md §6)."""
 
 from __future__ import annotations
 
@@ -7,23 +7,7 @@ import math
 import numpy as np
 import pandas as pd
 
-#: Run metric columns of ``runs.csv`` (after the run keys), in order.
-RUN_METRICS = (
-    "status",
-    "task_time_s",
-    "k_opt_mean",
-    "k_opt_min",
-    "pos_err_max_m",
-    "pos_err_rms_m",
-    "vel_violation_max",
-    "eq_residual_max",
-    "solve_time_median_s",
-    "solve_time_p95_s",
-    "build_time_median_s",
-    "failures",
-    "steps",
-    "wall_s",
-)
+from .schema import RUN_METRICS as RUN_METRICS  # transitional re-export (execution.py)
 
 
 def _nan_stat(fn, values: np.ndarray) -> float:
@@ -34,7 +18,8 @@ def _nan_stat(fn, values: np.ndarray) -> float:
 def run_metrics(
     trace: pd.DataFrame, status: str, task_time_s: float, final_err: float, wall_s: float
 ) -> dict:
-    """The per-run metrics of DESIGN §6 from a rollout trace.
+    """The per-run metrics of docs/design.md §6 from a rollout trace (the columns flagged
+    ``metric`` in :mod:`toknet_bench.schema`, in that order).
 
     ``k_opt`` is ``k_applied / k*(θ)`` per step, with ``k_applied = ∫k dt / dt`` over the
     period and k* the exact LP optimum at the true state (steps with k* ≤ 0 or undefined are

@@ -1,13 +1,15 @@
-"""The results folder: records written atomically, CSVs rebuilt from them (DESIGN §7).
+"""The results folder: records written atomically, CSVs rebuilt from them (docs/design.md §7).
 
 Layout of a results folder::
 
-    records/runs/<run_id>.json          one per finished run (keys + metrics), atomic
+    records/runs/<run_id>.json          one per finished run (keys, metrics, per-joint
+                                        velocity_limits [rad/s]), atomic
     records/snapshots/<suite>__<solver>.parquet   one per (suite, solver) snapshot task
     traces/<run_id>.parquet             one row per control step
     runs.csv, snapshots.csv             rebuilt from the records (sorted, diff cleanly)
     columns.csv                         column dictionary with units
-    meta.json                           versions, CPU, date, git commit, suite hashes
+    meta.json                           versions, CPU, date, git commit, per suite: digest,
+                                        description, profile as it ran, display order
     index.html, pages/<run_id>.html     the report
 """
 
@@ -28,133 +30,15 @@ from typing import Any
 import pandas as pd
 
 from .errors import ToknetError
-from .metrics import RUN_METRICS
-
-#: Run keys of runs.csv (DESIGN §7), in order.
-RUN_KEYS = ("run_id", "suite", "robot", "path", "noise", "channel", "seed", "solver", "profile")
-#: Extra columns of runs.csv after the DESIGN §6 metrics.
-RUN_EXTRA = (
-    "reason",
-    "kstar_checks",
-    "kstar_disagreements",
-    "kstar_check_max_rel_diff",
-    "harness_overhead_us_median",
-    "s_final",
-    "velocity_limit",
+from .schema import (
+    BY_NAME,
+    DOC_COLUMNS,
+    RUN_COLUMNS,
+    RUN_SORT,
+    SNAPSHOT_COLUMNS,
+    SNAPSHOT_SORT,
 )
-RUN_COLUMNS = (*RUN_KEYS, *RUN_METRICS, *RUN_EXTRA)
-SNAPSHOT_COLUMNS = (
-    "run_id",
-    "suite",
-    "robot",
-    "path",
-    "noise",
-    "channel",
-    "instance_id",
-    "source",
-    "solver",
-    "profile",
-    "mode",
-    "k",
-    "k_star",
-    "k_gap",
-    "primal_residual",
-    "dual_residual",
-    "duality_gap",
-    "solve_time_s",
-    "build_time_s",
-    "iterations",
-    "status",
-    "success",
-    "reason",
-    "settle_time_eps",
-    "settle_time_s",
-)
-#: Text columns of snapshots.csv (everything else is numeric or boolean).
-SNAPSHOT_STRING_COLUMNS = (
-    "run_id",
-    "suite",
-    "robot",
-    "path",
-    "noise",
-    "channel",
-    "instance_id",
-    "source",
-    "solver",
-    "profile",
-    "mode",
-    "status",
-    "reason",
-)
-#: Timing columns: they differ between otherwise identical runs.
-TIMING_COLUMNS = (
-    "solve_time_median_s",
-    "solve_time_p95_s",
-    "build_time_median_s",
-    "wall_s",
-    "harness_overhead_us_median",
-    "solve_time_s",
-    "build_time_s",
-)
-
-#: Column dictionary: name → (unit, meaning). Written to columns.csv.
-COLUMN_DOC: dict[str, tuple[str, str]] = {
-    "run_id": ("", "hash of the run's whole configuration (12 hex digits)"),
-    "suite": ("", "suite name"),
-    "robot": ("", "robot name"),
-    "path": ("", "path name in the suite"),
-    "noise": ("", "noise case name in the suite"),
-    "channel": ("", "noise channel: state | actuation | measurement"),
-    "seed": ("", "seed of the controller's random initial state"),
-    "solver": ("", "solver name"),
-    "profile": ("", "solver settings profile"),
-    "status": ("", "completed | timeout | failed (runs); solver status (snapshots)"),
-    "task_time_s": ("s", "time at which the path parameter s reached S (NaN if not)"),
-    "k_opt_mean": ("-", "mean over steps of k_applied / k*(theta), k* exact at the true state"),
-    "k_opt_min": ("-", "minimum over steps of k_applied / k*(theta)"),
-    "pos_err_max_m": ("m", "max of ||r_d(s) - r(theta)||"),
-    "pos_err_rms_m": ("m", "root mean square of ||r_d(s) - r(theta)||"),
-    "vel_violation_max": (
-        "rad/s",
-        "largest excursion of an applied joint velocity beyond its limits",
-    ),
-    "eq_residual_max": ("m/s", "max ||J thetadot - k rdot_d - b||_inf of the command"),
-    "solve_time_median_s": ("s", "median solver-only time per control step"),
-    "solve_time_p95_s": ("s", "95th percentile solver-only time per control step"),
-    "build_time_median_s": ("s", "median QP build/update time per control step"),
-    "failures": ("", "control steps whose solve failed"),
-    "steps": ("", "control steps run"),
-    "wall_s": ("s", "wall time of the run (simulation loop)"),
-    "reason": ("", "why the run or the solve failed ('' otherwise)"),
-    "kstar_checks": ("", "steps where k* was cross-checked by the second exact method"),
-    "kstar_disagreements": ("", "cross-checks where DAQP and HiGHS disagreed (> 1e-9 relative)"),
-    "kstar_check_max_rel_diff": ("-", "largest relative difference seen in the cross-checks"),
-    "harness_overhead_us_median": ("us", "median time per step outside solver and k* reference"),
-    "s_final": ("s", "path parameter at the end of the run"),
-    "velocity_limit": ("rad/s", "largest joint velocity limit of the run (symmetric ±)"),
-    "instance_id": ("", "snapshot instance id (= 'name' in the qpbenchmark export)"),
-    "source": ("", "instance source: rollout (exact rollout states) | random"),
-    "mode": ("", "cold (solver reset per instance) | warm (warm-started from the previous)"),
-    "k": ("-", "speed factor of the answer"),
-    "k_star": ("-", "exact optimum k* (LP, DAQP with vertex purification)"),
-    "k_gap": ("-", "(k* - k) / k*"),
-    "primal_residual": ("-", "max of bound violation and ||Upsilon w - b||_inf"),
-    "dual_residual": (
-        "-",
-        "qpsolvers' dual residual (networks: ||xi||_inf); NaN without multipliers",
-    ),
-    "duality_gap": ("-", "qpsolvers' duality gap; NaN without multipliers"),
-    "solve_time_s": ("s", "solver-only time (networks: wall time of the snapshot integration)"),
-    "build_time_s": ("s", "problem build/update time"),
-    "iterations": ("", "solver iterations (networks: fine integration steps)"),
-    "success": (
-        "",
-        "residuals and |k_gap| under the profile's tolerance (and the solver claims success)",
-    ),
-    "settle_time_eps": ("epsilon", "networks: simulated time to settle, in units of epsilon"),
-    "settle_time_s": ("s", "networks: simulated time to settle"),
-}
-
+from .schema import TIMING_COLUMNS as TIMING_COLUMNS  # transitional re-export (test_execution)
 
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
@@ -183,10 +67,15 @@ def parquet_bytes(df: pd.DataFrame) -> bytes:
 
 
 def _clean(value: Any) -> Any:
+    """A JSON-safe copy of ``value``: NaN → null, ±inf → "inf"/"-inf", numpy → Python."""
     if isinstance(value, float) and not math.isfinite(value):
         return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    if hasattr(value, "item"):
-        return _clean(value.item())
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if hasattr(value, "tolist"):  # numpy scalars and arrays
+        return _clean(value.tolist())
     return value
 
 
@@ -218,7 +107,7 @@ class ResultsStore:
         """Trace first, then the record: a record on disk means the run is complete."""
         if trace is not None:
             atomic_write_bytes(self.trace_dir / f"{record['run_id']}.parquet", trace)
-        blob = json.dumps({k: _clean(v) for k, v in record.items()}, sort_keys=True, indent=1)
+        blob = json.dumps(_clean(record), sort_keys=True, indent=1)
         atomic_write_bytes(self.run_dir / f"{record['run_id']}.json", blob.encode())
 
     def prune_suite(self, suite: str, profile: str, keep: set[str]) -> int:
@@ -286,32 +175,55 @@ class ResultsStore:
         """Rebuild runs.csv, snapshots.csv and columns.csv from the records (sorted by keys)."""
         runs = self.run_records()
         if len(runs):
-            runs = runs.sort_values(
-                ["suite", "robot", "path", "noise", "channel", "seed", "solver", "run_id"],
-                kind="stable",
-            )
+            runs = runs.sort_values(list(RUN_SORT), kind="stable")
         snaps = self.snapshot_records()
         if len(snaps):
-            snaps = snaps.sort_values(["suite", "solver", "mode", "instance_id"], kind="stable")
+            snaps = snaps.sort_values(list(SNAPSHOT_SORT), kind="stable")
         self.root.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(self.root / "runs.csv", runs.to_csv(index=False).encode())
         atomic_write_bytes(self.root / "snapshots.csv", snaps.to_csv(index=False).encode())
         doc = pd.DataFrame(
-            [(name, unit, text) for name, (unit, text) in COLUMN_DOC.items()],
+            [(n, BY_NAME[n].unit, BY_NAME[n].meaning) for n in DOC_COLUMNS],
             columns=["column", "unit", "meaning"],
         )
         atomic_write_bytes(self.root / "columns.csv", doc.to_csv(index=False).encode())
         return runs, snaps
 
     # -- meta ----------------------------------------------------------------------------------
-    def write_meta(self, suites: dict[str, str]) -> dict:
-        """meta.json: versions, CPU, date, git commit, and {suite: digest} (merged)."""
-        path = self.root / "meta.json"
-        old = json.loads(path.read_text()) if path.is_file() else {}
+    def write_meta(self, suites: dict[str, dict]) -> dict:
+        """meta.json: versions, CPU, date, git commit, and what the report shows of each suite,
+        merged with the suites already there (a suite's entry is replaced whole)::
+
+            {"digest", "description", "source",
+             "profile": {"name", "tolerance", "time_limit_s", "description", "solvers"},
+             "order": {"robots", "paths", "noise", "solvers"}}
+        """
+        old = self.meta()
         meta = collect_meta()
         meta["suites"] = {**old.get("suites", {}), **suites}
-        atomic_write_bytes(path, json.dumps(meta, indent=1, sort_keys=True).encode())
+        blob = json.dumps(_clean(meta), indent=1, sort_keys=True)
+        atomic_write_bytes(self.root / "meta.json", blob.encode())
         return meta
+
+    def meta(self) -> dict:
+        """meta.json (``{}`` when absent) with every ``suites`` entry a dict: the digest string
+        of a folder written before the entries were dicts becomes ``{"digest": ...}`` (no
+        profile, no order)."""
+        path = self.root / "meta.json"
+        meta = json.loads(path.read_text()) if path.is_file() else {}
+        meta["suites"] = {
+            name: entry if isinstance(entry, dict) else {"digest": str(entry)}
+            for name, entry in meta.get("suites", {}).items()
+        }
+        return meta
+
+    def run_record(self, run_id: str) -> dict | None:
+        """The record of run ``run_id`` (``records/runs/<run_id>.json``): the runs.csv row and
+        ``velocity_limits``, the per-joint limits [rad/s]; ``None`` when there is none."""
+        path = self.run_dir / f"{run_id}.json"
+        if not path.is_file():
+            return None
+        return json.loads(path.read_text())
 
 
 _PACKAGES = (
@@ -333,7 +245,6 @@ _PACKAGES = (
     "scs",
     "quadprog",
     "numba",
-    "plotly",
     "jinja2",
     "dask",
     "distributed",

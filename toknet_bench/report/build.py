@@ -11,13 +11,15 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from pathlib import Path
 
 import jinja2
 import numpy as np
 import pandas as pd
 
-from ..results import COLUMN_DOC, RUN_COLUMNS, atomic_write_bytes
+from ..results import atomic_write_bytes
+from ..schema import BY_NAME, RUN_COLUMNS, unit
 from . import figures as F
 from .data import (
     AGG_TEXT,
@@ -28,13 +30,14 @@ from .data import (
     fmt,
     fmt_int,
     is_network,
+    limits_text,
     load_results,
     noise_order,
+    ordered,
     sgm_rows,
     solver_order,
     sort_key,
     summary_rows,
-    unit,
     velocity_limits,
 )
 
@@ -44,11 +47,18 @@ RUN_PAGES_BUDGET = 9_000_000
 PAGE_BUDGET_MIN, PAGE_BUDGET_MAX = 40_000, 600_000
 STATIC_FILES = ("report.css", "report.js")
 #: plotly.js v4.1.1 basic bundle (npm ``plotly.js-basic-dist-min``, MIT, see
-#: ``static/plotly-basic.LICENSE``), the same plotly.js version as the ``plotly`` Python package
-#: ships in full; 1.2 MB instead of 4.8 MB, so a page opens in < 3 s in a fresh browser.
+#: ``static/plotly-basic.LICENSE``): 1.2 MB instead of the full bundle's 4.8 MB, so a page
+#: opens in < 3 s in a fresh browser. No Python package of plotly is used.
 PLOTLY_BUNDLE = "plotly-basic.min.js"
 
-_INT_COLS = {"failures", "steps", "kstar_checks", "kstar_disagreements", "seed"}
+_INT_COLS = {n for n in RUN_COLUMNS if BY_NAME[n].dtype == "int"}
+
+
+def plotly_js_version() -> str:
+    """Version of the shipped plotly.js bundle, read from its banner ("" if none)."""
+    head = _static_text(PLOTLY_BUNDLE)[:200].decode("ascii", "replace")
+    m = re.search(r"plotly\.js .*? v(\d+\.\d+\.\d+)", head)
+    return m.group(1) if m else ""
 
 
 def _env() -> jinja2.Environment:
@@ -196,7 +206,6 @@ def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp) -> list:
 def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], dict]:
     figs: dict[str, dict] = {}
     sections = []
-    penalty = _penalty(res)
     for suite in sorted(set(res.runs.get("suite", [])) | set(res.snaps.get("suite", []))):
         runs = res.runs[res.runs["suite"] == suite] if len(res.runs) else res.runs
         snaps = res.snaps[res.snaps["suite"] == suite] if len(res.snaps) else res.snaps
@@ -204,7 +213,11 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
         noise_figs = []
         if len(runs):
             solvers = solver_order(res, suite, runs["solver"])
-            for (robot, path), g in sorted(runs.groupby(["robot", "path"], sort=True)):
+            groups = dict(list(runs.groupby(["robot", "path"], sort=True)))
+            robots = ordered(res, suite, "robots", [k[0] for k in groups])
+            paths = ordered(res, suite, "paths", [k[1] for k in groups])
+            for robot, path in ((r, p) for r in robots for p in paths if (r, p) in groups):
+                g = groups[(robot, path)]
                 fid = f"noise-{slug}-{_slug(robot)}-{_slug(path)}"
                 noises = noise_order(res, suite, g["noise"])
                 figs[fid] = F.noise_figure(
@@ -228,35 +241,44 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 "summary": summary_rows(res, suite) if len(runs) else [],
                 "noise_figs": noise_figs,
                 "acc_fig": acc_fig,
-                "sgm": sgm_rows(res, suite, penalty[suite]) if len(snaps) else [],
-                "penalty": penalty[suite],
+                "sgm": sgm_rows(res, suite, _penalty(res, suite, snaps)) if len(snaps) else [],
+                "penalty": _penalty(res, suite, snaps),
                 "n_instances": int(snaps["instance_id"].nunique()) if len(snaps) else 0,
             }
         )
     return sections, figs
 
 
-def _penalty(res: Results) -> dict[str, float]:
-    """Time charged to a failed snapshot solve: the profile's time limit [s]."""
-    out = {}
-    names = set(res.runs.get("suite", [])) | set(res.snaps.get("suite", []))
-    for suite in names:
-        profs = set()
-        for df in (res.runs, res.snaps):
-            if len(df) and "profile" in df.columns:
-                profs |= set(df.loc[df["suite"] == suite, "profile"]) - {""}
-        limit = None
-        for p in sorted(profs):
-            try:
-                from ..profiles import load_profile
+def _penalty(res: Results, suite: str, snaps: pd.DataFrame) -> float:
+    """Time [s] charged to a failed snapshot solve: the time limit of the profile the suite's
+    snapshots ran with (meta.json); DEFAULT_PENALTY_S when it states none or is unknown."""
+    prof = res.suite(suite).profile
+    ran = set(snaps["profile"]) if len(snaps) and "profile" in snaps.columns else set()
+    limit = prof.get("time_limit_s")
+    if prof.get("name") in ran and limit is not None and math.isfinite(float(limit)):
+        return float(limit)
+    return DEFAULT_PENALTY_S
 
-                tl = load_profile(p).time_limit_s
-            except Exception:  # noqa: BLE001
-                tl = None
-            if tl is not None:
-                limit = tl if limit is None else max(limit, tl)
-        out[suite] = float(limit) if limit is not None else DEFAULT_PENALTY_S
-    return out
+
+def _profile_note(profile: dict) -> str:
+    """``tolerance 1e-06, time limit 1 s`` of the profile as it ran ("" when unknown)."""
+    parts = []
+    if profile.get("tolerance") is not None:
+        parts.append(f"tolerance {float(profile['tolerance']):g}")
+    if profile.get("time_limit_s") is not None:
+        parts.append(f"time limit {float(profile['time_limit_s']):g} s")
+    return ", ".join(parts)
+
+
+def _noise_limits(res: Results, runs: pd.DataFrame) -> str:
+    """The joint velocity limits the runs of one noise case ran with (distinct texts)."""
+    texts = []
+    for _, run in runs.iterrows():
+        limits, src = velocity_limits(res, run)
+        if limits is not None:
+            per_joint = src.startswith("run record")
+            texts.append(limits_text(limits) + ("" if per_joint else " (largest joint)"))
+    return "; ".join(dict.fromkeys(texts))
 
 
 def _slug(text: str) -> str:
@@ -270,27 +292,30 @@ def _what_was_run(res: Results) -> list[dict]:
     for suite in sorted(set(runs.get("suite", [])) | set(snaps.get("suite", []))):
         r = runs[runs["suite"] == suite] if len(runs) else runs
         s = snaps[snaps["suite"] == suite] if len(snaps) else snaps
-        parsed = res.suites.get(suite)
+        info = res.suite(suite)
         noise = []
         for n in noise_order(res, suite, r["noise"] if len(r) else []):
-            ch = sorted(set(r.loc[r["noise"] == n, "channel"]) - {""})
-            vl = parsed.noise_limits.get(n, "") if parsed is not None else ""
-            noise.append({"name": n, "channels": ", ".join(ch), "limit": vl})
+            g = r[r["noise"] == n]
+            ch = sorted(set(g["channel"]) - {""})
+            noise.append({"name": n, "channels": ", ".join(ch), "limit": _noise_limits(res, g)})
         solvers = solver_order(
             res, suite, list(r["solver"] if len(r) else []) + list(s["solver"] if len(s) else [])
+        )
+        profiles = sorted(
+            (set(r["profile"]) if len(r) else set()) | (set(s["profile"]) if len(s) else set())
         )
         out.append(
             {
                 "name": suite,
-                "digest": res.meta.get("suites", {}).get(suite, ""),
-                "description": parsed.description if parsed is not None else "",
-                "robots": sorted(set(r["robot"])) if len(r) else [],
-                "paths": sorted(set(r["path"])) if len(r) else [],
+                "digest": info.digest,
+                "description": info.description,
+                "robots": ordered(res, suite, "robots", r["robot"]) if len(r) else [],
+                "paths": ordered(res, suite, "paths", r["path"]) if len(r) else [],
                 "noise": noise,
                 "solvers": solvers,
-                "profiles": sorted(
-                    (set(r["profile"]) if len(r) else set())
-                    | (set(s["profile"]) if len(s) else set())
+                "profiles": profiles,
+                "profile_note": (
+                    _profile_note(info.profile) if info.profile.get("name") in profiles else ""
                 ),
                 "seeds": sorted(set(r["seed"]), key=lambda x: (len(x), x)) if len(r) else [],
                 "n_runs": len(r),
@@ -351,7 +376,9 @@ def build_report(root: Path | str) -> Path:
     colors = F.colors_for(all_solvers)
     sections, index_figs = _suite_sections(res, colors)
     meta = res.meta
-    versions = sorted((k, v) for k, v in meta.get("versions", {}).items())
+    versions = sorted(
+        [*meta.get("versions", {}).items(), ("plotly.js (this report)", plotly_js_version())]
+    )
     headers = [
         {
             "col": col,
@@ -359,7 +386,7 @@ def build_report(root: Path | str) -> Path:
             "unit": unit(col) if col != "completed" else "",
             "agg": AGG_TEXT[how],
             "better": better,
-            "meaning": COLUMN_DOC.get(col, ("", "runs with status completed"))[1],
+            "meaning": BY_NAME[col].meaning if col in BY_NAME else "runs with status completed",
         }
         for col, how, better in SUMMARY_SPEC
     ]
@@ -399,9 +426,14 @@ def build_report(root: Path | str) -> Path:
         for col in [c for c in RUN_COLUMNS if c in run.index] + sorted(
             c for c in run.index if c not in RUN_COLUMNS
         ):
-            u, meaning = COLUMN_DOC.get(col, ("", ""))
+            c = BY_NAME.get(col)
             metrics.append(
-                {"col": col, "value": _value_text(col, run[col]), "unit": u, "meaning": meaning}
+                {
+                    "col": col,
+                    "value": _value_text(col, run[col]),
+                    "unit": c.unit if c else "",
+                    "meaning": c.meaning if c else "",
+                }
             )
         html = run_tpl.render(
             title=f"run {run['run_id']} — {run['solver']}",

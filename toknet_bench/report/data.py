@@ -1,13 +1,14 @@
-"""Tables behind the report: loading a results folder and the aggregates of DESIGN §6.
+"""Tables behind the report: loading a results folder and the aggregates of docs/design.md §6.
 
-Everything here is plain pandas on ``runs.csv`` / ``snapshots.csv`` / ``meta.json`` so the
-report can be rebuilt from a results folder alone. Rows and columns come out sorted so the
-generated HTML diffs cleanly between builds.
+Everything here is plain pandas on ``runs.csv`` / ``snapshots.csv`` / ``meta.json`` and the run
+records, so the report is built from the results folder alone: display order, suite
+descriptions, the profile as it ran and per-joint limits come from ``meta.json`` and the
+records, never from suite or profile files. Rows and columns come out sorted so the generated
+HTML diffs cleanly between builds.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +17,8 @@ import numpy as np
 import pandas as pd
 
 from ..metrics import normalized_sgm, shifted_geometric_mean
-from ..results import COLUMN_DOC, RUN_KEYS, SNAPSHOT_STRING_COLUMNS
+from ..results import ResultsStore
+from ..schema import RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
 
 #: Solver names that are recurrent networks (their traces carry the network state λ).
 NETWORK_PREFIXES = ("rnn", "pdnn")
@@ -26,11 +28,29 @@ SGM_SHIFT_S = 1e-5
 #: Penalty time [s] of a failed snapshot solve when the profile states no time limit.
 DEFAULT_PENALTY_S = 1.0
 
-_STR_RUN = (*RUN_KEYS[:-3], "solver", "profile", "status", "reason")
-
 
 def is_network(solver: str) -> bool:
     return solver.startswith(NETWORK_PREFIXES)
+
+
+@dataclass
+class SuiteInfo:
+    """What meta.json says of a suite (``meta["suites"][name]``); empty for a folder written
+    before these entries were recorded (then names sort alphabetically)."""
+
+    digest: str = ""
+    description: str = ""
+    profile: dict = field(default_factory=dict)  # name, tolerance, time_limit_s, ...
+    order: dict = field(default_factory=dict)  # robots, paths, noise, solvers: [names]
+
+    @classmethod
+    def from_meta(cls, entry: dict) -> SuiteInfo:
+        return cls(
+            str(entry.get("digest", "")),
+            str(entry.get("description", "")),
+            dict(entry.get("profile") or {}),
+            dict(entry.get("order") or {}),
+        )
 
 
 @dataclass
@@ -39,8 +59,18 @@ class Results:
     runs: pd.DataFrame
     snaps: pd.DataFrame
     meta: dict
-    suites: dict = field(default_factory=dict)  # name -> SuiteInfo or None
-    full_suites: dict = field(default_factory=dict)  # name -> Suite or None (lazy)
+    suites: dict[str, SuiteInfo] = field(default_factory=dict)
+    store: ResultsStore | None = None
+    _records: dict[str, dict | None] = field(default_factory=dict)
+
+    def suite(self, name: str) -> SuiteInfo:
+        return self.suites.get(name) or SuiteInfo()
+
+    def record(self, run_id: str) -> dict | None:
+        """The run's record (cached), ``None`` when the folder has none."""
+        if run_id not in self._records:
+            self._records[run_id] = self.store.run_record(run_id) if self.store else None
+        return self._records[run_id]
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
@@ -75,86 +105,36 @@ def _seed_str(df: pd.DataFrame) -> pd.DataFrame:
 
 def load_results(root: Path) -> Results:
     """Read runs.csv, snapshots.csv and meta.json (each may be missing or empty)."""
-    root = Path(root)
-    runs = _seed_str(_strings(_read_csv(root / "runs.csv"), _STR_RUN))
-    snaps = _strings(_read_csv(root / "snapshots.csv"), SNAPSHOT_STRING_COLUMNS)
+    store = ResultsStore(root)
+    runs = _seed_str(_strings(_read_csv(store.root / "runs.csv"), RUN_STRING_COLUMNS))
+    snaps = _strings(_read_csv(store.root / "snapshots.csv"), SNAPSHOT_STRING_COLUMNS)
     if "success" in snaps.columns:
         snaps["success"] = snaps["success"].map(
             lambda v: str(v).strip().lower() in ("true", "1", "1.0")
         )
-    meta_path = root / "meta.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-    res = Results(root, runs, snaps, meta)
-    names = sorted(
-        set(runs.get("suite", pd.Series(dtype=str)))
-        | set(snaps.get("suite", pd.Series(dtype=str)))
-        | set(meta.get("suites", {}))
-    )
-    for name in names:
-        res.suites[name] = _try_suite(name, runs, meta)
-    return res
+    meta = store.meta()
+    suites = {name: SuiteInfo.from_meta(e) for name, e in meta["suites"].items()}
+    return Results(store.root, runs, snaps, meta, suites, store)
 
 
-@dataclass
-class SuiteInfo:
-    """What the report takes from a bundled suite file (order and labels only)."""
-
-    description: str
-    solvers: list[str]
-    noise: list[str]
-    noise_limits: dict[str, str]
-
-
-def _try_suite(name: str, runs: pd.DataFrame, meta: dict) -> SuiteInfo | None:
-    """Presentation details of the bundled suite ``name`` when its digest matches meta.json.
-
-    Only the TOML is read (cheap): solver and noise-case order, description, the noise
-    cases' velocity limits. ``None`` when the suite is not bundled or has changed since.
-    """
-    import hashlib
-    import tomllib
-
-    try:
-        from ..suite import suites_dir
-
-        path = suites_dir() / f"{name}.toml"
-        data = tomllib.loads(path.read_text())
-    except Exception:  # noqa: BLE001 - any failure only means "no extra details"
-        return None
-    digest = hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
-    want = meta.get("suites", {}).get(name)
-    if not want or not digest.startswith(want):
-        return None
-    noise = [n.get("name", "") for n in data.get("noise", []) if isinstance(n, dict)]
-    limits = {}
-    for n in data.get("noise", []):
-        if isinstance(n, dict) and "velocity_limit" in n:
-            v = n["velocity_limit"]
-            vals = v if isinstance(v, list) else [v]
-            limits[n.get("name", "")] = "±" + "/".join(f"{float(x):g}" for x in vals) + " rad/s"
-    return SuiteInfo(str(data.get("description", "")), list(data.get("solvers", [])), noise, limits)
+def ordered(res: Results, suite: str, kind: str, names) -> list[str]:
+    """``names`` (deduplicated) in the suite's order of ``kind`` (robots, paths, noise,
+    solvers) as meta.json records it; names it does not list follow, sorted."""
+    names = list(dict.fromkeys(names))
+    ref = [n for n in res.suite(suite).order.get(kind, []) if n in names]
+    return ref + sorted(n for n in names if n not in ref)
 
 
 def solver_order(res: Results, suite: str, names) -> list[str]:
-    names = list(dict.fromkeys(names))
-    s = res.suites.get(suite)
-    if s is not None:
-        ref = [n for n in s.solvers if n in names]
-        return ref + sorted(n for n in names if n not in ref)
-    return sorted(names)
+    return ordered(res, suite, "solvers", names)
 
 
 def noise_order(res: Results, suite: str, names) -> list[str]:
-    names = list(dict.fromkeys(names))
-    s = res.suites.get(suite)
-    ref: list[str] = []
-    if s is not None:
-        ref = [n for n in s.noise if n in names]
-    rest = sorted(n for n in names if n not in ref)
-    if not ref and "none" in rest:  # noise-free first
-        rest.remove("none")
-        rest.insert(0, "none")
-    return ref + rest
+    out = ordered(res, suite, "noise", names)
+    if not res.suite(suite).order.get("noise") and "none" in out:  # noise-free first
+        out.remove("none")
+        out.insert(0, "none")
+    return out
 
 
 def _number(v) -> float | None:
@@ -166,38 +146,26 @@ def _number(v) -> float | None:
 
 
 def velocity_limits(res: Results, run: pd.Series) -> tuple[np.ndarray | None, str]:
-    """Joint velocity limits [rad/s] of a run and where they come from.
+    """Joint velocity limits [rad/s] of a run (symmetric ±) and where they come from.
 
-    The ``velocity_limit`` column of runs.csv (the largest limit, symmetric ±) when present;
-    otherwise the per-joint limits of the matching run of the bundled suite (loaded lazily,
-    only when its digest matches meta.json); else ``(None, "")``.
+    The per-joint ``velocity_limits`` of the run's record when it has them; otherwise the
+    ``velocity_limit`` column of runs.csv (the largest limit); else ``(None, "")``.
     """
+    rec = res.record(str(run.get("run_id", ""))) or {}
+    per_joint = [_number(v) for v in rec.get("velocity_limits") or []]
+    if per_joint and all(v is not None for v in per_joint):
+        return np.array(per_joint), "run record (per joint)"
     v = _number(run.get("velocity_limit"))
     if v is not None:
         return np.array([v]), "runs.csv velocity_limit (largest joint limit)"
-    name = run.get("suite")
-    if name not in res.full_suites:
-        res.full_suites[name] = None
-        if res.suites.get(name) is not None:
-            try:
-                from ..suite import load_suite
-
-                solvers = sorted(set(res.runs.loc[res.runs["suite"] == name, "solver"]))
-                res.full_suites[name] = load_suite(name, solvers=solvers)
-            except Exception:  # noqa: BLE001
-                pass
-    suite = res.full_suites[name]
-    if suite is None:
-        return None, ""
-    for cfg in suite.runs:
-        if cfg.run_id == run["run_id"]:
-            try:
-                from ..robots import load_robot
-
-                return cfg.limits(load_robot(cfg.robot)), "suite file (per joint)"
-            except Exception:  # noqa: BLE001
-                return None, ""
     return None, ""
+
+
+def limits_text(limits: np.ndarray) -> str:
+    """``±0.3 rad/s`` when every joint has the same limit, else ``±0.3/0.5/… rad/s``."""
+    uniq = np.unique(limits)
+    vals = uniq if len(uniq) == 1 else limits
+    return "±" + "/".join(f"{float(x):g}" for x in vals) + " rad/s"
 
 
 # -- summary table (runs) ----------------------------------------------------------------------
@@ -229,10 +197,6 @@ AGG_TEXT = {
     "cmax": "max over completed runs",
     "cmin": "min over completed runs",
 }
-
-
-def unit(col: str) -> str:
-    return COLUMN_DOC.get(col, ("", ""))[0]
 
 
 def _agg(values: pd.Series, how: str) -> float:
