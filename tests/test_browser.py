@@ -1,9 +1,8 @@
 """The report in a real headless Chromium (issue 7): no console errors, plots rendered, one
 summary row per solver and suite, each page within 3 s.
 
-Chromium is driven over the DevTools protocol on a pipe (stdlib only, see
-toknet_bench/report/browser.py). Skipped when no chromium executable is installed
-(`.ci/run` installs Debian's `chromium`).
+Chromium is driven over the DevTools protocol on a pipe (stdlib only, see tests/chromium.py).
+Skipped when no chromium executable is installed (`.ci/run` installs Debian's `chromium`).
 """
 
 from __future__ import annotations
@@ -11,11 +10,11 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from toknet_bench.report.browser import Browser, find_chromium
-
-try:  # share the quick run made by test_report.py (same session)
+try:  # test helpers beside this file; share the quick run made by test_report.py
+    from chromium import Browser, find_chromium
     from test_report import QUICK_SOLVERS, quick_results
 except ImportError:  # pragma: no cover - other import modes
+    from tests.chromium import Browser, find_chromium
     from tests.test_report import QUICK_SOLVERS, quick_results
 
 pytestmark = pytest.mark.skipif(

@@ -6,22 +6,43 @@ test_browser.py through :func:`quick_results`.
 
 from __future__ import annotations
 
+import ast
 import html.parser
+import json
 import math
 import re
 import shutil
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from toknet_bench.metrics import RUN_METRICS
 from toknet_bench.report import build_report, downsample, minmax_indices
-from toknet_bench.report.data import load_results, mark_best, sgm_rows, summary_rows
-from toknet_bench.results import COLUMN_DOC, RUN_COLUMNS, RUN_KEYS, SNAPSHOT_COLUMNS
+from toknet_bench.report.build import RUN_TABLE_METRICS
+from toknet_bench.report.data import (
+    SUMMARY_SPEC,
+    load_results,
+    mark_best,
+    sgm_rows,
+    summary_rows,
+)
+from toknet_bench.results import ResultsStore
+from toknet_bench.schema import (
+    BY_NAME,
+    DOC_COLUMNS,
+    RUN_COLUMNS,
+    RUN_METRICS,
+    RUN_SORT,
+    SNAPSHOT_COLUMNS,
+    SNAPSHOT_SORT,
+)
 
+ROOT = Path(__file__).resolve().parent.parent
 QUICK_SOLVERS = ["exact", "daqp", "rnn-nt"]
+#: Joint velocity limit [rad/s] of both noise cases of problems/quick.toml.
+QUICK_LIMIT = 0.3
 _CACHE: dict[str, Path] = {}
 
 
@@ -33,9 +54,48 @@ def quick_results(tmp_path_factory) -> Path:
 
         root = tmp_path_factory.mktemp("quick-results")
         run_suite(load_suite("quick", solvers=QUICK_SOLVERS), root, report=False, progress=False)
+        _fill_report_facts(root)
         build_report(root)
         _CACHE["root"] = root
     return _CACHE["root"]
+
+
+def _fill_report_facts(root: Path) -> None:
+    """What the runner records for the report, written here only where it is missing (a
+    runner that predates it): meta.json's suite entry, from the suite and profile files, and
+    each run record's per-joint ``velocity_limits``."""
+    meta_path = root / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    entry = meta["suites"]["quick"]
+    if not isinstance(entry, dict):
+        suite = tomllib.loads((ROOT / "problems" / "quick.toml").read_text())
+        prof = tomllib.loads((ROOT / "solvers" / f"{suite['profile']}.toml").read_text())
+        meta["suites"]["quick"] = {
+            "digest": entry,
+            "description": suite["description"],
+            "source": "bundled:quick",
+            "profile": {
+                "name": prof["name"],
+                "tolerance": prof["tolerance"],
+                "time_limit_s": prof["time_limit_s"],
+                "description": prof["description"],
+                "solvers": prof["solvers"],
+            },
+            "order": {
+                "robots": suite["robots"],
+                "paths": [p["name"] for p in suite["paths"]],
+                "noise": [n["name"] for n in suite["noise"]],
+                "solvers": [s for s in suite["solvers"] if s in QUICK_SOLVERS],
+            },
+        }
+        meta_path.write_text(json.dumps(meta, indent=1, sort_keys=True))
+    for rec_path in (root / "records" / "runs").glob("*.json"):
+        rec = json.loads(rec_path.read_text())
+        if "velocity_limits" not in rec:
+            trace = pd.read_parquet(root / "traces" / f"{rec['run_id']}.parquet")
+            nq = sum(c.startswith("thetadot_") for c in trace.columns)
+            rec["velocity_limits"] = [QUICK_LIMIT] * nq
+            rec_path.write_text(json.dumps(rec, indent=1, sort_keys=True))
 
 
 @pytest.fixture(scope="module")
@@ -91,53 +151,49 @@ def test_mark_best_directions():
 # -- CSVs --------------------------------------------------------------------------------------
 
 
+def _check_dtypes(df: pd.DataFrame, table: str) -> None:
+    """Every column of ``df`` holds what the schema says: text, integers, floats, booleans.
+    Keys and status are never empty; an integer column of snapshots may hold NaN (a solver
+    that reports no iteration count)."""
+    for c in df.columns:
+        col = BY_NAME[c]
+        values = df[c]
+        if col.dtype == "str":
+            present = values.dropna()
+            assert present.map(type).eq(str).all(), c
+            if (col.key and (table, c) != ("snapshots", "channel")) or c == "status":
+                assert len(present) == len(values), c
+        elif col.dtype == "float":
+            assert pd.api.types.is_float_dtype(values), c
+        elif col.dtype == "int":
+            if table == "runs":
+                assert pd.api.types.is_integer_dtype(values), c
+            else:
+                finite = values.dropna()
+                assert np.array_equal(finite, np.round(finite)), c
+        else:
+            assert pd.api.types.is_bool_dtype(values), c
+
+
 def test_runs_csv_columns_and_dtypes(results):
     runs = pd.read_csv(results / "runs.csv")
     cols = list(runs.columns)
-    assert cols[: len(RUN_KEYS) + len(RUN_METRICS)] == [*RUN_KEYS, *RUN_METRICS]
-    assert set(RUN_COLUMNS) <= set(cols)
+    assert cols == list(RUN_COLUMNS)
     assert len(runs) == 2 * len(QUICK_SOLVERS)  # noise none + base
     assert sorted(set(runs["solver"])) == sorted(QUICK_SOLVERS)
     assert runs["run_id"].is_unique
     assert runs["run_id"].map(lambda s: bool(re.fullmatch(r"[0-9a-f]{12}", str(s)))).all()
-    for c in (
-        "run_id",
-        "suite",
-        "robot",
-        "path",
-        "noise",
-        "channel",
-        "solver",
-        "profile",
-        "status",
-    ):
-        assert runs[c].map(type).eq(str).all(), c
+    _check_dtypes(runs, "runs")
     assert set(runs["status"]) <= {"completed", "timeout", "failed"}
-    for c in (
-        "task_time_s",
-        "k_opt_mean",
-        "k_opt_min",
-        "pos_err_max_m",
-        "pos_err_rms_m",
-        "vel_violation_max",
-        "eq_residual_max",
-        "solve_time_median_s",
-        "solve_time_p95_s",
-        "build_time_median_s",
-        "wall_s",
-    ):
-        assert pd.api.types.is_float_dtype(runs[c]), c
-    for c in ("seed", "failures", "steps"):
-        assert pd.api.types.is_integer_dtype(runs[c]), c
     done = runs[runs["status"] == "completed"]
     assert (done["pos_err_max_m"] >= done["pos_err_rms_m"]).all()
     assert (runs["solve_time_p95_s"] >= runs["solve_time_median_s"]).all()
     exact = runs[runs["solver"] == "exact"]
     assert np.allclose(exact["k_opt_mean"], 1.0, atol=2e-3)
-    if "velocity_limit" in cols:
-        assert (runs["velocity_limit"] > 0).all()
+    assert (runs["velocity_limit"] == QUICK_LIMIT).all()
     # rows sorted by the keys: diff-friendly
-    keys = ["suite", "robot", "path", "noise", "channel", "seed", "solver", "run_id"]
+    keys = list(RUN_SORT)
+    assert keys == ["suite", "robot", "path", "noise", "channel", "seed", "solver", "run_id"]
     assert list(runs["run_id"]) == list(runs.sort_values(keys, kind="stable")["run_id"])
 
 
@@ -147,24 +203,15 @@ def test_snapshots_csv_columns_and_dtypes(results):
     assert len(snaps)
     assert set(snaps["mode"]) == {"cold", "warm"}
     assert sorted(set(snaps["solver"])) == sorted(QUICK_SOLVERS)
-    for c in (
-        "k",
-        "k_star",
-        "k_gap",
-        "primal_residual",
-        "dual_residual",
-        "duality_gap",
-        "solve_time_s",
-        "build_time_s",
-        "settle_time_eps",
-        "settle_time_s",
-    ):
-        assert pd.api.types.is_float_dtype(snaps[c]), c
+    _check_dtypes(snaps, "snapshots")
     assert pd.api.types.is_bool_dtype(snaps["success"])
     ok = snaps[np.isfinite(snaps["k"]) & (snaps["k_star"] > 0)]
     assert np.allclose(ok["k_gap"], (ok["k_star"] - ok["k"]) / ok["k_star"], atol=1e-9)
-    # one row per instance x solver x mode
-    assert not snaps.duplicated(["suite", "solver", "mode", "instance_id"]).any()
+    # one row per instance x solver x mode, sorted
+    keys = list(SNAPSHOT_SORT)
+    assert keys == ["suite", "solver", "mode", "instance_id"]
+    assert not snaps.duplicated(keys).any()
+    assert snaps[keys].equals(snaps.sort_values(keys, kind="stable")[keys])
 
 
 def test_column_dictionary_covers_the_csvs(results):
@@ -176,7 +223,13 @@ def test_column_dictionary_covers_the_csvs(results):
     assert set(runs.columns) <= named and set(snaps.columns) <= named
     units = dict(zip(doc["column"], doc["unit"], strict=True))
     assert units["pos_err_max_m"] == "m" and units["task_time_s"] == "s"
-    assert set(doc["column"]) == set(COLUMN_DOC)
+    assert units["vel_violation_max"] == "rad/s" and units["harness_overhead_us_median"] == "us"
+    # runs.csv's columns, then snapshots.csv's others; units and meanings of the schema
+    assert list(doc["column"]) == list(DOC_COLUMNS)
+    assert list(doc["column"]) == [*runs.columns, *(c for c in snaps.columns if c not in runs)]
+    for name, u, text in doc.itertuples(index=False):
+        assert (u, text) == (BY_NAME[name].unit, BY_NAME[name].meaning), name
+        assert text, name
 
 
 # -- the report --------------------------------------------------------------------------------
@@ -336,3 +389,111 @@ def test_report_without_snapshots_or_traces(results, tmp_path):
     other = runs["run_id"].iloc[1]
     assert "No trace recorded" in (root / "pages" / f"{other}.html").read_text()
     assert 'id="velocity"' in (root / "pages" / f"{first}.html").read_text()
+
+
+# -- what the report reads ---------------------------------------------------------------------
+
+
+def test_report_reads_only_the_results_folder():
+    """report/ imports, of this package, only results, schema and its own modules; of the rest,
+    the standard library, jinja2, numpy and pandas."""
+    allowed_pkg = {"results", "schema", "metrics", "report"}
+    third_party = {"jinja2", "numpy", "pandas"}
+    stdlib = set(__import__("sys").stdlib_module_names)
+    for path in sorted((ROOT / "toknet_bench" / "report").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                mod = (node.module or "").split(".")[0]
+                if node.level == 1:  # a sibling inside report/
+                    assert (path.parent / f"{mod}.py").is_file() or not mod, (path.name, mod)
+                else:
+                    assert mod in allowed_pkg, (path.name, mod)
+            elif isinstance(node, ast.Import | ast.ImportFrom):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else [
+                    node.module or ""
+                ]
+                for name in names:
+                    top = name.split(".")[0]
+                    assert top in stdlib | third_party | {"__future__"}, (path.name, name)
+                    assert top != "toknet_bench", (path.name, name)
+
+
+def test_report_columns_are_schema_columns():
+    spec_cols = [c for c, _, _ in SUMMARY_SPEC if c != "completed"]
+    assert set(spec_cols) <= set(RUN_METRICS)
+    assert set(RUN_TABLE_METRICS) <= set(RUN_METRICS)
+    assert BY_NAME["pos_err_max_m"].unit == "m" and BY_NAME["task_time_s"].unit == "s"
+
+
+def test_meta_suites_merge_and_old_digests(tmp_path):
+    store = ResultsStore(tmp_path)
+    (tmp_path / "meta.json").write_text(json.dumps({"suites": {"old": "0123456789abcdef"}}))
+    assert store.meta()["suites"] == {"old": {"digest": "0123456789abcdef"}}
+    a = {"digest": "aa", "description": "A", "order": {"solvers": ["z", "a"]}}
+    store.write_meta({"a": a})
+    store.write_meta({"b": {"digest": "bb"}})
+    suites = store.meta()["suites"]
+    assert suites == {"old": {"digest": "0123456789abcdef"}, "a": a, "b": {"digest": "bb"}}
+    store.write_meta({"a": {"digest": "a2"}})  # a re-run replaces its suite's entry whole
+    assert store.meta()["suites"]["a"] == {"digest": "a2"}
+    assert ResultsStore(tmp_path / "none").meta() == {"suites": {}}
+
+
+def test_index_shows_the_suite_as_it_ran(results):
+    text = (results / "index.html").read_text()
+    suite = tomllib.loads((ROOT / "problems" / "quick.toml").read_text())
+    assert suite["description"] in text
+    assert "tolerance 1e-06, time limit 1 s" in text
+    assert "±0.3 rad/s" in text  # the noise cases' limits, from the run records
+
+
+def test_run_page_draws_per_joint_limits(results, tmp_path):
+    """The run page takes the per-joint limits from the run's record; without them, the
+    largest limit of runs.csv."""
+    root = tmp_path / "limits"
+    shutil.copytree(results, root)
+    runs = pd.read_csv(root / "runs.csv")
+    first, second = runs["run_id"].iloc[0], runs["run_id"].iloc[1]
+    limits = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]
+    rec_path = root / "records" / "runs" / f"{first}.json"
+    rec = json.loads(rec_path.read_text())
+    rec["velocity_limits"] = limits
+    rec_path.write_text(json.dumps(rec))
+    (root / "records" / "runs" / f"{second}.json").unlink()
+    build_report(root)
+    page = (root / "pages" / f"{first}.html").read_text()
+    assert "±[0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4] rad/s" in page
+    assert "from run record (per joint)" in page
+    figs = json.loads(re.search(r'id="figures">(.*?)</script>', page, re.S).group(1))
+    vel = dict(figs)["velocity"] if isinstance(figs, list) else figs["velocity"]
+    drawn = sorted({abs(tr["y"][0]) for tr in vel["data"] if tr.get("legendgroup") == "limits"})
+    assert drawn == pytest.approx(limits)
+    other = (root / "pages" / f"{second}.html").read_text()
+    assert "±[0.3] rad/s" in other and "runs.csv velocity_limit" in other
+
+
+def test_report_of_a_folder_without_suite_details(results, tmp_path):
+    """meta.json of an older folder ({suite: digest}): names in sorted order, no description,
+    the default time-limit penalty."""
+    root = tmp_path / "old-meta"
+    shutil.copytree(results, root)
+    meta = json.loads((root / "meta.json").read_text())
+    meta["suites"] = {"quick": meta["suites"]["quick"]["digest"]}
+    (root / "meta.json").write_text(json.dumps(meta))
+    build_report(root)
+    p = _parse(root / "index.html")
+    assert [r[0][1] for r in p.tables["summary-quick"]] == sorted(QUICK_SOLVERS)
+    res = load_results(root)
+    assert res.suite("quick").digest == meta["suites"]["quick"]
+    assert res.suite("quick").order == {} and res.suite("quick").profile == {}
+
+
+def test_failure_penalty_is_the_time_limit_that_ran(results, tmp_path):
+    root = tmp_path / "limit"
+    shutil.copytree(results, root)
+    meta = json.loads((root / "meta.json").read_text())
+    meta["suites"]["quick"]["profile"]["time_limit_s"] = 0.25
+    (root / "meta.json").write_text(json.dumps(meta))
+    build_report(root)
+    text = (root / "index.html").read_text()
+    assert "charged the profile's time limit, <b>0.25 s</b>" in text

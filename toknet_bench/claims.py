@@ -15,6 +15,7 @@ import pandas as pd
 
 from .errors import ToknetError
 from .results import ResultsStore
+from .schema import unit
 
 BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
 PROPOSED = "rnn-nt"
@@ -30,6 +31,11 @@ def _fmt(x: float, unit: str = "") -> str:
     if unit == "rad/s":
         return f"{x:.2e} rad/s"
     return f"{x:.3g}"
+
+
+def _col(run: pd.Series, col: str) -> str:
+    """The value of column ``col`` of ``run`` formatted in the column's unit."""
+    return _fmt(run[col], unit(col))
 
 
 def _pick(runs: pd.DataFrame, solver: str, path: str, noise: str) -> pd.Series | None:
@@ -76,9 +82,9 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                 {
                     "claim": f"{path}: done in {t_paper} s of 12 s (base noise, ±0.3 rad/s)",
                     "paper": f"{t_paper} s",
-                    "measured": f"{PROPOSED}: {r.status}, {_fmt(r.task_time_s, 's')}"
+                    "measured": f"{PROPOSED}: {r.status}, {_col(r, 'task_time_s')}"
                     + (
-                        f"; exact optimum (no noise): {_fmt(ex.task_time_s, 's')}"
+                        f"; exact optimum (no noise): {_col(ex, 'task_time_s')}"
                         if ex is not None
                         else ""
                     ),
@@ -89,7 +95,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                 {
                     "claim": f"{path}: position error within {e_paper:g} m",
                     "paper": f"≤ {e_paper:g} m",
-                    "measured": f"{PROPOSED}: max {_fmt(r.pos_err_max_m, 'm')}",
+                    "measured": f"{PROPOSED}: max {_col(r, 'pos_err_max_m')}",
                     "verdict": _verdict(bool(r.pos_err_max_m <= e_paper)),
                 }
             )
@@ -100,7 +106,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                 {
                     "claim": f"{path}: joint velocities within ±0.3 rad/s under base noise",
                     "paper": "within limits",
-                    "measured": f"{PROPOSED}: max violation {_fmt(r.vel_violation_max, 'rad/s')}",
+                    "measured": f"{PROPOSED}: max violation {_col(r, 'vel_violation_max')}",
                     "verdict": _verdict(bool(r.vel_violation_max <= 1e-9)),
                 }
             )
@@ -109,7 +115,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
         for path in ("circle", "square"):
             r = run(PROPOSED, path, level)
             if r is not None:
-                parts.append(f"{path} {r.status}, max {_fmt(r.pos_err_max_m, 'm')}")
+                parts.append(f"{path} {r.status}, max {_col(r, 'pos_err_max_m')}")
                 oks.append(r.status == "completed" and r.pos_err_max_m <= 1e-3)
         if parts:
             rows.append(
@@ -140,14 +146,14 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
             r = run(other, "circle", noise)
             if r is not None:
                 t = r.task_time_s if r.status == "completed" else math.inf
-                parts.append(f"{other} {_fmt(t, 's') if math.isfinite(t) else r.status}")
+                parts.append(f"{other} {_col(r, 'task_time_s') if math.isfinite(t) else r.status}")
                 oks.append(t > prop.task_time_s)
         if parts:
             rows.append(
                 {
                     "claim": f"circle/{noise}: (31), (32) slower than {PROPOSED}",
                     "paper": "slower",
-                    "measured": f"{PROPOSED} {_fmt(prop.task_time_s, 's')}; " + ", ".join(parts),
+                    "measured": f"{PROPOSED} {_col(prop, 'task_time_s')}; " + ", ".join(parts),
                     "verdict": _verdict(all(oks)),
                 }
             )

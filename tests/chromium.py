@@ -1,4 +1,5 @@
-"""Drive a headless Chromium over the DevTools protocol (stdlib only) to check report pages.
+"""Test tooling: drive a headless Chromium over the DevTools protocol (stdlib only) to check
+report pages.
 
 Chromium is started with ``--remote-debugging-pipe``: commands go in on fd 3 and replies and
 events come out on fd 4, NUL-terminated JSON, so no WebSocket client is needed. Used by the
