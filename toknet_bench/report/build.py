@@ -213,7 +213,7 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
         noise_figs = []
         if len(runs):
             solvers = solver_order(res, suite, runs["solver"])
-            groups = dict(list(runs.groupby(["robot", "path"], sort=True)))
+            groups = dict(iter(runs.groupby(["robot", "path"])))
             robots = ordered(res, suite, "robots", [k[0] for k in groups])
             paths = ordered(res, suite, "paths", [k[1] for k in groups])
             for robot, path in ((r, p) for r in robots for p in paths if (r, p) in groups):
@@ -224,7 +224,7 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                     g, noises, solvers, colors, f"Noise robustness — {robot}, path {path}"
                 )
                 noise_figs.append(fid)
-        acc_fig = None
+        acc_fig, penalty = None, _penalty(res, suite, snaps)
         if len(snaps):
             fid = f"accuracy-{slug}"
             figs[fid] = F.accuracy_figure(
@@ -241,8 +241,8 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 "summary": summary_rows(res, suite) if len(runs) else [],
                 "noise_figs": noise_figs,
                 "acc_fig": acc_fig,
-                "sgm": sgm_rows(res, suite, _penalty(res, suite, snaps)) if len(snaps) else [],
-                "penalty": _penalty(res, suite, snaps),
+                "sgm": sgm_rows(res, suite, penalty) if len(snaps) else [],
+                "penalty": penalty,
                 "n_instances": int(snaps["instance_id"].nunique()) if len(snaps) else 0,
             }
         )
