@@ -28,7 +28,7 @@ REQUIRED = (
     "osqp", "clarabel", "proxqp", "daqp", "highs", "piqp", "scs", "quadprog",
     "osqp-native", "proxqp-native", "clarabel-native", "cvxpy", "cvxpy:clarabel", "exact",
 )
-#: HiGHS's QP solver stalls with dual tolerance 1e-9 on the paper arm (DESIGN §5); the
+#: HiGHS's QP solver stalls with dual tolerance 1e-9 on the paper arm (docs/design.md §5); the
 #: high-accuracy profile gives it 1 s per solve, shrunk here so the test stays fast. Running
 #: into the limit is the expected, recorded failure.
 TEST_TIME_LIMIT_S = 0.005

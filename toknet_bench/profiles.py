@@ -1,33 +1,36 @@
-"""Solver settings profiles: one tolerance mapped onto every solver's native parameters.
+"""Solver settings profiles: plain data, one tolerance and one time limit for every solver.
 
 A profile is a TOML file (bundled ones live in the repository's ``solvers/`` folder, shipped
 as the package ``toknet_bench.bundled_profiles``)::
 
     name = "high-accuracy"
-    tolerance = 1e-9          # used by verification for ``success``
-    time_limit_s = 10.0       # documentation of the per-solve limit mapped below
+    tolerance = 1e-9          # verification's success threshold, mapped onto every solver
+    time_limit_s = 1.0        # per-solve limit [s], mapped where the solver has one
+    map_tolerance = true      # false: solvers keep their own default tolerances
 
-    [solvers.osqp]            # native parameter names, from the solver's own docs
-    eps_abs = 1e-9
-    time_limit = 10.0
+    [solvers.osqp]            # native names, from the solver's own docs: anything the
+    polishing = true          # solver accepts, on top of the mapping
 
-A solver without a section inherits the section of its *twin* (``osqp-native`` → ``osqp``,
-``cvxpy:scs`` → ``scs``, ``cvxpy`` → ``clarabel``), else gets no settings (its defaults).
-Unknown solver names or parameter names raise :class:`~toknet_bench.errors.ToknetError`.
+Each solver adapter maps ``tolerance`` and ``time_limit_s`` onto its own native names, then
+the profile's section for the solver's twin (``osqp-native`` → ``osqp``, ``cvxpy:scs`` →
+``scs``, ``cvxpy`` → ``clarabel``) and its own are laid over them
+(:func:`toknet_bench.solvers.base.profile_settings`, docs/design.md §7). This module reads the
+structure only: solver and parameter names are checked by
+:func:`toknet_bench.solvers.validate_profile`.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .bundled import profiles_dir
 from .errors import ToknetError
 
 BUNDLED_PROFILES = ("default", "high-accuracy", "low-accuracy")
-_TOP_KEYS = {"name", "description", "tolerance", "time_limit_s", "solvers"}
+_TOP_KEYS = {"name", "description", "tolerance", "time_limit_s", "map_tolerance", "solvers"}
 
 
 def _bundled_dir() -> Path | None:
@@ -51,12 +54,14 @@ class Profile:
     Attributes:
         name: profile name.
         tolerance: the one tolerance [-] (absolute on residuals, relative on ``k``) used by
-            :func:`~toknet_bench.solvers.verify.verify` for ``success``.
-        solvers: solver name → native settings dict.
+            :func:`~toknet_bench.solvers.verify.verify` for ``success``, and mapped onto every
+            solver's native tolerances when ``map_tolerance`` is true.
+        solvers: solver name → explicit native settings, laid over the mapping.
         description: free text.
-        time_limit_s: per-solve time limit [s] the profile maps where the solver has one
-            (informational; the limit itself is in each solver's section).
+        time_limit_s: per-solve time limit [s], mapped onto every solver that has one
+            (``None``: no limit).
         source: the file it was read from, if any.
+        map_tolerance: ``False`` keeps every solver's own default tolerances.
     """
 
     name: str
@@ -65,70 +70,25 @@ class Profile:
     description: str = ""
     time_limit_s: float | None = None
     source: str | None = None
+    map_tolerance: bool = True
 
-    def settings_for(self, solver: str) -> dict:
-        """Native settings for ``solver``: its section, else its twin's, else ``{}``."""
-        from .solvers.base import solver_entry
-
-        seen: set[str] = set()
-        name: str | None = solver
-        while name is not None and name not in seen:
-            if name in self.solvers:
-                return dict(self.solvers[name])
-            seen.add(name)
-            try:
-                name = solver_entry(name).twin
-            except ToknetError:
-                break
-        return {}
+    def section(self, solver: str) -> dict:
+        """A copy of the profile's explicit section for ``solver`` (``{}`` without one)."""
+        return dict(self.solvers.get(solver, {}))
 
     def with_overrides(self, solver: str, **settings: object) -> Profile:
-        """A copy with ``settings`` merged into ``solver``'s section (validated)."""
+        """A copy with ``settings`` merged into ``solver``'s explicit section (not validated:
+        see :func:`toknet_bench.solvers.validate_profile`)."""
         solvers = {k: dict(v) for k, v in self.solvers.items()}
-        solvers[solver] = {**self.settings_for(solver), **settings}
-        prof = Profile(self.name, self.tolerance, solvers, self.description, self.time_limit_s,
-                       self.source)
-        validate_profile(prof)
-        return prof
+        solvers[solver] = {**self.section(solver), **settings}
+        return replace(self, solvers=solvers)
 
 
-def validate_profile(profile: Profile) -> None:
-    """Check every solver and parameter name of ``profile`` against the registry.
-
-    Parameter names are checked against what the installed solver accepts (its settings
-    object or signature); a solver whose package is missing is checked by name only.
-
-    Raises:
-        ToknetError: one line naming the profile, the solver and the parameter.
-    """
-    from .solvers.base import _importable, solver_entry, solver_names
-
-    if not (isinstance(profile.tolerance, float) and math.isfinite(profile.tolerance)
-            and profile.tolerance > 0):
-        raise ToknetError(
-            f"profile {profile.name!r}: tolerance must be a number > 0, got {profile.tolerance!r}"
-        )
-    for solver, settings in profile.solvers.items():
-        try:
-            entry = solver_entry(solver)
-        except ToknetError:
-            raise ToknetError(
-                f"profile {profile.name!r}: unknown solver {solver!r}; "
-                f"known solvers: {', '.join(solver_names())}"
-            ) from None
-        if not isinstance(settings, dict):
-            raise ToknetError(f"profile {profile.name!r}: [solvers.{solver}] must be a table")
-        if not settings or entry.cls is None or not _importable(entry.modules)[0]:
-            continue
-        valid = entry.cls.valid_settings()
-        if valid is None:
-            continue
-        for key in settings:
-            if key not in valid:
-                raise ToknetError(
-                    f"profile {profile.name!r}: solver {solver!r} has no parameter {key!r} "
-                    f"(valid: {', '.join(sorted(valid))})"
-                )
+def check_tolerance(profile: Profile) -> None:
+    """Raise :class:`ToknetError` unless the tolerance is a finite number > 0 [-]."""
+    tol = profile.tolerance
+    if not (isinstance(tol, float) and math.isfinite(tol) and tol > 0):
+        raise ToknetError(f"profile {profile.name!r}: tolerance must be a number > 0, got {tol!r}")
 
 
 def _from_dict(data: dict, name: str, source: str | None) -> Profile:
@@ -146,19 +106,29 @@ def _from_dict(data: dict, name: str, source: str | None) -> Profile:
     solvers = data.get("solvers", {})
     if not isinstance(solvers, dict):
         raise ToknetError(f"profile {name!r}: 'solvers' must be a table of solver tables")
+    for key, value in solvers.items():
+        if not isinstance(value, dict):
+            raise ToknetError(f"profile {name!r}: [solvers.{key}] must be a table")
     tl = data.get("time_limit_s")
+    if tl is not None and (isinstance(tl, bool) or not isinstance(tl, int | float)
+                           or not tl > 0):
+        raise ToknetError(f"profile {name!r}: time_limit_s must be a number > 0, got {tl!r}")
+    mapped = data.get("map_tolerance", True)
+    if not isinstance(mapped, bool):
+        raise ToknetError(f"profile {name!r}: map_tolerance must be true or false")
     prof = Profile(
         name=str(data.get("name", name)), tolerance=float(tol),
-        solvers={str(k): dict(v) if isinstance(v, dict) else v for k, v in solvers.items()},
+        solvers={str(k): dict(v) for k, v in solvers.items()},
         description=str(data.get("description", "")),
-        time_limit_s=None if tl is None else float(tl), source=source,
+        time_limit_s=None if tl is None else float(tl), source=source, map_tolerance=mapped,
     )
-    validate_profile(prof)
+    check_tolerance(prof)
     return prof
 
 
 def parse_profile(text: str, name: str = "<string>") -> Profile:
-    """A profile from TOML text (validated)."""
+    """A profile from TOML text (its structure checked; solver names: see
+    :func:`toknet_bench.solvers.validate_profile`)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -171,8 +141,9 @@ def load_profile(name_or_path: str | Path | Profile = "default") -> Profile:
     file path; a :class:`Profile` is returned as is.
 
     Raises:
-        ToknetError: unknown profile name, unreadable file, invalid TOML, unknown solver or
-            parameter.
+        ToknetError: unknown profile name, unreadable file, invalid TOML, a malformed
+            structure (solver and parameter names are checked by
+            :func:`toknet_bench.solvers.validate_profile`).
     """
     if isinstance(name_or_path, Profile):
         return name_or_path

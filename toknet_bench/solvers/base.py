@@ -28,6 +28,7 @@ from ..formulation import KinematicQP
 
 if TYPE_CHECKING:
     from ..profiles import Profile
+    from .settings import Library
 
 
 @dataclass
@@ -85,14 +86,20 @@ class QPSolver(ABC):
     Subclasses implement :meth:`_solve`; :meth:`solve` wraps it so that nothing escapes and a
     claimed solution with NaN or the wrong shape is turned into a failure.
 
+    A solver names its solver library at class level (:attr:`library`): the library gives
+    the native setting names it accepts and maps a profile's tolerance and time limit onto
+    them; a subclass whose path accepts other names overrides :meth:`valid_settings`.
+
     Attributes:
         name: registry name (``osqp``, ``osqp-native``, ...).
         continuous: ``False`` for discrete solvers (the recurrent networks set ``True``).
+        library: the solver library whose native settings it takes (``None``: none known).
         settings: native solver settings (names of the solver's own documentation).
     """
 
     name: str = "solver"
     continuous = False
+    library: Library | None = None
 
     def __init__(self, settings: dict | None = None) -> None:
         self.settings: dict = dict(settings or {})
@@ -100,7 +107,26 @@ class QPSolver(ABC):
     @classmethod
     def valid_settings(cls) -> frozenset[str] | None:
         """Native parameter names this solver accepts (``None``: not checkable)."""
-        return None
+        return None if cls.library is None else cls.library.names()
+
+    @classmethod
+    def accepts_setting(cls, key: str) -> bool:
+        """Whether this solver accepts native setting ``key`` (no known list: yes)."""
+        if cls.library is not None:
+            return cls.library.accepts(key)
+        valid = cls.valid_settings()
+        return valid is None or key in valid
+
+    @classmethod
+    def native_settings(cls, tolerance: float | None, time_limit_s: float | None) -> dict:
+        """A profile's tolerance [-] and per-solve time limit [s] in native names.
+
+        ``tolerance=None`` keeps the solver's default tolerances, ``time_limit_s=None`` sets
+        no limit. Without a :attr:`library`: no settings.
+        """
+        if cls.library is None:
+            return {}
+        return cls.library.native_settings(tolerance, time_limit_s)
 
     def reset(self) -> None:
         """Forget warm-start state and any kept solver object (stateless solvers: nothing)."""
@@ -251,22 +277,92 @@ def available_solvers() -> dict[str, tuple[bool, str]]:
     return {name: _importable(solver_entry(name).modules) for name in solver_names()}
 
 
+def twin_chain(name: str) -> list[str]:
+    """``name``, its twin, its twin's twin, ... (``cvxpy:scs`` → ``[cvxpy:scs, scs]``)."""
+    chain: list[str] = []
+    current: str | None = name
+    while current is not None and current not in chain:
+        chain.append(current)
+        try:
+            current = solver_entry(current).twin
+        except ToknetError:
+            break
+    return chain
+
+
+def profile_settings(name: str, profile: Profile) -> dict:
+    """The native settings solver ``name`` gets from ``profile``.
+
+    Its adapter's mapping of the profile's tolerance (unless ``map_tolerance`` is false) and
+    time limit (:meth:`QPSolver.native_settings`), overlaid by the profile's explicit
+    sections: its twin's (``osqp-native`` → ``osqp``, ``cvxpy:scs`` → ``scs``, ``cvxpy`` →
+    ``clarabel``), then its own.
+    """
+    entry = solver_entry(name)
+    tol = profile.tolerance if profile.map_tolerance else None
+    settings = {} if entry.cls is None else entry.cls.native_settings(tol, profile.time_limit_s)
+    for solver in reversed(twin_chain(name)):
+        settings.update(profile.section(solver))
+    return settings
+
+
+def validate_profile(profile: Profile, solvers: list[str] | None = None) -> None:
+    """Check ``profile``'s tolerance and every solver and parameter name of its sections.
+
+    Parameter names are checked against what the installed solver accepts (its settings
+    object or signature, see :mod:`.settings`); a solver whose package is missing is checked
+    by name only.
+
+    Args:
+        profile: the profile.
+        solvers: check only these sections (default: all).
+
+    Raises:
+        ToknetError: one line naming the profile, the solver and the parameter, and listing
+            the valid names.
+    """
+    from ..profiles import check_tolerance
+
+    check_tolerance(profile)
+    for solver, settings in profile.solvers.items():
+        if solvers is not None and solver not in solvers:
+            continue
+        try:
+            entry = solver_entry(solver)
+        except ToknetError:
+            raise ToknetError(
+                f"profile {profile.name!r}: unknown solver {solver!r}; "
+                f"known solvers: {', '.join(solver_names())}"
+            ) from None
+        if not isinstance(settings, dict):
+            raise ToknetError(f"profile {profile.name!r}: [solvers.{solver}] must be a table")
+        if not settings or entry.cls is None or not _importable(entry.modules)[0]:
+            continue
+        for key in settings:
+            if not entry.cls.accepts_setting(key):
+                valid = entry.cls.valid_settings() or frozenset()
+                raise ToknetError(
+                    f"profile {profile.name!r}: solver {solver!r} has no parameter {key!r} "
+                    f"(valid: {', '.join(sorted(valid))})"
+                )
+
+
 def make_solver(name: str, profile: Profile | str = "default") -> QPSolver:
     """Build solver ``name`` with its settings from ``profile`` (a name, path or Profile).
 
     Raises:
         ToknetError: unknown solver (the message lists the known ones), a solver whose package
-            is missing, or a bad profile.
+            is missing, or a bad profile (its sections for ``name`` and its twins are checked).
     """
-    from ..profiles import Profile, load_profile
+    from ..profiles import load_profile
 
     entry = solver_entry(name)
     ok, why = _importable(entry.modules)
     if not ok:
         raise ToknetError(f"solver {name!r} is not available: {why}")
-    prof = profile if isinstance(profile, Profile) else load_profile(profile)
-    settings = prof.settings_for(name)
-    solver = entry.factory(settings)
+    prof = load_profile(profile)
+    validate_profile(prof, twin_chain(name))
+    solver = entry.factory(profile_settings(name, prof))
     if not getattr(solver, "name", None) or solver.name == QPSolver.name:
         solver.name = name
     return solver

@@ -18,6 +18,7 @@ import scipy.sparse as sp
 
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
+from .settings import CLARABEL
 from .osqp_native import triu_pattern
 
 
@@ -51,18 +52,13 @@ class ClarabelNative(QPSolver):
     """Clarabel with a persistent solver object and in-place data updates."""
 
     name = "clarabel-native"
+    library = CLARABEL
 
     def __init__(self, settings: dict | None = None, warm: bool = True) -> None:
         super().__init__(settings)
         self.warm = warm
         self._solver = None
         self._key: tuple | None = None
-
-    @classmethod
-    def valid_settings(cls) -> frozenset[str] | None:
-        from .qpsolvers_backend import native_settings
-
-        return native_settings("clarabel")
 
     def reset(self) -> None:
         self._solver = None

@@ -5,11 +5,16 @@ is DPP, so cvxpy compiles the problem on the first call and each later step only
 parameter values (Υ, b, the bounds) and re-solves (``warm_start=True``). One compiled problem
 is kept per structure (m, n, ρ > 0, finite k_max). ``cvxpy`` alone uses Clarabel. Settings are
 the backend's native names (a ``cvxpy:<backend>`` profile section, else the backend's own
-section), passed through cvxpy's ``solve(**solver_opts)``.
+section), passed through cvxpy's ``solve(**solver_opts)``. cvxpy's interface forwards every
+setting to most backends, but only some to two of them (:func:`cvxpy_forwarded`): a
+``cvxpy:daqp`` or ``cvxpy:proxqp`` section accepts only those.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
+import re
 import time
 import warnings
 
@@ -17,7 +22,7 @@ import numpy as np
 
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, SolverEntry, register_solver
-from .qpsolvers_backend import TIME_LIMIT_KEY
+from .settings import LIBRARIES
 
 #: cvxpy backends registered by default (lower-case registry suffix → cvxpy solver name).
 CVXPY_BACKENDS = {
@@ -25,6 +30,29 @@ CVXPY_BACKENDS = {
     "proxqp": "PROXQP", "daqp": "DAQP",
 }
 DEFAULT_BACKEND = "clarabel"
+
+
+@functools.cache
+def cvxpy_forwarded(backend: str) -> frozenset[str] | None:
+    """The settings cvxpy's interface passes on to ``backend`` (``None``: all of them).
+
+    cvxpy's DAQP interface keeps only its ``ALLOWED_SOLVER_OPTS``; its ProxQP interface
+    reads a fixed set of keys from ``solver_opts`` in ``solve_via_data`` (read from that
+    method's source) and drops the rest.
+    """
+    from cvxpy.reductions.solvers import defines
+
+    name = CVXPY_BACKENDS.get(backend, backend.upper())
+    iface = defines.SOLVER_MAP_QP.get(name) or defines.SOLVER_MAP_CONIC.get(name)
+    if iface is None:
+        return None
+    allowed = getattr(iface, "ALLOWED_SOLVER_OPTS", None)
+    if allowed is not None:
+        return frozenset(allowed)
+    if name == "PROXQP":
+        src = inspect.getsource(iface.solve_via_data)
+        return frozenset(re.findall(r"solver_opts\[['\"](\w+)['\"]\]", src))
+    return None
 
 
 class _Compiled:
@@ -83,6 +111,7 @@ class CvxpySolver(QPSolver):
     """(5) through cvxpy with a fixed backend, compiled once per structure."""
 
     backend: str = DEFAULT_BACKEND
+    library = LIBRARIES[DEFAULT_BACKEND]
 
     def __init__(self, settings: dict | None = None, backend: str | None = None) -> None:
         super().__init__(settings)
@@ -94,9 +123,13 @@ class CvxpySolver(QPSolver):
 
     @classmethod
     def valid_settings(cls) -> frozenset[str] | None:
-        from .qpsolvers_backend import native_settings
+        forwarded = cvxpy_forwarded(cls.backend)
+        return super().valid_settings() if forwarded is None else forwarded
 
-        return native_settings(cls.backend)
+    @classmethod
+    def accepts_setting(cls, key: str) -> bool:
+        forwarded = cvxpy_forwarded(cls.backend)
+        return super().accepts_setting(key) if forwarded is None else key in forwarded
 
     def reset(self) -> None:
         self._compiled.clear()
@@ -123,7 +156,7 @@ class CvxpySolver(QPSolver):
         solve_time = float(solver_time) if solver_time is not None else t2 - t1
         status = str(comp.problem.status)
         found = status == "optimal"
-        limit = self.settings.get(TIME_LIMIT_KEY.get(self.backend, ""), None)
+        limit = self.settings.get(self.library.time_limit_key or "") if self.library else None
         reason = "" if found else f"cvxpy ({cvx_name}) status: {status}"
         if not found and limit and (t2 - t1) >= 0.95 * float(limit):
             reason = f"cvxpy ({cvx_name}): time limit of {float(limit):g} s reached ({status})"
@@ -141,7 +174,8 @@ class CvxpySolver(QPSolver):
 
 
 def _backend_class(backend: str) -> type[CvxpySolver]:
-    return type(f"Cvxpy_{backend}", (CvxpySolver,), {"backend": backend})
+    return type(f"Cvxpy_{backend}", (CvxpySolver,),
+                {"backend": backend, "library": LIBRARIES.get(backend)})
 
 
 def _cvxpy_module_check(backend: str) -> tuple[str, ...]:

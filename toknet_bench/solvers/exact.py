@@ -1,4 +1,4 @@
-"""``exact``: the reference ``k*`` (the LP equivalent of (5), DESIGN §1) as a solver.
+"""``exact``: the reference ``k*`` (the LP equivalent of (5), docs/design.md §1) as a solver.
 
 Wraps :func:`toknet_bench.reference.solve_reference` (DAQP's active set by default, HiGHS's
 simplex with ``method = "highs"``). It returns an optimal ``[θ̇; k*]``, no multipliers.
@@ -12,6 +12,7 @@ import numpy as np
 
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
+from .settings import parameters
 
 
 class ExactSolver(QPSolver):
@@ -21,7 +22,9 @@ class ExactSolver(QPSolver):
 
     @classmethod
     def valid_settings(cls) -> frozenset[str] | None:
-        return frozenset({"method"})
+        from ..reference import solve_reference
+
+        return parameters(solve_reference, {"qp"})
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         from ..reference import solve_reference

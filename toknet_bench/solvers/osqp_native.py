@@ -17,6 +17,7 @@ import scipy.sparse as sp
 
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
+from .settings import OSQP
 
 
 def triu_pattern(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -44,6 +45,7 @@ class OsqpNative(QPSolver):
     """OSQP with a persistent solver object, data updates and warm starts."""
 
     name = "osqp-native"
+    library = OSQP
 
     def __init__(self, settings: dict | None = None, warm: bool = True) -> None:
         super().__init__(settings)
@@ -51,12 +53,6 @@ class OsqpNative(QPSolver):
         self._solver = None
         self._shape: tuple[int, int] | None = None
         self._pattern: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-
-    @classmethod
-    def valid_settings(cls) -> frozenset[str] | None:
-        from .qpsolvers_backend import native_settings
-
-        return native_settings("osqp")
 
     def reset(self) -> None:
         self._solver = None

@@ -1,8 +1,8 @@
 """Solver-only speed on a realistic, slowly varying instance sequence (``toknet-bench perf``).
 
 :func:`circle_sequence` steps the exact solution along a circle of the paper arm
-(θ += θ̇·dt, s += k·dt, at the DESIGN's default control period of 1 ms), giving the sequence
-of instances (5) a closed-loop controller meets. :func:`solver_perf` runs every available
+(θ += θ̇·dt, s += k·dt, at the default control period of 1 ms, docs/design.md §5), giving the
+sequence of instances (5) a closed-loop controller meets. :func:`solver_perf` runs every available
 solver over it — cold ``qpsolvers`` backends, native adapters both cold (rebuilt every step)
 and warm (kept object, data updates, warm start) — and reports medians of the solver-only time.
 """

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
+from .settings import PROXQP
 
 _BIG = 1e20
 
@@ -24,19 +25,13 @@ class ProxqpNative(QPSolver):
     """ProxQP dense with a persistent model, data updates and warm starts."""
 
     name = "proxqp-native"
+    library = PROXQP
 
     def __init__(self, settings: dict | None = None, warm: bool = True) -> None:
         super().__init__(settings)
         self.warm = warm
         self._qp = None
         self._shape: tuple[int, int] | None = None
-
-    @classmethod
-    def valid_settings(cls) -> frozenset[str] | None:
-        from proxsuite import proxqp
-
-        attrs = frozenset(a for a in dir(proxqp.Settings()) if not a.startswith("_"))
-        return attrs
 
     def reset(self) -> None:
         self._qp = None

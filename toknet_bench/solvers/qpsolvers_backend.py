@@ -5,13 +5,16 @@ Registered under its qpsolvers name (``osqp``, ``clarabel``, ``proxqp``, ``daqp`
 ``qpsolvers.Problem`` of (5) from fresh, writable copies (DAQP refuses read-only arrays) and
 solves it from scratch: these are the cold twins of the native adapters. ``warm_start`` is
 ignored on purpose.
+
+Settings are the backend's native names (:mod:`.settings`), forwarded by qpsolvers as keyword
+arguments. qpsolvers hands ProxQP's to ``proxsuite.proxqp.dense.solve``, whose keywords are
+only part of ProxQP's settings; a profile with any other ProxQP setting (the infeasibility
+tolerances ``eps_primal_inf``, ``eps_dual_inf``, ...) is solved by :func:`proxqp_cold` instead:
+the same problem and the same defaults, through a ProxQP object built for that one call.
 """
 
 from __future__ import annotations
 
-import functools
-import inspect
-import re
 import time
 import warnings
 from typing import Any
@@ -20,72 +23,11 @@ import numpy as np
 
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, failure, one_line, register_solver
+from .settings import LIBRARIES, PROXQP, proxqp_solve_keywords
 
 #: The backends the issue names; others found in ``qpsolvers.available_solvers`` are added.
 KNOWN_BACKENDS = ("osqp", "clarabel", "proxqp", "daqp", "highs", "piqp", "scs", "quadprog")
 _BACKEND_MODULE = {"proxqp": "proxsuite", "highs": "highspy"}
-#: Each backend's native per-solve time-limit parameter [s], where it has one.
-TIME_LIMIT_KEY = {"osqp": "time_limit", "clarabel": "time_limit", "daqp": "time_limit",
-                  "highs": "time_limit", "scs": "time_limit_secs"}
-
-#: SCS settings (https://www.cvxgrp.org/scs/api/settings.html) plus the Python-level switches.
-SCS_SETTINGS = frozenset({
-    "normalize", "scale", "adaptive_scale", "rho_x", "max_iters", "eps_abs", "eps_rel",
-    "eps_infeas", "alpha", "time_limit_secs", "verbose", "warm_start", "acceleration_lookback",
-    "acceleration_interval", "write_data_filename", "log_csv_filename", "use_indirect", "mkl",
-    "gpu",
-})
-
-
-def _attributes(obj: object) -> frozenset[str]:
-    return frozenset(
-        a for a in dir(obj) if not a.startswith("_") and not callable(getattr(obj, a, None))
-    )
-
-
-@functools.cache
-def native_settings(backend: str) -> frozenset[str] | None:
-    """Parameter names ``backend`` accepts through qpsolvers (``None``: not checkable).
-
-    Read from the installed solver itself (its settings object or function signature) so the
-    list matches the installed version; SCS's documented list is hard-coded.
-    """
-    if backend == "osqp":
-        import osqp
-
-        return _attributes(osqp.OSQP().ext.OSQPSettings())
-    if backend == "clarabel":
-        import clarabel
-
-        return _attributes(clarabel.DefaultSettings()) - {"default"}
-    if backend == "proxqp":
-        from proxsuite import proxqp
-
-        first = (proxqp.dense.solve.__doc__ or "").splitlines()[0]
-        names = set(re.findall(r"(\w+): ", first))
-        return frozenset(names - {"H", "g", "A", "b", "C", "l", "u", "l_box", "u_box", "x", "y",
-                                  "z"})
-    if backend == "daqp":
-        import daqp
-
-        params = set(inspect.signature(daqp.solve).parameters)
-        return frozenset(params - {"H", "f", "A", "bupper", "blower", "sense", "primal_start",
-                                   "dual_start", "break_points", "is_avi"})
-    if backend == "highs":
-        import highspy
-
-        return _attributes(highspy.HighsOptions())
-    if backend == "piqp":
-        import piqp
-
-        return _attributes(piqp.DenseSolver().settings)
-    if backend == "scs":
-        return SCS_SETTINGS
-    if backend == "quadprog":
-        return frozenset({"factorized"})
-    return None
-
-
 def writable_problem(qp: KinematicQP) -> Any:
     """``qp.to_problem()`` with every array a fresh, writable, C-contiguous float copy."""
     import qpsolvers
@@ -131,13 +73,13 @@ class QpsolversSolver(QPSolver):
             self.backend = backend
         self.name = self.backend
 
-    @classmethod
-    def valid_settings(cls) -> frozenset[str] | None:
-        return native_settings(cls.backend)
-
-    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+    def _call(self, problem: Any) -> Any:
+        """``qpsolvers.solve_problem`` with the native settings: a ``qpsolvers.Solution``."""
         import qpsolvers
 
+        return qpsolvers.solve_problem(problem, solver=self.backend, **self.settings)
+
+    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         t0 = time.perf_counter()
         problem = writable_problem(qp)
         t_problem = time.perf_counter() - t0
@@ -145,7 +87,7 @@ class QpsolversSolver(QPSolver):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                res = qpsolvers.solve_problem(problem, solver=self.backend, **self.settings)
+                res = self._call(problem)
         except Exception as exc:
             return failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t1,
                            build_time_s=t_problem)
@@ -159,7 +101,7 @@ class QpsolversSolver(QPSolver):
         solve_time = float(res.solve_time) if res.solve_time is not None else \
             time.perf_counter() - t1
         reason = "" if found else f"{self.backend} status: {status}"
-        limit = self.settings.get(TIME_LIMIT_KEY.get(self.backend, ""), None)
+        limit = self.settings.get(self.library.time_limit_key or "") if self.library else None
         if not found and limit and solve_time >= 0.95 * float(limit):
             reason = f"{self.backend}: time limit of {float(limit):g} s reached ({status})"
         info = {"status": status}
@@ -174,8 +116,79 @@ class QpsolversSolver(QPSolver):
         )
 
 
+class ProxqpCold(QpsolversSolver):
+    """ProxQP through qpsolvers, cold; any ProxQP setting (see :func:`proxqp_cold`)."""
+
+    backend = "proxqp"
+    library = PROXQP
+
+    @classmethod
+    def valid_settings(cls) -> frozenset[str] | None:
+        return PROXQP.names() | proxqp_solve_keywords()
+
+    @classmethod
+    def accepts_setting(cls, key: str) -> bool:
+        return key in cls.valid_settings()
+
+    def _call(self, problem: Any) -> Any:
+        if set(self.settings) <= proxqp_solve_keywords():
+            return super()._call(problem)
+        return proxqp_cold(problem, self.settings)
+
+
+#: ``proxsuite.proxqp.dense.solve`` keywords that are ``QP.init`` arguments, not settings.
+_PROXQP_INIT_ARGS = ("compute_preconditioner", "rho", "mu_eq", "mu_in")
+
+
+def proxqp_cold(problem: Any, settings: dict) -> Any:
+    """qpsolvers' ProxQP call with any ProxQP setting: a ``qpsolvers.Solution``.
+
+    What ``qpsolvers.solvers.proxqp_.proxqp_solve_problem`` and ``proxqp.dense.solve`` do
+    (box bounds stacked under the inequality rows, a dense ``QP`` with the ``PrimalDualLDLT``
+    backend, ``dense.solve``'s defaults, ``init`` then ``solve``), except that every setting
+    is written into ``QP.settings`` (init arguments are passed to ``init``).
+    """
+    import qpsolvers
+    from proxsuite import proxqp
+    from qpsolvers.conversions import combine_linear_box_inequalities
+
+    build_start = time.perf_counter()
+    P, q, G, h, A, b, lb, ub = problem.unpack()
+    n = q.shape[0]
+    C, u, l = combine_linear_box_inequalities(G, h, lb, ub, n, False)
+    init = {k: settings[k] for k in _PROXQP_INIT_ARGS if k in settings}
+    init["manual_minimal_H_eigenvalue"] = settings.get("default_H_eigenvalue_estimate", 0.0)
+    solve_start = time.perf_counter()
+    model = proxqp.dense.QP(n, 0 if A is None else A.shape[0], C.shape[0], False,
+                            proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT)
+    s = model.settings
+    s.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+    s.check_duality_gap = False
+    s.compute_timings = False
+    s.primal_infeasibility_solving = False
+    s.verbose = False
+    for key, value in settings.items():
+        if key not in _PROXQP_INIT_ARGS:
+            setattr(s, key, value)
+    model.init(P, q, A, b, C, l, u, **init)
+    model.solve()
+    solve_end = time.perf_counter()
+    result = model.results
+    sol = qpsolvers.Solution(problem)
+    sol.extras = {"info": result.info}
+    sol.found = result.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
+    sol.x, sol.y = result.x, result.y
+    sol.z, sol.z_box = result.z[:-n], result.z[-n:]
+    sol.build_time = solve_start - build_start
+    sol.solve_time = solve_end - solve_start
+    return sol
+
+
 def _backend_class(backend: str) -> type[QpsolversSolver]:
-    return type(f"Qpsolvers_{backend}", (QpsolversSolver,), {"backend": backend})
+    if backend == "proxqp":
+        return ProxqpCold
+    return type(f"Qpsolvers_{backend}", (QpsolversSolver,),
+                {"backend": backend, "library": LIBRARIES.get(backend)})
 
 
 def installed_backends() -> list[str]:
