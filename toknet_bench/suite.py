@@ -445,10 +445,11 @@ def parse_suite(
             raise ctx.fail("solvers", f"unknown solver {s!r}; known solvers: {', '.join(known)}")
 
     from .profiles import load_profile
+    from .solvers import validate_profile
 
     prof = profile or t.get("profile", "default")
     try:
-        load_profile(ctx.string("profile", prof))
+        validate_profile(load_profile(ctx.string("profile", prof)))
     except ToknetError as exc:
         raise ctx.fail("profile", str(exc)) from None
 

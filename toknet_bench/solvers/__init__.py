@@ -12,6 +12,7 @@ from .base import (
     make_solver,
     register_solver,
     solver_names,
+    validate_profile,
 )
 from .verify import Verification, verify
 
@@ -23,5 +24,6 @@ __all__ = [
     "make_solver",
     "register_solver",
     "solver_names",
+    "validate_profile",
     "verify",
 ]

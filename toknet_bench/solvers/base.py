@@ -205,6 +205,9 @@ class SolverEntry:
 
 
 _REGISTRY: dict[str, SolverEntry] = {}
+#: Name prefix → ``entry(name) -> SolverEntry | None`` for families of names built on demand
+#: (``cvxpy:<any backend>``).
+_PREFIXES: dict[str, Callable[[str], SolverEntry | None]] = {}
 _BUILTINS_LOADED = False
 _BUILTIN_MODULES = (
     "qpsolvers_backend", "osqp_native", "proxqp_native", "clarabel_native", "cvxpy_backend",
@@ -244,14 +247,18 @@ def register_solver(name: str, factory: Callable[..., QPSolver], *,
     _REGISTRY[name] = SolverEntry(factory, tuple(modules), cls, twin)
 
 
+def register_prefix(prefix: str, make_entry: Callable[[str], SolverEntry | None]) -> None:
+    """Resolve unregistered names starting with ``prefix`` by ``make_entry(name)``."""
+    _PREFIXES[prefix] = make_entry
+
+
 def solver_entry(name: str) -> SolverEntry:
     """The registry entry of ``name``; unknown → :class:`ToknetError` listing known names."""
     _load_builtins()
     entry = _REGISTRY.get(name)
-    if entry is None and name.startswith("cvxpy:"):
-        from .cvxpy_backend import cvxpy_entry
-
-        entry = cvxpy_entry(name)
+    for prefix, make_entry in _PREFIXES.items():
+        if entry is None and name.startswith(prefix):
+            entry = make_entry(name)
     if entry is None:
         raise ToknetError(f"unknown solver {name!r}; known solvers: {', '.join(solver_names())}")
     return entry

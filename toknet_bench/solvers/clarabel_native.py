@@ -18,8 +18,8 @@ import scipy.sparse as sp
 
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
-from .settings import CLARABEL
 from .osqp_native import triu_pattern
+from .settings import CLARABEL
 
 
 def _constraints(qp: KinematicQP) -> tuple[sp.csc_matrix, np.ndarray, int, np.ndarray, np.ndarray]:

@@ -21,7 +21,7 @@ import warnings
 import numpy as np
 
 from ..formulation import KinematicQP
-from .base import QPSolver, Solution, SolverEntry, register_solver
+from .base import QPSolver, Solution, SolverEntry, register_prefix, register_solver
 from .settings import LIBRARIES
 
 #: cvxpy backends registered by default (lower-case registry suffix → cvxpy solver name).
@@ -194,6 +194,7 @@ def cvxpy_entry(name: str) -> SolverEntry | None:
                        cls, backend)
 
 
+register_prefix("cvxpy:", cvxpy_entry)
 register_solver("cvxpy", CvxpySolver, modules=_cvxpy_module_check(DEFAULT_BACKEND),
                 twin=DEFAULT_BACKEND)
 for _b in CVXPY_BACKENDS:

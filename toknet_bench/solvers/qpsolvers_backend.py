@@ -159,8 +159,9 @@ def proxqp_cold(problem: Any, settings: dict) -> Any:
     init = {k: settings[k] for k in _PROXQP_INIT_ARGS if k in settings}
     init["manual_minimal_H_eigenvalue"] = settings.get("default_H_eigenvalue_estimate", 0.0)
     solve_start = time.perf_counter()
-    model = proxqp.dense.QP(n, 0 if A is None else A.shape[0], C.shape[0], False,
-                            proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT)
+    dense = proxqp.dense
+    model = dense.QP(n, 0 if A is None else A.shape[0], C.shape[0], False,
+                     dense.HessianType.Dense, dense.DenseBackend.PrimalDualLDLT)
     s = model.settings
     s.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
     s.check_duality_gap = False

@@ -1,4 +1,6 @@
-"""Independent verification of a solver's answer to (5), whatever the solver says (docs/design.md §6).
+"""Independent verification of a solver's answer to (5), whatever the solver says.
+
+Definitions: docs/design.md §6.
 
 ``primal_residual`` = max(bound violation, ‖Υw − b‖∞); ``k_gap = (k* − k)/k*``; dual residual
 and duality gap in qpsolvers' definitions (``qpsolvers.Solution.dual_residual`` and
