@@ -12,7 +12,7 @@ import pytest
 
 from toknet_bench.errors import ToknetError
 from toknet_bench.formulation import KinematicQP
-from toknet_bench.profiles import load_profile
+from toknet_bench.profiles import Profile, load_profile
 from toknet_bench.reference import solve_reference
 from toknet_bench.solvers import (
     QPSolver,
@@ -20,6 +20,7 @@ from toknet_bench.solvers import (
     available_solvers,
     make_solver,
     register_solver,
+    validate_profile,
     verify,
 )
 from toknet_bench.solvers.perf import circle_sequence, random_instances
@@ -222,3 +223,95 @@ def test_cvxpy_compiles_once_and_backends_agree():
     capped = KinematicQP(qp.J, qp.rdot_d, qp.lower, qp.upper, k_max=0.5)
     sol = make_solver("cvxpy").solve(capped)
     assert sol.found and abs(sol.k - 0.5) < 1e-6
+
+
+#: Per solver, a native setting (from the solver's own settings object or signature) that
+#: changes the outcome of one solve observably: an iteration cap of 1 for iterative solvers,
+#: quadprog's ``factorized`` (P is then read as R⁻¹, which it accepts where it refused P), the
+#: exact reference's LP method.
+OBSERVABLE = {
+    "osqp": {"max_iter": 1}, "proxqp": {"max_iter": 1}, "clarabel": {"max_iter": 1},
+    "daqp": {"iter_limit": 1}, "highs": {"qp_iteration_limit": 1}, "piqp": {"max_iter": 1},
+    "scs": {"max_iters": 1}, "osqp-native": {"max_iter": 1}, "proxqp-native": {"max_iter": 1},
+    "clarabel-native": {"max_iter": 1}, "cvxpy": {"max_iter": 1},
+    "cvxpy:clarabel": {"max_iter": 1}, "cvxpy:osqp": {"max_iter": 1},
+    "cvxpy:scs": {"max_iters": 1}, "cvxpy:highs": {"qp_iteration_limit": 1},
+    "cvxpy:piqp": {"max_iter": 1}, "cvxpy:proxqp": {"max_iter": 1},
+    "cvxpy:daqp": {"iter_limit": 1},
+}
+
+
+@pytest.mark.parametrize("name", list(OBSERVABLE))
+def test_a_native_iteration_cap_reaches_the_solver(name):
+    """Cold qpsolvers backends, native adapters and cvxpy backends: a cap of one iteration
+    turns a solved instance into a failure (or an inaccurate one, for SCS)."""
+    qp = one_instance()
+    base = Profile("plain", 1e-6)
+    free = make_solver(name, base).solve(qp)
+    assert free.found, (name, free.reason)
+    capped = make_solver(name, base.with_overrides(name, **OBSERVABLE[name])).solve(qp)
+    assert not capped.found or "inaccurate" in capped.status, (name, capped.status)
+    if capped.iterations is not None:
+        assert capped.iterations <= (5 if "highs" in name else 1), name
+
+
+def test_quadprog_and_exact_settings_reach_the_solver():
+    qp = one_instance()
+    refused = make_solver("quadprog").solve(qp)
+    assert not refused.found
+    # factorized: G is taken as R⁻¹ with G = RᵀR; quadprog no longer factors (and refuses) P
+    taken = make_solver("quadprog", Profile("p", 1e-6, {"quadprog": {"factorized": True}}))
+    assert taken.solve(qp).found
+    highs = make_solver("exact", Profile("p", 1e-6, {"exact": {"method": "highs"}})).solve(qp)
+    assert highs.info["method"] == "highs"
+    assert abs(highs.k - solve_reference(qp, "daqp").k) <= 1e-9 * highs.k
+
+
+def test_proxqp_infeasibility_tolerances_reach_cold_and_native_paths():
+    """ProxQP's own infeasibility-detection tolerances (``proxqp.Settings``; not keywords of
+    ``proxqp.dense.solve``, which qpsolvers calls) are accepted on the cold path and the
+    native adapter, and change what ProxQP does on a feasible step it calls infeasible."""
+    qp = circle_sequence(541)[540]
+    assert solve_reference(qp).status == "optimal"
+    section = {"eps_primal_inf": 1e-10, "eps_dual_inf": 1e-10}
+    prof = Profile("tight", 1e-6, {"proxqp": section}, map_tolerance=False)
+    validate_profile(prof)
+    for name in ("proxqp", "proxqp-native"):
+        default = make_solver(name, Profile("plain", 1e-6, map_tolerance=False)).solve(qp)
+        assert default.status == "PROXQP_PRIMAL_INFEASIBLE", (name, default.status)
+        tight = make_solver(name, prof)
+        assert tight.settings == section
+        sol = tight.solve(qp)
+        assert sol.status != "exception", sol.reason
+        assert sol.iterations > default.iterations, name  # detection needs more iterations
+
+
+def test_proxqp_cold_route_for_any_setting_matches_qpsolvers():
+    """The cold ProxQP call used for settings qpsolvers cannot forward solves the same
+    problem as qpsolvers' own ProxQP call: same iterations, same answer."""
+    import qpsolvers
+
+    from toknet_bench.solvers.qpsolvers_backend import proxqp_cold, writable_problem
+
+    for pname in ("default", "high-accuracy"):
+        settings = make_solver("proxqp", pname).settings
+        for qp, _ in instances()[:20]:
+            ours = proxqp_cold(writable_problem(qp), settings)
+            theirs = qpsolvers.solve_problem(writable_problem(qp), solver="proxqp", **settings)
+            assert ours.found == theirs.found
+            assert ours.extras["info"].iter == theirs.extras["info"].iter
+            assert np.abs(ours.x - theirs.x).max() <= 1e-8
+            assert np.abs(ours.z_box - theirs.z_box).max() <= 1e-6
+
+
+def test_a_misspelled_setting_names_the_valid_ones_for_every_family():
+    for name, key, valid in (("proxqp", "eps_primal_infeas", "eps_primal_inf"),
+                             ("proxqp-native", "eps_dual_infeas", "eps_dual_inf"),
+                             ("cvxpy:clarabel", "max_iters", "max_iter"),
+                             ("scs", "max_iter", "max_iters")):
+        prof = Profile("typo", 1e-6, {name: {key: 1}})
+        for check, args in ((validate_profile, (prof,)), (make_solver, (name, prof))):
+            with pytest.raises(ToknetError) as exc:
+                check(*args)
+            msg = str(exc.value)
+            assert "\n" not in msg and repr(key) in msg and valid in msg.split("valid:")[1]
