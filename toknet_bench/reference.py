@@ -2,8 +2,18 @@
 
 On the feasible set ``Υw = b`` the quadratic term of (5) is the constant ½‖b‖², so (5) has the
 optimal ``k`` of the LP ``max k s.t. Jθ̇ − k ṙ_d = b, θ̇⁻ ≤ θ̇ ≤ θ̇⁺, 0 ≤ k ≤ k_max``
-(DESIGN §1). Two independent exact methods solve it: HiGHS's dual simplex (``highs``) and
-DAQP's active-set method (``daqp``); :func:`check_reference` runs both and compares.
+(docs/design.md §1). Three exact methods solve it:
+
+- ``closed-form`` (:func:`fast_optimal_k`, m = 3): the largest ``k`` with ``kṙ_d + b`` in the
+  zonotope ``Z = {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}``, from Z's facets (compiled, about a microsecond). It
+  falls back to ``daqp`` when Z is not full-dimensional (rank-deficient or nearly flat J) and
+  for m = 6, and says so. It returns k only, no ``w``.
+- ``daqp``: DAQP's active-set method, with ``w*`` snapped to an optimal vertex.
+- ``highs``: HiGHS's dual simplex.
+
+:func:`check_reference` runs two of them (DAQP and HiGHS by default) and compares their k*.
+The regularization ρ of (5) does not enter: k* is the LP's optimum, the value against which a
+regularized solver's optimality loss is measured (docs/design.md §1).
 """
 
 from __future__ import annotations
@@ -23,10 +33,15 @@ import numpy as np
 from .errors import ToknetError
 from .formulation import KinematicQP
 
-METHODS = ("daqp", "highs")
-#: Feasibility tolerance of both exact methods [same units as the constraint].
+METHODS = ("closed-form", "daqp", "highs")
+#: Feasibility tolerance of the DAQP and HiGHS methods [same units as the constraint].
 EXACT_TOL = 1e-10
+#: The closed form falls back to DAQP when Z is flatter than this: the largest
+#: |det(gᵢ, gⱼ, gₗ)| over generator triples, divided by (max ‖gₗ‖)³, is below it [-].
+FLAT_TOL = 1e-6
 _DAQP_EQ = 5  # DAQP's "equality constraint" sense flag
+_OPTIMAL, _UNBOUNDED, _INFEASIBLE, _FALLBACK = 0, 1, 2, 3
+_STATUS = ("optimal", "unbounded", "infeasible")
 
 
 @dataclass(frozen=True)
@@ -37,9 +52,13 @@ class ReferenceSolution:
         k: optimal speed factor k* (``inf`` when unbounded, ``nan`` when infeasible or on error).
         w: a feasible optimal ``[θ̇; k*]`` (n+1,), ``None`` unless ``status == "optimal"``.
         status: ``optimal`` | ``unbounded`` | ``infeasible`` | ``error``.
-        method: ``daqp`` or ``highs``.
+        method: the method that produced ``k``: ``closed-form``, ``daqp`` or ``highs``.
         message: the solver's status text.
         time_s: wall time of the call [s].
+        fell_back: the ``closed-form`` route was asked for but DAQP produced ``k`` (degenerate
+            Z or m = 6; see :func:`fast_optimal_k`).
+
+    The ``closed-form`` route returns ``w = None`` (it computes k only).
     """
 
     k: float
@@ -48,14 +67,15 @@ class ReferenceSolution:
     method: str
     message: str
     time_s: float
+    fell_back: bool = False
 
 
 @dataclass(frozen=True)
 class ReferenceCheck:
-    """Both exact methods on one LP and whether they agree."""
+    """Two exact methods on one LP and whether their k* agree."""
 
-    daqp: ReferenceSolution
-    highs: ReferenceSolution
+    first: ReferenceSolution
+    second: ReferenceSolution
     rel_diff: float
     agree: bool
 
@@ -147,6 +167,113 @@ def _purify(U, lb, ub, b, w, tol, feas_tol):  # pragma: no cover - compiled
     if v[N - 1] < w[N - 1]:
         return w, False
     return np.minimum(np.maximum(v, lb), ub), True
+
+
+@numba.njit(cache=True)
+def _zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol):  # pragma: no cover - compiled
+    """Compiled core of :func:`fast_optimal_k` for a 3-row J; returns (k, code).
+
+    Every unit normal c = (Jᵢ × Jⱼ)/‖Jᵢ × Jⱼ‖ (both signs) gives the half-space
+    ``cᵀx ≤ h(c) = Σₗ max(cᵀJₗθ̇⁺ₗ, cᵀJₗθ̇⁻ₗ)`` containing Z, hence the linear condition
+    ``k cᵀṙ_d ≤ h(c) − cᵀb`` on k. For a full-dimensional Z these normals include every facet
+    normal, so the conditions are exact: k ranges over an interval [lo, hi] ∩ [0, k_max].
+    Pairs involving a zero generator (a zero column or θ̇⁺ₗ = θ̇⁻ₗ) or two parallel columns are
+    skipped; a flat Z (flatness below ``flat_tol``) returns code ``_FALLBACK``.
+    """
+    n = J.shape[1]
+    cn = np.empty(n)  # column norms
+    gw = np.empty(n)  # generator norms ‖Jₗ‖(θ̇⁺ₗ − θ̇⁻ₗ)/2
+    zscale = 0.0
+    gmax = 0.0
+    for l in range(n):
+        cn[l] = math.sqrt(J[0, l] ** 2 + J[1, l] ** 2 + J[2, l] ** 2)
+        gw[l] = 0.5 * cn[l] * (upper[l] - lower[l])
+        gmax = max(gmax, gw[l])
+        zscale += cn[l] * max(abs(lower[l]), abs(upper[l]))
+    rn = math.sqrt(rdot[0] ** 2 + rdot[1] ** 2 + rdot[2] ** 2)
+    bn = math.sqrt(b[0] ** 2 + b[1] ** 2 + b[2] ** 2)
+    tol = 1e-12 * (zscale + bn)  # distance tolerance [m/s]
+    lo, hi = 0.0, k_max
+    feasible = True
+    flat = 0.0
+    for i in range(n):
+        if gw[i] == 0.0:
+            continue
+        for j in range(i + 1, n):
+            if gw[j] == 0.0:
+                continue
+            c0 = J[1, i] * J[2, j] - J[2, i] * J[1, j]
+            c1 = J[2, i] * J[0, j] - J[0, i] * J[2, j]
+            c2 = J[0, i] * J[1, j] - J[1, i] * J[0, j]
+            norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+            if norm == 0.0:
+                continue
+            c0, c1, c2 = c0 / norm, c1 / norm, c2 / norm
+            hp = 0.0  # h(c)
+            hm = 0.0  # h(−c)
+            for l in range(n):
+                a = c0 * J[0, l] + c1 * J[1, l] + c2 * J[2, l]
+                au, al = a * upper[l], a * lower[l]
+                hp += max(au, al)
+                hm -= min(au, al)
+                if gw[l] > 0.0:  # |det(gᵢ, gⱼ, gₗ)|
+                    vol = norm * abs(a) * gw[i] * gw[j] * gw[l] / (cn[i] * cn[j] * cn[l])
+                    flat = max(flat, vol)
+            cr = c0 * rdot[0] + c1 * rdot[1] + c2 * rdot[2]
+            cb = c0 * b[0] + c1 * b[1] + c2 * b[2]
+            for sign in (1.0, -1.0):
+                slack = (hp - cb) if sign > 0 else (hm + cb)  # h(±c) − (±c)ᵀb
+                r = sign * cr
+                if abs(r) <= 1e-14 * rn:  # ṙ_d along the facet: no bound on k
+                    if slack < -tol:
+                        feasible = False
+                elif r > 0.0:
+                    hi = min(hi, slack / r)
+                else:
+                    lo = max(lo, slack / r)
+    if gmax == 0.0 or flat < flat_tol * gmax**3:
+        return math.nan, _FALLBACK
+    if not feasible or (rn > 0.0 and lo > hi + tol / rn):
+        return math.nan, _INFEASIBLE
+    if math.isinf(hi):
+        return math.inf, _UNBOUNDED
+    return max(hi, 0.0), _OPTIMAL
+
+
+def fast_optimal_k(
+    J: np.ndarray,
+    rdot_d: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    b: np.ndarray | None = None,
+    k_max: float = math.inf,
+) -> tuple[float, str, bool]:
+    """k* by the closed form, for the control loop's hot path; returns (k, status, fell_back).
+
+    ``k``: the largest k in [0, k_max] with ``kṙ_d + b ∈ Z = {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}`` (``inf``
+    when unbounded, ``nan`` when infeasible); ``status``: ``optimal`` | ``unbounded`` |
+    ``infeasible`` (| ``error`` from DAQP); ``fell_back``: DAQP computed it because J has 6
+    rows or Z is not full-dimensional (J of rank < 3, or Z flatter than :data:`FLAT_TOL`).
+    Zero columns, parallel columns, asymmetric limits, b ≠ 0, ṙ_d = 0 and finite ``k_max`` are
+    handled exactly. Inputs are float arrays of matching shapes (J (m, n) [m/rad], ṙ_d and b
+    (m,) [m/s], limits (n,) [rad/s]) and are not validated; :func:`optimal_k` validates.
+    """
+    if b is None:
+        b = np.zeros(J.shape[0])
+    if J.shape[0] == 3:
+        k, code = _zonotope_k(J, rdot_d, lower, upper, b, float(k_max), FLAT_TOL)
+        if code != _FALLBACK:
+            return k, _STATUS[code], False
+    sol = solve_reference(KinematicQP(J, rdot_d, lower, upper, b, k_max), "daqp")
+    return sol.k, sol.status, True
+
+
+def _solve_closed_form(qp: KinematicQP) -> ReferenceSolution:
+    t0 = time.perf_counter()
+    k, status, fell_back = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max)
+    method = "daqp" if fell_back else "closed-form"
+    text = f"{status} (closed form fell back to DAQP)" if fell_back else status
+    return ReferenceSolution(k, None, status, method, text, time.perf_counter() - t0, fell_back)
 
 
 def _polish_vertex(qp: KinematicQP, w: np.ndarray) -> np.ndarray:
@@ -251,9 +378,15 @@ def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
 
 
 def solve_reference(qp: KinematicQP, method: str = "daqp") -> ReferenceSolution:
-    """Exact k* of ``qp``'s LP by one method (``daqp`` or ``highs``); never raises on the LP."""
+    """Exact k* of ``qp``'s LP by one method of :data:`METHODS`; never raises on the LP.
+
+    ``daqp`` and ``highs`` return an optimal ``w``; ``closed-form`` returns k only (``w`` is
+    ``None``) and falls back to DAQP where :func:`fast_optimal_k` does (``fell_back``).
+    """
     if method not in METHODS:
         raise ToknetError(f"unknown reference method {method!r}; known: {', '.join(METHODS)}")
+    if method == "closed-form":
+        return _solve_closed_form(qp)
     trivial = _trivial(qp, method, time.perf_counter())  # ṙ_d = 0 with k_max = inf
     if trivial is not None:
         return trivial
@@ -270,15 +403,29 @@ def relative_difference(a: float, b: float) -> float:
     return abs(a - b) / scale if scale > 0 else 0.0
 
 
-def check_reference(qp: KinematicQP, rtol: float = 1e-9) -> ReferenceCheck:
-    """Solve by both exact methods; ``agree`` when statuses match and k* within ``rtol``."""
-    d, h = solve_reference(qp, "daqp"), solve_reference(qp, "highs")
-    rel = (
-        relative_difference(d.k, h.k)
-        if d.status == h.status == "optimal"
-        else (0.0 if d.status == h.status else math.inf)
-    )
-    return ReferenceCheck(d, h, rel, rel <= rtol)
+def compare_solutions(
+    a: ReferenceSolution, b: ReferenceSolution, rtol: float = 1e-9
+) -> tuple[float, bool]:
+    """(relative difference of the two k*, agree): agree when the statuses match and, when both
+    are optimal, k* differ by at most ``rtol`` relative; a status mismatch is ``inf``."""
+    if a.status != b.status:
+        return math.inf, False
+    rel = relative_difference(a.k, b.k) if a.status == "optimal" else 0.0
+    return rel, rel <= rtol
+
+
+def check_reference(
+    qp: KinematicQP, rtol: float = 1e-9, methods: tuple[str, str] = ("daqp", "highs")
+) -> ReferenceCheck:
+    """Solve by two independent exact methods and compare their k* (:func:`compare_solutions`).
+
+    A ``closed-form`` first method that falls back is DAQP, still independent of ``highs``.
+    """
+    if methods[0] == methods[1]:
+        raise ToknetError(f"check_reference needs two different methods, got {methods}")
+    first, second = solve_reference(qp, methods[0]), solve_reference(qp, methods[1])
+    rel, agree = compare_solutions(first, second, rtol)
+    return ReferenceCheck(first, second, rel, agree)
 
 
 def optimal_k(
@@ -288,11 +435,12 @@ def optimal_k(
     upper: np.ndarray,
     b: np.ndarray | None = None,
     k_max: float = math.inf,
-    method: str = "daqp",
+    method: str = "closed-form",
 ) -> float:
     """k* of formulation (5): ``inf`` if unbounded, ``nan`` if infeasible or on solver error.
 
-    Arguments are validated (shapes, NaN/inf, lower ≤ upper) and raise :class:`ToknetError`.
-    For w*, the status and the method, use :func:`solve_reference` on a :class:`KinematicQP`.
+    By the closed form by default (DAQP where it falls back). Arguments are validated (shapes,
+    NaN/inf, lower ≤ upper) and raise :class:`ToknetError`. For w*, the status and the
+    method, use :func:`solve_reference` on a :class:`KinematicQP`.
     """
     return solve_reference(KinematicQP(J, rdot_d, lower, upper, b, k_max), method).k
