@@ -1,14 +1,81 @@
-"""The exact reference k*: two independent methods agree; w* feasible; LP properties."""
+"""The exact reference k*: the closed form, DAQP and HiGHS against an independent LP; w*
+feasible; LP properties; degenerate cases; the cross-check counts disagreements.
+
+Expected values come from ``lp_k`` below: the LP written out directly from J, ṙ_d, b and the
+bounds and solved by ``scipy.optimize.linprog`` (not the package's ``KinematicQP``/upsilon),
+from hand-derived cases, or (ρ > 0) from the regularized QP written out in cvxpy.
+"""
 
 import math
 
+import cvxpy as cp
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import linprog
 
 from toknet_bench import KinematicQP, ToknetError, load_robot, optimal_k, robot_names
-from toknet_bench.reference import check_reference, solve_reference
+from toknet_bench.reference import (
+    FLAT_TOL,
+    ReferenceSolution,
+    check_reference,
+    compare_solutions,
+    fast_optimal_k,
+    kstar_perf,
+    solve_reference,
+)
+
+ROUTES = ("closed-form", "daqp", "highs")
+
+
+def lp_k(J, rdot, lower, upper, b=None, k_max=math.inf):
+    """k* of ``max k s.t. Jθ̇ − kṙ_d = b, lower ≤ θ̇ ≤ upper, 0 ≤ k ≤ k_max`` by linprog:
+    variables [θ̇; k]; ``inf`` when unbounded, ``nan`` when infeasible."""
+    J = np.asarray(J, dtype=float)
+    m, n = J.shape
+    b = np.zeros(m) if b is None else np.asarray(b, dtype=float)
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    A_eq = np.hstack([J, -np.asarray(rdot, dtype=float).reshape(m, 1)])
+    bounds = [(lo, hi) for lo, hi in zip(lower, upper, strict=True)]
+    bounds.append((0.0, None if math.isinf(k_max) else k_max))
+    res = linprog(cost, A_eq=A_eq, b_eq=b, bounds=bounds, method="highs",
+                  options={"primal_feasibility_tolerance": 1e-10,
+                           "dual_feasibility_tolerance": 1e-10})
+    if res.status == 0:
+        return float(res.x[-1])
+    assert res.status in (2, 3), res.message
+    return math.nan if res.status == 2 else math.inf
+
+
+def assert_same_k(got, expected, rel=1e-9):
+    if math.isnan(expected):
+        assert math.isnan(got), got
+    elif math.isinf(expected):
+        assert got == expected
+    else:
+        assert abs(got - expected) <= rel * max(abs(expected), 1e-12), (got, expected)
+
+
+def all_routes(J, rdot, lower, upper, b=None, k_max=math.inf, rho=0.0):
+    """k* by every route: fast_optimal_k and solve_reference with each method."""
+    qp = KinematicQP(J, rdot, lower, upper, b, k_max, rho)
+    out = {m: solve_reference(qp, m) for m in ROUTES}
+    fast = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max)
+    return out, fast
+
+
+def assert_routes_match_lp(J, rdot, lower, upper, b=None, k_max=math.inf, fell_back=False):
+    expected = lp_k(J, rdot, lower, upper, b, k_max)
+    sols, (k, status, fb) = all_routes(J, rdot, lower, upper, b, k_max)
+    assert fb is fell_back
+    assert_same_k(k, expected)
+    for name, sol in sols.items():
+        assert_same_k(sol.k, expected)
+        assert sol.status == status, (name, sol.status, status)
+    assert sols["closed-form"].fell_back is fell_back
+    return expected, sols
 
 
 def _random_qp(robot, rng, scale=0.05):
@@ -29,8 +96,8 @@ def test_two_methods_agree_and_w_star_is_feasible(name):
     for _ in range(40):
         qp = _random_qp(robot, rng)
         check = check_reference(qp, rtol=1e-9)
-        assert check.agree, (check.daqp, check.highs)
-        for sol in (check.daqp, check.highs):
+        assert check.agree, (check.first, check.second)
+        for sol in (check.first, check.second):
             assert sol.status == "optimal"
             bound, eq = qp.residuals(sol.w)
             assert bound <= 1e-9 and eq <= 1e-9
@@ -60,7 +127,7 @@ def test_k_max_caps_k():
 def test_unbounded_and_infeasible_are_reported():
     J = load_robot("paper-arm").jacobian(load_robot("paper-arm").q0)
     lim = np.full(7, 0.3)
-    for method in ("daqp", "highs"):
+    for method in ROUTES:
         sol = solve_reference(KinematicQP(J, np.zeros(3), -lim, lim), method)
         assert sol.status == "unbounded" and math.isinf(sol.k)
         # limits that exclude θ̇ = 0 while b = 0 and the path needs k ≥ 0: infeasible
@@ -92,3 +159,264 @@ def test_bad_input_names_the_argument(kwargs, match):
     }
     with pytest.raises(ToknetError, match=match):
         optimal_k(**args)
+
+
+# --- the closed form, DAQP and HiGHS against the independent LP -----------------------------
+
+PAPER = load_robot("paper-arm")
+Q0_J = PAPER.jacobian(PAPER.q0)
+LIM = np.full(7, 0.3)
+V = np.array([0.0, 0.05, 0.0])  # the circle's start direction [m/s]
+
+
+def test_box_zonotope_by_hand_with_zero_and_parallel_columns():
+    """J = [e₁, 2e₂, e₃, 0, 2e₁]: Z is the box x ∈ [lo₁ + 2lo₅, hi₁ + 2hi₅], y ∈ 2[lo₂, hi₂],
+    z ∈ [lo₃, hi₃]; each axis bounds k to an interval, k* is the top of their intersection."""
+    J = np.array([[1.0, 0, 0, 0, 2], [0, 2, 0, 0, 0], [0, 0, 1, 0, 0]])
+    lower = np.array([-0.1, -0.3, 0.1, -1.0, -0.2])
+    upper = np.array([0.2, 0.4, 0.5, 1.0, 0.1])
+    L, U = np.array([-0.5, -0.6, 0.1]), np.array([0.4, 0.8, 0.5])
+    rdot = np.array([0.1, -0.2, 0.1])
+
+    def by_hand(b):
+        ends = np.sort(np.stack([(L - b) / rdot, (U - b) / rdot]), axis=0)
+        bottom, top = max(0.0, ends[0].max()), ends[1].min()
+        return top if bottom <= top else math.nan
+
+    b = np.array([0.05, 0.1, 0.25])
+    assert by_hand(b) == pytest.approx(2.5)  # z binds: (0.5 − 0.25)/0.1
+    _, sols = assert_routes_match_lp(J, rdot, lower, upper, b)
+    assert_same_k(sols["closed-form"].k, by_hand(b), rel=1e-12)
+    # b puts z below its range at k = 0 (−0.1 < 0.1), yet k ∈ [2, 3] is feasible
+    b_low = np.array([0.0, 0.0, -0.1])
+    assert by_hand(b_low) == pytest.approx(3.0)  # y binds: −0.6/−0.2
+    assert math.isnan(lp_k(J, rdot, lower, upper, b_low, k_max=1.5))
+    _, sols = assert_routes_match_lp(J, rdot, lower, upper, b_low)
+    assert_same_k(sols["closed-form"].k, by_hand(b_low), rel=1e-12)
+    assert_routes_match_lp(J, rdot, lower, upper, b_low, k_max=1.5)
+    # ... and beyond the box at every k: infeasible
+    b_out = np.array([0.0, 0.0, -0.5])
+    assert math.isnan(by_hand(b_out))
+    _, sols = assert_routes_match_lp(J, rdot, lower, upper, b_out)
+    assert sols["closed-form"].status == "infeasible"
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_feedback_b_along_the_path_shifts_k_by_hand(sign):
+    """With b = ∓αṙ_d the LP's k* moves by ±α: k*(b = −αṙ_d) = k*(0) + α, and with b = +αṙ_d
+    the symmetric Z gives k*(0) − α, infeasible once α > k*(0)."""
+    k0 = lp_k(Q0_J, V, -LIM, LIM)
+    for alpha in (0.1 * k0, 0.5 * k0, 2.0 * k0):
+        b = -sign * alpha * V
+        expected = k0 + sign * alpha if sign > 0 or alpha <= k0 else math.nan
+        got, _ = assert_routes_match_lp(Q0_J, V, -LIM, LIM, b)
+        assert_same_k(got, expected, rel=1e-9)
+    # b = +2k*(0)ṙ_d puts b outside Z and no k ≥ 0 brings it back
+    assert math.isnan(optimal_k(Q0_J, V, -LIM, LIM, 2.0 * k0 * V))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_b_nonzero_both_signs_against_lp(seed):
+    rng = np.random.default_rng(seed)
+    q = PAPER.random_configuration(rng)
+    J = PAPER.jacobian(q)
+    b = rng.normal(size=3) * 0.03
+    k_plus, _ = assert_routes_match_lp(J, V, -LIM, LIM, b)
+    k_minus, _ = assert_routes_match_lp(J, V, -LIM, LIM, -b)
+    if math.isfinite(k_plus) and math.isfinite(k_minus):
+        assert k_plus != pytest.approx(k_minus, rel=1e-6)  # the sign of b matters here
+
+
+def test_asymmetric_limits_and_limits_excluding_zero():
+    lower, upper = np.linspace(-0.5, -0.1, 7), np.linspace(0.2, 0.6, 7)
+    assert_routes_match_lp(Q0_J, V, lower, upper)
+    assert_routes_match_lp(Q0_J, V, lower, upper, np.array([0.01, -0.02, 0.005]))
+    # θ̇ ∈ [0.1, 0.3] excludes θ̇ = 0; a direction reachable from J·0.2 is feasible only for
+    # k in an interval away from 0, and the routes must find its top
+    mid = Q0_J @ np.full(7, 0.2)
+    k_mid, _ = assert_routes_match_lp(Q0_J, mid, np.full(7, 0.1), np.full(7, 0.3))
+    assert k_mid > 1.0  # k = 1 is feasible (θ̇ = 0.2), the optimum is beyond
+    assert math.isnan(lp_k(Q0_J, -mid, np.full(7, 0.1), np.full(7, 0.3)))
+    assert_routes_match_lp(Q0_J, -mid, np.full(7, 0.1), np.full(7, 0.3))
+
+
+def test_finite_k_max_binding_and_not():
+    k0 = lp_k(Q0_J, V, -LIM, LIM)
+    got, _ = assert_routes_match_lp(Q0_J, V, -LIM, LIM, k_max=0.5 * k0)
+    assert got == pytest.approx(0.5 * k0, rel=1e-12)
+    got, _ = assert_routes_match_lp(Q0_J, V, -LIM, LIM, k_max=2.0 * k0)
+    assert got == pytest.approx(k0, rel=1e-9)
+    b = np.array([0.01, -0.01, 0.02])
+    assert_routes_match_lp(Q0_J, V, -LIM, LIM, b, k_max=0.3 * k0)
+
+
+def test_rho_does_not_change_k_star_and_the_regularized_qp_loses():
+    """k* is the LP's optimum whatever ρ: the reference against which a regularized solver's
+    loss is measured. The regularized QP (5) + (ρ/2)‖w‖², solved independently in cvxpy, has
+    k_ρ ≤ k*: equal for small ρ (an LP's regularization is exact below a threshold), smaller
+    and decreasing in ρ beyond it."""
+    b = np.array([0.004, -0.003, 0.002])
+    expected = lp_k(Q0_J, V, -LIM, LIM, b)
+    n = Q0_J.shape[1]
+    U = np.hstack([Q0_J, -V[:, None]])
+    k_rho = []
+    for rho in (1e-3, 0.3, 1.0, 3.0):
+        qp = KinematicQP(Q0_J, V, -LIM, LIM, b, rho=rho)
+        for method in ROUTES:
+            assert_same_k(solve_reference(qp, method).k, expected)
+        assert_same_k(check_reference(qp).first.k, expected)
+        w = cp.Variable(n + 1)
+        objective = 0.5 * cp.sum_squares(U @ w) - w[n] + 0.5 * rho * cp.sum_squares(w)
+        cons = [U @ w == b, w[:n] >= -LIM, w[:n] <= LIM, w[n] >= 0]
+        cp.Problem(cp.Minimize(objective), cons).solve(solver=cp.CLARABEL)
+        k_rho.append(float(w.value[n]))
+    assert k_rho[0] == pytest.approx(expected, rel=1e-6)
+    assert expected > k_rho[1] > k_rho[2] > k_rho[3] > 0
+    assert k_rho[2] < 0.5 * expected  # ρ = 1 costs most of k
+
+
+def test_m6_falls_back_and_matches_lp():
+    rng = np.random.default_rng(6)
+    for _ in range(5):
+        J6 = PAPER.jacobian(PAPER.random_configuration(rng), orientation=True)
+        rdot6 = np.concatenate([V, np.zeros(3)])  # desired angular velocity 0
+        assert J6.shape == (6, 7)
+        assert_routes_match_lp(J6, rdot6, -LIM, LIM, fell_back=True)
+        b6 = np.concatenate([rng.normal(size=3) * 0.01, np.zeros(3)])
+        assert_routes_match_lp(J6, rdot6, -LIM, LIM, b6, fell_back=True)
+
+
+def test_degenerate_columns_are_exact():
+    """A zero column and two parallel columns: the closed form skips those pairs and stays
+    exact (no fallback), with b = 0 and b ≠ 0."""
+    J = Q0_J.copy()
+    J[:, 2] = 0.0
+    assert_routes_match_lp(J, V, -LIM, LIM)
+    J[:, 4] = -1.5 * J[:, 1]
+    assert_routes_match_lp(J, V, -LIM, LIM)
+    assert_routes_match_lp(J, V, -LIM, LIM, np.array([0.01, 0.0, -0.01]))
+    # a joint with θ̇⁻ = θ̇⁺ is a zero generator that shifts the centre only
+    lower, upper = -LIM.copy(), LIM.copy()
+    lower[3] = upper[3] = 0.1
+    assert_routes_match_lp(Q0_J, V, lower, upper)
+
+
+def test_rank_deficient_j_falls_back():
+    """Rank 2 (a planar Z) and rank 1 (a segment): not full-dimensional, DAQP decides."""
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(3, 2))
+    J2 = A @ rng.normal(size=(2, 7)) * 0.3
+    in_plane = A @ np.array([0.04, -0.02])
+    assert_routes_match_lp(J2, in_plane, -LIM, LIM, fell_back=True)
+    assert_routes_match_lp(J2, in_plane, -LIM, LIM, A @ [0.01, 0.01], fell_back=True)
+    off_plane = in_plane + 0.01 * np.cross(A[:, 0], A[:, 1])
+    assert_routes_match_lp(J2, off_plane, -LIM, LIM, fell_back=True)
+    planar = Q0_J.copy()
+    planar[2] = 0.0  # a robot whose Z lies in z = 0
+    assert_routes_match_lp(planar, V, -LIM, LIM, fell_back=True)
+    J1 = np.outer([0.2, -0.1, 0.3], rng.normal(size=7))
+    assert_routes_match_lp(J1, J1[:, 0] * 0.1, -LIM, LIM, fell_back=True)
+
+
+def test_nearly_flat_z_falls_back_below_flat_tol():
+    """A Z of relative thickness ~4e-13 is flatter than FLAT_TOL: the closed form falls back.
+    At ~4e-8 and ~4e-6 it is exact and agrees with the LP (DAQP itself fails at 4e-8)."""
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(3, 2))
+    normal = np.cross(A[:, 0], A[:, 1])
+    base = A @ rng.normal(size=(2, 7)) * 0.3
+    rdot = A @ np.array([0.04, -0.02])
+    tilt = np.random.default_rng(5).normal(size=7)
+    assert 4e-13 < FLAT_TOL < 4e-8
+    assert_routes_match_lp(base + 1e-12 * np.outer(normal, tilt), rdot, -LIM, LIM,
+                           fell_back=True)
+    assert_routes_match_lp(base + 1e-5 * np.outer(normal, tilt), rdot, -LIM, LIM)
+    J = base + 1e-7 * np.outer(normal, tilt)
+    k, status, fell_back = fast_optimal_k(J, rdot, -LIM, LIM)
+    assert not fell_back and status == "optimal"
+    assert_same_k(k, lp_k(J, rdot, -LIM, LIM))
+
+
+def test_rdot_zero():
+    """ṙ_d = 0: unbounded if b ∈ Z, k_max when capped, infeasible if b ∉ Z; closed form exact."""
+    zero = np.zeros(3)
+    assert_routes_match_lp(Q0_J, zero, -LIM, LIM)
+    assert math.isinf(optimal_k(Q0_J, zero, -LIM, LIM))
+    got, _ = assert_routes_match_lp(Q0_J, zero, -LIM, LIM, k_max=3.0)
+    assert got == 3.0
+    inside = Q0_J @ np.full(7, 0.1)
+    assert_routes_match_lp(Q0_J, zero, -LIM, LIM, inside)
+    assert_routes_match_lp(Q0_J, zero, -LIM, LIM, inside, k_max=3.0)
+    outside = Q0_J @ np.full(7, 1.0)
+    got, _ = assert_routes_match_lp(Q0_J, zero, -LIM, LIM, outside)
+    assert math.isnan(got)
+
+
+@pytest.mark.parametrize("name", ["paper-arm", "panda", "ur5"])
+def test_random_robot_states_three_routes_agree_with_lp(name):
+    """200 random states per robot (600 in all): random configurations, ṙ_d directions, b of
+    feedback size, asymmetric limits and k_max in a third of them."""
+    robot = load_robot(name)
+    rng = np.random.default_rng(11)
+    vmax = robot.velocity_limit
+    fallbacks = optimal = 0
+    for i in range(200):
+        J = robot.jacobian(robot.random_configuration(rng))
+        d = rng.normal(size=3)
+        rdot = rng.uniform(0.02, 0.2) * d / np.linalg.norm(d)
+        b = rng.normal(size=3) * 0.01 if i % 2 else np.zeros(3)
+        lower, upper = -vmax, vmax
+        if i % 3 == 1:
+            lower, upper = -vmax * rng.uniform(0.2, 1.0, vmax.size), vmax * rng.uniform(
+                0.2, 1.0, vmax.size)
+        k_max = rng.uniform(0.1, 3.0) if i % 3 == 2 else math.inf
+        expected = lp_k(J, rdot, lower, upper, b, k_max)
+        k, status, fb = fast_optimal_k(J, rdot, lower, upper, b, k_max)
+        fallbacks += fb
+        optimal += status == "optimal"
+        assert_same_k(k, expected)
+        assert_same_k(optimal_k(J, rdot, lower, upper, b, k_max, method="daqp"), expected)
+    assert fallbacks <= 2  # random configurations are almost never singular
+    assert optimal >= 150
+
+
+# --- the cross-check compares k* -------------------------------------------------------------
+
+
+def test_compare_solutions_counts_a_k_disagreement():
+    qp = KinematicQP(Q0_J, V, -LIM, LIM)
+    perturbed = KinematicQP(Q0_J, V * (1 + 1e-6), -LIM, LIM)  # k* smaller by 1e-6 relative
+    a, b = solve_reference(qp, "daqp"), solve_reference(perturbed, "highs")
+    assert a.status == b.status == "optimal"
+    rel, agree = compare_solutions(a, b, rtol=1e-9)
+    assert not agree
+    assert rel == pytest.approx(1e-6, rel=1e-3)
+    assert compare_solutions(a, b, rtol=1e-5)[1]
+    same, ok = compare_solutions(a, solve_reference(qp, "highs"))
+    assert ok and same <= 1e-9
+    # two hand-made solutions: equal statuses, different k
+    s1 = ReferenceSolution(0.5, None, "optimal", "daqp", "", 0.0)
+    s2 = ReferenceSolution(0.6, None, "optimal", "highs", "", 0.0)
+    assert compare_solutions(s1, s2) == (pytest.approx(0.1 / 0.6), False)
+    s3 = ReferenceSolution(math.nan, None, "infeasible", "highs", "", 0.0)
+    assert compare_solutions(s1, s3) == (math.inf, False)
+    assert compare_solutions(s3, s3) == (0.0, True)
+
+
+@pytest.mark.parametrize("methods", [("daqp", "highs"), ("closed-form", "highs"),
+                                     ("closed-form", "daqp")])
+def test_check_reference_with_each_pair(methods):
+    b = np.array([0.01, -0.02, 0.0])
+    check = check_reference(KinematicQP(Q0_J, V, -LIM, LIM, b), methods=methods)
+    assert check.agree and check.rel_diff <= 1e-9
+    assert (check.first.method, check.second.method) == methods
+    assert_same_k(check.first.k, lp_k(Q0_J, V, -LIM, LIM, b))
+    with pytest.raises(ToknetError, match="two different methods"):
+        check_reference(KinematicQP(Q0_J, V, -LIM, LIM), methods=("highs", "highs"))
+
+
+def test_kstar_perf_figures():
+    figures = kstar_perf(steps=50)
+    assert set(figures) == {"kstar_us_median", "kstar_daqp_circle_us_median", "kstar_fallbacks"}
+    assert 0 < figures["kstar_us_median"] < figures["kstar_daqp_circle_us_median"]
+    assert figures["kstar_fallbacks"] == 0
