@@ -415,6 +415,23 @@ def test_check_reference_with_each_pair(methods):
         check_reference(KinematicQP(Q0_J, V, -LIM, LIM), methods=("highs", "highs"))
 
 
+def test_check_reference_counts_a_real_k_disagreement():
+    """On a Z of relative thickness ~4e-8 the closed form and HiGHS (feasibility tolerance
+    1e-10) both report optimal but their k* differ by ~1e-10: a check at rtol = 1e-12 must count
+    that as a disagreement; one comparing statuses only would not."""
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(3, 2))
+    J = A @ rng.normal(size=(2, 7)) * 0.3
+    J += 1e-7 * np.outer(np.cross(A[:, 0], A[:, 1]), np.random.default_rng(5).normal(size=7))
+    qp = KinematicQP(J, A @ np.array([0.04, -0.02]), -LIM, LIM)
+    check = check_reference(qp, rtol=1e-12, methods=("closed-form", "highs"))
+    assert check.first.status == check.second.status == "optimal"
+    assert not check.first.fell_back
+    assert 1e-12 < check.rel_diff < 1e-8
+    assert not check.agree
+    assert check_reference(qp, rtol=1e-8, methods=("closed-form", "highs")).agree
+
+
 def test_kstar_perf_figures():
     figures = kstar_perf(steps=50)
     assert set(figures) == {"kstar_us_median", "kstar_daqp_circle_us_median", "kstar_fallbacks"}
