@@ -316,6 +316,14 @@ def test_rank_deficient_j_falls_back():
     assert_routes_match_lp(planar, V, -LIM, LIM, fell_back=True)
     J1 = np.outer([0.2, -0.1, 0.3], rng.normal(size=7))
     assert_routes_match_lp(J1, J1[:, 0] * 0.1, -LIM, LIM, fell_back=True)
+    # a full-rank J whose only out-of-plane joints are locked (θ̇⁻ = θ̇⁺): Z is planar too
+    J3 = np.hstack([J2[:, :5], rng.normal(size=(3, 2)) * 0.3])
+    lower, upper = -LIM.copy(), LIM.copy()
+    lower[5:] = upper[5:] = [0.05, -0.1]
+    shift = J3[:, 5:] @ [0.05, -0.1]
+    assert np.linalg.matrix_rank(J3) == 3
+    assert_routes_match_lp(J3, in_plane, lower, upper, shift, fell_back=True)
+    assert_routes_match_lp(J3, in_plane, lower, upper, shift + A @ [0.02, 0.0], fell_back=True)
 
 
 def test_nearly_flat_z_falls_back_below_flat_tol():
