@@ -28,9 +28,11 @@ def _median_us(fn, args_list) -> float:
 
 
 def reference_perf(count: int = 300) -> dict:
-    """Median time [µs] to build one QP of (5) and to compute k* by each exact method."""
+    """Median time [µs] to build one QP of (5) and to compute k* by each method: the closed
+    form the loop uses (``kstar_us_median``; ``kstar_fallbacks`` counts states where it fell back
+    to DAQP), DAQP and HiGHS."""
     from .formulation import KinematicQP
-    from .reference import solve_reference
+    from .reference import fast_optimal_k, solve_reference
     from .robots import load_robot
 
     robot = load_robot("paper-arm")
@@ -48,8 +50,12 @@ def reference_perf(count: int = 300) -> dict:
     qps = [KinematicQP(J, v, -lim, lim) for J, v in data]
     solve_reference(qps[0], "daqp")  # compile / warm caches
     solve_reference(qps[0], "highs")
+    fast = [(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max) for qp in qps]
+    fast_optimal_k(*fast[0])
     return {
         "qp_build_us_median": _median_us(build, data),
+        "kstar_us_median": _median_us(fast_optimal_k, fast),
+        "kstar_fallbacks": sum(bool(fast_optimal_k(*a)[2]) for a in fast),
         "kstar_daqp_us_median": _median_us(
             lambda qp: solve_reference(qp, "daqp"), [(q,) for q in qps]
         ),

@@ -444,31 +444,3 @@ def optimal_k(
     method, use :func:`solve_reference` on a :class:`KinematicQP`.
     """
     return solve_reference(KinematicQP(J, rdot_d, lower, upper, b, k_max), method).k
-
-
-def kstar_perf(steps: int = 1000) -> dict:
-    """Median time [µs] per k* call on ``steps`` states of the paper arm's circle
-    (:func:`toknet_bench.solvers.perf.circle_sequence`, limits ±0.3 rad/s): the closed form as
-    the control loop calls it (``kstar_us_median``), and the DAQP route through
-    :func:`solve_reference` (``kstar_daqp_circle_us_median``); ``kstar_fallbacks`` counts the
-    states where the closed form fell back to DAQP."""
-    from .solvers.perf import circle_sequence
-
-    seq = circle_sequence(steps)
-    args = [(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max) for qp in seq]
-    fast_optimal_k(*args[0])  # load the compiled kernel
-    solve_reference(seq[0], "daqp")
-
-    def median_us(fn, items) -> float:
-        times = []
-        for item in items:
-            t0 = time.perf_counter()
-            fn(*item)
-            times.append(time.perf_counter() - t0)
-        return float(np.median(times)) * 1e6
-
-    return {
-        "kstar_us_median": median_us(fast_optimal_k, args),
-        "kstar_daqp_circle_us_median": median_us(solve_reference, [(qp, "daqp") for qp in seq]),
-        "kstar_fallbacks": sum(fast_optimal_k(*a)[2] for a in args),
-    }
