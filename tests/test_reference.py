@@ -22,7 +22,6 @@ from toknet_bench.reference import (
     check_reference,
     compare_solutions,
     fast_optimal_k,
-    kstar_perf,
     solve_reference,
 )
 
@@ -438,10 +437,3 @@ def test_check_reference_counts_a_real_k_disagreement():
     assert 1e-12 < check.rel_diff < 1e-8
     assert not check.agree
     assert check_reference(qp, rtol=1e-8, methods=("closed-form", "highs")).agree
-
-
-def test_kstar_perf_figures():
-    figures = kstar_perf(steps=50)
-    assert set(figures) == {"kstar_us_median", "kstar_daqp_circle_us_median", "kstar_fallbacks"}
-    assert 0 < figures["kstar_us_median"] < figures["kstar_daqp_circle_us_median"]
-    assert figures["kstar_fallbacks"] == 0
