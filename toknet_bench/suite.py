@@ -1,8 +1,10 @@
 """Declarative benchmark suites (TOML in ``problems/``) expanded into runs.
 
-A suite names robots, paths, noise cases, seeds and solvers; its runs are their product.
-Every run is a :class:`RunConfig`, whose ``run_id`` is a hash of its whole configuration
-(stable across processes and machines). See ``README.md`` ("Suite files") for the format.
+A :class:`Suite` owns the whole configuration: the profile, the base rollout settings, the
+robots, paths and noise cases, the seeds and solvers. Its runs (``suite.runs``) are their
+product; every run is a :class:`RunConfig` that refers to those objects, and whose ``run_id``
+is a hash of its whole configuration (stable across processes and machines). See
+``README.md`` ("Suite files") and docs/design.md §7 for the format.
 """
 
 from __future__ import annotations
@@ -10,8 +12,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import tomllib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +25,7 @@ from .errors import ToknetError
 from .noise import HarmonicNoise, noise_preset
 from .paths import PATH_KINDS, make_path
 from .paths import Path as DesiredPath
+from .profiles import Profile, load_profile
 from .robots import Robot, load_robot, robot_names
 from .rollout import CHANNELS, NoiseSpec, RolloutSettings
 
@@ -63,10 +67,41 @@ _NOISE = {
 }
 _SNAP = {"rollout_instances", "random_instances", "solvers", "budget_eps"}
 
+#: A suite name is a file name: it names the default results folder ``reports/<name>``.
+SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")
+#: Most control periods in one run (t_max / control_dt): the trace buffers hold all of them.
+MAX_CONTROL_STEPS = 1_000_000
+#: Most integration steps per control period the networks, the state-noise lag and the
+#: actuation channel's sampling may need (docs/design.md §2: ``h ≤ 1/(40 f_max)``,
+#: ``h ≤ ε/20``); past it a run would take hours or not end.
+MAX_FINE_STEPS_PER_PERIOD = 10_000
+#: Most snapshot instances of one kind per instance set.
+MAX_SNAPSHOT_INSTANCES = 10_000
+
 
 def suite_names() -> list[str]:
     """Names of the bundled suites."""
     return sorted(p.stem for p in suites_dir().glob("*.toml"))
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot of the suite: a bundled robot's name and the suite's overrides.
+
+    Attributes:
+        name: bundled robot name (``toknet-bench list robots``).
+        q0: start configuration [rad] (None: the robot's nominal pose).
+        velocity_limit: symmetric joint velocity limit [rad/s] (None: the robot's own).
+        paths: names of the suite's paths this robot runs (None: all).
+    """
+
+    name: str
+    q0: tuple[float, ...] | None = None
+    velocity_limit: float | None = None
+    paths: tuple[str, ...] | None = None
+
+    def load(self) -> Robot:
+        return load_robot(self.name)
 
 
 @dataclass(frozen=True)
@@ -86,25 +121,25 @@ class PathSpec:
 
 @dataclass(frozen=True)
 class NoiseCase:
-    """A noise case: the noise, its channel, and the limits that go with it in the paper."""
+    """A noise case: the noise, its channel, and the limits that go with it in the paper.
+
+    Attributes:
+        name: label of the case.
+        channel: ``state`` | ``actuation`` | ``measurement`` (docs/design.md §3).
+        noise: the harmonic noise (units of its channel).
+        velocity_limit: symmetric joint limit [rad/s] of this case (None: the robot's).
+        t_max: allocated time [s] of this case (None: the suite's).
+        design_frequency_scale: the -nt compensators' design frequencies ÷ the actual ones.
+        solvers: only these of the suite's solvers run this case (None: all).
+    """
 
     name: str
-    channel: str
-    bias: float
-    amplitudes: tuple[float, ...]
-    frequencies: tuple[float, ...]
-    phases: tuple[float, ...]
-    weights: tuple[float, ...] | None = None
+    channel: str = "state"
+    noise: HarmonicNoise = field(default_factory=HarmonicNoise)
     velocity_limit: float | None = None
     t_max: float | None = None
     design_frequency_scale: float = 1.0
-    solvers: tuple[str, ...] | None = None  # only these of the suite's solvers (None = all)
-
-    @property
-    def noise(self) -> HarmonicNoise:
-        return HarmonicNoise(
-            self.bias, self.amplitudes, self.frequencies, self.phases, self.weights
-        )
+    solvers: tuple[str, ...] | None = None
 
     @property
     def spec(self) -> NoiseSpec:
@@ -113,68 +148,108 @@ class NoiseCase:
     @property
     def design_frequencies(self) -> tuple[float, ...] | None:
         """The -nt compensators' design frequencies [Hz]: the actual ones × the scale."""
-        freqs = tuple(f * self.design_frequency_scale for f in self.frequencies)
+        freqs = tuple(f * self.design_frequency_scale for f in self.noise.frequencies)
         return freqs or None
+
+    def canonical(self) -> dict[str, Any]:
+        """The case as the flat dict its runs' ``run_id`` hashes (field order irrelevant)."""
+        n = self.noise
+        return {
+            "name": self.name,
+            "channel": self.channel,
+            "bias": n.bias,
+            "amplitudes": n.amplitudes,
+            "frequencies": n.frequencies,
+            "phases": n.phases,
+            "weights": n.weights,
+            "velocity_limit": self.velocity_limit,
+            "t_max": self.t_max,
+            "design_frequency_scale": self.design_frequency_scale,
+            "solvers": self.solvers,
+        }
 
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything that defines one closed-loop run; ``run_id`` hashes all of it."""
+    """One closed-loop run: references to the suite's objects, a seed and a solver.
+
+    Attributes:
+        suite: the suite's name.
+        robot, path, noise: the suite's robot, path and noise case.
+        seed: seeds the controller's initial state and the start jitter.
+        solver: solver name.
+        settings: the suite's rollout settings with the noise case's ``t_max`` applied.
+        profile: the solver settings profile.
+        failure_policy: ``hold`` | ``stop`` (QP solvers' failed steps).
+        q0_jitter: std [rad] of the seeded start perturbation.
+    """
 
     suite: str
-    robot: str
+    robot: RobotSpec
     path: PathSpec
     noise: NoiseCase
     seed: int
     solver: str
-    profile: str
-    epsilon: float
-    control_dt: float
-    t_max: float
-    k_max: float = math.inf
-    rho: float = 0.0
-    feedback_gain: float = 0.0
-    orientation: bool = False
-    q0: tuple[float, ...] | None = None
-    velocity_limit: float | tuple[float, ...] | None = None
+    settings: RolloutSettings
+    profile: Profile
     failure_policy: str = "hold"
     q0_jitter: float = 0.0
 
     @property
+    def velocity_limit(self) -> float | None:
+        """The run's symmetric joint limit [rad/s]: the noise case's, else the robot spec's
+        (None: the robot's own per-joint limits)."""
+        nv = self.noise.velocity_limit
+        return nv if nv is not None else self.robot.velocity_limit
+
+    def canonical(self) -> dict[str, Any]:
+        """The configuration ``run_id`` hashes (the flat layout of every earlier version, so
+        that ids of unchanged suites stay the same)."""
+        st = self.settings
+        return {
+            "suite": self.suite,
+            "robot": self.robot.name,
+            "path": asdict(self.path),
+            "noise": self.noise.canonical(),
+            "seed": self.seed,
+            "solver": self.solver,
+            "profile": self.profile.name,
+            "epsilon": st.epsilon,
+            "control_dt": st.control_dt,
+            "t_max": st.t_max,
+            "k_max": st.k_max,
+            "rho": st.rho,
+            "feedback_gain": st.feedback_gain,
+            "orientation": st.orientation,
+            "q0": self.robot.q0,
+            "velocity_limit": self.velocity_limit,
+            "failure_policy": self.failure_policy,
+            "q0_jitter": self.q0_jitter,
+        }
+
+    @property
     def run_id(self) -> str:
         """12 hex digits of the SHA-256 of the canonical JSON of the configuration."""
-        blob = json.dumps(asdict(self), sort_keys=True, default=str)
+        blob = json.dumps(self.canonical(), sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
     @property
     def keys(self) -> dict[str, Any]:
-        """The run keys of ``runs.csv`` (DESIGN §7)."""
+        """The run keys of ``runs.csv`` (docs/design.md §7)."""
         return {
             "run_id": self.run_id,
             "suite": self.suite,
-            "robot": self.robot,
+            "robot": self.robot.name,
             "path": self.path.name,
             "noise": self.noise.name,
             "channel": self.noise.channel,
             "seed": self.seed,
             "solver": self.solver,
-            "profile": self.profile,
+            "profile": self.profile.name,
         }
 
-    @property
-    def settings(self) -> RolloutSettings:
-        return RolloutSettings(
-            control_dt=self.control_dt,
-            t_max=self.t_max,
-            epsilon=self.epsilon,
-            k_max=self.k_max,
-            rho=self.rho,
-            feedback_gain=self.feedback_gain,
-            orientation=self.orientation,
-        )
-
     def limits(self, robot: Robot) -> np.ndarray:
-        """The symmetric joint velocity limits of this run [rad/s]."""
+        """The symmetric joint velocity limits of this run [rad/s], per joint."""
         v = robot.velocity_limit if self.velocity_limit is None else self.velocity_limit
         return np.broadcast_to(np.asarray(v, dtype=float), (robot.nq,)).copy()
 
@@ -182,7 +257,8 @@ class RunConfig:
         """The start configuration [rad]: the robot's (or the suite's) nominal pose, perturbed
         by a normal jitter of std ``q0_jitter`` seeded by the run's seed, within the position
         limits. Whether the path can start from it is checked when the run starts."""
-        q = robot.q0.copy() if self.q0 is None else np.asarray(self.q0, dtype=float)
+        q0 = self.robot.q0
+        q = robot.q0.copy() if q0 is None else np.asarray(q0, dtype=float)
         if self.q0_jitter > 0:
             rng = np.random.default_rng([self.seed, 0x5EED])
             q = q + rng.normal(0.0, self.q0_jitter, q.shape)
@@ -199,21 +275,85 @@ class SnapshotSpec:
     solvers: tuple[str, ...] = ()
     budget_eps: float = 5e4
 
+    @property
+    def enabled(self) -> bool:
+        """True when the suite has snapshot tasks."""
+        return bool(self.solvers and (self.rollout_instances or self.random_instances))
+
 
 @dataclass(frozen=True)
 class Suite:
-    """A parsed, validated suite."""
+    """A parsed, validated suite: the whole configuration; ``runs`` is its expanded product
+    (robots × their paths × noise cases × seeds × solvers, in file order)."""
 
     name: str
-    description: str
-    source: str
-    runs: tuple[RunConfig, ...]
+    profile: Profile
+    settings: RolloutSettings
+    robots: tuple[RobotSpec, ...]
+    paths: tuple[PathSpec, ...]
+    noise: tuple[NoiseCase, ...]
+    seeds: tuple[int, ...] = (0,)
+    solvers: tuple[str, ...] = ("exact",)
+    failure_policy: str = "hold"
+    q0_jitter: float = 0.0
     snapshots: SnapshotSpec = field(default_factory=SnapshotSpec)
+    description: str = ""
+    source: str = "<suite>"
     digest: str = ""
+    runs: tuple[RunConfig, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "runs", tuple(self._expand()))
+
+    def _expand(self):
+        for robot in self.robots:
+            for path in self.paths:
+                if robot.paths is not None and path.name not in robot.paths:
+                    continue
+                for noise in self.noise:
+                    settings = self.settings
+                    if noise.t_max is not None:
+                        settings = replace(settings, t_max=noise.t_max)
+                    for seed in self.seeds:
+                        for solver in self.solvers:
+                            if noise.solvers is not None and solver not in noise.solvers:
+                                continue
+                            yield RunConfig(
+                                self.name, robot, path, noise, seed, solver, settings,
+                                self.profile, self.failure_policy, self.q0_jitter,
+                            )
 
     @property
-    def solvers(self) -> list[str]:
-        return list(dict.fromkeys(r.solver for r in self.runs))
+    def epsilon(self) -> float:
+        """ε [s] of the networks and of the state-noise lag (suite-wide)."""
+        return self.settings.epsilon
+
+    def describe(self) -> dict[str, Any]:
+        """What the results folder's ``meta.json`` records of this suite (docs/design.md §7):
+        digest, description, source, the profile as it ran, and the file order of robots,
+        paths, noise cases and solvers."""
+        p = self.profile
+        return {
+            "digest": self.digest,
+            "description": self.description,
+            "source": self.source,
+            "profile": {
+                "name": p.name,
+                "tolerance": p.tolerance,
+                "time_limit_s": p.time_limit_s,
+                "description": p.description,
+                "solvers": {k: dict(v) for k, v in p.solvers.items()},
+            },
+            "order": {
+                "robots": list(dict.fromkeys(r.name for r in self.robots)),
+                "paths": [x.name for x in self.paths],
+                "noise": [x.name for x in self.noise],
+                "solvers": list(self.solvers),
+            },
+        }
+
+
+# -- parsing -----------------------------------------------------------------------------------
 
 
 class _Ctx:
@@ -255,6 +395,12 @@ class _Ctx:
             raise self.fail(where, f"must be >= 0, got {value!r}")
         return v
 
+    def count(self, where: str, value: Any, most: int) -> int:
+        """An integer in [0, most]."""
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= most:
+            raise self.fail(where, f"must be an integer from 0 to {most}, got {value!r}")
+        return value
+
     def numbers(self, where: str, value: Any) -> tuple[float, ...]:
         if not isinstance(value, list):
             raise self.fail(where, f"must be a list of numbers, got {value!r}")
@@ -264,6 +410,65 @@ class _Ctx:
         if not isinstance(value, str) or not value:
             raise self.fail(where, f"must be a non-empty string, got {value!r}")
         return value
+
+    def strings(self, where: str, value: Any, what: str) -> tuple[str, ...]:
+        """A list of distinct non-empty strings."""
+        if not isinstance(value, list):
+            raise self.fail(where, f"must be a list of {what}, got {value!r}")
+        out = tuple(self.string(f"{where}[{i}]", v) for i, v in enumerate(value))
+        dup = next((x for i, x in enumerate(out) if x in out[:i]), None)
+        if dup is not None:
+            raise self.fail(where, f"{dup!r} is listed twice")
+        return out
+
+    def tables(self, key: str, value: Any, what: str) -> list:
+        if not isinstance(value, list) or not value:
+            raise self.fail(key, f"must be a non-empty {what}")
+        return value
+
+
+def _parse_name(ctx: _Ctx, t: dict) -> str:
+    name = ctx.string("name", t.get("name", Path(ctx.source).stem))
+    if not SAFE_NAME.fullmatch(name):
+        raise ctx.fail(
+            "name",
+            f"{name!r} is not a safe file name (it names the results folder): use letters, "
+            "digits, '.', '_' and '-', not starting with '.' or '-'",
+        )
+    return name
+
+
+def _parse_robot(ctx: _Ctx, where: str, entry: Any) -> RobotSpec:
+    e = ctx.check_keys(where, {"name": entry} if isinstance(entry, str) else entry, _ROBOT)
+    name = ctx.string(f"{where}.name", e.get("name"))
+    if name not in robot_names():
+        raise ctx.fail(
+            f"{where}.name", f"unknown robot {name!r} (known: {', '.join(robot_names())})"
+        )
+    q0 = ctx.numbers(f"{where}.q0", e["q0"]) if "q0" in e else None
+    if q0 is not None and len(q0) != load_robot(name).nq:
+        raise ctx.fail(f"{where}.q0", f"must have {load_robot(name).nq} entries for {name}")
+    vl = (
+        ctx.number(f"{where}.velocity_limit", e["velocity_limit"], positive=True)
+        if "velocity_limit" in e
+        else None
+    )
+    only = ctx.strings(f"{where}.paths", e["paths"], "path names") if "paths" in e else None
+    return RobotSpec(name, q0, vl, only)
+
+
+def _parse_robots(ctx: _Ctx, raw: Any, paths: tuple[PathSpec, ...]) -> tuple[RobotSpec, ...]:
+    if not isinstance(raw, list) or not raw:
+        raise ctx.fail("robots", "must be a non-empty list of robot names or tables")
+    robots = tuple(_parse_robot(ctx, f"robots[{i}]", e) for i, e in enumerate(raw))
+    names = {p.name for p in paths}
+    for i, robot in enumerate(robots):
+        unknown = [p for p in robot.paths or () if p not in names]
+        if unknown:
+            raise ctx.fail(f"robots[{i}].paths", f"{robot.name}: unknown path {unknown[0]!r}")
+        if robot in robots[:i]:
+            raise ctx.fail(f"robots[{i}]", f"same as an earlier entry ({robot.name})")
+    return robots
 
 
 def _parse_path(ctx: _Ctx, where: str, table: Any) -> PathSpec:
@@ -279,6 +484,8 @@ def _parse_path(ctx: _Ctx, where: str, table: Any) -> PathSpec:
     plane = t.get("plane", "xy")
     if isinstance(plane, list):
         plane = tuple(ctx.numbers(f"{where}.plane[{i}]", v) for i, v in enumerate(plane))
+    elif not isinstance(plane, str):
+        raise ctx.fail(f"{where}.plane", f"must be two axes like \"xy\" or [[..], [..]], got {plane!r}")
     waypoints = t.get("waypoints")
     if waypoints is not None:
         if not isinstance(waypoints, list):
@@ -286,6 +493,8 @@ def _parse_path(ctx: _Ctx, where: str, table: Any) -> PathSpec:
         waypoints = tuple(
             ctx.numbers(f"{where}.waypoints[{i}]", v) for i, v in enumerate(waypoints)
         )
+    elif kind == "polyline":
+        raise ctx.fail(where, "missing key 'waypoints' (a polyline's [x, y, z] offsets [m])")
     if kind != "polyline" and "size" not in t:
         raise ctx.fail(where, "missing key 'size' (radius or side [m])")
     spec = PathSpec(
@@ -298,64 +507,84 @@ def _parse_path(ctx: _Ctx, where: str, table: Any) -> PathSpec:
     )
     try:
         spec.build(np.zeros(3))
-    except ToknetError as exc:
-        raise ctx.fail(where, str(exc)) from None
+    except (ToknetError, ValueError) as exc:
+        raise ctx.fail(where, str(exc).splitlines()[0]) from None
     return spec
 
 
-def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
-    t = ctx.check_keys(where, table, _NOISE)
-    if "solvers" in t and not isinstance(t["solvers"], list):
-        raise ctx.fail(f"{where}.solvers", "must be a list of solver names")
-    if "name" not in t:
-        raise ctx.fail(where, "missing key 'name'")
-    name = ctx.string(f"{where}.name", t["name"])
+def _parse_paths(ctx: _Ctx, raw: Any) -> tuple[PathSpec, ...]:
+    raw = ctx.tables("paths", raw, "array of tables ([[paths]])")
+    return _unique(ctx, "paths", tuple(_parse_path(ctx, f"paths[{i}]", p) for i, p in enumerate(raw)))
+
+
+def _unique(ctx: _Ctx, key: str, items: tuple) -> tuple:
+    names = [x.name for x in items]
+    if len(set(names)) != len(names):
+        raise ctx.fail(key, f"names must be unique, got {names}")
+    return items
+
+
+def _parse_harmonic(ctx: _Ctx, where: str, t: dict) -> HarmonicNoise:
+    """The noise of a [[noise]] table: its preset, with the fields it gives replaced."""
     base = HarmonicNoise()
     if "preset" in t:
         try:
             base = noise_preset(ctx.string(f"{where}.preset", t["preset"]))
         except ToknetError as exc:
             raise ctx.fail(f"{where}.preset", str(exc)) from None
+    fields: dict[str, Any] = {}
+    for key in ("amplitudes", "frequencies", "phases", "weights"):
+        if key in t:
+            fields[key] = ctx.numbers(f"{where}.{key}", t[key])
+    if "bias" in t:
+        fields["bias"] = ctx.number(f"{where}.bias", t["bias"])
+    try:
+        return replace(base, **fields)
+    except ToknetError as exc:
+        raise ctx.fail(where, str(exc)) from None
+
+
+def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
+    t = ctx.check_keys(where, table, _NOISE)
+    if "name" not in t:
+        raise ctx.fail(where, "missing key 'name'")
+    name = ctx.string(f"{where}.name", t["name"])
     channel = t.get("channel", "state")
     if channel not in CHANNELS:
         raise ctx.fail(
             f"{where}.channel", f"unknown channel {channel!r} (known: {', '.join(CHANNELS)})"
         )
-    amps = (
-        ctx.numbers(f"{where}.amplitudes", t["amplitudes"])
-        if "amplitudes" in t
-        else base.amplitudes
-    )
-    freqs = (
-        ctx.numbers(f"{where}.frequencies", t["frequencies"])
-        if "frequencies" in t
-        else base.frequencies
-    )
-    phases = ctx.numbers(f"{where}.phases", t["phases"]) if "phases" in t else base.phases
-    weights = ctx.numbers(f"{where}.weights", t["weights"]) if "weights" in t else None
-    bias = ctx.number(f"{where}.bias", t["bias"]) if "bias" in t else base.bias
-    case = NoiseCase(
+
+    def optional(key: str) -> float | None:
+        return ctx.number(f"{where}.{key}", t[key], positive=True) if key in t else None
+
+    scale = t.get("design_frequency_scale", 1.0)
+    solvers = t.get("solvers")
+    return NoiseCase(
         name,
         channel,
-        bias,
-        amps,
-        freqs,
-        phases,
-        weights,
-        ctx.number(f"{where}.velocity_limit", t["velocity_limit"], positive=True)
-        if "velocity_limit" in t
-        else None,
-        ctx.number(f"{where}.t_max", t["t_max"], positive=True) if "t_max" in t else None,
-        ctx.number(
-            f"{where}.design_frequency_scale", t.get("design_frequency_scale", 1.0), positive=True
-        ),
-        tuple(ctx.string(f"{where}.solvers", x) for x in t["solvers"]) if "solvers" in t else None,
+        _parse_harmonic(ctx, where, t),
+        optional("velocity_limit"),
+        optional("t_max"),
+        ctx.number(f"{where}.design_frequency_scale", scale, positive=True),
+        None if solvers is None else ctx.strings(f"{where}.solvers", solvers, "solver names"),
     )
-    try:
-        case.noise  # noqa: B018 - validates lengths and values
-    except ToknetError as exc:
-        raise ctx.fail(where, str(exc)) from None
-    return case
+
+
+def _parse_noises(ctx: _Ctx, raw: Any) -> tuple[NoiseCase, ...]:
+    raw = ctx.tables("noise", raw, "array of tables ([[noise]])")
+    return _unique(ctx, "noise", tuple(_parse_noise(ctx, f"noise[{i}]", n) for i, n in enumerate(raw)))
+
+
+def _parse_seeds(ctx: _Ctx, raw: Any) -> tuple[int, ...]:
+    ok = isinstance(raw, list) and raw and all(
+        isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in raw
+    )
+    if not ok:
+        raise ctx.fail("seeds", f"must be a non-empty list of integers >= 0, got {raw!r}")
+    if len(set(raw)) != len(raw):
+        raise ctx.fail("seeds", f"each seed must be listed once, got {raw!r}")
+    return tuple(raw)
 
 
 def _known_solvers() -> list[str]:
@@ -364,187 +593,184 @@ def _known_solvers() -> list[str]:
     return controller_names()
 
 
-def parse_suite(
-    data: dict,
-    source: str = "<suite>",
-    *,
-    solvers: list[str] | None = None,
-    profile: str | None = None,
-) -> Suite:
-    """Validate a suite's parsed TOML and expand it into runs.
+def _check_solvers(ctx: _Ctx, where: str, names: tuple[str, ...], known: list[str]) -> None:
+    for s in names:
+        if s not in known:
+            raise ctx.fail(where, f"unknown solver {s!r}; known solvers: {', '.join(known)}")
+
+
+def _parse_solvers(ctx: _Ctx, raw: Any, noises: tuple[NoiseCase, ...]) -> tuple[str, ...]:
+    known = _known_solvers()
+    if raw == "all":
+        raw = known
+    if not isinstance(raw, list) or not raw:
+        raise ctx.fail("solvers", 'must be a non-empty list of solver names or "all"')
+    solvers = ctx.strings("solvers", raw, "solver names")
+    _check_solvers(ctx, "solvers", solvers, known)
+    for i, n in enumerate(noises):
+        where = f"noise[{i}].solvers"
+        _check_solvers(ctx, where, n.solvers or (), known)
+        other = [s for s in n.solvers or () if s not in solvers]
+        if other:
+            raise ctx.fail(where, f"{other[0]!r} is not one of the suite's solvers")
+    return solvers
+
+
+def _parse_profile(ctx: _Ctx, raw: Any) -> Profile:
+    try:
+        # TODO(lead): validate_profile — toknet_bench.solvers.validate_profile(profile) here
+        return load_profile(ctx.string("profile", raw))
+    except ToknetError as exc:
+        raise ctx.fail("profile", str(exc)) from None
+
+
+def _parse_settings(ctx: _Ctx, t: dict) -> RolloutSettings:
+    """The suite-wide rollout settings (docs/design.md §5)."""
+    orientation = t.get("orientation", False)
+    if not isinstance(orientation, bool):
+        raise ctx.fail("orientation", f"must be true or false, got {orientation!r}")
+    settings = RolloutSettings(
+        control_dt=ctx.number("control_dt", t.get("control_dt", 1e-3), positive=True),
+        t_max=ctx.number("t_max", t.get("t_max", 12.0), positive=True),
+        epsilon=ctx.number("epsilon", t.get("epsilon", 1e-4), positive=True),
+        k_max=ctx.number("k_max", t.get("k_max", math.inf), positive=True, allow_inf=True),
+        rho=ctx.number("rho", t.get("rho", 0.0), nonneg=True),
+        feedback_gain=ctx.number("feedback_gain", t.get("feedback_gain", 0.0), nonneg=True),
+        orientation=orientation,
+    )
+    if settings.control_dt > settings.t_max:
+        raise ctx.fail("control_dt", f"must not exceed t_max ({settings.t_max})")
+    fine = math.ceil(settings.control_dt * 20 / settings.epsilon - 1e-9)  # h ≤ ε/20
+    if fine > MAX_FINE_STEPS_PER_PERIOD:
+        raise ctx.fail(
+            "epsilon",
+            f"{settings.epsilon:g} s needs {fine} integration steps per {settings.control_dt:g} s "
+            f"control period (h <= epsilon/20); at most {MAX_FINE_STEPS_PER_PERIOD} allowed",
+        )
+    return settings
+
+
+def _parse_run_options(ctx: _Ctx, t: dict) -> tuple[str, float]:
+    """(failure_policy, q0_jitter [rad])."""
+    policy = t.get("failure_policy", "hold")
+    if policy not in ("hold", "stop"):
+        raise ctx.fail("failure_policy", f"must be \"hold\" or \"stop\", got {policy!r}")
+    return policy, ctx.number("q0_jitter", t.get("q0_jitter", 0.0), nonneg=True)
+
+
+def _check_steps(ctx: _Ctx, settings: RolloutSettings, noises: tuple[NoiseCase, ...]) -> None:
+    """Reject t_max and noise frequencies that need more steps than the caps allow."""
+    dt = settings.control_dt
+    for i, n in enumerate(noises):
+        t_max = settings.t_max if n.t_max is None else n.t_max
+        steps = math.ceil(t_max / dt - 1e-9)
+        if steps > MAX_CONTROL_STEPS:
+            key = "t_max" if n.t_max is None else f"noise[{i}].t_max"
+            raise ctx.fail(
+                key,
+                f"{t_max:g} s is {steps} control periods of {dt:g} s; at most "
+                f"{MAX_CONTROL_STEPS} allowed",
+            )
+        f = max(n.noise.max_frequency, *(n.design_frequencies or (0.0,)))
+        fine = math.ceil(dt * 40 * f - 1e-9)  # the networks' and the lag's h <= 1/(40 f_max)
+        if fine > MAX_FINE_STEPS_PER_PERIOD:
+            raise ctx.fail(
+                f"noise[{i}].frequencies",
+                f"{f:g} Hz needs {fine} integration steps per {dt:g} s control period "
+                f"(40 per noise period); at most {MAX_FINE_STEPS_PER_PERIOD} allowed "
+                f"(f <= {MAX_FINE_STEPS_PER_PERIOD / (40 * dt):g} Hz)",
+            )
+
+
+def _parse_snapshots(ctx: _Ctx, raw: Any, solvers: tuple[str, ...]) -> SnapshotSpec:
+    s = ctx.check_keys("snapshots", raw, _SNAP)
+    names = ctx.strings("snapshots.solvers", s["solvers"], "solver names") if "solvers" in s else solvers
+    _check_solvers(ctx, "snapshots.solvers", names, _known_solvers())
+    most = MAX_SNAPSHOT_INSTANCES
+    return SnapshotSpec(
+        ctx.count("snapshots.rollout_instances", s.get("rollout_instances", 0), most),
+        ctx.count("snapshots.random_instances", s.get("random_instances", 0), most),
+        names,
+        ctx.number("snapshots.budget_eps", s.get("budget_eps", 5e4), positive=True),
+    )
+
+
+def _check_runs(ctx: _Ctx, suite: Suite) -> None:
+    """Every (robot, path, noise case) can run: weights fit the channel, the path can start."""
+    if not suite.runs:
+        raise ctx.fail("noise", "no runs: no noise case's solvers are among the suite's")
+    seen: set[tuple] = set()
+    for cfg in suite.runs:
+        key = (cfg.robot, cfg.path, cfg.noise)
+        if key in seen:
+            continue
+        seen.add(key)
+        robot = cfg.robot.load()
+        weights = cfg.noise.noise.weights
+        size = robot.nq + 1 if cfg.noise.channel == "state" else robot.nq
+        if weights is not None and len(weights) != size:
+            i = suite.noise.index(cfg.noise)
+            raise ctx.fail(
+                f"noise[{i}].weights",
+                f"has {len(weights)} entries; the {cfg.noise.channel} channel of "
+                f"{robot.name} needs {size}" + (" ([θ̇; k])" if size > robot.nq else ""),
+            )
+        _check_feasible(ctx, robot, cfg)
+
+
+def _check_feasible(ctx: _Ctx, robot: Robot, cfg: RunConfig) -> None:
+    from .rollout import check_reachable
+
+    q0 = robot.q0 if cfg.robot.q0 is None else np.asarray(cfg.robot.q0)
+    limits = cfg.limits(robot)
+    try:
+        check_reachable(robot, cfg.path.build(robot.position(q0)), q0, -limits, limits)
+    except ToknetError as exc:
+        raise ctx.fail(f"path {cfg.path.name!r}", str(exc)) from None
+
+
+def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = None) -> Suite:
+    """Validate a suite's parsed TOML and build the :class:`Suite` (its runs expanded).
 
     Args:
         data: the parsed TOML.
         source: file name for error messages.
-        solvers: override the suite's solver list (the CLI's ``--solvers``).
         profile: override the suite's profile (the CLI's ``--profile``).
     """
     ctx = _Ctx(source)
     t = ctx.check_keys("top level", data, _TOP)
-    name = ctx.string("name", t.get("name", Path(source).stem))
-    description = str(t.get("description", ""))
-
-    # robots: names or tables {name, q0, velocity_limit}
-    robots_raw = t.get("robots", ["paper-arm"])
-    if not isinstance(robots_raw, list) or not robots_raw:
-        raise ctx.fail("robots", "must be a non-empty list of robot names or tables")
-    robots: list[tuple[str, tuple[float, ...] | None, float | None, list[str] | None]] = []
-    for i, entry in enumerate(robots_raw):
-        where = f"robots[{i}]"
-        entry = {"name": entry} if isinstance(entry, str) else entry
-        e = ctx.check_keys(where, entry, _ROBOT)
-        rname = ctx.string(f"{where}.name", e.get("name"))
-        if rname not in robot_names():
-            raise ctx.fail(
-                f"{where}.name", f"unknown robot {rname!r} (known: {', '.join(robot_names())})"
-            )
-        q0 = ctx.numbers(f"{where}.q0", e["q0"]) if "q0" in e else None
-        if q0 is not None and len(q0) != load_robot(rname).nq:
-            raise ctx.fail(f"{where}.q0", f"must have {load_robot(rname).nq} entries for {rname}")
-        vl = (
-            ctx.number(f"{where}.velocity_limit", e["velocity_limit"], positive=True)
-            if "velocity_limit" in e
-            else None
-        )
-        only = [ctx.string(f"{where}.paths", p) for p in e["paths"]] if "paths" in e else None
-        robots.append((rname, q0, vl, only))
-
-    paths_raw = t.get("paths")
-    if not isinstance(paths_raw, list) or not paths_raw:
-        raise ctx.fail("paths", "must be a non-empty array of tables ([[paths]])")
-    paths = [_parse_path(ctx, f"paths[{i}]", p) for i, p in enumerate(paths_raw)]
-    noise_raw = t.get("noise", [{"name": "none"}])
-    if not isinstance(noise_raw, list) or not noise_raw:
-        raise ctx.fail("noise", "must be a non-empty array of tables ([[noise]])")
-    noises = [_parse_noise(ctx, f"noise[{i}]", n) for i, n in enumerate(noise_raw)]
-    for kind, items in (("paths", paths), ("noise", noises)):
-        names = [x.name for x in items]
-        if len(set(names)) != len(names):
-            raise ctx.fail(kind, f"names must be unique, got {names}")
-    for rname, _, _, only in robots:
-        unknown = [p for p in only or () if p not in {x.name for x in paths}]
-        if unknown:
-            raise ctx.fail("robots", f"{rname}: unknown path {unknown[0]!r}")
-
-    seeds_raw = t.get("seeds", [0])
-    if (
-        not isinstance(seeds_raw, list)
-        or not seeds_raw
-        or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds_raw)
-    ):
-        raise ctx.fail("seeds", f"must be a non-empty list of integers, got {seeds_raw!r}")
-
-    known = _known_solvers()
-    solver_list = solvers if solvers is not None else t.get("solvers", ["exact"])
-    if solver_list == "all":
-        solver_list = known
-    if not isinstance(solver_list, list) or not solver_list:
-        raise ctx.fail("solvers", 'must be a non-empty list of solver names or "all"')
-    for s in [*solver_list, *(x for n in noises for x in n.solvers or ())]:
-        if s not in known:
-            raise ctx.fail("solvers", f"unknown solver {s!r}; known solvers: {', '.join(known)}")
-
-    from .profiles import load_profile
-
-    prof = profile or t.get("profile", "default")
-    try:
-        load_profile(ctx.string("profile", prof))
-    except ToknetError as exc:
-        raise ctx.fail("profile", str(exc)) from None
-
-    common = {
-        "epsilon": ctx.number("epsilon", t.get("epsilon", 1e-4), positive=True),
-        "control_dt": ctx.number("control_dt", t.get("control_dt", 1e-3), positive=True),
-        "k_max": ctx.number("k_max", t.get("k_max", math.inf), positive=True, allow_inf=True),
-        "rho": ctx.number("rho", t.get("rho", 0.0), nonneg=True),
-        "feedback_gain": ctx.number("feedback_gain", t.get("feedback_gain", 0.0), nonneg=True),
-    }
-    t_max = ctx.number("t_max", t.get("t_max", 12.0), positive=True)
-    q0_jitter = ctx.number("q0_jitter", t.get("q0_jitter", 0.0), nonneg=True)
-    policy = t.get("failure_policy", "hold")
-    if policy not in ("hold", "stop"):
-        raise ctx.fail("failure_policy", f"must be \"hold\" or \"stop\", got {policy!r}")
-    orientation = t.get("orientation", False)
-    if not isinstance(orientation, bool):
-        raise ctx.fail("orientation", f"must be true or false, got {orientation!r}")
-    if common["control_dt"] > t_max:
-        raise ctx.fail("control_dt", f"must not exceed t_max ({t_max})")
-
-    runs = []
-    for rname, q0, vl_robot, only in robots:
-        robot = load_robot(rname)
-        start_q = robot.q0 if q0 is None else np.asarray(q0)
-        for path in paths:
-            if only is not None and path.name not in only:
-                continue
-            for noise in noises:
-                vl = noise.velocity_limit if noise.velocity_limit is not None else vl_robot
-                _check_feasible(ctx, robot, path, start_q, vl)
-                for seed in seeds_raw:
-                    for solver in solver_list:
-                        if noise.solvers is not None and solver not in noise.solvers:
-                            continue
-                        runs.append(
-                            RunConfig(
-                                suite=name,
-                                robot=rname,
-                                path=path,
-                                noise=noise,
-                                seed=seed,
-                                solver=solver,
-                                profile=prof,
-                                t_max=noise.t_max if noise.t_max is not None else t_max,
-                                orientation=orientation,
-                                failure_policy=policy,
-                                q0_jitter=q0_jitter,
-                                q0=q0,
-                                velocity_limit=vl,
-                                **common,
-                            )
-                        )
-
-    snap_raw = ctx.check_keys("snapshots", t.get("snapshots", {}), _SNAP)
-    snap_solvers = snap_raw.get("solvers", solver_list)
-    for s in snap_solvers:
-        if s not in known:
-            raise ctx.fail(
-                "snapshots.solvers", f"unknown solver {s!r}; known solvers: {', '.join(known)}"
-            )
-    if solvers is not None:
-        snap_solvers = [s for s in snap_solvers if s in solvers] or list(solvers)
-    snaps = SnapshotSpec(
-        int(
-            ctx.number(
-                "snapshots.rollout_instances", snap_raw.get("rollout_instances", 0), nonneg=True
-            )
-        ),
-        int(
-            ctx.number(
-                "snapshots.random_instances", snap_raw.get("random_instances", 0), nonneg=True
-            )
-        ),
-        tuple(snap_solvers),
-        ctx.number("snapshots.budget_eps", snap_raw.get("budget_eps", 5e4), positive=True),
+    description = t.get("description", "")
+    if not isinstance(description, str):
+        raise ctx.fail("description", f"must be a string, got {description!r}")
+    paths = _parse_paths(ctx, t.get("paths"))
+    noises = _parse_noises(ctx, t.get("noise", [{"name": "none"}]))
+    solvers = _parse_solvers(ctx, t.get("solvers", ["exact"]), noises)
+    settings = _parse_settings(ctx, t)
+    _check_steps(ctx, settings, noises)
+    policy, jitter = _parse_run_options(ctx, t)
+    suite = Suite(
+        name=_parse_name(ctx, t),
+        profile=_parse_profile(ctx, profile or t.get("profile", "default")),
+        settings=settings,
+        robots=_parse_robots(ctx, t.get("robots", ["paper-arm"]), paths),
+        paths=paths,
+        noise=noises,
+        seeds=_parse_seeds(ctx, t.get("seeds", [0])),
+        solvers=solvers,
+        failure_policy=policy,
+        q0_jitter=jitter,
+        snapshots=_parse_snapshots(ctx, t.get("snapshots", {}), solvers),
+        description=description,
+        source=source,
+        digest=hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[
+            :16
+        ],
     )
-    digest = hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
-    return Suite(name, description, source, tuple(runs), snaps, digest)
+    _check_runs(ctx, suite)
+    return suite
 
 
-def _check_feasible(
-    ctx: _Ctx, robot: Robot, path: PathSpec, q0: np.ndarray, vl: float | None
-) -> None:
-    from .rollout import check_reachable
-
-    limits = robot.velocity_limit if vl is None else np.full(robot.nq, vl)
-    try:
-        check_reachable(robot, path.build(robot.position(q0)), q0, -limits, limits)
-    except ToknetError as exc:
-        raise ctx.fail(f"path {path.name!r}", str(exc)) from None
-
-
-def load_suite(
-    name_or_path: str | Path, *, solvers: list[str] | None = None, profile: str | None = None
-) -> Suite:
+def load_suite(name_or_path: str | Path, *, profile: str | None = None) -> Suite:
     """A bundled suite by name (``paper``, ``quick``, ...) or a TOML file path."""
     text_name = str(name_or_path)
     path = Path(text_name)
@@ -563,4 +789,4 @@ def load_suite(
         raise ToknetError(f"{path}: invalid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ToknetError(f"{path}: cannot read: {exc}") from None
-    return parse_suite(data, str(path), solvers=solvers, profile=profile)
+    return parse_suite(data, str(path), profile=profile)
