@@ -1,4 +1,4 @@
-"""The ``toknet-bench`` command line: run, report, list, export, perf (DESIGN §7).
+"""The ``toknet-bench`` command line: run, report, list, export, perf (docs/design.md §7).
 
 Bad input exits non-zero with one line naming what is wrong (``--debug`` shows the traceback).
 """
@@ -22,30 +22,29 @@ def _out_dir(args: argparse.Namespace, suite_name: str) -> Path:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .runner import run_suite
+    from .runner import run_suite, select
     from .suite import load_suite
 
     solvers = [s.strip() for s in args.solvers.split(",") if s.strip()] if args.solvers else None
-    suite = load_suite(args.suite or DEFAULT_SUITE, solvers=solvers, profile=args.profile)
+    if args.solvers is not None and not solvers:
+        raise ToknetError("--solvers needs at least one solver name")
+    suite = load_suite(args.suite or DEFAULT_SUITE, profile=args.profile)
     out = _out_dir(args, suite.name)
     if args.jobs < 1:
         raise ToknetError(f"--jobs must be >= 1, got {args.jobs}")
     if args.executor == "dask" and not args.scheduler:
         raise ToknetError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
-    snap = suite.snapshots
-    n_snap = len(snap.solvers) if snap.rollout_instances or snap.random_instances else 0
+    runs, snap_solvers = select(suite, solvers)
     print(
-        f"toknet-bench: suite {suite.name!r}: {len(suite.runs)} runs, {n_snap} snapshot tasks"
-        f" -> {out}",
+        f"toknet-bench: suite {suite.name!r}: {len(runs)} runs, {len(snap_solvers)} snapshot"
+        f" tasks -> {out}",
         file=sys.stderr,
     )
     # with --solvers, the suite's other runs (and snapshot tables) already in --out are kept
-    full = load_suite(args.suite or DEFAULT_SUITE, profile=args.profile) if solvers else None
     summary = run_suite(
         suite,
         out,
-        keep_run_ids={r.run_id for r in full.runs} if full else None,
-        keep_snapshot_solvers=set(full.snapshots.solvers) if full else None,
+        solvers=solvers,
         jobs=args.jobs,
         executor=args.executor,
         scheduler=args.scheduler,
@@ -160,7 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run a suite (default: the bundled 'paper' suite)")
     p.add_argument("suite", nargs="?", help="bundled suite name or a TOML file (default: paper)")
     p.add_argument("--out", help="results folder (default: reports/<suite>)")
-    p.add_argument("--solvers", help="comma-separated solver names (overrides the suite's)")
+    p.add_argument(
+        "--solvers",
+        help="comma-separated solver names: run only these solvers' tasks of the suite",
+    )
     p.add_argument("--profile", help="solver settings profile (default, high-accuracy, ...)")
     p.add_argument(
         "--jobs",

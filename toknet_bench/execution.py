@@ -44,7 +44,7 @@ class RunTask:
     @property
     def label(self) -> str:
         c = self.config
-        return f"{c.robot}/{c.path.name}/{c.noise.name}/{c.solver}"
+        return f"{c.robot.name}/{c.path.name}/{c.noise.name}/{c.solver}"
 
 
 @dataclass(frozen=True)
@@ -82,16 +82,21 @@ def execute(task: Task) -> Outcome:
 
 def _execute_run(cfg: RunConfig) -> Outcome:
     from .controllers import make_controller
-    from .robots import load_robot
     from .rollout import simulate
 
-    robot = load_robot(cfg.robot)
+    robot = cfg.robot.load()
     q0 = cfg.start(robot)
     path = cfg.path.build(robot.position(q0))
-    ctrl = make_controller(cfg.solver, cfg.profile, cfg.epsilon, cfg.noise.design_frequencies,
-                           failure_policy=cfg.failure_policy)
-    res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, cfg.limits(robot))
-    record = {**cfg.keys, **res.metrics, "velocity_limit": float(cfg.limits(robot).max())}
+    ctrl = make_controller(cfg.solver, cfg.profile, cfg.settings.epsilon,
+                           cfg.noise.design_frequencies, failure_policy=cfg.failure_policy)
+    limits = cfg.limits(robot)
+    res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, limits)
+    record = {
+        **cfg.keys,
+        **res.metrics,
+        "velocity_limit": float(limits.max()),
+        "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
+    }
     return record, parquet_bytes(res.trace)
 
 

@@ -71,15 +71,15 @@ def rollout_perf(seconds: float = 12.0) -> dict:
     suite = load_suite("paper")
     out: dict = {}
     overheads = []
-    from .robots import load_robot
-
     for solver, noise in (("daqp", "none"), ("osqp-native", "none"), ("rnn-nt", "level3")):
         cfg = next(r for r in suite.runs if r.path.name == "circle" and r.noise.name == noise)
-        robot = load_robot(cfg.robot)
+        robot = cfg.robot.load()
         q0 = cfg.start(robot)
         phi = noise_preset(noise)
-        ctrl = make_controller(solver, cfg.profile, cfg.epsilon, phi.frequencies or None)
-        settings = RolloutSettings(control_dt=cfg.control_dt, t_max=seconds, epsilon=cfg.epsilon)
+        ctrl = make_controller(solver, suite.profile, suite.epsilon, phi.frequencies or None)
+        settings = RolloutSettings(
+            control_dt=suite.settings.control_dt, t_max=seconds, epsilon=suite.epsilon
+        )
         t0 = time.perf_counter()
         res = simulate(
             robot,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,7 +25,7 @@ from .execution import (
     run_local,
 )
 from .results import ResultsStore
-from .suite import Suite
+from .suite import RunConfig, Suite
 
 EXECUTORS = ("local", "dask")
 
@@ -84,25 +84,72 @@ class _Progress:
             self.bar.close()
 
 
-def plan_tasks(suite: Suite, store: ResultsStore, resume: bool) -> tuple[list[Task], int]:
-    """The suite's tasks still to do (all of them unless ``resume``) and how many were skipped."""
+def select(
+    suite: Suite, solvers: Sequence[str] | None = None
+) -> tuple[tuple[RunConfig, ...], tuple[str, ...]]:
+    """The runs and the snapshot solvers of ``suite`` that use ``solvers`` (all: None).
+
+    Raises:
+        ToknetError: a name that is no solver, or a selection without any task.
+    """
+    snap = suite.snapshots
+    snap_solvers = snap.solvers if snap.enabled else ()
+    if solvers is None:
+        return suite.runs, snap_solvers
+    from .controllers import controller_names
+
+    known = controller_names()
+    for s in solvers:
+        if s not in known:
+            raise ToknetError(f"unknown solver {s!r}; known solvers: {', '.join(known)}")
+    wanted = set(solvers)
+    runs = tuple(r for r in suite.runs if r.solver in wanted)
+    snaps = tuple(s for s in snap_solvers if s in wanted)
+    if not runs and not snaps:
+        have = list(dict.fromkeys([*suite.solvers, *snap_solvers]))
+        raise ToknetError(
+            f"--solvers {','.join(solvers)} selects no task of suite {suite.name!r} "
+            f"(its solvers: {', '.join(have)})"
+        )
+    return runs, snaps
+
+
+def plan_tasks(
+    suite: Suite,
+    store: ResultsStore,
+    resume: bool,
+    solvers: Sequence[str] | None = None,
+) -> tuple[list[Task], int]:
+    """The tasks of ``suite`` (only those of ``solvers`` when given) still to do (all of them
+    unless ``resume``) and how many were skipped."""
+    runs, snap_solvers = select(suite, solvers)
     tasks: list[Task] = []
     skipped = 0
-    for cfg in suite.runs:
+    for cfg in runs:
         if resume and store.has_run(cfg.run_id):
             skipped += 1
         else:
             tasks.append(RunTask(cfg))
-    snap = suite.snapshots
-    if snap.solvers and (snap.rollout_instances or snap.random_instances):
-        todo = [s for s in snap.solvers if not (resume and store.has_snapshots(suite.name, s))]
-        skipped += len(snap.solvers) - len(todo)
-        if todo:
-            from .snapshots import make_instances
+    todo = [s for s in snap_solvers if not (resume and store.has_snapshots(suite.name, s))]
+    skipped += len(snap_solvers) - len(todo)
+    if todo:
+        from .snapshots import make_instances
 
-            instances = tuple(make_instances(suite))
-            tasks += [SnapshotTask(suite, s, instances) for s in todo]
+        instances = tuple(make_instances(suite))
+        tasks += [SnapshotTask(suite, s, instances) for s in todo]
     return tasks, skipped
+
+
+def _open_store(out: str | Path) -> ResultsStore:
+    """The results folder ``out``, created if needed (one-line error when it cannot be)."""
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ToknetError(f"results folder {path} is an existing file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ToknetError(f"cannot create the results folder {path}: {exc.strerror}") from None
+    return ResultsStore(path)
 
 
 def run_suite(
@@ -118,8 +165,7 @@ def run_suite(
     report: bool = True,
     client=None,
     on_result: Callable[[Task, Outcome], None] | None = None,
-    keep_run_ids: set[str] | None = None,
-    keep_snapshot_solvers: set[str] | None = None,
+    solvers: Sequence[str] | None = None,
 ) -> RunSummary:
     """Run every task of ``suite`` into the results folder ``out`` and build the report.
 
@@ -130,30 +176,28 @@ def run_suite(
         timeout_s: per-task wall-time limit [s]; a task past it is killed and recorded failed.
         progress: progress bar (None: on a terminal only; False: silent).
         report: build the HTML report at the end.
-        keep_run_ids: run_ids of this suite to keep in ``out`` besides its own runs; any other
-            record of a suite of the same name and profile (an earlier version of the file)
-            is removed.
-        keep_snapshot_solvers: likewise for the suite's snapshot tables, by solver.
+        solvers: run only the tasks of these solvers (the CLI's ``--solvers``); the suite's
+            other results already in ``out`` are kept. Records of a suite of the same name
+            and profile that are not among the suite's runs (an earlier version of the file)
+            are removed, as are its snapshot tables of solvers it no longer has.
     """
     if executor not in EXECUTORS:
         raise ToknetError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
     if not (timeout_s > 0):
         raise ToknetError(f"timeout must be > 0 s, got {timeout_s}")
-    store = ResultsStore(out)
-    store.root.mkdir(parents=True, exist_ok=True)
-    keep = {r.run_id for r in suite.runs} | (keep_run_ids or set())
-    pruned = store.prune_suite(suite.name, suite.runs[0].profile, keep) if suite.runs else 0
-    snap_keep = set(suite.snapshots.solvers) | (keep_snapshot_solvers or set())
+    select(suite, solvers)  # bad --solvers fail before anything is written
+    store = _open_store(out)
+    pruned = store.prune_suite(suite.name, suite.profile.name, {r.run_id for r in suite.runs})
     if suite.snapshots.rollout_instances or suite.snapshots.random_instances:
-        pruned += store.prune_snapshots(suite.name, snap_keep)
+        pruned += store.prune_snapshots(suite.name, set(suite.snapshots.solvers))
     if pruned and progress is not False:
         print(
             f"removed {pruned} stale results of an earlier version of suite {suite.name!r}",
             file=sys.stderr,
         )
-    store.write_meta({suite.name: suite.digest})
+    store.write_meta({suite.name: suite.describe()})
     t0 = time.monotonic()
-    tasks, skipped = plan_tasks(suite, store, resume)
+    tasks, skipped = plan_tasks(suite, store, resume, solvers)
     summary = RunSummary(store.root, total=len(tasks) + skipped, skipped=skipped)
     bar = _Progress(len(tasks), progress)
 

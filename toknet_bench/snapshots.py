@@ -1,4 +1,4 @@
-"""Open-loop snapshots (DESIGN §5): fixed QP instances, every solver, cold and warm.
+"""Open-loop snapshots (docs/design.md §5): fixed QP instances, every solver, cold and warm.
 
 Instance sets come from the ``exact`` solver's noise-free rollout (states sampled evenly
 along it, in order, so ``warm`` mode warm-starts from the previous instance) and from random
@@ -20,9 +20,8 @@ import pandas as pd
 from .controllers import NetworkController, QPController, make_controller
 from .errors import ToknetError
 from .formulation import KinematicQP
-from .profiles import load_profile
+from .profiles import Profile, load_profile
 from .reference import solve_reference
-from .robots import load_robot
 from .rollout import simulate
 from .solvers import verify
 from .suite import RunConfig, Suite
@@ -44,12 +43,13 @@ class Instance:
 
 
 def _set_key(cfg: RunConfig) -> tuple:
-    return (cfg.robot, cfg.path, cfg.q0, cfg.velocity_limit, cfg.control_dt, cfg.epsilon)
+    st = cfg.settings
+    return (cfg.robot.name, cfg.path, cfg.robot.q0, cfg.velocity_limit, st.control_dt, st.epsilon)
 
 
-def instance_sets(suite: Suite) -> dict[str, list[RunConfig]]:
+def instance_sets(suite: Suite) -> dict[str, RunConfig]:
     """Distinct (robot, path, limits, start) combinations of the suite → a representative
-    noise-free ``exact`` run config for each, keyed by a readable set id."""
+    run config for each, keyed by a readable set id."""
     out: dict[str, RunConfig] = {}
     seen: set[tuple] = set()
     for cfg in suite.runs:
@@ -58,7 +58,7 @@ def instance_sets(suite: Suite) -> dict[str, list[RunConfig]]:
             continue
         seen.add(key)
         vl = "robot" if cfg.velocity_limit is None else f"{np.max(cfg.velocity_limit):g}"
-        set_id = f"{cfg.robot}-{cfg.path.name}-vl{vl}"
+        set_id = f"{cfg.robot.name}-{cfg.path.name}-vl{vl}"
         if set_id in out:
             set_id += "-" + hashlib.sha256(repr(key).encode()).hexdigest()[:6]
         out[set_id] = cfg
@@ -71,19 +71,14 @@ def make_instances(suite: Suite) -> list[Instance]:
     instances: list[Instance] = []
     if spec.rollout_instances == 0 and spec.random_instances == 0:
         return instances
-    from .suite import NoiseCase
-
-    quiet = NoiseCase("none", "state", 0.0, (), (), ())
     for set_id, cfg in instance_sets(suite).items():
-        robot = load_robot(cfg.robot)
+        robot = cfg.robot.load()
         q0 = cfg.start(robot)
         upper = cfg.limits(robot)
         path = cfg.path.build(robot.position(q0))
         if spec.rollout_instances:
-            exact = RunConfig(**{**cfg.__dict__, "solver": "exact", "noise": quiet})
-            res = simulate(
-                robot, path, make_controller("exact"), exact.settings, None, q0, 0, upper
-            )
+            # the exact solver's noise-free rollout with the set's settings
+            res = simulate(robot, path, make_controller("exact"), cfg.settings, None, q0, 0, upper)
             tr = res.trace
             idx = np.unique(np.linspace(0, len(tr) - 1, spec.rollout_instances).round().astype(int))
             theta = tr[[c for c in tr.columns if c.startswith("theta_")]].to_numpy()
@@ -120,7 +115,7 @@ def _instance(iid: str, set_id: str, cfg: RunConfig, source: str, qp: KinematicQ
     return Instance(
         iid,
         set_id,
-        cfg.robot,
+        cfg.robot.name,
         cfg.path.name,
         source,
         qp,
@@ -129,12 +124,14 @@ def _instance(iid: str, set_id: str, cfg: RunConfig, source: str, qp: KinematicQ
 
 
 def run_snapshots(
-    suite: Suite, solver: str, instances: list[Instance], profile: str | None = None
+    suite: Suite, solver: str, instances: list[Instance], profile: Profile | str | None = None
 ) -> pd.DataFrame:
-    """Every instance with ``solver``, cold and warm; one row per (instance, mode)."""
-    prof = load_profile(profile or suite.runs[0].profile)
+    """Every instance with ``solver``, cold and warm; one row per (instance, mode).
+
+    ``profile`` overrides the suite's profile (a name, a file or a :class:`Profile`)."""
+    prof = suite.profile if profile is None else load_profile(profile)
     tol = prof.tolerance
-    eps = suite.runs[0].epsilon
+    eps = suite.epsilon
     rows = []
     by_set: dict[str, list[Instance]] = {}
     for inst in instances:
@@ -244,6 +241,15 @@ def export_instances(instances: list[Instance], fmt: str, out: Path) -> Path:
     if not instances:
         raise ToknetError("the suite defines no snapshot instances ([snapshots] section)")
     out = Path(out)
+    if fmt == "npz" and out.exists() and not out.is_dir():
+        raise ToknetError(f"--out {out} is an existing file; npz export writes a folder")
+    try:
+        return _export(instances, fmt, out)
+    except OSError as exc:
+        raise ToknetError(f"cannot write {out}: {exc.strerror or exc}") from None
+
+
+def _export(instances: list[Instance], fmt: str, out: Path) -> Path:
     if fmt == "qpbenchmark":
         rows = {key: [] for key in ("P", "q", "G", "h", "A", "b", "lb", "ub", "name")}
         for inst in instances:
@@ -271,7 +277,7 @@ def failed_snapshot_table(task, reason: str) -> bytes:
     rows = []
     for inst in task.instances:
         for mode in MODES if inst.source == "rollout" else ("cold",):
-            row = _keys(task.suite.name, inst, task.solver, task.suite.runs[0].profile, mode)
+            row = _keys(task.suite.name, inst, task.solver, task.suite.profile.name, mode)
             row.update(k_star=inst.k_star, status="failed", success=False, reason=reason)
             rows.append(row)
     return parquet_bytes(pd.DataFrame(rows).reindex(columns=list(SNAPSHOT_COLUMNS)))

@@ -485,7 +485,7 @@ def _parse_path(ctx: _Ctx, where: str, table: Any) -> PathSpec:
     if isinstance(plane, list):
         plane = tuple(ctx.numbers(f"{where}.plane[{i}]", v) for i, v in enumerate(plane))
     elif not isinstance(plane, str):
-        raise ctx.fail(f"{where}.plane", f"must be two axes like \"xy\" or [[..], [..]], got {plane!r}")
+        raise ctx.fail(f"{where}.plane", f"must be like \"xy\" or two axes, got {plane!r}")
     waypoints = t.get("waypoints")
     if waypoints is not None:
         if not isinstance(waypoints, list):
@@ -493,6 +493,9 @@ def _parse_path(ctx: _Ctx, where: str, table: Any) -> PathSpec:
         waypoints = tuple(
             ctx.numbers(f"{where}.waypoints[{i}]", v) for i, v in enumerate(waypoints)
         )
+        bad = next((i for i, v in enumerate(waypoints) if len(v) != 3), None)
+        if bad is not None:
+            raise ctx.fail(f"{where}.waypoints[{bad}]", "must be an [x, y, z] offset [m]")
     elif kind == "polyline":
         raise ctx.fail(where, "missing key 'waypoints' (a polyline's [x, y, z] offsets [m])")
     if kind != "polyline" and "size" not in t:
@@ -514,7 +517,8 @@ def _parse_path(ctx: _Ctx, where: str, table: Any) -> PathSpec:
 
 def _parse_paths(ctx: _Ctx, raw: Any) -> tuple[PathSpec, ...]:
     raw = ctx.tables("paths", raw, "array of tables ([[paths]])")
-    return _unique(ctx, "paths", tuple(_parse_path(ctx, f"paths[{i}]", p) for i, p in enumerate(raw)))
+    items = tuple(_parse_path(ctx, f"paths[{i}]", x) for i, x in enumerate(raw))
+    return _unique(ctx, "paths", items)
 
 
 def _unique(ctx: _Ctx, key: str, items: tuple) -> tuple:
@@ -573,7 +577,8 @@ def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
 
 def _parse_noises(ctx: _Ctx, raw: Any) -> tuple[NoiseCase, ...]:
     raw = ctx.tables("noise", raw, "array of tables ([[noise]])")
-    return _unique(ctx, "noise", tuple(_parse_noise(ctx, f"noise[{i}]", n) for i, n in enumerate(raw)))
+    items = tuple(_parse_noise(ctx, f"noise[{i}]", x) for i, x in enumerate(raw))
+    return _unique(ctx, "noise", items)
 
 
 def _parse_seeds(ctx: _Ctx, raw: Any) -> tuple[int, ...]:
@@ -617,9 +622,10 @@ def _parse_solvers(ctx: _Ctx, raw: Any, noises: tuple[NoiseCase, ...]) -> tuple[
 
 
 def _parse_profile(ctx: _Ctx, raw: Any) -> Profile:
+    name = ctx.string("profile", raw)
     try:
         # TODO(lead): validate_profile — toknet_bench.solvers.validate_profile(profile) here
-        return load_profile(ctx.string("profile", raw))
+        return load_profile(name)
     except ToknetError as exc:
         raise ctx.fail("profile", str(exc)) from None
 
@@ -644,8 +650,9 @@ def _parse_settings(ctx: _Ctx, t: dict) -> RolloutSettings:
     if fine > MAX_FINE_STEPS_PER_PERIOD:
         raise ctx.fail(
             "epsilon",
-            f"{settings.epsilon:g} s needs {fine} integration steps per {settings.control_dt:g} s "
-            f"control period (h <= epsilon/20); at most {MAX_FINE_STEPS_PER_PERIOD} allowed",
+            f"{settings.epsilon:g} s with control_dt = {settings.control_dt:g} s needs {fine} "
+            f"integration steps per control period (h <= epsilon/20); at most "
+            f"{MAX_FINE_STEPS_PER_PERIOD} allowed",
         )
     return settings
 
@@ -684,7 +691,9 @@ def _check_steps(ctx: _Ctx, settings: RolloutSettings, noises: tuple[NoiseCase, 
 
 def _parse_snapshots(ctx: _Ctx, raw: Any, solvers: tuple[str, ...]) -> SnapshotSpec:
     s = ctx.check_keys("snapshots", raw, _SNAP)
-    names = ctx.strings("snapshots.solvers", s["solvers"], "solver names") if "solvers" in s else solvers
+    names = solvers
+    if "solvers" in s:
+        names = ctx.strings("snapshots.solvers", s["solvers"], "solver names")
     _check_solvers(ctx, "snapshots.solvers", names, _known_solvers())
     most = MAX_SNAPSHOT_INSTANCES
     return SnapshotSpec(
