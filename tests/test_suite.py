@@ -1,14 +1,20 @@
 """Suites: bundled suites parse and expand as documented; run_id is stable; bad files fail
 with one line naming the file, the key and the problem."""
 
+import hashlib
+import json
+import math
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from toknet_bench import ToknetError
+from toknet_bench.profiles import load_profile
+from toknet_bench.runner import select
 from toknet_bench.suite import load_suite, parse_suite, suite_names
 
 MINIMAL = {
@@ -57,11 +63,83 @@ def test_run_id_changes_with_any_setting():
     assert len({a, b, c}) == 3
 
 
-def test_solvers_override_and_unknown_solver_lists_known():
-    suite = parse_suite(MINIMAL, solvers=["daqp", "rnn"])
-    assert suite.solvers == ["daqp", "rnn"]
+def test_run_ids_match_main():
+    """Every run of every bundled suite keeps the run_id main's code gave it (the ids were
+    dumped from main before the Suite/RunConfig restructuring, tests/data/run_ids_main.json)."""
+    want = json.loads((Path(__file__).parent / "data" / "run_ids_main.json").read_text())
+    assert set(want) == set(suite_names())
+    for name, ids in want.items():
+        assert sorted(r.run_id for r in load_suite(name).runs) == ids, name
+
+
+def test_run_id_is_the_hash_of_the_documented_configuration():
+    """run_id = sha256 of the canonical JSON of the flat configuration, computed here by hand."""
+    cfg = parse_suite(MINIMAL).runs[0]
+    canonical = {
+        "suite": "t", "robot": "paper-arm", "seed": 0, "solver": "exact", "profile": "default",
+        "path": {"name": "c", "kind": "circle", "size": 0.05, "duration": 2.0, "plane": "xy",
+                 "waypoints": None},
+        "noise": {"name": "none", "channel": "state", "bias": 0.0, "amplitudes": [],
+                  "frequencies": [], "phases": [], "weights": None, "velocity_limit": 0.3,
+                  "t_max": None, "design_frequency_scale": 1.0, "solvers": None},
+        "epsilon": 1e-4, "control_dt": 1e-3, "t_max": 12.0, "k_max": math.inf, "rho": 0.0,
+        "feedback_gain": 0.0, "orientation": False, "q0": None, "velocity_limit": 0.3,
+        "failure_policy": "hold", "q0_jitter": 0.0,
+    }
+    blob = json.dumps(canonical, sort_keys=True)
+    assert cfg.run_id == hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def test_runs_refer_to_the_suites_objects():
+    suite = load_suite("noise-channels")
+    profile = load_profile("default")
+    assert suite.profile == profile and suite.epsilon == 1e-4
+    assert [n.name for n in suite.noise] == ["actuation", "measurement", "base+bias",
+                                             "base-mismatch10"]
+    assert suite.noise[2].noise.bias == 5.0  # the preset's fields, with the bias replaced
+    assert suite.noise[2].noise.amplitudes == (20.0, 30.0, 10.0)
+    for cfg in suite.runs:
+        assert cfg.robot is suite.robots[0] and cfg.profile is suite.profile
+        assert any(cfg.noise is n for n in suite.noise)
+        assert cfg.settings.control_dt == 1e-3 and cfg.settings.t_max == 4.0
+        assert cfg.keys["profile"] == "default" and cfg.keys["robot"] == "paper-arm"
+    # a noise case's t_max applies to its runs only
+    s = parse_suite({**MINIMAL, "noise": [{"name": "short", "t_max": 3.0}, {"name": "none"}]})
+    assert [r.settings.t_max for r in s.runs] == [3.0, 12.0]
+    assert s.settings.t_max == 12.0
+
+
+def test_describe_is_what_the_report_reads():
+    suite = load_suite("noise-channels")
+    d = suite.describe()
+    json.dumps(d)  # meta.json material
+    assert set(d) == {"digest", "description", "source", "profile", "order"}
+    assert d["digest"] == suite.digest and len(d["digest"]) == 16
+    assert d["description"].startswith("Actuation and measurement noise")
+    assert d["source"].endswith("noise-channels.toml")
+    assert set(d["profile"]) == {"name", "tolerance", "time_limit_s", "description", "solvers"}
+    assert d["profile"]["name"] == "default"
+    assert d["order"] == {
+        "robots": ["paper-arm"],
+        "paths": ["circle"],
+        "noise": ["actuation", "measurement", "base+bias", "base-mismatch10"],
+        "solvers": ["exact", "daqp", "osqp-native", "rnn", "rnn-nt"],
+    }
+    high = load_suite("quick", profile="high-accuracy").describe()["profile"]
+    assert high["name"] == "high-accuracy" and high["tolerance"] < d["profile"]["tolerance"]
+
+
+def test_solver_selection_at_planning():
+    suite = parse_suite({**MINIMAL, "solvers": ["exact", "daqp", "rnn"],
+                         "snapshots": {"rollout_instances": 2, "solvers": ["daqp", "osqp"]}})
+    assert suite.solvers == ("exact", "daqp", "rnn")
+    runs, snaps = select(suite, ["rnn", "osqp"])
+    assert [r.solver for r in runs] == ["rnn"] and snaps == ("osqp",)
+    assert select(suite) == (suite.runs, ("daqp", "osqp"))
     with pytest.raises(ToknetError, match="unknown solver 'nope'; known solvers: .*daqp"):
-        parse_suite(MINIMAL, solvers=["nope"])
+        select(suite, ["nope"])
+    with pytest.raises(ToknetError, match="--solvers piqp selects no task of suite 't'"):
+        select(suite, ["piqp"])
 
 
 @pytest.mark.parametrize(
@@ -82,6 +160,62 @@ def test_solvers_override_and_unknown_solver_lists_known():
         ({"profile": "fastest"}, "profile: unknown profile 'fastest'"),
         ({"failure_policy": "pray"}, "failure_policy: must be"),
         ({"noise": [{"name": "n", "solvers": ["warp"]}]}, "unknown solver 'warp'"),
+        # malformed input a new user might write (issue 11, item 10)
+        ({"name": "../out"}, "name: '../out' is not a safe file name"),
+        ({"name": "a/b"}, "name: 'a/b' is not a safe file name"),
+        ({"name": ".hidden"}, "not a safe file name"),
+        ({"name": 7}, "name: must be a non-empty string"),
+        ({"description": 5}, "description: must be a string"),
+        ({"noise": [{"name": "n", "amplitudes": [1.0], "frequencies": [1e9], "phases": [0.0]}]},
+         # h <= 1/(40 f): 1e9 Hz × 40 × 1e-3 s = 4e7 steps per control period
+         r"noise\[0\].frequencies: 1e\+09 Hz needs 40000000 integration steps per 0.001 s"),
+        ({"noise": [{"name": "n", "preset": "level3", "design_frequency_scale": 100.0}]},
+         # the compensators' design frequency 4000 Hz × 100 → 16000 steps per period
+         "400000 Hz needs 16000 integration steps"),
+        ({"epsilon": 1e-9}, "epsilon: 1e-09 s with control_dt = 0.001 s needs 20000000 "),
+        ({"t_max": 1e9}, "t_max: 1e[+]09 s is 1000000000000 control periods"),
+        ({"noise": [{"name": "n", "t_max": 2e3}]}, r"noise\[0\].t_max: 2000 s is 2000000"),
+        ({"control_dt": 1e-12}, "t_max: 12 s is 12000000000000 control periods"),
+        ({"k_max": 0}, "k_max: must be > 0"),
+        ({"robots": "paper-arm"}, "robots: must be a non-empty list"),
+        ({"robots": []}, "robots: must be a non-empty list"),
+        ({"robots": [{"name": "paper-arm", "q0": [0.0, 0.1]}]}, r"q0: must have 7 entries"),
+        ({"robots": [{"name": "paper-arm", "paths": "c"}]}, "paths: must be a list of path"),
+        ({"robots": [{"name": "paper-arm", "paths": ["x"]}]}, "unknown path 'x'"),
+        ({"robots": ["paper-arm", "paper-arm"]}, r"robots\[1\]: same as an earlier entry"),
+        ({"paths": []}, "paths: must be a non-empty array of tables"),
+        ({"paths": {"name": "c"}}, "paths: must be a non-empty array of tables"),
+        ({"paths": [{"name": "p", "kind": "polyline", "duration": 1.0}]},
+         r"paths\[0\]: missing key 'waypoints'"),
+        ({"paths": [{"name": "p", "kind": "polyline", "duration": 1.0, "waypoints": [[0, 0]]}]},
+         r"waypoints\[0\]: must be an \[x, y, z\] offset"),
+        ({"paths": [{"name": "c", "kind": "circle", "size": 0.05, "duration": 1, "plane": 3}]},
+         r"paths\[0\].plane: must be"),
+        ({"paths": [{"name": "c", "kind": "circle", "size": "big", "duration": 1}]},
+         r"size: must be a number"),
+        ({"noise": []}, "noise: must be a non-empty array of tables"),
+        ({"noise": ["base"]}, r"noise\[0\]: must be a table"),
+        ({"noise": [{"name": "n", "channel": 3}]}, "unknown channel 3"),
+        ({"noise": [{"name": "n", "preset": "base", "weights": [1.0, 2.0]}]},
+         r"weights: has 2 entries; the state channel of paper-arm needs 8"),
+        ({"noise": [{"name": "n", "channel": "actuation", "amplitudes": [0.01],
+                     "frequencies": [5.0], "phases": [0.0], "weights": [1.0] * 8}]},
+         r"weights: has 8 entries; the actuation channel of paper-arm needs 7"),
+        ({"noise": [{"name": "n", "solvers": "exact"}]}, "solvers: must be a list of solver"),
+        ({"noise": [{"name": "n", "solvers": ["daqp"]}]}, "'daqp' is not one of the suite's"),
+        ({"seeds": [-1]}, "seeds: must be a non-empty list of integers >= 0"),
+        ({"seeds": [0, 0]}, "seeds: each seed must be listed once"),
+        ({"seeds": []}, "seeds: must be a non-empty list"),
+        ({"solvers": []}, "solvers: must be a non-empty list"),
+        ({"solvers": "exact"}, "solvers: must be a non-empty list"),
+        ({"solvers": ["exact", "exact"]}, "solvers: 'exact' is listed twice"),
+        ({"profile": 1}, "profile: must be a non-empty string"),
+        ({"orientation": "yes"}, "orientation: must be true or false"),
+        ({"snapshots": []}, "snapshots: must be a table"),
+        ({"snapshots": {"rollout_instances": 2.5}}, "rollout_instances: must be an integer"),
+        ({"snapshots": {"random_instances": 10**9}}, "random_instances: must be an integer"),
+        ({"snapshots": {"solvers": "exact"}}, "snapshots.solvers: must be a list"),
+        ({"snapshots": {"solvers": ["exact", "exact"]}}, "'exact' is listed twice"),
     ],
 )
 def test_bad_suites_name_the_problem(change, match):
@@ -122,7 +256,7 @@ def test_suite_file_round_trip(tmp_path):
         phases = [0.0]
     """))
     suite = load_suite(f)
-    assert len(suite.runs) == 4 and {r.robot for r in suite.runs} == {"panda"}
+    assert len(suite.runs) == 4 and {r.robot.name for r in suite.runs} == {"panda"}
     assert suite.runs[0].noise.channel == "actuation"
 
 

@@ -22,7 +22,7 @@ def _out_dir(args: argparse.Namespace, suite_name: str) -> Path:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .runner import run_suite, select
+    from .runner import check_results_folder, check_timeout, run_suite, select
     from .suite import load_suite
 
     solvers = [s.strip() for s in args.solvers.split(",") if s.strip()] if args.solvers else None
@@ -34,6 +34,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ToknetError(f"--jobs must be >= 1, got {args.jobs}")
     if args.executor == "dask" and not args.scheduler:
         raise ToknetError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+    check_timeout(args.timeout)
+    check_results_folder(out)
     runs, snap_solvers = select(suite, solvers)
     print(
         f"toknet-bench: suite {suite.name!r}: {len(runs)} runs, {len(snap_solvers)} snapshot"

@@ -140,11 +140,25 @@ def plan_tasks(
     return tasks, skipped
 
 
-def _open_store(out: str | Path) -> ResultsStore:
-    """The results folder ``out``, created if needed (one-line error when it cannot be)."""
+def check_timeout(timeout_s: float) -> None:
+    if not (timeout_s > 0):
+        raise ToknetError(f"timeout must be > 0 s, got {timeout_s}")
+
+
+def check_results_folder(out: str | Path) -> Path:
+    """``out`` as a path, if it is or can become a results folder (one-line error if not)."""
     path = Path(out)
     if path.exists() and not path.is_dir():
         raise ToknetError(f"results folder {path} is an existing file, not a folder")
+    parent = next((p for p in path.parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise ToknetError(f"cannot create the results folder {path}: {parent} is a file")
+    return path
+
+
+def _open_store(out: str | Path) -> ResultsStore:
+    """The results folder ``out``, created if needed."""
+    path = check_results_folder(out)
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -183,8 +197,7 @@ def run_suite(
     """
     if executor not in EXECUTORS:
         raise ToknetError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
-    if not (timeout_s > 0):
-        raise ToknetError(f"timeout must be > 0 s, got {timeout_s}")
+    check_timeout(timeout_s)
     select(suite, solvers)  # bad --solvers fail before anything is written
     store = _open_store(out)
     pruned = store.prune_suite(suite.name, suite.profile.name, {r.run_id for r in suite.runs})
