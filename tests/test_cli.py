@@ -39,6 +39,12 @@ def test_quick_run_outputs(quick_run):
         assert (out / "pages" / f"{run_id}.html").is_file()
     meta = json.loads((out / "meta.json").read_text())
     assert meta["versions"]["qpsolvers"] and "quick" in meta["suites"]
+    quick = meta["suites"]["quick"]
+    assert quick["profile"]["name"] == "default" and quick["order"]["noise"] == ["none", "base"]
+    assert quick["order"]["solvers"] == ["exact", "daqp", "osqp-native", "rnn-nt"]
+    for run_id in runs.run_id:  # per-joint limits: the quick suite's ±0.3 rad/s, 7 joints
+        record = json.loads((out / "records" / "runs" / f"{run_id}.json").read_text())
+        assert record["velocity_limits"] == [0.3] * 7 and record["velocity_limit"] == 0.3
 
 
 def test_report_rebuilds_and_claims_need_paper_runs(quick_run):
@@ -78,6 +84,23 @@ BAD_SUITE = {
     "NaN control_dt": ("control_dt = nan\n", "control_dt: must be a finite number"),
     "zero t_max": ("t_max = 0\n", "t_max: must be > 0"),
     "infeasible limits": ("[[noise]]\nname = 'n'\nvelocity_limit = 1e-300\n", "path infeasible"),
+    # malformed input a new user might write (issue 11, item 10)
+    "unsafe name": ("name = '../../elsewhere'\n", "name: '../../elsewhere' is not a safe file"),
+    "1e9 Hz noise": ("[[noise]]\nname = 'n'\namplitudes = [1.0]\nfrequencies = [1e9]\n"
+                     "phases = [0.0]\n", "1e+09 Hz needs 40000000 integration steps"),
+    "huge t_max": ("t_max = 1e9\n", "t_max: 1e+09 s is 1000000000000 control periods"),
+    "zero k_max": ("k_max = 0\n", "k_max: must be > 0"),
+    "unknown channel": ("[[noise]]\nname = 'n'\nchannel = 'ether'\n", "unknown channel 'ether'"),
+    "weights length": ("[[noise]]\nname = 'n'\npreset = 'base'\nweights = [1.0]\n",
+                       "weights: has 1 entries; the state channel of paper-arm needs 8"),
+    "q0 length": ("robots = [{ name = 'paper-arm', q0 = [0.0] }]\n", "q0: must have 7 entries"),
+    "duplicate solvers": ("solvers = ['exact', 'daqp', 'exact']\n", "'exact' is listed twice"),
+    "negative seed": ("seeds = [-3]\n", "seeds: must be a non-empty list of integers >= 0"),
+    "empty seeds": ("seeds = []\n", "seeds: must be a non-empty list"),
+    "wrong type": ("t_max = '12'\n", "t_max: must be a number, got '12'"),
+    "polyline without waypoints": ("[[paths]]\nname = 'p'\nkind = 'polyline'\nduration = 1.0\n",
+                                   "missing key 'waypoints'"),
+    "snapshots as a list": ("snapshots = []\n", "snapshots: must be a table"),
 }
 PATHS = "[[paths]]\nname = 'c'\nkind = 'circle'\nsize = 0.05\nduration = 1.0\n"
 
@@ -87,23 +110,51 @@ def test_bad_suite_files(case, tmp_path):
     text, message = BAD_SUITE[case]
     f = tmp_path / "bad.toml"
     f.write_text(text if case == "broken TOML" else text + PATHS)
-    res = cli("run", str(f), "--out", str(tmp_path / "out"))
-    assert res.returncode != 0
+    res = cli("run", str(f), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.stderr
     assert "Traceback" not in res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]  # nothing written
+
+
+def test_unsafe_name_writes_nothing_outside(tmp_path):
+    """Without --out the folder would be reports/<name>: a name with '..' is refused."""
+    work = tmp_path / "work"
+    work.mkdir()
+    f = work / "evil.toml"
+    f.write_text("name = '../../escaped'\n" + PATHS)
+    res = cli("run", str(f), cwd=work)
+    assert res.returncode == 2 and "not a safe file name" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["evil.toml", "work"]
+
+
+def test_out_is_an_existing_file(tmp_path):
+    f = tmp_path / "results.txt"
+    f.write_text("keep me")
+    for out in (f, f / "sub"):
+        res = cli("run", "quick", "--out", str(out))
+        assert res.returncode == 2, res.stderr
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and ("is an existing file" in lines[0] or "is a file" in lines[0])
+    assert f.read_text() == "keep me" and sorted(tmp_path.iterdir()) == [f]
 
 
 @pytest.mark.parametrize("args, message", [
     (("run", "/nonexistent/suite.toml"), "suite file not found"),
     (("run", "nosuchsuite"), "unknown suite 'nosuchsuite'"),
     (("run", "quick", "--solvers", "nope"), "unknown solver 'nope'"),
+    (("run", "quick", "--solvers", "daqp,nope"), "unknown solver 'nope'"),
+    (("run", "quick", "--solvers", "rnn"), "--solvers rnn selects no task of suite 'quick'"),
+    (("run", "quick", "--solvers", ","), "--solvers needs at least one solver name"),
+    (("run", "quick", "--timeout", "0"), "timeout must be > 0 s"),
     (("run", "quick", "--profile", "nope"), "unknown profile 'nope'"),
     (("run", "quick", "--jobs", "0"), "--jobs must be >= 1"),
     (("report", "/nonexistent/folder"), "results folder does not exist"),
 ])
 def test_bad_arguments(args, message):
     res = cli(*args)
-    assert res.returncode != 0
+    assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.stderr

@@ -81,8 +81,8 @@ def _traces(out, run_ids):
 
 
 def test_crash_hang_and_raise_are_isolated(tmp_path, misbehaving_solvers):
-    suite = parse_suite({**SUITE, "seeds": [0], "noise": SUITE["noise"][:1]},
-                        solvers=["test-abort", "test-hang", "test-raise", "exact"])
+    suite = parse_suite({**SUITE, "seeds": [0], "noise": SUITE["noise"][:1],
+                         "solvers": ["test-abort", "test-hang", "test-raise", "exact"]})
     summary = run_suite(suite, tmp_path, jobs=2, timeout_s=8.0, report=False, progress=False)
     df = pd.read_csv(tmp_path / "runs.csv").set_index("solver")
     assert df.loc["exact", "status"] == "completed"
@@ -159,8 +159,13 @@ def test_stale_runs_of_an_edited_suite_are_removed(tmp_path):
     runs = pd.read_csv(tmp_path / "runs.csv")
     assert sorted(runs.run_id) == sorted(r.run_id for r in parse_suite(edited).runs)
     assert len(list((tmp_path / "traces").glob("*.parquet"))) == len(runs)
-    # a --solvers subset keeps the suite's other runs when told they belong to it
+    # a --solvers subset runs only its solvers and keeps the suite's other runs
     full = parse_suite(edited)
-    run_suite(parse_suite(edited, solvers=["exact"]), tmp_path, report=False, progress=False,
-              keep_run_ids={r.run_id for r in full.runs})
-    assert len(pd.read_csv(tmp_path / "runs.csv")) == len(full.runs)
+    before = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "records" / "runs").iterdir()}
+    summary = run_suite(full, tmp_path, report=False, progress=False, solvers=["exact"])
+    assert summary.total == summary.done == 1
+    runs = pd.read_csv(tmp_path / "runs.csv")
+    assert sorted(runs.run_id) == sorted(r.run_id for r in full.runs)
+    after = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "records" / "runs").iterdir()}
+    daqp = next(r.run_id for r in full.runs if r.solver == "daqp")
+    assert after[f"{daqp}.json"] == before[f"{daqp}.json"]  # not re-run, not removed
