@@ -212,7 +212,11 @@ def run_local(
     tasks: Iterable[Task], jobs: int, on_done: OnDone, timeout_s: float = DEFAULT_TIMEOUT_S
 ) -> None:
     """Run tasks in up to ``jobs`` isolated children at a time; ``on_done`` gets each outcome
-    as soon as it is known (in completion order). Ctrl-C kills the children in flight."""
+    as soon as it is known (in completion order). Ctrl-C kills the children in flight.
+
+    Not ``pebble.ProcessPool``: it starts its workers with ``multiprocessing``, which refuses
+    children inside daemonic Dask workers, so :func:`run_isolated`'s ``os.fork`` child would
+    stay and the module would hold two pools instead of one."""
     if jobs < 1:
         raise ToknetError(f"--jobs must be >= 1, got {jobs}")
     pending = list(tasks)[::-1]
