@@ -46,6 +46,16 @@ class RunSummary:
     #: (fork, model set-up, trace serialization, transfer, writing)
     overheads_s: list[float] = field(default_factory=list)
 
+    def add(self, task: Task, record: dict, seconds: float) -> None:
+        """Count one finished task (``seconds``: its wall time as the executor saw it)."""
+        self.done += 1
+        wall = record.get("wall_s")
+        if isinstance(task, RunTask) and isinstance(wall, float) and wall == wall:
+            self.overheads_s.append(seconds - wall)
+        if record.get("status") == "failed":
+            self.failed += 1
+            self.failures.append(f"{task.label}: {record.get('reason', '')}")
+
     @property
     def overhead_median_s(self) -> float:
         """Median executor overhead per run [s] (NaN when no run finished)."""
@@ -166,6 +176,33 @@ def _open_store(out: str | Path) -> ResultsStore:
     return ResultsStore(path)
 
 
+def _prune_stale(store: ResultsStore, suite: Suite, quiet: bool) -> None:
+    """Remove results of an earlier version of ``suite`` (same name and profile): run records
+    not among its runs, snapshot tables of solvers it no longer has."""
+    pruned = store.prune_suite(suite.name, suite.profile.name, {r.run_id for r in suite.runs})
+    if suite.snapshots.rollout_instances or suite.snapshots.random_instances:
+        pruned += store.prune_snapshots(suite.name, set(suite.snapshots.solvers))
+    if pruned and not quiet:
+        print(
+            f"removed {pruned} stale results of an earlier version of suite {suite.name!r}",
+            file=sys.stderr,
+        )
+
+
+def _save(store: ResultsStore, task: Task, outcome: Outcome) -> None:
+    """Write one task's outcome (a failed snapshot task gets failed rows)."""
+    record, payload = outcome
+    if isinstance(task, RunTask):
+        store.save_run(record, payload)
+    elif payload is not None:
+        store.save_snapshots(task.suite.name, task.solver, payload)
+    else:
+        from .snapshots import failed_snapshot_table
+
+        table = failed_snapshot_table(task, record.get("reason", "failed"))
+        store.save_snapshots(task.suite.name, task.solver, table)
+
+
 def run_suite(
     suite: Suite,
     out: str | Path,
@@ -200,14 +237,7 @@ def run_suite(
     check_timeout(timeout_s)
     select(suite, solvers)  # bad --solvers fail before anything is written
     store = _open_store(out)
-    pruned = store.prune_suite(suite.name, suite.profile.name, {r.run_id for r in suite.runs})
-    if suite.snapshots.rollout_instances or suite.snapshots.random_instances:
-        pruned += store.prune_snapshots(suite.name, set(suite.snapshots.solvers))
-    if pruned and progress is not False:
-        print(
-            f"removed {pruned} stale results of an earlier version of suite {suite.name!r}",
-            file=sys.stderr,
-        )
+    _prune_stale(store, suite, quiet=progress is False)
     store.write_meta({suite.name: suite.describe()})
     t0 = time.monotonic()
     tasks, skipped = plan_tasks(suite, store, resume, solvers)
@@ -215,28 +245,9 @@ def run_suite(
     bar = _Progress(len(tasks), progress)
 
     def done(task: Task, outcome: Outcome, seconds: float) -> None:
-        record, payload = outcome
-        if isinstance(task, RunTask):
-            store.save_run(record, payload)
-        elif payload is not None:
-            store.save_snapshots(task.suite.name, task.solver, payload)
-        else:
-            from .snapshots import failed_snapshot_table
-
-            store.save_snapshots(
-                task.suite.name,
-                task.solver,
-                failed_snapshot_table(task, record.get("reason", "failed")),
-            )
-        status = record.get("status", "")
-        summary.done += 1
-        wall = record.get("wall_s")
-        if isinstance(task, RunTask) and isinstance(wall, float) and wall == wall:
-            summary.overheads_s.append(seconds - wall)
-        if status == "failed":
-            summary.failed += 1
-            summary.failures.append(f"{task.label}: {record.get('reason', '')}")
-        bar.update(task.label, status, seconds)
+        _save(store, task, outcome)
+        summary.add(task, outcome[0], seconds)
+        bar.update(task.label, outcome[0].get("status", ""), seconds)
         if on_result is not None:
             on_result(task, outcome)
 
