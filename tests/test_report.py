@@ -53,49 +53,24 @@ def quick_results(tmp_path_factory) -> Path:
         from toknet_bench.suite import load_suite
 
         root = tmp_path_factory.mktemp("quick-results")
-        run_suite(load_suite("quick", solvers=QUICK_SOLVERS), root, report=False, progress=False)
-        _fill_report_facts(root)
+        run_suite(load_suite("quick"), root, solvers=QUICK_SOLVERS, report=False, progress=False)
         build_report(root)
         _CACHE["root"] = root
     return _CACHE["root"]
 
 
-def _fill_report_facts(root: Path) -> None:
-    """What the runner records for the report, written here only where it is missing (a
-    runner that predates it): meta.json's suite entry, from the suite and profile files, and
-    each run record's per-joint ``velocity_limits``."""
-    meta_path = root / "meta.json"
-    meta = json.loads(meta_path.read_text())
-    entry = meta["suites"]["quick"]
-    if not isinstance(entry, dict):
-        suite = tomllib.loads((ROOT / "problems" / "quick.toml").read_text())
-        prof = tomllib.loads((ROOT / "solvers" / f"{suite['profile']}.toml").read_text())
-        meta["suites"]["quick"] = {
-            "digest": entry,
-            "description": suite["description"],
-            "source": "bundled:quick",
-            "profile": {
-                "name": prof["name"],
-                "tolerance": prof["tolerance"],
-                "time_limit_s": prof["time_limit_s"],
-                "description": prof["description"],
-                "solvers": prof["solvers"],
-            },
-            "order": {
-                "robots": suite["robots"],
-                "paths": [p["name"] for p in suite["paths"]],
-                "noise": [n["name"] for n in suite["noise"]],
-                "solvers": [s for s in suite["solvers"] if s in QUICK_SOLVERS],
-            },
-        }
-        meta_path.write_text(json.dumps(meta, indent=1, sort_keys=True))
+def test_runner_records_what_the_report_reads(tmp_path_factory):
+    """The report reads the suite's order and profile from meta.json and per-joint limits
+    from the run records: the runner writes them."""
+    root = quick_results(tmp_path_factory)
+    entry = json.loads((root / "meta.json").read_text())["suites"]["quick"]
+    suite = tomllib.loads((ROOT / "problems" / "quick.toml").read_text())
+    assert entry["order"]["noise"] == [n["name"] for n in suite["noise"]]
+    assert entry["order"]["solvers"] == suite["solvers"]
+    assert entry["profile"]["name"] == suite["profile"]
+    assert entry["description"] == suite["description"]
     for rec_path in (root / "records" / "runs").glob("*.json"):
-        rec = json.loads(rec_path.read_text())
-        if "velocity_limits" not in rec:
-            trace = pd.read_parquet(root / "traces" / f"{rec['run_id']}.parquet")
-            nq = sum(c.startswith("thetadot_") for c in trace.columns)
-            rec["velocity_limits"] = [QUICK_LIMIT] * nq
-            rec_path.write_text(json.dumps(rec, indent=1, sort_keys=True))
+        assert json.loads(rec_path.read_text())["velocity_limits"] == [QUICK_LIMIT] * 7
 
 
 @pytest.fixture(scope="module")

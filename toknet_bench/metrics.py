@@ -7,8 +7,6 @@ import math
 import numpy as np
 import pandas as pd
 
-from .schema import RUN_METRICS as RUN_METRICS  # transitional re-export (execution.py)
-
 
 def _nan_stat(fn, values: np.ndarray) -> float:
     v = values[np.isfinite(values)]

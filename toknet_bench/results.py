@@ -38,7 +38,6 @@ from .schema import (
     SNAPSHOT_COLUMNS,
     SNAPSHOT_SORT,
 )
-from .schema import TIMING_COLUMNS as TIMING_COLUMNS  # transitional re-export (test_execution)
 
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
