@@ -23,8 +23,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from .errors import ToknetError
-from .metrics import RUN_METRICS
-from .results import RUN_COLUMNS, SNAPSHOT_COLUMNS, parquet_bytes
+from .results import parquet_bytes
+from .schema import RUN_COLUMNS, SNAPSHOT_COLUMNS
 from .suite import RunConfig, Suite
 
 #: Default per-task wall-time limit [s].
@@ -44,7 +44,7 @@ class RunTask:
     @property
     def label(self) -> str:
         c = self.config
-        return f"{c.robot}/{c.path.name}/{c.noise.name}/{c.solver}"
+        return f"{c.robot.name}/{c.path.name}/{c.noise.name}/{c.solver}"
 
 
 @dataclass(frozen=True)
@@ -82,16 +82,21 @@ def execute(task: Task) -> Outcome:
 
 def _execute_run(cfg: RunConfig) -> Outcome:
     from .controllers import make_controller
-    from .robots import load_robot
     from .rollout import simulate
 
-    robot = load_robot(cfg.robot)
+    robot = cfg.robot.load()
     q0 = cfg.start(robot)
     path = cfg.path.build(robot.position(q0))
-    ctrl = make_controller(cfg.solver, cfg.profile, cfg.epsilon, cfg.noise.design_frequencies,
-                           failure_policy=cfg.failure_policy)
-    res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, cfg.limits(robot))
-    record = {**cfg.keys, **res.metrics, "velocity_limit": float(cfg.limits(robot).max())}
+    ctrl = make_controller(cfg.solver, cfg.profile, cfg.settings.epsilon,
+                           cfg.noise.design_frequencies, failure_policy=cfg.failure_policy)
+    limits = cfg.limits(robot)
+    res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, limits)
+    record = {
+        **cfg.keys,
+        **res.metrics,
+        "velocity_limit": float(limits.max()),
+        "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
+    }
     return record, parquet_bytes(res.trace)
 
 
@@ -207,7 +212,11 @@ def run_local(
     tasks: Iterable[Task], jobs: int, on_done: OnDone, timeout_s: float = DEFAULT_TIMEOUT_S
 ) -> None:
     """Run tasks in up to ``jobs`` isolated children at a time; ``on_done`` gets each outcome
-    as soon as it is known (in completion order). Ctrl-C kills the children in flight."""
+    as soon as it is known (in completion order). Ctrl-C kills the children in flight.
+
+    Not ``pebble.ProcessPool``: it starts its workers with ``multiprocessing``, which refuses
+    children inside daemonic Dask workers, so :func:`run_isolated`'s ``os.fork`` child would
+    stay and the module would hold two pools instead of one."""
     if jobs < 1:
         raise ToknetError(f"--jobs must be >= 1, got {jobs}")
     pending = list(tasks)[::-1]
@@ -284,7 +293,6 @@ def run_dask(
 
 __all__ = [
     "DEFAULT_TIMEOUT_S",
-    "RUN_METRICS",
     "RunTask",
     "SnapshotTask",
     "execute",
