@@ -238,7 +238,7 @@ class KStarTracker:
             self.disagreements += not chk.agree
             if math.isfinite(chk.rel_diff):
                 self.worst = max(self.worst, chk.rel_diff)
-            ref = chk.daqp
+            ref = chk.first  # the DAQP solve
         else:
             ref = solve_reference(qp)
         self._step += 1
