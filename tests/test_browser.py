@@ -1,4 +1,4 @@
-"""The report in a real headless Chromium (issue 7): no console errors, plots rendered, one
+"""The report in a real headless Chromium: no console errors, plots rendered, one
 summary row per solver and suite, each page within 3 s.
 
 Chromium is driven over the DevTools protocol on a pipe (stdlib only, see tests/chromium.py).
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.skipif(
     reason="no chromium executable on PATH (install Debian's `chromium` to run the browser test)",
 )
 
-#: Page budget of the issue [s] (navigation until every plot has drawn).
+#: Page budget [s] (navigation until every plot has drawn).
 MAX_LOAD_S = 3.0
 #: The very first page of a fresh browser profile also compiles the 1.2 MB plotly.js cold
 #: (≈ 1.9 s for the paper report's index on an idle 2-core machine); on a loaded CI machine

@@ -22,7 +22,7 @@ def test_eigenvalues_solve_characteristic_equation():
 
 def test_design_point():
     slow, fast = decay_rates(EPS, BASE_F, 1e4, 1e11)
-    assert 450 < slow < 560  # DESIGN: ≈ 500/s
+    assert 450 < slow < 560  # docs/design.md §2: ≈ 500/s
     assert fast > 2 * np.pi * 1000
 
 

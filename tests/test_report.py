@@ -1,4 +1,4 @@
-"""The HTML report and the CSVs a script reads (issue 7).
+"""The HTML report and the CSVs a script reads.
 
 A real `quick` run (solvers exact, daqp, rnn-nt) is made once per session and shared with
 test_browser.py through :func:`quick_results`.

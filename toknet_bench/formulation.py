@@ -1,9 +1,9 @@
-"""Formulation (5) of DESIGN §1: the per-step time-optimal QP in ``w = [θ̇; k]``.
+"""Formulation (5) of docs/design.md §1: the per-step time-optimal QP in ``w = [θ̇; k]``.
 
     minimize    ½ wᵀ ΥᵀΥ w − χᵀ w          Υ = [J, −ṙ_d],  χ = [0_n; 1]
     subject to  Υ w = b,   θ̇⁻ ≤ θ̇ ≤ θ̇⁺,   0 ≤ k ≤ k_max
 
-plus the options of DESIGN §1: a feedback term ``b``, a finite ``k_max`` and a Tikhonov
+plus the options of docs/design.md §1: a feedback term ``b``, a finite ``k_max`` and a Tikhonov
 regularization ``(ρ/2)‖w‖²``. ``m`` is 3 (position rows) or 6 (orientation rows appended).
 """
 

@@ -1,4 +1,4 @@
-"""The library's one harmonic-noise definition (paper eq. 10, DESIGN §3).
+"""The library's one harmonic-noise definition (paper eq. 10, docs/design.md §3).
 
     φ(t) = φ₀ + Σᵢ Aᵢ sin(2π fᵢ t + ψᵢ)
 
@@ -137,7 +137,7 @@ PRESETS: dict[str, HarmonicNoise] = {
     "level2": HarmonicNoise(0.0, (200.0, 300.0, 500.0), (1000.0, 1500.0, 2000.0), (3.0, 4.0, 5.0)),
     "level3": HarmonicNoise(0.0, (500.0, 600.0, 1000.0), (2000.0, 2500.0, 4000.0), (3.0, 4.0, 5.0)),
 }
-"""The paper's noise presets (DESIGN §3 table), ``state`` channel, ε = 1e-4."""
+"""The paper's noise presets (docs/design.md §3 table), ``state`` channel, ε = 1e-4."""
 
 
 def noise_preset(name: str) -> HarmonicNoise:

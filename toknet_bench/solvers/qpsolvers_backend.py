@@ -25,7 +25,7 @@ from ..formulation import KinematicQP
 from .base import QPSolver, Solution, failure, one_line, register_solver
 from .settings import LIBRARIES, PROXQP, proxqp_solve_keywords
 
-#: The backends the issue names; others found in ``qpsolvers.available_solvers`` are added.
+#: The backends docs/design.md §7 names; others found in ``qpsolvers.available_solvers`` are added.
 KNOWN_BACKENDS = ("osqp", "clarabel", "proxqp", "daqp", "highs", "piqp", "scs", "quadprog")
 _BACKEND_MODULE = {"proxqp": "proxsuite", "highs": "highspy"}
 def writable_problem(qp: KinematicQP) -> Any:
