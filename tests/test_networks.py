@@ -189,7 +189,7 @@ def test_all_networks_advance(qp):
                              "pdnn-minnorm-nt", "pdnn-feedback-nt"}
     for name, cls in NETWORKS.items():
         net = cls()
-        assert net.name == name and net.continuous
+        assert net.name == name
         net.reset(qp.n, qp.m, np.random.default_rng(0))
         adv = net.advance(qp, 0.0, DT, noise)
         assert isinstance(adv, Advance)
@@ -225,7 +225,8 @@ def test_snapshot_settles(qp, converged):
     assert cold["settled"] and cold["status"] == "settled"
     assert cold["settle_time_eps"] == pytest.approx(cold["settle_time_s"] / EPS)
     assert max(cold["primal_residual"], cold["dual_residual"]) <= 1e-6
-    warm = net.snapshot(qp, tol=1e-6, start=converged)
+    net.load_state(converged)  # warm start: snapshot continues from the current state
+    warm = net.snapshot(qp, tol=1e-6)
     assert warm["settle_time_eps"] < cold["settle_time_eps"]
     k_star = lp_solution(qp)[-1]
     net.reset(qp.n, qp.m, np.random.default_rng(0))
@@ -252,21 +253,49 @@ def test_bad_input(qp):
         net.advance(qp, 0.0, DT, None)
 
 
-def test_exact_lag_matches_rk4_lag(qp):
+def test_exact_lag_matches_solve_ivp(qp):
+    """The closed-form lag against solve_ivp of ẇ = (w_QP − w)/ε + φ(t), with ∫w as extra states,
+    over 5 periods whose target changes every period."""
     noise = noise_preset("level3").with_bias(3.0)
     target = lp_solution(qp)
-    exact, rk4 = LagFilter(), LagFilter(exact=False, h=5e-7)
-    for lag in (exact, rk4):
-        lag.reset(qp.n, qp.m)
+    N = qp.n + 1
+    lag = LagFilter(start_at_target=True)
+    lag.reset(qp.n, qp.m, np.random.default_rng(0))
+    y = np.concatenate([target, np.zeros(N)])  # start_at_target: w(0) = the first target
     for i in range(5):
         tgt = target * (1.0 + 0.1 * i)
-        a = exact.advance(qp, i * DT, DT, noise, target=tgt)
-        b = rk4.advance(qp, i * DT, DT, noise, target=tgt)
-        assert np.abs(a.w - b.w).max() < 1e-9
-        assert np.abs(a.dtheta - b.dtheta).max() < 1e-12
-        assert a.ds == pytest.approx(b.ds, abs=1e-12)
-        assert np.abs(a.thetadot_max - b.thetadot_max).max() < 1e-4
-        assert np.abs(a.thetadot_min - b.thetadot_min).max() < 1e-4
+        a = lag.advance(qp, i * DT, DT, noise, target=tgt)
+
+        def f(t, z, tgt=tgt):
+            dw = (tgt - z[:N]) / EPS + noise.value(t)
+            return np.concatenate([dw, z[:N]])
+
+        sol = solve_ivp(f, (i * DT, (i + 1) * DT), y, method="DOP853", rtol=1e-12, atol=1e-14,
+                        dense_output=True)
+        y = sol.y[:, -1].copy()
+        assert np.abs(a.w - y[:N]).max() < 1e-9
+        assert np.abs(a.dtheta - y[N:N + qp.n]).max() < 1e-12
+        assert a.ds == pytest.approx(y[-1], abs=1e-12)
+        y[N:] = 0.0
+        fine = sol.sol(np.linspace(i * DT, (i + 1) * DT, 4001))[: qp.n]
+        assert np.abs(a.thetadot_max - fine.max(axis=1)).max() < 1e-4
+        assert np.abs(a.thetadot_min - fine.min(axis=1)).max() < 1e-4
+        assert np.all(a.thetadot_min <= a.w[:qp.n]) and np.all(a.thetadot_max >= a.w[:qp.n])
+        assert a.lam.shape == (qp.m,) and not a.lam.any()
+
+
+def test_lag_filter_bad_input(qp):
+    lag = LagFilter()
+    with pytest.raises(ToknetError, match="reset"):
+        lag.advance(qp, 0.0, DT, None, target=np.zeros(qp.n + 1))
+    lag.reset(qp.n, qp.m)
+    with pytest.raises(ToknetError, match="length 8"):
+        lag.advance(qp, 0.0, DT, None, target=np.zeros(qp.n))
+    with pytest.raises(ToknetError, match="dt"):
+        lag.advance(qp, 0.0, -DT, None, target=np.zeros(qp.n + 1))
+    lag.reset(4, qp.m)
+    with pytest.raises(ToknetError, match="n=7"):
+        lag.advance(qp, 0.0, DT, None, target=np.zeros(qp.n + 1))
 
 
 def test_network_perf_quick():
@@ -278,8 +307,12 @@ def test_network_perf_quick():
 
 
 def test_fast_path_matches_generic(qp, monkeypatch):
-    """The m = 3 fast kernels and the generic kernel (used for m = 6) agree."""
+    """The m = 3 fused loops and the general-m loop (used for m = 6) agree."""
     from toknet_bench.networks import kernels
+
+    def general(kind, comp, net, nz, x, span, out):
+        loop = kernels.rk4_kernel(kind, False, comp)
+        return loop(tuple(net), tuple(nz), x, tuple(span), tuple(out))
 
     noise = noise_preset("base")
     for name in ("pdnn-feedback-nt", "pdnn-minnorm", "rnn-nt", "rnn"):
@@ -287,16 +320,36 @@ def test_fast_path_matches_generic(qp, monkeypatch):
         net.reset(qp.n, qp.m, np.random.default_rng(4))
         net.advance(qp, 0.0, DT, noise)
         x0 = net._x.copy()
-        fast = net._run(qp, DT, 5e-6, 200, noise, 0, 0.0)
+        fast = net._run(qp, DT, 5e-6, 200, noise)[1]
         x_fast = net._x.copy()
         net._x[:] = x0
         with monkeypatch.context() as mp:
-            mp.setattr(kernels, "run_kernel", kernels.integrate_generic)
-            slow = net._run(qp, DT, 5e-6, 200, noise, 0, 0.0)
+            mp.setattr(kernels, "integrate", general)
+            slow = net._run(qp, DT, 5e-6, 200, noise)[1]
         assert np.allclose(net._x, x_fast, rtol=1e-12, atol=1e-12), name
-        assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-15), name
+        assert np.allclose(fast[0], slow[0], rtol=1e-12, atol=1e-15), name
+        assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-14), name
         assert np.allclose(fast[2], slow[2], rtol=1e-12, atol=1e-14), name
-        assert np.allclose(fast[3], slow[3], rtol=1e-12, atol=1e-14), name
+
+
+def test_kernels_load_from_disk_cache(tmp_path):
+    """A second process loads the RK4 loops (numba closures) from the on-disk cache."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from toknet_bench.networks import NETWORKS, kernels\n"
+        "from toknet_bench.networks.perf import _arm_like_qp\n"
+        "qp = _arm_like_qp()\n"
+        "net = NETWORKS['rnn']()\n"
+        "net.reset(qp.n, qp.m, np.random.default_rng(0))\n"
+        "net.advance(qp, 0.0, 1e-3, None)\n"
+        "print(sum(kernels.rk4_kernel(kernels.RNN, True, False).stats.cache_hits.values()))\n"
+    )
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           check=True) for _ in range(2)]
+    assert int(runs[1].stdout.strip()) >= 1, runs[1].stderr
 
 
 def test_m6_runs(qp):
@@ -307,6 +360,6 @@ def test_m6_runs(qp):
     net = NETWORKS["rnn"]()
     net.reset(7, 6, np.random.default_rng(0))
     snap = net.snapshot(qp6, tol=1e-6, budget_eps=2e3)
-    assert snap["status"] in ("settled", "budget") and np.isfinite(snap["w"]).all()
+    assert snap["status"] in ("settled", "budget") and np.isfinite(net.state()["w"]).all()
     adv = net.advance(qp6, 0.0, DT, noise_preset("base"))
     assert adv.lam.shape == (6,) and np.isfinite(adv.w).all()

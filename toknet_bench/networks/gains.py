@@ -1,4 +1,4 @@
-"""Gains (c₀, c₁) of the harmonic-noise compensator of paper eq. (11) (DESIGN §2).
+"""Gains (c₀, c₁) of the harmonic-noise compensator of paper eq. (11) (docs/design.md §2).
 
 With ``e = εw + μ₀ − εφ₀/c₀`` every component of the compensated network obeys the linear
 error system (the network's own ξ cancels out)::
@@ -23,7 +23,7 @@ the best slowest decay rate, then — for margin — the pair with the smallest 
 those within 5 % of that best rate. The step it assumes by default is the one the networks
 need anyway without the compensator, ``h₀ = min(ε/20, 1/(40 f_max))`` (see
 :func:`base_step`), so the compensator never forces a smaller step. For ε = 1e-4 this gives
-(see :func:`default_gains_table`; 0.1-decade grid, ε = 1e-4):
+(0.1-decade grid, ε = 1e-4; tests/test_gains.py checks this table):
 
 =========  =====================  =========  =========  ================  =============
 preset     fᵢ [Hz]                c₀         c₁         slowest [1/s]     fastest [1/s]
@@ -34,9 +34,9 @@ level2     1000, 1500, 2000       3.98e4     1.00e12    977               3.1e4
 level3     2000, 2500, 4000       3.98e4     1.26e12    764               3.06e4
 =========  =====================  =========  =========  ================  =============
 
-in line with DESIGN's c₀ ≈ 1e4, c₁ ≈ 1e11 → ≈ 500/s for the base frequencies. The slowest
-rate saturates (≈ 540/s for the base frequencies however large the gains), so bigger gains
-would only cost step size.
+in line with the design point of docs/design.md §2 (c₀ ≈ 1e4, c₁ ≈ 1e11 → ≈ 500/s for the
+base frequencies). The slowest rate saturates (≈ 540/s for the base frequencies however large
+the gains), so bigger gains would only cost step size.
 """
 
 from __future__ import annotations
@@ -110,25 +110,23 @@ def decay_rates(
 
 @dataclass(frozen=True)
 class Gains:
-    """Compensator gains and the properties of the resulting error system.
+    """Compensator gains and the fastest mode of the resulting error system.
 
     Attributes:
-        c0: gain c₀ [1/s]. c1: gain c₁ [1/s²·(1/ε)]. slowest_rate: min −Re λ [1/s].
-        fastest_mode: max |λ| [1/s]. max_mode: the limit max|λ| the tuner respected [1/s].
+        c0: gain c₀ [1/s]. c1: gain c₁ [1/s²·(1/ε)]. fastest_mode: max |λ| [1/s] (what the
+        integration step must carry; :func:`decay_rates` gives the slowest rate too).
     """
 
     c0: float
     c1: float
-    slowest_rate: float
     fastest_mode: float
-    max_mode: float
 
 
 @lru_cache(maxsize=256)
 def _tune(epsilon: float, fs: tuple[float, ...], max_mode: float) -> Gains:
     if not fs:
         c0 = 0.95 * max_mode
-        return Gains(c0, 0.0, c0, c0, max_mode)
+        return Gains(c0, 0.0, c0)
     c0s = 10.0 ** np.arange(0.0, 8.01, 0.1)
     c1s = 10.0 ** np.arange(4.0, 16.01, 0.1)
     rows = []
@@ -147,8 +145,8 @@ def _tune(epsilon: float, fs: tuple[float, ...], max_mode: float) -> Gains:
             f"{max_mode:.3g}/s; lower h or the frequencies"
         )
     best = max(r[0] for r in rows)
-    slow, fast, c0, c1 = min((r for r in rows if r[0] >= 0.95 * best), key=lambda r: r[1])
-    return Gains(float(c0), float(c1), slow, fast, max_mode)
+    _, fast, c0, c1 = min((r for r in rows if r[0] >= 0.95 * best), key=lambda r: r[1])
+    return Gains(float(c0), float(c1), fast)
 
 
 def tune_gains(
@@ -169,14 +167,3 @@ def tune_gains(
     if not (math.isfinite(h) and h > 0):
         raise ToknetError(f"h must be a finite number > 0, got {h}")
     return _tune(float(epsilon), tuple(sorted(fs)), float(KAPPA / h))
-
-
-def default_gains_table(epsilon: float = 1e-4) -> dict[str, Gains]:
-    """Default gains for the paper's noise presets (design frequencies = actual ones)."""
-    from ..noise import PRESETS
-
-    return {
-        name: tune_gains(epsilon, tuple(nz.frequencies))
-        for name, nz in PRESETS.items()
-        if nz.frequencies
-    }

@@ -1,6 +1,6 @@
-"""Compiled (numba) fixed-step integrator shared by every continuous-time solver.
+"""Compiled (numba) fixed-step RK4 integrator shared by every continuous-time solver.
 
-One kernel family integrates, with the QP data held, the generic noisy network
+One loop integrates, with the QP data held, the generic noisy network
 
     ẇ  = (−ξ(w, λ) + φ̂) / ε + wt·φ(t)                          (paper eq. 10)
     λ̇  = g_λ(w, λ) / ε
@@ -21,10 +21,6 @@ where ``kind`` selects ξ and g_λ:
 
       ξ = θ̇ − P_Ω(g0 + Jᵀλ),                     g_λ = v − JJᵀλ
 
-* ``LAG`` (DESIGN §3, discrete QP solvers under state noise), ``g0 = w_QP``::
-
-      ξ = w − w_QP,                              g_λ = 0
-
 The state is one flat vector ``x = [w (N); λ (m); μ₀ (N); μ₁..μ_p (p·N); η₁..η_p (p·N)]``
 (compensator blocks only when ``comp``). The scheme is classical RK4 with the time-varying
 noise evaluated exactly at the stage times; it is stable for the undamped oscillator pairs
@@ -35,20 +31,23 @@ stage states, i.e. exactly what RK4 would give for the augmented state ∫w. The
 φ(t) are advanced by exact angle-addition rotations from phases computed once per call (no
 sin() in the loop).
 
-Layout: :func:`run_kernel` (Python) and :func:`integrate` (compiled) are the entry points
-(same arguments; the Python one compiles only the kernels a process uses). For m = 3
-(position rows, the common case) they dispatch to the hand-fused fast loops
-:func:`rk4_rnn3` / :func:`rk4_pd3` (≈ 5–7e6 RK4 steps/s for n = 7 on one core here); any
-other m goes to :func:`integrate_generic`. Each fast
-loop serves one ξ only, and the compensator is switched by passing ``om2c=None`` (pruned at
-compile time): a runtime branch between ξ bodies inside one loop measured 4x slower.
-:func:`lag_exact` solves the lag model in closed form. Everything is ``cache=True``: the
-first process compiles (≈ 1 min on a loaded 2-core machine), later ones load from disk.
+Layout: the arguments come packed in four named tuples — :class:`Network` (the frozen ODE),
+:class:`Forcing` (the noise), :class:`Span` (steps and stop test), :class:`Tally` (outputs).
+:func:`integrate` is the entry point; it takes the loop from :func:`rk4_kernel`, a factory
+that builds one compiled loop per (kind, fused, comp): ``fused`` selects the m = 3 ξ with
+the three rows fused into one pass (≈ 1e7 RK4 steps/s for n = 7 on one core here), ``comp``
+the compensator. The key is a closure constant, so LLVM sees one ξ and one ẇ per loop (a
+runtime branch between ξ bodies inside one loop measured 4x slower). The closures' constants
+are plain ints, so numba caches them on disk like the module-level functions: the first
+process compiles (≈ 2–3 s per loop), later ones load. :func:`lag_exact` solves the lag model
+of discrete solvers under state noise (docs/design.md §3) in closed form.
 """
 
 from __future__ import annotations
 
 import math
+from functools import cache
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -56,19 +55,71 @@ from numba import njit
 RNN = 0
 MINNORM = 1
 FEEDBACK = 2
-LAG = 3
 
 # fastmath subset that keeps inf/NaN semantics (k_max = inf is a bound; NaN detects divergence):
-# FMA contraction, reciprocal instead of division, no signed-zero distinctions.
+# FMA contraction, reciprocal instead of division, no signed-zero distinctions, reassociated
+# sums (≈ +10 % here; results differ from strict order only in the last bits).
 _OPTS = {
     "cache": True,
     "error_model": "numpy",
     "nogil": True,
-    "fastmath": {"contract", "arcp", "nsz"},
+    "fastmath": {"contract", "arcp", "nsz", "reassoc"},
 }
-# the m = 3 fast loops may also reassociate sums (≈ +10 % here; results differ from the
-# generic kernel only in the last bits, see tests/test_networks.py)
-_OPTS_FAST = {**_OPTS, "fastmath": {"contract", "arcp", "nsz", "reassoc"}}
+
+
+class Network(NamedTuple):
+    """The frozen ODE of one kernel call (module docstring for M, v, g0 per kind).
+
+    Attributes:
+        M: (m, N) [-]. v: (m,). g0, lb, ub: (N,), lb/ub the bounds of w [rad/s; -].
+        rho: ρ of eq. (9) [-]. eps: ε [s]. c0 [1/s], c1: compensator gains.
+        om2: compensator ωᵢ² (p,) [rad²/s²] (c0, c1, om2 unused without compensator).
+    """
+
+    M: np.ndarray
+    v: np.ndarray
+    g0: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    rho: float
+    eps: float
+    c0: float
+    c1: float
+    om2: np.ndarray
+
+
+class Forcing(NamedTuple):
+    """State noise ``wt·φ(t)``, ``φ(t) = bias + Σ amp·sin(om·t + ph)``, om [rad/s], wt (N,)."""
+
+    bias: float
+    amp: np.ndarray
+    om: np.ndarray
+    ph: np.ndarray
+    wt: np.ndarray
+
+
+class Span(NamedTuple):
+    """``nsteps`` RK4 steps of ``h`` [s] from ``t0`` [s]; when ``check_every > 0`` the stop
+    test every ``check_every`` steps: max(residuals) ≤ ``tol`` and, unless ``k_ref`` is NaN,
+    ``|w[n] − k_ref| ≤ tol·k_ref``."""
+
+    t0: float
+    h: float
+    nsteps: int
+    check_every: int
+    tol: float
+    k_ref: float
+
+
+class Tally(NamedTuple):
+    """Outputs, updated in place: ``acc`` (N) += ∫w dt; ``mn``/``mx`` (n) the extremes of
+    θ̇ = w[:n] over the step ends (callers initialize them; their length is n); ``res`` (3)
+    the last residuals of :func:`_residuals`."""
+
+    acc: np.ndarray
+    mn: np.ndarray
+    mx: np.ndarray
+    res: np.ndarray
 
 
 @njit(inline="always", **_OPTS)
@@ -104,257 +155,28 @@ def _phi_rotate(bias, amp, sn, cs, ch, sh):
 
 
 @njit(inline="always", **_OPTS)
-def _base_rnn(M, v, g0, lb, ub, rho, ie, x, dx, N, m, y):
-    """ξ of eq. (9) into dx[:N], λ̇ into dx[N:N+m]."""
-    if m == 3:
-        # fused three-row products (the common case): one pass for Υw, one for Υᵀ(Υw + λ)
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
-        for j in range(N):
-            xj = x[j]
-            t0 += M[0, j] * xj
-            t1 += M[1, j] * xj
-            t2 += M[2, j] * xj
-        dx[N] = (t0 - v[0]) * ie
-        dx[N + 1] = (t1 - v[1]) * ie
-        dx[N + 2] = (t2 - v[2]) * ie
-        y0 = t0 + x[N]
-        y1 = t1 + x[N + 1]
-        y2 = t2 + x[N + 2]
-        for j in range(N):
-            g = M[0, j] * y0 + M[1, j] * y1 + M[2, j] * y2 + rho * x[j] - g0[j]
-            z = x[j] - g
-            if z < lb[j]:
-                z = lb[j]
-            elif z > ub[j]:
-                z = ub[j]
-            dx[j] = x[j] - z
-    else:
-        for i in range(m):
-            t = 0.0
-            for j in range(N):
-                t += M[i, j] * x[j]
-            dx[N + i] = (t - v[i]) * ie
-            y[i] = t + x[N + i]
-        for j in range(N):
-            g = rho * x[j] - g0[j]
-            for i in range(m):
-                g += M[i, j] * y[i]
-            z = x[j] - g
-            if z < lb[j]:
-                z = lb[j]
-            elif z > ub[j]:
-                z = ub[j]
-            dx[j] = x[j] - z
+def _clip(z, lo, hi):
+    if z < lo:
+        return lo
+    if z > hi:
+        return hi
+    return z
 
 
 @njit(inline="always", **_OPTS)
-def _base_pd(feedback, M, v, g0, lb, ub, ie, x, dx, N, m, tmp):
-    """ξ of (31) (``feedback`` False) or (32) into dx[:N], λ̇ into dx[N:N+m]."""
-    for j in range(N):
-        g = 0.0
-        for i in range(m):
-            g += M[i, j] * x[N + i]
-        tmp[j] = g
-        g += g0[j]
-        if g < lb[j]:
-            g = lb[j]
-        elif g > ub[j]:
-            g = ub[j]
-        dx[j] = x[j] - g
-    for i in range(m):
-        t = 0.0
-        if feedback:
-            for j in range(N):
-                t += M[i, j] * tmp[j]
-        else:
-            for j in range(N):
-                t += M[i, j] * x[j]
-        dx[N + i] = (v[i] - t) * ie
+def _extremes(x, mn, mx):
+    """mn/mx (n) ← elementwise min/max with x[:n] (NaN leaves them unchanged)."""
+    for j in range(mn.shape[0]):
+        if x[j] < mn[j]:
+            mn[j] = x[j]
+        if x[j] > mx[j]:
+            mx[j] = x[j]
 
 
-@njit(**_OPTS)
-def rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi, wt, x, dx, tmp):
-    """Write dx = f(x) for the network ``kind`` (``tmp``: scratch of length ≥ max(N, m)).
-
-    ξ(w, λ) is formed in dx[:N] first, then turned into ẇ (with noise and compensator).
-    """
-    ie = 1.0 / eps
-    if kind == RNN:
-        _base_rnn(M, v, g0, lb, ub, rho, ie, x, dx, N, m, tmp)
-    elif kind == LAG:
-        for j in range(N):
-            dx[j] = x[j] - g0[j]
-        for i in range(m):
-            dx[N + i] = 0.0
-    else:
-        _base_pd(kind == FEEDBACK, M, v, g0, lb, ub, ie, x, dx, N, m, tmp)
-    if comp:
-        i0 = N + m
-        imu = i0 + N
-        ieta = imu + p * N
-        for j in range(N):
-            xi = dx[j]
-            smu = 0.0
-            for k in range(p):
-                smu += x[imu + k * N + j]
-            phihat = -c0 * eps * x[j] - c0 * x[i0 + j] - eps * smu
-            dx[j] = (phihat - xi) * ie + wt[j] * phi
-            dx[i0 + j] = xi
-            base = c1 * (eps * x[j] + x[i0 + j])
-            for k in range(p):
-                dx[imu + k * N + j] = x[ieta + k * N + j] + base
-                dx[ieta + k * N + j] = -om2[k] * x[imu + k * N + j]
-    else:
-        for j in range(N):
-            dx[j] = wt[j] * phi - dx[j] * ie
-
-
-@njit(**_OPTS)
-def residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, out):
-    """Fixed-point residuals of the noise-free network at state x.
-
-    out[0] = bound violation of w, out[1] = ‖ε λ̇‖∞ (primal/equality residual),
-    out[2] = ‖ξ‖∞ (stationarity residual). All three are 0 exactly at an equilibrium.
-    """
-    dx = np.empty(N + m)
-    tmp = np.empty(max(N, m))
-    rhs(kind, False, N, m, 0, M, v, g0, lb, ub, rho, eps, 0.0, 0.0, np.empty(0), 0.0,
-        np.zeros(N), x, dx, tmp)
-    bnd = 0.0
-    for j in range(N):
-        d = max(lb[j] - x[j], x[j] - ub[j])
-        if d > bnd:
-            bnd = d
-    eq = 0.0
-    for i in range(m):
-        d = abs(dx[N + i]) * eps
-        if d > eq:
-            eq = d
-    st = 0.0
-    for j in range(N):
-        d = abs(dx[j]) * eps
-        if d > st:
-            st = d
-    out[0] = bnd
-    out[1] = eq
-    out[2] = st
-
-
-@njit(**_OPTS)
-def integrate_generic(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, om2,
-              nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, check_every, tol, k_ref,
-              acc_int, acc_min, acc_max, res):
-    """:func:`integrate` for any m (and the RK4 lag): the general loop, ``rhs`` not inlined."""
-    S = x.shape[0]
-    k1 = np.empty(S)
-    k2 = np.empty(S)
-    k3 = np.empty(S)
-    k4 = np.empty(S)
-    xt = np.empty(S)
-    tmp = np.empty(max(N, m))
-    half = 0.5 * h
-    sixth = h / 6.0
-    noisy = nz_amp.shape[0] > 0 or nz_bias != 0.0
-    q = nz_amp.shape[0]
-    sn = np.empty(q)
-    cs = np.empty(q)
-    ch = np.empty(q)
-    sh = np.empty(q)
-    _phi_init(t0, nz_om, nz_ph, h, sn, cs, ch, sh)
-    phi_a = phi_scalar(t0, nz_bias, nz_amp, nz_om, nz_ph) if noisy else 0.0
-    for step in range(nsteps):
-        if noisy:
-            phi_b = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
-            phi_c = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
-        else:
-            phi_b = 0.0
-            phi_c = 0.0
-        rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi_a, wt, x, k1,
-            tmp)
-        for s in range(S):
-            xt[s] = x[s] + half * k1[s]
-        for j in range(N):
-            acc_int[j] += sixth * (x[j] + 2.0 * xt[j])
-        rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi_b, wt, xt, k2,
-            tmp)
-        for s in range(S):
-            xt[s] = x[s] + half * k2[s]
-        for j in range(N):
-            acc_int[j] += sixth * 2.0 * xt[j]
-        rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi_b, wt, xt, k3,
-            tmp)
-        for s in range(S):
-            xt[s] = x[s] + h * k3[s]
-        for j in range(N):
-            acc_int[j] += sixth * xt[j]
-        rhs(kind, comp, N, m, p, M, v, g0, lb, ub, rho, eps, c0, c1, om2, phi_c, wt, xt, k4,
-            tmp)
-        for s in range(S):
-            x[s] += sixth * (k1[s] + 2.0 * (k2[s] + k3[s]) + k4[s])
-        for j in range(n_theta):
-            if x[j] < acc_min[j]:
-                acc_min[j] = x[j]
-            if x[j] > acc_max[j]:
-                acc_max[j] = x[j]
-        phi_a = phi_c
-        if check_every > 0 and (step + 1) % check_every == 0:
-            if not np.isfinite(x[0]):
-                return -1
-            residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
-            if max(res[0], max(res[1], res[2])) <= tol:
-                if k_ref != k_ref or abs(x[n_theta] - k_ref) <= tol * k_ref:
-                    return step + 1
-    if not np.all(np.isfinite(x)):
-        return -1
-    if check_every > 0:
-        residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
-    return nsteps
-
-
-@njit(**_OPTS)
-def integrate(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, om2,
-              nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, check_every, tol, k_ref,
-              acc_int, acc_min, acc_max, res):
-    """Advance ``x`` in place by up to ``nsteps`` RK4 steps of size ``h`` from time ``t0``.
-
-    Accumulates into ``acc_int`` (N) the integral of w, and into ``acc_min``/``acc_max``
-    (n_theta) the extremes of the first ``n_theta`` components of w over the step ends
-    (callers initialize them). When ``check_every > 0`` the noise-free residuals are checked
-    every ``check_every`` steps and integration stops once max(res) ≤ tol and, when ``k_ref``
-    is not NaN, also ``|w[n_theta] − k_ref| ≤ tol·k_ref`` (the k-gap); ``res`` (3) holds the
-    last residuals. Returns the number of steps taken (−1 if the state became non-finite).
-    """
-    if m == 3 and kind != LAG:
-        # om2 or a literal None (no compensator): numba prunes the compensator branch
-        fb = kind == FEEDBACK
-        if kind == RNN and comp:
-            steps = rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2, p, c0, c1, nz_bias, nz_amp,
-                             nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
-                             acc_max, check_every, tol, k_ref, res)
-        elif kind == RNN:
-            steps = rk4_rnn3(M, v, g0, lb, ub, rho, eps, None, p, c0, c1, nz_bias, nz_amp,
-                             nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
-                             acc_max, check_every, tol, k_ref, res)
-        elif comp:
-            steps = rk4_pd3(fb, M, v, g0, lb, ub, rho, eps, om2, p, c0, c1, nz_bias, nz_amp,
-                            nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
-                            acc_max, check_every, tol, k_ref, res)
-        else:
-            steps = rk4_pd3(fb, M, v, g0, lb, ub, rho, eps, None, p, c0, c1, nz_bias, nz_amp,
-                            nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
-                            acc_max, check_every, tol, k_ref, res)
-        if check_every > 0 and steps == nsteps:
-            residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
-        return steps
-    return integrate_generic(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1,
-                             om2, nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps,
-                             check_every, tol, k_ref, acc_int, acc_min, acc_max, res)
-
-
-@njit(inline="always", **_OPTS_FAST)
-def _xi_rnn3(M, v, g0, lb, ub, rho, ie, x, dx, N):
+@njit(inline="always", **_OPTS)
+def _xi_rnn3(net, ie, x, dx):
+    """ξ of eq. (9) into dx[:N], λ̇ into dx[N:N+3] (m = 3: one pass for Υw, one for Υᵀ(Υw+λ))."""
+    M, N = net.M, net.M.shape[1]
     t0 = 0.0
     t1 = 0.0
     t2 = 0.0
@@ -363,24 +185,38 @@ def _xi_rnn3(M, v, g0, lb, ub, rho, ie, x, dx, N):
         t0 += M[0, j] * xj
         t1 += M[1, j] * xj
         t2 += M[2, j] * xj
-    dx[N] = (t0 - v[0]) * ie
-    dx[N + 1] = (t1 - v[1]) * ie
-    dx[N + 2] = (t2 - v[2]) * ie
+    dx[N] = (t0 - net.v[0]) * ie
+    dx[N + 1] = (t1 - net.v[1]) * ie
+    dx[N + 2] = (t2 - net.v[2]) * ie
     y0 = t0 + x[N]
     y1 = t1 + x[N + 1]
     y2 = t2 + x[N + 2]
     for j in range(N):
-        g = M[0, j] * y0 + M[1, j] * y1 + M[2, j] * y2 + rho * x[j] - g0[j]
-        z = x[j] - g
-        if z < lb[j]:
-            z = lb[j]
-        elif z > ub[j]:
-            z = ub[j]
-        dx[j] = x[j] - z
+        g = M[0, j] * y0 + M[1, j] * y1 + M[2, j] * y2 + net.rho * x[j] - net.g0[j]
+        dx[j] = x[j] - _clip(x[j] - g, net.lb[j], net.ub[j])
 
-@njit(inline="always", **_OPTS_FAST)
-def _xi_pd3(feedback, M, v, g0, lb, ub, ie, x, dx, N):
-    """ξ of (31)/(32) into dx[:N], λ̇ into dx[N:N+3] (m = 3, fused rows)."""
+
+@njit(inline="always", **_OPTS)
+def _xi_rnn(net, ie, x, dx, y):
+    """ξ of eq. (9) into dx[:N], λ̇ into dx[N:N+m], any m (``y``: scratch ≥ m)."""
+    M, m, N = net.M, net.M.shape[0], net.M.shape[1]
+    for i in range(m):
+        t = 0.0
+        for j in range(N):
+            t += M[i, j] * x[j]
+        dx[N + i] = (t - net.v[i]) * ie
+        y[i] = t + x[N + i]
+    for j in range(N):
+        g = net.rho * x[j] - net.g0[j]
+        for i in range(m):
+            g += M[i, j] * y[i]
+        dx[j] = x[j] - _clip(x[j] - g, net.lb[j], net.ub[j])
+
+
+@njit(inline="always", **_OPTS)
+def _xi_pd3(feedback, net, ie, x, dx):
+    """ξ of (31) (``feedback`` False) or (32) into dx[:N], λ̇ into dx[N:N+3] (m = 3, fused)."""
+    M, N = net.M, net.M.shape[1]
     l0 = x[N]
     l1 = x[N + 1]
     l2 = x[N + 2]
@@ -389,29 +225,58 @@ def _xi_pd3(feedback, M, v, g0, lb, ub, ie, x, dx, N):
     t2 = 0.0
     for j in range(N):
         jl = M[0, j] * l0 + M[1, j] * l1 + M[2, j] * l2
-        g = jl + g0[j]
-        if g < lb[j]:
-            g = lb[j]
-        elif g > ub[j]:
-            g = ub[j]
-        dx[j] = x[j] - g
+        dx[j] = x[j] - _clip(jl + net.g0[j], net.lb[j], net.ub[j])
         u = jl if feedback else x[j]
         t0 += M[0, j] * u
         t1 += M[1, j] * u
         t2 += M[2, j] * u
-    dx[N] = (v[0] - t0) * ie
-    dx[N + 1] = (v[1] - t1) * ie
-    dx[N + 2] = (v[2] - t2) * ie
+    dx[N] = (net.v[0] - t0) * ie
+    dx[N + 1] = (net.v[1] - t1) * ie
+    dx[N + 2] = (net.v[2] - t2) * ie
 
 
-@njit(inline="always", **_OPTS_FAST)
-def _fin(dx, N, ie, wt, phi):
+@njit(inline="always", **_OPTS)
+def _xi_pd(feedback, net, ie, x, dx, tmp):
+    """ξ of (31)/(32) into dx[:N], λ̇ into dx[N:N+m], any m (``tmp``: scratch ≥ N)."""
+    M, m, N = net.M, net.M.shape[0], net.M.shape[1]
     for j in range(N):
-        dx[j] = wt[j] * phi - dx[j] * ie
+        g = 0.0
+        for i in range(m):
+            g += M[i, j] * x[N + i]
+        tmp[j] = g
+        dx[j] = x[j] - _clip(g + net.g0[j], net.lb[j], net.ub[j])
+    for i in range(m):
+        t = 0.0
+        for j in range(N):
+            t += M[i, j] * (tmp[j] if feedback else x[j])
+        dx[N + i] = (net.v[i] - t) * ie
 
-@njit(inline="always", **_OPTS_FAST)
-def _comp(N, m, p, eps, ie, c0, c1, om2, wt, phi, x, dx):
-    """Turn ξ (in dx[:N]) into ẇ with the compensator of eq. (11); write μ₀', μᵢ', ηᵢ'."""
+
+@njit(inline="always", **_OPTS)
+def _xi(kind, fused, net, ie, x, dx, tmp):
+    """ξ(x) into dx[:N] and λ̇ into dx[N:N+m] for ``kind`` (constant in each compiled loop)."""
+    if kind == RNN:
+        if fused:
+            _xi_rnn3(net, ie, x, dx)
+        else:
+            _xi_rnn(net, ie, x, dx, tmp)
+    elif fused:
+        _xi_pd3(kind == FEEDBACK, net, ie, x, dx)
+    else:
+        _xi_pd(kind == FEEDBACK, net, ie, x, dx, tmp)
+
+
+@njit(inline="always", **_OPTS)
+def _f(kind, fused, comp, net, ie, wt, phi, x, dx, tmp):
+    """dx = f(x) at noise value φ: ξ (in dx[:N]) turned into ẇ, and, with ``comp``, the
+    compensator of eq. (11): φ̂ in ẇ and μ₀', μᵢ', ηᵢ'."""
+    _xi(kind, fused, net, ie, x, dx, tmp)
+    m, N = net.M.shape[0], net.M.shape[1]
+    if not comp:
+        for j in range(N):
+            dx[j] = wt[j] * phi - dx[j] * ie
+        return
+    p, eps, c0, c1, om2 = net.om2.shape[0], net.eps, net.c0, net.c1, net.om2
     i0 = N + m
     imu = i0 + N
     ieta = imu + p * N
@@ -430,210 +295,168 @@ def _comp(N, m, p, eps, ie, c0, c1, om2, wt, phi, x, dx):
 
 
 @njit(**_OPTS)
-def _check(kind, N, m, M, v, g0, lb, ub, rho, eps, x, tol, k_ref, n_theta, res):
-    """Snapshot stop test: 1 settled, −1 non-finite, 0 go on (not inlined: off the hot path)."""
-    if not np.isfinite(x[0]):
-        return -1
-    residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
-    if max(res[0], max(res[1], res[2])) <= tol:
-        if k_ref != k_ref or abs(x[n_theta] - k_ref) <= tol * k_ref:
-            return 1
-    return 0
+def _residuals(kind, fused, net, x, dx, tmp, res):
+    """Fixed-point residuals of the noise-free network at x into ``res``: [0] bound violation
+    of w, [1] ‖ε λ̇‖∞ (primal/equality), [2] ‖ξ‖∞ (stationarity); all 0 at an equilibrium.
+    ``dx`` (≥ N+m) and ``tmp`` are scratch. Not inlined: off the hot path."""
+    m, N = net.M.shape[0], net.M.shape[1]
+    _xi(kind, fused, net, 1.0 / net.eps, x, dx, tmp)
+    bnd = 0.0
+    st = 0.0
+    for j in range(N):
+        d = max(net.lb[j] - x[j], x[j] - net.ub[j])
+        if d > bnd:
+            bnd = d
+        if abs(dx[j]) > st:
+            st = abs(dx[j])
+    eq = 0.0
+    for i in range(m):
+        d = abs(dx[N + i]) * net.eps
+        if d > eq:
+            eq = d
+    res[0] = bnd
+    res[1] = eq
+    res[2] = st
 
 
-@njit(**_OPTS_FAST)
-def rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om, nz_ph,
-             wt, x, t0, h, nsteps, n_theta, acc, mn, mx, check_every, tol, k_ref, res):
-    """Fast path of :func:`integrate` for ``RNN``, m = 3 (same semantics).
+@cache
+def rk4_kernel(kind: int, fused: bool, comp: bool):
+    """The compiled RK4 loop ``kernel(net, nz, x, span, out) -> steps`` for one ξ (``kind``),
+    the fused m = 3 ξ or the general one (``fused``), with or without compensator (``comp``).
 
-    ``om2c`` is the compensator's ωᵢ² array, or ``None`` without compensator: numba prunes
-    the branch at compile time, so the plain network pays nothing for it.
+    See :func:`integrate` for the semantics. Built once per key and process; numba caches
+    the compiled code on disk (the closure's constants are plain ints).
     """
-    N = M.shape[1]
-    S = x.shape[0]
-    ie = 1.0 / eps
-    k1 = np.empty(S)
-    k2 = np.empty(S)
-    k3 = np.empty(S)
-    k4 = np.empty(S)
-    xt = np.empty(S)
-    half = 0.5 * h
-    sixth = h / 6.0
-    noisy = nz_amp.shape[0] > 0 or nz_bias != 0.0
-    # harmonics by exact rotation (angle addition) from phases computed once per call:
-    # 2 rotations per step instead of 2p sin() calls; drift ~1e-16 per step, reset per call
-    q = nz_amp.shape[0]
-    sn = np.empty(q)
-    cs = np.empty(q)
-    ch = np.empty(q)
-    sh = np.empty(q)
-    _phi_init(t0, nz_om, nz_ph, h, sn, cs, ch, sh)
-    pa = phi_scalar(t0, nz_bias, nz_amp, nz_om, nz_ph) if noisy else 0.0
-    pb = 0.0
-    pc = 0.0
-    for _step in range(nsteps):
-        if noisy:
-            pb = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
-            pc = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
-        _xi_rnn3(M, v, g0, lb, ub, rho, ie, x, k1, N)
-        if om2c is not None:
-            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pa, x, k1)
-        else:
-            _fin(k1, N, ie, wt, pa)
-        for i in range(S):
-            xt[i] = x[i] + half * k1[i]
-        _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k2, N)
-        if om2c is not None:
-            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k2)
-        else:
-            _fin(k2, N, ie, wt, pb)
-        for i in range(S):
-            xt[i] = x[i] + half * k2[i]
-        _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k3, N)
-        if om2c is not None:
-            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k3)
-        else:
-            _fin(k3, N, ie, wt, pb)
-        for i in range(S):
-            xt[i] = x[i] + h * k3[i]
-        _xi_rnn3(M, v, g0, lb, ub, rho, ie, xt, k4, N)
-        if om2c is not None:
-            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pc, xt, k4)
-        else:
-            _fin(k4, N, ie, wt, pc)
-        # ∫w over the step, RK4-consistent: h/6 (w₁ + 2w₂ + 2w₃ + w₄) = h x + h²/6 (k₁+k₂+k₃)
-        for j in range(N):
-            acc[j] += h * x[j] + h * sixth * (k1[j] + k2[j] + k3[j])
-        for i in range(S):
-            x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
-        for j in range(n_theta):
-            if x[j] < mn[j]:
-                mn[j] = x[j]
-            if x[j] > mx[j]:
-                mx[j] = x[j]
-        pa = pc
-        if check_every > 0 and (_step + 1) % check_every == 0:
-            code = _check(RNN, N, 3, M, v, g0, lb, ub, rho, eps, x, tol, k_ref, n_theta, res)
-            if code != 0:
-                return _step + 1 if code > 0 else -1
-    if not np.all(np.isfinite(x)):
-        return -1
-    return nsteps
+    kind, fused, comp = int(kind), bool(fused), bool(comp)
 
+    @njit(**_OPTS)
+    def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
+        # plain tuples cross the dispatcher (2x cheaper to type than named ones), named inside
+        net, nz, span, out = Network(*net_t), Forcing(*nz_t), Span(*span_t), Tally(*out_t)
+        N, m, S = net.M.shape[1], net.M.shape[0], x.shape[0]
+        h, acc, mn, mx = span.h, out.acc, out.mn, out.mx
+        ie = 1.0 / net.eps
+        k1 = np.empty(S)
+        k2 = np.empty(S)
+        k3 = np.empty(S)
+        k4 = np.empty(S)
+        xt = np.empty(S)
+        tmp = np.empty(max(N, m))
+        half = 0.5 * h
+        sixth = h / 6.0
+        q = nz.amp.shape[0]
+        noisy = q > 0 or nz.bias != 0.0
+        # harmonics by exact rotation (angle addition) from phases computed once per call:
+        # 2 rotations per step instead of 2q sin() calls; drift ~1e-16 per step
+        sn = np.empty(q)
+        cs = np.empty(q)
+        ch = np.empty(q)
+        sh = np.empty(q)
+        _phi_init(span.t0, nz.om, nz.ph, h, sn, cs, ch, sh)
+        pa = phi_scalar(span.t0, nz.bias, nz.amp, nz.om, nz.ph) if noisy else 0.0
+        pb = 0.0
+        pc = 0.0
+        for step in range(span.nsteps):
+            if noisy:
+                pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+                pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+            _f(kind, fused, comp, net, ie, nz.wt, pa, x, k1, tmp)
+            for i in range(S):
+                xt[i] = x[i] + half * k1[i]
+            _f(kind, fused, comp, net, ie, nz.wt, pb, xt, k2, tmp)
+            for i in range(S):
+                xt[i] = x[i] + half * k2[i]
+            _f(kind, fused, comp, net, ie, nz.wt, pb, xt, k3, tmp)
+            for i in range(S):
+                xt[i] = x[i] + h * k3[i]
+            _f(kind, fused, comp, net, ie, nz.wt, pc, xt, k4, tmp)
+            # ∫w over the step, RK4-consistent: h/6 (w₁ + 2w₂ + 2w₃ + w₄) = h x + h²/6 (k₁+k₂+k₃)
+            for j in range(N):
+                acc[j] += h * x[j] + h * sixth * (k1[j] + k2[j] + k3[j])
+            for i in range(S):
+                x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+            _extremes(x, mn, mx)
+            pa = pc
+            if span.check_every > 0 and (step + 1) % span.check_every == 0:
+                if not np.isfinite(x[0]):
+                    return -1
+                if _settled(kind, fused, net, x, k1, tmp, span, out.res, mn.shape[0]):
+                    return step + 1
+        if not np.all(np.isfinite(x)):
+            return -1
+        if span.check_every > 0:
+            _residuals(kind, fused, net, x, k1, tmp, out.res)
+        return span.nsteps
 
-@njit(**_OPTS_FAST)
-def rk4_pd3(feedback, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp, nz_om,
-            nz_ph, wt, x, t0, h, nsteps, n_theta, acc, mn, mx, check_every, tol, k_ref, res):
-    """Fast path of :func:`integrate` for ``MINNORM``/``FEEDBACK``, m = 3.
-
-    The same loop as :func:`rk4_rnn3` with the ξ of (31)/(32): numba/LLVM optimize one ξ
-    per loop far better than a runtime branch between them (measured 4x), hence the copy.
-
-    ``om2c`` is the compensator's ωᵢ² array, or ``None`` without compensator: numba prunes
-    the branch at compile time, so the plain network pays nothing for it.
-    """
-    N = M.shape[1]
-    S = x.shape[0]
-    ie = 1.0 / eps
-    k1 = np.empty(S)
-    k2 = np.empty(S)
-    k3 = np.empty(S)
-    k4 = np.empty(S)
-    xt = np.empty(S)
-    half = 0.5 * h
-    sixth = h / 6.0
-    noisy = nz_amp.shape[0] > 0 or nz_bias != 0.0
-    # harmonics by exact rotation (angle addition) from phases computed once per call:
-    # 2 rotations per step instead of 2p sin() calls; drift ~1e-16 per step, reset per call
-    q = nz_amp.shape[0]
-    sn = np.empty(q)
-    cs = np.empty(q)
-    ch = np.empty(q)
-    sh = np.empty(q)
-    _phi_init(t0, nz_om, nz_ph, h, sn, cs, ch, sh)
-    pa = phi_scalar(t0, nz_bias, nz_amp, nz_om, nz_ph) if noisy else 0.0
-    pb = 0.0
-    pc = 0.0
-    for _step in range(nsteps):
-        if noisy:
-            pb = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
-            pc = _phi_rotate(nz_bias, nz_amp, sn, cs, ch, sh)
-        _xi_pd3(feedback, M, v, g0, lb, ub, ie, x, k1, N)
-        if om2c is not None:
-            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pa, x, k1)
-        else:
-            _fin(k1, N, ie, wt, pa)
-        for i in range(S):
-            xt[i] = x[i] + half * k1[i]
-        _xi_pd3(feedback, M, v, g0, lb, ub, ie, xt, k2, N)
-        if om2c is not None:
-            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k2)
-        else:
-            _fin(k2, N, ie, wt, pb)
-        for i in range(S):
-            xt[i] = x[i] + half * k2[i]
-        _xi_pd3(feedback, M, v, g0, lb, ub, ie, xt, k3, N)
-        if om2c is not None:
-            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pb, xt, k3)
-        else:
-            _fin(k3, N, ie, wt, pb)
-        for i in range(S):
-            xt[i] = x[i] + h * k3[i]
-        _xi_pd3(feedback, M, v, g0, lb, ub, ie, xt, k4, N)
-        if om2c is not None:
-            _comp(N, 3, p, eps, ie, c0, c1, om2c, wt, pc, xt, k4)
-        else:
-            _fin(k4, N, ie, wt, pc)
-        # ∫w over the step, RK4-consistent: h/6 (w₁ + 2w₂ + 2w₃ + w₄) = h x + h²/6 (k₁+k₂+k₃)
-        for j in range(N):
-            acc[j] += h * x[j] + h * sixth * (k1[j] + k2[j] + k3[j])
-        for i in range(S):
-            x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
-        for j in range(n_theta):
-            if x[j] < mn[j]:
-                mn[j] = x[j]
-            if x[j] > mx[j]:
-                mx[j] = x[j]
-        pa = pc
-        if check_every > 0 and (_step + 1) % check_every == 0:
-            kind = FEEDBACK if feedback else MINNORM
-            code = _check(kind, N, 3, M, v, g0, lb, ub, rho, eps, x, tol, k_ref, n_theta, res)
-            if code != 0:
-                return _step + 1 if code > 0 else -1
-    if not np.all(np.isfinite(x)):
-        return -1
-    return nsteps
+    return kernel
 
 
 @njit(**_OPTS)
-def lag_exact(eps, target, nz_bias, nz_amp, nz_om, nz_ph, wt, w, t0, dt, nsamples, n_theta,
-              acc_int, acc_min, acc_max):
+def _settled(kind, fused, net, x, dx, tmp, span, res, n):
+    """The stop test of :class:`Span` at x (residuals into ``res``; w[n] is k)."""
+    _residuals(kind, fused, net, x, dx, tmp, res)
+    if max(res[0], res[1], res[2]) > span.tol:
+        return False
+    k_ref = span.k_ref
+    return k_ref != k_ref or abs(x[n] - k_ref) <= span.tol * k_ref
+
+
+def integrate(
+    kind: int, comp: bool, net: Network, nz: Forcing, x: np.ndarray, span: Span, out: Tally
+) -> int:
+    """Advance ``x`` in place by up to ``span.nsteps`` RK4 steps of the network ``kind``.
+
+    ``net``, ``nz``, ``span``, ``out``: the named tuples, or plain tuples in their field order
+    (what the solvers pass: cheaper to build). Accumulates ∫w and the θ̇ extremes into ``out``
+    (:class:`Tally`); with ``span.check_every > 0`` stops early once :class:`Span`'s test
+    passes, and leaves the last residuals in ``out.res``. Returns the number of steps taken
+    (−1 if the state became non-finite). Arrays must be C-contiguous float64 and scalars
+    Python floats/ints as typed in the named tuples (one compiled signature).
+    """
+    kernel = rk4_kernel(kind, net[0].shape[0] == 3, comp)  # net[0] = M
+    return kernel(tuple(net), tuple(nz), x, tuple(span), tuple(out))
+
+
+def lag_exact(
+    eps: float, target: np.ndarray, nz: Forcing, w: np.ndarray, t0: float, dt: float,
+    nsamples: int, out: Tally,
+) -> int:  # nz, out: named or plain tuples, as in integrate
     """Exact solution of the lag ``ẇ = (w_QP − w)/ε + wt·φ(t)`` over [t0, t0+dt] (in place).
 
-    With φ = φ₀ + Σ Aᵢ sin(ωᵢt + ψᵢ) the solution is
+    With φ = φ₀ + Σ Aᵢ sin(ωᵢt + ψᵢ) (``nz``, a :class:`Forcing`) the solution is
     ``w(t) = w_QP + wt·P(t) + (w(t0) − w_QP − wt·P(t0)) e^{−(t−t0)/ε}``,
     ``P(t) = εφ₀ + Σ Aᵢ ε/(1 + ωᵢ²ε²) (sin θᵢ − ωᵢε cos θᵢ)``, θᵢ = ωᵢt + ψᵢ; its integral over
-    the period is analytic too. The extremes of θ̇ are taken over ``nsamples`` equally spaced
-    sample times (plus the start). Writes ∫w into ``acc_int``; returns ``nsamples``.
+    the period is analytic too. Into ``out`` (:class:`Tally`, ``res`` unused): ∫w, and the
+    extremes of θ̇ over ``nsamples`` equally spaced sample times (plus the start). Returns
+    ``nsamples``. ``eps`` [s], ``target`` (N) [rad/s; -], ``w`` (N) updated in place.
     """
+    return _lag_exact(eps, target, tuple(nz), w, t0, dt, nsamples, tuple(out))
+
+
+@njit(**_OPTS)
+def _lag_exact(eps, target, nz_t, w, t0, dt, nsamples, out_t):  # pragma: no cover - compiled
+    """:func:`lag_exact` compiled (plain tuples cross the dispatcher)."""
+    nz, out = Forcing(*nz_t), Tally(*out_t)
     N = w.shape[0]
-    p = nz_amp.shape[0]
+    n_theta = out.mn.shape[0]
+    acc_int, acc_min, acc_max = out.acc, out.mn, out.mx
+    p = nz.amp.shape[0]
     a = np.empty(p)
     for i in range(p):
-        a[i] = nz_amp[i] * eps / (1.0 + (nz_om[i] * eps) ** 2)
+        a[i] = nz.amp[i] * eps / (1.0 + (nz.om[i] * eps) ** 2)
     # P(t0), P(t1) and ∫P
     t1 = t0 + dt
-    P0 = eps * nz_bias
+    P0 = eps * nz.bias
     P1 = P0
-    IP = eps * nz_bias * dt
+    IP = eps * nz.bias * dt
     for i in range(p):
-        om = nz_om[i]
-        th0 = om * t0 + nz_ph[i]
-        th1 = om * t1 + nz_ph[i]
+        om = nz.om[i]
+        th0 = om * t0 + nz.ph[i]
+        th1 = om * t1 + nz.ph[i]
         P0 += a[i] * (math.sin(th0) - om * eps * math.cos(th0))
         P1 += a[i] * (math.sin(th1) - om * eps * math.cos(th1))
         if om == 0.0:
-            IP += a[i] * math.sin(nz_ph[i]) * dt
+            IP += a[i] * math.sin(nz.ph[i]) * dt
         else:
             i_sin = (math.cos(th0) - math.cos(th1)) / om
             i_cos = (math.sin(th1) - math.sin(th0)) / om
@@ -641,54 +464,23 @@ def lag_exact(eps, target, nz_bias, nz_amp, nz_om, nz_ph, wt, w, t0, dt, nsample
     decay = math.exp(-dt / eps)
     c = np.empty(N)
     for j in range(N):
-        c[j] = w[j] - target[j] - wt[j] * P0
-        acc_int[j] += target[j] * dt + wt[j] * IP + c[j] * eps * (1.0 - decay)
+        c[j] = w[j] - target[j] - nz.wt[j] * P0
+        acc_int[j] += target[j] * dt + nz.wt[j] * IP + c[j] * eps * (1.0 - decay)
     hs = dt / nsamples
     for s in range(1, nsamples):
         t = t0 + s * hs
-        P = eps * nz_bias
+        P = eps * nz.bias
         for i in range(p):
-            th = nz_om[i] * t + nz_ph[i]
-            P += a[i] * (math.sin(th) - nz_om[i] * eps * math.cos(th))
+            th = nz.om[i] * t + nz.ph[i]
+            P += a[i] * (math.sin(th) - nz.om[i] * eps * math.cos(th))
         e = math.exp(-(s * hs) / eps)
         for j in range(n_theta):
-            v = target[j] + wt[j] * P + c[j] * e
+            v = target[j] + nz.wt[j] * P + c[j] * e
             if v < acc_min[j]:
                 acc_min[j] = v
             if v > acc_max[j]:
                 acc_max[j] = v
     for j in range(N):
-        w[j] = target[j] + wt[j] * P1 + c[j] * decay
-    for j in range(n_theta):
-        if w[j] < acc_min[j]:
-            acc_min[j] = w[j]
-        if w[j] > acc_max[j]:
-            acc_max[j] = w[j]
+        w[j] = target[j] + nz.wt[j] * P1 + c[j] * decay
+    _extremes(w, acc_min, acc_max)
     return nsamples
-
-
-def run_kernel(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1, om2,
-               nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, check_every, tol, k_ref,
-               acc_int, acc_min, acc_max, res):
-    """Python-level twin of :func:`integrate` (same arguments and result).
-
-    Choosing the kernel here rather than inside a compiled dispatcher means a process
-    compiles (or loads from the cache) only the kernels it uses — :func:`integrate` would
-    type and compile all of them on its first call.
-    """
-    if m == 3 and kind != LAG:
-        om2c = om2 if comp else None
-        if kind == RNN:
-            steps = rk4_rnn3(M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1, nz_bias, nz_amp,
-                             nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta, acc_int, acc_min,
-                             acc_max, check_every, tol, k_ref, res)
-        else:
-            steps = rk4_pd3(kind == FEEDBACK, M, v, g0, lb, ub, rho, eps, om2c, p, c0, c1,
-                            nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps, n_theta,
-                            acc_int, acc_min, acc_max, check_every, tol, k_ref, res)
-        if check_every > 0 and steps == nsteps:
-            residual(kind, N, m, M, v, g0, lb, ub, rho, eps, x, res)
-        return steps
-    return integrate_generic(kind, comp, N, m, p, n_theta, M, v, g0, lb, ub, rho, eps, c0, c1,
-                             om2, nz_bias, nz_amp, nz_om, nz_ph, wt, x, t0, h, nsteps,
-                             check_every, tol, k_ref, acc_int, acc_min, acc_max, res)

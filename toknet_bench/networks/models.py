@@ -37,7 +37,6 @@ the noise passed (its harmonics with non-zero amplitude; none → a bias-only co
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,7 +45,15 @@ from ..errors import ToknetError
 from ..formulation import KinematicQP
 from ..noise import HarmonicNoise
 from . import kernels
-from .gains import KAPPA, POINTS_PER_PERIOD, STEPS_PER_EPS, Gains, decay_rates, tune_gains
+from .gains import (
+    KAPPA,
+    POINTS_PER_PERIOD,
+    STEPS_PER_EPS,
+    Gains,
+    base_step,
+    decay_rates,
+    tune_gains,
+)
 
 __all__ = [
     "Advance",
@@ -86,6 +93,14 @@ class Advance:
     fine_steps: int
 
 
+def _period(dt: float) -> float:
+    """The control period as a float [s]; raises unless finite and > 0."""
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ToknetError(f"dt must be a finite number > 0, got {dt}")
+    return dt
+
+
 def _positive(name: str, value: float | None) -> float | None:
     if value is None:
         return None
@@ -101,36 +116,33 @@ def _positive(name: str, value: float | None) -> float | None:
 _NOISE_CACHE: dict[tuple[int, int, int], tuple] = {}
 
 
-def _noise_arrays(noise: HarmonicNoise | None, size: int, full: int):
-    """(bias, amp, ω, phase, weights) arrays for the kernel; ``full`` = len of [θ̇; k].
-
-    Cached per noise object (HarmonicNoise is frozen): one control period costs µs.
-    """
+def _forcing(noise: HarmonicNoise | None, size: int, full: int) -> tuple:
+    """The kernel's :class:`~.kernels.Forcing` (as a plain tuple) for ``noise`` on a w of length
+    ``size``; ``full`` = len of [θ̇; k]. Cached per noise object (HarmonicNoise is frozen): one
+    control period costs µs."""
     key = (id(noise), size, full)
     hit = _NOISE_CACHE.get(key)
     if hit is not None and hit[0] is noise:
         return hit[1]
-    out = _noise_arrays_uncached(noise, size, full)
+    if noise is None or noise.is_zero:
+        out = kernels.Forcing(0.0, _EMPTY, _EMPTY, _EMPTY, np.zeros(size))
+    else:
+        if noise.weights is not None and len(noise.weights) == full and size == full - 1:
+            wt = np.asarray(noise.weights[:size], dtype=float)  # k ≡ 1 networks: drop k's weight
+        else:
+            wt = noise.weight_vector(size)
+        out = kernels.Forcing(
+            float(noise.bias),
+            np.ascontiguousarray(noise.amplitudes, dtype=float),
+            2.0 * math.pi * np.asarray(noise.frequencies, dtype=float),
+            np.ascontiguousarray(noise.phases, dtype=float),
+            np.ascontiguousarray(wt, dtype=float),
+        )
     if len(_NOISE_CACHE) > 64:
         _NOISE_CACHE.clear()
+    out = tuple(out)
     _NOISE_CACHE[key] = (noise, out)
     return out
-
-
-def _noise_arrays_uncached(noise: HarmonicNoise | None, size: int, full: int):
-    if noise is None or noise.is_zero:
-        return 0.0, _EMPTY, _EMPTY, _EMPTY, np.zeros(size)
-    if noise.weights is not None and len(noise.weights) == full and size == full - 1:
-        wt = np.asarray(noise.weights[:size], dtype=float)  # k ≡ 1 networks: drop k's weight
-    else:
-        wt = noise.weight_vector(size)
-    return (
-        float(noise.bias),
-        np.asarray(noise.amplitudes, dtype=float),
-        2.0 * math.pi * np.asarray(noise.frequencies, dtype=float),
-        np.asarray(noise.phases, dtype=float),
-        wt,
-    )
 
 
 class NetworkSolver:
@@ -150,7 +162,6 @@ class NetworkSolver:
     """
 
     name: str = "network"
-    continuous = True
     kind: int = kernels.RNN
     compensated: bool = False
     has_k: bool = True
@@ -200,9 +211,6 @@ class NetworkSolver:
         """Size of the network's w (n+1 with k, n for the k ≡ 1 networks)."""
         return self._n + 1 if self.has_k else self._n
 
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}(epsilon={self.epsilon}, h={self.h})"
-
     # -- state ----------------------------------------------------------------------------------
     def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
         """Seeded random initial k ~ U(0, init_k) and λ ~ U(−init_lambda, init_lambda), θ̇ = 0,
@@ -230,15 +238,12 @@ class NetworkSolver:
         self._p = p
         self._om2 = (2.0 * math.pi * np.asarray(freqs, dtype=float)) ** 2
         if self._c0_user is not None and (self._c1_user is not None or p == 0):
-            c1 = self._c1_user or 0.0
-            slow, fast = decay_rates(self.epsilon, freqs, self._c0_user, c1)
-            self.gains = Gains(self._c0_user, c1, slow, fast, math.inf)
+            c0, c1 = self._c0_user, self._c1_user or 0.0
         else:
             g = tune_gains(self.epsilon, freqs, self.h)
             c0 = self._c0_user if self._c0_user is not None else g.c0
             c1 = self._c1_user if self._c1_user is not None else g.c1
-            slow, fast = decay_rates(self.epsilon, freqs, c0, c1)
-            self.gains = Gains(c0, c1, slow, fast, g.max_mode)
+        self.gains = Gains(c0, c1, decay_rates(self.epsilon, freqs, c0, c1)[1])
         N, m = self.N, self._m
         x = np.zeros(N + m + N + 2 * p * N)
         x[: N + m] = self._x[: N + m]
@@ -307,24 +312,27 @@ class NetworkSolver:
         return w if self.has_k else np.append(w, 1.0)
 
     # -- data for the kernel ----------------------------------------------------------------------
-    def _data(self, qp: KinematicQP, target: np.ndarray | None = None):
-        """(M, v, g0, lb, ub) of the kernel for this network (see :mod:`.kernels`)."""
+    def _network(self, qp: KinematicQP, comp: bool) -> tuple:
+        """The kernel's :class:`~.kernels.Network` for this QP (M, v, g0 per :mod:`.kernels`),
+        as a plain tuple (cheaper to build and to pass)."""
         if self.kind == kernels.RNN:
-            M = np.ascontiguousarray(qp.upsilon)
-            return M, qp.b, qp.chi, qp.lb, qp.ub
-        M = np.ascontiguousarray(qp.J)
-        v = qp.rdot_d + qp.b
-        if self.kind == kernels.MINNORM:
-            g0 = np.zeros(qp.n)
+            M, v, g0, lb, ub = qp.upsilon, qp.b, qp.chi, qp.lb, qp.ub
         else:
-            g0 = self.kp * (qp.J.T @ qp.pos_error)
-        return M, v, g0, qp.lower, qp.upper
+            M, v, lb, ub = qp.J, qp.rdot_d + qp.b, qp.lower, qp.upper
+            if self.kind == kernels.MINNORM:
+                g0 = np.zeros(qp.n)
+            else:
+                g0 = self.kp * (qp.J.T @ qp.pos_error)
+        c = [np.ascontiguousarray(a, dtype=float) for a in (M, v, g0, lb, ub)]
+        g = self.gains if comp else None
+        return (*c, float(qp.rho), self.epsilon, g.c0 if g else 0.0, g.c1 if g else 0.0,
+                self._om2)
 
     def step_size(self, qp: KinematicQP, noise: HarmonicNoise | None) -> float:
         """The fine step h [s] the automatic rule gives for this QP and noise (or the user's h)."""
         if self.h is not None:
             return self.h
-        M = qp.upsilon if self.kind in (kernels.RNN,) else qp.J
+        M = qp.upsilon if self.kind == kernels.RNN else qp.J
         s = float(np.linalg.norm(M))
         h = self.epsilon / (STEPS_PER_EPS * max(1.0, s * s + s))
         fmax = 0.0 if noise is None else noise.max_frequency
@@ -336,28 +344,29 @@ class NetworkSolver:
             h = min(h, KAPPA / self.gains.fastest_mode)
         return h
 
-    def _run(self, qp, t0, h, nsteps, noise, check_every, tol, target=None, k_ref=math.nan):
-        M, v, g0, lb, ub = self._data(qp, target)
-        bias, amp, om, ph, wt = _noise_arrays(noise, self.N, self._n + 1)
-        N, m = self.N, self._m
-        n_theta = self._n
-        comp = self._x.shape[0] > N + m
-        acc = np.zeros(N)
-        mn = self._x[:n_theta].copy()
-        mx = mn.copy()
-        res = np.full(3, math.inf)
-        g = self.gains
-        c0 = g.c0 if (comp and g is not None) else 0.0
-        c1 = g.c1 if (comp and g is not None) else 0.0
-        steps = kernels.run_kernel(
-            self.kind, comp, N, m, self._p if comp else 0, n_theta, M,
-            np.ascontiguousarray(v, dtype=float), np.ascontiguousarray(g0, dtype=float),
-            np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float),
-            float(qp.rho), self.epsilon, c0, c1, self._om2, bias, amp, om, ph, wt, self._x,
-            float(t0), float(h), int(nsteps), int(check_every), float(tol), float(k_ref), acc,
-            mn, mx, res,
-        )
-        return steps, acc, mn, mx, res
+    def _run(
+        self,
+        qp: KinematicQP,
+        t0: float,
+        h: float,
+        nsteps: int,
+        noise: HarmonicNoise | None,
+        check_every: int = 0,
+        tol: float = 0.0,
+        k_ref: float = math.nan,
+    ) -> tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """``nsteps`` RK4 steps of ``h`` [s] from ``t0`` [s] on the state (see
+        :func:`.kernels.integrate`); returns (steps taken or −1, (acc, mn, mx, res) as in
+        :class:`~.kernels.Tally`; res is empty unless ``check_every > 0``)."""
+        N, n, x = self.N, self._n, self._x
+        comp = x.shape[0] > N + self._m
+        mn = x[:n].copy()
+        # plain tuples in the field order of kernels.Span / Tally (a third of the named cost)
+        span = (float(t0), float(h), int(nsteps), int(check_every), float(tol), float(k_ref))
+        out = (np.zeros(N), mn, mn.copy(), np.full(3, math.inf) if check_every > 0 else _EMPTY)
+        steps = kernels.integrate(self.kind, comp, self._network(qp, comp),
+                                  _forcing(noise, N, n + 1), x, span, out)
+        return steps, out
 
     # -- public API -------------------------------------------------------------------------------
     def advance(
@@ -368,17 +377,11 @@ class NetworkSolver:
         Non-finite states are not raised: the returned arrays carry NaN and the runner
         classifies the run as failed.
         """
-        return self._advance(qp, t0, dt, noise, None)
-
-    def _advance(self, qp, t0, dt, noise, target) -> Advance:
         self._require(qp, noise)
-        dt = float(dt)
-        if not (math.isfinite(dt) and dt > 0):
-            raise ToknetError(f"dt must be a finite number > 0, got {dt}")
-        h = self.step_size(qp, noise)
-        nsteps = max(1, math.ceil(dt / h - 1e-9))
-        steps, acc, mn, mx, _ = self._run(qp, t0, dt / nsteps, nsteps, noise, 0, 0.0, target)
-        n = self._n
+        dt = _period(dt)
+        nsteps = max(1, math.ceil(dt / self.step_size(qp, noise) - 1e-9))
+        steps, (acc, mn, mx, _) = self._run(qp, t0, dt / nsteps, nsteps, noise)
+        n, N = self._n, self.N
         if steps < 0:
             acc[:] = np.nan
         return Advance(
@@ -387,7 +390,7 @@ class NetworkSolver:
             w=self._w_full(),
             thetadot_min=mn,
             thetadot_max=mx,
-            lam=self._x[self.N:self.N + self._m].copy(),
+            lam=self._x[N:N + self._m].copy(),
             fine_steps=nsteps,
         )
 
@@ -396,25 +399,23 @@ class NetworkSolver:
         qp: KinematicQP,
         tol: float,
         budget_eps: float = 5e4,
-        start: dict[str, np.ndarray] | None = None,
         k_star: float | None = None,
     ) -> dict:
-        """Snapshot mode: integrate the noise-free network on the frozen ``qp`` until its
+        """Snapshot mode: integrate the noise-free network on the frozen ``qp`` from the current
+        state (after :meth:`reset`: a cold start; reset with seed 0 if never reset) until its
         fixed-point residuals (bound violation of w, ‖ελ̇‖∞, ‖ξ‖∞, checked every ε) are all
         ≤ ``tol``, or ``budget_eps``·ε of simulated time has passed.
 
         Args:
-            start: a :meth:`state` dict to start from (warm start); ``None`` = the current
-                state (after :meth:`reset`: a cold start; reset with seed 0 if never reset).
             k_star: the exact optimum; when given (networks with k), settling also requires
                 ``|k − k*| ≤ tol·k*`` — small residuals alone do not bound the k-gap on
                 near-degenerate LPs (‖ξ‖∞ ≤ 1e-6 left k-gaps of ~1e-5 on the paper arm).
 
         Returns a dict: ``settled`` (bool), ``status`` ("settled" | "budget" | "diverged"),
-        ``settle_time_s``, ``settle_time_eps`` (NaN when not settled), ``sim_time_s``,
-        ``wall_s``, ``fine_steps``, ``w`` (n+1), ``lam``, ``k``, ``primal_residual``
-        (max of bound violation and ‖ελ̇‖∞, for rnn ‖Υw − b‖∞), ``dual_residual`` (‖ξ‖∞).
-        The solver keeps the final state (so the next call can warm-start from it).
+        ``settle_time_s``, ``settle_time_eps`` (NaN when not settled), ``fine_steps``, ``k``,
+        ``primal_residual`` (max of bound violation and ‖ελ̇‖∞, for rnn ‖Υw − b‖∞),
+        ``dual_residual`` (‖ξ‖∞). The solver keeps the final state (so the next call
+        warm-starts from it).
         """
         tol = float(tol)
         if not (tol >= 0 and math.isfinite(tol)):
@@ -423,35 +424,24 @@ class NetworkSolver:
         if self._x is None or (qp.n, qp.m) != (self._n, self._m):
             self.reset(qp.n, qp.m, np.random.default_rng(0))
         self._require(qp, None)
-        if start is not None:
-            self.load_state(start)
-        h = self.step_size(qp, None)
-        per_eps = max(1, round(self.epsilon / h))
+        per_eps = max(1, round(self.epsilon / self.step_size(qp, None)))
         h = self.epsilon / per_eps
         nsteps = max(1, math.ceil(budget_eps * per_eps))
-        t = time.perf_counter()
         k_ref = math.nan
         if k_star is not None and self.has_k and math.isfinite(k_star) and k_star > 0:
             k_ref = float(k_star)
-        steps, _, _, _, res = self._run(qp, 0.0, h, nsteps, None, per_eps, tol, k_ref=k_ref)
-        wall = time.perf_counter() - t
+        steps, (_, _, _, res) = self._run(qp, 0.0, h, nsteps, None, per_eps, tol, k_ref)
         k_ok = k_ref != k_ref or abs(self._x[self._n] - k_ref) <= tol * k_ref
         settled = 0 <= steps and max(res) <= tol and k_ok
         status = "diverged" if steps < 0 else ("settled" if settled else "budget")
         taken = steps if steps >= 0 else nsteps
-        w = self._w_full()
         return {
-            "name": self.name,
             "settled": bool(settled),
             "status": status,
             "settle_time_s": taken * h if settled else math.nan,
             "settle_time_eps": taken * h / self.epsilon if settled else math.nan,
-            "sim_time_s": taken * h,
-            "wall_s": wall,
             "fine_steps": int(taken),
-            "w": w,
-            "lam": self._x[self.N:self.N + self._m].copy(),
-            "k": float(w[-1]),
+            "k": float(self._w_full()[-1]),
             "primal_residual": float(max(res[0], res[1])),
             "dual_residual": float(res[2]),
         }
@@ -501,53 +491,34 @@ class PDNNFeedbackNT(PDNNFeedback):
     compensated = True
 
 
-class LagFilter(NetworkSolver):
-    """First-order lag of a discrete solver's command under ``state`` noise (DESIGN §3):
+class LagFilter:
+    """First-order lag of a discrete solver's command under ``state`` noise (docs/design.md §3):
 
         ẇ = (w_QP − w)/ε + φ(t)         (no compensator)
 
-    so QP solvers and networks meet the noise identically. Same reset/advance/Advance API;
-    :meth:`advance` takes ``target=w_QP`` (n+1). ``reset`` sets w = 0 (θ̇ = 0, k = 0) unless
-    ``start_at_target=True``, then w jumps to the first target.
-
-    The lag is linear with harmonic forcing, so by default it is solved **exactly**
-    (:func:`.kernels.lag_exact`: closed-form w(t) and ∫w; θ̇ extremes sampled at the step
-    rule's points). ``exact=False`` integrates it with the RK4 kernel instead (used to
-    cross-check the two).
+    so QP solvers and networks meet the noise identically. ``reset`` sets w = 0 (θ̇ = 0,
+    k = 0); with ``start_at_target=True`` w jumps to the first target instead. The lag is
+    linear with harmonic forcing, so it is solved exactly (:func:`.kernels.lag_exact`:
+    closed-form w(t) and ∫w; θ̇ extremes sampled at the networks' step rule
+    :func:`~.gains.base_step`).
     """
 
-    name = "lag"
-    continuous = False
-    kind = kernels.LAG
-    _KNOWN = ("start_at_target", "exact")
-
-    def __init__(self, epsilon: float = 1e-4, h: float | None = None, **kw: float) -> None:
-        super().__init__(epsilon=epsilon, h=h, **kw)
-        self.start_at_target = bool(kw.get("start_at_target", False))
-        self.exact = bool(kw.get("exact", True))
+    def __init__(self, epsilon: float = 1e-4, start_at_target: bool = False) -> None:
+        self.epsilon = _positive("epsilon", epsilon)
+        self.start_at_target = bool(start_at_target)
+        self._w: np.ndarray | None = None
+        self._m = 0
         self._fresh = True
 
     def reset(self, n: int, m: int, rng: np.random.Generator | None = None) -> None:
-        """w = 0, λ unused (kept 0 for the API)."""
+        """w = 0 for [θ̇ (n); k]; ``m`` sizes the (always zero) ``Advance.lam``; ``rng`` unused."""
         if n < 1 or m < 1:
             raise ToknetError(f"n and m must be >= 1, got n={n}, m={m}")
-        self._n, self._m = int(n), int(m)
-        self._x = np.zeros(self.N + m)
+        self._w = np.zeros(int(n) + 1)
+        self._m = int(m)
         self._fresh = True
 
-    def _data(self, qp, target):
-        return np.zeros((qp.m, self.N)), np.zeros(qp.m), target, qp.lb, qp.ub
-
-    def step_size(self, qp: KinematicQP, noise: HarmonicNoise | None) -> float:
-        if self.h is not None:
-            return self.h
-        h = self.epsilon / STEPS_PER_EPS
-        fmax = 0.0 if noise is None else noise.max_frequency
-        if fmax > 0:
-            h = min(h, 1.0 / (POINTS_PER_PERIOD * fmax))
-        return h
-
-    def advance(  # type: ignore[override]
+    def advance(
         self,
         qp: KinematicQP,
         t0: float,
@@ -555,38 +526,32 @@ class LagFilter(NetworkSolver):
         noise: HarmonicNoise | None,
         target: np.ndarray | None = None,
     ) -> Advance:
-        """Integrate the lag over [t0, t0+dt] toward ``target`` = w_QP (n+1)."""
+        """The lag over [t0, t0+dt] [s] toward ``target`` = w_QP (n+1) [rad/s; -]."""
+        if self._w is None:
+            raise ToknetError("lag: call reset(n, m, rng) before advance")
         if target is None:
             raise ToknetError("LagFilter.advance needs target=w_QP")
-        target = np.asarray(target, dtype=float)
-        if target.shape != (qp.n + 1,):
-            raise ToknetError(f"target must have length {qp.n + 1}, got shape {target.shape}")
-        if self._x is not None and self._fresh and self.start_at_target:
-            self._x[: self.N] = target
+        target = np.ascontiguousarray(target, dtype=float)
+        n = self._w.shape[0] - 1
+        if (qp.n, qp.m) != (n, self._m):
+            raise ToknetError(f"lag: QP has n={qp.n}, m={qp.m} but the lag was reset for "
+                              f"n={n}, m={self._m}")
+        if target.shape != (n + 1,):
+            raise ToknetError(f"target must have length {n + 1}, got shape {target.shape}")
+        if self._fresh and self.start_at_target:
+            self._w[:] = target
         self._fresh = False
-        if not self.exact:
-            return self._advance(qp, t0, dt, noise, np.ascontiguousarray(target))
-        self._require(qp, noise)
-        dt = float(dt)
-        if not (math.isfinite(dt) and dt > 0):
-            raise ToknetError(f"dt must be a finite number > 0, got {dt}")
-        nsamples = max(1, math.ceil(dt / self.step_size(qp, noise) - 1e-9))
-        bias, amp, om, ph, wt = _noise_arrays(noise, self.N, self.N)
-        n = self._n
-        w = self._x[: self.N].copy()
-        acc = np.zeros(self.N)
-        mn = w[:n].copy()
-        mx = mn.copy()
-        kernels.lag_exact(self.epsilon, target, bias, amp, om, ph, wt, w, float(t0), dt,
-                          nsamples, n, acc, mn, mx)
-        self._x[: self.N] = w
+        dt = _period(dt)
+        fmax = 0.0 if noise is None else noise.max_frequency
+        nsamples = max(1, math.ceil(dt / base_step(self.epsilon, fmax) - 1e-9))
+        mn = self._w[:n].copy()
+        acc, mx = np.zeros(n + 1), mn.copy()
+        kernels.lag_exact(self.epsilon, target, _forcing(noise, n + 1, n + 1), self._w,
+                          float(t0), dt, nsamples, (acc, mn, mx, _EMPTY))
         return Advance(
-            dtheta=acc[:n].copy(), ds=float(acc[n]), w=w.copy(), thetadot_min=mn,
+            dtheta=acc[:n].copy(), ds=float(acc[n]), w=self._w.copy(), thetadot_min=mn,
             thetadot_max=mx, lam=np.zeros(self._m), fine_steps=nsamples,
         )
-
-    def snapshot(self, *args, **kwargs) -> dict:  # pragma: no cover - not a solver
-        raise ToknetError("LagFilter has no snapshot mode")
 
 
 NETWORKS: dict[str, type[NetworkSolver]] = {

@@ -31,12 +31,12 @@ def _kernel_rate(net, qp, noise, seconds: float) -> float:
     shared machine does not count against the integrator; best-of-5 for the same reason.
     """
     h = net.step_size(qp, noise)
-    net._run(qp, 0.0, h, 10, noise, 0, 0.0)  # warm-up / compile or cache load
+    net._run(qp, 0.0, h, 10, noise)  # warm-up / compile or cache load
     nsteps = max(1000, int(seconds / h / 5))
     best = math.inf
     for _ in range(5):
         t = time.thread_time()
-        net._run(qp, 0.0, h, nsteps, noise, 0, 0.0)
+        net._run(qp, 0.0, h, nsteps, noise)
         best = min(best, time.thread_time() - t)
     return nsteps / best
 
