@@ -295,12 +295,11 @@ def _f(kind, fused, comp, net, ie, wt, phi, x, dx, tmp):
 
 
 @njit(**_OPTS)
-def _residuals(kind, fused, net, x, dx, tmp, res):
-    """Fixed-point residuals of the noise-free network at x into ``res``: [0] bound violation
-    of w, [1] ‖ε λ̇‖∞ (primal/equality), [2] ‖ξ‖∞ (stationarity); all 0 at an equilibrium.
-    ``dx`` (≥ N+m) and ``tmp`` are scratch. Not inlined: off the hot path."""
+def _residuals(net, x, dx, res):
+    """Fixed-point residuals at x of the noise-free network whose ξ and λ̇ at x are in dx:
+    res[0] = bound violation of w, res[1] = ‖ε λ̇‖∞ (primal/equality), res[2] = ‖ξ‖∞
+    (stationarity); all 0 at an equilibrium. Not inlined: off the hot path."""
     m, N = net.M.shape[0], net.M.shape[1]
-    _xi(kind, fused, net, 1.0 / net.eps, x, dx, tmp)
     bnd = 0.0
     st = 0.0
     for j in range(N):
@@ -317,6 +316,16 @@ def _residuals(kind, fused, net, x, dx, tmp, res):
     res[0] = bnd
     res[1] = eq
     res[2] = st
+
+
+@njit(**_OPTS)
+def _settled(net, x, dx, span, res, n):
+    """The stop test of :class:`Span` at x, ξ and λ̇ in dx (residuals into ``res``; w[n] = k)."""
+    _residuals(net, x, dx, res)
+    if max(res[0], res[1], res[2]) > span.tol:
+        return False
+    k_ref = span.k_ref
+    return k_ref != k_ref or abs(x[n] - k_ref) <= span.tol * k_ref
 
 
 @cache
@@ -380,25 +389,17 @@ def rk4_kernel(kind: int, fused: bool, comp: bool):
             if span.check_every > 0 and (step + 1) % span.check_every == 0:
                 if not np.isfinite(x[0]):
                     return -1
-                if _settled(kind, fused, net, x, k1, tmp, span, out.res, mn.shape[0]):
+                _xi(kind, fused, net, ie, x, k1, tmp)  # noise-free ξ, λ̇ at x into k1 (free)
+                if _settled(net, x, k1, span, out.res, mn.shape[0]):
                     return step + 1
         if not np.all(np.isfinite(x)):
             return -1
         if span.check_every > 0:
-            _residuals(kind, fused, net, x, k1, tmp, out.res)
+            _xi(kind, fused, net, ie, x, k1, tmp)
+            _residuals(net, x, k1, out.res)
         return span.nsteps
 
     return kernel
-
-
-@njit(**_OPTS)
-def _settled(kind, fused, net, x, dx, tmp, span, res, n):
-    """The stop test of :class:`Span` at x (residuals into ``res``; w[n] is k)."""
-    _residuals(kind, fused, net, x, dx, tmp, res)
-    if max(res[0], res[1], res[2]) > span.tol:
-        return False
-    k_ref = span.k_ref
-    return k_ref != k_ref or abs(x[n] - k_ref) <= span.tol * k_ref
 
 
 def integrate(
