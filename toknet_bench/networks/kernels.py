@@ -36,10 +36,13 @@ Layout: the arguments come packed in four named tuples — :class:`Network` (the
 :func:`integrate` is the entry point; it takes the loop from :func:`rk4_kernel`, a factory
 that builds one compiled loop per (kind, fused, comp): ``fused`` selects the m = 3 ξ with
 the three rows fused into one pass (≈ 1e7 RK4 steps/s for n = 7 on one core here), ``comp``
-the compensator. The key is a closure constant, so LLVM sees one ξ and one ẇ per loop (a
-runtime branch between ξ bodies inside one loop measured 4x slower). The closures' constants
-are plain ints, so numba caches them on disk like the module-level functions: the first
-process compiles (≈ 2–3 s per loop), later ones load. :func:`lag_exact` solves the lag model
+the compensator. The key is a closure constant, so the compiled loop holds one ξ and one ẇ
+(a runtime branch between ξ bodies inside one loop measured 4x slower). The closures'
+constants are plain ints, so numba caches them on disk like module-level functions: the
+first process on a machine compiles (≈ 10 s CPU per loop here, the six networks' m = 3 loops
+≈ 70 s), later ones load them (≈ 0.1 s). Two layouts that compile in 2–4 s per loop (ξ chosen
+in the loop body, or through an inner function) ran rnn 3–5x slower, so the stage function
+:func:`_f` stays one inlined unit. :func:`lag_exact` solves the lag model
 of discrete solvers under state noise (docs/design.md §3) in closed form.
 """
 
