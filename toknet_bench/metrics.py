@@ -47,26 +47,3 @@ def run_metrics(
         "steps": len(trace),
         "wall_s": float(wall_s),
     }
-
-
-def shifted_geometric_mean(times: np.ndarray, shift: float) -> float:
-    """``exp(mean(log(t + shift))) − shift`` of solve times [s] (failures given as the time
-    limit by the caller). ``shift`` [s] keeps near-zero times from dominating."""
-    t = np.asarray(times, dtype=float)
-    t = t[np.isfinite(t)]
-    if t.size == 0:
-        return math.nan
-    return float(np.exp(np.mean(np.log(t + shift))) - shift)
-
-
-def normalized_sgm(table: pd.DataFrame, by: str, value: str, shift: float) -> pd.Series:
-    """Shifted geometric mean of ``value`` per ``by`` group, normalized so the best is 1.0.
-
-    Normalization divides the shifted means ``exp(mean(log(t + shift)))`` (always ≥ shift > 0)
-    rather than the un-shifted ones, so no entry is negative or divided by a near-zero best
-    (the defect of qpbenchmark's published tables).
-    """
-    shifted = table.groupby(by)[value].apply(
-        lambda s: float(np.exp(np.mean(np.log(s.to_numpy(float) + shift))))
-    )
-    return shifted / shifted.min()

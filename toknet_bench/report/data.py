@@ -16,8 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..metrics import normalized_sgm, shifted_geometric_mean
-from ..results import ResultsStore
+from ..results import ResultsStore, normalized_sgm, shifted_geometric_mean
 from ..schema import RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
 
 #: Solver names that are recurrent networks (their traces carry the network state λ).
