@@ -15,6 +15,7 @@ import math
 import re
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,7 @@ from .noise import HarmonicNoise, noise_preset
 from .paths import PATH_KINDS, make_path
 from .paths import Path as DesiredPath
 from .profiles import Profile, load_profile
-from .robots import Robot, load_robot, robot_names
+from .robots import Robot, RobotError, load_robot, robot_from_dh, robot_from_urdf, robot_names
 from .rollout import CHANNELS, NoiseSpec, RolloutSettings
 from .solvers import validate_profile
 
@@ -50,7 +51,8 @@ _TOP = {
     "failure_policy",
     "q0_jitter",
 }
-_ROBOT = {"name", "q0", "velocity_limit", "paths"}
+_ROBOT = {"name", "q0", "velocity_limit", "paths", "position_limits", "tool_offset"}
+_ROBOT_SOURCE = {"urdf": {"urdf", "frame", "locked_joints"}, "dh": {"dh"}}
 _PATH = {"name", "kind", "size", "duration", "plane", "waypoints"}
 _NOISE = {
     "name",
@@ -87,22 +89,87 @@ def suite_names() -> list[str]:
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """A robot of the suite: a bundled robot's name and the suite's overrides.
+    """A robot of the suite: a bundled robot, a URDF file or a DH table, and the suite's
+    overrides (docs/design.md §7, "robots entry").
 
     Attributes:
-        name: bundled robot name (``toknet-bench list robots``).
-        q0: start configuration [rad] (None: the robot's nominal pose).
-        velocity_limit: symmetric joint velocity limit [rad/s] (None: the robot's own).
+        name: robot name (a bundled robot's, ``toknet-bench list robots``, when
+            ``source == "named"``).
+        q0: start configuration [rad] (None: the robot's nominal pose; zeros for a URDF or
+            DH robot).
+        velocity_limit: joint velocity limit [rad/s], one for all joints or one per joint
+            (None: the robot's own).
         paths: names of the suite's paths this robot runs (None: all).
+        source: ``named`` | ``urdf`` | ``dh``.
+        urdf: absolute path of the URDF file (``source == "urdf"``).
+        urdf_sha256: SHA-256 of the URDF file's bytes (what ``run_id`` hashes, not the path).
+        frame: end-effector frame of the URDF.
+        locked_joints: URDF joints fixed at 0.
+        dh: the modified-DH table, rows (α [rad], a [m], d [m], offset [rad]).
+        tool_offset: end-effector offset [m] in the end-effector frame (None: none).
+        position_limits: (lower, upper) [rad] per joint, replacing the robot's (None: the
+            URDF's; unlimited for a DH table).
     """
 
     name: str
     q0: tuple[float, ...] | None = None
-    velocity_limit: float | None = None
+    velocity_limit: float | tuple[float, ...] | None = None
     paths: tuple[str, ...] | None = None
+    source: str = "named"
+    urdf: str | None = None
+    urdf_sha256: str | None = None
+    frame: str | None = None
+    locked_joints: tuple[str, ...] = ()
+    dh: tuple[tuple[float, ...], ...] | None = None
+    tool_offset: tuple[float, ...] | None = None
+    position_limits: tuple[tuple[float, float], ...] | None = None
 
     def load(self) -> Robot:
-        return load_robot(self.name)
+        """The robot (built once per process and spec; each call a copy with its own data)."""
+        return _build_robot(self).replace()
+
+    @property
+    def model_key(self) -> tuple:
+        """What defines the robot's model and limits (entries of one name must agree on it)."""
+        return (self.source, self.urdf_sha256, self.frame, self.locked_joints, self.dh,
+                self.tool_offset, self.position_limits)
+
+    def canonical(self) -> dict[str, Any]:
+        """The keys this robot adds to its runs' canonical configuration: none for a bundled
+        robot without a tool offset or position limits (so those run ids stay as they were)."""
+        extra = {
+            "source": self.source if self.source != "named" else None,
+            "urdf_sha256": self.urdf_sha256,
+            "frame": self.frame,
+            "locked_joints": list(self.locked_joints) or None,
+            "dh": self.dh,
+            "tool_offset": self.tool_offset,
+            "position_limits": self.position_limits,
+        }
+        extra = {k: v for k, v in extra.items() if v is not None}
+        return {"robot_model": extra} if extra else {}
+
+
+@cache
+def _build_robot(spec: RobotSpec) -> Robot:
+    if spec.source == "urdf":
+        assert spec.urdf is not None and spec.frame is not None
+        robot = robot_from_urdf(
+            spec.urdf, spec.frame, spec.name, spec.locked_joints, None, spec.velocity_limit
+        )
+    elif spec.source == "dh":
+        assert spec.dh is not None and spec.velocity_limit is not None
+        robot = robot_from_dh(spec.name, spec.dh, spec.velocity_limit)
+    else:
+        robot = load_robot(spec.name)
+    if spec.position_limits is not None:
+        lo, hi = zip(*spec.position_limits, strict=True)
+        robot = robot.replace(lower_position=lo, upper_position=hi)
+    if spec.q0 is not None:
+        robot = robot.replace(q0=spec.q0)
+    if spec.tool_offset is not None:
+        robot = robot.with_tool_offset(spec.tool_offset)
+    return robot
 
 
 @dataclass(frozen=True)
@@ -197,7 +264,7 @@ class RunConfig:
     q0_jitter: float = 0.0
 
     @property
-    def velocity_limit(self) -> float | None:
+    def velocity_limit(self) -> float | tuple[float, ...] | None:
         """The run's symmetric joint limit [rad/s]: the noise case's, else the robot spec's
         (None: the robot's own per-joint limits)."""
         nv = self.noise.velocity_limit
@@ -226,6 +293,7 @@ class RunConfig:
             "velocity_limit": self.velocity_limit,
             "failure_policy": self.failure_policy,
             "q0_jitter": self.q0_jitter,
+            **self.robot.canonical(),
         }
 
     @property
@@ -362,6 +430,8 @@ class _Ctx:
 
     def __init__(self, source: str) -> None:
         self.source = source
+        #: Relative paths in the suite (a robot's ``urdf``) resolve against the file's folder.
+        self.folder = Path(source).parent
 
     def fail(self, where: str, what: str) -> ToknetError:
         return ToknetError(f"{self.source}: {where}: {what}")
@@ -440,22 +510,122 @@ def _parse_name(ctx: _Ctx, t: dict) -> str:
 
 
 def _parse_robot(ctx: _Ctx, where: str, entry: Any) -> RobotSpec:
-    e = ctx.check_keys(where, {"name": entry} if isinstance(entry, str) else entry, _ROBOT)
-    name = ctx.string(f"{where}.name", e.get("name"))
-    if name not in robot_names():
+    """A ``robots`` entry: a bundled robot's name or table, or a ``urdf`` or ``dh`` table."""
+    entry = {"name": entry} if isinstance(entry, str) else entry
+    kinds = [k for k in _ROBOT_SOURCE if isinstance(entry, dict) and k in entry]
+    if len(kinds) > 1:
+        raise ctx.fail(where, "give either 'urdf' or 'dh', not both")
+    kind = kinds[0] if kinds else "named"
+    e = ctx.check_keys(where, entry, _ROBOT | _ROBOT_SOURCE.get(kind, set()))
+    fields: dict[str, Any] = {"source": kind}
+    if kind == "urdf":
+        if "frame" not in e:
+            raise ctx.fail(where, "missing key 'frame' (the URDF's end-effector frame)")
+        raw = Path(ctx.string(f"{where}.urdf", e["urdf"])).expanduser()
+        path = (raw if raw.is_absolute() else ctx.folder / raw).resolve()
+        if not path.is_file():
+            raise ctx.fail(f"{where}.urdf", f"URDF file not found: {path}")
+        try:
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError as exc:
+            raise ctx.fail(f"{where}.urdf", f"cannot read {path}: {exc}") from None
+        locked = e.get("locked_joints", [])
+        fields |= {
+            "urdf": str(path),
+            "urdf_sha256": digest,
+            "frame": ctx.string(f"{where}.frame", e["frame"]),
+            "locked_joints": ctx.strings(f"{where}.locked_joints", locked, "joint names"),
+        }
+        name = ctx.string(f"{where}.name", e.get("name", path.stem))
+    elif kind == "dh":
+        if "velocity_limit" not in e:
+            raise ctx.fail(where, "missing key 'velocity_limit' [rad/s] (a DH table has none)")
+        rows = e["dh"]
+        if not isinstance(rows, list) or not rows:
+            raise ctx.fail(f"{where}.dh", "must be a non-empty list of [alpha, a, d, offset] rows")
+        fields["dh"] = tuple(ctx.numbers(f"{where}.dh[{i}]", r) for i, r in enumerate(rows))
+        bad = next((i for i, r in enumerate(fields["dh"]) if len(r) != 4), None)
+        if bad is not None:
+            raise ctx.fail(f"{where}.dh[{bad}]", "must be a row of 4 numbers [alpha, a, d, offset]")
+        name = ctx.string(f"{where}.name", e.get("name"))
+    else:
+        name = ctx.string(f"{where}.name", e.get("name"))
+        if name not in robot_names():
+            raise ctx.fail(
+                f"{where}.name", f"unknown robot {name!r} (known: {', '.join(robot_names())})"
+            )
+    if kind != "named" and name in robot_names():
+        raise ctx.fail(f"{where}.name", f"{name!r} is a bundled robot's name; choose another")
+    if "q0" in e:
+        fields["q0"] = ctx.numbers(f"{where}.q0", e["q0"])
+    if "velocity_limit" in e:
+        vl = e["velocity_limit"]
+        key = f"{where}.velocity_limit"
+        if isinstance(vl, list):
+            vals = ctx.numbers(key, vl)
+            for i, v in enumerate(vals):
+                ctx.number(f"{key}[{i}]", v, positive=True)
+            fields["velocity_limit"] = vals
+        else:
+            fields["velocity_limit"] = ctx.number(key, vl, positive=True)
+    if "paths" in e:
+        fields["paths"] = ctx.strings(f"{where}.paths", e["paths"], "path names")
+    if "tool_offset" in e:
+        offset = ctx.numbers(f"{where}.tool_offset", e["tool_offset"])
+        if len(offset) != 3:
+            raise ctx.fail(f"{where}.tool_offset", f"must be [x, y, z] [m], got {offset!r}")
+        fields["tool_offset"] = offset
+    spec = RobotSpec(name, **fields)
+
+    def build(spec: RobotSpec) -> Robot:
+        try:
+            return spec.load()
+        except RobotError as exc:
+            raise ctx.fail(f"{where}.{exc.key}", str(exc)) from None
+        except ToknetError as exc:
+            raise ctx.fail(where, str(exc)) from None
+
+    n = build(replace(spec, q0=None)).nq
+    if spec.q0 is not None and len(spec.q0) != n:
+        raise ctx.fail(f"{where}.q0", f"must have {n} entries for {name}")
+    if isinstance(spec.velocity_limit, tuple) and len(spec.velocity_limit) != n:
+        raise ctx.fail(f"{where}.velocity_limit", f"must have {n} entries for {name}")
+    if "position_limits" in e:
+        spec = replace(spec, position_limits=_parse_position_limits(ctx, where, e, n))
+    robot = build(spec)
+    q0 = robot.q0
+    out = np.flatnonzero((q0 < robot.lower_position) | (q0 > robot.upper_position))
+    if out.size:
+        i = int(out[0])
         raise ctx.fail(
-            f"{where}.name", f"unknown robot {name!r} (known: {', '.join(robot_names())})"
+            f"{where}.q0",
+            f"{name}: joint {i + 1} starts at {q0[i]:g}, outside its position limits "
+            f"[{robot.lower_position[i]:g}, {robot.upper_position[i]:g}]"
+            + ("" if spec.q0 is not None else " (give q0; the default is zeros)"),
         )
-    q0 = ctx.numbers(f"{where}.q0", e["q0"]) if "q0" in e else None
-    if q0 is not None and len(q0) != load_robot(name).nq:
-        raise ctx.fail(f"{where}.q0", f"must have {load_robot(name).nq} entries for {name}")
-    vl = (
-        ctx.number(f"{where}.velocity_limit", e["velocity_limit"], positive=True)
-        if "velocity_limit" in e
-        else None
-    )
-    only = ctx.strings(f"{where}.paths", e["paths"], "path names") if "paths" in e else None
-    return RobotSpec(name, q0, vl, only)
+    return spec
+
+
+def _parse_position_limits(
+    ctx: _Ctx, where: str, e: dict, n: int
+) -> tuple[tuple[float, float], ...]:
+    """``position_limits``: [lo, hi] for every joint, or one [lo, hi] per joint [rad]
+    (``inf``/``-inf`` allowed: unlimited)."""
+    key = f"{where}.position_limits"
+    raw = e["position_limits"]
+    if isinstance(raw, list) and len(raw) == 2 and not any(isinstance(x, list) for x in raw):
+        raw = [raw] * n
+    if not isinstance(raw, list) or len(raw) != n:
+        raise ctx.fail(key, f"must be [lower, upper] or {n} such pairs [rad], got {raw!r}")
+    pairs = []
+    for i, pair in enumerate(raw):
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ctx.fail(f"{key}[{i}]", f"must be [lower, upper] [rad], got {pair!r}")
+        lo, hi = (ctx.number(f"{key}[{i}]", v, allow_inf=True) for v in pair)
+        if not lo < hi:
+            raise ctx.fail(f"{key}[{i}]", f"lower {lo:g} must be below upper {hi:g}")
+        pairs.append((lo, hi))
+    return tuple(pairs)
 
 
 def _parse_robots(ctx: _Ctx, raw: Any, paths: tuple[PathSpec, ...]) -> tuple[RobotSpec, ...]:
@@ -469,6 +639,17 @@ def _parse_robots(ctx: _Ctx, raw: Any, paths: tuple[PathSpec, ...]) -> tuple[Rob
             raise ctx.fail(f"robots[{i}].paths", f"{robot.name}: unknown path {unknown[0]!r}")
         if robot in robots[:i]:
             raise ctx.fail(f"robots[{i}]", f"same as an earlier entry ({robot.name})")
+        other = next(
+            (j for j, r in enumerate(robots[:i])
+             if r.name == robot.name and r.model_key != robot.model_key),
+            None,
+        )
+        if other is not None:
+            raise ctx.fail(
+                f"robots[{i}].name",
+                f"{robot.name!r} names robots[{other}] too, a different model; "
+                "give each its own name (results are grouped by robot name)",
+            )
     return robots
 
 
