@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from toknet_bench import ToknetError, load_robot, robot_from_dh, robot_from_urdf, robot_names
-from toknet_bench.robots import PAPER_ARM_DH, example_robot_data_dir
+from toknet_bench.robots import PAPER_ARM_DH, URDF_ROBOTS, RobotError, example_robot_data_dir
 
 ROBOTS = robot_names()
 
@@ -93,3 +93,165 @@ def test_bad_dh_table():
         robot_from_dh("bad", [[0, 0, 0]], 1.0)
     with pytest.raises(ToknetError, match="velocity_limit"):
         robot_from_dh("bad", PAPER_ARM_DH, [1.0, 2.0])
+
+
+# -- robots of your own: a URDF, a DH table, a tool offset, position limits ------------------
+
+#: A 3-joint arm written by hand: j1 about z at 0.1 m, j2 (continuous) about y 0.2 m above,
+#: j3 about y 0.3 m along x, the tip 0.25 m further; a mesh by package:// URI that does not
+#: exist (the kinematic model must not need it).
+THREE_JOINT_URDF = """<?xml version="1.0"?>
+<robot name="three">
+  <link name="base"><visual><geometry>
+    <mesh filename="package://nowhere/meshes/base.stl"/></geometry></visual></link>
+  <link name="l1"/><link name="l2"/><link name="l3"/><link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" velocity="1.5" effort="1"/></joint>
+  <joint name="j2" type="continuous"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>{j2_limit}</joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.3 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-1" upper="1" velocity="2" effort="1"/></joint>
+  <joint name="fix" type="fixed"><parent link="l3"/><child link="tip"/>
+    <origin xyz="0.25 0 0"/></joint>
+</robot>
+"""
+
+
+def _write_urdf(folder, j2_limit='<limit velocity="1.0" effort="1"/>', name="three.urdf"):
+    path = folder / name
+    path.write_text(THREE_JOINT_URDF.format(j2_limit=j2_limit))
+    return path
+
+
+def _three_joint_fk(q):
+    """Hand-derived r(q) [m] and ∂r/∂q of THREE_JOINT_URDF (R_y(φ)·x = (cos φ, 0, −sin φ))."""
+    q1, q2, q3 = q
+    c1, s1 = math.cos(q1), math.sin(q1)
+    rho = 0.3 * math.cos(q2) + 0.25 * math.cos(q2 + q3)  # horizontal reach
+    drho2 = -0.3 * math.sin(q2) - 0.25 * math.sin(q2 + q3)
+    drho3 = -0.25 * math.sin(q2 + q3)
+    r = np.array([c1 * rho, s1 * rho, 0.3 - 0.3 * math.sin(q2) - 0.25 * math.sin(q2 + q3)])
+    J = np.array(
+        [
+            [-s1 * rho, c1 * drho2, c1 * drho3],
+            [c1 * rho, s1 * drho2, s1 * drho3],
+            [0.0, -0.3 * math.cos(q2) - 0.25 * math.cos(q2 + q3), -0.25 * math.cos(q2 + q3)],
+        ]
+    )
+    return r, J
+
+
+def test_hand_written_urdf_matches_hand_kinematics(tmp_path):
+    robot = robot_from_urdf(_write_urdf(tmp_path), "tip")
+    assert robot.name == "three" and robot.nq == 3  # the continuous joint is one angle
+    np.testing.assert_array_equal(robot.velocity_limit, [1.5, 1.0, 2.0])
+    np.testing.assert_array_equal(robot.lower_position, [-2.0, -np.inf, -1.0])
+    np.testing.assert_array_equal(robot.upper_position, [2.0, np.inf, 1.0])
+    rng = np.random.default_rng(3)
+    for q in [np.zeros(3), *rng.uniform(-3, 3, (20, 3)), np.array([0.5, 4.0, -0.7])]:
+        r, J = _three_joint_fk(q)
+        np.testing.assert_allclose(robot.position(q), r, atol=1e-12)
+        np.testing.assert_allclose(robot.jacobian(q), J, atol=1e-12)
+
+
+def test_hand_written_urdf_tool_offset_and_locked_joint(tmp_path):
+    path = _write_urdf(tmp_path)
+    robot = robot_from_urdf(path, "tip").with_tool_offset([0.1, 0.0, 0.0])
+    q = np.array([0.3, -0.4, 0.9])
+    r, _ = _three_joint_fk(q)  # the tool extends the last link by 0.1 m along its x axis
+    c1, s1, c23, s23 = math.cos(0.3), math.sin(0.3), math.cos(0.5), math.sin(0.5)
+    np.testing.assert_allclose(robot.position(q), r + 0.1 * np.array([c1 * c23, s1 * c23, -s23]))
+    locked = robot_from_urdf(path, "tip", lock=["j3"])  # j3 fixed at 0
+    assert locked.nq == 2
+    np.testing.assert_allclose(locked.position(q[:2]), _three_joint_fk([*q[:2], 0.0])[0])
+
+
+def test_urdf_errors_name_the_problem(tmp_path):
+    with pytest.raises(RobotError, match=r"joint 'j2' has no velocity limit") as info:
+        robot_from_urdf(_write_urdf(tmp_path, j2_limit=""), "tip")
+    assert info.value.key == "velocity_limit"
+    given = robot_from_urdf(_write_urdf(tmp_path, j2_limit=""), "tip", velocity_limit=0.5)
+    np.testing.assert_array_equal(given.velocity_limit, [0.5] * 3)
+    with pytest.raises(RobotError, match=r"frame 'nope' not found \(links: base, l1") as info:
+        robot_from_urdf(_write_urdf(tmp_path), "nope")
+    assert info.value.key == "frame"
+    with pytest.raises(RobotError, match=r"joints to lock not found: jx \(joints: j1, j2, j3\)"):
+        robot_from_urdf(_write_urdf(tmp_path), "tip", lock=["jx"])
+    floating = tmp_path / "float.urdf"
+    floating.write_text(
+        THREE_JOINT_URDF.format(j2_limit="").replace('name="j1" type="revolute"',
+                                                     'name="j1" type="floating"')
+    )
+    with pytest.raises(RobotError, match=r"joint 'j1' \(JointModelFreeFlyer\) has nq=7, nv=6"):
+        robot_from_urdf(floating, "tip", velocity_limit=1.0)
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("<robot name='x'><link name='a'>")
+    with pytest.raises(RobotError, match="cannot parse URDF"):
+        robot_from_urdf(broken, "a")
+
+
+def test_dh_table_matches_hand_kinematics():
+    """Two joints: Rz(q1)·Tz(0.1), then Rx(π/2)·Tx(0.2)·Rz(q2), the tool 0.3 m along x₂:
+    r = ((0.2 + 0.3 cos q2) cos q1, (0.2 + 0.3 cos q2) sin q1, 0.1 + 0.3 sin q2)."""
+    dh = [[0.0, 0.0, 0.1, 0.0], [math.pi / 2, 0.2, 0.0, 0.0]]
+    bare = robot_from_dh("two", dh, 1.0)
+    tool = robot_from_dh("two", dh, [1.0, 2.0], tool_offset=[0.3, 0.0, 0.0])
+    assert np.isinf(tool.lower_position).all() and np.isinf(tool.upper_position).all()
+    rng = np.random.default_rng(5)
+    for q1, q2 in rng.uniform(-math.pi, math.pi, (20, 2)):
+        q = np.array([q1, q2])
+        np.testing.assert_allclose(bare.position(q), [0.2 * math.cos(q1), 0.2 * math.sin(q1), 0.1],
+                                   atol=1e-12)
+        reach = 0.2 + 0.3 * math.cos(q2)
+        r = [reach * math.cos(q1), reach * math.sin(q1), 0.1 + 0.3 * math.sin(q2)]
+        J = [
+            [-reach * math.sin(q1), -0.3 * math.sin(q2) * math.cos(q1)],
+            [reach * math.cos(q1), -0.3 * math.sin(q2) * math.sin(q1)],
+            [0.0, 0.3 * math.cos(q2)],
+        ]
+        np.testing.assert_allclose(tool.position(q), r, atol=1e-12)
+        np.testing.assert_allclose(tool.jacobian(q), J, atol=1e-12)
+    limited = robot_from_dh("two", dh, 1.0, lower_position=[-1, -2], upper_position=[1, 2])
+    np.testing.assert_array_equal(limited.upper_position, [1.0, 2.0])
+    with pytest.raises(RobotError, match="joint 2: lower position limit 2 is not below"):
+        robot_from_dh("two", dh, 1.0, lower_position=[-1, 2], upper_position=[1, 2])
+
+
+def test_paper_arm_joints_6_and_7_do_not_move_the_end_effector():
+    """d₇ = 0, a₅ = a₆ = 0: the point ee is on the axes of joints 6 and 7. Their position
+    columns are exactly zero, the others are not; a tool offset along z₇ brings joint 6 in,
+    one with an x₇ component joint 7 too, and moves r by R₇·offset (the DH product's R)."""
+    arm = load_robot("paper-arm")
+    along_z = arm.with_tool_offset([0.0, 0.0, 0.1])
+    flange = arm.with_tool_offset([0.05, 0.0, 0.1])
+    rng = np.random.default_rng(11)
+    for q in rng.uniform(-math.pi, math.pi, (50, 7)):
+        col = np.linalg.norm(arm.jacobian(q), axis=0)
+        assert (col[5:] == 0).all() and (col[:5] > 1e-6).all()
+        col = np.linalg.norm(along_z.jacobian(q), axis=0)
+        assert col[5] > 1e-6 and col[6] < 1e-15
+        assert (np.linalg.norm(flange.jacobian(q), axis=0) > 1e-6).all()
+        T = np.eye(4)
+        for (alpha, a, d, offset), qi in zip(PAPER_ARM_DH, q, strict=True):
+            T = T @ _mdh(alpha, a, d, qi + offset)
+        want = T[:3, 3] + T[:3, :3] @ np.array([0.05, 0.0, 0.1])
+        np.testing.assert_allclose(flange.position(q), want, atol=1e-12)
+
+
+def test_ur5_urdf_by_absolute_path_is_the_named_robot():
+    ur5 = load_robot("ur5")
+    mine = robot_from_urdf(str(example_robot_data_dir() / URDF_ROBOTS["ur5"].urdf), "tool0")
+    np.testing.assert_array_equal(mine.velocity_limit, ur5.velocity_limit)
+    np.testing.assert_array_equal(mine.lower_position, ur5.lower_position)
+    np.testing.assert_array_equal(mine.upper_position, ur5.upper_position)
+    q = np.random.default_rng(2).uniform(-3, 3, 6)
+    np.testing.assert_array_equal(mine.position(q), ur5.position(q))
+    np.testing.assert_array_equal(mine.jacobian(q), ur5.jacobian(q))
+
+
+def test_every_robot_has_position_limits(robot):
+    assert robot.lower_position.shape == robot.upper_position.shape == (robot.nq,)
+    assert (robot.lower_position < robot.upper_position).all()
+    assert ((robot.lower_position <= robot.q0) & (robot.q0 <= robot.upper_position)).all()
