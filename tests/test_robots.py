@@ -1,8 +1,12 @@
 """Robots: kinematics against finite differences and an independent DH product; bad input."""
 
 import math
+import os
+import textwrap
+import tomllib
 
 import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -255,3 +259,132 @@ def test_every_robot_has_position_limits(robot):
     assert robot.lower_position.shape == robot.upper_position.shape == (robot.nq,)
     assert (robot.lower_position < robot.upper_position).all()
     assert ((robot.lower_position <= robot.q0) & (robot.q0 <= robot.upper_position)).all()
+
+
+def _suite_text(robots: str, extra: str = "") -> str:
+    return textwrap.dedent(f"""
+        name = "mine"
+        robots = {robots}
+        solvers = ["exact", "daqp"]
+        t_max = 2.0
+        {extra}
+        [[paths]]
+        name = "c"
+        kind = "circle"
+        size = 0.02
+        duration = 1.0
+        [[noise]]
+        name = "none"
+    """)
+
+
+def test_urdf_in_a_suite_runs_through_the_pipeline(tmp_path):
+    """A UR5 by a path relative to the suite file and the hand-written arm (continuous joint)
+    run, snapshot and report; the report is rebuilt from the results folder alone."""
+    from toknet_bench.report import build_report
+    from toknet_bench.runner import run_suite
+    from toknet_bench.suite import load_suite
+
+    folder = tmp_path / "suite"
+    (folder / "urdf").mkdir(parents=True)
+    _write_urdf(folder / "urdf")
+    ur5 = os.path.relpath(example_robot_data_dir() / URDF_ROBOTS["ur5"].urdf, folder)
+    f = folder / "mine.toml"
+    f.write_text(_suite_text(
+        f'[{{ urdf = "{ur5}", frame = "tool0", name = "my-ur5", '
+        "q0 = [0, -1.571, 1.571, -1.571, -1.571, 0] }, "
+        '{ urdf = "urdf/three.urdf", frame = "tip", q0 = [0.2, -0.5, 1.0] }]',
+        "[snapshots]\nrollout_instances = 2\nrandom_instances = 2",
+    ))
+    suite = load_suite(f)
+    assert [r.name for r in suite.robots] == ["my-ur5", "three"]
+    assert suite.robots[1].urdf == str((folder / "urdf" / "three.urdf").resolve())
+    mine = suite.robots[0].load()
+    np.testing.assert_array_equal(mine.position(mine.q0), load_robot("ur5").position(mine.q0))
+    summary = run_suite(suite, tmp_path / "out", jobs=1, progress=False, report=False)
+    assert summary.failed == 0 and summary.done == summary.total == 6  # 4 runs, 2 snapshot tasks
+    (folder / "urdf" / "three.urdf").unlink()  # the report needs nothing but the results
+    build_report(tmp_path / "out")
+    runs = pd.read_csv(tmp_path / "out" / "runs.csv")
+    assert sorted(runs["robot"]) == ["my-ur5", "my-ur5", "three", "three"]
+    assert (runs["status"] == "completed").all()
+    snaps = pd.read_csv(tmp_path / "out" / "snapshots.csv")
+    assert set(snaps["robot"]) == {"my-ur5", "three"}
+    assert (tmp_path / "out" / "index.html").is_file()
+
+
+def test_robot_table_run_ids(tmp_path):
+    """A URDF's run ids follow its content, not its folder; a tool offset or position limits
+    change the paper arm's ids; the plain entry keeps the id it had (no new keys hashed)."""
+    from toknet_bench.suite import load_suite, parse_suite
+
+    ids = []
+    for sub in ("a", "b"):
+        (tmp_path / sub).mkdir()
+        _write_urdf(tmp_path / sub)
+        f = tmp_path / sub / "s.toml"
+        f.write_text(_suite_text('[{ urdf = "three.urdf", frame = "tip", q0 = [0.2, -0.5, 1] }]'))
+        ids.append([r.run_id for r in load_suite(f).runs])
+    assert ids[0] == ids[1]
+    _write_urdf(tmp_path / "b", j2_limit='<limit velocity="0.9" effort="1"/>')
+    assert [r.run_id for r in load_suite(tmp_path / "b" / "s.toml").runs] != ids[0]
+
+    def first_id(entry):
+        data = tomllib.loads(_suite_text("[]"))
+        return parse_suite({**data, "robots": [entry]}).runs[0].run_id
+
+    plain = first_id("paper-arm")
+    assert plain == first_id({"name": "paper-arm"})
+    assert len({plain, first_id({"name": "paper-arm", "tool_offset": [0.0, 0.0, 0.1]}),
+                first_id({"name": "paper-arm", "position_limits": [-3.0, 3.0]})}) == 3
+
+
+def test_suite_robot_tables_set_the_model(tmp_path):
+    from toknet_bench.suite import parse_suite
+
+    data = tomllib.loads(_suite_text("[]"))
+    dh = [list(row) for row in PAPER_ARM_DH]
+    suite = parse_suite({**data, "robots": [
+        {"name": "paper-arm", "tool_offset": [0.05, 0, 0.1],
+         "position_limits": [[-3, 3]] * 6 + [[-math.inf, math.inf]]},
+        {"name": "my-arm", "dh": dh, "velocity_limit": [0.3] * 7, "q0": list(load_robot(
+            "paper-arm").q0), "tool_offset": [0.05, 0, 0.1]},
+    ]})
+    a, b = (r.load() for r in suite.robots)
+    np.testing.assert_array_equal(a.lower_position, [-3] * 6 + [-np.inf])
+    np.testing.assert_array_equal(b.lower_position, [-np.inf] * 7)  # DH default: unlimited
+    q = a.q0
+    np.testing.assert_allclose(a.position(q), b.position(q), atol=1e-15)
+    np.testing.assert_allclose(a.position(q), load_robot("paper-arm").with_tool_offset(
+        [0.05, 0, 0.1]).position(q), atol=1e-15)
+    assert suite.runs[2].velocity_limit == (0.3,) * 7
+    np.testing.assert_array_equal(suite.runs[2].limits(b), [0.3] * 7)
+    assert a is not suite.robots[0].load()  # a copy per call, its own pinocchio data
+
+
+def test_suite_urdf_errors(tmp_path):
+    from toknet_bench.suite import load_suite
+
+    _write_urdf(tmp_path, j2_limit="")
+    f = tmp_path / "s.toml"
+    f.write_text(_suite_text('[{ urdf = "three.urdf", frame = "tip" }]'))
+    with pytest.raises(ToknetError, match=r"s.toml: robots\[0\].velocity_limit: URDF three.urdf: "
+                       "joint 'j2' has no velocity limit"):
+        load_suite(f)
+    f.write_text(_suite_text('[{ urdf = "three.urdf", frame = "tip", velocity_limit = 1.0, '
+                             'q0 = [0.2, -0.5, 1.0] }]'))
+    assert load_suite(f).robots[0].load().nq == 3
+    (tmp_path / "float.urdf").write_text(
+        THREE_JOINT_URDF.format(j2_limit="").replace('name="j1" type="revolute"',
+                                                     'name="j1" type="floating"'))
+    f.write_text(_suite_text('[{ urdf = "float.urdf", frame = "tip", velocity_limit = 1.0 }]'))
+    with pytest.raises(ToknetError, match=r"robots\[0\].urdf: .*joint 'j1' .*nq=7, nv=6"):
+        load_suite(f)
+    f.write_text(_suite_text('[{ urdf = "missing.urdf", frame = "tip" }]'))
+    with pytest.raises(ToknetError, match=r"robots\[0\].urdf: URDF file not found: .*missing"):
+        load_suite(f)
+    _write_urdf(tmp_path)
+    f.write_text(_suite_text('[{ urdf = "three.urdf", frame = "tip", q0 = [0, 0, 1.5] }]'))
+    with pytest.raises(ToknetError, match=r"robots\[0\].q0: three: joint 3 starts at 1.5, "
+                       r"outside its position limits \[-1, 1\]"):
+        load_suite(f)
