@@ -14,8 +14,13 @@ import pytest
 
 from toknet_bench import ToknetError
 from toknet_bench.profiles import load_profile
+from toknet_bench.robots import PAPER_ARM_DH, URDF_ROBOTS, example_robot_data_dir
 from toknet_bench.runner import select
 from toknet_bench.suite import load_suite, parse_suite, suite_names
+
+UR5 = str(example_robot_data_dir() / URDF_ROBOTS["ur5"].urdf)
+UR5_Q0 = list(URDF_ROBOTS["ur5"].q0)
+DH = [list(row) for row in PAPER_ARM_DH]
 
 MINIMAL = {
     "name": "t",
@@ -216,6 +221,52 @@ def test_solver_selection_at_planning():
         ({"snapshots": {"random_instances": 10**9}}, "random_instances: must be an integer"),
         ({"snapshots": {"solvers": "exact"}}, "snapshots.solvers: must be a list"),
         ({"snapshots": {"solvers": ["exact", "exact"]}}, "'exact' is listed twice"),
+        # robots of your own (issue 13, items 2, 5, 6)
+        ({"robots": [{"urdf": "/nonexistent/arm.urdf", "frame": "tool0"}]},
+         r"robots\[0\].urdf: URDF file not found: /nonexistent/arm.urdf"),
+        ({"robots": [{"urdf": UR5}]}, r"robots\[0\]: missing key 'frame'"),
+        ({"robots": [{"urdf": UR5, "frame": "hand"}]},
+         r"robots\[0\].frame: URDF ur5_robot.urdf: end-effector frame 'hand' not found "
+         r"\(links: .*tool0"),
+        ({"robots": [{"urdf": UR5, "frame": "tool0", "locked_joints": ["elbow"]}]},
+         r"robots\[0\].locked_joints: URDF ur5_robot.urdf: joints to lock not found: elbow "
+         r"\(joints: shoulder_pan_joint"),
+        ({"robots": [{"urdf": UR5, "frame": "tool0", "q0": [0.0] * 7}]},
+         r"robots\[0\].q0: must have 6 entries for ur5_robot"),
+        ({"robots": [{"urdf": UR5, "frame": "tool0", "velocity_limit": [1.0] * 5}]},
+         r"robots\[0\].velocity_limit: robot 'ur5_robot': velocity_limit must have 6 entries"),
+        ({"robots": [{"urdf": UR5, "frame": "tool0", "name": "ur5"}]},
+         r"robots\[0\].name: 'ur5' is a bundled robot's name"),
+        ({"robots": [{"urdf": UR5, "frame": "tool0", "dh": DH}]}, "either 'urdf' or 'dh'"),
+        ({"robots": [{"name": "paper-arm", "frame": "ee"}]}, r"robots\[0\]: unknown key 'frame'"),
+        ({"robots": [{"dh": DH, "name": "d", "velocity_limit": 0.3, "frame": "ee"}]},
+         r"robots\[0\]: unknown key 'frame'"),
+        ({"robots": [{"dh": DH, "velocity_limit": 0.3}]}, r"robots\[0\].name: must be a non-empty"),
+        ({"robots": [{"dh": DH, "name": "d"}]}, r"robots\[0\]: missing key 'velocity_limit'"),
+        ({"robots": [{"dh": DH, "name": "d", "velocity_limit": 0.0}]},
+         r"robots\[0\].velocity_limit: must be > 0"),
+        ({"robots": [{"dh": DH, "name": "d", "velocity_limit": [0.3] * 6 + [-1.0]}]},
+         r"robots\[0\].velocity_limit\[6\]: must be > 0"),
+        ({"robots": [{"dh": [[0, 0, 0.1]], "name": "d", "velocity_limit": 0.3}]},
+         r"robots\[0\].dh\[0\]: must be a row of 4 numbers"),
+        ({"robots": [{"dh": [[0, 0, "x", 0]], "name": "d", "velocity_limit": 0.3}]},
+         r"robots\[0\].dh\[0\]\[2\]: must be a number"),
+        ({"robots": [{"dh": [], "name": "d", "velocity_limit": 0.3}]},
+         r"robots\[0\].dh: must be a non-empty list"),
+        ({"robots": [{"dh": DH, "name": "d", "velocity_limit": 0.3, "q0": [0.0] * 6}]},
+         r"robots\[0\].q0: must have 7 entries for d"),
+        ({"robots": [{"name": "paper-arm", "tool_offset": [0, 0]}]},
+         r"robots\[0\].tool_offset: must be \[x, y, z\]"),
+        ({"robots": [{"name": "paper-arm", "position_limits": [[-1, 1]] * 6}]},
+         r"robots\[0\].position_limits: must be \[lower, upper\] or 7 such pairs"),
+        ({"robots": [{"name": "paper-arm", "position_limits": [[-1, 1]] * 6 + [[1, -1]]}]},
+         r"robots\[0\].position_limits\[6\]: lower 1 must be below upper -1"),
+        ({"robots": [{"name": "paper-arm", "position_limits": [-1.0, 1.0]}]},
+         r"robots\[0\].q0: paper-arm: joint 2 starts at -1.6, outside its position limits"),
+        ({"robots": [{"name": "panda", "q0": [0.0] * 7}]},
+         r"robots\[0\].q0: panda: joint 4 starts at 0, outside its position limits \[-3.07"),
+        ({"robots": ["paper-arm", {"name": "paper-arm", "tool_offset": [0, 0, 0.1]}]},
+         r"robots\[1\].name: 'paper-arm' names robots\[0\] too, a different model"),
     ],
 )
 def test_bad_suites_name_the_problem(change, match):
