@@ -349,8 +349,13 @@ def test_suite_robot_tables_set_the_model(tmp_path):
          "position_limits": [[-3, 3]] * 6 + [[-math.inf, math.inf]]},
         {"name": "my-arm", "dh": dh, "velocity_limit": [0.3] * 7, "q0": list(load_robot(
             "paper-arm").q0), "tool_offset": [0.05, 0, 0.1]},
+        {"urdf": str(example_robot_data_dir() / URDF_ROBOTS["ur5"].urdf), "frame": "tool0",
+         "name": "my-ur5", "q0": list(URDF_ROBOTS["ur5"].q0)},
     ]})
-    a, b = (r.load() for r in suite.robots)
+    a, b, c = (r.load() for r in suite.robots)
+    ur5 = load_robot("ur5")
+    np.testing.assert_array_equal(c.position(c.q0), ur5.position(ur5.q0))
+    np.testing.assert_array_equal(c.velocity_limit, ur5.velocity_limit)
     np.testing.assert_array_equal(a.lower_position, [-3] * 6 + [-np.inf])
     np.testing.assert_array_equal(b.lower_position, [-np.inf] * 7)  # DH default: unlimited
     q = a.q0
