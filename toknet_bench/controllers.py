@@ -23,8 +23,11 @@ import numpy as np
 from .errors import ToknetError
 from .formulation import KinematicQP
 from .noise import HarmonicNoise
-from .profiles import Profile
+from .profiles import Profile, load_profile
+from .reference import fast_optimal_k
 from .solvers import QPSolver, Solution, available_solvers, make_solver, verify
+from .solvers.causes import INFEASIBLE, classify
+from .solvers.verify import k_gap
 
 
 @dataclass
@@ -42,6 +45,9 @@ class StepOutput:
         reason: why it failed ("" when ok).
         solve_time_s, build_time_s: solver-only and problem-building time [s].
         iterations: solver iterations, or fine integration steps for networks.
+        cause: ``""``, or the step's failure cause (docs/design.md §6): why it failed, or
+            ``inaccurate`` for an applied answer that the per-step check finds outside the
+            tolerance (``ok`` stays True: the loop applies it).
     """
 
     dtheta: np.ndarray
@@ -56,6 +62,7 @@ class StepOutput:
     solve_time_s: float
     build_time_s: float
     iterations: int | None
+    cause: str = ""
 
 
 class Controller(ABC):
@@ -79,8 +86,8 @@ class Controller(ABC):
         """Solve one frozen instance open-loop (docs/design.md §5) and return the measured
         fields of its snapshot row (docs/design.md §6): ``k``, ``k_star``, ``k_gap``,
         ``primal_residual``, ``dual_residual``, ``duality_gap``, ``success``, ``solve_time_s``,
-        ``build_time_s``, ``iterations``, ``status``, ``reason``, ``settle_time_eps``,
-        ``settle_time_s``.
+        ``build_time_s``, ``iterations``, ``status``, ``reason``, ``failure_cause``,
+        ``settle_time_eps``, ``settle_time_s``.
 
         Args:
             qp: the instance.
@@ -103,9 +110,15 @@ class QPController(Controller):
     A failed solve (the solver's own failure, or a NaN answer) applies, for that period,
     ``failure_policy`` ``"hold"``: the last valid command (the safe stop w = 0 before any), as
     a real controller would; or ``"stop"``: the safe stop ``w = 0`` (θ̇ = 0, k = 0).
+
+    Every step gets a failure cause (docs/design.md §6): a failed solve its classified cause;
+    with ``tolerance`` [-] set, an answer the solver calls a success is checked against the
+    QP it was given (primal residual, and |k_gap| against that QP's closed-form k*) and is
+    ``inaccurate`` above the tolerance: counted, but applied as usual.
     """
 
-    def __init__(self, solver: QPSolver, epsilon: float = 1e-4, failure_policy: str = "hold"):
+    def __init__(self, solver: QPSolver, epsilon: float = 1e-4, failure_policy: str = "hold",
+                 tolerance: float | None = None):
         from .networks import LagFilter
 
         if failure_policy not in FAILURE_POLICIES:
@@ -113,6 +126,7 @@ class QPController(Controller):
                 f"unknown failure_policy {failure_policy!r}; known: {', '.join(FAILURE_POLICIES)}"
             )
         self.failure_policy = failure_policy
+        self.tolerance = tolerance
         self.solver = solver
         self.name = solver.name
         self.lag = LagFilter(epsilon=epsilon, start_at_target=True)
@@ -157,7 +171,23 @@ class QPController(Controller):
             solve_time_s=sol.solve_time_s,
             build_time_s=sol.build_time_s,
             iterations=sol.iterations,
+            cause=self._cause(qp, sol, ok),
         )
+
+    def _cause(self, qp: KinematicQP, sol: Solution, ok: bool) -> str:
+        """The step's failure cause: ``""``, a failed solve's, or ``inaccurate`` (see class)."""
+        if ok and self.tolerance is None:
+            return ""
+        if not ok and sol.cause != INFEASIBLE:
+            return classify(sol.cause, False, math.nan, False)
+        k_star = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max)[0]
+        accurate = True
+        if ok:
+            tol = self.tolerance
+            bound, eq = qp.residuals(sol.w)
+            gap = k_gap(sol.k, k_star)
+            accurate = max(bound, eq) <= tol and (math.isnan(gap) or abs(gap) <= tol)
+        return classify(sol.cause, ok, k_star, accurate)
 
     def snapshot(
         self, qp: KinematicQP, k_star: float, tol: float, *, cold: bool, budget_eps: float
@@ -212,6 +242,7 @@ class NetworkController(Controller):
             solve_time_s=elapsed,
             build_time_s=0.0,
             iterations=adv.fine_steps,
+            cause="" if ok else "nan",
         )
 
     def snapshot(
@@ -231,6 +262,9 @@ class NetworkController(Controller):
         k = float(snap["k"]) if net.has_k else math.nan
         gap = (k_star - k) / k_star if math.isfinite(k) and k_star > 0 else math.nan
         success = bool(snap["settled"]) and (not net.has_k or abs(gap) <= tol)
+        # diverged: nan; the simulated-time budget ran out: time_limit; settled off k*: inaccurate
+        cause = "" if success else {"diverged": "nan", "budget": "time_limit"}.get(
+            snap["status"], "inaccurate")
         return {
             "k": k,
             "k_star": k_star,
@@ -239,6 +273,7 @@ class NetworkController(Controller):
             "dual_residual": snap["dual_residual"],
             "duality_gap": math.nan,
             "success": success,
+            "failure_cause": cause,
             "solve_time_s": wall,
             "build_time_s": 0.0,
             "iterations": snap["fine_steps"],
@@ -316,4 +351,6 @@ def make_controller(
         )
     if options:
         raise ToknetError(f"solver {name!r} takes no options {sorted(options)}")
-    return QPController(make_solver(name, profile), epsilon=epsilon, failure_policy=policy)
+    tol = load_profile(profile).tolerance
+    return QPController(make_solver(name, profile), epsilon=epsilon, failure_policy=policy,
+                        tolerance=tol)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from .errors import ToknetError
 from .results import parquet_bytes
 from .schema import RUN_COLUMNS, SNAPSHOT_COLUMNS
+from .solvers.causes import COUNT_COLUMNS
 from .suite import RunConfig, Suite
 
 #: Default per-task wall-time limit [s].
@@ -113,7 +114,9 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
     if isinstance(task, RunTask):
         record = {c: math.nan for c in RUN_COLUMNS}
         record.update(task.config.keys)
-        record.update(status="failed", reason=reason, failures=0, steps=0)
+        # no step ran: every cause count is 0 (the crash is in reason)
+        record.update(status="failed", reason=reason, failures=0, steps=0,
+                      **dict.fromkeys(COUNT_COLUMNS, 0))
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
 

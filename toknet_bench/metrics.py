@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from .solvers.causes import CAUSES, COUNT_COLUMNS
+
 
 def _nan_stat(fn, values: np.ndarray) -> float:
     v = values[np.isfinite(values)]
@@ -44,9 +46,18 @@ def run_metrics(
         "solve_time_p95_s": _nan_stat(lambda v: np.percentile(v, 95), solve),
         "build_time_median_s": _nan_stat(np.median, build),
         "failures": int((~trace["ok"].to_numpy(bool)).sum()),
+        **cause_counts(trace),
         "steps": len(trace),
         "wall_s": float(wall_s),
     }
+
+
+def cause_counts(trace: pd.DataFrame) -> dict[str, int]:
+    """``fail_<cause>``: control steps with each failure cause (docs/design.md §6). They sum to
+    ``failures`` + ``fail_inaccurate`` (inaccurate steps were applied, so not in ``failures``)."""
+    causes = trace["failure_cause"] if "failure_cause" in trace else pd.Series([], dtype=str)
+    counts = causes.value_counts()
+    return {col: int(counts.get(c, 0)) for c, col in zip(CAUSES, COUNT_COLUMNS, strict=True)}
 
 
 def shifted_geometric_mean(times: np.ndarray, shift: float) -> float:

@@ -269,6 +269,8 @@ class TraceRecorder:
         self.ITERS, self.OK = np.full(steps, np.nan), np.zeros(steps, dtype=bool)
         self.LAM = np.full((steps, m), np.nan)
         self.STATUS: list[str] = []
+        #: Failure cause per step ("" when none; a failure without one counts as "error").
+        self.CAUSE: list[str] = []
         #: Harness time per step [s]: the loop's own work, outside the solver and k*.
         self.harness = np.zeros(steps)
         self._buffers = (self.S, self.DS, self.KSTAR, self.TH, self.R, self.RD, self.W, self.LO,
@@ -290,6 +292,7 @@ class TraceRecorder:
         SOLVE[i], BUILD[i], OK[i] = out.solve_time_s, out.build_time_s, out.ok
         self.ITERS[i] = np.nan if out.iterations is None else out.iterations
         self.STATUS.append(out.status)
+        self.CAUSE.append(out.cause or ("" if out.ok else "error"))
         if out.lam is not None and len(out.lam) == self.m:
             self.LAM[i] = out.lam
         self.count = i + 1
@@ -321,6 +324,7 @@ class TraceRecorder:
             pos_err=np.linalg.norm(RD - R, axis=1), bound_violation=viol, eq_residual=eq,
             solve_time_s=self.SOLVE[sl], build_time_s=self.BUILD[sl],
             iterations=self.ITERS[sl], ok=self.OK[sl], status=self.STATUS,
+            failure_cause=self.CAUSE,
         )
         cols.update({f"lam_{j}": self.LAM[sl, j] for j in range(self.m)})
         return pd.DataFrame(cols)

@@ -231,6 +231,7 @@ def failed_snapshot_table(task, reason: str) -> bytes:
     for inst in task.instances:
         for mode in MODES if inst.source == "rollout" else ("cold",):
             row = _keys(task.suite.name, inst, task.solver, task.suite.profile.name, mode)
-            row.update(k_star=inst.k_star, status="failed", success=False, reason=reason)
+            row.update(k_star=inst.k_star, status="failed", success=False, reason=reason,
+                       failure_cause="error")  # the task crashed: an exception
             rows.append(row)
     return parquet_bytes(pd.DataFrame(rows).reindex(columns=list(SNAPSHOT_COLUMNS)))

@@ -27,6 +27,7 @@ from .data import (
     SGM_SHIFT_S,
     SUMMARY_SPEC,
     Results,
+    cause_text,
     fmt,
     fmt_int,
     is_network,
@@ -34,6 +35,7 @@ from .data import (
     load_results,
     noise_order,
     ordered,
+    run_cause_counts,
     sgm_rows,
     solver_order,
     sort_key,
@@ -348,6 +350,8 @@ def _run_rows(res: Results) -> list[dict]:
                 ],
                 "status": run["status"],
                 "metrics": [(run.get(c), c) for c in RUN_TABLE_METRICS],
+                "failures_text": cause_text(run_cause_counts(run.to_frame().T),
+                                            run.get("failures")),
                 "has_page": True,
             }
         )

@@ -19,6 +19,7 @@ import pandas as pd
 from ..metrics import normalized_sgm, shifted_geometric_mean
 from ..results import ResultsStore
 from ..schema import RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
+from ..solvers.causes import CAUSES, COUNT_COLUMNS, dominant
 
 #: Solver names that are recurrent networks (their traces carry the network state λ).
 NETWORK_PREFIXES = ("rnn", "pdnn")
@@ -221,6 +222,34 @@ def mark_best(values: list[float], better: str) -> list[bool]:
     return [bool(o and s <= best + tol) for o, s in zip(ok, score, strict=True)]
 
 
+def cause_text(counts: dict[str, float], failures: float) -> str:
+    """``"412 (false_infeasible)"``: the failure count and its dominant cause (inaccurate
+    steps, applied and not in ``failures``, added as ``"+N inaccurate"``)."""
+    failed = {c: v for c, v in counts.items() if c != "inaccurate"}
+    dom = dominant(failed)
+    text = fmt_int(failures) + (f" ({dom})" if dom and failures else "")
+    inacc = counts.get("inaccurate", 0.0)
+    return text + (f" +{fmt_int(inacc)} inaccurate" if inacc and inacc == inacc else "")
+
+
+def run_cause_counts(runs: pd.DataFrame) -> dict[str, float]:
+    """Cause → summed ``fail_<cause>`` over ``runs`` (results written before the cause columns
+    existed: empty)."""
+    return {
+        c: float(pd.to_numeric(runs[col], errors="coerce").sum())
+        for c, col in zip(CAUSES, COUNT_COLUMNS, strict=True)
+        if col in runs.columns
+    }
+
+
+def snapshot_cause_counts(snaps: pd.DataFrame) -> dict[str, float]:
+    """Cause → number of snapshot rows with that ``failure_cause``."""
+    if "failure_cause" not in snaps.columns:
+        return {}
+    return {str(k): float(v) for k, v in snaps["failure_cause"].fillna("").value_counts().items()
+            if k}
+
+
 def summary_rows(res: Results, suite: str) -> list[dict]:
     """One row per solver of ``suite``: cells {value, text, best} in SUMMARY_SPEC order."""
     runs = res.runs[res.runs["suite"] == suite]
@@ -240,7 +269,7 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
                 src = g[g["status"] == "completed"] if how.startswith("c") else g
                 val = _agg(src[col], how.removeprefix("c")) if col in g.columns else math.nan
                 text = (
-                    fmt_int(val)
+                    cause_text(run_cause_counts(g), val)
                     if col == "failures"
                     else fmt(val, 6)
                     if col.startswith("k_opt")
@@ -291,6 +320,7 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
                     "solver": solver,
                     "instances": len(g),
                     "success": float(ok[m["solver"].to_numpy() == solver].mean()),
+                    "cause": dominant(snapshot_cause_counts(m[m["solver"] == solver])),
                     "sgm_pen": shifted_geometric_mean(g["pen"].to_numpy(float), shift_s),
                     "sgm_raw": shifted_geometric_mean(raw, shift_s) if raw.size else math.nan,
                     "norm_pen": float(norm_pen.get(solver, math.nan)),

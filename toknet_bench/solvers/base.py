@@ -19,12 +19,13 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from ..errors import ToknetError
 from ..formulation import KinematicQP
+from .causes import native_cause
 
 if TYPE_CHECKING:
     from ..profiles import Profile
@@ -47,6 +48,9 @@ class Solution:
             upper bound), when the solver gives them.
         reason: ``""`` or why the solve failed (exception text, time limit, NaN, ...).
         info: raw solver information (JSON-friendly scalars where possible).
+        cause: ``""`` on a claimed success, else the adapter's claim of why it failed (one of
+            :data:`.causes.CLAIMS`, set by :meth:`QPSolver.solve`; :func:`.causes.classify`
+            turns the claim ``infeasible`` into ``false_infeasible`` when k* exists).
     """
 
     w: np.ndarray | None
@@ -59,6 +63,7 @@ class Solution:
     z_box: np.ndarray | None = None
     reason: str = ""
     info: dict = field(default_factory=dict)
+    cause: str = ""
 
     @property
     def k(self) -> float:
@@ -100,6 +105,9 @@ class QPSolver(ABC):
     name: str = "solver"
     continuous = False
     library: Library | None = None
+    #: The solver's own failure statuses → cause claims (docs/design.md §6); statuses not
+    #: listed are classified by keywords (:func:`.causes.cause_from_status`).
+    status_causes: ClassVar[dict[str, str]] = {}
 
     def __init__(self, settings: dict | None = None) -> None:
         self.settings: dict = dict(settings or {})
@@ -148,9 +156,12 @@ class QPSolver(ABC):
             sol = self._solve(qp, warm_start)
         except Exception as exc:  # failures are data
             self._after_failure()
-            return failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t0,
-                           build_time_s=0.0)
-        return _sanitize(sol, qp.n + 1)
+            sol = failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t0,
+                          build_time_s=0.0)
+        else:
+            sol = _sanitize(sol, qp.n + 1)
+        sol.cause = "" if sol.found else native_cause(sol.status, sol.reason, self.status_causes)
+        return sol
 
     def _after_failure(self) -> None:
         """Hook after an exception: by default drop the kept solver state."""

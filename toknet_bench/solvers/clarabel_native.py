@@ -48,11 +48,28 @@ def _dense_block_pattern(U: np.ndarray, G: sp.csc_matrix) -> tuple:
     return np.concatenate(data), np.concatenate(rows), np.array(indptr)
 
 
+#: Clarabel's failure statuses (``SolverStatus`` names) → cause claims (docs/design.md §6).
+CLARABEL_STATUS_CAUSES = {
+    "AlmostSolved": "inaccurate",
+    "PrimalInfeasible": "infeasible",
+    "DualInfeasible": "infeasible",
+    "AlmostPrimalInfeasible": "infeasible",
+    "AlmostDualInfeasible": "infeasible",
+    "MaxIterations": "max_iter",
+    "MaxTime": "time_limit",
+    "NumericalError": "error",
+    "InsufficientProgress": "error",
+    "CallbackTerminated": "error",
+    "Unsolved": "error",
+}
+
+
 class ClarabelNative(QPSolver):
     """Clarabel with a persistent solver object and in-place data updates."""
 
     name = "clarabel-native"
     library = CLARABEL
+    status_causes = CLARABEL_STATUS_CAUSES
 
     def __init__(self, settings: dict | None = None, warm: bool = True) -> None:
         super().__init__(settings)

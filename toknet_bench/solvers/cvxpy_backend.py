@@ -107,11 +107,26 @@ class _Compiled:
         return np.asarray(y, dtype=float), z
 
 
+#: cvxpy's failure statuses → cause claims (docs/design.md §6). ``user_limit`` is an iteration
+#: or time cap; the adapter's reason names a reached time limit, which takes precedence.
+CVXPY_STATUS_CAUSES = {
+    "optimal_inaccurate": "inaccurate",
+    "infeasible": "infeasible",
+    "unbounded": "infeasible",
+    "infeasible_inaccurate": "infeasible",
+    "unbounded_inaccurate": "infeasible",
+    "infeasible_or_unbounded": "infeasible",
+    "user_limit": "max_iter",
+    "solver_error": "error",
+}
+
+
 class CvxpySolver(QPSolver):
     """(5) through cvxpy with a fixed backend, compiled once per structure."""
 
     backend: str = DEFAULT_BACKEND
     library = LIBRARIES[DEFAULT_BACKEND]
+    status_causes = CVXPY_STATUS_CAUSES
 
     def __init__(self, settings: dict | None = None, backend: str | None = None) -> None:
         super().__init__(settings)

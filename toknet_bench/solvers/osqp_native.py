@@ -41,11 +41,27 @@ def ax_values(U: np.ndarray) -> np.ndarray:
     return np.vstack([U, np.ones((1, U.shape[1]))]).ravel(order="F")
 
 
+#: OSQP's failure statuses (``str(info.status)``) → cause claims (docs/design.md §6).
+OSQP_STATUS_CAUSES = {
+    "solved inaccurate": "inaccurate",
+    "primal infeasible": "infeasible",
+    "primal infeasible inaccurate": "infeasible",
+    "dual infeasible": "infeasible",
+    "dual infeasible inaccurate": "infeasible",
+    "maximum iterations reached": "max_iter",
+    "run time limit reached": "time_limit",
+    "problem non convex": "refused",
+    "interrupted": "error",
+    "unsolved": "error",
+}
+
+
 class OsqpNative(QPSolver):
     """OSQP with a persistent solver object, data updates and warm starts."""
 
     name = "osqp-native"
     library = OSQP
+    status_causes = OSQP_STATUS_CAUSES
 
     def __init__(self, settings: dict | None = None, warm: bool = True) -> None:
         super().__init__(settings)

@@ -21,11 +21,22 @@ from .settings import PROXQP
 _BIG = 1e20
 
 
+#: ProxQP's failure statuses (``QPSolverOutput`` names) → cause claims (docs/design.md §6).
+PROXQP_STATUS_CAUSES = {
+    "PROXQP_PRIMAL_INFEASIBLE": "infeasible",
+    "PROXQP_DUAL_INFEASIBLE": "infeasible",
+    "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE": "infeasible",
+    "PROXQP_MAX_ITER_REACHED": "max_iter",
+    "PROXQP_NOT_RUN": "error",
+}
+
+
 class ProxqpNative(QPSolver):
     """ProxQP dense with a persistent model, data updates and warm starts."""
 
     name = "proxqp-native"
     library = PROXQP
+    status_causes = PROXQP_STATUS_CAUSES
 
     def __init__(self, settings: dict | None = None, warm: bool = True) -> None:
         super().__init__(settings)

@@ -23,11 +23,48 @@ import numpy as np
 
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, failure, one_line, register_solver
+from .clarabel_native import CLARABEL_STATUS_CAUSES
+from .osqp_native import OSQP_STATUS_CAUSES
+from .proxqp_native import PROXQP_STATUS_CAUSES
 from .settings import LIBRARIES, PROXQP, proxqp_solve_keywords
 
 #: The backends docs/design.md §7 names; others found in ``qpsolvers.available_solvers`` are added.
 KNOWN_BACKENDS = ("osqp", "clarabel", "proxqp", "daqp", "highs", "piqp", "scs", "quadprog")
 _BACKEND_MODULE = {"proxqp": "proxsuite", "highs": "highspy"}
+#: Each backend's failure statuses, as :func:`_status_and_iterations` reads them, → cause
+#: claims (docs/design.md §6). DAQP and HiGHS report no status through qpsolvers ("not
+#: found"): a time limit is recognized from the elapsed time, anything else is ``error``.
+#: quadprog's "not found" is its "constraints are inconsistent" (its refusal of a P that is
+#: not positive definite is qpsolvers' ``ProblemError``: ``refused``).
+BACKEND_STATUS_CAUSES: dict[str, dict[str, str]] = {
+    "osqp": OSQP_STATUS_CAUSES,
+    "proxqp": PROXQP_STATUS_CAUSES,
+    "clarabel": CLARABEL_STATUS_CAUSES,
+    "daqp": {"not found": "error"},
+    "highs": {"not found": "error"},
+    "piqp": {
+        "PIQP_PRIMAL_INFEASIBLE": "infeasible",
+        "PIQP_DUAL_INFEASIBLE": "infeasible",
+        "PIQP_MAX_ITER_REACHED": "max_iter",
+        "PIQP_NUMERICS": "error",
+        "PIQP_UNSOLVED": "error",
+        "PIQP_INVALID_SETTINGS": "refused",
+    },
+    "scs": {
+        "infeasible": "infeasible",
+        "unbounded": "infeasible",
+        "infeasible (inaccurate)": "infeasible",
+        "unbounded (inaccurate)": "infeasible",
+        "solved (inaccurate - reached max_iters)": "max_iter",
+        "solved (inaccurate - reached time_limit_secs)": "time_limit",
+        "failure": "error",
+        "interrupted": "error",
+        "indeterminate": "error",
+    },
+    "quadprog": {"not found": "infeasible"},
+}
+
+
 def writable_problem(qp: KinematicQP) -> Any:
     """``qp.to_problem()`` with every array a fresh, writable, C-contiguous float copy."""
     import qpsolvers
@@ -121,6 +158,7 @@ class ProxqpCold(QpsolversSolver):
 
     backend = "proxqp"
     library = PROXQP
+    status_causes = PROXQP_STATUS_CAUSES
 
     @classmethod
     def valid_settings(cls) -> frozenset[str] | None:
@@ -189,7 +227,8 @@ def _backend_class(backend: str) -> type[QpsolversSolver]:
     if backend == "proxqp":
         return ProxqpCold
     return type(f"Qpsolvers_{backend}", (QpsolversSolver,),
-                {"backend": backend, "library": LIBRARIES.get(backend)})
+                {"backend": backend, "library": LIBRARIES.get(backend),
+                 "status_causes": BACKEND_STATUS_CAUSES.get(backend, {})})
 
 
 def installed_backends() -> list[str]:

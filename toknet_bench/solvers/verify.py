@@ -5,7 +5,8 @@ Definitions: docs/design.md §6.
 ``primal_residual`` = max(bound violation, ‖Υw − b‖∞); ``k_gap = (k* − k)/k*``; dual residual
 and duality gap in qpsolvers' definitions (``qpsolvers.Solution.dual_residual`` and
 ``duality_gap``) when the solver gave multipliers, else NaN. ``success`` requires the solver's
-claim (``found``), every available measure under the tolerance, and a finite ``k``.
+claim (``found``), every available measure under the tolerance, and a finite ``k``;
+``cause`` says why it failed (:func:`.causes.classify`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 
 from ..formulation import KinematicQP
 from .base import Solution
+from .causes import classify
 
 
 @dataclass(frozen=True)
@@ -34,6 +36,7 @@ class Verification:
             duality gap all ≤ ``tol``.
         reason: ``""`` when successful, else what failed (the solver's reason first).
         tol: the tolerance used.
+        cause: ``""`` when successful, else the failure cause (:data:`.causes.CAUSES`).
     """
 
     k: float
@@ -45,6 +48,7 @@ class Verification:
     success: bool
     reason: str
     tol: float
+    cause: str = ""
 
     def as_dict(self) -> dict:
         """The fields as a flat dict (snapshot CSV columns)."""
@@ -52,6 +56,7 @@ class Verification:
             "k": self.k, "k_star": self.k_star, "k_gap": self.k_gap,
             "primal_residual": self.primal_residual, "dual_residual": self.dual_residual,
             "duality_gap": self.duality_gap, "success": self.success,
+            "failure_cause": self.cause,
         }
 
 
@@ -117,7 +122,10 @@ def verify(qp: KinematicQP, sol: Solution, k_star: float, tol: float) -> Verific
         problems.append(f"dual_residual {dual:.3g} > tol {tol:g}")
     if not math.isnan(dgap) and not dgap <= tol:
         problems.append(f"duality_gap {dgap:.3g} > tol {tol:g}")
+    success = not problems
+    ok = sol.found and math.isfinite(k)
     return Verification(
         k=k, k_star=float(k_star), k_gap=gap, primal_residual=primal, dual_residual=dual,
-        duality_gap=dgap, success=not problems, reason="; ".join(problems), tol=float(tol),
+        duality_gap=dgap, success=success, reason="; ".join(problems), tol=float(tol),
+        cause=classify(sol.cause, ok, float(k_star), success),
     )
