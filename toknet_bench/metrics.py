@@ -60,6 +60,16 @@ def cause_counts(trace: pd.DataFrame) -> dict[str, int]:
     return {col: int(counts.get(c, 0)) for c, col in zip(CAUSES, COUNT_COLUMNS, strict=True)}
 
 
+def dominant(counts: dict[str, float]) -> str:
+    """The cause with the largest count ("" when none; ties: the first in ``CAUSES``)."""
+    best, top = "", 0.0
+    for cause in CAUSES:
+        v = counts.get(cause, 0.0)
+        if v == v and v > top:  # NaN-safe
+            best, top = cause, v
+    return best
+
+
 def shifted_geometric_mean(times: np.ndarray, shift: float) -> float:
     """``exp(mean(log(t + shift))) − shift`` of solve times [s] (failures given as the time
     limit by the caller). ``shift`` [s] keeps near-zero times from dominating."""

@@ -16,10 +16,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..metrics import normalized_sgm, shifted_geometric_mean
+from ..metrics import CAUSES, COUNT_COLUMNS, dominant, normalized_sgm, shifted_geometric_mean
 from ..results import ResultsStore
 from ..schema import RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
-from ..solvers.causes import CAUSES, COUNT_COLUMNS, dominant
 
 #: Solver names that are recurrent networks (their traces carry the network state λ).
 NETWORK_PREFIXES = ("rnn", "pdnn")

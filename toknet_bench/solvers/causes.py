@@ -93,13 +93,3 @@ def classify(claim: str, ok: bool, k_star: float, accurate: bool) -> str:
     if claim == INFEASIBLE:
         return "false_infeasible" if math.isfinite(k_star) else INFEASIBLE
     return claim if claim in CLAIMS else "error"
-
-
-def dominant(counts: dict[str, float]) -> str:
-    """The cause with the largest count ("" when none; ties: the first in :data:`CAUSES`)."""
-    best, top = "", 0.0
-    for cause in CAUSES:
-        v = counts.get(cause, 0.0)
-        if v == v and v > top:  # NaN-safe
-            best, top = cause, v
-    return best
