@@ -167,10 +167,12 @@ def test_loop_counts_equal_the_trace_causes_proxqp_native():
     for cause, col in zip(CAUSES, COUNT_COLUMNS, strict=True):
         assert m[col] == int(per_step.get(cause, 0)), col
     assert m["fail_false_infeasible"] > 0
-    # failed steps (not ok) are exactly the non-inaccurate causes; inaccurate steps were applied
-    failed = tr[tr["failure_cause"].isin([c for c in CAUSES if c != "inaccurate"])]
-    assert m["failures"] == len(failed) == int((~tr["ok"]).sum())
-    assert tr.loc[tr["failure_cause"] == "inaccurate", "ok"].all()
+    # every failed step has a cause; so have the applied steps found inaccurate
+    assert (tr.loc[~tr["ok"], "failure_cause"] != "").all()
+    assert set(tr.loc[tr["ok"], "failure_cause"]) <= {"", "inaccurate"}
+    applied = int((tr["ok"] & (tr["failure_cause"] == "inaccurate")).sum())
+    assert sum(m[c] for c in COUNT_COLUMNS) == m["failures"] + applied
+    assert applied > 0  # ProxQP's defaults also return answers outside 1e-6
     fi = tr[tr["failure_cause"] == "false_infeasible"]
     assert (fi["status"] == "PROXQP_PRIMAL_INFEASIBLE").all()
     assert (fi["k_star"] > 0).all()  # the exact optimum at those (noise-free) states exists
@@ -203,7 +205,8 @@ def test_report_summary_shows_the_dominant_cause(tmp_path):
     res = Results(tmp_path, pd.DataFrame(rows), pd.DataFrame(), {})
     by = {r["solver"]: r["cells"]["failures"]["text"] for r in summary_rows(res, "s")}
     n = int(rows[0]["failures"])
-    assert by["proxqp-native"].startswith(f"{n} (false_infeasible)")
+    applied = sum(rows[0][c] for c in COUNT_COLUMNS) - n
+    assert by["proxqp-native"] == f"{n} (false_infeasible) +{applied} inaccurate"
     assert by["exact"] == "0"
 
 

@@ -54,7 +54,7 @@ def run_metrics(
 
 def cause_counts(trace: pd.DataFrame) -> dict[str, int]:
     """``fail_<cause>``: control steps with each failure cause (docs/design.md §6). They sum to
-    ``failures`` + ``fail_inaccurate`` (inaccurate steps were applied, so not in ``failures``)."""
+    ``failures`` + the applied (ok) steps found inaccurate, which are not in ``failures``."""
     causes = trace["failure_cause"] if "failure_cause" in trace else pd.Series([], dtype=str)
     counts = causes.value_counts()
     return {col: int(counts.get(c, 0)) for c, col in zip(CAUSES, COUNT_COLUMNS, strict=True)}

@@ -104,7 +104,7 @@ COLUMNS: tuple[Column, ...] = (
            "median QP build/update time per control step", metric=True, timing=True),
     Column("failures", "", "int", "runs",
            "control steps whose solve failed", metric=True),
-    # failure causes (docs/design.md §6): they sum to failures + fail_inaccurate
+    # failure causes (docs/design.md §6): they sum to failures + the applied inaccurate steps
     Column("fail_false_infeasible", "", "int", "runs",
            "steps the solver called infeasible/unbounded although k* of its QP exists",
            metric=True),
@@ -113,8 +113,9 @@ COLUMNS: tuple[Column, ...] = (
     Column("fail_time_limit", "", "int", "runs",
            "steps that hit the solver's time limit", metric=True),
     Column("fail_inaccurate", "", "int", "runs",
-           "steps claimed solved (or solved inaccurate) with residual or |k_gap| above the "
-           "tolerance; claimed successes are applied, not counted in failures", metric=True),
+           "steps claimed solved with residual or |k_gap| above the tolerance (applied, not "
+           "in failures), plus failed steps the solver itself reported inaccurate",
+           metric=True),
     Column("fail_refused", "", "int", "runs",
            "steps the solver rejected as posed (e.g. P not positive definite)", metric=True),
     Column("fail_error", "", "int", "runs",

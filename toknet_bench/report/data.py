@@ -222,13 +222,16 @@ def mark_best(values: list[float], better: str) -> list[bool]:
 
 
 def cause_text(counts: dict[str, float], failures: float) -> str:
-    """``"412 (false_infeasible)"``: the failure count and its dominant cause (inaccurate
-    steps, applied and not in ``failures``, added as ``"+N inaccurate"``)."""
-    failed = {c: v for c, v in counts.items() if c != "inaccurate"}
+    """``"412 (false_infeasible)"``: the failure count and the dominant cause of the failed
+    steps; the applied steps found inaccurate (Σ counts − failures, not in ``failures``) are
+    added as ``"+N inaccurate"``."""
+    applied = sum(counts.values()) - failures if counts and failures == failures else 0.0
+    failed = dict(counts)
+    if "inaccurate" in failed:
+        failed["inaccurate"] -= applied
     dom = dominant(failed)
     text = fmt_int(failures) + (f" ({dom})" if dom and failures else "")
-    inacc = counts.get("inaccurate", 0.0)
-    return text + (f" +{fmt_int(inacc)} inaccurate" if inacc and inacc == inacc else "")
+    return text + (f" +{fmt_int(applied)} inaccurate" if applied > 0 else "")
 
 
 def run_cause_counts(runs: pd.DataFrame) -> dict[str, float]:
