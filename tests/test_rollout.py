@@ -189,7 +189,7 @@ def test_trace_columns_in_order():
         *[f"theta_{j}" for j in range(n)], *[f"thetadot_{j}" for j in range(n)],
         "r_x", "r_y", "r_z", "rd_x", "rd_y", "rd_z", "pos_err", "bound_violation",
         "eq_residual", "solve_time_s", "build_time_s", "iterations", "ok", "status",
-        *[f"lam_{j}" for j in range(6)],
+        "failure_cause", *[f"lam_{j}" for j in range(6)],
     ]
     assert len(res.trace) == 10
     assert list(res.metrics)[-7:] == [
@@ -200,8 +200,8 @@ def test_trace_columns_in_order():
 
 SNAPSHOT_FIELDS = [
     "k", "k_star", "k_gap", "primal_residual", "dual_residual", "duality_gap", "success",
-    "solve_time_s", "build_time_s", "iterations", "status", "reason", "settle_time_eps",
-    "settle_time_s",
+    "failure_cause", "solve_time_s", "build_time_s", "iterations", "status", "reason",
+    "settle_time_eps", "settle_time_s",
 ]
 
 
@@ -224,6 +224,7 @@ def test_controller_snapshot_cold_and_warm(name):
         row = ctrl.snapshot(qp, k_star, 1e-6, cold=j == 0, budget_eps=5e4)
         assert list(row) == SNAPSHOT_FIELDS
         assert row["success"], row
+        assert row["failure_cause"] == ""
         assert row["k"] == pytest.approx(k_star, rel=1e-5) and row["k_star"] == k_star
         assert row["primal_residual"] <= 1e-6 and row["solve_time_s"] > 0
         assert math.isnan(row["settle_time_s"]) == (name != "rnn")
