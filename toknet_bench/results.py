@@ -33,6 +33,7 @@ import pandas as pd
 from .errors import ToknetError
 from .schema import (
     BY_NAME,
+    CAUSES,
     DOC_COLUMNS,
     RUN_COLUMNS,
     RUN_SORT,
@@ -317,3 +318,13 @@ def normalized_sgm(table: pd.DataFrame, by: str, value: str, shift: float) -> pd
         lambda s: float(np.exp(np.mean(np.log(s.to_numpy(float) + shift))))
     )
     return shifted / shifted.min()
+
+
+def dominant(counts: dict[str, float]) -> str:
+    """The cause with the largest count ("" when none; ties: the first in ``CAUSES``)."""
+    best, top = "", 0.0
+    for cause in CAUSES:
+        v = counts.get(cause, 0.0)
+        if v == v and v > top:  # NaN-safe
+            best, top = cause, v
+    return best

@@ -34,6 +34,21 @@ class Column:
 
 
 #: Every column, in file order (each file takes its own rows, in this order).
+#: Every failure cause of a QP step or snapshot (docs/design.md §6), in the order of runs.csv's
+#: ``fail_<cause>`` count columns.
+CAUSES = (
+    "false_infeasible",  # the solver reports infeasible/unbounded, but k* exists
+    "max_iter",  # the iteration cap was reached
+    "time_limit",  # the time limit was reached
+    "inaccurate",  # claimed success (or the solver's own "inaccurate"), but not within tol
+    "refused",  # the solver rejects the problem as posed (P not positive definite, ...)
+    "error",  # an exception, or the solver's numerical-error / unexplained status
+    "nan",  # a NaN or inf answer
+    "infeasible",  # the solver reports infeasible/unbounded and k* indeed does not exist
+)
+#: runs.csv count column of each cause.
+COUNT_COLUMNS = tuple(f"fail_{c}" for c in CAUSES)
+
 COLUMNS: tuple[Column, ...] = (
     # -- keys: what identifies a run, a snapshot instance and its solve ----------------------------
     Column("run_id", "", "str", "both",
@@ -104,6 +119,27 @@ COLUMNS: tuple[Column, ...] = (
            "median QP build/update time per control step", metric=True, timing=True),
     Column("failures", "", "int", "runs",
            "control steps whose solve failed", metric=True),
+    # failure causes (docs/design.md §6): they sum to failures + the applied inaccurate steps
+    Column("fail_false_infeasible", "", "int", "runs",
+           "steps the solver called infeasible/unbounded although k* of its QP exists",
+           metric=True),
+    Column("fail_max_iter", "", "int", "runs",
+           "steps that hit the solver's iteration cap", metric=True),
+    Column("fail_time_limit", "", "int", "runs",
+           "steps that hit the solver's time limit", metric=True),
+    Column("fail_inaccurate", "", "int", "runs",
+           "steps claimed solved with residual or |k_gap| above the tolerance (applied, not "
+           "in failures), plus failed steps the solver itself reported inaccurate",
+           metric=True),
+    Column("fail_refused", "", "int", "runs",
+           "steps the solver rejected as posed (e.g. P not positive definite)", metric=True),
+    Column("fail_error", "", "int", "runs",
+           "steps ending in an exception or a numerical-error status", metric=True),
+    Column("fail_nan", "", "int", "runs",
+           "steps with a NaN or inf answer (networks: a non-finite state)", metric=True),
+    Column("fail_infeasible", "", "int", "runs",
+           "steps the solver called infeasible/unbounded and k* indeed does not exist",
+           metric=True),
     Column("steps", "", "int", "runs",
            "control steps run", metric=True),
     Column("wall_s", "s", "float", "runs",
@@ -113,6 +149,9 @@ COLUMNS: tuple[Column, ...] = (
            "residuals and |k_gap| under the profile's tolerance (and the solver claims success)"),
     Column("reason", "", "str", "both",
            "why the run or the solve failed ('' otherwise)"),
+    Column("failure_cause", "", "str", "snapshots",
+           "'' on success, else false_infeasible | max_iter | time_limit | inaccurate | "
+           "refused | error | nan | infeasible (docs/design.md §6)"),
     Column("kstar_checks", "", "int", "runs",
            "steps where k* was cross-checked by the second exact method"),
     Column("kstar_disagreements", "", "int", "runs",
@@ -178,7 +217,7 @@ def meaning(name: str) -> str:
 def _check() -> None:
     assert len(BY_NAME) == len(COLUMNS), "duplicate column name"
     assert RUN_COLUMNS[: len(RUN_KEYS) + len(RUN_METRICS)] == (*RUN_KEYS, *RUN_METRICS)
-    for name in (*RUN_SORT, *SNAPSHOT_SORT):
+    for name in (*RUN_SORT, *SNAPSHOT_SORT, *COUNT_COLUMNS):
         assert name in BY_NAME, name
 
 
