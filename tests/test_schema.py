@@ -44,12 +44,13 @@ def test_derived_lists():
     assert RUN_METRICS[0] == "status" and RUN_METRICS[-1] == "wall_s"
     assert set(RUN_STRING_COLUMNS) == {
         "run_id", "suite", "robot", "path", "noise", "channel", "solver", "profile", "status",
-        "reason",
+        "reason", "invalid_reason",
     }
     assert {"mode", "instance_id", "source", "status", "reason"} <= set(SNAPSHOT_STRING_COLUMNS)
     assert not set(SNAPSHOT_STRING_COLUMNS) & {"k", "k_star", "success", "iterations"}
     assert set(TIMING_COLUMNS) == {
         "solve_time_median_s", "solve_time_p95_s", "build_time_median_s", "wall_s",
+        "solve_time_p99_s", "solve_time_max_s",
         "harness_overhead_us_median", "solve_time_s", "build_time_s",
     }
     assert len(DOC_COLUMNS) == len(COLUMNS) == len(set(RUN_COLUMNS) | set(SNAPSHOT_COLUMNS))

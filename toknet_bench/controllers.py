@@ -42,6 +42,9 @@ class StepOutput:
         reason: why it failed ("" when ok).
         solve_time_s, build_time_s: solver-only and problem-building time [s].
         iterations: solver iterations, or fine integration steps for networks.
+        command: the command ``[θ̇; k]`` before noise (n+1,) where it differs from ``w``: a
+            QP solver's answer as applied or held (under ``state`` noise ``w`` is the lagged,
+            noisy command); None = ``w`` (the networks: noise acts inside their dynamics).
     """
 
     dtheta: np.ndarray
@@ -56,6 +59,7 @@ class StepOutput:
     solve_time_s: float
     build_time_s: float
     iterations: int | None
+    command: np.ndarray | None = None
 
 
 class Controller(ABC):
@@ -157,6 +161,7 @@ class QPController(Controller):
             solve_time_s=sol.solve_time_s,
             build_time_s=sol.build_time_s,
             iterations=sol.iterations,
+            command=command,
         )
 
     def snapshot(

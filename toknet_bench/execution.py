@@ -90,7 +90,8 @@ def _execute_run(cfg: RunConfig) -> Outcome:
     ctrl = make_controller(cfg.solver, cfg.profile, cfg.settings.epsilon,
                            cfg.noise.design_frequencies, failure_policy=cfg.failure_policy)
     limits = cfg.limits(robot)
-    res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, limits)
+    res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, limits,
+                   tolerance=cfg.profile.tolerance)
     record = {
         **cfg.keys,
         **res.metrics,
@@ -113,7 +114,8 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
     if isinstance(task, RunTask):
         record = {c: math.nan for c in RUN_COLUMNS}
         record.update(task.config.keys)
-        record.update(status="failed", reason=reason, failures=0, steps=0)
+        record.update(status="failed", reason=reason, failures=0, steps=0, valid=False,
+                      invalid_reason="not completed (failed)")
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
 

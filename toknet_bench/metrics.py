@@ -13,8 +13,35 @@ def _nan_stat(fn, values: np.ndarray) -> float:
     return float(fn(v)) if v.size else math.nan
 
 
+def _cmd(trace: pd.DataFrame, name: str, fallback: str) -> np.ndarray:
+    """Trace column ``name`` of the pre-noise command, or ``fallback`` (the applied command's)
+    in a trace without it (a hand-made noise-free trace, where the two are one)."""
+    return trace[name if name in trace.columns else fallback].to_numpy(float)
+
+
+def validity(
+    status: str, eq_residual_max: float, bound_violation_max: float, k_excess_max: float,
+    tolerance: float,
+) -> tuple[bool, str]:
+    """``(valid, invalid_reason)`` of a run (docs/design.md §6): valid when it completed and its
+    pre-noise command met (5)'s constraints within ``tolerance`` [-]: equality residual [m/s],
+    bound violation (box [rad/s], 0 ≤ k ≤ k_max) and k ≤ k*(1 + tol); the reason names the
+    first failing criterion with its value (NaN values count as met: no step measured them)."""
+    if status != "completed":
+        return False, f"not completed ({status})"
+    for label, value, unit_ in (
+        ("eq residual", eq_residual_max, " m/s"),
+        ("bound violation", bound_violation_max, ""),
+        ("k/k* - 1", k_excess_max, ""),
+    ):
+        if value > tolerance:  # NaN compares False
+            return False, f"{label} {value:.1e}{unit_} > tol {tolerance:.0e}"
+    return True, ""
+
+
 def run_metrics(
-    trace: pd.DataFrame, status: str, task_time_s: float, final_err: float, wall_s: float
+    trace: pd.DataFrame, status: str, task_time_s: float, final_err: float, wall_s: float,
+    *, control_dt: float = math.nan, tolerance: float = 1e-6, check_k: bool = True,
 ) -> dict:
     """The per-run metrics of docs/design.md §6 from a rollout trace (the columns flagged
     ``metric`` in :mod:`toknet_bench.schema`, in that order).
@@ -22,6 +49,9 @@ def run_metrics(
     ``k_opt`` is ``k_applied / k*(θ)`` per step, with ``k_applied = ∫k dt / dt`` over the
     period and k* the exact LP optimum at the true state (steps with k* ≤ 0 or undefined are
     left out). Position errors include the final state after the last period.
+    ``control_dt`` [s] is the deadline of ``deadline_misses`` (NaN: none counted);
+    ``tolerance`` [-] the profile's, of ``valid``; ``check_k=False`` leaves k ≤ k*(1 + tol)
+    out of ``valid`` (the controller's QP is not the true state's: measurement noise).
     """
     k_star = trace["k_star"].to_numpy(float)
     valid = np.isfinite(k_star) & (k_star > 0)
@@ -31,6 +61,13 @@ def run_metrics(
         err = np.append(err, final_err)
     solve = trace["solve_time_s"].to_numpy(float)
     build = trace["build_time_s"].to_numpy(float)
+    cmd_eq = _nan_stat(np.max, _cmd(trace, "cmd_eq_residual", "eq_residual"))
+    cmd_viol = _nan_stat(np.max, _cmd(trace, "cmd_bound_violation", "bound_violation"))
+    k_cmd = _cmd(trace, "cmd_k", "k")[valid]
+    k_excess = _nan_stat(np.max, k_cmd / k_star[valid] - 1.0)
+    ok, why = validity(status, cmd_eq, cmd_viol, k_excess if check_k else math.nan, tolerance)
+    total = solve + build
+    misses = int((total > control_dt).sum()) if math.isfinite(control_dt) else 0
     return {
         "status": status,
         "task_time_s": float(task_time_s),
@@ -45,6 +82,14 @@ def run_metrics(
         "build_time_median_s": _nan_stat(np.median, build),
         "failures": int((~trace["ok"].to_numpy(bool)).sum()),
         "steps": len(trace),
+        "solve_time_p99_s": _nan_stat(lambda v: np.percentile(v, 99), solve),
+        "solve_time_max_s": _nan_stat(np.max, solve),
+        "deadline_misses": misses,
+        "cmd_eq_residual_max": cmd_eq,
+        "cmd_bound_violation_max": cmd_viol,
+        "k_excess_max": k_excess,
+        "valid": ok,
+        "invalid_reason": why,
         "wall_s": float(wall_s),
     }
 

@@ -264,6 +264,7 @@ class TraceRecorder:
         self.TH, self.LO, self.HI = (np.empty((steps, n)) for _ in range(3))
         self.R, self.RD = np.empty((steps, 3)), np.empty((steps, 3))
         self.W = np.full((steps, n + 1), np.nan)  # command [θ̇; k] at each period's end
+        self.CMD = np.full((steps, n + 1), np.nan)  # the command before noise
         self.J, self.V, self.B = np.empty((steps, m, n)), np.empty((steps, m)), np.zeros((steps, m))
         self.SOLVE, self.BUILD = np.zeros(steps), np.zeros(steps)
         self.ITERS, self.OK = np.full(steps, np.nan), np.zeros(steps, dtype=bool)
@@ -284,6 +285,7 @@ class TraceRecorder:
         S, DS, KSTAR, TH, R, RD, W, LO, HI, J, V, SOLVE, BUILD, OK = self._buffers  # hot path
         S[i], DS[i], KSTAR[i] = s, out.ds, k_star
         TH[i], R[i], RD[i], W[i], LO[i], HI[i] = q, r, rd, out.w, lo, hi
+        self.CMD[i] = out.w if out.command is None else out.command
         J[i], V[i] = qp.J, qp.rdot_d
         if self.feedback:
             self.B[i] = qp.b
@@ -298,16 +300,31 @@ class TraceRecorder:
         """Median harness time per step [µs] (NaN before any step)."""
         return float(np.median(self.harness[: self.count]) * 1e6) if self.count else math.nan
 
-    def frame(self, lower: np.ndarray, upper: np.ndarray) -> pd.DataFrame:
-        """The trace; ``eq_residual`` ‖Jθ̇ − kṙ_d − b‖∞ and ``bound_violation`` of the applied
-        θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized."""
+    def _eq_residual(self, W: np.ndarray) -> np.ndarray:
+        """‖Jθ̇ − kṙ_d − b‖∞ [m/s] per step of the commands ``W`` (steps, n+1)."""
         sl, n = slice(0, self.count), self.n
-        W, R, RD = self.W[sl], self.R[sl], self.RD[sl]
         JW = np.einsum("tij,tj->ti", self.J[sl], W[:, :n])
-        eq = np.abs(JW - W[:, n:] * self.V[sl] - self.B[sl]).max(axis=1)
+        return np.abs(JW - W[:, n:] * self.V[sl] - self.B[sl]).max(axis=1)
+
+    def frame(
+        self, lower: np.ndarray, upper: np.ndarray, k_max: float = math.inf
+    ) -> pd.DataFrame:
+        """The trace; ``eq_residual`` ‖Jθ̇ − kṙ_d − b‖∞ and ``bound_violation`` of the applied
+        θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized, and so are the
+        pre-noise command's ``cmd_eq_residual`` and ``cmd_bound_violation`` (box, 0 ≤ k ≤
+        ``k_max``) (docs/design.md §6)."""
+        sl, n = slice(0, self.count), self.n
+        W, R, RD, CMD = self.W[sl], self.R[sl], self.RD[sl], self.CMD[sl]
+        eq = self._eq_residual(W)
         viol = np.maximum(
             0.0, np.maximum((lower - self.LO[sl]).max(axis=1), (self.HI[sl] - upper).max(axis=1))
         )
+        kc = CMD[:, n]
+        cmd_viol = np.maximum.reduce([
+            np.zeros(self.count), (lower - CMD[:, :n]).max(axis=1, initial=0.0),
+            (CMD[:, :n] - upper).max(axis=1, initial=0.0), -kc,
+            kc - k_max if math.isfinite(k_max) else np.zeros(self.count),
+        ])
         cols: dict[str, np.ndarray | list] = {
             "t": np.arange(self.count) * self.dt, "s": self.S[sl], "k": self.DS[sl] / self.dt,
             "k_cmd": W[:, n],
@@ -321,6 +338,7 @@ class TraceRecorder:
             pos_err=np.linalg.norm(RD - R, axis=1), bound_violation=viol, eq_residual=eq,
             solve_time_s=self.SOLVE[sl], build_time_s=self.BUILD[sl],
             iterations=self.ITERS[sl], ok=self.OK[sl], status=self.STATUS,
+            cmd_k=kc, cmd_eq_residual=self._eq_residual(CMD), cmd_bound_violation=cmd_viol,
         )
         cols.update({f"lam_{j}": self.LAM[sl, j] for j in range(self.m)})
         return pd.DataFrame(cols)
@@ -379,6 +397,7 @@ def simulate(
     q0: np.ndarray | None = None,
     seed: int = 0,
     velocity_limit: np.ndarray | float | None = None,
+    tolerance: float = 1e-6,
 ) -> RolloutResult:
     """Run one closed-loop rollout and return its metrics and trace.
 
@@ -391,6 +410,7 @@ def simulate(
         q0: start configuration [rad].
         seed: seeds the controller's random initial state.
         velocity_limit: symmetric joint velocity limit(s) [rad/s] overriding the robot's.
+        tolerance: the profile's tolerance [-] of the validity check (docs/design.md §6).
     """
     st = settings or RolloutSettings()
     q, upper = _start(robot, q0, velocity_limit)
@@ -436,8 +456,12 @@ def simulate(
     final_err = math.nan  # the final state (after the last period) for the error metrics
     if np.isfinite(q).all():
         final_err = float(np.linalg.norm(path.position(min(s, S)) - robot.position(q)))
-    trace = rec.frame(lower, upper)
-    metrics = run_metrics(trace, status, task_time, final_err, wall)
+    trace = rec.frame(lower, upper, st.k_max)
+    # Under measurement noise the controller's QP is not the true state's: k ≤ k*(1 + tol)
+    # against the true k* is then no validity criterion (docs/design.md §6).
+    metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
+                          tolerance=tolerance,
+                          check_k=not isinstance(channel, MeasurementNoise))
     metrics.update(reason=reason, **kstar.summary())
     metrics.update(harness_overhead_us_median=rec.harness_median_us(), s_final=float(s),
                    t_final=float(t))

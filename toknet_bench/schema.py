@@ -106,6 +106,27 @@ COLUMNS: tuple[Column, ...] = (
            "control steps whose solve failed", metric=True),
     Column("steps", "", "int", "runs",
            "control steps run", metric=True),
+    Column("solve_time_p99_s", "s", "float", "runs",
+           "99th percentile solver-only time per control step", metric=True, timing=True),
+    Column("solve_time_max_s", "s", "float", "runs",
+           "largest solver-only time of a control step", metric=True, timing=True),
+    Column("deadline_misses", "", "int", "runs",
+           "control steps whose solve + build time exceeded control_dt", metric=True),
+    Column("cmd_eq_residual_max", "m/s", "float", "runs",
+           "max ||J thetadot - k rdot_d - b||_inf of the command before noise (QP: the "
+           "solver's answer as applied or held; networks: their output w)", metric=True),
+    Column("cmd_bound_violation_max", "-", "float", "runs",
+           "max violation of the command's bounds before noise: velocity box [rad/s], "
+           "k >= 0, k <= k_max", metric=True),
+    Column("k_excess_max", "-", "float", "runs",
+           "max over steps of k_cmd / k* - 1 (command before noise, k* exact at the true "
+           "state; > 0: faster than the optimum)", metric=True),
+    Column("valid", "", "bool", "runs",
+           "completed, and the command met the constraints before noise within the "
+           "profile's tolerance (eq residual, bounds, k <= k*(1 + tol))", metric=True),
+    Column("invalid_reason", "", "str", "runs",
+           "the first failing validity criterion with its value and the tolerance "
+           "('' when valid)", metric=True),
     Column("wall_s", "s", "float", "runs",
            "wall time of the run (simulation loop)", metric=True, timing=True),
     # -- the rest of a run and of a snapshot solve -------------------------------------------------
