@@ -97,6 +97,10 @@ def _execute_run(cfg: RunConfig) -> Outcome:
         **res.metrics,
         "velocity_limit": float(limits.max()),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
+        # for the report's checks (record only): the period [s], ε [s], K_p [1/s]
+        "control_dt": float(cfg.settings.control_dt),
+        "epsilon": float(cfg.settings.epsilon),
+        "feedback_gain": float(cfg.settings.feedback_gain),
     }
     return record, parquet_bytes(res.trace)
 

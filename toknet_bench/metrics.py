@@ -115,3 +115,69 @@ def normalized_sgm(table: pd.DataFrame, by: str, value: str, shift: float) -> pd
         lambda s: float(np.exp(np.mean(np.log(s.to_numpy(float) + shift))))
     )
     return shifted / shifted.min()
+
+
+# -- validity across runs, and the networks' error identity (docs/design.md §6) --------------
+
+
+def valid_mask(runs: pd.DataFrame) -> pd.Series:
+    """The runs' ``valid`` flags as booleans; a results folder written before the column
+    existed counts its completed runs as valid (the only criterion it can check)."""
+    completed = runs["status"].astype(str) == "completed"
+    if "valid" not in runs.columns:
+        return completed
+    flag = runs["valid"].map(lambda v: str(v).strip().lower() in ("true", "1", "1.0"))
+    known = runs["valid"].notna() & (runs["valid"].astype(str).str.strip() != "")
+    return flag.where(known, completed).astype(bool)
+
+
+def faster_than_exact(runs: pd.DataFrame, dt: float | pd.Series = 1e-3) -> pd.Series:
+    """Per run: completed with a task time below that of the ``exact`` run on the same suite,
+    robot, path, noise, channel and seed by more than the control period ``dt`` [s] (a
+    scalar or per run). Within the constraints that is impossible: such a run left them."""
+    keys = [c for c in ("suite", "robot", "path", "noise", "channel", "seed") if c in runs]
+    ex = runs[(runs["solver"] == "exact") & (runs["status"] == "completed")]
+    ref = ex.drop_duplicates(keys).set_index(keys)["task_time_s"]
+    idx = pd.MultiIndex.from_frame(runs[keys].astype(object)) if len(keys) > 1 else runs[keys[0]]
+    t_ex = pd.Series(ref.reindex(idx).to_numpy(float), index=runs.index)
+    t = pd.to_numeric(runs["task_time_s"], errors="coerce")
+    out = (runs["status"] == "completed") & (runs["solver"] != "exact") & (t < t_ex - dt)
+    return out.fillna(False).astype(bool)
+
+
+def error_identity(trace: pd.DataFrame, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(e(t) − e(t₁), −ε(λ(t) − λ(t₁)))`` per step, each (steps − 1, 3) [m], for a network
+    trace with b = 0, where e = r_d − r (position rows). Row i of the trace holds r at the
+    period's start and λ at its end, so e of row i + 1 pairs with λ of row i; t₁ = dt is the
+    first instant both are known. For the continuous network ε λ̇ = Jθ̇ − kṙ_d and
+    ė = kṙ_d − Jθ̇ make the two equal; the loop holds J and ṙ_d over each period, which
+    leaves a difference of second order per period (docs/design.md §6)."""
+    e = trace[["rd_x", "rd_y", "rd_z"]].to_numpy(float) - trace[["r_x", "r_y", "r_z"]].to_numpy(
+        float
+    )
+    lam = trace[["lam_0", "lam_1", "lam_2"]].to_numpy(float)
+    return e[1:] - e[1], -epsilon * (lam[:-1] - lam[0])
+
+
+def lambda_error_bound(trace: pd.DataFrame, epsilon: float) -> tuple[float, np.ndarray]:
+    """The lower bound ε·(max − min of λᵀu)/2 [m] on max‖e‖ of a b = 0 network run, whatever
+    e(0), and its direction u (3,): u joins the two states λ(t₁), λ(t₂) farthest apart (the
+    diameter of λ's trajectory, position rows; found on ≤ 1500 evenly spaced steps plus each
+    axis's extremes, so it can only under-estimate). By e(t) − e(0) = −ε(λ(t) − λ(0)),
+    max‖e‖ ≥ ‖e(t₁) − e(t₂)‖/2 = ε‖λ(t₁) − λ(t₂)‖/2. NaN without a finite λ."""
+    lam = trace[["lam_0", "lam_1", "lam_2"]].to_numpy(float)
+    lam = lam[np.isfinite(lam).all(axis=1)]
+    if len(lam) < 2:
+        return math.nan, np.full(3, np.nan)
+    pick = np.unique(np.concatenate([
+        np.linspace(0, len(lam) - 1, min(len(lam), 1500)).astype(int),
+        lam.argmin(axis=0), lam.argmax(axis=0),
+    ]))
+    pts = lam[pick]
+    d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+    i, j = np.unravel_index(int(np.argmax(d)), d.shape)
+    if d[i, j] == 0:
+        return 0.0, np.full(3, np.nan)
+    u = (pts[i] - pts[j]) / d[i, j]
+    proj = lam @ u
+    return float(epsilon * (proj.max() - proj.min()) / 2), u

@@ -18,12 +18,14 @@ import jinja2
 import numpy as np
 import pandas as pd
 
+from ..metrics import error_identity, lambda_error_bound
 from ..results import atomic_write_bytes
 from ..schema import BY_NAME, RUN_COLUMNS, unit
 from . import figures as F
 from .data import (
     AGG_TEXT,
     DEFAULT_PENALTY_S,
+    FASTER_TEXT,
     SGM_SHIFT_S,
     SUMMARY_SPEC,
     Results,
@@ -34,6 +36,7 @@ from .data import (
     load_results,
     noise_order,
     ordered,
+    run_flags,
     sgm_rows,
     solver_order,
     sort_key,
@@ -177,15 +180,67 @@ def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
     budget = _page_budget(n_runs)
     buckets = _buckets(budget, n_series)
     limits, limit_src = velocity_limits(res, run)
-    figs = _figures_at(res, run, tr, buckets, limits, show_lam, show_comp)
+    eps = _identity_epsilon(res, run, tr) if show_lam else None
+    n_series += 6 if eps else 0
+    buckets = _buckets(budget, n_series)
+    figs = _figures_at(res, run, tr, buckets, limits, show_lam, show_comp, eps)
     size = len(_figs_json(_clean_nan(dict(figs))))
     if size > 1.05 * budget and buckets > 50:  # estimate was off: rescale once
         buckets = max(50, int(buckets * budget / size))
-        figs = _figures_at(res, run, tr, buckets, limits, show_lam, show_comp)
+        figs = _figures_at(res, run, tr, buckets, limits, show_lam, show_comp, eps)
     return figs, buckets, (limits, limit_src)
 
 
-def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp) -> list:
+def _identity_epsilon(res: Results, run: pd.Series, tr: pd.DataFrame) -> float | None:
+    """ε [s] of a network run with b = 0 (from its record), whose page overlays e(t) and
+    ε(λ(t) − λ(0)); None otherwise (QP runs, feedback b = K_p e, records without ε)."""
+    rec = res.record(str(run["run_id"])) or {}
+    eps, kp = rec.get("epsilon"), rec.get("feedback_gain")
+    need = {"rd_x", "r_x", "lam_0", "lam_1", "lam_2"}
+    if not is_network(str(run["solver"])) or eps is None or kp is None or float(kp) != 0.0:
+        return None
+    return float(eps) if need <= set(tr.columns) and len(tr) > 2 else None
+
+
+def _validity_text(f: pd.Series) -> str:
+    """"valid" or "invalid: <reason>", and the faster-than-exact flag (docs/design.md §6), of
+    a run's row of :func:`run_flags`."""
+    text = "valid" if f["valid"] else f"invalid: {f['invalid_reason'] or 'not completed'}"
+    return text + (f"; {FASTER_TEXT}" if f["faster"] else "")
+
+
+def _realtime_text(res: Results, run: pd.Series) -> str:
+    """Worst-case solve times and deadline misses against the run's control period."""
+    rec = res.record(str(run["run_id"])) or {}
+    dt = rec.get("control_dt")
+    per = f"{float(dt) * 1e3:g} ms" if dt is not None else "control_dt"
+    return (
+        f"solve time median {fmt(run.get('solve_time_median_s'))} s, p99 "
+        f"{fmt(run.get('solve_time_p99_s'))} s, max {fmt(run.get('solve_time_max_s'))} s; "
+        f"{fmt_int(run.get('deadline_misses'))} of {fmt_int(run.get('steps'))} steps missed "
+        f"the {per} deadline (solve + build > control period)"
+    )
+
+
+def _identity_text(res: Results, run: pd.Series, tr: pd.DataFrame) -> str:
+    """For a b = 0 network run: how closely e(t) − e(0) = −ε(λ(t) − λ(0)) holds, and the lower
+    bound ε·(max − min of λᵀu)/2 next to the measured max error."""
+    eps = _identity_epsilon(res, run, tr)
+    if not eps:
+        return ""
+    de, dl = error_identity(tr, eps)
+    dev = float(np.nanmax(np.abs(de - dl))) if len(de) else math.nan
+    bound, u = lambda_error_bound(tr, eps)
+    return (
+        f"With b = 0, e(t) − e(0) = −ε(λ(t) − λ(0)) holds on this trace to {fmt(dev)} m "
+        f"(largest |e − e(t₁)| {fmt(float(np.nanmax(np.abs(de))))} m; the rest is the hold of J "
+        f"and ṙ_d over each period). Lower bound on the max error, whatever e(0): "
+        f"ε·(max − min of λᵀu)/2 = {fmt(bound)} m with u = ({', '.join(f'{x:.3f}' for x in u)}) "
+        f"(the direction of λ's largest spread); measured max {fmt(run.get('pos_err_max_m'))} m."
+    )
+
+
+def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp, eps=None) -> list:
     figs = [
         ("path", F.path_figure(tr, buckets)),
         ("pos_err", F.pos_err_figure(tr, buckets)),
@@ -197,6 +252,8 @@ def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp) -> list:
             "Network state λ" if is_network(run["solver"]) else "Equality multipliers λ (QP duals)"
         )
         figs.append(("lambda", F.state_figure(tr, buckets, "lam_", title, "λ")))
+    if eps:
+        figs.append(("error_identity", F.error_identity_figure(tr, buckets, eps)))
     if show_comp:
         figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states", "state")))
     figs.append(("solve_time", F.solve_time_figure(tr, buckets)))
@@ -329,9 +386,13 @@ def _what_was_run(res: Results) -> list[dict]:
 
 def _run_rows(res: Results) -> list[dict]:
     rows = []
-    for _, run in res.runs.iterrows():
+    flags = run_flags(res, res.runs) if len(res.runs) else None
+    for i, run in res.runs.iterrows():
         rows.append(
             {
+                "valid": bool(flags.at[i, "valid"]),
+                "invalid_reason": str(flags.at[i, "invalid_reason"]),
+                "faster": bool(flags.at[i, "faster"]),
                 "run_id": run["run_id"],
                 "cols": [
                     run[k]
@@ -362,6 +423,9 @@ RUN_TABLE_METRICS = (
     "vel_violation_max",
     "eq_residual_max",
     "solve_time_median_s",
+    "solve_time_p99_s",
+    "solve_time_max_s",
+    "deadline_misses",
     "failures",
 )
 
@@ -406,6 +470,7 @@ def build_report(root: Path | str) -> Path:
         files=files,
         shift=SGM_SHIFT_S,
         log_floor=F.LOG_FLOOR,
+        faster_text=FASTER_TEXT,
         figs_json=_figs_json(_clean_nan(index_figs)),
     )
     _write_if_changed(root / "index.html", index.encode())
@@ -414,9 +479,10 @@ def build_report(root: Path | str) -> Path:
     pages.mkdir(exist_ok=True)
     ids = list(res.runs["run_id"]) if len(res.runs) else []
     run_tpl = env.get_template("run.html")
+    flags = run_flags(res, res.runs) if len(res.runs) else None
     for i, (_, run) in enumerate(res.runs.iterrows()):
         trace_path = root / "traces" / f"{run['run_id']}.parquet"
-        figs, buckets, (limits, limit_src), n_steps = [], None, (None, ""), 0
+        figs, buckets, (limits, limit_src), n_steps, tr = [], None, (None, ""), 0, None
         if trace_path.is_file():
             tr = pd.read_parquet(trace_path)
             n_steps = len(tr)
@@ -436,6 +502,9 @@ def build_report(root: Path | str) -> Path:
                 }
             )
         html = run_tpl.render(
+            validity=_validity_text(flags.loc[run.name]),
+            realtime=_realtime_text(res, run),
+            identity=_identity_text(res, run, tr) if n_steps else "",
             title=f"run {run['run_id']} — {run['solver']}",
             prefix="../",
             run=run,

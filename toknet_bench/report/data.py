@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..metrics import normalized_sgm, shifted_geometric_mean
+from ..metrics import faster_than_exact, normalized_sgm, shifted_geometric_mean, valid_mask
 from ..results import ResultsStore
 from ..schema import RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
 
@@ -175,6 +175,7 @@ def limits_text(limits: np.ndarray) -> str:
 #: (quadprog refuses (5)) never moved, and its zero error must not rank best.
 SUMMARY_SPEC = (
     ("completed", "count", "high"),
+    ("valid", "count", "high"),
     ("task_time_s", "median", "low"),
     ("k_opt_mean", "cmedian", "one"),
     ("k_opt_min", "cmin", "one"),
@@ -184,11 +185,19 @@ SUMMARY_SPEC = (
     ("eq_residual_max", "cmax", "low"),
     ("solve_time_median_s", "median", "low"),
     ("solve_time_p95_s", "median", "low"),
+    ("solve_time_p99_s", "max", "low"),
+    ("solve_time_max_s", "max", "low"),
+    ("deadline_misses", "sum", "low"),
     ("failures", "sum", "low"),
 )
+#: Summary columns whose best mark every solver may take; the others only solvers whose
+#: every run is valid (docs/design.md §6): leaving the constraints must not rank best.
+ANY_SOLVER_BEST = ("completed", "valid")
+#: The flag of a run faster than the exact optimum.
+FASTER_TEXT = "faster than the exact optimum: leaves the constraints"
 
 AGG_TEXT = {
-    "count": "completed runs / runs",
+    "count": "runs / runs",
     "median": "median over runs",
     "max": "max over runs",
     "min": "min over runs",
@@ -221,17 +230,43 @@ def mark_best(values: list[float], better: str) -> list[bool]:
     return [bool(o and s <= best + tol) for o, s in zip(ok, score, strict=True)]
 
 
+def run_flags(res: Results, runs: pd.DataFrame) -> pd.DataFrame:
+    """Per run (same index): ``valid`` (bool), ``invalid_reason`` and ``faster`` (completed
+    faster than the exact optimum by more than the run's control period, from its record)."""
+    def dt(run_id) -> float:
+        rec = res.record(str(run_id)) or {}
+        v = _number(rec.get("control_dt"))
+        return v if v is not None else 1e-3
+
+    reason = runs["invalid_reason"] if "invalid_reason" in runs.columns else ""
+    periods = pd.Series([dt(r) for r in runs["run_id"]], index=runs.index, dtype=float)
+    return pd.DataFrame(
+        {
+            "valid": valid_mask(runs),
+            "invalid_reason": reason,
+            "faster": faster_than_exact(runs, periods) if len(runs) else False,
+        },
+        index=runs.index,
+    )
+
+
 def summary_rows(res: Results, suite: str) -> list[dict]:
-    """One row per solver of ``suite``: cells {value, text, best} in SUMMARY_SPEC order."""
+    """One row per solver of ``suite``: cells {value, text, best} in SUMMARY_SPEC order, and
+    ``invalid`` (no run valid: the row is greyed), ``reasons`` (the invalid runs' reasons),
+    ``faster`` (runs faster than the exact optimum). Best marks go, except in
+    ANY_SOLVER_BEST's columns, to solvers whose every run is valid."""
     runs = res.runs[res.runs["suite"] == suite]
+    flags = run_flags(res, runs)
     solvers = solver_order(res, suite, runs["solver"])
     rows = []
     for solver in solvers:
         g = runs[runs["solver"] == solver]
+        f = flags.loc[g.index]
         cells = {}
         for col, how, _ in SUMMARY_SPEC:
             if how == "count":
-                n_ok = int((g["status"] == "completed").sum())
+                ok = f["valid"] if col == "valid" else g["status"] == "completed"
+                n_ok = int(ok.sum())
                 cells[col] = {
                     "value": n_ok / len(g) if len(g) else math.nan,
                     "text": f"{n_ok}/{len(g)}",
@@ -241,17 +276,34 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
                 val = _agg(src[col], how.removeprefix("c")) if col in g.columns else math.nan
                 text = (
                     fmt_int(val)
-                    if col == "failures"
+                    if col in ("failures", "deadline_misses")
                     else fmt(val, 6)
                     if col.startswith("k_opt")
                     else fmt(val)
                 )
                 cells[col] = {"value": val, "text": text}
-        rows.append({"solver": solver, "runs": len(g), "cells": cells})
+        bad = g[~f["valid"]]
+        reasons = [
+            f"{r.path}/{r.noise}: {f.at[i, 'invalid_reason'] or 'invalid'}"
+            for i, r in bad.iterrows()
+        ]
+        rows.append(
+            {
+                "solver": solver,
+                "runs": len(g),
+                "cells": cells,
+                "all_valid": bool(len(g)) and bool(f["valid"].all()),
+                "invalid": not f["valid"].any(),
+                "reasons": "; ".join(reasons),
+                "faster": int(f["faster"].sum()),
+            }
+        )
     for col, _, better in SUMMARY_SPEC:
-        flags = mark_best([r["cells"][col]["value"] for r in rows], better)
-        for r, f in zip(rows, flags, strict=True):
-            r["cells"][col]["best"] = f and len(rows) > 1
+        eligible = [col in ANY_SOLVER_BEST or r["all_valid"] for r in rows]
+        values = [r["cells"][col]["value"] if ok else math.nan
+                  for r, ok in zip(rows, eligible, strict=True)]
+        for r, best in zip(rows, mark_best(values, better), strict=True):
+            r["cells"][col]["best"] = best and len(rows) > 1
     return rows
 
 

@@ -200,6 +200,34 @@ def pos_err_figure(tr: pd.DataFrame, buckets: int) -> dict:
     )
 
 
+def error_identity_figure(tr: pd.DataFrame, buckets: int, epsilon: float) -> dict:
+    """Per axis, the position error e = r_d − r [m] (solid) and its prediction from the
+    network state, e(t₁) − ε(λ(t) − λ(t₁)) (dashed): equal for b = 0 (docs/design.md §6)."""
+    from ..metrics import error_identity
+
+    de, dl = error_identity(tr, epsilon)
+    t = tr["t"].to_numpy(float)[1:]
+    e1 = tr[["rd_x", "rd_y", "rd_z"]].to_numpy(float)[1] - tr[["r_x", "r_y", "r_z"]].to_numpy(
+        float
+    )[1]
+    data = []
+    for a, ax in enumerate("xyz"):
+        color = PALETTE[a]
+        data.append(_line(t, e1[a] + de[:, a], buckets, f"e_{ax}",
+                          line={"color": color, "width": 1.4}))
+        data.append(_line(t, e1[a] + dl[:, a], buckets, f"e_{ax}(t₁) − ε(λ_{a} − λ_{a}(t₁))",
+                          line={"color": color, "width": 1.4, "dash": "dash"}))
+    return figure(
+        data,
+        layout(
+            f"Position error and the identity e(t) − e(0) = −ε(λ(t) − λ(0)) (b = 0, "
+            f"ε = {epsilon:g} s)",
+            xaxis=_axis("t [s]"),
+            yaxis=_axis("r_d − r [m]"),
+        ),
+    )
+
+
 def velocity_figure(tr: pd.DataFrame, buckets: int, limits: np.ndarray | None) -> dict:
     t = tr["t"].to_numpy(float)
     cols = sorted(
