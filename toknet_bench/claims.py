@@ -14,11 +14,14 @@ import numpy as np
 import pandas as pd
 
 from .errors import ToknetError
+from .metrics import faster_than_exact, lambda_error_bound, valid_mask
 from .results import ResultsStore
 from .schema import unit
 
 BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
 PROPOSED = "rnn-nt"
+#: ε [s] of a run whose record does not state it (the paper's).
+DEFAULT_EPSILON = 1e-4
 
 
 def _fmt(x: float, unit: str = "") -> str:
@@ -43,8 +46,34 @@ def _pick(runs: pd.DataFrame, solver: str, path: str, noise: str) -> pd.Series |
     return None if sel.empty else sel.iloc[0]
 
 
-def _verdict(ok: bool | None) -> str:
+def _verdict(ok: bool | None, *judged: pd.Series | None) -> str:
+    """"holds" / "does not hold" ("n/a" for None), or "not judged: run invalid (…)" when a run
+    in ``judged`` is not valid (docs/design.md §4: verdicts rest on valid runs only)."""
+    bad = [r for r in judged if r is not None and not bool(r["valid"])]
+    if bad:
+        why = "; ".join(f"{r.solver} {r.path}/{r.noise}: {r.invalid_reason or r.status}"
+                        for r in bad)
+        return f"not judged: run invalid ({why})"
     return "n/a" if ok is None else ("holds" if ok else "does not hold")
+
+
+def _error_bound(store: ResultsStore, run: pd.Series) -> str:
+    """The measured lower bound ε·(max − min of λᵀu)/2 on the max error of a b = 0 network run
+    (:func:`toknet_bench.metrics.lambda_error_bound`), as text; "" without trace or λ."""
+    rec = store.run_record(run.run_id) or {}
+    if float(rec.get("feedback_gain", 0.0)) != 0.0:
+        return ""
+    path = store.trace_dir / f"{run.run_id}.parquet"
+    if not path.is_file():
+        return ""
+    tr = store.trace(run.run_id)
+    if "lam_2" not in tr.columns:
+        return ""
+    bound, u = lambda_error_bound(tr, float(rec.get("epsilon", DEFAULT_EPSILON)))
+    if not math.isfinite(bound):
+        return ""
+    return (f"; lower bound ε·(max − min of λᵀu)/2 = {_fmt(bound, 'm')}, "
+            f"u = ({', '.join(f'{x:.2f}' for x in u)})")
 
 
 def corner_jump_ratio(store: ResultsStore, run_id: str, corners: np.ndarray) -> float:
@@ -65,9 +94,20 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     """One row per claim: claim, paper's figure, measured figure(s), verdict."""
     store = ResultsStore.open_existing(root)
     runs = pd.read_csv(store.root / "runs.csv")
-    runs = runs[runs.suite == suite]
+    runs = runs[runs.suite == suite].copy()
     if runs.empty:
         raise ToknetError(f"{root}: no runs of suite {suite!r} in runs.csv")
+    runs["valid"] = valid_mask(runs)
+    if "invalid_reason" not in runs.columns:
+        runs["invalid_reason"] = ""
+    why = runs["invalid_reason"].astype(object)
+    runs["invalid_reason"] = why.where(why.notna(), "").astype(str)
+
+    def period(run_id: str) -> float:
+        rec = store.run_record(run_id) or {}
+        return float(rec.get("control_dt", 1e-3))
+
+    runs["faster"] = faster_than_exact(runs, runs["run_id"].map(period).astype(float))
     rows = []
 
     def run(solver, path, noise):
@@ -76,27 +116,30 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     for path, t_paper, e_paper in (("circle", 8.8, 5e-4), ("square", 10.5, 1e-3)):
         r = run(PROPOSED, path, "base")
         ex = run("exact", path, "none")
+        ex_base = run("exact", path, "base")
         if r is not None:
             done = r.status == "completed"
+            exact_text = "".join(
+                f"; exact optimum ({noise}): {_col(e, 'task_time_s')}"
+                for noise, e in (("no noise", ex), ("base noise", ex_base)) if e is not None
+            )
+            flag = "; faster than the exact optimum: leaves the constraints" if r.faster else ""
             rows.append(
                 {
                     "claim": f"{path}: done in {t_paper} s of 12 s (base noise, ±0.3 rad/s)",
                     "paper": f"{t_paper} s",
                     "measured": f"{PROPOSED}: {r.status}, {_col(r, 'task_time_s')}"
-                    + (
-                        f"; exact optimum (no noise): {_col(ex, 'task_time_s')}"
-                        if ex is not None
-                        else ""
-                    ),
-                    "verdict": _verdict(done and r.task_time_s <= 12.0),
+                    + exact_text + flag,
+                    "verdict": _verdict(done and r.task_time_s <= 12.0, r),
                 }
             )
             rows.append(
                 {
                     "claim": f"{path}: position error within {e_paper:g} m",
                     "paper": f"≤ {e_paper:g} m",
-                    "measured": f"{PROPOSED}: max {_col(r, 'pos_err_max_m')}",
-                    "verdict": _verdict(bool(r.pos_err_max_m <= e_paper)),
+                    "measured": f"{PROPOSED}: max {_col(r, 'pos_err_max_m')}"
+                    + _error_bound(store, r),
+                    "verdict": _verdict(bool(r.pos_err_max_m <= e_paper), r),
                 }
             )
     for path in ("circle", "square"):
@@ -107,14 +150,15 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                     "claim": f"{path}: joint velocities within ±0.3 rad/s under base noise",
                     "paper": "within limits",
                     "measured": f"{PROPOSED}: max violation {_col(r, 'vel_violation_max')}",
-                    "verdict": _verdict(bool(r.vel_violation_max <= 1e-9)),
+                    "verdict": _verdict(bool(r.vel_violation_max <= 1e-9), r),
                 }
             )
     for level in ("level1", "level2", "level3"):
-        parts, oks = [], []
+        parts, oks, used = [], [], []
         for path in ("circle", "square"):
             r = run(PROPOSED, path, level)
             if r is not None:
+                used.append(r)
                 parts.append(f"{path} {r.status}, max {_col(r, 'pos_err_max_m')}")
                 oks.append(r.status == "completed" and r.pos_err_max_m <= 1e-3)
         if parts:
@@ -123,7 +167,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                     "claim": f"{level}: completed, position error within 1e-4…1e-3 m",
                     "paper": "≤ 1e-3 m",
                     "measured": f"{PROPOSED}: " + "; ".join(parts),
-                    "verdict": _verdict(all(oks)),
+                    "verdict": _verdict(all(oks), *used),
                 }
             )
     ex = run("exact", "square", "none")
@@ -134,17 +178,19 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                 "claim": "k jumps at the square's corners",
                 "paper": "jumps (Fig.)",
                 "measured": f"exact: largest step of k near a corner = {_fmt(ratio)}× elsewhere",
-                "verdict": _verdict(bool(ratio > 10)),
+                "verdict": _verdict(bool(ratio > 10), ex),
             }
         )
     for noise in ("none", "base"):
         prop = run(PROPOSED, "circle", noise)
         if prop is None:
             continue
-        parts, oks = [], []
+        parts, oks, used = [], [], [prop]
         for other in ("pdnn-minnorm", "pdnn-feedback", "pdnn-minnorm-nt", "pdnn-feedback-nt"):
             r = run(other, "circle", noise)
             if r is not None:
+                if r.status == "completed":  # a run that never finished is slower anyway
+                    used.append(r)
                 t = r.task_time_s if r.status == "completed" else math.inf
                 parts.append(f"{other} {_col(r, 'task_time_s') if math.isfinite(t) else r.status}")
                 oks.append(t > prop.task_time_s)
@@ -154,7 +200,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                     "claim": f"circle/{noise}: (31), (32) slower than {PROPOSED}",
                     "paper": "slower",
                     "measured": f"{PROPOSED} {_col(prop, 'task_time_s')}; " + ", ".join(parts),
-                    "verdict": _verdict(all(oks)),
+                    "verdict": _verdict(all(oks), *used),
                 }
             )
     return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
