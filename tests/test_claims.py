@@ -1,5 +1,7 @@
 """The claims table is computed from a results folder and written into a README block."""
 
+import re
+
 import pytest
 
 from toknet_bench import ToknetError
@@ -34,9 +36,15 @@ def test_claims_table_from_results(folder):
     claims = " ".join(table.claim)
     assert "circle: done in 8.8 s" in claims and "square: position error" in claims
     assert "k jumps at the square's corners" in claims
-    assert set(table.verdict) <= {"holds", "does not hold", "n/a"}
+    judged = ("holds", "does not hold", "n/a", "not judged: run invalid (",
+              "does not hold (run invalid: ")
+    assert all(v.startswith(judged) for v in table.verdict)
     row = table[table.claim.str.contains("slower than")].iloc[0]
-    assert row.verdict == "holds"  # pdnn-minnorm moves at nominal speed: S = 1 s; rnn-nt faster
+    # pdnn-minnorm moves at nominal speed: S = 1 s; rnn-nt faster, but its start-up transient
+    # leaves the equality (docs/design.md §6), so the claim is not judged on it
+    t_prop, t_other = (float(x) for x in re.findall(r"(\d+\.\d+) s", row.measured)[:2])
+    assert t_prop < t_other
+    assert row.verdict.startswith("not judged: run invalid (rnn-nt circle/none: eq residual")
 
 
 def test_readme_block_is_replaced(folder, tmp_path):

@@ -192,7 +192,19 @@ def test_claims_do_not_judge_an_invalid_run(tmp_path):
     )
     assert "faster than the exact optimum: leaves the constraints" in row.measured
     err = table[table.claim.str.startswith("circle: position")].iloc[0]
-    assert err.verdict.startswith("not judged: run invalid")
+    assert err.verdict.startswith("not judged: run invalid")  # 0.1 mm: would hold, not judged
+
+
+def test_an_invalid_run_missing_the_claim_refutes_it(tmp_path):
+    folder = _claims_folder(tmp_path, valid=False)
+    runs = pd.read_csv(folder / "runs.csv")
+    runs.loc[runs.solver == "rnn-nt", "pos_err_max_m"] = 2.5e-3  # above the claimed 0.5 mm
+    runs.to_csv(folder / "runs.csv", index=False)
+    err = claims_table(folder)
+    err = err[err.claim.str.startswith("circle: position")].iloc[0]
+    assert err.verdict == (
+        "does not hold (run invalid: rnn-nt circle/base: eq residual 8.6e-01 m/s > tol 1e-06)"
+    )
 
 
 def test_claims_judge_a_valid_run(tmp_path):

@@ -47,13 +47,17 @@ def _pick(runs: pd.DataFrame, solver: str, path: str, noise: str) -> pd.Series |
 
 
 def _verdict(ok: bool | None, *judged: pd.Series | None) -> str:
-    """"holds" / "does not hold" ("n/a" for None), or "not judged: run invalid (…)" when a run
-    in ``judged`` is not valid (docs/design.md §4: verdicts rest on valid runs only)."""
+    """"holds" / "does not hold" ("n/a" for None) on valid runs (docs/design.md §4). When a run
+    in ``judged`` is not valid, an invalid run cannot support a claim: "not judged: run invalid
+    (…)"; one whose measured figure misses the claim anyway refutes it: "does not hold (run
+    invalid: …)"."""
     bad = [r for r in judged if r is not None and not bool(r["valid"])]
     if bad:
         why = "; ".join(f"{r.solver} {r.path}/{r.noise}: {r.invalid_reason or r.status}"
                         for r in bad)
-        return f"not judged: run invalid ({why})"
+        return f"does not hold (run invalid: {why})" if ok is False else (
+            f"not judged: run invalid ({why})"
+        )
     return "n/a" if ok is None else ("holds" if ok else "does not hold")
 
 
