@@ -50,7 +50,7 @@ def test_derived_lists():
     assert not set(SNAPSHOT_STRING_COLUMNS) & {"k", "k_star", "success", "iterations"}
     assert set(TIMING_COLUMNS) == {
         "solve_time_median_s", "solve_time_p95_s", "build_time_median_s", "wall_s",
-        "solve_time_p99_s", "solve_time_max_s",
+        "solve_time_p99_s", "solve_time_max_s", "deadline_misses",
         "harness_overhead_us_median", "solve_time_s", "build_time_s",
     }
     assert len(DOC_COLUMNS) == len(COLUMNS) == len(set(RUN_COLUMNS) | set(SNAPSHOT_COLUMNS))

@@ -67,7 +67,7 @@ def run_metrics(
     k_excess = _nan_stat(np.max, k_cmd / k_star[valid] - 1.0)
     ok, why = validity(status, cmd_eq, cmd_viol, k_excess if check_k else math.nan, tolerance)
     total = solve + build
-    misses = int((total > control_dt).sum()) if math.isfinite(control_dt) else 0
+    misses = float((total > control_dt).sum()) if math.isfinite(control_dt) else 0.0
     return {
         "status": status,
         "task_time_s": float(task_time_s),

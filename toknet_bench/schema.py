@@ -110,8 +110,9 @@ COLUMNS: tuple[Column, ...] = (
            "99th percentile solver-only time per control step", metric=True, timing=True),
     Column("solve_time_max_s", "s", "float", "runs",
            "largest solver-only time of a control step", metric=True, timing=True),
-    Column("deadline_misses", "", "int", "runs",
-           "control steps whose solve + build time exceeded control_dt", metric=True),
+    Column("deadline_misses", "", "float", "runs",
+           "control steps whose solve + build time exceeded control_dt (a count of measured "
+           "times: it differs between otherwise identical runs)", metric=True, timing=True),
     Column("cmd_eq_residual_max", "m/s", "float", "runs",
            "max ||J thetadot - k rdot_d - b||_inf of the command before noise (QP: the "
            "solver's answer as applied or held; networks: their output w)", metric=True),
