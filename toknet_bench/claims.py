@@ -76,7 +76,7 @@ def _error_bound(store: ResultsStore, run: pd.Series) -> str:
     bound, u = lambda_error_bound(tr, float(rec.get("epsilon", DEFAULT_EPSILON)))
     if not math.isfinite(bound):
         return ""
-    return (f"; lower bound ε·(max − min of λᵀu)/2 = {_fmt(bound, 'm')}, "
+    return (f"; lower bound ε·(max − min of λᵀu)/2 (t ≥ 0.1 s) = {_fmt(bound, 'm')}, "
             f"u = ({', '.join(f'{x:.2f}' for x in u)})")
 
 

@@ -159,13 +159,22 @@ def error_identity(trace: pd.DataFrame, epsilon: float) -> tuple[np.ndarray, np.
     return e[1:] - e[1], -epsilon * (lam[:-1] - lam[0])
 
 
-def lambda_error_bound(trace: pd.DataFrame, epsilon: float) -> tuple[float, np.ndarray]:
+#: Where the measured bound on the networks' error starts [s]: after the start-up transient
+#: (λ leaves its random initial state within a few ms), so the bound is the path's own.
+BOUND_FROM_S = 0.1
+
+
+def lambda_error_bound(
+    trace: pd.DataFrame, epsilon: float, t_from: float = BOUND_FROM_S
+) -> tuple[float, np.ndarray]:
     """The lower bound ε·(max − min of λᵀu)/2 [m] on max‖e‖ of a b = 0 network run, whatever
     e(0), and its direction u (3,): u joins the two states λ(t₁), λ(t₂) farthest apart (the
     diameter of λ's trajectory, position rows; found on ≤ 1500 evenly spaced steps plus each
-    axis's extremes, so it can only under-estimate). By e(t) − e(0) = −ε(λ(t) − λ(0)),
-    max‖e‖ ≥ ‖e(t₁) − e(t₂)‖/2 = ε‖λ(t₁) − λ(t₂)‖/2. NaN without a finite λ."""
-    lam = trace[["lam_0", "lam_1", "lam_2"]].to_numpy(float)
+    axis's extremes, so it can only under-estimate), over the steps from ``t_from`` [s] on
+    (after the start-up transient: then it does not depend on the initial state). By
+    e(t) − e(0) = −ε(λ(t) − λ(0)), max‖e‖ ≥ ‖e(t₁) − e(t₂)‖/2 = ε‖λ(t₁) − λ(t₂)‖/2. NaN
+    without a finite λ."""
+    lam = trace.loc[trace["t"] >= t_from, ["lam_0", "lam_1", "lam_2"]].to_numpy(float)
     lam = lam[np.isfinite(lam).all(axis=1)]
     if len(lam) < 2:
         return math.nan, np.full(3, np.nan)

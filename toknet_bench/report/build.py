@@ -18,7 +18,7 @@ import jinja2
 import numpy as np
 import pandas as pd
 
-from ..metrics import error_identity, lambda_error_bound
+from ..metrics import BOUND_FROM_S, error_identity, lambda_error_bound
 from ..results import atomic_write_bytes
 from ..schema import BY_NAME, RUN_COLUMNS, unit
 from . import figures as F
@@ -235,7 +235,8 @@ def _identity_text(res: Results, run: pd.Series, tr: pd.DataFrame) -> str:
         f"With b = 0, e(t) − e(0) = −ε(λ(t) − λ(0)) holds on this trace to {fmt(dev)} m "
         f"(largest |e − e(t₁)| {fmt(float(np.nanmax(np.abs(de))))} m; the rest is the hold of J "
         f"and ṙ_d over each period). Lower bound on the max error, whatever e(0): "
-        f"ε·(max − min of λᵀu)/2 = {fmt(bound)} m with u = ({', '.join(f'{x:.3f}' for x in u)}) "
+        f"ε·(max − min of λᵀu)/2 over t ≥ {BOUND_FROM_S:g} s = {fmt(bound)} m with "
+        f"u = ({', '.join(f'{x:.3f}' for x in u)}) "
         f"(the direction of λ's largest spread); measured max {fmt(run.get('pos_err_max_m'))} m."
     )
 
