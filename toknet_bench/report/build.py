@@ -138,6 +138,8 @@ def _clean_nan(obj):
 
 
 def _value_text(col: str, v) -> str:
+    if isinstance(v, bool | np.bool_):
+        return "true" if v else "false"
     if col in _INT_COLS:
         return fmt_int(v) if not isinstance(v, str) else v
     if isinstance(v, str):
