@@ -35,7 +35,7 @@ def validity(
         ("k/k* - 1", k_excess_max, ""),
     ):
         if value > tolerance:  # NaN compares False
-            return False, f"{label} {value:.1e}{unit_} > tol {tolerance:.0e}"
+            return False, f"{label} {value:.1e}{unit_} > tol {tolerance:.2g}"
     return True, ""
 
 
