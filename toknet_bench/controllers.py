@@ -48,6 +48,9 @@ class StepOutput:
         cause: ``""``, or the step's failure cause (docs/design.md §6): why it failed, or
             ``inaccurate`` for an applied answer that the per-step check finds outside the
             tolerance (``ok`` stays True: the loop applies it).
+        command: the command ``[θ̇; k]`` before noise (n+1,) where it differs from ``w``: a
+            QP solver's answer as applied or held (under ``state`` noise ``w`` is the lagged,
+            noisy command); None = ``w`` (the networks: noise acts inside their dynamics).
     """
 
     dtheta: np.ndarray
@@ -63,6 +66,7 @@ class StepOutput:
     build_time_s: float
     iterations: int | None
     cause: str = ""
+    command: np.ndarray | None = None
 
 
 class Controller(ABC):
@@ -172,6 +176,7 @@ class QPController(Controller):
             build_time_s=sol.build_time_s,
             iterations=sol.iterations,
             cause=self._cause(qp, sol, ok),
+            command=command,
         )
 
     def _cause(self, qp: KinematicQP, sol: Solution, ok: bool) -> str:

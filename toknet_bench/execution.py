@@ -90,12 +90,17 @@ def _execute_run(cfg: RunConfig) -> Outcome:
     ctrl = make_controller(cfg.solver, cfg.profile, cfg.settings.epsilon,
                            cfg.noise.design_frequencies, failure_policy=cfg.failure_policy)
     limits = cfg.limits(robot)
-    res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, limits)
+    res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, limits,
+                   tolerance=cfg.profile.tolerance)
     record = {
         **cfg.keys,
         **res.metrics,
         "velocity_limit": float(limits.max()),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
+        # for the report's checks (record only): the period [s], ε [s], K_p [1/s]
+        "control_dt": float(cfg.settings.control_dt),
+        "epsilon": float(cfg.settings.epsilon),
+        "feedback_gain": float(cfg.settings.feedback_gain),
     }
     return record, parquet_bytes(res.trace)
 
@@ -114,8 +119,8 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
         record = {c: math.nan for c in RUN_COLUMNS}
         record.update(task.config.keys)
         # no step ran: every cause count is 0 (the crash is in reason)
-        record.update(status="failed", reason=reason, failures=0, steps=0,
-                      **dict.fromkeys(COUNT_COLUMNS, 0))
+        record.update(status="failed", reason=reason, failures=0, steps=0, valid=False,
+                      invalid_reason="not completed (failed)", **dict.fromkeys(COUNT_COLUMNS, 0))
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
 
