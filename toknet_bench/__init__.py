@@ -9,6 +9,7 @@ from .formulation import KinematicQP
 from .paths import CallablePath, Circle, Path, Polyline, Square, make_path
 from .reference import ReferenceSolution, check_reference, optimal_k, solve_reference
 from .robots import Robot, load_robot, robot_from_dh, robot_from_urdf, robot_names
+from .tune import tune
 
 __version__ = "0.1.0"
 
@@ -30,4 +31,5 @@ __all__ = [
     "robot_from_urdf",
     "robot_names",
     "solve_reference",
+    "tune",
 ]

@@ -1,4 +1,4 @@
-"""The ``toknet-bench`` command line: run, report, list, export, perf (docs/design.md §7).
+"""The ``toknet-bench`` command line: run, tune, report, list, export, perf (docs/design.md §7).
 
 Bad input exits non-zero with one line naming what is wrong (``--debug`` shows the traceback).
 """
@@ -15,6 +15,7 @@ from pathlib import Path
 from .errors import ToknetError
 
 DEFAULT_SUITE = "paper"
+DEFAULT_TRIALS = 40  # toknet_bench.tune.DEFAULT_TRIALS (not imported: keeps --help fast)
 
 
 def _out_dir(args: argparse.Namespace, suite_name: str) -> Path:
@@ -64,6 +65,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"results: {summary.out / 'runs.csv'}, {summary.out / 'snapshots.csv'}")
     if summary.report:
         print(f"report:  {summary.report}")
+    return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from .suite import load_suite
+    from .tune import check_trials, paths_for, summary_text, tune
+
+    check_trials(args.trials)
+    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()] if args.solvers else None
+    if args.solvers is not None and not solvers:
+        raise ToknetError("--solvers needs at least one solver name")
+    if args.jobs < 1:
+        raise ToknetError(f"--jobs must be >= 1, got {args.jobs}")
+    suite = load_suite(args.suite)
+    out = Path(args.out) if args.out else Path("reports") / f"{suite.name}-tuned.toml"
+    paths_for(out)
+    result = tune(suite, solvers, args.trials, out, resume=args.resume, seed=args.seed,
+                  progress=None if not args.quiet else False, jobs=args.jobs,
+                  results=args.results)
+    print(summary_text(result))
+    files = paths_for(out)
+    print(f"tuned profile: {out} (use: toknet-bench run {args.suite} --profile {out})")
+    print(f"side by side:  {files['json']}, {files['csv']}; studies: {files['db']}")
+    print(f"took {result.wall_s:.0f} s")
     return 0
 
 
@@ -181,6 +206,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("tune", help="tune solver settings on a suite's snapshot instances")
+    p.add_argument("suite", help="bundled suite name or a TOML file")
+    p.add_argument("--solvers", help="comma-separated QP solvers (default: the suite's)")
+    p.add_argument("--trials", type=int, default=DEFAULT_TRIALS,
+                   help=f"trials per solver, the current settings included "
+                   f"(default {DEFAULT_TRIALS})")
+    p.add_argument("--out", help="tuned profile FILE.toml (default: reports/<suite>-tuned.toml)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the studies in FILE.optuna.db (without: start again)")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    p.add_argument("--results", metavar="DIR", help="copy tuning.json into this results folder")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                   help="closed-loop validation runs at a time (default: the CPU count)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_tune)
 
     p = sub.add_parser("report", help="(re)build the HTML report of a results folder")
     p.add_argument("dir", help="results folder")

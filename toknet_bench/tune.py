@@ -1,0 +1,576 @@
+"""Tune solver settings on a suite's snapshot instances (``toknet-bench tune``, docs/design.md §7).
+
+For every solver, one Optuna study searches the native settings its adapter declares
+(:attr:`toknet_bench.solvers.settings.Library.search_space`) on the suite's snapshot
+instances, solved **cold** (every solve from scratch, as the ``cold`` rows of
+``snapshots.csv``). The objective, minimized, is lexicographic in one number::
+
+    objective = failures + sgm / (sgm + penalty)
+
+``failures`` is the count of instances not solved to the profile's tolerance (verified by
+:func:`toknet_bench.solvers.verify`); ``sgm`` [s] is the shifted geometric mean of the solve
+times with a failure charged ``max(its time, penalty)``, the shift and the penalty of the
+report's SGM table (``SGM_SHIFT_S``; the profile's time limit, ``DEFAULT_PENALTY_S`` without
+one). The time term lies in [0, 1), so one more success always outweighs any time gain.
+
+Trial 0 of every study is the solver's current profile settings (enqueued, with no sampled
+parameter); the sampler is TPE seeded with ``seed``. Studies are kept in an SQLite file next
+to the output (``FILE.toml`` → ``FILE.optuna.db``): ``resume=True`` continues them up to
+``trials`` trials each, without it an existing study is replaced.
+
+A solver keeps its defaults unless its best trial solves more instances than trial 0, or as
+many at an SGM at least :data:`TIME_MARGIN` lower (timing noise is not a gain). The tuned
+profile is then validated on held-out work: the suite's closed-loop runs of the changed
+solvers, with the default and the tuned profile side by side.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import tempfile
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ToknetError
+from .metrics import shifted_geometric_mean
+from .profiles import Profile
+from .suite import SnapshotSpec, Suite
+
+#: Default number of trials per study (trial 0, the current settings, included).
+DEFAULT_TRIALS = 40
+#: Relative SGM improvement a tuned trial needs at equal success to count as a gain [-].
+TIME_MARGIN = 0.10
+
+
+@dataclass(frozen=True)
+class Score:
+    """A solver's cold snapshot figures under one set of settings.
+
+    Attributes:
+        instances: instances solved.
+        successes: instances solved to the profile's tolerance.
+        sgm_s: shifted geometric mean solve time, failures at the penalty [s].
+        objective: the lexicographic objective (module docstring).
+        failed_statuses: the solver's status → count over the failed instances.
+    """
+
+    instances: int
+    successes: int
+    sgm_s: float
+    objective: float
+    failed_statuses: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def success(self) -> float:
+        """Success rate [-]."""
+        return self.successes / self.instances if self.instances else math.nan
+
+
+@dataclass
+class SolverTuning:
+    """One solver's tuning outcome.
+
+    Attributes:
+        solver: the solver name.
+        changed: whether the output profile changes its settings.
+        note: why it keeps its defaults, or what changed.
+        settings: the tuned native settings written into ``[solvers.NAME]`` (``{}``: none).
+        trials: completed trials of its study.
+        default, tuned: the snapshot figures of trial 0 and of the kept settings.
+        closed_loop: ``{"runs", "default_completed", "tuned_completed",
+            "default_failures", "tuned_failures"}`` for a changed solver with suite runs.
+    """
+
+    solver: str
+    changed: bool
+    note: str
+    settings: dict = field(default_factory=dict)
+    trials: int = 0
+    default: Score | None = None
+    tuned: Score | None = None
+    closed_loop: dict | None = None
+
+
+@dataclass
+class TuneResult:
+    """What :func:`tune` did: the tuned profile and one :class:`SolverTuning` per solver."""
+
+    suite: str
+    profile: Profile
+    solvers: list[SolverTuning]
+    instances: int
+    path: Path | None = None
+    wall_s: float = 0.0
+
+    def table(self) -> list[dict]:
+        """One flat row per solver (the CSV's columns)."""
+        rows = []
+        for s in self.solvers:
+            d, t, c = s.default, s.tuned, s.closed_loop or {}
+            rows.append({
+                "solver": s.solver, "changed": s.changed, "trials": s.trials,
+                "success_default": d.success if d else math.nan,
+                "success_tuned": t.success if t else math.nan,
+                "sgm_default_s": d.sgm_s if d else math.nan,
+                "sgm_tuned_s": t.sgm_s if t else math.nan,
+                "runs": c.get("runs", 0),
+                "completed_default": c.get("default_completed", ""),
+                "completed_tuned": c.get("tuned_completed", ""),
+                "settings": json.dumps(s.settings, sort_keys=True),
+                "note": s.note,
+            })
+        return rows
+
+    def as_json(self) -> dict:
+        """The ``tuning.json`` document (README, "Tuning solver settings")."""
+        return {
+            "suite": self.suite,
+            "profile": self.profile.name,
+            "profile_file": None if self.path is None else str(self.path),
+            "mode": "cold",
+            "instances": self.instances,
+            "solvers": [asdict(s) for s in self.solvers],
+        }
+
+
+# -- the search space and the objective ---------------------------------------------------------
+
+
+def search_space(solver: str) -> tuple:
+    """The :class:`~toknet_bench.solvers.settings.Param` entries of ``solver``'s library."""
+    from .solvers.base import solver_entry
+
+    cls = solver_entry(solver).cls
+    lib = None if cls is None else cls.library
+    return () if lib is None else lib.search_space
+
+
+def penalty_s(profile: Profile) -> float:
+    """Time charged to a failed solve [s]: the profile's time limit (as the report does)."""
+    from .report.data import DEFAULT_PENALTY_S
+
+    return float(profile.time_limit_s) if profile.time_limit_s else DEFAULT_PENALTY_S
+
+
+def score(suite: Suite, solver: str, instances: list, profile: Profile) -> Score:
+    """``solver``'s cold figures on ``instances`` with ``profile`` (every solve from scratch)."""
+    from .controllers import make_controller
+    from .report.data import SGM_SHIFT_S
+    from .snapshots import _solve_one
+
+    ctrl = make_controller(solver, profile, suite.epsilon)
+    tol = profile.tolerance
+    rows = [_solve_one(suite, ctrl, inst, "cold", True, tol, profile.name) for inst in instances]
+    ok = np.array([bool(r["success"]) for r in rows])
+    t = np.array([float(r["solve_time_s"]) for r in rows])
+    pen = penalty_s(profile)
+    charged = np.where(ok & np.isfinite(t), t, np.fmax(np.nan_to_num(t, nan=0.0), pen))
+    sgm = shifted_geometric_mean(charged, SGM_SHIFT_S)
+    failures = int((~ok).sum())
+    statuses = Counter(str(r["status"]) for r, good in zip(rows, ok, strict=True) if not good)
+    return Score(len(rows), int(ok.sum()), sgm, failures + sgm / (sgm + pen), dict(statuses))
+
+
+def gains(default: Score, tuned: Score) -> bool:
+    """Whether ``tuned`` beats ``default``: more successes, or as many at an SGM at least
+    :data:`TIME_MARGIN` lower."""
+    if tuned.successes != default.successes:
+        return tuned.successes > default.successes
+    return tuned.sgm_s <= (1.0 - TIME_MARGIN) * default.sgm_s
+
+
+# -- input checks -------------------------------------------------------------------------------
+
+
+def check_trials(trials: int) -> int:
+    """``trials`` if it is an integer ≥ 1 (one-line error if not)."""
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise ToknetError(f"--trials must be an integer >= 1, got {trials!r}")
+    return trials
+
+
+def tune_solvers(suite: Suite, solvers: Sequence[str] | None) -> list[str]:
+    """The solvers to tune: the given ones, or the suite's QP solvers with snapshots.
+
+    Raises:
+        ToknetError: an unknown solver, a network or other solver without snapshot mode.
+    """
+    from .controllers import controller_names
+    from .networks import NETWORKS
+    from .solvers import solver_names
+
+    qp = set(solver_names())
+    if solvers is None:
+        names = [s for s in dict.fromkeys([*suite.snapshots.solvers, *suite.solvers]) if s in qp]
+        if not names:
+            raise ToknetError(f"suite {suite.name!r} has no QP solver to tune")
+        return names
+    if not solvers:
+        raise ToknetError("--solvers needs at least one solver name")
+    for s in solvers:
+        if s in NETWORKS:
+            raise ToknetError(f"solver {s!r} is a recurrent network: it has no solver settings "
+                              "to tune (tune takes QP solvers)")
+        if s not in qp:
+            known = controller_names()
+            if s in known:
+                raise ToknetError(f"solver {s!r} has no snapshot mode: it cannot be tuned")
+            raise ToknetError(f"unknown solver {s!r}; known solvers: {', '.join(known)}")
+    return list(dict.fromkeys(solvers))
+
+
+def paths_for(out: str | Path) -> dict[str, Path]:
+    """The files of a tuning output ``FILE.toml``: the profile, the Optuna database, the
+    tables, and the two validation results folders."""
+    out = Path(out)
+    if out.suffix != ".toml":
+        raise ToknetError(f"--out must name a .toml file, got {str(out)!r}")
+    stem = out.with_suffix("")
+    return {
+        "toml": out, "db": Path(f"{stem}.optuna.db"), "json": Path(f"{stem}.tuning.json"),
+        "csv": Path(f"{stem}.tuning.csv"), "default": Path(f"{stem}.default"),
+        "tuned": Path(f"{stem}.tuned"),
+    }
+
+
+# -- the studies --------------------------------------------------------------------------------
+
+
+def _study(solver: str, suite: Suite, storage, seed: int, resume: bool):
+    import optuna
+
+    name = f"{suite.name}:{solver}"
+    exists = storage is not None and name in {s.study_name for s in
+                                              optuna.get_all_study_summaries(storage)}
+    if exists and not resume:
+        optuna.delete_study(study_name=name, storage=storage)
+    study = optuna.create_study(study_name=name, storage=storage, direction="minimize",
+                                sampler=optuna.samplers.TPESampler(seed=seed),
+                                load_if_exists=True)
+    key = {"suite_digest": suite.digest, "profile": suite.profile.name}
+    if exists and resume:
+        old = {k: study.user_attrs.get(k) for k in key}
+        if old != key:
+            raise ToknetError(f"--resume: study {name!r} was made with {old}, not {key}; "
+                              "run without --resume to start again")
+    for k, v in key.items():
+        study.set_user_attr(k, v)
+    return study
+
+
+def _complete(study) -> list:
+    import optuna
+
+    return [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+
+
+def _score_of(trial) -> Score:
+    a = trial.user_attrs
+    return Score(a["instances"], a["successes"], a["sgm_s"], trial.value, a["failed_statuses"])
+
+
+def _run_study(suite: Suite, solver: str, instances: list, trials: int, storage, seed: int,
+               resume: bool, bar) -> tuple[Score, Score, dict, int]:
+    """One solver's study: (default score, best score, best settings, completed trials)."""
+    import optuna
+
+    space = search_space(solver)
+    base = suite.profile
+    study = _study(solver, suite, storage, seed, resume)
+
+    def objective(trial) -> float:
+        params = {}
+        if not trial.user_attrs.get("baseline"):
+            params = {p.name: p.suggest(trial) for p in space}
+        sc = score(suite, solver, instances, base.with_overrides(solver, **params)
+                   if params else base)
+        for k in ("instances", "successes", "sgm_s", "failed_statuses"):
+            trial.set_user_attr(k, getattr(sc, k))
+        return sc.objective
+
+    done = _complete(study)
+    has_baseline = any(t.user_attrs.get("baseline") for t in done) or any(
+        t.user_attrs.get("baseline") for t in study.trials
+        if t.state == optuna.trial.TrialState.WAITING)
+    if not has_baseline:
+        study.enqueue_trial({}, user_attrs={"baseline": True})
+    todo = max(trials - len(done), 0) if space else (0 if has_baseline else 1)
+
+    def tick(study, trial) -> None:
+        value = "failed" if trial.value is None else f"{trial.value:.4g}"
+        bar.update(f"{solver} trial {trial.number}", value, trial.duration.total_seconds()
+                   if trial.duration else 0.0)
+
+    if todo:
+        study.optimize(objective, n_trials=todo, callbacks=[tick], catch=(Exception,))
+    done = _complete(study)
+    baseline = next((t for t in done if t.user_attrs.get("baseline")), None)
+    if baseline is None:
+        raise ToknetError(f"{solver}: trial 0 (the current settings) did not complete")
+    best = min(done, key=lambda t: t.value)
+    return _score_of(baseline), _score_of(best), dict(best.params), len(done)
+
+
+# -- the output profile -------------------------------------------------------------------------
+
+
+def merged_profile(base: Profile, tuned: dict[str, dict], others: Sequence[str],
+                   name: str) -> tuple[Profile, dict[str, str]]:
+    """``base`` with each solver's ``tuned`` settings in its own section, named ``name``.
+
+    A section is inherited by the solver's twins (``[solvers.proxqp]`` by ``proxqp-native``):
+    for every solver of ``others`` whose settings would change by inheritance alone, the
+    inherited keys are pinned in its own section to what it had (its library's default when
+    the base set none). Returns the profile and, per solver, the keys it could not pin.
+    """
+    from .solvers.base import profile_settings, solver_entry
+
+    prof = replace(base, name=name, source=None)
+    for solver, settings in tuned.items():
+        prof = prof.with_overrides(solver, **settings)
+    unpinned: dict[str, str] = {}
+    for solver in dict.fromkeys([*tuned, *others]):
+        intended = base.with_overrides(solver, **tuned[solver]) if solver in tuned else base
+        want, got = profile_settings(solver, intended), profile_settings(solver, prof)
+        leaked = [k for k in got if k not in want or got[k] != want[k]]
+        if not leaked:
+            continue
+        cls = solver_entry(solver).cls
+        defaults = cls.library.defaults() if cls is not None and cls.library else {}
+        pins = {k: want.get(k, defaults.get(k)) for k in leaked}
+        missing = [k for k, v in pins.items() if v is None]
+        if missing:
+            unpinned[solver] = ", ".join(missing)
+        prof = prof.with_overrides(solver, **{k: v for k, v in pins.items() if v is not None})
+    return prof, unpinned
+
+
+def _toml_value(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v)
+    raise ToknetError(f"cannot write setting value {v!r} to TOML")
+
+
+def profile_toml(profile: Profile, header: str = "") -> str:
+    """``profile`` as TOML text that :func:`~toknet_bench.profiles.load_profile` reads back."""
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    lines += [f"name = {_toml_value(profile.name)}",
+              f"description = {_toml_value(profile.description)}",
+              f"tolerance = {_toml_value(profile.tolerance)}",
+              f"map_tolerance = {_toml_value(profile.map_tolerance)}"]
+    if profile.time_limit_s is not None:
+        lines.append(f"time_limit_s = {_toml_value(profile.time_limit_s)}")
+    for solver in sorted(profile.solvers):
+        lines += ["", f"[solvers.{json.dumps(solver)}]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in sorted(profile.solvers[solver].items())]
+    return "\n".join(lines) + "\n"
+
+
+# -- validation on the closed loop --------------------------------------------------------------
+
+
+def _closed_loop(suite: Suite, profile: Profile, solvers: list[str], out: Path, jobs: int,
+                 progress: bool | None) -> dict[str, dict]:
+    """The suite's runs of ``solvers`` with ``profile`` into ``out``: per solver, runs,
+    completed runs and failed QP steps."""
+    from .runner import run_suite
+
+    run = replace(suite, profile=profile, snapshots=SnapshotSpec())
+    counts: dict[str, dict] = {s: {"runs": 0, "completed": 0, "failures": 0} for s in solvers}
+
+    def on_result(task, outcome) -> None:
+        record = outcome[0]
+        c = counts[task.config.solver]
+        c["runs"] += 1
+        c["completed"] += record.get("status") == "completed"
+        f = record.get("failures")
+        c["failures"] += int(f) if isinstance(f, int | float) and f == f else 0
+
+    run_suite(run, out, solvers=solvers, jobs=jobs, report=False, progress=progress,
+              on_result=on_result)
+    return counts
+
+
+# -- the entry point ----------------------------------------------------------------------------
+
+
+def tune(
+    suite: Suite | str,
+    solvers: Sequence[str] | None = None,
+    trials: int = DEFAULT_TRIALS,
+    out: str | Path | None = None,
+    resume: bool = False,
+    seed: int = 0,
+    progress: bool | None = None,
+    *,
+    jobs: int | None = None,
+    results: str | Path | None = None,
+) -> TuneResult:
+    """Tune ``solvers``' native settings on ``suite``'s snapshot instances (module docstring).
+
+    Args:
+        suite: a :class:`Suite`, or a bundled suite name or TOML file.
+        solvers: the solvers to tune (default: the suite's QP solvers).
+        trials: trials per study, trial 0 (the current settings) included.
+        out: the tuned profile ``FILE.toml``; beside it ``FILE.optuna.db`` (the studies),
+            ``FILE.tuning.json`` / ``.csv`` (the side-by-side table), and the validation
+            results folders ``FILE.default/``, ``FILE.tuned/``. ``None``: nothing is kept
+            (studies in memory, validation in a temporary folder).
+        resume: continue the studies in ``FILE.optuna.db`` (without: they are replaced).
+        seed: the TPE sampler's seed.
+        progress: progress bar (None: on a terminal only; False: silent).
+        jobs: closed-loop validation runs at a time (default: the CPU count).
+        results: a results folder of the suite: ``tuning.json`` is copied into it.
+
+    Raises:
+        ToknetError: bad trials, solvers, output path or resume; a suite without snapshots.
+    """
+    import optuna
+
+    from .runner import _Progress
+    from .snapshots import make_instances
+    from .suite import load_suite
+
+    t0 = time.monotonic()
+    check_trials(trials)
+    if not isinstance(suite, Suite):
+        suite = load_suite(suite)
+    names = tune_solvers(suite, solvers)
+    spec = suite.snapshots
+    if not (spec.rollout_instances or spec.random_instances):
+        raise ToknetError(f"suite {suite.name!r} has no snapshot instances ([snapshots] "
+                          "rollout_instances / random_instances): nothing to tune on")
+    files = paths_for(out) if out is not None else None
+    if files is None and resume:
+        raise ToknetError("--resume needs --out FILE.toml (the studies are kept beside it)")
+    if results is not None and not Path(results).is_dir():
+        raise ToknetError(f"--results {results}: not a folder")
+    if files is not None:
+        files["toml"].parent.mkdir(parents=True, exist_ok=True)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = None if files is None else f"sqlite:///{files['db'].resolve()}"
+    instances = make_instances(suite)
+
+    bar = _Progress(sum(trials if search_space(s) else 1 for s in names), progress)
+    outcomes: list[SolverTuning] = []
+    tuned: dict[str, dict] = {}
+    try:
+        for solver in names:
+            default, best, params, n = _run_study(suite, solver, instances, trials, storage,
+                                                  seed, resume, bar)
+            if not search_space(solver):
+                note = "keeps defaults: no search space (nothing to tune)"
+                outcomes.append(SolverTuning(solver, False, note, {}, n, default, default))
+            elif params and gains(default, best):
+                tuned[solver] = params
+                outcomes.append(SolverTuning(solver, True, "tuned", params, n, default, best))
+            else:
+                note = (f"keeps defaults: no gain in {n} trials (best: {best.successes}/"
+                        f"{best.instances} solved, SGM {best.sgm_s:.3g} s)")
+                outcomes.append(SolverTuning(solver, False, note, {}, n, default, default))
+    finally:
+        bar.close()
+
+    name = suite.profile.name + "-tuned" if files is None else files["toml"].stem
+    from .solvers import solver_names
+
+    qp = set(solver_names())
+    others = [s for s in dict.fromkeys([*suite.solvers, *suite.snapshots.solvers]) if s in qp]
+    profile, unpinned = merged_profile(suite.profile, tuned, others, name)
+    for o in outcomes:
+        if o.solver in unpinned:
+            o.note += f" (inherits its twin's tuned {unpinned[o.solver]})"
+    from .solvers import validate_profile
+
+    validate_profile(profile)
+
+    # held-out work: the suite's closed-loop runs of the changed solvers
+    with_runs = [s for s in tuned if any(r.solver == s for r in suite.runs)]
+    if with_runs:
+        tmp = None
+        if files is None:
+            tmp = tempfile.mkdtemp(prefix="toknet-tune-")
+            folders = {"default": Path(tmp) / "default", "tuned": Path(tmp) / "tuned"}
+        else:
+            folders = {k: files[k] for k in ("default", "tuned")}
+        try:
+            jobs = jobs or os.cpu_count() or 1
+            before = _closed_loop(suite, suite.profile, with_runs, folders["default"], jobs,
+                                  progress)
+            after = _closed_loop(suite, profile, with_runs, folders["tuned"], jobs, progress)
+        finally:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
+        for o in outcomes:
+            if o.solver in before:
+                b, a = before[o.solver], after[o.solver]
+                o.closed_loop = {"runs": b["runs"], "default_completed": b["completed"],
+                                 "tuned_completed": a["completed"],
+                                 "default_failures": b["failures"],
+                                 "tuned_failures": a["failures"]}
+    result = TuneResult(suite.name, profile, outcomes, len(instances),
+                        None if files is None else files["toml"])
+    result.wall_s = time.monotonic() - t0
+    if files is not None:
+        _write(result, suite, files, trials, seed)
+        if results is not None:
+            shutil.copyfile(files["json"], Path(results) / "tuning.json")
+    return result
+
+
+def _write(result: TuneResult, suite: Suite, files: dict[str, Path], trials: int,
+           seed: int) -> None:
+    changed = [s.solver for s in result.solvers if s.changed]
+    header = (f"Solver settings tuned by `toknet-bench tune {suite.name}` ({trials} trials per "
+              f"solver, seed {seed}) on the suite's {result.instances} snapshot instances, "
+              f"cold,\nstarting from profile {suite.profile.name!r}. Tuned: "
+              f"{', '.join(changed) or 'none'}. Side by side: {files['json'].name}.")
+    try:
+        files["toml"].write_text(profile_toml(result.profile, header), encoding="utf-8")
+        doc = result.as_json()
+        doc.update(trials=trials, seed=seed, wall_s=result.wall_s)
+        files["json"].write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        rows = result.table()
+        with files["csv"].open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    except OSError as exc:
+        raise ToknetError(f"cannot write {files['toml']}: {exc.strerror or exc}") from None
+
+
+def summary_text(result: TuneResult) -> str:
+    """The printed side-by-side table: snapshots (cold) and closed loop, default → tuned."""
+
+    def pct(x: float) -> str:
+        return "–" if x != x else f"{100 * x:.0f}%"
+
+    head = (f"{'solver':<16} {'success':>13} {'SGM [s]':>21} {'closed loop':>13}  "
+            "settings")
+    lines = [head]
+    for s in result.solvers:
+        d, t = s.default, s.tuned
+        succ = f"{pct(d.success)} → {pct(t.success)}" if d and t else "–"
+        sgm = f"{d.sgm_s:.3g} → {t.sgm_s:.3g}" if d and t else "–"
+        c = s.closed_loop
+        loop = (f"{c['default_completed']}/{c['runs']} → {c['tuned_completed']}/{c['runs']}"
+                if c else "–")
+        what = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
+                         for k, v in sorted(s.settings.items())) if s.changed else s.note
+        lines.append(f"{s.solver:<16} {succ:>13} {sgm:>21} {loop:>13}  {what}")
+    return "\n".join(lines)
