@@ -1,0 +1,221 @@
+"""``toknet-bench tune``: search spaces, seeded and resumable studies, the output profile."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import optuna
+import pandas as pd
+import pytest
+
+from toknet_bench import cli
+from toknet_bench.profiles import load_profile
+from toknet_bench.snapshots import make_instances
+from toknet_bench.solvers import make_solver, validate_profile, verify
+from toknet_bench.solvers.settings import LIBRARIES
+from toknet_bench.suite import load_suite
+from toknet_bench.tune import search_space, tune
+
+#: A tiny suite on the paper arm: one 2 s circle, noise-free, 5 + 5 snapshot instances.
+TINY = """
+name = "tiny"
+robots = ["paper-arm"]
+solvers = ["exact", "daqp", "proxqp-native"]
+profile = "default"
+epsilon = 1e-4
+control_dt = 1e-3
+t_max = 2.0
+
+[[paths]]
+name = "circle"
+kind = "circle"
+size = 0.025
+duration = 2.0
+plane = "xy"
+
+[[noise]]
+name = "none"
+preset = "none"
+velocity_limit = 0.3
+"""
+SNAPS = """
+[snapshots]
+rollout_instances = 5
+random_instances = 5
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    path = tmp_path_factory.mktemp("suite") / "tiny.toml"
+    path.write_text(TINY + SNAPS)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def instances(tiny):
+    return make_instances(load_suite(tiny))
+
+
+def _trials(db, name):
+    study = optuna.load_study(study_name=name, storage=f"sqlite:///{db}")
+    return [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+
+
+# every library whose adapters declare a search space, and solver names that use it
+SPACE_SOLVERS = [lib.name for lib in LIBRARIES.values() if lib.search_space]
+SPACE_SOLVERS += ["osqp-native", "proxqp-native", "clarabel-native"]
+
+
+def test_every_library_but_quadprog_has_a_space():
+    assert set(SPACE_SOLVERS) >= {"osqp", "proxqp", "clarabel", "daqp", "highs", "piqp", "scs"}
+    assert search_space("quadprog") == () and search_space("exact") == ()
+
+
+@pytest.mark.parametrize("solver", SPACE_SOLVERS)
+def test_space_values_accepted_by_the_installed_solver(solver, instances):
+    """Sampled values of every entry pass validate_profile and the solver takes them."""
+    space = search_space(solver)
+    assert space
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1))
+    for _ in range(2):
+        trial = study.ask()
+        values = {p.name: p.suggest(trial) for p in space}
+        assert set(values) == {p.name for p in space}
+        profile = load_profile("default").with_overrides(solver, **values)
+        validate_profile(profile)  # a name the solver does not have raises
+        sol = make_solver(solver, profile).solve(instances[0].qp)
+        assert sol.status != "exception", sol.reason  # a value it refuses would raise
+
+
+def test_misspelled_space_entry_is_rejected():
+    profile = load_profile("default").with_overrides("osqp", eps_prim_infeas=1e-6)
+    with pytest.raises(Exception, match="eps_prim_infeas"):
+        validate_profile(profile)
+
+
+def test_seeded_resumable_and_used_by_run(tiny, tmp_path, capsys):
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    tune(tiny, ["daqp"], trials=3, out=a, seed=7, progress=False)
+    tune(tiny, ["daqp"], trials=3, out=b, seed=7, progress=False)
+    ta, tb = _trials(tmp_path / "a.optuna.db", "tiny:daqp"), \
+        _trials(tmp_path / "b.optuna.db", "tiny:daqp")
+    assert [t.params for t in ta] == [t.params for t in tb]
+    assert ta[0].params == {} and ta[0].user_attrs["baseline"]  # trial 0: current settings
+    assert len(ta[1].params) == len(search_space("daqp"))
+    tune(tiny, ["daqp"], trials=3, out=tmp_path / "c.toml", seed=8, progress=False)
+    assert [t.params for t in _trials(tmp_path / "c.optuna.db", "tiny:daqp")][1:] != \
+        [t.params for t in ta][1:]
+
+    # --resume continues: 3 -> 5 trials, the first 3 not recomputed
+    assert cli.main(["tune", tiny, "--solvers", "daqp", "--trials", "5", "--out", str(a),
+                     "--seed", "7", "--resume", "--quiet"]) == 0
+    after = _trials(tmp_path / "a.optuna.db", "tiny:daqp")
+    assert len(after) == 5
+    assert [(t.datetime_start, t.value) for t in after[:3]] == \
+        [(t.datetime_start, t.value) for t in ta]
+    # without --resume the study starts again
+    tune(tiny, ["daqp"], trials=2, out=a, seed=7, progress=False)
+    again = _trials(tmp_path / "a.optuna.db", "tiny:daqp")
+    assert len(again) == 2 and again[0].datetime_start > after[-1].datetime_start
+
+    # the output profile loads, validates, keeps the suite profile's figures
+    res = tune(tiny, ["daqp"], trials=4, out=a, seed=7, progress=False)
+    prof = load_profile(str(a))
+    validate_profile(prof)
+    base = load_profile("default")
+    assert (prof.tolerance, prof.time_limit_s, prof.map_tolerance, prof.description) == \
+        (base.tolerance, base.time_limit_s, base.map_tolerance, base.description)
+    (row,) = res.solvers
+    assert prof.section("daqp") == row.settings
+    doc = json.loads((tmp_path / "a.tuning.json").read_text())
+    assert doc["solvers"][0]["solver"] == "daqp" and doc["mode"] == "cold"
+    assert pd.read_csv(tmp_path / "a.tuning.csv")["solver"].tolist() == ["daqp"]
+    if row.changed:  # validated on the closed loop: the suite's one daqp run, twice
+        assert row.closed_loop["runs"] == 1
+        assert (tmp_path / "a.default" / "runs.csv").is_file()
+        assert (tmp_path / "a.tuned" / "runs.csv").is_file()
+    else:
+        assert row.note.startswith("keeps defaults")
+        assert row.closed_loop is None
+    capsys.readouterr()
+
+    # run --profile FILE.toml uses it
+    assert row.changed  # default daqp misses the 1e-6 tolerance on some of these states
+    out = tmp_path / "res"
+    assert cli.main(["run", tiny, "--profile", str(a), "--out", str(out), "--solvers", "daqp",
+                     "--quiet"]) == 0
+    assert set(pd.read_csv(out / "runs.csv")["profile"]) == {"a"}
+    meta = json.loads((out / "meta.json").read_text())
+    assert json.dumps(meta, sort_keys=True).count(json.dumps(row.settings, sort_keys=True)[1:-1])
+    solver = make_solver("daqp", load_profile(str(a)))
+    assert {k: solver.settings[k] for k in row.settings} == row.settings
+
+
+def test_proxqp_false_infeasible_removed_by_its_infeasibility_tolerances(tiny, instances):
+    """The paper arm's states where default ProxQP (cold and native) reports
+    PRIMAL_INFEASIBLE although k* exists; its own infeasibility tolerances fix them."""
+    base = load_profile("default")
+    low = {p.name: p.low for p in search_space("proxqp")
+           if p.name in ("eps_primal_inf", "eps_dual_inf")}
+    assert set(low) == {"eps_primal_inf", "eps_dual_inf"}
+    for solver in ("proxqp", "proxqp-native"):
+        default = make_solver(solver, base)
+        tuned = make_solver(solver, base.with_overrides(solver, **low))
+        hits = 0
+        for inst in instances:
+            sol = default.solve(inst.qp)
+            if sol.status != "PROXQP_PRIMAL_INFEASIBLE":
+                continue
+            hits += 1
+            assert math.isfinite(inst.k_star) and inst.k_star > 0  # feasible: k* exists
+            fixed = tuned.solve(inst.qp)
+            ver = verify(inst.qp, fixed, inst.k_star, base.tolerance)
+            assert fixed.found and abs(fixed.k - inst.k_star) <= 1e-6 * inst.k_star, ver
+        assert hits >= 2, solver
+
+    res = tune(tiny, ["proxqp-native"], trials=5, seed=0, progress=False)
+    (row,) = res.solvers
+    assert row.default.failed_statuses.get("PROXQP_PRIMAL_INFEASIBLE", 0) >= 2
+    assert row.changed and row.tuned.successes > row.default.successes
+    assert row.tuned.failed_statuses.get("PROXQP_PRIMAL_INFEASIBLE", 0) == 0
+    assert res.profile.section("proxqp-native") == row.settings
+
+
+@pytest.mark.parametrize(
+    ("args", "expect"),
+    [
+        (["--trials", "0"], "--trials must be an integer >= 1"),
+        (["--trials", "-3"], "--trials must be an integer >= 1"),
+        (["--solvers", "nosuch"], "unknown solver 'nosuch'"),
+        (["--solvers", "rnn-nt"], "recurrent network"),
+        (["--out", "x.json"], "--out must name a .toml file"),
+    ],
+)
+def test_bad_input_one_line_exit_2(tiny, tmp_path, capsys, args, expect):
+    if "--out" not in args:
+        args = [*args, "--out", str(tmp_path / "t.toml")]
+    assert cli.main(["tune", tiny, *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and expect in err
+
+
+def test_suite_without_snapshots_exit_2(tmp_path, capsys):
+    path = tmp_path / "nosnap.toml"
+    path.write_text(TINY)
+    assert cli.main(["tune", str(path), "--out", str(tmp_path / "t.toml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no snapshot instances" in err
+
+
+def test_objective_is_lexicographic():
+    """One more success beats any time gain: failures + sgm / (sgm + penalty)."""
+    from toknet_bench.tune import Score, gains
+
+    slow_ok = Score(10, 10, 0.9, 0 + 0.9 / 1.9)
+    fast_bad = Score(10, 9, 1e-6, 1 + 1e-6 / (1e-6 + 1.0))
+    assert slow_ok.objective < fast_bad.objective and gains(fast_bad, slow_ok)
+    assert not gains(Score(10, 10, 1e-4, 0.0), Score(10, 10, 0.95e-4, 0.0))  # within margin
+    assert np.isclose(Score(4, 3, 0.0, 1.0).success, 0.75)
