@@ -37,13 +37,16 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import ToknetError
 from .metrics import shifted_geometric_mean
 from .profiles import Profile
-from .suite import SnapshotSpec, Suite
+
+if TYPE_CHECKING:  # the suite module loads the solvers: imported where used
+    from .suite import Suite
 
 #: Default number of trials per study (trial 0, the current settings, included).
 DEFAULT_TRIALS = 40
@@ -389,6 +392,7 @@ def _closed_loop(suite: Suite, profile: Profile, solvers: list[str], out: Path, 
     """The suite's runs of ``solvers`` with ``profile`` into ``out``: per solver, runs,
     completed runs and failed QP steps."""
     from .runner import run_suite
+    from .suite import SnapshotSpec
 
     run = replace(suite, profile=profile, snapshots=SnapshotSpec())
     counts: dict[str, dict] = {s: {"runs": 0, "completed": 0, "failures": 0} for s in solvers}
@@ -444,7 +448,7 @@ def tune(
 
     from .runner import _Progress
     from .snapshots import make_instances
-    from .suite import load_suite
+    from .suite import Suite, load_suite
 
     t0 = time.monotonic()
     check_trials(trials)
