@@ -219,3 +219,19 @@ def test_objective_is_lexicographic():
     assert slow_ok.objective < fast_bad.objective and gains(fast_bad, slow_ok)
     assert not gains(Score(10, 10, 1e-4, 0.0), Score(10, 10, 0.95e-4, 0.0))  # within margin
     assert np.isclose(Score(4, 3, 0.0, 1.0).success, 0.75)
+
+
+def test_twin_keeps_its_settings_when_only_the_twin_is_tuned():
+    """[solvers.proxqp] is inherited by proxqp-native: the merged profile pins the inherited
+    key to ProxQP's documented default (eps_primal_inf = 1e-4) in proxqp-native's section."""
+    from toknet_bench.solvers.base import profile_settings
+    from toknet_bench.tune import merged_profile
+
+    base = load_profile("default")
+    prof, unpinned = merged_profile(base, {"proxqp": {"eps_primal_inf": 1e-9}},
+                                    ["proxqp-native", "osqp"], "t")
+    assert prof.name == "t" and unpinned == {}
+    assert profile_settings("proxqp", prof)["eps_primal_inf"] == 1e-9
+    assert prof.section("proxqp-native") == {"eps_primal_inf": 1e-4}
+    assert prof.section("osqp") == {}
+    validate_profile(prof)
