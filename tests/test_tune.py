@@ -61,7 +61,8 @@ def instances(tiny):
 
 def _trials(db, name):
     study = optuna.load_study(study_name=name, storage=f"sqlite:///{db}")
-    return [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    state = optuna.trial.TrialState
+    return [t for t in study.trials if t.state in (state.COMPLETE, state.PRUNED)]
 
 
 # every library whose adapters declare a search space, and solver names that use it

@@ -14,9 +14,12 @@ report's SGM table (``SGM_SHIFT_S``; the profile's time limit, ``DEFAULT_PENALTY
 one). The time term lies in [0, 1), so one more success always outweighs any time gain.
 
 Trial 0 of every study is the solver's current profile settings (enqueued, with no sampled
-parameter); the sampler is TPE seeded with ``seed``. Studies are kept in an SQLite file next
-to the output (``FILE.toml`` → ``FILE.optuna.db``): ``resume=True`` continues them up to
-``trials`` trials each, without it an existing study is replaced.
+parameter); the sampler is TPE seeded with ``seed``. A trial is given up (pruned) as soon as
+it has failed on more instances than the best trial so far: it cannot win, and a setting that
+makes every solve run into the time limit would otherwise cost instances × limit. Studies
+are kept in an SQLite file next to the output (``FILE.toml`` → ``FILE.optuna.db``):
+``resume=True`` continues them up to ``trials`` finished trials each, without it an existing
+study is replaced.
 
 A solver keeps its defaults unless its best trial solves more instances than trial 0, or as
 many at an SGM at least :data:`TIME_MARGIN` lower (timing noise is not a gain). The tuned
@@ -164,21 +167,29 @@ def penalty_s(profile: Profile) -> float:
     return float(profile.time_limit_s) if profile.time_limit_s else DEFAULT_PENALTY_S
 
 
-def score(suite: Suite, solver: str, instances: list, profile: Profile) -> Score:
-    """``solver``'s cold figures on ``instances`` with ``profile`` (every solve from scratch)."""
+def score(suite: Suite, solver: str, instances: list, profile: Profile,
+          give_up_after: int | None = None) -> Score:
+    """``solver``'s cold figures on ``instances`` with ``profile`` (every solve from scratch).
+
+    ``give_up_after``: stop after that many failures plus one (the figures then cover only
+    the instances solved so far: ``Score.instances < len(instances)``)."""
     from .controllers import make_controller
     from .report.data import SGM_SHIFT_S
     from .snapshots import _solve_one
 
     ctrl = make_controller(solver, profile, suite.epsilon)
     tol = profile.tolerance
-    rows = [_solve_one(suite, ctrl, inst, "cold", True, tol, profile.name) for inst in instances]
+    rows, failures = [], 0
+    for inst in instances:
+        rows.append(_solve_one(suite, ctrl, inst, "cold", True, tol, profile.name))
+        failures += not rows[-1]["success"]
+        if give_up_after is not None and failures > give_up_after:
+            break
     ok = np.array([bool(r["success"]) for r in rows])
     t = np.array([float(r["solve_time_s"]) for r in rows])
     pen = penalty_s(profile)
     charged = np.where(ok & np.isfinite(t), t, np.fmax(np.nan_to_num(t, nan=0.0), pen))
     sgm = shifted_geometric_mean(charged, SGM_SHIFT_S)
-    failures = int((~ok).sum())
     statuses = Counter(str(r["status"]) for r, good in zip(rows, ok, strict=True) if not good)
     return Score(len(rows), int(ok.sum()), sgm, failures + sgm / (sgm + pen), dict(statuses))
 
@@ -276,6 +287,14 @@ def _complete(study) -> list:
     return [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
 
 
+def _finished(study) -> list:
+    """Completed, pruned (given up: too many failures) and failed trials."""
+    import optuna
+
+    state = optuna.trial.TrialState
+    return [t for t in study.trials if t.state in (state.COMPLETE, state.PRUNED, state.FAIL)]
+
+
 def _score_of(trial) -> Score:
     a = trial.user_attrs
     return Score(a["instances"], a["successes"], a["sgm_s"], trial.value, a["failed_statuses"])
@@ -291,16 +310,20 @@ def _run_study(suite: Suite, solver: str, instances: list, trials: int, storage,
     study = _study(solver, suite, storage, seed, resume)
 
     def objective(trial) -> float:
-        params = {}
+        params, limit = {}, None
         if not trial.user_attrs.get("baseline"):
             params = {p.name: p.suggest(trial) for p in space}
+            best = [t.value for t in _complete(study)]
+            limit = int(min(best)) if best else None  # more failures than that cannot win
         sc = score(suite, solver, instances, base.with_overrides(solver, **params)
-                   if params else base)
+                   if params else base, limit)
         for k in ("instances", "successes", "sgm_s", "failed_statuses"):
             trial.set_user_attr(k, getattr(sc, k))
+        if sc.instances < len(instances):
+            raise optuna.TrialPruned(f"more than {limit} failures")
         return sc.objective
 
-    done = _complete(study)
+    done = _finished(study)
     has_baseline = any(t.user_attrs.get("baseline") for t in done) or any(
         t.user_attrs.get("baseline") for t in study.trials
         if t.state == optuna.trial.TrialState.WAITING)
@@ -309,18 +332,19 @@ def _run_study(suite: Suite, solver: str, instances: list, trials: int, storage,
     todo = max(trials - len(done), 0) if space else (0 if has_baseline else 1)
 
     def tick(study, trial) -> None:
-        value = "failed" if trial.value is None else f"{trial.value:.4g}"
+        value = trial.state.name.lower() if trial.value is None else f"{trial.value:.4g}"
         bar.update(f"{solver} trial {trial.number}", value, trial.duration.total_seconds()
                    if trial.duration else 0.0)
 
     if todo:
         study.optimize(objective, n_trials=todo, callbacks=[tick], catch=(Exception,))
+    n = len(_finished(study))
     done = _complete(study)
     baseline = next((t for t in done if t.user_attrs.get("baseline")), None)
     if baseline is None:
         raise ToknetError(f"{solver}: trial 0 (the current settings) did not complete")
     best = min(done, key=lambda t: t.value)
-    return _score_of(baseline), _score_of(best), dict(best.params), len(done)
+    return _score_of(baseline), _score_of(best), dict(best.params), n
 
 
 # -- the output profile -------------------------------------------------------------------------
