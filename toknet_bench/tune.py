@@ -412,25 +412,27 @@ def profile_toml(profile: Profile, header: str = "") -> str:
 
 
 def _closed_loop(suite: Suite, profile: Profile, solvers: list[str], out: Path, jobs: int,
-                 progress: bool | None) -> dict[str, dict]:
+                 progress: bool | None, resume: bool) -> dict[str, dict]:
     """The suite's runs of ``solvers`` with ``profile`` into ``out``: per solver, runs,
-    completed runs and failed QP steps."""
+    completed runs and failed QP steps (``resume``: runs already in ``out`` are kept)."""
+    from .results import ResultsStore
     from .runner import run_suite
     from .suite import SnapshotSpec
 
     run = replace(suite, profile=profile, snapshots=SnapshotSpec())
+    run_suite(run, out, solvers=solvers, jobs=jobs, report=False, progress=progress,
+              resume=resume)
+    store = ResultsStore(out)
     counts: dict[str, dict] = {s: {"runs": 0, "completed": 0, "failures": 0} for s in solvers}
-
-    def on_result(task, outcome) -> None:
-        record = outcome[0]
-        c = counts[task.config.solver]
+    for cfg in run.runs:
+        record = store.run_record(cfg.run_id) if cfg.solver in counts else None
+        if record is None:
+            continue
+        c = counts[cfg.solver]
         c["runs"] += 1
         c["completed"] += record.get("status") == "completed"
         f = record.get("failures")
         c["failures"] += int(f) if isinstance(f, int | float) and f == f else 0
-
-    run_suite(run, out, solvers=solvers, jobs=jobs, report=False, progress=progress,
-              on_result=on_result)
     return counts
 
 
@@ -526,6 +528,10 @@ def tune(
     from .solvers import validate_profile
 
     validate_profile(profile)
+    result = TuneResult(suite.name, profile, outcomes, len(instances),
+                        None if files is None else files["toml"])
+    if files is not None:  # the tuned profile is kept even if the validation is interrupted
+        _write(result, suite, files, trials, seed)
 
     # held-out work: the suite's closed-loop runs of the changed solvers
     with_runs = [s for s in tuned if any(r.solver == s for r in suite.runs)]
@@ -539,8 +545,9 @@ def tune(
         try:
             jobs = jobs or os.cpu_count() or 1
             before = _closed_loop(suite, suite.profile, with_runs, folders["default"], jobs,
-                                  progress)
-            after = _closed_loop(suite, profile, with_runs, folders["tuned"], jobs, progress)
+                                  progress, resume)
+            after = _closed_loop(suite, profile, with_runs, folders["tuned"], jobs, progress,
+                                 False)
         finally:
             if tmp is not None:
                 shutil.rmtree(tmp, ignore_errors=True)
@@ -551,8 +558,6 @@ def tune(
                                  "tuned_completed": a["completed"],
                                  "default_failures": b["failures"],
                                  "tuned_failures": a["failures"]}
-    result = TuneResult(suite.name, profile, outcomes, len(instances),
-                        None if files is None else files["toml"])
     result.wall_s = time.monotonic() - t0
     if files is not None:
         _write(result, suite, files, trials, seed)
