@@ -236,3 +236,19 @@ def test_twin_keeps_its_settings_when_only_the_twin_is_tuned():
     assert prof.section("proxqp-native") == {"eps_primal_inf": 1e-4}
     assert prof.section("osqp") == {}
     validate_profile(prof)
+
+
+def test_results_folder_gets_tuning_json_and_lends_its_default_runs(tiny, tmp_path):
+    res_dir = tmp_path / "results"
+    assert cli.main(["run", tiny, "--out", str(res_dir), "--solvers", "daqp", "--quiet"]) == 0
+    (record,) = (res_dir / "records" / "runs").glob("*.json")
+    out = tmp_path / "t.toml"
+    res = tune(tiny, ["daqp"], trials=4, out=out, seed=7, progress=False, results=res_dir)
+    doc = json.loads((res_dir / "tuning.json").read_text())
+    assert doc == json.loads((tmp_path / "t.tuning.json").read_text())
+    (row,) = res.solvers
+    if row.changed:  # the default side is the results folder's run, not run again
+        copied = tmp_path / "t.default" / "records" / "runs" / record.name
+        assert json.loads(copied.read_text())["wall_s"] == json.loads(record.read_text())["wall_s"]
+        status = json.loads(record.read_text())["status"]
+        assert row.closed_loop["default_completed"] == (status == "completed")

@@ -436,6 +436,27 @@ def _closed_loop(suite: Suite, profile: Profile, solvers: list[str], out: Path, 
     return counts
 
 
+def _reuse_runs(suite: Suite, solvers: list[str], results: Path, out: Path) -> int:
+    """Copy into ``out`` the records (and traces) of the suite's runs of ``solvers`` that the
+    results folder ``results`` already holds with the suite's profile (same run_id: same
+    configuration); returns how many."""
+    from .results import ResultsStore
+
+    src, dst = ResultsStore(results), ResultsStore(out)
+    n = 0
+    for cfg in suite.runs:
+        if cfg.solver not in solvers or not src.has_run(cfg.run_id):
+            continue
+        for folder_src, folder_dst, ext in ((src.trace_dir, dst.trace_dir, "parquet"),
+                                            (src.run_dir, dst.run_dir, "json")):
+            path = folder_src / f"{cfg.run_id}.{ext}"
+            if path.is_file():
+                folder_dst.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(path, folder_dst / path.name)
+        n += 1
+    return n
+
+
 # -- the entry point ----------------------------------------------------------------------------
 
 
@@ -465,7 +486,9 @@ def tune(
         seed: the TPE sampler's seed.
         progress: progress bar (None: on a terminal only; False: silent).
         jobs: closed-loop validation runs at a time (default: the CPU count).
-        results: a results folder of the suite: ``tuning.json`` is copied into it.
+        results: a results folder of the suite: its runs of the changed solvers with the
+            suite's profile are reused as the default side of the validation, and
+            ``tuning.json`` is copied into it.
 
     Raises:
         ToknetError: bad trials, solvers, output path or resume; a suite without snapshots.
@@ -544,8 +567,10 @@ def tune(
             folders = {k: files[k] for k in ("default", "tuned")}
         try:
             jobs = jobs or os.cpu_count() or 1
+            reused = 0 if results is None else _reuse_runs(suite, with_runs, Path(results),
+                                                           folders["default"])
             before = _closed_loop(suite, suite.profile, with_runs, folders["default"], jobs,
-                                  progress, resume)
+                                  progress, resume or reused > 0)
             after = _closed_loop(suite, profile, with_runs, folders["tuned"], jobs, progress,
                                  False)
         finally:
