@@ -252,3 +252,11 @@ def test_results_folder_gets_tuning_json_and_lends_its_default_runs(tiny, tmp_pa
         assert json.loads(copied.read_text())["wall_s"] == json.loads(record.read_text())["wall_s"]
         status = json.loads(record.read_text())["status"]
         assert row.closed_loop["default_completed"] == (status == "completed")
+
+
+def test_cli_default_trials_is_the_library_default():
+    from toknet_bench.tune import DEFAULT_TRIALS
+
+    assert cli.DEFAULT_TRIALS == DEFAULT_TRIALS
+    args = cli.build_parser().parse_args(["tune", "quick"])
+    assert args.trials == DEFAULT_TRIALS and args.seed == 0 and not args.resume

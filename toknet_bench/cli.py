@@ -15,7 +15,7 @@ from pathlib import Path
 from .errors import ToknetError
 
 DEFAULT_SUITE = "paper"
-DEFAULT_TRIALS = 40  # toknet_bench.tune.DEFAULT_TRIALS (not imported: keeps --help fast)
+DEFAULT_TRIALS = 30  # toknet_bench.tune.DEFAULT_TRIALS (not imported: keeps --help fast)
 
 
 def _out_dir(args: argparse.Namespace, suite_name: str) -> Path:

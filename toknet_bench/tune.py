@@ -52,7 +52,7 @@ if TYPE_CHECKING:  # the suite module loads the solvers: imported where used
     from .suite import Suite
 
 #: Default number of trials per study (trial 0, the current settings, included).
-DEFAULT_TRIALS = 40
+DEFAULT_TRIALS = 30
 #: Relative SGM improvement a tuned trial needs at equal success to count as a gain [-].
 TIME_MARGIN = 0.10
 
