@@ -45,8 +45,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import ToknetError
-from .metrics import shifted_geometric_mean
 from .profiles import Profile
+from .results import shifted_geometric_mean
 
 if TYPE_CHECKING:  # the suite module loads the solvers: imported where used
     from .suite import Suite
