@@ -125,6 +125,21 @@ COLUMNS: tuple[Column, ...] = (
            "path parameter at the end of the run"),
     Column("velocity_limit", "rad/s", "float", "runs",
            "largest joint velocity limit of the run (symmetric ±)"),
+    # the swept values of a run (docs/design.md §6, §7): one axis moves at a time
+    Column("sweep_axis", "", "str", "runs",
+           "the axis this run moves off the nominal point: noise_scale | frequency_scale | "
+           "epsilon | control_dt | feedback_gain | velocity_limit ('' : the nominal run)"),
+    Column("noise_scale", "-", "float", "runs",
+           "multiplier of the noise case's amplitudes and bias (1.0 when not swept)"),
+    Column("frequency_scale", "-", "float", "runs",
+           "multiplier of the noise frequencies; the -nt compensators keep the nominal ones "
+           "(1.0 when not swept)"),
+    Column("epsilon", "s", "float", "runs",
+           "epsilon of the networks and of the state-noise lag"),
+    Column("control_dt", "s", "float", "runs",
+           "control period"),
+    Column("feedback_gain", "1/s", "float", "runs",
+           "position feedback gain of the desired velocity (0: none)"),
     Column("settle_time_eps", "epsilon", "float", "snapshots",
            "networks: simulated time to settle, in units of epsilon"),
     Column("settle_time_s", "s", "float", "snapshots",
@@ -161,6 +176,24 @@ DOC_COLUMNS = (*RUN_COLUMNS, *(n for n in SNAPSHOT_COLUMNS if n not in RUN_COLUM
 #: Row order of runs.csv and snapshots.csv (diff-friendly).
 RUN_SORT = ("suite", "robot", "path", "noise", "channel", "seed", "solver", "run_id")
 SNAPSHOT_SORT = ("suite", "solver", "mode", "instance_id")
+
+
+#: Columns of breakdown.csv (docs/design.md §6): one row per (suite, robot, path, noise case,
+#: solver, swept axis) of the suites with sweeps.
+BREAKDOWN_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("suite", "", "suite name"),
+    ("robot", "", "robot name"),
+    ("path", "", "path name in the suite"),
+    ("noise", "", "noise case name in the suite"),
+    ("solver", "", "solver name"),
+    ("axis", "", "swept axis (a runs.csv column: noise_scale, frequency_scale, epsilon, "
+                 "control_dt, feedback_gain, velocity_limit)"),
+    ("breakdown_value", "axis",
+     "hardest swept value up to which the solver held at every value, from the easiest on "
+     "(largest; velocity_limit: smallest; frequency_scale: the mismatch factor max(f, 1/f)); "
+     "empty when it did not hold at the easiest"),
+    ("held_all", "", "true when the solver held at every swept value of the axis"),
+)
 
 
 def unit(name: str) -> str:

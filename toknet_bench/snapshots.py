@@ -52,7 +52,7 @@ def instance_sets(suite: Suite) -> dict[str, RunConfig]:
     run config for each, keyed by a readable set id."""
     out: dict[str, RunConfig] = {}
     seen: set[tuple] = set()
-    for cfg in suite.runs:
+    for cfg in (r for r in suite.runs if not r.sweep_axis):  # sweeps: the nominal sets only
         key = _set_key(cfg)
         if key in seen:
             continue

@@ -49,6 +49,8 @@ _TOP = {
     "snapshots",
     "failure_policy",
     "q0_jitter",
+    "sweep",
+    "breakdown",
 }
 _ROBOT = {"name", "q0", "velocity_limit", "paths"}
 _PATH = {"name", "kind", "size", "duration", "plane", "waypoints"}
@@ -65,8 +67,17 @@ _NOISE = {
     "t_max",
     "design_frequency_scale",
     "solvers",
+    "scale",
+    "frequency_scale",
 }
 _SNAP = {"rollout_instances", "random_instances", "solvers", "budget_eps"}
+#: The keys a top-level ``[sweep]`` table may sweep (each a list of values).
+SUITE_SWEEP_KEYS = ("epsilon", "control_dt", "feedback_gain", "velocity_limit")
+_SWEEP = {*SUITE_SWEEP_KEYS, "solvers", "noise"}
+_BREAKDOWN = {"pos_err_max_m", "vel_violation_max"}
+#: Every sweep axis, by its runs.csv column (docs/design.md §6): a noise case's ``scale`` is
+#: ``noise_scale``, its ``frequency_scale`` keeps its name; the ``[sweep]`` keys theirs.
+SWEEP_AXES = ("noise_scale", "frequency_scale", *SUITE_SWEEP_KEYS)
 
 #: A suite name is a file name: it names the default results folder ``reports/<name>``.
 SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")
@@ -130,8 +141,13 @@ class NoiseCase:
         noise: the harmonic noise (units of its channel).
         velocity_limit: symmetric joint limit [rad/s] of this case (None: the robot's).
         t_max: allocated time [s] of this case (None: the suite's).
-        design_frequency_scale: the -nt compensators' design frequencies ÷ the actual ones.
+        design_frequency_scale: the -nt compensators' design frequencies ÷ the nominal ones.
         solvers: only these of the suite's solvers run this case (None: all).
+        scale: this run's multiplier of the amplitudes and the bias (1: nominal).
+        frequency_scale: this run's multiplier of the noise frequencies; the -nt compensators
+            stay designed for the nominal ones (× design_frequency_scale).
+        scales, frequency_scales: the swept values of ``scale`` and ``frequency_scale`` (the
+            suite file's ``scale = [...]``, ``frequency_scale = [...]``; empty: not swept).
     """
 
     name: str
@@ -141,14 +157,33 @@ class NoiseCase:
     t_max: float | None = None
     design_frequency_scale: float = 1.0
     solvers: tuple[str, ...] | None = None
+    scale: float = 1.0
+    frequency_scale: float = 1.0
+    scales: tuple[float, ...] = ()
+    frequency_scales: tuple[float, ...] = ()
+
+    @property
+    def applied(self) -> HarmonicNoise:
+        """The noise this run applies: bias and amplitudes × ``scale``, frequencies ×
+        ``frequency_scale`` (phases and weights as given)."""
+        n, a, f = self.noise, self.scale, self.frequency_scale
+        if a == 1.0 and f == 1.0:
+            return n
+        return replace(
+            n,
+            bias=n.bias * a,
+            amplitudes=tuple(x * a for x in n.amplitudes),
+            frequencies=tuple(x * f for x in n.frequencies),
+        )
 
     @property
     def spec(self) -> NoiseSpec:
-        return NoiseSpec(self.noise, self.channel, self.name)
+        return NoiseSpec(self.applied, self.channel, self.name)
 
     @property
     def design_frequencies(self) -> tuple[float, ...] | None:
-        """The -nt compensators' design frequencies [Hz]: the actual ones × the scale."""
+        """The -nt compensators' design frequencies [Hz]: the nominal ones (whatever the
+        run's ``frequency_scale``) × ``design_frequency_scale``."""
         freqs = tuple(f * self.design_frequency_scale for f in self.noise.frequencies)
         return freqs or None
 
@@ -167,6 +202,9 @@ class NoiseCase:
             "t_max": self.t_max,
             "design_frequency_scale": self.design_frequency_scale,
             "solvers": self.solvers,
+            # only when swept away from nominal: the ids of unswept runs stay as they were
+            **({"noise_scale": self.scale} if self.scale != 1.0 else {}),
+            **({"frequency_scale": self.frequency_scale} if self.frequency_scale != 1.0 else {}),
         }
 
 
@@ -183,6 +221,9 @@ class RunConfig:
         profile: the solver settings profile.
         failure_policy: ``hold`` | ``stop`` (QP solvers' failed steps).
         q0_jitter: std [rad] of the seeded start perturbation.
+        velocity_sweep: the swept symmetric joint limit [rad/s] (None: not swept).
+        sweep_axis: the one axis of :data:`SWEEP_AXES` this run moves away from the nominal
+            point ("" : the nominal point; docs/design.md §7).
     """
 
     suite: str
@@ -195,11 +236,15 @@ class RunConfig:
     profile: Profile
     failure_policy: str = "hold"
     q0_jitter: float = 0.0
+    velocity_sweep: float | None = None
+    sweep_axis: str = ""
 
     @property
     def velocity_limit(self) -> float | None:
-        """The run's symmetric joint limit [rad/s]: the noise case's, else the robot spec's
-        (None: the robot's own per-joint limits)."""
+        """The run's symmetric joint limit [rad/s]: the swept one, else the noise case's, else
+        the robot spec's (None: the robot's own per-joint limits)."""
+        if self.velocity_sweep is not None:
+            return self.velocity_sweep
         nv = self.noise.velocity_limit
         return nv if nv is not None else self.robot.velocity_limit
 
@@ -236,7 +281,8 @@ class RunConfig:
 
     @property
     def keys(self) -> dict[str, Any]:
-        """The run keys of ``runs.csv`` (docs/design.md §7)."""
+        """The run's configuration columns of ``runs.csv``: its keys and its swept values
+        (docs/design.md §6, §7)."""
         return {
             "run_id": self.run_id,
             "suite": self.suite,
@@ -247,6 +293,12 @@ class RunConfig:
             "seed": self.seed,
             "solver": self.solver,
             "profile": self.profile.name,
+            "sweep_axis": self.sweep_axis,
+            "noise_scale": self.noise.scale,
+            "frequency_scale": self.noise.frequency_scale,
+            "epsilon": self.settings.epsilon,
+            "control_dt": self.settings.control_dt,
+            "feedback_gain": self.settings.feedback_gain,
         }
 
     def limits(self, robot: Robot) -> np.ndarray:
@@ -283,9 +335,41 @@ class SnapshotSpec:
 
 
 @dataclass(frozen=True)
+class SweepSpec:
+    """The top-level ``[sweep]``: values of :data:`SUITE_SWEEP_KEYS`, swept one at a time.
+
+    Attributes:
+        axes: (key, values) in file order (epsilon [s], control_dt [s], feedback_gain [1/s],
+            velocity_limit [rad/s]).
+        solvers: only these of the suite's solvers are swept (None: all).
+        noise: only these noise cases are swept (None: all).
+    """
+
+    axes: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    solvers: tuple[str, ...] | None = None
+    noise: tuple[str, ...] | None = None
+
+    def applies(self, noise: str, solver: str) -> bool:
+        """True when the runs of noise case ``noise`` and ``solver`` are swept."""
+        return (self.solvers is None or solver in self.solvers) and (
+            self.noise is None or noise in self.noise
+        )
+
+
+@dataclass(frozen=True)
+class BreakdownSpec:
+    """``[breakdown]``: a run *holds* when it is valid with both metrics at most these
+    (docs/design.md §6; inf: no threshold)."""
+
+    pos_err_max_m: float = math.inf
+    vel_violation_max: float = math.inf
+
+
+@dataclass(frozen=True)
 class Suite:
     """A parsed, validated suite: the whole configuration; ``runs`` is its expanded product
-    (robots × their paths × noise cases × seeds × solvers, in file order)."""
+    (robots × their paths × noise cases × seeds × solvers, in file order), each at the
+    nominal point and then at every swept value, one axis at a time (docs/design.md §7)."""
 
     name: str
     profile: Profile
@@ -298,6 +382,8 @@ class Suite:
     failure_policy: str = "hold"
     q0_jitter: float = 0.0
     snapshots: SnapshotSpec = field(default_factory=SnapshotSpec)
+    sweep: SweepSpec = field(default_factory=SweepSpec)
+    breakdown: BreakdownSpec = field(default_factory=BreakdownSpec)
     description: str = ""
     source: str = "<suite>"
     digest: str = ""
@@ -319,10 +405,39 @@ class Suite:
                         for solver in self.solvers:
                             if noise.solvers is not None and solver not in noise.solvers:
                                 continue
-                            yield RunConfig(
+                            nominal = RunConfig(
                                 self.name, robot, path, noise, seed, solver, settings,
                                 self.profile, self.failure_policy, self.q0_jitter,
                             )
+                            yield nominal
+                            yield from self._swept(nominal)
+
+    def _swept(self, nominal: RunConfig):
+        """The runs of ``nominal`` with one swept axis moved to each of its values (a value
+        equal to the nominal one is the nominal run itself, not repeated)."""
+        case, st = nominal.noise, nominal.settings
+        moves: list[tuple[str, float, dict]] = []
+        moves += [("noise_scale", v, {"noise": replace(case, scale=v)}) for v in case.scales]
+        moves += [
+            ("frequency_scale", v, {"noise": replace(case, frequency_scale=v)})
+            for v in case.frequency_scales
+        ]
+        if self.sweep.applies(case.name, nominal.solver):
+            for key, values in self.sweep.axes:
+                for v in values:
+                    if key == "velocity_limit":
+                        moves.append((key, v, {"velocity_sweep": v}))
+                    else:
+                        moves.append((key, v, {"settings": replace(st, **{key: v})}))
+        for axis, value, change in moves:
+            if _nominal_value(nominal, axis) == value:
+                continue
+            yield replace(nominal, sweep_axis=axis, **change)
+
+    @property
+    def swept(self) -> bool:
+        """True when the suite sweeps anything."""
+        return bool(self.sweep.axes) or any(n.scales or n.frequency_scales for n in self.noise)
 
     @property
     def epsilon(self) -> float:
@@ -332,9 +447,10 @@ class Suite:
     def describe(self) -> dict[str, Any]:
         """What the results folder's ``meta.json`` records of this suite (docs/design.md §7):
         digest, description, source, the profile as it ran, and the file order of robots,
-        paths, noise cases and solvers."""
+        paths, noise cases and solvers; for a suite with sweeps also ``sweep`` (the swept values)
+        and ``breakdown`` (the thresholds)."""
         p = self.profile
-        return {
+        out = {
             "digest": self.digest,
             "description": self.description,
             "source": self.source,
@@ -352,6 +468,37 @@ class Suite:
                 "solvers": list(self.solvers),
             },
         }
+        if self.swept:  # only then: meta.json of unswept suites stays as it was
+            out["sweep"] = {
+                "noise": {
+                    n.name: {
+                        "noise_scale": list(n.scales),
+                        "frequency_scale": list(n.frequency_scales),
+                    }
+                    for n in self.noise
+                    if n.scales or n.frequency_scales
+                },
+                "axes": {k: list(v) for k, v in self.sweep.axes},
+                "solvers": None if self.sweep.solvers is None else list(self.sweep.solvers),
+                "noise_cases": None if self.sweep.noise is None else list(self.sweep.noise),
+            }
+            out["breakdown"] = {
+                "pos_err_max_m": self.breakdown.pos_err_max_m,
+                "vel_violation_max": self.breakdown.vel_violation_max,
+            }
+        return out
+
+
+def _nominal_value(cfg: RunConfig, axis: str) -> float | None:
+    """The value of sweep axis ``axis`` at the nominal run ``cfg`` (None: the robot's own
+    per-joint velocity limits, no single value)."""
+    if axis == "noise_scale":
+        return cfg.noise.scale
+    if axis == "frequency_scale":
+        return cfg.noise.frequency_scale
+    if axis == "velocity_limit":
+        return cfg.velocity_limit
+    return getattr(cfg.settings, axis)
 
 
 # -- parsing -----------------------------------------------------------------------------------
@@ -565,6 +712,10 @@ def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
 
     scale = t.get("design_frequency_scale", 1.0)
     solvers = t.get("solvers")
+
+    def swept(key: str) -> tuple[float, ...]:
+        return _sweep_values(ctx, f"{where}.{key}", t[key]) if key in t else ()
+
     return NoiseCase(
         name,
         channel,
@@ -573,6 +724,56 @@ def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
         optional("t_max"),
         ctx.number(f"{where}.design_frequency_scale", scale, positive=True),
         None if solvers is None else ctx.strings(f"{where}.solvers", solvers, "solver names"),
+        scales=swept("scale"),
+        frequency_scales=swept("frequency_scale"),
+    )
+
+
+def _sweep_values(ctx: _Ctx, where: str, raw: Any, *, zero: bool = False) -> tuple[float, ...]:
+    """A sweep's values: a non-empty list of distinct finite numbers > 0 (>= 0 if ``zero``)."""
+    if not isinstance(raw, list) or not raw:
+        raise ctx.fail(where, f"must be a non-empty list of the swept values, got {raw!r}")
+    values = tuple(
+        ctx.number(f"{where}[{i}]", v, positive=not zero, nonneg=zero) for i, v in enumerate(raw)
+    )
+    dup = next((v for i, v in enumerate(values) if v in values[:i]), None)
+    if dup is not None:
+        raise ctx.fail(where, f"{dup:g} is listed twice")
+    return values
+
+
+def _parse_sweep(
+    ctx: _Ctx, raw: Any, solvers: tuple[str, ...], noises: tuple[NoiseCase, ...]
+) -> SweepSpec:
+    t = ctx.check_keys("sweep", raw, _SWEEP)
+    axes = tuple(
+        (k, _sweep_values(ctx, f"sweep.{k}", t[k], zero=k == "feedback_gain"))
+        for k in t
+        if k in SUITE_SWEEP_KEYS
+    )
+    if t and not axes:
+        raise ctx.fail("sweep", f"sweeps nothing (give one of: {', '.join(SUITE_SWEEP_KEYS)})")
+    only = ctx.strings("sweep.solvers", t["solvers"], "solver names") if "solvers" in t else None
+    other = [s for s in only or () if s not in solvers]
+    if other:
+        raise ctx.fail("sweep.solvers", f"{other[0]!r} is not one of the suite's solvers")
+    cases = ctx.strings("sweep.noise", t["noise"], "noise case names") if "noise" in t else None
+    names = [n.name for n in noises]
+    other = [n for n in cases or () if n not in names]
+    if other:
+        known = ", ".join(names)
+        raise ctx.fail("sweep.noise", f"unknown noise case {other[0]!r} (known: {known})")
+    return SweepSpec(axes, only, cases)
+
+
+def _parse_breakdown(ctx: _Ctx, raw: Any) -> BreakdownSpec:
+    t = ctx.check_keys("breakdown", raw, _BREAKDOWN)
+    return BreakdownSpec(
+        **{
+            k: ctx.number(f"breakdown.{k}", t[k], nonneg=True, allow_inf=True)
+            for k in _BREAKDOWN
+            if k in t
+        }
     )
 
 
@@ -646,17 +847,22 @@ def _parse_settings(ctx: _Ctx, t: dict) -> RolloutSettings:
         feedback_gain=ctx.number("feedback_gain", t.get("feedback_gain", 0.0), nonneg=True),
         orientation=orientation,
     )
+    _check_settings(ctx, settings, "")
+    return settings
+
+
+def _check_settings(ctx: _Ctx, settings: RolloutSettings, prefix: str) -> None:
+    """control_dt <= t_max and ε not too small for control_dt (keys named ``prefix + key``)."""
     if settings.control_dt > settings.t_max:
-        raise ctx.fail("control_dt", f"must not exceed t_max ({settings.t_max})")
+        raise ctx.fail(f"{prefix}control_dt", f"must not exceed t_max ({settings.t_max})")
     fine = math.ceil(settings.control_dt * 20 / settings.epsilon - 1e-9)  # h ≤ ε/20
     if fine > MAX_FINE_STEPS_PER_PERIOD:
         raise ctx.fail(
-            "epsilon",
+            f"{prefix}epsilon",
             f"{settings.epsilon:g} s with control_dt = {settings.control_dt:g} s needs {fine} "
             f"integration steps per control period (h <= epsilon/20); at most "
             f"{MAX_FINE_STEPS_PER_PERIOD} allowed",
         )
-    return settings
 
 
 def _parse_run_options(ctx: _Ctx, t: dict) -> tuple[str, float]:
@@ -680,11 +886,13 @@ def _check_steps(ctx: _Ctx, settings: RolloutSettings, noises: tuple[NoiseCase, 
                 f"{t_max:g} s is {steps} control periods of {dt:g} s; at most "
                 f"{MAX_CONTROL_STEPS} allowed",
             )
-        f = max(n.noise.max_frequency, *(n.design_frequencies or (0.0,)))
+        f_run = n.noise.max_frequency * max((1.0, *n.frequency_scales))
+        f = max(f_run, *(n.design_frequencies or (0.0,)))
         fine = math.ceil(dt * 40 * f - 1e-9)  # the networks' and the lag's h <= 1/(40 f_max)
         if fine > MAX_FINE_STEPS_PER_PERIOD:
             raise ctx.fail(
-                f"noise[{i}].frequencies",
+                f"noise[{i}].frequency_scale" if f_run > n.noise.max_frequency
+                else f"noise[{i}].frequencies",
                 f"{f:g} Hz needs {fine} integration steps per {dt:g} s control period "
                 f"(40 per noise period); at most {MAX_FINE_STEPS_PER_PERIOD} allowed "
                 f"(f <= {MAX_FINE_STEPS_PER_PERIOD / (40 * dt):g} Hz)",
@@ -712,7 +920,7 @@ def _check_runs(ctx: _Ctx, suite: Suite) -> None:
         raise ctx.fail("noise", "no runs: no noise case's solvers are among the suite's")
     seen: set[tuple] = set()
     for cfg in suite.runs:
-        key = (cfg.robot, cfg.path, cfg.noise)
+        key = (cfg.robot, cfg.path, cfg.noise.name, cfg.velocity_limit)
         if key in seen:
             continue
         seen.add(key)
@@ -720,7 +928,7 @@ def _check_runs(ctx: _Ctx, suite: Suite) -> None:
         weights = cfg.noise.noise.weights
         size = robot.nq + 1 if cfg.noise.channel == "state" else robot.nq
         if weights is not None and len(weights) != size:
-            i = suite.noise.index(cfg.noise)
+            i = [n.name for n in suite.noise].index(cfg.noise.name)
             raise ctx.fail(
                 f"noise[{i}].weights",
                 f"has {len(weights)} entries; the {cfg.noise.channel} channel of "
@@ -758,6 +966,13 @@ def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = No
     solvers = _parse_solvers(ctx, t.get("solvers", ["exact"]), noises)
     settings = _parse_settings(ctx, t)
     _check_steps(ctx, settings, noises)
+    sweep = _parse_sweep(ctx, t.get("sweep", {}), solvers, noises)
+    for key, values in sweep.axes:
+        if key in ("epsilon", "control_dt"):
+            for v in values:
+                swept = replace(settings, **{key: v})
+                _check_settings(ctx, swept, "sweep.")
+                _check_steps(ctx, swept, noises)
     policy, jitter = _parse_run_options(ctx, t)
     suite = Suite(
         name=_parse_name(ctx, t),
@@ -771,6 +986,8 @@ def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = No
         failure_policy=policy,
         q0_jitter=jitter,
         snapshots=_parse_snapshots(ctx, t.get("snapshots", {}), solvers),
+        sweep=sweep,
+        breakdown=_parse_breakdown(ctx, t.get("breakdown", {})),
         description=description,
         source=source,
         digest=hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[
