@@ -7,7 +7,10 @@ Layout of a results folder::
     records/snapshots/<suite>__<solver>.parquet   one per (suite, solver) snapshot task
     traces/<run_id>.parquet             one row per control step
     runs.csv, snapshots.csv             rebuilt from the records (sorted, diff cleanly)
-    columns.csv                         column dictionary with units
+    breakdown.csv                       breakdown points of the swept runs (suites with
+                                        sweeps only; docs/design.md §6)
+    columns.csv                         column dictionary with units (and breakdown.csv's
+                                        own columns when there is one)
     meta.json                           versions, CPU, date, git commit, per suite: digest,
                                         description, profile as it ran, display order
     index.html, pages/<run_id>.html     the report
@@ -31,6 +34,7 @@ import pandas as pd
 
 from .errors import ToknetError
 from .schema import (
+    BREAKDOWN_COLUMNS,
     BY_NAME,
     DOC_COLUMNS,
     RUN_COLUMNS,
@@ -171,7 +175,8 @@ class ResultsStore:
 
     # -- tables --------------------------------------------------------------------------------
     def rebuild_tables(self) -> tuple[pd.DataFrame, pd.DataFrame]:
-        """Rebuild runs.csv, snapshots.csv and columns.csv from the records (sorted by keys)."""
+        """Rebuild runs.csv, snapshots.csv and columns.csv from the records (sorted by keys),
+        and breakdown.csv when some runs are swept (removed when none is)."""
         runs = self.run_records()
         if len(runs):
             runs = runs.sort_values(list(RUN_SORT), kind="stable")
@@ -181,12 +186,27 @@ class ResultsStore:
         self.root.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(self.root / "runs.csv", runs.to_csv(index=False).encode())
         atomic_write_bytes(self.root / "snapshots.csv", snaps.to_csv(index=False).encode())
-        doc = pd.DataFrame(
-            [(n, BY_NAME[n].unit, BY_NAME[n].meaning) for n in DOC_COLUMNS],
-            columns=["column", "unit", "meaning"],
-        )
+        rows = [(n, BY_NAME[n].unit, BY_NAME[n].meaning) for n in DOC_COLUMNS]
+        if self._write_breakdown(runs):
+            rows += [
+                (n, u, f"breakdown.csv: {m}") for n, u, m in BREAKDOWN_COLUMNS if n not in BY_NAME
+            ]
+        doc = pd.DataFrame(rows, columns=["column", "unit", "meaning"])
         atomic_write_bytes(self.root / "columns.csv", doc.to_csv(index=False).encode())
         return runs, snaps
+
+    def _write_breakdown(self, runs: pd.DataFrame) -> bool:
+        """Write breakdown.csv from ``runs`` and meta.json's thresholds; True when written."""
+        from .breakdown import breakdown_table
+
+        thresholds = {n: e.get("breakdown") or {} for n, e in self.meta()["suites"].items()}
+        table = breakdown_table(runs, thresholds)
+        path = self.root / "breakdown.csv"
+        if not len(table):
+            path.unlink(missing_ok=True)
+            return False
+        atomic_write_bytes(path, table.to_csv(index=False).encode())
+        return True
 
     # -- meta ----------------------------------------------------------------------------------
     def write_meta(self, suites: dict[str, dict]) -> dict:

@@ -27,6 +27,7 @@ from .data import (
     SGM_SHIFT_S,
     SUMMARY_SPEC,
     Results,
+    breakdown_rows,
     fmt,
     fmt_int,
     is_network,
@@ -38,6 +39,7 @@ from .data import (
     solver_order,
     sort_key,
     summary_rows,
+    sweep_groups,
     velocity_limits,
 )
 
@@ -224,6 +226,16 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                     g, noises, solvers, colors, f"Noise robustness — {robot}, path {path}"
                 )
                 noise_figs.append(fid)
+        sweep_figs = []
+        for g in sweep_groups(res, suite) if len(runs) else []:
+            fid = "sweep-" + "-".join(_slug(x) for x in (suite, g["robot"], g["path"],
+                                                          g["noise"], g["axis"]))
+            figs[fid] = F.sweep_figure(
+                g["curves"], g["axis"], colors,
+                f"{g['axis']} sweep — {g['robot']}, path {g['path']}, noise {g['noise']}",
+                g["threshold"],
+            )
+            sweep_figs.append(fid)
         acc_fig, penalty = None, _penalty(res, suite, snaps)
         if len(snaps):
             fid = f"accuracy-{slug}"
@@ -240,6 +252,9 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 "slug": slug,
                 "summary": summary_rows(res, suite) if len(runs) else [],
                 "noise_figs": noise_figs,
+                "sweep_figs": sweep_figs,
+                "breakdown": breakdown_rows(res, suite) if sweep_figs else [],
+                "thresholds": res.meta["suites"].get(suite, {}).get("breakdown") or {},
                 "acc_fig": acc_fig,
                 "sgm": sgm_rows(res, suite, penalty) if len(snaps) else [],
                 "penalty": penalty,
@@ -391,7 +406,9 @@ def build_report(root: Path | str) -> Path:
         for col, how, better in SUMMARY_SPEC
     ]
     files = [
-        f for f in ("runs.csv", "snapshots.csv", "columns.csv", "meta.json") if (root / f).is_file()
+        f
+        for f in ("runs.csv", "snapshots.csv", "breakdown.csv", "columns.csv", "meta.json")
+        if (root / f).is_file()
     ]
     index = env.get_template("index.html").render(
         title="toknet-bench report",

@@ -62,6 +62,8 @@ class Results:
     suites: dict[str, SuiteInfo] = field(default_factory=dict)
     store: ResultsStore | None = None
     _records: dict[str, dict | None] = field(default_factory=dict)
+    #: breakdown.csv (empty when the folder has no swept runs)
+    breakdown: pd.DataFrame = field(default_factory=pd.DataFrame)
 
     def suite(self, name: str) -> SuiteInfo:
         return self.suites.get(name) or SuiteInfo()
@@ -114,7 +116,9 @@ def load_results(root: Path) -> Results:
         )
     meta = store.meta()
     suites = {name: SuiteInfo.from_meta(e) for name, e in meta["suites"].items()}
-    return Results(store.root, runs, snaps, meta, suites, store)
+    bd = _strings(_read_csv(store.root / "breakdown.csv"), ("suite", "robot", "path", "noise",
+                                                            "solver", "axis"))
+    return Results(store.root, runs, snaps, meta, suites, store, breakdown=bd)
 
 
 def ordered(res: Results, suite: str, kind: str, names) -> list[str]:
@@ -252,6 +256,60 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
         flags = mark_best([r["cells"][col]["value"] for r in rows], better)
         for r, f in zip(rows, flags, strict=True):
             r["cells"][col]["best"] = f and len(rows) > 1
+    return rows
+
+
+# -- sweeps: error against the swept value, breakdown points -----------------------------------
+
+
+def sweep_groups(res: Results, suite: str) -> list[dict]:
+    """Per (robot, path, noise case, swept axis) of ``suite``: the axis, the threshold
+    ``pos_err_max_m`` [m] and per solver (suite order) its curve (rows with ``value`` and
+    ``held``) and breakdown value (NaN: none), as breakdown.py defines them."""
+    from ..breakdown import breakdown_point, curves, holds
+
+    runs = res.runs[res.runs["suite"] == suite] if len(res.runs) else res.runs
+    if "sweep_axis" not in runs.columns:
+        return []
+    thresholds = res.meta["suites"].get(suite, {}).get("breakdown") or {}
+    limit = thresholds.get("pos_err_max_m")
+    limit = math.inf if limit in (None, "inf") else float(limit)
+    groups: dict[tuple, dict] = {}
+    for (_, robot, path, noise, solver), axis, c in curves(runs):
+        c = c.assign(held=holds(c, thresholds))
+        point, _ = breakdown_point(axis, c, c["held"].to_numpy())
+        g = groups.setdefault(
+            (robot, path, noise, axis),
+            {"robot": robot, "path": path, "noise": noise, "axis": axis, "threshold": limit,
+             "curves": {}},
+        )
+        g["curves"][solver] = (c, point)
+    out = []
+    robots = ordered(res, suite, "robots", [k[0] for k in groups])
+    paths = ordered(res, suite, "paths", [k[1] for k in groups])
+    noises = noise_order(res, suite, [k[2] for k in groups])
+    for key in sorted(groups, key=lambda k: (robots.index(k[0]), paths.index(k[1]),
+                                             noises.index(k[2]), k[3])):
+        g = groups[key]
+        g["curves"] = [(s, *g["curves"][s]) for s in solver_order(res, suite, g["curves"])]
+        out.append(g)
+    return out
+
+
+def breakdown_rows(res: Results, suite: str) -> list[dict]:
+    """breakdown.csv's rows of ``suite`` in the suite's order (robots, paths, noise, axis,
+    solvers)."""
+    bd = res.breakdown
+    if not len(bd) or "suite" not in bd.columns:
+        return []
+    bd = bd[bd["suite"] == suite]
+    rows = [r._asdict() for r in bd.itertuples(index=False)]
+    solvers = solver_order(res, suite, bd["solver"])
+    noises = noise_order(res, suite, bd["noise"])
+    rows.sort(key=lambda r: (r["robot"], r["path"], noises.index(r["noise"]), r["axis"],
+                             solvers.index(r["solver"])))
+    for r in rows:
+        r["held_all"] = str(r["held_all"]).strip().lower() in ("true", "1", "1.0")
     return rows
 
 

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pandas as pd
 
+from ..breakdown import reported
 from .downsample import minmax_indices
 
 PALETTE = (
@@ -499,3 +500,93 @@ def finite(v) -> float | None:
     except (TypeError, ValueError):
         return None
     return x if math.isfinite(x) else None
+
+
+#: Axis titles of the sweep figures (the runs.csv column of each swept axis).
+SWEEP_TITLES = {
+    "noise_scale": "noise scale (× amplitudes and bias)",
+    "frequency_scale": "frequency scale (× noise frequencies; compensators at nominal)",
+    "epsilon": "ε [s]",
+    "control_dt": "control period [s]",
+    "feedback_gain": "feedback gain [1/s]",
+    "velocity_limit": "joint velocity limit [rad/s]",
+}
+
+
+def sweep_figure(
+    curves: list[tuple[str, pd.DataFrame, float]],
+    axis: str,
+    colors: dict[str, str],
+    title: str,
+    threshold: float,
+) -> dict:
+    """Max position error against the swept value (log-log), one line per solver.
+
+    ``curves``: (solver, rows with ``value``, ``pos_err_max_m`` and a boolean ``held``,
+    breakdown value or NaN) per solver. Each point is the median over the runs at that value
+    (seeds); ● held, × did not hold; ★ marks the breakdown point; the dashed line is the
+    ``pos_err_max_m`` threshold when finite."""
+    data = []
+    x_all: list[float] = []
+    for solver, c, point in curves:
+        g = c.groupby("value", sort=True)
+        xs = [float(v) for v in g.groups]
+        err = [finite(np.median(pd.to_numeric(h["pos_err_max_m"], errors="coerce"))) for _, h in g]
+        held = [bool(h["held"].all()) for _, h in g]
+        x_all += xs
+        style = {"color": colors[solver]}
+        data.append(
+            {
+                "type": "scatter",
+                "mode": "lines+markers",
+                "name": solver,
+                "legendgroup": solver,
+                "x": xs,
+                "y": [None if e is None else max(e, LOG_FLOOR) for e in err],
+                "line": style,
+                "marker": {
+                    **style,
+                    "size": 8,
+                    "symbol": ["circle" if h else "x" for h in held],
+                },
+                "hovertemplate": f"{solver}<br>%{{x:.3g}}: %{{y:.3g}} m<extra></extra>",
+            }
+        )
+        if math.isfinite(point):
+            # the breakdown point: on the curve at that value (frequency_scale: the value
+            # farthest from 1 that it stands for)
+            cands = {x: reported(axis, x) for x in xs}
+            near = [x for x, r in cands.items() if abs(r - point) <= 1e-9 * point]
+            ys = [data[-1]["y"][xs.index(x)] for x in near]
+            data.append(
+                {
+                    "type": "scatter",
+                    "mode": "markers",
+                    "name": f"{solver} breakdown",
+                    "legendgroup": solver,
+                    "showlegend": False,
+                    "x": near,
+                    "y": ys,
+                    "marker": {**style, "size": 16, "symbol": "star-open", "line": {"width": 2}},
+                    "hovertemplate": f"{solver} breakdown point %{{x:.3g}}<extra></extra>",
+                }
+            )
+    if math.isfinite(threshold) and x_all:
+        data.append(
+            {
+                "type": "scatter",
+                "mode": "lines",
+                "name": f"threshold {threshold:g} m",
+                "x": [min(x_all), max(x_all)],
+                "y": [threshold, threshold],
+                "line": {"color": "#444", "dash": "dash", "width": 1},
+            }
+        )
+    log_x = bool(x_all) and min(x_all) > 0
+    lay = layout(
+        title,
+        height=420,
+        xaxis=_axis(SWEEP_TITLES.get(axis, axis) + (" (log)" if log_x else ""), log=log_x),
+        yaxis=_axis("max position error [m] (log)", log=True),
+    )
+    return figure(data, lay)
