@@ -101,6 +101,17 @@ BAD_SUITE = {
     "polyline without waypoints": ("[[paths]]\nname = 'p'\nkind = 'polyline'\nduration = 1.0\n",
                                    "missing key 'waypoints'"),
     "snapshots as a list": ("snapshots = []\n", "snapshots: must be a table"),
+    # sweeps (issue 14)
+    "empty scale": ("[[noise]]\nname = 'n'\nscale = []\n", "noise[0].scale: must be a non-empty"),
+    "non-positive scale": ("[[noise]]\nname = 'n'\nscale = [1.0, 0.0]\n",
+                           "noise[0].scale[1]: must be > 0"),
+    "duplicate scale": ("[[noise]]\nname = 'n'\nscale = [0.1, 1, 0.1]\n",
+                        "noise[0].scale: 0.1 is listed twice"),
+    "duplicate frequency_scale": ("[[noise]]\nname = 'n'\nfrequency_scale = [1.1, 1.1]\n",
+                                  "frequency_scale: 1.1 is listed twice"),
+    "sweep over an unknown key": ("[sweep]\nrho = [0.1, 1.0]\n", "sweep: unknown key 'rho'"),
+    "duplicate sweep values": ("[sweep]\nepsilon = [1e-4, 1e-4]\n",
+                               "sweep.epsilon: 0.0001 is listed twice"),
 }
 PATHS = "[[paths]]\nname = 'c'\nkind = 'circle'\nsize = 0.05\nduration = 1.0\n"
 

@@ -19,6 +19,10 @@ from .schema import unit
 
 BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
 PROPOSED = "rnn-nt"
+#: Each noise-tolerant network and its plain twin (the same network without compensators).
+NT_TWINS = {"rnn-nt": "rnn", "pdnn-minnorm-nt": "pdnn-minnorm", "pdnn-feedback-nt": "pdnn-feedback"}
+#: The ε-scaling claim holds when the fitted log-log slope of the error against ε is in here.
+EPS_SLOPE_RANGE = (0.5, 1.5)
 
 
 def _fmt(x: float, unit: str = "") -> str:
@@ -64,10 +68,13 @@ def corner_jump_ratio(store: ResultsStore, run_id: str, corners: np.ndarray) -> 
 def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     """One row per claim: claim, paper's figure, measured figure(s), verdict."""
     store = ResultsStore.open_existing(root)
-    runs = pd.read_csv(store.root / "runs.csv")
-    runs = runs[runs.suite == suite]
-    if runs.empty:
+    every = pd.read_csv(store.root / "runs.csv")
+    every = every[every.suite == suite]
+    if every.empty:
         raise ToknetError(f"{root}: no runs of suite {suite!r} in runs.csv")
+    # the paper's lines read the nominal runs; swept runs feed the sweep lines
+    swept = every["sweep_axis"].fillna("").astype(str) != "" if "sweep_axis" in every else None
+    runs = every if swept is None else every[~swept]
     rows = []
 
     def run(solver, path, noise):
@@ -157,7 +164,87 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                     "verdict": _verdict(all(oks)),
                 }
             )
+    if swept is not None and swept.any():
+        meta = store.meta()["suites"].get(suite, {})
+        rows += sweep_claims(every, meta.get("breakdown") or {})
     return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
+
+
+def _curve_errors(curve: pd.DataFrame) -> dict[float, float]:
+    """Swept value → median max position error [m] over the runs at it (completed runs;
+    NaN when none completed)."""
+    out = {}
+    for v, h in curve.groupby("value", sort=True):
+        done = h[h["status"] == "completed"]
+        e = pd.to_numeric(done["pos_err_max_m"], errors="coerce").dropna()
+        out[float(v)] = float(np.median(e)) if len(e) else math.nan
+    return out
+
+
+def eps_slope(errors: dict[float, float]) -> float:
+    """Least-squares slope of log(error) against log(ε) (NaN with fewer than 2 points)."""
+    pts = [(math.log(x), math.log(e)) for x, e in errors.items() if e > 0 and math.isfinite(e)]
+    if len(pts) < 2:
+        return math.nan
+    x, y = np.array(pts).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def sweep_claims(runs: pd.DataFrame, thresholds: dict) -> list[dict]:
+    """The sweep lines of the claims table (docs/design.md §4): per path and noise case, the
+    -nt networks' advantage over their plain twins (error ratio twin / nt) along the noise
+    scale and the frequency mismatch, with both breakdown points; and per solver swept in ε,
+    the slope of its error against ε (the error bound ε/‖ṙ_d‖ of docs/design.md §8 is linear
+    in ε)."""
+    from .breakdown import breakdown_point, curves, holds
+
+    found: dict[tuple, tuple[dict[float, float], float]] = {}
+    for (_, _robot, path, noise, solver), axis, c in curves(runs):
+        point, _ = breakdown_point(axis, c, holds(c, thresholds))
+        found[(path, noise, axis, solver)] = (_curve_errors(c), point)
+    rows = []
+    what = {
+        "noise_scale": ("noise amplitude", "×"),
+        "frequency_scale": ("frequency mismatch", "f×"),
+    }
+    for (path, noise, axis, nt), (err_nt, bd_nt) in found.items():
+        twin = NT_TWINS.get(nt)
+        if axis not in what or (path, noise, axis, twin) not in found:
+            continue
+        err_tw, bd_tw = found[(path, noise, axis, twin)]
+        parts, oks = [], []
+        for v in sorted(set(err_nt) & set(err_tw)):
+            a, b = err_nt[v], err_tw[v]
+            ratio = b / a if a > 0 and math.isfinite(a) and math.isfinite(b) else math.nan
+            parts.append(f"{what[axis][1]}{v:g}: {_fmt(ratio)}")
+            if math.isfinite(ratio):
+                oks.append(ratio > 1.0)
+        values = sorted(err_nt)
+        rows.append(
+            {
+                "claim": f"{path}/{noise}: {nt} more accurate than {twin} over the "
+                f"{what[axis][0]} sweep {values[0]:g}–{values[-1]:g}",
+                "paper": "the -nt compensators suppress the harmonic noise",
+                "measured": f"error {twin}/{nt}: " + ", ".join(parts)
+                + f"; breakdown {nt} {_fmt(bd_nt)}, {twin} {_fmt(bd_tw)}",
+                "verdict": _verdict(all(oks) if oks else None),
+            }
+        )
+    for (path, noise, axis, solver), (err, _) in found.items():
+        if axis != "epsilon":
+            continue
+        slope = eps_slope(err)
+        lo, hi = EPS_SLOPE_RANGE
+        pts = ", ".join(f"{v:g}: {_fmt(e, 'm')}" for v, e in err.items())
+        rows.append(
+            {
+                "claim": f"{path}/{noise}: {solver}'s position error scales with ε",
+                "paper": "error ∝ ε (e = e(0) − ε(λ − λ(0)))",
+                "measured": f"log-log slope {slope:.2f} (ε {pts})",
+                "verdict": _verdict(None if math.isnan(slope) else bool(lo <= slope <= hi)),
+            }
+        )
+    return rows
 
 
 def claims_markdown(root: str | Path, suite: str = "paper") -> str:
