@@ -279,7 +279,7 @@ def test_tiny_sweep_report_section(tiny):
     assert 'id="breakdown-tiny-sweep"' in html
     blob = html.split('<script type="application/json" id="figures">', 1)[1]
     figs = json.loads(blob.split("</script>", 1)[0].replace("<\\/", "</"))
-    ids = [f"sweep-tiny-sweep-paper-arm-circle-base-{a}" for a in ("epsilon", "noise_scale")]
+    ids = [f"sweep-tiny-sweep-paper-arm-circle-base-{a}" for a in ("epsilon", "noise-scale")]
     for fid in ids:
         assert f'id="{fid}"' in html
     fig = figs[ids[1]]

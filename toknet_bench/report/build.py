@@ -233,7 +233,7 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
             figs[fid] = F.sweep_figure(
                 g["curves"], g["axis"], colors,
                 f"{g['axis']} sweep — {g['robot']}, path {g['path']}, noise {g['noise']}",
-                g["threshold"],
+                g["thresholds"],
             )
             sweep_figs.append(fid)
         acc_fig, penalty = None, _penalty(res, suite, snaps)

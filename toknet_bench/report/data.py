@@ -263,24 +263,27 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
 
 
 def sweep_groups(res: Results, suite: str) -> list[dict]:
-    """Per (robot, path, noise case, swept axis) of ``suite``: the axis, the threshold
-    ``pos_err_max_m`` [m] and per solver (suite order) its curve (rows with ``value`` and
-    ``held``) and breakdown value (NaN: none), as breakdown.py defines them."""
+    """Per (robot, path, noise case, swept axis) of ``suite``: the axis, the thresholds
+    (``pos_err_max_m`` [m], ``vel_violation_max`` [rad/s]; inf: none) and per solver (suite
+    order) its curve (rows with ``value`` and ``held``) and breakdown value (NaN: none), as
+    breakdown.py defines them."""
     from ..breakdown import breakdown_point, curves, holds
 
     runs = res.runs[res.runs["suite"] == suite] if len(res.runs) else res.runs
     if "sweep_axis" not in runs.columns:
         return []
     thresholds = res.meta["suites"].get(suite, {}).get("breakdown") or {}
-    limit = thresholds.get("pos_err_max_m")
-    limit = math.inf if limit in (None, "inf") else float(limit)
+    limits = {
+        k: math.inf if thresholds.get(k) in (None, "inf") else float(thresholds[k])
+        for k in ("pos_err_max_m", "vel_violation_max")
+    }
     groups: dict[tuple, dict] = {}
     for (_, robot, path, noise, solver), axis, c in curves(runs):
         c = c.assign(held=holds(c, thresholds))
         point, _ = breakdown_point(axis, c, c["held"].to_numpy())
         g = groups.setdefault(
             (robot, path, noise, axis),
-            {"robot": robot, "path": path, "noise": noise, "axis": axis, "threshold": limit,
+            {"robot": robot, "path": path, "noise": noise, "axis": axis, "thresholds": limits,
              "curves": {}},
         )
         g["curves"][solver] = (c, point)

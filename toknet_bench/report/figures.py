@@ -518,75 +518,90 @@ def sweep_figure(
     axis: str,
     colors: dict[str, str],
     title: str,
-    threshold: float,
+    thresholds: dict[str, float],
 ) -> dict:
-    """Max position error against the swept value (log-log), one line per solver.
+    """Max position error (left) and max velocity violation (right) against the swept value,
+    log-log, one line per solver.
 
-    ``curves``: (solver, rows with ``value``, ``pos_err_max_m`` and a boolean ``held``,
+    ``curves``: (solver, rows with ``value``, the two metrics and a boolean ``held``,
     breakdown value or NaN) per solver. Each point is the median over the runs at that value
-    (seeds); ● held, × did not hold; ★ marks the breakdown point; the dashed line is the
-    ``pos_err_max_m`` threshold when finite."""
+    (seeds); ● held, × did not hold; ☆ marks the breakdown point; the dashed lines are the
+    thresholds ``pos_err_max_m`` [m] and ``vel_violation_max`` [rad/s] when finite."""
+    panels = (("pos_err_max_m", "x", "y"), ("vel_violation_max", "x2", "y2"))
     data = []
     x_all: list[float] = []
     for solver, c, point in curves:
         g = c.groupby("value", sort=True)
         xs = [float(v) for v in g.groups]
-        err = [finite(np.median(pd.to_numeric(h["pos_err_max_m"], errors="coerce"))) for _, h in g]
         held = [bool(h["held"].all()) for _, h in g]
         x_all += xs
         style = {"color": colors[solver]}
-        data.append(
-            {
-                "type": "scatter",
-                "mode": "lines+markers",
-                "name": solver,
-                "legendgroup": solver,
-                "x": xs,
-                "y": [None if e is None else max(e, LOG_FLOOR) for e in err],
-                "line": style,
-                "marker": {
-                    **style,
-                    "size": 8,
-                    "symbol": ["circle" if h else "x" for h in held],
-                },
-                "hovertemplate": f"{solver}<br>%{{x:.3g}}: %{{y:.3g}} m<extra></extra>",
-            }
-        )
-        if math.isfinite(point):
-            # the breakdown point: on the curve at that value (frequency_scale: the value
-            # farthest from 1 that it stands for)
-            cands = {x: reported(axis, x) for x in xs}
-            near = [x for x, r in cands.items() if abs(r - point) <= 1e-9 * point]
-            ys = [data[-1]["y"][xs.index(x)] for x in near]
+        symbols = ["circle" if h else "x" for h in held]
+        marks = [x for x in xs if math.isfinite(point)
+                 and abs(reported(axis, x) - point) <= 1e-9 * point]
+        for col, xa, ya in panels:
+            med = [finite(np.median(pd.to_numeric(h[col], errors="coerce"))) for _, h in g]
+            ys = [None if e is None else max(e, LOG_FLOOR) for e in med]
+            unit_ = "m" if col.endswith("_m") else "rad/s"
             data.append(
                 {
                     "type": "scatter",
-                    "mode": "markers",
-                    "name": f"{solver} breakdown",
+                    "mode": "lines+markers",
+                    "name": solver,
                     "legendgroup": solver,
-                    "showlegend": False,
-                    "x": near,
+                    "showlegend": xa == "x",
+                    "x": xs,
                     "y": ys,
-                    "marker": {**style, "size": 16, "symbol": "star-open", "line": {"width": 2}},
-                    "hovertemplate": f"{solver} breakdown point %{{x:.3g}}<extra></extra>",
+                    "xaxis": xa,
+                    "yaxis": ya,
+                    "line": style,
+                    "marker": {**style, "size": 8, "symbol": symbols},
+                    "hovertemplate": f"{solver}<br>%{{x:.3g}}: %{{y:.3g}} {unit_}<extra></extra>",
                 }
             )
-    if math.isfinite(threshold) and x_all:
-        data.append(
-            {
-                "type": "scatter",
-                "mode": "lines",
-                "name": f"threshold {threshold:g} m",
-                "x": [min(x_all), max(x_all)],
-                "y": [threshold, threshold],
-                "line": {"color": "#444", "dash": "dash", "width": 1},
-            }
-        )
+            if marks:  # the breakdown point (frequency_scale: f and 1/f both stand for it)
+                data.append(
+                    {
+                        "type": "scatter",
+                        "mode": "markers",
+                        "name": f"{solver} breakdown",
+                        "legendgroup": solver,
+                        "showlegend": False,
+                        "x": marks,
+                        "y": [ys[xs.index(x)] for x in marks],
+                        "xaxis": xa,
+                        "yaxis": ya,
+                        "marker": {**style, "size": 16, "symbol": "star-open",
+                                   "line": {"width": 2}},
+                        "hovertemplate": f"{solver} breakdown point %{{x:.3g}}<extra></extra>",
+                    }
+                )
+    for col, xa, ya in panels:
+        limit = thresholds.get(col, math.inf)
+        if math.isfinite(limit) and x_all:
+            data.append(
+                {
+                    "type": "scatter",
+                    "mode": "lines",
+                    "name": "thresholds",
+                    "legendgroup": "thresholds",
+                    "showlegend": xa == "x",
+                    "x": [min(x_all), max(x_all)],
+                    "y": [max(limit, LOG_FLOOR)] * 2,
+                    "xaxis": xa,
+                    "yaxis": ya,
+                    "line": {"color": "#444", "dash": "dash", "width": 1},
+                }
+            )
     log_x = bool(x_all) and min(x_all) > 0
+    x_title = SWEEP_TITLES.get(axis, axis) + (" (log)" if log_x else "")
     lay = layout(
         title,
-        height=420,
-        xaxis=_axis(SWEEP_TITLES.get(axis, axis) + (" (log)" if log_x else ""), log=log_x),
+        height=480,
+        xaxis=_axis(x_title, log=log_x, domain=[0, 0.46]),
         yaxis=_axis("max position error [m] (log)", log=True),
+        xaxis2=_axis(x_title, log=log_x, domain=[0.56, 1]),
+        yaxis2=_axis("max velocity violation [rad/s] (log)", log=True, anchor="x2"),
+        margin={"l": 70, "r": 20, "t": 50, "b": 60},
     )
     return figure(data, lay)
