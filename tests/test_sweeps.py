@@ -284,18 +284,23 @@ def test_tiny_sweep_report_section(tiny):
         assert f'id="{fid}"' in html
     fig = figs[ids[1]]
     assert fig["layout"]["xaxis"]["type"] == "log" and fig["layout"]["yaxis"]["type"] == "log"
-    lines = [t for t in fig["data"] if t.get("mode") == "lines+markers"]
-    assert [t["name"] for t in lines] == ["exact", "rnn", "rnn-nt"]
-    assert lines[0]["x"] == [0.5, 1.0, 4.0]
-    stars = [t for t in fig["data"] if t["name"].endswith("breakdown")]
-    assert [t["x"] for t in stars] == [[4.0]] * 3  # every solver held up to the largest scale
+    for xa, col in (("x", "pos_err_max_m"), ("x2", "vel_violation_max")):
+        panel = [t for t in fig["data"] if t.get("xaxis") == xa]
+        lines = [t for t in panel if t.get("mode") == "lines+markers"]
+        assert [t["name"] for t in lines] == ["exact", "rnn", "rnn-nt"]
+        assert lines[0]["x"] == [0.5, 1.0, 4.0]
+        runs = pd.read_csv(tiny / "runs.csv")
+        exact = runs[runs.solver == "exact"].sort_values("noise_scale")[col].to_numpy()
+        assert lines[0]["y"] == pytest.approx(list(exact))
+        stars = [t for t in panel if t["name"].endswith("breakdown")]
+        assert [t["x"] for t in stars] == [[4.0]] * 3  # all held up to the largest scale
 
 
 def test_tiny_sweep_claims(tiny):
     table = claims_table(tiny, "tiny-sweep")
     lines = list(table.claim)
-    assert any("rnn-nt more accurate than rnn over the noise amplitude sweep 0.5–4" in c
-               for c in lines)
+    assert any("rnn-nt keeps the joint velocities closer to their limits than rnn over the noise "
+               "amplitude sweep 0.5–4" in c for c in lines)
     eps = table[table.claim.str.contains("scales with ε")]
     assert len(eps) == 1 and "log-log slope" in eps.measured.iloc[0]
     runs = pd.read_csv(tiny / "runs.csv")

@@ -170,13 +170,13 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
 
 
-def _curve_errors(curve: pd.DataFrame) -> dict[float, float]:
-    """Swept value → median max position error [m] over the runs at it (completed runs;
-    NaN when none completed)."""
+def _curve_values(curve: pd.DataFrame, col: str) -> dict[float, float]:
+    """Swept value → median of ``col`` over the runs at it (completed runs; NaN when none
+    completed)."""
     out = {}
     for v, h in curve.groupby("value", sort=True):
         done = h[h["status"] == "completed"]
-        e = pd.to_numeric(done["pos_err_max_m"], errors="coerce").dropna()
+        e = pd.to_numeric(done[col], errors="coerce").dropna()
         out[float(v)] = float(np.median(e)) if len(e) else math.nan
     return out
 
@@ -192,26 +192,29 @@ def eps_slope(errors: dict[float, float]) -> float:
 
 def sweep_claims(runs: pd.DataFrame, thresholds: dict) -> list[dict]:
     """The sweep lines of the claims table (docs/design.md §4): per path and noise case, the
-    -nt networks' advantage over their plain twins (error ratio twin / nt) along the noise
-    scale and the frequency mismatch, with both breakdown points; and per solver swept in ε,
-    the slope of its error against ε (the error bound ε/‖ṙ_d‖ of docs/design.md §8 is linear
-    in ε)."""
+    -nt networks' advantage over their plain twins along the noise scale and the frequency
+    mismatch — the ratio twin / nt of ``vel_violation_max``, where state noise shows (it
+    reaches the joints through the lag, docs/design.md §3) — with both breakdown points; and
+    per solver swept in ε, the log-log slope of its ``pos_err_max_m`` against ε (the error
+    bound ε/‖ṙ_d‖ of docs/design.md §8 is linear in ε)."""
     from .breakdown import breakdown_point, curves, holds
 
-    found: dict[tuple, tuple[dict[float, float], float]] = {}
+    found: dict[tuple, tuple[pd.DataFrame, float]] = {}
     for (_, _robot, path, noise, solver), axis, c in curves(runs):
         point, _ = breakdown_point(axis, c, holds(c, thresholds))
-        found[(path, noise, axis, solver)] = (_curve_errors(c), point)
+        found[(path, noise, axis, solver)] = (c, point)
     rows = []
     what = {
         "noise_scale": ("noise amplitude", "×"),
         "frequency_scale": ("frequency mismatch", "f×"),
     }
-    for (path, noise, axis, nt), (err_nt, bd_nt) in found.items():
+    for (path, noise, axis, nt), (c_nt, bd_nt) in found.items():
         twin = NT_TWINS.get(nt)
         if axis not in what or (path, noise, axis, twin) not in found:
             continue
-        err_tw, bd_tw = found[(path, noise, axis, twin)]
+        c_tw, bd_tw = found[(path, noise, axis, twin)]
+        err_nt = _curve_values(c_nt, "vel_violation_max")
+        err_tw = _curve_values(c_tw, "vel_violation_max")
         parts, oks = [], []
         for v in sorted(set(err_nt) & set(err_tw)):
             a, b = err_nt[v], err_tw[v]
@@ -222,24 +225,25 @@ def sweep_claims(runs: pd.DataFrame, thresholds: dict) -> list[dict]:
         values = sorted(err_nt)
         rows.append(
             {
-                "claim": f"{path}/{noise}: {nt} more accurate than {twin} over the "
-                f"{what[axis][0]} sweep {values[0]:g}–{values[-1]:g}",
+                "claim": f"{path}/{noise}: {nt} keeps the joint velocities closer to their "
+                f"limits than {twin} over the {what[axis][0]} sweep {values[0]:g}–{values[-1]:g}",
                 "paper": "the -nt compensators suppress the harmonic noise",
-                "measured": f"error {twin}/{nt}: " + ", ".join(parts)
+                "measured": f"velocity violation {twin}/{nt}: " + ", ".join(parts)
                 + f"; breakdown {nt} {_fmt(bd_nt)}, {twin} {_fmt(bd_tw)}",
                 "verdict": _verdict(all(oks) if oks else None),
             }
         )
-    for (path, noise, axis, solver), (err, _) in found.items():
+    for (path, noise, axis, solver), (c, _) in found.items():
         if axis != "epsilon":
             continue
+        err = _curve_values(c, "pos_err_max_m")
         slope = eps_slope(err)
         lo, hi = EPS_SLOPE_RANGE
         pts = ", ".join(f"{v:g}: {_fmt(e, 'm')}" for v, e in err.items())
         rows.append(
             {
                 "claim": f"{path}/{noise}: {solver}'s position error scales with ε",
-                "paper": "error ∝ ε (e = e(0) − ε(λ − λ(0)))",
+                "paper": "ε: the networks' time scale; e = e(0) − ε(λ − λ(0)) (design §8)",
                 "measured": f"log-log slope {slope:.2f} (ε {pts})",
                 "verdict": _verdict(None if math.isnan(slope) else bool(lo <= slope <= hi)),
             }
