@@ -243,7 +243,7 @@ def sweep_claims(runs: pd.DataFrame, thresholds: dict) -> list[dict]:
         rows.append(
             {
                 "claim": f"{path}/{noise}: {solver}'s position error scales with ε",
-                "paper": "ε: the networks' time scale; e = e(0) − ε(λ − λ(0)) (design §8)",
+                "paper": "ε: the networks' time scale; e = e(0) − ε(λ − λ(0)) (docs/design.md §8)",
                 "measured": f"log-log slope {slope:.2f} (ε {pts})",
                 "verdict": _verdict(None if math.isnan(slope) else bool(lo <= slope <= hi)),
             }
