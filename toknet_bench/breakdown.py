@@ -64,10 +64,13 @@ def holds(runs: pd.DataFrame, thresholds: Mapping | None = None) -> np.ndarray:
     return valid & err_ok & (vel <= _threshold(t, "vel_violation_max"))
 
 
-def _axis_of(runs: pd.DataFrame) -> pd.Series:
+def sweep_axes(runs: pd.DataFrame) -> pd.Series:
+    """Each run's ``sweep_axis`` as text ("" for the nominal run, and for every run of a table
+    without the column)."""
     if "sweep_axis" not in runs.columns:
-        return pd.Series([""] * len(runs), index=runs.index)
-    return runs["sweep_axis"].fillna("").astype(str)
+        return pd.Series([""] * len(runs), index=runs.index, dtype=object)
+    col = runs["sweep_axis"].astype(object)
+    return col.where(col.notna(), "").astype(str)
 
 
 def curves(runs: pd.DataFrame) -> Iterator[tuple[tuple, str, pd.DataFrame]]:
@@ -75,7 +78,7 @@ def curves(runs: pd.DataFrame) -> Iterator[tuple[tuple, str, pd.DataFrame]]:
     rows sorted by value; groups in order of appearance."""
     if not len(runs):
         return
-    axis_col = _axis_of(runs)
+    axis_col = sweep_axes(runs)
     runs = runs.assign(_axis=axis_col)
     for keys, g in runs.groupby(list(GROUP), sort=False):
         for axis in sorted(set(g["_axis"]) - {""}):

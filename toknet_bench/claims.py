@@ -73,8 +73,10 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     if every.empty:
         raise ToknetError(f"{root}: no runs of suite {suite!r} in runs.csv")
     # the paper's lines read the nominal runs; swept runs feed the sweep lines
-    swept = every["sweep_axis"].fillna("").astype(str) != "" if "sweep_axis" in every else None
-    runs = every if swept is None else every[~swept]
+    from .breakdown import sweep_axes
+
+    swept = sweep_axes(every) != ""
+    runs = every[~swept]
     rows = []
 
     def run(solver, path, noise):
@@ -164,7 +166,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                     "verdict": _verdict(all(oks)),
                 }
             )
-    if swept is not None and swept.any():
+    if swept.any():
         meta = store.meta()["suites"].get(suite, {})
         rows += sweep_claims(every, meta.get("breakdown") or {})
     return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
