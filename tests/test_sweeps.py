@@ -299,7 +299,7 @@ def test_tiny_sweep_report_section(tiny):
 def test_tiny_sweep_claims(tiny):
     table = claims_table(tiny, "tiny-sweep")
     lines = list(table.claim)
-    assert any("rnn-nt keeps the joint velocities closer to their limits than rnn over the noise "
+    assert any("rnn-nt's joint velocities overshoot their limits less than rnn's over the noise "
                "amplitude sweep 0.5–4" in c for c in lines)
     eps = table[table.claim.str.contains("scales with ε")]
     assert len(eps) == 1 and "log-log slope" in eps.measured.iloc[0]

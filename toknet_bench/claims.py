@@ -227,8 +227,8 @@ def sweep_claims(runs: pd.DataFrame, thresholds: dict) -> list[dict]:
         values = sorted(err_nt)
         rows.append(
             {
-                "claim": f"{path}/{noise}: {nt} keeps the joint velocities closer to their "
-                f"limits than {twin} over the {what[axis][0]} sweep {values[0]:g}–{values[-1]:g}",
+                "claim": f"{path}/{noise}: {nt}'s joint velocities overshoot their limits less "
+                f"than {twin}'s over the {what[axis][0]} sweep {values[0]:g}–{values[-1]:g}",
                 "paper": "the -nt compensators suppress the harmonic noise",
                 "measured": f"velocity violation {twin}/{nt}: " + ", ".join(parts)
                 + f"; breakdown {nt} {_fmt(bd_nt)}, {twin} {_fmt(bd_tw)}",
