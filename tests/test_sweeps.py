@@ -308,3 +308,13 @@ def test_tiny_sweep_claims(tiny):
     want = np.log(net.pos_err_max_m.to_numpy())
     slope = (want[-1] - want[0]) / (np.log(3e-4) - np.log(1e-4))
     assert f"{slope:.2f}" in eps.measured.iloc[0]
+
+
+def test_sweeps_do_not_multiply_snapshot_sets():
+    from toknet_bench.snapshots import instance_sets
+
+    data = {**BASE, "sweep": {"velocity_limit": [0.5], "epsilon": [3e-4]},
+            "snapshots": {"rollout_instances": 1}}
+    s = parse_suite(data)
+    assert len(s.runs) == 2 * 3 and len(instance_sets(s)) == 1
+    assert instance_sets(s).popitem()[1].sweep_axis == ""

@@ -18,6 +18,7 @@ import jinja2
 import numpy as np
 import pandas as pd
 
+from ..breakdown import sweep_axes
 from ..results import atomic_write_bytes
 from ..schema import BY_NAME, RUN_COLUMNS, unit
 from . import figures as F
@@ -215,7 +216,8 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
         noise_figs = []
         if len(runs):
             solvers = solver_order(res, suite, runs["solver"])
-            groups = dict(iter(runs.groupby(["robot", "path"])))
+            nominal = runs[sweep_axes(runs) == ""]  # swept runs have their own section
+            groups = dict(iter(nominal.groupby(["robot", "path"])))
             robots = ordered(res, suite, "robots", [k[0] for k in groups])
             paths = ordered(res, suite, "paths", [k[1] for k in groups])
             for robot, path in ((r, p) for r in robots for p in paths if (r, p) in groups):
