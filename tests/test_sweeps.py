@@ -294,6 +294,11 @@ def test_tiny_sweep_report_section(tiny):
         assert lines[0]["y"] == pytest.approx(list(exact))
         stars = [t for t in panel if t["name"].endswith("breakdown")]
         assert [t["x"] for t in stars] == [[4.0]] * 3  # all held up to the largest scale
+    # the noise-case figure shows the nominal runs only
+    runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False)
+    nominal = runs[(runs.solver == "exact") & (runs.sweep_axis == "")].pos_err_max_m
+    noise = figs["noise-tiny-sweep-paper-arm-circle"]["data"]
+    assert noise[0]["name"] == "exact" and noise[0]["y"] == pytest.approx([nominal.iloc[0]])
 
 
 def test_tiny_sweep_claims(tiny):

@@ -32,6 +32,14 @@ from typing import Any
 
 import pandas as pd
 
+from .breakdown import (  # noqa: F401  (the report reads breakdown points through results)
+    breakdown_point,
+    breakdown_table,
+    curves,
+    holds,
+    reported,
+    sweep_axes,
+)
 from .errors import ToknetError
 from .schema import (
     BREAKDOWN_COLUMNS,
@@ -197,8 +205,6 @@ class ResultsStore:
 
     def _write_breakdown(self, runs: pd.DataFrame) -> bool:
         """Write breakdown.csv from ``runs`` and meta.json's thresholds; True when written."""
-        from .breakdown import breakdown_table
-
         thresholds = {n: e.get("breakdown") or {} for n, e in self.meta()["suites"].items()}
         table = breakdown_table(runs, thresholds)
         path = self.root / "breakdown.csv"

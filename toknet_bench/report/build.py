@@ -18,8 +18,7 @@ import jinja2
 import numpy as np
 import pandas as pd
 
-from ..breakdown import sweep_axes
-from ..results import atomic_write_bytes
+from ..results import atomic_write_bytes, sweep_axes
 from ..schema import BY_NAME, RUN_COLUMNS, unit
 from . import figures as F
 from .data import (

@@ -267,7 +267,7 @@ def sweep_groups(res: Results, suite: str) -> list[dict]:
     (``pos_err_max_m`` [m], ``vel_violation_max`` [rad/s]; inf: none) and per solver (suite
     order) its curve (rows with ``value`` and ``held``) and breakdown value (NaN: none), as
     breakdown.py defines them."""
-    from ..breakdown import breakdown_point, curves, holds
+    from ..results import breakdown_point, curves, holds
 
     runs = res.runs[res.runs["suite"] == suite] if len(res.runs) else res.runs
     if "sweep_axis" not in runs.columns:

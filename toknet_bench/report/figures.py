@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..breakdown import reported
+from ..results import reported
 from .downsample import minmax_indices
 
 PALETTE = (
