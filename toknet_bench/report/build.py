@@ -18,7 +18,13 @@ import jinja2
 import numpy as np
 import pandas as pd
 
-from ..results import BOUND_FROM_S, atomic_write_bytes, error_identity, lambda_error_bound
+from ..results import (
+    BOUND_FROM_S,
+    atomic_write_bytes,
+    error_identity,
+    lambda_error_bound,
+    sweep_axes,
+)
 from ..schema import BY_NAME, RUN_COLUMNS, unit
 from . import figures as F
 from .data import (
@@ -28,6 +34,7 @@ from .data import (
     SGM_SHIFT_S,
     SUMMARY_SPEC,
     Results,
+    breakdown_rows,
     cause_text,
     fmt,
     fmt_int,
@@ -42,6 +49,7 @@ from .data import (
     solver_order,
     sort_key,
     summary_rows,
+    sweep_groups,
     velocity_limits,
 )
 
@@ -274,7 +282,8 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
         noise_figs = []
         if len(runs):
             solvers = solver_order(res, suite, runs["solver"])
-            groups = dict(iter(runs.groupby(["robot", "path"])))
+            nominal = runs[sweep_axes(runs) == ""]  # swept runs have their own section
+            groups = dict(iter(nominal.groupby(["robot", "path"])))
             robots = ordered(res, suite, "robots", [k[0] for k in groups])
             paths = ordered(res, suite, "paths", [k[1] for k in groups])
             for robot, path in ((r, p) for r in robots for p in paths if (r, p) in groups):
@@ -285,6 +294,16 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                     g, noises, solvers, colors, f"Noise robustness — {robot}, path {path}"
                 )
                 noise_figs.append(fid)
+        sweep_figs = []
+        for g in sweep_groups(res, suite) if len(runs) else []:
+            fid = "sweep-" + "-".join(_slug(x) for x in (suite, g["robot"], g["path"],
+                                                          g["noise"], g["axis"]))
+            figs[fid] = F.sweep_figure(
+                g["curves"], g["axis"], colors,
+                f"{g['axis']} sweep — {g['robot']}, path {g['path']}, noise {g['noise']}",
+                g["thresholds"],
+            )
+            sweep_figs.append(fid)
         acc_fig, penalty = None, _penalty(res, suite, snaps)
         if len(snaps):
             fid = f"accuracy-{slug}"
@@ -301,6 +320,9 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 "slug": slug,
                 "summary": summary_rows(res, suite) if len(runs) else [],
                 "noise_figs": noise_figs,
+                "sweep_figs": sweep_figs,
+                "breakdown": breakdown_rows(res, suite) if sweep_figs else [],
+                "thresholds": res.meta["suites"].get(suite, {}).get("breakdown") or {},
                 "acc_fig": acc_fig,
                 "sgm": sgm_rows(res, suite, penalty) if len(snaps) else [],
                 "penalty": penalty,
@@ -461,7 +483,9 @@ def build_report(root: Path | str) -> Path:
         for col, how, better in SUMMARY_SPEC
     ]
     files = [
-        f for f in ("runs.csv", "snapshots.csv", "columns.csv", "meta.json") if (root / f).is_file()
+        f
+        for f in ("runs.csv", "snapshots.csv", "breakdown.csv", "columns.csv", "meta.json")
+        if (root / f).is_file()
     ]
     index = env.get_template("index.html").render(
         title="toknet-bench report",

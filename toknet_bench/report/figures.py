@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pandas as pd
 
+from ..results import reported
 from .downsample import minmax_indices
 
 PALETTE = (
@@ -527,3 +528,108 @@ def finite(v) -> float | None:
     except (TypeError, ValueError):
         return None
     return x if math.isfinite(x) else None
+
+
+#: Axis titles of the sweep figures (the runs.csv column of each swept axis).
+SWEEP_TITLES = {
+    "noise_scale": "noise scale (× amplitudes and bias)",
+    "frequency_scale": "frequency scale (× noise frequencies; compensators at nominal)",
+    "epsilon": "ε [s]",
+    "control_dt": "control period [s]",
+    "feedback_gain": "feedback gain [1/s]",
+    "velocity_limit": "joint velocity limit [rad/s]",
+}
+
+
+def sweep_figure(
+    curves: list[tuple[str, pd.DataFrame, float]],
+    axis: str,
+    colors: dict[str, str],
+    title: str,
+    thresholds: dict[str, float],
+) -> dict:
+    """Max position error (left) and max velocity violation (right) against the swept value,
+    log-log, one line per solver.
+
+    ``curves``: (solver, rows with ``value``, the two metrics and a boolean ``held``,
+    breakdown value or NaN) per solver. Each point is the median over the runs at that value
+    (seeds); ● held, × did not hold; ☆ marks the breakdown point; the dashed lines are the
+    thresholds ``pos_err_max_m`` [m] and ``vel_violation_max`` [rad/s] when finite."""
+    panels = (("pos_err_max_m", "x", "y"), ("vel_violation_max", "x2", "y2"))
+    data = []
+    x_all: list[float] = []
+    for solver, c, point in curves:
+        g = c.groupby("value", sort=True)
+        xs = [float(v) for v in g.groups]
+        held = [bool(h["held"].all()) for _, h in g]
+        x_all += xs
+        style = {"color": colors[solver]}
+        symbols = ["circle" if h else "x" for h in held]
+        marks = [x for x in xs if math.isfinite(point)
+                 and abs(reported(axis, x) - point) <= 1e-9 * point]
+        for col, xa, ya in panels:
+            med = [finite(np.median(pd.to_numeric(h[col], errors="coerce"))) for _, h in g]
+            ys = [None if e is None else max(e, LOG_FLOOR) for e in med]
+            unit_ = "m" if col.endswith("_m") else "rad/s"
+            data.append(
+                {
+                    "type": "scatter",
+                    "mode": "lines+markers",
+                    "name": solver,
+                    "legendgroup": solver,
+                    "showlegend": xa == "x",
+                    "x": xs,
+                    "y": ys,
+                    "xaxis": xa,
+                    "yaxis": ya,
+                    "line": style,
+                    "marker": {**style, "size": 8, "symbol": symbols},
+                    "hovertemplate": f"{solver}<br>%{{x:.3g}}: %{{y:.3g}} {unit_}<extra></extra>",
+                }
+            )
+            if marks:  # the breakdown point (frequency_scale: f and 1/f both stand for it)
+                data.append(
+                    {
+                        "type": "scatter",
+                        "mode": "markers",
+                        "name": f"{solver} breakdown",
+                        "legendgroup": solver,
+                        "showlegend": False,
+                        "x": marks,
+                        "y": [ys[xs.index(x)] for x in marks],
+                        "xaxis": xa,
+                        "yaxis": ya,
+                        "marker": {**style, "size": 16, "symbol": "star-open",
+                                   "line": {"width": 2}},
+                        "hovertemplate": f"{solver} breakdown point %{{x:.3g}}<extra></extra>",
+                    }
+                )
+    for col, xa, ya in panels:
+        limit = thresholds.get(col, math.inf)
+        if math.isfinite(limit) and x_all:
+            data.append(
+                {
+                    "type": "scatter",
+                    "mode": "lines",
+                    "name": "thresholds",
+                    "legendgroup": "thresholds",
+                    "showlegend": xa == "x",
+                    "x": [min(x_all), max(x_all)],
+                    "y": [max(limit, LOG_FLOOR)] * 2,
+                    "xaxis": xa,
+                    "yaxis": ya,
+                    "line": {"color": "#444", "dash": "dash", "width": 1},
+                }
+            )
+    log_x = bool(x_all) and min(x_all) > 0
+    x_title = SWEEP_TITLES.get(axis, axis) + (" (log)" if log_x else "")
+    lay = layout(
+        title,
+        height=480,
+        xaxis=_axis(x_title, log=log_x, domain=[0, 0.46]),
+        yaxis=_axis("max position error [m] (log)", log=True),
+        xaxis2=_axis(x_title, log=log_x, domain=[0.56, 1]),
+        yaxis2=_axis("max velocity violation [rad/s] (log)", log=True, anchor="x2"),
+        margin={"l": 70, "r": 20, "t": 50, "b": 60},
+    )
+    return figure(data, lay)
