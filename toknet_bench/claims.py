@@ -108,7 +108,27 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     from .breakdown import sweep_axes
 
     swept = sweep_axes(every) != ""
-    runs = every[~swept].copy()
+    runs = _judged(store, every[~swept].copy())
+
+    def run(solver, path, noise):
+        return _pick(runs, solver, path, noise)
+
+    rows = [
+        *_time_and_error_claims(store, run),
+        *_velocity_claims(run),
+        *_level_claims(run),
+        *_corner_claims(store, run),
+        *_slower_claims(run),
+    ]
+    if swept.any():
+        meta = store.meta()["suites"].get(suite, {})
+        rows += sweep_claims(every, meta.get("breakdown") or {})
+    return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
+
+
+def _judged(store: ResultsStore, runs: pd.DataFrame) -> pd.DataFrame:
+    """``runs`` with ``valid``, ``invalid_reason`` ('' when valid) and ``faster`` (faster than
+    the exact optimum by more than the run's control period) filled in."""
     runs["valid"] = valid_mask(runs)
     if "invalid_reason" not in runs.columns:
         runs["invalid_reason"] = ""
@@ -120,40 +140,45 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
         return float(rec.get("control_dt", 1e-3))
 
     runs["faster"] = faster_than_exact(runs, runs["run_id"].map(period).astype(float))
+    return runs
+
+
+def _time_and_error_claims(store: ResultsStore, run) -> list[dict]:
     rows = []
-
-    def run(solver, path, noise):
-        return _pick(runs, solver, path, noise)
-
     for path, t_paper, e_paper in (("circle", 8.8, 5e-4), ("square", 10.5, 1e-3)):
         r = run(PROPOSED, path, "base")
-        ex = run("exact", path, "none")
-        ex_base = run("exact", path, "base")
-        if r is not None:
-            done = r.status == "completed"
-            exact_text = "".join(
-                f"; exact optimum ({noise}): {_col(e, 'task_time_s')}"
-                for noise, e in (("no noise", ex), ("base noise", ex_base)) if e is not None
-            )
-            flag = "; faster than the exact optimum: leaves the constraints" if r.faster else ""
-            rows.append(
-                {
-                    "claim": f"{path}: done in {t_paper} s of 12 s (base noise, ±0.3 rad/s)",
-                    "paper": f"{t_paper} s",
-                    "measured": f"{PROPOSED}: {r.status}, {_col(r, 'task_time_s')}"
-                    + exact_text + flag,
-                    "verdict": _verdict(done and r.task_time_s <= 12.0, r),
-                }
-            )
-            rows.append(
-                {
-                    "claim": f"{path}: position error within {e_paper:g} m",
-                    "paper": f"≤ {e_paper:g} m",
-                    "measured": f"{PROPOSED}: max {_col(r, 'pos_err_max_m')}"
-                    + _error_bound(store, r),
-                    "verdict": _verdict(bool(r.pos_err_max_m <= e_paper), r),
-                }
-            )
+        if r is None:
+            continue
+        ex, ex_base = run("exact", path, "none"), run("exact", path, "base")
+        done = r.status == "completed"
+        exact_text = "".join(
+            f"; exact optimum ({noise}): {_col(e, 'task_time_s')}"
+            for noise, e in (("no noise", ex), ("base noise", ex_base)) if e is not None
+        )
+        flag = "; faster than the exact optimum: leaves the constraints" if r.faster else ""
+        rows.append(
+            {
+                "claim": f"{path}: done in {t_paper} s of 12 s (base noise, ±0.3 rad/s)",
+                "paper": f"{t_paper} s",
+                "measured": f"{PROPOSED}: {r.status}, {_col(r, 'task_time_s')}"
+                + exact_text + flag,
+                "verdict": _verdict(done and r.task_time_s <= 12.0, r),
+            }
+        )
+        rows.append(
+            {
+                "claim": f"{path}: position error within {e_paper:g} m",
+                "paper": f"≤ {e_paper:g} m",
+                "measured": f"{PROPOSED}: max {_col(r, 'pos_err_max_m')}"
+                + _error_bound(store, r),
+                "verdict": _verdict(bool(r.pos_err_max_m <= e_paper), r),
+            }
+        )
+    return rows
+
+
+def _velocity_claims(run) -> list[dict]:
+    rows = []
     for path in ("circle", "square"):
         r = run(PROPOSED, path, "base")
         if r is not None:
@@ -165,6 +190,11 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                     "verdict": _verdict(bool(r.vel_violation_max <= 1e-9), r),
                 }
             )
+    return rows
+
+
+def _level_claims(run) -> list[dict]:
+    rows = []
     for level in ("level1", "level2", "level3"):
         parts, oks, used = [], [], []
         for path in ("circle", "square"):
@@ -182,17 +212,26 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                     "verdict": _verdict(all(oks), *used),
                 }
             )
+    return rows
+
+
+def _corner_claims(store: ResultsStore, run) -> list[dict]:
     ex = run("exact", "square", "none")
-    if ex is not None and (store.trace_dir / f"{ex.run_id}.parquet").is_file():
-        ratio = corner_jump_ratio(store, ex.run_id, np.array([3.0, 6.0, 9.0]))
-        rows.append(
-            {
-                "claim": "k jumps at the square's corners",
-                "paper": "jumps (Fig.)",
-                "measured": f"exact: largest step of k near a corner = {_fmt(ratio)}× elsewhere",
-                "verdict": _verdict(bool(ratio > 10), ex),
-            }
-        )
+    if ex is None or not (store.trace_dir / f"{ex.run_id}.parquet").is_file():
+        return []
+    ratio = corner_jump_ratio(store, ex.run_id, np.array([3.0, 6.0, 9.0]))
+    return [
+        {
+            "claim": "k jumps at the square's corners",
+            "paper": "jumps (Fig.)",
+            "measured": f"exact: largest step of k near a corner = {_fmt(ratio)}× elsewhere",
+            "verdict": _verdict(bool(ratio > 10), ex),
+        }
+    ]
+
+
+def _slower_claims(run) -> list[dict]:
+    rows = []
     for noise in ("none", "base"):
         prop = run(PROPOSED, "circle", noise)
         if prop is None:
@@ -215,10 +254,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                     "verdict": _verdict(all(oks), *used),
                 }
             )
-    if swept.any():
-        meta = store.meta()["suites"].get(suite, {})
-        rows += sweep_claims(every, meta.get("breakdown") or {})
-    return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
+    return rows
 
 
 def _curve_values(curve: pd.DataFrame, col: str) -> dict[float, float]:
