@@ -495,7 +495,6 @@ def tune(
     """
     import optuna
 
-    from .runner import _Progress
     from .snapshots import make_instances
     from .suite import Suite, load_suite
 
@@ -519,25 +518,8 @@ def tune(
     storage = None if files is None else f"sqlite:///{files['db'].resolve()}"
     instances = make_instances(suite)
 
-    bar = _Progress(sum(trials if search_space(s) else 1 for s in names), progress)
-    outcomes: list[SolverTuning] = []
-    tuned: dict[str, dict] = {}
-    try:
-        for solver in names:
-            default, best, params, n = _run_study(suite, solver, instances, trials, storage,
-                                                  seed, resume, bar)
-            if not search_space(solver):
-                note = "keeps defaults: no search space (nothing to tune)"
-                outcomes.append(SolverTuning(solver, False, note, {}, n, default, default))
-            elif params and gains(default, best):
-                tuned[solver] = params
-                outcomes.append(SolverTuning(solver, True, "tuned", params, n, default, best))
-            else:
-                note = (f"keeps defaults: no gain in {n} trials (best: {best.successes}/"
-                        f"{best.instances} solved, SGM {best.sgm_s:.3g} s)")
-                outcomes.append(SolverTuning(solver, False, note, {}, n, default, default))
-    finally:
-        bar.close()
+    outcomes = _studies(suite, names, instances, trials, storage, seed, resume, progress)
+    tuned = {o.solver: o.settings for o in outcomes if o.changed}
 
     name = suite.profile.name + "-tuned" if files is None else files["toml"].stem
     from .solvers import solver_names
@@ -556,39 +538,71 @@ def tune(
     if files is not None:  # the tuned profile is kept even if the validation is interrupted
         _write(result, suite, files, trials, seed)
 
-    # held-out work: the suite's closed-loop runs of the changed solvers
-    with_runs = [s for s in tuned if any(r.solver == s for r in suite.runs)]
-    if with_runs:
-        tmp = None
-        if files is None:
-            tmp = tempfile.mkdtemp(prefix="toknet-tune-")
-            folders = {"default": Path(tmp) / "default", "tuned": Path(tmp) / "tuned"}
-        else:
-            folders = {k: files[k] for k in ("default", "tuned")}
-        try:
-            jobs = jobs or os.cpu_count() or 1
-            reused = 0 if results is None else _reuse_runs(suite, with_runs, Path(results),
-                                                           folders["default"])
-            before = _closed_loop(suite, suite.profile, with_runs, folders["default"], jobs,
-                                  progress, resume or reused > 0)
-            after = _closed_loop(suite, profile, with_runs, folders["tuned"], jobs, progress,
-                                 False)
-        finally:
-            if tmp is not None:
-                shutil.rmtree(tmp, ignore_errors=True)
-        for o in outcomes:
-            if o.solver in before:
-                b, a = before[o.solver], after[o.solver]
-                o.closed_loop = {"runs": b["runs"], "default_completed": b["completed"],
-                                 "tuned_completed": a["completed"],
-                                 "default_failures": b["failures"],
-                                 "tuned_failures": a["failures"]}
+    _validate(suite, profile, [o.solver for o in outcomes if o.changed], outcomes, files,
+              jobs, results, progress, resume)
     result.wall_s = time.monotonic() - t0
     if files is not None:
         _write(result, suite, files, trials, seed)
         if results is not None:
             shutil.copyfile(files["json"], Path(results) / "tuning.json")
     return result
+
+
+def _studies(suite: Suite, names: list[str], instances, trials: int, storage: str | None,
+             seed: int, resume: bool, progress: bool | None) -> list[SolverTuning]:
+    """One study per solver; each solver's outcome (tuned, or why it keeps its defaults)."""
+    from .runner import _Progress
+
+    bar = _Progress(sum(trials if search_space(s) else 1 for s in names), progress)
+    outcomes: list[SolverTuning] = []
+    try:
+        for solver in names:
+            default, best, params, n = _run_study(suite, solver, instances, trials, storage,
+                                                  seed, resume, bar)
+            if not search_space(solver):
+                note = "keeps defaults: no search space (nothing to tune)"
+                outcomes.append(SolverTuning(solver, False, note, {}, n, default, default))
+            elif params and gains(default, best):
+                outcomes.append(SolverTuning(solver, True, "tuned", params, n, default, best))
+            else:
+                note = (f"keeps defaults: no gain in {n} trials (best: {best.successes}/"
+                        f"{best.instances} solved, SGM {best.sgm_s:.3g} s)")
+                outcomes.append(SolverTuning(solver, False, note, {}, n, default, default))
+    finally:
+        bar.close()
+    return outcomes
+
+
+def _validate(suite: Suite, profile: Profile, changed: list[str], outcomes: list[SolverTuning],
+              files: dict[str, Path] | None, jobs: int | None, results: str | Path | None,
+              progress: bool | None, resume: bool) -> None:
+    """Held-out work: the suite's closed-loop runs of the changed solvers, with the default
+    and the tuned profile; fills each outcome's ``closed_loop``."""
+    with_runs = [s for s in changed if any(r.solver == s for r in suite.runs)]
+    if not with_runs:
+        return
+    tmp = None
+    if files is None:
+        tmp = tempfile.mkdtemp(prefix="toknet-tune-")
+        folders = {"default": Path(tmp) / "default", "tuned": Path(tmp) / "tuned"}
+    else:
+        folders = {k: files[k] for k in ("default", "tuned")}
+    try:
+        jobs = jobs or os.cpu_count() or 1
+        reused = 0 if results is None else _reuse_runs(suite, with_runs, Path(results),
+                                                       folders["default"])
+        before = _closed_loop(suite, suite.profile, with_runs, folders["default"], jobs,
+                              progress, resume or reused > 0)
+        after = _closed_loop(suite, profile, with_runs, folders["tuned"], jobs, progress, False)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    for o in outcomes:
+        if o.solver in before:
+            b, a = before[o.solver], after[o.solver]
+            o.closed_loop = {"runs": b["runs"], "default_completed": b["completed"],
+                             "tuned_completed": a["completed"],
+                             "default_failures": b["failures"], "tuned_failures": a["failures"]}
 
 
 def _write(result: TuneResult, suite: Suite, files: dict[str, Path], trials: int,
