@@ -62,6 +62,10 @@ class Controller(ABC):
     """A solver driving the closed loop; state may persist across control periods."""
 
     name: str = "controller"
+    #: Whether the controller copes with an infeasible (5) by itself (the networks: their
+    #: projection keeps θ̇ in the box and the equality is met only as well as it can be). The
+    #: loop gives the others a relaxed box on such a step (docs/design.md §5, hard stops).
+    tolerates_infeasible: bool = False
 
     @abstractmethod
     def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
@@ -184,6 +188,8 @@ class QPController(Controller):
 
 class NetworkController(Controller):
     """A continuous-time network in the loop (its state integrates across periods)."""
+
+    tolerates_infeasible = True
 
     def __init__(self, network) -> None:  # a toknet_bench.networks.NetworkSolver
         self.network = network

@@ -1,10 +1,11 @@
 """Formulation (5) of docs/design.md §1: the per-step time-optimal QP in ``w = [θ̇; k]``.
 
     minimize    ½ wᵀ ΥᵀΥ w − χᵀ w          Υ = [J, −ṙ_d],  χ = [0_n; 1]
-    subject to  Υ w = b,   θ̇⁻ ≤ θ̇ ≤ θ̇⁺,   0 ≤ k ≤ k_max
+    subject to  Υ w = b,   θ̇⁻ ≤ θ̇ ≤ θ̇⁺,   k_min ≤ k ≤ k_max
 
-plus the options of docs/design.md §1: a feedback term ``b``, a finite ``k_max`` and a Tikhonov
-regularization ``(ρ/2)‖w‖²``. ``m`` is 3 (position rows) or 6 (orientation rows appended).
+plus the options of docs/design.md §1: a feedback term ``b``, a finite ``k_max``, a lower bound
+``k_min`` ≥ 0 (0 in the paper; > 0 under ``k_rate_limit``), a Tikhonov regularization
+``(ρ/2)‖w‖²`` and a smoothing term ``(σ/2)(k − k_prev)²`` (σ = 0 in the paper). ``m`` is 3 (position rows) or 6 (orientation rows appended).
 """
 
 from __future__ import annotations
@@ -52,6 +53,9 @@ class KinematicQP:
         k_max: upper bound on the speed factor k [-] (``inf`` in the paper).
         rho: Tikhonov regularization weight ρ ≥ 0 of the optional ``(ρ/2)‖w‖²`` term.
         pos_error: ``r_d(s) − r(θ)``, (m,) [m], used by the feedback comparison network (32).
+        k_min: lower bound on k [-], 0 ≤ k_min ≤ k_max (0 in the paper).
+        sigma: smoothing weight σ ≥ 0 of the optional ``(σ/2)(k − k_prev)²`` term.
+        k_prev: the previous step's k [-], the smoothing term's anchor.
     """
 
     J: np.ndarray
@@ -62,6 +66,9 @@ class KinematicQP:
     k_max: float = math.inf
     rho: float = 0.0
     pos_error: np.ndarray = field(default=None)  # type: ignore[assignment]
+    k_min: float = 0.0
+    sigma: float = 0.0
+    k_prev: float = 0.0
 
     def __post_init__(self) -> None:
         J = np.asarray(self.J, dtype=float)
@@ -87,6 +94,12 @@ class KinematicQP:
         rho = float(self.rho)
         if not math.isfinite(rho) or rho < 0:
             raise ToknetError(f"rho must be a finite number >= 0, got {self.rho}")
+        k_min, sigma, k_prev = float(self.k_min), float(self.sigma), float(self.k_prev)
+        if not (math.isfinite(k_min) and 0.0 <= k_min <= k_max):
+            raise ToknetError(f"k_min must be finite with 0 <= k_min <= k_max, got {self.k_min}")
+        if not (math.isfinite(sigma) and sigma >= 0 and math.isfinite(k_prev)):
+            raise ToknetError(f"sigma must be finite >= 0 and k_prev finite, got "
+                              f"{self.sigma}, {self.k_prev}")
         for name, value in (
             ("J", J),
             ("rdot_d", rdot),
@@ -96,6 +109,9 @@ class KinematicQP:
             ("pos_error", e),
             ("k_max", k_max),
             ("rho", rho),
+            ("k_min", k_min),
+            ("sigma", sigma),
+            ("k_prev", k_prev),
         ):
             object.__setattr__(self, name, value)
 
@@ -103,12 +119,14 @@ class KinematicQP:
     def trusted(
         cls, J: np.ndarray, rdot_d: np.ndarray, lower: np.ndarray, upper: np.ndarray,
         b: np.ndarray, k_max: float, rho: float, pos_error: np.ndarray,
+        k_min: float = 0.0, sigma: float = 0.0, k_prev: float = 0.0,
     ) -> KinematicQP:
         """Build without validation, for the control loop's hot path (float arrays of the
         right shapes, checked once by the caller)."""
         qp = object.__new__(cls)
         qp.__dict__.update(J=J, rdot_d=rdot_d, lower=lower, upper=upper, b=b, k_max=k_max,
-                           rho=rho, pos_error=pos_error)  # bypasses the frozen __setattr__
+                           rho=rho, pos_error=pos_error, k_min=k_min, sigma=sigma,
+                           k_prev=k_prev)  # bypasses the frozen __setattr__
         return qp
 
     @property
@@ -128,8 +146,8 @@ class KinematicQP:
 
     @cached_property
     def lb(self) -> np.ndarray:
-        """Lower bounds on ``w``: ``[θ̇⁻; 0]``."""
-        return np.append(self.lower, 0.0)
+        """Lower bounds on ``w``: ``[θ̇⁻; k_min]``."""
+        return np.append(self.lower, self.k_min)
 
     @cached_property
     def ub(self) -> np.ndarray:
@@ -143,13 +161,31 @@ class KinematicQP:
         chi[-1] = 1.0
         return chi
 
-    def to_problem(self) -> qpsolvers.Problem:
-        """Formulation (5) as a ``qpsolvers.Problem`` (P = ΥᵀΥ + ρI, q = −χ, A = Υ)."""
+    @cached_property
+    def hessian(self) -> np.ndarray:
+        """The objective's P = ΥᵀΥ + ρI, plus σ at [k, k] (a fresh array, (n+1, n+1))."""
         U = self.upsilon
         P = U.T @ U
         if self.rho > 0:
             P = P + self.rho * np.eye(self.n + 1)
-        return qpsolvers.Problem(P, -self.chi, None, None, U, self.b.copy(), self.lb, self.ub)
+        if self.sigma > 0:
+            P[-1, -1] += self.sigma
+        return P
+
+    @cached_property
+    def linear(self) -> np.ndarray:
+        """The objective's q = −χ, minus σ·k_prev at k, (n+1,)."""
+        if self.sigma > 0:
+            q = -self.chi.copy()
+            q[-1] -= self.sigma * self.k_prev
+            return q
+        return -self.chi
+
+    def to_problem(self) -> qpsolvers.Problem:
+        """Formulation (5) as a ``qpsolvers.Problem`` (P = :attr:`hessian`, q = :attr:`linear`,
+        A = Υ)."""
+        return qpsolvers.Problem(self.hessian.copy(), self.linear.copy(), None, None,
+                                 self.upsilon, self.b.copy(), self.lb, self.ub)
 
     def residuals(self, w: np.ndarray) -> tuple[float, float]:
         """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf."""

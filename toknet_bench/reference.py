@@ -2,7 +2,8 @@
 
 On the feasible set ``Υw = b`` the quadratic term of (5) is the constant ½‖b‖², so (5) has the
 optimal ``k`` of the LP ``max k s.t. Jθ̇ − k ṙ_d = b, θ̇⁻ ≤ θ̇ ≤ θ̇⁺, 0 ≤ k ≤ k_max``
-(docs/design.md §1). Three exact methods solve it:
+(docs/design.md §1; ``0`` is ``k_min`` when the step bounds k from below, §5). Three exact
+methods solve it:
 
 - ``closed-form`` (:func:`fast_optimal_k`, m = 3): the largest ``k`` with ``kṙ_d + b`` in the
   zonotope ``Z = {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}``, from Z's facets (compiled, about a microsecond). It
@@ -170,13 +171,13 @@ def _purify(U, lb, ub, b, w, tol, feas_tol):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol):  # pragma: no cover - compiled
+def _zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no cover
     """Compiled core of :func:`fast_optimal_k` for a 3-row J; returns (k, code).
 
     Every unit normal c = (Jᵢ × Jⱼ)/‖Jᵢ × Jⱼ‖ (both signs) gives the half-space
     ``cᵀx ≤ h(c) = Σₗ max(cᵀJₗθ̇⁺ₗ, cᵀJₗθ̇⁻ₗ)`` containing Z, hence the linear condition
     ``k cᵀṙ_d ≤ h(c) − cᵀb`` on k. For a full-dimensional Z these normals include every facet
-    normal, so the conditions are exact: k ranges over an interval [lo, hi] ∩ [0, k_max].
+    normal, so the conditions are exact: k ranges over an interval [lo, hi] ∩ [k_min, k_max].
     Pairs involving a zero generator (a zero column or θ̇⁺ₗ = θ̇⁻ₗ) or two parallel columns are
     skipped; a flat Z (flatness below ``flat_tol``) returns code ``_FALLBACK``.
     """
@@ -193,7 +194,7 @@ def _zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol):  # pragma: no cover 
     rn = math.sqrt(rdot[0] ** 2 + rdot[1] ** 2 + rdot[2] ** 2)
     bn = math.sqrt(b[0] ** 2 + b[1] ** 2 + b[2] ** 2)
     tol = 1e-12 * (zscale + bn)  # distance tolerance [m/s]
-    lo, hi = 0.0, k_max
+    lo, hi = k_min, k_max
     feasible = True
     flat = 0.0
     for i in range(n):
@@ -237,7 +238,7 @@ def _zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol):  # pragma: no cover 
         return math.nan, _INFEASIBLE
     if math.isinf(hi):
         return math.inf, _UNBOUNDED
-    return max(hi, 0.0), _OPTIMAL
+    return max(hi, k_min), _OPTIMAL
 
 
 def fast_optimal_k(
@@ -247,11 +248,12 @@ def fast_optimal_k(
     upper: np.ndarray,
     b: np.ndarray | None = None,
     k_max: float = math.inf,
+    k_min: float = 0.0,
 ) -> tuple[float, str, bool]:
     """k* by the closed form, for the control loop's hot path; returns (k, status, fell_back).
 
-    ``k``: the largest k in [0, k_max] with ``kṙ_d + b ∈ Z = {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}`` (``inf``
-    when unbounded, ``nan`` when infeasible); ``status``: ``optimal`` | ``unbounded`` |
+    ``k``: the largest k in [k_min, k_max] (0 ≤ k_min ≤ k_max) with ``kṙ_d + b ∈ Z =
+    {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}`` (``inf`` when unbounded, ``nan`` when infeasible); ``status``: ``optimal`` | ``unbounded`` |
     ``infeasible`` (| ``error`` from DAQP); ``fell_back``: DAQP computed it because J has 6
     rows or Z is not full-dimensional (J of rank < 3, or Z flatter than :data:`FLAT_TOL`).
     Zero columns, parallel columns, asymmetric limits, b ≠ 0, ṙ_d = 0 and finite ``k_max`` are
@@ -261,16 +263,17 @@ def fast_optimal_k(
     if b is None:
         b = np.zeros(J.shape[0])
     if J.shape[0] == 3:
-        k, code = _zonotope_k(J, rdot_d, lower, upper, b, float(k_max), FLAT_TOL)
+        k, code = _zonotope_k(J, rdot_d, lower, upper, b, float(k_max), FLAT_TOL, float(k_min))
         if code != _FALLBACK:
             return k, _STATUS[code], False
-    sol = solve_reference(KinematicQP(J, rdot_d, lower, upper, b, k_max), "daqp")
+    sol = solve_reference(KinematicQP(J, rdot_d, lower, upper, b, k_max, k_min=k_min), "daqp")
     return sol.k, sol.status, True
 
 
 def _solve_closed_form(qp: KinematicQP) -> ReferenceSolution:
     t0 = time.perf_counter()
-    k, status, fell_back = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max)
+    k, status, fell_back = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max,
+                                          qp.k_min)
     method = "daqp" if fell_back else "closed-form"
     text = f"{status} (closed form fell back to DAQP)" if fell_back else status
     return ReferenceSolution(k, None, status, method, text, time.perf_counter() - t0, fell_back)

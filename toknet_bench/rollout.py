@@ -31,7 +31,7 @@ from .formulation import KinematicQP
 from .metrics import run_metrics
 from .noise import HarmonicNoise
 from .paths import Path
-from .reference import check_reference, solve_reference
+from .reference import check_reference, fast_optimal_k, solve_reference
 from .robots import Robot
 
 CHANNELS = ("state", "actuation", "measurement")
@@ -54,6 +54,13 @@ class RolloutSettings:
         check_every: cross-check k* with HiGHS every this many steps (≥ 1 % by default).
         max_consecutive_failures: solver failures in a row that end the run as failed.
         divergence_limit: |θ| [rad] beyond which the run has diverged (failed).
+        acceleration_limit: a [rad/s²] (scalar or one per joint; None = none): each step
+            θ̇ ∈ [θ̇_prev − a·dt, θ̇_prev + a·dt] ∩ the velocity box (docs/design.md §5).
+        position_limits: turn the robot's joint position limits into the velocity damper
+            θ̇ ∈ [γ(θ_min − θ)/dt, γ(θ_max − θ)/dt] (docs/design.md §5).
+        position_gain: the damper's γ ∈ (0, 1] [-] (0.5, pink's default).
+        k_rate_limit: r [1/s]: |k − k_prev| ≤ r·dt (inf = none).
+        k_smoothing: σ ≥ 0: adds (σ/2)(k − k_prev)² to the objective (0 = none).
     """
 
     control_dt: float = 1e-3
@@ -66,6 +73,11 @@ class RolloutSettings:
     check_every: int = 100
     max_consecutive_failures: int = 50
     divergence_limit: float = 1e3
+    acceleration_limit: float | tuple[float, ...] | None = None
+    position_limits: bool = False
+    position_gain: float = 0.5
+    k_rate_limit: float = math.inf
+    k_smoothing: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("control_dt", "t_max", "epsilon", "divergence_limit"):
@@ -81,6 +93,24 @@ class RolloutSettings:
         for name in ("check_every", "max_consecutive_failures"):
             if int(getattr(self, name)) < 1:
                 raise ToknetError(f"{name} must be an integer >= 1")
+        a = self.acceleration_limit
+        if a is not None:
+            arr = np.atleast_1d(np.asarray(a, dtype=float))
+            if arr.ndim != 1 or not (np.isfinite(arr).all() and (arr > 0).all()):
+                raise ToknetError(f"acceleration_limit must be finite and > 0, got {a!r}")
+        if not (math.isfinite(self.position_gain) and 0 < self.position_gain <= 1):
+            raise ToknetError(f"position_gain must be in (0, 1], got {self.position_gain!r}")
+        if math.isnan(self.k_rate_limit) or self.k_rate_limit <= 0:
+            raise ToknetError(f"k_rate_limit must be > 0 (inf allowed), got {self.k_rate_limit!r}")
+        if not (math.isfinite(self.k_smoothing) and self.k_smoothing >= 0):
+            raise ToknetError(f"k_smoothing must be a finite number >= 0, got {self.k_smoothing!r}")
+
+    @property
+    def time_varying_box(self) -> bool:
+        """Whether the bounds of (5) change per step (acceleration/position limits, k rate
+        limit or smoothing), docs/design.md §5."""
+        return (self.acceleration_limit is not None or self.position_limits
+                or math.isfinite(self.k_rate_limit) or self.k_smoothing > 0)
 
 
 @dataclass(frozen=True)
@@ -198,26 +228,114 @@ def problem_builder(
     path: Path, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings, m: int
 ) -> Callable[..., tuple[np.ndarray, KinematicQP, KinematicQP]]:
     """The QPs of (5) at one control step (docs/design.md §1, §5): a function
-    ``at(s, J, r, J_true, r_true) -> (r_d, qp, qp_true)`` giving r_d(s) (3,) [m] at progress
-    ``s`` [s] (clamped to S), the controller's QP from its view (``J``, ``r`` [m]) and the QP at
-    the true state (the same object when ``J is J_true``)."""
-    S, kp, k_max, rho = float(path.S), st.feedback_gain, st.k_max, st.rho
+    ``at(s, J, r, J_true, r_true, box=None) -> (r_d, qp, qp_true)`` giving r_d(s) (3,) [m] at
+    progress ``s`` [s] (clamped to S), the controller's QP from its view (``J``, ``r`` [m]) and
+    the QP at the true state (the same object when ``J is J_true``). ``box``: the step's
+    :meth:`StepBounds.box` (θ̇⁻, θ̇⁺, k_min, k_max, k_prev), else the fixed limits."""
+    S, kp, k_max, rho, sigma = float(path.S), st.feedback_gain, st.k_max, st.rho, st.k_smoothing
     zeros_m, zeros3 = np.zeros(m), np.zeros(3)
     position, velocity, trusted = path.position, path.velocity, KinematicQP.trusted
+    fixed = (lower, upper, 0.0, k_max, 0.0)
 
-    def qp(J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray) -> KinematicQP:
+    def qp(J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray, box) -> KinematicQP:
         e = rd - r
         pos_e = np.concatenate([e, zeros3]) if m == 6 else e
-        return trusted(J, rdot, lower, upper, kp * pos_e if kp > 0 else zeros_m, k_max, rho, pos_e)
+        lo, hi, k_lo, k_hi, k_prev = box
+        return trusted(J, rdot, lo, hi, kp * pos_e if kp > 0 else zeros_m, k_hi, rho, pos_e,
+                       k_lo, sigma, k_prev)
 
-    def at(s: float, J: np.ndarray, r: np.ndarray, J_true: np.ndarray, r_true: np.ndarray):
+    def at(s: float, J: np.ndarray, r: np.ndarray, J_true: np.ndarray, r_true: np.ndarray,
+           box: tuple | None = None):
         sc = min(s, S)
         rd, vd = position(sc), velocity(sc)
         rdot = np.concatenate([vd, zeros3]) if m == 6 else vd
-        step_qp = qp(J, r, rd, rdot)
-        return rd, step_qp, step_qp if J is J_true else qp(J_true, r_true, rd, rdot)
+        bx = fixed if box is None else box
+        step_qp = qp(J, r, rd, rdot, bx)
+        return rd, step_qp, step_qp if J is J_true else qp(J_true, r_true, rd, rdot, bx)
 
     return at
+
+
+class StepBounds:
+    """The per-step box of (5) under acceleration/position limits and the k rate limit
+    (docs/design.md §5), from the previously applied command ``[θ̇_prev; k_prev]`` (rest, 0, at
+    the start).
+
+    θ̇⁻ = max(v⁻, θ̇_prev − a·dt, γ(θ_min − θ)/dt), θ̇⁺ = min(v⁺, θ̇_prev + a·dt,
+    γ(θ_max − θ)/dt); k ∈ [max(0, k_prev − r·dt), min(k_max, k_prev + r·dt)]. A joint whose
+    interval is empty (the acceleration box lies outside the velocity/position box: a hard stop
+    would be needed) gets the acceleration box's end nearest the other box (the nearest command
+    a bounded deceleration can reach). A step whose box leaves (5) infeasible (the task
+    equality cannot be met within a·dt of θ̇_prev, e.g. at a corner of the square) drops the
+    acceleration and k-rate lower bounds for that step (the velocity/position box and k ≥ 0
+    stay), except for a controller that ``tolerates_infeasible`` (the networks keep the box:
+    their projection never fails, the equality gives). Both count as a hard stop (trace column ``hard_stop``, metric ``hard_stops``).
+    """
+
+    def __init__(self, robot: Robot, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings,
+                 m: int) -> None:
+        n, dt = robot.nq, float(st.control_dt)
+        self.lower, self.upper, self.k_max, self.m = lower, upper, float(st.k_max), m
+        a = st.acceleration_limit
+        self.da = None if a is None else np.broadcast_to(np.asarray(a, float) * dt, (n,)).copy()
+        self.pos = None
+        if st.position_limits:
+            g = st.position_gain / dt
+            self.pos = (robot.lower_position, robot.upper_position, g)
+        self.dk = float(st.k_rate_limit) * dt
+        self.check = self.da is not None or math.isfinite(self.dk)
+        self.prev, self.k_prev = np.zeros(n), 0.0
+
+    def box(self, q: np.ndarray) -> tuple[tuple, bool]:
+        """((θ̇⁻, θ̇⁺, k_min, k_max, k_prev), empty) of the step at θ = ``q`` [rad] (the
+        controller's view); ``empty``: some joint's interval was empty (clipped)."""
+        lo, hi = self.lower, self.upper
+        if self.pos is not None:
+            qmin, qmax, g = self.pos
+            lo, hi = self._damper(lo, hi, q)
+        empty = False
+        if self.da is not None:
+            alo, ahi = self.prev - self.da, self.prev + self.da
+            lo2, hi2 = np.maximum(lo, alo), np.minimum(hi, ahi)
+            bad = lo2 > hi2
+            if bad.any():
+                empty = True
+                near = np.where(alo > hi, alo, ahi)  # the accel box's end nearest the box
+                lo2, hi2 = np.where(bad, near, lo2), np.where(bad, near, hi2)
+            lo, hi = lo2, hi2
+        k_lo = max(0.0, self.k_prev - self.dk)
+        k_hi = min(self.k_max, self.k_prev + self.dk)
+        if k_lo > k_hi:  # k_prev above a lowered k_max
+            k_lo = k_hi
+        return (lo, hi, k_lo, k_hi, self.k_prev), empty
+
+    def _damper(self, lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> tuple:
+        """The velocity box ∩ the position damper (kept inside the velocity box when θ is
+        outside its limits by more than the velocity limit allows to recover in one step)."""
+        qmin, qmax, g = self.pos  # type: ignore[misc]
+        dlo, dhi = np.maximum(lo, g * (qmin - q)), np.minimum(hi, g * (qmax - q))
+        return np.minimum(dlo, self.upper), np.maximum(dhi, self.lower)
+
+    def relaxed(self, q: np.ndarray) -> tuple:
+        """The box without the acceleration and k-rate lower bounds (for an infeasible step)."""
+        lo, hi = self.lower, self.upper
+        if self.pos is not None:
+            lo, hi = self._damper(lo, hi, q)
+        return (lo, hi, 0.0, min(self.k_max, self.k_prev + self.dk), self.k_prev)
+
+    def feasible(self, qp: KinematicQP) -> bool:
+        """Whether (5) has a feasible point under ``qp``'s box (closed form, ~µs for m = 3)."""
+        if not self.check:
+            return True
+        k, status, _ = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max,
+                                      qp.k_min)
+        return status in ("optimal", "unbounded")
+
+    def applied(self, w: np.ndarray) -> None:
+        """Remember the step's applied command ``[θ̇; k]`` (a non-finite one is ignored)."""
+        n = self.prev.shape[0]
+        if np.isfinite(w).all():
+            self.prev, self.k_prev = np.array(w[:n], dtype=float), float(w[n])
 
 
 class KStarTracker:
@@ -268,6 +386,7 @@ class TraceRecorder:
         self.SOLVE, self.BUILD = np.zeros(steps), np.zeros(steps)
         self.ITERS, self.OK = np.full(steps, np.nan), np.zeros(steps, dtype=bool)
         self.LAM = np.full((steps, m), np.nan)
+        self.HARD = np.zeros(steps, dtype=bool)  # the step needed a hard stop (StepBounds)
         self.STATUS: list[str] = []
         #: Harness time per step [s]: the loop's own work, outside the solver and k*.
         self.harness = np.zeros(steps)
@@ -321,6 +440,7 @@ class TraceRecorder:
             pos_err=np.linalg.norm(RD - R, axis=1), bound_violation=viol, eq_residual=eq,
             solve_time_s=self.SOLVE[sl], build_time_s=self.BUILD[sl],
             iterations=self.ITERS[sl], ok=self.OK[sl], status=self.STATUS,
+            hard_stop=self.HARD[sl],
         )
         cols.update({f"lam_{j}": self.LAM[sl, j] for j in range(self.m)})
         return pd.DataFrame(cols)
@@ -401,6 +521,8 @@ def simulate(
     max_steps = math.ceil(st.t_max / dt - 1e-9)
     channel = make_channel(noise or NoiseSpec(), n, dt)
     problems = problem_builder(path, lower, upper, st, m)
+    bounds = StepBounds(robot, lower, upper, st, m) if st.time_varying_box else None
+    relax_ok = controller.tolerates_infeasible
     kstar = KStarTracker(st.check_every)
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.reset(n, m, np.random.default_rng(seed))
@@ -413,13 +535,24 @@ def simulate(
         r_true, J_true = kinematics(q, orient, check=False)
         q_seen = channel.measure(q, t)
         r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen, orient, check=False)
-        rd, qp, qp_true = problems(s, J, r, J_true, r_true)
+        if bounds is None:
+            rd, qp, qp_true = problems(s, J, r, J_true, r_true)
+        else:
+            box, hard = bounds.box(q_seen)
+            rd, qp, qp_true = problems(s, J, r, J_true, r_true, box)
+            if not bounds.feasible(qp):
+                hard = True
+                if not relax_ok:  # a QP solver: relax the step's box (StepBounds)
+                    rd, qp, qp_true = problems(s, J, r, J_true, r_true, bounds.relaxed(q_seen))
+            rec.HARD[i] = hard
         h1 = time.perf_counter()
         out = controller.step(qp, t, dt, channel.state_noise)
         k_star = kstar.update(qp_true)
         h3 = time.perf_counter()
         dtheta, lo, hi = channel.actuate(out, t, dt)
         rec.record(s, q, r_true, rd, k_star, qp, out, lo, hi)
+        if bounds is not None:
+            bounds.applied(out.w)
         consecutive = 0 if out.ok else consecutive + 1
         s_prev, q, s, t = s, q + dtheta, s + out.ds, (i + 1) * dt
         rec.harness[i] = (h1 - h0) + (time.perf_counter() - h3)
@@ -438,7 +571,8 @@ def simulate(
         final_err = float(np.linalg.norm(path.position(min(s, S)) - robot.position(q)))
     trace = rec.frame(lower, upper)
     metrics = run_metrics(trace, status, task_time, final_err, wall)
-    metrics.update(reason=reason, **kstar.summary())
+    metrics.update(reason=reason, hard_stops=int(rec.HARD[: rec.count].sum()),
+                   **kstar.summary())
     metrics.update(harness_overhead_us_median=rec.harness_median_us(), s_final=float(s),
                    t_final=float(t))
     return RolloutResult(metrics, trace)

@@ -70,9 +70,7 @@ class ClarabelNative(QPSolver):
         t0 = time.perf_counter()
         N = qp.n + 1
         U = qp.upsilon
-        P = U.T @ U
-        if qp.rho > 0:
-            P = P + qp.rho * np.eye(N)
+        P = qp.hessian  # includes ρ and the smoothing σ
         rows, cols, indptr = triu_pattern(N)
         Px = P[rows, cols]
         iu = np.flatnonzero(np.isfinite(qp.ub))
@@ -96,12 +94,12 @@ class ClarabelNative(QPSolver):
             if len(iu) + len(il):
                 cones.append(clarabel.NonnegativeConeT(len(iu) + len(il)))
             Pm = sp.csc_matrix((Px, rows, indptr), shape=(N, N))
-            self._solver = clarabel.DefaultSolver(Pm, -qp.chi, A, b, cones, settings)
+            self._solver = clarabel.DefaultSolver(Pm, qp.linear, A, b, cones, settings)
             self._key = key
         else:
             a_data = self._a_data.copy()
             a_data[self._u_pos] = U.ravel(order="F")  # the bound rows' ±1 entries stay
-            self._solver.update(P=Px, q=-qp.chi, A=a_data, b=b)
+            self._solver.update(P=Px, q=qp.linear, A=a_data, b=b)
         t1 = time.perf_counter()
         res = self._solver.solve()
         t2 = time.perf_counter()

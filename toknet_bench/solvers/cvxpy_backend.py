@@ -58,7 +58,7 @@ def cvxpy_forwarded(backend: str) -> frozenset[str] | None:
 class _Compiled:
     """A parametrized cvxpy problem for one structure."""
 
-    def __init__(self, m: int, n: int, rho: bool, kmax: bool) -> None:
+    def __init__(self, m: int, n: int, rho: bool, kmax: bool, sigma: bool = False) -> None:
         import cvxpy as cp
 
         N = n + 1
@@ -71,10 +71,16 @@ class _Compiled:
         self.rho = cp.Parameter(nonneg=True) if rho else None
         if self.rho is not None:
             obj = obj + 0.5 * self.rho * cp.sum_squares(self.w)
+        # smoothing (σ/2)(k − k_prev)² = (σ/2)k² − (σ k_prev) k + const (DPP: two Parameters)
+        self.sigma = cp.Parameter(nonneg=True) if sigma else None
+        self.sk = cp.Parameter() if sigma else None
+        if self.sigma is not None:
+            obj = obj + 0.5 * self.sigma * cp.square(self.w[n]) - self.sk * self.w[n]
+        self.kmin = cp.Parameter(nonneg=True)
         self.eq = self.U @ self.w == self.b
         self.c_lo = self.w[:n] >= self.lo
         self.c_hi = self.w[:n] <= self.hi
-        self.c_k0 = self.w[n] >= 0
+        self.c_k0 = self.w[n] >= self.kmin
         cons = [self.eq, self.c_lo, self.c_hi, self.c_k0]
         self.kmax = cp.Parameter() if kmax else None
         self.c_kmax = None
@@ -88,8 +94,11 @@ class _Compiled:
         self.b.value = qp.b
         self.lo.value = qp.lower
         self.hi.value = qp.upper
+        self.kmin.value = qp.k_min
         if self.rho is not None:
             self.rho.value = qp.rho
+        if self.sigma is not None:
+            self.sigma.value, self.sk.value = qp.sigma, qp.sigma * qp.k_prev
         if self.kmax is not None:
             self.kmax.value = qp.k_max
 
@@ -136,7 +145,7 @@ class CvxpySolver(QPSolver):
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         t0 = time.perf_counter()
-        key = (qp.m, qp.n, qp.rho > 0, bool(np.isfinite(qp.k_max)))
+        key = (qp.m, qp.n, qp.rho > 0, bool(np.isfinite(qp.k_max)), qp.sigma > 0)
         comp = self._compiled.get(key)
         if comp is None:
             comp = self._compiled[key] = _Compiled(*key)
