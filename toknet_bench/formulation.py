@@ -5,7 +5,8 @@
 
 plus the options of docs/design.md §1: a feedback term ``b``, a finite ``k_max``, a lower bound
 ``k_min`` ≥ 0 (0 in the paper; > 0 under ``k_rate_limit``), a Tikhonov regularization
-``(ρ/2)‖w‖²`` and a smoothing term ``(σ/2)(k − k_prev)²`` (σ = 0 in the paper). ``m`` is 3 (position rows) or 6 (orientation rows appended).
+``(ρ/2)‖w‖²`` and a smoothing term ``(σ/2)(k − k_prev)²`` (σ = 0 in the paper).
+``m`` is 3 (position rows) or 6 (orientation rows appended).
 """
 
 from __future__ import annotations

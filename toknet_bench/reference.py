@@ -252,10 +252,11 @@ def fast_optimal_k(
 ) -> tuple[float, str, bool]:
     """k* by the closed form, for the control loop's hot path; returns (k, status, fell_back).
 
-    ``k``: the largest k in [k_min, k_max] (0 ≤ k_min ≤ k_max) with ``kṙ_d + b ∈ Z =
-    {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}`` (``inf`` when unbounded, ``nan`` when infeasible); ``status``: ``optimal`` | ``unbounded`` |
-    ``infeasible`` (| ``error`` from DAQP); ``fell_back``: DAQP computed it because J has 6
-    rows or Z is not full-dimensional (J of rank < 3, or Z flatter than :data:`FLAT_TOL`).
+    ``k``: the largest k in [k_min, k_max] (0 ≤ k_min ≤ k_max) with
+    ``kṙ_d + b ∈ Z = {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}`` (``inf`` when unbounded, ``nan`` when infeasible);
+    ``status``: ``optimal`` | ``unbounded`` | ``infeasible`` (| ``error`` from DAQP);
+    ``fell_back``: DAQP computed it because J has 6 rows or Z is not full-dimensional
+    (J of rank < 3, or Z flatter than :data:`FLAT_TOL`).
     Zero columns, parallel columns, asymmetric limits, b ≠ 0, ṙ_d = 0 and finite ``k_max`` are
     handled exactly. Inputs are float arrays of matching shapes (J (m, n) [m/rad], ṙ_d and b
     (m,) [m/s], limits (n,) [rad/s]) and are not validated; :func:`optimal_k` validates.

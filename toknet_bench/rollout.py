@@ -269,7 +269,8 @@ class StepBounds:
     equality cannot be met within a·dt of θ̇_prev, e.g. at a corner of the square) drops the
     acceleration and k-rate lower bounds for that step (the velocity/position box and k ≥ 0
     stay), except for a controller that ``tolerates_infeasible`` (the networks keep the box:
-    their projection never fails, the equality gives). Both count as a hard stop (trace column ``hard_stop``, metric ``hard_stops``).
+    their projection never fails, the equality gives). Both count as a hard stop (trace
+    column ``hard_stop``, metric ``hard_stops``).
     """
 
     def __init__(self, robot: Robot, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings,

@@ -49,7 +49,10 @@ _TOP = {
     "snapshots",
     "failure_policy",
     "q0_jitter",
+    *("acceleration_limit", "position_limits", "position_gain", "k_rate_limit", "k_smoothing"),
 }
+#: The real-controller limits a noise case may set for its runs (docs/design.md §5).
+_CASE_LIMITS = ("acceleration_limit", "k_rate_limit", "k_smoothing")
 _ROBOT = {"name", "q0", "velocity_limit", "paths"}
 _PATH = {"name", "kind", "size", "duration", "plane", "waypoints"}
 _NOISE = {
@@ -65,6 +68,7 @@ _NOISE = {
     "t_max",
     "design_frequency_scale",
     "solvers",
+    *_CASE_LIMITS,
 }
 _SNAP = {"rollout_instances", "random_instances", "solvers", "budget_eps"}
 
@@ -132,6 +136,8 @@ class NoiseCase:
         t_max: allocated time [s] of this case (None: the suite's).
         design_frequency_scale: the -nt compensators' design frequencies ÷ the actual ones.
         solvers: only these of the suite's solvers run this case (None: all).
+        limits: the case's own ``acceleration_limit``/``k_rate_limit``/``k_smoothing``
+            (RolloutSettings names), overriding the suite's (docs/design.md §5).
     """
 
     name: str
@@ -141,6 +147,7 @@ class NoiseCase:
     t_max: float | None = None
     design_frequency_scale: float = 1.0
     solvers: tuple[str, ...] | None = None
+    limits: tuple[tuple[str, Any], ...] = ()
 
     @property
     def spec(self) -> NoiseSpec:
@@ -168,6 +175,21 @@ class NoiseCase:
             "design_frequency_scale": self.design_frequency_scale,
             "solvers": self.solvers,
         }
+
+
+_DEFAULT_SETTINGS = RolloutSettings()
+
+
+def _limit_keys(st: RolloutSettings) -> dict[str, Any]:
+    """The real-controller limits of ``st`` that differ from the defaults (only those enter
+    ``run_id``, so the ids of suites without them are unchanged)."""
+    out = {}
+    for key in ("acceleration_limit", "position_limits", "position_gain", "k_rate_limit",
+                "k_smoothing"):
+        v = getattr(st, key)
+        if v != getattr(_DEFAULT_SETTINGS, key):
+            out[key] = v
+    return out
 
 
 @dataclass(frozen=True)
@@ -226,6 +248,7 @@ class RunConfig:
             "velocity_limit": self.velocity_limit,
             "failure_policy": self.failure_policy,
             "q0_jitter": self.q0_jitter,
+            **_limit_keys(st),
         }
 
     @property
@@ -315,6 +338,8 @@ class Suite:
                     settings = self.settings
                     if noise.t_max is not None:
                         settings = replace(settings, t_max=noise.t_max)
+                    if noise.limits:
+                        settings = replace(settings, **dict(noise.limits))
                     for seed in self.seeds:
                         for solver in self.solvers:
                             if noise.solvers is not None and solver not in noise.solvers:
@@ -565,6 +590,7 @@ def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
 
     scale = t.get("design_frequency_scale", 1.0)
     solvers = t.get("solvers")
+    limits = tuple((k, _limit_value(ctx, f"{where}.{k}", k, t[k])) for k in _CASE_LIMITS if k in t)
     return NoiseCase(
         name,
         channel,
@@ -573,7 +599,33 @@ def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
         optional("t_max"),
         ctx.number(f"{where}.design_frequency_scale", scale, positive=True),
         None if solvers is None else ctx.strings(f"{where}.solvers", solvers, "solver names"),
+        limits,
     )
+
+
+def _limit_value(ctx: _Ctx, where: str, key: str, value: Any) -> Any:
+    """A real-controller limit key's value (docs/design.md §5): ``acceleration_limit`` a
+    number or a list of numbers > 0 [rad/s²], ``k_rate_limit`` > 0 [1/s] (inf allowed),
+    ``k_smoothing`` ≥ 0, ``position_gain`` in (0, 1], ``position_limits`` true/false."""
+    if key == "acceleration_limit":
+        if isinstance(value, list):
+            vals = ctx.numbers(where, value)
+            if not vals or min(vals) <= 0:
+                raise ctx.fail(where, f"must be numbers > 0, got {value!r}")
+            return vals
+        return ctx.number(where, value, positive=True)
+    if key == "k_rate_limit":
+        return ctx.number(where, value, positive=True, allow_inf=True)
+    if key == "k_smoothing":
+        return ctx.number(where, value, nonneg=True)
+    if key == "position_gain":
+        v = ctx.number(where, value, positive=True)
+        if v > 1:
+            raise ctx.fail(where, f"must be in (0, 1], got {value!r}")
+        return v
+    if not isinstance(value, bool):
+        raise ctx.fail(where, f"must be true or false, got {value!r}")
+    return value
 
 
 def _parse_noises(ctx: _Ctx, raw: Any) -> tuple[NoiseCase, ...]:
@@ -645,6 +697,9 @@ def _parse_settings(ctx: _Ctx, t: dict) -> RolloutSettings:
         rho=ctx.number("rho", t.get("rho", 0.0), nonneg=True),
         feedback_gain=ctx.number("feedback_gain", t.get("feedback_gain", 0.0), nonneg=True),
         orientation=orientation,
+        **{k: _limit_value(ctx, k, k, t[k]) for k in ("acceleration_limit", "position_limits",
+                                                      "position_gain", "k_rate_limit",
+                                                      "k_smoothing") if k in t},
     )
     if settings.control_dt > settings.t_max:
         raise ctx.fail("control_dt", f"must not exceed t_max ({settings.t_max})")

@@ -1,0 +1,83 @@
+"""The TOPP-RA reference of a run (docs/design.md §6): the minimum traversal time of the run's
+own realized joint path under the run's joint velocity (and acceleration) limits, with the
+run's boundary speeds: the joint speed ‖θ̇‖ of its first command at the start (rest with
+acceleration limits, the full speed without) and of its last at the end.
+
+The joint path is the trace's θ samples, parameterized by their cumulative joint-space arc
+length σ [rad] and subsampled at equal arc-length steps to at most ``GRID`` points, through
+which a cubic spline (``toppra.SplineInterpolator``) is built. TOPP-RA (Pham & Pham 2018,
+the ``toppra`` package) then finds the time-optimal σ(t) on that spline (ending at rest when
+the run's final speed is not reachable under the acceleration limits). It bounds the time of any parameterization of *this*
+joint path; another joint path through the same task path (other null-space motion) may be
+faster, which this reference does not cover.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import pandas as pd
+
+#: Most grid points along the path (the spline's knots and TOPP-RA's grid).
+GRID = 1000
+
+
+def _joint_path(trace: pd.DataFrame, n: int) -> np.ndarray:
+    """The θ samples [rad] of the trace, (steps, n)."""
+    return trace[[f"theta_{j}" for j in range(n)]].to_numpy(float)
+
+
+def toppra_time(
+    trace: pd.DataFrame,
+    velocity_limits: np.ndarray,
+    acceleration_limits: np.ndarray | float | None = None,
+    grid: int = GRID,
+) -> float:
+    """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
+    [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
+    or TOPP-RA fails."""
+    import toppra
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    n = len(velocity_limits)
+    th = _joint_path(trace, n)
+    if len(th) < 2 or not np.isfinite(th).all():
+        return math.nan
+    # the state after the last period (zero-order hold of the last command)
+    last = trace[[f"thetadot_{j}" for j in range(n)]].to_numpy(float)[-1]
+    if np.isfinite(last).all():
+        th = np.vstack([th, th[-1] + last * (trace["t"].iloc[-1] - trace["t"].iloc[-2])])
+    seg = np.linalg.norm(np.diff(th, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    if arc[-1] <= 0:
+        return math.nan
+    keep = np.concatenate([[True], seg > 1e-12 * max(1.0, arc[-1])])
+    th, arc = th[keep], arc[keep]
+    targets = np.linspace(0.0, arc[-1], min(grid, len(arc)))
+    idx = np.unique(np.searchsorted(arc, targets).clip(0, len(arc) - 1))
+    idx[-1] = len(arc) - 1
+    ss, way = arc[idx], th[idx]
+    path = toppra.SplineInterpolator(ss, way)
+    v = np.asarray(velocity_limits, dtype=float)
+    cons = [constraint.JointVelocityConstraint(np.column_stack([-v, v]))]
+    if acceleration_limits is not None:
+        a = np.broadcast_to(np.asarray(acceleration_limits, dtype=float), (n,))
+        cons.append(constraint.JointAccelerationConstraint(
+            np.column_stack([-a, a]), discretization_scheme=constraint.DiscretizationType.Interpolation))
+    inst = algo.TOPPRA(cons, path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
+    cmd = trace[[f"thetadot_{j}" for j in range(n)]].to_numpy(float)
+    # 1e-6 below the run's own speeds: they lie on the boundary of the feasible set
+    shrink = 1.0 - 1e-6
+    sd_start = shrink * float(np.linalg.norm(cmd[0])) if np.isfinite(cmd[0]).all() else 0.0
+    sd_end = shrink * float(np.linalg.norm(last)) if np.isfinite(last).all() else 0.0
+    # the spline's end tangents differ slightly from the samples': step down until feasible
+    tries = [(f * sd_start, f * sd_end) for f in (1.0, 0.999, 0.99, 0.9)] + [(0.0, 0.0)]
+    for start, end in tries:
+        traj = inst.compute_trajectory(start, end)
+        if traj is not None:
+            return float(traj.duration)
+    return math.nan
