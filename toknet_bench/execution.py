@@ -94,10 +94,23 @@ def _execute_run(cfg: RunConfig) -> Outcome:
     record = {
         **cfg.keys,
         **res.metrics,
+        **_toppra_columns(res.metrics, res.trace, limits, cfg.settings.acceleration_limit),
         "velocity_limit": float(limits.max()),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
     }
     return record, parquet_bytes(res.trace)
+
+
+def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
+    """``toppra_time_s`` and ``time_ratio_toppra`` of a completed run (docs/design.md §6),
+    NaN otherwise."""
+    from .toppra_ref import toppra_time
+
+    if metrics.get("status") != "completed":
+        return {"toppra_time_s": math.nan, "time_ratio_toppra": math.nan}
+    t = toppra_time(trace, limits, accel)
+    ratio = metrics["task_time_s"] / t if t > 0 else math.nan
+    return {"toppra_time_s": t, "time_ratio_toppra": ratio}
 
 
 def _execute_snapshots(task: SnapshotTask) -> Outcome:

@@ -7,9 +7,10 @@ The joint path is the trace's θ samples, parameterized by their cumulative join
 length σ [rad] and subsampled at equal arc-length steps to at most ``GRID`` points, through
 which a cubic spline (``toppra.SplineInterpolator``) is built. TOPP-RA (Pham & Pham 2018,
 the ``toppra`` package) then finds the time-optimal σ(t) on that spline (ending at rest when
-the run's final speed is not reachable under the acceleration limits). It bounds the time of any parameterization of *this*
-joint path; another joint path through the same task path (other null-space motion) may be
-faster, which this reference does not cover.
+the run's final speed is not reachable under the acceleration limits). It bounds the time of
+any parameterization of *this* joint path; another joint path through the same task path
+(other null-space motion) may be faster, which this reference does not cover. With 1000 grid
+points its time is within 1e-3 of the exact solver's on the paper's circle and square.
 """
 
 from __future__ import annotations
@@ -66,8 +67,9 @@ def toppra_time(
     cons = [constraint.JointVelocityConstraint(np.column_stack([-v, v]))]
     if acceleration_limits is not None:
         a = np.broadcast_to(np.asarray(acceleration_limits, dtype=float), (n,))
-        cons.append(constraint.JointAccelerationConstraint(
-            np.column_stack([-a, a]), discretization_scheme=constraint.DiscretizationType.Interpolation))
+        scheme = constraint.DiscretizationType.Interpolation
+        cons.append(constraint.JointAccelerationConstraint(np.column_stack([-a, a]),
+                                                           discretization_scheme=scheme))
     inst = algo.TOPPRA(cons, path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
     cmd = trace[[f"thetadot_{j}" for j in range(n)]].to_numpy(float)
     # 1e-6 below the run's own speeds: they lie on the boundary of the feasible set
