@@ -5,7 +5,10 @@ acceleration limits, the full speed without) and of its last at the end.
 
 The joint path is the trace's θ samples, parameterized by their cumulative joint-space arc
 length σ [rad] and subsampled at equal arc-length steps to at most ``GRID`` points, through
-which a cubic spline (``toppra.SplineInterpolator``) is built. TOPP-RA (Pham & Pham 2018,
+which an interpolant is built: a shape-preserving C¹ cubic (PCHIP) under velocity limits only
+(the path has kinks where the exact θ̇ jumps between vertices; only its first derivative
+matters), a cubic spline (``toppra.SplineInterpolator``) under acceleration limits (the path's
+curvature matters, and the limits make it smooth). TOPP-RA (Pham & Pham 2018,
 the ``toppra`` package) then finds the time-optimal σ(t) on that spline (ending at rest when
 the run's final speed is not reachable under the acceleration limits). It bounds the time of
 any parameterization of *this* joint path; another joint path through the same task path
@@ -25,6 +28,32 @@ import pandas as pd
 GRID = 1000
 
 
+def _geometric_path(ss: np.ndarray, way: np.ndarray):
+    """A C¹ shape-preserving (PCHIP) interpolant of ``way`` over ``ss`` as a toppra path: a
+    cubic spline through the samples of a joint path with kinks (the exact solver's θ̇ jumps
+    between vertices) overshoots between them, a PCHIP does not."""
+    from scipy.interpolate import PchipInterpolator
+    from toppra.interpolator import AbstractGeometricPath
+
+    class _Pchip(AbstractGeometricPath):
+        def __init__(self) -> None:
+            f = PchipInterpolator(ss, way, axis=0)
+            self._f = (f, f.derivative(), f.derivative(2))
+
+        def __call__(self, path_positions, order: int = 0) -> np.ndarray:
+            return self._f[order](path_positions)
+
+        @property
+        def dof(self) -> int:
+            return way.shape[1]
+
+        @property
+        def path_interval(self) -> np.ndarray:
+            return np.array([ss[0], ss[-1]])
+
+    return _Pchip()
+
+
 def _joint_path(trace: pd.DataFrame, n: int) -> np.ndarray:
     """The θ samples [rad] of the trace, (steps, n)."""
     return trace[[f"theta_{j}" for j in range(n)]].to_numpy(float)
@@ -39,7 +68,6 @@ def toppra_time(
     """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
     or TOPP-RA fails."""
-    import toppra
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 
@@ -62,7 +90,12 @@ def toppra_time(
     idx = np.unique(np.searchsorted(arc, targets).clip(0, len(arc) - 1))
     idx[-1] = len(arc) - 1
     ss, way = arc[idx], th[idx]
-    path = toppra.SplineInterpolator(ss, way)
+    if acceleration_limits is None:
+        path = _geometric_path(ss, way)
+    else:
+        import toppra
+
+        path = toppra.SplineInterpolator(ss, way)
     v = np.asarray(velocity_limits, dtype=float)
     cons = [constraint.JointVelocityConstraint(np.column_stack([-v, v]))]
     if acceleration_limits is not None:
