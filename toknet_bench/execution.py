@@ -104,7 +104,7 @@ def _execute_run(cfg: RunConfig) -> Outcome:
 def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
     """``toppra_time_s`` and ``time_ratio_toppra`` of a completed run (docs/design.md §6),
     NaN otherwise."""
-    from .toppra_ref import toppra_time
+    from .toppra_ref import toppra_time  # toppra itself is imported before the fork (below)
 
     if metrics.get("status") != "completed":
         return {"toppra_time_s": math.nan, "time_ratio_toppra": math.nan}
@@ -129,6 +129,14 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
         record.update(status="failed", reason=reason, failures=0, steps=0)
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
+
+
+def preload() -> None:
+    """Import the slow, pure-Python dependencies of a run (toppra: ~1.3 s) once in the parent,
+    so that forked children inherit them instead of importing them per run."""
+    from . import toppra_ref
+
+    toppra_ref.preload()
 
 
 def _signal_name(sig: int) -> str:
@@ -205,6 +213,7 @@ def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
     Uses ``os.fork`` directly (not ``multiprocessing``), so it also works inside daemonic
     Dask worker processes.
     """
+    preload()
     child = _Child(task)
     deadline = child.start + timeout_s
     while True:
@@ -232,6 +241,7 @@ def run_local(
     stay and the module would hold two pools instead of one."""
     if jobs < 1:
         raise ToknetError(f"--jobs must be >= 1, got {jobs}")
+    preload()
     pending = list(tasks)[::-1]
     running: dict[int, _Child] = {}
     try:

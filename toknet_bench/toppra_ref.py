@@ -28,6 +28,12 @@ import pandas as pd
 GRID = 1000
 
 
+def preload() -> None:
+    """Import toppra (slow: ~1.3 s) ahead of the runs, e.g. before forking workers."""
+    import toppra.algorithm  # noqa: F401
+    import toppra.constraint  # noqa: F401
+
+
 def _geometric_path(ss: np.ndarray, way: np.ndarray):
     """A C¹ shape-preserving (PCHIP) interpolant of ``way`` over ``ss`` as a toppra path: a
     cubic spline through the samples of a joint path with kinks (the exact solver's θ̇ jumps
