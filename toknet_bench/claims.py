@@ -61,11 +61,56 @@ def corner_jump_ratio(store: ResultsStore, run_id: str, corners: np.ndarray) -> 
     return float(dk[near].max() / max(dk[~near].max(), 1e-300))
 
 
+def corner_jump(store: ResultsStore, run_id: str, corners: np.ndarray, S: float) -> float:
+    """Largest step-to-step change of k within 1 % of S [s] of a corner (s = ``corners``)."""
+    tr = store.trace(run_id)
+    k, s = tr["k"].to_numpy(float), tr["s"].to_numpy(float)
+    dk = np.abs(np.diff(k))
+    near = np.zeros(dk.size, dtype=bool)
+    for c in corners:
+        near |= np.abs(s[1:] - c) < 0.01 * S
+    return float(dk[near].max()) if near.any() else math.nan
+
+
+#: The `limits` suite's cases measured as the paper's future work (docs/design.md §5).
+FUTURE_WORK = (("smoothed", "k_smoothing σ = 50"), ("k-rate", "k_rate_limit r = 5 /s"))
+
+
+def future_work_rows(store: ResultsStore, runs: pd.DataFrame) -> list[dict]:
+    """Rows "the paper's future work, measured": smoothing k on the paper arm's square (the
+    ``limits`` suite, exact solver), against the same run with acceleration limits only: the
+    task-time cost and the largest step of k near a corner."""
+    sel = runs[(runs.suite == "limits") & (runs.robot == "paper-arm") & (runs.path == "square")
+               & (runs.solver == "exact")]
+    base = _pick(sel, "exact", "square", "accel")
+    if base is None:
+        return []
+    corners, S = np.array([3.0, 6.0, 9.0]), 12.0
+    have = (store.trace_dir / f"{base.run_id}.parquet").is_file()
+    j0 = corner_jump(store, base.run_id, corners, S) if have else math.nan
+    rows = []
+    for case, label in FUTURE_WORK:
+        r = _pick(sel, "exact", "square", case)
+        if r is None or r.status != "completed":
+            continue
+        j = corner_jump(store, r.run_id, corners, S) if have else math.nan
+        cost = (r.task_time_s / base.task_time_s - 1.0) * 100.0
+        rows.append({
+            "claim": f"the paper's future work, measured: {label} (square, a = 2 rad/s²)",
+            "paper": "future work",
+            "measured": f"exact: {_col(r, 'task_time_s')} vs {_col(base, 'task_time_s')} "
+                        f"({cost:+.2f} %); largest step of k near a corner {_fmt(j)} vs "
+                        f"{_fmt(j0)}",
+            "verdict": "measured",
+        })
+    return rows
+
+
 def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     """One row per claim: claim, paper's figure, measured figure(s), verdict."""
     store = ResultsStore.open_existing(root)
-    runs = pd.read_csv(store.root / "runs.csv")
-    runs = runs[runs.suite == suite]
+    every = pd.read_csv(store.root / "runs.csv")
+    runs = every[every.suite == suite]
     if runs.empty:
         raise ToknetError(f"{root}: no runs of suite {suite!r} in runs.csv")
     rows = []
@@ -157,6 +202,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
                     "verdict": _verdict(all(oks)),
                 }
             )
+    rows.extend(future_work_rows(store, every))
     return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
 
 

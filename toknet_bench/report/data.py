@@ -177,6 +177,7 @@ SUMMARY_SPEC = (
     ("completed", "count", "high"),
     ("task_time_s", "median", "low"),
     ("k_opt_mean", "cmedian", "one"),
+    ("time_ratio_toppra", "cmedian", "one"),
     ("k_opt_min", "cmin", "one"),
     ("pos_err_max_m", "cmax", "low"),
     ("pos_err_rms_m", "cmedian", "low"),
@@ -243,7 +244,7 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
                     fmt_int(val)
                     if col == "failures"
                     else fmt(val, 6)
-                    if col.startswith("k_opt")
+                    if col.startswith("k_opt") or col == "time_ratio_toppra"
                     else fmt(val)
                 )
                 cells[col] = {"value": val, "text": text}
