@@ -189,7 +189,7 @@ def test_trace_columns_in_order():
         *[f"theta_{j}" for j in range(n)], *[f"thetadot_{j}" for j in range(n)],
         "r_x", "r_y", "r_z", "rd_x", "rd_y", "rd_z", "pos_err", "bound_violation",
         "eq_residual", "solve_time_s", "build_time_s", "iterations", "ok", "status",
-        *[f"lam_{j}" for j in range(6)],
+        "hard_stop", *[f"lam_{j}" for j in range(6)],
     ]
     assert len(res.trace) == 10
     assert list(res.metrics)[-7:] == [
