@@ -73,6 +73,10 @@ class Controller(ABC):
     """A solver driving the closed loop; state may persist across control periods."""
 
     name: str = "controller"
+    #: Whether the controller copes with an infeasible (5) by itself (the networks: their
+    #: projection keeps θ̇ in the box and the equality is met only as well as it can be). The
+    #: loop gives the others a relaxed box on such a step (docs/design.md §5, hard stops).
+    tolerates_infeasible: bool = False
 
     @abstractmethod
     def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
@@ -185,7 +189,8 @@ class QPController(Controller):
             return ""
         if not ok and sol.cause != INFEASIBLE:
             return classify(sol.cause, False, math.nan, False)
-        k_star = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max)[0]
+        k_star = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max,
+                               qp.k_min)[0]
         accurate = True
         if ok:
             tol = self.tolerance
@@ -219,6 +224,8 @@ class QPController(Controller):
 
 class NetworkController(Controller):
     """A continuous-time network in the loop (its state integrates across periods)."""
+
+    tolerates_infeasible = True
 
     def __init__(self, network) -> None:  # a toknet_bench.networks.NetworkSolver
         self.network = network

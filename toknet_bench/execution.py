@@ -95,6 +95,7 @@ def _execute_run(cfg: RunConfig) -> Outcome:
     record = {
         **cfg.keys,
         **res.metrics,
+        **_toppra_columns(res.metrics, res.trace, limits, cfg.settings.acceleration_limit),
         "velocity_limit": float(limits.max()),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
         # for the report's checks (record only): the period [s], ε [s], K_p [1/s]
@@ -103,6 +104,18 @@ def _execute_run(cfg: RunConfig) -> Outcome:
         "feedback_gain": float(cfg.settings.feedback_gain),
     }
     return record, parquet_bytes(res.trace)
+
+
+def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
+    """``toppra_time_s`` and ``time_ratio_toppra`` of a completed run (docs/design.md §6),
+    NaN otherwise."""
+    from .toppra_ref import toppra_time  # toppra itself is imported before the fork (below)
+
+    if metrics.get("status") != "completed":
+        return {"toppra_time_s": math.nan, "time_ratio_toppra": math.nan}
+    t = toppra_time(trace, limits, accel)
+    ratio = metrics["task_time_s"] / t if t > 0 else math.nan
+    return {"toppra_time_s": t, "time_ratio_toppra": ratio}
 
 
 def _execute_snapshots(task: SnapshotTask) -> Outcome:
@@ -123,6 +136,14 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
                       invalid_reason="not completed (failed)", **dict.fromkeys(COUNT_COLUMNS, 0))
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
+
+
+def preload() -> None:
+    """Import the slow, pure-Python dependencies of a run (toppra: ~1.3 s) once in the parent,
+    so that forked children inherit them instead of importing them per run."""
+    from . import toppra_ref
+
+    toppra_ref.preload()
 
 
 def _signal_name(sig: int) -> str:
@@ -199,6 +220,7 @@ def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
     Uses ``os.fork`` directly (not ``multiprocessing``), so it also works inside daemonic
     Dask worker processes.
     """
+    preload()
     child = _Child(task)
     deadline = child.start + timeout_s
     while True:
@@ -226,6 +248,7 @@ def run_local(
     stay and the module would hold two pools instead of one."""
     if jobs < 1:
         raise ToknetError(f"--jobs must be >= 1, got {jobs}")
+    preload()
     pending = list(tasks)[::-1]
     running: dict[int, _Child] = {}
     try:

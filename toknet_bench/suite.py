@@ -52,7 +52,10 @@ _TOP = {
     "q0_jitter",
     "sweep",
     "breakdown",
+    *("acceleration_limit", "position_limits", "position_gain", "k_rate_limit", "k_smoothing"),
 }
+#: The real-controller limits a noise case may set for its runs (docs/design.md §5).
+_CASE_LIMITS = ("acceleration_limit", "k_rate_limit", "k_smoothing")
 _ROBOT = {"name", "q0", "velocity_limit", "paths", "position_limits", "tool_offset"}
 _ROBOT_SOURCE = {"urdf": {"urdf", "frame", "locked_joints"}, "dh": {"dh"}}
 _PATH = {"name", "kind", "size", "duration", "plane", "waypoints"}
@@ -71,6 +74,7 @@ _NOISE = {
     "solvers",
     "scale",
     "frequency_scale",
+    *_CASE_LIMITS,
 }
 _SNAP = {"rollout_instances", "random_instances", "solvers", "budget_eps"}
 #: The keys a top-level ``[sweep]`` table may sweep (each a list of values).
@@ -215,6 +219,8 @@ class NoiseCase:
             stay designed for the nominal ones (× design_frequency_scale).
         scales, frequency_scales: the swept values of ``scale`` and ``frequency_scale`` (the
             suite file's ``scale = [...]``, ``frequency_scale = [...]``; empty: not swept).
+        limits: the case's own ``acceleration_limit``/``k_rate_limit``/``k_smoothing``
+            (RolloutSettings names), overriding the suite's (docs/design.md §5).
     """
 
     name: str
@@ -228,6 +234,7 @@ class NoiseCase:
     frequency_scale: float = 1.0
     scales: tuple[float, ...] = ()
     frequency_scales: tuple[float, ...] = ()
+    limits: tuple[tuple[str, Any], ...] = ()
 
     @property
     def applied(self) -> HarmonicNoise:
@@ -273,6 +280,21 @@ class NoiseCase:
             **({"noise_scale": self.scale} if self.scale != 1.0 else {}),
             **({"frequency_scale": self.frequency_scale} if self.frequency_scale != 1.0 else {}),
         }
+
+
+_DEFAULT_SETTINGS = RolloutSettings()
+
+
+def _limit_keys(st: RolloutSettings) -> dict[str, Any]:
+    """The real-controller limits of ``st`` that differ from the defaults (only those enter
+    ``run_id``, so the ids of suites without them are unchanged)."""
+    out = {}
+    for key in ("acceleration_limit", "position_limits", "position_gain", "k_rate_limit",
+                "k_smoothing"):
+        v = getattr(st, key)
+        if v != getattr(_DEFAULT_SETTINGS, key):
+            out[key] = v
+    return out
 
 
 @dataclass(frozen=True)
@@ -339,6 +361,7 @@ class RunConfig:
             "failure_policy": self.failure_policy,
             "q0_jitter": self.q0_jitter,
             **self.robot.canonical(),
+            **_limit_keys(st),
         }
 
     @property
@@ -469,6 +492,8 @@ class Suite:
                     settings = self.settings
                     if noise.t_max is not None:
                         settings = replace(settings, t_max=noise.t_max)
+                    if noise.limits:
+                        settings = replace(settings, **dict(noise.limits))
                     for seed in self.seeds:
                         for solver in self.solvers:
                             if noise.solvers is not None and solver not in noise.solvers:
@@ -897,6 +922,7 @@ def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
     def swept(key: str) -> tuple[float, ...]:
         return _sweep_values(ctx, f"{where}.{key}", t[key]) if key in t else ()
 
+    limits = tuple((k, _limit_value(ctx, f"{where}.{k}", k, t[k])) for k in _CASE_LIMITS if k in t)
     return NoiseCase(
         name,
         channel,
@@ -907,6 +933,7 @@ def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
         None if solvers is None else ctx.strings(f"{where}.solvers", solvers, "solver names"),
         scales=swept("scale"),
         frequency_scales=swept("frequency_scale"),
+        limits=limits,
     )
 
 
@@ -956,6 +983,31 @@ def _parse_breakdown(ctx: _Ctx, raw: Any) -> BreakdownSpec:
             if k in t
         }
     )
+
+
+def _limit_value(ctx: _Ctx, where: str, key: str, value: Any) -> Any:
+    """A real-controller limit key's value (docs/design.md §5): ``acceleration_limit`` a
+    number or a list of numbers > 0 [rad/s²], ``k_rate_limit`` > 0 [1/s] (inf allowed),
+    ``k_smoothing`` ≥ 0, ``position_gain`` in (0, 1], ``position_limits`` true/false."""
+    if key == "acceleration_limit":
+        if isinstance(value, list):
+            vals = ctx.numbers(where, value)
+            if not vals or min(vals) <= 0:
+                raise ctx.fail(where, f"must be numbers > 0, got {value!r}")
+            return vals
+        return ctx.number(where, value, positive=True)
+    if key == "k_rate_limit":
+        return ctx.number(where, value, positive=True, allow_inf=True)
+    if key == "k_smoothing":
+        return ctx.number(where, value, nonneg=True)
+    if key == "position_gain":
+        v = ctx.number(where, value, positive=True)
+        if v > 1:
+            raise ctx.fail(where, f"must be in (0, 1], got {value!r}")
+        return v
+    if not isinstance(value, bool):
+        raise ctx.fail(where, f"must be true or false, got {value!r}")
+    return value
 
 
 def _parse_noises(ctx: _Ctx, raw: Any) -> tuple[NoiseCase, ...]:
@@ -1027,6 +1079,9 @@ def _parse_settings(ctx: _Ctx, t: dict) -> RolloutSettings:
         rho=ctx.number("rho", t.get("rho", 0.0), nonneg=True),
         feedback_gain=ctx.number("feedback_gain", t.get("feedback_gain", 0.0), nonneg=True),
         orientation=orientation,
+        **{k: _limit_value(ctx, k, k, t[k]) for k in ("acceleration_limit", "position_limits",
+                                                      "position_gain", "k_rate_limit",
+                                                      "k_smoothing") if k in t},
     )
     _check_settings(ctx, settings, "")
     return settings

@@ -188,6 +188,7 @@ SUMMARY_SPEC = (
     ("valid", "count", "high"),
     ("task_time_s", "median", "low"),
     ("k_opt_mean", "cmedian", "one"),
+    ("time_ratio_toppra", "cmedian", "one"),
     ("k_opt_min", "cmin", "one"),
     ("pos_err_max_m", "cmax", "low"),
     ("pos_err_rms_m", "cmedian", "low"),
@@ -321,7 +322,7 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
                     else fmt_int(val)
                     if col == "deadline_misses"
                     else fmt(val, 6)
-                    if col.startswith("k_opt")
+                    if col.startswith("k_opt") or col == "time_ratio_toppra"
                     else fmt(val)
                 )
                 cells[col] = {"value": val, "text": text}
