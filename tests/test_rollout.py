@@ -80,11 +80,19 @@ def test_actuation_noise_integral_matches_numerical():
     for t0 in (0.0, 0.0137, 1.5):
         num, _ = quad(noise.value, t0, t0 + 1e-3, epsabs=1e-15, epsrel=1e-12)
         assert noise.integral(t0, t0 + 1e-3) == pytest.approx(num, rel=1e-10, abs=1e-16)
-    # and in the loop: a zero-velocity controller moves only by the noise integral
+    # and in the loop: the noisy run of the same controller moves θ by the noise integral on
+    # top of its commands (θ_{i+1} − θ_i − θ̇_i·dt = ∫φ over step i); the θ-by-∫φ check with a
+    # zero command is tests/test_headline.py::test_actuation_noise_moves_theta_by_its_integral
     res = simulate(ROBOT, _circle(), make_controller("exact"),
                    RolloutSettings(t_max=0.05), NoiseSpec(noise, "actuation", "act"),
                    velocity_limit=0.3)
     assert res.metrics["steps"] == 50
+    tr = res.trace
+    th = tr[[f"theta_{j}" for j in range(ROBOT.nq)]].to_numpy()
+    cmd = tr[[f"thetadot_{j}" for j in range(ROBOT.nq)]].to_numpy()
+    for i in (0, 17, 48):
+        num, _ = quad(noise.value, i * 1e-3, (i + 1) * 1e-3, epsabs=1e-15, epsrel=1e-12)
+        np.testing.assert_allclose(th[i + 1] - th[i] - cmd[i] * 1e-3, num, rtol=0, atol=1e-14)
     assert res.metrics["vel_violation_max"] > 0  # noise pushes the applied velocity out
 
 
@@ -107,7 +115,14 @@ def test_state_noise_reaches_qp_solvers_through_the_lag():
     res = simulate(ROBOT, _circle(), make_controller("daqp"), RolloutSettings(t_max=0.2),
                    NoiseSpec(noise_preset("base"), "state", "base"), velocity_limit=0.3)
     assert res.metrics["vel_violation_max"] > 1e-4  # the noise is felt
-    assert res.metrics["status"] == "timeout"
+    # t_max = 0.2 s < S = 2 s makes "timeout" certain; what matters is that the run went on
+    assert res.metrics["steps"] == 200 and res.metrics["failures"] == 0
+    clean = simulate(ROBOT, _circle(), make_controller("daqp"), RolloutSettings(t_max=0.2),
+                     velocity_limit=0.3)
+    assert clean.metrics["vel_violation_max"] < 1e-8  # DAQP's own tolerance
+    # the ε-lag with noise changes the progress a little, not the run
+    assert res.metrics["s_final"] == pytest.approx(clean.metrics["s_final"], rel=0.05)
+    assert res.metrics["s_final"] != clean.metrics["s_final"]
 
 
 def test_failing_solver_is_a_failed_run_with_a_reason():
@@ -134,11 +149,18 @@ def test_every_solver_completes_a_short_rollout_or_says_why(name):
     res = simulate(ROBOT, _circle(0.01, 0.1), make_controller(name), RolloutSettings(t_max=0.1),
                    velocity_limit=0.3, seed=1)
     m = res.metrics
-    assert m["status"] in ("completed", "timeout", "failed")
-    if m["status"] == "failed":
-        assert m["reason"]
-    else:
-        assert m["steps"] > 0 and math.isfinite(m["pos_err_max_m"])
+    if name == "quadprog":  # P = ΥᵀΥ is singular: quadprog refuses every step, with a reason
+        assert m["status"] == "failed" and "positive definite" in m["reason"]
+        assert m["failures"] == m["steps"] == RolloutSettings().max_consecutive_failures
+        return
+    # every other solver runs the whole 0.1 s (or completes the pdnn's k ≡ 1 path) and tracks
+    assert m["status"] in ("completed", "timeout") and not m["reason"], (name, m["reason"])
+    assert m["steps"] == 100 and m["failures"] <= 10, (name, m["failures"])
+    if name.startswith("pdnn"):  # k ≡ 1: no k_opt claim; the nominal-speed path is tracked
+        assert m["status"] == "completed" and m["pos_err_max_m"] < 0.05
+    else:  # measured: within 0.1 % of k* (QP solvers), 2.2 % above (rnn, rnn-nt)
+        assert m["status"] == "timeout"
+        assert abs(m["k_opt_mean"] - 1.0) < 0.05 and m["pos_err_max_m"] < 1e-3, (name, m)
 
 
 def test_noise_channels_from_the_spec():

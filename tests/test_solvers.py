@@ -134,6 +134,20 @@ def test_time_limit_failure_is_reported():
     assert 0.009 <= sol.solve_time_s < 1.0
 
 
+#: Instances (of 400) within 1e-6 of k* under high-accuracy; measured (2026-12): 400 for
+#: exact, clarabel(-native), piqp, daqp, scs and every cvxpy route except those below; osqp 287,
+#: osqp-native 287, cvxpy:osqp 290, proxqp 309, proxqp-native 234, cvxpy:proxqp 325, highs 152,
+#: cvxpy:highs 156 (time-limited), quadprog 0.
+MIN_CLOSE = {
+    **{name: 400 for name in ("exact", "clarabel", "clarabel-native", "piqp", "daqp", "scs",
+                              "cvxpy", "cvxpy:clarabel", "cvxpy:scs", "cvxpy:piqp",
+                              "cvxpy:daqp")},
+    "osqp": 260, "osqp-native": 260, "cvxpy:osqp": 260,
+    "proxqp": 280, "proxqp-native": 200, "cvxpy:proxqp": 290,
+    "highs": 60, "cvxpy:highs": 60, "quadprog": 0,
+}
+
+
 def _high_accuracy_for_test():
     prof = load_profile("high-accuracy")
     for name in ("highs", "cvxpy:highs"):
@@ -165,10 +179,12 @@ def test_high_accuracy_k_or_a_recorded_failure():
                 assert abs(v.k_gap) <= prof.tolerance
     summary = {n: f"{c[0]}/{sum(c)}" for n, c in counts.items()}
     print(f"\nhigh-accuracy k within 1e-6 ({time.perf_counter() - t0:.1f} s):", summary)
-    total = len(instances())
-    # the exact reference and the robust interior-point / active-set solvers get every one
-    for name in ("exact", "clarabel", "clarabel-native", "piqp"):
-        assert counts[name][0] == total, (name, summary[name])
+    # each solver's share of the 400 within 1e-6, pinned below what it measures (a solver that
+    # starts missing is caught); HiGHS's share depends on the time limit, hence its low floor
+    for name in names:
+        floor = MIN_CLOSE.get(name)
+        assert floor is not None, f"no pinned success count for {name}: {summary[name]}"
+        assert counts[name][0] >= floor, (name, summary[name], floor)
     assert counts["quadprog"][0] == 0  # P = ΥᵀΥ is singular
 
 
