@@ -2,10 +2,13 @@
 summary row per solver and suite, each page within 3 s.
 
 Chromium is driven over the DevTools protocol on a pipe (stdlib only, see tests/chromium.py).
-Skipped when no chromium executable is installed (`.ci/run` installs Debian's `chromium`).
+Skipped when no chromium executable is installed, except with ``CI=true`` where that fails
+the test (`.ci/run` installs Debian's `chromium`).
 """
 
 from __future__ import annotations
+
+import os
 
 import pandas as pd
 import pytest
@@ -17,10 +20,20 @@ except ImportError:  # pragma: no cover - other import modes
     from tests.chromium import Browser, find_chromium
     from tests.test_report import QUICK_SOLVERS, quick_results
 
-pytestmark = pytest.mark.skipif(
-    find_chromium() is None,
-    reason="no chromium executable on PATH (install Debian's `chromium` to run the browser test)",
-)
+
+
+#: In CI (``CI=true``) a missing Chromium is an error, not a silent skip.
+IN_CI = os.environ.get("CI", "").strip().lower() == "true"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _chromium_or_skip() -> None:
+    """Skip without Chromium, except in CI where its absence fails the test."""
+    if find_chromium() is None:
+        msg = "no chromium executable on PATH (install Debian's `chromium` to run the browser test)"
+        if IN_CI:
+            pytest.fail(f"CI=true: {msg}; .ci/run installs it", pytrace=False)
+        pytest.skip(msg)
 
 #: Page budget [s] (navigation until every plot has drawn).
 MAX_LOAD_S = 3.0

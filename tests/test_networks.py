@@ -111,7 +111,11 @@ def test_rnn_nt_bounded_with_detuned_design_frequencies(qp, converged):
     factor = e_off / e_nt
     print(f"design +10 %: error {e_off:.3e} (tuned {e_nt:.3e}, rnn {e_rnn:.3e}); "
           f"degradation factor {factor:.3g}")
-    assert math.isfinite(e_off) and e_off < 1.0 and ext < 1.0
+    assert math.isfinite(e_off) and ext < 1.0
+    # measured: detuned 2.7e-3, tuned 2.2e-9, uncompensated 4.0e-2. Detuned by 10 % the
+    # compensator still removes most of the error (< 1/5 of having none), but not all of it
+    assert e_off < 0.2 * e_rnn
+    assert e_off > 100 * e_nt
 
 
 # (e) ------------------------------------------------------------------------------------------
