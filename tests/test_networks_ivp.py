@@ -1,0 +1,119 @@
+"""Every network against ``solve_ivp`` (issue 16): rnn (9), rnn-nt (11), pdnn-minnorm (31),
+pdnn-feedback (32), their -nt comparison variants and the m = 6 (generic) kernel.
+
+The right-hand sides are written here from the paper's equations (docs/design.md §2), in
+numpy, independently of :mod:`toknet_bench.networks`; the networks are driven through their
+public API only (``NETWORKS[name](epsilon=..., design_frequencies=...)``, ``reset``,
+``advance``, ``state``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from toknet_bench.formulation import KinematicQP
+from toknet_bench.networks import NETWORKS
+from toknet_bench.noise import noise_preset
+
+EPS = 1e-4
+DT = 1e-3
+NOISE = noise_preset("base").with_bias(5.0)
+LIM = 0.3
+
+
+def make_qp(m: int, feedback: bool) -> KinematicQP:
+    rng = np.random.default_rng(11 + m)
+    J = 0.2 * rng.standard_normal((m, 7))
+    rdot = np.r_[0.05, -0.03, 0.02, np.zeros(m - 3)]
+    pos_error = np.r_[2e-3, -1e-3, 5e-4, np.zeros(m - 3)] if feedback else None
+    return KinematicQP(J, rdot, -LIM * np.ones(7), LIM * np.ones(7), pos_error=pos_error)
+
+
+def rhs(name: str, qp: KinematicQP, gains: tuple[float, float] | None, freqs, kp: float = 1.0):
+    """ẋ of network ``name`` with state x = [w; λ; μ₀; μ₁..μ_p; η₁..η_p] (compensator blocks
+    only with ``gains``). w = [θ̇; k] for rnn (N = n+1), w = θ̇ for the pdnn (N = n)."""
+    J, rdot, n, m = qp.J, qp.rdot_d, qp.J.shape[1], qp.J.shape[0]
+    pdnn = name.startswith("pdnn")
+    N = n if pdnn else n + 1
+    U = np.hstack([J, -rdot[:, None]])  # Υ = [J, −ṙ_d]
+    chi = np.r_[np.zeros(n), 1.0]  # χ: the gradient of k
+    lo = np.r_[-LIM * np.ones(n), 0.0][:N]
+    hi = np.r_[LIM * np.ones(n), np.inf][:N]
+    om2 = (2 * np.pi * np.asarray(freqs, float)) ** 2
+    p = len(om2)
+    feedback = name.startswith("pdnn-feedback")
+    g0 = kp * J.T @ qp.pos_error if feedback else np.zeros(n)
+
+    def phi(t: float) -> float:
+        return NOISE.bias + sum(a * np.sin(2 * np.pi * f * t + ph) for a, f, ph in
+                                zip(NOISE.amplitudes, NOISE.frequencies, NOISE.phases,
+                                    strict=True))
+
+    def f(t, x):
+        w, lam = x[:N], x[N:N + m]
+        if not pdnn:  # (9): ξ = w − P_Ω(w − (ΥᵀΥw − χ + Υᵀλ)), ελ̇ = Υw − b (b = 0)
+            xi = w - np.clip(w - (U.T @ (U @ w) - chi + U.T @ lam), lo, hi)
+            dlam = U @ w / EPS
+        elif feedback:  # (32): ξ = θ̇ − P_Ω(K_p Jᵀe + Jᵀλ), ελ̇ = ṙ_d − JJᵀλ
+            xi = w - np.clip(g0 + J.T @ lam, lo, hi)
+            dlam = (rdot - J @ (J.T @ lam)) / EPS
+        else:  # (31): ξ = θ̇ − P_Ω(Jᵀλ), ελ̇ = ṙ_d − Jθ̇
+            xi = w - np.clip(J.T @ lam, lo, hi)
+            dlam = (rdot - J @ w) / EPS
+        if gains is None:
+            return np.concatenate([-xi / EPS + phi(t), dlam])
+        c0, c1 = gains  # (11): the harmonic compensator
+        mu0 = x[N + m:2 * N + m]
+        mu = x[2 * N + m:2 * N + m + p * N].reshape(p, N)
+        eta = x[2 * N + m + p * N:].reshape(p, N)
+        phihat = -c0 * EPS * w - c0 * mu0 - EPS * mu.sum(axis=0)
+        dw = (-xi + phihat) / EPS + phi(t)
+        dmu = eta + c1 * (EPS * w + mu0)
+        deta = -om2[:, None] * mu
+        return np.concatenate([dw, dlam, xi, dmu.ravel(), deta.ravel()])
+
+    return f, N
+
+
+def flat(state: dict, N: int, pdnn: bool) -> np.ndarray:
+    w = state["w"][:N] if pdnn else state["w"]
+    return np.concatenate([w, state["lam"], state["mu0"], np.ravel(state["mu"]),
+                           np.ravel(state["eta"])])
+
+
+CASES = [(name, 3) for name in NETWORKS] + [("rnn", 6), ("rnn-nt", 6), ("pdnn-minnorm", 6),
+                                            ("pdnn-feedback-nt", 6)]
+
+
+@pytest.mark.parametrize(("name", "m"), CASES)
+def test_network_matches_solve_ivp(name, m):
+    """From a non-trivial state (after 10 ms from a random start), two control periods of the
+    network (default step) equal Radau on the equations written here, to 1e-5 relative."""
+    pdnn = name.startswith("pdnn")
+    qp = make_qp(m, feedback=name.startswith("pdnn-feedback"))
+    net = NETWORKS[name](epsilon=EPS, design_frequencies=NOISE.frequencies)
+    net.reset(qp.n, qp.m, np.random.default_rng(5))
+    for i in range(10):
+        net.advance(qp, i * DT, DT, NOISE)
+    gains = (net.gains.c0, net.gains.c1) if net.compensated else None
+    f, N = rhs(name, qp, gains, NOISE.frequencies if gains else ())
+    x0 = flat(net.state(), N, pdnn)
+    t0, T = 10 * DT, 2 * DT
+    advs = [net.advance(qp, t0 + i * DT, DT, NOISE) for i in range(2)]
+    sol = solve_ivp(f, (t0, t0 + T), x0, method="Radau", rtol=1e-10, atol=1e-12,
+                    dense_output=True)
+    ref, got = sol.y[:, -1], flat(net.state(), N, pdnn)
+    assert got.shape == ref.shape
+    rel_w = np.abs(got[:N] - ref[:N]).max() / np.abs(ref[:N]).max()
+    rel_all = np.abs(got - ref).max() / np.abs(ref).max()
+    assert rel_w < 1e-5 and rel_all < 1e-5, (rel_w, rel_all)
+    # the period's ∫θ̇ dt is the integral of the same trajectory (trapezoid of a fine sampling)
+    ts = np.linspace(t0 + DT, t0 + T, 4001)
+    integral = np.trapezoid(sol.sol(ts)[:qp.n], ts, axis=1)
+    assert np.abs(advs[1].dtheta - integral).max() < 1e-5 * np.abs(integral).max()
+    if pdnn:  # k ≡ 1: the path advances at the nominal speed
+        assert advs[1].ds == DT and net.state()["w"][-1] == 1.0
+    else:
+        k_int = np.trapezoid(sol.sol(ts)[qp.n], ts)
+        assert advs[1].ds == pytest.approx(k_int, rel=1e-5)
