@@ -138,6 +138,16 @@ def test_run_metrics_on_a_hand_made_trace():
     assert m["k_opt_min"] == pytest.approx(0.25)
     assert m["pos_err_max_m"] == 9.0
     assert math.isnan(m["task_time_s"])
+    # a negative k* (infeasible-looking row) is left out too, not counted as a negative ratio
+    trace["k_star"] = [4.0, -2.0, 1.0, 8.0, 5.0]
+    m = run_metrics(trace, "timeout", math.nan, 9.0, 0.0)
+    assert m["k_opt_mean"] == pytest.approx(np.mean([0.25, 3.0, 0.5, 1.0]))
+    assert m["k_opt_min"] == pytest.approx(0.25)
+    # the same trace with object-dtype columns (as from a concat with missing values)
+    again = run_metrics(trace.astype(object), "timeout", math.nan, 9.0, 0.0)
+    for key, value in m.items():
+        assert again[key] == pytest.approx(value, nan_ok=True), key
+    assert again["failures"] == 3
     empty = run_metrics(trace.iloc[:0], "failed", math.nan, math.nan, 0.0)
     assert math.isnan(empty["k_opt_mean"]) and math.isnan(empty["pos_err_max_m"])
     assert empty["failures"] == 0 and empty["steps"] == 0
