@@ -450,3 +450,18 @@ def test_resume_reruns_nothing(tmp_path):
     assert {f: f.stat().st_mtime_ns for f in files} == mtimes
     run_suite(suite, tmp_path, resume=False, **kw)  # without --resume everything runs again
     assert len(executed) == 2
+
+
+def test_shifted_geometric_means_by_hand():
+    from toknet_bench.metrics import normalized_sgm, shifted_geometric_mean
+
+    # exp(mean(log(t + 1))) − 1 of [1, 3]: √(2·4) − 1; NaN ignored; nothing left → NaN
+    assert shifted_geometric_mean(np.array([1.0, 3.0, math.nan]), 1.0) == \
+        pytest.approx(math.sqrt(8.0) - 1.0)
+    assert shifted_geometric_mean(np.array([2.0]), 0.5) == pytest.approx(2.0)
+    assert math.isnan(shifted_geometric_mean(np.array([math.nan]), 1.0))
+    table = pd.DataFrame({"solver": ["a", "a", "b", "b", "c"],
+                          "t": [1.0, 3.0, 0.0, 0.0, 7.0]})
+    norm = normalized_sgm(table, "solver", "t", 1.0)
+    # shifted means: a √8, b 1, c 8 → divided by the best (b), not shifted back
+    assert norm.to_dict() == pytest.approx({"a": math.sqrt(8.0), "b": 1.0, "c": 8.0})
