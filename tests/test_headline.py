@@ -465,3 +465,34 @@ def test_shifted_geometric_means_by_hand():
     norm = normalized_sgm(table, "solver", "t", 1.0)
     # shifted means: a √8, b 1, c 8 → divided by the best (b), not shifted back
     assert norm.to_dict() == pytest.approx({"a": math.sqrt(8.0), "b": 1.0, "c": 8.0})
+
+
+def test_noise_value_and_integral_by_hand():
+    """φ and ∫φ of harmonics written out here, including a zero-frequency harmonic (a constant
+    A·sin ψ) and a 1-Hz one; bad parameters are named in the error."""
+    from toknet_bench.errors import ToknetError
+
+    dc = HarmonicNoise(0.0, (2.0,), (0.0,), (0.5,))
+    assert dc.value(0.3) == pytest.approx(2.0 * math.sin(0.5))
+    assert dc.integral(0.1, 0.4) == pytest.approx(2.0 * math.sin(0.5) * 0.3, rel=1e-12)
+    one = HarmonicNoise(0.25, (1.5,), (1.0,), (0.2,))
+    expected = 0.25 * 0.3 + 1.5 / (2 * math.pi) * (math.cos(2 * math.pi * 0.1 + 0.2)
+                                                     - math.cos(2 * math.pi * 0.4 + 0.2))
+    assert one.integral(0.1, 0.4) == pytest.approx(expected, rel=1e-12)
+    ts = np.array([0.0, 0.1, 0.37])
+    np.testing.assert_allclose(one.value(ts), 0.25 + 1.5 * np.sin(2 * math.pi * ts + 0.2),
+                               rtol=1e-14)
+    assert isinstance(one.value(1), float)
+    assert one.weight_vector(3).tolist() == [1.0, 1.0, 1.0]
+    w = HarmonicNoise(0.0, (1.0,), (5.0,), (0.0,), weights=(1, 2, 3)).weight_vector(3)
+    assert w.dtype == float and w.tolist() == [1.0, 2.0, 3.0]
+    for kwargs, word in (({"amplitudes": (1.0, math.nan), "frequencies": (1.0, 2.0),
+                           "phases": (0.0, 0.0)}, "amplitudes"),
+                         ({"amplitudes": (1.0,), "frequencies": (math.inf,),
+                           "phases": (0.0,)}, "frequencies"),
+                         ({"amplitudes": (1.0,), "frequencies": (1.0,),
+                           "phases": ("x",)}, "phases"),
+                         ({"amplitudes": (1.0,), "frequencies": (1.0,), "phases": (0.0,),
+                           "weights": ((1.0, 2.0),)}, "weights")):
+        with pytest.raises(ToknetError, match=f"^{word} "):
+            HarmonicNoise(**kwargs)
