@@ -496,3 +496,31 @@ def test_noise_value_and_integral_by_hand():
                            "weights": ((1.0, 2.0),)}, "weights")):
         with pytest.raises(ToknetError, match=f"^{word} "):
             HarmonicNoise(**kwargs)
+
+
+def test_closed_form_route_and_its_fallback_at_m6():
+    """m = 3: the closed form answers; m = 6 (and b left out): DAQP answers, says so, and both
+    equal the LP built here — finite k_max included."""
+    import inspect
+
+    from toknet_bench.formulation import KinematicQP
+    from toknet_bench.reference import check_reference, fast_optimal_k, solve_reference
+
+    rng = np.random.default_rng(8)
+    q = ROBOT.q0 + 0.1 * rng.normal(size=N)
+    J3, J6 = ROBOT.jacobian(q), ROBOT.jacobian(q, True)
+    v3 = np.array([0.05, -0.02, 0.01])
+    v6 = np.r_[v3, 0.0, 0.0, 0.0]
+    lo, hi = -LIMIT * np.ones(N), LIMIT * np.ones(N)
+    for J, v, fell in ((J3, v3, False), (J6, v6, True)):
+        k_lp = lp_w(J, v, np.zeros(len(v)), LIMIT)[-1]
+        k, status, fell_back = fast_optimal_k(J, v, lo, hi)  # b = None
+        assert (status, fell_back) == ("optimal", fell) and k == pytest.approx(k_lp, rel=1e-8)
+        capped, _, _ = fast_optimal_k(J, v, lo, hi, None, 0.5 * k_lp)
+        assert capped == pytest.approx(0.5 * k_lp, rel=1e-12)
+        sol = solve_reference(KinematicQP(J, v, lo, hi), "closed-form")
+        assert sol.method == ("daqp" if fell else "closed-form") and sol.fell_back == fell
+        assert sol.message == ("optimal (closed form fell back to DAQP)" if fell else "optimal")
+        assert 0.0 <= sol.time_s < 1.0
+    # the loop's cross-check compares k* at 1e-9 relative (docs/design.md §8)
+    assert inspect.signature(check_reference).parameters["rtol"].default == 1e-9
