@@ -460,11 +460,15 @@ def test_shifted_geometric_means_by_hand():
         pytest.approx(math.sqrt(8.0) - 1.0)
     assert shifted_geometric_mean(np.array([2.0]), 0.5) == pytest.approx(2.0)
     assert math.isnan(shifted_geometric_mean(np.array([math.nan]), 1.0))
+    # a missing time (None, as in an object column) is NaN, ignored
+    assert shifted_geometric_mean([1.0, None, 3.0], 1.0) == pytest.approx(math.sqrt(8.0) - 1.0)
     table = pd.DataFrame({"solver": ["a", "a", "b", "b", "c"],
-                          "t": [1.0, 3.0, 0.0, 0.0, 7.0]})
-    norm = normalized_sgm(table, "solver", "t", 1.0)
-    # shifted means: a √8, b 1, c 8 → divided by the best (b), not shifted back
-    assert norm.to_dict() == pytest.approx({"a": math.sqrt(8.0), "b": 1.0, "c": 8.0})
+                          "t": [1.0, 3.0, 1.0, 1.0, 7.0]})
+    # shifted means: a √8, b 2, c 8 → divided by the best (b), not shifted back
+    best = {"a": math.sqrt(8.0) / 2.0, "b": 1.0, "c": 4.0}
+    assert normalized_sgm(table, "solver", "t", 1.0).to_dict() == pytest.approx(best)
+    table["t"] = table["t"].astype(object)  # the same times in an object column
+    assert normalized_sgm(table, "solver", "t", 1.0).to_dict() == pytest.approx(best)
 
 
 def test_noise_value_and_integral_by_hand():
