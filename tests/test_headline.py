@@ -528,3 +528,32 @@ def test_closed_form_route_and_its_fallback_at_m6():
         assert 0.0 <= sol.time_s < 1.0
     # the loop's cross-check compares k* at 1e-9 relative (docs/design.md §8)
     assert inspect.signature(check_reference).parameters["rtol"].default == 1e-9
+
+
+def test_highs_reports_infeasible_and_the_comparison_edges():
+    """HiGHS on an LP with b outside Z = {Jθ̇}: infeasible, said by HiGHS; the relative
+    difference of a NaN or an infinite k* is inf; agreement includes rel = rtol."""
+    from toknet_bench.formulation import KinematicQP
+    from toknet_bench.reference import (
+        ReferenceSolution,
+        compare_solutions,
+        relative_difference,
+        solve_reference,
+    )
+
+    J = ROBOT.jacobian(ROBOT.q0)
+    lo, hi = -LIMIT * np.ones(N), LIMIT * np.ones(N)
+    far = KinematicQP(J, np.array([0.05, 0.0, 0.0]), lo, hi, np.array([10.0, 0.0, 0.0]))
+    sol = solve_reference(far, "highs")
+    assert (sol.status, sol.method) == ("infeasible", "highs") and math.isnan(sol.k)
+    assert "nfeasible" in sol.message
+    ok = solve_reference(KinematicQP(J, np.array([0.05, 0.0, 0.0]), lo, hi), "highs")
+    assert ok.status == "optimal" and ok.message == "Optimal" and ok.w.dtype == float
+    for a, b in ((math.inf, 1.0), (1.0, math.inf), (math.nan, 1.0), (1.0, math.nan)):
+        assert relative_difference(a, b) == math.inf, (a, b)
+    assert relative_difference(math.inf, math.inf) == 0.0
+    assert relative_difference(2.0, -2.0) == 2.0
+    s1 = ReferenceSolution(1.0, None, "optimal", "daqp", "", 0.0)
+    s2 = ReferenceSolution(1.0 - 3e-10, None, "optimal", "highs", "", 0.0)
+    rel = relative_difference(1.0, 1.0 - 3e-10)
+    assert compare_solutions(s1, s2, rtol=rel) == (rel, True)
