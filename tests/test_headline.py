@@ -476,9 +476,11 @@ def test_noise_value_and_integral_by_hand():
     A·sin ψ) and a 1-Hz one; bad parameters are named in the error."""
     from toknet_bench.errors import ToknetError
 
-    dc = HarmonicNoise(0.0, (2.0,), (0.0,), (0.5,))
-    assert dc.value(0.3) == pytest.approx(2.0 * math.sin(0.5))
-    assert dc.integral(0.1, 0.4) == pytest.approx(2.0 * math.sin(0.5) * 0.3, rel=1e-12)
+    dc = HarmonicNoise(0.7, (2.0,), (0.0,), (0.5,))
+    assert dc.value(0.3) == pytest.approx(0.7 + 2.0 * math.sin(0.5))
+    assert dc.integral(0.1, 0.4) == pytest.approx((0.7 + 2.0 * math.sin(0.5)) * 0.3, rel=1e-12)
+    assert HarmonicNoise(0.0, (1.0,), (3.0,), (0.0,)).frequencies == (3.0,)
+    assert HarmonicNoise(0.0, (1.0,), (0.5,), (0.0,)).frequencies == (0.5,)  # f < 1 Hz is fine
     one = HarmonicNoise(0.25, (1.5,), (1.0,), (0.2,))
     expected = 0.25 * 0.3 + 1.5 / (2 * math.pi) * (math.cos(2 * math.pi * 0.1 + 0.2)
                                                      - math.cos(2 * math.pi * 0.4 + 0.2))
