@@ -480,6 +480,10 @@ def test_noise_value_and_integral_by_hand():
     assert dc.value(0.3) == pytest.approx(0.7 + 2.0 * math.sin(0.5))
     assert dc.integral(0.1, 0.4) == pytest.approx((0.7 + 2.0 * math.sin(0.5)) * 0.3, rel=1e-12)
     assert HarmonicNoise(0.0, (1.0,), (3.0,), (0.0,)).frequencies == (3.0,)
+    listed = HarmonicNoise(1, [2], [3], [0], weights=[1, 2])  # lists of ints → float tuples
+    assert (listed.bias, listed.amplitudes, listed.frequencies, listed.phases, listed.weights) \
+        == (1.0, (2.0,), (3.0,), (0.0,), (1.0, 2.0))
+    assert all(type(x) is float for x in (listed.bias, *listed.amplitudes, *listed.phases))
     assert HarmonicNoise(0.0, (1.0,), (0.5,), (0.0,)).frequencies == (0.5,)  # f < 1 Hz is fine
     one = HarmonicNoise(0.25, (1.5,), (1.0,), (0.2,))
     expected = 0.25 * 0.3 + 1.5 / (2 * math.pi) * (math.cos(2 * math.pi * 0.1 + 0.2)
