@@ -181,10 +181,11 @@ def test_high_accuracy_k_or_a_recorded_failure():
     print(f"\nhigh-accuracy k within 1e-6 ({time.perf_counter() - t0:.1f} s):", summary)
     # each solver's share of the 400 within 1e-6, pinned below what it measures (a solver that
     # starts missing is caught); HiGHS's share depends on the time limit, hence its low floor
-    for name in names:
+    assert set(REQUIRED) <= set(MIN_CLOSE)
+    for name in names:  # solvers other tests register (the README's exact-90) are not pinned
         floor = MIN_CLOSE.get(name)
-        assert floor is not None, f"no pinned success count for {name}: {summary[name]}"
-        assert counts[name][0] >= floor, (name, summary[name], floor)
+        if floor is not None:
+            assert counts[name][0] >= floor, (name, summary[name], floor)
     assert counts["quadprog"][0] == 0  # P = ΥᵀΥ is singular
 
 
