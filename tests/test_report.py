@@ -474,3 +474,29 @@ def test_failure_penalty_is_the_time_limit_that_ran(results, tmp_path):
     build_report(root)
     text = (root / "index.html").read_text()
     assert "charged the profile's time limit, <b>0.25 s</b>" in text
+
+
+def test_failures_link_to_the_tuned_settings_that_remove_them(results, tmp_path):
+    """tuning.json in the folder: the solvers whose tuned settings removed failures get a link
+    from their failures cell to the "Tuned settings" table; the others do not."""
+    root = tmp_path / "tuned"
+    shutil.copytree(results, root)
+    entry = {"instances": 10, "objective": 1.0, "sgm_s": 1e-4, "failed_statuses": {}}
+    (root / "tuning.json").write_text(json.dumps({"solvers": [
+        {"solver": "daqp", "changed": True, "settings": {"primal_tol": 1e-9},
+         "default": {**entry, "successes": 7}, "tuned": {**entry, "successes": 10},
+         "closed_loop": {"runs": 2, "default_completed": 1, "tuned_completed": 2,
+                         "default_failures": 40, "tuned_failures": 0}},
+        {"solver": "exact", "changed": False, "settings": {},
+         "default": {**entry, "successes": 10}, "tuned": {**entry, "successes": 10},
+         "closed_loop": None},
+    ]}))
+    html = build_report(root).read_text()
+    assert '<section id="tuning">' in html and "primal_tol = 1.000e-09" in html
+    assert "7/10 → 10/10" in html and "1/2 → 2/2" in html and "40 → 0" in html
+    rows = {m.group(1): m.group(2) for m in re.finditer(
+        r'<tr data-solver="([^"]+)"[^>]*>(.*?)</tr>', html, re.S)}
+    assert 'href="#tuning"' in rows["daqp"]
+    assert 'href="#tuning"' not in rows["exact"] and 'href="#tuning"' not in rows["rnn-nt"]
+    (root / "tuning.json").unlink()
+    assert '<section id="tuning">' not in build_report(root).read_text()

@@ -244,6 +244,18 @@ class ResultsStore:
         }
         return meta
 
+    def tuning(self) -> dict:
+        """``tuning.json`` (written by ``toknet-bench tune --results DIR``): solver → its entry
+        (``changed``, ``settings``, ``default``/``tuned`` snapshot figures, ``closed_loop``);
+        ``{}`` when the folder has none or it cannot be read."""
+        path = self.root / "tuning.json"
+        try:
+            data = json.loads(path.read_text()) if path.is_file() else {}
+        except (OSError, ValueError):
+            return {}
+        entries = data.get("solvers", []) if isinstance(data, dict) else []
+        return {e["solver"]: e for e in entries if isinstance(e, dict) and "solver" in e}
+
     def run_record(self, run_id: str) -> dict | None:
         """The record of run ``run_id`` (``records/runs/<run_id>.json``): the runs.csv row and
         ``velocity_limits``, the per-joint limits [rad/s]; ``None`` when there is none."""

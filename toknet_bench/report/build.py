@@ -50,6 +50,7 @@ from .data import (
     sort_key,
     summary_rows,
     sweep_groups,
+    tuning_rows,
     velocity_limits,
 )
 
@@ -494,6 +495,7 @@ def build_report(root: Path | str) -> Path:
         versions=versions,
         suites=_what_was_run(res),
         sections=sections,
+        tuning=tuning_rows(res),
         headers=headers,
         runs=_run_rows(res),
         run_metrics=[(c, unit(c)) for c in RUN_TABLE_METRICS],

@@ -70,6 +70,8 @@ class Results:
     _records: dict[str, dict | None] = field(default_factory=dict)
     #: breakdown.csv (empty when the folder has no swept runs)
     breakdown: pd.DataFrame = field(default_factory=pd.DataFrame)
+    #: tuning.json by solver (empty without one)
+    tuning: dict[str, dict] = field(default_factory=dict)
 
     def suite(self, name: str) -> SuiteInfo:
         return self.suites.get(name) or SuiteInfo()
@@ -124,7 +126,46 @@ def load_results(root: Path) -> Results:
     suites = {name: SuiteInfo.from_meta(e) for name, e in meta["suites"].items()}
     bd = _strings(_read_csv(store.root / "breakdown.csv"), ("suite", "robot", "path", "noise",
                                                             "solver", "axis"))
-    return Results(store.root, runs, snaps, meta, suites, store, breakdown=bd)
+    return Results(store.root, runs, snaps, meta, suites, store, breakdown=bd,
+                   tuning=store.tuning())
+
+
+def tuning_rows(res: Results) -> list[dict]:
+    """The solvers whose settings ``toknet-bench tune`` changed (tuning.json): the settings,
+    snapshot success and closed-loop completions and failures, default → tuned."""
+    rows = []
+    for solver, e in res.tuning.items():
+        if not e.get("changed"):
+            continue
+        d, t, cl = e.get("default") or {}, e.get("tuned") or {}, e.get("closed_loop") or {}
+
+        def rate(x: dict) -> str:
+            n = x.get("instances") or 0
+            return f"{x.get('successes', 0)}/{n}" if n else "–"
+
+        rows.append({
+            "solver": solver,
+            "settings": ", ".join(f"{k} = {fmt(v) if isinstance(v, float) else v}"
+                                  for k, v in sorted((e.get("settings") or {}).items())),
+            "snapshots": f"{rate(d)} → {rate(t)}",
+            "completed": (f"{cl.get('default_completed', '–')}/{cl.get('runs', '–')} → "
+                          f"{cl.get('tuned_completed', '–')}/{cl.get('runs', '–')}") if cl else "–",
+            "failures": (f"{fmt_int(cl.get('default_failures'))} → "
+                         f"{fmt_int(cl.get('tuned_failures'))}") if cl else "–",
+        })
+    return rows
+
+
+def tuned_fix(res: Results, solver: str) -> bool:
+    """Whether tuning.json has settings for ``solver`` that removed failures: fewer failed
+    snapshots, or fewer closed-loop failures, than its default settings."""
+    e = res.tuning.get(solver) or {}
+    if not e.get("changed"):
+        return False
+    d, t, cl = e.get("default") or {}, e.get("tuned") or {}, e.get("closed_loop") or {}
+    fewer_snap = (t.get("successes") or 0) > (d.get("successes") or 0)
+    fewer_loop = bool(cl) and (cl.get("tuned_failures") or 0) < (cl.get("default_failures") or 0)
+    return fewer_snap or fewer_loop
 
 
 def ordered(res: Results, suite: str, kind: str, names) -> list[str]:
@@ -340,6 +381,7 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
                 "invalid": not f["valid"].any(),
                 "reasons": "; ".join(reasons),
                 "faster": int(f["faster"].sum()),
+                "tuned": tuned_fix(res, solver),
             }
         )
     for col, _, better in SUMMARY_SPEC:
