@@ -310,8 +310,10 @@ def test_network_perf_quick():
         assert perf[key] > 0 and math.isfinite(perf[key])
 
 
+@pytest.mark.slow  # compiles four general-m loops (~2 min; minutes more from a cold cache)
 def test_fast_path_matches_generic(qp, monkeypatch):
-    """The m = 3 fused loops and the general-m loop (used for m = 6) agree."""
+    """The m = 3 fused loops and the general-m loop (used for m = 6) agree. Slow: the default
+    suite checks both against solve_ivp instead (tests/test_networks_ivp.py)."""
     from toknet_bench.networks import kernels
 
     def general(kind, comp, net, nz, x, span, out):
