@@ -189,10 +189,13 @@ class KinematicQP:
                                  self.upsilon, self.b.copy(), self.lb, self.ub)
 
     def residuals(self, w: np.ndarray) -> tuple[float, float]:
-        """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf."""
+        """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf. Computed from
+        J, ṙ_d and the bounds directly (no Υ, lb, ub built): the loop calls it every step."""
         w = np.asarray(w, dtype=float)
         if w.shape != (self.n + 1,) or not np.isfinite(w).all():
             return math.inf, math.inf
-        bound = float(max(0.0, np.max(self.lb - w), np.max(w - self.ub)))
-        eq = float(np.max(np.abs(self.upsilon @ w - self.b)))
+        th, k = w[: self.n], float(w[self.n])
+        bound = max(0.0, float(np.max(self.lower - th)), float(np.max(th - self.upper)),
+                    self.k_min - k, k - self.k_max)
+        eq = float(np.max(np.abs(self.J @ th - k * self.rdot_d - self.b)))
         return bound, eq
