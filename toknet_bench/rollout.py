@@ -563,13 +563,8 @@ def simulate(
         if bounds is None:
             rd, qp, qp_true = problems(s, J, r, J_true, r_true)
         else:
-            box, hard = bounds.box(q_seen)
-            rd, qp, qp_true = problems(s, J, r, J_true, r_true, box)
-            if not bounds.feasible(qp):
-                hard = True
-                if not relax_ok:  # a QP solver: relax the step's box (StepBounds)
-                    rd, qp, qp_true = problems(s, J, r, J_true, r_true, bounds.relaxed(q_seen))
-            rec.HARD[i] = hard
+            rd, qp, qp_true, rec.HARD[i] = _bounded(problems, bounds, relax_ok, q_seen,
+                                                    (s, J, r, J_true, r_true))
         h1 = time.perf_counter()
         out = controller.step(qp, t, dt, channel.state_noise)
         k_star = kstar.update(qp_true)
@@ -601,7 +596,20 @@ def simulate(
                           tolerance=tolerance,
                           check_k=not isinstance(channel, MeasurementNoise))
     metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), reason=reason,
-                   **kstar.summary())
-    metrics.update(harness_overhead_us_median=rec.harness_median_us(), s_final=float(s),
-                   t_final=float(t))
+                   **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
+                   s_final=float(s), t_final=float(t))
     return RolloutResult(metrics, trace)
+
+
+def _bounded(problems, bounds: StepBounds, relax_ok: bool, q_seen: np.ndarray,
+             data: tuple) -> tuple[np.ndarray, KinematicQP, KinematicQP, bool]:
+    """The step's QP under the time-varying box (docs/design.md §5) and whether the step is a
+    hard stop: the box was empty, or left (5) infeasible — then a QP solver gets the relaxed
+    box (the networks keep it: their projection never fails)."""
+    box, hard = bounds.box(q_seen)
+    rd, qp, qp_true = problems(*data, box)
+    if not bounds.feasible(qp):
+        hard = True
+        if not relax_ok:
+            rd, qp, qp_true = problems(*data, bounds.relaxed(q_seen))
+    return rd, qp, qp_true, hard
