@@ -42,8 +42,15 @@ def reported(axis: str, value: float) -> float:
     return max(value, 1.0 / value) if axis == "frequency_scale" else value
 
 
-def _truthy(values: pd.Series) -> np.ndarray:
-    return values.astype(str).str.strip().str.lower().isin(("true", "1", "1.0")).to_numpy()
+def valid_mask(runs: pd.DataFrame) -> pd.Series:
+    """The runs' ``valid`` flags as booleans; a results folder written before the column
+    existed counts its completed runs as valid (the only criterion it can check)."""
+    completed = runs["status"].astype(str) == "completed"
+    if "valid" not in runs.columns:
+        return completed
+    flag = runs["valid"].map(lambda v: str(v).strip().lower() in ("true", "1", "1.0"))
+    known = runs["valid"].notna() & (runs["valid"].astype(str).str.strip() != "")
+    return flag.where(known, completed).astype(bool)
 
 
 def _threshold(thresholds: Mapping, key: str) -> float:
@@ -54,9 +61,7 @@ def _threshold(thresholds: Mapping, key: str) -> float:
 def holds(runs: pd.DataFrame, thresholds: Mapping | None = None) -> np.ndarray:
     """Per run: valid (or completed) with both metrics within ``thresholds``."""
     t = thresholds or NO_THRESHOLDS
-    valid = _truthy(runs["valid"]) if "valid" in runs.columns else (
-        runs["status"].astype(str) == "completed"
-    ).to_numpy()
+    valid = valid_mask(runs).to_numpy()
     err = pd.to_numeric(runs["pos_err_max_m"], errors="coerce").to_numpy(float)
     vel = pd.to_numeric(runs["vel_violation_max"], errors="coerce").to_numpy(float)
     # NaN compares False: a run without the metric does not hold

@@ -40,6 +40,7 @@ from .breakdown import (  # noqa: F401  (the report reads breakdown points throu
     holds,
     reported,
     sweep_axes,
+    valid_mask,
 )
 from .errors import ToknetError
 from .schema import (
@@ -369,17 +370,6 @@ def dominant(counts: dict[str, float]) -> str:
 
 
 # -- validity across runs, and the networks' error identity (docs/design.md §6) --------------
-
-
-def valid_mask(runs: pd.DataFrame) -> pd.Series:
-    """The runs' ``valid`` flags as booleans; a results folder written before the column
-    existed counts its completed runs as valid (the only criterion it can check)."""
-    completed = runs["status"].astype(str) == "completed"
-    if "valid" not in runs.columns:
-        return completed
-    flag = runs["valid"].map(lambda v: str(v).strip().lower() in ("true", "1", "1.0"))
-    known = runs["valid"].notna() & (runs["valid"].astype(str).str.strip() != "")
-    return flag.where(known, completed).astype(bool)
 
 
 def faster_than_exact(runs: pd.DataFrame, dt: float | pd.Series = 1e-3) -> pd.Series:
