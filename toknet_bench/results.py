@@ -372,17 +372,54 @@ def dominant(counts: dict[str, float]) -> str:
 # -- validity across runs, and the networks' error identity (docs/design.md §6) --------------
 
 
+#: The run keys that name a run's *case*, apart from its solver and profile.
+CASE_KEYS = ("robot", "path", "noise", "channel", "seed")
+
+
+def case_keys(runs: pd.DataFrame) -> pd.Series:
+    """Per run (same index): its case, ``(robot, path, noise, channel, seed, sweep axis, the
+    swept value)`` as a tuple of texts, the keys a table lacks left out. Runs of different
+    solvers on one case compare; a swept run is a case of its own (docs/design.md §6)."""
+    cols = [c for c in CASE_KEYS if c in runs.columns]
+    axes = sweep_axes(runs)
+    keys = runs[cols].astype(object).where(runs[cols].notna(), "").astype(str)
+    swept = [repr(float(pd.to_numeric(runs.at[i, a], errors="coerce"))) if a else ""
+             for i, a in zip(runs.index, axes, strict=True)]
+    rows = zip(*(keys[c] for c in cols), axes, swept, strict=True)
+    return pd.Series(list(rows), index=runs.index, dtype=object)
+
+
+def shared_cases(cases: dict[str, set], order: list[str]) -> tuple[list[str], set, list[str]]:
+    """Which of the solvers ``order`` (each with its set of ``cases``) compare, and on what:
+    ``(compared, shared, left_out)``. Solvers join by how many cases they have (most first,
+    ties in ``order``), each when the cases shared by those already in and its own still
+    intersect; ``shared`` is that intersection, ``compared`` and ``left_out`` keep ``order``.
+    A solver without cases, or sharing none with the others, is left out."""
+    shared: set | None = None
+    joined = set()
+    for s in sorted(order, key=lambda s: (-len(cases.get(s, ())), order.index(s))):
+        own = set(cases.get(s, ()))
+        if own and (shared is None or shared & own):
+            shared = own if shared is None else shared & own
+            joined.add(s)
+    return ([s for s in order if s in joined], shared or set(),
+            [s for s in order if s not in joined])
+
+
 def faster_than_exact(runs: pd.DataFrame, dt: float | pd.Series = 1e-3) -> pd.Series:
-    """Per run: completed with a task time below that of the ``exact`` run on the same suite,
-    robot, path, noise, channel and seed by more than the control period ``dt`` [s] (a
-    scalar or per run). Within the constraints that is impossible: such a run left them."""
-    keys = [c for c in ("suite", "robot", "path", "noise", "channel", "seed") if c in runs]
-    ex = runs[(runs["solver"] == "exact") & (runs["status"] == "completed")]
-    ref = ex.drop_duplicates(keys).set_index(keys)["task_time_s"]
-    idx = pd.MultiIndex.from_frame(runs[keys].astype(object)) if len(keys) > 1 else runs[keys[0]]
-    t_ex = pd.Series(ref.reindex(idx).to_numpy(float), index=runs.index)
+    """Per run: completed with a task time below that of the ``exact`` run on the same suite
+    and case (:func:`case_keys`: robot, path, noise, channel, seed and swept value) by more
+    than the control period ``dt`` [s] (a scalar or per run). Within the constraints that is
+    impossible: such a run left them. A run without an exact run on its case is not flagged."""
+    suite = runs["suite"].astype(str) if "suite" in runs.columns else pd.Series("", runs.index)
+    key = pd.Series(list(zip(suite, case_keys(runs), strict=True)), index=runs.index,
+                    dtype=object)
     t = pd.to_numeric(runs["task_time_s"], errors="coerce")
-    out = (runs["status"] == "completed") & (runs["solver"] != "exact") & (t < t_ex - dt)
+    done = runs["status"] == "completed"
+    ex = (runs["solver"] == "exact") & done
+    ref = dict(zip(key[ex][::-1], t[ex][::-1], strict=True))  # the first exact run per case
+    t_ex = pd.Series([ref.get(k, math.nan) for k in key], index=runs.index, dtype=float)
+    out = done & (runs["solver"] != "exact") & (t < t_ex - dt)
     return out.fillna(False).astype(bool)
 
 

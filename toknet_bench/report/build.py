@@ -41,6 +41,7 @@ from .data import (
     is_network,
     limits_text,
     load_results,
+    marks_note,
     noise_order,
     ordered,
     run_cause_counts,
@@ -48,7 +49,7 @@ from .data import (
     sgm_rows,
     solver_order,
     sort_key,
-    summary_rows,
+    summary_table,
     sweep_groups,
     tuning_rows,
     velocity_limits,
@@ -305,6 +306,7 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 g["thresholds"],
             )
             sweep_figs.append(fid)
+        summary, marks = summary_table(res, suite) if len(runs) else ([], [])
         acc_fig, penalty = None, _penalty(res, suite, snaps)
         if len(snaps):
             fid = f"accuracy-{slug}"
@@ -319,7 +321,8 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
             {
                 "name": suite,
                 "slug": slug,
-                "summary": summary_rows(res, suite) if len(runs) else [],
+                "summary": summary,
+                "marks_note": marks_note(marks) if marks else "",
                 "noise_figs": noise_figs,
                 "sweep_figs": sweep_figs,
                 "breakdown": breakdown_rows(res, suite) if sweep_figs else [],

@@ -18,9 +18,11 @@ import pandas as pd
 
 from ..results import (
     ResultsStore,
+    case_keys,
     dominant,
     faster_than_exact,
     normalized_sgm,
+    shared_cases,
     shifted_geometric_mean,
     valid_mask,
 )
@@ -333,11 +335,46 @@ def run_flags(res: Results, runs: pd.DataFrame) -> pd.DataFrame:
     )
 
 
+def _cells(g: pd.DataFrame, valid: pd.Series) -> dict[str, dict]:
+    """The SUMMARY_SPEC cells {value, text} of one solver's runs ``g`` (``valid``: their
+    flags)."""
+    cells = {}
+    for col, how, _ in SUMMARY_SPEC:
+        if how == "count":
+            ok = valid if col == "valid" else g["status"] == "completed"
+            n_ok = int(ok.sum())
+            cells[col] = {"value": n_ok / len(g) if len(g) else math.nan,
+                          "text": f"{n_ok}/{len(g)}"}
+            continue
+        src = g[g["status"] == "completed"] if how.startswith("c") else g
+        val = _agg(src[col], how.removeprefix("c")) if col in g.columns else math.nan
+        text = (
+            cause_text(run_cause_counts(g), val)
+            if col == "failures"
+            else fmt_int(val)
+            if col == "deadline_misses"
+            else fmt(val, 6)
+            if col.startswith("k_opt") or col == "time_ratio_toppra"
+            else fmt(val)
+        )
+        cells[col] = {"value": val, "text": text}
+    return cells
+
+
 def summary_rows(res: Results, suite: str) -> list[dict]:
-    """One row per solver of ``suite``: cells {value, text, best} in SUMMARY_SPEC order, and
-    ``invalid`` (no run valid: the row is greyed), ``reasons`` (the invalid runs' reasons),
-    ``faster`` (runs faster than the exact optimum). Best marks go, except in
-    ANY_SOLVER_BEST's columns, to solvers whose every run is valid."""
+    """The rows of :func:`summary_table`."""
+    return summary_table(res, suite)[0]
+
+
+def summary_table(res: Results, suite: str) -> tuple[list[dict], list[dict]]:
+    """The summary of ``suite``: its rows and the comparisons behind their best marks
+    (:func:`summary_marks`). One row per solver: cells {value, text, best, shared} in SUMMARY_SPEC
+    order, and ``invalid`` (no run valid: the row is greyed), ``reasons`` (the invalid runs'
+    reasons), ``faster`` (runs faster than the exact optimum), ``no_mark`` (why the solver
+    cannot take a best mark; '' when it can). Cells show the aggregate over all the
+    solver's runs; best marks compare the solvers on their shared cases only
+    (:func:`summary_marks`): ``shared`` is the cell's text over those ('' when they are all
+    its runs or it is not compared)."""
     runs = res.runs[res.runs["suite"] == suite]
     flags = run_flags(res, runs)
     solvers = solver_order(res, suite, runs["solver"])
@@ -345,28 +382,6 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
     for solver in solvers:
         g = runs[runs["solver"] == solver]
         f = flags.loc[g.index]
-        cells = {}
-        for col, how, _ in SUMMARY_SPEC:
-            if how == "count":
-                ok = f["valid"] if col == "valid" else g["status"] == "completed"
-                n_ok = int(ok.sum())
-                cells[col] = {
-                    "value": n_ok / len(g) if len(g) else math.nan,
-                    "text": f"{n_ok}/{len(g)}",
-                }
-            else:
-                src = g[g["status"] == "completed"] if how.startswith("c") else g
-                val = _agg(src[col], how.removeprefix("c")) if col in g.columns else math.nan
-                text = (
-                    cause_text(run_cause_counts(g), val)
-                    if col == "failures"
-                    else fmt_int(val)
-                    if col == "deadline_misses"
-                    else fmt(val, 6)
-                    if col.startswith("k_opt") or col == "time_ratio_toppra"
-                    else fmt(val)
-                )
-                cells[col] = {"value": val, "text": text}
         bad = g[~f["valid"]]
         reasons = [
             f"{r.get('path', '')}/{r.get('noise', '')}: {f.at[i, 'invalid_reason'] or 'invalid'}"
@@ -376,21 +391,92 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
             {
                 "solver": solver,
                 "runs": len(g),
-                "cells": cells,
+                "cells": _cells(g, f["valid"]),
                 "all_valid": bool(len(g)) and bool(f["valid"].all()),
                 "invalid": not f["valid"].any(),
                 "reasons": "; ".join(reasons),
                 "faster": int(f["faster"].sum()),
                 "tuned": tuned_fix(res, solver),
+                "no_mark": "",
             }
         )
-    for col, _, better in SUMMARY_SPEC:
-        eligible = [col in ANY_SOLVER_BEST or r["all_valid"] for r in rows]
-        values = [r["cells"][col]["value"] if ok else math.nan
-                  for r, ok in zip(rows, eligible, strict=True)]
-        for r, best in zip(rows, mark_best(values, better), strict=True):
-            r["cells"][col]["best"] = best and len(rows) > 1
-    return rows
+    return rows, summary_marks(runs, flags, rows)
+
+
+def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> list[dict]:
+    """Set the best marks of the summary ``rows`` (one per solver of ``runs``) and return the
+    two comparisons made (docs/design.md §6), each {columns, compared, left_out, shared,
+    cases, solvers}: the completed and valid counts (ANY_SOLVER_BEST) compare every solver,
+    the other columns the solvers whose every run is valid. Each comparison is made on the
+    cases (:func:`~toknet_bench.results.case_keys`) that every compared solver ran
+    (:func:`~toknet_bench.results.shared_cases`), the aggregates recomputed over those runs;
+    a solver sharing none of them gets no mark, and ``no_mark`` says why."""
+    case = case_keys(runs)
+    order = [r["solver"] for r in rows]
+    by = {r["solver"]: r for r in rows}
+    groups = []
+    for counts in (True, False):
+        cols = [c for c, _, _ in SUMMARY_SPEC if (c in ANY_SOLVER_BEST) == counts]
+        eligible = [s for s in order if counts or by[s]["all_valid"]]
+        own = {s: set(case[runs["solver"] == s]) for s in eligible}
+        compared, shared, left_out = shared_cases(own, eligible)
+        values: dict[str, dict] = {}
+        partial: set[str] = set()
+        for s in compared:
+            g = runs[(runs["solver"] == s) & case.map(shared.__contains__)]
+            values[s] = _cells(g, flags.loc[g.index, "valid"])
+            if len(g) < by[s]["runs"]:
+                partial.add(s)
+        for col, _, better in SUMMARY_SPEC:
+            if col not in cols:
+                continue
+            vals = [values[s][col]["value"] if s in values else math.nan for s in order]
+            for s, best in zip(order, mark_best(vals, better), strict=True):
+                cell = by[s]["cells"][col]
+                cell["best"] = best and len(compared) > 1
+                cell["shared"] = values[s][col]["text"] if s in partial else ""
+        for s in left_out:
+            by[s]["no_mark"] = by[s]["no_mark"] or (
+                "no best mark: none of its runs is on a case the other solvers all ran")
+        groups.append({
+            "columns": cols, "compared": compared, "left_out": left_out,
+            "shared": len(shared), "cases": len(set(case)), "solvers": len(order),
+        })
+    return groups
+
+
+#: What a case of the summary's marks is (docs/design.md §6).
+CASE_TEXT = "one robot, path, noise case, channel and seed (a swept value is a case of its own)"
+
+
+def marks_note(groups: list[dict]) -> str:
+    """The summary's footnote on its best marks: on how many shared cases each comparison of
+    :func:`summary_marks` was made, and which solvers it left out."""
+    counts, others = groups
+    if not counts["compared"]:
+        return ""
+    parts = []
+    for g, what, who in ((counts, "completed and valid", "the {k} solvers"),
+                         (others, "the other columns", "the {k} solvers whose every run is valid")):
+        k = len(g["compared"])
+        if k < 2:
+            parts.append(f"{what}: no comparison ({'one solver' if k else 'no solver'} "
+                         f"to compare)")
+            continue
+        n, m, who = g["shared"], g["cases"], who.format(k=k)
+        parts.append(f"{what} on all {m} cases, which {who} all ran" if n == m else
+                     f"{what} on the {n} {'case' if n == 1 else 'cases'} (of the suite's {m}) "
+                     f"that {who} all ran")
+    text = ("Best marks compare the solvers on the runs they share only: "
+            + "; ".join(parts) + f". A case is {CASE_TEXT}.")
+    if any(g["shared"] < g["cases"] for g in groups if len(g["compared"]) > 1):
+        text += (" A cell aggregated over more runs than the shared ones gives its value on "
+                 "the shared runs on hover (†).")
+    left = list(dict.fromkeys(s for g in groups for s in g["left_out"]))
+    if left:
+        text += (f" No mark for {', '.join(left)}: none of {'its' if len(left) == 1 else 'their'}"
+                 f" runs is on a case the compared solvers all ran.")
+    return text
 
 
 # -- sweeps: error against the swept value, breakdown points -----------------------------------
@@ -454,8 +540,12 @@ def breakdown_rows(res: Results, suite: str) -> list[dict]:
 
 
 def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SHIFT_S):
-    """Per (mode, solver): instances, success rate, SGM of solve times (failures at
-    ``penalty_s``) normalized so the best solver of the mode is 1.0, and of raw times."""
+    """Per mode: per solver, instances, success rate, SGM of solve times (failures at
+    ``penalty_s``) and of raw times, each over all its instances, and the same SGMs
+    normalized so the best solver of the mode is 1.0. The normalized SGMs and the best marks
+    compare the solvers on the instances they all solved (:func:`~toknet_bench.results.
+    shared_cases`; raw: those with a measured time for every solver), ``notes`` says on how
+    many when some solver has others, and why a solver left out gets no figure."""
     snaps = res.snaps[res.snaps["suite"] == suite] if len(res.snaps) else res.snaps
     out = []
     if not len(snaps):
@@ -467,6 +557,8 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
         table = pd.DataFrame(
             {
                 "solver": m["solver"].to_numpy(),
+                "instance": m["instance_id"].astype(str).to_numpy(),
+                "ok": ok,
                 # a failure costs the time limit, or its own time when it took longer
                 "pen": np.where(
                     ok & np.isfinite(t), t, np.fmax(np.nan_to_num(t, nan=0.0), penalty_s)
@@ -474,10 +566,23 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
                 "raw": t,
             }
         )
-        norm_pen = normalized_sgm(table, "solver", "pen", shift_s)
-        norm_raw = normalized_sgm(table[np.isfinite(table["raw"])], "solver", "raw", shift_s)
+        solvers = solver_order(res, suite, m["solver"])
+        shared, notes = {}, []
+        for key, what in (("pen", "instances"), ("raw", "instances with a measured time")):
+            rows_ = table if key == "pen" else table[np.isfinite(table["raw"])]
+            own = {s: set(rows_.loc[rows_["solver"] == s, "instance"]) for s in solvers}
+            compared, common, left_out = shared_cases(own, solvers)
+            shared[key] = rows_[rows_["solver"].isin(compared) & rows_["instance"].isin(common)]
+            if any(own[s] != common for s in compared) or left_out:
+                notes.append(f"{'raw' if key == 'raw' else 'with failures'}: compared on the "
+                             f"{len(common)} {what} shared by {len(compared)} solvers")
+            notes += [f"{s}: no normalized {'raw' if key == 'raw' else 'with-failures'} figure "
+                      f"and no mark, it shares none of them" for s in left_out]
+        norm_pen = normalized_sgm(shared["pen"], "solver", "pen", shift_s)
+        norm_raw = normalized_sgm(shared["raw"], "solver", "raw", shift_s)
+        success = shared["pen"].groupby("solver")["ok"].mean()
         rows = []
-        for solver in solver_order(res, suite, m["solver"]):
+        for solver in solvers:
             g = table[table["solver"] == solver]
             raw = g["raw"].to_numpy(float)
             raw = raw[np.isfinite(raw)]
@@ -485,19 +590,22 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
                 {
                     "solver": solver,
                     "instances": len(g),
-                    "success": float(ok[m["solver"].to_numpy() == solver].mean()),
+                    "success": float(g["ok"].mean()),
                     "cause": dominant(snapshot_cause_counts(m[m["solver"] == solver])),
                     "sgm_pen": shifted_geometric_mean(g["pen"].to_numpy(float), shift_s),
                     "sgm_raw": shifted_geometric_mean(raw, shift_s) if raw.size else math.nan,
                     "norm_pen": float(norm_pen.get(solver, math.nan)),
                     "norm_raw": float(norm_raw.get(solver, math.nan)),
+                    "shared_success": float(success.get(solver, math.nan)),
                 }
             )
-        for key, better in (("norm_pen", "low"), ("norm_raw", "low"), ("success", "high")):
-            flags = mark_best([r[key] for r in rows], better)
-            for r, f in zip(rows, flags, strict=True):
-                r[f"best_{key}"] = f and len(rows) > 1
-        out.append({"mode": mode, "rows": rows})
+        for key, by, better in (("norm_pen", "norm_pen", "low"), ("norm_raw", "norm_raw", "low"),
+                                ("success", "shared_success", "high")):
+            vals = [r[by] for r in rows]
+            several = sum(math.isfinite(v) for v in vals) > 1
+            for r, f in zip(rows, mark_best(vals, better), strict=True):
+                r[f"best_{key}"] = f and several
+        out.append({"mode": mode, "rows": rows, "notes": notes})
     return out
 
 
