@@ -500,3 +500,37 @@ def test_failures_link_to_the_tuned_settings_that_remove_them(results, tmp_path)
     assert 'href="#tuning"' not in rows["exact"] and 'href="#tuning"' not in rows["rnn-nt"]
     (root / "tuning.json").unlink()
     assert '<section id="tuning">' not in build_report(root).read_text()
+
+
+def test_sgm_compares_the_shared_instances(results, tmp_path):
+    """A solver without rows for some instances (here daqp's cold rows of half of them
+    removed): the normalized SGMs and the marks are over the instances every solver has, the
+    note says on how many, and each solver's own SGM still covers all its instances."""
+    root = tmp_path / "partial-snaps"
+    shutil.copytree(results, root)
+    snaps = pd.read_csv(root / "snapshots.csv")
+    ids = sorted(set(snaps["instance_id"]))
+    keep = set(ids[: len(ids) // 2])
+    drop = (snaps["solver"] == "daqp") & (snaps["mode"] == "cold") & ~snaps["instance_id"].isin(
+        keep)
+    snaps[~drop].to_csv(root / "snapshots.csv", index=False)
+    res = load_results(root)
+    shift, penalty = 1e-5, 1.0
+    cold = {b["mode"]: b for b in sgm_rows(res, "quick", penalty, shift)}["cold"]
+    assert cold["notes"] == [
+        f"with failures: compared on the {len(keep)} instances shared by 3 solvers",
+        f"raw: compared on the {len(keep)} instances with a measured time shared by 3 solvers",
+    ]
+    m = snaps[(snaps["mode"] == "cold") & snaps["instance_id"].isin(keep)]
+    t = m["solve_time_s"].to_numpy(float)
+    ok = m["success"].map(lambda v: str(v).lower() == "true").to_numpy(bool)
+    pen = np.where(ok & np.isfinite(t), t, np.fmax(np.nan_to_num(t, nan=0.0), penalty))
+    shifted = pd.Series(np.log(pen + shift)).groupby(m["solver"].to_numpy()).mean().map(np.exp)
+    by = {r["solver"]: r for r in cold["rows"]}
+    for solver, v in (shifted / shifted.min()).items():
+        assert by[solver]["norm_pen"] == pytest.approx(v, rel=1e-12), solver
+    assert by["daqp"]["instances"] == len(keep)
+    others = snaps[(snaps["mode"] == "cold") & (snaps["solver"] == "exact")]
+    assert by["exact"]["instances"] == len(others) == len(ids)
+    warm = {b["mode"]: b for b in sgm_rows(res, "quick", penalty, shift)}["warm"]
+    assert warm["notes"] == []  # every solver has every warm instance

@@ -44,8 +44,16 @@ def _col(run: pd.Series, col: str) -> str:
     return _fmt(run[col], unit(col))
 
 
-def _pick(runs: pd.DataFrame, solver: str, path: str, noise: str) -> pd.Series | None:
+def _pick(runs: pd.DataFrame, solver: str, path: str, noise: str,
+          like: pd.Series | None = None) -> pd.Series | None:
+    """The first run of ``solver`` on ``path``/``noise``; with ``like``, the one on the same
+    robot and seed as ``like`` (and channel, on ``like``'s noise case), so that two solvers
+    are compared on the same case (docs/design.md §4); None when there is none."""
     sel = runs[(runs.solver == solver) & (runs.path == path) & (runs.noise == noise)]
+    if like is not None:
+        keys = ["robot", "seed"] + (["channel"] if noise == like.noise else [])
+        for k in (k for k in keys if k in sel.columns):
+            sel = sel[sel[k].astype(str) == str(like[k])]
     return None if sel.empty else sel.iloc[0]
 
 
@@ -156,8 +164,8 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     swept = sweep_axes(every) != ""
     runs = _judged(store, every[~swept].copy())
 
-    def run(solver, path, noise):
-        return _pick(runs, solver, path, noise)
+    def run(solver, path, noise, like=None):
+        return _pick(runs, solver, path, noise, like)
 
     rows = [
         *_time_and_error_claims(store, run),
@@ -196,7 +204,7 @@ def _time_and_error_claims(store: ResultsStore, run) -> list[dict]:
         r = run(PROPOSED, path, "base")
         if r is None:
             continue
-        ex, ex_base = run("exact", path, "none"), run("exact", path, "base")
+        ex, ex_base = run("exact", path, "none", r), run("exact", path, "base", r)
         done = r.status == "completed"
         exact_text = "".join(
             f"; exact optimum ({noise}): {_col(e, 'task_time_s')}"
@@ -283,9 +291,11 @@ def _slower_claims(run) -> list[dict]:
         prop = run(PROPOSED, "circle", noise)
         if prop is None:
             continue
-        parts, oks, used = [], [], [prop]
+        parts, oks, used, missing = [], [], [prop], []
         for other in ("pdnn-minnorm", "pdnn-feedback", "pdnn-minnorm-nt", "pdnn-feedback-nt"):
-            r = run(other, "circle", noise)
+            r = run(other, "circle", noise, prop)  # the same case as rnn-nt's run
+            if r is None and run(other, "circle", noise) is not None:
+                missing.append(other)
             if r is not None:
                 if r.status == "completed":  # a run that never finished is slower anyway
                     used.append(r)
@@ -297,7 +307,8 @@ def _slower_claims(run) -> list[dict]:
                 {
                     "claim": f"circle/{noise}: (31), (32) slower than {PROPOSED}",
                     "paper": "slower",
-                    "measured": f"{PROPOSED} {_col(prop, 'task_time_s')}; " + ", ".join(parts),
+                    "measured": f"{PROPOSED} {_col(prop, 'task_time_s')}; " + ", ".join(parts)
+                    + "".join(f"; {m}: no run on {PROPOSED}'s robot and seed" for m in missing),
                     "verdict": _verdict(all(oks), *used),
                 }
             )
