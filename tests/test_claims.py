@@ -57,3 +57,26 @@ def test_readme_block_is_replaced(folder, tmp_path):
     f.write_text("no markers")
     with pytest.raises(ToknetError, match="no <!-- claims:begin -->"):
         update_block(f, md)
+
+
+def test_slower_claim_compares_the_same_seed(tmp_path):
+    """rnn-nt ran seed 1 only; pdnn-minnorm ran seeds 0 and 1, slower than rnn-nt on seed 0
+    and faster on seed 1: the claim is judged on seed 1, the case both ran (docs/design.md
+    §4), and a network without a run on that seed is named, not compared."""
+    import pandas as pd
+
+    base = {"suite": "paper", "robot": "paper-arm", "path": "circle", "noise": "none",
+            "channel": "state", "profile": "default", "status": "completed", "valid": True,
+            "invalid_reason": "", "pos_err_max_m": 1e-4, "vel_violation_max": 0.0}
+    rows = [
+        {**base, "run_id": "p1", "solver": "rnn-nt", "seed": 1, "task_time_s": 8.0},
+        {**base, "run_id": "m0", "solver": "pdnn-minnorm", "seed": 0, "task_time_s": 9.0},
+        {**base, "run_id": "m1", "solver": "pdnn-minnorm", "seed": 1, "task_time_s": 7.0},
+        {**base, "run_id": "f0", "solver": "pdnn-feedback", "seed": 0, "task_time_s": 9.5},
+    ]
+    pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
+    row = claims_table(tmp_path)
+    row = row[row.claim == "circle/none: (31), (32) slower than rnn-nt"].iloc[0]
+    assert row.measured == ("rnn-nt 8.00 s; pdnn-minnorm 7.00 s; "
+                            "pdnn-feedback: no run on rnn-nt's robot and seed")
+    assert row.verdict == "does not hold"
