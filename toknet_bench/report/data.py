@@ -470,8 +470,8 @@ def marks_note(groups: list[dict]) -> str:
     text = ("Best marks compare the solvers on the runs they share only: "
             + "; ".join(parts) + f". A case is {CASE_TEXT}.")
     if any(g["shared"] < g["cases"] for g in groups if len(g["compared"]) > 1):
-        text += (" A cell aggregated over more runs than the shared ones gives its value on "
-                 "the shared runs on hover (†).")
+        text += (" † marks a cell aggregated over more runs than the shared ones: its value on "
+                 "the shared runs shows on hover, and below it where it is the best.")
     left = list(dict.fromkeys(s for g in groups for s in g["left_out"]))
     if left:
         text += (f" No mark for {', '.join(left)}: none of {'its' if len(left) == 1 else 'their'}"
