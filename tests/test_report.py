@@ -534,3 +534,7 @@ def test_sgm_compares_the_shared_instances(results, tmp_path):
     assert by["exact"]["instances"] == len(others) == len(ids)
     warm = {b["mode"]: b for b in sgm_rows(res, "quick", penalty, shift)}["warm"]
     assert warm["notes"] == []  # every solver has every warm instance
+    text = " ".join(build_report(root).read_text().split())
+    assert (f'<p class="note sgm-note">cold start: with failures: compared on the {len(keep)} '
+            "instances shared by 3 solvers; raw:") in text
+    assert "warm start:" not in text
