@@ -433,7 +433,7 @@ def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> 
             vals = [values[s][col]["value"] if s in values else math.nan for s in order]
             for s, best in zip(order, mark_best(vals, better), strict=True):
                 cell = by[s]["cells"][col]
-                cell["best"] = best and len(compared) > 1
+                cell["best"] = best and len(order) > 1
                 cell["shared"] = values[s][col]["text"] if s in partial else ""
         for s in left_out:
             by[s]["no_mark"] = by[s]["no_mark"] or (
@@ -453,18 +453,19 @@ def marks_note(groups: list[dict]) -> str:
     """The summary's footnote on its best marks: on how many shared cases each comparison of
     :func:`summary_marks` was made, and which solvers it left out."""
     counts, others = groups
-    if not counts["compared"]:
+    if counts["solvers"] < 2:
         return ""
     parts = []
     for g, what, who in ((counts, "completed and valid", "the {k} solvers"),
                          (others, "the other columns", "the {k} solvers whose every run is valid")):
         k = len(g["compared"])
         if k < 2:
-            parts.append(f"{what}: no comparison ({'one solver' if k else 'no solver'} "
-                         f"to compare)")
+            parts.append(f"{what}: {g['compared'][0]} alone, the only solver whose every run is "
+                         f"valid" if k else f"{what}: no solver whose every run is valid")
             continue
         n, m, who = g["shared"], g["cases"], who.format(k=k)
-        parts.append(f"{what} on all {m} cases, which {who} all ran" if n == m else
+        every = f"all {m} cases" if m > 1 else "the one case"
+        parts.append(f"{what} on {every}, which {who} all ran" if n == m else
                      f"{what} on the {n} {'case' if n == 1 else 'cases'} (of the suite's {m}) "
                      f"that {who} all ran")
     text = ("Best marks compare the solvers on the runs they share only: "
