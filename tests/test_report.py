@@ -503,14 +503,14 @@ def test_failures_link_to_the_tuned_settings_that_remove_them(results, tmp_path)
 
 
 def test_sgm_compares_the_shared_instances(results, tmp_path):
-    """A solver without rows for some instances (here daqp's cold rows of half of them
+    """A solver without rows for some instances (here daqp's cold rows of two of them
     removed): the normalized SGMs and the marks are over the instances every solver has, the
     note says on how many, and each solver's own SGM still covers all its instances."""
     root = tmp_path / "partial-snaps"
     shutil.copytree(results, root)
     snaps = pd.read_csv(root / "snapshots.csv")
     ids = sorted(set(snaps["instance_id"]))
-    keep = set(ids[: len(ids) // 2])
+    keep = set(ids[2:])
     drop = (snaps["solver"] == "daqp") & (snaps["mode"] == "cold") & ~snaps["instance_id"].isin(
         keep)
     snaps[~drop].to_csv(root / "snapshots.csv", index=False)

@@ -81,7 +81,7 @@ def test_report_states_the_shared_runs(folder):
     assert "over the shared runs: " in row and "†" in row
 
 
-def test_shared_cases_joins_the_widest_first():
+def test_shared_cases_keeps_the_most_solver_case_pairs():
     from toknet_bench.results import shared_cases
 
     cases = {"a": {1}, "b": {1, 2}, "c": {2}, "d": set()}
@@ -90,6 +90,15 @@ def test_shared_cases_joins_the_widest_first():
     # pairwise overlapping, no case common to all three: the first two in order compare
     cases = {"p": {1, 2}, "q": {2, 3}, "r": {3, 1}}
     assert shared_cases(cases, ["p", "q", "r"]) == (["p", "q"], {2}, ["r"])
+    # two solvers on ten cases, two on three of them: 2 x 10 pairs beat 4 x 3, so the two on
+    # the subset get no mark rather than shrink everyone's comparison to three cases
+    wide, narrow = set(range(10)), {0, 1, 2}
+    cases = {"w1": wide, "n1": narrow, "w2": wide, "n2": narrow}
+    assert shared_cases(cases, ["w1", "n1", "w2", "n2"]) == (["w1", "w2"], wide, ["n1", "n2"])
+    # three solvers on eight of the ten cases: 5 x 8 = 40 pairs beat 2 x 10, so everyone
+    # compares on the eight
+    cases = {"w1": wide, "w2": wide, **{f"n{i}": set(range(8)) for i in range(3)}}
+    assert shared_cases(cases, ["w1", "w2", "n0", "n1", "n2"])[1] == set(range(8))
 
 
 def test_faster_than_exact_compares_the_same_swept_value():

@@ -391,18 +391,25 @@ def case_keys(runs: pd.DataFrame) -> pd.Series:
 
 def shared_cases(cases: dict[str, set], order: list[str]) -> tuple[list[str], set, list[str]]:
     """Which of the solvers ``order`` (each with its set of ``cases``) compare, and on what:
-    ``(compared, shared, left_out)``. Solvers join by how many cases they have (most first,
-    ties in ``order``), each when the cases shared by those already in and its own still
-    intersect; ``shared`` is that intersection, ``compared`` and ``left_out`` keep ``order``.
-    A solver without cases, or sharing none with the others, is left out."""
+    ``(compared, shared, left_out)``. Solvers are taken by how many cases they have (most
+    first, ties in ``order``); each prefix of that ranking compares its solvers on the cases
+    they all share. The prefix kept is the one comparing the most (solver, case) pairs, the
+    later (more solvers) on a tie, so that a few solvers run on a subset of the cases (e.g.
+    the cold paths on two noise levels) do not shrink everyone's comparison to that subset:
+    they get no mark instead. ``compared`` and ``left_out`` keep ``order``. A solver without
+    cases, or sharing none with the solvers ranked before it, is left out."""
+    ranked = sorted((s for s in order if cases.get(s)),
+                    key=lambda s: (-len(cases[s]), order.index(s)))
+    best: tuple[int, list[str], set] = (0, [], set())
     shared: set | None = None
-    joined = set()
-    for s in sorted(order, key=lambda s: (-len(cases.get(s, ())), order.index(s))):
-        own = set(cases.get(s, ()))
-        if own and (shared is None or shared & own):
-            shared = own if shared is None else shared & own
-            joined.add(s)
-    return ([s for s in order if s in joined], shared or set(),
+    for i, s in enumerate(ranked):
+        shared = set(cases[s]) if shared is None else shared & set(cases[s])
+        if not shared:
+            break
+        if (i + 1) * len(shared) >= best[0]:
+            best = ((i + 1) * len(shared), ranked[: i + 1], shared)
+    joined = set(best[1])
+    return ([s for s in order if s in joined], best[2],
             [s for s in order if s not in joined])
 
 
