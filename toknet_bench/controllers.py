@@ -24,7 +24,6 @@ from .errors import ToknetError
 from .formulation import KinematicQP
 from .noise import HarmonicNoise
 from .profiles import Profile, load_profile
-from .reference import fast_optimal_k
 from .solvers import QPSolver, Solution, available_solvers, make_solver, verify
 from .solvers.causes import INFEASIBLE, classify
 from .solvers.verify import k_gap
@@ -189,8 +188,7 @@ class QPController(Controller):
             return ""
         if not ok and sol.cause != INFEASIBLE:
             return classify(sol.cause, False, math.nan, False)
-        k_star = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max,
-                               qp.k_min)[0]
+        k_star = qp.closed_form[0]  # the loop's k* tracker reads the same cached value
         accurate = True
         if ok:
             tol = self.tolerance

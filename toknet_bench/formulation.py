@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
+import numba
 import numpy as np
 import qpsolvers
 
@@ -31,6 +32,13 @@ def _vector(name: str, value: object, size: int | None = None) -> np.ndarray:
     if np.isnan(arr).any():
         raise ToknetError(f"{name} contains NaN")
     return arr
+
+
+def _stack(v: np.ndarray, x: float) -> np.ndarray:
+    """``[v; x]``, a new (len(v) + 1,) float array (``np.append`` without its overhead)."""
+    out = np.empty(v.shape[0] + 1)
+    out[:-1], out[-1] = v, x
+    return out
 
 
 def _finite(name: str, arr: np.ndarray) -> np.ndarray:
@@ -142,18 +150,20 @@ class KinematicQP:
 
     @cached_property
     def upsilon(self) -> np.ndarray:
-        """``Υ = [J, −ṙ_d]``, (m, n+1)."""
-        return np.hstack([self.J, -self.rdot_d[:, None]])
+        """``Υ = [J, −ṙ_d]``, (m, n+1), C-contiguous."""
+        U = np.empty((self.J.shape[0], self.J.shape[1] + 1))
+        U[:, :-1], U[:, -1] = self.J, -self.rdot_d
+        return U
 
     @cached_property
     def lb(self) -> np.ndarray:
         """Lower bounds on ``w``: ``[θ̇⁻; k_min]``."""
-        return np.append(self.lower, self.k_min)
+        return _stack(self.lower, self.k_min)
 
     @cached_property
     def ub(self) -> np.ndarray:
         """Upper bounds on ``w``: ``[θ̇⁺; k_max]``."""
-        return np.append(self.upper, self.k_max)
+        return _stack(self.upper, self.k_max)
 
     @cached_property
     def chi(self) -> np.ndarray:
@@ -188,14 +198,42 @@ class KinematicQP:
         return qpsolvers.Problem(self.hessian.copy(), self.linear.copy(), None, None,
                                  self.upsilon, self.b.copy(), self.lb, self.ub)
 
+    @cached_property
+    def closed_form(self) -> tuple[float, str, bool]:
+        """``(k*, status, fell_back)`` of this QP's LP by :func:`~toknet_bench.reference.
+        fast_optimal_k` (the closed form; DAQP where it falls back), computed once: the loop's
+        k* tracker, the per-step check of a QP solver's answer and the step box's feasibility
+        test all read this one value."""
+        from .reference import fast_optimal_k
+
+        return fast_optimal_k(self.J, self.rdot_d, self.lower, self.upper, self.b, self.k_max,
+                              self.k_min)
+
     def residuals(self, w: np.ndarray) -> tuple[float, float]:
         """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf. Computed from
-        J, ṙ_d and the bounds directly (no Υ, lb, ub built): the loop calls it every step."""
+        J, ṙ_d and the bounds directly (no Υ, lb, ub built, compiled): the loop calls it every
+        step."""
         w = np.asarray(w, dtype=float)
-        if w.shape != (self.n + 1,) or not np.isfinite(w).all():
+        if w.shape != (self.n + 1,):
             return math.inf, math.inf
-        th, k = w[: self.n], float(w[self.n])
-        bound = max(0.0, float(np.max(self.lower - th)), float(np.max(th - self.upper)),
-                    self.k_min - k, k - self.k_max)
-        eq = float(np.max(np.abs(self.J @ th - k * self.rdot_d - self.b)))
-        return bound, eq
+        return _residuals(np.ascontiguousarray(self.J), self.rdot_d, self.b, self.lower,
+                          self.upper, float(self.k_min), float(self.k_max), w)
+
+
+@numba.njit(cache=True)
+def _residuals(J, rdot, b, lower, upper, k_min, k_max, w):  # pragma: no cover - compiled
+    """Compiled core of :meth:`KinematicQP.residuals`: (bound violation, ‖Jθ̇ − kṙ_d − b‖∞);
+    (inf, inf) when ``w`` is not finite."""
+    m, n = J.shape
+    for x in w:
+        if not math.isfinite(x):
+            return math.inf, math.inf
+    k = w[n]
+    bound = max(0.0, k_min - k, k - k_max)
+    for j in range(n):
+        bound = max(bound, lower[j] - w[j], w[j] - upper[j])
+    Jth = np.dot(J, w[:n])  # BLAS, as numpy's J @ θ̇: the same bits
+    eq = 0.0
+    for i in range(m):
+        eq = max(eq, abs(Jth[i] - k * rdot[i] - b[i]))
+    return bound, eq

@@ -10,8 +10,9 @@ The pieces :func:`simulate` loops over:
 * a :class:`NoiseChannel` (:class:`StateNoise`, :class:`ActuationNoise`,
   :class:`MeasurementNoise`, or the noise-free base), built by :func:`make_channel`;
 * :func:`problem_builder`: the QPs of (5) of one step;
-* a :class:`KStarTracker`: the exact optimum k* at the true state every step (DAQP), checked by
-  HiGHS on every ``check_every``-th step, independently of the controller's answer;
+* a :class:`KStarTracker`: the exact optimum k* at the true state every step (the closed form,
+  DAQP where it falls back), checked by DAQP and HiGHS on every ``check_every``-th step,
+  independently of the controller's answer;
 * a :class:`TraceRecorder`: preallocated per-step buffers → the trace DataFrame.
 """
 
@@ -31,7 +32,7 @@ from .formulation import KinematicQP
 from .metrics import run_metrics
 from .noise import HarmonicNoise
 from .paths import Path
-from .reference import check_reference, fast_optimal_k, solve_reference
+from .reference import ReferenceSolution, check_reference, compare_solutions, solve_reference
 from .robots import Robot
 
 CHANNELS = ("state", "actuation", "measurement")
@@ -136,10 +137,13 @@ class NoiseSpec:
 
 @dataclass
 class RolloutResult:
-    """Run metrics (docs/design.md §6 names) and the per-step trace."""
+    """Run metrics (docs/design.md §6 names), the per-step trace and the per-step wall times
+    [s] of the loop (:attr:`TraceRecorder.timings`: ``step``, ``kstar``, ``controller``,
+    ``harness``; not part of the trace)."""
 
     metrics: dict
     trace: pd.DataFrame
+    timings: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 # -- noise channels (docs/design.md §3) ------------------------------------------------------
@@ -328,9 +332,7 @@ class StepBounds:
         """Whether (5) has a feasible point under ``qp``'s box (closed form, ~µs for m = 3)."""
         if not self.check:
             return True
-        k, status, _ = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max,
-                                      qp.k_min)
-        return status in ("optimal", "unbounded")
+        return qp.closed_form[1] in ("optimal", "unbounded")
 
     def applied(self, w: np.ndarray) -> None:
         """Remember the step's applied command ``[θ̇; k]`` (a non-finite one is ignored)."""
@@ -340,35 +342,48 @@ class StepBounds:
 
 
 class KStarTracker:
-    """The exact k* at the true state (DAQP) every step, cross-checked by HiGHS on every
-    ``check_every``-th step (docs/design.md §1, §8)."""
+    """The exact k* at the true state every step, cross-checked on every ``check_every``-th
+    step (docs/design.md §1, §5, §8).
+
+    k* is the closed form (:attr:`KinematicQP.closed_form`, cached on the QP, so a QP
+    solver's per-step check reuses it), or DAQP where the closed form falls back (m = 6, a
+    flat zonotope; counted in ``kstar_fallbacks``). A check solves the LP by DAQP and by
+    HiGHS and compares them; it is a disagreement when they disagree, or when the k* used
+    (the closed form, unless it fell back to DAQP) disagrees with DAQP's (> 1e-9 relative
+    or another status). ``kstar_check_max_rel_diff`` is the largest DAQP–HiGHS difference.
+    """
 
     def __init__(self, check_every: int) -> None:
         self.check_every = int(check_every)
-        self.checks = self.disagreements = 0
+        self.checks = self.disagreements = self.fallbacks = 0
         self.worst = 0.0
         self._step = 0
 
     def update(self, qp: KinematicQP) -> float:
-        """k* of ``qp`` (NaN unless optimal); every ``check_every``-th call also by HiGHS."""
+        """k* of ``qp`` (NaN unless optimal); every ``check_every``-th call also checked."""
+        k, status, fell_back = qp.closed_form
+        self.fallbacks += fell_back
         if self._step % self.check_every == 0:
             chk = check_reference(qp)
+            agree = chk.agree
+            if not fell_back:
+                used = ReferenceSolution(k, None, status, "closed-form", status, 0.0)
+                agree = compare_solutions(used, chk.first)[1] and agree
             self.checks += 1
-            self.disagreements += not chk.agree
+            self.disagreements += not agree
             if math.isfinite(chk.rel_diff):
                 self.worst = max(self.worst, chk.rel_diff)
-            ref = chk.first  # the DAQP solve
-        else:
-            ref = solve_reference(qp)
         self._step += 1
-        return ref.k if ref.status == "optimal" else math.nan
+        return k if status == "optimal" else math.nan
 
     def summary(self) -> dict:
-        """The metrics ``kstar_checks``, ``kstar_disagreements``, ``kstar_check_max_rel_diff``."""
+        """The metrics ``kstar_checks``, ``kstar_disagreements``, ``kstar_check_max_rel_diff``,
+        ``kstar_fallbacks``."""
         return {
             "kstar_checks": self.checks,
             "kstar_disagreements": self.disagreements,
             "kstar_check_max_rel_diff": self.worst,
+            "kstar_fallbacks": self.fallbacks,
         }
 
 
@@ -392,8 +407,13 @@ class TraceRecorder:
         self.STATUS: list[str] = []
         #: Failure cause per step ("" when none; a failure without one counts as "error").
         self.CAUSE: list[str] = []
-        #: Harness time per step [s]: the loop's own work, outside the solver and k*.
-        self.harness = np.zeros(steps)
+        #: Wall time per step [s]: the whole step (``step``, from one step's start to the
+        #: next's), the k* tracker's (``kstar``), the controller's ``step`` call
+        #: (``controller``: its solve, problem build and answer check) and the harness
+        #: (``harness``: the step minus the controller's call; k* included).
+        self.timings = {name: np.zeros(steps) for name in ("step", "kstar", "controller",
+                                                            "harness")}
+        self.harness = self.timings["harness"]
         self._buffers = (self.S, self.DS, self.KSTAR, self.TH, self.R, self.RD, self.W, self.LO,
                          self.HI, self.J, self.V, self.SOLVE, self.BUILD, self.OK)
 
@@ -422,6 +442,10 @@ class TraceRecorder:
     def harness_median_us(self) -> float:
         """Median harness time per step [µs] (NaN before any step)."""
         return float(np.median(self.harness[: self.count]) * 1e6) if self.count else math.nan
+
+    def step_timings(self) -> dict[str, np.ndarray]:
+        """The recorded steps' wall times [s] (:attr:`timings`)."""
+        return {name: v[: self.count].copy() for name, v in self.timings.items()}
 
     def _eq_residual(self, W: np.ndarray) -> np.ndarray:
         """‖Jθ̇ − kṙ_d − b‖∞ [m/s] per step of the commands ``W`` (steps, n+1)."""
@@ -551,12 +575,16 @@ def simulate(
     kstar = KStarTracker(st.check_every)
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.reset(n, m, np.random.default_rng(seed))
-    kinematics = robot.kinematics
+    kinematics, clock, state_noise = robot.kinematics, time.perf_counter, channel.state_noise
+    T_step, T_kstar, T_ctrl, T_harness = (rec.timings[k] for k in ("step", "kstar", "controller",
+                                                                   "harness"))
     t, s, consecutive = 0.0, 0.0, 0
     status, reason, task_time = "timeout", "", math.nan
-    wall0 = time.perf_counter()
+    wall0 = h0 = clock()
     for i in range(max_steps):
-        h0 = time.perf_counter()
+        h0 = clock()
+        if i:
+            T_step[i - 1] = h0 - h_prev
         r_true, J_true = kinematics(q, orient, check=False)
         q_seen = channel.measure(q, t)
         r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen, orient, check=False)
@@ -565,17 +593,20 @@ def simulate(
         else:
             rd, qp, qp_true, rec.HARD[i] = _bounded(problems, bounds, relax_ok, q_seen,
                                                     (s, J, r, J_true, r_true))
-        h1 = time.perf_counter()
-        out = controller.step(qp, t, dt, channel.state_noise)
-        k_star = kstar.update(qp_true)
-        h3 = time.perf_counter()
+        h1 = clock()
+        k_star = kstar.update(qp_true)  # first: a QP solver's answer check reuses this k*
+        h2 = clock()
+        out = controller.step(qp, t, dt, state_noise)
+        h3 = clock()
         dtheta, lo, hi = channel.actuate(out, t, dt)
         rec.record(s, q, r_true, rd, k_star, qp, out, lo, hi)
         if bounds is not None:
             bounds.applied(out.w)
         consecutive = 0 if out.ok else consecutive + 1
         s_prev, q, s, t = s, q + dtheta, s + out.ds, (i + 1) * dt
-        rec.harness[i] = (h1 - h0) + (time.perf_counter() - h3)
+        h_prev = h0
+        T_kstar[i], T_ctrl[i] = h2 - h1, h3 - h2
+        T_harness[i] = (h2 - h0) + (clock() - h3)
         verdict = _verdict(i, q, s, consecutive, out, st)
         if verdict is not None:
             status, reason = verdict
@@ -586,6 +617,8 @@ def simulate(
             task_time = i * dt + min(max(frac, 0.0), 1.0) * dt
             break
     wall = time.perf_counter() - wall0
+    if rec.count:
+        T_step[rec.count - 1] = wall0 + wall - h0
     final_err = math.nan  # the final state (after the last period) for the error metrics
     if np.isfinite(q).all():
         final_err = float(np.linalg.norm(path.position(min(s, S)) - robot.position(q)))
@@ -598,7 +631,7 @@ def simulate(
     metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
                    s_final=float(s), t_final=float(t))
-    return RolloutResult(metrics, trace)
+    return RolloutResult(metrics, trace, rec.step_timings())
 
 
 def _bounded(problems, bounds: StepBounds, relax_ok: bool, q_seen: np.ndarray,

@@ -177,11 +177,16 @@ COLUMNS: tuple[Column, ...] = (
     Column("kstar_checks", "", "int", "runs",
            "steps where k* was cross-checked by the second exact method"),
     Column("kstar_disagreements", "", "int", "runs",
-           "cross-checks where DAQP and HiGHS disagreed (> 1e-9 relative)"),
+           "cross-checks where DAQP and HiGHS, or the closed-form k* and DAQP, disagreed "
+           "(> 1e-9 relative)"),
     Column("kstar_check_max_rel_diff", "-", "float", "runs",
            "largest relative difference seen in the cross-checks"),
+    Column("kstar_fallbacks", "", "int", "runs",
+           "steps whose k* came from DAQP because the closed form fell back (m = 6, flat "
+           "zonotope)"),
     Column("harness_overhead_us_median", "us", "float", "runs",
-           "median time per step outside solver and k* reference", timing=True),
+           "median time per step outside the controller's step call (k* reference included)",
+           timing=True),
     Column("s_final", "s", "float", "runs",
            "path parameter at the end of the run"),
     Column("velocity_limit", "rad/s", "float", "runs",

@@ -223,9 +223,61 @@ def proxqp_cold(problem: Any, settings: dict) -> Any:
     return sol
 
 
+class DaqpCold(QpsolversSolver):
+    """DAQP, cold: the call ``qpsolvers.solvers.daqp_.daqp_solve_problem`` makes, made here.
+
+    The same dense arrays reach ``daqp.solve`` (H = P, f = q, A = Υ, ``bupper = [ub; b]``,
+    ``blower = [lb; −1e30]``, the m equality rows flagged 5, no primal start, the settings as
+    keywords), so the answer is the one qpsolvers returns, bit for bit; what is skipped is the
+    ``qpsolvers.Problem`` round trip (copies and checks, ~40 µs a step, several times DAQP's
+    own solve). ``solve_time_s`` is the ``daqp.solve`` call, as qpsolvers measures it.
+    """
+
+    backend = "daqp"
+    library = LIBRARIES.get("daqp")
+    status_causes = BACKEND_STATUS_CAUSES["daqp"]
+
+    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        import daqp
+
+        t0 = time.perf_counter()
+        m, n = qp.J.shape
+        n1 = n + 1
+        H, f, A = qp.hessian.copy(), qp.linear.copy(), qp.upsilon.copy()  # fresh, writable
+        bupper = np.empty(n1 + m)  # [θ̇⁺; k_max; b]
+        bupper[:n], bupper[n], bupper[n1:] = qp.upper, qp.k_max, qp.b
+        blower = np.full(n1 + m, -1e30)  # [θ̇⁻; k_min; −1e30 (unused by equality rows)]
+        blower[:n], blower[n] = qp.lower, qp.k_min
+        sense = np.zeros(n1 + m, dtype=np.intc)
+        sense[n1:] = 5  # DAQP's equality flag
+        t1 = time.perf_counter()
+        try:
+            x, _, exitflag, info = daqp.solve(H, f, A, bupper, blower, sense, primal_start=None,
+                                              **self.settings)
+        except Exception as exc:
+            return failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t1,
+                           build_time_s=t1 - t0)
+        solve_time = time.perf_counter() - t1
+        found = exitflag > 0
+        status = "found" if found else "not found"
+        reason = "" if found else f"daqp status: {status}"
+        limit = self.settings.get(self.library.time_limit_key or "") if self.library else None
+        if not found and limit and solve_time >= 0.95 * float(limit):
+            reason = f"daqp: time limit of {float(limit):g} s reached ({status})"
+        lam = info["lam"] if found else None
+        return Solution(
+            w=np.asarray(x, dtype=float) if found else None, status=status, found=found,
+            solve_time_s=solve_time, build_time_s=t1 - t0, iterations=None,
+            y=None if lam is None else lam[n1:], z_box=None if lam is None else lam[:n1],
+            reason=reason, info={"status": status},
+        )
+
+
 def _backend_class(backend: str) -> type[QpsolversSolver]:
     if backend == "proxqp":
         return ProxqpCold
+    if backend == "daqp":
+        return DaqpCold
     return type(f"Qpsolvers_{backend}", (QpsolversSolver,),
                 {"backend": backend, "library": LIBRARIES.get(backend),
                  "status_causes": BACKEND_STATUS_CAUSES.get(backend, {})})
