@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import numba
 import numpy as np
@@ -32,6 +31,24 @@ def _vector(name: str, value: object, size: int | None = None) -> np.ndarray:
     if np.isnan(arr).any():
         raise ToknetError(f"{name} contains NaN")
     return arr
+
+
+class _cached:  # noqa: N801 - used as a decorator, like functools.cached_property
+    """A property computed on first access and stored in the instance's ``__dict__`` (which
+    then answers every later access): ``functools.cached_property`` without the lock it takes
+    on Python 3.11 (~1 µs per first access; a control step reads five of them)."""
+
+    def __init__(self, fn) -> None:
+        self.fn, self.name, self.__doc__ = fn, fn.__name__, fn.__doc__
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        value = obj.__dict__[self.name] = self.fn(obj)
+        return value
 
 
 def _stack(v: np.ndarray, x: float) -> np.ndarray:
@@ -148,31 +165,31 @@ class KinematicQP:
         """Number of task rows (3 or 6)."""
         return self.J.shape[0]
 
-    @cached_property
+    @_cached
     def upsilon(self) -> np.ndarray:
         """``Υ = [J, −ṙ_d]``, (m, n+1), C-contiguous."""
         U = np.empty((self.J.shape[0], self.J.shape[1] + 1))
         U[:, :-1], U[:, -1] = self.J, -self.rdot_d
         return U
 
-    @cached_property
+    @_cached
     def lb(self) -> np.ndarray:
         """Lower bounds on ``w``: ``[θ̇⁻; k_min]``."""
         return _stack(self.lower, self.k_min)
 
-    @cached_property
+    @_cached
     def ub(self) -> np.ndarray:
         """Upper bounds on ``w``: ``[θ̇⁺; k_max]``."""
         return _stack(self.upper, self.k_max)
 
-    @cached_property
+    @_cached
     def chi(self) -> np.ndarray:
         """``χ = [0_n; 1]``."""
         chi = np.zeros(self.n + 1)
         chi[-1] = 1.0
         return chi
 
-    @cached_property
+    @_cached
     def hessian(self) -> np.ndarray:
         """The objective's P = ΥᵀΥ + ρI, plus σ at [k, k] (a fresh array, (n+1, n+1))."""
         U = self.upsilon
@@ -183,7 +200,7 @@ class KinematicQP:
             P[-1, -1] += self.sigma
         return P
 
-    @cached_property
+    @_cached
     def linear(self) -> np.ndarray:
         """The objective's q = −χ, minus σ·k_prev at k, (n+1,)."""
         if self.sigma > 0:
@@ -198,7 +215,7 @@ class KinematicQP:
         return qpsolvers.Problem(self.hessian.copy(), self.linear.copy(), None, None,
                                  self.upsilon, self.b.copy(), self.lb, self.ub)
 
-    @cached_property
+    @_cached
     def closed_form(self) -> tuple[float, str, bool]:
         """``(k*, status, fell_back)`` of this QP's LP by :func:`~toknet_bench.reference.
         fast_optimal_k` (the closed form; DAQP where it falls back), computed once: the loop's

@@ -582,9 +582,9 @@ def simulate(
     status, reason, task_time = "timeout", "", math.nan
     wall0 = h0 = clock()
     for i in range(max_steps):
-        h0 = clock()
+        h_prev, h0 = h0, clock()
         if i:
-            T_step[i - 1] = h0 - h_prev
+            T_step[i - 1] = h0 - h_prev  # the previous step, to this one's start
         r_true, J_true = kinematics(q, orient, check=False)
         q_seen = channel.measure(q, t)
         r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen, orient, check=False)
@@ -604,7 +604,6 @@ def simulate(
             bounds.applied(out.w)
         consecutive = 0 if out.ok else consecutive + 1
         s_prev, q, s, t = s, q + dtheta, s + out.ds, (i + 1) * dt
-        h_prev = h0
         T_kstar[i], T_ctrl[i] = h2 - h1, h3 - h2
         T_harness[i] = (h2 - h0) + (clock() - h3)
         verdict = _verdict(i, q, s, consecutive, out, st)

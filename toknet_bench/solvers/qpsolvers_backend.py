@@ -19,6 +19,7 @@ import time
 import warnings
 from typing import Any
 
+import numba
 import numpy as np
 
 from ..formulation import KinematicQP
@@ -241,15 +242,10 @@ class DaqpCold(QpsolversSolver):
         import daqp
 
         t0 = time.perf_counter()
-        m, n = qp.J.shape
-        n1 = n + 1
-        H, f, A = qp.hessian.copy(), qp.linear.copy(), qp.upsilon.copy()  # fresh, writable
-        bupper = np.empty(n1 + m)  # [θ̇⁺; k_max; b]
-        bupper[:n], bupper[n], bupper[n1:] = qp.upper, qp.k_max, qp.b
-        blower = np.full(n1 + m, -1e30)  # [θ̇⁻; k_min; −1e30 (unused by equality rows)]
-        blower[:n], blower[n] = qp.lower, qp.k_min
-        sense = np.zeros(n1 + m, dtype=np.intc)
-        sense[n1:] = 5  # DAQP's equality flag
+        n1 = qp.J.shape[1] + 1
+        H, f = qp.hessian.copy(), qp.linear.copy()  # fresh, writable
+        A, bupper, blower, sense = _daqp_data(qp.upsilon, qp.lower, qp.upper, float(qp.k_min),
+                                              float(qp.k_max), qp.b)
         t1 = time.perf_counter()
         try:
             x, _, exitflag, info = daqp.solve(H, f, A, bupper, blower, sense, primal_start=None,
@@ -271,6 +267,22 @@ class DaqpCold(QpsolversSolver):
             y=None if lam is None else lam[n1:], z_box=None if lam is None else lam[:n1],
             reason=reason, info={"status": status},
         )
+
+
+@numba.njit(cache=True)
+def _daqp_data(U, lower, upper, k_min, k_max, b):  # pragma: no cover - compiled
+    """qpsolvers' DAQP arrays of (5) in one call: a copy of A = Υ, ``bupper = [θ̇⁺; k_max; b]``,
+    ``blower = [θ̇⁻; k_min; −1e30]`` (equality rows read bupper only) and ``sense`` (5 on the
+    m equality rows, 0 on the n + 1 bounds)."""
+    m, n1 = U.shape
+    n = n1 - 1
+    bupper, blower = np.empty(n1 + m), np.full(n1 + m, -1e30)
+    bupper[:n], blower[:n] = upper, lower
+    bupper[n], blower[n] = k_max, k_min
+    bupper[n1:] = b
+    sense = np.zeros(n1 + m, dtype=np.intc)
+    sense[n1:] = 5  # DAQP's equality flag
+    return U.copy(), bupper, blower, sense
 
 
 def _backend_class(backend: str) -> type[QpsolversSolver]:
