@@ -37,10 +37,12 @@ def _circle(radius=0.05, S=2.0):
 
 
 def _linprog_k(J, rdot, b, limit):
-    """max k s.t. Jθ̇ − kṙ_d = b, |θ̇| ≤ limit, k ≥ 0: the LP of (5), built here directly."""
+    """max k s.t. Jθ̇ − kṙ_d = b, |θ̇| ≤ limit (a scalar or one per joint), k ≥ 0: the LP of
+    (5), built here directly."""
     m, n = J.shape
+    lim = np.broadcast_to(np.asarray(limit, dtype=float), (n,))
     res = linprog(np.r_[np.zeros(n), -1.0], A_eq=np.hstack([J, -rdot[:, None]]), b_eq=b,
-                  bounds=[(-limit, limit)] * n + [(0, None)], method="highs")
+                  bounds=[(-v, v) for v in lim] + [(0, None)], method="highs")
     assert res.status == 0
     return res.x[-1]
 
@@ -215,9 +217,9 @@ def test_trace_columns_in_order():
         *[f"lam_{j}" for j in range(6)],
     ]
     assert len(res.trace) == 10
-    assert list(res.metrics)[-7:] == [
+    assert list(res.metrics)[-8:] == [
         "reason", "kstar_checks", "kstar_disagreements", "kstar_check_max_rel_diff",
-        "harness_overhead_us_median", "s_final", "t_final",
+        "kstar_fallbacks", "harness_overhead_us_median", "s_final", "t_final",
     ]
 
 
@@ -282,3 +284,60 @@ def test_a_controller_without_snapshot_mode_says_so():
 
     with pytest.raises(ToknetError, match="solver 'still' has no snapshot mode"):
         Still().snapshot(_snapshot_qps()[0], 1.0, 1e-6, cold=True, budget_eps=10)
+
+
+# -- the k* tracker in the loop: closed form, fallbacks ----------------------------------------
+
+
+def test_trace_k_star_is_the_lp_of_the_true_state_on_closed_form_steps():
+    """On the paper arm every step's k* comes from the closed form (no fallback); it equals the
+    LP of (5) built here from J(θᵢ), ṙ_d(sᵢ), b = K_p(r_d − r(θᵢ)) and the box, by linprog."""
+    path, kp = _circle(), 20.0
+    res = simulate(ROBOT, path, make_controller("daqp"),
+                   RolloutSettings(t_max=0.06, feedback_gain=kp), velocity_limit=0.3)
+    assert res.metrics["kstar_fallbacks"] == 0 and res.metrics["steps"] == 60
+    assert res.metrics["kstar_disagreements"] == 0
+    tr = res.trace
+    for i in range(0, len(tr), 6):
+        q = tr.loc[i, [f"theta_{j}" for j in range(ROBOT.nq)]].to_numpy(dtype=float)
+        sc = min(float(tr.loc[i, "s"]), path.S)
+        b = kp * (path.position(sc) - ROBOT.position(q))
+        k_lp = _linprog_k(ROBOT.jacobian(q), path.velocity(sc), b, 0.3)
+        assert tr.loc[i, "k_star"] == pytest.approx(k_lp, rel=1e-8)
+
+
+def test_kstar_fallbacks_count_the_m6_steps_and_none_on_the_paper_arm():
+    """m = 6 has no closed form: every step's k* is DAQP's (counted, and still the LP's
+    optimum, by linprog here); the paper arm's m = 3 steps never fall back."""
+    panda = load_robot("panda")
+    path = Circle(panda.position(panda.q0), 0.05, 2.0, "xy")
+    res = simulate(panda, path, make_controller("daqp"),
+                   RolloutSettings(t_max=0.02, orientation=True))
+    m6 = res.metrics
+    assert m6["steps"] == 20 and m6["kstar_fallbacks"] == 20
+    tr = res.trace
+    for i in (0, 10, 19):
+        q = tr.loc[i, [f"theta_{j}" for j in range(panda.nq)]].to_numpy(dtype=float)
+        rdot = np.r_[path.velocity(min(float(tr.loc[i, "s"]), path.S)), np.zeros(3)]
+        k_lp = _linprog_k(panda.jacobian(q, orientation=True), rdot, np.zeros(6),
+                          panda.velocity_limit)
+        assert tr.loc[i, "k_star"] == pytest.approx(k_lp, rel=1e-8)
+    res3 = simulate(ROBOT, _circle(), make_controller("daqp"), RolloutSettings(t_max=0.02),
+                    velocity_limit=0.3)
+    assert res3.metrics["steps"] == 20 and res3.metrics["kstar_fallbacks"] == 0
+
+
+def test_step_timings_add_up():
+    """The per-step wall times: the harness is the step minus the controller's call, k*
+    inside it; every step's time is positive and they sum to about the loop's wall time."""
+    res = simulate(ROBOT, _circle(), make_controller("daqp"), RolloutSettings(t_max=0.05),
+                   velocity_limit=0.3)
+    t = res.timings
+    assert set(t) == {"step", "kstar", "controller", "harness"}
+    assert all(len(v) == res.metrics["steps"] == 50 for v in t.values())
+    assert (t["step"] > 0).all() and (t["kstar"] > 0).all()
+    assert (t["harness"] >= t["kstar"]).all()
+    assert (t["harness"] + t["controller"] <= t["step"] + 1e-9).all()
+    assert t["step"].sum() <= res.metrics["wall_s"] + 1e-9
+    assert res.metrics["harness_overhead_us_median"] == pytest.approx(
+        np.median(t["harness"]) * 1e6)

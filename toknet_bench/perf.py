@@ -28,9 +28,11 @@ def _median_us(fn, args_list) -> float:
 
 
 def reference_perf(count: int = 300) -> dict:
-    """Median time [µs] to build one QP of (5) and to compute k* by each method: the closed
-    form the loop uses (``kstar_us_median``; ``kstar_fallbacks`` counts states where it fell back
-    to DAQP), DAQP and HiGHS."""
+    """Median time [µs] to build one QP of (5) and to compute k* by each method on random
+    states of the paper arm: the closed form the loop uses, called directly
+    (``kstar_closed_form_us_median``; ``kstar_fallbacks`` counts states where it fell back to
+    DAQP), DAQP and HiGHS. The loop's own k* cost is :func:`rollout_perf`'s
+    ``kstar_us_median``."""
     from .formulation import KinematicQP
     from .reference import fast_optimal_k, solve_reference
     from .robots import load_robot
@@ -54,7 +56,7 @@ def reference_perf(count: int = 300) -> dict:
     fast_optimal_k(*fast[0])
     return {
         "qp_build_us_median": _median_us(build, data),
-        "kstar_us_median": _median_us(fast_optimal_k, fast),
+        "kstar_closed_form_us_median": _median_us(fast_optimal_k, fast),
         "kstar_fallbacks": sum(bool(fast_optimal_k(*a)[2]) for a in fast),
         "kstar_daqp_us_median": _median_us(
             lambda qp: solve_reference(qp, "daqp"), [(q,) for q in qps]
@@ -68,7 +70,14 @@ def reference_perf(count: int = 300) -> dict:
 def rollout_perf(seconds: float = 12.0) -> dict:
     """Harness overhead per control step and the wall time of rollouts with T_max =
     ``seconds`` [s] on the paper suite's circle (noise-free for daqp and osqp-native, level3
-    for rnn-nt); a run stops earlier when it completes the path (``rollout_steps_*``)."""
+    for rnn-nt); a run stops earlier when it completes the path (``rollout_steps_*``).
+
+    For daqp also the step (docs/design.md §5, "Step budget"): ``rollout_us_per_step_daqp``
+    (the rollout's wall time over its steps [µs], setup and trace building included),
+    ``step_us_median_daqp`` (median end-to-end step [µs]), ``solver_share_daqp`` (median DAQP
+    solve time over the median step [-]), ``kstar_us_median`` (median k* tracker time per step
+    in that rollout [µs]: the closed form, with the DAQP/HiGHS checks of every 100th step)
+    and ``controller_us_median_daqp`` (median ``Controller.step`` call [µs])."""
     from .controllers import make_controller
     from .noise import noise_preset
     from .rollout import NoiseSpec, RolloutSettings, simulate
@@ -97,8 +106,16 @@ def rollout_perf(seconds: float = 12.0) -> dict:
             0,
             cfg.limits(robot),
         )
-        out[f"rollout_wall_s_{solver}"] = time.perf_counter() - t0
+        wall = time.perf_counter() - t0
+        out[f"rollout_wall_s_{solver}"] = wall
         out[f"rollout_steps_{solver}"] = res.metrics["steps"]
+        if solver == "daqp":
+            step = float(np.median(res.timings["step"]))
+            out["rollout_us_per_step_daqp"] = wall / res.metrics["steps"] * 1e6
+            out["step_us_median_daqp"] = step * 1e6
+            out["solver_share_daqp"] = float(res.trace["solve_time_s"].median()) / step
+            out["kstar_us_median"] = float(np.median(res.timings["kstar"])) * 1e6
+            out["controller_us_median_daqp"] = float(np.median(res.timings["controller"])) * 1e6
         overheads.append(res.metrics["harness_overhead_us_median"])
         out[f"harness_overhead_us_median_{solver}"] = res.metrics["harness_overhead_us_median"]
     out["harness_overhead_us_median"] = float(np.median(overheads))
