@@ -1,0 +1,23 @@
+"""The closed-loop step's perf figures (docs/design.md §5 "Step budget", §7 ``perf``)."""
+
+import pytest
+
+from toknet_bench.perf import reference_perf, rollout_perf
+
+
+def test_rollout_perf_reports_the_daqp_step():
+    out = rollout_perf(0.03)
+    steps = out["rollout_steps_daqp"]
+    assert steps == 30
+    assert out["rollout_us_per_step_daqp"] == pytest.approx(
+        out["rollout_wall_s_daqp"] / steps * 1e6)
+    # the median step holds the controller's call and the harness, k* inside the harness
+    assert 0 < out["kstar_us_median"] < out["harness_overhead_us_median_daqp"]
+    assert 0 < out["controller_us_median_daqp"] < out["step_us_median_daqp"]
+    assert 0 < out["solver_share_daqp"] < 1
+
+
+def test_reference_perf_keeps_the_closed_form_apart_from_the_loop():
+    out = reference_perf(5)
+    assert out["kstar_fallbacks"] == 0  # the paper arm's m = 3 states
+    assert "kstar_us_median" not in out and out["kstar_closed_form_us_median"] > 0
