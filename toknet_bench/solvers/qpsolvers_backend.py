@@ -19,6 +19,7 @@ import time
 import warnings
 from typing import Any
 
+import numba
 import numpy as np
 
 from ..formulation import KinematicQP
@@ -223,9 +224,72 @@ def proxqp_cold(problem: Any, settings: dict) -> Any:
     return sol
 
 
+class DaqpCold(QpsolversSolver):
+    """DAQP, cold: the call ``qpsolvers.solvers.daqp_.daqp_solve_problem`` makes, made here.
+
+    The same dense arrays reach ``daqp.solve`` (H = P, f = q, A = Υ, ``bupper = [ub; b]``,
+    ``blower = [lb; −1e30]``, the m equality rows flagged 5, no primal start, the settings as
+    keywords), so the answer is the one qpsolvers returns, bit for bit; what is skipped is the
+    ``qpsolvers.Problem`` round trip (copies and checks, ~40 µs a step, several times DAQP's
+    own solve). ``solve_time_s`` is the ``daqp.solve`` call, as qpsolvers measures it.
+    """
+
+    backend = "daqp"
+    library = LIBRARIES.get("daqp")
+    status_causes = BACKEND_STATUS_CAUSES["daqp"]
+
+    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        import daqp
+
+        t0 = time.perf_counter()
+        n1 = qp.J.shape[1] + 1
+        H, f = qp.hessian.copy(), qp.linear.copy()  # fresh, writable
+        A, bupper, blower, sense = _daqp_data(qp.upsilon, qp.lower, qp.upper, float(qp.k_min),
+                                              float(qp.k_max), qp.b)
+        t1 = time.perf_counter()
+        try:
+            x, _, exitflag, info = daqp.solve(H, f, A, bupper, blower, sense, primal_start=None,
+                                              **self.settings)
+        except Exception as exc:
+            return failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t1,
+                           build_time_s=t1 - t0)
+        solve_time = time.perf_counter() - t1
+        found = exitflag > 0
+        status = "found" if found else "not found"
+        reason = "" if found else f"daqp status: {status}"
+        limit = self.settings.get(self.library.time_limit_key or "") if self.library else None
+        if not found and limit and solve_time >= 0.95 * float(limit):
+            reason = f"daqp: time limit of {float(limit):g} s reached ({status})"
+        lam = info["lam"] if found else None
+        return Solution(
+            w=np.asarray(x, dtype=float) if found else None, status=status, found=found,
+            solve_time_s=solve_time, build_time_s=t1 - t0, iterations=None,
+            y=None if lam is None else lam[n1:], z_box=None if lam is None else lam[:n1],
+            reason=reason, info={"status": status},
+        )
+
+
+@numba.njit(cache=True)
+def _daqp_data(U, lower, upper, k_min, k_max, b):  # pragma: no cover - compiled
+    """qpsolvers' DAQP arrays of (5) in one call: a copy of A = Υ, ``bupper = [θ̇⁺; k_max; b]``,
+    ``blower = [θ̇⁻; k_min; −1e30]`` (equality rows read bupper only) and ``sense`` (5 on the
+    m equality rows, 0 on the n + 1 bounds)."""
+    m, n1 = U.shape
+    n = n1 - 1
+    bupper, blower = np.empty(n1 + m), np.full(n1 + m, -1e30)
+    bupper[:n], blower[:n] = upper, lower
+    bupper[n], blower[n] = k_max, k_min
+    bupper[n1:] = b
+    sense = np.zeros(n1 + m, dtype=np.intc)
+    sense[n1:] = 5  # DAQP's equality flag
+    return U.copy(), bupper, blower, sense
+
+
 def _backend_class(backend: str) -> type[QpsolversSolver]:
     if backend == "proxqp":
         return ProxqpCold
+    if backend == "daqp":
+        return DaqpCold
     return type(f"Qpsolvers_{backend}", (QpsolversSolver,),
                 {"backend": backend, "library": LIBRARIES.get(backend),
                  "status_causes": BACKEND_STATUS_CAUSES.get(backend, {})})
