@@ -331,15 +331,281 @@ def _settled(net, x, dx, span, res, n):
     return k_ref != k_ref or abs(x[n] - k_ref) <= span.tol * k_ref
 
 
+@njit(inline="always", **_OPTS)
+def _osc_coefs(om2, h, co):
+    """RK4's own one-step map of each compensator oscillator into ``co`` (6, p).
+
+    RK4 applied to ``μ̇ = η + u, η̇ = −ω²μ`` (u = c₁(εw + μ₀) at the stage states u₁…u₄) is,
+    exactly, with x = ωh, α = 1 − x²/2 + x⁴/24, β = h(1 − x²/6):
+
+        μ' = αμ + βη + h/6 (u₁ + 2u₂ + 2u₃ + u₄) − (h x²/12)(u₁ + u₂)
+        η' = αη − βω²μ − (x²/6)(u₁ + u₂ + u₃) + (x⁴/24) u₁
+
+    (a scaled rotation plus the stage inputs; not the exact rotation e^{hA}, which would
+    differ from RK4 by ~x⁵/120 a step). Rows: α, β, βω², h x²/12, x²/6, x⁴/24.
+    """
+    for k in range(om2.shape[0]):
+        x2 = om2[k] * h * h
+        co[0, k] = 1.0 - 0.5 * x2 + x2 * x2 / 24.0
+        co[1, k] = h * (1.0 - x2 / 6.0)
+        co[2, k] = co[1, k] * om2[k]
+        co[3, k] = h * x2 / 12.0
+        co[4, k] = x2 / 6.0
+        co[5, k] = x2 * x2 / 24.0
+
+
+@njit(inline="always", **_OPTS)
+def _osc_sums(om2, mu, eta, sums):
+    """sums (4, N) ← Σₖ μₖ, Σₖ ηₖ, Σₖ ωₖ²μₖ, Σₖ ωₖ²ηₖ per component (mu, eta: (p·N) views)."""
+    N = sums.shape[1]
+    for j in range(N):
+        a = 0.0
+        b = 0.0
+        c = 0.0
+        d = 0.0
+        for k in range(om2.shape[0]):
+            a += mu[k * N + j]
+            b += eta[k * N + j]
+            c += om2[k] * mu[k * N + j]
+            d += om2[k] * eta[k * N + j]
+        sums[0, j] = a
+        sums[1, j] = b
+        sums[2, j] = c
+        sums[3, j] = d
+
+
+@njit(inline="always", **_OPTS)
+def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, uu, sums,
+           mu, eta, co, om2sum, acc):
+    """RK4 stage ``s`` (1–4, a constant) of the fused m = 3 loop: one pass over the components.
+
+    Stage state: w = ``x[:N]`` for s = 1, else ``ws``; λ = ``lam`` (3 floats); ``y`` = Υw + λ
+    (rnn). Writes kₛ of w into ``kw[s−1]`` and, for s < 4, the next stage state into ``ws``;
+    s = 4 ends the step in place (w in x, ∫w into ``acc``, μ₀, the oscillators). Returns the
+    3-vector (as floats) M·(next stage w) for rnn/minnorm (the next Υw or Jθ̇), M·Jᵀλ for
+    feedback (this stage's JJᵀλ). With ``comp``, eq. (11): μ₀ (``m0``/``m0s``/``km0``) like w;
+    the oscillators (``mu``, ``eta``) by :func:`_osc_coefs`, their stage sums Σₖμₖ from the
+    step-start ``sums`` and the stage inputs uₛ kept in ``uu``; ``om2sum`` = Σₖωₖ².
+    """
+    M, N = net.M, net.M.shape[1]
+    l0, l1, l2 = lam
+    y0, y1, y2 = y
+    rho, eps, c0, c1 = net.rho, net.eps, net.c0, net.c1
+    half = 0.5 * h
+    sixth = h / 6.0
+    cn = half if s < 3 else h  # the next stage's offset
+    p = net.om2.shape[0]
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    for j in range(N):
+        w = x[j] if s == 1 else ws[j]
+        if kind == RNN:
+            g = M[0, j] * y0 + M[1, j] * y1 + M[2, j] * y2 + rho * w - net.g0[j]
+            xi = w - _clip(w - g, net.lb[j], net.ub[j])
+        else:
+            jl = M[0, j] * l0 + M[1, j] * l1 + M[2, j] * l2
+            xi = w - _clip(jl + net.g0[j], net.lb[j], net.ub[j])
+            if kind == FEEDBACK:
+                t0 += M[0, j] * jl
+                t1 += M[1, j] * jl
+                t2 += M[2, j] * jl
+        u = 0.0
+        if comp:
+            mz = m0[j] if s == 1 else m0s[j]
+            if s == 1:
+                smu = sums[0, j]
+            elif s == 2:
+                smu = sums[0, j] + half * sums[1, j] + p * half * uu[0, j]
+            elif s == 3:
+                smu = (sums[0, j] + half * sums[1, j] - (half * half) * sums[2, j]
+                       + p * half * uu[1, j])
+            else:
+                h3 = 0.25 * h * h * h
+                smu = (sums[0, j] + h * sums[1, j] - (half * h) * sums[2, j]
+                       - h3 * (sums[3, j] + om2sum * uu[0, j]) + p * h * uu[2, j])
+            phihat = -c0 * eps * w - c0 * mz - eps * smu
+            k = (phihat - xi) * ie + wt[j] * phi
+            u = c1 * (eps * w + mz)
+        else:
+            k = wt[j] * phi - xi * ie
+        if s < 4:
+            kw[s - 1, j] = k
+            wn = x[j] + cn * k
+            ws[j] = wn
+            if comp:
+                km0[s - 1, j] = xi
+                m0s[j] = m0[j] + cn * xi
+                uu[s - 1, j] = u
+        else:
+            k1, k2, k3 = kw[0, j], kw[1, j], kw[2, j]
+            acc[j] += h * x[j] + h * sixth * (k1 + k2 + k3)
+            wn = x[j] + sixth * (k1 + 2.0 * (k2 + k3) + k)
+            x[j] = wn
+            if comp:
+                m0[j] += sixth * (km0[0, j] + 2.0 * (km0[1, j] + km0[2, j]) + xi)
+                u1 = uu[0, j]
+                uv = u1 + uu[1, j]
+                up = uv + uu[2, j]
+                ua = sixth * (u1 + 2.0 * (uu[1, j] + uu[2, j]) + u)
+                a = 0.0
+                b = 0.0
+                c = 0.0
+                d = 0.0
+                for q in range(p):
+                    i = q * N + j
+                    om2 = net.om2[q]
+                    mq, eq = mu[i], eta[i]
+                    mq_n = co[0, q] * mq + co[1, q] * eq + ua - co[3, q] * uv
+                    eq_n = co[0, q] * eq - co[2, q] * mq - co[4, q] * up + co[5, q] * u1
+                    mu[i] = mq_n
+                    eta[i] = eq_n
+                    a += mq_n
+                    b += eq_n
+                    c += om2 * mq_n
+                    d += om2 * eq_n
+                sums[0, j] = a
+                sums[1, j] = b
+                sums[2, j] = c
+                sums[3, j] = d
+        if kind != FEEDBACK:
+            t0 += M[0, j] * wn
+            t1 += M[1, j] * wn
+            t2 += M[2, j] * wn
+    return t0, t1, t2
+
+
+@njit(inline="always", **_OPTS)
+def _dlam(kind, net, ie, t):
+    """λ̇ (3 floats) from t = Υw (rnn), Jθ̇ (minnorm) or JJᵀλ (feedback): (t − b)/ε or (v − t)/ε."""
+    v = net.v
+    if kind == RNN:
+        return (t[0] - v[0]) * ie, (t[1] - v[1]) * ie, (t[2] - v[2]) * ie
+    return (v[0] - t[0]) * ie, (v[1] - t[1]) * ie, (v[2] - t[2]) * ie
+
+
+
 @cache
 def rk4_kernel(kind: int, fused: bool, comp: bool):
     """The compiled RK4 loop ``kernel(net, nz, x, span, out) -> steps`` for one ξ (``kind``),
-    the fused m = 3 ξ or the general one (``fused``), with or without compensator (``comp``).
+    the fused m = 3 loop or the general one (``fused``), with or without compensator (``comp``).
 
     See :func:`integrate` for the semantics. Built once per key and process; numba caches
     the compiled code on disk (the closure's constants are plain ints).
     """
     kind, fused, comp = int(kind), bool(fused), bool(comp)
+    return _fused_loop(kind, comp) if fused else _general_loop(kind, comp)
+
+
+def _fused_loop(kind: int, comp: bool):
+    """The m = 3 loop: one pass over the components per RK4 stage (:func:`_stage`), λ and
+    Υw in registers, the compensator's oscillators by RK4's closed-form map."""
+
+    @njit(**_OPTS)
+    def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
+        # plain tuples cross the dispatcher (2x cheaper to type than named ones), named inside
+        net, nz, span, out = Network(*net_t), Forcing(*nz_t), Span(*span_t), Tally(*out_t)
+        N, M = net.M.shape[1], net.M
+        h, acc, mn, mx = span.h, out.acc, out.mn, out.mx
+        ie = 1.0 / net.eps
+        half = 0.5 * h
+        sixth = h / 6.0
+        ws = np.empty(N)
+        kw = np.empty((3, N))
+        p = net.om2.shape[0]
+        nc = N if comp else 0
+        i0 = N + 3
+        m0 = x[i0:i0 + nc]
+        mu = x[i0 + nc:i0 + nc + p * nc]
+        eta = x[i0 + nc + p * nc:i0 + nc + 2 * p * nc]
+        m0s = np.empty(nc)
+        km0 = np.empty((3, nc))
+        uu = np.empty((3, nc))
+        sums = np.empty((4, nc))
+        co = np.empty((6, p))
+        om2sum = 0.0
+        if comp:
+            _osc_coefs(net.om2, h, co)
+            _osc_sums(net.om2, mu, eta, sums)
+            for q in range(p):
+                om2sum += net.om2[q]
+        dxc = np.empty(N + 3)
+        q = nz.amp.shape[0]
+        noisy = q > 0 or nz.bias != 0.0
+        # harmonics by exact rotation (angle addition) from phases computed once per call:
+        # 2 rotations per step instead of 2q sin() calls; drift ~1e-16 per step
+        sn = np.empty(q)
+        cs = np.empty(q)
+        ch = np.empty(q)
+        sh = np.empty(q)
+        _phi_init(span.t0, nz.om, nz.ph, h, sn, cs, ch, sh)
+        pa = phi_scalar(span.t0, nz.bias, nz.amp, nz.om, nz.ph) if noisy else 0.0
+        pb = 0.0
+        pc = 0.0
+        l0, l1, l2 = x[N], x[N + 1], x[N + 2]
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        if kind != FEEDBACK:  # Υw or Jθ̇ at the first stage
+            for j in range(N):
+                t0 += M[0, j] * x[j]
+                t1 += M[1, j] * x[j]
+                t2 += M[2, j] * x[j]
+        t = (t0, t1, t2)
+        for step in range(span.nsteps):
+            if noisy:
+                pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+                pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+            lam = (l0, l1, l2)
+            tn = _stage(kind, comp, 1, net, ie, nz.wt, pa, h, x, ws, kw, lam,
+                        (t[0] + l0, t[1] + l1, t[2] + l2), m0, m0s, km0, uu, sums, mu, eta, co,
+                        om2sum, acc)
+            a1 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
+            t = tn
+            lam = (l0 + half * a1[0], l1 + half * a1[1], l2 + half * a1[2])
+            tn = _stage(kind, comp, 2, net, ie, nz.wt, pb, h, x, ws, kw, lam,
+                        (t[0] + lam[0], t[1] + lam[1], t[2] + lam[2]), m0, m0s, km0, uu, sums,
+                        mu, eta, co, om2sum, acc)
+            a2 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
+            t = tn
+            lam = (l0 + half * a2[0], l1 + half * a2[1], l2 + half * a2[2])
+            tn = _stage(kind, comp, 3, net, ie, nz.wt, pb, h, x, ws, kw, lam,
+                        (t[0] + lam[0], t[1] + lam[1], t[2] + lam[2]), m0, m0s, km0, uu, sums,
+                        mu, eta, co, om2sum, acc)
+            a3 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
+            t = tn
+            lam = (l0 + h * a3[0], l1 + h * a3[1], l2 + h * a3[2])
+            tn = _stage(kind, comp, 4, net, ie, nz.wt, pc, h, x, ws, kw, lam,
+                        (t[0] + lam[0], t[1] + lam[1], t[2] + lam[2]), m0, m0s, km0, uu, sums,
+                        mu, eta, co, om2sum, acc)
+            a4 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
+            t = tn
+            l0 += sixth * (a1[0] + 2.0 * (a2[0] + a3[0]) + a4[0])
+            l1 += sixth * (a1[1] + 2.0 * (a2[1] + a3[1]) + a4[1])
+            l2 += sixth * (a1[2] + 2.0 * (a2[2] + a3[2]) + a4[2])
+            _extremes(x, mn, mx)
+            pa = pc
+            if span.check_every > 0 and (step + 1) % span.check_every == 0:
+                if not np.isfinite(x[0]):
+                    return -1
+                x[N], x[N + 1], x[N + 2] = l0, l1, l2
+                _xi(kind, True, net, ie, x, dxc, dxc)  # noise-free ξ, λ̇ at x
+                if _settled(net, x, dxc, span, out.res, mn.shape[0]):
+                    return step + 1
+        x[N], x[N + 1], x[N + 2] = l0, l1, l2
+        if not np.all(np.isfinite(x)):
+            return -1
+        if span.check_every > 0:
+            _xi(kind, True, net, ie, x, dxc, dxc)
+            _residuals(net, x, dxc, out.res)
+        return span.nsteps
+
+    return kernel
+
+
+def _general_loop(kind: int, comp: bool):
+    """The any-m loop: stage derivatives by :func:`_f` into full-length k₁…k₄."""
+    fused = False
 
     @njit(**_OPTS)
     def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
