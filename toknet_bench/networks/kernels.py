@@ -375,6 +375,27 @@ def _osc_sums(om2, mu, eta, sums):
 
 
 @njit(inline="always", **_OPTS)
+def _osc_step(om2, co, uu, mu, eta, sums):
+    """The oscillators' RK4 step (:func:`_osc_coefs`) from the stage inputs combined in ``uu``
+    (rows u₁, u₁ + u₂, u₁ + u₂ + u₃, h/6 (u₁ + 2u₂ + 2u₃ + u₄)); their new sums into ``sums``."""
+    N = sums.shape[1]
+    sums[:] = 0.0
+    for q in range(om2.shape[0]):
+        a, b, c, m2, m4, m5, w2 = co[0, q], co[1, q], co[2, q], co[3, q], co[4, q], co[5, q], om2[q]
+        for j in range(N):
+            i = q * N + j
+            mq, eq = mu[i], eta[i]
+            mq_n = a * mq + b * eq + uu[3, j] - m2 * uu[1, j]
+            eq_n = a * eq - c * mq - m4 * uu[2, j] + m5 * uu[0, j]
+            mu[i] = mq_n
+            eta[i] = eq_n
+            sums[0, j] += mq_n
+            sums[1, j] += eq_n
+            sums[2, j] += w2 * mq_n
+            sums[3, j] += w2 * eq_n
+
+
+@njit(inline="always", **_OPTS)
 def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, uu, sums,
            mu, eta, co, om2sum, acc):
     """RK4 stage ``s`` (1–4, a constant) of the fused m = 3 loop: one pass over the components.
@@ -444,30 +465,10 @@ def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, 
             x[j] = wn
             if comp:
                 m0[j] += sixth * (km0[0, j] + 2.0 * (km0[1, j] + km0[2, j]) + xi)
-                u1 = uu[0, j]
-                uv = u1 + uu[1, j]
-                up = uv + uu[2, j]
-                ua = sixth * (u1 + 2.0 * (uu[1, j] + uu[2, j]) + u)
-                a = 0.0
-                b = 0.0
-                c = 0.0
-                d = 0.0
-                for q in range(p):
-                    i = q * N + j
-                    om2 = net.om2[q]
-                    mq, eq = mu[i], eta[i]
-                    mq_n = co[0, q] * mq + co[1, q] * eq + ua - co[3, q] * uv
-                    eq_n = co[0, q] * eq - co[2, q] * mq - co[4, q] * up + co[5, q] * u1
-                    mu[i] = mq_n
-                    eta[i] = eq_n
-                    a += mq_n
-                    b += eq_n
-                    c += om2 * mq_n
-                    d += om2 * eq_n
-                sums[0, j] = a
-                sums[1, j] = b
-                sums[2, j] = c
-                sums[3, j] = d
+                u1, u2, u3 = uu[0, j], uu[1, j], uu[2, j]
+                uu[1, j] = u1 + u2
+                uu[2, j] = u1 + u2 + u3
+                uu[3, j] = sixth * (u1 + 2.0 * (u2 + u3) + u)
         if kind != FEEDBACK:
             t0 += M[0, j] * wn
             t1 += M[1, j] * wn
@@ -520,7 +521,7 @@ def _fused_loop(kind: int, comp: bool):
         eta = x[i0 + nc + p * nc:i0 + nc + 2 * p * nc]
         m0s = np.empty(nc)
         km0 = np.empty((3, nc))
-        uu = np.empty((3, nc))
+        uu = np.empty((4, nc))
         sums = np.empty((4, nc))
         co = np.empty((6, p))
         om2sum = 0.0
@@ -578,6 +579,8 @@ def _fused_loop(kind: int, comp: bool):
             tn = _stage(kind, comp, 4, net, ie, nz.wt, pc, h, x, ws, kw, lam,
                         (t[0] + lam[0], t[1] + lam[1], t[2] + lam[2]), m0, m0s, km0, uu, sums,
                         mu, eta, co, om2sum, acc)
+            if comp:
+                _osc_step(net.om2, co, uu, mu, eta, sums)
             a4 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             l0 += sixth * (a1[0] + 2.0 * (a2[0] + a3[0]) + a4[0])
