@@ -1,5 +1,7 @@
 """Every network against ``solve_ivp`` (issue 16): rnn (9), rnn-nt (11), pdnn-minnorm (31),
-pdnn-feedback (32), their -nt comparison variants and the m = 6 (generic) kernel.
+pdnn-feedback (32), their -nt comparison variants and the m = 6 (generic) kernel; and, with
+position feedback in (5) (b = K_p (r_d − r) ≠ 0), the networks tracking ṙ_d + b
+(docs/design.md §2).
 
 The right-hand sides are written here from the paper's equations (docs/design.md §2), in
 numpy, independently of :mod:`toknet_bench.networks`; the networks are driven through their
@@ -22,18 +24,21 @@ NOISE = noise_preset("base").with_bias(5.0)
 LIM = 0.3
 
 
-def make_qp(m: int, feedback: bool) -> KinematicQP:
+def make_qp(m: int, feedback: bool, gain: float = 0.0) -> KinematicQP:
+    """A random m-row QP; ``gain`` > 0 [1/s]: position feedback in (5), b = gain·(r_d − r)."""
     rng = np.random.default_rng(11 + m)
     J = 0.2 * rng.standard_normal((m, 7))
     rdot = np.r_[0.05, -0.03, 0.02, np.zeros(m - 3)]
-    pos_error = np.r_[2e-3, -1e-3, 5e-4, np.zeros(m - 3)] if feedback else None
-    return KinematicQP(J, rdot, -LIM * np.ones(7), LIM * np.ones(7), pos_error=pos_error)
+    err = np.r_[2e-3, -1e-3, 5e-4, np.zeros(m - 3)]
+    pos_error = err if feedback or gain > 0 else None
+    return KinematicQP(J, rdot, -LIM * np.ones(7), LIM * np.ones(7), b=gain * err,
+                       pos_error=pos_error)
 
 
 def rhs(name: str, qp: KinematicQP, gains: tuple[float, float] | None, freqs, kp: float = 1.0):
     """ẋ of network ``name`` with state x = [w; λ; μ₀; μ₁..μ_p; η₁..η_p] (compensator blocks
     only with ``gains``). w = [θ̇; k] for rnn (N = n+1), w = θ̇ for the pdnn (N = n)."""
-    J, rdot, n, m = qp.J, qp.rdot_d, qp.J.shape[1], qp.J.shape[0]
+    J, rdot, b, n, m = qp.J, qp.rdot_d, qp.b, qp.J.shape[1], qp.J.shape[0]
     pdnn = name.startswith("pdnn")
     N = n if pdnn else n + 1
     U = np.hstack([J, -rdot[:, None]])  # Υ = [J, −ṙ_d]
@@ -52,15 +57,15 @@ def rhs(name: str, qp: KinematicQP, gains: tuple[float, float] | None, freqs, kp
 
     def f(t, x):
         w, lam = x[:N], x[N:N + m]
-        if not pdnn:  # (9): ξ = w − P_Ω(w − (ΥᵀΥw − χ + Υᵀλ)), ελ̇ = Υw − b (b = 0)
+        if not pdnn:  # (9): ξ = w − P_Ω(w − (ΥᵀΥw − χ + Υᵀλ)), ελ̇ = Υw − b
             xi = w - np.clip(w - (U.T @ (U @ w) - chi + U.T @ lam), lo, hi)
-            dlam = U @ w / EPS
-        elif feedback:  # (32): ξ = θ̇ − P_Ω(K_p Jᵀe + Jᵀλ), ελ̇ = ṙ_d − JJᵀλ
+            dlam = (U @ w - b) / EPS
+        elif feedback:  # (32): ξ = θ̇ − P_Ω(K_p Jᵀe + Jᵀλ), ελ̇ = ṙ_d + b − JJᵀλ
             xi = w - np.clip(g0 + J.T @ lam, lo, hi)
-            dlam = (rdot - J @ (J.T @ lam)) / EPS
-        else:  # (31): ξ = θ̇ − P_Ω(Jᵀλ), ελ̇ = ṙ_d − Jθ̇
+            dlam = (rdot + b - J @ (J.T @ lam)) / EPS
+        else:  # (31): ξ = θ̇ − P_Ω(Jᵀλ), ελ̇ = ṙ_d + b − Jθ̇
             xi = w - np.clip(J.T @ lam, lo, hi)
-            dlam = (rdot - J @ w) / EPS
+            dlam = (rdot + b - J @ w) / EPS
         if gains is None:
             return np.concatenate([-xi / EPS + phi(t), dlam])
         c0, c1 = gains  # (11): the harmonic compensator
@@ -82,16 +87,21 @@ def flat(state: dict, N: int, pdnn: bool) -> np.ndarray:
                            np.ravel(state["eta"])])
 
 
-CASES = [(name, 3) for name in NETWORKS] + [("rnn", 6), ("rnn-nt", 6), ("pdnn-minnorm", 6),
-                                            ("pdnn-feedback-nt", 6)]
+CASES = [(name, 3, 0.0) for name in NETWORKS] + [
+    ("rnn", 6, 0.0), ("rnn-nt", 6, 0.0), ("pdnn-minnorm", 6, 0.0), ("pdnn-feedback-nt", 6, 0.0),
+    # position feedback in (5), b = 2 s⁻¹ (r_d − r): (9) tracks Υw = b, (31)/(32) ṙ_d + b
+    ("rnn", 3, 2.0), ("pdnn-minnorm", 3, 2.0), ("pdnn-feedback", 3, 2.0),
+    ("pdnn-feedback-nt", 3, 2.0),
+]
 
 
-@pytest.mark.parametrize(("name", "m"), CASES)
-def test_network_matches_solve_ivp(name, m):
+@pytest.mark.parametrize(("name", "m", "gain"), CASES)
+def test_network_matches_solve_ivp(name, m, gain):
     """From a non-trivial state (after 10 ms from a random start), two control periods of the
     network (default step) equal Radau on the equations written here, to 1e-5 relative."""
     pdnn = name.startswith("pdnn")
-    qp = make_qp(m, feedback=name.startswith("pdnn-feedback"))
+    qp = make_qp(m, feedback=name.startswith("pdnn-feedback"), gain=gain)
+    assert (np.abs(qp.b).max() > 1e-3) == (gain > 0)
     net = NETWORKS[name](epsilon=EPS, design_frequencies=NOISE.frequencies)
     net.reset(qp.n, qp.m, np.random.default_rng(5))
     for i in range(10):

@@ -17,9 +17,12 @@ where ``kind`` selects ξ and g_λ:
 
       ξ = θ̇ − P_Ω(Jᵀλ),                          g_λ = v − Jθ̇
 
-* ``FEEDBACK`` (32), ``M = J``, ``v = ṙ_d``, ``g0 = K_p Jᵀ(r_d − r)``::
+* ``FEEDBACK`` (32), ``M = J``, ``v = ṙ_d + b``, ``g0 = K_p Jᵀ(r_d − r)``::
 
       ξ = θ̇ − P_Ω(g0 + Jᵀλ),                     g_λ = v − JJᵀλ
+
+(``b`` = 0 in the paper; with position feedback in (5) the comparison networks track
+``ṙ_d + b`` like (5) does, docs/design.md §2: the caller, :mod:`.models`, builds ``v``.)
 
 The state is one flat vector ``x = [w (N); λ (m); μ₀ (N); μ₁..μ_p (p·N); η₁..η_p (p·N)]``
 (compensator blocks only when ``comp``). The scheme is classical RK4 with the time-varying
@@ -34,16 +37,20 @@ sin() in the loop).
 Layout: the arguments come packed in four named tuples — :class:`Network` (the frozen ODE),
 :class:`Forcing` (the noise), :class:`Span` (steps and stop test), :class:`Tally` (outputs).
 :func:`integrate` is the entry point; it takes the loop from :func:`rk4_kernel`, a factory
-that builds one compiled loop per (kind, fused, comp): ``fused`` selects the m = 3 ξ with
-the three rows fused into one pass (≈ 1e7 RK4 steps/s for n = 7 on one core here), ``comp``
-the compensator. The key is a closure constant, so the compiled loop holds one ξ and one ẇ
-(a runtime branch between ξ bodies inside one loop measured 4x slower). The closures'
-constants are plain ints, so numba caches them on disk like module-level functions: the
-first process on a machine compiles (≈ 10 s CPU per loop here, the six networks' m = 3 loops
-≈ 70 s), later ones load them (≈ 0.1 s). Two layouts that compile in 2–4 s per loop (ξ chosen
-in the loop body, or through an inner function) ran rnn 3–5x slower, so the stage function
-:func:`_f` stays one inlined unit. :func:`lag_exact` solves the lag model
-of discrete solvers under state noise (docs/design.md §3) in closed form.
+that builds one compiled loop per (kind, fused, comp). ``fused`` (m = 3) selects
+:func:`_fused_loop`: one pass over the components per RK4 stage (:func:`_stage` evaluates the
+stage's ξ, writes kₛ and the next stage's state, and accumulates the next stage's Υw / Jθ̇ in
+the same pass), λ and those 3-sums in registers, scratch allocated once per call; with the
+compensator, the oscillator pairs are advanced by RK4's own closed-form one-step map
+(:func:`_osc_coefs`: the same RK4, algebraically, not the exact rotation) and their stage
+sums Σᵢμᵢ follow from the step-start sums. It computes what the general loop computes up to
+rounding (≤ 1e-12 relative over 12 s closed loops). Otherwise :func:`_general_loop`, any m,
+full-length k₁…k₄ from :func:`_f`. The key is a closure constant, so the compiled loop holds
+one ξ and one ẇ (a runtime branch between ξ bodies inside one loop measured 4x slower). The
+closures' constants are plain ints, so numba caches them on disk like module-level
+functions: the first process on a machine compiles (≈ 10–15 s CPU per loop here), later ones
+load them (≈ 0.1 s). :func:`lag_exact` solves the lag model of discrete solvers under state
+noise (docs/design.md §3) in closed form.
 """
 
 from __future__ import annotations
