@@ -310,10 +310,40 @@ def test_network_perf_quick():
         assert perf[key] > 0 and math.isfinite(perf[key])
 
 
-@pytest.mark.slow  # compiles four general-m loops (~2 min; minutes more from a cold cache)
+def test_oscillator_map_is_rk4():
+    """The fused loop's closed-form oscillator step equals classical RK4 written out stage by
+    stage on μ̇ = η + u, η̇ = −ω²μ with the stage inputs u₁…u₄ (level-3 frequencies)."""
+    from toknet_bench.networks.kernels import _osc_coefs
+
+    h = 5e-6
+    om2 = (2 * np.pi * np.array([2000.0, 2500.0, 4000.0])) ** 2
+    co = np.empty((6, 3))
+    _osc_coefs(om2, h, co)
+    rng = np.random.default_rng(3)
+    mu, eta, u = rng.standard_normal(3), 1e4 * rng.standard_normal(3), rng.standard_normal(4)
+
+    def f(m, e, uk):
+        return e + uk, -om2 * m
+
+    k1 = f(mu, eta, u[0])
+    k2 = f(mu + h / 2 * k1[0], eta + h / 2 * k1[1], u[1])
+    k3 = f(mu + h / 2 * k2[0], eta + h / 2 * k2[1], u[2])
+    k4 = f(mu + h * k3[0], eta + h * k3[1], u[3])
+    mu_rk = mu + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+    eta_rk = eta + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    ua = h / 6 * (u[0] + 2 * u[1] + 2 * u[2] + u[3])
+    mu_cf = co[0] * mu + co[1] * eta + ua - co[3] * (u[0] + u[1])
+    eta_cf = co[0] * eta - co[2] * mu - co[4] * (u[0] + u[1] + u[2]) + co[5] * u[0]
+    assert np.abs(mu_cf - mu_rk).max() <= 1e-14 * np.abs(mu_rk).max()
+    assert np.abs(eta_cf - eta_rk).max() <= 1e-14 * np.abs(eta_rk).max()
+    x = np.sqrt(om2) * h  # α, β: RK4's amplification of the free oscillator
+    assert np.allclose(co[0], 1 - x**2 / 2 + x**4 / 24, rtol=1e-15)
+    assert np.allclose(co[1], h * (1 - x**2 / 6), rtol=1e-15)
+
+
 def test_fast_path_matches_generic(qp, monkeypatch):
-    """The m = 3 fused loops and the general-m loop (used for m = 6) agree. Slow: the default
-    suite checks both against solve_ivp instead (tests/test_networks_ivp.py)."""
+    """The m = 3 fused loops and the general-m loop (used for m = 6) agree to 1e-12 over 200
+    steps. Not slow: tests/test_networks_ivp.py compiles these four general loops anyway."""
     from toknet_bench.networks import kernels
 
     def general(kind, comp, net, nz, x, span, out):
