@@ -1,0 +1,90 @@
+"""Identity: the quick suite's runs.csv equals the one main wrote before the speed work
+(fbbf212), outside the timing columns (issue 15).
+
+``tests/data/quick_runs_main.csv`` is ``toknet-bench run quick`` of that main (in /work/wt/base)
+with every timing column of ``schema.TIMING_COLUMNS`` removed. No other column depends on the
+machine or the time of day on this suite: its solvers run far below the profile's 1 s per-solve
+time limit (``fail_time_limit`` 0 everywhere), ``run_id`` hashes the configuration only, and the
+sort order is the key columns'. Strings, booleans and integers are compared exactly, floats to
+``FLOAT_RTOL`` (exact equality; NaN equals NaN).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+from toknet_bench.runner import run_suite
+from toknet_bench.schema import BY_NAME, TIMING_COLUMNS
+from toknet_bench.suite import load_suite
+
+PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
+#: Relative tolerance of float columns [-]: 0 (bit-for-bit as written by main's CSV).
+FLOAT_RTOL = 0.0
+
+
+def _read(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """The header and the rows of a CSV, as the text written (no parsing)."""
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        return list(reader.fieldnames or []), list(reader)
+
+
+def _float(text: str) -> float:
+    return math.nan if text == "" else float(text)
+
+
+def differences(expected: list[dict[str, str]], actual: list[dict[str, str]],
+                columns: list[str], rtol: float = FLOAT_RTOL) -> list[str]:
+    """Every cell where ``actual`` differs from ``expected`` (rows matched by ``run_id``):
+    floats beyond ``rtol`` (relative), anything else as text."""
+    out: list[str] = []
+    want = {r["run_id"]: r for r in expected}
+    have = {r["run_id"]: r for r in actual}
+    if set(want) != set(have):
+        out.append(f"run_ids: missing {sorted(set(want) - set(have))}, "
+                   f"extra {sorted(set(have) - set(want))}")
+    for rid in sorted(set(want) & set(have)):
+        for c in columns:
+            a, b = want[rid][c], have[rid][c]
+            if BY_NAME[c].dtype == "float":
+                x, y = _float(a), _float(b)
+                same = (math.isnan(x) and math.isnan(y)) or x == y or (
+                    math.isfinite(x) and abs(y - x) <= rtol * abs(x))
+            else:  # str, bool, int: exactly the text written
+                same = a == b
+            if not same:
+                out.append(f"{rid} ({want[rid]['solver']}/{want[rid]['noise']}) {c}: "
+                           f"main {a!r}, now {b!r}")
+    return out
+
+
+def _pinned() -> tuple[list[str], list[dict[str, str]]]:
+    header, rows = _read(PINNED)
+    assert not set(header) & set(TIMING_COLUMNS)
+    return header, rows
+
+
+def test_comparison_catches_a_change_in_the_last_digits():
+    """A k_opt off by 1e-9 (relative), a flipped flag, a changed count: each is reported."""
+    header, rows = _pinned()
+    changed = [dict(r) for r in rows]
+    changed[0]["k_opt_mean"] = repr(float(changed[0]["k_opt_mean"]) * (1 + 1e-9))
+    changed[1]["valid"] = "False" if changed[1]["valid"] == "True" else "True"
+    changed[2]["steps"] = str(int(changed[2]["steps"]) + 1)
+    found = differences(rows, changed, header)
+    assert sorted(f.split()[2].rstrip(":") for f in found) == ["k_opt_mean", "steps", "valid"]
+    assert differences(rows, [dict(r) for r in rows], header) == []
+
+
+def test_quick_runs_csv_matches_main_outside_timing(tmp_path):
+    """``run quick`` with the current code: runs.csv equals main's, column by column."""
+    header, expected = _pinned()
+    summary = run_suite(load_suite("quick"), tmp_path / "q", jobs=2, progress=False,
+                        report=False)
+    assert summary.failed == 0
+    now_header, actual = _read(tmp_path / "q" / "runs.csv")
+    assert [c for c in now_header if c not in TIMING_COLUMNS] == header
+    found = differences(expected, actual, header)
+    assert not found, "runs.csv differs from main's:\n" + "\n".join(found[:40])
