@@ -11,6 +11,7 @@ recompile.
 from __future__ import annotations
 
 import faulthandler
+import gc
 import math
 import os
 import pickle
@@ -138,12 +139,18 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
 
 
-def preload() -> None:
-    """Import the slow, pure-Python dependencies of a run (toppra: ~1.3 s) once in the parent,
-    so that forked children inherit them instead of importing them per run."""
-    from . import toppra_ref
+def preload(tasks: Iterable[Task] = ()) -> None:
+    """Pay once in the parent what every forked child would pay again: the imports of a run
+    (pinocchio, the solvers, pandas' Parquet writer, toppra: ~1.3 s), the first Parquet write
+    and the robots of ``tasks`` (built once per spec and process)."""
+    import pandas as pd
+
+    from . import controllers, rollout, toppra_ref  # noqa: F401
 
     toppra_ref.preload()
+    parquet_bytes(pd.DataFrame({"x": [0.0]}))
+    for spec in {t.config.robot for t in tasks if isinstance(t, RunTask)}:
+        spec.load()
 
 
 def _signal_name(sig: int) -> str:
@@ -163,7 +170,12 @@ class _Child:
         self.task = task
         self.start = time.monotonic()
         r, w = os.pipe()
+        # the child's collector skips the objects inherited (frozen), so its collections do
+        # not copy the memory pages it shares with the parent; the parent's heap is unfrozen
+        gc.freeze()
         pid = os.fork()
+        if pid != 0:
+            gc.unfreeze()
         if pid == 0:  # child
             os.close(r)
             code = 0
@@ -175,6 +187,7 @@ class _Child:
                 view = memoryview(data)
                 while view:
                     view = view[os.write(w, view) :]
+                os.close(w)  # the parent sees the end of the result now, not at our exit
             except BaseException:  # noqa: BLE001 - the child must never return into the parent
                 code = 1
             finally:
@@ -191,13 +204,22 @@ class _Child:
         self.buf += chunk
         return False
 
-    def finish(self) -> Outcome:
+    def finish(self, late: list[int] | None = None) -> Outcome:
+        """The child's outcome once its pipe is at end of file. A complete result is returned
+        without waiting for the child's exit when ``late`` is given: its pid goes there, to be
+        reaped by :func:`_reap`; otherwise (and for a child without a result) wait for it."""
         os.close(self.fd)
-        _, status = os.waitpid(self.pid, 0)
+        result = None
         if len(self.buf) >= 8:
             (size,) = struct.unpack("<Q", self.buf[:8])
             if len(self.buf) - 8 == size:
-                return pickle.loads(bytes(self.buf[8:]))
+                result = pickle.loads(bytes(self.buf[8:]))
+        if result is not None and late is not None:
+            late.append(self.pid)
+            return result
+        _, status = os.waitpid(self.pid, 0)
+        if result is not None:
+            return result
         if os.WIFSIGNALED(status):
             reason = f"worker crashed: killed by {_signal_name(os.WTERMSIG(status))}"
         else:
@@ -220,7 +242,7 @@ def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
     Uses ``os.fork`` directly (not ``multiprocessing``), so it also works inside daemonic
     Dask worker processes.
     """
-    preload()
+    preload((task,))
     child = _Child(task)
     deadline = child.start + timeout_s
     while True:
@@ -230,6 +252,13 @@ def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
         ready, _, _ = select.select([child.fd], [], [], min(left, 1.0))
         if ready and child.read():
             return child.finish()
+
+
+def _reap(pids: list[int], block: bool = False) -> None:
+    """Collect the exit of children that already sent their result (all of them: ``block``)."""
+    for pid in list(pids):
+        if os.waitpid(pid, 0 if block else os.WNOHANG)[0] != 0:
+            pids.remove(pid)
 
 
 # -- executors ---------------------------------------------------------------------------------
@@ -248,11 +277,13 @@ def run_local(
     stay and the module would hold two pools instead of one."""
     if jobs < 1:
         raise ToknetError(f"--jobs must be >= 1, got {jobs}")
-    preload()
     pending = list(tasks)[::-1]
+    preload(pending)
     running: dict[int, _Child] = {}
+    late: list[int] = []  # children whose result is in, exiting
     try:
         while pending or running:
+            _reap(late)
             while pending and len(running) < jobs:
                 child = _Child(pending.pop())
                 running[child.fd] = child
@@ -269,10 +300,11 @@ def run_local(
                 child = running[fd]
                 if child.read():
                     del running[fd]
-                    on_done(child.task, child.finish(), time.monotonic() - child.start)
+                    on_done(child.task, child.finish(late), time.monotonic() - child.start)
     finally:
         for child in running.values():
             child.kill("interrupted")
+        _reap(late, block=True)
 
 
 def run_dask(

@@ -105,6 +105,31 @@ def rollout_perf(seconds: float = 12.0) -> dict:
     return out
 
 
+def executor_perf(seeds: int = 4) -> dict:
+    """Executor overhead per run [ms] (docs/design.md §7): the local runner's time from a run's
+    start (its child forked) to its result written to the results folder, minus the rollout's
+    own ``wall_s``; median over the quick suite's daqp runs (both noise cases) with ``seeds``
+    seeds, one task at a time (``--jobs 1``), into a temporary folder, without the report."""
+    import tempfile
+    import tomllib
+
+    from .bundled import suites_dir
+    from .runner import run_suite
+    from .suite import parse_suite
+
+    data = tomllib.loads((suites_dir() / "quick.toml").read_text())
+    data.update(name="perf-executor", solvers=["daqp"], seeds=list(range(seeds)))
+    data.pop("snapshots", None)
+    suite = parse_suite(data, "quick.toml (perf)")
+    with tempfile.TemporaryDirectory(prefix="toknet-perf-") as tmp:
+        summary = run_suite(suite, tmp, jobs=1, progress=False, report=False)
+    ov = summary.overheads_s
+    return {
+        "executor_overhead_ms_median": statistics.median(ov) * 1e3 if ov else math.nan,
+        "executor_runs": len(ov),
+    }
+
+
 def collect_perf(quick: bool = False) -> dict:
     """All figures as one flat dict (``toknet-bench perf --json`` prints it)."""
     from .networks.perf import network_perf
@@ -116,6 +141,7 @@ def collect_perf(quick: bool = False) -> dict:
     figures.update(rollout_perf(1.2 if quick else 12.0))
     figures.update(network_perf(quick=quick))
     figures.update(solver_perf(steps=200 if quick else 1000))
+    figures.update(executor_perf(2 if quick else 4))
     figures["load_average_1min"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     figures["cpu_count"] = os.cpu_count()
     figures["perf_total_wall_s"] = time.perf_counter() - t0

@@ -42,12 +42,13 @@ class RunSummary:
     wall_s: float = 0.0
     report: Path | None = None
     failures: list[str] = field(default_factory=list)
-    #: per run: task wall time as the executor saw it minus the rollout's own wall time [s]
-    #: (fork, model set-up, trace serialization, transfer, writing)
+    #: per run, the executor overhead [s] (docs/design.md §7): from the task's start to its
+    #: result written, minus the rollout's own ``wall_s`` (fork, set-up, TOPP-RA reference,
+    #: trace serialization, transfer, writing)
     overheads_s: list[float] = field(default_factory=list)
 
     def add(self, task: Task, record: dict, seconds: float) -> None:
-        """Count one finished task (``seconds``: its wall time as the executor saw it)."""
+        """Count one finished task (``seconds``: from its start to its result written)."""
         self.done += 1
         wall = record.get("wall_s")
         if isinstance(task, RunTask) and isinstance(wall, float) and wall == wall:
@@ -245,8 +246,9 @@ def run_suite(
     bar = _Progress(len(tasks), progress)
 
     def done(task: Task, outcome: Outcome, seconds: float) -> None:
+        t_save = time.monotonic()
         _save(store, task, outcome)
-        summary.add(task, outcome[0], seconds)
+        summary.add(task, outcome[0], seconds + time.monotonic() - t_save)
         bar.update(task.label, outcome[0].get("status", ""), seconds)
         if on_result is not None:
             on_result(task, outcome)

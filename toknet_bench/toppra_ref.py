@@ -65,6 +65,17 @@ def _joint_path(trace: pd.DataFrame, n: int) -> np.ndarray:
     return trace[[f"theta_{j}" for j in range(n)]].to_numpy(float)
 
 
+def _start_speed_bound(velocity: object, path: object, s0: float) -> float:
+    """A path speed [rad/s] above which TOPP-RA certainly rejects a start at ``s0``: every
+    controllable squared speed there lies below the velocity constraint's bound
+    ``x ≤ min_j (v_j / |θ'_j(s0)|)²`` (its LP keeps that box), so a start a margin above it
+    fails TOPP-RA's start check (``x_start > K[0, 1] + 1e-10``). Skipping such tries saves a
+    backward pass each and leaves the result as it was."""
+    xbound = velocity.compute_constraint_params(path, np.array([s0]))[-1]
+    x_max = float(xbound[0, 1])
+    return math.sqrt(x_max * (1.0 + 1e-6) + 1e-9) if math.isfinite(x_max) else math.inf
+
+
 def toppra_time(
     trace: pd.DataFrame,
     velocity_limits: np.ndarray,
@@ -117,7 +128,10 @@ def toppra_time(
     sd_end = shrink * float(np.linalg.norm(last)) if np.isfinite(last).all() else 0.0
     # the spline's end tangents differ slightly from the samples': step down until feasible
     tries = [(f * sd_start, f * sd_end) for f in (1.0, 0.999, 0.99, 0.9)] + [(0.0, 0.0)]
+    top = _start_speed_bound(cons[0], path, ss[0])
     for start, end in tries:
+        if start > top:  # TOPP-RA would find the start uncontrollable: skip its ~10 ms
+            continue
         traj = inst.compute_trajectory(start, end)
         if traj is not None:
             return float(traj.duration)
