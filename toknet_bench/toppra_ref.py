@@ -18,6 +18,7 @@ points its time is within 1e-3 of the exact solver's on the paper's circle and s
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 
@@ -60,9 +61,62 @@ def _geometric_path(ss: np.ndarray, way: np.ndarray):
     return _Pchip()
 
 
-def _joint_path(trace: pd.DataFrame, n: int) -> np.ndarray:
-    """The θ samples [rad] of the trace, (steps, n)."""
-    return trace[[f"theta_{j}" for j in range(n)]].to_numpy(float)
+def _joint_path(trace: pd.DataFrame, n: int, name: str = "theta") -> np.ndarray:
+    """The samples of the trace's ``name_0 … name_{n-1}`` columns, (steps, n): θ [rad] by
+    default, ``thetadot`` [rad/s] for the commands."""
+    return np.column_stack([trace[f"{name}_{j}"].to_numpy(float) for j in range(n)])
+
+
+@functools.cache
+def _toppra_class() -> type:
+    """``toppra.algorithm.TOPPRA`` whose backward pass (the controllable sets) and forward steps
+    make the same solver calls in the same order with less Python around each: the same
+    results, bit for bit, in about half the time."""
+    import toppra.algorithm as algo
+
+    class _TOPPRA(algo.TOPPRA):
+        def compute_controllable_sets(self, sdmin: float, sdmax: float) -> np.ndarray:
+            """K[i] = [lowest, highest] controllable squared path speed at grid point i, from
+            the end's [sdmin², sdmax²] backwards (rows after a NaN stage stay 0, as
+            toppra's)."""
+            sw, n = self.solver_wrapper, self._N
+            K = np.zeros((n + 1, 2))
+            K[n] = [sdmin**2, sdmax**2]
+            g_up = np.zeros(sw.get_no_vars())
+            g_up[0], g_up[1] = 1e-9, -1.0
+            g_down = -g_up
+            solve, nan = sw.solve_stagewise_optim, math.nan
+            next_lo, next_hi = float(K[n, 0]), float(K[n, 1])
+            sw.setup_solver()
+            for i in range(n - 1, -1, -1):
+                hi = solve(i, None, g_up, nan, nan, next_lo, next_hi)[1]
+                lo = solve(i, None, g_down, nan, nan, next_lo, next_hi)[1]
+                if lo < 0:
+                    lo = 0.0
+                K[i] = lo, hi
+                if math.isnan(lo) or math.isnan(hi):
+                    return K
+                next_lo, next_hi = lo, hi
+            sw.close_solver()
+            return K
+
+        def _forward_step(self, i: int, x: float, K_next: np.ndarray):
+            """The solver's optimum [u, x] at stage i from squared speed ``x`` towards the
+            highest speed controllable at i + 1 (NaNs when ``x`` is NaN), as toppra's."""
+            if math.isnan(x):
+                return np.array([math.nan, math.nan])
+            if self._deltas is None:
+                self._deltas = self.solver_wrapper.get_deltas()
+                self._g_forward = np.zeros(self.solver_wrapper.get_no_vars())
+                self._g_forward[1] = -1.0
+            g = self._g_forward
+            g[0] = -2 * self._deltas[i]
+            return self.solver_wrapper.solve_stagewise_optim(i, None, g, x, x, K_next[0],
+                                                             K_next[1])
+
+        _deltas: np.ndarray | None = None
+
+    return _TOPPRA
 
 
 def _start_speed_bound(velocity: object, path: object, s0: float) -> float:
@@ -85,7 +139,6 @@ def toppra_time(
     """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
     or TOPP-RA fails."""
-    import toppra.algorithm as algo
     import toppra.constraint as constraint
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
@@ -93,8 +146,9 @@ def toppra_time(
     th = _joint_path(trace, n)
     if len(th) < 2 or not np.isfinite(th).all():
         return math.nan
+    cmd = _joint_path(trace, n, "thetadot")
     # the state after the last period (zero-order hold of the last command)
-    last = trace[[f"thetadot_{j}" for j in range(n)]].to_numpy(float)[-1]
+    last = cmd[-1]
     if np.isfinite(last).all():
         th = np.vstack([th, th[-1] + last * (trace["t"].iloc[-1] - trace["t"].iloc[-2])])
     seg = np.linalg.norm(np.diff(th, axis=0), axis=1)
@@ -120,8 +174,7 @@ def toppra_time(
         scheme = constraint.DiscretizationType.Interpolation
         cons.append(constraint.JointAccelerationConstraint(np.column_stack([-a, a]),
                                                            discretization_scheme=scheme))
-    inst = algo.TOPPRA(cons, path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
-    cmd = trace[[f"thetadot_{j}" for j in range(n)]].to_numpy(float)
+    inst = _toppra_class()(cons, path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
     # 1e-6 below the run's own speeds: they lie on the boundary of the feasible set
     shrink = 1.0 - 1e-6
     sd_start = shrink * float(np.linalg.norm(cmd[0])) if np.isfinite(cmd[0]).all() else 0.0
