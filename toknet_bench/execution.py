@@ -160,102 +160,151 @@ def _signal_name(sig: int) -> str:
         return f"signal {sig}"
 
 
-# -- one isolated child ----------------------------------------------------------------------
+# -- isolated workers -------------------------------------------------------------------------
+
+#: Tasks a local worker runs before it is replaced by a fresh fork (bounds what a leaking
+#: native solver can accumulate).
+TASKS_PER_WORKER = 32
 
 
-class _Child:
-    """A forked child running one task; its result arrives on a pipe (length-prefixed pickle)."""
+def _send(fd: int, obj: object) -> None:
+    """Write ``obj`` to the pipe ``fd`` as a length-prefixed pickle."""
+    blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    view = memoryview(struct.pack("<Q", len(blob)) + blob)
+    while view:
+        view = view[os.write(fd, view) :]
 
-    def __init__(self, task: Task) -> None:
-        self.task = task
-        self.start = time.monotonic()
-        r, w = os.pipe()
-        # the child's collector skips the objects inherited (frozen), so its collections do
+
+def _recv(fd: int) -> object | None:
+    """Read one length-prefixed pickle from the pipe ``fd`` (blocking); None at end of file."""
+    data = bytearray()
+    need = 8
+    while len(data) < need:
+        chunk = os.read(fd, min(need - len(data), 1 << 20))
+        if not chunk:
+            return None
+        data += chunk
+        if need == 8 and len(data) == 8:
+            need += struct.unpack("<Q", data)[0]
+    return pickle.loads(bytes(data[8:]))
+
+
+class _Worker:
+    """A forked process that runs the tasks it is sent, one at a time: a task goes down one
+    pipe and its outcome comes back up another (length-prefixed pickles). A task that raises
+    gives a failed outcome and the worker goes on; one that kills the worker (a segfault, an
+    abort) or hangs past its limit (then SIGKILL) loses only that task's result, and the
+    worker is replaced."""
+
+    #: The pipe ends this process holds for its workers (a new worker closes its copies).
+    _held: set[int] = set()
+
+    def __init__(self) -> None:
+        task_r, task_w = os.pipe()
+        out_r, out_w = os.pipe()
+        # the worker's collector skips the objects inherited (frozen), so its collections do
         # not copy the memory pages it shares with the parent; the parent's heap is unfrozen
         gc.freeze()
         pid = os.fork()
         if pid != 0:
             gc.unfreeze()
-        if pid == 0:  # child
-            os.close(r)
+        if pid == 0:  # the worker
             code = 0
             try:
+                for fd in (task_w, out_r, *_Worker._held):
+                    os.close(fd)
                 signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
                 faulthandler.disable()  # a crash is reported by the parent, in one line
-                blob = pickle.dumps(execute(task), protocol=pickle.HIGHEST_PROTOCOL)
-                data = struct.pack("<Q", len(blob)) + blob
-                view = memoryview(data)
-                while view:
-                    view = view[os.write(w, view) :]
-                os.close(w)  # the parent sees the end of the result now, not at our exit
-            except BaseException:  # noqa: BLE001 - the child must never return into the parent
+                while (task := _recv(task_r)) is not None:
+                    _send(out_w, execute(task))
+            except BaseException:  # noqa: BLE001 - the worker must never return into the parent
                 code = 1
             finally:
                 os._exit(code)
-        os.close(w)
-        self.pid, self.fd = pid, r
+        os.close(task_r)
+        os.close(out_w)
+        self.pid, self.fd, self._task_fd = pid, out_r, task_w
+        _Worker._held.update((out_r, task_w))
+        self.task: Task | None = None
+        self.start = 0.0
+        self.runs = 0
+        self.alive = True  # False once closed, crashed or killed
         self.buf = bytearray()
 
-    def read(self) -> bool:
-        """Read what is available; True at end of file."""
-        chunk = os.read(self.fd, 1 << 20)
-        if not chunk:
-            return True
-        self.buf += chunk
-        return False
+    def submit(self, task: Task) -> None:
+        """Start ``task`` (raises OSError when the worker is gone)."""
+        self.task, self.start, self.buf = task, time.monotonic(), bytearray()
+        self.runs += 1
+        _send(self._task_fd, task)
 
-    def finish(self, late: list[int] | None = None) -> Outcome:
-        """The child's outcome once its pipe is at end of file. A complete result is returned
-        without waiting for the child's exit when ``late`` is given: its pid goes there, to be
-        reaped by :func:`_reap`; otherwise (and for a child without a result) wait for it."""
-        os.close(self.fd)
-        result = None
+    def poll(self) -> Outcome | None:
+        """Read what is available: the task's outcome once complete, a failed outcome when the
+        worker died without it (the worker is then closed), else None."""
+        chunk = os.read(self.fd, 1 << 20)
+        self.buf += chunk
         if len(self.buf) >= 8:
             (size,) = struct.unpack("<Q", self.buf[:8])
             if len(self.buf) - 8 == size:
-                result = pickle.loads(bytes(self.buf[8:]))
-        if result is not None and late is not None:
-            late.append(self.pid)
-            return result
-        _, status = os.waitpid(self.pid, 0)
-        if result is not None:
-            return result
+                self.task, outcome = None, pickle.loads(bytes(self.buf[8:]))
+                return outcome
+        if chunk:
+            return None
+        task, self.task = self.task, None
+        status = self._close(wait=True)
         if os.WIFSIGNALED(status):
             reason = f"worker crashed: killed by {_signal_name(os.WTERMSIG(status))}"
         else:
             reason = f"worker crashed: exit code {os.WEXITSTATUS(status)} without a result"
-        return failure_outcome(self.task, reason), None
+        return failure_outcome(task, reason), None
 
     def kill(self, reason: str) -> Outcome:
+        """SIGKILL the worker; the failed outcome of its task."""
         try:
             os.kill(self.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
-        os.close(self.fd)
-        os.waitpid(self.pid, 0)
-        return failure_outcome(self.task, reason), None
+        task, self.task = self.task, None
+        self._close(wait=True)
+        return failure_outcome(task, reason), None
+
+    def close(self, late: list[int] | None = None) -> None:
+        """Let an idle worker exit (end of its task pipe); its pid goes to ``late`` to be
+        reaped by :func:`_reap`, or it is waited for."""
+        self._close(wait=late is None)
+        if late is not None:
+            late.append(self.pid)
+
+    def _close(self, wait: bool) -> int:
+        self.alive = False
+        for fd in (self.fd, self._task_fd):
+            _Worker._held.discard(fd)
+            os.close(fd)
+        return os.waitpid(self.pid, 0)[1] if wait else 0
 
 
 def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
-    """Run ``task`` in a forked child and wait; crashes and hangs become failed outcomes.
+    """Run ``task`` in a forked worker and wait; crashes and hangs become failed outcomes.
 
     Uses ``os.fork`` directly (not ``multiprocessing``), so it also works inside daemonic
     Dask worker processes.
     """
     preload((task,))
-    child = _Child(task)
-    deadline = child.start + timeout_s
+    worker = _Worker()
+    worker.submit(task)
+    deadline = worker.start + timeout_s
     while True:
         left = deadline - time.monotonic()
         if left <= 0:
-            return child.kill(f"timed out after {timeout_s:g} s (hung or too slow)")
-        ready, _, _ = select.select([child.fd], [], [], min(left, 1.0))
-        if ready and child.read():
-            return child.finish()
+            return worker.kill(f"timed out after {timeout_s:g} s (hung or too slow)")
+        ready, _, _ = select.select([worker.fd], [], [], min(left, 1.0))
+        if ready and (outcome := worker.poll()) is not None:
+            if worker.alive:
+                worker.close()
+            return outcome
 
 
 def _reap(pids: list[int], block: bool = False) -> None:
-    """Collect the exit of children that already sent their result (all of them: ``block``)."""
+    """Collect the exit of workers that were closed (all of them: ``block``)."""
     for pid in list(pids):
         if os.waitpid(pid, 0 if block else os.WNOHANG)[0] != 0:
             pids.remove(pid)
@@ -269,8 +318,10 @@ OnDone = Callable[[Task, Outcome, float], None]
 def run_local(
     tasks: Iterable[Task], jobs: int, on_done: OnDone, timeout_s: float = DEFAULT_TIMEOUT_S
 ) -> None:
-    """Run tasks in up to ``jobs`` isolated children at a time; ``on_done`` gets each outcome
-    as soon as it is known (in completion order). Ctrl-C kills the children in flight.
+    """Run tasks on up to ``jobs`` isolated workers at a time (:class:`_Worker`, each forked
+    from this process and running up to :data:`TASKS_PER_WORKER` tasks one after another);
+    ``on_done`` gets each outcome as soon as it is known (in completion order). Ctrl-C kills
+    the workers in flight.
 
     Not ``pebble.ProcessPool``: it starts its workers with ``multiprocessing``, which refuses
     children inside daemonic Dask workers, so :func:`run_isolated`'s ``os.fork`` child would
@@ -279,31 +330,50 @@ def run_local(
         raise ToknetError(f"--jobs must be >= 1, got {jobs}")
     pending = list(tasks)[::-1]
     preload(pending)
-    running: dict[int, _Child] = {}
-    late: list[int] = []  # children whose result is in, exiting
+    idle: list[_Worker] = []
+    busy: dict[int, _Worker] = {}
+    late: list[int] = []  # closed workers, exiting
     try:
-        while pending or running:
+        while pending or busy:
             _reap(late)
-            while pending and len(running) < jobs:
-                child = _Child(pending.pop())
-                running[child.fd] = child
+            while pending and len(busy) < jobs:
+                worker = idle.pop() if idle else _Worker()
+                try:
+                    worker.submit(pending[-1])
+                except OSError:  # the worker is gone: start the task on a fresh one
+                    worker.kill("worker lost")
+                    continue
+                pending.pop()
+                busy[worker.fd] = worker
             now = time.monotonic()
-            for fd, child in list(running.items()):
-                if now - child.start > timeout_s:
-                    del running[fd]
-                    outcome = child.kill(f"timed out after {timeout_s:g} s (hung or too slow)")
-                    on_done(child.task, outcome, now - child.start)
-            if not running:
+            for fd, worker in list(busy.items()):
+                if now - worker.start > timeout_s:
+                    del busy[fd]
+                    task = worker.task
+                    outcome = worker.kill(f"timed out after {timeout_s:g} s (hung or too slow)")
+                    on_done(task, outcome, now - worker.start)
+            if not busy:
                 continue
-            ready, _, _ = select.select(list(running), [], [], 0.5)
+            ready, _, _ = select.select(list(busy), [], [], 0.5)
             for fd in ready:
-                child = running[fd]
-                if child.read():
-                    del running[fd]
-                    on_done(child.task, child.finish(late), time.monotonic() - child.start)
+                worker = busy[fd]
+                task = worker.task
+                outcome = worker.poll()
+                if outcome is None:
+                    continue
+                del busy[fd]
+                seconds = time.monotonic() - worker.start
+                if worker.alive:  # not crashed
+                    if worker.runs < TASKS_PER_WORKER:
+                        idle.append(worker)
+                    else:
+                        worker.close(late)
+                on_done(task, outcome, seconds)
     finally:
-        for child in running.values():
-            child.kill("interrupted")
+        for worker in busy.values():
+            worker.kill("interrupted")
+        for worker in idle:
+            worker.close(late)
         _reap(late, block=True)
 
 
