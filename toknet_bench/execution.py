@@ -333,24 +333,30 @@ def run_local(
     idle: list[_Worker] = []
     busy: dict[int, _Worker] = {}
     late: list[int] = []  # closed workers, exiting
+
+    def fill() -> None:
+        """Start pending tasks while fewer than ``jobs`` run."""
+        while pending and len(busy) < jobs:
+            worker = idle.pop() if idle else _Worker()
+            try:
+                worker.submit(pending[-1])
+            except OSError:  # the worker is gone: start the task on a fresh one
+                worker.kill("worker lost")
+                continue
+            pending.pop()
+            busy[worker.fd] = worker
+
     try:
         while pending or busy:
             _reap(late)
-            while pending and len(busy) < jobs:
-                worker = idle.pop() if idle else _Worker()
-                try:
-                    worker.submit(pending[-1])
-                except OSError:  # the worker is gone: start the task on a fresh one
-                    worker.kill("worker lost")
-                    continue
-                pending.pop()
-                busy[worker.fd] = worker
+            fill()
             now = time.monotonic()
             for fd, worker in list(busy.items()):
                 if now - worker.start > timeout_s:
                     del busy[fd]
                     task = worker.task
                     outcome = worker.kill(f"timed out after {timeout_s:g} s (hung or too slow)")
+                    fill()
                     on_done(task, outcome, now - worker.start)
             if not busy:
                 continue
@@ -368,6 +374,7 @@ def run_local(
                         idle.append(worker)
                     else:
                         worker.close(late)
+                fill()  # the next task runs while ``on_done`` writes this one's result
                 on_done(task, outcome, seconds)
     finally:
         for worker in busy.values():
