@@ -1,11 +1,12 @@
-"""Executing runs: in-process, isolated in a forked child, on a local pool, or on Dask.
+"""Executing runs: in-process, isolated in a forked worker, on a local pool, or on Dask.
 
-Every task (a closed-loop run or one solver's snapshots) runs in a child process forked for
-it, so a solver that segfaults, aborts, raises or hangs past the time limit becomes a failed
-result with its reason, and the other tasks go on. The child sends back a small record plus
-the Parquet bytes of its table; the parent (or the Dask client) writes them to the store.
-Compiled kernels are inherited by the fork (and cached on disk by numba), so children do not
-recompile.
+Every task (a closed-loop run or one solver's snapshots) runs in a worker process forked from
+the runner (the local pool's workers run several tasks one after another), so a solver that
+segfaults, aborts, raises or hangs past the time limit becomes a failed result with its
+reason, and the other tasks go on. The worker sends back a small record plus the Parquet
+bytes of its table; the parent (or the Dask client) writes them to the store. Imports,
+robots and compiled kernels are inherited by the fork (and cached on disk by numba), so
+workers do not load or compile them again (docs/design.md §7).
 """
 
 from __future__ import annotations
