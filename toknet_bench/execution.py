@@ -214,6 +214,7 @@ class _Worker:
             try:
                 for fd in (task_w, out_r, *_Worker._held):
                     os.close(fd)
+                _Worker._held.clear()  # the worker's own (a worker it forks closes none)
                 signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
                 faulthandler.disable()  # a crash is reported by the parent, in one line
                 while (task := _recv(task_r)) is not None:
