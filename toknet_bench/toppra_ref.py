@@ -140,6 +140,7 @@ def toppra_time(
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
     or TOPP-RA fails."""
     import toppra.constraint as constraint
+    from toppra.algorithm import ParameterizationReturnCode
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
     n = len(velocity_limits)
@@ -185,7 +186,17 @@ def toppra_time(
     for start, end in tries:
         if start > top:  # TOPP-RA would find the start uncontrollable: skip its ~10 ms
             continue
-        traj = inst.compute_trajectory(start, end)
-        if traj is not None:
-            return float(traj.duration)
+        inst.compute_parameterization(start, end)
+        if inst.problem_data.return_code == ParameterizationReturnCode.Ok:
+            return _duration(inst.problem_data.gridpoints, inst.problem_data.sd_vec)
     return math.nan
+
+
+def _duration(gridpoints: np.ndarray, speeds: np.ndarray) -> float:
+    """Duration [s] of the constant-acceleration parameterization through path speeds
+    ``speeds`` [rad/s] at ``gridpoints`` [rad]: the sum, in order, of 2 Δs / (ṡ_i + ṡ_{i+1}),
+    as ``toppra.parametrizer.ParametrizeConstAccel`` computes it (without building the
+    trajectory)."""
+    ss, v = np.asarray(gridpoints, dtype=float), np.asarray(speeds, dtype=float)
+    assert np.all(v >= 0), "negative path speeds"  # as ParametrizeConstAccel asserts
+    return float(np.cumsum(2 * np.diff(ss) / (v[:-1] + v[1:]))[-1]) if len(ss) > 1 else 0.0
