@@ -6,7 +6,11 @@ with every timing column of ``schema.TIMING_COLUMNS`` removed. No other column d
 machine or the time of day on this suite: its solvers run far below the profile's 1 s per-solve
 time limit (``fail_time_limit`` 0 everywhere), ``run_id`` hashes the configuration only, and the
 sort order is the key columns'. Strings, booleans and integers are compared exactly, floats to
-``FLOAT_RTOL`` (exact equality; NaN equals NaN).
+``FLOAT_RTOL`` relative with an absolute floor ``FLOAT_ATOL`` (NaN equals NaN): the closed-form
+k* and the fused network loop round differently from main's DAQP k* and loop, two exact
+computations of the same figures (docs/design.md §8 "Identical results"; measured on this suite:
+at most 7.2e-14 relative, 3.5e-14 absolute). Columns added since main (``NEW_COLUMNS``) are not
+in the pinned file.
 """
 
 from __future__ import annotations
@@ -20,8 +24,11 @@ from toknet_bench.schema import BY_NAME, TIMING_COLUMNS
 from toknet_bench.suite import load_suite
 
 PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
-#: Relative tolerance of float columns [-]: 0 (bit-for-bit as written by main's CSV).
-FLOAT_RTOL = 0.0
+#: Relative tolerance of float columns [-], and its absolute floor (for values near 0).
+FLOAT_RTOL = 1e-12
+FLOAT_ATOL = 1e-12
+#: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks).
+NEW_COLUMNS = ("kstar_fallbacks",)
 
 
 def _read(path: Path) -> tuple[list[str], list[dict[str, str]]]:
@@ -36,9 +43,10 @@ def _float(text: str) -> float:
 
 
 def differences(expected: list[dict[str, str]], actual: list[dict[str, str]],
-                columns: list[str], rtol: float = FLOAT_RTOL) -> list[str]:
+                columns: list[str], rtol: float = FLOAT_RTOL,
+                atol: float = FLOAT_ATOL) -> list[str]:
     """Every cell where ``actual`` differs from ``expected`` (rows matched by ``run_id``):
-    floats beyond ``rtol`` (relative), anything else as text."""
+    floats by more than ``max(rtol |x|, atol)``, anything else as text."""
     out: list[str] = []
     want = {r["run_id"]: r for r in expected}
     have = {r["run_id"]: r for r in actual}
@@ -51,7 +59,7 @@ def differences(expected: list[dict[str, str]], actual: list[dict[str, str]],
             if BY_NAME[c].dtype == "float":
                 x, y = _float(a), _float(b)
                 same = (math.isnan(x) and math.isnan(y)) or x == y or (
-                    math.isfinite(x) and abs(y - x) <= rtol * abs(x))
+                    math.isfinite(x) and abs(y - x) <= max(rtol * abs(x), atol))
             else:  # str, bool, int: exactly the text written
                 same = a == b
             if not same:
@@ -85,6 +93,6 @@ def test_quick_runs_csv_matches_main_outside_timing(tmp_path):
                         report=False)
     assert summary.failed == 0
     now_header, actual = _read(tmp_path / "q" / "runs.csv")
-    assert [c for c in now_header if c not in TIMING_COLUMNS] == header
+    assert [c for c in now_header if c not in TIMING_COLUMNS + NEW_COLUMNS] == header
     found = differences(expected, actual, header)
     assert not found, "runs.csv differs from main's:\n" + "\n".join(found[:40])
