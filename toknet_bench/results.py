@@ -75,8 +75,12 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def parquet_bytes(df: pd.DataFrame) -> bytes:
+    """``df`` as zstd Parquet; dictionary encoding for the text columns only (a float trace
+    column rarely repeats, and encoding it costs ~40 % of the write for no size gain)."""
     buf = io.BytesIO()
-    df.to_parquet(buf, engine="pyarrow", index=False, compression="zstd")
+    text = [str(c) for c in df.columns
+            if pd.api.types.is_string_dtype(df[c]) or df[c].dtype == object]
+    df.to_parquet(buf, engine="pyarrow", index=False, compression="zstd", use_dictionary=text)
     return buf.getvalue()
 
 
