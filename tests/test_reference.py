@@ -22,14 +22,15 @@ from toknet_bench.reference import (
     check_reference,
     compare_solutions,
     fast_optimal_k,
+    relative_difference,
     solve_reference,
 )
 
 ROUTES = ("closed-form", "daqp", "highs")
 
 
-def lp_k(J, rdot, lower, upper, b=None, k_max=math.inf):
-    """k* of ``max k s.t. Jθ̇ − kṙ_d = b, lower ≤ θ̇ ≤ upper, 0 ≤ k ≤ k_max`` by linprog:
+def lp_k(J, rdot, lower, upper, b=None, k_max=math.inf, k_min=0.0):
+    """k* of ``max k s.t. Jθ̇ − kṙ_d = b, lower ≤ θ̇ ≤ upper, k_min ≤ k ≤ k_max`` by linprog:
     variables [θ̇; k]; ``inf`` when unbounded, ``nan`` when infeasible."""
     J = np.asarray(J, dtype=float)
     m, n = J.shape
@@ -38,7 +39,7 @@ def lp_k(J, rdot, lower, upper, b=None, k_max=math.inf):
     cost[-1] = -1.0
     A_eq = np.hstack([J, -np.asarray(rdot, dtype=float).reshape(m, 1)])
     bounds = [(lo, hi) for lo, hi in zip(lower, upper, strict=True)]
-    bounds.append((0.0, None if math.isinf(k_max) else k_max))
+    bounds.append((k_min, None if math.isinf(k_max) else k_max))
     res = linprog(cost, A_eq=A_eq, b_eq=b, bounds=bounds, method="highs",
                   options={"primal_feasibility_tolerance": 1e-10,
                            "dual_feasibility_tolerance": 1e-10})
@@ -65,15 +66,63 @@ def all_routes(J, rdot, lower, upper, b=None, k_max=math.inf, rho=0.0):
     return out, fast
 
 
+#: Each exact method's status text per LP status (DAQP's exit flags, HiGHS's model status).
+MESSAGES = {
+    "daqp": {"optimal": "optimal", "infeasible": "infeasible (exitflag -1)",
+             "unbounded": "unbounded (exitflag -3)"},
+    "highs": {"optimal": "Optimal", "infeasible": "Infeasible", "unbounded": "Unbounded"},
+}
+TRIVIAL = "rdot_d = 0 and k_max = inf: k is unbounded"
+
+
+def expected_message(route, status, rdot, lower, upper, b, k_max, fell_back):
+    """The message ``solve_reference(qp, route)`` must give, derived from the LP's status."""
+    if route == "closed-form":
+        return f"{status} (closed form fell back to DAQP)" if fell_back else status
+    if np.any(np.asarray(rdot) != 0) or math.isfinite(k_max):
+        return MESSAGES[route][status]
+    # ṙ_d = 0, k_max = inf: unbounded at once when θ̇ = 0 meets b = 0, else the text of the
+    # route's own solve of the LP with k pinned (its status: optimal ↔ unbounded)
+    if not np.any(np.asarray(b) != 0) and np.all(lower <= 0) and np.all(upper >= 0):
+        return TRIVIAL
+    return MESSAGES[route]["optimal" if status == "unbounded" else status]
+
+
+def assert_solution_fields(sol, route, status, message, n1, fell_back=False):
+    """Every field of a ReferenceSolution: k/w consistent with the status, the method that
+    produced k, the solver's text, a wall time."""
+    assert sol.status == status, (route, sol.status, status)
+    assert sol.method == ("daqp" if fell_back or route == "daqp" else route), (route, sol.method)
+    assert sol.message == message, (route, sol.message, message)
+    assert sol.fell_back is fell_back
+    assert isinstance(sol.time_s, float) and 0.0 <= sol.time_s < 30.0, sol.time_s
+    assert isinstance(sol.k, float)
+    if status == "optimal" and route != "closed-form":
+        assert isinstance(sol.w, np.ndarray) and sol.w.dtype == float and sol.w.shape == (n1,)
+        assert sol.k == sol.w[-1]
+    else:
+        assert sol.w is None
+    if status == "infeasible" or status == "error":
+        assert math.isnan(sol.k)
+    if status == "unbounded":
+        assert sol.k == math.inf
+
+
 def assert_routes_match_lp(J, rdot, lower, upper, b=None, k_max=math.inf, fell_back=False):
     expected = lp_k(J, rdot, lower, upper, b, k_max)
     sols, (k, status, fb) = all_routes(J, rdot, lower, upper, b, k_max)
     assert fb is fell_back
     assert_same_k(k, expected)
+    lp_status = ("infeasible" if math.isnan(expected) else
+                 "unbounded" if math.isinf(expected) else "optimal")
+    assert status == lp_status
+    b0 = np.zeros(len(rdot)) if b is None else b
     for name, sol in sols.items():
         assert_same_k(sol.k, expected)
-        assert sol.status == status, (name, sol.status, status)
-    assert sols["closed-form"].fell_back is fell_back
+        fb_route = fell_back and name == "closed-form"
+        text = expected_message(name, status, rdot, np.asarray(lower), np.asarray(upper), b0,
+                                k_max, fb_route)
+        assert_solution_fields(sol, name, status, text, np.shape(J)[1] + 1, fb_route)
     return expected, sols
 
 
