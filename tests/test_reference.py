@@ -58,11 +58,11 @@ def assert_same_k(got, expected, rel=1e-9):
         assert abs(got - expected) <= rel * max(abs(expected), 1e-12), (got, expected)
 
 
-def all_routes(J, rdot, lower, upper, b=None, k_max=math.inf, rho=0.0):
+def all_routes(J, rdot, lower, upper, b=None, k_max=math.inf, rho=0.0, k_min=0.0):
     """k* by every route: fast_optimal_k and solve_reference with each method."""
-    qp = KinematicQP(J, rdot, lower, upper, b, k_max, rho)
+    qp = KinematicQP(J, rdot, lower, upper, b, k_max, rho, k_min=k_min)
     out = {m: solve_reference(qp, m) for m in ROUTES}
-    fast = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max)
+    fast = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b, qp.k_max, qp.k_min)
     return out, fast
 
 
@@ -108,9 +108,10 @@ def assert_solution_fields(sol, route, status, message, n1, fell_back=False):
         assert sol.k == math.inf
 
 
-def assert_routes_match_lp(J, rdot, lower, upper, b=None, k_max=math.inf, fell_back=False):
-    expected = lp_k(J, rdot, lower, upper, b, k_max)
-    sols, (k, status, fb) = all_routes(J, rdot, lower, upper, b, k_max)
+def assert_routes_match_lp(J, rdot, lower, upper, b=None, k_max=math.inf, fell_back=False,
+                           k_min=0.0):
+    expected = lp_k(J, rdot, lower, upper, b, k_max, k_min)
+    sols, (k, status, fb) = all_routes(J, rdot, lower, upper, b, k_max, k_min=k_min)
     assert fb is fell_back
     assert_same_k(k, expected)
     lp_status = ("infeasible" if math.isnan(expected) else
@@ -484,5 +485,167 @@ def test_check_reference_counts_a_real_k_disagreement():
     assert check.first.status == check.second.status == "optimal"
     assert not check.first.fell_back
     assert 1e-12 < check.rel_diff < 1e-8
+    assert not check.agree
+    assert check_reference(qp, rtol=1e-8, methods=("closed-form", "highs")).agree
+
+
+# --- every branch of the exact methods: k_min, infinite limits, DAQP/HiGHS errors -----------
+
+
+def test_k_min_by_hand_closed_form_and_fallback():
+    """k ≥ k_min (the step's lower bound, docs/design.md §5): below k* it changes nothing,
+    above k* the LP is infeasible; on the box zonotope with k feasible in [2, 3] only (see the
+    by-hand test above) k_min = 2.5 keeps k* = 3 and k_min = 3.5 is infeasible. The same on
+    m = 6 and a rank-deficient J (DAQP fallback), with b left out and a finite k_max."""
+    J = np.array([[1.0, 0, 0, 0, 2], [0, 2, 0, 0, 0], [0, 0, 1, 0, 0]])
+    lower = np.array([-0.1, -0.3, 0.1, -1.0, -0.2])
+    upper = np.array([0.2, 0.4, 0.5, 1.0, 0.1])
+    rdot, b_low = np.array([0.1, -0.2, 0.1]), np.array([0.0, 0.0, -0.1])
+    got, _ = assert_routes_match_lp(J, rdot, lower, upper, b_low, k_min=2.5)
+    assert got == pytest.approx(3.0, rel=1e-12)
+    got, _ = assert_routes_match_lp(J, rdot, lower, upper, b_low, k_min=3.5)
+    assert math.isnan(got)
+    k0 = lp_k(Q0_J, V, -LIM, LIM)
+    got, _ = assert_routes_match_lp(Q0_J, V, -LIM, LIM, k_min=0.5 * k0)
+    assert got == pytest.approx(k0, rel=1e-9)
+    assert math.isnan(assert_routes_match_lp(Q0_J, V, -LIM, LIM, k_min=1.5 * k0)[0])
+    # the fallback passes b (default 0), k_max and k_min on to DAQP
+    J6 = PAPER.jacobian(PAPER.q0, orientation=True)
+    rdot6 = np.concatenate([V, np.zeros(3)])
+    k6 = lp_k(J6, rdot6, -LIM, LIM)
+    assert 0 < k6 < math.inf
+    assert fast_optimal_k(J6, rdot6, -LIM, LIM) == (pytest.approx(k6, rel=1e-9), "optimal", True)
+    k, status, fb = fast_optimal_k(J6, rdot6, -LIM, LIM, k_max=0.5 * k6)
+    assert (k, status, fb) == (pytest.approx(0.5 * k6, rel=1e-12), "optimal", True)
+    k, status, fb = fast_optimal_k(J6, rdot6, -LIM, LIM, k_min=1.5 * k6)
+    assert math.isnan(k) and status == "infeasible" and fb
+    assert_routes_match_lp(J6, rdot6, -LIM, LIM, k_max=0.5 * k6, fell_back=True)
+    assert_routes_match_lp(J6, rdot6, -LIM, LIM, k_min=1.5 * k6, fell_back=True)
+    planar = Q0_J.copy()
+    planar[2] = 0.0
+    kp = lp_k(planar, V, -LIM, LIM)
+    assert_routes_match_lp(planar, V, -LIM, LIM, k_min=0.5 * kp, fell_back=True)
+    assert_routes_match_lp(planar, V, -LIM, LIM, k_min=1.5 * kp, fell_back=True)
+
+
+def test_one_joint_by_hand_where_the_daqp_bound_is_tight():
+    """J = e₁ (3×1), ṙ_d = 0.2e₁, θ̇ ∈ [θ̇⁻, θ̇⁺]: k* = (θ̇⁺ − b₁)/0.2. Here k* equals the
+    bound (‖J‖_F‖θ̇‖_max + ‖b‖)/‖ṙ_d‖ DAQP's iterations get for k_max = inf (b along −ṙ_d),
+    so a smaller bound would cut k*."""
+    J, rdot = np.array([[1.0], [0.0], [0.0]]), np.array([0.2, 0.0, 0.0])
+    for lo, hi, b1, expected in ((-0.1, 0.1, 0.0, 0.5), (-0.1, 0.1, -0.2, 1.5),
+                                 (-0.1, 0.1, 0.05, 0.25), (-0.3, 0.05, 0.0, 0.25),
+                                 (-0.1, 0.1, -1.0, 5.5)):
+        got, _ = assert_routes_match_lp(J, rdot, [lo], [hi], np.array([b1, 0.0, 0.0]),
+                                        fell_back=True)
+        assert got == pytest.approx(expected, rel=1e-12)
+
+
+def test_infinite_joint_limits():
+    """θ̇ unbounded: k is unbounded when ṙ_d ∈ range(J) (DAQP exit flag −3, HiGHS
+    "Unbounded"), k_max when capped; one unbounded joint leaves k* finite if the others bind."""
+    inf = np.full(7, math.inf)
+    got, sols = assert_routes_match_lp(Q0_J, V, -inf, inf)
+    assert got == math.inf and sols["daqp"].message == "unbounded (exitflag -3)"
+    assert_routes_match_lp(Q0_J, V, -inf, inf, np.array([0.01, 0.0, -0.02]))
+    got, _ = assert_routes_match_lp(Q0_J, V, -inf, inf, k_max=2.0)
+    assert got == 2.0
+    upper = LIM.copy()
+    upper[0] = math.inf
+    got, _ = assert_routes_match_lp(Q0_J, V, -LIM, upper)
+    assert math.isfinite(got) and got > lp_k(Q0_J, V, -LIM, LIM)
+
+
+def test_rdot_zero_with_limits_touching_or_excluding_zero():
+    """ṙ_d = 0, k_max = inf, b = 0: θ̇ = 0 is feasible when every θ̇⁻ ≤ 0 ≤ θ̇⁺ (limits equal
+    to 0 included): unbounded at once. With θ̇ ≥ 0.1 and J = [I, I, e₁] (Jθ̇ > 0 entrywise),
+    Jθ̇ = 0 is impossible: infeasible."""
+    zero = np.zeros(3)
+    lower, upper = -LIM.copy(), LIM.copy()
+    lower[2], upper[4] = 0.0, 0.0
+    got, sols = assert_routes_match_lp(Q0_J, zero, lower, upper)
+    assert got == math.inf and sols["highs"].message == TRIVIAL
+    J = np.hstack([np.eye(3), np.eye(3), np.eye(3)[:, :1]])
+    got, sols = assert_routes_match_lp(J, zero, np.full(7, 0.1), np.full(7, 0.3))
+    assert math.isnan(got) and sols["daqp"].message == "infeasible (exitflag -1)"
+    # b ∈ Z: each route's own pinned solve decides (HiGHS's text, not DAQP's)
+    got, sols = assert_routes_match_lp(Q0_J, zero, -LIM, LIM, Q0_J @ np.full(7, 0.1))
+    assert got == math.inf and sols["highs"].message == "Optimal"
+
+
+def _thin_z(thickness):
+    """A Z of relative thickness ~``thickness`` (a planar Jacobian tilted out of its plane)."""
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(3, 2))
+    J = A @ rng.normal(size=(2, 7)) * 0.3
+    J += thickness * np.outer(np.cross(A[:, 0], A[:, 1]), np.random.default_rng(5).normal(size=7))
+    return J, A @ np.array([0.04, -0.02])
+
+
+def test_daqp_error_is_reported_and_the_default_route_is_the_closed_form():
+    """On a Z of thickness ~1e-7 DAQP stops with an error exit flag; k is NaN, never a number.
+    ``optimal_k`` defaults to the closed form (exact there, as the LP says); ``solve_reference``
+    defaults to DAQP; the default check (DAQP vs HiGHS) counts the mismatch."""
+    J, rdot = _thin_z(1e-7)
+    qp = KinematicQP(J, rdot, -LIM, LIM)
+    expected = lp_k(J, rdot, -LIM, LIM)
+    sol = solve_reference(qp)
+    assert sol.method == "daqp" and sol.status == "error" and sol.message.startswith(
+        "DAQP exitflag ")
+    assert sol.message != "DAQP exitflag 1"
+    assert_solution_fields(sol, "daqp", "error", sol.message, 8)
+    assert_same_k(optimal_k(J, rdot, -LIM, LIM), expected)
+    assert math.isnan(optimal_k(J, rdot, -LIM, LIM, method="daqp"))
+    check = check_reference(qp)
+    assert (check.first.method, check.second.method) == ("daqp", "highs")
+    assert check.rel_diff == math.inf and not check.agree
+
+
+def test_highs_model_error_is_reported():
+    """HiGHS rejects a matrix entry ≥ 1e15 (its large_matrix_value): the highs route says
+    ``error`` with k NaN; DAQP solves it (joint 1 must stay ≈ 0: the LP without that joint);
+    the shared HiGHS instance solves the next LP normally."""
+    J = Q0_J.copy()
+    J[0, 0] = 1e16
+    qp = KinematicQP(J, V, -LIM, LIM)
+    sol = solve_reference(qp, "highs")
+    assert sol.status == "error" and isinstance(sol.message, str) and sol.message
+    assert_solution_fields(sol, "highs", "error", sol.message, 8)
+    without = lp_k(Q0_J[:, 1:], V, -LIM[1:], LIM[1:])
+    assert solve_reference(qp, "daqp").k == pytest.approx(without, rel=1e-9)
+    assert not check_reference(qp).agree
+    assert_routes_match_lp(Q0_J, V, -LIM, LIM)
+
+
+def test_unknown_method_names_the_known_ones():
+    qp = KinematicQP(Q0_J, V, -LIM, LIM)
+    with pytest.raises(ToknetError) as exc:
+        solve_reference(qp, "simplex")
+    assert str(exc.value) == "unknown reference method 'simplex'; known: closed-form, daqp, highs"
+
+
+def test_relative_difference_and_the_rtol_boundary():
+    inf, nan = math.inf, math.nan
+    for a, b in ((1.0, inf), (inf, 1.0), (1.0, nan), (nan, 1.0), (nan, nan), (-inf, inf)):
+        assert relative_difference(a, b) == inf, (a, b)
+    assert relative_difference(inf, inf) == 0.0
+    assert relative_difference(0.0, -0.0) == 0.0
+    assert relative_difference(-2.0, -1.0) == 0.5
+    assert relative_difference(0.0, 4.0) == 1.0
+    # agree means rel ≤ rtol: a difference of exactly rtol still agrees
+    s1 = ReferenceSolution(0.5, None, "optimal", "daqp", "", 0.0)
+    s2 = ReferenceSolution(1.0, None, "optimal", "highs", "", 0.0)
+    assert compare_solutions(s1, s2, rtol=0.5) == (0.5, True)
+    assert compare_solutions(s1, s2, rtol=0.4999) == (0.5, False)
+
+
+def test_check_reference_default_rtol_is_1e_9():
+    """Thickness 1e-8: the closed form and HiGHS both say optimal and differ by ~1.3e-9, just
+    above the default rtol of 1e-9 (a check at rtol 1e-8 agrees)."""
+    J, rdot = _thin_z(1e-8)
+    qp = KinematicQP(J, rdot, -LIM, LIM)
+    check = check_reference(qp, methods=("closed-form", "highs"))
+    assert check.first.status == check.second.status == "optimal"
+    assert 1e-9 < check.rel_diff < 1e-8
     assert not check.agree
     assert check_reference(qp, rtol=1e-8, methods=("closed-form", "highs")).agree
