@@ -649,3 +649,25 @@ def test_check_reference_default_rtol_is_1e_9():
     assert 1e-9 < check.rel_diff < 1e-8
     assert not check.agree
     assert check_reference(qp, rtol=1e-8, methods=("closed-form", "highs")).agree
+
+
+def test_daqp_w_star_lies_exactly_inside_the_bounds():
+    """w* from DAQP is feasible to the last bit for the bounds: lower ≤ θ̇ ≤ upper and
+    0 ≤ k ≤ k_max exactly (DAQP's own iterate can sit ~1e-15 outside), Jθ̇ − kṙ_d = b to 1e-9,
+    on 600 random paper-arm states with asymmetric limits, b ≠ 0 and finite k_max."""
+    rng = np.random.default_rng(0)
+    lim = PAPER.velocity_limit
+    for i in range(600):
+        J = PAPER.jacobian(PAPER.random_configuration(rng))
+        d = rng.normal(size=3)
+        rdot = 0.05 * d / np.linalg.norm(d)
+        lower, upper = -lim * rng.uniform(0.2, 1, 7), lim * rng.uniform(0.2, 1, 7)
+        b = rng.normal(size=3) * 0.01 if i % 2 else np.zeros(3)
+        k_max = rng.uniform(0.1, 3) if i % 3 == 0 else math.inf
+        sol = solve_reference(KinematicQP(J, rdot, lower, upper, b, k_max), "daqp")
+        if sol.status != "optimal":
+            continue
+        th, k = sol.w[:7], sol.w[7]
+        assert np.all(th >= lower) and np.all(th <= upper), i
+        assert 0.0 <= k <= k_max, i
+        assert np.abs(J @ th - k * rdot - b).max() <= 1e-9, i
