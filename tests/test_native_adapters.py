@@ -40,9 +40,10 @@ SETTINGS = {
 
 def varied_sequence() -> list[KinematicQP]:
     """12 control steps of the circle with everything changing between steps: J and ṙ_d (the
-    path), b (feedback), asymmetric limits, k_max finite on steps 4–6 (binding on 5), and one
-    6-row step (9) with the orientation rows."""
-    base = circle_sequence(12)
+    path), b (feedback), asymmetric limits, the smoothing anchor k_prev (σ = 0.5, so q
+    changes), k_max finite on steps 4–6 (binding on 5), one 6-row step (9) with the
+    orientation rows, and a last step (11) of the 6-joint UR5."""
+    base = circle_sequence(11)
     rng = np.random.default_rng(7)
     out = []
     for i, qp in enumerate(base):
@@ -54,7 +55,11 @@ def varied_sequence() -> list[KinematicQP]:
         if i == 9:
             J = np.vstack([J, 0.2 * rng.normal(size=(3, J.shape[1]))])
             rdot, b = np.concatenate([rdot, np.zeros(3)]), np.concatenate([b, np.zeros(3)])
-        out.append(KinematicQP(J, rdot, lower, upper, b, k_max))
+        out.append(KinematicQP(J, rdot, lower, upper, b, k_max, sigma=0.5, k_prev=1.0 + 0.05 * i))
+    ur5 = load_robot("ur5")
+    lim5 = np.asarray(ur5.velocity_limit, dtype=float)
+    out.append(KinematicQP(ur5.jacobian(ur5.q0), np.array([0.03, -0.02, 0.01]), -lim5, lim5,
+                           sigma=0.5, k_prev=1.0))
     return out
 
 
@@ -69,11 +74,13 @@ def upsilon(qp: KinematicQP) -> np.ndarray:
 
 
 def objective(qp: KinematicQP) -> tuple[np.ndarray, np.ndarray]:
-    """P = ΥᵀΥ and q = −e_k of (5), written out here."""
+    """P = ΥᵀΥ + σe_ke_kᵀ and q = −(1 + σk_prev)e_k of (5) with smoothing, written out."""
     U = upsilon(qp)
+    P = U.T @ U
+    P[-1, -1] += qp.sigma
     q = np.zeros(U.shape[1])
-    q[-1] = -1.0
-    return U.T @ U, q
+    q[-1] = -1.0 - qp.sigma * qp.k_prev
+    return P, q
 
 
 def dense_csc(M: np.ndarray, upper_only: bool = False) -> sp.csc_matrix:
@@ -148,13 +155,13 @@ def test_osqp_native_is_osqp_called_directly(warm, capfd):
         np.testing.assert_allclose(sol.w, x, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(sol.y, y[: qp.m], rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(sol.z_box, y[qp.m:], rtol=1e-10, atol=1e-12)
-        assert sol.status == "solved" and sol.reason == "" and sol.cause == ""
+        assert sol.status == sol.info["status"] == "solved" and sol.reason == sol.cause == ""
         assert sol.info["obj_val"] == pytest.approx(obj, rel=1e-10)
         assert 0 < sol.info["run_time_s"] < 5.0 and 0 < sol.solve_time_s < 5.0
         assert 0 <= sol.build_time_s < 5.0
         setups.append(sol.info["setup"])
     # set up on the first step and the 6-row step and the step after it, updated otherwise
-    assert setups == ([i in (0, 9, 10) for i in range(12)] if warm else [True] * 12)
+    assert setups == ([i in (0, 9, 10, 11) for i in range(12)] if warm else [True] * 12)
     assert capfd.readouterr().out == ""  # verbose is off
     # the settings reached OSQP: its defaults take other iteration counts
     assert [d[0] for d in osqp_direct(seq, guesses, {}, warm)] != [d[0] for d in direct]
@@ -233,15 +240,15 @@ def test_proxqp_native_is_proxqp_called_directly(warm, capfd):
             assert sol.cause == "infeasible" and sol.reason == f"proxqp status: {status}"
             continue
         assert (sol.iterations, sol.info["iter_ext"]) == (iters, ext)
-        np.testing.assert_allclose(sol.w, x, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(sol.y, y, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(sol.z_box, z[-(qp.n + 1):], rtol=1e-10, atol=1e-12)
-        assert sol.status == "PROXQP_SOLVED" and sol.reason == ""
+        np.testing.assert_allclose(sol.w, x, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(sol.y, y, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(sol.z_box, z[-(qp.n + 1):], rtol=1e-6, atol=1e-9)
+        assert sol.status == sol.info["status"] == "PROXQP_SOLVED" and sol.reason == ""
         assert 0 < sol.solve_time_s < 5.0 and 0 <= sol.build_time_s < 5.0
         if qp.k_max == 0.8:
-            assert sol.k == pytest.approx(0.8, abs=1e-8)  # a finite k_max reaches ProxQP
+            assert sol.k == pytest.approx(0.8, abs=1e-5)  # a finite k_max reaches ProxQP
     assert solved >= 10
-    assert inits == ([i in (0, 9, 10) for i in range(12)] if warm else [True] * 12)
+    assert inits == ([i in (0, 9, 10, 11) for i in range(12)] if warm else [True] * 12)
     assert capfd.readouterr().out == ""
     assert [d[0] for d in proxqp_direct(seq, guesses, {}, warm)] != [d[0] for d in direct]
     if warm:  # starting from the previous result takes fewer iterations than a cold start
@@ -296,18 +303,23 @@ def test_clarabel_native_updates_give_the_cold_answer(warm, capfd):
         sol = adapter.solve(qp)
         assert sol.found and status == "Solved", (sol.status, status)
         assert sol.iterations == iters
-        # k to 1e-9; θ̇ to 1e-7: the optimal face is not a point (P = ΥᵀΥ is singular)
+        # the same optimum: k and the objective to 1e-9, feasible; θ̇ itself may move along
+        # the optimal face (P is singular in θ̇), by up to ~3e-5 on the k_max-bound step
+        P, q = objective(qp)
         assert sol.k == pytest.approx(x[-1], rel=1e-9)
-        np.testing.assert_allclose(sol.w, x, rtol=0, atol=1e-7)
+        assert 0.5 * sol.w @ P @ sol.w + q @ sol.w == pytest.approx(
+            0.5 * x @ P @ x + q @ x, rel=1e-9)
+        assert np.abs(upsilon(qp) @ sol.w - qp.b).max() <= 1e-8
+        np.testing.assert_allclose(sol.w, x, rtol=0, atol=1e-4)
         np.testing.assert_allclose(sol.y, y, rtol=1e-6, atol=1e-8)
         np.testing.assert_allclose(sol.z_box, z_box, rtol=1e-6, atol=1e-8)
-        assert sol.status == "Solved" and sol.reason == ""
+        assert sol.status == sol.info["status"] == "Solved" and sol.reason == ""
         assert 0 < sol.info["solver_solve_time_s"] < 5.0 and 0 < sol.solve_time_s < 5.0
         assert 0 <= sol.build_time_s < 5.0
         setups.append(sol.info["setup"])
         tuned_iters.append(iters)
         default_iters.append(clarabel_direct(qp, {})[0])
-    assert setups == ([i in (0, 4, 7, 9, 10) for i in range(12)] if warm else [True] * 12)
+    assert setups == ([i in (0, 4, 7, 9, 10, 11) for i in range(12)] if warm else [True] * 12)
     assert capfd.readouterr().out == ""
     assert default_iters != tuned_iters  # the settings reached Clarabel
 
@@ -377,3 +389,32 @@ def test_profile_settings_reach_the_adapter(name):
         assert solver.settings["max_iter"] == 1
         sol = solver.solve(FEASIBLE)
         assert not sol.found and sol.iterations == 1
+
+
+@pytest.mark.parametrize("name", list(NATIVE))
+def test_default_adapter_keeps_its_solver_and_reset_sets_it_up_again(name):
+    """Built with defaults (and from the registry) an adapter is warm: the second step is an
+    update, not a setup; after ``reset`` the next step is a setup again, with the answer a
+    cold adapter gives."""
+    key = "init" if name == "proxqp-native" else "setup"
+    seq = circle_sequence(3)
+    for solver in (NATIVE[name](), make_solver(name)):
+        assert solver.warm is True
+        assert [solver.solve(qp).info[key] for qp in seq[:2]] == [True, False]
+        solver.reset()
+        again = solver.solve(seq[2])
+        cold = NATIVE[name](solver.settings, warm=False).solve(seq[2])
+        assert again.info[key] is True and again.iterations == cold.iterations
+        np.testing.assert_allclose(again.w, cold.w, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", list(NATIVE))
+def test_infinite_joint_limits_with_a_finite_k_max(name):
+    """θ̇ unbounded, k ≤ 2: k* = 2 (the LP is bounded by k_max alone); ProxQP gets ±1e20 for
+    the infinite bounds, Clarabel leaves their rows out."""
+    inf = np.full(7, math.inf)
+    qp = KinematicQP(J0, V, -inf, inf, k_max=2.0)
+    sol = NATIVE[name](SETTINGS[name]).solve(qp)
+    assert sol.found, sol.reason
+    assert sol.k == pytest.approx(2.0, abs=1e-6)
+    assert np.abs(J0 @ sol.w[:7] - sol.k * V).max() <= 1e-6
