@@ -57,7 +57,23 @@ def test_a_command_meeting_the_constraints_is_valid():
     assert m["cmd_eq_residual_max"] < 1e-12 and m["cmd_bound_violation_max"] == 0.0
     assert m["k_excess_max"] == pytest.approx(1.5 / 2.0 - 1.0)
     assert (m["valid"], m["invalid_reason"]) == (True, "")
-    assert _metrics(trace, "timeout")["invalid_reason"] == "not completed (timeout)"
+    for status in ("timeout", "failed"):  # the same command, the run not completed
+        m = _metrics(trace, status)
+        assert (m["valid"], m["invalid_reason"]) == (False, f"not completed ({status})")
+
+
+def test_validity_tolerance_is_inclusive():
+    """A figure equal to the tolerance passes, the next float above it fails, for each of the
+    three criteria; NaN (not measured) passes (docs/design.md §6)."""
+    from toknet_bench.metrics import validity
+
+    above = math.nextafter(TOL, 1.0)
+    assert validity("completed", TOL, TOL, TOL, TOL) == (True, "")
+    assert validity("completed", math.nan, math.nan, math.nan, TOL) == (True, "")
+    assert validity("completed", above, 0.0, 0.0, TOL)[1] == "eq residual 1.0e-06 m/s > tol 1e-06"
+    assert validity("completed", 0.0, above, 0.0, TOL)[1] == "bound violation 1.0e-06 > tol 1e-06"
+    assert validity("completed", 0.0, 0.0, above, TOL)[1] == "k/k* - 1 1.0e-06 > tol 1e-06"
+    assert validity("completed", 0.0, 0.0, above, TOL)[0] is False
 
 
 def test_a_command_breaking_the_equality_is_invalid_with_its_residual():
