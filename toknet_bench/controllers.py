@@ -138,6 +138,8 @@ class QPController(Controller):
         self.name = solver.name
         self.lag = LagFilter(epsilon=epsilon, start_at_target=True)
         self._prev: np.ndarray | None = None
+        #: Whether the solver's answers pass through :meth:`QPSolver.solve`'s sanitizing.
+        self._sanitized = type(solver).solve is QPSolver.solve
 
     def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
         self.solver.reset()
@@ -149,15 +151,16 @@ class QPController(Controller):
     ) -> StepOutput:
         sol: Solution = self.solver.solve(qp, warm_start=self._prev)
         w = sol.w
-        ok = bool(sol.found) and w is not None and bool(np.isfinite(w).all())
+        # QPSolver.solve already turned a claimed answer that is None, misshapen or not
+        # finite into a failure; a solver overriding solve() is checked here.
+        ok = bool(sol.found) and w is not None and (self._sanitized or bool(np.isfinite(w).all()))
+        n = qp.J.shape[1]
         if ok:
-            self._prev = w
-            command = w
+            self._prev = command = w
         elif self.failure_policy == "hold" and self._prev is not None:
             command = self._prev
         else:
-            command = np.zeros(qp.n + 1)
-        n = qp.n
+            command = np.zeros(n + 1)
         if state_noise is not None and not state_noise.is_zero:
             adv = self.lag.advance(qp, t, dt, state_noise, target=command)
             dtheta, ds, w_end = adv.dtheta, adv.ds, adv.w
@@ -166,36 +169,25 @@ class QPController(Controller):
             dtheta, ds, w_end = command[:n] * dt, float(command[n]) * dt, command
             lo = hi = command[:n]
         return StepOutput(
-            dtheta=dtheta,
-            ds=ds,
-            w=w_end,
-            thetadot_min=lo,
-            thetadot_max=hi,
-            lam=sol.y,
-            ok=ok,
-            status=sol.status,
-            reason="" if ok else (sol.reason or f"solver status {sol.status}"),
-            solve_time_s=sol.solve_time_s,
-            build_time_s=sol.build_time_s,
-            iterations=sol.iterations,
-            cause=self._cause(qp, sol, ok),
-            command=command,
+            dtheta, ds, w_end, lo, hi, sol.y, ok, sol.status,
+            "" if ok else (sol.reason or f"solver status {sol.status}"),
+            sol.solve_time_s, sol.build_time_s, sol.iterations, self._cause(qp, sol, ok), command,
         )
 
     def _cause(self, qp: KinematicQP, sol: Solution, ok: bool) -> str:
         """The step's failure cause: ``""``, a failed solve's, or ``inaccurate`` (see class)."""
-        if ok and self.tolerance is None:
-            return ""
-        if not ok and sol.cause != INFEASIBLE:
-            return classify(sol.cause, False, math.nan, False)
-        k_star = qp.closed_form[0]  # the loop's k* tracker reads the same cached value
-        accurate = True
         if ok:
             tol = self.tolerance
+            if tol is None:
+                return ""
+            k_star = qp.closed_form[0]  # the loop's k* tracker reads the same cached value
             bound, eq = qp.residuals(sol.w)
-            gap = k_gap(sol.k, k_star)
+            gap = k_gap(float(sol.w[-1]), k_star)
             accurate = max(bound, eq) <= tol and (math.isnan(gap) or abs(gap) <= tol)
-        return classify(sol.cause, ok, k_star, accurate)
+            return classify("", True, k_star, accurate)
+        if sol.cause != INFEASIBLE:
+            return classify(sol.cause, False, math.nan, False)
+        return classify(sol.cause, False, qp.closed_form[0], True)
 
     def snapshot(
         self, qp: KinematicQP, k_star: float, tol: float, *, cold: bool, budget_eps: float

@@ -58,6 +58,20 @@ def _stack(v: np.ndarray, x: float) -> np.ndarray:
     return out
 
 
+_NEG_CHI: dict[int, np.ndarray] = {}
+
+
+def _neg_chi(size: int) -> np.ndarray:
+    """The shared read-only ``−χ`` of length ``size`` (copy it before use)."""
+    q = _NEG_CHI.get(size)
+    if q is None:
+        chi = np.zeros(size)
+        chi[-1] = 1.0
+        q = _NEG_CHI[size] = -chi
+        q.flags.writeable = False
+    return q
+
+
 def _finite(name: str, arr: np.ndarray) -> np.ndarray:
     if not np.isfinite(arr).all():
         raise ToknetError(f"{name} contains NaN or inf")
@@ -202,12 +216,12 @@ class KinematicQP:
 
     @_cached
     def linear(self) -> np.ndarray:
-        """The objective's q = −χ, minus σ·k_prev at k, (n+1,)."""
+        """The objective's q = −χ (``[−0; …; −0; −1]``, the bits of ``-chi``), minus σ·k_prev
+        at k, (n+1,), a fresh array."""
+        q = _neg_chi(self.J.shape[1] + 1).copy()
         if self.sigma > 0:
-            q = -self.chi.copy()
             q[-1] -= self.sigma * self.k_prev
-            return q
-        return -self.chi
+        return q
 
     def to_problem(self) -> qpsolvers.Problem:
         """Formulation (5) as a ``qpsolvers.Problem`` (P = :attr:`hessian`, q = :attr:`linear`,

@@ -104,11 +104,17 @@ class Circle(Path):
         self.S = _positive("S", S)
         self.u, self.v = plane_axes(plane)
         self.center = self.start - self.radius * self.u
+        # The scalar fast paths' coefficients: (centre, u, v) per axis and ω = 2πR/S [m/s].
+        self._axes = tuple(zip(self.center.tolist(), self.u.tolist(), self.v.tolist(),
+                               strict=True))
+        self._omega = 2 * math.pi * self.radius / self.S
 
     def position(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):  # scalar fast path (the control loop's call)
+            # Python floats, in numpy's operation order: the bits of the array expression
             phi = 2 * math.pi * min(max(s, 0.0), self.S) / self.S
-            return self.center + self.radius * (math.cos(phi) * self.u + math.sin(phi) * self.v)
+            c, sn, R = math.cos(phi), math.sin(phi), self.radius
+            return np.array([o + R * (c * u + sn * v) for o, u, v in self._axes])
         phi = 2 * math.pi * np.clip(s, 0.0, self.S) / self.S
         c, sn = np.cos(phi), np.sin(phi)
         return self.center + self.radius * (
@@ -120,8 +126,9 @@ class Circle(Path):
             if not 0.0 <= s < self.S:
                 return np.zeros(3)
             phi = 2 * math.pi * s / self.S
-            w = 2 * math.pi * self.radius / self.S
-            return (-w * math.sin(phi)) * self.u + (w * math.cos(phi)) * self.v
+            w = self._omega
+            a, c = -w * math.sin(phi), w * math.cos(phi)
+            return np.array([a * u + c * v for _, u, v in self._axes])
         s_arr = np.asarray(s, dtype=float)
         phi = 2 * math.pi * np.clip(s_arr, 0.0, self.S) / self.S
         w = 2 * math.pi * self.radius / self.S * ((s_arr >= 0) & (s_arr < self.S))
@@ -149,6 +156,9 @@ class Polyline(Path):
         self._cum = np.concatenate([[0.0], np.cumsum(seg)]) / seg.sum() * self.S  # s at waypoints
         self._vel = np.diff(pts, axis=0) / np.diff(self._cum)[:, None]
         self._cum_list = [float(x) for x in self._cum]
+        # The scalar fast paths' segments: (waypoint, velocity) as Python floats per axis.
+        self._segs = [tuple(zip(p.tolist(), v.tolist(), strict=True))
+                      for p, v in zip(pts[:-1], self._vel, strict=True)]
 
     def corners(self) -> np.ndarray:
         return self._cum[1:-1].copy()
@@ -160,7 +170,8 @@ class Polyline(Path):
         if isinstance(s, float | int):  # scalar fast path (the control loop's call)
             sc = min(max(s, 0.0), self.S)
             i = min(max(bisect.bisect_right(self._cum_list, sc) - 1, 0), len(self._vel) - 1)
-            return self.waypoints[i] + (sc - self._cum_list[i]) * self._vel[i]
+            d = sc - self._cum_list[i]
+            return np.array([p + d * v for p, v in self._segs[i]])
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.S)
         i = self._segment(s)
         return self.waypoints[i] + (s - self._cum[i])[..., None] * self._vel[i]

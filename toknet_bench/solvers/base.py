@@ -174,21 +174,30 @@ class QPSolver(ABC):
         return f"{type(self).__name__}({self.name!r})"
 
 
+def _as_vector(value: Any) -> np.ndarray:
+    """A fresh 1-D float copy of ``value``."""
+    arr = np.array(value, dtype=float)
+    return arr if arr.ndim == 1 else arr.reshape(-1)
+
+
 def _sanitize(sol: Solution, size: int) -> Solution:
-    """Normalize arrays and turn a claimed-but-invalid answer into a failure."""
-    if sol.w is not None:
-        sol.w = np.array(sol.w, dtype=float).reshape(-1)
-    for attr in ("y", "z_box"):
-        value = getattr(sol, attr)
-        if value is not None:
-            value = np.array(value, dtype=float).reshape(-1)
-            setattr(sol, attr, value if value.size else None)
+    """Normalize arrays (fresh 1-D float copies; an empty ``y``/``z_box`` becomes None) and
+    turn a claimed-but-invalid answer into a failure."""
+    w = sol.w
+    if w is not None:
+        w = sol.w = _as_vector(w)
+    if sol.y is not None:
+        y = _as_vector(sol.y)
+        sol.y = y if y.size else None
+    if sol.z_box is not None:
+        z = _as_vector(sol.z_box)
+        sol.z_box = z if z.size else None
     if sol.found:
-        if sol.w is None:
+        if w is None:
             sol.found, sol.reason = False, "solver claimed success but returned no solution"
-        elif sol.w.shape != (size,):
-            sol.found, sol.reason = False, f"solution has shape {sol.w.shape}, expected ({size},)"
-        elif not np.isfinite(sol.w).all():
+        elif w.shape != (size,):
+            sol.found, sol.reason = False, f"solution has shape {w.shape}, expected ({size},)"
+        elif not np.isfinite(w).all():
             sol.found, sol.reason = False, "NaN or inf in the solution"
     elif not sol.reason:
         sol.reason = f"solver status: {sol.status}"

@@ -19,7 +19,6 @@ import time
 import warnings
 from typing import Any
 
-import numba
 import numpy as np
 
 from ..formulation import KinematicQP
@@ -231,58 +230,64 @@ class DaqpCold(QpsolversSolver):
     ``blower = [lb; −1e30]``, the m equality rows flagged 5, no primal start, the settings as
     keywords), so the answer is the one qpsolvers returns, bit for bit; what is skipped is the
     ``qpsolvers.Problem`` round trip (copies and checks, ~40 µs a step, several times DAQP's
-    own solve). ``solve_time_s`` is the ``daqp.solve`` call, as qpsolvers measures it.
+    own solve). ``daqp.solve`` copies its inputs into its own workspace and writes none of
+    them (tests/test_solvers.py checks), so H, f and Υ are the QP's own arrays and the bound
+    vectors and ``sense`` are buffers kept per shape and refilled each call. ``solve_time_s``
+    is the ``daqp.solve`` call, as qpsolvers measures it.
     """
 
     backend = "daqp"
     library = LIBRARIES.get("daqp")
     status_causes = BACKEND_STATUS_CAUSES["daqp"]
 
-    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
-        import daqp
+    def __init__(self, settings: dict | None = None, backend: str | None = None) -> None:
+        super().__init__(settings, backend)
+        self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
+    def _data(self, qp: KinematicQP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``bupper = [θ̇⁺; k_max; b]``, ``blower = [θ̇⁻; k_min; −1e30]`` (equality rows read
+        bupper only) and ``sense`` (5 on the m equality rows, 0 on the n + 1 bounds)."""
+        m, n = qp.J.shape
+        buf = self._buffers.get((m, n))
+        if buf is None:
+            sense = np.zeros(n + 1 + m, dtype=np.intc)
+            sense[n + 1:] = 5  # DAQP's equality flag
+            buf = self._buffers[(m, n)] = (np.empty(n + 1 + m), np.full(n + 1 + m, -1e30), sense)
+        bupper, blower, sense = buf
+        bupper[:n], bupper[n], bupper[n + 1:] = qp.upper, qp.k_max, qp.b
+        blower[:n], blower[n] = qp.lower, qp.k_min
+        return bupper, blower, sense
+
+    def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         t0 = time.perf_counter()
         n1 = qp.J.shape[1] + 1
-        H, f = qp.hessian.copy(), qp.linear.copy()  # fresh, writable
-        A, bupper, blower, sense = _daqp_data(qp.upsilon, qp.lower, qp.upper, float(qp.k_min),
-                                              float(qp.k_max), qp.b)
+        H, f, A = qp.hessian, qp.linear, qp.upsilon
+        bupper, blower, sense = self._data(qp)
         t1 = time.perf_counter()
         try:
-            x, _, exitflag, info = daqp.solve(H, f, A, bupper, blower, sense, primal_start=None,
-                                              **self.settings)
+            x, _, exitflag, info = _daqp().solve(H, f, A, bupper, blower, sense,
+                                                 primal_start=None, **self.settings)
         except Exception as exc:
             return failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t1,
                            build_time_s=t1 - t0)
         solve_time = time.perf_counter() - t1
-        found = exitflag > 0
-        status = "found" if found else "not found"
-        reason = "" if found else f"daqp status: {status}"
+        if exitflag > 0:
+            lam = info["lam"]
+            return Solution(x, "found", True, solve_time, t1 - t0, None, lam[n1:], lam[:n1],
+                            "", {"status": "found"})
+        reason = "daqp status: not found"
         limit = self.settings.get(self.library.time_limit_key or "") if self.library else None
-        if not found and limit and solve_time >= 0.95 * float(limit):
-            reason = f"daqp: time limit of {float(limit):g} s reached ({status})"
-        lam = info["lam"] if found else None
-        return Solution(
-            w=np.asarray(x, dtype=float) if found else None, status=status, found=found,
-            solve_time_s=solve_time, build_time_s=t1 - t0, iterations=None,
-            y=None if lam is None else lam[n1:], z_box=None if lam is None else lam[:n1],
-            reason=reason, info={"status": status},
-        )
+        if limit and solve_time >= 0.95 * float(limit):
+            reason = f"daqp: time limit of {float(limit):g} s reached (not found)"
+        return Solution(None, "not found", False, solve_time, t1 - t0, None, None, None, reason,
+                        {"status": "not found"})
 
 
-@numba.njit(cache=True)
-def _daqp_data(U, lower, upper, k_min, k_max, b):  # pragma: no cover - compiled
-    """qpsolvers' DAQP arrays of (5) in one call: a copy of A = Υ, ``bupper = [θ̇⁺; k_max; b]``,
-    ``blower = [θ̇⁻; k_min; −1e30]`` (equality rows read bupper only) and ``sense`` (5 on the
-    m equality rows, 0 on the n + 1 bounds)."""
-    m, n1 = U.shape
-    n = n1 - 1
-    bupper, blower = np.empty(n1 + m), np.full(n1 + m, -1e30)
-    bupper[:n], blower[:n] = upper, lower
-    bupper[n], blower[n] = k_max, k_min
-    bupper[n1:] = b
-    sense = np.zeros(n1 + m, dtype=np.intc)
-    sense[n1:] = 5  # DAQP's equality flag
-    return U.copy(), bupper, blower, sense
+def _daqp():
+    """The ``daqp`` module (imported on first use)."""
+    import daqp
+
+    return daqp
 
 
 def _backend_class(backend: str) -> type[QpsolversSolver]:
