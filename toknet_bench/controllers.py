@@ -29,7 +29,7 @@ from .solvers.causes import INFEASIBLE, classify
 from .solvers.verify import k_gap
 
 
-@dataclass
+@dataclass(slots=True)
 class StepOutput:
     """A controller's command over one control period [t, t + dt].
 

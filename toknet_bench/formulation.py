@@ -59,6 +59,10 @@ def _stack(v: np.ndarray, x: float) -> np.ndarray:
 
 
 _NEG_CHI: dict[int, np.ndarray] = {}
+#: :func:`toknet_bench.reference.fast_optimal_k`, bound by :attr:`KinematicQP.closed_form`.
+_fast_optimal_k = None
+#: Sets an attribute past the frozen dataclass's ``__setattr__``.
+_set = object.__setattr__
 
 
 def _neg_chi(size: int) -> np.ndarray:
@@ -164,9 +168,9 @@ class KinematicQP:
         """Build without validation, for the control loop's hot path (float arrays of the
         right shapes, checked once by the caller)."""
         qp = object.__new__(cls)
-        qp.__dict__.update(J=J, rdot_d=rdot_d, lower=lower, upper=upper, b=b, k_max=k_max,
-                           rho=rho, pos_error=pos_error, k_min=k_min, sigma=sigma,
-                           k_prev=k_prev)  # bypasses the frozen __setattr__
+        _set(qp, "__dict__", {"J": J, "rdot_d": rdot_d, "lower": lower, "upper": upper,
+                              "b": b, "k_max": k_max, "rho": rho, "pos_error": pos_error,
+                              "k_min": k_min, "sigma": sigma, "k_prev": k_prev})
         return qp
 
     @property
@@ -235,10 +239,11 @@ class KinematicQP:
         fast_optimal_k` (the closed form; DAQP where it falls back), computed once: the loop's
         k* tracker, the per-step check of a QP solver's answer and the step box's feasibility
         test all read this one value."""
-        from .reference import fast_optimal_k
-
-        return fast_optimal_k(self.J, self.rdot_d, self.lower, self.upper, self.b, self.k_max,
-                              self.k_min)
+        global _fast_optimal_k
+        if _fast_optimal_k is None:  # reference imports this module: bind on first use
+            from .reference import fast_optimal_k as _fast_optimal_k
+        return _fast_optimal_k(self.J, self.rdot_d, self.lower, self.upper, self.b, self.k_max,
+                               self.k_min)
 
     def residuals(self, w: np.ndarray) -> tuple[float, float]:
         """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf. Computed from

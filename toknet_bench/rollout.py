@@ -415,7 +415,8 @@ class TraceRecorder:
                                                             "harness")}
         self.harness = self.timings["harness"]
         self._buffers = (self.S, self.DS, self.KSTAR, self.TH, self.R, self.RD, self.W, self.LO,
-                         self.HI, self.J, self.V, self.SOLVE, self.BUILD, self.OK)
+                         self.HI, self.J, self.V, self.SOLVE, self.BUILD, self.OK, self.CMD,
+                         self.ITERS)  # the hot path's unpacking
 
     def record(
         self, s: float, q: np.ndarray, r: np.ndarray, rd: np.ndarray, k_star: float,
@@ -424,19 +425,22 @@ class TraceRecorder:
         """One step: progress s [s], true θ [rad] and r [m], r_d [m], k*, the controller's QP,
         its output and the applied θ̇'s extremes [rad/s]."""
         i = self.count
-        S, DS, KSTAR, TH, R, RD, W, LO, HI, J, V, SOLVE, BUILD, OK = self._buffers  # hot path
+        S, DS, KSTAR, TH, R, RD, W, LO, HI, J, V, SOLVE, BUILD, OK, CMD, ITERS = self._buffers
+        LAM = self.LAM
+        w, ok, lam, iters, cmd = out.w, out.ok, out.lam, out.iterations, out.command
         S[i], DS[i], KSTAR[i] = s, out.ds, k_star
-        TH[i], R[i], RD[i], W[i], LO[i], HI[i] = q, r, rd, out.w, lo, hi
-        self.CMD[i] = out.w if out.command is None else out.command
+        TH[i], R[i], RD[i], W[i], LO[i], HI[i] = q, r, rd, w, lo, hi
+        CMD[i] = w if cmd is None else cmd
         J[i], V[i] = qp.J, qp.rdot_d
         if self.feedback:
             self.B[i] = qp.b
-        SOLVE[i], BUILD[i], OK[i] = out.solve_time_s, out.build_time_s, out.ok
-        self.ITERS[i] = np.nan if out.iterations is None else out.iterations
+        SOLVE[i], BUILD[i], OK[i] = out.solve_time_s, out.build_time_s, ok
+        if iters is not None:  # NaN (the buffer's fill) otherwise
+            ITERS[i] = iters
         self.STATUS.append(out.status)
-        self.CAUSE.append(out.cause or ("" if out.ok else "error"))
-        if out.lam is not None and len(out.lam) == self.m:
-            self.LAM[i] = out.lam
+        self.CAUSE.append(out.cause or ("" if ok else "error"))
+        if lam is not None and len(lam) == self.m:
+            LAM[i] = lam
         self.count = i + 1
 
     def harness_median_us(self) -> float:
@@ -526,7 +530,8 @@ def _verdict(
     i: int, q: np.ndarray, s: float, consecutive: int, out: StepOutput, st: RolloutSettings
 ) -> tuple[str, str] | None:
     """("failed", reason) when step ``i`` leaves θ or s diverged/non-finite (|θ| is checked
-    every 10 steps) or ends ``max_consecutive_failures`` failures in a row, else None."""
+    every 10 steps) or ends ``max_consecutive_failures`` failures in a row, else None (the loop
+    calls it on every 10th step, and on any step that may fail otherwise)."""
     qmax = np.abs(q).max() if i % 10 == 0 else 0.0
     if not (qmax < st.divergence_limit and math.isfinite(s)):  # NaN fails the comparison
         if qmax >= st.divergence_limit:
@@ -578,7 +583,7 @@ def simulate(
     kinematics, clock, state_noise = robot.kinematics, time.perf_counter, channel.state_noise
     T_step, T_kstar, T_ctrl, T_harness = (rec.timings[k] for k in ("step", "kstar", "controller",
                                                                    "harness"))
-    t, s, consecutive = 0.0, 0.0, 0
+    t, s, consecutive, max_fail = 0.0, 0.0, 0, st.max_consecutive_failures
     status, reason, task_time = "timeout", "", math.nan
     wall0 = h0 = clock()
     for i in range(max_steps):
@@ -606,10 +611,11 @@ def simulate(
         s_prev, q, s, t = s, q + dtheta, s + out.ds, (i + 1) * dt
         T_kstar[i], T_ctrl[i] = h2 - h1, h3 - h2
         T_harness[i] = (h2 - h0) + (clock() - h3)
-        verdict = _verdict(i, q, s, consecutive, out, st)
-        if verdict is not None:
-            status, reason = verdict
-            break
+        if i % 10 == 0 or consecutive >= max_fail or not math.isfinite(s):
+            verdict = _verdict(i, q, s, consecutive, out, st)
+            if verdict is not None:
+                status, reason = verdict
+                break
         if s >= S - _S_TOL:
             status = "completed"
             frac = (S - s_prev) / out.ds if out.ds > 0 else 1.0
