@@ -83,8 +83,8 @@ def test_linear_keeps_the_bits_of_minus_chi():
     Polyline([[0, 0, 0], [0.1, 0.2, 0.3], [0.5, -0.1, 0.2]], 3.0),
 ])
 def test_scalar_path_evaluation_keeps_the_numpy_bits(path):
-    """The loop's scalar r_d(s), ṙ_d(s) equal the numpy expressions of the formulas (the
-    pre-fast-path code) bit for bit, and the array evaluation to 1e-15 m."""
+    """The loop's scalar r_d(s), ṙ_d(s) (``sample``) equal the numpy expressions of the
+    formulas (the pre-fast-path code) bit for bit, and the array evaluation to 1e-15 m."""
     rng = np.random.default_rng(0)
     for s in [*rng.uniform(-1.0, path.S + 1.0, 300), 0.0, path.S, *path.corners()]:
         s = float(s)
@@ -106,6 +106,8 @@ def test_scalar_path_evaluation_keeps_the_numpy_bits(path):
             j = min(max(int(np.searchsorted(cum, s, side="right")) - 1, 0), len(cum) - 2)
             ref_v = path._vel[j] if 0.0 <= s < path.S else np.zeros(3)
         assert pos.tobytes() == ref_p.tobytes() and vel.tobytes() == ref_v.tobytes()
+        both = path.sample(s)  # the loop's one call for both
+        assert both[0].tobytes() == pos.tobytes() and both[1].tobytes() == vel.tobytes()
         assert np.abs(pos - path.position(np.array([s]))[0]).max() <= 1e-15
         assert np.abs(vel - path.velocity(np.array([s]))[0]).max() <= 1e-15
 

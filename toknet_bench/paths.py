@@ -72,6 +72,11 @@ class Path(ABC):
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         """ṙ_d(s) = dr_d/ds [m/s], same shapes as :meth:`position`; 0 outside [0, S)."""
 
+    def sample(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(position(s), velocity(s))`` at a scalar s [s] (the control loop's call; paths
+        override it to share the work, with the same bits)."""
+        return self.position(s), self.velocity(s)
+
     def corners(self) -> np.ndarray:
         """Path parameters [s] where the velocity jumps (empty for smooth paths)."""
         return np.empty(0)
@@ -120,6 +125,15 @@ class Circle(Path):
         return self.center + self.radius * (
             np.multiply.outer(c, self.u) + np.multiply.outer(sn, self.v)
         )
+
+    def sample(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        if not 0.0 <= s < self.S:
+            return self.position(s), self.velocity(s)
+        phi = 2 * math.pi * s / self.S  # = position's angle: s needs no clipping here
+        c, sn, R, w = math.cos(phi), math.sin(phi), self.radius, self._omega
+        a, b = -w * sn, w * c
+        return (np.array([o + R * (c * u + sn * v) for o, u, v in self._axes]),
+                np.array([a * u + b * v for _, u, v in self._axes]))
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):
@@ -175,6 +189,13 @@ class Polyline(Path):
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.S)
         i = self._segment(s)
         return self.waypoints[i] + (s - self._cum[i])[..., None] * self._vel[i]
+
+    def sample(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        if not 0.0 <= s < self.S:
+            return self.position(s), self.velocity(s)
+        i = min(max(bisect.bisect_right(self._cum_list, s) - 1, 0), len(self._vel) - 1)
+        d = s - self._cum_list[i]
+        return np.array([p + d * v for p, v in self._segs[i]]), self._vel[i].copy()
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):

@@ -238,7 +238,7 @@ def problem_builder(
     :meth:`StepBounds.box` (θ̇⁻, θ̇⁺, k_min, k_max, k_prev), else the fixed limits."""
     S, kp, k_max, rho, sigma = float(path.S), st.feedback_gain, st.k_max, st.rho, st.k_smoothing
     zeros_m, zeros3 = np.zeros(m), np.zeros(3)
-    position, velocity, trusted = path.position, path.velocity, KinematicQP.trusted
+    sample, trusted = path.sample, KinematicQP.trusted
     fixed = (lower, upper, 0.0, k_max, 0.0)
 
     def qp(J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray, box) -> KinematicQP:
@@ -250,8 +250,7 @@ def problem_builder(
 
     def at(s: float, J: np.ndarray, r: np.ndarray, J_true: np.ndarray, r_true: np.ndarray,
            box: tuple | None = None):
-        sc = min(s, S)
-        rd, vd = position(sc), velocity(sc)
+        rd, vd = sample(min(s, S))
         rdot = np.concatenate([vd, zeros3]) if m == 6 else vd
         bx = fixed if box is None else box
         step_qp = qp(J, r, rd, rdot, bx)
