@@ -231,7 +231,7 @@ class DaqpCold(QpsolversSolver):
     keywords), so the answer is the one qpsolvers returns, bit for bit; what is skipped is the
     ``qpsolvers.Problem`` round trip (copies and checks, ~40 µs a step, several times DAQP's
     own solve). ``daqp.solve`` copies its inputs into its own workspace and writes none of
-    them (tests/test_solvers.py checks), so H, f and Υ are the QP's own arrays and the bound
+    them (tests/test_step_data.py checks), so H, f and Υ are the QP's own arrays and the bound
     vectors and ``sense`` are buffers kept per shape and refilled each call. ``solve_time_s``
     is the ``daqp.solve`` call, as qpsolvers measures it.
     """
