@@ -58,6 +58,24 @@ def _stack(v: np.ndarray, x: float) -> np.ndarray:
     return out
 
 
+_NEG_CHI: dict[int, np.ndarray] = {}
+#: :func:`toknet_bench.reference.fast_optimal_k`, bound by :attr:`KinematicQP.closed_form`.
+_fast_optimal_k = None
+#: Sets an attribute past the frozen dataclass's ``__setattr__``.
+_set = object.__setattr__
+
+
+def _neg_chi(size: int) -> np.ndarray:
+    """The shared read-only ``−χ`` of length ``size`` (copy it before use)."""
+    q = _NEG_CHI.get(size)
+    if q is None:
+        chi = np.zeros(size)
+        chi[-1] = 1.0
+        q = _NEG_CHI[size] = -chi
+        q.flags.writeable = False
+    return q
+
+
 def _finite(name: str, arr: np.ndarray) -> np.ndarray:
     if not np.isfinite(arr).all():
         raise ToknetError(f"{name} contains NaN or inf")
@@ -150,9 +168,9 @@ class KinematicQP:
         """Build without validation, for the control loop's hot path (float arrays of the
         right shapes, checked once by the caller)."""
         qp = object.__new__(cls)
-        qp.__dict__.update(J=J, rdot_d=rdot_d, lower=lower, upper=upper, b=b, k_max=k_max,
-                           rho=rho, pos_error=pos_error, k_min=k_min, sigma=sigma,
-                           k_prev=k_prev)  # bypasses the frozen __setattr__
+        _set(qp, "__dict__", {"J": J, "rdot_d": rdot_d, "lower": lower, "upper": upper,
+                              "b": b, "k_max": k_max, "rho": rho, "pos_error": pos_error,
+                              "k_min": k_min, "sigma": sigma, "k_prev": k_prev})
         return qp
 
     @property
@@ -202,12 +220,12 @@ class KinematicQP:
 
     @_cached
     def linear(self) -> np.ndarray:
-        """The objective's q = −χ, minus σ·k_prev at k, (n+1,)."""
+        """The objective's q = −χ (``[−0; …; −0; −1]``, the bits of ``-chi``), minus σ·k_prev
+        at k, (n+1,), a fresh array."""
+        q = _neg_chi(self.J.shape[1] + 1).copy()
         if self.sigma > 0:
-            q = -self.chi.copy()
             q[-1] -= self.sigma * self.k_prev
-            return q
-        return -self.chi
+        return q
 
     def to_problem(self) -> qpsolvers.Problem:
         """Formulation (5) as a ``qpsolvers.Problem`` (P = :attr:`hessian`, q = :attr:`linear`,
@@ -221,10 +239,11 @@ class KinematicQP:
         fast_optimal_k` (the closed form; DAQP where it falls back), computed once: the loop's
         k* tracker, the per-step check of a QP solver's answer and the step box's feasibility
         test all read this one value."""
-        from .reference import fast_optimal_k
-
-        return fast_optimal_k(self.J, self.rdot_d, self.lower, self.upper, self.b, self.k_max,
-                              self.k_min)
+        global _fast_optimal_k
+        if _fast_optimal_k is None:  # reference imports this module: bind on first use
+            from .reference import fast_optimal_k as _fast_optimal_k
+        return _fast_optimal_k(self.J, self.rdot_d, self.lower, self.upper, self.b, self.k_max,
+                               self.k_min)
 
     def residuals(self, w: np.ndarray) -> tuple[float, float]:
         """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf. Computed from

@@ -72,6 +72,11 @@ class Path(ABC):
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         """ṙ_d(s) = dr_d/ds [m/s], same shapes as :meth:`position`; 0 outside [0, S)."""
 
+    def sample(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(position(s), velocity(s))`` at a scalar s [s] (the control loop's call; paths
+        override it to share the work, with the same bits)."""
+        return self.position(s), self.velocity(s)
+
     def corners(self) -> np.ndarray:
         """Path parameters [s] where the velocity jumps (empty for smooth paths)."""
         return np.empty(0)
@@ -104,24 +109,40 @@ class Circle(Path):
         self.S = _positive("S", S)
         self.u, self.v = plane_axes(plane)
         self.center = self.start - self.radius * self.u
+        # The scalar fast paths' coefficients: (centre, u, v) per axis and ω = 2πR/S [m/s].
+        self._axes = tuple(zip(self.center.tolist(), self.u.tolist(), self.v.tolist(),
+                               strict=True))
+        self._omega = 2 * math.pi * self.radius / self.S
 
     def position(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):  # scalar fast path (the control loop's call)
+            # Python floats, in numpy's operation order: the bits of the array expression
             phi = 2 * math.pi * min(max(s, 0.0), self.S) / self.S
-            return self.center + self.radius * (math.cos(phi) * self.u + math.sin(phi) * self.v)
+            c, sn, R = math.cos(phi), math.sin(phi), self.radius
+            return np.array([o + R * (c * u + sn * v) for o, u, v in self._axes])
         phi = 2 * math.pi * np.clip(s, 0.0, self.S) / self.S
         c, sn = np.cos(phi), np.sin(phi)
         return self.center + self.radius * (
             np.multiply.outer(c, self.u) + np.multiply.outer(sn, self.v)
         )
 
+    def sample(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        if not 0.0 <= s < self.S:
+            return self.position(s), self.velocity(s)
+        phi = 2 * math.pi * s / self.S  # = position's angle: s needs no clipping here
+        c, sn, R, w = math.cos(phi), math.sin(phi), self.radius, self._omega
+        a, b = -w * sn, w * c
+        return (np.array([o + R * (c * u + sn * v) for o, u, v in self._axes]),
+                np.array([a * u + b * v for _, u, v in self._axes]))
+
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):
             if not 0.0 <= s < self.S:
                 return np.zeros(3)
             phi = 2 * math.pi * s / self.S
-            w = 2 * math.pi * self.radius / self.S
-            return (-w * math.sin(phi)) * self.u + (w * math.cos(phi)) * self.v
+            w = self._omega
+            a, c = -w * math.sin(phi), w * math.cos(phi)
+            return np.array([a * u + c * v for _, u, v in self._axes])
         s_arr = np.asarray(s, dtype=float)
         phi = 2 * math.pi * np.clip(s_arr, 0.0, self.S) / self.S
         w = 2 * math.pi * self.radius / self.S * ((s_arr >= 0) & (s_arr < self.S))
@@ -149,6 +170,9 @@ class Polyline(Path):
         self._cum = np.concatenate([[0.0], np.cumsum(seg)]) / seg.sum() * self.S  # s at waypoints
         self._vel = np.diff(pts, axis=0) / np.diff(self._cum)[:, None]
         self._cum_list = [float(x) for x in self._cum]
+        # The scalar fast paths' segments: (waypoint, velocity) as Python floats per axis.
+        self._segs = [tuple(zip(p.tolist(), v.tolist(), strict=True))
+                      for p, v in zip(pts[:-1], self._vel, strict=True)]
 
     def corners(self) -> np.ndarray:
         return self._cum[1:-1].copy()
@@ -160,10 +184,18 @@ class Polyline(Path):
         if isinstance(s, float | int):  # scalar fast path (the control loop's call)
             sc = min(max(s, 0.0), self.S)
             i = min(max(bisect.bisect_right(self._cum_list, sc) - 1, 0), len(self._vel) - 1)
-            return self.waypoints[i] + (sc - self._cum_list[i]) * self._vel[i]
+            d = sc - self._cum_list[i]
+            return np.array([p + d * v for p, v in self._segs[i]])
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.S)
         i = self._segment(s)
         return self.waypoints[i] + (s - self._cum[i])[..., None] * self._vel[i]
+
+    def sample(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        if not 0.0 <= s < self.S:
+            return self.position(s), self.velocity(s)
+        i = min(max(bisect.bisect_right(self._cum_list, s) - 1, 0), len(self._vel) - 1)
+        d = s - self._cum_list[i]
+        return np.array([p + d * v for p, v in self._segs[i]]), self._vel[i].copy()
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):
