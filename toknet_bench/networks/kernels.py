@@ -422,22 +422,28 @@ def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, 
     half = 0.5 * h
     sixth = h / 6.0
     cn = half if s < 3 else h  # the next stage's offset
+    d = cn if s < 4 else sixth  # the weight of this stage's k in the next w
+    die = d * ie
     p = net.om2.shape[0]
     t0 = 0.0
     t1 = 0.0
     t2 = 0.0
     for j in range(N):
         w = x[j] if s == 1 else ws[j]
+        # the chain from y (or λ) to the next w is kept short: everything that does not
+        # depend on y/λ (the w terms, the noise, φ̂) goes into f and into the next w's base
         if kind == RNN:
-            g = M[0, j] * y0 + M[1, j] * y1 + M[2, j] * y2 + rho * w - net.g0[j]
-            xi = w - _clip(w - g, net.lb[j], net.ub[j])
+            # w − (Υᵀy + ρw − χ) = (1 − ρ)w + χ − Υᵀy
+            z = (1.0 - rho) * w + net.g0[j] - M[0, j] * y0 - M[1, j] * y1 - M[2, j] * y2
+            c = _clip(z, net.lb[j], net.ub[j])
         else:
             jl = M[0, j] * l0 + M[1, j] * l1 + M[2, j] * l2
-            xi = w - _clip(jl + net.g0[j], net.lb[j], net.ub[j])
+            c = _clip(jl + net.g0[j], net.lb[j], net.ub[j])
             if kind == FEEDBACK:
                 t0 += M[0, j] * jl
                 t1 += M[1, j] * jl
                 t2 += M[2, j] * jl
+        xi = w - c  # k = f − ξ/ε = (f − w/ε) + c/ε
         u = 0.0
         if comp:
             mz = m0[j] if s == 1 else m0s[j]
@@ -453,13 +459,14 @@ def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, 
                 smu = (sums[0, j] + h * sums[1, j] - (half * h) * sums[2, j]
                        - h3 * (sums[3, j] + om2sum * uu[0, j]) + p * h * uu[2, j])
             phihat = -c0 * eps * w - c0 * mz - eps * smu
-            k = (phihat - xi) * ie + wt[j] * phi
+            f = phihat * ie + wt[j] * phi
             u = c1 * (eps * w + mz)
         else:
-            k = wt[j] * phi - xi * ie
+            f = wt[j] * phi
+        k = (f - w * ie) + c * ie
         if s < 4:
+            wn = (x[j] + d * (f - w * ie)) + die * c
             kw[s - 1, j] = k
-            wn = x[j] + cn * k
             ws[j] = wn
             if comp:
                 km0[s - 1, j] = xi
@@ -468,7 +475,7 @@ def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, 
         else:
             k1, k2, k3 = kw[0, j], kw[1, j], kw[2, j]
             acc[j] += h * x[j] + h * sixth * (k1 + k2 + k3)
-            wn = x[j] + sixth * (k1 + 2.0 * (k2 + k3) + k)
+            wn = (x[j] + sixth * (k1 + 2.0 * (k2 + k3)) + d * (f - w * ie)) + die * c
             x[j] = wn
             if comp:
                 m0[j] += sixth * (km0[0, j] + 2.0 * (km0[1, j] + km0[2, j]) + xi)
