@@ -414,6 +414,9 @@ def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, 
     feedback (this stage's JJᵀλ). With ``comp``, eq. (11): μ₀ (``m0``/``m0s``/``km0``) like w;
     the oscillators (``mu``, ``eta``) by :func:`_osc_coefs`, their stage sums Σₖμₖ from the
     step-start ``sums`` and the stage inputs uₛ kept in ``uu``; ``om2sum`` = Σₖωₖ².
+    Written as kₛ = (f − w/ε) + P_Ω(·)/ε with f = wt·φ (+ φ̂/ε), and the next
+    w = (x + d (f − w/ε)) + (d/ε) P_Ω(·), so only the projection and one FMA lie between this
+    stage's y/λ and the next stage's 3-sums (d = h/2, h/2, h, h/6).
     """
     M, N = net.M, net.M.shape[1]
     l0, l1, l2 = lam
