@@ -158,8 +158,8 @@ class ResultsStore:
             if rows
             else pd.DataFrame(columns=list(RUN_COLUMNS))
         )
-        for col in df.columns:
-            if df[col].dtype == object:
+        for col in df.columns:  # pandas ≥ 3 gives an all-text column the "str" dtype
+            if df[col].dtype == object or pd.api.types.is_string_dtype(df[col].dtype):
                 df[col] = df[col].replace({"inf": math.inf, "-inf": -math.inf})
         return df
 
