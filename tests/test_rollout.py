@@ -282,3 +282,195 @@ def test_a_controller_without_snapshot_mode_says_so():
 
     with pytest.raises(ToknetError, match="solver 'still' has no snapshot mode"):
         Still().snapshot(_snapshot_qps()[0], 1.0, 1e-6, cold=True, budget_eps=10)
+
+
+# -- the loop's box under acceleration/position limits and the k rate limit, actuation samples --
+
+N = ROBOT.nq
+LIMIT = 0.3
+
+
+class Scripted(Controller):
+    """Applies the commands ``[θ̇; k]`` it is given, one per step (the last one repeated), and
+    records the box of (5) the loop hands it each step: (θ̇⁻, θ̇⁺, k_min, k_max)."""
+
+    name = "test-scripted"
+
+    def __init__(self, commands, tolerates_infeasible: bool = False) -> None:
+        self.commands = [np.asarray(c, dtype=float) for c in commands]
+        self.tolerates_infeasible = tolerates_infeasible
+        self.boxes: list[tuple] = []
+
+    def reset(self, n, m, rng):
+        self.boxes.clear()
+
+    def step(self, qp, t, dt, state_noise):
+        self.boxes.append((qp.lower.copy(), qp.upper.copy(), qp.k_min, qp.k_max))
+        w = self.commands[min(len(self.boxes), len(self.commands)) - 1].copy()
+        v = w[:-1]
+        return StepOutput(v * dt, w[-1] * dt, w, v.copy(), v.copy(), None, True, "ok", "",
+                          0.0, 0.0, None)
+
+
+def _feasible(J, rdot, lo, hi, k_lo, k_hi) -> bool:
+    """Whether Jθ̇ = kṙ_d has a solution in the box (scipy's HiGHS, independent of the loop)."""
+    res = linprog(np.zeros(J.shape[1] + 1), A_eq=np.hstack([J, -rdot[:, None]]),
+                  b_eq=np.zeros(J.shape[0]), bounds=[*zip(lo, hi, strict=True), (k_lo, k_hi)],
+                  method="highs")
+    return res.status == 0
+
+
+def _theta(trace):
+    return trace[[f"theta_{j}" for j in range(N)]].to_numpy()
+
+
+def _box_is(box, lo, hi, k_lo, k_hi):
+    np.testing.assert_allclose(box[0], lo, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(box[1], hi, rtol=0, atol=1e-15)
+    assert box[2] == pytest.approx(k_lo, abs=1e-15) and box[3] == pytest.approx(k_hi, abs=1e-15)
+
+
+def test_acceleration_box_and_k_rate_box_by_hand():
+    """a·dt = 0.1 rad/s, r·dt = 0.05, k_max = 1: each step's box is [θ̇_prev ∓ a·dt] ∩ ±0.3 and
+    k ∈ [max(0, k_prev − r·dt), min(k_max, k_prev + r·dt)], from the previous applied command.
+    A joint commanded to 0.5 rad/s (outside ±0.3) leaves an empty interval next step: clipped to
+    the acceleration box's nearer end 0.4, a hard stop. A k_prev of 2 above k_max = 1 gives
+    k ∈ [1, 1]."""
+    path = Circle(START, 0.005, 1.0, "xy")  # slow: every tight box here is feasible
+    c0 = np.r_[0.05, np.zeros(N - 2), 0.5, 0.02]  # joint 6 has a zero position column
+    c1 = np.r_[np.zeros(N), 2.0]
+    c2 = np.r_[np.zeros(N), 0.5]
+    ctrl = Scripted([c0, c1, c2])
+    st = RolloutSettings(t_max=0.004, acceleration_limit=100.0, k_rate_limit=50.0, k_max=1.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    b = ctrl.boxes
+    assert len(b) == 4
+    full = np.full(N, 0.1)
+    _box_is(b[0], -full, full, 0.0, 0.05)
+    lo1, hi1 = -full.copy(), full.copy()
+    lo1[0], hi1[0] = -0.05, 0.15
+    lo1[N - 1] = hi1[N - 1] = 0.4  # [0.4, 0.6] ∩ [−0.3, 0.3] is empty: the nearer end
+    _box_is(b[1], lo1, hi1, 0.0, 0.07)
+    _box_is(b[2], -full, full, 1.0, 1.0)  # k_prev = 2 above k_max: [min(1.95, 1), 1]
+    _box_is(b[3], -full, full, 0.45, 0.55)
+    th, tr = _theta(res.trace), res.trace
+    for i, box in enumerate(b):  # each tight box was feasible: none relaxed
+        J = ROBOT.jacobian(th[i])
+        assert _feasible(J, path.velocity(tr["s"].iat[i]), *box), i
+    assert tr["hard_stop"].tolist() == [False, True, False, False]
+    assert res.metrics["hard_stops"] == 1
+
+
+def test_a_box_touching_the_velocity_limit_is_not_empty():
+    """θ̇_prev = 0.375, a·dt = 0.125 (dt = 2⁻¹⁰ s, exact in binary) and the limit 0.25: the
+    acceleration box [0.25, 0.5] meets the velocity box in the one point 0.25 — not empty,
+    no hard stop."""
+    dt = 2.0 ** -10
+    c0 = np.r_[np.zeros(N - 1), 0.375, 0.0]
+    ctrl = Scripted([c0, np.zeros(N + 1)])
+    st = RolloutSettings(control_dt=dt, t_max=2 * dt, acceleration_limit=128.0)
+    res = simulate(ROBOT, Circle(START, 0.005, 1.0, "xy"), ctrl, st, velocity_limit=0.25)
+    lo, hi, _, _ = ctrl.boxes[1]
+    assert lo[N - 1] == hi[N - 1] == 0.25
+    assert res.trace["hard_stop"].tolist() == [False, False]
+
+
+@pytest.mark.parametrize("tolerates", [False, True])
+def test_an_infeasible_box_is_relaxed_for_qp_solvers_only(tolerates):
+    """a·dt = 1e-3 around θ̇_prev = 0.2 on five joints: Jθ̇ = kṙ_d has no solution in that box
+    (checked here by an LP), a hard stop. A QP solver then gets the velocity box and k ∈
+    [0, k_prev + r·dt]; a network (tolerates_infeasible) keeps the tight box."""
+    path = _circle(0.02, 0.1)
+    c = np.r_[np.full(5, 0.2), 0.0, 0.0, 0.3]
+    ctrl = Scripted([c], tolerates_infeasible=tolerates)
+    st = RolloutSettings(t_max=0.003, acceleration_limit=1.0, k_rate_limit=100.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    tr, th = res.trace, _theta(res.trace)
+    tight_lo = np.r_[np.full(5, 0.199), -1e-3, -1e-3]
+    tight_hi = np.r_[np.full(5, 0.201), 1e-3, 1e-3]
+    J = ROBOT.jacobian(th[1])
+    assert not _feasible(J, path.velocity(tr["s"].iat[1]), tight_lo, tight_hi, 0.2, 0.4)
+    box = ctrl.boxes[1]
+    if tolerates:
+        _box_is(box, tight_lo, tight_hi, 0.2, 0.4)
+    else:
+        _box_is(box, np.full(N, -LIMIT), np.full(N, LIMIT), 0.0, 0.4)
+    assert tr["hard_stop"].tolist() == [False, True, True]
+    # the acceleration limit alone (no k rate limit) is checked too
+    ctrl = Scripted([c], tolerates_infeasible=tolerates)
+    st = RolloutSettings(t_max=0.002, acceleration_limit=1.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    box = ctrl.boxes[1]
+    if tolerates:
+        _box_is(box, tight_lo, tight_hi, 0.0, math.inf)
+    else:
+        _box_is(box, np.full(N, -LIMIT), np.full(N, LIMIT), 0.0, math.inf)
+    assert res.trace["hard_stop"].tolist() == [False, True]
+    # and the k rate limit alone: k_prev = 2.4 with r·dt = 0.1 asks k ≥ 2.3, out of reach
+    ctrl = Scripted([np.r_[np.zeros(N), 2.4]], tolerates_infeasible=tolerates)
+    st = RolloutSettings(t_max=0.002, k_rate_limit=100.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    vel = np.full(N, LIMIT)
+    J = ROBOT.jacobian(_theta(res.trace)[1])
+    assert not _feasible(J, path.velocity(res.trace["s"].iat[1]), -vel, vel, 2.3, 2.5)
+    _box_is(ctrl.boxes[1], -vel, vel, 2.3 if tolerates else 0.0, 2.5)
+    assert res.trace["hard_stop"].tolist() == [False, True]
+
+
+def test_position_damper_box_by_hand():
+    """θ̇ ∈ [γ(θ_min − θ)/dt, γ(θ_max − θ)/dt] ∩ ±0.3 with γ = 0.5: a lower limit 1e-4 rad
+    behind joint 1 gives θ̇₁ ≥ −0.05, an upper one 2e-4 rad ahead of joint 3 gives θ̇₃ ≤ 0.1,
+    and joint 2, 0.01 rad beyond its upper limit (γ(θ_max − θ)/dt = −5), is held at −0.3."""
+    from toknet_bench.robots import Robot
+
+    q0 = ROBOT.q0
+    lo = np.full(N, -np.inf)
+    hi = np.full(N, np.inf)
+    lo[1], hi[3], hi[2] = q0[1] - 1e-4, q0[3] + 2e-4, q0[2] - 0.01
+    robot = Robot(ROBOT.name, ROBOT.model, ROBOT.frame, ROBOT.velocity_limit, q0,
+                  lower_position=lo, upper_position=hi)
+    ctrl = Scripted([np.zeros(N + 1)])
+    st = RolloutSettings(t_max=0.002, position_limits=True)
+    res = simulate(robot, _circle(0.02, 0.1), ctrl, st, velocity_limit=LIMIT)
+    want_lo, want_hi = np.full(N, -LIMIT), np.full(N, LIMIT)
+    want_lo[1], want_hi[3] = -0.05, 0.1
+    want_lo[2] = want_hi[2] = -LIMIT
+    for box in ctrl.boxes:  # θ stays at q0 under a zero command
+        np.testing.assert_allclose(box[0], want_lo, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(box[1], want_hi, rtol=0, atol=1e-12)
+        assert (box[2], box[3]) == (0.0, math.inf)
+    assert not res.trace["hard_stop"].any()
+
+
+@pytest.mark.parametrize("freqs", [(37.0, 413.0), (37.0, 2600.0)])
+def test_actuation_noise_extremes_are_sampled_as_documented(freqs):
+    """The applied θ̇'s extremes under actuation noise: v + min/max of w·φ over the
+    max(9, ⌈16·dt·f_max⌉ + 1) evenly spaced times of the period, ends included
+    (docs/design.md §3); one weight negative. bound_violation follows from them exactly."""
+    weights = (-1.0, *np.linspace(0.5, 2.0, N - 1))
+    noise = HarmonicNoise(0.01, (0.05, 0.04), freqs, (0.3, 1.1), weights=weights)
+    dt, v = 1e-3, 0.25
+    ctrl = Scripted([np.r_[np.full(N, v), 0.5]])
+    res = simulate(ROBOT, _circle(0.02, 0.1), ctrl, RolloutSettings(t_max=0.012),
+                   NoiseSpec(noise, "actuation", "act"), velocity_limit=LIMIT)
+    w = np.array(weights)
+
+    def phi(t):
+        return 0.01 + sum(a * np.sin(2 * np.pi * f * t + p)
+                          for a, f, p in zip((0.05, 0.04), freqs, (0.3, 1.1), strict=True))
+
+    def violation(count: int) -> np.ndarray:
+        out = []
+        for i in range(12):
+            vals = np.multiply.outer(phi(i * dt + np.linspace(0.0, dt, count)), w)
+            lo, hi = v + vals.min(axis=0), v + vals.max(axis=0)
+            out.append(max(0.0, (-LIMIT - lo).max(), (hi - LIMIT).max()))
+        return np.array(out)
+
+    count = max(9, math.ceil(16 * dt * freqs[1]) + 1)
+    assert count == (9 if freqs[1] < 500 else 43)
+    expected = violation(count)
+    np.testing.assert_allclose(res.trace["bound_violation"], expected, rtol=0, atol=1e-14)
+    # one sample more or less would show
+    assert np.abs(violation(count + 1) - expected).max() > 1e-9
+    assert np.abs(violation(count - 1) - expected).max() > 1e-9
