@@ -474,3 +474,238 @@ def test_actuation_noise_extremes_are_sampled_as_documented(freqs):
     # one sample more or less would show
     assert np.abs(violation(count + 1) - expected).max() > 1e-9
     assert np.abs(violation(count - 1) - expected).max() > 1e-9
+
+
+class Outputs(Controller):
+    """Returns ``outputs(i, qp)`` (a :class:`StepOutput`) at step i; records each step's QP."""
+
+    name = "test-outputs"
+
+    def __init__(self, outputs) -> None:
+        self.outputs = outputs
+        self.qps: list = []
+
+    def reset(self, n, m, rng):
+        self.qps.clear()
+
+    def step(self, qp, t, dt, state_noise):
+        self.qps.append(qp)
+        return self.outputs(len(self.qps) - 1, qp)
+
+
+def _out(v, k, dt=1e-3, **kw) -> StepOutput:
+    """The zero-order-hold output of the command [v; k] over a period ``dt`` [s]."""
+    v = np.asarray(v, dtype=float)
+    fields = dict(lam=None, ok=True, status="ok", reason="", solve_time_s=0.0, build_time_s=0.0,
+                  iterations=None)
+    fields.update(kw)
+    return StepOutput(v * dt, k * dt, np.r_[v, k], v.copy(), v.copy(), **fields)
+
+
+def test_the_trace_records_each_step_by_hand():
+    """Commands chosen per step (applied ≠ pre-noise command, failures with and without a
+    cause, λ, iterations, times) under feedback K_p = 2 and k_max = 0.9: every column of the
+    trace against the values given and the residuals computed here from θ, J and b."""
+    kp, kmax, dt = 2.0, 0.9, 1e-3
+    rng = np.random.default_rng(4)
+    V = 0.1 * rng.normal(size=(6, N))
+    K = [0.5, 0.7, 1.2, -0.1, 0.3, 0.6]
+    V[1, 3] = 0.45  # beyond the ±0.3 box
+
+    def outputs(i, qp):
+        cmd = np.r_[V[i] + 0.01, K[i] + 0.05]
+        return _out(V[i], K[i], lam=np.array([i, -i, 0.5 * i]), ok=i not in (2, 3),
+                    status=f"st{i}", reason="no" if i in (2, 3) else "",
+                    cause="max_iter" if i == 3 else "", solve_time_s=1e-5 * i,
+                    build_time_s=2e-6 * i, iterations=None if i == 4 else 10 + i, command=cmd)
+
+    path = _circle(0.02, 1.0)
+    ctrl = Outputs(outputs)
+    st = RolloutSettings(t_max=0.006, feedback_gain=kp, k_max=kmax)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    tr, m = res.trace, res.metrics
+    th = _theta(tr)
+    s = np.r_[0.0, np.cumsum(K) * dt][:6]
+    np.testing.assert_allclose(th, ROBOT.q0 + np.r_[np.zeros((1, N)), np.cumsum(V, 0)[:5]] * dt,
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tr["s"], s, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tr["t"], np.arange(6) * dt, rtol=0, atol=0)
+    np.testing.assert_allclose(tr["k"], K, rtol=1e-12)
+    np.testing.assert_allclose(tr["k_cmd"], K, rtol=0, atol=0)
+    np.testing.assert_allclose(tr["cmd_k"], np.array(K) + 0.05, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(tr[[f"thetadot_{j}" for j in range(N)]].to_numpy(), V)
+    for i in range(6):
+        qp = ctrl.qps[i]
+        r = ROBOT.position(th[i])
+        b = kp * (path.position(s[i]) - r)
+        np.testing.assert_allclose(qp.b, b, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(qp.pos_error, path.position(s[i]) - r, rtol=0, atol=1e-14)
+        assert qp.k_max == kmax
+        J, vd = ROBOT.jacobian(th[i]), path.velocity(s[i])
+        np.testing.assert_allclose(qp.J, J, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(qp.rdot_d, vd, rtol=0, atol=1e-15)
+        eq = np.abs(J @ V[i] - K[i] * vd - b).max()
+        assert tr["eq_residual"].iat[i] == pytest.approx(eq, rel=1e-9, abs=1e-15)
+        c, kc = V[i] + 0.01, K[i] + 0.05
+        assert tr["cmd_eq_residual"].iat[i] == pytest.approx(
+            np.abs(J @ c - kc * vd - b).max(), rel=1e-9, abs=1e-15)
+        viol = max(0.0, (-LIMIT - c).max(), (c - LIMIT).max(), -kc, kc - kmax)
+        assert tr["cmd_bound_violation"].iat[i] == pytest.approx(viol, abs=1e-15)
+        applied = max(0.0, (-LIMIT - V[i]).max(), (V[i] - LIMIT).max())
+        assert tr["bound_violation"].iat[i] == pytest.approx(applied, abs=1e-15)
+        np.testing.assert_allclose(tr[["r_x", "r_y", "r_z"]].iloc[i], r, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(tr[["rd_x", "rd_y", "rd_z"]].iloc[i], path.position(s[i]),
+                                   rtol=0, atol=1e-15)
+        assert tr["pos_err"].iat[i] == pytest.approx(np.linalg.norm(path.position(s[i]) - r))
+        assert [tr[f"lam_{j}"].iat[i] for j in range(3)] == [i, -i, 0.5 * i]
+    assert tr["bound_violation"].iat[1] == pytest.approx(0.15)
+    assert tr["cmd_bound_violation"].iat[2] == pytest.approx(0.35)  # k 1.25 > k_max 0.9
+    assert tr["cmd_bound_violation"].iat[3] == pytest.approx(max(
+        0.0, (-LIMIT - V[3] - 0.01).max(), (V[3] + 0.01 - LIMIT).max(), 0.05))  # k −0.05 < 0
+    assert tr["status"].tolist() == [f"st{i}" for i in range(6)]
+    assert tr["ok"].tolist() == [True, True, False, False, True, True]
+    assert tr["failure_cause"].tolist() == ["", "", "error", "max_iter", "", ""]
+    np.testing.assert_array_equal(tr["iterations"], [10, 11, 12, 13, np.nan, 15])
+    np.testing.assert_allclose(tr["solve_time_s"], 1e-5 * np.arange(6), rtol=0, atol=0)
+    np.testing.assert_allclose(tr["build_time_s"], 2e-6 * np.arange(6), rtol=0, atol=0)
+    assert not tr["hard_stop"].any()
+    assert (m["failures"], m["fail_error"], m["fail_max_iter"], m["steps"]) == (2, 1, 1, 6)
+    assert m["s_final"] == pytest.approx(sum(K) * dt, abs=1e-15)
+    assert m["t_final"] == pytest.approx(0.006, abs=1e-15) and m["status"] == "timeout"
+    assert m["reason"] == "" and m["hard_stops"] == 0
+    assert math.isfinite(m["harness_overhead_us_median"]) and m["harness_overhead_us_median"] > 0
+    final = np.linalg.norm(path.position(sum(K) * dt) - ROBOT.position(th[5] + V[5] * dt))
+    assert m["pos_err_max_m"] == pytest.approx(max(final, tr["pos_err"].max()), rel=1e-12)
+
+
+def test_orientation_rows_and_six_multipliers():
+    """m = 6: J is the 6×n Jacobian, ṙ_d and b have zero angular rows (b = K_p(r_d − r) on the
+    position rows), and the six λ are recorded."""
+    path = _circle(0.02, 1.0)
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), 0.5, lam=np.arange(6.0) + i))
+    st = RolloutSettings(t_max=0.003, orientation=True, feedback_gain=3.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    tr = res.trace
+    for i, qp in enumerate(ctrl.qps):
+        s = 0.5e-3 * i
+        np.testing.assert_allclose(qp.J, ROBOT.jacobian(ROBOT.q0, True), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(qp.rdot_d, np.r_[path.velocity(s), 0, 0, 0], atol=1e-15)
+        e = path.position(s) - START
+        np.testing.assert_allclose(qp.b, np.r_[3.0 * e, 0, 0, 0], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(qp.pos_error, np.r_[e, 0, 0, 0], rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(tr[[f"lam_{j}" for j in range(6)]].iloc[i],
+                                      np.arange(6.0) + i)
+        # the residual includes the angular rows: ‖(J v − k ṙ_d − b)‖∞ with v = 0
+        assert tr["eq_residual"].iat[i] == pytest.approx(
+            np.abs(0.5 * qp.rdot_d + qp.b).max(), rel=1e-12)
+    # without feedback b = 0 (and the residual is k‖ṙ_d‖∞ for a zero command)
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), 0.5))
+    res = simulate(ROBOT, path, ctrl, RolloutSettings(t_max=0.003), velocity_limit=LIMIT)
+    for i, qp in enumerate(ctrl.qps):
+        np.testing.assert_array_equal(qp.b, np.zeros(3))
+        assert res.trace["eq_residual"].iat[i] == pytest.approx(
+            0.5 * np.abs(path.velocity(0.5e-3 * i)).max(), rel=1e-12)
+    assert res.trace["lam_0"].isna().all()
+
+
+def test_verdicts_divergence_nan_and_consecutive_failures():
+    path = _circle(0.02, 1.0)
+    # joint 0 at 1000 rad/s passes |θ| = 5 at step 4; |θ| is checked every 10 steps
+    fast = Outputs(lambda i, qp: _out(np.r_[1000.0, np.zeros(N - 1)], 0.1))
+    m = simulate(ROBOT, path, fast, RolloutSettings(t_max=1.0, divergence_limit=5.0),
+                 velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["reason"]) == ("failed", 11, "diverged: |theta| > 5 rad")
+    # a NaN progress ends the run at once
+    nan_k = Outputs(lambda i, qp: _out(np.zeros(N), math.nan if i == 2 else 0.1))
+    m = simulate(ROBOT, path, nan_k, RolloutSettings(t_max=1.0), velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["reason"]) == ("failed", 3, "state became NaN/inf")
+    assert math.isnan(m["s_final"]) and math.isnan(m["pos_err_max_m"]) is False
+    # a NaN θ from a failed step (a network whose state left the floats, k ≡ 1 finite) ends
+    # the run at that step, with the trace, not in an error of the next step's k*
+    nan_q = Outputs(lambda i, qp: _out(np.full(N, math.nan if i == 3 else 0.0), 1.0,
+                                       ok=i != 3, reason="network state not finite"))
+    res = simulate(ROBOT, path, nan_q, RolloutSettings(t_max=1.0), velocity_limit=LIMIT)
+    m = res.metrics
+    assert (m["status"], m["steps"], m["reason"]) == ("failed", 4, "state became NaN/inf")
+    assert len(res.trace) == 4 and math.isnan(m["pos_err_max_m"]) is False
+    # three failures in a row end it; failures broken by a success do not
+    def failing(pattern):
+        return Outputs(lambda i, qp: _out(np.zeros(N), 0.1, ok=pattern(i), reason=f"r{i}"))
+    st = RolloutSettings(t_max=0.012, max_consecutive_failures=3)
+    m = simulate(ROBOT, path, failing(lambda i: i < 2), st, velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["reason"]) == (
+        "failed", 5, "3 consecutive solver failures; last: r4")
+    m = simulate(ROBOT, path, failing(lambda i: i % 3 == 2), st, velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["failures"]) == ("timeout", 12, 8)
+
+
+def test_start_and_limit_validation():
+    path = _circle(0.02, 1.0)
+    ctrl = Scripted([np.zeros(N + 1)])
+    for q0 in (np.zeros(N - 1), np.r_[np.zeros(N - 1), math.nan]):
+        with pytest.raises(ToknetError, match=f"^q0 must be a finite vector of length {N}$"):
+            simulate(ROBOT, path, ctrl, q0=q0)
+    for vmax in (0.0, -0.3, math.inf, math.nan, np.r_[np.full(N - 1, 0.3), 0.0]):
+        with pytest.raises(ToknetError, match="^velocity_limit must be finite and > 0"):
+            simulate(ROBOT, path, ctrl, velocity_limit=vmax)
+    per_joint = np.linspace(0.2, 0.5, N)
+    simulate(ROBOT, path, ctrl, RolloutSettings(t_max=0.001), velocity_limit=per_joint)
+    lo, hi, _, _ = ctrl.boxes[0]
+    np.testing.assert_array_equal(hi, per_joint)
+    np.testing.assert_array_equal(lo, -per_joint)
+    simulate(ROBOT, path, ctrl, RolloutSettings(t_max=0.001))  # the robot's own limits
+    np.testing.assert_array_equal(ctrl.boxes[0][1], ROBOT.velocity_limit)
+    q0 = ROBOT.q0 + 0.01
+    res = simulate(ROBOT, Circle(ROBOT.position(q0), 0.02, 1.0, "xy"), ctrl,
+                   RolloutSettings(t_max=0.001), q0=q0)
+    np.testing.assert_array_equal(_theta(res.trace)[0], q0)
+    with pytest.raises(ToknetError, match="^unknown noise channel 'joint'; known: state, "
+                                          "actuation, measurement$"):
+        NoiseSpec(HarmonicNoise(1.0), "joint")
+
+
+def test_kstar_is_nan_where_the_true_lp_is_infeasible_and_checks_follow_the_schedule():
+    """Feedback K_p = 1000 towards a path 5 cm away: b = K_p(r_d − r) is out of reach of
+    |θ̇| ≤ 0.3, so the LP has no solution — k* is NaN and k_opt undefined. Every 3rd step is
+    cross-checked (steps 0, 3, 6, 9)."""
+    far = Circle(START + np.array([0.05, 0.0, 0.0]), 0.02, 1.0, "xy")
+    ctrl = Scripted([np.zeros(N + 1)])
+    res = simulate(ROBOT, far, ctrl, RolloutSettings(t_max=0.01, feedback_gain=1000.0),
+                   velocity_limit=LIMIT)
+    assert res.trace["k_star"].isna().all() and math.isnan(res.metrics["k_opt_mean"])
+    path = _circle(0.02, 1.0)
+    res = simulate(ROBOT, path, Scripted([np.r_[np.zeros(N), 0.5]]),
+                   RolloutSettings(t_max=0.01, check_every=3), velocity_limit=LIMIT)
+    m = res.metrics
+    assert (m["kstar_checks"], m["kstar_disagreements"]) == (4, 0)
+    assert 0.0 <= m["kstar_check_max_rel_diff"] <= 1e-9
+    k_lp = _linprog_k(ROBOT.jacobian(ROBOT.q0), path.velocity(0.0), np.zeros(3), LIMIT)
+    assert res.trace["k_star"].iat[0] == pytest.approx(k_lp, rel=1e-9)
+    assert m["k_opt_mean"] == pytest.approx(np.mean(0.5 / res.trace["k_star"]), rel=1e-12)
+
+
+def test_measurement_noise_judges_k_at_the_true_state_without_the_k_criterion():
+    """The exact solver on a noisy view: k* in the trace is the LP at the true θ (not at the
+    view), its k exceeds that k* by more than the tolerance, and the run is still valid — under
+    measurement noise k ≤ k*(1 + tol) is no criterion (docs/design.md §6). Without noise the
+    same run is valid with k = k*."""
+    noise = HarmonicNoise(0.0, (5e-3,), (50.0,), (0.3,))
+    path = _circle(0.003, 0.05)
+    res = simulate(ROBOT, path, make_controller("exact"), RolloutSettings(t_max=0.5),
+                   NoiseSpec(noise, "measurement", "meas"), velocity_limit=LIMIT)
+    m, tr = res.metrics, res.trace
+    assert m["status"] == "completed"
+    th = _theta(tr)
+    for i in (0, 5, 11):
+        true_k = _linprog_k(ROBOT.jacobian(th[i]), path.velocity(tr["s"].iat[i]), np.zeros(3),
+                            LIMIT)
+        seen = th[i] + 5e-3 * math.sin(2 * math.pi * 50 * i * 1e-3 + 0.3)
+        seen_k = _linprog_k(ROBOT.jacobian(seen), path.velocity(tr["s"].iat[i]), np.zeros(3),
+                            LIMIT)
+        assert tr["k_star"].iat[i] == pytest.approx(true_k, rel=1e-8)
+        assert tr["k_cmd"].iat[i] == pytest.approx(seen_k, rel=1e-6)
+        assert abs(seen_k - true_k) > 1e-4 * true_k
+    assert m["k_excess_max"] > 1e-4 and m["valid"] and m["invalid_reason"] == ""
+    clean = simulate(ROBOT, path, make_controller("exact"), RolloutSettings(t_max=0.5),
+                     velocity_limit=LIMIT).metrics
+    assert clean["valid"] and abs(clean["k_excess_max"]) < 1e-9

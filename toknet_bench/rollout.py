@@ -502,8 +502,9 @@ def _verdict(
     i: int, q: np.ndarray, s: float, consecutive: int, out: StepOutput, st: RolloutSettings
 ) -> tuple[str, str] | None:
     """("failed", reason) when step ``i`` leaves θ or s diverged/non-finite (|θ| is checked
-    every 10 steps) or ends ``max_consecutive_failures`` failures in a row, else None."""
-    qmax = np.abs(q).max() if i % 10 == 0 else 0.0
+    every 10 steps and after a failed step: a network whose state is no longer finite fails
+    its step) or ends ``max_consecutive_failures`` failures in a row, else None."""
+    qmax = np.abs(q).max() if i % 10 == 0 or not out.ok else 0.0
     if not (qmax < st.divergence_limit and math.isfinite(s)):  # NaN fails the comparison
         if qmax >= st.divergence_limit:
             return "failed", f"diverged: |theta| > {st.divergence_limit:g} rad"
