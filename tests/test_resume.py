@@ -397,12 +397,16 @@ def test_a_stale_run_is_pruned_when_the_suite_changes(tmp_path, capsys):
     assert [p.stem for p in store.run_dir.glob("*.json")] == [suite.runs[0].run_id]
     old = parquet_bytes(pd.DataFrame({"suite": ["resume"], "solver": ["old"]}))
     atomic_write_bytes(store.snapshot_path("resume", "old"), old)  # no snapshot set: kept
-    run_suite(suite, tmp_path, resume=True, report=False, progress=False)
-    assert capsys.readouterr().err == ""
+    run_suite(suite, tmp_path, resume=True, report=False, progress=None)
+    assert "removed" not in capsys.readouterr().err  # nothing stale: nothing said
     assert store.has_snapshots("resume", "old")
+    # a stale record and a stale snapshot table: both removed, both counted
+    store.save_run(_record("ba9876543210", suite="resume"), b"t")
     run_suite(_suite(solvers=["exact"], seeds=[0], snapshots=SNAP), tmp_path, resume=True,
-              report=False, progress=False, solvers=["exact"])
+              report=False, progress=None, solvers=["exact"])
+    assert "removed 2 stale results" in capsys.readouterr().err
     assert not store.has_snapshots("resume", "old")  # the snapshot set no longer has it
+    assert not store.has_run("ba9876543210")
 
 
 def test_tables_are_rebuilt_sorted_with_their_dictionary(tmp_path):
@@ -484,23 +488,51 @@ def test_dominant_cause():
 def test_faster_than_exact_by_more_than_a_period():
     keys = {"suite": "s", "robot": "r", "path": "p", "noise": "n", "channel": "state"}
     rows = [
-        ("exact", 0, "completed", 1.0),
-        ("daqp", 0, "completed", 0.9),  # 0.1 s faster than exact: impossible
-        ("osqp", 0, "completed", 0.9995),  # within one period: fine
-        ("rnn", 0, "failed", 0.5),  # not completed
-        ("piqp", 1, "completed", 0.5),  # no exact run of seed 1 to compare with
-        ("exact", 2, "timeout", math.nan),
-        ("clarabel", 2, "completed", 0.5),  # the exact run did not complete
+        ("exact", 0, "completed", 1.0, {}),
+        ("exact", 0, "completed", 0.5, {}),  # a second (swept) exact run: the first counts
+        ("daqp", 0, "completed", 0.9, {}),  # 0.1 s faster than exact: impossible
+        ("osqp", 0, "completed", 0.9995, {}),  # within one period: fine
+        ("scs", 0, "completed", 0.75, {}),  # exactly 0.25 s faster
+        ("rnn", 0, "failed", 0.5, {}),  # not completed
+        ("piqp", 1, "completed", 0.5, {}),  # no exact run of seed 1 to compare with
+        ("exact", 2, "timeout", math.nan, {}),
+        ("clarabel", 2, "completed", 0.5, {}),  # the exact run did not complete
+        ("daqp", 3, "completed", 2.0, {}),  # listed before seed 3's exact run
+        ("exact", 3, "completed", 1.0, {}),
+        ("osqp", 3, "completed", 1.5, {}),
+        *((f"other-{k}", 0, "completed", 0.1, {k: "x"}) for k in
+          ("robot", "path", "noise", "channel", "suite")),  # other keys: no exact run
     ]
-    runs = pd.DataFrame([{**keys, "solver": s, "seed": seed, "status": st, "task_time_s": t}
-                         for s, seed, st, t in rows])
-    assert faster_than_exact(runs).tolist() == [False, True, False, False, False, False, False]
-    dt = pd.Series([1e-3, 0.2, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3])  # a period per run
-    assert not faster_than_exact(runs, dt).any()
-    assert faster_than_exact(runs, 1e-4).tolist()[:3] == [False, True, True]
-    one_key = runs.drop(columns=["robot", "path", "noise", "channel", "seed"]).iloc[:3]
-    assert faster_than_exact(one_key).tolist() == [False, True, False]
-    assert faster_than_exact(runs.astype({"task_time_s": object})).tolist()[1]
+    runs = pd.DataFrame([{**keys, "solver": sol, "seed": seed, "status": st, "task_time_s": t,
+                          **other} for sol, seed, st, t, other in rows])
+    want = [False, False, True, False, True, False, False, False, False, False, False, False,
+            False, False, False, False, False]
+    got = faster_than_exact(runs)
+    assert got.dtype == bool and got.tolist() == want
+    assert faster_than_exact(runs, 0.25).tolist()[2:5] == [False, False, False]  # not > dt
+    dt = pd.Series(np.full(len(runs), 1e-3))
+    dt[2] = 0.2  # a period per run
+    assert faster_than_exact(runs, dt).tolist()[2:5] == [False, False, True]
+    assert faster_than_exact(runs, 1e-4).tolist()[2:5] == [True, True, True]
+    labelled = runs.set_axis(np.arange(100, 100 + len(runs)))  # another index
+    got = faster_than_exact(labelled)
+    assert got.index.tolist() == labelled.index.tolist() and got.tolist() == want
+    one_key = runs.drop(columns=["robot", "path", "noise", "channel", "seed"]).iloc[:6]
+    assert faster_than_exact(one_key).tolist() == [False, False, True, False, True, False]
+    two_keys = runs[["suite", "seed", "solver", "status", "task_time_s"]].iloc[6:9]
+    two_keys = pd.concat([runs.iloc[:1][two_keys.columns], two_keys], ignore_index=True)
+    assert not faster_than_exact(two_keys).any()  # seed 1's and 2's: not against seed 0's
+    text = runs.astype({"task_time_s": object})
+    text.loc[5, "task_time_s"] = "n/a"  # a missing time as text: not a number, not faster
+    assert faster_than_exact(text).tolist() == want
+    missing = runs.astype({"status": "string"})
+    missing.loc[2, "status"] = pd.NA  # an unknown status: not faster
+    assert faster_than_exact(missing).tolist() == [w and i != 2 for i, w in enumerate(want)]
+
+
+def _lam_trace(lam: np.ndarray, t0: float = 0.1) -> pd.DataFrame:
+    return pd.DataFrame({"t": t0 + 1e-3 * np.arange(len(lam)),
+                         **{f"lam_{i}": lam[:, i] for i in range(3)}})
 
 
 def test_error_identity_and_lambda_bound_by_hand():
@@ -511,24 +543,79 @@ def test_error_identity_and_lambda_bound_by_hand():
     trace = pd.DataFrame({"t": t, **{f"rd_{a}": rd[:, i] for i, a in enumerate("xyz")},
                           **{f"r_{a}": r[:, i] for i, a in enumerate("xyz")},
                           **{f"lam_{i}": lam[:, i] for i in range(3)}})
-    de, dl = error_identity(trace, 0.01)
     e = rd - r
-    np.testing.assert_allclose(de, e[1:] - e[1], atol=1e-15)
-    np.testing.assert_allclose(dl, -0.01 * (lam[:-1] - lam[0]), atol=1e-15)
-    assert de.shape == dl.shape == (5, 3)
+    for tr in (trace, trace.astype(object)):  # an object-typed trace gives floats too
+        de, dl = error_identity(tr, 0.01)
+        assert de.dtype == dl.dtype == np.float64 and de.shape == dl.shape == (5, 3)
+        np.testing.assert_allclose(de, e[1:] - e[1], atol=1e-15)
+        np.testing.assert_allclose(dl, -0.01 * (lam[:-1] - lam[0]), atol=1e-15)
     # λ on a circle of radius 2 (t ≥ 0.1 s) plus a far start-up point: the bound is ε·2·2/2
     ang = np.linspace(0.0, 2 * math.pi, 41)[:-1]
     circ = np.c_[2 * np.cos(ang), 2 * np.sin(ang), np.zeros(40)]
     lam = np.r_[[[100.0, 0.0, 0.0]], circ, [[math.nan, 0.0, 0.0]]]
     tr = pd.DataFrame({"t": np.r_[0.0, 0.1 + 1e-3 * np.arange(41)],
                        **{f"lam_{i}": lam[:, i] for i in range(3)}})
-    bound, u = lambda_error_bound(tr, 0.01)
-    assert bound == pytest.approx(0.01 * 2.0, rel=1e-12)
-    assert np.linalg.norm(u) == pytest.approx(1.0) and u[2] == 0.0
+    for frame in (tr, tr.astype(object)):
+        bound, u = lambda_error_bound(frame, 0.01)
+        assert bound == pytest.approx(0.01 * 2.0, rel=1e-12)
+        assert np.linalg.norm(u) == pytest.approx(1.0) and u[2] == 0.0
     bound0, _ = lambda_error_bound(tr, 0.01, t_from=0.0)  # with the start-up point
     assert bound0 == pytest.approx(0.01 * 102.0 / 2)
     still = tr.assign(lam_0=1.0, lam_1=1.0, lam_2=1.0)
     b, u = lambda_error_bound(still, 0.01)
-    assert b == 0.0 and np.isnan(u).all()
+    assert b == 0.0 and np.isnan(u).all() and u.shape == (3,)
     b, u = lambda_error_bound(tr.iloc[:2], 0.01)  # one finite λ after t_from
     assert math.isnan(b) and np.isnan(u).all() and u.shape == (3,)
+    b, u = lambda_error_bound(tr.iloc[:3], 0.01)  # two: their distance
+    assert b == pytest.approx(0.01 * np.linalg.norm(circ[0] - circ[1]) / 2, rel=1e-12)
+
+
+def test_lambda_bound_finds_the_diameter_among_sampled_steps():
+    """The diameter's ends are found where the search looks: every step of a short trajectory
+    (first and last included), 1500 evenly spaced steps of a long one, and each axis's extremes
+    (docs/design.md §6). Here the two ends lie on the diagonal (±1, ±1)/√2 · 2 (distance 4),
+    while the axis extremes (±1.8, 0, 0) are only 3.6 apart: missing an end tilts u and the
+    bound drops below ε·4/2."""
+    eps = 0.01
+    diag = np.array([1.0, 1.0, 0.0]) * math.sqrt(2.0)
+
+    def trajectory(length: int, ends: tuple[int, int]) -> np.ndarray:
+        lam = np.zeros((length, 3))
+        lam[length // 3] = [1.8, 0.0, 0.0]
+        lam[2 * length // 3] = [-1.8, 0.0, 0.0]
+        lam[ends[0]], lam[ends[1]] = diag, -diag
+        return lam
+
+    for ends in ((0, 199), (1, 198), (57, 141)):
+        bound, u = lambda_error_bound(_lam_trace(trajectory(200, ends)), eps)
+        assert bound == pytest.approx(eps * 2.0, rel=1e-12), ends
+        assert abs(abs(u @ diag) / 2.0 - 1.0) < 1e-12
+    # 3000 steps: the ends on the 1500-step grid but off a 1501-step one
+    grid = set(np.linspace(0, 2999, 1500).astype(int))
+    other = set(np.linspace(0, 2999, 1501).astype(int))
+    ends = sorted(grid - other)
+    bound, _ = lambda_error_bound(_lam_trace(trajectory(3000, (ends[5], ends[-5]))), eps)
+    assert bound == pytest.approx(eps * 2.0, rel=1e-12)
+    # off the grid, the axis extremes are found anyway: (−2, 0, 0) and (2, 0, 0) against
+    # the on-grid (0, ±1, 0)
+    lam = np.zeros((3000, 3))
+    lam[0], lam[-1] = [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]
+    off = sorted(set(range(3000)) - grid)
+    lam[off[10]], lam[off[-10]] = [-2.0, 0.0, 0.0], [2.0, 0.0, 0.0]
+    bound, u = lambda_error_bound(_lam_trace(lam), eps)
+    assert bound == pytest.approx(eps * 2.0, rel=1e-12) and abs(u[0]) == pytest.approx(1.0)
+
+
+def test_parquet_bytes_are_zstd_without_the_index():
+    import io
+
+    import pyarrow.parquet as pq
+
+    df = pd.DataFrame({"a": [3.0, 1.0, 2.0], "b": ["x", "y", "z"]}).iloc[[2, 0, 1]]
+    blob = parquet_bytes(df)
+    back = pd.read_parquet(io.BytesIO(blob))
+    assert back.index.tolist() == [0, 1, 2] and list(back.columns) == ["a", "b"]
+    assert back.a.tolist() == [2.0, 3.0, 1.0]
+    meta = pq.ParquetFile(io.BytesIO(blob)).metadata
+    assert meta.num_columns == 2
+    assert {meta.row_group(0).column(i).compression for i in range(2)} == {"ZSTD"}
