@@ -148,6 +148,7 @@ def test_timeout_and_folder_checks(tmp_path):
         check_results_folder(afile / "a" / "b")
     assert check_results_folder(str(tmp_path / "new" / "deeper")) == tmp_path / "new" / "deeper"
     assert check_results_folder(tmp_path) == tmp_path
+    assert check_results_folder("/") == Path("/")  # a folder without parents
     # run_suite refuses bad arguments before it writes anything
     out = tmp_path / "out"
     with pytest.raises(ToknetError, match=r"^unknown executor 'mpi'; known: local, dask$"):
@@ -245,6 +246,12 @@ def test_an_interrupted_run_keeps_what_was_written_and_resumes(tmp_path):
                         on_result=lambda task, outcome: executed.append(task.key))
     assert executed == [suite.runs[1].run_id] and summary.skipped == 1
     assert len(pd.read_csv(tmp_path / "runs.csv")) == 2
+    # without --resume (the default) everything runs again, and the report is built
+    executed.clear()
+    summary = run_suite(suite, tmp_path, progress=False,
+                        on_result=lambda task, outcome: executed.append(task.key))
+    assert executed == [r.run_id for r in suite.runs] and summary.skipped == 0
+    assert summary.report == tmp_path / "index.html" and summary.report.is_file()
 
 
 def test_a_failed_snapshot_task_writes_failed_rows(tmp_path):
@@ -272,8 +279,9 @@ def test_run_summary_counts_and_overhead():
     s.add(runs[1], {"status": "failed", "reason": "boom", "wall_s": math.nan}, 2.0)
     s.add(runs[2], {"status": "timeout", "wall_s": 1}, 3.0)  # not a float: not counted
     s.add(SnapshotTask(suite, "daqp", ()), {"status": "completed", "wall_s": 0.5}, 4.0)
-    assert (s.done, s.failed) == (4, 1)
-    assert s.failures == [f"{runs[1].label}: boom"]
+    s.add(runs[3], {"status": "failed"}, 5.0)  # no reason given
+    assert (s.done, s.failed) == (5, 2)
+    assert s.failures == [f"{runs[1].label}: boom", f"{runs[3].label}: "]
     assert s.overheads_s == [0.75]
     s.overheads_s = [5.0, 1.0, 4.0, 2.0, 3.0]
     assert s.overhead_median_s == 3.0
@@ -369,13 +377,14 @@ def test_open_existing_needs_a_results_folder(tmp_path):
 def test_pruning_removes_only_the_stale_runs_of_the_same_suite_and_profile(tmp_path):
     store = ResultsStore(tmp_path)
     store.save_run(_record("keep"), b"t")
-    store.save_run(_record("stale"), b"t")
+    for i in range(5):  # stale runs (one without a trace) among unreadable files
+        store.save_run(_record(f"stale{i}"), None if i == 2 else b"t")
+        (tmp_path / "records" / "runs" / f"broken{i}.json").write_text("{not json")
     store.save_run(_record("fast", profile="fast"), b"t")  # another profile: kept
     store.save_run(_record("other", suite="other"), b"t")  # another suite: kept
-    (tmp_path / "records" / "runs" / "broken.json").write_text("{not json")
-    assert store.prune_suite("resume", "default", {"keep"}) == 1
+    assert store.prune_suite("resume", "default", {"keep"}) == 5
     left = sorted(p.stem for p in store.run_dir.glob("*.json"))
-    assert left == ["broken", "fast", "keep", "other"]
+    assert left == [*(f"broken{i}" for i in range(5)), "fast", "keep", "other"]
     assert sorted(p.stem for p in store.trace_dir.glob("*")) == ["fast", "keep", "other"]
     assert store.prune_suite("resume", "default", {"keep"}) == 0
     for name in ("resume__a", "resume__b", "other__b"):
@@ -391,10 +400,19 @@ def test_a_stale_run_is_pruned_when_the_suite_changes(tmp_path, capsys):
     suite = _suite(solvers=["exact"], seeds=[0])
     store = ResultsStore(tmp_path)
     store.save_run(_record("0123456789ab", suite="resume"), b"t")
+    store.save_run(_record("fedcba987654", suite="resume"), None)  # a failed run: no trace
+    run_suite(suite, tmp_path / "new" / "nested", report=False, progress=False)  # mkdir -p
+    assert capsys.readouterr().err == ""  # progress=False: silent
+    store.save_run(_record("0123456789ab", suite="resume"), b"t")
     run_suite(suite, tmp_path, report=False, progress=None)
     err = capsys.readouterr().err
-    assert "removed 1 stale results of an earlier version of suite 'resume'" in err
+    assert "removed 2 stale results of an earlier version of suite 'resume'" in err
+    assert "[1/1] paper-arm/c/none/exact: timeout (" in err  # no terminal: plain lines
     assert [p.stem for p in store.run_dir.glob("*.json")] == [suite.runs[0].run_id]
+    store.save_run(_record("0123456789ab", suite="resume"), b"t")
+    run_suite(suite, tmp_path, resume=True, report=False, progress=False)
+    assert capsys.readouterr().err == ""  # quiet: removed without a word
+    assert not store.has_run("0123456789ab")
     old = parquet_bytes(pd.DataFrame({"suite": ["resume"], "solver": ["old"]}))
     atomic_write_bytes(store.snapshot_path("resume", "old"), old)  # no snapshot set: kept
     run_suite(suite, tmp_path, resume=True, report=False, progress=None)
@@ -402,9 +420,10 @@ def test_a_stale_run_is_pruned_when_the_suite_changes(tmp_path, capsys):
     assert store.has_snapshots("resume", "old")
     # a stale record and a stale snapshot table: both removed, both counted
     store.save_run(_record("ba9876543210", suite="resume"), b"t")
-    run_suite(_suite(solvers=["exact"], seeds=[0], snapshots=SNAP), tmp_path, resume=True,
-              report=False, progress=None, solvers=["exact"])
+    summary = run_suite(_suite(solvers=["exact"], seeds=[0], snapshots=SNAP), tmp_path,
+                        resume=True, report=False, progress=None, solvers=["exact"])
     assert "removed 2 stale results" in capsys.readouterr().err
+    assert (summary.total, summary.skipped) == (1, 1)  # --solvers exact: no snapshot task
     assert not store.has_snapshots("resume", "old")  # the snapshot set no longer has it
     assert not store.has_run("ba9876543210")
 
