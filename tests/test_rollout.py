@@ -337,7 +337,7 @@ def test_acceleration_box_and_k_rate_box_by_hand():
     the acceleration box's nearer end 0.4, a hard stop. A k_prev of 2 above k_max = 1 gives
     k ∈ [1, 1]."""
     path = Circle(START, 0.005, 1.0, "xy")  # slow: every tight box here is feasible
-    c0 = np.r_[0.05, np.zeros(N - 2), 0.5, 0.02]  # joint 6 has a zero position column
+    c0 = np.r_[0.05, np.zeros(N - 3), -0.5, 0.5, 0.02]  # joints 5, 6: zero position columns
     c1 = np.r_[np.zeros(N), 2.0]
     c2 = np.r_[np.zeros(N), 0.5]
     ctrl = Scripted([c0, c1, c2])
@@ -350,6 +350,7 @@ def test_acceleration_box_and_k_rate_box_by_hand():
     lo1, hi1 = -full.copy(), full.copy()
     lo1[0], hi1[0] = -0.05, 0.15
     lo1[N - 1] = hi1[N - 1] = 0.4  # [0.4, 0.6] ∩ [−0.3, 0.3] is empty: the nearer end
+    lo1[N - 2] = hi1[N - 2] = -0.4  # [−0.6, −0.4]: likewise
     _box_is(b[1], lo1, hi1, 0.0, 0.07)
     _box_is(b[2], -full, full, 1.0, 1.0)  # k_prev = 2 above k_max: [min(1.95, 1), 1]
     _box_is(b[3], -full, full, 0.45, 0.55)
@@ -504,9 +505,10 @@ def _out(v, k, dt=1e-3, **kw) -> StepOutput:
 
 def test_the_trace_records_each_step_by_hand():
     """Commands chosen per step (applied ≠ pre-noise command, failures with and without a
-    cause, λ, iterations, times) under feedback K_p = 2 and k_max = 0.9: every column of the
-    trace against the values given and the residuals computed here from θ, J and b."""
-    kp, kmax, dt = 2.0, 0.9, 1e-3
+    cause, λ, iterations, times) under feedback and k_max = 0.9: every column of the
+    trace against the values given and the residuals computed here from θ, J and b (K_p =
+    0.5 [1/s])."""
+    kp, kmax, dt = 0.5, 0.9, 1e-3  # 0 < K_p < 1 [1/s]
     rng = np.random.default_rng(4)
     V = 0.1 * rng.normal(size=(6, N))
     K = [0.5, 0.7, 1.2, -0.1, 0.3, 0.6]
@@ -605,7 +607,12 @@ def test_orientation_rows_and_six_multipliers():
         np.testing.assert_array_equal(qp.b, np.zeros(3))
         assert res.trace["eq_residual"].iat[i] == pytest.approx(
             0.5 * np.abs(path.velocity(0.5e-3 * i)).max(), rel=1e-12)
-    assert res.trace["lam_0"].isna().all()
+    assert res.trace["lam_0"].isna().all() and res.trace["lam_0"].dtype == np.float64
+    assert res.trace["hard_stop"].dtype == bool and res.trace["ok"].dtype == bool
+    # a controller giving no separate pre-noise command: the command columns are the applied
+    np.testing.assert_array_equal(res.trace["cmd_k"], 0.5)
+    np.testing.assert_array_equal(res.trace["cmd_eq_residual"], res.trace["eq_residual"])
+    assert 0.1 < res.metrics["harness_overhead_us_median"] < 1e5  # microseconds
 
 
 def test_verdicts_divergence_nan_and_consecutive_failures():
@@ -709,3 +716,76 @@ def test_measurement_noise_judges_k_at_the_true_state_without_the_k_criterion():
     clean = simulate(ROBOT, path, make_controller("exact"), RolloutSettings(t_max=0.5),
                      velocity_limit=LIMIT).metrics
     assert clean["valid"] and abs(clean["k_excess_max"]) < 1e-9
+
+
+def test_smoothing_anchors_k_at_the_previous_command():
+    """k_smoothing σ = 0.5: each step's QP carries σ and k_prev = the previous applied k."""
+    ks = [0.3, 0.6, 0.2, 0.8]
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), ks[i]))
+    simulate(ROBOT, _circle(0.02, 1.0), ctrl, RolloutSettings(t_max=0.004, k_smoothing=0.5),
+             velocity_limit=LIMIT)
+    assert [qp.sigma for qp in ctrl.qps] == [0.5] * 4
+    assert [qp.k_prev for qp in ctrl.qps] == [0.0, 0.3, 0.6, 0.2]
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), ks[i]))
+    simulate(ROBOT, _circle(0.02, 1.0), ctrl, RolloutSettings(t_max=0.002), velocity_limit=LIMIT)
+    assert [(qp.sigma, qp.k_prev) for qp in ctrl.qps] == [(0.0, 0.0)] * 2
+
+
+def test_feasibility_counts_the_feedback_term():
+    """Feedback towards a path 5 cm away (b = K_p(r_d − r) = 50 m/s) under a·dt = 0.1: from
+    rest θ̇ = 0, k = 0 would meet Jθ̇ = kṙ_d but not Jθ̇ = kṙ_d + b — the step is infeasible
+    (checked here by an LP), a hard stop, and a QP solver gets the velocity box."""
+    far = Circle(START + np.array([0.05, 0.0, 0.0]), 0.02, 1.0, "xy")
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), 0.0))
+    st = RolloutSettings(t_max=0.002, feedback_gain=1000.0, acceleration_limit=100.0)
+    res = simulate(ROBOT, far, ctrl, st, velocity_limit=LIMIT)
+    qp = ctrl.qps[0]
+    A = np.hstack([qp.J, -qp.rdot_d[:, None]])
+    lp = linprog(np.zeros(N + 1), A_eq=A, b_eq=qp.b, bounds=[(-0.1, 0.1)] * N + [(0, None)],
+                 method="highs")
+    assert lp.status == 2  # infeasible with the tight box
+    np.testing.assert_array_equal(qp.lower, np.full(N, -LIMIT))
+    np.testing.assert_array_equal(qp.upper, np.full(N, LIMIT))
+    assert res.trace["hard_stop"].all()
+
+
+def test_a_stationary_stretch_is_feasible_not_a_hard_stop():
+    """Where ṙ_d = 0 (a path that stops after s = 1 ms) with k_max = inf, (5) is unbounded in
+    k, not infeasible: the step keeps its box and is no hard stop; k* is undefined there."""
+    from toknet_bench.paths import CallablePath
+
+    v0 = np.array([0.01, 0.0, 0.0])
+    path = CallablePath(lambda s: START + v0 * min(s, 1e-3),
+                        lambda s: v0 if s < 1e-3 else np.zeros(3), 1.0)
+    ctrl = Scripted([np.r_[np.zeros(N), 2.0]])
+    res = simulate(ROBOT, path, ctrl, RolloutSettings(t_max=0.003, acceleration_limit=100.0),
+                   velocity_limit=LIMIT)
+    tr = res.trace
+    assert tr["s"].tolist()[:2] == [0.0, 0.002]
+    for box in ctrl.boxes:
+        np.testing.assert_allclose(box[1], np.full(N, 0.1), rtol=0, atol=1e-15)
+    assert not tr["hard_stop"].any()
+    assert math.isfinite(tr["k_star"].iat[0]) and tr["k_star"].iloc[1:].isna().all()
+
+
+def test_the_relaxed_box_keeps_the_position_damper():
+    """An infeasible step (a·dt = 1e-3 around θ̇_prev = 0.2) with position limits: the relaxed
+    box is the velocity box ∩ the damper, not the bare velocity box."""
+    from toknet_bench.robots import Robot
+
+    q0 = ROBOT.q0
+    lo, hi = np.full(N, -np.inf), np.full(N, np.inf)
+    lo[1], hi[3] = q0[1] - 1e-4, q0[3] + 2e-4
+    robot = Robot(ROBOT.name, ROBOT.model, ROBOT.frame, ROBOT.velocity_limit, q0,
+                  lower_position=lo, upper_position=hi)
+    c = np.r_[np.full(5, 0.2), 0.0, 0.0, 0.3]
+    ctrl = Scripted([np.zeros(N + 1), c, c])
+    st = RolloutSettings(t_max=0.003, position_limits=True, acceleration_limit=1.0)
+    res = simulate(robot, _circle(0.02, 0.1), ctrl, st, velocity_limit=LIMIT)
+    assert res.trace["hard_stop"].tolist() == [False, False, True]
+    th = _theta(res.trace)[2]
+    want_lo, want_hi = np.full(N, -LIMIT), np.full(N, LIMIT)
+    want_lo[1] = max(-LIMIT, 0.5 * (lo[1] - th[1]) / 1e-3)
+    want_hi[3] = min(LIMIT, 0.5 * (hi[3] - th[3]) / 1e-3)
+    assert want_lo[1] > -LIMIT and want_hi[3] < LIMIT
+    _box_is(ctrl.boxes[2], want_lo, want_hi, 0.0, math.inf)
