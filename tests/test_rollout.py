@@ -512,7 +512,7 @@ def test_the_trace_records_each_step_by_hand():
     rng = np.random.default_rng(4)
     V = 0.1 * rng.normal(size=(6, N))
     K = [0.5, 0.7, 1.2, -0.1, 0.3, 0.6]
-    V[1, 3] = 0.45  # beyond the ±0.3 box
+    V[1, 3], V[4, 2] = 0.45, -0.4  # beyond the ±0.3 box, above and below
 
     def outputs(i, qp):
         cmd = np.r_[V[i] + 0.01, K[i] + 0.05]
@@ -561,6 +561,9 @@ def test_the_trace_records_each_step_by_hand():
         assert tr["pos_err"].iat[i] == pytest.approx(np.linalg.norm(path.position(s[i]) - r))
         assert [tr[f"lam_{j}"].iat[i] for j in range(3)] == [i, -i, 0.5 * i]
     assert tr["bound_violation"].iat[1] == pytest.approx(0.15)
+    assert tr["bound_violation"].iat[4] == pytest.approx(0.1)
+    assert tr["cmd_bound_violation"].iat[4] == pytest.approx(0.09)
+    assert (tr["bound_violation"].iloc[[0, 2, 3, 5]] == 0.0).all()
     assert tr["cmd_bound_violation"].iat[2] == pytest.approx(0.35)  # k 1.25 > k_max 0.9
     assert tr["cmd_bound_violation"].iat[3] == pytest.approx(max(
         0.0, (-LIMIT - V[3] - 0.01).max(), (V[3] + 0.01 - LIMIT).max(), 0.05))  # k −0.05 < 0
@@ -666,6 +669,12 @@ def test_start_and_limit_validation():
     res = simulate(ROBOT, Circle(ROBOT.position(q0), 0.02, 1.0, "xy"), ctrl,
                    RolloutSettings(t_max=0.001), q0=q0)
     np.testing.assert_array_equal(_theta(res.trace)[0], q0)
+    ints = [0, -2, 1, 0, -2, 0, 0]  # integers are taken as floats: θ [rad], limit 1 rad/s
+    res = simulate(ROBOT, Circle(ROBOT.position(np.array(ints, float)), 0.02, 1.0, "xy"),
+                   Scripted([np.r_[np.full(N, 0.5), 0.1]]), RolloutSettings(t_max=0.002),
+                   q0=ints, velocity_limit=1)
+    np.testing.assert_allclose(_theta(res.trace)[1], np.array(ints) + 0.5e-3, rtol=0, atol=1e-15)
+    assert res.trace["theta_0"].dtype == np.float64 and res.metrics["vel_violation_max"] == 0
     with pytest.raises(ToknetError, match="^unknown noise channel 'joint'; known: state, "
                                           "actuation, measurement$"):
         NoiseSpec(HarmonicNoise(1.0), "joint")
@@ -789,3 +798,45 @@ def test_the_relaxed_box_keeps_the_position_damper():
     want_hi[3] = min(LIMIT, 0.5 * (hi[3] - th[3]) / 1e-3)
     assert want_lo[1] > -LIMIT and want_hi[3] < LIMIT
     _box_is(ctrl.boxes[2], want_lo, want_hi, 0.0, math.inf)
+
+
+def test_divergence_limit_edges():
+    """|θ| = the limit exactly is diverged (checked at step 0); between the checks nothing is
+    judged, so |θ| below a limit under 1 rad runs on."""
+    q0 = ROBOT.q0.copy()
+    q0[0] = 2.0
+    ctrl = Scripted([np.zeros(N + 1)])
+    m = simulate(ROBOT, Circle(ROBOT.position(q0), 0.02, 1.0, "xy"), ctrl,
+                 RolloutSettings(t_max=0.01, divergence_limit=2.0), q0=q0,
+                 velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["reason"]) == ("failed", 1, "diverged: |theta| > 2 rad")
+    small = 0.2 * ROBOT.q0  # |θ| ≤ 0.38 rad
+    m = simulate(ROBOT, Circle(ROBOT.position(small), 0.02, 1.0, "xy"), ctrl,
+                 RolloutSettings(t_max=0.012, divergence_limit=0.9), q0=small,
+                 velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"]) == ("timeout", 12)
+
+
+class Seeded(Scripted):
+    """Records the first draw of the random generator the loop gives it."""
+
+    def reset(self, n, m, rng):
+        super().reset(n, m, rng)
+        self.draw = rng.random()
+
+
+def test_default_seed_and_tolerance():
+    """Without ``seed`` the controller's generator is seeded with 0; without ``tolerance`` a run
+    is judged at 1e-6: a completed run whose command breaks Jθ̇ = kṙ_d by ~0.9 m/s is
+    invalid."""
+    ctrl = Seeded([np.r_[np.zeros(N), 0.7]])
+    res = simulate(ROBOT, _circle(0.002, 0.01), ctrl, RolloutSettings(t_max=0.1),
+                   velocity_limit=LIMIT)
+    assert ctrl.draw == np.random.default_rng(0).random()
+    m = res.metrics
+    assert m["status"] == "completed" and 0.5 < m["cmd_eq_residual_max"] < 1.0
+    assert not m["valid"] and m["invalid_reason"].startswith("eq residual")
+    assert m["invalid_reason"].endswith("> tol 1e-06")
+    simulate(ROBOT, _circle(0.02, 0.01), ctrl, RolloutSettings(t_max=0.002), seed=7,
+             velocity_limit=LIMIT)
+    assert ctrl.draw == np.random.default_rng(7).random()
