@@ -287,7 +287,10 @@ def test_run_summary_counts_and_overhead():
     assert s.overhead_median_s == 3.0
 
 
-def test_progress_lines_without_a_terminal(capsys):
+def test_progress_lines_without_a_terminal(capsys, monkeypatch):
+    from tqdm import tqdm
+
+    monkeypatch.setattr(tqdm, "monitor_interval", 0)  # no monitor thread in a forking process
     bar = _Progress(3, None)  # stderr is captured: no terminal, plain lines
     assert bar.bar is None
     bar.update("arm/c/none/daqp", "completed", 1.26)

@@ -443,7 +443,7 @@ def test_position_damper_box_by_hand():
     assert not res.trace["hard_stop"].any()
 
 
-@pytest.mark.parametrize("freqs", [(37.0, 413.0), (37.0, 2600.0)])
+@pytest.mark.parametrize("freqs", [(37.3, 413.7), (37.3, 2600.9)])  # not periodic in 1 s
 def test_actuation_noise_extremes_are_sampled_as_documented(freqs):
     """The applied θ̇'s extremes under actuation noise: v + min/max of w·φ over the
     max(9, ⌈16·dt·f_max⌉ + 1) evenly spaced times of the period, ends included
@@ -518,7 +518,7 @@ def test_the_trace_records_each_step_by_hand():
         cmd = np.r_[V[i] + 0.01, K[i] + 0.05]
         return _out(V[i], K[i], lam=np.array([i, -i, 0.5 * i]), ok=i not in (2, 3),
                     status=f"st{i}", reason="no" if i in (2, 3) else "",
-                    cause="max_iter" if i == 3 else "", solve_time_s=1e-5 * i,
+                    cause="max_iter" if i == 3 else "", solve_time_s=2e-3 if i == 5 else 1e-5 * i,
                     build_time_s=2e-6 * i, iterations=None if i == 4 else 10 + i, command=cmd)
 
     path = _circle(0.02, 1.0)
@@ -571,7 +571,9 @@ def test_the_trace_records_each_step_by_hand():
     assert tr["ok"].tolist() == [True, True, False, False, True, True]
     assert tr["failure_cause"].tolist() == ["", "", "error", "max_iter", "", ""]
     np.testing.assert_array_equal(tr["iterations"], [10, 11, 12, 13, np.nan, 15])
-    np.testing.assert_allclose(tr["solve_time_s"], 1e-5 * np.arange(6), rtol=0, atol=0)
+    np.testing.assert_array_equal(tr["solve_time_s"], [1e-5 * i for i in range(5)] + [2e-3])
+    assert m["deadline_misses"] == 1  # solve + build > dt at step 5 only
+    assert 0.0 < m["wall_s"] < 60.0
     np.testing.assert_allclose(tr["build_time_s"], 2e-6 * np.arange(6), rtol=0, atol=0)
     assert not tr["hard_stop"].any()
     assert (m["failures"], m["fail_error"], m["fail_max_iter"], m["steps"]) == (2, 1, 1, 6)
@@ -840,3 +842,97 @@ def test_default_seed_and_tolerance():
     simulate(ROBOT, _circle(0.02, 0.01), ctrl, RolloutSettings(t_max=0.002), seed=7,
              velocity_limit=LIMIT)
     assert ctrl.draw == np.random.default_rng(7).random()
+
+
+def test_settings_validation_boundaries():
+    ok = [{"k_max": math.inf}, {"k_max": 1e-3}, {"rho": 0.0}, {"feedback_gain": 0.0},
+          {"check_every": 1}, {"max_consecutive_failures": 1}, {"acceleration_limit": 2},
+          {"acceleration_limit": (1.0,) * 7}, {"position_gain": 1.0}, {"position_gain": 1e-3},
+          {"k_rate_limit": math.inf}, {"k_rate_limit": 0.5}, {"k_smoothing": 0.0}]
+    for kw in ok:
+        RolloutSettings(**kw)
+    bad = [
+        ({"k_max": math.nan}, "k_max must be > 0 (inf allowed), got nan"),
+        ({"k_max": 0.0}, "k_max must be > 0 (inf allowed), got 0.0"),
+        ({"rho": -1.0}, "rho must be a finite number >= 0, got -1.0"),
+        ({"rho": math.inf}, "rho must be a finite number >= 0, got inf"),
+        ({"feedback_gain": math.nan}, "feedback_gain must be a finite number >= 0, got nan"),
+        ({"check_every": 0}, "check_every must be an integer >= 1"),
+        ({"max_consecutive_failures": 0}, "max_consecutive_failures must be an integer >= 1"),
+        ({"acceleration_limit": 0.0}, "acceleration_limit must be finite and > 0, got 0.0"),
+        ({"acceleration_limit": math.inf}, "acceleration_limit must be finite and > 0, got inf"),
+        ({"acceleration_limit": (1.0, -1.0)}, "acceleration_limit must be finite and > 0"),
+        ({"acceleration_limit": ((1.0, 2.0),)}, "acceleration_limit must be finite and > 0"),
+        ({"position_gain": 0.0}, "position_gain must be in (0, 1], got 0.0"),
+        ({"position_gain": 1.5}, "position_gain must be in (0, 1], got 1.5"),
+        ({"position_gain": math.inf}, "position_gain must be in (0, 1], got inf"),
+        ({"k_rate_limit": math.nan}, "k_rate_limit must be > 0 (inf allowed), got nan"),
+        ({"k_rate_limit": 0.0}, "k_rate_limit must be > 0 (inf allowed), got 0.0"),
+        ({"k_smoothing": -0.5}, "k_smoothing must be a finite number >= 0, got -0.5"),
+        ({"k_smoothing": math.inf}, "k_smoothing must be a finite number >= 0, got inf"),
+    ]
+    for kw, message in bad:
+        with pytest.raises(ToknetError) as err:
+            RolloutSettings(**kw)
+        assert str(err.value).startswith(message), (kw, str(err.value))
+
+
+def test_measurement_noise_with_orientation_rows():
+    """m = 6 under measurement noise: the controller's J is the 6×n Jacobian at its view."""
+    noise = HarmonicNoise(0.0, (1e-3,), (50.3,), (0.3,))
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), 0.5))
+    simulate(ROBOT, _circle(0.02, 1.0), ctrl, RolloutSettings(t_max=0.002, orientation=True),
+             NoiseSpec(noise, "measurement", "meas"), velocity_limit=LIMIT)
+    for i, qp in enumerate(ctrl.qps):
+        seen = ROBOT.q0 + 1e-3 * math.sin(2 * math.pi * 50.3 * i * 1e-3 + 0.3)
+        np.testing.assert_allclose(qp.J, ROBOT.jacobian(seen, True), rtol=0, atol=1e-13)
+
+
+def test_completion_within_the_float_tolerance_of_s():
+    """k = 1 with S 5e-10 beyond the progress of ten steps: within 1e-9 of S counts as done,
+    after ten steps; the last step's fraction (1 + 5e-7 by the numbers) is capped at one
+    period, so the task time is 10 periods."""
+    s = 0.0
+    for _ in range(10):
+        s += 1e-3  # as the loop accumulates ds
+    res = simulate(ROBOT, Circle(START, 0.002, s + 5e-10, "xy"),
+                   Scripted([np.r_[np.zeros(N), 1.0]]), RolloutSettings(t_max=1.0),
+                   velocity_limit=LIMIT)
+    m = res.metrics
+    assert (m["status"], m["steps"]) == ("completed", 10)
+    assert m["task_time_s"] == pytest.approx(9e-3 + 1e-3, abs=1e-15)
+
+
+class Scaled(Controller):
+    """Applies ``factor`` × the LP optimum it computes itself (linprog, at its own QP)."""
+
+    name = "test-scaled"
+
+    def __init__(self, factor: float) -> None:
+        self.factor = factor
+
+    def reset(self, n, m, rng):
+        pass
+
+    def step(self, qp, t, dt, state_noise):
+        n = qp.J.shape[1]
+        res = linprog(np.r_[np.zeros(n), -1.0], A_eq=np.hstack([qp.J, -qp.rdot_d[:, None]]),
+                      b_eq=qp.b, bounds=[*zip(qp.lower, qp.upper, strict=True), (0, None)],
+                      method="highs")
+        w = self.factor * res.x
+        return _out(w[:n], w[n], dt)
+
+
+def test_k_above_k_star_makes_a_run_invalid():
+    """1.2 × the LP optimum meets Jθ̇ = kṙ_d and exceeds the box by at most 0.2·0.3 = 0.06
+    rad/s, within a tolerance of 0.1, but k/k* − 1 = 0.2 is not: invalid, for that reason."""
+    res = simulate(ROBOT, _circle(0.002, 0.01), Scaled(1.2), RolloutSettings(t_max=1.0),
+                   velocity_limit=LIMIT, tolerance=0.1)
+    m = res.metrics
+    assert m["status"] == "completed" and m["cmd_eq_residual_max"] < 1e-9
+    assert 0.0 < m["cmd_bound_violation_max"] <= 0.06 + 1e-9
+    assert m["k_excess_max"] == pytest.approx(0.2, rel=1e-6)
+    assert not m["valid"] and m["invalid_reason"] == "k/k* - 1 2.0e-01 > tol 0.1"
+    ok = simulate(ROBOT, _circle(0.002, 0.01), Scaled(1.05), RolloutSettings(t_max=1.0),
+                  velocity_limit=LIMIT, tolerance=0.1).metrics
+    assert ok["valid"] and ok["k_excess_max"] == pytest.approx(0.05, rel=1e-6)
