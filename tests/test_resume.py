@@ -5,6 +5,7 @@ tables), never read back from the code under test."""
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -12,6 +13,7 @@ import platform
 import re
 import signal
 import subprocess
+import sys
 from datetime import datetime
 from importlib import metadata
 from pathlib import Path
@@ -168,8 +170,11 @@ def finished(tmp_path_factory):
     out = tmp_path_factory.mktemp("finished")
     suite = _suite(snapshots=SNAP)
     executed: list[str] = []
-    summary = run_suite(suite, out, report=False, progress=False,
-                        on_result=lambda task, outcome: executed.append(task.key))
+    def record(task, outcome):
+        assert outcome[0]["status"] in ("timeout", "completed") and outcome[1]
+        executed.append(task.key)
+
+    summary = run_suite(suite, out, report=False, progress=False, on_result=record)
     return suite, out, summary, executed
 
 
@@ -180,7 +185,7 @@ def test_a_finished_folder(finished):
     assert (summary.total, summary.skipped, summary.done, summary.failed) == (5, 0, 5, 0)
     assert summary.out == out and summary.report is None and summary.failures == []
     assert len(summary.overheads_s) == 4 and all(s > 0 for s in summary.overheads_s)
-    assert summary.wall_s > 0
+    assert 0 < summary.wall_s < 600
     assert sorted(p.stem for p in (out / "records" / "runs").glob("*.json")) == sorted(ids)
     assert sorted(p.stem for p in (out / "traces").glob("*.parquet")) == sorted(ids)
     runs = pd.read_csv(out / "runs.csv")
@@ -265,6 +270,8 @@ def test_a_failed_snapshot_task_writes_failed_rows(tmp_path):
     assert (table.failure_cause == "error").all()
     _save(store, task, ({"status": "completed"}, parquet_bytes(table.iloc[:1])))
     assert len(store.snapshot_records()) == 1  # a real table replaces it
+    _save(store, task, ({"status": "failed"}, None))  # no reason given
+    assert (store.snapshot_records().reason == "failed").all()
 
 
 # -- the summary and the progress lines ---------------------------------------------------------
@@ -306,8 +313,18 @@ def test_progress_lines_without_a_terminal(capsys, monkeypatch):
     tty = _Progress(2, True)
     tty.update("a", "failed", 1.0)
     assert tty.bar.n == 1 and "failed=1 last=a" in tty.bar.postfix
+    assert (tty.bar.total, tty.bar.unit) == (2, "task") and callable(tty.bar.dynamic_ncols)
     tty.close()
     capsys.readouterr()
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(sys, "stderr", Terminal())
+    auto = _Progress(2, None)  # a terminal: the bar
+    assert auto.bar is not None and not auto.quiet
+    auto.close()
 
 
 # -- the store: atomic writes, records, pruning, tables, meta -----------------------------------
@@ -451,10 +468,10 @@ def test_tables_are_rebuilt_sorted_with_their_dictionary(tmp_path):
     row = doc.set_index("column").loc["pos_err_max_m"]
     assert row.unit == "m" and row.meaning
     assert not (tmp_path / "breakdown.csv").exists()  # no swept runs: removed
-    empty = ResultsStore(tmp_path / "empty")
+    empty = ResultsStore(tmp_path / "empty" / "nested")  # created, parents included
     runs, snaps = empty.rebuild_tables()
     assert len(runs) == len(snaps) == 0
-    assert pd.read_csv(tmp_path / "empty" / "runs.csv").columns.tolist() == list(RUN_COLUMNS)
+    assert pd.read_csv(empty.root / "runs.csv").columns.tolist() == list(RUN_COLUMNS)
 
 
 def test_meta_merges_suites_and_reads_old_digests(tmp_path):
