@@ -700,6 +700,9 @@ def test_kstar_is_nan_where_the_true_lp_is_infeasible_and_checks_follow_the_sche
     k_lp = _linprog_k(ROBOT.jacobian(ROBOT.q0), path.velocity(0.0), np.zeros(3), LIMIT)
     assert res.trace["k_star"].iat[0] == pytest.approx(k_lp, rel=1e-9)
     assert m["k_opt_mean"] == pytest.approx(np.mean(0.5 / res.trace["k_star"]), rel=1e-12)
+    m = simulate(ROBOT, path, Scripted([np.r_[np.zeros(N), 0.5]]),
+                 RolloutSettings(t_max=0.01, check_every=4), velocity_limit=LIMIT).metrics
+    assert m["kstar_checks"] == 3  # steps 0, 4, 8
 
 
 def test_measurement_noise_judges_k_at_the_true_state_without_the_k_criterion():
