@@ -612,16 +612,18 @@ def test_error_identity_and_lambda_bound_by_hand():
 def test_lambda_bound_finds_the_diameter_among_sampled_steps():
     """The diameter's ends are found where the search looks: every step of a short trajectory
     (first and last included), 1500 evenly spaced steps of a long one, and each axis's extremes
-    (docs/design.md §6). Here the two ends lie on the diagonal (±1, ±1)/√2 · 2 (distance 4),
-    while the axis extremes (±1.8, 0, 0) are only 3.6 apart: missing an end tilts u and the
-    bound drops below ε·4/2."""
+    (docs/design.md §6). Here the two ends lie on the diagonal (±1, ±1)/√2 · 2 (distance 4) and
+    are no axis's extreme; the axis extremes are at most 3.6 apart: missing an end tilts u and
+    the bound drops below ε·4/2."""
     eps = 0.01
     diag = np.array([1.0, 1.0, 0.0]) * math.sqrt(2.0)
 
     def trajectory(length: int, ends: tuple[int, int]) -> np.ndarray:
         lam = np.zeros((length, 3))
-        lam[length // 3] = [1.8, 0.0, 0.0]
-        lam[2 * length // 3] = [-1.8, 0.0, 0.0]
+        # every axis's extremes elsewhere: (±1.8, 0, 0), (0, ±1.6, 0), (0, 0, ±0.1)
+        for k, point in enumerate(([1.8, 0, 0], [-1.8, 0, 0], [0, 1.6, 0], [0, -1.6, 0],
+                                   [0, 0, 0.1], [0, 0, -0.1])):
+            lam[(k + 2) * length // 9] = point
         lam[ends[0]], lam[ends[1]] = diag, -diag
         return lam
 
