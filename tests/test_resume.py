@@ -464,6 +464,7 @@ def test_tables_are_rebuilt_sorted_with_their_dictionary(tmp_path):
         ("cold", 0), ("cold", 1), ("warm", 0)]
     assert list(pd.read_csv(tmp_path / "snapshots.csv").columns) == list(SNAPSHOT_COLUMNS)
     doc = pd.read_csv(tmp_path / "columns.csv", keep_default_na=False)
+    assert list(doc.columns) == ["column", "unit", "meaning"]  # no index column
     assert doc.column.tolist() == list(DOC_COLUMNS)
     row = doc.set_index("column").loc["pos_err_max_m"]
     assert row.unit == "m" and row.meaning
@@ -489,6 +490,12 @@ def test_meta_merges_suites_and_reads_old_digests(tmp_path):
     assert datetime.fromisoformat(m["date"]).utcoffset().total_seconds() == 0
     assert m["python"] == platform.python_version() and m["cpu_count"] == os.cpu_count()
     assert m["platform"] == platform.platform() and m["cpu"]
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        names = [ln.split(":", 1)[1].strip() for ln in cpuinfo.read_text().splitlines()
+                 if ln.startswith("model name")]
+        if names:
+            assert m["cpu"] == names[0]
     assert m["versions"]["numpy"] == np.__version__ and m["versions"]["pandas"] == pd.__version__
     assert set(m["versions"]) == set(PACKAGES)
     for name in PACKAGES:
@@ -558,9 +565,10 @@ def test_faster_than_exact_by_more_than_a_period():
     assert got.index.tolist() == labelled.index.tolist() and got.tolist() == want
     one_key = runs.drop(columns=["robot", "path", "noise", "channel", "seed"]).iloc[:6]
     assert faster_than_exact(one_key).tolist() == [False, False, True, False, True, False]
-    two_keys = runs[["suite", "seed", "solver", "status", "task_time_s"]].iloc[6:9]
-    two_keys = pd.concat([runs.iloc[:1][two_keys.columns], two_keys], ignore_index=True)
-    assert not faster_than_exact(two_keys).any()  # seed 1's and 2's: not against seed 0's
+    two_keys = pd.DataFrame({"suite": "s", "seed": [0, 1, 1, 0],
+                             "solver": ["exact", "exact", "daqp", "osqp"],
+                             "status": "completed", "task_time_s": [1.0, 0.4, 0.5, 0.5]})
+    assert faster_than_exact(two_keys).tolist() == [False, False, False, True]  # per seed
     text = runs.astype({"task_time_s": object})
     text.loc[5, "task_time_s"] = "n/a"  # a missing time as text: not a number, not faster
     assert faster_than_exact(text).tolist() == want
