@@ -341,3 +341,660 @@ def test_step_timings_add_up():
     assert t["step"].sum() <= res.metrics["wall_s"] + 1e-9
     assert res.metrics["harness_overhead_us_median"] == pytest.approx(
         np.median(t["harness"]) * 1e6)
+
+
+# -- the loop's box under acceleration/position limits and the k rate limit, actuation samples --
+
+N = ROBOT.nq
+LIMIT = 0.3
+
+
+class Scripted(Controller):
+    """Applies the commands ``[θ̇; k]`` it is given, one per step (the last one repeated), and
+    records the box of (5) the loop hands it each step: (θ̇⁻, θ̇⁺, k_min, k_max)."""
+
+    name = "test-scripted"
+
+    def __init__(self, commands, tolerates_infeasible: bool = False) -> None:
+        self.commands = [np.asarray(c, dtype=float) for c in commands]
+        self.tolerates_infeasible = tolerates_infeasible
+        self.boxes: list[tuple] = []
+
+    def reset(self, n, m, rng):
+        self.boxes.clear()
+
+    def step(self, qp, t, dt, state_noise):
+        self.boxes.append((qp.lower.copy(), qp.upper.copy(), qp.k_min, qp.k_max))
+        w = self.commands[min(len(self.boxes), len(self.commands)) - 1].copy()
+        v = w[:-1]
+        return StepOutput(v * dt, w[-1] * dt, w, v.copy(), v.copy(), None, True, "ok", "",
+                          0.0, 0.0, None)
+
+
+def _feasible(J, rdot, lo, hi, k_lo, k_hi) -> bool:
+    """Whether Jθ̇ = kṙ_d has a solution in the box (scipy's HiGHS, independent of the loop)."""
+    res = linprog(np.zeros(J.shape[1] + 1), A_eq=np.hstack([J, -rdot[:, None]]),
+                  b_eq=np.zeros(J.shape[0]), bounds=[*zip(lo, hi, strict=True), (k_lo, k_hi)],
+                  method="highs")
+    return res.status == 0
+
+
+def _theta(trace):
+    return trace[[f"theta_{j}" for j in range(N)]].to_numpy()
+
+
+def _box_is(box, lo, hi, k_lo, k_hi):
+    np.testing.assert_allclose(box[0], lo, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(box[1], hi, rtol=0, atol=1e-15)
+    assert box[2] == pytest.approx(k_lo, abs=1e-15) and box[3] == pytest.approx(k_hi, abs=1e-15)
+
+
+def test_acceleration_box_and_k_rate_box_by_hand():
+    """a·dt = 0.1 rad/s, r·dt = 0.05, k_max = 1: each step's box is [θ̇_prev ∓ a·dt] ∩ ±0.3 and
+    k ∈ [max(0, k_prev − r·dt), min(k_max, k_prev + r·dt)], from the previous applied command.
+    A joint commanded to 0.5 rad/s (outside ±0.3) leaves an empty interval next step: clipped to
+    the acceleration box's nearer end 0.4, a hard stop. A k_prev of 2 above k_max = 1 gives
+    k ∈ [1, 1]."""
+    path = Circle(START, 0.005, 1.0, "xy")  # slow: every tight box here is feasible
+    c0 = np.r_[0.05, np.zeros(N - 3), -0.5, 0.5, 0.02]  # joints 5, 6: zero position columns
+    c1 = np.r_[np.zeros(N), 2.0]
+    c2 = np.r_[np.zeros(N), 0.5]
+    ctrl = Scripted([c0, c1, c2])
+    st = RolloutSettings(t_max=0.004, acceleration_limit=100.0, k_rate_limit=50.0, k_max=1.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    b = ctrl.boxes
+    assert len(b) == 4
+    full = np.full(N, 0.1)
+    _box_is(b[0], -full, full, 0.0, 0.05)
+    lo1, hi1 = -full.copy(), full.copy()
+    lo1[0], hi1[0] = -0.05, 0.15
+    lo1[N - 1] = hi1[N - 1] = 0.4  # [0.4, 0.6] ∩ [−0.3, 0.3] is empty: the nearer end
+    lo1[N - 2] = hi1[N - 2] = -0.4  # [−0.6, −0.4]: likewise
+    _box_is(b[1], lo1, hi1, 0.0, 0.07)
+    _box_is(b[2], -full, full, 1.0, 1.0)  # k_prev = 2 above k_max: [min(1.95, 1), 1]
+    _box_is(b[3], -full, full, 0.45, 0.55)
+    th, tr = _theta(res.trace), res.trace
+    for i, box in enumerate(b):  # each tight box was feasible: none relaxed
+        J = ROBOT.jacobian(th[i])
+        assert _feasible(J, path.velocity(tr["s"].iat[i]), *box), i
+    assert tr["hard_stop"].tolist() == [False, True, False, False]
+    assert res.metrics["hard_stops"] == 1
+
+
+def test_a_box_touching_the_velocity_limit_is_not_empty():
+    """θ̇_prev = 0.375, a·dt = 0.125 (dt = 2⁻¹⁰ s, exact in binary) and the limit 0.25: the
+    acceleration box [0.25, 0.5] meets the velocity box in the one point 0.25 — not empty,
+    no hard stop."""
+    dt = 2.0 ** -10
+    c0 = np.r_[np.zeros(N - 1), 0.375, 0.0]
+    ctrl = Scripted([c0, np.zeros(N + 1)])
+    st = RolloutSettings(control_dt=dt, t_max=2 * dt, acceleration_limit=128.0)
+    res = simulate(ROBOT, Circle(START, 0.005, 1.0, "xy"), ctrl, st, velocity_limit=0.25)
+    lo, hi, _, _ = ctrl.boxes[1]
+    assert lo[N - 1] == hi[N - 1] == 0.25
+    assert res.trace["hard_stop"].tolist() == [False, False]
+
+
+@pytest.mark.parametrize("tolerates", [False, True])
+def test_an_infeasible_box_is_relaxed_for_qp_solvers_only(tolerates):
+    """a·dt = 1e-3 around θ̇_prev = 0.2 on five joints: Jθ̇ = kṙ_d has no solution in that box
+    (checked here by an LP), a hard stop. A QP solver then gets the velocity box and k ∈
+    [0, k_prev + r·dt]; a network (tolerates_infeasible) keeps the tight box."""
+    path = _circle(0.02, 0.1)
+    c = np.r_[np.full(5, 0.2), 0.0, 0.0, 0.3]
+    ctrl = Scripted([c], tolerates_infeasible=tolerates)
+    st = RolloutSettings(t_max=0.003, acceleration_limit=1.0, k_rate_limit=100.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    tr, th = res.trace, _theta(res.trace)
+    tight_lo = np.r_[np.full(5, 0.199), -1e-3, -1e-3]
+    tight_hi = np.r_[np.full(5, 0.201), 1e-3, 1e-3]
+    J = ROBOT.jacobian(th[1])
+    assert not _feasible(J, path.velocity(tr["s"].iat[1]), tight_lo, tight_hi, 0.2, 0.4)
+    box = ctrl.boxes[1]
+    if tolerates:
+        _box_is(box, tight_lo, tight_hi, 0.2, 0.4)
+    else:
+        _box_is(box, np.full(N, -LIMIT), np.full(N, LIMIT), 0.0, 0.4)
+    assert tr["hard_stop"].tolist() == [False, True, True]
+    # the acceleration limit alone (no k rate limit) is checked too
+    ctrl = Scripted([c], tolerates_infeasible=tolerates)
+    st = RolloutSettings(t_max=0.002, acceleration_limit=1.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    box = ctrl.boxes[1]
+    if tolerates:
+        _box_is(box, tight_lo, tight_hi, 0.0, math.inf)
+    else:
+        _box_is(box, np.full(N, -LIMIT), np.full(N, LIMIT), 0.0, math.inf)
+    assert res.trace["hard_stop"].tolist() == [False, True]
+    # and the k rate limit alone: k_prev = 2.4 with r·dt = 0.1 asks k ≥ 2.3, out of reach
+    ctrl = Scripted([np.r_[np.zeros(N), 2.4]], tolerates_infeasible=tolerates)
+    st = RolloutSettings(t_max=0.002, k_rate_limit=100.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    vel = np.full(N, LIMIT)
+    J = ROBOT.jacobian(_theta(res.trace)[1])
+    assert not _feasible(J, path.velocity(res.trace["s"].iat[1]), -vel, vel, 2.3, 2.5)
+    _box_is(ctrl.boxes[1], -vel, vel, 2.3 if tolerates else 0.0, 2.5)
+    assert res.trace["hard_stop"].tolist() == [False, True]
+
+
+def test_position_damper_box_by_hand():
+    """θ̇ ∈ [γ(θ_min − θ)/dt, γ(θ_max − θ)/dt] ∩ ±0.3 with γ = 0.5: a lower limit 1e-4 rad
+    behind joint 1 gives θ̇₁ ≥ −0.05, an upper one 2e-4 rad ahead of joint 3 gives θ̇₃ ≤ 0.1,
+    and joint 2, 0.01 rad beyond its upper limit (γ(θ_max − θ)/dt = −5), is held at −0.3."""
+    from toknet_bench.robots import Robot
+
+    q0 = ROBOT.q0
+    lo = np.full(N, -np.inf)
+    hi = np.full(N, np.inf)
+    lo[1], hi[3], hi[2] = q0[1] - 1e-4, q0[3] + 2e-4, q0[2] - 0.01
+    robot = Robot(ROBOT.name, ROBOT.model, ROBOT.frame, ROBOT.velocity_limit, q0,
+                  lower_position=lo, upper_position=hi)
+    ctrl = Scripted([np.zeros(N + 1)])
+    st = RolloutSettings(t_max=0.002, position_limits=True)
+    res = simulate(robot, _circle(0.02, 0.1), ctrl, st, velocity_limit=LIMIT)
+    want_lo, want_hi = np.full(N, -LIMIT), np.full(N, LIMIT)
+    want_lo[1], want_hi[3] = -0.05, 0.1
+    want_lo[2] = want_hi[2] = -LIMIT
+    for box in ctrl.boxes:  # θ stays at q0 under a zero command
+        np.testing.assert_allclose(box[0], want_lo, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(box[1], want_hi, rtol=0, atol=1e-12)
+        assert (box[2], box[3]) == (0.0, math.inf)
+    assert not res.trace["hard_stop"].any()
+
+
+@pytest.mark.parametrize("freqs", [(37.3, 413.7), (37.3, 2600.9)])  # not periodic in 1 s
+def test_actuation_noise_extremes_are_sampled_as_documented(freqs):
+    """The applied θ̇'s extremes under actuation noise: v + min/max of w·φ over the
+    max(9, ⌈16·dt·f_max⌉ + 1) evenly spaced times of the period, ends included
+    (docs/design.md §3); one weight negative. bound_violation follows from them exactly."""
+    weights = (-1.0, *np.linspace(0.5, 2.0, N - 1))
+    noise = HarmonicNoise(0.01, (0.05, 0.04), freqs, (0.3, 1.1), weights=weights)
+    dt, v = 1e-3, 0.25
+    ctrl = Scripted([np.r_[np.full(N, v), 0.5]])
+    res = simulate(ROBOT, _circle(0.02, 0.1), ctrl, RolloutSettings(t_max=0.012),
+                   NoiseSpec(noise, "actuation", "act"), velocity_limit=LIMIT)
+    w = np.array(weights)
+
+    def phi(t):
+        return 0.01 + sum(a * np.sin(2 * np.pi * f * t + p)
+                          for a, f, p in zip((0.05, 0.04), freqs, (0.3, 1.1), strict=True))
+
+    def violation(count: int) -> np.ndarray:
+        out = []
+        for i in range(12):
+            vals = np.multiply.outer(phi(i * dt + np.linspace(0.0, dt, count)), w)
+            lo, hi = v + vals.min(axis=0), v + vals.max(axis=0)
+            out.append(max(0.0, (-LIMIT - lo).max(), (hi - LIMIT).max()))
+        return np.array(out)
+
+    count = max(9, math.ceil(16 * dt * freqs[1]) + 1)
+    assert count == (9 if freqs[1] < 500 else 43)
+    expected = violation(count)
+    np.testing.assert_allclose(res.trace["bound_violation"], expected, rtol=0, atol=1e-14)
+    # one sample more or less would show
+    assert np.abs(violation(count + 1) - expected).max() > 1e-9
+    assert np.abs(violation(count - 1) - expected).max() > 1e-9
+
+
+class Outputs(Controller):
+    """Returns ``outputs(i, qp)`` (a :class:`StepOutput`) at step i; records each step's QP."""
+
+    name = "test-outputs"
+
+    def __init__(self, outputs) -> None:
+        self.outputs = outputs
+        self.qps: list = []
+
+    def reset(self, n, m, rng):
+        self.qps.clear()
+
+    def step(self, qp, t, dt, state_noise):
+        self.qps.append(qp)
+        return self.outputs(len(self.qps) - 1, qp)
+
+
+def _out(v, k, dt=1e-3, **kw) -> StepOutput:
+    """The zero-order-hold output of the command [v; k] over a period ``dt`` [s]."""
+    v = np.asarray(v, dtype=float)
+    fields = dict(lam=None, ok=True, status="ok", reason="", solve_time_s=0.0, build_time_s=0.0,
+                  iterations=None)
+    fields.update(kw)
+    return StepOutput(v * dt, k * dt, np.r_[v, k], v.copy(), v.copy(), **fields)
+
+
+def test_the_trace_records_each_step_by_hand():
+    """Commands chosen per step (applied ≠ pre-noise command, failures with and without a
+    cause, λ, iterations, times) under feedback and k_max = 0.9: every column of the
+    trace against the values given and the residuals computed here from θ, J and b (K_p =
+    0.5 [1/s])."""
+    kp, kmax, dt = 0.5, 0.9, 1e-3  # 0 < K_p < 1 [1/s]
+    rng = np.random.default_rng(4)
+    V = 0.1 * rng.normal(size=(6, N))
+    K = [0.5, 0.7, 1.2, -0.1, 0.3, 0.6]
+    V[1, 3], V[4, 2] = 0.45, -0.4  # beyond the ±0.3 box, above and below
+
+    def outputs(i, qp):
+        cmd = np.r_[V[i] + 0.01, K[i] + 0.05]
+        return _out(V[i], K[i], lam=np.array([i, -i, 0.5 * i]), ok=i not in (2, 3),
+                    status=f"st{i}", reason="no" if i in (2, 3) else "",
+                    cause="max_iter" if i == 3 else "", solve_time_s=2e-3 if i == 5 else 1e-5 * i,
+                    build_time_s=2e-6 * i, iterations=None if i == 4 else 10 + i, command=cmd)
+
+    path = _circle(0.02, 1.0)
+    ctrl = Outputs(outputs)
+    st = RolloutSettings(t_max=0.006, feedback_gain=kp, k_max=kmax)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    tr, m = res.trace, res.metrics
+    th = _theta(tr)
+    s = np.r_[0.0, np.cumsum(K) * dt][:6]
+    np.testing.assert_allclose(th, ROBOT.q0 + np.r_[np.zeros((1, N)), np.cumsum(V, 0)[:5]] * dt,
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tr["s"], s, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tr["t"], np.arange(6) * dt, rtol=0, atol=0)
+    np.testing.assert_allclose(tr["k"], K, rtol=1e-12)
+    np.testing.assert_allclose(tr["k_cmd"], K, rtol=0, atol=0)
+    np.testing.assert_allclose(tr["cmd_k"], np.array(K) + 0.05, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(tr[[f"thetadot_{j}" for j in range(N)]].to_numpy(), V)
+    for i in range(6):
+        qp = ctrl.qps[i]
+        r = ROBOT.position(th[i])
+        b = kp * (path.position(s[i]) - r)
+        np.testing.assert_allclose(qp.b, b, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(qp.pos_error, path.position(s[i]) - r, rtol=0, atol=1e-14)
+        assert qp.k_max == kmax
+        J, vd = ROBOT.jacobian(th[i]), path.velocity(s[i])
+        np.testing.assert_allclose(qp.J, J, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(qp.rdot_d, vd, rtol=0, atol=1e-15)
+        eq = np.abs(J @ V[i] - K[i] * vd - b).max()
+        assert tr["eq_residual"].iat[i] == pytest.approx(eq, rel=1e-9, abs=1e-15)
+        c, kc = V[i] + 0.01, K[i] + 0.05
+        assert tr["cmd_eq_residual"].iat[i] == pytest.approx(
+            np.abs(J @ c - kc * vd - b).max(), rel=1e-9, abs=1e-15)
+        viol = max(0.0, (-LIMIT - c).max(), (c - LIMIT).max(), -kc, kc - kmax)
+        assert tr["cmd_bound_violation"].iat[i] == pytest.approx(viol, abs=1e-15)
+        applied = max(0.0, (-LIMIT - V[i]).max(), (V[i] - LIMIT).max())
+        assert tr["bound_violation"].iat[i] == pytest.approx(applied, abs=1e-15)
+        np.testing.assert_allclose(tr[["r_x", "r_y", "r_z"]].iloc[i], r, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(tr[["rd_x", "rd_y", "rd_z"]].iloc[i], path.position(s[i]),
+                                   rtol=0, atol=1e-15)
+        assert tr["pos_err"].iat[i] == pytest.approx(np.linalg.norm(path.position(s[i]) - r))
+        assert [tr[f"lam_{j}"].iat[i] for j in range(3)] == [i, -i, 0.5 * i]
+    assert tr["bound_violation"].iat[1] == pytest.approx(0.15)
+    assert tr["bound_violation"].iat[4] == pytest.approx(0.1)
+    assert tr["cmd_bound_violation"].iat[4] == pytest.approx(0.09)
+    assert (tr["bound_violation"].iloc[[0, 2, 3, 5]] == 0.0).all()
+    assert tr["cmd_bound_violation"].iat[2] == pytest.approx(0.35)  # k 1.25 > k_max 0.9
+    assert tr["cmd_bound_violation"].iat[3] == pytest.approx(max(
+        0.0, (-LIMIT - V[3] - 0.01).max(), (V[3] + 0.01 - LIMIT).max(), 0.05))  # k −0.05 < 0
+    assert tr["status"].tolist() == [f"st{i}" for i in range(6)]
+    assert tr["ok"].tolist() == [True, True, False, False, True, True]
+    assert tr["failure_cause"].tolist() == ["", "", "error", "max_iter", "", ""]
+    np.testing.assert_array_equal(tr["iterations"], [10, 11, 12, 13, np.nan, 15])
+    np.testing.assert_array_equal(tr["solve_time_s"], [1e-5 * i for i in range(5)] + [2e-3])
+    assert m["deadline_misses"] == 1  # solve + build > dt at step 5 only
+    assert 0.0 < m["wall_s"] < 60.0
+    np.testing.assert_allclose(tr["build_time_s"], 2e-6 * np.arange(6), rtol=0, atol=0)
+    assert not tr["hard_stop"].any()
+    assert (m["failures"], m["fail_error"], m["fail_max_iter"], m["steps"]) == (2, 1, 1, 6)
+    assert m["s_final"] == pytest.approx(sum(K) * dt, abs=1e-15)
+    assert m["t_final"] == pytest.approx(0.006, abs=1e-15) and m["status"] == "timeout"
+    assert m["reason"] == "" and m["hard_stops"] == 0
+    assert math.isfinite(m["harness_overhead_us_median"]) and m["harness_overhead_us_median"] > 0
+    final = np.linalg.norm(path.position(sum(K) * dt) - ROBOT.position(th[5] + V[5] * dt))
+    assert m["pos_err_max_m"] == pytest.approx(max(final, tr["pos_err"].max()), rel=1e-12)
+
+
+def test_orientation_rows_and_six_multipliers():
+    """m = 6: J is the 6×n Jacobian, ṙ_d and b have zero angular rows (b = K_p(r_d − r) on the
+    position rows), and the six λ are recorded."""
+    path = _circle(0.02, 1.0)
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), 0.5, lam=np.arange(6.0) + i))
+    st = RolloutSettings(t_max=0.003, orientation=True, feedback_gain=3.0)
+    res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
+    tr = res.trace
+    for i, qp in enumerate(ctrl.qps):
+        s = 0.5e-3 * i
+        np.testing.assert_allclose(qp.J, ROBOT.jacobian(ROBOT.q0, True), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(qp.rdot_d, np.r_[path.velocity(s), 0, 0, 0], atol=1e-15)
+        e = path.position(s) - START
+        np.testing.assert_allclose(qp.b, np.r_[3.0 * e, 0, 0, 0], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(qp.pos_error, np.r_[e, 0, 0, 0], rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(tr[[f"lam_{j}" for j in range(6)]].iloc[i],
+                                      np.arange(6.0) + i)
+        # the residual includes the angular rows: ‖(J v − k ṙ_d − b)‖∞ with v = 0
+        assert tr["eq_residual"].iat[i] == pytest.approx(
+            np.abs(0.5 * qp.rdot_d + qp.b).max(), rel=1e-12)
+    # without feedback b = 0 (and the residual is k‖ṙ_d‖∞ for a zero command)
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), 0.5))
+    res = simulate(ROBOT, path, ctrl, RolloutSettings(t_max=0.003), velocity_limit=LIMIT)
+    for i, qp in enumerate(ctrl.qps):
+        np.testing.assert_array_equal(qp.b, np.zeros(3))
+        assert res.trace["eq_residual"].iat[i] == pytest.approx(
+            0.5 * np.abs(path.velocity(0.5e-3 * i)).max(), rel=1e-12)
+    assert res.trace["lam_0"].isna().all() and res.trace["lam_0"].dtype == np.float64
+    assert res.trace["hard_stop"].dtype == bool and res.trace["ok"].dtype == bool
+    # a controller giving no separate pre-noise command: the command columns are the applied
+    np.testing.assert_array_equal(res.trace["cmd_k"], 0.5)
+    np.testing.assert_array_equal(res.trace["cmd_eq_residual"], res.trace["eq_residual"])
+    assert 0.1 < res.metrics["harness_overhead_us_median"] < 1e5  # microseconds
+
+
+def test_verdicts_divergence_nan_and_consecutive_failures():
+    path = _circle(0.02, 1.0)
+    # joint 0 at 1000 rad/s passes |θ| = 5 at step 4; |θ| is checked every 10 steps
+    fast = Outputs(lambda i, qp: _out(np.r_[1000.0, np.zeros(N - 1)], 0.1))
+    m = simulate(ROBOT, path, fast, RolloutSettings(t_max=1.0, divergence_limit=5.0),
+                 velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["reason"]) == ("failed", 11, "diverged: |theta| > 5 rad")
+    # a NaN progress ends the run at once
+    nan_k = Outputs(lambda i, qp: _out(np.zeros(N), math.nan if i == 2 else 0.1))
+    m = simulate(ROBOT, path, nan_k, RolloutSettings(t_max=1.0), velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["reason"]) == ("failed", 3, "state became NaN/inf")
+    assert math.isnan(m["s_final"]) and math.isnan(m["pos_err_max_m"]) is False
+    # a NaN θ from a failed step (a network whose state left the floats, k ≡ 1 finite) ends
+    # the run at that step, with the trace, not in an error of the next step's k*
+    nan_q = Outputs(lambda i, qp: _out(np.full(N, math.nan if i == 3 else 0.0), 1.0,
+                                       ok=i != 3, reason="network state not finite"))
+    res = simulate(ROBOT, path, nan_q, RolloutSettings(t_max=1.0), velocity_limit=LIMIT)
+    m = res.metrics
+    assert (m["status"], m["steps"], m["reason"]) == ("failed", 4, "state became NaN/inf")
+    assert len(res.trace) == 4 and math.isnan(m["pos_err_max_m"]) is False
+    # three failures in a row end it; failures broken by a success do not
+    def failing(pattern):
+        return Outputs(lambda i, qp: _out(np.zeros(N), 0.1, ok=pattern(i), reason=f"r{i}"))
+    st = RolloutSettings(t_max=0.012, max_consecutive_failures=3)
+    m = simulate(ROBOT, path, failing(lambda i: i < 2), st, velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["reason"]) == (
+        "failed", 5, "3 consecutive solver failures; last: r4")
+    m = simulate(ROBOT, path, failing(lambda i: i % 3 == 2), st, velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["failures"]) == ("timeout", 12, 8)
+
+
+def test_start_and_limit_validation():
+    path = _circle(0.02, 1.0)
+    ctrl = Scripted([np.zeros(N + 1)])
+    for q0 in (np.zeros(N - 1), np.r_[np.zeros(N - 1), math.nan]):
+        with pytest.raises(ToknetError, match=f"^q0 must be a finite vector of length {N}$"):
+            simulate(ROBOT, path, ctrl, q0=q0)
+    for vmax in (0.0, -0.3, math.inf, math.nan, np.r_[np.full(N - 1, 0.3), 0.0]):
+        with pytest.raises(ToknetError, match="^velocity_limit must be finite and > 0"):
+            simulate(ROBOT, path, ctrl, velocity_limit=vmax)
+    per_joint = np.linspace(0.2, 0.5, N)
+    simulate(ROBOT, path, ctrl, RolloutSettings(t_max=0.001), velocity_limit=per_joint)
+    lo, hi, _, _ = ctrl.boxes[0]
+    np.testing.assert_array_equal(hi, per_joint)
+    np.testing.assert_array_equal(lo, -per_joint)
+    simulate(ROBOT, path, ctrl, RolloutSettings(t_max=0.001))  # the robot's own limits
+    np.testing.assert_array_equal(ctrl.boxes[0][1], ROBOT.velocity_limit)
+    q0 = ROBOT.q0 + 0.01
+    res = simulate(ROBOT, Circle(ROBOT.position(q0), 0.02, 1.0, "xy"), ctrl,
+                   RolloutSettings(t_max=0.001), q0=q0)
+    np.testing.assert_array_equal(_theta(res.trace)[0], q0)
+    ints = [0, -2, 1, 0, -2, 0, 0]  # integers are taken as floats: θ [rad], limit 1 rad/s
+    res = simulate(ROBOT, Circle(ROBOT.position(np.array(ints, float)), 0.02, 1.0, "xy"),
+                   Scripted([np.r_[np.full(N, 0.5), 0.1]]), RolloutSettings(t_max=0.002),
+                   q0=ints, velocity_limit=1)
+    np.testing.assert_allclose(_theta(res.trace)[1], np.array(ints) + 0.5e-3, rtol=0, atol=1e-15)
+    assert res.trace["theta_0"].dtype == np.float64 and res.metrics["vel_violation_max"] == 0
+    with pytest.raises(ToknetError, match="^unknown noise channel 'joint'; known: state, "
+                                          "actuation, measurement$"):
+        NoiseSpec(HarmonicNoise(1.0), "joint")
+
+
+def test_kstar_is_nan_where_the_true_lp_is_infeasible_and_checks_follow_the_schedule():
+    """Feedback K_p = 1000 towards a path 5 cm away: b = K_p(r_d − r) is out of reach of
+    |θ̇| ≤ 0.3, so the LP has no solution — k* is NaN and k_opt undefined. Every 3rd step is
+    cross-checked (steps 0, 3, 6, 9)."""
+    far = Circle(START + np.array([0.05, 0.0, 0.0]), 0.02, 1.0, "xy")
+    ctrl = Scripted([np.zeros(N + 1)])
+    res = simulate(ROBOT, far, ctrl, RolloutSettings(t_max=0.01, feedback_gain=1000.0),
+                   velocity_limit=LIMIT)
+    assert res.trace["k_star"].isna().all() and math.isnan(res.metrics["k_opt_mean"])
+    path = _circle(0.02, 1.0)
+    res = simulate(ROBOT, path, Scripted([np.r_[np.zeros(N), 0.5]]),
+                   RolloutSettings(t_max=0.01, check_every=3), velocity_limit=LIMIT)
+    m = res.metrics
+    assert (m["kstar_checks"], m["kstar_disagreements"]) == (4, 0)
+    assert 0.0 <= m["kstar_check_max_rel_diff"] <= 1e-9
+    k_lp = _linprog_k(ROBOT.jacobian(ROBOT.q0), path.velocity(0.0), np.zeros(3), LIMIT)
+    assert res.trace["k_star"].iat[0] == pytest.approx(k_lp, rel=1e-9)
+    assert m["k_opt_mean"] == pytest.approx(np.mean(0.5 / res.trace["k_star"]), rel=1e-12)
+    m = simulate(ROBOT, path, Scripted([np.r_[np.zeros(N), 0.5]]),
+                 RolloutSettings(t_max=0.01, check_every=4), velocity_limit=LIMIT).metrics
+    assert m["kstar_checks"] == 3  # steps 0, 4, 8
+
+
+def test_measurement_noise_judges_k_at_the_true_state_without_the_k_criterion():
+    """The exact solver on a noisy view: k* in the trace is the LP at the true θ (not at the
+    view), its k exceeds that k* by more than the tolerance, and the run is still valid — under
+    measurement noise k ≤ k*(1 + tol) is no criterion (docs/design.md §6). Without noise the
+    same run is valid with k = k*."""
+    noise = HarmonicNoise(0.0, (5e-3,), (50.0,), (0.3,))
+    path = _circle(0.003, 0.05)
+    res = simulate(ROBOT, path, make_controller("exact"), RolloutSettings(t_max=0.5),
+                   NoiseSpec(noise, "measurement", "meas"), velocity_limit=LIMIT)
+    m, tr = res.metrics, res.trace
+    assert m["status"] == "completed"
+    th = _theta(tr)
+    for i in (0, 5, 11):
+        true_k = _linprog_k(ROBOT.jacobian(th[i]), path.velocity(tr["s"].iat[i]), np.zeros(3),
+                            LIMIT)
+        seen = th[i] + 5e-3 * math.sin(2 * math.pi * 50 * i * 1e-3 + 0.3)
+        seen_k = _linprog_k(ROBOT.jacobian(seen), path.velocity(tr["s"].iat[i]), np.zeros(3),
+                            LIMIT)
+        assert tr["k_star"].iat[i] == pytest.approx(true_k, rel=1e-8)
+        assert tr["k_cmd"].iat[i] == pytest.approx(seen_k, rel=1e-6)
+        assert abs(seen_k - true_k) > 1e-4 * true_k
+    assert m["k_excess_max"] > 1e-4 and m["valid"] and m["invalid_reason"] == ""
+    clean = simulate(ROBOT, path, make_controller("exact"), RolloutSettings(t_max=0.5),
+                     velocity_limit=LIMIT).metrics
+    assert clean["valid"] and abs(clean["k_excess_max"]) < 1e-9
+
+
+def test_smoothing_anchors_k_at_the_previous_command():
+    """k_smoothing σ = 0.5: each step's QP carries σ and k_prev = the previous applied k."""
+    ks = [0.3, 0.6, 0.2, 0.8]
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), ks[i]))
+    simulate(ROBOT, _circle(0.02, 1.0), ctrl, RolloutSettings(t_max=0.004, k_smoothing=0.5),
+             velocity_limit=LIMIT)
+    assert [qp.sigma for qp in ctrl.qps] == [0.5] * 4
+    assert [qp.k_prev for qp in ctrl.qps] == [0.0, 0.3, 0.6, 0.2]
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), ks[i]))
+    simulate(ROBOT, _circle(0.02, 1.0), ctrl, RolloutSettings(t_max=0.002), velocity_limit=LIMIT)
+    assert [(qp.sigma, qp.k_prev) for qp in ctrl.qps] == [(0.0, 0.0)] * 2
+
+
+def test_feasibility_counts_the_feedback_term():
+    """Feedback towards a path 5 cm away (b = K_p(r_d − r) = 50 m/s) under a·dt = 0.1: from
+    rest θ̇ = 0, k = 0 would meet Jθ̇ = kṙ_d but not Jθ̇ = kṙ_d + b — the step is infeasible
+    (checked here by an LP), a hard stop, and a QP solver gets the velocity box."""
+    far = Circle(START + np.array([0.05, 0.0, 0.0]), 0.02, 1.0, "xy")
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), 0.0))
+    st = RolloutSettings(t_max=0.002, feedback_gain=1000.0, acceleration_limit=100.0)
+    res = simulate(ROBOT, far, ctrl, st, velocity_limit=LIMIT)
+    qp = ctrl.qps[0]
+    A = np.hstack([qp.J, -qp.rdot_d[:, None]])
+    lp = linprog(np.zeros(N + 1), A_eq=A, b_eq=qp.b, bounds=[(-0.1, 0.1)] * N + [(0, None)],
+                 method="highs")
+    assert lp.status == 2  # infeasible with the tight box
+    np.testing.assert_array_equal(qp.lower, np.full(N, -LIMIT))
+    np.testing.assert_array_equal(qp.upper, np.full(N, LIMIT))
+    assert res.trace["hard_stop"].all()
+
+
+def test_a_stationary_stretch_is_feasible_not_a_hard_stop():
+    """Where ṙ_d = 0 (a path that stops after s = 1 ms) with k_max = inf, (5) is unbounded in
+    k, not infeasible: the step keeps its box and is no hard stop; k* is undefined there."""
+    from toknet_bench.paths import CallablePath
+
+    v0 = np.array([0.01, 0.0, 0.0])
+    path = CallablePath(lambda s: START + v0 * min(s, 1e-3),
+                        lambda s: v0 if s < 1e-3 else np.zeros(3), 1.0)
+    ctrl = Scripted([np.r_[np.zeros(N), 2.0]])
+    res = simulate(ROBOT, path, ctrl, RolloutSettings(t_max=0.003, acceleration_limit=100.0),
+                   velocity_limit=LIMIT)
+    tr = res.trace
+    assert tr["s"].tolist()[:2] == [0.0, 0.002]
+    for box in ctrl.boxes:
+        np.testing.assert_allclose(box[1], np.full(N, 0.1), rtol=0, atol=1e-15)
+    assert not tr["hard_stop"].any()
+    assert math.isfinite(tr["k_star"].iat[0]) and tr["k_star"].iloc[1:].isna().all()
+
+
+def test_the_relaxed_box_keeps_the_position_damper():
+    """An infeasible step (a·dt = 1e-3 around θ̇_prev = 0.2) with position limits: the relaxed
+    box is the velocity box ∩ the damper, not the bare velocity box."""
+    from toknet_bench.robots import Robot
+
+    q0 = ROBOT.q0
+    lo, hi = np.full(N, -np.inf), np.full(N, np.inf)
+    lo[1], hi[3] = q0[1] - 1e-4, q0[3] + 2e-4
+    robot = Robot(ROBOT.name, ROBOT.model, ROBOT.frame, ROBOT.velocity_limit, q0,
+                  lower_position=lo, upper_position=hi)
+    c = np.r_[np.full(5, 0.2), 0.0, 0.0, 0.3]
+    ctrl = Scripted([np.zeros(N + 1), c, c])
+    st = RolloutSettings(t_max=0.003, position_limits=True, acceleration_limit=1.0)
+    res = simulate(robot, _circle(0.02, 0.1), ctrl, st, velocity_limit=LIMIT)
+    assert res.trace["hard_stop"].tolist() == [False, False, True]
+    th = _theta(res.trace)[2]
+    want_lo, want_hi = np.full(N, -LIMIT), np.full(N, LIMIT)
+    want_lo[1] = max(-LIMIT, 0.5 * (lo[1] - th[1]) / 1e-3)
+    want_hi[3] = min(LIMIT, 0.5 * (hi[3] - th[3]) / 1e-3)
+    assert want_lo[1] > -LIMIT and want_hi[3] < LIMIT
+    _box_is(ctrl.boxes[2], want_lo, want_hi, 0.0, math.inf)
+
+
+def test_divergence_limit_edges():
+    """|θ| = the limit exactly is diverged (checked at step 0); between the checks nothing is
+    judged, so |θ| below a limit under 1 rad runs on."""
+    q0 = ROBOT.q0.copy()
+    q0[0] = 2.0
+    ctrl = Scripted([np.zeros(N + 1)])
+    m = simulate(ROBOT, Circle(ROBOT.position(q0), 0.02, 1.0, "xy"), ctrl,
+                 RolloutSettings(t_max=0.01, divergence_limit=2.0), q0=q0,
+                 velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"], m["reason"]) == ("failed", 1, "diverged: |theta| > 2 rad")
+    small = 0.2 * ROBOT.q0  # |θ| ≤ 0.38 rad
+    m = simulate(ROBOT, Circle(ROBOT.position(small), 0.02, 1.0, "xy"), ctrl,
+                 RolloutSettings(t_max=0.012, divergence_limit=0.9), q0=small,
+                 velocity_limit=LIMIT).metrics
+    assert (m["status"], m["steps"]) == ("timeout", 12)
+
+
+class Seeded(Scripted):
+    """Records the first draw of the random generator the loop gives it."""
+
+    def reset(self, n, m, rng):
+        super().reset(n, m, rng)
+        self.draw = rng.random()
+
+
+def test_default_seed_and_tolerance():
+    """Without ``seed`` the controller's generator is seeded with 0; without ``tolerance`` a run
+    is judged at 1e-6: a completed run whose command breaks Jθ̇ = kṙ_d by ~0.9 m/s is
+    invalid."""
+    ctrl = Seeded([np.r_[np.zeros(N), 0.7]])
+    res = simulate(ROBOT, _circle(0.002, 0.01), ctrl, RolloutSettings(t_max=0.1),
+                   velocity_limit=LIMIT)
+    assert ctrl.draw == np.random.default_rng(0).random()
+    m = res.metrics
+    assert m["status"] == "completed" and 0.5 < m["cmd_eq_residual_max"] < 1.0
+    assert not m["valid"] and m["invalid_reason"].startswith("eq residual")
+    assert m["invalid_reason"].endswith("> tol 1e-06")
+    simulate(ROBOT, _circle(0.02, 0.01), ctrl, RolloutSettings(t_max=0.002), seed=7,
+             velocity_limit=LIMIT)
+    assert ctrl.draw == np.random.default_rng(7).random()
+
+
+def test_settings_validation_boundaries():
+    ok = [{"k_max": math.inf}, {"k_max": 1e-3}, {"rho": 0.0}, {"feedback_gain": 0.0},
+          {"check_every": 1}, {"max_consecutive_failures": 1}, {"acceleration_limit": 2},
+          {"acceleration_limit": (1.0,) * 7}, {"position_gain": 1.0}, {"position_gain": 1e-3},
+          {"k_rate_limit": math.inf}, {"k_rate_limit": 0.5}, {"k_smoothing": 0.0}]
+    for kw in ok:
+        RolloutSettings(**kw)
+    bad = [
+        ({"k_max": math.nan}, "k_max must be > 0 (inf allowed), got nan"),
+        ({"k_max": 0.0}, "k_max must be > 0 (inf allowed), got 0.0"),
+        ({"rho": -1.0}, "rho must be a finite number >= 0, got -1.0"),
+        ({"rho": math.inf}, "rho must be a finite number >= 0, got inf"),
+        ({"feedback_gain": math.nan}, "feedback_gain must be a finite number >= 0, got nan"),
+        ({"check_every": 0}, "check_every must be an integer >= 1"),
+        ({"max_consecutive_failures": 0}, "max_consecutive_failures must be an integer >= 1"),
+        ({"acceleration_limit": 0.0}, "acceleration_limit must be finite and > 0, got 0.0"),
+        ({"acceleration_limit": math.inf}, "acceleration_limit must be finite and > 0, got inf"),
+        ({"acceleration_limit": (1.0, -1.0)}, "acceleration_limit must be finite and > 0"),
+        ({"acceleration_limit": ((1.0, 2.0),)}, "acceleration_limit must be finite and > 0"),
+        ({"position_gain": 0.0}, "position_gain must be in (0, 1], got 0.0"),
+        ({"position_gain": 1.5}, "position_gain must be in (0, 1], got 1.5"),
+        ({"position_gain": math.inf}, "position_gain must be in (0, 1], got inf"),
+        ({"k_rate_limit": math.nan}, "k_rate_limit must be > 0 (inf allowed), got nan"),
+        ({"k_rate_limit": 0.0}, "k_rate_limit must be > 0 (inf allowed), got 0.0"),
+        ({"k_smoothing": -0.5}, "k_smoothing must be a finite number >= 0, got -0.5"),
+        ({"k_smoothing": math.inf}, "k_smoothing must be a finite number >= 0, got inf"),
+    ]
+    for kw, message in bad:
+        with pytest.raises(ToknetError) as err:
+            RolloutSettings(**kw)
+        assert str(err.value).startswith(message), (kw, str(err.value))
+
+
+def test_measurement_noise_with_orientation_rows():
+    """m = 6 under measurement noise: the controller's J is the 6×n Jacobian at its view."""
+    noise = HarmonicNoise(0.0, (1e-3,), (50.3,), (0.3,))
+    ctrl = Outputs(lambda i, qp: _out(np.zeros(N), 0.5))
+    simulate(ROBOT, _circle(0.02, 1.0), ctrl, RolloutSettings(t_max=0.002, orientation=True),
+             NoiseSpec(noise, "measurement", "meas"), velocity_limit=LIMIT)
+    for i, qp in enumerate(ctrl.qps):
+        seen = ROBOT.q0 + 1e-3 * math.sin(2 * math.pi * 50.3 * i * 1e-3 + 0.3)
+        np.testing.assert_allclose(qp.J, ROBOT.jacobian(seen, True), rtol=0, atol=1e-13)
+
+
+def test_completion_within_the_float_tolerance_of_s():
+    """k = 1 with S 5e-10 beyond the progress of ten steps: within 1e-9 of S counts as done,
+    after ten steps; the last step's fraction (1 + 5e-7 by the numbers) is capped at one
+    period, so the task time is 10 periods."""
+    s = 0.0
+    for _ in range(10):
+        s += 1e-3  # as the loop accumulates ds
+    res = simulate(ROBOT, Circle(START, 0.002, s + 5e-10, "xy"),
+                   Scripted([np.r_[np.zeros(N), 1.0]]), RolloutSettings(t_max=1.0),
+                   velocity_limit=LIMIT)
+    m = res.metrics
+    assert (m["status"], m["steps"]) == ("completed", 10)
+    assert m["task_time_s"] == pytest.approx(9e-3 + 1e-3, abs=1e-15)
+
+
+class Scaled(Controller):
+    """Applies ``factor`` × the LP optimum it computes itself (linprog, at its own QP)."""
+
+    name = "test-scaled"
+
+    def __init__(self, factor: float) -> None:
+        self.factor = factor
+
+    def reset(self, n, m, rng):
+        pass
+
+    def step(self, qp, t, dt, state_noise):
+        n = qp.J.shape[1]
+        res = linprog(np.r_[np.zeros(n), -1.0], A_eq=np.hstack([qp.J, -qp.rdot_d[:, None]]),
+                      b_eq=qp.b, bounds=[*zip(qp.lower, qp.upper, strict=True), (0, None)],
+                      method="highs")
+        w = self.factor * res.x
+        return _out(w[:n], w[n], dt)
+
+
+def test_k_above_k_star_makes_a_run_invalid():
+    """1.2 × the LP optimum meets Jθ̇ = kṙ_d and exceeds the box by at most 0.2·0.3 = 0.06
+    rad/s, within a tolerance of 0.1, but k/k* − 1 = 0.2 is not: invalid, for that reason."""
+    res = simulate(ROBOT, _circle(0.002, 0.01), Scaled(1.2), RolloutSettings(t_max=1.0),
+                   velocity_limit=LIMIT, tolerance=0.1)
+    m = res.metrics
+    assert m["status"] == "completed" and m["cmd_eq_residual_max"] < 1e-9
+    assert 0.0 < m["cmd_bound_violation_max"] <= 0.06 + 1e-9
+    assert m["k_excess_max"] == pytest.approx(0.2, rel=1e-6)
+    assert not m["valid"] and m["invalid_reason"] == "k/k* - 1 2.0e-01 > tol 0.1"
+    ok = simulate(ROBOT, _circle(0.002, 0.01), Scaled(1.05), RolloutSettings(t_max=1.0),
+                  velocity_limit=LIMIT, tolerance=0.1).metrics
+    assert ok["valid"] and ok["k_excess_max"] == pytest.approx(0.05, rel=1e-6)

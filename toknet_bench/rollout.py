@@ -529,9 +529,10 @@ def _verdict(
     i: int, q: np.ndarray, s: float, consecutive: int, out: StepOutput, st: RolloutSettings
 ) -> tuple[str, str] | None:
     """("failed", reason) when step ``i`` leaves θ or s diverged/non-finite (|θ| is checked
-    every 10 steps) or ends ``max_consecutive_failures`` failures in a row, else None (the loop
-    calls it on every 10th step, and on any step that may fail otherwise)."""
-    qmax = np.abs(q).max() if i % 10 == 0 else 0.0
+    every 10 steps and after a failed step: a network whose state is no longer finite fails
+    its step) or ends ``max_consecutive_failures`` failures in a row, else None (the loop
+    calls it on every 10th step, on a failed step and when s is not finite)."""
+    qmax = np.abs(q).max() if i % 10 == 0 or not out.ok else 0.0
     if not (qmax < st.divergence_limit and math.isfinite(s)):  # NaN fails the comparison
         if qmax >= st.divergence_limit:
             return "failed", f"diverged: |theta| > {st.divergence_limit:g} rad"
@@ -582,7 +583,7 @@ def simulate(
     kinematics, clock, state_noise = robot.kinematics, time.perf_counter, channel.state_noise
     T_step, T_kstar, T_ctrl, T_harness = (rec.timings[k] for k in ("step", "kstar", "controller",
                                                                    "harness"))
-    t, s, consecutive, max_fail = 0.0, 0.0, 0, st.max_consecutive_failures
+    t, s, consecutive = 0.0, 0.0, 0
     status, reason, task_time = "timeout", "", math.nan
     wall0 = h0 = clock()
     for i in range(max_steps):
@@ -610,7 +611,7 @@ def simulate(
         s_prev, q, s, t = s, q + dtheta, s + out.ds, (i + 1) * dt
         T_kstar[i], T_ctrl[i] = h2 - h1, h3 - h2
         T_harness[i] = (h2 - h0) + (clock() - h3)
-        if i % 10 == 0 or consecutive >= max_fail or not math.isfinite(s):
+        if i % 10 == 0 or not out.ok or not math.isfinite(s):
             verdict = _verdict(i, q, s, consecutive, out, st)
             if verdict is not None:
                 status, reason = verdict
