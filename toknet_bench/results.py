@@ -472,7 +472,8 @@ def lambda_error_bound(
         lam.argmin(axis=0), lam.argmax(axis=0),
     ]))
     pts = lam[pick]
-    d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+    dx = [pts[:, c, None] - pts[None, :, c] for c in range(3)]  # pairwise, one axis at a time
+    d = np.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])  # = norm(axis=2), bit for bit
     i, j = np.unravel_index(int(np.argmax(d)), d.shape)
     if d[i, j] == 0:
         return 0.0, np.full(3, np.nan)
