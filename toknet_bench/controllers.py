@@ -24,6 +24,7 @@ from .errors import ToknetError
 from .formulation import KinematicQP
 from .noise import HarmonicNoise
 from .profiles import Profile, load_profile
+from .reference import closed_form
 from .solvers import QPSolver, Solution, available_solvers, make_solver, verify
 from .solvers.causes import INFEASIBLE, classify
 from .solvers.verify import k_gap
@@ -180,14 +181,14 @@ class QPController(Controller):
             tol = self.tolerance
             if tol is None:
                 return ""
-            k_star = qp.closed_form[0]  # the loop's k* tracker reads the same cached value
+            k_star = closed_form(qp)[0]  # the loop's k* tracker reads the same cached value
             bound, eq = qp.residuals(sol.w)
             gap = k_gap(float(sol.w[-1]), k_star)
             accurate = max(bound, eq) <= tol and (math.isnan(gap) or abs(gap) <= tol)
             return classify("", True, k_star, accurate)
         if sol.cause != INFEASIBLE:
             return classify(sol.cause, False, math.nan, False)
-        return classify(sol.cause, False, qp.closed_form[0], True)
+        return classify(sol.cause, False, closed_form(qp)[0], True)
 
     def snapshot(
         self, qp: KinematicQP, k_star: float, tol: float, *, cold: bool, budget_eps: float

@@ -59,8 +59,6 @@ def _stack(v: np.ndarray, x: float) -> np.ndarray:
 
 
 _NEG_CHI: dict[int, np.ndarray] = {}
-#: :func:`toknet_bench.reference.fast_optimal_k`, bound by :attr:`KinematicQP.closed_form`.
-_fast_optimal_k = None
 #: Sets an attribute past the frozen dataclass's ``__setattr__``.
 _set = object.__setattr__
 
@@ -232,18 +230,6 @@ class KinematicQP:
         A = Υ)."""
         return qpsolvers.Problem(self.hessian.copy(), self.linear.copy(), None, None,
                                  self.upsilon, self.b.copy(), self.lb, self.ub)
-
-    @_cached
-    def closed_form(self) -> tuple[float, str, bool]:
-        """``(k*, status, fell_back)`` of this QP's LP by :func:`~toknet_bench.reference.
-        fast_optimal_k` (the closed form; DAQP where it falls back), computed once: the loop's
-        k* tracker, the per-step check of a QP solver's answer and the step box's feasibility
-        test all read this one value."""
-        global _fast_optimal_k
-        if _fast_optimal_k is None:  # reference imports this module: bind on first use
-            from .reference import fast_optimal_k as _fast_optimal_k
-        return _fast_optimal_k(self.J, self.rdot_d, self.lower, self.upper, self.b, self.k_max,
-                               self.k_min)
 
     def residuals(self, w: np.ndarray) -> tuple[float, float]:
         """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf. Computed from

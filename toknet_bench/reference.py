@@ -381,6 +381,19 @@ def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
     return ReferenceSolution(math.nan, None, "error", "highs", text, dt)
 
 
+def closed_form(qp: KinematicQP) -> tuple[float, str, bool]:
+    """``(k*, status, fell_back)`` of ``qp``'s LP by :func:`fast_optimal_k` (the closed form;
+    DAQP where it falls back), computed once and kept on the QP: the loop's k* tracker, the
+    per-step check of a QP solver's answer and the step box's feasibility test all read this
+    one value."""
+    d = qp.__dict__
+    value = d.get("_closed_form")
+    if value is None:
+        value = d["_closed_form"] = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b,
+                                                   qp.k_max, qp.k_min)
+    return value
+
+
 def solve_reference(qp: KinematicQP, method: str = "daqp") -> ReferenceSolution:
     """Exact k* of ``qp``'s LP by one method of :data:`METHODS`; never raises on the LP.
 

@@ -32,7 +32,13 @@ from .formulation import KinematicQP
 from .metrics import run_metrics
 from .noise import HarmonicNoise
 from .paths import Path
-from .reference import ReferenceSolution, check_reference, compare_solutions, solve_reference
+from .reference import (
+    ReferenceSolution,
+    check_reference,
+    closed_form,
+    compare_solutions,
+    solve_reference,
+)
 from .robots import Robot
 
 CHANNELS = ("state", "actuation", "measurement")
@@ -331,7 +337,7 @@ class StepBounds:
         """Whether (5) has a feasible point under ``qp``'s box (closed form, ~µs for m = 3)."""
         if not self.check:
             return True
-        return qp.closed_form[1] in ("optimal", "unbounded")
+        return closed_form(qp)[1] in ("optimal", "unbounded")
 
     def applied(self, w: np.ndarray) -> None:
         """Remember the step's applied command ``[θ̇; k]`` (a non-finite one is ignored)."""
@@ -344,7 +350,7 @@ class KStarTracker:
     """The exact k* at the true state every step, cross-checked on every ``check_every``-th
     step (docs/design.md §1, §5, §8).
 
-    k* is the closed form (:attr:`KinematicQP.closed_form`, cached on the QP, so a QP
+    k* is the closed form (:func:`~toknet_bench.reference.closed_form`, cached on the QP, so a QP
     solver's per-step check reuses it), or DAQP where the closed form falls back (m = 6, a
     flat zonotope; counted in ``kstar_fallbacks``). A check solves the LP by DAQP and by
     HiGHS and compares them; it is a disagreement when they disagree, or when the k* used
@@ -360,7 +366,7 @@ class KStarTracker:
 
     def update(self, qp: KinematicQP) -> float:
         """k* of ``qp`` (NaN unless optimal); every ``check_every``-th call also checked."""
-        k, status, fell_back = qp.closed_form
+        k, status, fell_back = closed_form(qp)
         self.fallbacks += fell_back
         if self._step % self.check_every == 0:
             chk = check_reference(qp)

@@ -526,10 +526,8 @@ def _fused_loop(kind: int, comp: bool):
         N, M = net.M.shape[1], net.M
         h, acc, mn, mx = span.h, out.acc, out.mn, out.mx
         ie = 1.0 / net.eps
-        half = 0.5 * h
-        sixth = h / 6.0
-        ws = np.empty(N)
-        kw = np.empty((3, N))
+        half, sixth = 0.5 * h, h / 6.0
+        ws, kw = np.empty(N), np.empty((3, N))
         p = net.om2.shape[0]
         nc = N if comp else 0
         i0 = N + 3
@@ -552,18 +550,12 @@ def _fused_loop(kind: int, comp: bool):
         noisy = q > 0 or nz.bias != 0.0
         # harmonics by exact rotation (angle addition) from phases computed once per call:
         # 2 rotations per step instead of 2q sin() calls; drift ~1e-16 per step
-        sn = np.empty(q)
-        cs = np.empty(q)
-        ch = np.empty(q)
-        sh = np.empty(q)
+        sn, cs, ch, sh = np.empty(q), np.empty(q), np.empty(q), np.empty(q)
         _phi_init(span.t0, nz.om, nz.ph, h, sn, cs, ch, sh)
         pa = phi_scalar(span.t0, nz.bias, nz.amp, nz.om, nz.ph) if noisy else 0.0
-        pb = 0.0
-        pc = 0.0
+        pb = pc = 0.0
         l0, l1, l2 = x[N], x[N + 1], x[N + 2]
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
+        t0 = t1 = t2 = 0.0
         if kind != FEEDBACK:  # Υw or Jθ̇ at the first stage
             for j in range(N):
                 t0 += M[0, j] * x[j]
