@@ -181,7 +181,8 @@ class QPController(Controller):
             tol = self.tolerance
             if tol is None:
                 return ""
-            k_star = closed_form(qp)[0]  # the loop's k* tracker reads the same cached value
+            k_star = closed_form(qp)[0]  # cached on qp: no second solve when it is the
+            # tracker's (no measurement noise); under it, this is the measured state's k*
             bound, eq = qp.residuals(sol.w)
             gap = k_gap(float(sol.w[-1]), k_star)
             accurate = max(bound, eq) <= tol and (math.isnan(gap) or abs(gap) <= tol)
