@@ -65,6 +65,43 @@ def test_daqp_writes_none_of_its_inputs():
             assert before.tobytes() == after.tobytes()
 
 
+def test_daqp_answers_are_fresh_arrays():
+    """What lets ``QPSolver.solve`` keep the ``daqp`` solver's arrays uncopied
+    (``fresh_answers``): each solve's w, y and z_box are 1-D float arrays that the next solve
+    neither reuses nor overwrites."""
+    solver = make_solver("daqp", "default")
+    assert type(solver).fresh_answers
+    kept = []
+    for qp in _qps(10):
+        sol = solver.solve(qp)
+        arrays = (sol.w, sol.y, sol.z_box)
+        assert all(a.ndim == 1 and a.dtype == np.float64 for a in arrays)
+        for old, bits in kept:
+            assert all(not np.shares_memory(a, o) for a in arrays for o in old)
+            assert [_bits(o) for o in old] == bits  # unchanged by the later solves
+        kept.append((arrays, [_bits(a) for a in arrays]))
+
+
+def test_objective_is_the_cached_properties_and_formulation_5():
+    """``objective()`` gives P = ΥᵀΥ + ρI + σ e eᵀ, q = −χ − σ k_prev e and Υ = [J, −ṙ_d]
+    (built here from the fields), bit for bit, and the very arrays the properties return,
+    whichever is asked first."""
+    for i, qp in enumerate(_qps(10)):
+        U = np.hstack([qp.J, -qp.rdot_d[:, None]])
+        P = U.T @ U + qp.rho * np.eye(qp.n + 1) if qp.rho > 0 else U.T @ U
+        P[-1, -1] += qp.sigma
+        q = -np.r_[np.zeros(qp.n), 1.0]
+        q[-1] -= qp.sigma * qp.k_prev
+        if i % 2:
+            props = (qp.hessian, qp.linear, qp.upsilon)
+            got = qp.objective()
+        else:
+            got = qp.objective()
+            props = (qp.hessian, qp.linear, qp.upsilon)
+        assert all(a is b for a, b in zip(got, props, strict=True))
+        assert [_bits(a) for a in got] == [_bits(P), _bits(q), _bits(U)]
+
+
 def test_linear_keeps_the_bits_of_minus_chi():
     """q = −χ with its signed zeros, and −χ − σ·k_prev at k with smoothing; a fresh array."""
     J, v, lim = np.ones((3, 4)), np.array([0.1, 0.0, 0.0]), np.ones(4)

@@ -80,6 +80,31 @@ def _finite(name: str, arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+def _upsilon(J: np.ndarray, rdot_d: np.ndarray) -> np.ndarray:
+    """``Υ = [J, −ṙ_d]``, a new (m, n+1) C-contiguous array."""
+    U = np.empty((J.shape[0], J.shape[1] + 1))
+    U[:, :-1], U[:, -1] = J, -rdot_d
+    return U
+
+
+def _hessian(U: np.ndarray, rho: float, sigma: float) -> np.ndarray:
+    """P = ΥᵀΥ + ρI, plus σ at [k, k], a new array."""
+    P = U.T @ U
+    if rho > 0:
+        P = P + rho * np.eye(U.shape[1])
+    if sigma > 0:
+        P[-1, -1] += sigma
+    return P
+
+
+def _linear(size: int, sigma: float, k_prev: float) -> np.ndarray:
+    """q = −χ of length ``size`` (its signed zeros), minus σ·k_prev at k, a new array."""
+    q = _neg_chi(size).copy()
+    if sigma > 0:
+        q[-1] -= sigma * k_prev
+    return q
+
+
 @dataclass(frozen=True)
 class KinematicQP:
     """The data of one control step; everything a solver of (5) or a network needs.
@@ -184,9 +209,7 @@ class KinematicQP:
     @_cached
     def upsilon(self) -> np.ndarray:
         """``Υ = [J, −ṙ_d]``, (m, n+1), C-contiguous."""
-        U = np.empty((self.J.shape[0], self.J.shape[1] + 1))
-        U[:, :-1], U[:, -1] = self.J, -self.rdot_d
-        return U
+        return _upsilon(self.J, self.rdot_d)
 
     @_cached
     def lb(self) -> np.ndarray:
@@ -208,22 +231,29 @@ class KinematicQP:
     @_cached
     def hessian(self) -> np.ndarray:
         """The objective's P = ΥᵀΥ + ρI, plus σ at [k, k] (a fresh array, (n+1, n+1))."""
-        U = self.upsilon
-        P = U.T @ U
-        if self.rho > 0:
-            P = P + self.rho * np.eye(self.n + 1)
-        if self.sigma > 0:
-            P[-1, -1] += self.sigma
-        return P
+        return _hessian(self.upsilon, self.rho, self.sigma)
 
     @_cached
     def linear(self) -> np.ndarray:
         """The objective's q = −χ (``[−0; …; −0; −1]``, the bits of ``-chi``), minus σ·k_prev
         at k, (n+1,), a fresh array."""
-        q = _neg_chi(self.J.shape[1] + 1).copy()
-        if self.sigma > 0:
-            q[-1] -= self.sigma * self.k_prev
-        return q
+        return _linear(self.J.shape[1] + 1, self.sigma, self.k_prev)
+
+    def objective(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(P, q, Υ)`` (:attr:`hessian`, :attr:`linear`, :attr:`upsilon`, the same cached
+        arrays) in one call: a QP solver's per-step data without three property lookups
+        (docs/design.md §5, "Step budget")."""
+        d = self.__dict__
+        U = d.get("upsilon")
+        if U is None:
+            U = d["upsilon"] = _upsilon(d["J"], d["rdot_d"])
+        P = d.get("hessian")
+        if P is None:
+            P = d["hessian"] = _hessian(U, d["rho"], d["sigma"])
+        q = d.get("linear")
+        if q is None:
+            q = d["linear"] = _linear(U.shape[1], d["sigma"], d["k_prev"])
+        return P, q, U
 
     def to_problem(self) -> qpsolvers.Problem:
         """Formulation (5) as a ``qpsolvers.Problem`` (P = :attr:`hessian`, q = :attr:`linear`,

@@ -108,6 +108,10 @@ class QPSolver(ABC):
     #: The solver's own failure statuses → cause claims (docs/design.md §6); statuses not
     #: listed are classified by keywords (:func:`.causes.cause_from_status`).
     status_causes: ClassVar[dict[str, str]] = {}
+    #: Whether :meth:`_solve`'s arrays (``w``, ``y``, ``z_box``) are new 1-D float arrays that
+    #: no solver state shares (views into one new array count): :meth:`solve` then checks
+    #: them without copying them (docs/design.md §5, "Step budget").
+    fresh_answers: ClassVar[bool] = False
 
     def __init__(self, settings: dict | None = None) -> None:
         self.settings: dict = dict(settings or {})
@@ -159,7 +163,7 @@ class QPSolver(ABC):
             sol = failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t0,
                           build_time_s=0.0)
         else:
-            sol = _sanitize(sol, qp.n + 1)
+            sol = _sanitize(sol, qp.n + 1, self.fresh_answers)
         sol.cause = "" if sol.found else native_cause(sol.status, sol.reason, self.status_causes)
         return sol
 
@@ -180,17 +184,26 @@ def _as_vector(value: Any) -> np.ndarray:
     return arr if arr.ndim == 1 else arr.reshape(-1)
 
 
-def _sanitize(sol: Solution, size: int) -> Solution:
+def _as_fresh_vector(value: np.ndarray) -> np.ndarray:
+    """``value`` itself when it is a 1-D float64 array, else :func:`_as_vector`'s copy."""
+    if type(value) is np.ndarray and value.ndim == 1 and value.dtype == np.float64:
+        return value
+    return _as_vector(value)
+
+
+def _sanitize(sol: Solution, size: int, fresh: bool = False) -> Solution:
     """Normalize arrays (fresh 1-D float copies; an empty ``y``/``z_box`` becomes None) and
-    turn a claimed-but-invalid answer into a failure."""
+    turn a claimed-but-invalid answer into a failure. ``fresh``: the arrays are already new
+    1-D float arrays (:attr:`QPSolver.fresh_answers`) and are kept as they are."""
     w = sol.w
+    as_vector = _as_fresh_vector if fresh else _as_vector
     if w is not None:
-        w = sol.w = _as_vector(w)
+        w = sol.w = as_vector(w)
     if sol.y is not None:
-        y = _as_vector(sol.y)
+        y = as_vector(sol.y)
         sol.y = y if y.size else None
     if sol.z_box is not None:
-        z = _as_vector(sol.z_box)
+        z = as_vector(sol.z_box)
         sol.z_box = z if z.size else None
     if sol.found:
         if w is None:

@@ -86,8 +86,7 @@ class ClarabelNative(QPSolver):
 
         t0 = time.perf_counter()
         N = qp.n + 1
-        U = qp.upsilon
-        P = qp.hessian  # includes ρ and the smoothing σ
+        P, _, U = qp.objective()  # P includes ρ and the smoothing σ
         rows, cols, indptr = triu_pattern(N)
         Px = P[rows, cols]
         iu = np.flatnonzero(np.isfinite(qp.ub))

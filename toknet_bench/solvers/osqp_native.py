@@ -75,11 +75,11 @@ class OsqpNative(QPSolver):
         self._shape = None
 
     def _data(self, qp: KinematicQP) -> tuple[np.ndarray, ...]:
-        U, P = qp.upsilon, qp.hessian  # P, q include ρ and the smoothing σ
+        P, q, U = qp.objective()  # P, q include ρ and the smoothing σ
         rows, cols, _ = self._pattern  # type: ignore[misc]
         l = np.concatenate([qp.b, qp.lb])  # the step's bounds (they change every step under
         u = np.concatenate([qp.b, qp.ub])  # acceleration/position limits and k_rate_limit)
-        return U, P, P[rows, cols], qp.linear, l, u
+        return U, P, P[rows, cols], q, l, u
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         import osqp

@@ -59,8 +59,7 @@ class ProxqpNative(QPSolver):
 
         t0 = time.perf_counter()
         N, m = qp.n + 1, qp.m
-        U = qp.upsilon
-        H, g = qp.hessian, qp.linear  # include ρ and the smoothing σ
+        H, g, U = qp.objective()  # H, g include ρ and the smoothing σ
         lb = np.clip(qp.lb, -_BIG, _BIG)
         ub = np.clip(qp.ub, -_BIG, _BIG)
         fresh = (not self.warm) or self._qp is None or self._shape != (m, N)

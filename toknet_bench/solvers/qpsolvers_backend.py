@@ -233,10 +233,12 @@ class DaqpCold(QpsolversSolver):
     own solve). ``daqp.solve`` copies its inputs into its own workspace and writes none of
     them (tests/test_step_data.py checks), so H, f and Υ are the QP's own arrays and the bound
     vectors and ``sense`` are buffers kept per shape and refilled each call. ``solve_time_s``
-    is the ``daqp.solve`` call, as qpsolvers measures it.
+    is the ``daqp.solve`` call, as qpsolvers measures it. Its answers are new arrays each call
+    (``fresh_answers``: tests/test_step_data.py checks), kept without copies.
     """
 
     backend = "daqp"
+    fresh_answers = True
     library = LIBRARIES.get("daqp")
     status_causes = BACKEND_STATUS_CAUSES["daqp"]
 
@@ -261,7 +263,7 @@ class DaqpCold(QpsolversSolver):
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         t0 = time.perf_counter()
         n1 = qp.J.shape[1] + 1
-        H, f, A = qp.hessian, qp.linear, qp.upsilon
+        H, f, A = qp.objective()
         bupper, blower, sense = self._data(qp)
         t1 = time.perf_counter()
         try:
