@@ -167,8 +167,8 @@ class QPController(Controller):
             dtheta, ds, w_end = adv.dtheta, adv.ds, adv.w
             lo, hi = adv.thetadot_min, adv.thetadot_max
         else:
-            dtheta, ds, w_end = command[:n] * dt, float(command[n]) * dt, command
             lo = hi = command[:n]
+            dtheta, ds, w_end = lo * dt, float(command[n]) * dt, command
         return StepOutput(
             dtheta, ds, w_end, lo, hi, sol.y, ok, sol.status,
             "" if ok else (sol.reason or f"solver status {sol.status}"),

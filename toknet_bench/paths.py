@@ -132,8 +132,10 @@ class Circle(Path):
         phi = 2 * math.pi * s / self.S  # = position's angle: s needs no clipping here
         c, sn, R, w = math.cos(phi), math.sin(phi), self.radius, self._omega
         a, b = -w * sn, w * c
-        return (np.array([o + R * (c * u + sn * v) for o, u, v in self._axes]),
-                np.array([a * u + b * v for _, u, v in self._axes]))
+        (o0, u0, v0), (o1, u1, v1), (o2, u2, v2) = self._axes  # unrolled: no list building
+        return (np.array((o0 + R * (c * u0 + sn * v0), o1 + R * (c * u1 + sn * v1),
+                          o2 + R * (c * u2 + sn * v2))),
+                np.array((a * u0 + b * v0, a * u1 + b * v1, a * u2 + b * v2)))
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):
@@ -195,7 +197,8 @@ class Polyline(Path):
             return self.position(s), self.velocity(s)
         i = min(max(bisect.bisect_right(self._cum_list, s) - 1, 0), len(self._vel) - 1)
         d = s - self._cum_list[i]
-        return np.array([p + d * v for p, v in self._segs[i]]), self._vel[i].copy()
+        (p0, w0), (p1, w1), (p2, w2) = self._segs[i]  # unrolled: no list building
+        return np.array((p0 + d * w0, p1 + d * w1, p2 + d * w2)), self._vel[i].copy()
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):
