@@ -32,7 +32,7 @@ import numba
 import numpy as np
 
 from .errors import ToknetError
-from .formulation import KinematicQP
+from .formulation import KinematicQP, _neg_chi
 
 METHODS = ("closed-form", "daqp", "highs")
 #: Feasibility tolerance of the DAQP and HiGHS methods [same units as the constraint].
@@ -83,7 +83,7 @@ class ReferenceCheck:
 
 def _trivial(qp: KinematicQP, method: str, t0: float) -> ReferenceSolution | None:
     """Handle ṙ_d = 0 with k_max = inf: the LP is unbounded if θ̇ can meet b at all."""
-    if np.any(qp.rdot_d != 0) or math.isfinite(qp.k_max):
+    if math.isfinite(qp.k_max) or qp.rdot_d.any():  # .any(): some ṙ_d entry ≠ 0
         return None
     if not np.any(qp.b != 0) and (qp.lower <= 0).all() and (qp.upper >= 0).all():
         return ReferenceSolution(
@@ -103,8 +103,26 @@ def _trivial(qp: KinematicQP, method: str, t0: float) -> ReferenceSolution | Non
 
 
 @numba.njit(cache=True)
+def _clip(w, lb, ub):  # pragma: no cover - compiled
+    """``np.clip(w, lb, ub)``, bit for bit (NaN kept, ±0 as numpy's ``x > lo ? x : lo`` gives)."""
+    out = np.empty(w.shape[0])
+    for i in range(w.shape[0]):
+        t = w[i] if (math.isnan(w[i]) or w[i] > lb[i]) else lb[i]
+        out[i] = t if (math.isnan(t) or t < ub[i]) else ub[i]
+    return out
+
+
+@numba.njit(cache=True)
 def _purify(U, lb, ub, b, w, tol, feas_tol):  # pragma: no cover - compiled
-    """Compiled core of :func:`_polish_vertex`; returns (vertex, ok)."""
+    """Compiled core of :func:`_polish_vertex`: (the vertex, True), or (``w`` unchanged,
+    False) where no certified vertex is found; either clipped into [lb, ub] (a new array)."""
+    v, ok = _vertex(U, lb, ub, b, w, tol, feas_tol)
+    return _clip(v, lb, ub), ok
+
+
+@numba.njit(cache=True)
+def _vertex(U, lb, ub, b, w, tol, feas_tol):  # pragma: no cover - compiled
+    """The purification itself; returns (vertex, ok), ``w`` itself when not ok."""
     m, N = U.shape
     v = np.minimum(np.maximum(w.copy(), lb), ub)
     fixed = np.zeros(N, dtype=np.bool_)
@@ -281,41 +299,56 @@ def _solve_closed_form(qp: KinematicQP) -> ReferenceSolution:
 
 
 def _polish_vertex(qp: KinematicQP, w: np.ndarray) -> np.ndarray:
-    """Move an LP solution to an optimal vertex (purification, as in a crossover step).
+    """Move an LP solution to an optimal vertex (purification, as in a crossover step), then
+    clip it into the box (a new array).
 
     DAQP's proximal-point LP iterations can stop ~1e-9 relative short of the optimum, off a
     vertex. While more variables are free than there are equalities, step along a null-space
     direction of the free columns that does not decrease k until a bound becomes active; then
     solve the m equalities for the free variables exactly. The vertex is kept only if it is
-    feasible and its reduced costs certify optimality; otherwise ``w`` is returned unchanged.
+    feasible and its reduced costs certify optimality; otherwise ``w`` is kept. Either is
+    clipped into [lb, ub] as ``np.clip`` does (DAQP's own iterate can sit ~1e-15 outside).
     """
-    v, ok = _purify(np.ascontiguousarray(qp.upsilon), qp.lb, qp.ub, qp.b,
-                    np.ascontiguousarray(w, dtype=float), 1e-9, EXACT_TOL)
-    return v if ok else w
+    return _purify(np.ascontiguousarray(qp.upsilon), qp.lb, qp.ub, qp.b,
+                   np.ascontiguousarray(w, dtype=float), 1e-9, EXACT_TOL)[0]
+
+
+def _norm(x: np.ndarray) -> np.float64:
+    """``np.linalg.norm(x)`` (the 2-norm; Frobenius for a matrix) by its own operations, √(x·x)
+    of x raveled in memory order, without its Python overhead [the units of x]."""
+    x = x.ravel(order="K")
+    return np.sqrt(x.dot(x))
+
+
+@cache
+def _daqp_sense(n1: int, m: int) -> np.ndarray:
+    """DAQP's constraint senses: n1 bounds (0, inequality), then m equality rows; read-only,
+    copied for each call (DAQP takes writable buffers)."""
+    sense = np.zeros(n1 + m, dtype=np.int32)
+    sense[n1:] = _DAQP_EQ
+    sense.flags.writeable = False
+    return sense
 
 
 def _solve_daqp(qp: KinematicQP) -> ReferenceSolution:
     t0 = time.perf_counter()
-    n1, m = qp.n + 1, qp.m
-    f = -qp.chi
-    upper = np.concatenate([qp.ub, qp.b])
+    n1 = qp.n + 1
+    upper = np.concatenate((qp.ub, qp.b))
     if not math.isfinite(qp.k_max):
         # DAQP's proximal LP iterations need finite bounds. k‖ṙ_d‖ = ‖Jθ̇ − b‖ bounds k by
         # (‖J‖_F‖θ̇‖_max + ‖b‖)/‖ṙ_d‖ (as ‖J‖₂ ≤ ‖J‖_F); twice that can never be active.
-        vmax = np.linalg.norm(np.maximum(np.abs(qp.lower), np.abs(qp.upper)))
-        k_bound = (np.linalg.norm(qp.J) * vmax + np.linalg.norm(qp.b)) / np.linalg.norm(qp.rdot_d)
+        vmax = _norm(np.maximum(np.abs(qp.lower), np.abs(qp.upper)))
+        k_bound = (_norm(qp.J) * vmax + _norm(qp.b)) / _norm(qp.rdot_d)
         upper[n1 - 1] = 2.0 * k_bound + 1.0
-    lower = np.concatenate([qp.lb, qp.b])
-    sense = np.zeros(n1 + m, dtype=np.int32)
-    sense[n1:] = _DAQP_EQ
-    A = np.ascontiguousarray(qp.upsilon)
     x, _, flag, _ = daqp.solve(
-        None, f, A, upper, lower, sense, primal_tol=EXACT_TOL, iter_limit=10000
+        None, _neg_chi(n1).copy(), np.ascontiguousarray(qp.upsilon), upper,
+        np.concatenate((qp.lb, qp.b)), _daqp_sense(n1, qp.m).copy(), primal_tol=EXACT_TOL,
+        iter_limit=10000,
     )
     dt = time.perf_counter() - t0
     if flag == 1:
         # snap to the vertex; clip what DAQP returns into the box (a ≤ 1e-10 move)
-        w = np.clip(_polish_vertex(qp, np.asarray(x, dtype=float).copy()), qp.lb, qp.ub)
+        w = _polish_vertex(qp, x)
         return ReferenceSolution(float(w[-1]), w, "optimal", "daqp", "optimal", dt)
     if flag == -1:
         return ReferenceSolution(
@@ -346,37 +379,46 @@ def _highs() -> highspy.Highs:
     return h
 
 
+@cache
+def _highs_pattern(m: int, n1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The constant part of the LP passed to HiGHS for an (m, n1) Υ, read-only: the column
+    starts (n1+1,) and row indices (m·n1,) of a dense column-wise matrix, and the integrality
+    of n1 continuous columns (all 0, ``kContinuous``)."""
+    arrays = (np.arange(0, m * n1 + 1, m, dtype=np.int32),
+              np.tile(np.arange(m, dtype=np.int32), n1), np.zeros(n1, dtype=np.int32))
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
+
+
+_COLWISE, _MINIMIZE = int(highspy.MatrixFormat.kColwise), int(highspy.ObjSense.kMinimize)
+_H_OPTIMAL, _H_INFEASIBLE = highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kInfeasible
+_H_UNBOUNDED = (highspy.HighsModelStatus.kUnbounded,
+                highspy.HighsModelStatus.kUnboundedOrInfeasible)
+
+
 def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
+    """HiGHS's simplex on ``min −k s.t. Υw = b, lb ≤ w ≤ ub`` (Υ dense, column-wise), the LP
+    passed as arrays (``Highs.passModel``'s pointer form: the data a ``HighsLp`` would carry,
+    plus an all-continuous integrality)."""
     t0 = time.perf_counter()
     n1, m = qp.n + 1, qp.m
-    inf = highspy.kHighsInf
     h = _highs()
-    lp = highspy.HighsLp()
-    lp.num_col_, lp.num_row_ = n1, m
-    lp.col_cost_ = -qp.chi
-    lp.col_lower_ = qp.lb
-    lp.col_upper_ = np.where(np.isfinite(qp.ub), qp.ub, inf)
-    lp.row_lower_ = qp.b
-    lp.row_upper_ = qp.b
-    U = qp.upsilon
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_ = np.arange(0, m * n1 + 1, m, dtype=np.int32)
-    lp.a_matrix_.index_ = np.tile(np.arange(m, dtype=np.int32), n1)
-    lp.a_matrix_.value_ = U.T.ravel()
-    h.passModel(lp)
+    start, index, continuous = _highs_pattern(m, n1)
+    ub = qp.ub
+    h.passModel(n1, m, m * n1, _COLWISE, _MINIMIZE, 0.0, _neg_chi(n1), qp.lb,
+                np.where(np.isfinite(ub), ub, highspy.kHighsInf), qp.b, qp.b, start, index,
+                qp.upsilon.T.ravel(), continuous)
     h.run()
     status = h.getModelStatus()
     text = h.modelStatusToString(status)
     dt = time.perf_counter() - t0
-    if status == highspy.HighsModelStatus.kOptimal:
+    if status == _H_OPTIMAL:
         w = np.array(h.getSolution().col_value, dtype=float)
         return ReferenceSolution(float(w[-1]), w, "optimal", "highs", text, dt)
-    if status == highspy.HighsModelStatus.kInfeasible:
+    if status == _H_INFEASIBLE:
         return ReferenceSolution(math.nan, None, "infeasible", "highs", text, dt)
-    if status in (
-        highspy.HighsModelStatus.kUnbounded,
-        highspy.HighsModelStatus.kUnboundedOrInfeasible,
-    ):
+    if status in _H_UNBOUNDED:
         return ReferenceSolution(math.inf, None, "unbounded", "highs", text, dt)
     return ReferenceSolution(math.nan, None, "error", "highs", text, dt)
 
