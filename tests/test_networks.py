@@ -368,6 +368,20 @@ def test_fast_path_matches_generic(qp, monkeypatch):
         assert np.allclose(fast[2], slow[2], rtol=1e-12, atol=1e-14), name
 
 
+def test_nan_state_fails_every_fused_loop(qp):
+    """A NaN in λ (which reaches w only through the projection P_Ω) or in w makes the m = 3
+    loops return −1 (divergence detection: the projection must not turn NaN into a bound)."""
+    noise = noise_preset("base")
+    for name in ("rnn", "rnn-nt", "pdnn-minnorm", "pdnn-feedback-nt"):
+        for index in (0, 1):  # w[0], then λ[0]
+            net = NETWORKS[name](design_frequencies=noise.frequencies)
+            net.reset(qp.n, qp.m, np.random.default_rng(4))
+            net._x[0 if index == 0 else net.N] = np.nan
+            steps, out = net._run(qp, 0.0, 5e-6, 20, noise)
+            assert steps == -1, (name, index)
+            assert not np.isfinite(net._x).all(), (name, index)
+
+
 def test_kernels_load_from_disk_cache(tmp_path):
     """A second process loads the RK4 loops (numba closures) from the on-disk cache."""
     import subprocess

@@ -441,7 +441,10 @@ def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, 
             c = _clip(z, net.lb[j], net.ub[j])
         else:
             jl = M[0, j] * l0 + M[1, j] * l1 + M[2, j] * l2
-            c = _clip(jl + net.g0[j], net.lb[j], net.ub[j])
+            # min(max()) is _clip's own selects (numba: max(a, b) = b if b > a else a, so
+            # NaN passes through) without its branches: the same bits, pdnn ≈ 10 % faster;
+            # in the rnn branch above it changes LLVM's reassociation (bits) and gains nothing
+            c = min(max(jl + net.g0[j], net.lb[j]), net.ub[j])
             if kind == FEEDBACK:
                 t0 += M[0, j] * jl
                 t1 += M[1, j] * jl
