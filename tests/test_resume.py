@@ -655,7 +655,7 @@ def test_lambda_bound_finds_the_diameter_among_sampled_steps():
     assert bound == pytest.approx(eps * 2.0, rel=1e-12) and abs(u[0]) == pytest.approx(1.0)
 
 
-def test_parquet_bytes_are_zstd_without_the_index():
+def test_parquet_bytes_are_lz4_without_the_index():
     import io
 
     import pyarrow.parquet as pq
@@ -667,4 +667,53 @@ def test_parquet_bytes_are_zstd_without_the_index():
     assert back.a.tolist() == [2.0, 3.0, 1.0]
     meta = pq.ParquetFile(io.BytesIO(blob)).metadata
     assert meta.num_columns == 2
-    assert {meta.row_group(0).column(i).compression for i in range(2)} == {"ZSTD"}
+    assert {meta.row_group(0).column(i).compression for i in range(2)} == {"LZ4"}
+
+
+def _frames() -> dict[str, pd.DataFrame]:
+    """Frames of every kind a results folder holds: a trace's (floats with NaN, ±inf, bools,
+    ints, text with '' — the fast path), and ones ``from_pandas`` converts itself."""
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal(500)
+    x[[3, 70]] = np.nan
+    x[5], x[6] = np.inf, -np.inf
+    trace = pd.DataFrame({
+        "t": np.arange(500) * 1e-3, "k": x, "theta_0": rng.standard_normal(500),
+        "iterations": np.where(np.arange(500) % 7 == 0, np.nan, 3.0),
+        "ok": np.arange(500) % 5 != 0, "steps": np.arange(500, dtype=np.int64),
+        "status": ["optimal", "infeasible", ""] * 166 + ["optimal", ""],
+        "failure_cause": [""] * 499 + ["time_limit"],
+        "lam_0": np.full(500, np.nan),
+    })
+    mixed = pd.DataFrame({"a": [1.0, 2.0], "b": [[1, 2], None], "c": ["x", None]},
+                         dtype=object).astype({"a": float})
+    attrs = trace.iloc[:3].copy()
+    attrs.attrs["note"] = "kept"
+    named = trace.iloc[:3].copy()
+    named.columns.name = "cols"
+    return {"trace": trace, "reordered": trace.iloc[::-1], "empty": trace.iloc[:0],
+            "mixed": mixed, "attrs": attrs, "named": named}
+
+
+@pytest.mark.parametrize("kind", list(_frames()))
+def test_parquet_bytes_hold_what_pandas_writes(kind):
+    """The bytes hold the table pandas' own ``to_parquet(index=False)`` writes — columns,
+    types, values, nulls for NaN, pandas metadata — and read back as the frame (index reset)."""
+    import io
+
+    import pyarrow.parquet as pq
+
+    df = _frames()[kind]
+    ours = pq.read_table(io.BytesIO(parquet_bytes(df)))
+    buf = io.BytesIO()
+    df.to_parquet(buf, engine="pyarrow", index=False)
+    theirs = pq.read_table(io.BytesIO(buf.getvalue()))
+    assert ours.equals(theirs, check_metadata=True)
+    for a, b in zip(ours.columns, theirs.columns, strict=True):
+        assert a.null_count == b.null_count
+    back = pd.read_parquet(io.BytesIO(parquet_bytes(df)))
+    pd.testing.assert_frame_equal(back, pd.read_parquet(io.BytesIO(buf.getvalue())),
+                                  check_exact=True)
+    if kind != "mixed":  # (a list column reads back as arrays)
+        pd.testing.assert_frame_equal(back, df.reset_index(drop=True), check_exact=True,
+                                      check_names=kind != "named")

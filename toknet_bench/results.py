@@ -18,6 +18,7 @@ Layout of a results folder::
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import math
@@ -74,14 +75,57 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
+#: The Parquet codec of traces and snapshot tables: LZ4 writes a trace in about half zstd's
+#: time for ~13 % more bytes (docs/design.md §7); any codec reads back the same.
+PARQUET_COMPRESSION = "lz4"
+
+
 def parquet_bytes(df: pd.DataFrame) -> bytes:
-    """``df`` as zstd Parquet; dictionary encoding for the text columns only (a float trace
-    column rarely repeats, and encoding it costs ~40 % of the write for no size gain)."""
-    buf = io.BytesIO()
-    text = [str(c) for c in df.columns
-            if pd.api.types.is_string_dtype(df[c]) or df[c].dtype == object]
-    df.to_parquet(buf, engine="pyarrow", index=False, compression="zstd", use_dictionary=text)
-    return buf.getvalue()
+    """``df`` as Parquet (:data:`PARQUET_COMPRESSION`), without its index: the file pandas'
+    ``to_parquet(index=False)`` writes; dictionary encoding for the text columns only (a float
+    trace column rarely repeats, and encoding it costs ~40 % of the write for no size gain).
+
+    A frame of numeric and ``str`` columns (a trace) is converted in about a third of
+    ``pyarrow.Table.from_pandas``'s time, to the same table: each column as ``from_pandas``
+    converts it (NaN → null), from its NumPy array rather than through a Series, and the
+    pandas metadata, which depends on the names and dtypes only, made once per signature.
+    Other frames (object or categorical columns, ``attrs``, non-text, repeated or named
+    column labels) go through ``to_parquet``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    text = [str(c) for c, t in df.dtypes.items()
+            if t == np.dtype(object) or pd.api.types.is_string_dtype(t)]
+    options = {"compression": PARQUET_COMPRESSION, "use_dictionary": text}
+    cols = df.columns
+    names, dtypes = tuple(cols), tuple(df.dtypes)
+    simple = (not df.attrs and type(cols) is pd.Index and cols.name is None and cols.is_unique
+              and all(isinstance(c, str) for c in names)
+              and all((isinstance(t, np.dtype) and t.kind in "biuf")
+                      or isinstance(t, pd.StringDtype) for t in dtypes))
+    if not simple:
+        buf = io.BytesIO()
+        df.to_parquet(buf, engine="pyarrow", index=False, **options)
+        return buf.getvalue()
+    arrays = [pa.array(s.to_numpy() if isinstance(s.dtype, np.dtype) else s, from_pandas=True)
+              for _, s in df.items()]
+    table = pa.Table.from_arrays(arrays, names=list(names))
+    table = table.replace_schema_metadata(_pandas_metadata(names, dtypes, cols.dtype))
+    out = pa.BufferOutputStream()
+    pq.write_table(table, out, **options)
+    return out.getvalue().to_pybytes()
+
+
+@functools.lru_cache(maxsize=64)
+def _pandas_metadata(names: tuple, dtypes: tuple, names_dtype) -> dict:
+    """The schema metadata ``from_pandas`` gives a frame of these column names (an unnamed
+    ``pd.Index`` of dtype ``names_dtype``) and dtypes (numeric and ``str``: the metadata does
+    not depend on the values)."""
+    import pyarrow as pa
+
+    empty = pd.DataFrame({n: pd.Series([], dtype=t) for n, t in zip(names, dtypes, strict=True)},
+                         columns=pd.Index(list(names), dtype=names_dtype))
+    return pa.Schema.from_pandas(empty, preserve_index=False).metadata
 
 
 def _clean(value: Any) -> Any:
