@@ -69,9 +69,9 @@ def _joint_path(trace: pd.DataFrame, n: int, name: str = "theta") -> np.ndarray:
 
 @functools.cache
 def _toppra_class() -> type:
-    """``toppra.algorithm.TOPPRA`` whose backward pass (the controllable sets) and forward steps
+    """``toppra.algorithm.TOPPRA`` whose backward pass (the controllable sets) and forward pass
     make the same solver calls in the same order with less Python around each: the same
-    results, bit for bit, in about half the time."""
+    results, bit for bit (tests/test_toppra_ref.py), in about a third of the time."""
     import toppra.algorithm as algo
 
     class _TOPPRA(algo.TOPPRA):
@@ -100,23 +100,84 @@ def _toppra_class() -> type:
             sw.close_solver()
             return K
 
-        def _forward_step(self, i: int, x: float, K_next: np.ndarray):
-            """The solver's optimum [u, x] at stage i from squared speed ``x`` towards the
-            highest speed controllable at i + 1 (NaNs when ``x`` is NaN), as toppra's."""
-            if math.isnan(x):
-                return np.array([math.nan, math.nan])
-            if self._deltas is None:
-                self._deltas = self.solver_wrapper.get_deltas()
-                self._g_forward = np.zeros(self.solver_wrapper.get_no_vars())
-                self._g_forward[1] = -1.0
-            g = self._g_forward
-            g[0] = -2 * self._deltas[i]
-            return self.solver_wrapper.solve_stagewise_optim(i, None, g, x, x, K_next[0],
-                                                             K_next[1])
+        def compute_parameterization(self, sd_start: float, sd_end: float,
+                                     return_data: bool = False):
+            """toppra's ``compute_parameterization``: the controllable sets, then the forward
+            pass from ``sd_start`` [rad/s], each stage to the highest speed controllable at the
+            next (retrying a failed stage from a speed reduced as toppra does); the same solver
+            calls in the same order and the same float operations on Python floats, without
+            its per-stage NumPy indexing and logging. Sets ``problem_data`` (``K``,
+            ``sd_vec``, ``sdd_vec``, ``return_code``) and returns ``(sdd_vec, sd_vec, v_vec)``
+            (and ``K`` with ``return_data``) as toppra's."""
+            from toppra.algorithm import ParameterizationReturnCode as Code
+            from toppra.constants import MAX_TRIES, SMALL, TINY
 
-        _deltas: np.ndarray | None = None
+            if sd_end < 0 or sd_start < 0:
+                return super().compute_parameterization(sd_start, sd_end, return_data)
+            data = self._problem_data
+            K = self.compute_controllable_sets(sd_end, sd_end)
+            x = sd_start**2
+            if np.isnan(K).any() or x + SMALL < K[0, 0] or K[0, 1] + SMALL < x:
+                data.return_code = Code.FailUncontrollable
+                if not np.isnan(K).any():
+                    data.K = K
+                return (None, None, None, K) if return_data else (None, None, None)
+            data.K = K
+            sw, n = self.solver_wrapper, self._N
+            deltas, lo, hi = sw.get_deltas().tolist(), K[:, 0].tolist(), K[:, 1].tolist()
+            g = np.zeros(sw.get_no_vars())
+            g[1] = -1.0
+            solve, isnan = sw.solve_stagewise_optim, math.isnan
+            xs, us = [x] + [math.nan] * n, [0.0] * n
+            v_vec = np.zeros((n, sw.get_no_vars() - 2))
+            tries, i = 0, 0
+            sw.setup_solver()
+            while i < n:
+                x = xs[i]
+                res = None
+                if not isnan(x):
+                    g[0] = -2 * deltas[i]
+                    res = solve(i, None, g, x, x, lo[i + 1], hi[i + 1])
+                if res is None or isnan(res[0]):
+                    if tries >= MAX_TRIES:
+                        break  # xs[i + 1:] stay NaN
+                    xs[i] = max(x - TINY, 0.999 * x)
+                    tries += 1
+                    continue
+                tries = 0
+                u = float(res[0])
+                us[i] = u
+                x_next = x + 2 * deltas[i] * u
+                x_next = max(x_next - TINY, 0.9999 * x_next)
+                xs[i + 1] = min(hi[i + 1], max(lo[i + 1], x_next))
+                if len(res) > 2:
+                    v_vec[i] = res[2:]
+                i += 1
+            sw.close_solver()
+            sd_vec, sdd_vec = np.sqrt(np.array(xs)), np.array(us)
+            data.sd_vec, data.sdd_vec = sd_vec, sdd_vec
+            data.return_code = Code.ErrUnknown if np.isnan(sd_vec).any() else Code.Ok
+            return (sdd_vec, sd_vec, v_vec, K) if return_data else (sdd_vec, sd_vec, v_vec)
 
     return _TOPPRA
+
+
+@functools.lru_cache(maxsize=32)
+def _constraints(velocity: tuple[float, ...], accel: tuple[float, ...] | None) -> tuple:
+    """toppra's joint velocity constraint for the limits ``velocity`` [rad/s] (and, when given,
+    its acceleration constraint for ``accel`` [rad/s²], interpolation scheme), made once per
+    limits and process: they hold only the limits (toppra's constructors format them into
+    text, ~1 ms)."""
+    import toppra.constraint as constraint
+
+    v = np.array(velocity)
+    cons = [constraint.JointVelocityConstraint(np.column_stack([-v, v]))]
+    if accel is not None:
+        a = np.array(accel)
+        scheme = constraint.DiscretizationType.Interpolation
+        cons.append(constraint.JointAccelerationConstraint(np.column_stack([-a, a]),
+                                                           discretization_scheme=scheme))
+    return tuple(cons)
 
 
 def _start_speed_bound(velocity: object, path: object, s0: float) -> float:
@@ -139,7 +200,6 @@ def toppra_time(
     """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
     or TOPP-RA fails."""
-    import toppra.constraint as constraint
     from toppra.algorithm import ParameterizationReturnCode
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
@@ -168,14 +228,11 @@ def toppra_time(
         import toppra
 
         path = toppra.SplineInterpolator(ss, way)
-    v = np.asarray(velocity_limits, dtype=float)
-    cons = [constraint.JointVelocityConstraint(np.column_stack([-v, v]))]
+    accel = None
     if acceleration_limits is not None:
-        a = np.broadcast_to(np.asarray(acceleration_limits, dtype=float), (n,))
-        scheme = constraint.DiscretizationType.Interpolation
-        cons.append(constraint.JointAccelerationConstraint(np.column_stack([-a, a]),
-                                                           discretization_scheme=scheme))
-    inst = _toppra_class()(cons, path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
+        accel = tuple(np.broadcast_to(np.asarray(acceleration_limits, dtype=float), (n,)).tolist())
+    cons = _constraints(tuple(np.asarray(velocity_limits, dtype=float).tolist()), accel)
+    inst = _toppra_class()(list(cons), path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
     # 1e-6 below the run's own speeds: they lie on the boundary of the feasible set
     shrink = 1.0 - 1e-6
     sd_start = shrink * float(np.linalg.norm(cmd[0])) if np.isfinite(cmd[0]).all() else 0.0
