@@ -1,14 +1,19 @@
 """The local pool's workers run several tasks each: a crash after other tasks in the same
 worker loses only its own task, results equal one fresh worker per task, and no worker
-outlives the pool."""
+outlives the pool. A run's trace comes before its record and is written meanwhile; a run
+lost after it leaves no trace."""
 
+import io
 import os
+import time
 
 import pandas as pd
 import pytest
 
 from toknet_bench import execution
 from toknet_bench.execution import RunTask, run_local
+from toknet_bench.results import ResultsStore, StagedFile
+from toknet_bench.runner import run_suite
 from toknet_bench.schema import TIMING_COLUMNS
 from toknet_bench.solvers import QPSolver, register_solver
 from toknet_bench.suite import parse_suite
@@ -71,8 +76,8 @@ def test_no_worker_outlives_the_pool(monkeypatch):
     pids = []
     init = execution._Worker.__init__
 
-    def tracked(self):
-        init(self)
+    def tracked(self, *args):
+        init(self, *args)
         pids.append(self.pid)
 
     monkeypatch.setattr(execution._Worker, "__init__", tracked)
@@ -84,3 +89,60 @@ def test_no_worker_outlives_the_pool(monkeypatch):
         with pytest.raises(ChildProcessError):
             os.waitpid(pid, os.WNOHANG)
     assert not execution._Worker._held  # and every pipe end closed
+
+
+def _trace_rows(blob: bytes) -> pd.DataFrame:
+    """A trace's rows without its wall-time columns (they differ from run to run)."""
+    df = pd.read_parquet(io.BytesIO(blob))
+    return df.drop(columns=["solve_time_s", "build_time_s"])
+
+
+def test_a_worker_sends_the_trace_before_the_record(tmp_path):
+    """The trace reaches ``stage`` before its record is computed, equal to the trace the run
+    gives in this process; the outcome carries what ``stage`` returned."""
+    suite = parse_suite({**SUITE, "solvers": ["daqp"], "seeds": [0, 1]})
+    tasks = [RunTask(c) for c in suite.runs]
+    store = ResultsStore(tmp_path)
+    events = []
+
+    def stage(task, blob):
+        events.append(("trace", task.key))
+        return store.stage_trace(task.key, blob)
+
+    def done(task, outcome, seconds):
+        events.append(("outcome", task.key))
+        assert isinstance(outcome[1], StagedFile) and outcome[1].tmp.is_file()
+        assert not outcome[1].path.exists()  # in place only with its record
+        store.save_run(*outcome)
+
+    run_local(tasks, 1, done, stage=stage)
+    assert events == [(e, t.key) for t in tasks for e in ("trace", "outcome")]
+    assert sorted(p.name for p in (tmp_path / "traces").iterdir()) == sorted(
+        f"{t.key}.parquet" for t in tasks)  # no temporary file left
+    for t in tasks:
+        record, blob = execution.execute(t)
+        assert isinstance(blob, bytes) and store.has_run(t.key)
+        pd.testing.assert_frame_equal(_trace_rows(store.trace_path(t.key).read_bytes()),
+                                      _trace_rows(blob))
+    # without ``stage`` (run_isolated, Dask) the outcome carries the bytes
+    record, blob = execution.run_isolated(tasks[0])
+    assert record["status"] == "completed" and isinstance(blob, bytes)
+
+
+@pytest.mark.parametrize("fault", ["hang", "raise"])
+def test_a_run_lost_after_its_trace_leaves_no_trace(tmp_path, monkeypatch, fault):
+    """A run killed (past its time limit) or raising after its trace was staged leaves its
+    failed record and no trace, nor a temporary file: a trace on disk has its record."""
+    def toppra_fault(*args):
+        if fault == "hang":
+            time.sleep(3600)
+        raise RuntimeError("reference broke")
+
+    monkeypatch.setattr(execution, "_toppra_columns", toppra_fault)  # inherited by the fork
+    suite = parse_suite({**SUITE, "solvers": ["daqp"], "seeds": [0]})
+    summary = run_suite(suite, tmp_path, timeout_s=4.0, report=False, progress=False)
+    assert summary.failed == 1
+    runs = pd.read_csv(tmp_path / "runs.csv")
+    reason = "timed out after 4 s" if fault == "hang" else "RuntimeError: reference broke"
+    assert runs["status"].tolist() == ["failed"] and reason in runs["reason"][0]
+    assert not list((tmp_path / "traces").iterdir())

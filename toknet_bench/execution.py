@@ -12,6 +12,8 @@ workers do not load or compile them again (docs/design.md §7).
 from __future__ import annotations
 
 import faulthandler
+import fcntl
+import functools
 import gc
 import math
 import os
@@ -25,7 +27,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from .errors import ToknetError
-from .results import parquet_bytes
+from .results import StagedFile, parquet_bytes
 from .schema import COUNT_COLUMNS, RUN_COLUMNS, SNAPSHOT_COLUMNS
 from .suite import RunConfig, Suite
 
@@ -67,22 +69,28 @@ class SnapshotTask:
 
 
 Task = RunTask | SnapshotTask
-#: What a task yields: (record dict, Parquet bytes of its trace or table, or None).
-Outcome = tuple[dict, bytes | None]
+#: What a task yields: (record dict, Parquet bytes of its trace or table, or None). From a
+#: worker, a run's trace may instead be the :class:`~toknet_bench.results.StagedFile` the
+#: parent wrote it to (``run_local``'s ``stage``).
+Outcome = tuple[dict, bytes | StagedFile | None]
+#: The payload of a run's outcome whose trace went out before its record (``on_trace``).
+TRACE_SENT = "trace sent before the record"
 
 
-def execute(task: Task) -> Outcome:
-    """Run ``task`` in this process. Exceptions become a failed outcome with the reason."""
+def execute(task: Task, on_trace: Callable[[bytes], None] | None = None) -> Outcome:
+    """Run ``task`` in this process. Exceptions become a failed outcome with the reason.
+    ``on_trace`` gets a run's trace bytes as soon as they are made, before the TOPP-RA
+    reference (its outcome's payload is then :data:`TRACE_SENT`)."""
     try:
         if isinstance(task, RunTask):
-            return _execute_run(task.config)
+            return _execute_run(task.config, on_trace)
         return _execute_snapshots(task)
     except Exception as exc:  # a solver or model raising is a result, not a crash of the run
         reason = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
         return failure_outcome(task, reason, traceback.format_exc(limit=3)), None
 
 
-def _execute_run(cfg: RunConfig) -> Outcome:
+def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None) -> Outcome:
     from .controllers import make_controller
     from .rollout import simulate
 
@@ -94,6 +102,10 @@ def _execute_run(cfg: RunConfig) -> Outcome:
     limits = cfg.limits(robot)
     res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, limits,
                    tolerance=cfg.profile.tolerance)
+    payload: bytes | str = parquet_bytes(res.trace)
+    if on_trace is not None:  # the parent writes it while the reference is computed
+        on_trace(payload)
+        payload = TRACE_SENT
     record = {
         **cfg.keys,
         **res.metrics,
@@ -105,7 +117,7 @@ def _execute_run(cfg: RunConfig) -> Outcome:
         "epsilon": float(cfg.settings.epsilon),
         "feedback_gain": float(cfg.settings.feedback_gain),
     }
-    return record, parquet_bytes(res.trace)
+    return record, payload
 
 
 def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
@@ -190,19 +202,40 @@ def _recv(fd: int) -> object | None:
     return pickle.loads(bytes(data[8:]))
 
 
+#: Bytes a worker's pipes hold [B] (Linux's default most; the default 64 KiB would make a
+#: worker wait for the parent to read each 64 KiB of a trace).
+PIPE_SIZE = 1 << 20
+
+
+def _pipe() -> tuple[int, int]:
+    """A pipe of up to :data:`PIPE_SIZE` bytes where the system allows it."""
+    r, w = os.pipe()
+    try:
+        fcntl.fcntl(w, fcntl.F_SETPIPE_SZ, PIPE_SIZE)
+    except (AttributeError, OSError):  # not Linux, or above /proc/sys/fs/pipe-max-size
+        pass
+    return r, w
+
+
 class _Worker:
     """A forked process that runs the tasks it is sent, one at a time: a task goes down one
-    pipe and its outcome comes back up another (length-prefixed pickles). A task that raises
-    gives a failed outcome and the worker goes on; one that kills the worker (a segfault, an
-    abort) or hangs past its limit (then SIGKILL) loses only that task's result, and the
-    worker is replaced."""
+    pipe and its outcome comes back up another (length-prefixed pickles; a run's trace bytes
+    first, then its outcome, so that the parent writes the trace while the worker computes
+    the rest of the record). A task that raises gives a failed outcome and the worker goes
+    on; one that kills the worker (a segfault, an abort) or hangs past its limit (then
+    SIGKILL) loses only that task's result, and the worker is replaced.
+
+    ``stage(task, trace)``: what the parent does with a trace that arrives before its outcome
+    (e.g. :meth:`~toknet_bench.results.ResultsStore.stage_trace`); the outcome then carries
+    what it returned, and a :class:`~toknet_bench.results.StagedFile` whose outcome does not
+    arrive (or carries no trace) is discarded. Without it the outcome carries the bytes."""
 
     #: The pipe ends this process holds for its workers (a new worker closes its copies).
     _held: set[int] = set()
 
-    def __init__(self) -> None:
-        task_r, task_w = os.pipe()
-        out_r, out_w = os.pipe()
+    def __init__(self, stage: Callable[[Task, bytes], object] | None = None) -> None:
+        task_r, task_w = _pipe()
+        out_r, out_w = _pipe()
         # the worker's collector skips the objects inherited (frozen), so its collections do
         # not copy the memory pages it shares with the parent; the parent's heap is unfrozen
         gc.freeze()
@@ -217,8 +250,9 @@ class _Worker:
                 _Worker._held.clear()  # the worker's own (a worker it forks closes none)
                 signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
                 faulthandler.disable()  # a crash is reported by the parent, in one line
+                send_trace = functools.partial(_send, out_w)
                 while (task := _recv(task_r)) is not None:
-                    _send(out_w, execute(task))
+                    _send(out_w, execute(task, send_trace))
             except BaseException:  # noqa: BLE001 - the worker must never return into the parent
                 code = 1
             finally:
@@ -232,26 +266,42 @@ class _Worker:
         self.runs = 0
         self.alive = True  # False once closed, crashed or killed
         self.buf = bytearray()
+        self.stage = stage
+        self.early: object = None  # the current task's trace, arrived before its outcome
 
     def submit(self, task: Task) -> None:
         """Start ``task`` (raises OSError when the worker is gone)."""
-        self.task, self.start, self.buf = task, time.monotonic(), bytearray()
+        self.task, self.start, self.buf, self.early = task, time.monotonic(), bytearray(), None
         self.runs += 1
         _send(self._task_fd, task)
 
     def poll(self) -> Outcome | None:
         """Read what is available: the task's outcome once complete, a failed outcome when the
-        worker died without it (the worker is then closed), else None."""
-        chunk = os.read(self.fd, 1 << 20)
+        worker died without it (the worker is then closed), else None. A trace that comes
+        first is staged (``stage``) and goes into its outcome."""
+        chunk = os.read(self.fd, PIPE_SIZE)
         self.buf += chunk
-        if len(self.buf) >= 8:
+        while len(self.buf) >= 8:
             (size,) = struct.unpack("<Q", self.buf[:8])
-            if len(self.buf) - 8 == size:
-                self.task, outcome = None, pickle.loads(bytes(self.buf[8:]))
-                return outcome
+            if len(self.buf) - 8 < size:
+                break
+            message = pickle.loads(bytes(self.buf[8 : 8 + size]))
+            del self.buf[: 8 + size]
+            if isinstance(message, bytes):  # the trace, ahead of its outcome
+                self.early = message if self.stage is None else self.stage(self.task, message)
+                continue
+            record, payload = message
+            early, self.early, self.task = self.early, None, None
+            if isinstance(payload, str):  # TRACE_SENT
+                payload = early
+            else:
+                _discard(early)
+            return record, payload
         if chunk:
             return None
         task, self.task = self.task, None
+        _discard(self.early)
+        self.early = None
         status = self._close(wait=True)
         if os.WIFSIGNALED(status):
             reason = f"worker crashed: killed by {_signal_name(os.WTERMSIG(status))}"
@@ -266,6 +316,8 @@ class _Worker:
         except ProcessLookupError:
             pass
         task, self.task = self.task, None
+        _discard(self.early)
+        self.early = None
         self._close(wait=True)
         return failure_outcome(task, reason), None
 
@@ -282,6 +334,12 @@ class _Worker:
             _Worker._held.discard(fd)
             os.close(fd)
         return os.waitpid(self.pid, 0)[1] if wait else 0
+
+
+def _discard(early: object) -> None:
+    """Remove a staged trace whose run gave no result with it."""
+    if isinstance(early, StagedFile):
+        early.discard()
 
 
 def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
@@ -318,12 +376,14 @@ OnDone = Callable[[Task, Outcome, float], None]
 
 
 def run_local(
-    tasks: Iterable[Task], jobs: int, on_done: OnDone, timeout_s: float = DEFAULT_TIMEOUT_S
+    tasks: Iterable[Task], jobs: int, on_done: OnDone, timeout_s: float = DEFAULT_TIMEOUT_S,
+    stage: Callable[[Task, bytes], object] | None = None,
 ) -> None:
     """Run tasks on up to ``jobs`` isolated workers at a time (:class:`_Worker`, each forked
     from this process and running up to :data:`TASKS_PER_WORKER` tasks one after another);
-    ``on_done`` gets each outcome as soon as it is known (in completion order). Ctrl-C kills
-    the workers in flight.
+    ``on_done`` gets each outcome as soon as it is known (in completion order); ``stage``
+    takes a run's trace bytes as they arrive, before the outcome (:class:`_Worker`). Ctrl-C
+    kills the workers in flight.
 
     Not ``pebble.ProcessPool``: it starts its workers with ``multiprocessing``, which refuses
     children inside daemonic Dask workers, so :func:`run_isolated`'s ``os.fork`` child would
@@ -339,7 +399,7 @@ def run_local(
     def fill() -> None:
         """Start pending tasks while fewer than ``jobs`` run."""
         while pending and len(busy) < jobs:
-            worker = idle.pop() if idle else _Worker()
+            worker = idle.pop() if idle else _Worker(stage)
             try:
                 worker.submit(pending[-1])
             except OSError:  # the worker is gone: start the task on a fresh one

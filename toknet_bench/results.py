@@ -61,18 +61,40 @@ os.umask(_UMASK)
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (temporary file in the same folder, fsync, rename)."""
+    stage_bytes(path, data).publish()
+
+
+class StagedFile:
+    """Bytes written durably (fsync) to a temporary file beside ``path``, not yet renamed to
+    it: the slow half of :func:`atomic_write_bytes`; :meth:`publish` is the rename."""
+
+    def __init__(self, path: Path, tmp: Path) -> None:
+        self.path, self.tmp = path, tmp
+
+    def publish(self) -> None:
+        """Rename the temporary file to ``path`` (atomic)."""
+        os.replace(self.tmp, self.path)
+
+    def discard(self) -> None:
+        """Remove the temporary file (``path`` is left as it was)."""
+        self.tmp.unlink(missing_ok=True)
+
+
+def stage_bytes(path: Path, data: bytes) -> StagedFile:
+    """``data`` in a new temporary file in ``path``'s folder (mode ``0666 & ~umask``: mkstemp's
+    0600 would keep a web server out), flushed to disk."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 would keep a web server out
+        os.fchmod(fd, 0o666 & ~_UMASK)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return StagedFile(path, Path(tmp))
 
 
 #: The Parquet codec of traces and snapshot tables: LZ4 writes a trace in about half zstd's
@@ -165,10 +187,23 @@ class ResultsStore:
     def has_run(self, run_id: str) -> bool:
         return (self.run_dir / f"{run_id}.json").is_file()
 
-    def save_run(self, record: dict, trace: bytes | None) -> None:
-        """Trace first, then the record: a record on disk means the run is complete."""
-        if trace is not None:
-            atomic_write_bytes(self.trace_dir / f"{record['run_id']}.parquet", trace)
+    def trace_path(self, run_id: str) -> Path:
+        return self.trace_dir / f"{run_id}.parquet"
+
+    def stage_trace(self, run_id: str, trace: bytes) -> StagedFile:
+        """The trace of run ``run_id`` written durably but not yet in place (:meth:`save_run`
+        renames it): a worker's trace is written while it still computes its record."""
+        return stage_bytes(self.trace_path(run_id), trace)
+
+    def save_run(self, record: dict, trace: bytes | StagedFile | None) -> None:
+        """Trace first (its bytes, or the :meth:`stage_trace` file of this run, renamed into
+        place), then the record: a record on disk means the run is complete."""
+        if isinstance(trace, StagedFile):
+            if trace.path != self.trace_path(record["run_id"]):
+                raise ValueError(f"staged {trace.path.name} is not run {record['run_id']}'s")
+            trace.publish()
+        elif trace is not None:
+            atomic_write_bytes(self.trace_path(record["run_id"]), trace)
         blob = json.dumps(_clean(record), sort_keys=True, indent=1)
         atomic_write_bytes(self.run_dir / f"{record['run_id']}.json", blob.encode())
 
@@ -212,7 +247,7 @@ class ResultsStore:
         return df
 
     def trace(self, run_id: str) -> pd.DataFrame:
-        return pd.read_parquet(self.trace_dir / f"{run_id}.parquet")
+        return pd.read_parquet(self.trace_path(run_id))
 
     # -- snapshots -----------------------------------------------------------------------------
     def snapshot_path(self, suite: str, solver: str) -> Path:

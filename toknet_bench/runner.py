@@ -260,8 +260,9 @@ def run_suite(
 
     signal.signal(signal.SIGTERM, _term)
     try:
-        if executor == "local":
-            run_local(tasks, jobs, done, timeout_s)
+        if executor == "local":  # a run's trace is written while its worker ends the run
+            run_local(tasks, jobs, done, timeout_s,
+                      stage=lambda task, trace: store.stage_trace(task.key, trace))
         else:
             run_dask(tasks, scheduler, done, timeout_s, client=client)
     finally:
