@@ -129,33 +129,20 @@ def test_a_worker_sends_the_trace_before_the_record(tmp_path):
     assert record["status"] == "completed" and isinstance(blob, bytes)
 
 
-@pytest.mark.parametrize("fault", ["hang", "raise", "encode"])
+@pytest.mark.parametrize("fault", ["hang", "raise"])
 def test_a_run_lost_after_its_trace_leaves_no_trace(tmp_path, monkeypatch, fault):
-    """A run killed (past its time limit) or raising after its trace was staged, or whose
-    trace the parent cannot encode, leaves its failed record and no trace, nor a temporary
-    file: a trace on disk has its record."""
+    """A run killed (past its time limit) or raising after its trace was staged leaves its
+    failed record and no trace, nor a temporary file: a trace on disk has its record."""
     def toppra_fault(*args):
         if fault == "hang":
             time.sleep(3600)
         raise RuntimeError("reference broke")
 
-    real = execution.parquet_bytes
-
-    def encode_fault(df):
-        if "k_star" not in df:  # preload's warm-up frame
-            return real(df)
-        raise ValueError("cannot encode")
-
-    if fault == "encode":  # only the parent encodes a worker's trace
-        monkeypatch.setattr(execution, "parquet_bytes", encode_fault)
-    else:
-        monkeypatch.setattr(execution, "_toppra_columns", toppra_fault)  # inherited by the fork
+    monkeypatch.setattr(execution, "_toppra_columns", toppra_fault)  # inherited by the fork
     suite = parse_suite({**SUITE, "solvers": ["daqp"], "seeds": [0]})
     summary = run_suite(suite, tmp_path, timeout_s=4.0, report=False, progress=False)
     assert summary.failed == 1
     runs = pd.read_csv(tmp_path / "runs.csv")
-    reason = {"hang": "timed out after 4 s", "raise": "RuntimeError: reference broke",
-              "encode": "trace: ValueError: cannot encode"}[fault]
+    reason = "timed out after 4 s" if fault == "hang" else "RuntimeError: reference broke"
     assert runs["status"].tolist() == ["failed"] and reason in runs["reason"][0]
-    traces = tmp_path / "traces"
-    assert not traces.exists() or not list(traces.iterdir())
+    assert not list((tmp_path / "traces").iterdir())

@@ -3,9 +3,8 @@
 Every task (a closed-loop run or one solver's snapshots) runs in a worker process forked from
 the runner (the local pool's workers run several tasks one after another), so a solver that
 segfaults, aborts, raises or hangs past the time limit becomes a failed result with its
-reason, and the other tasks go on. The worker sends back a small record plus its table (a
-run: its trace first, which the parent encodes to Parquet and writes while the worker
-computes the TOPP-RA reference); the parent (or the Dask client) writes them to the store. Imports,
+reason, and the other tasks go on. The worker sends back a small record plus the Parquet
+bytes of its table; the parent (or the Dask client) writes them to the store. Imports,
 robots and compiled kernels are inherited by the fork (and cached on disk by numba), so
 workers do not load or compile them again (docs/design.md §7).
 """
@@ -14,6 +13,7 @@ from __future__ import annotations
 
 import faulthandler
 import fcntl
+import functools
 import gc
 import math
 import os
@@ -25,8 +25,6 @@ import time
 import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-
-import pandas as pd
 
 from .errors import ToknetError
 from .results import StagedFile, parquet_bytes
@@ -79,11 +77,10 @@ Outcome = tuple[dict, bytes | StagedFile | None]
 TRACE_SENT = "trace sent before the record"
 
 
-def execute(task: Task, on_trace: Callable[[pd.DataFrame], None] | None = None) -> Outcome:
+def execute(task: Task, on_trace: Callable[[bytes], None] | None = None) -> Outcome:
     """Run ``task`` in this process. Exceptions become a failed outcome with the reason.
-    ``on_trace`` gets a run's trace as soon as the rollout ends, before the TOPP-RA
-    reference, instead of its Parquet bytes in the outcome (the payload is then
-    :data:`TRACE_SENT`)."""
+    ``on_trace`` gets a run's trace bytes as soon as they are made, before the TOPP-RA
+    reference (its outcome's payload is then :data:`TRACE_SENT`)."""
     try:
         if isinstance(task, RunTask):
             return _execute_run(task.config, on_trace)
@@ -93,8 +90,7 @@ def execute(task: Task, on_trace: Callable[[pd.DataFrame], None] | None = None) 
         return failure_outcome(task, reason, traceback.format_exc(limit=3)), None
 
 
-def _execute_run(cfg: RunConfig,
-                 on_trace: Callable[[pd.DataFrame], None] | None = None) -> Outcome:
+def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None) -> Outcome:
     from .controllers import make_controller
     from .rollout import simulate
 
@@ -106,10 +102,9 @@ def _execute_run(cfg: RunConfig,
     limits = cfg.limits(robot)
     res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, limits,
                    tolerance=cfg.profile.tolerance)
-    if on_trace is None:
-        payload: bytes | str = parquet_bytes(res.trace)
-    else:  # the parent encodes and writes it while the reference is computed
-        on_trace(res.trace)
+    payload: bytes | str = parquet_bytes(res.trace)
+    if on_trace is not None:  # the parent writes it while the reference is computed
+        on_trace(payload)
         payload = TRACE_SENT
     record = {
         **cfg.keys,
@@ -224,17 +219,16 @@ def _pipe() -> tuple[int, int]:
 
 class _Worker:
     """A forked process that runs the tasks it is sent, one at a time: a task goes down one
-    pipe and its outcome comes back up another (length-prefixed pickles; a run's trace first,
-    then its outcome, so that the parent encodes and writes the trace while the worker
-    computes the rest of the record). A task that raises gives a failed outcome and the worker goes
+    pipe and its outcome comes back up another (length-prefixed pickles; a run's trace bytes
+    first, then its outcome, so that the parent writes the trace while the worker computes
+    the rest of the record). A task that raises gives a failed outcome and the worker goes
     on; one that kills the worker (a segfault, an abort) or hangs past its limit (then
     SIGKILL) loses only that task's result, and the worker is replaced.
 
-    ``stage(task, blob)``: what the parent does with the Parquet bytes of a trace that
-    arrives before its outcome (e.g. :meth:`~toknet_bench.results.ResultsStore.stage_trace`);
-    the outcome then carries what it returned, and a
-    :class:`~toknet_bench.results.StagedFile` whose outcome does not arrive (or carries no
-    trace) is discarded. Without it the outcome carries the bytes."""
+    ``stage(task, trace)``: what the parent does with a trace that arrives before its outcome
+    (e.g. :meth:`~toknet_bench.results.ResultsStore.stage_trace`); the outcome then carries
+    what it returned, and a :class:`~toknet_bench.results.StagedFile` whose outcome does not
+    arrive (or carries no trace) is discarded. Without it the outcome carries the bytes."""
 
     #: The pipe ends this process holds for its workers (a new worker closes its copies).
     _held: set[int] = set()
@@ -256,9 +250,7 @@ class _Worker:
                 _Worker._held.clear()  # the worker's own (a worker it forks closes none)
                 signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
                 faulthandler.disable()  # a crash is reported by the parent, in one line
-                def send_trace(trace: pd.DataFrame) -> None:
-                    _send(out_w, _Trace(trace))
-
+                send_trace = functools.partial(_send, out_w)
                 while (task := _recv(task_r)) is not None:
                     _send(out_w, execute(task, send_trace))
             except BaseException:  # noqa: BLE001 - the worker must never return into the parent
@@ -295,18 +287,15 @@ class _Worker:
                 break
             message = pickle.loads(bytes(self.buf[8 : 8 + size]))
             del self.buf[: 8 + size]
-            if isinstance(message, _Trace):  # the trace, ahead of its outcome
-                self.early = self._encode(message.frame)
+            if isinstance(message, bytes):  # the trace, ahead of its outcome
+                self.early = message if self.stage is None else self.stage(self.task, message)
                 continue
             record, payload = message
-            early, self.early = self.early, None
-            task, self.task = self.task, None
-            if not isinstance(payload, str):  # not TRACE_SENT: the run gave no trace
-                _discard(early)
-            elif isinstance(early, Exception):
-                return failure_outcome(task, f"trace: {type(early).__name__}: {early}"), None
-            else:
+            early, self.early, self.task = self.early, None, None
+            if isinstance(payload, str):  # TRACE_SENT
                 payload = early
+            else:
+                _discard(early)
             return record, payload
         if chunk:
             return None
@@ -319,15 +308,6 @@ class _Worker:
         else:
             reason = f"worker crashed: exit code {os.WEXITSTATUS(status)} without a result"
         return failure_outcome(task, reason), None
-
-    def _encode(self, trace: pd.DataFrame) -> object:
-        """A trace's Parquet bytes, staged when the worker has ``stage`` (OSError raises, as
-        writing a record would); the exception when they cannot be made."""
-        try:
-            blob = parquet_bytes(trace)
-        except Exception as exc:  # noqa: BLE001 - the run fails, the suite goes on
-            return exc
-        return blob if self.stage is None else self.stage(self.task, blob)
 
     def kill(self, reason: str) -> Outcome:
         """SIGKILL the worker; the failed outcome of its task."""
@@ -354,13 +334,6 @@ class _Worker:
             _Worker._held.discard(fd)
             os.close(fd)
         return os.waitpid(self.pid, 0)[1] if wait else 0
-
-
-@dataclass(frozen=True)
-class _Trace:
-    """A worker's message: the trace of the run it is ending."""
-
-    frame: pd.DataFrame
 
 
 def _discard(early: object) -> None:
@@ -409,8 +382,8 @@ def run_local(
     """Run tasks on up to ``jobs`` isolated workers at a time (:class:`_Worker`, each forked
     from this process and running up to :data:`TASKS_PER_WORKER` tasks one after another);
     ``on_done`` gets each outcome as soon as it is known (in completion order); ``stage``
-    takes a run's trace (Parquet bytes) as it arrives, before the outcome
-    (:class:`_Worker`). Ctrl-C kills the workers in flight.
+    takes a run's trace bytes as they arrive, before the outcome (:class:`_Worker`). Ctrl-C
+    kills the workers in flight.
 
     Not ``pebble.ProcessPool``: it starts its workers with ``multiprocessing``, which refuses
     children inside daemonic Dask workers, so :func:`run_isolated`'s ``os.fork`` child would
