@@ -44,10 +44,11 @@ def _geometric_path(ss: np.ndarray, way: np.ndarray):
 
     class _Pchip(AbstractGeometricPath):
         def __init__(self) -> None:
-            f = PchipInterpolator(ss, way, axis=0)
-            self._f = (f, f.derivative(), f.derivative(2))
+            self._f = {0: PchipInterpolator(ss, way, axis=0)}  # derivatives made when asked
 
         def __call__(self, path_positions, order: int = 0) -> np.ndarray:
+            if order not in self._f:
+                self._f[order] = self._f[0].derivative(order)
             return self._f[order](path_positions)
 
         @property
@@ -85,19 +86,24 @@ def _toppra_class() -> type:
             g_up = np.zeros(sw.get_no_vars())
             g_up[0], g_up[1] = 1e-9, -1.0
             g_down = -g_up
-            solve, nan = sw.solve_stagewise_optim, math.nan
+            solve, nan, isnan = sw.solve_stagewise_optim, math.nan, math.isnan
             next_lo, next_hi = float(K[n, 0]), float(K[n, 1])
+            los, his = [], []  # stages n-1, n-2, ...
             sw.setup_solver()
             for i in range(n - 1, -1, -1):
                 hi = solve(i, None, g_up, nan, nan, next_lo, next_hi)[1]
                 lo = solve(i, None, g_down, nan, nan, next_lo, next_hi)[1]
                 if lo < 0:
                     lo = 0.0
-                K[i] = lo, hi
-                if math.isnan(lo) or math.isnan(hi):
-                    return K
+                los.append(lo)
+                his.append(hi)
+                if isnan(lo) or isnan(hi):
+                    break
                 next_lo, next_hi = lo, hi
-            sw.close_solver()
+            else:
+                sw.close_solver()
+            done = len(los)
+            K[n - done : n, 0], K[n - done : n, 1] = los[::-1], his[::-1]
             return K
 
         def compute_parameterization(self, sd_start: float, sd_end: float,
