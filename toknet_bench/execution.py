@@ -4,7 +4,8 @@ Every task (a closed-loop run or one solver's snapshots) runs in a worker proces
 the runner (the local pool's workers run several tasks one after another), so a solver that
 segfaults, aborts, raises or hangs past the time limit becomes a failed result with its
 reason, and the other tasks go on. The worker sends back a small record plus the Parquet
-bytes of its table; the parent (or the Dask client) writes them to the store. Imports,
+bytes of its table (a run's trace first: the parent writes it while the worker computes the
+TOPP-RA reference); the parent (or the Dask client) writes them to the store. Imports,
 robots and compiled kernels are inherited by the fork (and cached on disk by numba), so
 workers do not load or compile them again (docs/design.md §7).
 """
