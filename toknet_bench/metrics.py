@@ -10,6 +10,19 @@ import pandas as pd
 from .schema import CAUSES, COUNT_COLUMNS
 
 
+def row_max(values: np.ndarray, initial: float | None = None) -> np.ndarray:
+    """``values.max(axis=1)`` (with ``initial``: ``values.max(axis=1, initial=initial)``) of a
+    (steps, k) array of few columns: the same maxima (NaN propagates), ~10x faster than
+    NumPy's reduction along a short axis, by one elementwise ``maximum`` per column."""
+    if values.shape[1] == 0 and initial is not None:
+        return np.full(len(values), float(initial))
+    first = values[:, 0]
+    out = first.copy() if initial is None else np.maximum(initial, first)
+    for j in range(1, values.shape[1]):
+        np.maximum(out, values[:, j], out=out)
+    return out
+
+
 def _nan_stat(fn, values: np.ndarray) -> float:
     v = values[np.isfinite(values)]
     return float(fn(v)) if v.size else math.nan

@@ -458,9 +458,11 @@ class TraceRecorder:
 
     def _eq_residual(self, W: np.ndarray) -> np.ndarray:
         """‖Jθ̇ − kṙ_d − b‖∞ [m/s] per step of the commands ``W`` (steps, n+1)."""
+        from .metrics import row_max
+
         sl, n = slice(0, self.count), self.n
         JW = np.einsum("tij,tj->ti", self.J[sl], W[:, :n])
-        return np.abs(JW - W[:, n:] * self.V[sl] - self.B[sl]).max(axis=1)
+        return row_max(np.abs(JW - W[:, n:] * self.V[sl] - self.B[sl]))
 
     def frame(
         self, lower: np.ndarray, upper: np.ndarray, k_max: float = math.inf
@@ -469,16 +471,18 @@ class TraceRecorder:
         θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized, and so are the
         pre-noise command's ``cmd_eq_residual`` and ``cmd_bound_violation`` (box, 0 ≤ k ≤
         ``k_max``) (docs/design.md §6)."""
+        from .metrics import row_max
+
         sl, n = slice(0, self.count), self.n
         W, R, RD, CMD = self.W[sl], self.R[sl], self.RD[sl], self.CMD[sl]
         eq = self._eq_residual(W)
         viol = np.maximum(
-            0.0, np.maximum((lower - self.LO[sl]).max(axis=1), (self.HI[sl] - upper).max(axis=1))
+            0.0, np.maximum(row_max(lower - self.LO[sl]), row_max(self.HI[sl] - upper))
         )
         kc = CMD[:, n]
         cmd_viol = np.maximum.reduce([
-            np.zeros(self.count), (lower - CMD[:, :n]).max(axis=1, initial=0.0),
-            (CMD[:, :n] - upper).max(axis=1, initial=0.0), -kc,
+            np.zeros(self.count), row_max(lower - CMD[:, :n], initial=0.0),
+            row_max(CMD[:, :n] - upper, initial=0.0), -kc,
             kc - k_max if math.isfinite(k_max) else np.zeros(self.count),
         ])
         cols: dict[str, np.ndarray | list] = {

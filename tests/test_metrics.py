@@ -1,0 +1,82 @@
+"""``metrics.row_max`` is NumPy's row maximum, and the trace's residual and violation columns
+(``TraceRecorder.frame``) are the NumPy formulas of docs/design.md §6, bit for bit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from toknet_bench import rollout
+from toknet_bench.controllers import make_controller
+from toknet_bench.metrics import row_max
+from toknet_bench.noise import HarmonicNoise
+from toknet_bench.paths import make_path
+from toknet_bench.robots import load_robot
+from toknet_bench.rollout import NoiseSpec, RolloutSettings, simulate
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal values, NaN where NaN, and the same sign of every zero."""
+    return (a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+            and np.array_equal(np.signbit(a), np.signbit(b)))
+
+
+@pytest.mark.parametrize("cols", [1, 3, 7])
+def test_row_max_is_numpys(cols):
+    rng = np.random.default_rng(cols)
+    x = rng.standard_normal((400, cols))
+    x[rng.random(x.shape) < 0.05] = np.nan
+    x[rng.random(x.shape) < 0.05] = np.inf
+    x[rng.random(x.shape) < 0.05] = -np.inf
+    x[rng.random(x.shape) < 0.1] = 0.0
+    x[rng.random(x.shape) < 0.1] = -0.0
+    x[:5] = -0.0  # whole rows of signed zeros
+    for view in (x, x[::2], np.asfortranarray(x)):
+        assert _same(row_max(view), view.max(axis=1))
+        assert _same(row_max(view, initial=0.0), view.max(axis=1, initial=0.0))
+        assert _same(row_max(view, initial=-1.0), view.max(axis=1, initial=-1.0))
+    assert _same(row_max(np.empty((4, 0)), initial=0.0), np.zeros(4))
+
+
+def test_frame_columns_are_the_numpy_formulas(monkeypatch):
+    """A rollout under actuation noise (the applied θ̇ leaves the box) and a k_max: the trace's
+    eq_residual, bound_violation, cmd_eq_residual and cmd_bound_violation equal the
+    formulas written with NumPy's reductions, bit for bit."""
+    recorders = []
+    frame = rollout.TraceRecorder.frame
+
+    def keep(self, *args, **kw):
+        recorders.append((self, args, kw))
+        return frame(self, *args, **kw)
+
+    monkeypatch.setattr(rollout.TraceRecorder, "frame", keep)
+    arm = load_robot("paper-arm")
+    path = make_path("circle", arm.position(arm.q0), size=0.05, S=1.0)
+    noise = NoiseSpec(HarmonicNoise(0.02, (0.05,), (3.0,), (0.0,)), "actuation")
+    res = simulate(arm, path, make_controller("daqp"), RolloutSettings(t_max=2.0, k_max=1.2),
+                   noise, velocity_limit=0.3)
+    rec, args, kw = recorders[-1]
+    lower, upper = args[0], args[1]
+    k_max = args[2] if len(args) > 2 else kw.get("k_max", math.inf)
+    sl, n = slice(0, rec.count), rec.n
+
+    def eq(W):
+        JW = np.einsum("tij,tj->ti", rec.J[sl], W[:, :n])
+        return np.abs(JW - W[:, n:] * rec.V[sl] - rec.B[sl]).max(axis=1)
+
+    W, CMD = rec.W[sl], rec.CMD[sl]
+    viol = np.maximum(0.0, np.maximum((lower - rec.LO[sl]).max(axis=1),
+                                      (rec.HI[sl] - upper).max(axis=1)))
+    kc = CMD[:, n]
+    cmd_viol = np.maximum.reduce([
+        np.zeros(rec.count), (lower - CMD[:, :n]).max(axis=1, initial=0.0),
+        (CMD[:, :n] - upper).max(axis=1, initial=0.0), -kc,
+        kc - k_max if math.isfinite(k_max) else np.zeros(rec.count)])
+    tr = res.trace
+    assert (viol > 0).any()  # the noise pushed the applied θ̇ out of the box
+    assert _same(tr["eq_residual"].to_numpy(), eq(W))
+    assert _same(tr["cmd_eq_residual"].to_numpy(), eq(CMD))
+    assert _same(tr["bound_violation"].to_numpy(), viol)
+    assert _same(tr["cmd_bound_violation"].to_numpy(), cmd_viol)
