@@ -18,6 +18,7 @@ Layout of a results folder::
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import math
@@ -60,28 +61,93 @@ os.umask(_UMASK)
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (temporary file in the same folder, fsync, rename)."""
+    stage_bytes(path, data).publish()
+
+
+class StagedFile:
+    """Bytes written durably (fsync) to a temporary file beside ``path``, not yet renamed to
+    it: the slow half of :func:`atomic_write_bytes`; :meth:`publish` is the rename."""
+
+    def __init__(self, path: Path, tmp: Path) -> None:
+        self.path, self.tmp = path, tmp
+
+    def publish(self) -> None:
+        """Rename the temporary file to ``path`` (atomic)."""
+        os.replace(self.tmp, self.path)
+
+    def discard(self) -> None:
+        """Remove the temporary file (``path`` is left as it was)."""
+        self.tmp.unlink(missing_ok=True)
+
+
+def stage_bytes(path: Path, data: bytes) -> StagedFile:
+    """``data`` in a new temporary file in ``path``'s folder (mode ``0666 & ~umask``: mkstemp's
+    0600 would keep a web server out), flushed to disk."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 would keep a web server out
+        os.fchmod(fd, 0o666 & ~_UMASK)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return StagedFile(path, Path(tmp))
+
+
+#: The Parquet codec of traces and snapshot tables: LZ4 writes a trace in about half zstd's
+#: time for ~13 % more bytes (docs/design.md §7); any codec reads back the same.
+PARQUET_COMPRESSION = "lz4"
 
 
 def parquet_bytes(df: pd.DataFrame) -> bytes:
-    """``df`` as zstd Parquet; dictionary encoding for the text columns only (a float trace
-    column rarely repeats, and encoding it costs ~40 % of the write for no size gain)."""
-    buf = io.BytesIO()
-    text = [str(c) for c in df.columns
-            if pd.api.types.is_string_dtype(df[c]) or df[c].dtype == object]
-    df.to_parquet(buf, engine="pyarrow", index=False, compression="zstd", use_dictionary=text)
-    return buf.getvalue()
+    """``df`` as Parquet (:data:`PARQUET_COMPRESSION`), without its index: the file pandas'
+    ``to_parquet(index=False)`` writes; dictionary encoding for the text columns only (a float
+    trace column rarely repeats, and encoding it costs ~40 % of the write for no size gain).
+
+    A frame of numeric and ``str`` columns (a trace) is converted in about a third of
+    ``pyarrow.Table.from_pandas``'s time, to the same table: each column as ``from_pandas``
+    converts it (NaN → null), from its NumPy array rather than through a Series, and the
+    pandas metadata, which depends on the names and dtypes only, made once per signature.
+    Other frames (object or categorical columns, ``attrs``, non-text, repeated or named
+    column labels) go through ``to_parquet``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    text = [str(c) for c, t in df.dtypes.items()
+            if t == np.dtype(object) or pd.api.types.is_string_dtype(t)]
+    options = {"compression": PARQUET_COMPRESSION, "use_dictionary": text}
+    cols = df.columns
+    names, dtypes = tuple(cols), tuple(df.dtypes)
+    simple = (not df.attrs and type(cols) is pd.Index and cols.name is None and cols.is_unique
+              and all(isinstance(c, str) for c in names)
+              and all((isinstance(t, np.dtype) and t.kind in "biuf")
+                      or isinstance(t, pd.StringDtype) for t in dtypes))
+    if not simple:
+        buf = io.BytesIO()
+        df.to_parquet(buf, engine="pyarrow", index=False, **options)
+        return buf.getvalue()
+    arrays = [pa.array(s.to_numpy() if isinstance(s.dtype, np.dtype) else s, from_pandas=True)
+              for _, s in df.items()]
+    table = pa.Table.from_arrays(arrays, names=list(names))
+    table = table.replace_schema_metadata(_pandas_metadata(names, dtypes, cols.dtype))
+    out = pa.BufferOutputStream()
+    pq.write_table(table, out, **options)
+    return out.getvalue().to_pybytes()
+
+
+@functools.lru_cache(maxsize=64)
+def _pandas_metadata(names: tuple, dtypes: tuple, names_dtype) -> dict:
+    """The schema metadata ``from_pandas`` gives a frame of these column names (an unnamed
+    ``pd.Index`` of dtype ``names_dtype``) and dtypes (numeric and ``str``: the metadata does
+    not depend on the values)."""
+    import pyarrow as pa
+
+    empty = pd.DataFrame({n: pd.Series([], dtype=t) for n, t in zip(names, dtypes, strict=True)},
+                         columns=pd.Index(list(names), dtype=names_dtype))
+    return pa.Schema.from_pandas(empty, preserve_index=False).metadata
 
 
 def _clean(value: Any) -> Any:
@@ -121,10 +187,23 @@ class ResultsStore:
     def has_run(self, run_id: str) -> bool:
         return (self.run_dir / f"{run_id}.json").is_file()
 
-    def save_run(self, record: dict, trace: bytes | None) -> None:
-        """Trace first, then the record: a record on disk means the run is complete."""
-        if trace is not None:
-            atomic_write_bytes(self.trace_dir / f"{record['run_id']}.parquet", trace)
+    def trace_path(self, run_id: str) -> Path:
+        return self.trace_dir / f"{run_id}.parquet"
+
+    def stage_trace(self, run_id: str, trace: bytes) -> StagedFile:
+        """The trace of run ``run_id`` written durably but not yet in place (:meth:`save_run`
+        renames it): a worker's trace is written while it still computes its record."""
+        return stage_bytes(self.trace_path(run_id), trace)
+
+    def save_run(self, record: dict, trace: bytes | StagedFile | None) -> None:
+        """Trace first (its bytes, or the :meth:`stage_trace` file of this run, renamed into
+        place), then the record: a record on disk means the run is complete."""
+        if isinstance(trace, StagedFile):
+            if trace.path != self.trace_path(record["run_id"]):
+                raise ValueError(f"staged {trace.path.name} is not run {record['run_id']}'s")
+            trace.publish()
+        elif trace is not None:
+            atomic_write_bytes(self.trace_path(record["run_id"]), trace)
         blob = json.dumps(_clean(record), sort_keys=True, indent=1)
         atomic_write_bytes(self.run_dir / f"{record['run_id']}.json", blob.encode())
 
@@ -168,7 +247,7 @@ class ResultsStore:
         return df
 
     def trace(self, run_id: str) -> pd.DataFrame:
-        return pd.read_parquet(self.trace_dir / f"{run_id}.parquet")
+        return pd.read_parquet(self.trace_path(run_id))
 
     # -- snapshots -----------------------------------------------------------------------------
     def snapshot_path(self, suite: str, solver: str) -> Path:
