@@ -97,3 +97,24 @@ def test_joint_path_is_the_columns_stacked(traces):
     want = np.column_stack([trace[f"thetadot_{j}"].to_numpy(float) for j in range(n)])
     assert th.flags.c_contiguous and th.shape == (len(trace), n)
     assert np.array_equal(th, want)
+
+
+def test_solver_lookup_is_answered_without_searching_the_path(traces, monkeypatch):
+    """After the first reference, toppra's solver-wrapper availability is the cached answer
+    (seidel first, as toppra's own lookup gives): no ``sys.path`` search per run."""
+    import importlib.util
+
+    import toppra.solverwrapper as wrappers
+
+    trace, accel, n = traces["exact"]
+    limits = np.full(n, V)
+    toppra_time(trace, limits, accel)
+    expected = [(name, ok) for name, ok in wrappers.available_solvers(output_msg=False)]
+    assert expected[0] == ("seidel", True)
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("find_spec called: the lookup is not cached")
+
+    monkeypatch.setattr(importlib.util, "find_spec", no_search)
+    assert list(wrappers.available_solvers(output_msg=False)) == expected
+    assert math.isfinite(toppra_time(trace, limits, accel))

@@ -68,21 +68,25 @@ def _joint_path(trace: pd.DataFrame, n: int, name: str = "theta") -> np.ndarray:
     return np.column_stack([trace[f"{name}_{j}"].to_numpy(float) for j in range(n)])
 
 
-@functools.cache
-def _toppra_class() -> type:
-    """``toppra.algorithm.TOPPRA`` whose backward pass (the controllable sets) and forward pass
-    make the same solver calls in the same order with less Python around each: the same
-    results, bit for bit (tests/test_toppra_ref.py), in about a third of the time.
-
-    It also makes toppra's ``solverwrapper.available_solvers`` answer from a per-process cache:
-    every ``ReachabilityAlgorithm`` asks it, and it searches ``sys.path`` for qpOASES and
-    CVXPY each time (``importlib.util.find_spec``: ~4 ms a run, with this environment's
-    path), to pick the same solver wrapper (seidel, the first listed) every time."""
-    import toppra.algorithm as algo
+def _cache_solver_lookup() -> None:
+    """Make toppra's ``solverwrapper.available_solvers`` answer from a per-process cache: every
+    ``ReachabilityAlgorithm`` asks it, and it searches ``sys.path`` for qpOASES and CVXPY each
+    time (``importlib.util.find_spec``: ~4 ms a run, with this environment's path), to pick
+    the same solver wrapper (seidel, the first listed) every time."""
     import toppra.solverwrapper as wrappers
 
     found = wrappers.available_solvers(output_msg=False)
     wrappers.available_solvers = lambda output_msg=True: found
+
+
+@functools.cache
+def _toppra_class() -> type:
+    """``toppra.algorithm.TOPPRA`` whose backward pass (the controllable sets) and forward pass
+    make the same solver calls in the same order with less Python around each: the same
+    results, bit for bit (tests/test_toppra_ref.py), in about a third of the time."""
+    import toppra.algorithm as algo
+
+    _cache_solver_lookup()
 
     class _TOPPRA(algo.TOPPRA):
         def compute_controllable_sets(self, sdmin: float, sdmax: float) -> np.ndarray:
