@@ -293,7 +293,7 @@ class _Worker:
                 continue
             record, payload = message
             early, self.early, self.task = self.early, None, None
-            if isinstance(payload, str):  # TRACE_SENT
+            if payload == TRACE_SENT:  # the trace came first: it is ``early``
                 payload = early
             else:
                 _discard(early)

@@ -29,7 +29,7 @@ import pandas as pd
 from .controllers import Controller, StepOutput
 from .errors import ToknetError
 from .formulation import KinematicQP
-from .metrics import run_metrics
+from .metrics import row_max, run_metrics
 from .noise import HarmonicNoise
 from .paths import Path
 from .reference import (
@@ -458,8 +458,6 @@ class TraceRecorder:
 
     def _eq_residual(self, W: np.ndarray) -> np.ndarray:
         """‖Jθ̇ − kṙ_d − b‖∞ [m/s] per step of the commands ``W`` (steps, n+1)."""
-        from .metrics import row_max
-
         sl, n = slice(0, self.count), self.n
         JW = np.einsum("tij,tj->ti", self.J[sl], W[:, :n])
         return row_max(np.abs(JW - W[:, n:] * self.V[sl] - self.B[sl]))
@@ -471,8 +469,6 @@ class TraceRecorder:
         θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized, and so are the
         pre-noise command's ``cmd_eq_residual`` and ``cmd_bound_violation`` (box, 0 ≤ k ≤
         ``k_max``) (docs/design.md §6)."""
-        from .metrics import row_max
-
         sl, n = slice(0, self.count), self.n
         W, R, RD, CMD = self.W[sl], self.R[sl], self.RD[sl], self.CMD[sl]
         eq = self._eq_residual(W)
