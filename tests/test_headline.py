@@ -427,6 +427,31 @@ def test_kstar_tracker_checks_every_nth_step_and_matches_the_lp():
     assert 0.0 <= s["kstar_check_max_rel_diff"] <= 1e-9
 
 
+def test_kstar_checks_are_of_the_scheduled_steps_qps_even_when_their_arrays_are_reused():
+    """The checks run when the loop ends (KStarTracker.finish), on the QPs of the scheduled
+    steps as they were then: a caller that reuses its J buffer after a step does not change
+    what is checked. Expected: the same LPs checked one by one, built here."""
+    from toknet_bench.formulation import KinematicQP
+    from toknet_bench.reference import check_reference
+
+    tracker = KStarTracker(check_every=2)
+    rng = np.random.default_rng(5)
+    J_buf = np.empty((3, N))
+    expected = []
+    for i in range(6):
+        J_buf[:] = ROBOT.jacobian(ROBOT.q0 + 0.05 * rng.normal(size=N))
+        qp = KinematicQP.trusted(J_buf, np.array([0.04, 0.01, -0.02]), -LIMIT * np.ones(N),
+                                 LIMIT * np.ones(N), np.zeros(3), math.inf, 0.0, np.zeros(3))
+        if i % 2 == 0:
+            expected.append(check_reference(qp.copy()).rel_diff)
+        tracker.update(qp)
+    J_buf[:] = 0.0  # the buffer's last use: a QP of it has no feasible k > 0 left to check
+    s = tracker.summary()
+    assert s["kstar_checks"] == 3 and s["kstar_disagreements"] == 0
+    assert s["kstar_check_max_rel_diff"] == max(expected)
+    assert tracker.summary()["kstar_checks"] == 3  # finish() runs each check once
+
+
 def test_resume_reruns_nothing(tmp_path):
     from toknet_bench.runner import run_suite
     from toknet_bench.suite import parse_suite

@@ -332,3 +332,37 @@ def test_a_misspelled_setting_names_the_valid_ones_for_every_family():
                 check(*args)
             msg = str(exc.value)
             assert "\n" not in msg and repr(key) in msg and valid in msg.split("valid:")[1]
+
+
+@pytest.mark.parametrize("name", ["osqp", "osqp-native", "cvxpy:osqp"])
+def test_osqp_paths_resolve_the_algebra_once(name, monkeypatch):
+    """Every OSQP construction of a cold path takes the algebra OSQP's own default picks (the
+    first available), resolved once: later solves search no algebra that is not installed
+    (osqp_module), and give the same answer."""
+    from osqp import interface
+
+    from toknet_bench import load_robot
+
+    robot = load_robot("paper-arm")
+    qp = KinematicQP(robot.jacobian(robot.q0), np.array([0.05, -0.02, 0.01]),
+                     -0.3 * np.ones(robot.nq), 0.3 * np.ones(robot.nq))
+    def cold_solver() -> QPSolver:
+        solver = make_solver(name, "default")
+        if name == "osqp-native":
+            solver.warm = False  # the cold native path: a new OSQP each call
+        return solver
+
+    first = cold_solver().solve(qp)
+    chosen = interface.OSQP_ALGEBRA_BACKEND
+    assert chosen == interface.algebras_available()[0]
+    searched: list[str] = []
+    real = interface.algebra_available
+
+    def counting(algebra):
+        searched.append(algebra)
+        return real(algebra)
+
+    monkeypatch.setattr(interface, "algebra_available", counting)
+    again = cold_solver().solve(qp)
+    assert searched and set(searched) == {chosen}  # a new OSQP confirms the chosen one
+    assert first.found and np.array_equal(first.w, again.w)

@@ -196,6 +196,15 @@ class KinematicQP:
                               "k_min": k_min, "sigma": sigma, "k_prev": k_prev})
         return qp
 
+    def copy(self) -> KinematicQP:
+        """The same QP on copies of its arrays, without the cached derived ones (for work
+        deferred past the step that built it: the loop's buffers may be reused)."""
+        d = self.__dict__
+        return KinematicQP.trusted(
+            d["J"].copy(), d["rdot_d"].copy(), d["lower"].copy(), d["upper"].copy(),
+            d["b"].copy(), d["k_max"], d["rho"], d["pos_error"].copy(), d["k_min"],
+            d["sigma"], d["k_prev"])
+
     @property
     def n(self) -> int:
         """Number of joints."""

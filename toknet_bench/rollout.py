@@ -356,6 +356,10 @@ class KStarTracker:
     HiGHS and compares them; it is a disagreement when they disagree, or when the k* used
     (the closed form, unless it fell back to DAQP) disagrees with DAQP's (> 1e-9 relative
     or another status). ``kstar_check_max_rel_diff`` is the largest DAQP–HiGHS difference.
+
+    The checks of the scheduled steps run together in :meth:`finish` (the rollout calls it
+    when its loop ends, inside its wall time), on copies of those steps' QPs: the same LPs,
+    so the same figures, with caches warm from check to check instead of cold in the loop.
     """
 
     def __init__(self, check_every: int) -> None:
@@ -363,12 +367,22 @@ class KStarTracker:
         self.checks = self.disagreements = self.fallbacks = 0
         self.worst = 0.0
         self._step = 0
+        self._due: list[tuple[KinematicQP, float, str, bool]] = []
 
     def update(self, qp: KinematicQP) -> float:
-        """k* of ``qp`` (NaN unless optimal); every ``check_every``-th call also checked."""
+        """k* of ``qp`` (NaN unless optimal); every ``check_every``-th call's QP is kept for a
+        check by :meth:`finish`."""
         k, status, fell_back = closed_form(qp)
         self.fallbacks += fell_back
         if self._step % self.check_every == 0:
+            self._due.append((qp.copy(), k, status, fell_back))
+        self._step += 1
+        return k if status == "optimal" else math.nan
+
+    def finish(self) -> None:
+        """Check the QPs kept since the last call: DAQP against HiGHS, and the k* used
+        against DAQP's."""
+        for qp, k, status, fell_back in self._due:
             chk = check_reference(qp)
             agree = chk.agree
             if not fell_back:
@@ -378,12 +392,12 @@ class KStarTracker:
             self.disagreements += not agree
             if math.isfinite(chk.rel_diff):
                 self.worst = max(self.worst, chk.rel_diff)
-        self._step += 1
-        return k if status == "optimal" else math.nan
+        self._due.clear()
 
     def summary(self) -> dict:
         """The metrics ``kstar_checks``, ``kstar_disagreements``, ``kstar_check_max_rel_diff``,
-        ``kstar_fallbacks``."""
+        ``kstar_fallbacks`` (the checks still due are run first)."""
+        self.finish()
         return {
             "kstar_checks": self.checks,
             "kstar_disagreements": self.disagreements,
@@ -627,9 +641,11 @@ def simulate(
             frac = (S - s_prev) / out.ds if out.ds > 0 else 1.0
             task_time = i * dt + min(max(frac, 0.0), 1.0) * dt
             break
+    loop_end = clock()
+    kstar.finish()  # the scheduled k* checks, inside the rollout's wall time
     wall = time.perf_counter() - wall0
     if rec.count:
-        T_step[rec.count - 1] = wall0 + wall - h0
+        T_step[rec.count - 1] = loop_end - h0
     final_err = math.nan  # the final state (after the last period) for the error metrics
     if np.isfinite(q).all():
         final_err = float(np.linalg.norm(path.position(min(s, S)) - robot.position(q)))

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, SolverEntry, register_prefix, register_solver
+from .osqp_native import osqp_module
 from .settings import LIBRARIES
 
 #: cvxpy backends registered by default (lower-case registry suffix → cvxpy solver name).
@@ -144,6 +145,8 @@ class CvxpySolver(QPSolver):
         self.name = "cvxpy" if backend is None and type(self) is CvxpySolver else \
             f"cvxpy:{self.backend}"
         self._compiled: dict[tuple, _Compiled] = {}
+        if self.backend == "osqp":
+            osqp_module()  # resolve OSQP's algebra once (cvxpy may build an OSQP per solve)
 
     @classmethod
     def valid_settings(cls) -> frozenset[str] | None:

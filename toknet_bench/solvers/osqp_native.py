@@ -11,6 +11,7 @@ call (the cold native path).
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -18,6 +19,24 @@ import scipy.sparse as sp
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
 from .settings import OSQP
+
+
+def osqp_module() -> Any:
+    """The ``osqp`` module, its default linear-algebra backend resolved once per process.
+
+    ``osqp.OSQP()`` picks its algebra (cuda, mkl, builtin: the first importable) on every
+    construction, and a module that is not installed is searched for on ``sys.path`` each
+    time: ~0.3 ms per cold solve here, more than OSQP's own solve. The first answer is written
+    to ``osqp.interface.OSQP_ALGEBRA_BACKEND`` (the value of OSQP's environment variable of
+    that name, which stays in force when set), so later constructions take the same algebra
+    without the search. Every OSQP path (native, qpsolvers', cvxpy's) calls this first.
+    """
+    import osqp
+
+    interface = getattr(osqp, "interface", None)
+    if interface is not None and getattr(interface, "OSQP_ALGEBRA_BACKEND", "") is None:
+        interface.OSQP_ALGEBRA_BACKEND = interface.default_algebra()
+    return osqp
 
 
 def triu_pattern(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -82,8 +101,7 @@ class OsqpNative(QPSolver):
         return U, P, P[rows, cols], q, l, u
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
-        import osqp
-
+        osqp = osqp_module()
         t0 = time.perf_counter()
         N, m = qp.n + 1, qp.m
         if self._pattern is None or len(self._pattern[2]) != N + 1:

@@ -24,7 +24,7 @@ import numpy as np
 from ..formulation import KinematicQP
 from .base import QPSolver, Solution, failure, one_line, register_solver
 from .clarabel_native import CLARABEL_STATUS_CAUSES
-from .osqp_native import OSQP_STATUS_CAUSES
+from .osqp_native import OSQP_STATUS_CAUSES, osqp_module
 from .proxqp_native import PROXQP_STATUS_CAUSES
 from .settings import LIBRARIES, PROXQP, proxqp_solve_keywords
 
@@ -109,6 +109,8 @@ class QpsolversSolver(QPSolver):
         if backend is not None:
             self.backend = backend
         self.name = self.backend
+        if self.backend == "osqp":
+            osqp_module()  # resolve OSQP's algebra once (qpsolvers builds an OSQP per call)
 
     def _call(self, problem: Any) -> Any:
         """``qpsolvers.solve_problem`` with the native settings: a ``qpsolvers.Solution``."""
