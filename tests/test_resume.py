@@ -87,10 +87,10 @@ def test_without_resume_every_task_is_planned_even_when_done(tmp_path):
     store.save_snapshots("resume", "daqp", b"table")
     tasks, skipped = plan_tasks(suite, store, resume=False)
     assert skipped == 0
-    assert [t.config.run_id for t in tasks[:4]] == [r.run_id for r in suite.runs]
-    assert all(isinstance(t, RunTask) for t in tasks[:4])
-    assert len(tasks) == 5 and isinstance(tasks[4], SnapshotTask)
-    assert tasks[4].solver == "daqp" and len(tasks[4].instances) == 2
+    assert len(tasks) == 5 and isinstance(tasks[0], SnapshotTask)  # snapshot tasks first
+    assert tasks[0].solver == "daqp" and len(tasks[0].instances) == 2
+    assert [t.config.run_id for t in tasks[1:]] == [r.run_id for r in suite.runs]
+    assert all(isinstance(t, RunTask) for t in tasks[1:])
 
 
 def test_resume_skips_complete_records_and_reruns_partial_ones(tmp_path):
@@ -181,7 +181,7 @@ def finished(tmp_path_factory):
 def test_a_finished_folder(finished):
     suite, out, summary, executed = finished
     ids = [r.run_id for r in suite.runs]
-    assert executed == [*ids, "snapshots:resume:daqp"]
+    assert executed == ["snapshots:resume:daqp", *ids]
     assert (summary.total, summary.skipped, summary.done, summary.failed) == (5, 0, 5, 0)
     assert summary.out == out and summary.report is None and summary.failures == []
     assert len(summary.overheads_s) == 4 and all(s > 0 for s in summary.overheads_s)
@@ -216,7 +216,7 @@ def test_resume_runs_only_what_is_missing(finished, tmp_path):
     summary = run_suite(suite, out, resume=True, report=False, progress=False,
                         on_result=lambda task, outcome: executed.append(task.key))
     assert signal.getsignal(signal.SIGTERM) is handler  # restored
-    assert executed == [victim, "snapshots:resume:daqp"]
+    assert executed == ["snapshots:resume:daqp", victim]
     assert (summary.total, summary.skipped, summary.done) == (5, 3, 2)
     after = _files(out)
     changed = {f for f in after if before.get(f) != after[f]}

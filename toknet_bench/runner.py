@@ -132,22 +132,24 @@ def plan_tasks(
     solvers: Sequence[str] | None = None,
 ) -> tuple[list[Task], int]:
     """The tasks of ``suite`` (only those of ``solvers`` when given) still to do (all of them
-    unless ``resume``) and how many were skipped."""
+    unless ``resume``) and how many were skipped.
+
+    Snapshot tasks come first: a network's takes seconds, and the suite's last runs are its
+    short ones, so with several workers none idles long at the end (docs/design.md §7)."""
     runs, snap_solvers = select(suite, solvers)
     tasks: list[Task] = []
-    skipped = 0
-    for cfg in runs:
-        if resume and store.has_run(cfg.run_id):
-            skipped += 1
-        else:
-            tasks.append(RunTask(cfg))
     todo = [s for s in snap_solvers if not (resume and store.has_snapshots(suite.name, s))]
-    skipped += len(snap_solvers) - len(todo)
+    skipped = len(snap_solvers) - len(todo)
     if todo:
         from .snapshots import make_instances
 
         instances = tuple(make_instances(suite))
         tasks += [SnapshotTask(suite, s, instances) for s in todo]
+    for cfg in runs:
+        if resume and store.has_run(cfg.run_id):
+            skipped += 1
+        else:
+            tasks.append(RunTask(cfg))
     return tasks, skipped
 
 
