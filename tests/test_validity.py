@@ -148,6 +148,34 @@ def test_error_identity_on_a_real_network_trace(rnn_run):
     assert bound <= res.metrics["pos_err_max_m"] * 1.02  # a lower bound (to the hold's error)
 
 
+def _farthest_pair_numpy(pts: np.ndarray) -> tuple[int, int, float]:
+    """The farthest pair as lambda_error_bound first found it: the full pairwise matrix in
+    NumPy and its first argmax (the reference for the compiled scan)."""
+    dx = [pts[:, c, None] - pts[None, :, c] for c in range(3)]
+    d = np.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
+    i, j = np.unravel_index(int(np.argmax(d)), d.shape)
+    return int(i), int(j), float(d[i, j])
+
+
+def test_the_farthest_pair_is_numpys_first_argmax_bit_for_bit(rnn_run):
+    """The λ diameter's pair and length: the same (i, j) and bits as the full NumPy matrix's
+    first argmax, on a network's λ, on random points and on tie-heavy sets (a grid, repeated
+    rows, a regular polygon, all equal)."""
+    from toknet_bench.results import _farthest_pair
+
+    lam = rnn_run[0].trace[["lam_0", "lam_1", "lam_2"]].to_numpy(float)
+    rng = np.random.default_rng(11)
+    grid = np.stack(np.meshgrid(*[np.arange(4.0)] * 3), -1).reshape(-1, 3)
+    ang = np.linspace(0, 2 * math.pi, 13)[:-1]
+    sets = [lam[:: max(1, len(lam) // 700)], rng.normal(size=(300, 3)), grid,
+            np.repeat(rng.normal(size=(5, 3)), 4, axis=0), np.ones((7, 3)),
+            np.c_[np.cos(ang), np.sin(ang), np.zeros(12)], rng.integers(-2, 3, (60, 3)) * 0.1]
+    sets += [rng.normal(size=(8, 3)) * 10.0 ** rng.uniform(-3, 3, 3) for _ in range(300)]
+    for pts in sets:
+        pts = np.ascontiguousarray(pts, dtype=float)
+        assert _farthest_pair(pts) == _farthest_pair_numpy(pts)
+
+
 def test_exact_runs_are_valid_and_a_network_is_not(rnn_run):
     path = Circle(ROBOT.position(ROBOT.q0), 0.15, 12.0, "xy")
     st = RolloutSettings(t_max=0.3)

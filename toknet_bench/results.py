@@ -31,6 +31,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -527,6 +528,23 @@ def error_identity(trace: pd.DataFrame, epsilon: float) -> tuple[np.ndarray, np.
     return e[1:] - e[1], -epsilon * (lam[:-1] - lam[0])
 
 
+@numba.njit(cache=True)
+def _farthest_pair(pts: np.ndarray) -> tuple[int, int, float]:  # pragma: no cover - compiled
+    """``(i, j, d)``: the pair of rows of ``pts`` (k, 3) farthest apart, d = ‖pts[i] − pts[j]‖
+    = √((Δx² + Δy²) + Δz²) [the units of pts], the first such pair in row-major order (i < j),
+    as ``argmax`` over the full pairwise matrix finds it (each pair once: the matrix is
+    symmetric bit for bit); (0, 0, 0.0) when all rows are equal."""
+    bi, bj, best = 0, 0, 0.0
+    for i in range(pts.shape[0]):
+        x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
+        for j in range(i + 1, pts.shape[0]):
+            a, b, c = x - pts[j, 0], y - pts[j, 1], z - pts[j, 2]
+            d = math.sqrt(a * a + b * b + c * c)
+            if d > best:
+                bi, bj, best = i, j, d
+    return bi, bj, best
+
+
 #: Where the measured bound on the networks' error starts [s]: after the start-up transient
 #: (λ leaves its random initial state within a few ms), so the bound is the path's own.
 BOUND_FROM_S = 0.1
@@ -550,12 +568,10 @@ def lambda_error_bound(
         np.linspace(0, len(lam) - 1, min(len(lam), 1500)).astype(int),
         lam.argmin(axis=0), lam.argmax(axis=0),
     ]))
-    pts = lam[pick]
-    dx = [pts[:, c, None] - pts[None, :, c] for c in range(3)]  # pairwise, one axis at a time
-    d = np.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])  # = norm(axis=2), bit for bit
-    i, j = np.unravel_index(int(np.argmax(d)), d.shape)
-    if d[i, j] == 0:
+    pts = np.ascontiguousarray(lam[pick])
+    i, j, dij = _farthest_pair(pts)
+    if dij == 0:
         return 0.0, np.full(3, np.nan)
-    u = (pts[i] - pts[j]) / d[i, j]
+    u = (pts[i] - pts[j]) / dij
     proj = lam @ u
     return float(epsilon * (proj.max() - proj.min()) / 2), u
