@@ -325,6 +325,33 @@ def test_report_is_deterministic(results, tmp_path):
         assert (copy / rel).read_bytes() == f.read_bytes(), rel
 
 
+def test_run_pages_written_by_forked_processes_are_the_same_files(results, tmp_path,
+                                                                  monkeypatch):
+    """``build_report(jobs=2)`` splits the run pages over two forked writers: every page is
+    written, byte for byte the serial report's, prev/next links included; a writer's
+    exception reaches the caller."""
+    import toknet_bench.report.build as build
+
+    monkeypatch.setattr(build, "PAGES_PER_PROCESS", 1)  # the quick results have few runs
+    copy = tmp_path / "copy"
+    shutil.copytree(results, copy)
+    for f in list(copy.rglob("*.html")):
+        f.unlink()
+    build_report(copy, jobs=2)
+    pages = sorted((results / "pages").glob("*.html"))
+    assert len(pages) >= 2 and len(list((copy / "pages").glob("*.html"))) == len(pages)
+    for f in sorted(results.rglob("*.html")):
+        rel = f.relative_to(results)
+        assert (copy / rel).read_bytes() == f.read_bytes(), rel
+
+    def broken(ctx, i, run):
+        raise RuntimeError(f"page {i} broke")
+
+    monkeypatch.setattr(build, "_run_page", broken)
+    with pytest.raises(RuntimeError, match=r"page \d+ broke"):
+        build_report(copy, jobs=2)
+
+
 def test_aggregates(results):
     res = load_results(results)
     rows = summary_rows(res, "quick")

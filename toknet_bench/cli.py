@@ -96,10 +96,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from .report import build_report
     from .results import ResultsStore
 
+    if args.jobs < 1:
+        raise ToknetError(f"--jobs must be >= 1, got {args.jobs}")
     store = ResultsStore.open_existing(args.dir)
     if store.run_dir.is_dir():
         store.rebuild_tables()
-    print(f"report: {build_report(store.root)}")
+    print(f"report: {build_report(store.root, jobs=args.jobs)}")
     return 0
 
 
@@ -225,6 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", help="(re)build the HTML report of a results folder")
     p.add_argument("dir", help="results folder")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                   help="processes writing the run pages (default: one per CPU)")
     p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("list", help="list what is available")

@@ -275,5 +275,6 @@ def run_suite(
     if report:
         from .report import build_report
 
-        summary.report = build_report(store.root)
+        # pages in --jobs forked processes: the local pool's parent has no other threads
+        summary.report = build_report(store.root, jobs=jobs if executor == "local" else 1)
     return summary

@@ -11,7 +11,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import multiprocessing
 import re
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import jinja2
@@ -462,8 +465,107 @@ RUN_TABLE_METRICS = (
 )
 
 
-def build_report(root: Path | str) -> Path:
-    """Write ``index.html``, ``pages/<run_id>.html`` and the assets; return index.html."""
+@dataclass(frozen=True)
+class _Pages:
+    """What every run page needs: the folder, the results, the page template, the runs'
+    validity flags, the run ids in page order (for prev/next links) and meta.json."""
+
+    root: Path
+    res: Results
+    template: jinja2.Template
+    flags: pd.DataFrame | None
+    ids: list[str]
+    meta: dict
+
+
+def _run_page(ctx: _Pages, i: int, run: pd.Series) -> None:
+    """Write ``pages/<run_id>.html`` of the ``i``-th run."""
+    res, ids, flags, meta = ctx.res, ctx.ids, ctx.flags, ctx.meta
+    trace_path = ctx.root / "traces" / f"{run['run_id']}.parquet"
+    figs, buckets, (limits, limit_src), n_steps, tr = [], None, (None, ""), 0, None
+    if trace_path.is_file():
+        tr = pd.read_parquet(trace_path)
+        n_steps = len(tr)
+        if n_steps:
+            figs, buckets, (limits, limit_src) = _run_figures(res, run, tr, len(ids))
+    metrics = []
+    for col in [c for c in RUN_COLUMNS if c in run.index] + sorted(
+        c for c in run.index if c not in RUN_COLUMNS
+    ):
+        c = BY_NAME.get(col)
+        metrics.append(
+            {
+                "col": col,
+                "value": _value_text(col, run[col]),
+                "unit": c.unit if c else "",
+                "meaning": c.meaning if c else "",
+            }
+        )
+    html = ctx.template.render(
+        validity=_validity_text(flags.loc[run.name]),
+        realtime=_realtime_text(res, run),
+        identity=_identity_text(res, run, tr) if n_steps else "",
+        title=f"run {run['run_id']} — {run['solver']}",
+        prefix="../",
+        run=run,
+        label=_run_label(run),
+        metrics=metrics,
+        fig_ids=[f for f, _ in figs],
+        figs_json=_figs_json(_clean_nan(dict(figs))),
+        buckets=buckets,
+        n_steps=n_steps,
+        limits=None if limits is None else ", ".join(f"{v:g}" for v in limits),
+        limit_src=limit_src,
+        prev_id=ids[i - 1] if i > 0 else None,
+        next_id=ids[i + 1] if i + 1 < len(ids) else None,
+        meta=meta,
+    )
+    _write_if_changed(ctx.root / "pages" / f"{run['run_id']}.html", html.encode())
+
+
+#: Fewest run pages per extra page-writing process (below that, forking costs more than it
+#: saves).
+PAGES_PER_PROCESS = 16
+#: The pages' context while forked page writers run (they inherit it; nothing is pickled).
+_FORKED: _Pages | None = None
+
+
+def _write_share(share: tuple[int, int]) -> int:
+    """In a forked writer: the pages ``i`` with ``i % jobs == j``; returns how many."""
+    j, jobs = share
+    ctx = _FORKED
+    assert ctx is not None
+    done = 0
+    for i, (_, run) in enumerate(ctx.res.runs.iterrows()):
+        if i % jobs == j:
+            _run_page(ctx, i, run)
+            done += 1
+    return done
+
+
+def _write_run_pages(ctx: _Pages, jobs: int) -> None:
+    """Every run page, in this process or (``jobs`` > 1, enough pages, ``fork`` available)
+    split over ``jobs`` forked processes, page ``i`` to process ``i % jobs``. The pages are
+    the same files either way; a writer's exception is raised here."""
+    global _FORKED
+    jobs = min(int(jobs), len(ctx.ids) // PAGES_PER_PROCESS)
+    if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        for i, (_, run) in enumerate(ctx.res.runs.iterrows()):
+            _run_page(ctx, i, run)
+        return
+    _FORKED = ctx
+    try:
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+            list(pool.map(_write_share, [(j, jobs) for j in range(jobs)]))
+    finally:
+        _FORKED = None
+
+
+def build_report(root: Path | str, jobs: int = 1) -> Path:
+    """Write ``index.html``, ``pages/<run_id>.html`` and the assets; return index.html.
+
+    ``jobs`` > 1 writes the run pages in that many forked processes (from a process whose
+    other threads hold no lock a page needs: the CLI's local runner passes its ``--jobs``)."""
     root = Path(root)
     res = load_results(root)
     env = _env()
@@ -513,49 +615,8 @@ def build_report(root: Path | str) -> Path:
     pages = root / "pages"
     pages.mkdir(exist_ok=True)
     ids = list(res.runs["run_id"]) if len(res.runs) else []
-    run_tpl = env.get_template("run.html")
     flags = run_flags(res, res.runs) if len(res.runs) else None
-    for i, (_, run) in enumerate(res.runs.iterrows()):
-        trace_path = root / "traces" / f"{run['run_id']}.parquet"
-        figs, buckets, (limits, limit_src), n_steps, tr = [], None, (None, ""), 0, None
-        if trace_path.is_file():
-            tr = pd.read_parquet(trace_path)
-            n_steps = len(tr)
-            if n_steps:
-                figs, buckets, (limits, limit_src) = _run_figures(res, run, tr, len(ids))
-        metrics = []
-        for col in [c for c in RUN_COLUMNS if c in run.index] + sorted(
-            c for c in run.index if c not in RUN_COLUMNS
-        ):
-            c = BY_NAME.get(col)
-            metrics.append(
-                {
-                    "col": col,
-                    "value": _value_text(col, run[col]),
-                    "unit": c.unit if c else "",
-                    "meaning": c.meaning if c else "",
-                }
-            )
-        html = run_tpl.render(
-            validity=_validity_text(flags.loc[run.name]),
-            realtime=_realtime_text(res, run),
-            identity=_identity_text(res, run, tr) if n_steps else "",
-            title=f"run {run['run_id']} — {run['solver']}",
-            prefix="../",
-            run=run,
-            label=_run_label(run),
-            metrics=metrics,
-            fig_ids=[f for f, _ in figs],
-            figs_json=_figs_json(_clean_nan(dict(figs))),
-            buckets=buckets,
-            n_steps=n_steps,
-            limits=None if limits is None else ", ".join(f"{v:g}" for v in limits),
-            limit_src=limit_src,
-            prev_id=ids[i - 1] if i > 0 else None,
-            next_id=ids[i + 1] if i + 1 < len(ids) else None,
-            meta=meta,
-        )
-        _write_if_changed(pages / f"{run['run_id']}.html", html.encode())
+    _write_run_pages(_Pages(root, res, env.get_template("run.html"), flags, ids, meta), jobs)
     keep = {f"{r}.html" for r in ids}
     for old in pages.glob("*.html"):  # pages of runs no longer in runs.csv
         if old.name not in keep:
