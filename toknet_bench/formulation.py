@@ -12,7 +12,7 @@ plus the options of docs/design.md §1: a feedback term ``b``, a finite ``k_max`
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numba
 import numpy as np
@@ -200,10 +200,8 @@ class KinematicQP:
         """The same QP on copies of its arrays, without the cached derived ones (for work
         deferred past the step that built it: the loop's buffers may be reused)."""
         d = self.__dict__
-        return KinematicQP.trusted(
-            d["J"].copy(), d["rdot_d"].copy(), d["lower"].copy(), d["upper"].copy(),
-            d["b"].copy(), d["k_max"], d["rho"], d["pos_error"].copy(), d["k_min"],
-            d["sigma"], d["k_prev"])
+        return KinematicQP.trusted(**{f.name: d[f.name].copy() if isinstance(d[f.name], np.ndarray)
+                                      else d[f.name] for f in fields(self)})
 
     @property
     def n(self) -> int:

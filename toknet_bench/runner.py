@@ -275,6 +275,7 @@ def run_suite(
     if report:
         from .report import build_report
 
-        # pages in --jobs forked processes: the local pool's parent has no other threads
+        # pages in --jobs forked processes, forked as the local pool's workers are (a Dask
+        # client runs threads: one process there)
         summary.report = build_report(store.root, jobs=jobs if executor == "local" else 1)
     return summary

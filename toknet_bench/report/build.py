@@ -530,17 +530,14 @@ PAGES_PER_PROCESS = 16
 _FORKED: _Pages | None = None
 
 
-def _write_share(share: tuple[int, int]) -> int:
-    """In a forked writer: the pages ``i`` with ``i % jobs == j``; returns how many."""
+def _write_share(share: tuple[int, int]) -> None:
+    """In a forked writer: the pages ``i`` with ``i % jobs == j``."""
     j, jobs = share
     ctx = _FORKED
     assert ctx is not None
-    done = 0
     for i, (_, run) in enumerate(ctx.res.runs.iterrows()):
         if i % jobs == j:
             _run_page(ctx, i, run)
-            done += 1
-    return done
 
 
 def _write_run_pages(ctx: _Pages, jobs: int) -> None:

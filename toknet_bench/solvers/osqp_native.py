@@ -29,7 +29,7 @@ def osqp_module() -> Any:
     time: ~0.3 ms per cold solve here, more than OSQP's own solve. The first answer is written
     to ``osqp.interface.OSQP_ALGEBRA_BACKEND`` (the value of OSQP's environment variable of
     that name, which stays in force when set), so later constructions take the same algebra
-    without the search. Every OSQP path (native, qpsolvers', cvxpy's) calls this first.
+    without the search. Every OSQP path (native, qpsolvers', cvxpy's) calls this when built.
     """
     import osqp
 
@@ -85,6 +85,7 @@ class OsqpNative(QPSolver):
     def __init__(self, settings: dict | None = None, warm: bool = True) -> None:
         super().__init__(settings)
         self.warm = warm
+        osqp_module()  # resolve OSQP's algebra once (the cold path builds an OSQP per call)
         self._solver = None
         self._shape: tuple[int, int] | None = None
         self._pattern: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -101,7 +102,8 @@ class OsqpNative(QPSolver):
         return U, P, P[rows, cols], q, l, u
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
-        osqp = osqp_module()
+        import osqp
+
         t0 = time.perf_counter()
         N, m = qp.n + 1, qp.m
         if self._pattern is None or len(self._pattern[2]) != N + 1:
