@@ -342,8 +342,13 @@ def test_oscillator_map_is_rk4():
 
 
 def test_fast_path_matches_generic(qp, monkeypatch):
-    """The m = 3 fused loops and the general-m loop (used for m = 6) agree to 1e-12 over 200
-    steps. Not slow: tests/test_networks_ivp.py compiles these four general loops anyway."""
+    """The m = 3 loops :func:`kernels.integrate` picks (the fused loop; for rnn and rnn-nt at
+    N = 8 the SIMD lanes loop) and the general-m loop (used for m = 6) agree over 200 steps:
+    w, λ and μ₀ to 1e-12, the oscillator bank (μᵢ, ηᵢ) to 1e-11 relative. The bank's states
+    are sums of much larger cancelling terms (|ηᵢ| ≈ 2e3 here), so their rounding is larger:
+    the fused loop already differs from the general one by 9.5e-13 relative there, the lanes
+    loop by 1.5e-12, while w, λ, μ₀ agree to 2e-15. Not slow: tests/test_networks_ivp.py
+    compiles these four general loops anyway."""
     from toknet_bench.networks import kernels
 
     def general(kind, comp, net, nz, x, span, out):
@@ -351,6 +356,7 @@ def test_fast_path_matches_generic(qp, monkeypatch):
         return loop(tuple(net), tuple(nz), x, tuple(span), tuple(out))
 
     noise = noise_preset("base")
+    assert kernels.uses_lanes(kernels.RNN, qp.upsilon)  # rnn, rnn-nt below run in the lanes
     for name in ("pdnn-feedback-nt", "pdnn-minnorm", "rnn-nt", "rnn"):
         net = NETWORKS[name](design_frequencies=noise.frequencies)
         net.reset(qp.n, qp.m, np.random.default_rng(4))
@@ -362,7 +368,9 @@ def test_fast_path_matches_generic(qp, monkeypatch):
         with monkeypatch.context() as mp:
             mp.setattr(kernels, "integrate", general)
             slow = net._run(qp, DT, 5e-6, 200, noise)[1]
-        assert np.allclose(net._x, x_fast, rtol=1e-12, atol=1e-12), name
+        bank = net.N + qp.m + net.N  # w, λ, μ₀ before the oscillators
+        assert np.allclose(net._x[:bank], x_fast[:bank], rtol=1e-12, atol=1e-12), name
+        assert np.allclose(net._x[bank:], x_fast[bank:], rtol=1e-11, atol=1e-12), name
         assert np.allclose(fast[0], slow[0], rtol=1e-12, atol=1e-15), name
         assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-14), name
         assert np.allclose(fast[2], slow[2], rtol=1e-12, atol=1e-14), name
@@ -395,7 +403,8 @@ def test_kernels_load_from_disk_cache(tmp_path):
         "net = NETWORKS['rnn']()\n"
         "net.reset(qp.n, qp.m, np.random.default_rng(0))\n"
         "net.advance(qp, 0.0, 1e-3, None)\n"
-        "print(sum(kernels.rk4_kernel(kernels.RNN, True, False).stats.cache_hits.values()))\n"
+        "lanes = kernels.uses_lanes(kernels.RNN, qp.upsilon)\n"
+        "print(sum(kernels.rk4_kernel(kernels.RNN, True, False, lanes).stats.cache_hits.values()))\n"
     )
     runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            check=True) for _ in range(2)]

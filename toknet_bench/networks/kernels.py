@@ -62,6 +62,23 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .simd import (
+    LANES,
+    vadd,
+    vclip,
+    vclipfma,
+    vfma,
+    vlane,
+    vload,
+    vmax_keep,
+    vmin_keep,
+    vmul,
+    vsplat,
+    vstore,
+    vsub,
+    vsum,
+)
+
 RNN = 0
 MINNORM = 1
 FEEDBACK = 2
@@ -507,15 +524,26 @@ def _dlam(kind, net, ie, t):
 
 
 @cache
-def rk4_kernel(kind: int, fused: bool, comp: bool):
+def rk4_kernel(kind: int, fused: bool, comp: bool, lanes: bool = False):
     """The compiled RK4 loop ``kernel(net, nz, x, span, out) -> steps`` for one ξ (``kind``),
-    the fused m = 3 loop or the general one (``fused``), with or without compensator (``comp``).
+    the fused m = 3 loop or the general one (``fused``), with or without compensator (``comp``);
+    ``lanes``: the rnn loop for N = 8, m = 3 in SIMD lanes (:func:`_lanes_loop`).
 
     See :func:`integrate` for the semantics. Built once per key and process; numba caches
     the compiled code on disk (the closure's constants are plain ints).
     """
     kind, fused, comp = int(kind), bool(fused), bool(comp)
+    if lanes:
+        if kind != RNN:
+            raise ValueError("the lanes loop is the rnn network's (kind RNN) only")
+        return _lanes_loop(comp)
     return _fused_loop(kind, comp) if fused else _general_loop(kind, comp)
+
+
+def uses_lanes(kind: int, M: np.ndarray) -> bool:
+    """Whether :func:`integrate` runs ``kind`` on ``M`` in the SIMD lanes loop: the rnn
+    network with Υ of shape (3, 8), i.e. m = 3 and n = 7 (docs/design.md §2 "Lanes")."""
+    return kind == RNN and M.shape == (3, LANES)
 
 
 def _fused_loop(kind: int, comp: bool):
@@ -618,6 +646,226 @@ def _fused_loop(kind: int, comp: bool):
     return kernel
 
 
+# -- the N = 8 rnn loop in SIMD lanes (docs/design.md §2 "Lanes") ---------------------------
+# No fast-math here: every lane operation is the one written (vfma: one rounding).
+_LOPTS = {"cache": True, "error_model": "numpy", "nogil": True}
+
+
+@njit(inline="always", **_LOPTS)
+def _hz(H, s, e):
+    """H·s + e, H (64,) holding column j at 8j; pairwise, the early lanes first."""
+    a = vfma(vload(H, 8), vlane(s, 1), vfma(vload(H, 0), vlane(s, 0), e))
+    b = vfma(vload(H, 16), vlane(s, 2), vmul(vload(H, 24), vlane(s, 3)))
+    c = vfma(vload(H, 32), vlane(s, 4), vmul(vload(H, 40), vlane(s, 5)))
+    d = vfma(vload(H, 48), vlane(s, 6), vmul(vload(H, 56), vlane(s, 7)))
+    return vadd(vadd(a, b), vadd(c, d))
+
+
+@njit(inline="always", **_LOPTS)
+def _lanes_matrices(net):
+    """H = (1 − ρ)I − ΥᵀΥ (64,) column-major, and Υ's three rows (24,)."""
+    M = net.M
+    H = np.empty(LANES * LANES)
+    for i in range(LANES):
+        for j in range(LANES):
+            H[j * LANES + i] = -(M[0, i] * M[0, j] + M[1, i] * M[1, j] + M[2, i] * M[2, j])
+        H[i * LANES + i] += 1.0 - net.rho
+    rows = np.empty(3 * LANES)
+    for r in range(3):
+        for i in range(LANES):
+            rows[r * LANES + i] = M[r, i]
+    return H, rows
+
+
+@njit(inline="always", **_LOPTS)
+def _lanes_stage(H, s, e, ecy, cnie, q, base, d, die, ie, rho1, lb, ub):
+    """One RK4 stage at state ``s`` (docs/design.md §2 "Lanes"): z = H s + e (the projection's
+    argument), c = clip(z), k = q + c/ε (q = f − s/ε), the next stage state
+    (base + d q) + (d/ε) c, G s = ρ₁s + e − z (= ΥᵀΥ s) and the next stage's
+    e' = ecy − (cn/ε) G s (ecy = e + (cn/ε) Υᵀb: Υᵀλ at the next stage, by the Gram matrix)."""
+    z = _hz(H, s, e)
+    nxt = vclipfma(z, lb, ub, die, vfma(d, q, base))
+    c = vclip(z, lb, ub)
+    F = vfma(rho1, s, e)
+    e_next = vfma(cnie, z, vsub(ecy, vmul(cnie, F)))
+    return c, vfma(c, ie, q), nxt, vsub(F, z), e_next
+
+
+@njit(inline="always", **_LOPTS)
+def _lanes_comp_f(s, mz, smu, wphi, nc0e, c0, eps, ie, c1):
+    """The compensator's stage terms (eq. 11) at state s, μ₀ = mz, Σμᵢ = smu: q = f − s/ε with
+    f = φ̂/ε + wt·φ, φ̂ = −c₀εs − c₀μ₀ − εΣμᵢ, and u = c₁(εs + μ₀)."""
+    phihat = vsub(vsub(vmul(nc0e, s), vmul(c0, mz)), vmul(eps, smu))
+    f = vfma(phihat, ie, wphi)
+    return vsub(f, vmul(s, ie)), vmul(c1, vfma(eps, s, mz))
+
+
+@njit(inline="always", **_LOPTS)
+def _lanes_osc(x, imu, ieta, co, om2, u1, u12, u123, uq):
+    """The oscillators' RK4 step (:func:`_osc_coefs`), in place in x; their new sums
+    Σμₖ, Σηₖ, Σωₖ²μₖ, Σωₖ²ηₖ."""
+    z = vsplat(0.0)
+    s0 = s1 = s2 = s3 = z
+    for k in range(om2.shape[0]):
+        a, b, c = vsplat(co[0, k]), vsplat(co[1, k]), vsplat(co[2, k])
+        mu, eta = vload(x, imu + k * LANES), vload(x, ieta + k * LANES)
+        mu_n = vsub(vadd(vfma(a, mu, vmul(b, eta)), uq), vmul(vsplat(co[3, k]), u12))
+        eta_n = vfma(vsplat(co[5, k]), u1,
+                     vsub(vsub(vmul(a, eta), vmul(c, mu)), vmul(vsplat(co[4, k]), u123)))
+        vstore(x, imu + k * LANES, mu_n)
+        vstore(x, ieta + k * LANES, eta_n)
+        w2 = vsplat(om2[k])
+        s0, s1, s2, s3 = vadd(s0, mu_n), vadd(s1, eta_n), vfma(w2, mu_n, s2), vfma(w2, eta_n, s3)
+    return s0, s1, s2, s3
+
+
+@njit(inline="always", **_LOPTS)
+def _lanes_flush(lam, rows, wsum, count, v, sixth, ie):
+    """λ += (h/6)(Υ Σws − 6·count·b)/ε: ``wsum`` the sum of ``count`` steps' w₁+2w₂+2w₃+w₄."""
+    l0, l1, l2 = lam
+    c6 = 6.0 * count
+    return (l0 + sixth * (vsum(vmul(vload(rows, 0), wsum)) - c6 * v[0]) * ie,
+            l1 + sixth * (vsum(vmul(vload(rows, 8), wsum)) - c6 * v[1]) * ie,
+            l2 + sixth * (vsum(vmul(vload(rows, 16), wsum)) - c6 * v[2]) * ie)
+
+
+@njit(inline="always", **_LOPTS)
+def _lanes_step(comp, H, C, w, U, m0, S, phis, x, imu, ieta, co, om2):
+    """One RK4 step of the N = 8 rnn network (the compensator too when ``comp``): returns the
+    new w, Υᵀλ (tracked by the Gram matrix), w₁+2w₂+2w₃+w₄, μ₀ and the oscillators' sums
+    (the oscillators themselves are updated in x). ``C``: the constants of :func:`_lanes_loop`."""
+    (g0, lb, ub, wt, yb, yb6, ie, rho1, half, h, six, hie, fie, sie, two, nc0e, c0, eps, c1,
+     p_half, p_h, hh, half_h, h3, om2sum) = C
+    S0, S1, S2, S3 = S
+    e = vsub(g0, U)  # χ − Υᵀλ
+    ehy, efy = vfma(hie, yb, e), vfma(fie, yb, e)
+    wa, wb, wc = vmul(wt, vsplat(phis[0])), vmul(wt, vsplat(phis[1])), vmul(wt, vsplat(phis[2]))
+    u1 = u2 = u3 = u4 = w
+    if comp:
+        q1, u1 = _lanes_comp_f(w, m0, S0, wa, nc0e, c0, eps, ie, c1)
+    else:
+        q1 = vsub(wa, vmul(w, ie))
+    c1_, k1, s2, g1, e2 = _lanes_stage(H, w, e, ehy, hie, q1, w, half, hie, ie, rho1, lb, ub)
+    if comp:
+        smu = vfma(p_half, u1, vfma(half, S1, S0))
+        q2, u2 = _lanes_comp_f(s2, vfma(half, vsub(w, c1_), m0), smu, wb, nc0e, c0, eps, ie, c1)
+    else:
+        q2 = vsub(wb, vmul(s2, ie))
+    c2_, k2, s3, g2, e3 = _lanes_stage(H, s2, e2, ehy, hie, q2, w, half, hie, ie, rho1, lb, ub)
+    if comp:
+        smu = vfma(p_half, u2, vsub(vfma(half, S1, S0), vmul(hh, S2)))
+        q3, u3 = _lanes_comp_f(s3, vfma(half, vsub(s2, c2_), m0), smu, wb, nc0e, c0, eps, ie, c1)
+    else:
+        q3 = vsub(wb, vmul(s3, ie))
+    c3_, k3, s4, g3, e4 = _lanes_stage(H, s3, e3, efy, fie, q3, w, h, fie, ie, rho1, lb, ub)
+    if comp:
+        smu = vfma(p_h, u3, vsub(vsub(vfma(h, S1, S0), vmul(half_h, S2)),
+                                 vmul(h3, vfma(om2sum, u1, S3))))
+        q4, u4 = _lanes_comp_f(s4, vfma(h, vsub(s3, c3_), m0), smu, wc, nc0e, c0, eps, ie, c1)
+    else:
+        q4 = vsub(wc, vmul(s4, ie))
+    base = vfma(six, vfma(two, vadd(k2, k3), k1), w)
+    c4_, _, w_new, g4, _ = _lanes_stage(H, s4, e4, efy, fie, q4, base, six, sie, ie, rho1, lb, ub)
+    ws = vadd(vadd(w, s4), vmul(two, vadd(s2, s3)))
+    U = vfma(sie, vsub(vadd(vadd(g1, g4), vmul(two, vadd(g2, g3))), yb6), U)
+    if comp:
+        xi = vfma(two, vadd(vsub(s2, c2_), vsub(s3, c3_)), vsub(w, c1_))
+        m0 = vfma(six, vadd(xi, vsub(s4, c4_)), m0)
+        u12 = vadd(u1, u2)
+        uq = vmul(six, vadd(vfma(two, vadd(u2, u3), u1), u4))
+        S = _lanes_osc(x, imu, ieta, co, om2, u1, u12, vadd(u12, u3), uq)
+    return w_new, U, ws, m0, S
+
+
+def _lanes_loop(comp: bool):
+    """The rnn loop for N = 8, m = 3 (paper arm, Panda, xArm7) in 8-wide SIMD registers, in
+    the Gram form (docs/design.md §2 "Lanes"); the same ODE and RK4 as :func:`_fused_loop`."""
+
+    @njit(**_LOPTS)
+    def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
+        net, nz, span, out = Network(*net_t), Forcing(*nz_t), Span(*span_t), Tally(*out_t)
+        h, ie, v = span.h, 1.0 / net.eps, net.v
+        half, sixth = 0.5 * h, h / 6.0
+        H, rows = _lanes_matrices(net)
+        yb = vfma(vload(rows, 0), vsplat(v[0]), vfma(vload(rows, 8), vsplat(v[1]),
+                                                     vmul(vload(rows, 16), vsplat(v[2]))))
+        p = net.om2.shape[0] if comp else 0
+        co = np.empty((6, p))
+        _osc_coefs(net.om2, h, co)
+        om2sum = 0.0
+        for k in range(p):
+            om2sum += net.om2[k]
+        C = (vload(net.g0, 0), vload(net.lb, 0), vload(net.ub, 0), vload(nz.wt, 0), yb,
+             vmul(vsplat(6.0), yb), vsplat(ie), vsplat(1.0 - net.rho), vsplat(half), vsplat(h),
+             vsplat(sixth), vsplat(half * ie), vsplat(h * ie), vsplat(sixth * ie), vsplat(2.0),
+             vsplat(-net.c0 * net.eps), vsplat(net.c0), vsplat(net.eps), vsplat(net.c1),
+             vsplat(p * half), vsplat(p * h), vsplat(half * half), vsplat(half * h),
+             vsplat(0.25 * h * h * h), vsplat(om2sum))
+        i0 = LANES + 3
+        imu, ieta = i0 + LANES, i0 + LANES + p * LANES
+        w, lam = vload(x, 0), (x[LANES], x[LANES + 1], x[LANES + 2])
+        U = vfma(vload(rows, 0), vsplat(lam[0]), vfma(vload(rows, 8), vsplat(lam[1]),
+                                                      vmul(vload(rows, 16), vsplat(lam[2]))))
+        zero = vsplat(0.0)
+        m0, S = (vload(x, i0) if comp else zero), (zero, zero, zero, zero)
+        for k in range(p):
+            mu, eta, w2 = vload(x, imu + k * LANES), vload(x, ieta + k * LANES), vsplat(net.om2[k])
+            S = (vadd(S[0], mu), vadd(S[1], eta), vfma(w2, mu, S[2]), vfma(w2, eta, S[3]))
+        ext = np.zeros(2 * LANES)  # θ̇'s running extremes, padded to 8 lanes
+        ext[:7], ext[LANES:LANES + 7] = out.mn, out.mx
+        mn, mx, acc = vload(ext, 0), vload(ext, LANES), vload(out.acc, 0)
+        q = nz.amp.shape[0]
+        noisy = q > 0 or nz.bias != 0.0
+        sn, cs, ch, sh = np.empty(q), np.empty(q), np.empty(q), np.empty(q)
+        _phi_init(span.t0, nz.om, nz.ph, h, sn, cs, ch, sh)
+        pa = phi_scalar(span.t0, nz.bias, nz.amp, nz.om, nz.ph) if noisy else 0.0
+        pb = pc = 0.0
+        dxc = np.empty(LANES + 3)
+        wsum, count, taken = zero, 0, span.nsteps
+        for step in range(span.nsteps):
+            if noisy:
+                pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+                pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+            w, U, ws, m0, S = _lanes_step(comp, H, C, w, U, m0, S, (pa, pb, pc), x, imu, ieta,
+                                          co, net.om2)
+            pa = pc
+            acc = vfma(C[10], ws, acc)  # ∫w += h/6 (w₁ + 2w₂ + 2w₃ + w₄)
+            mn, mx = vmin_keep(w, mn), vmax_keep(w, mx)
+            wsum, count = vadd(wsum, ws), count + 1
+            if count == 16:  # λ in blocks of 16 steps (its sums stay short)
+                lam, wsum, count = _lanes_flush(lam, rows, wsum, count, v, sixth, ie), zero, 0
+            if span.check_every > 0 and (step + 1) % span.check_every == 0:
+                lam, wsum, count = _lanes_flush(lam, rows, wsum, count, v, sixth, ie), zero, 0
+                vstore(x, 0, w)
+                x[LANES], x[LANES + 1], x[LANES + 2] = lam
+                if not np.isfinite(x[0]):
+                    taken = -1
+                    break
+                _xi(RNN, True, net, ie, x, dxc, dxc)  # noise-free ξ, λ̇ at x
+                if _settled(net, x, dxc, span, out.res, 7):
+                    taken = step + 1
+                    break
+        lam = _lanes_flush(lam, rows, wsum, count, v, sixth, ie)
+        vstore(x, 0, w)
+        x[LANES], x[LANES + 1], x[LANES + 2] = lam
+        if comp:
+            vstore(x, i0, m0)
+        vstore(out.acc, 0, acc)
+        vstore(ext, 0, mn)
+        vstore(ext, LANES, mx)
+        out.mn[:], out.mx[:] = ext[:7], ext[LANES:LANES + 7]
+        if taken != span.nsteps:
+            return taken
+        if not np.all(np.isfinite(x)):
+            return -1
+        if span.check_every > 0:
+            _xi(RNN, True, net, ie, x, dxc, dxc)
+            _residuals(net, x, dxc, out.res)
+        return span.nsteps
+
+    return kernel
+
+
 def _general_loop(kind: int, comp: bool):
     """The any-m loop: stage derivatives by :func:`_f` into full-length k₁…k₄."""
     fused = False
@@ -698,7 +946,8 @@ def integrate(
     (−1 if the state became non-finite). Arrays must be C-contiguous float64 and scalars
     Python floats/ints as typed in the named tuples (one compiled signature).
     """
-    kernel = rk4_kernel(kind, net[0].shape[0] == 3, comp)  # net[0] = M
+    M = net[0]
+    kernel = rk4_kernel(kind, M.shape[0] == 3, comp, uses_lanes(kind, M))
     return kernel(tuple(net), tuple(nz), x, tuple(span), tuple(out))
 
 
