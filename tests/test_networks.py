@@ -403,8 +403,9 @@ def test_kernels_load_from_disk_cache(tmp_path):
         "net = NETWORKS['rnn']()\n"
         "net.reset(qp.n, qp.m, np.random.default_rng(0))\n"
         "net.advance(qp, 0.0, 1e-3, None)\n"
-        "lanes = kernels.uses_lanes(kernels.RNN, qp.upsilon)\n"
-        "print(sum(kernels.rk4_kernel(kernels.RNN, True, False, lanes).stats.cache_hits.values()))\n"
+        "loop = kernels.rk4_kernel(kernels.RNN, True, False,\n"
+        "                          kernels.uses_lanes(kernels.RNN, qp.upsilon))\n"
+        "print(sum(loop.stats.cache_hits.values()))\n"
     )
     runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            check=True) for _ in range(2)]
