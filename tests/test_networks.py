@@ -11,6 +11,7 @@ from scipy.optimize import linprog
 from toknet_bench.errors import ToknetError
 from toknet_bench.formulation import KinematicQP
 from toknet_bench.networks import NETWORKS, Advance, LagFilter
+from toknet_bench.networks.models import _forcing
 from toknet_bench.noise import HarmonicNoise, noise_preset
 
 EPS = 1e-4
@@ -374,6 +375,39 @@ def test_fast_path_matches_generic(qp, monkeypatch):
         assert np.allclose(fast[0], slow[0], rtol=1e-12, atol=1e-15), name
         assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-14), name
         assert np.allclose(fast[2], slow[2], rtol=1e-12, atol=1e-14), name
+
+
+def test_lanes_loop_stops_where_the_fused_and_general_loops_stop(qp):
+    """With the stop test on (snapshot mode), the SIMD lanes loop returns the same number of
+    steps as the fused and the general loop (the step after which the test first passes), the
+    same residuals to 1e-11 absolute (they are differences of nearly equal numbers near the
+    equilibrium, so their relative rounding is large; the stop tolerance is 1e-7), and the same
+    state to 1e-11."""
+    from toknet_bench.networks import kernels
+
+    for name in ("rnn", "rnn-nt"):
+        comp = name == "rnn-nt"
+        net = NETWORKS[name](design_frequencies=(100.0, 500.0))
+        net.reset(qp.n, qp.m, np.random.default_rng(2))
+        x0 = net._x.copy()
+        h = net.step_size(qp, None)
+        span = (0.0, h, 400_000, 100, 1e-7, math.nan)
+        got = {}
+        for key, loop in (("lanes", (True, comp, True)), ("fused", (True, comp)),
+                          ("general", (False, comp))):
+            x = x0.copy()
+            out = (np.zeros(net.N), x[:qp.n].copy(), x[:qp.n].copy(), np.full(3, np.inf))
+            steps = kernels.rk4_kernel(kernels.RNN, *loop)(
+                tuple(net._network(qp, comp)), tuple(_forcing(None, net.N, qp.n + 1)), x,
+                span, out)
+            got[key] = steps, x, out[3]
+        steps, x, res = got["lanes"]
+        assert 0 < steps < span[2] and steps % span[3] == 0, (name, steps)
+        for key in ("fused", "general"):
+            assert got[key][0] == steps, (name, key, got[key][0], steps)
+            assert np.allclose(got[key][2], res, rtol=0.0, atol=1e-11), (name, key)
+            assert np.allclose(got[key][1][: 2 * net.N + qp.m], x[: 2 * net.N + qp.m],
+                               rtol=1e-11, atol=1e-12), (name, key)
 
 
 def test_nan_state_fails_every_fused_loop(qp):
