@@ -45,7 +45,10 @@ compensator, the oscillator pairs are advanced by RK4's own closed-form one-step
 (:func:`_osc_coefs`: the same RK4, algebraically, not the exact rotation) and their stage
 sums Σᵢμᵢ follow from the step-start sums. It computes what the general loop computes up to
 rounding (≤ 1e-12 relative over 12 s closed loops). Otherwise :func:`_general_loop`, any m,
-full-length k₁…k₄ from :func:`_f`. The key is a closure constant, so the compiled loop holds
+full-length k₁…k₄ from :func:`_f`. For rnn with m = 3 and N = 8 (n = 7), ``lanes`` selects
+:func:`_lanes_loop` instead: the fused loop's RK4 with w in one 8-lane SIMD register
+(:mod:`.simd`) and the projection's argument by the Gram matrix, z = H w + χ − Υᵀλ.
+The key is a closure constant, so the compiled loop holds
 one ξ and one ẇ (a runtime branch between ξ bodies inside one loop measured 4x slower). The
 closures' constants are plain ints, so numba caches them on disk like module-level
 functions: the first process on a machine compiles (≈ 10–15 s CPU per loop here), later ones
