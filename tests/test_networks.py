@@ -11,6 +11,7 @@ from scipy.optimize import linprog
 from toknet_bench.errors import ToknetError
 from toknet_bench.formulation import KinematicQP
 from toknet_bench.networks import NETWORKS, Advance, LagFilter
+from toknet_bench.networks.models import _forcing
 from toknet_bench.noise import HarmonicNoise, noise_preset
 
 EPS = 1e-4
@@ -342,8 +343,13 @@ def test_oscillator_map_is_rk4():
 
 
 def test_fast_path_matches_generic(qp, monkeypatch):
-    """The m = 3 fused loops and the general-m loop (used for m = 6) agree to 1e-12 over 200
-    steps. Not slow: tests/test_networks_ivp.py compiles these four general loops anyway."""
+    """The m = 3 loops :func:`kernels.integrate` picks (the fused loop; for rnn and rnn-nt at
+    N = 8 the SIMD lanes loop) and the general-m loop (used for m = 6) agree over 200 steps:
+    w, λ and μ₀ to 1e-12, the oscillator bank (μᵢ, ηᵢ) to 1e-11 relative. The bank's states
+    are sums of much larger cancelling terms (|ηᵢ| ≈ 2e3 here), so their rounding is larger:
+    the fused loop already differs from the general one by 9.5e-13 relative there, the lanes
+    loop by 1.5e-12, while w, λ, μ₀ agree to 2e-15. Not slow: tests/test_networks_ivp.py
+    compiles these four general loops anyway."""
     from toknet_bench.networks import kernels
 
     def general(kind, comp, net, nz, x, span, out):
@@ -351,6 +357,7 @@ def test_fast_path_matches_generic(qp, monkeypatch):
         return loop(tuple(net), tuple(nz), x, tuple(span), tuple(out))
 
     noise = noise_preset("base")
+    assert kernels.uses_lanes(kernels.RNN, qp.upsilon)  # rnn, rnn-nt below run in the lanes
     for name in ("pdnn-feedback-nt", "pdnn-minnorm", "rnn-nt", "rnn"):
         net = NETWORKS[name](design_frequencies=noise.frequencies)
         net.reset(qp.n, qp.m, np.random.default_rng(4))
@@ -362,10 +369,45 @@ def test_fast_path_matches_generic(qp, monkeypatch):
         with monkeypatch.context() as mp:
             mp.setattr(kernels, "integrate", general)
             slow = net._run(qp, DT, 5e-6, 200, noise)[1]
-        assert np.allclose(net._x, x_fast, rtol=1e-12, atol=1e-12), name
+        bank = net.N + qp.m + net.N  # w, λ, μ₀ before the oscillators
+        assert np.allclose(net._x[:bank], x_fast[:bank], rtol=1e-12, atol=1e-12), name
+        assert np.allclose(net._x[bank:], x_fast[bank:], rtol=1e-11, atol=1e-12), name
         assert np.allclose(fast[0], slow[0], rtol=1e-12, atol=1e-15), name
         assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-14), name
         assert np.allclose(fast[2], slow[2], rtol=1e-12, atol=1e-14), name
+
+
+def test_lanes_loop_stops_where_the_fused_and_general_loops_stop(qp):
+    """With the stop test on (snapshot mode), the SIMD lanes loop returns the same number of
+    steps as the fused and the general loop (the step after which the test first passes), the
+    same residuals to 1e-11 absolute (they are differences of nearly equal numbers near the
+    equilibrium, so their relative rounding is large; the stop tolerance is 1e-7), and the same
+    state to 1e-11."""
+    from toknet_bench.networks import kernels
+
+    for name in ("rnn", "rnn-nt"):
+        comp = name == "rnn-nt"
+        net = NETWORKS[name](design_frequencies=(100.0, 500.0))
+        net.reset(qp.n, qp.m, np.random.default_rng(2))
+        x0 = net._x.copy()
+        h = net.step_size(qp, None)
+        span = (0.0, h, 400_000, 100, 1e-7, math.nan)
+        got = {}
+        for key, loop in (("lanes", (True, comp, True)), ("fused", (True, comp)),
+                          ("general", (False, comp))):
+            x = x0.copy()
+            out = (np.zeros(net.N), x[:qp.n].copy(), x[:qp.n].copy(), np.full(3, np.inf))
+            steps = kernels.rk4_kernel(kernels.RNN, *loop)(
+                tuple(net._network(qp, comp)), tuple(_forcing(None, net.N, qp.n + 1)), x,
+                span, out)
+            got[key] = steps, x, out[3]
+        steps, x, res = got["lanes"]
+        assert 0 < steps < span[2] and steps % span[3] == 0, (name, steps)
+        for key in ("fused", "general"):
+            assert got[key][0] == steps, (name, key, got[key][0], steps)
+            assert np.allclose(got[key][2], res, rtol=0.0, atol=1e-11), (name, key)
+            assert np.allclose(got[key][1][: 2 * net.N + qp.m], x[: 2 * net.N + qp.m],
+                               rtol=1e-11, atol=1e-12), (name, key)
 
 
 def test_nan_state_fails_every_fused_loop(qp):
@@ -395,7 +437,9 @@ def test_kernels_load_from_disk_cache(tmp_path):
         "net = NETWORKS['rnn']()\n"
         "net.reset(qp.n, qp.m, np.random.default_rng(0))\n"
         "net.advance(qp, 0.0, 1e-3, None)\n"
-        "print(sum(kernels.rk4_kernel(kernels.RNN, True, False).stats.cache_hits.values()))\n"
+        "loop = kernels.rk4_kernel(kernels.RNN, True, False,\n"
+        "                          kernels.uses_lanes(kernels.RNN, qp.upsilon))\n"
+        "print(sum(loop.stats.cache_hits.values()))\n"
     )
     runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            check=True) for _ in range(2)]
