@@ -145,14 +145,18 @@ class Robot:
         self, q: np.ndarray, orientation: bool = False, check: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
         """Position (3,) [m] and Jacobian (3 or 6, n) in one pass (the control loop's call;
-        ``check=False`` skips validating ``q``, for callers that guarantee a finite (n,) array)."""
+        ``check=False`` skips validating ``q``, for callers that guarantee a finite (n,) array).
+        Both are new C-contiguous arrays each call (J: pinocchio's new 6-row array, or a view
+        of its first 3 rows)."""
         if check:
             q = self._check_q(q)
         J = pin.computeFrameJacobian(
             self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )
         r = pin.updateFramePlacement(self.model, self.data, self.frame_id).translation.copy()
-        return r, (J if orientation else J[:3]).copy()
+        if not orientation:
+            J = J[:3]
+        return r, J if J.flags.c_contiguous else J.copy()
 
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
         """A uniform random configuration within the position limits (±π where unbounded)."""
