@@ -272,11 +272,15 @@ class KinematicQP:
         """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf. Computed from
         J, ṙ_d and the bounds directly (no Υ, lb, ub built, compiled): the loop calls it every
         step."""
-        w = np.asarray(w, dtype=float)
-        if w.shape != (self.n + 1,):
+        if type(w) is not np.ndarray or w.dtype != np.float64:
+            w = np.asarray(w, dtype=float)
+        J = self.J
+        if w.shape != (J.shape[1] + 1,):
             return math.inf, math.inf
-        return _residuals(np.ascontiguousarray(self.J), self.rdot_d, self.b, self.lower,
-                          self.upper, float(self.k_min), float(self.k_max), w)
+        if not J.flags.c_contiguous:
+            J = np.ascontiguousarray(J)
+        return _residuals(J, self.rdot_d, self.b, self.lower, self.upper, float(self.k_min),
+                          float(self.k_max), w)
 
 
 @numba.njit(cache=True)

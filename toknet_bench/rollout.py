@@ -407,26 +407,25 @@ class KStarTracker:
 
 
 class TraceRecorder:
-    """Per-step buffers; one row per control step: the state at its start, the command over it
-    (docs/design.md §6 defines the columns). Step i starts at t = i·dt [s]; ``feedback``:
-    record the QP's b (else b = 0).
-
-    The controller's arrays (the command, the applied θ̇'s extremes, λ) are copied into
-    preallocated rows; the loop's own values (progress, θ, r, r_d, the QP's J, ṙ_d and b, the
-    solver's scalars) are kept as one tuple a step and stacked into the same columns by
-    :meth:`frame` (:meth:`columns`): θ, r and r_d are new arrays every step and the QP's are
-    read-only, so nothing is written after its step (docs/design.md §5, "Step budget")."""
+    """Preallocated per-step buffers; one row per control step: the state at its start, the
+    command over it (docs/design.md §6 defines the columns). Step i starts at t = i·dt [s];
+    ``feedback``: record the QP's b (else b = 0)."""
 
     def __init__(self, steps: int, n: int, m: int, dt: float, feedback: bool) -> None:
         self.n, self.m, self.dt, self.feedback, self.count = n, m, dt, feedback, 0
-        self.LO, self.HI = np.empty((steps, n)), np.empty((steps, n))
+        self.S, self.DS, self.KSTAR = (np.full(steps, np.nan) for _ in range(3))
+        self.TH, self.LO, self.HI = (np.empty((steps, n)) for _ in range(3))
+        self.R, self.RD = np.empty((steps, 3)), np.empty((steps, 3))
         self.W = np.full((steps, n + 1), np.nan)  # command [θ̇; k] at each period's end
         self.CMD = np.full((steps, n + 1), np.nan)  # the command before noise
+        self.J, self.V, self.B = np.empty((steps, m, n)), np.empty((steps, m)), np.zeros((steps, m))
+        self.SOLVE, self.BUILD = np.zeros(steps), np.zeros(steps)
+        self.ITERS, self.OK = np.full(steps, np.nan), np.zeros(steps, dtype=bool)
         self.LAM = np.full((steps, m), np.nan)
         self.HARD = np.zeros(steps, dtype=bool)  # the step needed a hard stop (StepBounds)
-        #: One tuple a step: (s, ds, k*, θ, r, r_d, J, ṙ_d, b, solve time, build time, ok,
-        #: iterations, status, cause) (:meth:`columns` stacks them).
-        self.rows: list[tuple] = []
+        self.STATUS: list[str] = []
+        #: Failure cause per step ("" when none; a failure without one counts as "error").
+        self.CAUSE: list[str] = []
         #: The loop's clock readings [s] a step: its start, k*'s start and end, the
         #: controller call's end and the harness's end (:meth:`time_steps`).
         self.stamps: list[tuple[float, float, float, float, float]] = []
@@ -435,46 +434,34 @@ class TraceRecorder:
         #: ``step`` call (``controller``: its solve, problem build and answer check) and the
         #: harness (``harness``: the step minus the controller's call; k* included).
         self.timings: dict[str, np.ndarray] = {}
-        self._out_rows = (self.W, self.LO, self.HI, self.CMD)  # the hot path's unpacking
+        self._buffers = (self.S, self.DS, self.KSTAR, self.TH, self.R, self.RD, self.W, self.LO,
+                         self.HI, self.J, self.V, self.SOLVE, self.BUILD, self.OK, self.CMD,
+                         self.ITERS)  # the hot path's unpacking
 
     def record(
         self, s: float, q: np.ndarray, r: np.ndarray, rd: np.ndarray, k_star: float,
         qp: KinematicQP, out: StepOutput, lo: np.ndarray, hi: np.ndarray,
     ) -> None:
         """One step: progress s [s], true θ [rad] and r [m], r_d [m], k*, the controller's QP,
-        its output and the applied θ̇'s extremes [rad/s]. ``q``, ``r``, ``rd`` and the QP are
-        kept, not copied: the caller writes none of them afterwards."""
+        its output and the applied θ̇'s extremes [rad/s]."""
         i = self.count
-        W, LO, HI, CMD = self._out_rows
-        w, ok, lam, cmd = out.w, out.ok, out.lam, out.command
-        W[i], LO[i], HI[i] = w, lo, hi
+        S, DS, KSTAR, TH, R, RD, W, LO, HI, J, V, SOLVE, BUILD, OK, CMD, ITERS = self._buffers
+        LAM = self.LAM
+        w, ok, lam, iters, cmd = out.w, out.ok, out.lam, out.iterations, out.command
+        S[i], DS[i], KSTAR[i] = s, out.ds, k_star
+        TH[i], R[i], RD[i], W[i], LO[i], HI[i] = q, r, rd, w, lo, hi
         CMD[i] = w if cmd is None else cmd
+        J[i], V[i] = qp.J, qp.rdot_d
+        if self.feedback:
+            self.B[i] = qp.b
+        SOLVE[i], BUILD[i], OK[i] = out.solve_time_s, out.build_time_s, ok
+        if iters is not None:  # NaN (the buffer's fill) otherwise
+            ITERS[i] = iters
+        self.STATUS.append(out.status)
+        self.CAUSE.append(out.cause or ("" if ok else "error"))
         if lam is not None and len(lam) == self.m:
-            self.LAM[i] = lam
-        self.rows.append((s, out.ds, k_star, q, r, rd, qp.J, qp.rdot_d,
-                          qp.b if self.feedback else None, out.solve_time_s, out.build_time_s,
-                          ok, out.iterations, out.status, out.cause or ("" if ok else "error")))
+            LAM[i] = lam
         self.count = i + 1
-
-    def columns(self) -> None:
-        """Stack the recorded rows into the columns ``S``, ``DS``, ``KSTAR`` (count,), ``TH``
-        (count, n), ``R``, ``RD`` (count, 3), ``J`` (count, m, n), ``V``, ``B`` (count, m),
-        ``SOLVE``, ``BUILD``, ``OK``, ``ITERS`` (count,) (NaN: no iteration count) and the
-        lists ``STATUS``, ``CAUSE``."""
-        c, n, m = self.count, self.n, self.m
-        cols = list(zip(*self.rows, strict=True)) if c else [()] * 15
-
-        def stack(values: tuple, shape: tuple[int, ...], dtype: type = float) -> np.ndarray:
-            return np.array(values, dtype=dtype) if c else np.empty((0, *shape), dtype=dtype)
-
-        self.S, self.DS, self.KSTAR = (stack(v, ()) for v in cols[:3])
-        self.TH, self.R, self.RD = stack(cols[3], (n,)), stack(cols[4], (3,)), stack(cols[5], (3,))
-        self.J, self.V = stack(cols[6], (m, n)), stack(cols[7], (m,))
-        self.B = stack(cols[8], (m,)) if self.feedback else np.zeros((c, m))
-        self.SOLVE, self.BUILD = stack(cols[9], ()), stack(cols[10], ())
-        self.OK = stack(cols[11], (), bool)
-        self.ITERS = stack(tuple(math.nan if it is None else it for it in cols[12]), ())
-        self.STATUS, self.CAUSE = list(cols[13]), list(cols[14])
 
     def time_steps(self, loop_end: float) -> None:
         """:attr:`timings` from :attr:`stamps`; ``loop_end`` [s]: the clock when the loop
@@ -507,7 +494,6 @@ class TraceRecorder:
         θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized, and so are the
         pre-noise command's ``cmd_eq_residual`` and ``cmd_bound_violation`` (box, 0 ≤ k ≤
         ``k_max``) (docs/design.md §6)."""
-        self.columns()
         sl, n = slice(0, self.count), self.n
         W, R, RD, CMD = self.W[sl], self.R[sl], self.RD[sl], self.CMD[sl]
         eq = self._eq_residual(W)

@@ -21,6 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import numba
 import numpy as np
 
 from ..errors import ToknetError
@@ -184,11 +185,27 @@ def _as_vector(value: Any) -> np.ndarray:
     return arr if arr.ndim == 1 else arr.reshape(-1)
 
 
+#: numpy's float64 dtype (arrays numpy creates share it: an identity test first).
+_F64 = np.dtype(np.float64)
+
+
 def _as_fresh_vector(value: np.ndarray) -> np.ndarray:
     """``value`` itself when it is a 1-D float64 array, else :func:`_as_vector`'s copy."""
-    if type(value) is np.ndarray and value.ndim == 1 and value.dtype == np.float64:
-        return value
+    if type(value) is np.ndarray and value.ndim == 1:
+        dtype = value.dtype
+        if dtype is _F64 or dtype == _F64:
+            return value
     return _as_vector(value)
+
+
+@numba.njit(cache=True)
+def _all_finite(w: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """Whether every entry of the 1-D float array ``w`` is finite (``np.isfinite(w).all()``
+    without numpy's two small-array calls)."""
+    for x in w:
+        if not math.isfinite(x):
+            return False
+    return True
 
 
 def _sanitize(sol: Solution, size: int, fresh: bool = False) -> Solution:
@@ -210,7 +227,7 @@ def _sanitize(sol: Solution, size: int, fresh: bool = False) -> Solution:
             sol.found, sol.reason = False, "solver claimed success but returned no solution"
         elif w.shape != (size,):
             sol.found, sol.reason = False, f"solution has shape {w.shape}, expected ({size},)"
-        elif not np.isfinite(w).all():
+        elif not _all_finite(w):
             sol.found, sol.reason = False, "NaN or inf in the solution"
     elif not sol.reason:
         sol.reason = f"solver status: {sol.status}"

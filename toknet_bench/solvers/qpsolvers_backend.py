@@ -246,7 +246,7 @@ class DaqpCold(QpsolversSolver):
 
     def __init__(self, settings: dict | None = None, backend: str | None = None) -> None:
         super().__init__(settings, backend)
-        self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._buffers: dict[tuple[int, int], tuple] = {}
 
     def _data(self, qp: KinematicQP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``bupper = [θ̇⁺; k_max; b]``, ``blower = [θ̇⁻; k_min; −1e30]`` (equality rows read
@@ -256,10 +256,18 @@ class DaqpCold(QpsolversSolver):
         if buf is None:
             sense = np.zeros(n + 1 + m, dtype=np.intc)
             sense[n + 1:] = 5  # DAQP's equality flag
-            buf = self._buffers[(m, n)] = (np.empty(n + 1 + m), np.full(n + 1 + m, -1e30), sense)
-        bupper, blower, sense = buf
-        bupper[:n], bupper[n], bupper[n + 1:] = qp.upper, qp.k_max, qp.b
-        blower[:n], blower[n] = qp.lower, qp.k_min
+            buf = self._buffers[(m, n)] = (np.empty(n + 1 + m), np.full(n + 1 + m, -1e30), sense,
+                                           [None] * 5)
+        bupper, blower, sense, held = buf
+        # The loop's fixed box and b = 0 are the same (read-only) objects every step: refill
+        # only what another object holds (``held`` keeps the last ones: no id is reused).
+        up, lo, k_max, k_min, b = qp.upper, qp.lower, qp.k_max, qp.k_min, qp.b
+        if held[0] is not up or held[1] is not lo or held[2] is not k_max or held[3] is not k_min:
+            bupper[:n], bupper[n] = up, k_max
+            blower[:n], blower[n] = lo, k_min
+            held[:4] = up, lo, k_max, k_min
+        if held[4] is not b:
+            bupper[n + 1:] = held[4] = b
         return bupper, blower, sense
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
