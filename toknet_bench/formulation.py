@@ -80,10 +80,16 @@ def _finite(name: str, arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def _upsilon(J: np.ndarray, rdot_d: np.ndarray) -> np.ndarray:
-    """``Υ = [J, −ṙ_d]``, a new (m, n+1) C-contiguous array."""
-    U = np.empty((J.shape[0], J.shape[1] + 1))
-    U[:, :-1], U[:, -1] = J, -rdot_d
+@numba.njit(cache=True)
+def _upsilon(J: np.ndarray, rdot_d: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``Υ = [J, −ṙ_d]``, a new (m, n+1) C-contiguous array (copies and negations: the bits
+    of numpy's ``U[:, :-1], U[:, -1] = J, -rdot_d``, in one call instead of three)."""
+    m, n = J.shape
+    U = np.empty((m, n + 1))
+    for i in range(m):
+        for j in range(n):
+            U[i, j] = J[i, j]
+        U[i, n] = -rdot_d[i]
     return U
 
 

@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -406,20 +407,66 @@ class KStarTracker:
         }
 
 
+@numba.njit(cache=True)
+def _put_row(F, i, s, ds, k_star, solve, build, q, r, rd, J, V, b, w, cmd, lo, hi
+             ):  # pragma: no cover - compiled
+    """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (its column layout) in
+    one call; False (nothing written) when a shape does not fit that layout."""
+    n, m = q.shape[0], V.shape[0]
+    if (r.shape[0] != 3 or rd.shape[0] != 3 or J.shape[0] != m or J.shape[1] != n
+            or b.shape[0] != m or w.shape[0] != n + 1 or cmd.shape[0] != n + 1
+            or lo.shape[0] != n or hi.shape[0] != n
+            or F.shape[1] != 5 + n + 6 + m * n + 2 * m + 2 * (n + 1) + 2 * n):
+        return False
+    row = F[i]
+    row[0], row[1], row[2], row[3], row[4] = s, ds, k_star, solve, build
+    o = 5
+    for j in range(n):
+        row[o + j] = q[j]
+    o += n
+    for j in range(3):
+        row[o + j] = r[j]
+        row[o + 3 + j] = rd[j]
+    o += 6
+    for a in range(m):
+        for j in range(n):
+            row[o + a * n + j] = J[a, j]
+    o += m * n
+    for a in range(m):
+        row[o + a] = V[a]
+        row[o + m + a] = b[a]
+    o += 2 * m
+    for j in range(n + 1):
+        row[o + j] = w[j]
+        row[o + n + 1 + j] = cmd[j]
+    o += 2 * (n + 1)
+    for j in range(n):
+        row[o + j] = lo[j]
+        row[o + n + j] = hi[j]
+    return True
+
+
 class TraceRecorder:
     """Preallocated per-step buffers; one row per control step: the state at its start, the
     command over it (docs/design.md §6 defines the columns). Step i starts at t = i·dt [s];
-    ``feedback``: record the QP's b (else b = 0)."""
+    ``feedback``: record the QP's b (else b = 0).
+
+    The float columns are views into one (steps, K) buffer whose row a step is written by one
+    compiled call (:func:`_put_row`; numpy's assignments where an argument does not fit it):
+    the same values as one assignment per column (docs/design.md §5, "Step budget")."""
 
     def __init__(self, steps: int, n: int, m: int, dt: float, feedback: bool) -> None:
         self.n, self.m, self.dt, self.feedback, self.count = n, m, dt, feedback, 0
-        self.S, self.DS, self.KSTAR = (np.full(steps, np.nan) for _ in range(3))
-        self.TH, self.LO, self.HI = (np.empty((steps, n)) for _ in range(3))
-        self.R, self.RD = np.empty((steps, 3)), np.empty((steps, 3))
-        self.W = np.full((steps, n + 1), np.nan)  # command [θ̇; k] at each period's end
-        self.CMD = np.full((steps, n + 1), np.nan)  # the command before noise
-        self.J, self.V, self.B = np.empty((steps, m, n)), np.empty((steps, m)), np.zeros((steps, m))
-        self.SOLVE, self.BUILD = np.zeros(steps), np.zeros(steps)
+        widths = (("S", 1), ("DS", 1), ("KSTAR", 1), ("SOLVE", 1), ("BUILD", 1), ("TH", n),
+                  ("R", 3), ("RD", 3), ("J", m * n), ("V", m), ("B", m), ("W", n + 1),
+                  ("CMD", n + 1), ("LO", n), ("HI", n))
+        self.F = np.empty((steps, sum(w for _, w in widths)))  # rows past ``count``: unset
+        o = 0
+        for name, width in widths:
+            view = self.F[:, o] if width == 1 else self.F[:, o:o + width]
+            setattr(self, name, view.reshape(steps, m, n) if name == "J" else view)
+            o += width
+        # W: the command [θ̇; k] at each period's end; CMD: the command before noise
         self.ITERS, self.OK = np.full(steps, np.nan), np.zeros(steps, dtype=bool)
         self.LAM = np.full((steps, m), np.nan)
         self.HARD = np.zeros(steps, dtype=bool)  # the step needed a hard stop (StepBounds)
@@ -434,9 +481,8 @@ class TraceRecorder:
         #: ``step`` call (``controller``: its solve, problem build and answer check) and the
         #: harness (``harness``: the step minus the controller's call; k* included).
         self.timings: dict[str, np.ndarray] = {}
-        self._buffers = (self.S, self.DS, self.KSTAR, self.TH, self.R, self.RD, self.W, self.LO,
-                         self.HI, self.J, self.V, self.SOLVE, self.BUILD, self.OK, self.CMD,
-                         self.ITERS)  # the hot path's unpacking
+        self._zero_b = np.zeros(m)
+        self._compiled = True  # False after an argument the compiled writer cannot type
 
     def record(
         self, s: float, q: np.ndarray, r: np.ndarray, rd: np.ndarray, k_star: float,
@@ -445,22 +491,29 @@ class TraceRecorder:
         """One step: progress s [s], true θ [rad] and r [m], r_d [m], k*, the controller's QP,
         its output and the applied θ̇'s extremes [rad/s]."""
         i = self.count
-        S, DS, KSTAR, TH, R, RD, W, LO, HI, J, V, SOLVE, BUILD, OK, CMD, ITERS = self._buffers
-        LAM = self.LAM
         w, ok, lam, iters, cmd = out.w, out.ok, out.lam, out.iterations, out.command
-        S[i], DS[i], KSTAR[i] = s, out.ds, k_star
-        TH[i], R[i], RD[i], W[i], LO[i], HI[i] = q, r, rd, w, lo, hi
-        CMD[i] = w if cmd is None else cmd
-        J[i], V[i] = qp.J, qp.rdot_d
-        if self.feedback:
-            self.B[i] = qp.b
-        SOLVE[i], BUILD[i], OK[i] = out.solve_time_s, out.build_time_s, ok
+        if cmd is None:
+            cmd = w
+        b = qp.b if self.feedback else self._zero_b
+        done = False
+        if self._compiled:
+            try:
+                done = _put_row(self.F, i, s, out.ds, k_star, out.solve_time_s,
+                                out.build_time_s, q, r, rd, qp.J, qp.rdot_d, b, w, cmd, lo, hi)
+            except Exception:  # an argument numba cannot type (a list, ...): numpy's path
+                self._compiled = False
+        if not done:
+            self.S[i], self.DS[i], self.KSTAR[i] = s, out.ds, k_star
+            self.SOLVE[i], self.BUILD[i] = out.solve_time_s, out.build_time_s
+            self.TH[i], self.R[i], self.RD[i], self.J[i], self.V[i] = q, r, rd, qp.J, qp.rdot_d
+            self.B[i], self.W[i], self.CMD[i], self.LO[i], self.HI[i] = b, w, cmd, lo, hi
+        self.OK[i] = ok
         if iters is not None:  # NaN (the buffer's fill) otherwise
-            ITERS[i] = iters
+            self.ITERS[i] = iters
         self.STATUS.append(out.status)
         self.CAUSE.append(out.cause or ("" if ok else "error"))
         if lam is not None and len(lam) == self.m:
-            LAM[i] = lam
+            self.LAM[i] = lam
         self.count = i + 1
 
     def time_steps(self, loop_end: float) -> None:
@@ -484,8 +537,9 @@ class TraceRecorder:
     def _eq_residual(self, W: np.ndarray) -> np.ndarray:
         """‖Jθ̇ − kṙ_d − b‖∞ [m/s] per step of the commands ``W`` (steps, n+1)."""
         sl, n = slice(0, self.count), self.n
-        JW = np.einsum("tij,tj->ti", self.J[sl], W[:, :n])
-        return row_max(np.abs(JW - W[:, n:] * self.V[sl] - self.B[sl]))
+        J, V, B = (np.ascontiguousarray(x[sl]) for x in (self.J, self.V, self.B))
+        JW = np.einsum("tij,tj->ti", J, W[:, :n])  # on the layout of one buffer a column
+        return row_max(np.abs(JW - W[:, n:] * V - B))
 
     def frame(
         self, lower: np.ndarray, upper: np.ndarray, k_max: float = math.inf
@@ -495,7 +549,7 @@ class TraceRecorder:
         pre-noise command's ``cmd_eq_residual`` and ``cmd_bound_violation`` (box, 0 ≤ k ≤
         ``k_max``) (docs/design.md §6)."""
         sl, n = slice(0, self.count), self.n
-        W, R, RD, CMD = self.W[sl], self.R[sl], self.RD[sl], self.CMD[sl]
+        W, R, RD, CMD = (np.ascontiguousarray(x[sl]) for x in (self.W, self.R, self.RD, self.CMD))
         eq = self._eq_residual(W)
         viol = np.maximum(
             0.0, np.maximum(row_max(lower - self.LO[sl]), row_max(self.HI[sl] - upper))
