@@ -408,19 +408,20 @@ class KStarTracker:
 
 
 @numba.njit(cache=True)
-def _put_row(F, i, s, ds, k_star, solve, build, q, r, rd, J, V, b, w, cmd, lo, hi
-             ):  # pragma: no cover - compiled
+def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, r, rd, J, V, b, w, cmd, lo, hi,
+             lam):  # pragma: no cover - compiled
     """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (its column layout) in
     one call; False (nothing written) when a shape does not fit that layout."""
     n, m = q.shape[0], V.shape[0]
     if (r.shape[0] != 3 or rd.shape[0] != 3 or J.shape[0] != m or J.shape[1] != n
             or b.shape[0] != m or w.shape[0] != n + 1 or cmd.shape[0] != n + 1
-            or lo.shape[0] != n or hi.shape[0] != n
-            or F.shape[1] != 5 + n + 6 + m * n + 2 * m + 2 * (n + 1) + 2 * n):
+            or lo.shape[0] != n or hi.shape[0] != n or lam.shape[0] != m
+            or F.shape[1] != 7 + n + 6 + m * n + 3 * m + 2 * (n + 1) + 2 * n):
         return False
     row = F[i]
-    row[0], row[1], row[2], row[3], row[4] = s, ds, k_star, solve, build
-    o = 5
+    row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (s, ds, k_star, solve, build,
+                                                              ok, iters)
+    o = 7
     for j in range(n):
         row[o + j] = q[j]
     o += n
@@ -435,7 +436,8 @@ def _put_row(F, i, s, ds, k_star, solve, build, q, r, rd, J, V, b, w, cmd, lo, h
     for a in range(m):
         row[o + a] = V[a]
         row[o + m + a] = b[a]
-    o += 2 * m
+        row[o + 2 * m + a] = lam[a]
+    o += 3 * m
     for j in range(n + 1):
         row[o + j] = w[j]
         row[o + n + 1 + j] = cmd[j]
@@ -457,18 +459,17 @@ class TraceRecorder:
 
     def __init__(self, steps: int, n: int, m: int, dt: float, feedback: bool) -> None:
         self.n, self.m, self.dt, self.feedback, self.count = n, m, dt, feedback, 0
-        widths = (("S", 1), ("DS", 1), ("KSTAR", 1), ("SOLVE", 1), ("BUILD", 1), ("TH", n),
-                  ("R", 3), ("RD", 3), ("J", m * n), ("V", m), ("B", m), ("W", n + 1),
-                  ("CMD", n + 1), ("LO", n), ("HI", n))
+        widths = (("S", 1), ("DS", 1), ("KSTAR", 1), ("SOLVE", 1), ("BUILD", 1), ("OKF", 1),
+                  ("ITERS", 1), ("TH", n), ("R", 3), ("RD", 3), ("J", m * n), ("V", m),
+                  ("B", m), ("LAM", m), ("W", n + 1), ("CMD", n + 1), ("LO", n), ("HI", n))
         self.F = np.empty((steps, sum(w for _, w in widths)))  # rows past ``count``: unset
         o = 0
         for name, width in widths:
             view = self.F[:, o] if width == 1 else self.F[:, o:o + width]
             setattr(self, name, view.reshape(steps, m, n) if name == "J" else view)
             o += width
-        # W: the command [θ̇; k] at each period's end; CMD: the command before noise
-        self.ITERS, self.OK = np.full(steps, np.nan), np.zeros(steps, dtype=bool)
-        self.LAM = np.full((steps, m), np.nan)
+        # W: the command [θ̇; k] at each period's end; CMD: the command before noise; OKF:
+        # ok as 1.0/0.0; ITERS and LAM NaN where the controller gives none
         self.HARD = np.zeros(steps, dtype=bool)  # the step needed a hard stop (StepBounds)
         self.STATUS: list[str] = []
         #: Failure cause per step ("" when none; a failure without one counts as "error").
@@ -481,7 +482,7 @@ class TraceRecorder:
         #: ``step`` call (``controller``: its solve, problem build and answer check) and the
         #: harness (``harness``: the step minus the controller's call; k* included).
         self.timings: dict[str, np.ndarray] = {}
-        self._zero_b = np.zeros(m)
+        self._zero_b, self._no_lam = np.zeros(m), np.full(m, np.nan)
         self._compiled = True  # False after an argument the compiled writer cannot type
 
     def record(
@@ -495,25 +496,26 @@ class TraceRecorder:
         if cmd is None:
             cmd = w
         b = qp.b if self.feedback else self._zero_b
+        its = math.nan if iters is None else float(iters)
+        if lam is None or len(lam) != self.m:
+            lam = self._no_lam
         done = False
         if self._compiled:
             try:
                 done = _put_row(self.F, i, s, out.ds, k_star, out.solve_time_s,
-                                out.build_time_s, q, r, rd, qp.J, qp.rdot_d, b, w, cmd, lo, hi)
+                                out.build_time_s, bool(ok), its, q, r, rd, qp.J, qp.rdot_d, b,
+                                w, cmd, lo, hi, lam)
             except Exception:  # an argument numba cannot type (a list, ...): numpy's path
                 self._compiled = False
         if not done:
             self.S[i], self.DS[i], self.KSTAR[i] = s, out.ds, k_star
-            self.SOLVE[i], self.BUILD[i] = out.solve_time_s, out.build_time_s
+            self.SOLVE[i], self.BUILD[i], self.OKF[i], self.ITERS[i] = (
+                out.solve_time_s, out.build_time_s, bool(ok), its)
             self.TH[i], self.R[i], self.RD[i], self.J[i], self.V[i] = q, r, rd, qp.J, qp.rdot_d
-            self.B[i], self.W[i], self.CMD[i], self.LO[i], self.HI[i] = b, w, cmd, lo, hi
-        self.OK[i] = ok
-        if iters is not None:  # NaN (the buffer's fill) otherwise
-            self.ITERS[i] = iters
+            self.B[i], self.LAM[i], self.W[i], self.CMD[i] = b, lam, w, cmd
+            self.LO[i], self.HI[i] = lo, hi
         self.STATUS.append(out.status)
         self.CAUSE.append(out.cause or ("" if ok else "error"))
-        if lam is not None and len(lam) == self.m:
-            self.LAM[i] = lam
         self.count = i + 1
 
     def time_steps(self, loop_end: float) -> None:
@@ -572,7 +574,7 @@ class TraceRecorder:
         cols.update(
             pos_err=np.linalg.norm(RD - R, axis=1), bound_violation=viol, eq_residual=eq,
             solve_time_s=self.SOLVE[sl], build_time_s=self.BUILD[sl],
-            iterations=self.ITERS[sl], ok=self.OK[sl], status=self.STATUS,
+            iterations=self.ITERS[sl], ok=self.OKF[sl] != 0.0, status=self.STATUS,
             failure_cause=self.CAUSE,
             cmd_k=kc, cmd_eq_residual=self._eq_residual(CMD), cmd_bound_violation=cmd_viol,
             hard_stop=self.HARD[sl],
