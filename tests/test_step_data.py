@@ -168,3 +168,119 @@ def test_a_solver_with_its_own_solve_is_still_checked_for_finite_answers():
     out = ctrl.step(qp, 0.0, 1e-3, None)
     assert not out.ok and np.array_equal(out.w, np.zeros(qp.n + 1))
     assert out.cause == "error" and out.reason
+
+
+def test_upsilon_keeps_the_numpy_bits_on_every_layout():
+    """Υ = [J, −ṙ_d] by the compiled builder equals numpy's hstack of J and −ṙ_d bit for bit
+    (signed zeros, NaN kept), C-contiguous, for C, Fortran and strided J and ṙ_d."""
+    rng = np.random.default_rng(5)
+    J = rng.normal(size=(6, 14))
+    v = np.array([0.0, -0.0, 0.3, -1e-300, np.inf, 2.0])
+    for Jx, vx in ((J[:3, :7], v[:3]), (np.asfortranarray(J[:, :7]), v), (J[::2, ::2], v[::2]),
+                   (J[3:], v[3:])):
+        U = KinematicQP.trusted(Jx, vx, None, None, None, math.inf, 0.0, None).upsilon
+        want = np.hstack([Jx, -vx[:, None]])
+        assert U.flags.c_contiguous and U.shape == want.shape
+        assert U.tobytes() == np.ascontiguousarray(want).tobytes()
+
+
+def test_daqp_refills_its_buffers_from_any_other_object():
+    """The ``daqp`` solver refills its bound buffers only from objects other than the last
+    call's: a sequence of QPs sharing some of the loop's arrays (the same box with a new b, a
+    new box with the same b, another k_max, the first box again) gives, QP by QP, the bits of
+    a new solver on that QP alone."""
+    robot, rng = load_robot("paper-arm"), np.random.default_rng(8)
+    lim = robot.velocity_limit.copy()
+    lo, b0 = -lim, np.zeros(3)
+    box2 = (-0.5 * lim, 0.6 * lim)
+    qps = []
+    for i in range(12):
+        J = robot.jacobian(robot.random_configuration(rng))
+        v = 0.08 * rng.normal(size=3)
+        b = b0 if i % 3 == 0 else 1e-3 * rng.normal(size=3)
+        low, up = (lo, lim) if i % 4 < 2 else box2
+        k_max = math.inf if i % 5 else 0.4
+        qps.append(KinematicQP.trusted(J, v, low, up, b, k_max, 0.0, np.zeros(3)))
+    kept = make_solver("daqp", "default")
+    for qp in qps:
+        mine, fresh = kept.solve(qp), make_solver("daqp", "default").solve(qp)
+        assert mine.found and fresh.found
+        assert [_bits(mine.w), _bits(mine.y), _bits(mine.z_box)] == [
+            _bits(fresh.w), _bits(fresh.y), _bits(fresh.z_box)]
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_answer_is_a_failure(bad):
+    """The compiled finiteness check of ``QPSolver.solve`` turns any NaN or ±inf entry of a
+    claimed answer into a failure and keeps a finite one."""
+    from toknet_bench.solvers.base import _sanitize
+
+    for j in (0, 3, 7):
+        w = np.linspace(-1.0, 1.0, 8)
+        w[j] = bad
+        sol = _sanitize(Solution(w, "solved", True), 8, fresh=True)
+        assert not sol.found and sol.reason == "NaN or inf in the solution"
+    sol = _sanitize(Solution(np.linspace(-1.0, 1.0, 8), "solved", True), 8, fresh=True)
+    assert sol.found and sol.reason == ""
+
+
+def _record_steps(rec, rng, lo_scalar: bool = False) -> list[dict]:
+    """Three hand-made steps into ``rec`` (n = 7, m = 3); returns what was recorded."""
+    from toknet_bench.controllers import StepOutput
+
+    steps = []
+    for i, (iters, lam, cmd) in enumerate([(None, rng.normal(size=3), None),
+                                           (12, None, rng.normal(size=8)),
+                                           (3, rng.normal(size=5), None)]):
+        J, lim = rng.normal(size=(3, 7)), np.full(7, 0.3)
+        qp = KinematicQP.trusted(J, rng.normal(size=3), -lim, lim, rng.normal(size=3), math.inf,
+                                 0.0, np.zeros(3))
+        w = rng.normal(size=8)
+        w[2] = -0.0
+        lo = 0.25 if lo_scalar else rng.normal(size=7)
+        out = StepOutput(w[:7] * 1e-3, 1e-3 * (i + 1), w, w[:7], w[:7], lam, i != 1, "st", "",
+                         1e-5 * i, 2e-6, iters, "", cmd)
+        q, r, rd = rng.normal(size=7), rng.normal(size=3), rng.normal(size=3)
+        rec.record(0.1 * i, q, r, rd, 1.5 + i, qp, out, lo, w[:7])
+        steps.append({"q": q, "rd": rd, "w": w, "cmd": w if cmd is None else cmd, "lam": lam,
+                      "iters": iters, "lo": lo, "ok": i != 1})
+    return steps
+
+
+def _frame_bits(frame) -> dict:
+    return {c: frame[c].to_numpy().tobytes() if frame[c].dtype.kind in "fb" else list(frame[c])
+            for c in frame.columns}
+
+
+@pytest.mark.parametrize("feedback", [False, True])
+def test_the_trace_row_writer_gives_numpys_assignments(feedback):
+    """A step's trace row written by the compiled call equals numpy's assignment per column
+    (the recorder's fallback) bit for bit, and holds what was recorded: θ, r_d, the command
+    (w; the pre-noise command where given), λ (NaN when absent or not m long), iterations
+    (NaN for None), ok. An argument it cannot take (a scalar θ̇ minimum) falls back to numpy
+    (which broadcasts it) for the rest of the run."""
+    from toknet_bench.rollout import TraceRecorder
+
+    lim = np.full(7, 0.3)
+    frames = []
+    for compiled in (True, False):
+        rec = TraceRecorder(5, 7, 3, 1e-3, feedback)
+        rec._compiled = compiled
+        steps = _record_steps(rec, np.random.default_rng(11))
+        assert rec._compiled is compiled
+        frames.append(rec.frame(-lim, lim))
+    assert _frame_bits(frames[0]) == _frame_bits(frames[1])
+    tr = frames[0]
+    for i, st in enumerate(steps):
+        assert [tr.loc[i, f"theta_{j}"] for j in range(7)] == list(st["q"])
+        assert [tr.loc[i, f"rd_{a}"] for a in "xyz"] == list(st["rd"])
+        assert [tr.loc[i, f"thetadot_{j}"] for j in range(7)] == list(st["w"][:7])
+        assert tr.loc[i, "cmd_k"] == st["cmd"][7] and tr.loc[i, "ok"] == st["ok"]
+        lam = st["lam"] if st["lam"] is not None and len(st["lam"]) == 3 else [math.nan] * 3
+        assert np.array_equal([tr.loc[i, f"lam_{j}"] for j in range(3)], lam, equal_nan=True)
+        its = tr.loc[i, "iterations"]
+        assert math.isnan(its) if st["iters"] is None else its == st["iters"]
+    assert np.signbit(tr.loc[0, "thetadot_2"])
+    rec = TraceRecorder(5, 7, 3, 1e-3, feedback)
+    _record_steps(rec, np.random.default_rng(11), lo_scalar=True)
+    assert rec._compiled is False and (rec.LO[:3] == 0.25).all()
