@@ -184,9 +184,9 @@ def test_upsilon_keeps_the_numpy_bits_on_every_layout():
         assert U.tobytes() == np.ascontiguousarray(want).tobytes()
 
 
-def test_daqp_refills_its_buffers_from_any_other_object():
-    """The ``daqp`` solver refills its bound buffers only from objects other than the last
-    call's: a sequence of QPs sharing some of the loop's arrays (the same box with a new b, a
+def test_daqp_fills_its_buffers_from_each_qp():
+    """The ``daqp`` solver's bound buffers, filled by one compiled call, hold each QP's own
+    bounds: a sequence of QPs sharing some of the loop's arrays (the same box with a new b, a
     new box with the same b, another k_max, the first box again) gives, QP by QP, the bits of
     a new solver on that QP alone."""
     robot, rng = load_robot("paper-arm"), np.random.default_rng(8)

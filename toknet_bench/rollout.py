@@ -413,8 +413,8 @@ def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, r, rd, J, V, b, w,
     """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (its column layout) in
     one call; False (nothing written) when a shape does not fit that layout."""
     n, m = q.shape[0], V.shape[0]
-    if (r.shape[0] != 3 or rd.shape[0] != 3 or J.shape[0] != m or J.shape[1] != n
-            or b.shape[0] != m or w.shape[0] != n + 1 or cmd.shape[0] != n + 1
+    if (not 0 <= i < F.shape[0] or r.shape[0] != 3 or rd.shape[0] != 3 or J.shape[0] != m
+            or J.shape[1] != n or b.shape[0] != m or w.shape[0] != n + 1 or cmd.shape[0] != n + 1
             or lo.shape[0] != n or hi.shape[0] != n or lam.shape[0] != m
             or F.shape[1] != 7 + n + 6 + m * n + 3 * m + 2 * (n + 1) + 2 * n):
         return False

@@ -19,6 +19,7 @@ import time
 import warnings
 from typing import Any
 
+import numba
 import numpy as np
 
 from ..formulation import KinematicQP
@@ -246,7 +247,7 @@ class DaqpCold(QpsolversSolver):
 
     def __init__(self, settings: dict | None = None, backend: str | None = None) -> None:
         super().__init__(settings, backend)
-        self._buffers: dict[tuple[int, int], tuple] = {}
+        self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _data(self, qp: KinematicQP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``bupper = [θ̇⁺; k_max; b]``, ``blower = [θ̇⁻; k_min; −1e30]`` (equality rows read
@@ -256,18 +257,9 @@ class DaqpCold(QpsolversSolver):
         if buf is None:
             sense = np.zeros(n + 1 + m, dtype=np.intc)
             sense[n + 1:] = 5  # DAQP's equality flag
-            buf = self._buffers[(m, n)] = (np.empty(n + 1 + m), np.full(n + 1 + m, -1e30), sense,
-                                           [None] * 5)
-        bupper, blower, sense, held = buf
-        # The loop's fixed box and b = 0 are the same (read-only) objects every step: refill
-        # only what another object holds (``held`` keeps the last ones: no id is reused).
-        up, lo, k_max, k_min, b = qp.upper, qp.lower, qp.k_max, qp.k_min, qp.b
-        if held[0] is not up or held[1] is not lo or held[2] is not k_max or held[3] is not k_min:
-            bupper[:n], bupper[n] = up, k_max
-            blower[:n], blower[n] = lo, k_min
-            held[:4] = up, lo, k_max, k_min
-        if held[4] is not b:
-            bupper[n + 1:] = held[4] = b
+            buf = self._buffers[(m, n)] = (np.empty(n + 1 + m), np.full(n + 1 + m, -1e30), sense)
+        bupper, blower, sense = buf
+        _fill_bounds(bupper, blower, qp.upper, qp.lower, float(qp.k_max), float(qp.k_min), qp.b)
         return bupper, blower, sense
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
@@ -293,6 +285,21 @@ class DaqpCold(QpsolversSolver):
             reason = f"daqp: time limit of {float(limit):g} s reached (not found)"
         return Solution(None, "not found", False, solve_time, t1 - t0, None, None, None, reason,
                         {"status": "not found"})
+
+
+@numba.njit(cache=True)
+def _fill_bounds(bupper, blower, upper, lower, k_max, k_min, b):  # pragma: no cover - compiled
+    """``bupper[:] = [θ̇⁺; k_max; b]``, ``blower[:n + 1] = [θ̇⁻; k_min]`` in one call (copies:
+    the bits of numpy's five slice assignments)."""
+    n = upper.shape[0]
+    if lower.shape[0] != n or bupper.shape[0] != n + 1 + b.shape[0] or blower.shape[0] < n + 1:
+        raise ValueError("bound vectors do not fit the buffers")
+    for j in range(n):
+        bupper[j] = upper[j]
+        blower[j] = lower[j]
+    bupper[n], blower[n] = k_max, k_min
+    for a in range(b.shape[0]):
+        bupper[n + 1 + a] = b[a]
 
 
 def _daqp():
