@@ -80,10 +80,16 @@ def _finite(name: str, arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def _upsilon(J: np.ndarray, rdot_d: np.ndarray) -> np.ndarray:
-    """``Υ = [J, −ṙ_d]``, a new (m, n+1) C-contiguous array."""
-    U = np.empty((J.shape[0], J.shape[1] + 1))
-    U[:, :-1], U[:, -1] = J, -rdot_d
+@numba.njit(cache=True)
+def _upsilon(J: np.ndarray, rdot_d: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``Υ = [J, −ṙ_d]``, a new (m, n+1) C-contiguous array (copies and negations: the bits
+    of numpy's ``U[:, :-1], U[:, -1] = J, -rdot_d``, in one call instead of three)."""
+    m, n = J.shape
+    U = np.empty((m, n + 1))
+    for i in range(m):
+        for j in range(n):
+            U[i, j] = J[i, j]
+        U[i, n] = -rdot_d[i]
     return U
 
 
@@ -272,11 +278,15 @@ class KinematicQP:
         """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf. Computed from
         J, ṙ_d and the bounds directly (no Υ, lb, ub built, compiled): the loop calls it every
         step."""
-        w = np.asarray(w, dtype=float)
-        if w.shape != (self.n + 1,):
+        if type(w) is not np.ndarray or w.dtype != np.float64:
+            w = np.asarray(w, dtype=float)
+        J = self.J
+        if w.shape != (J.shape[1] + 1,):
             return math.inf, math.inf
-        return _residuals(np.ascontiguousarray(self.J), self.rdot_d, self.b, self.lower,
-                          self.upper, float(self.k_min), float(self.k_max), w)
+        if not J.flags.c_contiguous:
+            J = np.ascontiguousarray(J)
+        return _residuals(J, self.rdot_d, self.b, self.lower, self.upper, float(self.k_min),
+                          float(self.k_max), w)
 
 
 @numba.njit(cache=True)

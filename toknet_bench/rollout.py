@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -406,36 +407,83 @@ class KStarTracker:
         }
 
 
+@numba.njit(cache=True)
+def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, r, rd, J, V, b, w, cmd, lo, hi,
+             lam):  # pragma: no cover - compiled
+    """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (its column layout) in
+    one call; False (nothing written) when a shape does not fit that layout."""
+    n, m = q.shape[0], V.shape[0]
+    if (not 0 <= i < F.shape[0] or r.shape[0] != 3 or rd.shape[0] != 3 or J.shape[0] != m
+            or J.shape[1] != n or b.shape[0] != m or w.shape[0] != n + 1 or cmd.shape[0] != n + 1
+            or lo.shape[0] != n or hi.shape[0] != n or lam.shape[0] != m
+            or F.shape[1] != 7 + n + 6 + m * n + 3 * m + 2 * (n + 1) + 2 * n):
+        return False
+    row = F[i]
+    row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (s, ds, k_star, solve, build,
+                                                              ok, iters)
+    o = 7
+    for j in range(n):
+        row[o + j] = q[j]
+    o += n
+    for j in range(3):
+        row[o + j] = r[j]
+        row[o + 3 + j] = rd[j]
+    o += 6
+    for a in range(m):
+        for j in range(n):
+            row[o + a * n + j] = J[a, j]
+    o += m * n
+    for a in range(m):
+        row[o + a] = V[a]
+        row[o + m + a] = b[a]
+        row[o + 2 * m + a] = lam[a]
+    o += 3 * m
+    for j in range(n + 1):
+        row[o + j] = w[j]
+        row[o + n + 1 + j] = cmd[j]
+    o += 2 * (n + 1)
+    for j in range(n):
+        row[o + j] = lo[j]
+        row[o + n + j] = hi[j]
+    return True
+
+
 class TraceRecorder:
     """Preallocated per-step buffers; one row per control step: the state at its start, the
     command over it (docs/design.md §6 defines the columns). Step i starts at t = i·dt [s];
-    ``feedback``: record the QP's b (else b = 0)."""
+    ``feedback``: record the QP's b (else b = 0).
+
+    The float columns are views into one (steps, K) buffer whose row a step is written by one
+    compiled call (:func:`_put_row`; numpy's assignments where an argument does not fit it):
+    the same values as one assignment per column (docs/design.md §5, "Step budget")."""
 
     def __init__(self, steps: int, n: int, m: int, dt: float, feedback: bool) -> None:
         self.n, self.m, self.dt, self.feedback, self.count = n, m, dt, feedback, 0
-        self.S, self.DS, self.KSTAR = (np.full(steps, np.nan) for _ in range(3))
-        self.TH, self.LO, self.HI = (np.empty((steps, n)) for _ in range(3))
-        self.R, self.RD = np.empty((steps, 3)), np.empty((steps, 3))
-        self.W = np.full((steps, n + 1), np.nan)  # command [θ̇; k] at each period's end
-        self.CMD = np.full((steps, n + 1), np.nan)  # the command before noise
-        self.J, self.V, self.B = np.empty((steps, m, n)), np.empty((steps, m)), np.zeros((steps, m))
-        self.SOLVE, self.BUILD = np.zeros(steps), np.zeros(steps)
-        self.ITERS, self.OK = np.full(steps, np.nan), np.zeros(steps, dtype=bool)
-        self.LAM = np.full((steps, m), np.nan)
+        widths = (("S", 1), ("DS", 1), ("KSTAR", 1), ("SOLVE", 1), ("BUILD", 1), ("OKF", 1),
+                  ("ITERS", 1), ("TH", n), ("R", 3), ("RD", 3), ("J", m * n), ("V", m),
+                  ("B", m), ("LAM", m), ("W", n + 1), ("CMD", n + 1), ("LO", n), ("HI", n))
+        self.F = np.empty((steps, sum(w for _, w in widths)))  # rows past ``count``: unset
+        o = 0
+        for name, width in widths:
+            view = self.F[:, o] if width == 1 else self.F[:, o:o + width]
+            setattr(self, name, view.reshape(steps, m, n) if name == "J" else view)
+            o += width
+        # W: the command [θ̇; k] at each period's end; CMD: the command before noise; OKF:
+        # ok as 1.0/0.0; ITERS and LAM NaN where the controller gives none
         self.HARD = np.zeros(steps, dtype=bool)  # the step needed a hard stop (StepBounds)
         self.STATUS: list[str] = []
         #: Failure cause per step ("" when none; a failure without one counts as "error").
         self.CAUSE: list[str] = []
-        #: Wall time per step [s]: the whole step (``step``, from one step's start to the
-        #: next's), the k* tracker's (``kstar``), the controller's ``step`` call
-        #: (``controller``: its solve, problem build and answer check) and the harness
-        #: (``harness``: the step minus the controller's call; k* included).
-        self.timings = {name: np.zeros(steps) for name in ("step", "kstar", "controller",
-                                                            "harness")}
-        self.harness = self.timings["harness"]
-        self._buffers = (self.S, self.DS, self.KSTAR, self.TH, self.R, self.RD, self.W, self.LO,
-                         self.HI, self.J, self.V, self.SOLVE, self.BUILD, self.OK, self.CMD,
-                         self.ITERS)  # the hot path's unpacking
+        #: The loop's clock readings [s] a step: its start, k*'s start and end, the
+        #: controller call's end and the harness's end (:meth:`time_steps`).
+        self.stamps: list[tuple[float, float, float, float, float]] = []
+        #: Wall time per step [s] (:meth:`time_steps`): the whole step (``step``, from one
+        #: step's start to the next's), the k* tracker's (``kstar``), the controller's
+        #: ``step`` call (``controller``: its solve, problem build and answer check) and the
+        #: harness (``harness``: the step minus the controller's call; k* included).
+        self.timings: dict[str, np.ndarray] = {}
+        self._zero_b, self._no_lam = np.zeros(m), np.full(m, np.nan)
+        self._compiled = True  # False after an argument the compiled writer cannot type
 
     def record(
         self, s: float, q: np.ndarray, r: np.ndarray, rd: np.ndarray, k_star: float,
@@ -444,37 +492,56 @@ class TraceRecorder:
         """One step: progress s [s], true θ [rad] and r [m], r_d [m], k*, the controller's QP,
         its output and the applied θ̇'s extremes [rad/s]."""
         i = self.count
-        S, DS, KSTAR, TH, R, RD, W, LO, HI, J, V, SOLVE, BUILD, OK, CMD, ITERS = self._buffers
-        LAM = self.LAM
         w, ok, lam, iters, cmd = out.w, out.ok, out.lam, out.iterations, out.command
-        S[i], DS[i], KSTAR[i] = s, out.ds, k_star
-        TH[i], R[i], RD[i], W[i], LO[i], HI[i] = q, r, rd, w, lo, hi
-        CMD[i] = w if cmd is None else cmd
-        J[i], V[i] = qp.J, qp.rdot_d
-        if self.feedback:
-            self.B[i] = qp.b
-        SOLVE[i], BUILD[i], OK[i] = out.solve_time_s, out.build_time_s, ok
-        if iters is not None:  # NaN (the buffer's fill) otherwise
-            ITERS[i] = iters
+        if cmd is None:
+            cmd = w
+        b = qp.b if self.feedback else self._zero_b
+        its = math.nan if iters is None else float(iters)
+        if lam is None or len(lam) != self.m:
+            lam = self._no_lam
+        done = False
+        if self._compiled:
+            try:
+                done = _put_row(self.F, i, s, out.ds, k_star, out.solve_time_s,
+                                out.build_time_s, bool(ok), its, q, r, rd, qp.J, qp.rdot_d, b,
+                                w, cmd, lo, hi, lam)
+            except Exception:  # an argument numba cannot type (a list, ...): numpy's path
+                self._compiled = False
+        if not done:
+            self.S[i], self.DS[i], self.KSTAR[i] = s, out.ds, k_star
+            self.SOLVE[i], self.BUILD[i], self.OKF[i], self.ITERS[i] = (
+                out.solve_time_s, out.build_time_s, bool(ok), its)
+            self.TH[i], self.R[i], self.RD[i], self.J[i], self.V[i] = q, r, rd, qp.J, qp.rdot_d
+            self.B[i], self.LAM[i], self.W[i], self.CMD[i] = b, lam, w, cmd
+            self.LO[i], self.HI[i] = lo, hi
         self.STATUS.append(out.status)
         self.CAUSE.append(out.cause or ("" if ok else "error"))
-        if lam is not None and len(lam) == self.m:
-            LAM[i] = lam
         self.count = i + 1
+
+    def time_steps(self, loop_end: float) -> None:
+        """:attr:`timings` from :attr:`stamps`; ``loop_end`` [s]: the clock when the loop
+        ended (the last step's end)."""
+        c = np.array(self.stamps, dtype=float).reshape(-1, 5)
+        h0, h1, h2, h3, h4 = c.T
+        self.timings = {"step": np.diff(h0, append=loop_end) if len(h0) else h0,
+                        "kstar": h2 - h1, "controller": h3 - h2,
+                        "harness": (h2 - h0) + (h4 - h3)}
 
     def harness_median_us(self) -> float:
         """Median harness time per step [µs] (NaN before any step)."""
-        return float(np.median(self.harness[: self.count]) * 1e6) if self.count else math.nan
+        h = self.timings["harness"]
+        return float(np.median(h) * 1e6) if len(h) else math.nan
 
     def step_timings(self) -> dict[str, np.ndarray]:
         """The recorded steps' wall times [s] (:attr:`timings`)."""
-        return {name: v[: self.count].copy() for name, v in self.timings.items()}
+        return {name: v.copy() for name, v in self.timings.items()}
 
     def _eq_residual(self, W: np.ndarray) -> np.ndarray:
         """‖Jθ̇ − kṙ_d − b‖∞ [m/s] per step of the commands ``W`` (steps, n+1)."""
         sl, n = slice(0, self.count), self.n
-        JW = np.einsum("tij,tj->ti", self.J[sl], W[:, :n])
-        return row_max(np.abs(JW - W[:, n:] * self.V[sl] - self.B[sl]))
+        J, V, B = (np.ascontiguousarray(x[sl]) for x in (self.J, self.V, self.B))
+        JW = np.einsum("tij,tj->ti", J, W[:, :n])  # on the layout of one buffer a column
+        return row_max(np.abs(JW - W[:, n:] * V - B))
 
     def frame(
         self, lower: np.ndarray, upper: np.ndarray, k_max: float = math.inf
@@ -484,7 +551,7 @@ class TraceRecorder:
         pre-noise command's ``cmd_eq_residual`` and ``cmd_bound_violation`` (box, 0 ≤ k ≤
         ``k_max``) (docs/design.md §6)."""
         sl, n = slice(0, self.count), self.n
-        W, R, RD, CMD = self.W[sl], self.R[sl], self.RD[sl], self.CMD[sl]
+        W, R, RD, CMD = (np.ascontiguousarray(x[sl]) for x in (self.W, self.R, self.RD, self.CMD))
         eq = self._eq_residual(W)
         viol = np.maximum(
             0.0, np.maximum(row_max(lower - self.LO[sl]), row_max(self.HI[sl] - upper))
@@ -507,7 +574,7 @@ class TraceRecorder:
         cols.update(
             pos_err=np.linalg.norm(RD - R, axis=1), bound_violation=viol, eq_residual=eq,
             solve_time_s=self.SOLVE[sl], build_time_s=self.BUILD[sl],
-            iterations=self.ITERS[sl], ok=self.OK[sl], status=self.STATUS,
+            iterations=self.ITERS[sl], ok=self.OKF[sl] != 0.0, status=self.STATUS,
             failure_cause=self.CAUSE,
             cmd_k=kc, cmd_eq_residual=self._eq_residual(CMD), cmd_bound_violation=cmd_viol,
             hard_stop=self.HARD[sl],
@@ -601,15 +668,12 @@ def simulate(
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.reset(n, m, np.random.default_rng(seed))
     kinematics, clock, state_noise = robot.kinematics, time.perf_counter, channel.state_noise
-    T_step, T_kstar, T_ctrl, T_harness = (rec.timings[k] for k in ("step", "kstar", "controller",
-                                                                   "harness"))
+    stamp = rec.stamps.append
     t, s, consecutive = 0.0, 0.0, 0
     status, reason, task_time = "timeout", "", math.nan
-    wall0 = h0 = clock()
+    wall0 = clock()
     for i in range(max_steps):
-        h_prev, h0 = h0, clock()
-        if i:
-            T_step[i - 1] = h0 - h_prev  # the previous step, to this one's start
+        h0 = clock()
         r_true, J_true = kinematics(q, orient, check=False)
         q_seen = channel.measure(q, t)
         r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen, orient, check=False)
@@ -629,8 +693,7 @@ def simulate(
             bounds.applied(out.w)
         consecutive = 0 if out.ok else consecutive + 1
         s_prev, q, s, t = s, q + dtheta, s + out.ds, (i + 1) * dt
-        T_kstar[i], T_ctrl[i] = h2 - h1, h3 - h2
-        T_harness[i] = (h2 - h0) + (clock() - h3)
+        stamp((h0, h1, h2, h3, clock()))  # the harness ends at the last reading
         if i % 10 == 0 or not out.ok or not math.isfinite(s):
             verdict = _verdict(i, q, s, consecutive, out, st)
             if verdict is not None:
@@ -644,8 +707,7 @@ def simulate(
     loop_end = clock()
     kstar.finish()  # the scheduled k* checks, inside the rollout's wall time
     wall = time.perf_counter() - wall0
-    if rec.count:
-        T_step[rec.count - 1] = loop_end - h0
+    rec.time_steps(loop_end)
     final_err = math.nan  # the final state (after the last period) for the error metrics
     if np.isfinite(q).all():
         final_err = float(np.linalg.norm(path.position(min(s, S)) - robot.position(q)))

@@ -19,6 +19,7 @@ import time
 import warnings
 from typing import Any
 
+import numba
 import numpy as np
 
 from ..formulation import KinematicQP
@@ -258,8 +259,7 @@ class DaqpCold(QpsolversSolver):
             sense[n + 1:] = 5  # DAQP's equality flag
             buf = self._buffers[(m, n)] = (np.empty(n + 1 + m), np.full(n + 1 + m, -1e30), sense)
         bupper, blower, sense = buf
-        bupper[:n], bupper[n], bupper[n + 1:] = qp.upper, qp.k_max, qp.b
-        blower[:n], blower[n] = qp.lower, qp.k_min
+        _fill_bounds(bupper, blower, qp.upper, qp.lower, float(qp.k_max), float(qp.k_min), qp.b)
         return bupper, blower, sense
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
@@ -285,6 +285,21 @@ class DaqpCold(QpsolversSolver):
             reason = f"daqp: time limit of {float(limit):g} s reached (not found)"
         return Solution(None, "not found", False, solve_time, t1 - t0, None, None, None, reason,
                         {"status": "not found"})
+
+
+@numba.njit(cache=True)
+def _fill_bounds(bupper, blower, upper, lower, k_max, k_min, b):  # pragma: no cover - compiled
+    """``bupper[:] = [θ̇⁺; k_max; b]``, ``blower[:n + 1] = [θ̇⁻; k_min]`` in one call (copies:
+    the bits of numpy's five slice assignments)."""
+    n = upper.shape[0]
+    if lower.shape[0] != n or bupper.shape[0] != n + 1 + b.shape[0] or blower.shape[0] < n + 1:
+        raise ValueError("bound vectors do not fit the buffers")
+    for j in range(n):
+        bupper[j] = upper[j]
+        blower[j] = lower[j]
+    bupper[n], blower[n] = k_max, k_min
+    for a in range(b.shape[0]):
+        bupper[n + 1 + a] = b[a]
 
 
 def _daqp():
