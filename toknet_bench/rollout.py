@@ -505,7 +505,8 @@ class TraceRecorder:
                 done = _put_row(self.F, i, s, out.ds, k_star, out.solve_time_s,
                                 out.build_time_s, bool(ok), its, q, r, rd, qp.J, qp.rdot_d, b,
                                 w, cmd, lo, hi, lam)
-            except Exception:  # an argument numba cannot type (a list, ...): numpy's path
+            except numba.core.errors.TypingError:  # an argument numba cannot type (a
+                # list, ...): numpy's assignments from now on
                 self._compiled = False
         if not done:
             self.S[i], self.DS[i], self.KSTAR[i] = s, out.ds, k_star
