@@ -684,14 +684,14 @@ def _lanes_matrices(net):
 def _lanes_stage(H, s, e, ecy, cnie, q, base, d, die, ie, rho1, lb, ub):
     """One RK4 stage at state ``s`` (docs/design.md §2 "Lanes"): z = H s + e (the projection's
     argument), c = clip(z), k = q + c/ε (q = f − s/ε), the next stage state
-    (base + d q) + (d/ε) c, G s = ρ₁s + e − z (= ΥᵀΥ s) and the next stage's
+    (base + d q) + (d/ε) c, z and F = ρ₁s + e (G s = ΥᵀΥ s = F − z), and the next stage's
     e' = ecy − (cn/ε) G s (ecy = e + (cn/ε) Υᵀb: Υᵀλ at the next stage, by the Gram matrix)."""
     z = _hz(H, s, e)
     nxt = vclipfma(z, lb, ub, die, vfma(d, q, base))
     c = vclip(z, lb, ub)
     F = vfma(rho1, s, e)
     e_next = vfma(cnie, z, vsub(ecy, vmul(cnie, F)))
-    return c, vfma(c, ie, q), nxt, vsub(F, z), e_next
+    return c, vfma(c, ie, q), nxt, z, F, e_next
 
 
 @njit(inline="always", **_LOPTS)
@@ -733,14 +733,14 @@ def _lanes_flush(lam, rows, wsum, count, v, sixth, ie):
 
 
 @njit(inline="always", **_LOPTS)
-def _lanes_step(comp, H, C, w, U, m0, S, phis, x, imu, ieta, co, om2):
-    """One RK4 step of the N = 8 rnn network (the compensator too when ``comp``): returns the
-    new w, Υᵀλ (tracked by the Gram matrix), w₁+2w₂+2w₃+w₄, μ₀ and the oscillators' sums
-    (the oscillators themselves are updated in x). ``C``: the constants of :func:`_lanes_loop`."""
+def _lanes_step(comp, H, C, w, e, m0, S, phis, x, imu, ieta, co, om2):
+    """One RK4 step of the N = 8 rnn network (the compensator too when ``comp``) from w and
+    e = χ − Υᵀλ: returns the new w, the new e (Υᵀλ carried by the Gram matrix),
+    w₁+2w₂+2w₃+w₄, μ₀ and the oscillators' sums (the oscillators themselves are updated in x).
+    ``C``: the constants of :func:`_lanes_loop`."""
     (g0, lb, ub, wt, yb, yb6, ie, rho1, half, h, six, hie, fie, sie, two, nc0e, c0, eps, c1,
      p_half, p_h, hh, half_h, h3, om2sum) = C
     S0, S1, S2, S3 = S
-    e = vsub(g0, U)  # χ − Υᵀλ
     ehy, efy = vfma(hie, yb, e), vfma(fie, yb, e)
     wa, wb, wc = vmul(wt, vsplat(phis[0])), vmul(wt, vsplat(phis[1])), vmul(wt, vsplat(phis[2]))
     u1 = u2 = u3 = u4 = w
@@ -748,19 +748,19 @@ def _lanes_step(comp, H, C, w, U, m0, S, phis, x, imu, ieta, co, om2):
         q1, u1 = _lanes_comp_f(w, m0, S0, wa, nc0e, c0, eps, ie, c1)
     else:
         q1 = vsub(wa, vmul(w, ie))
-    c1_, k1, s2, g1, e2 = _lanes_stage(H, w, e, ehy, hie, q1, w, half, hie, ie, rho1, lb, ub)
+    c1_, k1, s2, z1, F1, e2 = _lanes_stage(H, w, e, ehy, hie, q1, w, half, hie, ie, rho1, lb, ub)
     if comp:
         smu = vfma(p_half, u1, vfma(half, S1, S0))
         q2, u2 = _lanes_comp_f(s2, vfma(half, vsub(w, c1_), m0), smu, wb, nc0e, c0, eps, ie, c1)
     else:
         q2 = vsub(wb, vmul(s2, ie))
-    c2_, k2, s3, g2, e3 = _lanes_stage(H, s2, e2, ehy, hie, q2, w, half, hie, ie, rho1, lb, ub)
+    c2_, k2, s3, z2, F2, e3 = _lanes_stage(H, s2, e2, ehy, hie, q2, w, half, hie, ie, rho1, lb, ub)
     if comp:
         smu = vfma(p_half, u2, vsub(vfma(half, S1, S0), vmul(hh, S2)))
         q3, u3 = _lanes_comp_f(s3, vfma(half, vsub(s2, c2_), m0), smu, wb, nc0e, c0, eps, ie, c1)
     else:
         q3 = vsub(wb, vmul(s3, ie))
-    c3_, k3, s4, g3, e4 = _lanes_stage(H, s3, e3, efy, fie, q3, w, h, fie, ie, rho1, lb, ub)
+    c3_, k3, s4, z3, F3, e4 = _lanes_stage(H, s3, e3, efy, fie, q3, w, h, fie, ie, rho1, lb, ub)
     if comp:
         smu = vfma(p_h, u3, vsub(vsub(vfma(h, S1, S0), vmul(half_h, S2)),
                                  vmul(h3, vfma(om2sum, u1, S3))))
@@ -768,16 +768,19 @@ def _lanes_step(comp, H, C, w, U, m0, S, phis, x, imu, ieta, co, om2):
     else:
         q4 = vsub(wc, vmul(s4, ie))
     base = vfma(six, vfma(two, vadd(k2, k3), k1), w)
-    c4_, _, w_new, g4, _ = _lanes_stage(H, s4, e4, efy, fie, q4, base, six, sie, ie, rho1, lb, ub)
+    c4_, _, w_new, z4, F4, _ = _lanes_stage(H, s4, e4, efy, fie, q4, base, six, sie, ie, rho1,
+                                            lb, ub)
     ws = vadd(vadd(w, s4), vmul(two, vadd(s2, s3)))
-    U = vfma(sie, vsub(vadd(vadd(g1, g4), vmul(two, vadd(g2, g3))), yb6), U)
+    # e ← e − (h/6)(G(w₁+2w₂+2w₃+w₄) − 6Υᵀb)/ε, with G w₄ = F₄ − z₄ last (z₄ ends the chain)
+    g13 = vfma(two, vadd(vsub(F2, z2), vsub(F3, z3)), vsub(F1, z1))
+    e = vfma(sie, z4, vsub(e, vmul(sie, vsub(vadd(g13, F4), yb6))))
     if comp:
         xi = vfma(two, vadd(vsub(s2, c2_), vsub(s3, c3_)), vsub(w, c1_))
         m0 = vfma(six, vadd(xi, vsub(s4, c4_)), m0)
         u12 = vadd(u1, u2)
         uq = vmul(six, vadd(vfma(two, vadd(u2, u3), u1), u4))
         S = _lanes_osc(x, imu, ieta, co, om2, u1, u12, vadd(u12, u3), uq)
-    return w_new, U, ws, m0, S
+    return w_new, e, ws, m0, S
 
 
 def _lanes_loop(comp: bool):
@@ -807,8 +810,8 @@ def _lanes_loop(comp: bool):
         i0 = LANES + 3
         imu, ieta = i0 + LANES, i0 + LANES + p * LANES
         w, lam = vload(x, 0), (x[LANES], x[LANES + 1], x[LANES + 2])
-        U = vfma(vload(rows, 0), vsplat(lam[0]), vfma(vload(rows, 8), vsplat(lam[1]),
-                                                      vmul(vload(rows, 16), vsplat(lam[2]))))
+        e = vsub(C[0], vfma(vload(rows, 0), vsplat(lam[0]), vfma(vload(rows, 8), vsplat(lam[1]),
+                                                         vmul(vload(rows, 16), vsplat(lam[2])))))
         zero = vsplat(0.0)
         m0, S = (vload(x, i0) if comp else zero), (zero, zero, zero, zero)
         for k in range(p):
@@ -829,7 +832,7 @@ def _lanes_loop(comp: bool):
             if noisy:
                 pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
                 pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-            w, U, ws, m0, S = _lanes_step(comp, H, C, w, U, m0, S, (pa, pb, pc), x, imu, ieta,
+            w, e, ws, m0, S = _lanes_step(comp, H, C, w, e, m0, S, (pa, pb, pc), x, imu, ieta,
                                           co, net.om2)
             pa = pc
             acc = vfma(C[10], ws, acc)  # ∫w += h/6 (w₁ + 2w₂ + 2w₃ + w₄)
