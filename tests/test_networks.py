@@ -347,8 +347,8 @@ def test_fast_path_matches_generic(qp, monkeypatch):
     N = 8 the SIMD lanes loop) and the general-m loop (used for m = 6) agree over 200 steps:
     w, λ and μ₀ to 1e-12, the oscillator bank (μᵢ, ηᵢ) to 1e-11 relative. The bank's states
     are sums of much larger cancelling terms (|ηᵢ| ≈ 2e3 here), so their rounding is larger:
-    the fused loop already differs from the general one by 9.5e-13 relative there, the lanes
-    loop by 1.5e-12, while w, λ, μ₀ agree to 2e-15. Not slow: tests/test_networks_ivp.py
+    the fused loop already differs from the general one by 8.8e-13 relative there, the lanes
+    loop by 1.3e-12, while w, λ, μ₀ agree to 2e-15. Not slow: tests/test_networks_ivp.py
     compiles these four general loops anyway."""
     from toknet_bench.networks import kernels
 
