@@ -359,6 +359,18 @@ def _settled(net, x, dx, span, res, n):
 
 
 @njit(inline="always", **_OPTS)
+def _ended(kind, fused, net, ie, x, dx, tmp, span, out):
+    """A loop's return once all its steps ran: −1 if x is not finite, else ``span.nsteps``,
+    with the last residuals in ``out.res`` when the stop test is on (dx, tmp: scratch)."""
+    if not np.all(np.isfinite(x)):
+        return -1
+    if span.check_every > 0:
+        _xi(kind, fused, net, ie, x, dx, tmp)
+        _residuals(net, x, dx, out.res)
+    return span.nsteps
+
+
+@njit(inline="always", **_OPTS)
 def _osc_coefs(om2, h, co):
     """RK4's own one-step map of each compensator oscillator into ``co`` (6, p).
 
@@ -639,12 +651,7 @@ def _fused_loop(kind: int, comp: bool):
                 if _settled(net, x, dxc, span, out.res, mn.shape[0]):
                     return step + 1
         x[N], x[N + 1], x[N + 2] = l0, l1, l2
-        if not np.all(np.isfinite(x)):
-            return -1
-        if span.check_every > 0:
-            _xi(kind, True, net, ie, x, dxc, dxc)
-            _residuals(net, x, dxc, out.res)
-        return span.nsteps
+        return _ended(kind, True, net, ie, x, dxc, dxc, span, out)
 
     return kernel
 
@@ -678,6 +685,13 @@ def _lanes_matrices(net):
         for i in range(LANES):
             rows[r * LANES + i] = M[r, i]
     return H, rows
+
+
+@njit(inline="always", **_LOPTS)
+def _upsilon_t(rows, y):
+    """Υᵀy for the 3-vector y (a tuple), Υ's rows in ``rows`` (24,)."""
+    return vfma(vload(rows, 0), vsplat(y[0]), vfma(vload(rows, 8), vsplat(y[1]),
+                                                   vmul(vload(rows, 16), vsplat(y[2]))))
 
 
 @njit(inline="always", **_LOPTS)
@@ -792,33 +806,33 @@ def _lanes_loop(comp: bool):
         net, nz, span, out = Network(*net_t), Forcing(*nz_t), Span(*span_t), Tally(*out_t)
         h, ie, v = span.h, 1.0 / net.eps, net.v
         half, sixth = 0.5 * h, h / 6.0
+        n = LANES - 1  # θ̇'s lanes (lane n holds k)
         H, rows = _lanes_matrices(net)
-        yb = vfma(vload(rows, 0), vsplat(v[0]), vfma(vload(rows, 8), vsplat(v[1]),
-                                                     vmul(vload(rows, 16), vsplat(v[2]))))
+        yb = _upsilon_t(rows, (v[0], v[1], v[2]))  # Υᵀb
+        g0, six = vload(net.g0, 0), vsplat(sixth)
         p = net.om2.shape[0] if comp else 0
         co = np.empty((6, p))
         _osc_coefs(net.om2, h, co)
         om2sum = 0.0
         for k in range(p):
             om2sum += net.om2[k]
-        C = (vload(net.g0, 0), vload(net.lb, 0), vload(net.ub, 0), vload(nz.wt, 0), yb,
+        C = (g0, vload(net.lb, 0), vload(net.ub, 0), vload(nz.wt, 0), yb,
              vmul(vsplat(6.0), yb), vsplat(ie), vsplat(1.0 - net.rho), vsplat(half), vsplat(h),
-             vsplat(sixth), vsplat(half * ie), vsplat(h * ie), vsplat(sixth * ie), vsplat(2.0),
+             six, vsplat(half * ie), vsplat(h * ie), vsplat(sixth * ie), vsplat(2.0),
              vsplat(-net.c0 * net.eps), vsplat(net.c0), vsplat(net.eps), vsplat(net.c1),
              vsplat(p * half), vsplat(p * h), vsplat(half * half), vsplat(half * h),
              vsplat(0.25 * h * h * h), vsplat(om2sum))
         i0 = LANES + 3
         imu, ieta = i0 + LANES, i0 + LANES + p * LANES
         w, lam = vload(x, 0), (x[LANES], x[LANES + 1], x[LANES + 2])
-        e = vsub(C[0], vfma(vload(rows, 0), vsplat(lam[0]), vfma(vload(rows, 8), vsplat(lam[1]),
-                                                         vmul(vload(rows, 16), vsplat(lam[2])))))
+        e = vsub(g0, _upsilon_t(rows, lam))  # χ − Υᵀλ
         zero = vsplat(0.0)
         m0, S = (vload(x, i0) if comp else zero), (zero, zero, zero, zero)
         for k in range(p):
             mu, eta, w2 = vload(x, imu + k * LANES), vload(x, ieta + k * LANES), vsplat(net.om2[k])
             S = (vadd(S[0], mu), vadd(S[1], eta), vfma(w2, mu, S[2]), vfma(w2, eta, S[3]))
         ext = np.zeros(2 * LANES)  # θ̇'s running extremes, padded to 8 lanes
-        ext[:7], ext[LANES:LANES + 7] = out.mn, out.mx
+        ext[:n], ext[LANES:LANES + n] = out.mn, out.mx
         mn, mx, acc = vload(ext, 0), vload(ext, LANES), vload(out.acc, 0)
         q = nz.amp.shape[0]
         noisy = q > 0 or nz.bias != 0.0
@@ -835,7 +849,7 @@ def _lanes_loop(comp: bool):
             w, e, ws, m0, S = _lanes_step(comp, H, C, w, e, m0, S, (pa, pb, pc), x, imu, ieta,
                                           co, net.om2)
             pa = pc
-            acc = vfma(C[10], ws, acc)  # ∫w += h/6 (w₁ + 2w₂ + 2w₃ + w₄)
+            acc = vfma(six, ws, acc)  # ∫w += h/6 (w₁ + 2w₂ + 2w₃ + w₄)
             mn, mx = vmin_keep(w, mn), vmax_keep(w, mx)
             wsum, count = vadd(wsum, ws), count + 1
             if count == 16:  # λ in blocks of 16 steps (its sums stay short)
@@ -848,7 +862,7 @@ def _lanes_loop(comp: bool):
                     taken = -1
                     break
                 _xi(RNN, True, net, ie, x, dxc, dxc)  # noise-free ξ, λ̇ at x
-                if _settled(net, x, dxc, span, out.res, 7):
+                if _settled(net, x, dxc, span, out.res, n):
                     taken = step + 1
                     break
         lam = _lanes_flush(lam, rows, wsum, count, v, sixth, ie)
@@ -859,15 +873,10 @@ def _lanes_loop(comp: bool):
         vstore(out.acc, 0, acc)
         vstore(ext, 0, mn)
         vstore(ext, LANES, mx)
-        out.mn[:], out.mx[:] = ext[:7], ext[LANES:LANES + 7]
+        out.mn[:], out.mx[:] = ext[:n], ext[LANES:LANES + n]
         if taken != span.nsteps:
             return taken
-        if not np.all(np.isfinite(x)):
-            return -1
-        if span.check_every > 0:
-            _xi(RNN, True, net, ie, x, dxc, dxc)
-            _residuals(net, x, dxc, out.res)
-        return span.nsteps
+        return _ended(RNN, True, net, ie, x, dxc, dxc, span, out)
 
     return kernel
 
@@ -930,12 +939,7 @@ def _general_loop(kind: int, comp: bool):
                 _xi(kind, fused, net, ie, x, k1, tmp)  # noise-free ξ, λ̇ at x into k1 (free)
                 if _settled(net, x, k1, span, out.res, mn.shape[0]):
                     return step + 1
-        if not np.all(np.isfinite(x)):
-            return -1
-        if span.check_every > 0:
-            _xi(kind, fused, net, ie, x, k1, tmp)
-            _residuals(net, x, k1, out.res)
-        return span.nsteps
+        return _ended(kind, fused, net, ie, x, k1, tmp, span, out)
 
     return kernel
 

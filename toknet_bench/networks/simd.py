@@ -201,23 +201,19 @@ def vclipfma(typingctx, z, lo, hi, b, a):
     return sig, codegen
 
 
-@intrinsic
-def vmin_keep(typingctx, x, m):
-    """x where x < m, else m (lanewise; a NaN x keeps m)."""
-    sig = vec8(vec8, vec8)
+def _keep(op: str, doc: str):
+    @intrinsic
+    def f(typingctx, x, m):
+        sig = vec8(vec8, vec8)
 
-    def codegen(context, builder, sig, args):
-        return builder.select(builder.fcmp_ordered("<", args[0], args[1]), args[0], args[1])
+        def codegen(context, builder, sig, args):
+            return builder.select(builder.fcmp_ordered(op, args[0], args[1]), args[0], args[1])
 
-    return sig, codegen
+        return sig, codegen
+
+    f.__doc__ = doc
+    return f
 
 
-@intrinsic
-def vmax_keep(typingctx, x, m):
-    """x where x > m, else m (lanewise; a NaN x keeps m)."""
-    sig = vec8(vec8, vec8)
-
-    def codegen(context, builder, sig, args):
-        return builder.select(builder.fcmp_ordered(">", args[0], args[1]), args[0], args[1])
-
-    return sig, codegen
+vmin_keep = _keep("<", "x where x < m, else m (lanewise; a NaN x keeps m): a running minimum.")
+vmax_keep = _keep(">", "x where x > m, else m (lanewise; a NaN x keeps m): a running maximum.")
