@@ -530,14 +530,17 @@ PAGES_PER_PROCESS = 16
 _FORKED: _Pages | None = None
 
 
-def _write_share(share: tuple[int, int]) -> None:
-    """In a forked writer: the pages ``i`` with ``i % jobs == j``."""
-    j, jobs = share
-    ctx = _FORKED
-    assert ctx is not None
+def _write_pages(ctx: _Pages, j: int, jobs: int) -> None:
+    """The run pages ``i`` with ``i % jobs == j``."""
     for i, (_, run) in enumerate(ctx.res.runs.iterrows()):
         if i % jobs == j:
             _run_page(ctx, i, run)
+
+
+def _write_share(share: tuple[int, int]) -> None:
+    """In a forked writer: its share ``(j, jobs)`` of the pages (:func:`_write_pages`)."""
+    assert _FORKED is not None
+    _write_pages(_FORKED, *share)
 
 
 def _write_run_pages(ctx: _Pages, jobs: int) -> None:
@@ -547,8 +550,7 @@ def _write_run_pages(ctx: _Pages, jobs: int) -> None:
     global _FORKED
     jobs = min(int(jobs), len(ctx.ids) // PAGES_PER_PROCESS)
     if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-        for i, (_, run) in enumerate(ctx.res.runs.iterrows()):
-            _run_page(ctx, i, run)
+        _write_pages(ctx, 0, 1)
         return
     _FORKED = ctx
     try:
