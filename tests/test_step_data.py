@@ -11,7 +11,9 @@ import qpsolvers
 from toknet_bench.controllers import QPController
 from toknet_bench.formulation import KinematicQP
 from toknet_bench.paths import Circle, Polyline, Square
+from toknet_bench.reference import closed_form
 from toknet_bench.robots import load_robot
+from toknet_bench.rollout import RolloutSettings, problem_builder
 from toknet_bench.solvers import Solution, make_solver
 from toknet_bench.solvers.base import QPSolver
 from toknet_bench.solvers.qpsolvers_backend import writable_problem
@@ -147,6 +149,53 @@ def test_scalar_path_evaluation_keeps_the_numpy_bits(path):
         assert both[0].tobytes() == pos.tobytes() and both[1].tobytes() == vel.tobytes()
         assert np.abs(pos - path.position(np.array([s]))[0]).max() <= 1e-15
         assert np.abs(vel - path.velocity(np.array([s]))[0]).max() <= 1e-15
+
+
+@pytest.mark.parametrize("kp", [0.0, 10.0])
+def test_compiled_step_vectors_keep_the_bits_of_the_numpy_route(kp):
+    """The loop's QP for a circle or square (one compiled call: r_d, ṙ_d, e, b and k*) holds
+    the numpy expressions' bits: ṙ_d = ``velocity(s)``, e = r_d − r, b = K_p·e (the zeros'
+    signs: b = +0 without feedback, where K_p·e would give −0), the box, and the k* the
+    closed form gives on those arrays; k* is the LP's optimum (scipy's HiGHS, 1e-9). The
+    true state's QP under a measured θ gets its own vectors and k*, and s ≥ S the end's."""
+    from scipy.optimize import linprog
+
+    from toknet_bench.reference import fast_optimal_k
+
+    robot, rng = load_robot("paper-arm"), np.random.default_rng(11)
+    lim = robot.velocity_limit
+    st = RolloutSettings(feedback_gain=kp, k_max=2.5)
+    for path in (Circle([0.3, 0.1, 0.4], 0.02, 2.0), Square([0.3, 0.1, 0.4], 0.03, 2.0)):
+        neg = -lim
+        at = problem_builder(path, neg, lim, st, 3)
+        for i in range(30):
+            J, J2 = (robot.jacobian(robot.random_configuration(rng)) for _ in range(2))
+            r, r2 = path.position(0.0) + 1e-3 * rng.normal(size=(2, 3))
+            s = float(rng.uniform(0.0, path.S)) if i < 28 else path.S + 0.5 * (i - 28)
+            box = None
+            if i % 3 == 1:  # a step box: other bounds, k_min > 0, a finite k_max
+                box = (-0.7 * lim, 0.9 * lim, 0.01, 1.5, 0.2)
+            rd, qp, qp_true = at(s, J, r, J2, r2, box)
+            lo, hi, k_lo, k_hi = (neg, lim, 0.0, 2.5) if box is None else box[:4]
+            want_rd, want_v = path.position(s), path.velocity(s)
+            assert _bits(rd) == _bits(want_rd)
+            for q_, J_, r_ in ((qp, J, r), (qp_true, J2, r2)):
+                e = want_rd - r_
+                assert q_.J is J_ and q_.lower is lo and q_.upper is hi
+                assert (q_.k_min, q_.k_max) == (k_lo, k_hi)
+                assert _bits(q_.rdot_d) == _bits(want_v)
+                assert _bits(q_.pos_error) == _bits(e)
+                assert _bits(q_.b) == _bits(kp * e if kp > 0 else np.zeros(3))
+                k = fast_optimal_k(J_, want_v, lo, hi, q_.b, k_hi, k_lo)
+                assert closed_form(q_)[:2] == k[:2] or (math.isnan(k[0]) and
+                                                        closed_form(q_)[1] == k[1])
+                if k[1] == "optimal":  # the LP max k s.t. Jθ̇ − kṙ_d = b in the box
+                    A = np.hstack([J_, -want_v[:, None]])
+                    lp = linprog(np.r_[np.zeros(7), -1.0], A_eq=A, b_eq=q_.b,
+                                 bounds=[*zip(lo, hi, strict=True), (k_lo, k_hi)])
+                    assert lp.status == 0 and abs(-lp.fun - k[0]) <= 1e-9 * max(1.0, k[0])
+            same = at(s, J, r, J, r, box)
+            assert same[1] is same[2]
 
 
 class _OwnSolve(QPSolver):

@@ -12,6 +12,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 
+import numba
 import numpy as np
 
 from .errors import ToknetError
@@ -42,6 +43,45 @@ def plane_axes(plane: str | Sequence[Sequence[float]]) -> tuple[np.ndarray, np.n
     return u, v
 
 
+#: Kinds of :func:`sample_into`'s tables (:attr:`Path.table`).
+CIRCLE_TABLE, POLYLINE_TABLE = 0, 1
+
+
+@numba.njit(cache=True)
+def sample_into(kind: int, table: np.ndarray, s: float, out: np.ndarray) -> bool:
+    """The scalar sample of a circle or polyline, compiled: r_d(s) [m] into ``out[0]`` and
+    ṙ_d(s) [m/s] into ``out[1]`` (``out`` (≥ 2, 3)) for s [s] in [0, S); False, nothing
+    written, for any other s (NaN included: the caller takes the clipped array route).
+
+    ``table`` (:attr:`Path.table`): a circle's (S, R, ω, then o, u, v per axis: centre and
+    in-plane axes), a polyline's (S, segments N, the N + 1 waypoint parameters, then the
+    waypoint and velocity (3 + 3 values) of each segment). The operations are
+    :meth:`Path.position`'s and :meth:`Path.velocity`'s scalar ones, in their order, without
+    fast-math: the same bits."""
+    S = table[0]
+    if not 0.0 <= s < S:
+        return False
+    if kind == CIRCLE_TABLE:
+        R, w = table[1], table[2]
+        phi = 2 * math.pi * s / S
+        c, sn = math.cos(phi), math.sin(phi)
+        a, b = -w * sn, w * c
+        for j in range(3):
+            o, u, v = table[3 + 3 * j], table[4 + 3 * j], table[5 + 3 * j]
+            out[0, j] = o + R * (c * u + sn * v)
+            out[1, j] = a * u + b * v
+        return True
+    segments = int(table[1])
+    cum = table[2:3 + segments]
+    i = min(max(np.searchsorted(cum, s, side="right") - 1, 0), segments - 1)
+    d = s - cum[i]
+    o = 3 + segments + 6 * i
+    for j in range(3):
+        out[0, j] = table[o + j] + d * table[o + 3 + j]
+        out[1, j] = table[o + 3 + j]
+    return True
+
+
 def _point(name: str, value: object) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (3,) or not np.isfinite(arr).all():
@@ -63,6 +103,9 @@ class Path(ABC):
     S: float
     #: Short name for reports.
     kind: str = "path"
+    #: ``(kind, table)`` of the compiled scalar sample (:func:`sample_into`), or None: the
+    #: paths given by formulas (circle, polyline) have one, a :class:`CallablePath` none.
+    table: tuple[int, np.ndarray] | None = None
 
     @abstractmethod
     def position(self, s: float | np.ndarray) -> np.ndarray:
@@ -73,8 +116,13 @@ class Path(ABC):
         """ṙ_d(s) = dr_d/ds [m/s], same shapes as :meth:`position`; 0 outside [0, S)."""
 
     def sample(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(position(s), velocity(s))`` at a scalar s [s] (the control loop's call; paths
-        override it to share the work, with the same bits)."""
+        """``(position(s), velocity(s))`` at a scalar s [s] (the control loop's call): by
+        :func:`sample_into` where the path has a :attr:`table` and s lies in [0, S) (the
+        same bits; two rows of one new array), else by the two methods."""
+        if self.table is not None:
+            out = np.empty((2, 3))
+            if sample_into(self.table[0], self.table[1], s, out):
+                return out[0], out[1]
         return self.position(s), self.velocity(s)
 
     def corners(self) -> np.ndarray:
@@ -113,6 +161,8 @@ class Circle(Path):
         self._axes = tuple(zip(self.center.tolist(), self.u.tolist(), self.v.tolist(),
                                strict=True))
         self._omega = 2 * math.pi * self.radius / self.S
+        self.table = (CIRCLE_TABLE, np.array([self.S, self.radius, self._omega,
+                                              *(x for axis in self._axes for x in axis)]))
 
     def position(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):  # scalar fast path (the control loop's call)
@@ -125,17 +175,6 @@ class Circle(Path):
         return self.center + self.radius * (
             np.multiply.outer(c, self.u) + np.multiply.outer(sn, self.v)
         )
-
-    def sample(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        if not 0.0 <= s < self.S:
-            return self.position(s), self.velocity(s)
-        phi = 2 * math.pi * s / self.S  # = position's angle: s needs no clipping here
-        c, sn, R, w = math.cos(phi), math.sin(phi), self.radius, self._omega
-        a, b = -w * sn, w * c
-        (o0, u0, v0), (o1, u1, v1), (o2, u2, v2) = self._axes  # unrolled: no list building
-        return (np.array((o0 + R * (c * u0 + sn * v0), o1 + R * (c * u1 + sn * v1),
-                          o2 + R * (c * u2 + sn * v2))),
-                np.array((a * u0 + b * v0, a * u1 + b * v1, a * u2 + b * v2)))
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):
@@ -175,6 +214,9 @@ class Polyline(Path):
         # The scalar fast paths' segments: (waypoint, velocity) as Python floats per axis.
         self._segs = [tuple(zip(p.tolist(), v.tolist(), strict=True))
                       for p, v in zip(pts[:-1], self._vel, strict=True)]
+        self.table = (POLYLINE_TABLE, np.concatenate([
+            [self.S, len(self._vel)], self._cum,
+            np.hstack([pts[:-1], self._vel]).ravel()]))
 
     def corners(self) -> np.ndarray:
         return self._cum[1:-1].copy()
@@ -191,14 +233,6 @@ class Polyline(Path):
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.S)
         i = self._segment(s)
         return self.waypoints[i] + (s - self._cum[i])[..., None] * self._vel[i]
-
-    def sample(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        if not 0.0 <= s < self.S:
-            return self.position(s), self.velocity(s)
-        i = min(max(bisect.bisect_right(self._cum_list, s) - 1, 0), len(self._vel) - 1)
-        d = s - self._cum_list[i]
-        (p0, w0), (p1, w1), (p2, w2) = self._segs[i]  # unrolled: no list building
-        return np.array((p0 + d * w0, p1 + d * w1, p2 + d * w2)), self._vel[i].copy()
 
     def velocity(self, s: float | np.ndarray) -> np.ndarray:
         if isinstance(s, float | int):

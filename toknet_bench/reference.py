@@ -189,7 +189,7 @@ def _vertex(U, lb, ub, b, w, tol, feas_tol):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no cover
+def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no cover
     """Compiled core of :func:`fast_optimal_k` for a 3-row J; returns (k, code).
 
     Every unit normal c = (Jᵢ × Jⱼ)/‖Jᵢ × Jⱼ‖ (both signs) gives the half-space
@@ -282,7 +282,7 @@ def fast_optimal_k(
     if b is None:
         b = np.zeros(J.shape[0])
     if J.shape[0] == 3:
-        k, code = _zonotope_k(J, rdot_d, lower, upper, b, float(k_max), FLAT_TOL, float(k_min))
+        k, code = zonotope_k(J, rdot_d, lower, upper, b, float(k_max), FLAT_TOL, float(k_min))
         if code != _FALLBACK:
             return k, _STATUS[code], False
     sol = solve_reference(KinematicQP(J, rdot_d, lower, upper, b, k_max, k_min=k_min), "daqp")
@@ -421,6 +421,14 @@ def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
     if status in _H_UNBOUNDED:
         return ReferenceSolution(math.inf, None, "unbounded", "highs", text, dt)
     return ReferenceSolution(math.nan, None, "error", "highs", text, dt)
+
+
+def keep_closed_form(qp: KinematicQP, k: float, code: int) -> None:
+    """Keep a :func:`zonotope_k` result ``(k, code)`` of ``qp``'s LP (computed by the caller's
+    compiled code on ``qp``'s own arrays) as its :func:`closed_form`; a fallback code keeps
+    nothing (:func:`closed_form` then computes it, by DAQP)."""
+    if code != _FALLBACK:
+        qp.__dict__["_closed_form"] = (k, _STATUS[code], False)
 
 
 def closed_form(qp: KinematicQP) -> tuple[float, str, bool]:

@@ -32,13 +32,16 @@ from .errors import ToknetError
 from .formulation import KinematicQP
 from .metrics import row_max, run_metrics
 from .noise import HarmonicNoise
-from .paths import Path
+from .paths import Path, sample_into
 from .reference import (
+    FLAT_TOL,
     ReferenceSolution,
     check_reference,
     closed_form,
     compare_solutions,
+    keep_closed_form,
     solve_reference,
+    zonotope_k,
 )
 from .robots import Robot
 
@@ -235,6 +238,22 @@ def make_channel(spec: NoiseSpec, n: int, dt: float) -> NoiseChannel:
 # -- the loop's parts ------------------------------------------------------------------------
 
 
+@numba.njit(cache=True)
+def _step_vectors(kind, table, s, r, kp, J, lower, upper, k_max, k_min,
+                  out):  # pragma: no cover - compiled
+    """The vectors of one step's QP for a path with a compiled sample (m = 3), in one call:
+    ``out[0]`` r_d(s) [m], ``out[1]`` ṙ_d(s) [m/s], ``out[2]`` e = r_d − r [m], ``out[3]``
+    b = K_p e [m/s] (0 when K_p ≤ 0); returns ``zonotope_k``'s (k*, code) of that QP, or
+    (NaN, −1) with nothing written when s is outside [0, S)."""
+    if not sample_into(kind, table, s, out):
+        return math.nan, -1
+    for j in range(3):
+        e = out[0, j] - r[j]
+        out[2, j] = e
+        out[3, j] = kp * e if kp > 0 else 0.0
+    return zonotope_k(J, out[1], lower, upper, out[3], k_max, FLAT_TOL, k_min)
+
+
 def problem_builder(
     path: Path, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings, m: int
 ) -> Callable[..., tuple[np.ndarray, KinematicQP, KinematicQP]]:
@@ -242,11 +261,17 @@ def problem_builder(
     ``at(s, J, r, J_true, r_true, box=None) -> (r_d, qp, qp_true)`` giving r_d(s) (3,) [m] at
     progress ``s`` [s] (clamped to S), the controller's QP from its view (``J``, ``r`` [m]) and
     the QP at the true state (the same object when ``J is J_true``). ``box``: the step's
-    :meth:`StepBounds.box` (θ̇⁻, θ̇⁺, k_min, k_max, k_prev), else the fixed limits."""
+    :meth:`StepBounds.box` (θ̇⁻, θ̇⁺, k_min, k_max, k_prev), else the fixed limits.
+
+    For m = 3 and a path with a compiled sample (:attr:`Path.table`), while s < S, one
+    compiled call (:func:`_step_vectors`) gives each QP's vectors and its closed-form k*
+    (kept on the QP, :func:`~toknet_bench.reference.keep_closed_form`): the operations of the
+    route below, the same bits (docs/design.md §5, "Step budget")."""
     S, kp, k_max, rho, sigma = float(path.S), st.feedback_gain, st.k_max, st.rho, st.k_smoothing
     zeros_m, zeros3 = np.zeros(m), np.zeros(3)
-    sample, trusted = path.sample, KinematicQP.trusted
+    sample, trusted, empty = path.sample, KinematicQP.trusted, np.empty
     fixed = (lower, upper, 0.0, k_max, 0.0)
+    kind, table = path.table if m == 3 and path.table is not None else (-1, None)
 
     def qp(J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray, box) -> KinematicQP:
         e = rd - r
@@ -255,11 +280,30 @@ def problem_builder(
         return trusted(J, rdot, lo, hi, kp * pos_e if kp > 0 else zeros_m, k_hi, rho, pos_e,
                        k_lo, sigma, k_prev)
 
+    def compiled(s: float, J: np.ndarray, r: np.ndarray, box) -> tuple | None:
+        lo, hi, k_lo, k_hi, k_prev = box
+        v = empty((4, 3))
+        k, code = _step_vectors(kind, table, s, r, kp, J, lo, hi, float(k_hi), float(k_lo), v)
+        if code < 0:
+            return None
+        step_qp = trusted(J, v[1], lo, hi, v[3], k_hi, rho, v[2], k_lo, sigma, k_prev)
+        keep_closed_form(step_qp, k, code)
+        return v[0], step_qp
+
     def at(s: float, J: np.ndarray, r: np.ndarray, J_true: np.ndarray, r_true: np.ndarray,
            box: tuple | None = None):
+        bx = fixed if box is None else box
+        if table is not None and s < S:
+            fast = compiled(s, J, r, bx)
+            if fast is not None:
+                rd, step_qp = fast
+                if J is J_true:
+                    return rd, step_qp, step_qp
+                true = compiled(s, J_true, r_true, bx)
+                if true is not None:
+                    return rd, step_qp, true[1]
         rd, vd = sample(min(s, S))
         rdot = np.concatenate([vd, zeros3]) if m == 6 else vd
-        bx = fixed if box is None else box
         step_qp = qp(J, r, rd, rdot, bx)
         return rd, step_qp, step_qp if J is J_true else qp(J_true, r_true, rd, rdot, bx)
 
