@@ -290,9 +290,10 @@ def _record_steps(rec, rng, lo_scalar: bool = False) -> list[dict]:
         out = StepOutput(w[:7] * 1e-3, 1e-3 * (i + 1), w, w[:7], w[:7], lam, i != 1, "st", "",
                          1e-5 * i, 2e-6, iters, "", cmd)
         q, r, rd = rng.normal(size=7), rng.normal(size=3), rng.normal(size=3)
-        rec.record(0.1 * i, q, r, rd, 1.5 + i, qp, out, lo, w[:7])
+        nxt = rec.record(0.1 * i, q, out.dtheta, r, rd, 1.5 + i, qp, out, lo, w[:7])
         steps.append({"q": q, "rd": rd, "w": w, "cmd": w if cmd is None else cmd, "lam": lam,
-                      "iters": iters, "lo": lo, "ok": i != 1})
+                      "iters": iters, "lo": lo, "ok": i != 1, "next": nxt.copy(),
+                      "next_want": q + out.dtheta})
     return steps
 
 
@@ -306,8 +307,8 @@ def test_the_trace_row_writer_gives_numpys_assignments(feedback):
     """A step's trace row written by the compiled call equals numpy's assignment per column
     (the recorder's fallback) bit for bit, and holds what was recorded: θ, r_d, the command
     (w; the pre-noise command where given), λ (NaN when absent or not m long), iterations
-    (NaN for None), ok. An argument it cannot take (a scalar θ̇ minimum) falls back to numpy
-    (which broadcasts it) for the rest of the run."""
+    (NaN for None), ok, and returns the next θ = q + ∫θ̇ dt. An argument it cannot take (a
+    scalar θ̇ minimum) falls back to numpy (which broadcasts it) for the rest of the run."""
     from toknet_bench.rollout import TraceRecorder
 
     lim = np.full(7, 0.3)
@@ -329,6 +330,7 @@ def test_the_trace_row_writer_gives_numpys_assignments(feedback):
         assert np.array_equal([tr.loc[i, f"lam_{j}"] for j in range(3)], lam, equal_nan=True)
         its = tr.loc[i, "iterations"]
         assert math.isnan(its) if st["iters"] is None else its == st["iters"]
+        assert _bits(st["next"]) == _bits(st["next_want"])  # the next θ = q + ∫θ̇ dt
     assert np.signbit(tr.loc[0, "thetadot_2"])
     rec = TraceRecorder(5, 7, 3, 1e-3, feedback)
     _record_steps(rec, np.random.default_rng(11), lo_scalar=True)

@@ -34,8 +34,8 @@ def _hand_trace(command: np.ndarray, k_star: float = 2.0) -> pd.DataFrame:
         solve_time_s=1e-5, build_time_s=1e-6, iterations=1,
     )
     rec = TraceRecorder(1, N, M, DT, feedback=False)
-    rec.record(0.0, np.zeros(N), np.zeros(3), np.zeros(3), k_star, qp, out, command[:N],
-               command[:N])
+    rec.record(0.0, np.zeros(N), out.dtheta, np.zeros(3), np.zeros(3), k_star, qp, out,
+               command[:N], command[:N])
     return rec.frame(-upper, upper), J, rdot
 
 

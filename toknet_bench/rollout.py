@@ -258,15 +258,17 @@ def problem_builder(
     path: Path, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings, m: int
 ) -> Callable[..., tuple[np.ndarray, KinematicQP, KinematicQP]]:
     """The QPs of (5) at one control step (docs/design.md §1, §5): a function
-    ``at(s, J, r, J_true, r_true, box=None) -> (r_d, qp, qp_true)`` giving r_d(s) (3,) [m] at
-    progress ``s`` [s] (clamped to S), the controller's QP from its view (``J``, ``r`` [m]) and
-    the QP at the true state (the same object when ``J is J_true``). ``box``: the step's
-    :meth:`StepBounds.box` (θ̇⁻, θ̇⁺, k_min, k_max, k_prev), else the fixed limits.
+    ``at(s, J, r, J_true, r_true, box=None, out=None) -> (r_d, qp, qp_true)`` giving r_d(s)
+    (3,) [m] at progress ``s`` [s] (clamped to S), the controller's QP from its view (``J``,
+    ``r`` [m]) and the QP at the true state (the same object when ``J is J_true``). ``box``:
+    the step's :meth:`StepBounds.box` (θ̇⁻, θ̇⁺, k_min, k_max, k_prev), else the fixed
+    limits. ``out`` (m = 3): a (4, 3) array that receives the controller's QP's r_d, ṙ_d,
+    e = r_d − r and b (:meth:`TraceRecorder.vectors`).
 
     For m = 3 and a path with a compiled sample (:attr:`Path.table`), while s < S, one
-    compiled call (:func:`_step_vectors`) gives each QP's vectors and its closed-form k*
-    (kept on the QP, :func:`~toknet_bench.reference.keep_closed_form`): the operations of the
-    route below, the same bits (docs/design.md §5, "Step budget")."""
+    compiled call (:func:`_step_vectors`) gives each QP's vectors (rows of ``out``) and its
+    closed-form k* (kept on the QP, :func:`~toknet_bench.reference.keep_closed_form`): the
+    operations of the route below, the same bits (docs/design.md §5, "Step budget")."""
     S, kp, k_max, rho, sigma = float(path.S), st.feedback_gain, st.k_max, st.rho, st.k_smoothing
     zeros_m, zeros3 = np.zeros(m), np.zeros(3)
     sample, trusted, empty = path.sample, KinematicQP.trusted, np.empty
@@ -280,31 +282,32 @@ def problem_builder(
         return trusted(J, rdot, lo, hi, kp * pos_e if kp > 0 else zeros_m, k_hi, rho, pos_e,
                        k_lo, sigma, k_prev)
 
-    def compiled(s: float, J: np.ndarray, r: np.ndarray, box) -> tuple | None:
+    def compiled(s: float, J: np.ndarray, r: np.ndarray, box, v: np.ndarray):
         lo, hi, k_lo, k_hi, k_prev = box
-        v = empty((4, 3))
         k, code = _step_vectors(kind, table, s, r, kp, J, lo, hi, float(k_hi), float(k_lo), v)
         if code < 0:
             return None
         step_qp = trusted(J, v[1], lo, hi, v[3], k_hi, rho, v[2], k_lo, sigma, k_prev)
         keep_closed_form(step_qp, k, code)
-        return v[0], step_qp
+        return step_qp
 
     def at(s: float, J: np.ndarray, r: np.ndarray, J_true: np.ndarray, r_true: np.ndarray,
-           box: tuple | None = None):
+           box: tuple | None = None, out: np.ndarray | None = None):
         bx = fixed if box is None else box
         if table is not None and s < S:
-            fast = compiled(s, J, r, bx)
-            if fast is not None:
-                rd, step_qp = fast
+            v = empty((4, 3)) if out is None else out
+            step_qp = compiled(s, J, r, bx, v)
+            if step_qp is not None:
                 if J is J_true:
-                    return rd, step_qp, step_qp
-                true = compiled(s, J_true, r_true, bx)
-                if true is not None:
-                    return rd, step_qp, true[1]
+                    return v[0], step_qp, step_qp
+                true_qp = compiled(s, J_true, r_true, bx, empty((4, 3)))
+                if true_qp is not None:
+                    return v[0], step_qp, true_qp
         rd, vd = sample(min(s, S))
         rdot = np.concatenate([vd, zeros3]) if m == 6 else vd
         step_qp = qp(J, r, rd, rdot, bx)
+        if out is not None:
+            out[0], out[1], out[2], out[3] = rd, rdot, step_qp.pos_error, step_qp.b
         return rd, step_qp, step_qp if J is J_true else qp(J_true, r_true, rd, rdot, bx)
 
     return at
@@ -452,44 +455,65 @@ class KStarTracker:
 
 
 @numba.njit(cache=True)
-def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, r, rd, J, V, b, w, cmd, lo, hi,
+def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, dtheta, r, J, w, cmd, lo, hi,
              lam):  # pragma: no cover - compiled
-    """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (its column layout) in
-    one call; False (nothing written) when a shape does not fit that layout."""
-    n, m = q.shape[0], V.shape[0]
-    if (not 0 <= i < F.shape[0] or r.shape[0] != 3 or rd.shape[0] != 3 or J.shape[0] != m
-            or J.shape[1] != n or b.shape[0] != m or w.shape[0] != n + 1 or cmd.shape[0] != n + 1
-            or lo.shape[0] != n or hi.shape[0] != n or lam.shape[0] != m
-            or F.shape[1] != 7 + n + 6 + m * n + 3 * m + 2 * (n + 1) + 2 * n):
+    """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (its column layout; the
+    step's vectors r_d, ṙ_d, e, b are not written here) and the next θ = ``q`` + ``dtheta``
+    [rad] into row i + 1's, in one call; ``cmd`` None: the command is ``w``. False (nothing
+    written) when a shape does not fit that layout."""
+    n, m = q.shape[0], J.shape[0]
+    if (not 0 <= i < F.shape[0] - 1 or dtheta.shape[0] != n or r.shape[0] != 3
+            or J.shape[1] != n or w.shape[0] != n + 1 or lo.shape[0] != n or hi.shape[0] != n
+            or lam.shape[0] != m or F.shape[1] != _width(n, m)):
         return False
+    if cmd is not None:
+        if cmd.shape[0] != n + 1:
+            return False
     row = F[i]
     row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (s, ds, k_star, solve, build,
                                                               ok, iters)
     o = 7
     for j in range(n):
         row[o + j] = q[j]
+        F[i + 1, o + j] = q[j] + dtheta[j]
     o += n
     for j in range(3):
         row[o + j] = r[j]
-        row[o + 3 + j] = rd[j]
-    o += 6
+    o += 3 + 3 + 3 * m  # past R and the step's vectors (RD, V, E, B)
     for a in range(m):
         for j in range(n):
             row[o + a * n + j] = J[a, j]
     o += m * n
     for a in range(m):
-        row[o + a] = V[a]
-        row[o + m + a] = b[a]
-        row[o + 2 * m + a] = lam[a]
-    o += 3 * m
+        row[o + a] = lam[a]
+    o += m
     for j in range(n + 1):
         row[o + j] = w[j]
-        row[o + n + 1 + j] = cmd[j]
-    o += 2 * (n + 1)
+    o += n + 1
+    if cmd is None:
+        for j in range(n + 1):
+            row[o + j] = w[j]
+    else:
+        for j in range(n + 1):
+            row[o + j] = cmd[j]
+    o += n + 1
     for j in range(n):
         row[o + j] = lo[j]
         row[o + n + j] = hi[j]
     return True
+
+
+def _columns(n: int, m: int) -> tuple[tuple[str, int], ...]:
+    """The trace buffer's columns (name, width) in order, for n joints and m task rows."""
+    return (("S", 1), ("DS", 1), ("KSTAR", 1), ("SOLVE", 1), ("BUILD", 1), ("OKF", 1),
+            ("ITERS", 1), ("TH", n), ("R", 3), ("RD", 3), ("V", m), ("E", m), ("B", m),
+            ("J", m * n), ("LAM", m), ("W", n + 1), ("CMD", n + 1), ("LO", n), ("HI", n))
+
+
+@numba.njit(cache=True)
+def _width(n: int, m: int) -> int:  # pragma: no cover - compiled
+    """The width of :func:`_columns`' layout (in compiled code)."""
+    return 7 + n + 6 + 3 * m + m * n + m + 2 * (n + 1) + 2 * n
 
 
 class TraceRecorder:
@@ -497,23 +521,29 @@ class TraceRecorder:
     command over it (docs/design.md §6 defines the columns). Step i starts at t = i·dt [s];
     ``feedback``: record the QP's b (else b = 0).
 
-    The float columns are views into one (steps, K) buffer whose row a step is written by one
-    compiled call (:func:`_put_row`; numpy's assignments where an argument does not fit it):
-    the same values as one assignment per column (docs/design.md §5, "Step budget")."""
+    The float columns are views into one (steps + 1, K) buffer (the last row holds only the
+    final θ). A step's row is written in two parts, each by one compiled call: its QP's
+    vectors r_d, ṙ_d, e, b by the problem builder (into :meth:`vectors`' view, m = 3) or by
+    :meth:`record` (given ``rd``), the rest and the next step's θ by :meth:`record`
+    (:func:`_put_row`; numpy's assignments where an argument does not fit it): the same values
+    as one assignment per column (docs/design.md §5, "Step budget")."""
 
     def __init__(self, steps: int, n: int, m: int, dt: float, feedback: bool) -> None:
         self.n, self.m, self.dt, self.feedback, self.count = n, m, dt, feedback, 0
-        widths = (("S", 1), ("DS", 1), ("KSTAR", 1), ("SOLVE", 1), ("BUILD", 1), ("OKF", 1),
-                  ("ITERS", 1), ("TH", n), ("R", 3), ("RD", 3), ("J", m * n), ("V", m),
-                  ("B", m), ("LAM", m), ("W", n + 1), ("CMD", n + 1), ("LO", n), ("HI", n))
-        self.F = np.empty((steps, sum(w for _, w in widths)))  # rows past ``count``: unset
+        columns = _columns(n, m)
+        self.F = np.empty((steps + 1, sum(w for _, w in columns)))  # rows past ``count``: unset
         o = 0
-        for name, width in widths:
+        for name, width in columns:
             view = self.F[:, o] if width == 1 else self.F[:, o:o + width]
-            setattr(self, name, view.reshape(steps, m, n) if name == "J" else view)
+            setattr(self, name, view.reshape(steps + 1, m, n) if name == "J" else view)
+            if name == "RD":
+                vec = o
             o += width
+        #: Row i's (4, 3) view of r_d, ṙ_d, e, b (m = 3; None for m = 6): what the problem
+        #: builder fills (:meth:`vectors`).
+        self.VEC = self.F[:, vec:vec + 12].reshape(steps + 1, 4, 3) if m == 3 else None
         # W: the command [θ̇; k] at each period's end; CMD: the command before noise; OKF:
-        # ok as 1.0/0.0; ITERS and LAM NaN where the controller gives none
+        # ok as 1.0/0.0; ITERS and LAM NaN where the controller gives none; E: r_d − r
         self.HARD = np.zeros(steps, dtype=bool)  # the step needed a hard stop (StepBounds)
         self.STATUS: list[str] = []
         #: Failure cause per step ("" when none; a failure without one counts as "error").
@@ -529,26 +559,34 @@ class TraceRecorder:
         self._zero_b, self._no_lam = np.zeros(m), np.full(m, np.nan)
         self._compiled = True  # False after an argument the compiled writer cannot type
 
+    def vectors(self, i: int) -> np.ndarray | None:
+        """Step ``i``'s (4, 3) view of r_d [m], ṙ_d [m/s], e [m], b [m/s] for the problem
+        builder to fill (m = 3), else None: :meth:`record` then takes them."""
+        return None if self.VEC is None else self.VEC[i]
+
     def record(
-        self, s: float, q: np.ndarray, r: np.ndarray, rd: np.ndarray, k_star: float,
-        qp: KinematicQP, out: StepOutput, lo: np.ndarray, hi: np.ndarray,
-    ) -> None:
-        """One step: progress s [s], true θ [rad] and r [m], r_d [m], k*, the controller's QP,
-        its output and the applied θ̇'s extremes [rad/s]."""
+        self, s: float, q: np.ndarray, dtheta: np.ndarray, r: np.ndarray, rd: np.ndarray | None,
+        k_star: float, qp: KinematicQP, out: StepOutput, lo: np.ndarray, hi: np.ndarray,
+    ) -> np.ndarray:
+        """One step: progress s [s], true θ [rad] and r [m], r_d [m] (None: the row's vectors
+        were filled through :meth:`vectors`), k*, the controller's QP, its output and the
+        applied θ̇'s extremes [rad/s]; returns the next θ = q + ``dtheta`` [rad] (a view of
+        the next row)."""
         i = self.count
         w, ok, lam, iters, cmd = out.w, out.ok, out.lam, out.iterations, out.command
-        if cmd is None:
-            cmd = w
-        b = qp.b if self.feedback else self._zero_b
         its = math.nan if iters is None else float(iters)
         if lam is None or len(lam) != self.m:
             lam = self._no_lam
+        if rd is not None:
+            e = qp.pos_error if qp.pos_error is not None else self._zero_b
+            self.RD[i], self.V[i], self.E[i] = rd, qp.rdot_d, e
+            self.B[i] = qp.b if self.feedback else self._zero_b
         done = False
         if self._compiled:
             try:
                 done = _put_row(self.F, i, s, out.ds, k_star, out.solve_time_s,
-                                out.build_time_s, bool(ok), its, q, r, rd, qp.J, qp.rdot_d, b,
-                                w, cmd, lo, hi, lam)
+                                out.build_time_s, bool(ok), its, q, dtheta, r, qp.J, w, cmd,
+                                lo, hi, lam)
             except numba.core.errors.TypingError:  # an argument numba cannot type (a
                 # list, ...): numpy's assignments from now on
                 self._compiled = False
@@ -556,12 +594,14 @@ class TraceRecorder:
             self.S[i], self.DS[i], self.KSTAR[i] = s, out.ds, k_star
             self.SOLVE[i], self.BUILD[i], self.OKF[i], self.ITERS[i] = (
                 out.solve_time_s, out.build_time_s, bool(ok), its)
-            self.TH[i], self.R[i], self.RD[i], self.J[i], self.V[i] = q, r, rd, qp.J, qp.rdot_d
-            self.B[i], self.LAM[i], self.W[i], self.CMD[i] = b, lam, w, cmd
+            self.TH[i], self.R[i], self.J[i] = q, r, qp.J
+            self.LAM[i], self.W[i], self.CMD[i] = lam, w, w if cmd is None else cmd
             self.LO[i], self.HI[i] = lo, hi
+            self.TH[i + 1] = q + dtheta
         self.STATUS.append(out.status)
         self.CAUSE.append(out.cause or ("" if ok else "error"))
         self.count = i + 1
+        return self.TH[i + 1]
 
     def time_steps(self, loop_end: float) -> None:
         """:attr:`timings` from :attr:`stamps`; ``loop_end`` [s]: the clock when the loop
@@ -713,7 +753,7 @@ def simulate(
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.reset(n, m, np.random.default_rng(seed))
     kinematics, clock, state_noise = robot.kinematics, time.perf_counter, channel.state_noise
-    stamp = rec.stamps.append
+    stamp, vectors = rec.stamps.append, rec.vectors
     t, s, consecutive = 0.0, 0.0, 0
     status, reason, task_time = "timeout", "", math.nan
     wall0 = clock()
@@ -722,22 +762,24 @@ def simulate(
         r_true, J_true = kinematics(q, orient, check=False)
         q_seen = channel.measure(q, t)
         r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen, orient, check=False)
+        vec = vectors(i)  # the trace row's r_d, ṙ_d, e, b: filled by the builder
         if bounds is None:
-            rd, qp, qp_true = problems(s, J, r, J_true, r_true)
+            rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
         else:
             rd, qp, qp_true, rec.HARD[i] = _bounded(problems, bounds, relax_ok, q_seen,
-                                                    (s, J, r, J_true, r_true))
+                                                    (s, J, r, J_true, r_true), vec)
         h1 = clock()
         k_star = kstar.update(qp_true)  # first: a QP solver's answer check reuses this k*
         h2 = clock()
         out = controller.step(qp, t, dt, state_noise)
         h3 = clock()
         dtheta, lo, hi = channel.actuate(out, t, dt)
-        rec.record(s, q, r_true, rd, k_star, qp, out, lo, hi)
+        q_next = rec.record(s, q, dtheta, r_true, None if vec is not None else rd, k_star, qp,
+                            out, lo, hi)
         if bounds is not None:
             bounds.applied(out.w)
         consecutive = 0 if out.ok else consecutive + 1
-        s_prev, q, s, t = s, q + dtheta, s + out.ds, (i + 1) * dt
+        s_prev, q, s, t = s, q_next, s + out.ds, (i + 1) * dt
         stamp((h0, h1, h2, h3, clock()))  # the harness ends at the last reading
         if i % 10 == 0 or not out.ok or not math.isfinite(s):
             verdict = _verdict(i, q, s, consecutive, out, st)
@@ -769,14 +811,15 @@ def simulate(
 
 
 def _bounded(problems, bounds: StepBounds, relax_ok: bool, q_seen: np.ndarray,
-             data: tuple) -> tuple[np.ndarray, KinematicQP, KinematicQP, bool]:
+             data: tuple, out: np.ndarray | None) -> tuple[np.ndarray, KinematicQP,
+                                                          KinematicQP, bool]:
     """The step's QP under the time-varying box (docs/design.md §5) and whether the step is a
     hard stop: the box was empty, or left (5) infeasible — then a QP solver gets the relaxed
     box (the networks keep it: their projection never fails)."""
     box, hard = bounds.box(q_seen)
-    rd, qp, qp_true = problems(*data, box)
+    rd, qp, qp_true = problems(*data, box, out)
     if not bounds.feasible(qp):
         hard = True
         if not relax_ok:
-            rd, qp, qp_true = problems(*data, bounds.relaxed(q_seen))
+            rd, qp, qp_true = problems(*data, bounds.relaxed(q_seen), out)
     return rd, qp, qp_true, hard
