@@ -393,3 +393,20 @@ def test_suite_urdf_errors(tmp_path):
     with pytest.raises(ToknetError, match=r"robots\[0\].q0: three: joint 3 starts at 1.5, "
                        r"outside its position limits \[-1, 1\]"):
         load_suite(f)
+
+
+def test_a_robot_pickles_with_its_kinematics():
+    """A pickled robot (its loop's bound kinematics function dropped) gives the original's
+    position and Jacobian bit for bit, with its own pinocchio data."""
+    import pickle
+
+    robot = load_robot("paper-arm")
+    q = robot.random_configuration(np.random.default_rng(2))
+    want = robot.kinematics(q, True)
+    robot.kinematics_function(False)(q)
+    copy = pickle.loads(pickle.dumps(robot))
+    assert copy.data is not robot.data
+    got = copy.kinematics(q, True)
+    assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
+    r, J = copy.kinematics_function(False)(q)
+    assert r.tobytes() == want[0].tobytes() and J.tobytes() == want[1][:3].tobytes()

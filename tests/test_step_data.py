@@ -280,19 +280,22 @@ def _record_steps(rec, rng, lo_scalar: bool = False) -> list[dict]:
     steps = []
     for i, (iters, lam, cmd) in enumerate([(None, rng.normal(size=3), None),
                                            (12, None, rng.normal(size=8)),
-                                           (3, rng.normal(size=5), None)]):
+                                           (3, rng.normal(size=5), None),
+                                           (4, rng.normal(size=3), "w")]):
         J, lim = rng.normal(size=(3, 7)), np.full(7, 0.3)
         qp = KinematicQP.trusted(J, rng.normal(size=3), -lim, lim, rng.normal(size=3), math.inf,
                                  0.0, np.zeros(3))
         w = rng.normal(size=8)
         w[2] = -0.0
         lo = 0.25 if lo_scalar else rng.normal(size=7)
+        cmd = w if isinstance(cmd, str) else cmd  # the command is w itself (the same array)
         out = StepOutput(w[:7] * 1e-3, 1e-3 * (i + 1), w, w[:7], w[:7], lam, i != 1, "st", "",
                          1e-5 * i, 2e-6, iters, "", cmd)
         q, r, rd = rng.normal(size=7), rng.normal(size=3), rng.normal(size=3)
-        nxt = rec.record(0.1 * i, q, out.dtheta, r, rd, 1.5 + i, qp, out, lo, w[:7])
+        hi = lo if i == 3 else w[:7]  # θ̇'s extremes one array (a QP solver's hold)
+        nxt = rec.record(0.1 * i, q, out.dtheta, r, rd, 1.5 + i, qp, out, lo, hi)
         steps.append({"q": q, "rd": rd, "w": w, "cmd": w if cmd is None else cmd, "lam": lam,
-                      "iters": iters, "lo": lo, "ok": i != 1, "next": nxt.copy(),
+                      "iters": iters, "lo": lo, "hi": hi, "ok": i != 1, "next": nxt.copy(),
                       "next_want": q + out.dtheta})
     return steps
 
@@ -319,6 +322,9 @@ def test_the_trace_row_writer_gives_numpys_assignments(feedback):
         steps = _record_steps(rec, np.random.default_rng(11))
         assert rec._compiled is compiled
         frames.append(rec.frame(-lim, lim))
+        for i, st in enumerate(steps):  # the applied θ̇'s extremes and the command, as given
+            assert _bits(rec.LO[i]) == _bits(st["lo"]) and _bits(rec.HI[i]) == _bits(st["hi"])
+            assert _bits(rec.CMD[i]) == _bits(st["cmd"])
     assert _frame_bits(frames[0]) == _frame_bits(frames[1])
     tr = frames[0]
     for i, st in enumerate(steps):

@@ -25,7 +25,7 @@ from __future__ import annotations
 import importlib.metadata
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -96,6 +96,7 @@ class Robot:
         self.name = name
         self.model = model
         self.data = model.createData()
+        self._kinematics: dict[bool, Callable] = {}  # kinematics_function's, per orientation
         self.frame = frame
         self.frame_id = model.getFrameId(frame)
         self.velocity_limit = _vector("velocity_limit", name, velocity_limit, n)
@@ -117,6 +118,10 @@ class Robot:
             )
         self.lower_position, self.upper_position = lo, hi
         self.q0 = np.zeros(n) if q0 is None else _vector("q0", name, q0, n)
+
+    def __getstate__(self) -> dict:
+        """Pickled without :meth:`kinematics_function`'s functions (rebuilt on use)."""
+        return {**self.__dict__, "_kinematics": {}}
 
     @property
     def nq(self) -> int:
@@ -144,19 +149,32 @@ class Robot:
     def kinematics(
         self, q: np.ndarray, orientation: bool = False, check: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Position (3,) [m] and Jacobian (3 or 6, n) in one pass (the control loop's call;
-        ``check=False`` skips validating ``q``, for callers that guarantee a finite (n,) array).
-        Both are new C-contiguous arrays each call (J: pinocchio's new 6-row array, or a view
-        of its first 3 rows)."""
+        """Position (3,) [m] and Jacobian (3 or 6, n) in one pass (``check=False`` skips
+        validating ``q``, for callers that guarantee a finite (n,) array). Both are new
+        C-contiguous arrays each call (J: pinocchio's new 6-row array, or a view of its first 3
+        rows). The control loop calls :meth:`kinematics_function`'s function, the same code."""
         if check:
             q = self._check_q(q)
-        J = pin.computeFrameJacobian(
-            self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )
-        r = pin.updateFramePlacement(self.model, self.data, self.frame_id).translation.copy()
-        if not orientation:
-            J = J[:3]
-        return r, J if J.flags.c_contiguous else J.copy()
+        return self.kinematics_function(orientation)(q)
+
+    def kinematics_function(
+        self, orientation: bool = False
+    ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """:meth:`kinematics` without the check, as a function of θ [rad] alone, its pinocchio
+        arguments bound once (kept per ``orientation``)."""
+        fn = self._kinematics.get(orientation)
+        if fn is None:
+            model, data, fid = self.model, self.data, self.frame_id
+            jacobian, placement = pin.computeFrameJacobian, pin.updateFramePlacement
+            frame, rows = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, 6 if orientation else 3
+
+            def fn(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                J = jacobian(model, data, q, fid, frame)[:rows]
+                r = placement(model, data, fid).translation.copy()
+                return r, J if J.flags.c_contiguous else J.copy()
+
+            self._kinematics[orientation] = fn
+        return fn
 
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
         """A uniform random configuration within the position limits (±π where unbounded)."""

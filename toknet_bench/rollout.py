@@ -272,7 +272,7 @@ def problem_builder(
     S, kp, k_max, rho, sigma = float(path.S), st.feedback_gain, st.k_max, st.rho, st.k_smoothing
     zeros_m, zeros3 = np.zeros(m), np.zeros(3)
     sample, trusted, empty = path.sample, KinematicQP.trusted, np.empty
-    fixed = (lower, upper, 0.0, k_max, 0.0)
+    fixed, k_max_f = (lower, upper, 0.0, k_max, 0.0), float(k_max)
     kind, table = path.table if m == 3 and path.table is not None else (-1, None)
 
     def qp(J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray, box) -> KinematicQP:
@@ -282,12 +282,13 @@ def problem_builder(
         return trusted(J, rdot, lo, hi, kp * pos_e if kp > 0 else zeros_m, k_hi, rho, pos_e,
                        k_lo, sigma, k_prev)
 
-    def compiled(s: float, J: np.ndarray, r: np.ndarray, box, v: np.ndarray):
-        lo, hi, k_lo, k_hi, k_prev = box
-        k, code = _step_vectors(kind, table, s, r, kp, J, lo, hi, float(k_hi), float(k_lo), v)
+    def compiled(s: float, J: np.ndarray, r: np.ndarray, box, v: np.ndarray,
+                 k_lo: float, k_hi: float):
+        lo, hi = box[0], box[1]
+        k, code = _step_vectors(kind, table, s, r, kp, J, lo, hi, k_hi, k_lo, v)
         if code < 0:
             return None
-        step_qp = trusted(J, v[1], lo, hi, v[3], k_hi, rho, v[2], k_lo, sigma, k_prev)
+        step_qp = trusted(J, v[1], lo, hi, v[3], box[3], rho, v[2], box[2], sigma, box[4])
         keep_closed_form(step_qp, k, code)
         return step_qp
 
@@ -295,12 +296,13 @@ def problem_builder(
            box: tuple | None = None, out: np.ndarray | None = None):
         bx = fixed if box is None else box
         if table is not None and s < S:
+            k_lo, k_hi = (0.0, k_max_f) if box is None else (float(box[2]), float(box[3]))
             v = empty((4, 3)) if out is None else out
-            step_qp = compiled(s, J, r, bx, v)
+            step_qp = compiled(s, J, r, bx, v, k_lo, k_hi)
             if step_qp is not None:
                 if J is J_true:
                     return v[0], step_qp, step_qp
-                true_qp = compiled(s, J_true, r_true, bx, empty((4, 3)))
+                true_qp = compiled(s, J_true, r_true, bx, empty((4, 3)), k_lo, k_hi)
                 if true_qp is not None:
                     return v[0], step_qp, true_qp
         rd, vd = sample(min(s, S))
@@ -459,15 +461,19 @@ def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, dtheta, r, J, w, c
              lam):  # pragma: no cover - compiled
     """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (its column layout; the
     step's vectors r_d, ṙ_d, e, b are not written here) and the next θ = ``q`` + ``dtheta``
-    [rad] into row i + 1's, in one call; ``cmd`` None: the command is ``w``. False (nothing
-    written) when a shape does not fit that layout."""
+    [rad] into row i + 1's, in one call; ``cmd`` None: the command is ``w``, ``hi`` None: the
+    θ̇ maximum is ``lo`` (one array argument fewer to dispatch). False (nothing written) when
+    a shape does not fit that layout."""
     n, m = q.shape[0], J.shape[0]
     if (not 0 <= i < F.shape[0] - 1 or dtheta.shape[0] != n or r.shape[0] != 3
-            or J.shape[1] != n or w.shape[0] != n + 1 or lo.shape[0] != n or hi.shape[0] != n
+            or J.shape[1] != n or w.shape[0] != n + 1 or lo.shape[0] != n
             or lam.shape[0] != m or F.shape[1] != _width(n, m)):
         return False
     if cmd is not None:
         if cmd.shape[0] != n + 1:
+            return False
+    if hi is not None:
+        if hi.shape[0] != n:
             return False
     row = F[i]
     row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (s, ds, k_star, solve, build,
@@ -499,7 +505,12 @@ def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, dtheta, r, J, w, c
     o += n + 1
     for j in range(n):
         row[o + j] = lo[j]
-        row[o + n + j] = hi[j]
+    if hi is None:
+        for j in range(n):
+            row[o + n + j] = lo[j]
+    else:
+        for j in range(n):
+            row[o + n + j] = hi[j]
     return True
 
 
@@ -585,8 +596,8 @@ class TraceRecorder:
         if self._compiled:
             try:
                 done = _put_row(self.F, i, s, out.ds, k_star, out.solve_time_s,
-                                out.build_time_s, bool(ok), its, q, dtheta, r, qp.J, w, cmd,
-                                lo, hi, lam)
+                                out.build_time_s, bool(ok), its, q, dtheta, r, qp.J, w,
+                                None if cmd is w else cmd, lo, None if hi is lo else hi, lam)
             except numba.core.errors.TypingError:  # an argument numba cannot type (a
                 # list, ...): numpy's assignments from now on
                 self._compiled = False
@@ -752,17 +763,19 @@ def simulate(
     kstar = KStarTracker(st.check_every)
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.reset(n, m, np.random.default_rng(seed))
-    kinematics, clock, state_noise = robot.kinematics, time.perf_counter, channel.state_noise
-    stamp, vectors = rec.stamps.append, rec.vectors
+    kinematics, clock = robot.kinematics_function(orient), time.perf_counter
+    state_noise = channel.state_noise
+    stamp, VEC = rec.stamps.append, rec.VEC
     t, s, consecutive = 0.0, 0.0, 0
     status, reason, task_time = "timeout", "", math.nan
     wall0 = clock()
     for i in range(max_steps):
         h0 = clock()
-        r_true, J_true = kinematics(q, orient, check=False)
+        r_true, J_true = kinematics(q)
         q_seen = channel.measure(q, t)
-        r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen, orient, check=False)
-        vec = vectors(i)  # the trace row's r_d, ṙ_d, e, b: filled by the builder
+        r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen)
+        vec = None if VEC is None else VEC[i]  # the trace row's r_d, ṙ_d, e, b (the builder
+        # fills them: rec.vectors)
         if bounds is None:
             rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
         else:
