@@ -76,8 +76,11 @@ def rollout_perf(seconds: float = 12.0) -> dict:
     (the rollout's wall time over its steps [µs], setup and trace building included),
     ``step_us_median_daqp`` (median end-to-end step [µs]), ``solver_share_daqp`` (median DAQP
     solve time over the median step [-]), ``kstar_us_median`` (median k* tracker time per step
-    in that rollout [µs]: the closed form; the DAQP/HiGHS checks of every 100th step run
-    when the loop ends, inside the rollout's wall time)
+    in that rollout [µs]: it takes the closed-form k* that the step's QP build computed, in
+    the same compiled call as the QP's vectors, and keeps the scheduled checks; the closed
+    form's own cost is :func:`reference_perf`'s ``kstar_closed_form_us_median``; the
+    DAQP/HiGHS checks of every 100th step run when the loop ends, inside the rollout's wall
+    time)
     and ``controller_us_median_daqp`` (median ``Controller.step`` call [µs])."""
     from .controllers import make_controller
     from .noise import noise_preset
