@@ -263,7 +263,7 @@ def problem_builder(
     ``r`` [m]) and the QP at the true state (the same object when ``J is J_true``). ``box``:
     the step's :meth:`StepBounds.box` (θ̇⁻, θ̇⁺, k_min, k_max, k_prev), else the fixed
     limits. ``out`` (m = 3): a (4, 3) array that receives the controller's QP's r_d, ṙ_d,
-    e = r_d − r and b (:meth:`TraceRecorder.vectors`).
+    e = r_d − r and b (a row of :attr:`TraceRecorder.VEC`).
 
     For m = 3 and a path with a compiled sample (:attr:`Path.table`), while s < S, one
     compiled call (:func:`_step_vectors`) gives each QP's vectors (rows of ``out``) and its
@@ -467,7 +467,8 @@ def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, dtheta, r, J, w, c
     n, m = q.shape[0], J.shape[0]
     if (not 0 <= i < F.shape[0] - 1 or dtheta.shape[0] != n or r.shape[0] != 3
             or J.shape[1] != n or w.shape[0] != n + 1 or lo.shape[0] != n
-            or lam.shape[0] != m or F.shape[1] != _width(n, m)):
+            or lam.shape[0] != m
+            or F.shape[1] != 7 + n + 6 + 3 * m + m * n + m + 2 * (n + 1) + 2 * n):
         return False
     if cmd is not None:
         if cmd.shape[0] != n + 1:
@@ -515,16 +516,11 @@ def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, dtheta, r, J, w, c
 
 
 def _columns(n: int, m: int) -> tuple[tuple[str, int], ...]:
-    """The trace buffer's columns (name, width) in order, for n joints and m task rows."""
+    """The trace buffer's columns (name, width) in order, for n joints and m task rows (the
+    layout :func:`_put_row` writes)."""
     return (("S", 1), ("DS", 1), ("KSTAR", 1), ("SOLVE", 1), ("BUILD", 1), ("OKF", 1),
             ("ITERS", 1), ("TH", n), ("R", 3), ("RD", 3), ("V", m), ("E", m), ("B", m),
             ("J", m * n), ("LAM", m), ("W", n + 1), ("CMD", n + 1), ("LO", n), ("HI", n))
-
-
-@numba.njit(cache=True)
-def _width(n: int, m: int) -> int:  # pragma: no cover - compiled
-    """The width of :func:`_columns`' layout (in compiled code)."""
-    return 7 + n + 6 + 3 * m + m * n + m + 2 * (n + 1) + 2 * n
 
 
 class TraceRecorder:
@@ -534,7 +530,7 @@ class TraceRecorder:
 
     The float columns are views into one (steps + 1, K) buffer (the last row holds only the
     final θ). A step's row is written in two parts, each by one compiled call: its QP's
-    vectors r_d, ṙ_d, e, b by the problem builder (into :meth:`vectors`' view, m = 3) or by
+    vectors r_d, ṙ_d, e, b by the problem builder (into :attr:`VEC`'s row, m = 3) or by
     :meth:`record` (given ``rd``), the rest and the next step's θ by :meth:`record`
     (:func:`_put_row`; numpy's assignments where an argument does not fit it): the same values
     as one assignment per column (docs/design.md §5, "Step budget")."""
@@ -550,8 +546,8 @@ class TraceRecorder:
             if name == "RD":
                 vec = o
             o += width
-        #: Row i's (4, 3) view of r_d, ṙ_d, e, b (m = 3; None for m = 6): what the problem
-        #: builder fills (:meth:`vectors`).
+        #: Row i's (4, 3) view of r_d [m], ṙ_d [m/s], e [m], b [m/s] (m = 3; None for m = 6):
+        #: what the problem builder fills for step i (else :meth:`record` takes them).
         self.VEC = self.F[:, vec:vec + 12].reshape(steps + 1, 4, 3) if m == 3 else None
         # W: the command [θ̇; k] at each period's end; CMD: the command before noise; OKF:
         # ok as 1.0/0.0; ITERS and LAM NaN where the controller gives none; E: r_d − r
@@ -570,17 +566,12 @@ class TraceRecorder:
         self._zero_b, self._no_lam = np.zeros(m), np.full(m, np.nan)
         self._compiled = True  # False after an argument the compiled writer cannot type
 
-    def vectors(self, i: int) -> np.ndarray | None:
-        """Step ``i``'s (4, 3) view of r_d [m], ṙ_d [m/s], e [m], b [m/s] for the problem
-        builder to fill (m = 3), else None: :meth:`record` then takes them."""
-        return None if self.VEC is None else self.VEC[i]
-
     def record(
         self, s: float, q: np.ndarray, dtheta: np.ndarray, r: np.ndarray, rd: np.ndarray | None,
         k_star: float, qp: KinematicQP, out: StepOutput, lo: np.ndarray, hi: np.ndarray,
     ) -> np.ndarray:
         """One step: progress s [s], true θ [rad] and r [m], r_d [m] (None: the row's vectors
-        were filled through :meth:`vectors`), k*, the controller's QP, its output and the
+        were filled through :attr:`VEC`), k*, the controller's QP, its output and the
         applied θ̇'s extremes [rad/s]; returns the next θ = q + ``dtheta`` [rad] (a view of
         the next row)."""
         i = self.count
@@ -774,8 +765,8 @@ def simulate(
         r_true, J_true = kinematics(q)
         q_seen = channel.measure(q, t)
         r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen)
-        vec = None if VEC is None else VEC[i]  # the trace row's r_d, ṙ_d, e, b (the builder
-        # fills them: rec.vectors)
+        vec = None if VEC is None else VEC[i]  # the trace row's r_d, ṙ_d, e, b: the builder
+        # fills them
         if bounds is None:
             rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
         else:
