@@ -119,10 +119,11 @@ class Path(ABC):
         """``(position(s), velocity(s))`` at a scalar s [s] (the control loop's call): by
         :func:`sample_into` where the path has a :attr:`table` and s lies in [0, S) (the
         same bits; two rows of one new array), else by the two methods."""
-        if self.table is not None:
+        if self.table is not None and 0.0 <= s < self.S:  # (tested here too: the loop's
+            # last step, s ≥ S, loads no compiled code)
             out = np.empty((2, 3))
-            if sample_into(self.table[0], self.table[1], s, out):
-                return out[0], out[1]
+            sample_into(self.table[0], self.table[1], s, out)
+            return out[0], out[1]
         return self.position(s), self.velocity(s)
 
     def corners(self) -> np.ndarray:
