@@ -756,6 +756,8 @@ def simulate(
     controller.reset(n, m, np.random.default_rng(seed))
     kinematics, clock = robot.kinematics_function(orient), time.perf_counter
     state_noise = channel.state_noise
+    kind = type(channel)  # a channel with the base class's measure and actuate: both skipped
+    transparent = kind.measure is NoiseChannel.measure and kind.actuate is NoiseChannel.actuate
     stamp, VEC = rec.stamps.append, rec.VEC
     t, s, consecutive = 0.0, 0.0, 0
     status, reason, task_time = "timeout", "", math.nan
@@ -763,7 +765,7 @@ def simulate(
     for i in range(max_steps):
         h0 = clock()
         r_true, J_true = kinematics(q)
-        q_seen = channel.measure(q, t)
+        q_seen = q if transparent else channel.measure(q, t)
         r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen)
         vec = None if VEC is None else VEC[i]  # the trace row's r_d, ṙ_d, e, b: the builder
         # fills them
@@ -777,7 +779,10 @@ def simulate(
         h2 = clock()
         out = controller.step(qp, t, dt, state_noise)
         h3 = clock()
-        dtheta, lo, hi = channel.actuate(out, t, dt)
+        if transparent:  # NoiseChannel.actuate, without the call
+            dtheta, lo, hi = out.dtheta, out.thetadot_min, out.thetadot_max
+        else:
+            dtheta, lo, hi = channel.actuate(out, t, dt)
         q_next = rec.record(s, q, dtheta, r_true, None if vec is not None else rd, k_star, qp,
                             out, lo, hi)
         if bounds is not None:
