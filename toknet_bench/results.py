@@ -45,6 +45,7 @@ from .breakdown import (  # noqa: F401  (the report reads breakdown points throu
     valid_mask,
 )
 from .errors import ToknetError
+from .metrics import TraceColumns
 from .schema import (
     BREAKDOWN_COLUMNS,
     BY_NAME,
@@ -110,16 +111,19 @@ def parquet_bytes(df: pd.DataFrame) -> bytes:
 
     A frame of numeric and ``str`` columns (a trace) is converted in about a third of
     ``pyarrow.Table.from_pandas``'s time, to the same table: each column as ``from_pandas``
-    converts it (NaN → null), from its NumPy array rather than through a Series, and the
+    converts it (NaN → null), from its NumPy array (the float ones as views of the frame's
+    float block: :class:`~toknet_bench.metrics.TraceColumns`) rather than a Series, and the
     pandas metadata, which depends on the names and dtypes only, made once per signature.
     Other frames (object or categorical columns, ``attrs``, non-text, repeated or named
-    column labels) go through ``to_parquet``."""
+    column labels) go through ``to_parquet``. No column statistics are written (min/max/null
+counts per column chunk: a third of the write; nothing here filters on them)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     text = [str(c) for c, t in df.dtypes.items()
             if t == np.dtype(object) or pd.api.types.is_string_dtype(t)]
-    options = {"compression": PARQUET_COMPRESSION, "use_dictionary": text}
+    options = {"compression": PARQUET_COMPRESSION, "use_dictionary": text,
+               "write_statistics": False}
     cols = df.columns
     names, dtypes = tuple(cols), tuple(df.dtypes)
     simple = (not df.attrs and type(cols) is pd.Index and cols.name is None and cols.is_unique
@@ -130,8 +134,15 @@ def parquet_bytes(df: pd.DataFrame) -> bytes:
         buf = io.BytesIO()
         df.to_parquet(buf, engine="pyarrow", index=False, **options)
         return buf.getvalue()
-    arrays = [pa.array(s.to_numpy() if isinstance(s.dtype, np.dtype) else s, from_pandas=True)
-              for _, s in df.items()]
+    floats = TraceColumns(df).floats  # the float block's columns, in one call
+
+    def column(name: str) -> object:
+        if name in floats:
+            return floats[name]
+        s = df[name]
+        return s.to_numpy() if isinstance(s.dtype, np.dtype) else s
+
+    arrays = [pa.array(column(c), from_pandas=True) for c in names]
     table = pa.Table.from_arrays(arrays, names=list(names))
     table = table.replace_schema_metadata(_pandas_metadata(names, dtypes, cols.dtype))
     out = pa.BufferOutputStream()

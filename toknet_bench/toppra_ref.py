@@ -26,6 +26,8 @@ import numba
 import numpy as np
 import pandas as pd
 
+from .metrics import TraceColumns
+
 #: Most grid points along the path (the spline's knots and TOPP-RA's grid).
 GRID = 1000
 
@@ -67,10 +69,11 @@ def _geometric_path(ss: np.ndarray, way: np.ndarray):
     return _Pchip()
 
 
-def _joint_path(trace: pd.DataFrame, n: int, name: str = "theta") -> np.ndarray:
+def _joint_path(trace: pd.DataFrame | TraceColumns, n: int, name: str = "theta") -> np.ndarray:
     """The samples of the trace's ``name_0 … name_{n-1}`` columns, (steps, n): θ [rad] by
     default, ``thetadot`` [rad/s] for the commands."""
-    return np.column_stack([trace[f"{name}_{j}"].to_numpy(float) for j in range(n)])
+    cols = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
+    return np.column_stack([cols[f"{name}_{j}"] for j in range(n)])
 
 
 def _cache_solver_lookup() -> None:
@@ -415,14 +418,16 @@ def toppra_time(
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
     n = len(velocity_limits)
-    th = _joint_path(trace, n)
+    cols = TraceColumns(trace)
+    th = _joint_path(cols, n)
     if len(th) < 2 or not np.isfinite(th).all():
         return math.nan
-    cmd = _joint_path(trace, n, "thetadot")
+    cmd = _joint_path(cols, n, "thetadot")
     # the state after the last period (zero-order hold of the last command)
     last = cmd[-1]
     if np.isfinite(last).all():
-        th = np.vstack([th, th[-1] + last * (trace["t"].iloc[-1] - trace["t"].iloc[-2])])
+        t = cols["t"]
+        th = np.vstack([th, th[-1] + last * (t[-1] - t[-2])])
     seg = np.linalg.norm(np.diff(th, axis=0), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(seg)])
     if arc[-1] <= 0:
