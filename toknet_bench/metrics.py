@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 import numpy as np
 import pandas as pd
@@ -134,6 +135,6 @@ def run_metrics(
 def cause_counts(trace: pd.DataFrame) -> dict[str, int]:
     """``fail_<cause>``: control steps with each failure cause (docs/design.md §6). They sum to
     ``failures`` + the applied (ok) steps found inaccurate, which are not in ``failures``."""
-    causes = trace["failure_cause"] if "failure_cause" in trace else pd.Series([], dtype=str)
-    counts = causes.value_counts()
-    return {col: int(counts.get(c, 0)) for c, col in zip(CAUSES, COUNT_COLUMNS, strict=True)}
+    # (counted in Python: a third of pandas' ``value_counts`` on a trace's text column)
+    counts = Counter(trace["failure_cause"].tolist() if "failure_cause" in trace else ())
+    return {col: counts.get(c, 0) for c, col in zip(CAUSES, COUNT_COLUMNS, strict=True)}
