@@ -1,16 +1,18 @@
-"""``metrics.row_max`` is NumPy's row maximum, and the trace's residual and violation columns
-(``TraceRecorder.frame``) are the NumPy formulas of docs/design.md §6, bit for bit."""
+"""``metrics.row_max`` is NumPy's row maximum, ``metrics.TraceColumns`` a trace's columns as
+pandas gives them, and the trace's residual and violation columns (``TraceRecorder.frame``)
+are the NumPy formulas of docs/design.md §6, bit for bit."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from toknet_bench import rollout
 from toknet_bench.controllers import make_controller
-from toknet_bench.metrics import row_max
+from toknet_bench.metrics import TraceColumns, cause_counts, row_max
 from toknet_bench.noise import HarmonicNoise
 from toknet_bench.paths import make_path
 from toknet_bench.robots import load_robot
@@ -80,3 +82,32 @@ def test_frame_columns_are_the_numpy_formulas(monkeypatch):
     assert _same(tr["cmd_eq_residual"].to_numpy(), eq(CMD))
     assert _same(tr["bound_violation"].to_numpy(), viol)
     assert _same(tr["cmd_bound_violation"].to_numpy(), cmd_viol)
+
+
+def test_trace_columns_are_pandas_columns_as_floats():
+    """Every column reads as ``trace[c].to_numpy(float)`` (NaN, ±inf, -0.0 kept; ints, bools and
+    float32 converted), the float64 ones as views of the frame's own memory; a column the
+    frame lacks is a KeyError, as in pandas."""
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal(300)
+    x[[1, 7]], x[2], x[3], x[4] = np.nan, np.inf, -np.inf, -0.0
+    trace = pd.DataFrame({"t": np.arange(300) * 1e-3, "k": x, "n": np.arange(300),
+                          "ok": np.arange(300) % 3 != 0, "f32": x.astype(np.float32),
+                          "status": ["optimal", ""] * 150, "lam_0": np.full(300, np.nan)})
+    cols = TraceColumns(trace)
+    for name in ("t", "k", "n", "ok", "f32", "lam_0"):
+        assert _same(cols[name], trace[name].to_numpy(float)), name
+    for name in ("t", "k", "lam_0"):
+        assert np.shares_memory(cols[name], trace[name].to_numpy())
+    assert "status" in cols and "missing" not in cols
+    with pytest.raises(KeyError):
+        cols["missing"]
+
+
+def test_cause_counts_count_each_cause():
+    causes = ["", "max_iter", "max_iter", "time_limit", None, "inaccurate", ""]
+    got = cause_counts(pd.DataFrame({"failure_cause": pd.Series(causes, dtype="str")}))
+    assert got["fail_max_iter"] == 2 and got["fail_time_limit"] == 1
+    assert got["fail_inaccurate"] == 1 and got["fail_false_infeasible"] == 0
+    assert all(isinstance(v, int) for v in got.values())
+    assert set(cause_counts(pd.DataFrame({"k": [1.0]})).values()) == {0}

@@ -668,6 +668,7 @@ def test_parquet_bytes_are_lz4_without_the_index():
     meta = pq.ParquetFile(io.BytesIO(blob)).metadata
     assert meta.num_columns == 2
     assert {meta.row_group(0).column(i).compression for i in range(2)} == {"LZ4"}
+    assert not any(meta.row_group(0).column(i).is_stats_set for i in range(2))  # none written
 
 
 def _frames() -> dict[str, pd.DataFrame]:

@@ -116,20 +116,23 @@ def parquet_bytes(df: pd.DataFrame) -> bytes:
     pandas metadata, which depends on the names and dtypes only, made once per signature.
     Other frames (object or categorical columns, ``attrs``, non-text, repeated or named
     column labels) go through ``to_parquet``. No column statistics are written (min/max/null
-counts per column chunk: a third of the write; nothing here filters on them)."""
+    counts per column chunk: a third of the write; nothing here filters on them)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    text = [str(c) for c, t in df.dtypes.items()
-            if t == np.dtype(object) or pd.api.types.is_string_dtype(t)]
-    options = {"compression": PARQUET_COMPRESSION, "use_dictionary": text,
-               "write_statistics": False}
     cols = df.columns
     names, dtypes = tuple(cols), tuple(df.dtypes)
     simple = (not df.attrs and type(cols) is pd.Index and cols.name is None and cols.is_unique
               and all(isinstance(c, str) for c in names)
               and all((isinstance(t, np.dtype) and t.kind in "biuf")
                       or isinstance(t, pd.StringDtype) for t in dtypes))
+    if simple:  # the text columns: the str ones (a numeric dtype is none)
+        text = [c for c, t in zip(names, dtypes, strict=True) if isinstance(t, pd.StringDtype)]
+    else:
+        text = [str(c) for c, t in zip(names, dtypes, strict=True)
+                if t == np.dtype(object) or pd.api.types.is_string_dtype(t)]
+    options = {"compression": PARQUET_COMPRESSION, "use_dictionary": text,
+               "write_statistics": False}
     if not simple:
         buf = io.BytesIO()
         df.to_parquet(buf, engine="pyarrow", index=False, **options)
