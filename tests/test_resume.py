@@ -25,6 +25,7 @@ import pytest
 from toknet_bench import results as results_mod
 from toknet_bench.errors import ToknetError
 from toknet_bench.execution import RunTask, SnapshotTask
+from toknet_bench.metrics import TraceColumns
 from toknet_bench.results import (
     ResultsStore,
     atomic_write_bytes,
@@ -712,6 +713,7 @@ def test_parquet_bytes_hold_what_pandas_writes(kind):
     assert ours.equals(theirs, check_metadata=True)
     for a, b in zip(ours.columns, theirs.columns, strict=True):
         assert a.null_count == b.null_count
+    assert parquet_bytes(df, TraceColumns(df)) == parquet_bytes(df)  # the columns given
     back = pd.read_parquet(io.BytesIO(parquet_bytes(df)))
     pd.testing.assert_frame_equal(back, pd.read_parquet(io.BytesIO(buf.getvalue())),
                                   check_exact=True)

@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from .errors import ToknetError
+from .metrics import TraceColumns
 from .results import StagedFile, parquet_bytes
 from .schema import COUNT_COLUMNS, RUN_COLUMNS, SNAPSHOT_COLUMNS
 from .suite import RunConfig, Suite
@@ -103,14 +104,15 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
     limits = cfg.limits(robot)
     res = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed, limits,
                    tolerance=cfg.profile.tolerance)
-    payload: bytes | str = parquet_bytes(res.trace)
+    cols = TraceColumns(res.trace)  # read once, for the Parquet bytes and the reference
+    payload: bytes | str = parquet_bytes(res.trace, cols)
     if on_trace is not None:  # the parent writes it while the reference is computed
         on_trace(payload)
         payload = TRACE_SENT
     record = {
         **cfg.keys,
         **res.metrics,
-        **_toppra_columns(res.metrics, res.trace, limits, cfg.settings.acceleration_limit),
+        **_toppra_columns(res.metrics, cols, limits, cfg.settings.acceleration_limit),
         "velocity_limit": float(limits.max()),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
         # for the report's checks (record only): the period [s], ε [s], K_p [1/s]
@@ -123,7 +125,7 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
 
 def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
     """``toppra_time_s`` and ``time_ratio_toppra`` of a completed run (docs/design.md §6),
-    NaN otherwise."""
+    NaN otherwise (``trace``: the run's trace, or its :class:`TraceColumns`)."""
     from .toppra_ref import toppra_time  # toppra itself is imported before the fork (below)
 
     if metrics.get("status") != "completed":

@@ -104,7 +104,7 @@ def stage_bytes(path: Path, data: bytes) -> StagedFile:
 PARQUET_COMPRESSION = "lz4"
 
 
-def parquet_bytes(df: pd.DataFrame) -> bytes:
+def parquet_bytes(df: pd.DataFrame, columns: TraceColumns | None = None) -> bytes:
     """``df`` as Parquet (:data:`PARQUET_COMPRESSION`), without its index: the file pandas'
     ``to_parquet(index=False)`` writes; dictionary encoding for the text columns only (a float
     trace column rarely repeats, and encoding it costs ~40 % of the write for no size gain).
@@ -115,7 +115,8 @@ def parquet_bytes(df: pd.DataFrame) -> bytes:
     float block: :class:`~toknet_bench.metrics.TraceColumns`) rather than a Series, and the
     pandas metadata, which depends on the names and dtypes only, made once per signature.
     Other frames (object or categorical columns, ``attrs``, non-text, repeated or named
-    column labels) go through ``to_parquet``. No column statistics are written (min/max/null
+    column labels) go through ``to_parquet``. ``columns``: ``df``'s :class:`TraceColumns`, when
+    the caller has them. No column statistics are written (min/max/null
     counts per column chunk: a third of the write; nothing here filters on them)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -137,7 +138,7 @@ def parquet_bytes(df: pd.DataFrame) -> bytes:
         buf = io.BytesIO()
         df.to_parquet(buf, engine="pyarrow", index=False, **options)
         return buf.getvalue()
-    floats = TraceColumns(df).floats  # the float block's columns, in one call
+    floats = (columns or TraceColumns(df)).floats  # the float block's columns, in one call
 
     def column(name: str) -> object:
         if name in floats:

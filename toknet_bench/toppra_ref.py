@@ -406,19 +406,19 @@ def _start_speed_bound(velocity: object, path: object, s0: float) -> float:
 
 
 def toppra_time(
-    trace: pd.DataFrame,
+    trace: pd.DataFrame | TraceColumns,
     velocity_limits: np.ndarray,
     acceleration_limits: np.ndarray | float | None = None,
     grid: int = GRID,
 ) -> float:
     """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
-    or TOPP-RA fails."""
+    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns`."""
     from toppra.algorithm import ParameterizationReturnCode
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
     n = len(velocity_limits)
-    cols = TraceColumns(trace)
+    cols = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
     th = _joint_path(cols, n)
     if len(th) < 2 or not np.isfinite(th).all():
         return math.nan
