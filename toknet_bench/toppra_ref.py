@@ -448,7 +448,9 @@ def toppra_time(
     if acceleration_limits is not None:
         accel = tuple(np.broadcast_to(np.asarray(acceleration_limits, dtype=float), (n,)).tolist())
     cons = _constraints(tuple(np.asarray(velocity_limits, dtype=float).tolist()), accel)
-    inst = _toppra_class()(list(cons), path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
+    # the grid as a list: toppra checks it is increasing point by point (the same floats)
+    inst = _toppra_class()(list(cons), path, gridpoints=ss.tolist(),
+                           parametrizer="ParametrizeConstAccel")
     # 1e-6 below the run's own speeds: they lie on the boundary of the feasible set
     shrink = 1.0 - 1e-6
     sd_start = shrink * float(np.linalg.norm(cmd[0])) if np.isfinite(cmd[0]).all() else 0.0
