@@ -102,7 +102,7 @@ def _cache_solver_lookup() -> None:
 _VAR_MIN, _VAR_MAX, _LP_INF, _LP_TINY, _LP_SMALL = -1e8, 1e8, 1e10, 1e-10, 1e-8
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")  # into the passes: a third of their time
 def _lp1d(v0: float, nrows: int, a: np.ndarray, b: np.ndarray, low: float,
           high: float) -> tuple[bool, float, int]:  # pragma: no cover - compiled
     """The wrapper's ``cy_solve_lp1d``: max v0·x s.t. a[k] x + b[k] ≤ 0 (k < nrows), low ≤ x ≤
@@ -124,7 +124,7 @@ def _lp1d(v0: float, nrows: int, a: np.ndarray, b: np.ndarray, low: float,
     return True, cur_max, act_max
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")  # into the passes: a third of their time
 def _lp2d(v0: float, v1: float, a: np.ndarray, b: np.ndarray, c: np.ndarray, low0: float,
           low1: float, high0: float, high1: float, active: np.ndarray, index_map: np.ndarray,
           a_1d: np.ndarray, b_1d: np.ndarray):  # pragma: no cover - compiled
@@ -187,7 +187,7 @@ def _lp2d(v0: float, v1: float, a: np.ndarray, b: np.ndarray, c: np.ndarray, low
     return True, x0, x1, ac0, ac1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")  # into the passes: a third of their time
 def _stage(A: np.ndarray, B: np.ndarray, C: np.ndarray, low: np.ndarray, high: np.ndarray,
            deltas: np.ndarray, active: np.ndarray, index_map: np.ndarray, a_1d: np.ndarray,
            b_1d: np.ndarray, i: int, g0: float, g1: float, x_min: float, x_max: float,
@@ -237,10 +237,12 @@ def _controllable(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, x_l
     n = deltas.shape[0]
     K = np.zeros((n + 1, 2))
     K[n, 0], K[n, 1] = x_lo, x_hi
-    st = (A, B, C, low, high, deltas, active, index_map, a_1d, b_1d)
     for i in range(n - 1, -1, -1):
-        hi = _stage(*st, i, 1e-9, -1.0, math.nan, math.nan, K[i + 1, 0], K[i + 1, 1])[1]
-        lo = _stage(*st, i, -1e-9, 1.0, math.nan, math.nan, K[i + 1, 0], K[i + 1, 1])[1]
+        lo1, hi1 = K[i + 1, 0], K[i + 1, 1]
+        hi = _stage(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, i, 1e-9, -1.0,
+                    math.nan, math.nan, lo1, hi1)[1]
+        lo = _stage(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, i, -1e-9, 1.0,
+                    math.nan, math.nan, lo1, hi1)[1]
         K[i, 0], K[i, 1] = (0.0 if lo < 0 else lo), hi
         if math.isnan(lo) or math.isnan(hi):
             break
@@ -257,13 +259,13 @@ def _forward(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, x0: floa
     n = deltas.shape[0]
     xs, us = np.full(n + 1, math.nan), np.zeros(n)
     xs[0] = x0
-    st = (A, B, C, low, high, deltas, active, index_map, a_1d, b_1d)
     tries, i = 0, 0
     while i < n:
         x = xs[i]
         u = math.nan
         if not math.isnan(x):
-            u = _stage(*st, i, -2 * deltas[i], -1.0, x, x, K[i + 1, 0], K[i + 1, 1])[0]
+            u = _stage(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, i,
+                       -2 * deltas[i], -1.0, x, x, K[i + 1, 0], K[i + 1, 1])[0]
         if math.isnan(u):
             if tries >= max_tries:
                 break
