@@ -28,7 +28,7 @@ class TraceColumns:
     """A trace's columns as float arrays, ``cols[name]`` (the values of
     ``trace[name].to_numpy(float)``): its float64 columns come from one pandas call, as views
     of its float block (a column read through pandas costs ~30 µs on a fresh frame, and a run's
-    metrics, TOPP-RA reference and Parquet bytes read ~60), the others through pandas."""
+    TOPP-RA reference and Parquet bytes read ~50), the others through pandas."""
 
     def __init__(self, trace: pd.DataFrame) -> None:
         self.trace = trace
@@ -50,10 +50,10 @@ def _nan_stat(fn, values: np.ndarray) -> float:
     return float(fn(v)) if v.size else math.nan
 
 
-def _cmd(cols: TraceColumns, name: str, fallback: str) -> np.ndarray:
+def _cmd(trace: pd.DataFrame, name: str, fallback: str) -> np.ndarray:
     """Trace column ``name`` of the pre-noise command, or ``fallback`` (the applied command's)
     in a trace without it (a hand-made noise-free trace, where the two are one)."""
-    return cols[name if name in cols else fallback]
+    return trace[name if name in trace.columns else fallback].to_numpy(float)
 
 
 def validity(
@@ -90,17 +90,18 @@ def run_metrics(
     ``tolerance`` [-] the profile's, of ``valid``; ``check_k=False`` leaves k ≤ k*(1 + tol)
     out of ``valid`` (the controller's QP is not the true state's: measurement noise).
     """
-    cols = TraceColumns(trace)
-    k_star = cols["k_star"]
+    # (column by column: for these ten, cheaper than TraceColumns on the fresh frame)
+    k_star = trace["k_star"].to_numpy(float)
     valid = np.isfinite(k_star) & (k_star > 0)
-    ratio = cols["k"][valid] / k_star[valid]
-    err = cols["pos_err"]
+    ratio = trace["k"].to_numpy(float)[valid] / k_star[valid]
+    err = trace["pos_err"].to_numpy(float)
     if math.isfinite(final_err):
         err = np.append(err, final_err)
-    solve, build = cols["solve_time_s"], cols["build_time_s"]
-    cmd_eq = _nan_stat(np.max, _cmd(cols, "cmd_eq_residual", "eq_residual"))
-    cmd_viol = _nan_stat(np.max, _cmd(cols, "cmd_bound_violation", "bound_violation"))
-    k_cmd = _cmd(cols, "cmd_k", "k")[valid]
+    solve = trace["solve_time_s"].to_numpy(float)
+    build = trace["build_time_s"].to_numpy(float)
+    cmd_eq = _nan_stat(np.max, _cmd(trace, "cmd_eq_residual", "eq_residual"))
+    cmd_viol = _nan_stat(np.max, _cmd(trace, "cmd_bound_violation", "bound_violation"))
+    k_cmd = _cmd(trace, "cmd_k", "k")[valid]
     k_excess = _nan_stat(np.max, k_cmd / k_star[valid] - 1.0)
     ok, why = validity(status, cmd_eq, cmd_viol, k_excess if check_k else math.nan, tolerance)
     total = solve + build
@@ -112,8 +113,8 @@ def run_metrics(
         "k_opt_min": _nan_stat(np.min, ratio),
         "pos_err_max_m": _nan_stat(np.max, err),
         "pos_err_rms_m": _nan_stat(lambda v: np.sqrt(np.mean(v * v)), err),
-        "vel_violation_max": _nan_stat(np.max, cols["bound_violation"]),
-        "eq_residual_max": _nan_stat(np.max, cols["eq_residual"]),
+        "vel_violation_max": _nan_stat(np.max, trace["bound_violation"].to_numpy(float)),
+        "eq_residual_max": _nan_stat(np.max, trace["eq_residual"].to_numpy(float)),
         "solve_time_median_s": _nan_stat(np.median, solve),
         "solve_time_p95_s": _nan_stat(lambda v: np.percentile(v, 95), solve),
         "build_time_median_s": _nan_stat(np.median, build),
