@@ -25,6 +25,7 @@ import pytest
 from toknet_bench import results as results_mod
 from toknet_bench.errors import ToknetError
 from toknet_bench.execution import RunTask, SnapshotTask
+from toknet_bench.metrics import TraceColumns
 from toknet_bench.results import (
     ResultsStore,
     atomic_write_bytes,
@@ -668,6 +669,7 @@ def test_parquet_bytes_are_lz4_without_the_index():
     meta = pq.ParquetFile(io.BytesIO(blob)).metadata
     assert meta.num_columns == 2
     assert {meta.row_group(0).column(i).compression for i in range(2)} == {"LZ4"}
+    assert not any(meta.row_group(0).column(i).is_stats_set for i in range(2))  # none written
 
 
 def _frames() -> dict[str, pd.DataFrame]:
@@ -711,6 +713,7 @@ def test_parquet_bytes_hold_what_pandas_writes(kind):
     assert ours.equals(theirs, check_metadata=True)
     for a, b in zip(ours.columns, theirs.columns, strict=True):
         assert a.null_count == b.null_count
+    assert parquet_bytes(df, TraceColumns(df)) == parquet_bytes(df)  # the columns given
     back = pd.read_parquet(io.BytesIO(parquet_bytes(df)))
     pd.testing.assert_frame_equal(back, pd.read_parquet(io.BytesIO(buf.getvalue())),
                                   check_exact=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 import numpy as np
 import pandas as pd
@@ -21,6 +22,27 @@ def row_max(values: np.ndarray, initial: float | None = None) -> np.ndarray:
     for j in range(1, values.shape[1]):
         np.maximum(out, values[:, j], out=out)
     return out
+
+
+class TraceColumns:
+    """A trace's columns as float arrays, ``cols[name]`` (the values of
+    ``trace[name].to_numpy(float)``): its float64 columns come from one pandas call, as views
+    of its float block (a column read through pandas costs ~30 µs on a fresh frame, and a run's
+    TOPP-RA reference and Parquet bytes read ~50), the others through pandas."""
+
+    def __init__(self, trace: pd.DataFrame) -> None:
+        self.trace = trace
+        floats = trace.select_dtypes(include=[np.float64])
+        self.floats: dict[str, np.ndarray] = (
+            dict(zip(floats.columns, floats.to_numpy().T, strict=True))
+            if floats.columns.is_unique else {})
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        col = self.floats.get(name)
+        return self.trace[name].to_numpy(float) if col is None else col
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.trace.columns
 
 
 def _nan_stat(fn, values: np.ndarray) -> float:
@@ -68,6 +90,7 @@ def run_metrics(
     ``tolerance`` [-] the profile's, of ``valid``; ``check_k=False`` leaves k ≤ k*(1 + tol)
     out of ``valid`` (the controller's QP is not the true state's: measurement noise).
     """
+    # (column by column: for these ten, cheaper than TraceColumns on the fresh frame)
     k_star = trace["k_star"].to_numpy(float)
     valid = np.isfinite(k_star) & (k_star > 0)
     ratio = trace["k"].to_numpy(float)[valid] / k_star[valid]
@@ -113,6 +136,6 @@ def run_metrics(
 def cause_counts(trace: pd.DataFrame) -> dict[str, int]:
     """``fail_<cause>``: control steps with each failure cause (docs/design.md §6). They sum to
     ``failures`` + the applied (ok) steps found inaccurate, which are not in ``failures``."""
-    causes = trace["failure_cause"] if "failure_cause" in trace else pd.Series([], dtype=str)
-    counts = causes.value_counts()
-    return {col: int(counts.get(c, 0)) for c, col in zip(CAUSES, COUNT_COLUMNS, strict=True)}
+    # (counted in Python: a third of pandas' ``value_counts`` on a trace's text column)
+    counts = Counter(trace["failure_cause"].tolist() if "failure_cause" in trace else ())
+    return {col: counts.get(c, 0) for c, col in zip(CAUSES, COUNT_COLUMNS, strict=True)}
