@@ -1,6 +1,5 @@
-"""The TOPP-RA reference (docs/design.md §6): ``toppra_ref``'s compiled passes (its carry-over
-of toppra's seidel solver wrapper) and cached constraints give toppra's own results, bit for
-bit."""
+"""The TOPP-RA reference (docs/design.md §6): ``toppra_ref``'s leaner TOPPRA class and cached
+constraints give toppra's own results, bit for bit."""
 
 from __future__ import annotations
 
@@ -90,42 +89,6 @@ def test_parameterization_is_toppras_bit_for_bit(traces, name):
             assert stock.problem_data.return_code != toppra.algorithm.ParameterizationReturnCode.Ok
         else:
             assert np.array_equal(mine.problem_data.sd_vec, stock.problem_data.sd_vec)
-
-
-@pytest.mark.parametrize("scheme", ["collocation", "interpolation"])
-def test_stage_solve_is_the_seidel_wrappers_bit_for_bit(traces, scheme):
-    """The compiled stage LP against the wrapper's own ``solve_stagewise_optim``, call by call
-    on one shared sequence (so that both warm starts evolve alike): random objectives and
-    bounds, fixed x (the 1-D LP), NaN (unset) bounds and infeasible ones, at every stage of a
-    path with velocity and acceleration limits (2 + 2n rows a stage)."""
-    trace, _, n = traces["accel"]
-    th = toppra_ref._joint_path(trace, n)[::4]
-    ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(th, axis=0), axis=1))])
-    v, a = np.full(n, V), np.full(n, 2.0)
-    kind = getattr(constraint.DiscretizationType, scheme.capitalize())
-    cons = [constraint.JointVelocityConstraint(np.column_stack([-v, v])),
-            constraint.JointAccelerationConstraint(np.column_stack([-a, a]),
-                                                   discretization_scheme=kind)]
-    inst = toppra.algorithm.TOPPRA(cons, toppra.SplineInterpolator(ss, th), gridpoints=ss)
-    sw = inst.solver_wrapper
-    state = toppra_ref._seidel_state(inst.constraints, sw)
-    rng = np.random.default_rng(3)
-    last, counts = len(ss) - 1, {"1d": 0, "2d": 0, "infeasible": 0}
-    for _ in range(6000):
-        i = int(rng.integers(0, last + 1))
-        up = np.array([1e-9, -1.0]) * rng.choice([-1, 1])  # the backward pass's objectives
-        g = rng.normal(size=2) if rng.random() < 0.7 else up
-        top = min(float(state[4][i, 1]), 1.0)
-        x = [float(rng.uniform(-0.2, 1.2)) * top if rng.random() < 0.9 else math.nan
-             for _ in range(4)]
-        if rng.random() < 0.3:
-            x[1] = x[0]  # the forward pass's fixed x
-        want = sw.solve_stagewise_optim(i, None, g, *x)
-        got = toppra_ref._stage(*state, i, float(g[0]), float(g[1]), *x)
-        assert np.array_equal(np.array(want), np.array(got), equal_nan=True), (i, g, x)
-        counts["1d" if x[0] == x[1] else "2d"] += 1
-        counts["infeasible"] += math.isnan(want[0])
-    assert min(counts.values()) > 100, counts
 
 
 def test_joint_path_is_the_columns_stacked(traces):

@@ -22,7 +22,6 @@ import functools
 import logging
 import math
 
-import numba
 import numpy as np
 import pandas as pd
 
@@ -33,13 +32,9 @@ GRID = 1000
 
 
 def preload() -> None:
-    """Import toppra (slow: ~1.3 s) and load the compiled passes (numba's disk cache) ahead of
-    the runs, e.g. before forking workers: one reference of a 5-sample path."""
+    """Import toppra (slow: ~1.3 s) ahead of the runs, e.g. before forking workers."""
     import toppra.algorithm  # noqa: F401
     import toppra.constraint  # noqa: F401
-
-    t = np.linspace(0.0, 0.004, 5)
-    toppra_time(pd.DataFrame({"t": t, "theta_0": t, "thetadot_0": np.ones(5)}), np.ones(1))
 
 
 def _geometric_path(ss: np.ndarray, way: np.ndarray):
@@ -87,277 +82,59 @@ def _cache_solver_lookup() -> None:
     wrappers.available_solvers = lambda output_msg=True: found
 
 
-# -- toppra's seidel solver wrapper, compiled ---------------------------------------------------
-#
-# ``toppra.solverwrapper.cy_seidel_solverwrapper`` (toppra 0.6.10, as TOPPRA builds it, with
-# ``solve_lp1d``) solves each stage's LP in C, but a Python call per stage costs more than the
-# LP: a run's backward and forward passes make ~3000 of them. The functions below are that
-# wrapper's stage solve, carried over operation for operation (the same comparisons,
-# products and sums in the same order, no fused multiply-add, its warm-start state kept the
-# same way), so that a whole pass is one compiled call with the same results bit for bit
-# (tests/test_toppra_ref.py compares them with the wrapper's, stage by stage and per run).
-
-#: The wrapper's own constants: the bounds on u and x [-], the 1-D sub-problems' bound and
-#: its tolerances TINY, SMALL (not ``toppra.constants``').
-_VAR_MIN, _VAR_MAX, _LP_INF, _LP_TINY, _LP_SMALL = -1e8, 1e8, 1e10, 1e-10, 1e-8
-
-
-@numba.njit(cache=True, inline="always")  # into the passes: a third of their time
-def _lp1d(v0: float, nrows: int, a: np.ndarray, b: np.ndarray, low: float,
-          high: float) -> tuple[bool, float, int]:  # pragma: no cover - compiled
-    """The wrapper's ``cy_solve_lp1d``: max v0·x s.t. a[k] x + b[k] ≤ 0 (k < nrows), low ≤ x ≤
-    high; ``(feasible, x, active row)`` (−1/−2: the low/high bound)."""
-    cur_min, act_min, cur_max, act_max = low, -1, high, -2
-    for k in range(nrows):
-        if a[k] > _LP_TINY:
-            x = -b[k] / a[k]
-            if x < cur_max:
-                cur_max, act_max = x, k
-        elif a[k] < -_LP_TINY:
-            x = -b[k] / a[k]
-            if x > cur_min:
-                cur_min, act_min = x, k
-    if cur_min > cur_max:
-        return False, math.nan, 0
-    if abs(v0) < _LP_TINY or v0 < 0:
-        return True, cur_min, act_min
-    return True, cur_max, act_max
-
-
-@numba.njit(cache=True, inline="always")  # into the passes: a third of their time
-def _lp2d(v0: float, v1: float, a: np.ndarray, b: np.ndarray, c: np.ndarray, low0: float,
-          low1: float, high0: float, high1: float, active: np.ndarray, index_map: np.ndarray,
-          a_1d: np.ndarray, b_1d: np.ndarray):  # pragma: no cover - compiled
-    """The wrapper's ``cy_solve_lp2d`` (Seidel's incremental algorithm): max v·x s.t. a x₀ +
-    b x₁ + c ≤ 0, low ≤ x ≤ high, the rows ``active`` tried first; ``(feasible, x₀, x₁,
-    active₀, active₁)``."""
-    nrows = a.shape[0]
-    if low0 > high0 or low1 > high1:
-        return False, 0.0, 0.0, 0, 0
-    x0, ac0 = (high0, -2) if v0 > _LP_TINY else (low0, -1)
-    x1, ac1 = (high1, -4) if v1 > _LP_TINY else (low1, -3)
-    p, q = active[0], active[1]
-    if 0 <= p < nrows and 0 <= q < nrows and p != q:
-        index_map[0], index_map[1] = q, p
-        row = 2
-        for i in range(nrows):
-            if i != p and i != q:
-                index_map[row] = i
-                row += 1
-    else:
-        for i in range(nrows):
-            index_map[i] = i
-    for k in range(nrows):
-        i = index_map[k]
-        if a[i] * x0 + b[i] * x1 + c[i] < _LP_TINY:
-            continue
-        ac0 = i
-        # the constraint's line through the origin's projection, direction (−b, a)
-        den = a[i] * a[i] + b[i] * b[i]
-        zp0, zp1 = -a[i] * c[i] / den, -b[i] * c[i] / den
-        d0, d1 = -b[i], a[i]
-        w0 = d0 * v0 + d1 * v1
-        n1d = 4 + k
-        for j in range(n1d):
-            if j == k:
-                aj, bj, cj = -1.0, 0.0, low0
-            elif j == k + 1:
-                aj, bj, cj = 1.0, 0.0, -high0
-            elif j == k + 2:
-                aj, bj, cj = 0.0, -1.0, low1
-            elif j == k + 3:
-                aj, bj, cj = 0.0, 1.0, -high1
-            else:
-                m = index_map[j]
-                aj, bj, cj = a[m], b[m], c[m]
-            denom = d0 * aj + d1 * bj
-            if denom > _LP_TINY:
-                a_1d[j], b_1d[j] = 1.0, (cj + zp1 * bj + zp0 * aj) / denom
-            elif denom < -_LP_TINY:
-                a_1d[j], b_1d[j] = -1.0, -(cj + zp1 * bj + zp0 * aj) / denom
-            elif cj + zp1 * bj + zp0 * aj > _LP_SMALL:  # parallel and infeasible
-                return False, 0.0, 0.0, 0, 0
-            else:
-                a_1d[j], b_1d[j] = 0.0, -1.0
-        ok, t, act = _lp1d(w0, n1d, a_1d, b_1d, -_LP_INF, _LP_INF)
-        if not ok or act < 0:  # (a bound of the 1-D problem: the wrapper's failure too)
-            return False, 0.0, 0.0, 0, 0
-        x0, x1 = zp0 + t * d0, zp1 + t * d1
-        ac1 = index_map[act] if act < k else k - act - 1
-    return True, x0, x1, ac0, ac1
-
-
-@numba.njit(cache=True, inline="always")  # into the passes: a third of their time
-def _stage(A: np.ndarray, B: np.ndarray, C: np.ndarray, low: np.ndarray, high: np.ndarray,
-           deltas: np.ndarray, active: np.ndarray, index_map: np.ndarray, a_1d: np.ndarray,
-           b_1d: np.ndarray, i: int, g0: float, g1: float, x_min: float, x_max: float,
-           xn_min: float, xn_max: float) -> tuple[float, float]:  # pragma: no cover - compiled
-    """The wrapper's ``solve_stagewise_optim(i, None, [g0, g1], x_min, x_max, xn_min,
-    xn_max)``: ``(u, x)`` minimizing g·(u, x) at stage i (NaN, NaN when infeasible). Rows 0, 1
-    of ``A``/``B``/``C`` at stage i are the next stage's bounds (rewritten here); ``active``
-    (2, 2) holds the upper (g1 > 0) and lower solver's warm start, updated as the wrapper's."""
-    n = deltas.shape[0]
-    low0, low1, high0, high1 = low[i, 0], low[i, 1], high[i, 0], high[i, 1]
-    if not math.isnan(x_min):
-        low1 = low1 if low1 > x_min else x_min
-    if not math.isnan(x_max):
-        high1 = high1 if high1 < x_max else x_max
-    if i < n and not math.isnan(xn_min):
-        A[i, 0], B[i, 0], C[i, 0] = -2 * deltas[i], -1.0, xn_min
-    else:
-        A[i, 0], B[i, 0], C[i, 0] = 0.0, 0.0, -1.0
-    if i < n and not math.isnan(xn_max):
-        A[i, 1], B[i, 1], C[i, 1] = 2 * deltas[i], 1.0, -xn_max
-    else:
-        A[i, 1], B[i, 1], C[i, 1] = 0.0, 0.0, -1.0
-    s = 0 if g1 > 0 else 1
-    if x_min == x_max:  # x fixed: the 1-D LP in u (``solve_lp1d``)
-        nc = A.shape[1]
-        for k in range(nc):
-            a_1d[k], b_1d[k] = A[i, k], B[i, k] * x_min + C[i, k]
-        ok, u, act = _lp1d(-g0, nc, a_1d, b_1d, low0, high0)
-        if not ok:
-            return math.nan, math.nan
-        active[s, 0] = act
-        return u, x_min
-    ok, x0, x1, ac0, ac1 = _lp2d(-g0, -g1, A[i], B[i], C[i], low0, low1, high0, high1,
-                                 active[s], index_map, a_1d, b_1d)
-    if not ok:
-        return math.nan, math.nan
-    active[s, 0], active[s, 1] = ac0, ac1
-    return x0, x1
-
-
-@numba.njit(cache=True)
-def _controllable(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, x_lo: float,
-                  x_hi: float) -> np.ndarray:  # pragma: no cover - compiled
-    """toppra's controllable sets: K (N+1, 2), K[i] = [lowest, highest] controllable squared
-    path speed at grid point i, from K[N] = [x_lo, x_hi] backwards (each stage's highest, then
-    its lowest, clipped at 0; the rows before a NaN stage stay 0)."""
-    n = deltas.shape[0]
-    K = np.zeros((n + 1, 2))
-    K[n, 0], K[n, 1] = x_lo, x_hi
-    for i in range(n - 1, -1, -1):
-        lo1, hi1 = K[i + 1, 0], K[i + 1, 1]
-        hi = _stage(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, i, 1e-9, -1.0,
-                    math.nan, math.nan, lo1, hi1)[1]
-        lo = _stage(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, i, -1e-9, 1.0,
-                    math.nan, math.nan, lo1, hi1)[1]
-        K[i, 0], K[i, 1] = (0.0 if lo < 0 else lo), hi
-        if math.isnan(lo) or math.isnan(hi):
-            break
-    return K
-
-
-@numba.njit(cache=True)
-def _forward(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, x0: float,
-             K: np.ndarray, tiny: float, max_tries: int):  # pragma: no cover - compiled
-    """toppra's forward pass from the squared speed ``x0``: each stage to the highest speed
-    controllable at the next (``x + 2Δu``, less toppra's ``tiny`` margin, clipped to K), a
-    failed stage retried from a speed reduced as toppra does, up to ``max_tries`` times in a
-    row (then the rest stay NaN); ``(xs (N+1,), us (N,))``."""
-    n = deltas.shape[0]
-    xs, us = np.full(n + 1, math.nan), np.zeros(n)
-    xs[0] = x0
-    tries, i = 0, 0
-    while i < n:
-        x = xs[i]
-        u = math.nan
-        if not math.isnan(x):
-            u = _stage(A, B, C, low, high, deltas, active, index_map, a_1d, b_1d, i,
-                       -2 * deltas[i], -1.0, x, x, K[i + 1, 0], K[i + 1, 1])[0]
-        if math.isnan(u):
-            if tries >= max_tries:
-                break
-            a, b = x - tiny, 0.999 * x  # Python's max(a, b): b only when b > a
-            xs[i] = b if b > a else a
-            tries += 1
-            continue
-        tries = 0
-        us[i] = u
-        nxt = x + 2 * deltas[i] * u
-        a, b = nxt - tiny, 0.9999 * nxt
-        nxt = b if b > a else a
-        nxt = nxt if nxt > K[i + 1, 0] else K[i + 1, 0]  # min(hi, max(lo, nxt))
-        xs[i + 1] = nxt if nxt < K[i + 1, 1] else K[i + 1, 1]
-        i += 1
-    return xs, us
-
-
-def _seidel_state(constraints: list, sw: object) -> tuple:
-    """The arrays of the seidel wrapper ``sw`` built for ``constraints``, as its constructor
-    fills them from ``sw.params`` (rows 0, 1 left for the next stage's bounds): A, B, C (N+1,
-    nC), the bounds on (u, x) (N+1, 2) each, Δs (N,), and the warm start and scratch."""
-    params = sw.params
-    rows = [(p[3].shape[0] if c.identical else p[3].shape[1]) if p[0] is not None else 0
-            for c, p in zip(constraints, params, strict=True)]
-    n1, nc = sw.get_no_stages() + 1, 2 + sum(rows)
-    A, B, C = np.zeros((n1, nc)), np.zeros((n1, nc)), np.zeros((n1, nc))
-    low, high = np.ones((n1, 2)) * _VAR_MIN, np.ones((n1, 2)) * _VAR_MAX
-    cur = 2
-    for c, (a, b, cc, F, h, ubound, xbound), m in zip(constraints, params, rows, strict=True):
-        if a is not None:
-            if c.identical:
-                A[:, cur:cur + m], B[:, cur:cur + m] = a.dot(F.T), b.dot(F.T)
-                C[:, cur:cur + m] = cc.dot(F.T) - h
-            else:
-                for i in range(n1):
-                    A[i, cur:cur + m], B[i, cur:cur + m] = np.dot(F[i], a[i]), np.dot(F[i], b[i])
-                    C[i, cur:cur + m] = np.dot(F[i], cc[i]) - h[i]
-            cur += m
-        for col, bound in ((0, ubound), (1, xbound)):
-            if bound is not None:  # the wrapper's max(low, bound_lo) and min(high, bound_hi)
-                lo, hi = low[:, col], high[:, col]
-                low[:, col] = np.where(lo > bound[:, 0], lo, bound[:, 0])
-                high[:, col] = np.where(hi < bound[:, 1], hi, bound[:, 1])
-    deltas = np.array(sw.get_deltas(), dtype=float)
-    return (A, B, C, low, high, deltas, np.zeros((2, 2), dtype=np.int64),
-            np.zeros(nc, dtype=np.int64), np.zeros(nc + 4), np.zeros(nc + 4))
-
-
 @functools.cache
 def _toppra_class() -> type:
     """``toppra.algorithm.TOPPRA`` whose backward pass (the controllable sets) and forward pass
-    run compiled (:func:`_controllable`, :func:`_forward` on the seidel wrapper's arrays):
-    the same solver steps in the same order, the same results bit for bit
-    (tests/test_toppra_ref.py), in a small part of the time. Another solver wrapper (none is
-    installed before seidel) runs toppra's own passes."""
+    make the same solver calls in the same order with less Python around each: the same
+    results, bit for bit (tests/test_toppra_ref.py), in about a third of the time."""
     import toppra.algorithm as algo
-    from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
 
     _cache_solver_lookup()
 
     class _TOPPRA(algo.TOPPRA):
-        _seidel: tuple | None = None
-
-        def _state(self) -> tuple | None:
-            """The compiled passes' arrays (their warm start kept across calls, as the
-            wrapper's), None for another wrapper."""
-            if self._seidel is None and isinstance(self.solver_wrapper, seidelWrapper):
-                self._seidel = _seidel_state(self.constraints, self.solver_wrapper)
-            return self._seidel
-
         def compute_controllable_sets(self, sdmin: float, sdmax: float) -> np.ndarray:
             """K[i] = [lowest, highest] controllable squared path speed at grid point i, from
             the end's [sdmin², sdmax²] backwards (rows after a NaN stage stay 0, as
             toppra's)."""
-            st = self._state()
-            if st is None:
-                return super().compute_controllable_sets(sdmin, sdmax)
-            assert sdmin <= sdmax and 0 <= sdmin
-            return _controllable(*st, sdmin**2, sdmax**2)
+            sw, n = self.solver_wrapper, self._N
+            K = np.zeros((n + 1, 2))
+            K[n] = [sdmin**2, sdmax**2]
+            g_up = np.zeros(sw.get_no_vars())
+            g_up[0], g_up[1] = 1e-9, -1.0
+            g_down = -g_up
+            solve, nan, isnan = sw.solve_stagewise_optim, math.nan, math.isnan
+            next_lo, next_hi = float(K[n, 0]), float(K[n, 1])
+            los, his = [], []  # stages n-1, n-2, ...
+            sw.setup_solver()
+            for i in range(n - 1, -1, -1):
+                hi = solve(i, None, g_up, nan, nan, next_lo, next_hi)[1]
+                lo = solve(i, None, g_down, nan, nan, next_lo, next_hi)[1]
+                if lo < 0:
+                    lo = 0.0
+                los.append(lo)
+                his.append(hi)
+                if isnan(lo) or isnan(hi):
+                    break
+                next_lo, next_hi = lo, hi
+            else:
+                sw.close_solver()
+            done = len(los)
+            K[n - done : n, 0], K[n - done : n, 1] = los[::-1], his[::-1]
+            return K
 
         def compute_parameterization(self, sd_start: float, sd_end: float,
                                      return_data: bool = False):
             """toppra's ``compute_parameterization``: the controllable sets, then the forward
-            pass from ``sd_start`` [rad/s] (:func:`_forward`). Sets ``problem_data`` (``K``,
+            pass from ``sd_start`` [rad/s], each stage to the highest speed controllable at the
+            next (retrying a failed stage from a speed reduced as toppra does); the same solver
+            calls in the same order and the same float operations on Python floats, without
+            its per-stage NumPy indexing and logging. Sets ``problem_data`` (``K``,
             ``sd_vec``, ``sdd_vec``, ``return_code``) and returns ``(sdd_vec, sd_vec, v_vec)``
             (and ``K`` with ``return_data``) as toppra's."""
             from toppra.algorithm import ParameterizationReturnCode as Code
             from toppra.constants import MAX_TRIES, SMALL, TINY
 
-            st = self._state()
-            if sd_end < 0 or sd_start < 0 or st is None:
+            if sd_end < 0 or sd_start < 0:
                 return super().compute_parameterization(sd_start, sd_end, return_data)
             data = self._problem_data
             K = self.compute_controllable_sets(sd_end, sd_end)
@@ -368,9 +145,38 @@ def _toppra_class() -> type:
                     data.K = K
                 return (None, None, None, K) if return_data else (None, None, None)
             data.K = K
-            xs, us = _forward(*st, x, K, TINY, MAX_TRIES)
-            v_vec = np.zeros((self._N, self.solver_wrapper.get_no_vars() - 2))
-            sd_vec, sdd_vec = np.sqrt(xs), us
+            sw, n = self.solver_wrapper, self._N
+            deltas, lo, hi = sw.get_deltas().tolist(), K[:, 0].tolist(), K[:, 1].tolist()
+            g = np.zeros(sw.get_no_vars())
+            g[1] = -1.0
+            solve, isnan = sw.solve_stagewise_optim, math.isnan
+            xs, us = [x] + [math.nan] * n, [0.0] * n
+            v_vec = np.zeros((n, sw.get_no_vars() - 2))
+            tries, i = 0, 0
+            sw.setup_solver()
+            while i < n:
+                x = xs[i]
+                res = None
+                if not isnan(x):
+                    g[0] = -2 * deltas[i]
+                    res = solve(i, None, g, x, x, lo[i + 1], hi[i + 1])
+                if res is None or isnan(res[0]):
+                    if tries >= MAX_TRIES:
+                        break  # xs[i + 1:] stay NaN
+                    xs[i] = max(x - TINY, 0.999 * x)
+                    tries += 1
+                    continue
+                tries = 0
+                u = float(res[0])
+                us[i] = u
+                x_next = x + 2 * deltas[i] * u
+                x_next = max(x_next - TINY, 0.9999 * x_next)
+                xs[i + 1] = min(hi[i + 1], max(lo[i + 1], x_next))
+                if len(res) > 2:
+                    v_vec[i] = res[2:]
+                i += 1
+            sw.close_solver()
+            sd_vec, sdd_vec = np.sqrt(np.array(xs)), np.array(us)
             data.sd_vec, data.sdd_vec = sd_vec, sdd_vec
             data.return_code = Code.ErrUnknown if np.isnan(sd_vec).any() else Code.Ok
             return (sdd_vec, sd_vec, v_vec, K) if return_data else (sdd_vec, sd_vec, v_vec)
@@ -415,20 +221,20 @@ def toppra_time(
 ) -> float:
     """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
-    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns`."""
+    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns` (read once)."""
     from toppra.algorithm import ParameterizationReturnCode
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
     n = len(velocity_limits)
-    cols = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
-    th = _joint_path(cols, n)
+    trace = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
+    th = _joint_path(trace, n)
     if len(th) < 2 or not np.isfinite(th).all():
         return math.nan
-    cmd = _joint_path(cols, n, "thetadot")
+    cmd = _joint_path(trace, n, "thetadot")
     # the state after the last period (zero-order hold of the last command)
     last = cmd[-1]
     if np.isfinite(last).all():
-        t = cols["t"]
+        t = trace["t"]
         th = np.vstack([th, th[-1] + last * (t[-1] - t[-2])])
     seg = np.linalg.norm(np.diff(th, axis=0), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(seg)])
