@@ -18,6 +18,7 @@ The pieces :func:`simulate` loops over:
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable
@@ -608,7 +609,8 @@ class TraceRecorder:
     def time_steps(self, loop_end: float) -> None:
         """:attr:`timings` from :attr:`stamps`; ``loop_end`` [s]: the clock when the loop
         ended (the last step's end)."""
-        c = np.array(self.stamps, dtype=float).reshape(-1, 5)
+        c = np.fromiter(itertools.chain.from_iterable(self.stamps), float,
+                        5 * len(self.stamps)).reshape(-1, 5)
         h0, h1, h2, h3, h4 = c.T
         self.timings = {"step": np.diff(h0, append=loop_end) if len(h0) else h0,
                         "kstar": h2 - h1, "controller": h3 - h2,
@@ -623,12 +625,12 @@ class TraceRecorder:
         """The recorded steps' wall times [s] (:attr:`timings`)."""
         return {name: v.copy() for name, v in self.timings.items()}
 
-    def _eq_residual(self, W: np.ndarray) -> np.ndarray:
-        """‖Jθ̇ − kṙ_d − b‖∞ [m/s] per step of the commands ``W`` (steps, n+1)."""
-        sl, n = slice(0, self.count), self.n
-        J, V, B = (np.ascontiguousarray(x[sl]) for x in (self.J, self.V, self.B))
-        JW = np.einsum("tij,tj->ti", J, W[:, :n])  # on the layout of one buffer a column
-        return row_max(np.abs(JW - W[:, n:] * V - B))
+    def _eq_residual(self, W: np.ndarray, JVB: tuple) -> np.ndarray:
+        """‖Jθ̇ − kṙ_d − b‖∞ [m/s] per step of the commands ``W`` (steps, n+1); ``JVB``: the
+        recorded steps' J, ṙ_d and b, contiguous."""
+        J, V, B = JVB
+        JW = np.einsum("tij,tj->ti", J, W[:, :self.n])  # on the layout of one buffer a column
+        return row_max(np.abs(JW - W[:, self.n:] * V - B))
 
     def frame(
         self, lower: np.ndarray, upper: np.ndarray, k_max: float = math.inf
@@ -637,20 +639,20 @@ class TraceRecorder:
         θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized, and so are the
         pre-noise command's ``cmd_eq_residual`` and ``cmd_bound_violation`` (box, 0 ≤ k ≤
         ``k_max``) (docs/design.md §6)."""
-        sl, n = slice(0, self.count), self.n
+        count, sl, n = self.count, slice(0, self.count), self.n
         W, R, RD, CMD = (np.ascontiguousarray(x[sl]) for x in (self.W, self.R, self.RD, self.CMD))
-        eq = self._eq_residual(W)
+        JVB = tuple(np.ascontiguousarray(x[sl]) for x in (self.J, self.V, self.B))
         viol = np.maximum(
             0.0, np.maximum(row_max(lower - self.LO[sl]), row_max(self.HI[sl] - upper))
         )
         kc = CMD[:, n]
         cmd_viol = np.maximum.reduce([
-            np.zeros(self.count), row_max(lower - CMD[:, :n], initial=0.0),
+            np.zeros(count), row_max(lower - CMD[:, :n], initial=0.0),
             row_max(CMD[:, :n] - upper, initial=0.0), -kc,
-            kc - k_max if math.isfinite(k_max) else np.zeros(self.count),
+            kc - k_max if math.isfinite(k_max) else np.zeros(count),
         ])
         cols: dict[str, np.ndarray | list] = {
-            "t": np.arange(self.count) * self.dt, "s": self.S[sl], "k": self.DS[sl] / self.dt,
+            "t": np.arange(count) * self.dt, "s": self.S[sl], "k": self.DS[sl] / self.dt,
             "k_cmd": W[:, n],
             "k_star": self.KSTAR[sl],
         }
@@ -659,11 +661,11 @@ class TraceRecorder:
         cols.update({f"r_{ax}": R[:, a] for a, ax in enumerate("xyz")})
         cols.update({f"rd_{ax}": RD[:, a] for a, ax in enumerate("xyz")})
         cols.update(
-            pos_err=np.linalg.norm(RD - R, axis=1), bound_violation=viol, eq_residual=eq,
-            solve_time_s=self.SOLVE[sl], build_time_s=self.BUILD[sl],
-            iterations=self.ITERS[sl], ok=self.OKF[sl] != 0.0, status=self.STATUS,
-            failure_cause=self.CAUSE,
-            cmd_k=kc, cmd_eq_residual=self._eq_residual(CMD), cmd_bound_violation=cmd_viol,
+            pos_err=np.linalg.norm(RD - R, axis=1), bound_violation=viol,
+            eq_residual=self._eq_residual(W, JVB), solve_time_s=self.SOLVE[sl],
+            build_time_s=self.BUILD[sl], iterations=self.ITERS[sl], ok=self.OKF[sl] != 0.0,
+            status=self.STATUS, failure_cause=self.CAUSE, cmd_k=kc,
+            cmd_eq_residual=self._eq_residual(CMD, JVB), cmd_bound_violation=cmd_viol,
             hard_stop=self.HARD[sl],
         )
         cols.update({f"lam_{j}": self.LAM[sl, j] for j in range(self.m)})
