@@ -11,6 +11,7 @@ def test_rollout_perf_reports_the_daqp_step():
     assert steps == 30
     assert out["rollout_us_per_step_daqp"] == pytest.approx(
         out["rollout_wall_s_daqp"] / steps * 1e6)
+    assert out["rollout_warm_us_per_step_daqp"] > 0  # the same rollout again, warm
     # the median step holds the controller's call and the harness, k* inside the harness
     assert 0 < out["kstar_us_median"] < out["harness_overhead_us_median_daqp"]
     assert 0 < out["controller_us_median_daqp"] < out["step_us_median_daqp"]

@@ -67,13 +67,38 @@ def reference_perf(count: int = 300) -> dict:
     }
 
 
+def _timed_rollout(suite, solver: str, noise: str, seconds: float) -> tuple:
+    """(result, wall time [s]) of ``solver``'s rollout with T_max = ``seconds`` [s] on the
+    suite's circle under the noise case ``noise`` (state channel)."""
+    from .controllers import make_controller
+    from .noise import noise_preset
+    from .rollout import NoiseSpec, RolloutSettings, simulate
+
+    cfg = next(r for r in suite.runs if r.path.name == "circle" and r.noise.name == noise)
+    robot = cfg.robot.load()
+    q0 = cfg.start(robot)
+    phi = noise_preset(noise)
+    ctrl = make_controller(solver, suite.profile, suite.epsilon, phi.frequencies or None)
+    settings = RolloutSettings(
+        control_dt=suite.settings.control_dt, t_max=seconds, epsilon=suite.epsilon
+    )
+    t0 = time.perf_counter()
+    res = simulate(robot, cfg.path.build(robot.position(q0)), ctrl, settings,
+                   NoiseSpec(phi, "state", noise), q0, 0, cfg.limits(robot))
+    return res, time.perf_counter() - t0
+
+
 def rollout_perf(seconds: float = 12.0) -> dict:
     """Harness overhead per control step and the wall time of rollouts with T_max =
     ``seconds`` [s] on the paper suite's circle (noise-free for daqp and osqp-native, level3
     for rnn-nt); a run stops earlier when it completes the path (``rollout_steps_*``).
 
     For daqp also the step (docs/design.md §5, "Step budget"): ``rollout_us_per_step_daqp``
-    (the rollout's wall time over its steps [µs], setup and trace building included),
+    (the rollout's wall time over its steps [µs], setup and trace building included; the
+    process's first rollout, so it includes one-time costs: numba's cache loads of the loop's
+    compiled code, pandas' and HiGHS's first calls), ``rollout_warm_us_per_step_daqp`` (the
+    same rollout run again at once in the same process: the per-step cost a worker's later
+    runs see),
     ``step_us_median_daqp`` (median end-to-end step [µs]), ``solver_share_daqp`` (median DAQP
     solve time over the median step [-]), ``kstar_us_median`` (median k* tracker time per step
     in that rollout [µs]: it takes the closed-form k* that the step's QP build computed, in
@@ -82,35 +107,16 @@ def rollout_perf(seconds: float = 12.0) -> dict:
     DAQP/HiGHS checks of every 100th step run when the loop ends, inside the rollout's wall
     time)
     and ``controller_us_median_daqp`` (median ``Controller.step`` call [µs])."""
-    from .controllers import make_controller
-    from .noise import noise_preset
-    from .rollout import NoiseSpec, RolloutSettings, simulate
     from .suite import load_suite
 
     suite = load_suite("paper")
     out: dict = {}
     overheads = []
     for solver, noise in (("daqp", "none"), ("osqp-native", "none"), ("rnn-nt", "level3")):
-        cfg = next(r for r in suite.runs if r.path.name == "circle" and r.noise.name == noise)
-        robot = cfg.robot.load()
-        q0 = cfg.start(robot)
-        phi = noise_preset(noise)
-        ctrl = make_controller(solver, suite.profile, suite.epsilon, phi.frequencies or None)
-        settings = RolloutSettings(
-            control_dt=suite.settings.control_dt, t_max=seconds, epsilon=suite.epsilon
-        )
-        t0 = time.perf_counter()
-        res = simulate(
-            robot,
-            cfg.path.build(robot.position(q0)),
-            ctrl,
-            settings,
-            NoiseSpec(phi, "state", noise),
-            q0,
-            0,
-            cfg.limits(robot),
-        )
-        wall = time.perf_counter() - t0
+        res, wall = _timed_rollout(suite, solver, noise, seconds)
+        if solver == "daqp":
+            warm, warm_wall = _timed_rollout(suite, solver, noise, seconds)
+            out["rollout_warm_us_per_step_daqp"] = warm_wall / warm.metrics["steps"] * 1e6
         out[f"rollout_wall_s_{solver}"] = wall
         out[f"rollout_steps_{solver}"] = res.metrics["steps"]
         if solver == "daqp":
