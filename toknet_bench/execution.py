@@ -158,13 +158,14 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
 def preload(tasks: Iterable[Task] = ()) -> None:
     """Pay once in the parent what every forked child would pay again: the imports of a run
     (pinocchio, the solvers, pandas' Parquet writer, toppra: ~1.3 s), the first Parquet write
-    and the robots of ``tasks`` (built once per spec and process)."""
+    of float and text columns (pandas' text arrays load pyarrow's compute functions on first
+    use, ~3 ms) and the robots of ``tasks`` (built once per spec and process)."""
     import pandas as pd
 
     from . import controllers, rollout, toppra_ref  # noqa: F401
 
     toppra_ref.preload()
-    parquet_bytes(pd.DataFrame({"x": [0.0]}))
+    parquet_bytes(pd.DataFrame({"x": [0.0], "s": ["a"]}))  # a trace's kinds of column
     for spec in {t.config.robot for t in tasks if isinstance(t, RunTask)}:
         spec.load()
 
