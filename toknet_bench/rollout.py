@@ -769,8 +769,7 @@ def simulate(
         r_true, J_true = kinematics(q)
         q_seen = q if transparent else channel.measure(q, t)
         r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen)
-        vec = None if VEC is None else VEC[i]  # the trace row's r_d, ṙ_d, e, b: the builder
-        # fills them
+        vec = None if VEC is None else VEC[i]  # the row's r_d, ṙ_d, e, b: the builder fills them
         if bounds is None:
             rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
         else:
@@ -813,8 +812,7 @@ def simulate(
     # Under measurement noise the controller's QP is not the true state's: k ≤ k*(1 + tol)
     # against the true k* is then no validity criterion (docs/design.md §6).
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
-                          tolerance=tolerance,
-                          check_k=not isinstance(channel, MeasurementNoise))
+                          tolerance=tolerance, check_k=not isinstance(channel, MeasurementNoise))
     metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
                    s_final=float(s), t_final=float(t))
