@@ -998,3 +998,41 @@ def test_k_above_k_star_makes_a_run_invalid():
     ok = simulate(ROBOT, _circle(0.002, 0.01), Scaled(1.05), RolloutSettings(t_max=1.0),
                   velocity_limit=LIMIT, tolerance=0.1).metrics
     assert ok["valid"] and ok["k_excess_max"] == pytest.approx(0.05, rel=1e-6)
+
+
+@pytest.mark.parametrize("solver, noise, channel, kp", [
+    ("daqp", "none", "state", 10.0),
+    ("rnn-nt", "base", "state", 0.0),
+    ("daqp", "base", "measurement", 5.0),  # two QPs a step: the view's and the true state's
+    ("osqp-native", "base", "actuation", 0.0),
+])
+def test_a_formula_path_rolls_out_as_the_same_path_given_by_callables(solver, noise, channel,
+                                                                      kp):
+    """The loop's compiled route for a circle or square (path sample, QP vectors and k* in one
+    call, the trace row and the next θ written by compiled code) gives the rollout that the
+    numpy route gives for the same path handed over as plain callables (a ``CallablePath``,
+    which has no compiled sample): every trace column and metric bit for bit, timings aside,
+    past a square's corners and the path's end."""
+    from toknet_bench.paths import CallablePath
+    from toknet_bench.schema import TIMING_COLUMNS
+
+    phi = noise_preset(noise)
+    st = RolloutSettings(t_max=0.8, feedback_gain=kp)
+    for path in (Circle(START, 0.01, 0.6, "xy"), Square(START, 0.01, 0.6, "xz")):
+        same = CallablePath(path.position, path.velocity, path.S)
+        runs = [simulate(ROBOT, p, make_controller(solver, "default", 1e-4,
+                                                   phi.frequencies or None),
+                         st, NoiseSpec(phi, channel, noise), velocity_limit=0.3)
+                for p in (path, same)]
+        if channel == "state":  # (the others may fail on these limits: the same way)
+            assert runs[0].metrics["status"] == "completed"
+        timing = {"solve_time_s", "build_time_s"}
+        a, b = (r.trace.drop(columns=list(timing)) for r in runs)
+        assert list(a.columns) == list(b.columns)
+        for col in a.columns:
+            x, y = a[col].to_numpy(), b[col].to_numpy()
+            assert x.tobytes() == y.tobytes() if x.dtype.kind in "fb" else list(x) == list(y), col
+        for key, value in runs[0].metrics.items():
+            if key not in TIMING_COLUMNS and key != "harness_overhead_us_median":
+                other = runs[1].metrics[key]
+                assert value == other or (value != value and other != other), key
