@@ -290,7 +290,10 @@ def test_index_page(results):
     # offline: plotly from the folder, no CDN, no inlined bundle
     srcs = [s.get("src") for s in p.scripts if s.get("src")]
     assert srcs == ["plotly.min.js", "report.js"]
-    assert "cdn" not in text.lower() and "https://" not in text
+    # no address of another host anywhere, and no link or source naming a CDN (the plots'
+    # base64 data may spell "cdn" by chance, but never "://": ':' is not a base64 character)
+    assert "://" not in text
+    assert not any("cdn" in ref.lower() for ref in [*srcs, *p.links])
     assert len(text) < 500_000
 
 
