@@ -162,14 +162,22 @@ def phi_scalar(t: float, bias: float, amp: np.ndarray, om: np.ndarray, ph: np.nd
 
 
 @njit(inline="always", **_OPTS)
-def _phi_init(t, om, ph, h, sn, cs, ch, sh):
-    """sin/cos of every harmonic's phase at t, and of its half-step rotation ωh/2."""
-    for i in range(om.shape[0]):
-        th = om[i] * t + ph[i]
+def _phi_start(nz, t, h):
+    """The forcing's state at t for the loops' exact rotation (:func:`_phi_rotate`; 2 rotations
+    a step instead of 2q sin() calls, drift ~1e-16 a step): ``(noisy, sn, cs, ch, sh, φ(t))``,
+    the sin/cos of every harmonic's phase at t and of its half-step rotation ωh/2; φ(t) = 0
+    when φ is identically zero (``noisy`` False)."""
+    q = nz.amp.shape[0]
+    noisy = q > 0 or nz.bias != 0.0
+    sn, cs, ch, sh = np.empty(q), np.empty(q), np.empty(q), np.empty(q)
+    for i in range(q):
+        th = nz.om[i] * t + nz.ph[i]
         sn[i] = math.sin(th)
         cs[i] = math.cos(th)
-        ch[i] = math.cos(0.5 * om[i] * h)
-        sh[i] = math.sin(0.5 * om[i] * h)
+        ch[i] = math.cos(0.5 * nz.om[i] * h)
+        sh[i] = math.sin(0.5 * nz.om[i] * h)
+    pa = phi_scalar(t, nz.bias, nz.amp, nz.om, nz.ph) if noisy else 0.0
+    return noisy, sn, cs, ch, sh, pa
 
 
 @njit(inline="always", **_OPTS)
@@ -592,13 +600,7 @@ def _fused_loop(kind: int, comp: bool):
             for q in range(p):
                 om2sum += net.om2[q]
         dxc = np.empty(N + 3)
-        q = nz.amp.shape[0]
-        noisy = q > 0 or nz.bias != 0.0
-        # harmonics by exact rotation (angle addition) from phases computed once per call:
-        # 2 rotations per step instead of 2q sin() calls; drift ~1e-16 per step
-        sn, cs, ch, sh = np.empty(q), np.empty(q), np.empty(q), np.empty(q)
-        _phi_init(span.t0, nz.om, nz.ph, h, sn, cs, ch, sh)
-        pa = phi_scalar(span.t0, nz.bias, nz.amp, nz.om, nz.ph) if noisy else 0.0
+        noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)  # harmonics by exact rotation
         pb = pc = 0.0
         l0, l1, l2 = x[N], x[N + 1], x[N + 2]
         t0 = t1 = t2 = 0.0
@@ -752,7 +754,7 @@ def _lanes_step(comp, H, C, w, e, m0, S, phis, x, imu, ieta, co, om2):
     e = χ − Υᵀλ: returns the new w, the new e (Υᵀλ carried by the Gram matrix),
     w₁+2w₂+2w₃+w₄, μ₀ and the oscillators' sums (the oscillators themselves are updated in x).
     ``C``: the constants of :func:`_lanes_loop`."""
-    (g0, lb, ub, wt, yb, yb6, ie, rho1, half, h, six, hie, fie, sie, two, nc0e, c0, eps, c1,
+    (lb, ub, wt, yb, yb6, ie, rho1, half, h, six, hie, fie, sie, two, nc0e, c0, eps, c1,
      p_half, p_h, hh, half_h, h3, om2sum) = C
     S0, S1, S2, S3 = S
     ehy, efy = vfma(hie, yb, e), vfma(fie, yb, e)
@@ -812,11 +814,12 @@ def _lanes_loop(comp: bool):
         g0, six = vload(net.g0, 0), vsplat(sixth)
         p = net.om2.shape[0] if comp else 0
         co = np.empty((6, p))
-        _osc_coefs(net.om2, h, co)
         om2sum = 0.0
-        for k in range(p):
-            om2sum += net.om2[k]
-        C = (g0, vload(net.lb, 0), vload(net.ub, 0), vload(nz.wt, 0), yb,
+        if comp:
+            _osc_coefs(net.om2, h, co)
+            for k in range(p):
+                om2sum += net.om2[k]
+        C = (vload(net.lb, 0), vload(net.ub, 0), vload(nz.wt, 0), yb,
              vmul(vsplat(6.0), yb), vsplat(ie), vsplat(1.0 - net.rho), vsplat(half), vsplat(h),
              six, vsplat(half * ie), vsplat(h * ie), vsplat(sixth * ie), vsplat(2.0),
              vsplat(-net.c0 * net.eps), vsplat(net.c0), vsplat(net.eps), vsplat(net.c1),
@@ -834,11 +837,7 @@ def _lanes_loop(comp: bool):
         ext = np.zeros(2 * LANES)  # θ̇'s running extremes, padded to 8 lanes
         ext[:n], ext[LANES:LANES + n] = out.mn, out.mx
         mn, mx, acc = vload(ext, 0), vload(ext, LANES), vload(out.acc, 0)
-        q = nz.amp.shape[0]
-        noisy = q > 0 or nz.bias != 0.0
-        sn, cs, ch, sh = np.empty(q), np.empty(q), np.empty(q), np.empty(q)
-        _phi_init(span.t0, nz.om, nz.ph, h, sn, cs, ch, sh)
-        pa = phi_scalar(span.t0, nz.bias, nz.amp, nz.om, nz.ph) if noisy else 0.0
+        noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)
         pb = pc = 0.0
         dxc = np.empty(LANES + 3)
         wsum, count, taken = zero, 0, span.nsteps
@@ -900,16 +899,7 @@ def _general_loop(kind: int, comp: bool):
         tmp = np.empty(max(N, m))
         half = 0.5 * h
         sixth = h / 6.0
-        q = nz.amp.shape[0]
-        noisy = q > 0 or nz.bias != 0.0
-        # harmonics by exact rotation (angle addition) from phases computed once per call:
-        # 2 rotations per step instead of 2q sin() calls; drift ~1e-16 per step
-        sn = np.empty(q)
-        cs = np.empty(q)
-        ch = np.empty(q)
-        sh = np.empty(q)
-        _phi_init(span.t0, nz.om, nz.ph, h, sn, cs, ch, sh)
-        pa = phi_scalar(span.t0, nz.bias, nz.amp, nz.om, nz.ph) if noisy else 0.0
+        noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)  # harmonics by exact rotation
         pb = 0.0
         pc = 0.0
         for step in range(span.nsteps):

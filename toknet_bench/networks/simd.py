@@ -8,8 +8,7 @@ are the plain operation). They are meant for ``@njit`` code only.
 * memory: ``vload(a, i)`` / ``vstore(a, i, v)`` — ``a[i:i+8]`` of a C-contiguous 1-D float64
   array (unaligned; no bounds check: the caller guarantees ``i + 8 ≤ len(a)``);
 * lanes: ``vsplat(x)`` (x in every lane), ``vlane(v, k)`` (lane k of v in every lane, k a
-  literal int), ``vget(v, k)`` (lane k as a float), ``vsum(v)`` (the lanes' sum, a fixed
-  pairwise tree);
+  literal int), ``vsum(v)`` (the lanes' sum, a fixed pairwise tree);
 * arithmetic: ``vadd``, ``vsub``, ``vmul``, ``vfma(a, b, c) = a·b + c``;
 * selects: ``vclip(z, lo, hi)``, ``vclipfma(z, lo, hi, b, a) = a + b·clip(z, lo, hi)``,
   ``vmin_keep(x, m)`` / ``vmax_keep(x, m)`` (the running extremes: a NaN x keeps m).
@@ -111,17 +110,6 @@ def vlane(typingctx, v, k):
 
 
 @intrinsic
-def vget(typingctx, v, k):
-    """Lane k of v, a float."""
-    sig = types.float64(vec8, types.intp)
-
-    def codegen(context, builder, sig, args):
-        return builder.extract_element(args[0], args[1])
-
-    return sig, codegen
-
-
-@intrinsic
 def vsum(typingctx, v):
     """The sum of the lanes: ((v0+v4) + (v2+v6)) + ((v1+v5) + (v3+v7))."""
     sig = types.float64(vec8)
@@ -138,13 +126,14 @@ def vsum(typingctx, v):
     return sig, codegen
 
 
-def _binary(op: str, doc: str):
+def _lanewise(emit, doc: str):
+    """An intrinsic ``f(a, b) -> Vec8`` whose code is ``emit(builder, a, b)``."""
     @intrinsic
     def f(typingctx, a, b):
         sig = vec8(vec8, vec8)
 
         def codegen(context, builder, sig, args):
-            return getattr(builder, op)(args[0], args[1])
+            return emit(builder, *args)
 
         return sig, codegen
 
@@ -152,9 +141,9 @@ def _binary(op: str, doc: str):
     return f
 
 
-vadd = _binary("fadd", "a + b, lanewise.")
-vsub = _binary("fsub", "a − b, lanewise.")
-vmul = _binary("fmul", "a · b, lanewise.")
+vadd = _lanewise(lambda b, x, y: b.fadd(x, y), "a + b, lanewise.")
+vsub = _lanewise(lambda b, x, y: b.fsub(x, y), "a − b, lanewise.")
+vmul = _lanewise(lambda b, x, y: b.fmul(x, y), "a · b, lanewise.")
 
 
 @intrinsic
@@ -201,19 +190,12 @@ def vclipfma(typingctx, z, lo, hi, b, a):
     return sig, codegen
 
 
-def _keep(op: str, doc: str):
-    @intrinsic
-    def f(typingctx, x, m):
-        sig = vec8(vec8, vec8)
-
-        def codegen(context, builder, sig, args):
-            return builder.select(builder.fcmp_ordered(op, args[0], args[1]), args[0], args[1])
-
-        return sig, codegen
-
-    f.__doc__ = doc
-    return f
+def _keep(op: str):
+    """x where ``x op m``, else m (a NaN x compares false and keeps m)."""
+    return lambda b, x, m: b.select(b.fcmp_ordered(op, x, m), x, m)
 
 
-vmin_keep = _keep("<", "x where x < m, else m (lanewise; a NaN x keeps m): a running minimum.")
-vmax_keep = _keep(">", "x where x > m, else m (lanewise; a NaN x keeps m): a running maximum.")
+vmin_keep = _lanewise(_keep("<"), "x where x < m, else m (lanewise; a NaN x keeps m): a running "
+                                  "minimum.")
+vmax_keep = _lanewise(_keep(">"), "x where x > m, else m (lanewise; a NaN x keeps m): a running "
+                                  "maximum.")
