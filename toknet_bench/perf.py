@@ -114,12 +114,11 @@ def rollout_perf(seconds: float = 12.0) -> dict:
     overheads = []
     for solver, noise in (("daqp", "none"), ("osqp-native", "none"), ("rnn-nt", "level3")):
         res, wall = _timed_rollout(suite, solver, noise, seconds)
-        if solver == "daqp":
-            warm, warm_wall = _timed_rollout(suite, solver, noise, seconds)
-            out["rollout_warm_us_per_step_daqp"] = warm_wall / warm.metrics["steps"] * 1e6
         out[f"rollout_wall_s_{solver}"] = wall
         out[f"rollout_steps_{solver}"] = res.metrics["steps"]
         if solver == "daqp":
+            warm, warm_wall = _timed_rollout(suite, solver, noise, seconds)
+            out["rollout_warm_us_per_step_daqp"] = warm_wall / warm.metrics["steps"] * 1e6
             step = float(np.median(res.timings["step"]))
             out["rollout_us_per_step_daqp"] = wall / res.metrics["steps"] * 1e6
             out["step_us_median_daqp"] = step * 1e6

@@ -300,12 +300,10 @@ def problem_builder(
             k_lo, k_hi = (0.0, k_max_f) if box is None else (float(box[2]), float(box[3]))
             v = empty((4, 3)) if out is None else out
             step_qp = compiled(s, J, r, bx, v, k_lo, k_hi)
-            if step_qp is not None:
-                if J is J_true:
-                    return v[0], step_qp, step_qp
-                true_qp = compiled(s, J_true, r_true, bx, empty((4, 3)), k_lo, k_hi)
-                if true_qp is not None:
-                    return v[0], step_qp, true_qp
+            if step_qp is not None:  # (s in [0, S): then the true state's QP is compiled too)
+                true_qp = step_qp if J is J_true else compiled(s, J_true, r_true, bx,
+                                                                empty((4, 3)), k_lo, k_hi)
+                return v[0], step_qp, true_qp
         rd, vd = sample(min(s, S))
         rdot = np.concatenate([vd, zeros3]) if m == 6 else vd
         step_qp = qp(J, r, rd, rdot, bx)
