@@ -106,7 +106,13 @@ def rollout_perf(seconds: float = 12.0) -> dict:
     form's own cost is :func:`reference_perf`'s ``kstar_closed_form_us_median``; the
     DAQP/HiGHS checks of every 100th step run when the loop ends, inside the rollout's wall
     time)
-    and ``controller_us_median_daqp`` (median ``Controller.step`` call [µs])."""
+    and ``controller_us_median_daqp`` (median ``Controller.step`` call [µs]). The cold figure's
+    parts, which add up to it: ``step_us_mean_daqp`` (the loop's steps' mean [µs]: the median
+    plus the slow steps, the first one included) and
+    ``rollout_outside_loop_us_per_step_daqp`` (the rest of the wall time over the steps [µs]:
+    set-up, the scheduled k* checks after the loop, the trace and the metrics);
+    ``rollout_first_step_ms_daqp`` is the loop's first step [ms] (numba's cache loads of
+    the step's compiled code happen there)."""
     from .suite import load_suite
 
     suite = load_suite("paper")
@@ -119,8 +125,13 @@ def rollout_perf(seconds: float = 12.0) -> dict:
         if solver == "daqp":
             warm, warm_wall = _timed_rollout(suite, solver, noise, seconds)
             out["rollout_warm_us_per_step_daqp"] = warm_wall / warm.metrics["steps"] * 1e6
-            step = float(np.median(res.timings["step"]))
+            steps = res.timings["step"]
+            step = float(np.median(steps))
             out["rollout_us_per_step_daqp"] = wall / res.metrics["steps"] * 1e6
+            out["step_us_mean_daqp"] = float(np.mean(steps)) * 1e6
+            out["rollout_outside_loop_us_per_step_daqp"] = (
+                (wall - float(np.sum(steps))) / res.metrics["steps"] * 1e6)
+            out["rollout_first_step_ms_daqp"] = float(steps[0]) * 1e3
             out["step_us_median_daqp"] = step * 1e6
             out["solver_share_daqp"] = float(res.trace["solve_time_s"].median()) / step
             out["kstar_us_median"] = float(np.median(res.timings["kstar"])) * 1e6
