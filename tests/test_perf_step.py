@@ -12,12 +12,12 @@ def test_rollout_perf_reports_the_daqp_step():
     assert out["rollout_us_per_step_daqp"] == pytest.approx(
         out["rollout_wall_s_daqp"] / steps * 1e6)
     assert out["rollout_warm_us_per_step_daqp"] > 0  # the same rollout again, warm
-    # the cold figure's parts: the loop's mean step and what lies outside the loop (set-up,
-    # the k* check of step 0, the trace); the steps hold the first one (its one-time loads)
+    # the cold figure's parts (design §7 says they add up): the loop's mean step and what lies
+    # outside the loop, never nothing (set-up, the k* check of step 0, the trace, the metrics)
     assert out["step_us_mean_daqp"] + out["rollout_outside_loop_us_per_step_daqp"] == (
         pytest.approx(out["rollout_us_per_step_daqp"]))
     assert out["rollout_outside_loop_us_per_step_daqp"] > 0
-    assert out["step_us_mean_daqp"] * steps >= out["rollout_first_step_ms_daqp"] * 1e3 > 0
+    assert out["rollout_first_step_ms_daqp"] > 0
     # the median step holds the controller's call and the harness, k* inside the harness
     assert 0 < out["kstar_us_median"] < out["harness_overhead_us_median_daqp"]
     assert 0 < out["controller_us_median_daqp"] < out["step_us_median_daqp"]

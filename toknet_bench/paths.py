@@ -158,7 +158,7 @@ class Circle(Path):
         self.S = _positive("S", S)
         self.u, self.v = plane_axes(plane)
         self.center = self.start - self.radius * self.u
-        # The scalar fast paths' coefficients: (centre, u, v) per axis and ω = 2πR/S [m/s].
+        # The scalar paths' coefficients: (centre, u, v) per axis and ω = 2πR/S [m/s].
         self._axes = tuple(zip(self.center.tolist(), self.u.tolist(), self.v.tolist(),
                                strict=True))
         self._omega = 2 * math.pi * self.radius / self.S
@@ -166,7 +166,7 @@ class Circle(Path):
                                               *(x for axis in self._axes for x in axis)]))
 
     def position(self, s: float | np.ndarray) -> np.ndarray:
-        if isinstance(s, float | int):  # scalar fast path (the control loop's call)
+        if isinstance(s, float | int):  # scalar path (s ≥ S in the loop, final error)
             # Python floats, in numpy's operation order: the bits of the array expression
             phi = 2 * math.pi * min(max(s, 0.0), self.S) / self.S
             c, sn, R = math.cos(phi), math.sin(phi), self.radius
@@ -212,7 +212,7 @@ class Polyline(Path):
         self._cum = np.concatenate([[0.0], np.cumsum(seg)]) / seg.sum() * self.S  # s at waypoints
         self._vel = np.diff(pts, axis=0) / np.diff(self._cum)[:, None]
         self._cum_list = [float(x) for x in self._cum]
-        # The scalar fast paths' segments: (waypoint, velocity) as Python floats per axis.
+        # The scalar paths' segments: (waypoint, velocity) as Python floats per axis.
         self._segs = [tuple(zip(p.tolist(), v.tolist(), strict=True))
                       for p, v in zip(pts[:-1], self._vel, strict=True)]
         self.table = (POLYLINE_TABLE, np.concatenate([
@@ -226,7 +226,7 @@ class Polyline(Path):
         return np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._vel) - 1)
 
     def position(self, s: float | np.ndarray) -> np.ndarray:
-        if isinstance(s, float | int):  # scalar fast path (the control loop's call)
+        if isinstance(s, float | int):  # scalar path (s ≥ S in the loop, final error)
             sc = min(max(s, 0.0), self.S)
             i = min(max(bisect.bisect_right(self._cum_list, sc) - 1, 0), len(self._vel) - 1)
             d = sc - self._cum_list[i]
