@@ -12,14 +12,19 @@ from pathlib import Path
 
 
 def bundled_dir(package: str, folder: str) -> Path:
-    """The installed data package ``package``'s folder, else the checkout's ``folder``."""
+    """The checkout's ``folder`` beside the package when there is one (a source checkout or a
+    git worktree: its own files, even when another checkout is the editable install), else the
+    installed data package ``package``'s folder."""
+    local = Path(__file__).resolve().parent.parent / folder
+    if (local / "__init__.py").is_file() or any(local.glob("*.toml")):
+        return local
     try:
         for entry in importlib.import_module(package).__path__:  # namespace package paths
             if Path(entry).is_dir():
                 return Path(entry)
     except ImportError:
         pass
-    return Path(__file__).resolve().parent.parent / folder
+    return local
 
 
 def suites_dir() -> Path:
