@@ -17,12 +17,12 @@ from toknet_bench import Circle, load_robot
 from toknet_bench.controllers import make_controller
 from toknet_bench.formulation import KinematicQP
 from toknet_bench.profiles import Profile
-from toknet_bench.results import dominant
 from toknet_bench.rollout import RolloutSettings, simulate
 from toknet_bench.schema import BY_NAME, CAUSES, COUNT_COLUMNS, RUN_METRICS, SNAPSHOT_COLUMNS
 from toknet_bench.solvers import make_solver, verify
 from toknet_bench.solvers.causes import classify
 from toknet_bench.solvers.perf import CIRCLE_PLANE, CIRCLE_RADIUS_M, CIRCLE_S, circle_sequence
+from toknet_bench.stats import dominant
 
 
 @cache

@@ -478,7 +478,7 @@ def test_resume_reruns_nothing(tmp_path):
 
 
 def test_shifted_geometric_means_by_hand():
-    from toknet_bench.results import normalized_sgm, shifted_geometric_mean
+    from toknet_bench.stats import normalized_sgm, shifted_geometric_mean
 
     # exp(mean(log(t + 1))) − 1 of [1, 3]: √(2·4) − 1; NaN ignored; nothing left → NaN
     assert shifted_geometric_mean(np.array([1.0, 3.0, math.nan]), 1.0) == \

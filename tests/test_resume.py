@@ -26,16 +26,7 @@ from toknet_bench import results as results_mod
 from toknet_bench.errors import ToknetError
 from toknet_bench.execution import RunTask, SnapshotTask
 from toknet_bench.metrics import TraceColumns
-from toknet_bench.results import (
-    ResultsStore,
-    atomic_write_bytes,
-    collect_meta,
-    dominant,
-    error_identity,
-    faster_than_exact,
-    lambda_error_bound,
-    parquet_bytes,
-)
+from toknet_bench.results import ResultsStore, atomic_write_bytes, collect_meta, parquet_bytes
 from toknet_bench.runner import (
     RunSummary,
     _Progress,
@@ -47,6 +38,7 @@ from toknet_bench.runner import (
     select,
 )
 from toknet_bench.schema import DOC_COLUMNS, RUN_COLUMNS, SNAPSHOT_COLUMNS, TIMING_COLUMNS
+from toknet_bench.stats import dominant, error_identity, faster_than_exact, lambda_error_bound
 from toknet_bench.suite import parse_suite
 
 SPEC = {

@@ -13,9 +13,9 @@ from toknet_bench.formulation import KinematicQP
 from toknet_bench.metrics import run_metrics
 from toknet_bench.paths import Circle
 from toknet_bench.report.data import Results, summary_rows
-from toknet_bench.results import error_identity, lambda_error_bound
 from toknet_bench.robots import load_robot
 from toknet_bench.rollout import RolloutSettings, TraceRecorder, simulate
+from toknet_bench.stats import error_identity, lambda_error_bound
 
 ROBOT = load_robot("paper-arm")
 N, M, DT, TOL = 7, 3, 1e-3, 1e-6
@@ -161,7 +161,7 @@ def test_the_farthest_pair_is_numpys_first_argmax_bit_for_bit(rnn_run):
     """The λ diameter's pair and length: the same (i, j) and bits as the full NumPy matrix's
     first argmax, on a network's λ, on random points and on tie-heavy sets (a grid, repeated
     rows, a regular polygon, all equal)."""
-    from toknet_bench.results import _farthest_pair
+    from toknet_bench.stats import _farthest_pair
 
     lam = rnn_run[0].trace[["lam_0", "lam_1", "lam_2"]].to_numpy(float)
     rng = np.random.default_rng(11)

@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .breakdown import valid_mask
 from .errors import ToknetError
-from .results import ResultsStore, faster_than_exact, lambda_error_bound, valid_mask
+from .results import ResultsStore
 from .schema import unit
+from .stats import faster_than_exact, lambda_error_bound
 
 BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
 PROPOSED = "rnn-nt"

@@ -46,7 +46,7 @@ import numpy as np
 
 from .errors import ToknetError
 from .profiles import Profile
-from .results import shifted_geometric_mean
+from .stats import shifted_geometric_mean
 
 if TYPE_CHECKING:  # the suite module loads the solvers: imported where used
     from .suite import Suite

@@ -21,14 +21,10 @@ import jinja2
 import numpy as np
 import pandas as pd
 
-from ..results import (
-    BOUND_FROM_S,
-    atomic_write_bytes,
-    error_identity,
-    lambda_error_bound,
-    sweep_axes,
-)
+from ..breakdown import sweep_axes
+from ..results import atomic_write_bytes
 from ..schema import BY_NAME, RUN_COLUMNS, unit
+from ..stats import BOUND_FROM_S, error_identity, lambda_error_bound
 from . import figures as F
 from .data import (
     AGG_TEXT,

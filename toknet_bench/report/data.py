@@ -16,17 +16,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..results import (
-    ResultsStore,
+from ..breakdown import valid_mask
+from ..results import ResultsStore
+from ..schema import CAUSES, COUNT_COLUMNS, RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
+from ..stats import (
     case_keys,
     dominant,
     faster_than_exact,
     normalized_sgm,
     shared_cases,
     shifted_geometric_mean,
-    valid_mask,
 )
-from ..schema import CAUSES, COUNT_COLUMNS, RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
 
 #: Solver names that are recurrent networks (their traces carry the network state λ).
 NETWORK_PREFIXES = ("rnn", "pdnn")
@@ -488,7 +488,7 @@ def sweep_groups(res: Results, suite: str) -> list[dict]:
     (``pos_err_max_m`` [m], ``vel_violation_max`` [rad/s]; inf: none) and per solver (suite
     order) its curve (rows with ``value`` and ``held``) and breakdown value (NaN: none), as
     breakdown.py defines them."""
-    from ..results import breakdown_point, curves, holds
+    from ..breakdown import breakdown_point, curves, holds
 
     runs = res.runs[res.runs["suite"] == suite] if len(res.runs) else res.runs
     if "sweep_axis" not in runs.columns:

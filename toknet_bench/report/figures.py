@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..results import reported
+from ..breakdown import reported
 from .downsample import minmax_indices
 
 PALETTE = (
@@ -204,7 +204,7 @@ def pos_err_figure(tr: pd.DataFrame, buckets: int) -> dict:
 def error_identity_figure(tr: pd.DataFrame, buckets: int, epsilon: float) -> dict:
     """Per axis, the position error e = r_d − r [m] (solid) and its prediction from the
     network state, e(t₁) − ε(λ(t) − λ(t₁)) (dashed): equal for b = 0 (docs/design.md §6)."""
-    from ..results import error_identity
+    from ..stats import error_identity
 
     de, dl = error_identity(tr, epsilon)
     t = tr["t"].to_numpy(float)[1:]
