@@ -265,7 +265,7 @@ def test_solver_selection_at_planning():
         ({"robots": [{"name": "paper-arm", "frame": "ee"}]}, r"robots\[0\]: unknown key 'frame'"),
         ({"robots": [{"dh": DH, "name": "d", "velocity_limit": 0.3, "frame": "ee"}]},
          r"robots\[0\]: unknown key 'frame'"),
-        ({"robots": [{"dh": DH, "velocity_limit": 0.3}]}, r"robots\[0\].name: must be a non-empty"),
+        ({"robots": [{"dh": DH, "velocity_limit": 0.3}]}, r"robots\[0\]: missing key 'name'"),
         ({"robots": [{"dh": DH, "name": "d"}]}, r"robots\[0\]: missing key 'velocity_limit'"),
         ({"robots": [{"dh": DH, "name": "d", "velocity_limit": 0.0}]},
          r"robots\[0\].velocity_limit: must be > 0"),

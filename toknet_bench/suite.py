@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import re
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from functools import cache
@@ -24,77 +23,41 @@ import numpy as np
 from .bundled import suites_dir
 from .errors import ToknetError
 from .noise import HarmonicNoise, noise_preset
-from .paths import PATH_KINDS, make_path
 from .paths import Path as DesiredPath
+from .paths import make_path
 from .profiles import Profile, load_profile
 from .robots import Robot, RobotError, load_robot, robot_from_dh, robot_from_urdf, robot_names
-from .rollout import CHANNELS, NoiseSpec, RolloutSettings
+from .rollout import NoiseSpec, RolloutSettings
 from .solvers import validate_profile
+from .suite_schema import (
+    SAFE_NAME,
+    SUITE_SWEEP_KEYS,
+    DhRobot,
+    NamedRobot,
+    NoiseTable,
+    PathTable,
+    SnapshotTable,
+    SuiteFile,
+    SweepTable,
+    UrdfRobot,
+    validate,
+)
+from .task import TaskTolerances
 
-_TOP = {
-    "name",
-    "description",
-    "robots",
-    "paths",
-    "noise",
-    "seeds",
-    "solvers",
-    "profile",
-    "epsilon",
-    "control_dt",
-    "t_max",
-    "k_max",
-    "rho",
-    "feedback_gain",
-    "orientation",
-    "snapshots",
-    "failure_policy",
-    "q0_jitter",
-    "sweep",
-    "breakdown",
-    *("acceleration_limit", "position_limits", "position_gain", "k_rate_limit", "k_smoothing"),
-}
 #: The real-controller limits a noise case may set for its runs (docs/design.md §5).
 _CASE_LIMITS = ("acceleration_limit", "k_rate_limit", "k_smoothing")
-_ROBOT = {"name", "q0", "velocity_limit", "paths", "position_limits", "tool_offset"}
-_ROBOT_SOURCE = {"urdf": {"urdf", "frame", "locked_joints"}, "dh": {"dh"}}
-_PATH = {"name", "kind", "size", "duration", "plane", "waypoints"}
-_NOISE = {
-    "name",
-    "preset",
-    "channel",
-    "bias",
-    "amplitudes",
-    "frequencies",
-    "phases",
-    "weights",
-    "velocity_limit",
-    "t_max",
-    "design_frequency_scale",
-    "solvers",
-    "scale",
-    "frequency_scale",
-    *_CASE_LIMITS,
-}
-_SNAP = {"rollout_instances", "random_instances", "solvers", "budget_eps"}
-#: The keys a top-level ``[sweep]`` table may sweep (each a list of values).
-SUITE_SWEEP_KEYS = ("epsilon", "control_dt", "feedback_gain", "velocity_limit")
-_SWEEP = {*SUITE_SWEEP_KEYS, "solvers", "noise"}
-_BREAKDOWN = {"pos_err_max_m", "vel_violation_max"}
+#: The suite-wide real-controller limits (RolloutSettings names).
+_LIMITS = ("acceleration_limit", "position_limits", "position_gain", "k_rate_limit",
+           "k_smoothing")
 #: Every sweep axis, by its runs.csv column (docs/design.md §6): a noise case's ``scale`` is
 #: ``noise_scale``, its ``frequency_scale`` keeps its name; the ``[sweep]`` keys theirs.
 SWEEP_AXES = ("noise_scale", "frequency_scale", *SUITE_SWEEP_KEYS)
-
-#: A suite name is a file name: it names the default results folder ``reports/<name>``.
-SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")
 #: Most control periods in one run (t_max / control_dt): the trace buffers hold all of them.
 MAX_CONTROL_STEPS = 1_000_000
 #: Most integration steps per control period the networks, the state-noise lag and the
 #: actuation channel's sampling may need (docs/design.md §2: ``h ≤ 1/(40 f_max)``,
 #: ``h ≤ ε/20``); past it a run would take hours or not end.
 MAX_FINE_STEPS_PER_PERIOD = 10_000
-#: Most snapshot instances of one kind per instance set.
-MAX_SNAPSHOT_INSTANCES = 10_000
 
 
 def suite_names() -> list[str]:
@@ -289,8 +252,7 @@ def _limit_keys(st: RolloutSettings) -> dict[str, Any]:
     """The real-controller limits of ``st`` that differ from the defaults (only those enter
     ``run_id``, so the ids of suites without them are unchanged)."""
     out = {}
-    for key in ("acceleration_limit", "position_limits", "position_gain", "k_rate_limit",
-                "k_smoothing"):
+    for key in _LIMITS:
         v = getattr(st, key)
         if v != getattr(_DEFAULT_SETTINGS, key):
             out[key] = v
@@ -475,6 +437,7 @@ class Suite:
     snapshots: SnapshotSpec = field(default_factory=SnapshotSpec)
     sweep: SweepSpec = field(default_factory=SweepSpec)
     breakdown: BreakdownSpec = field(default_factory=BreakdownSpec)
+    task: TaskTolerances = field(default_factory=TaskTolerances)
     description: str = ""
     source: str = "<suite>"
     digest: str = ""
@@ -594,7 +557,7 @@ def _nominal_value(cfg: RunConfig, axis: str) -> float | None:
     return getattr(cfg.settings, axis)
 
 
-# -- parsing -----------------------------------------------------------------------------------
+# -- parsing: the file's schema is suite_schema.py; here the checks that need more than it ------
 
 
 class _Ctx:
@@ -608,70 +571,14 @@ class _Ctx:
     def fail(self, where: str, what: str) -> ToknetError:
         return ToknetError(f"{self.source}: {where}: {what}")
 
-    def check_keys(self, where: str, table: Any, allowed: set[str]) -> dict:
-        if not isinstance(table, dict):
-            raise self.fail(where, f"must be a table, got {type(table).__name__}")
-        unknown = sorted(set(table) - allowed)
-        if unknown:
-            raise self.fail(
-                where, f"unknown key {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})"
-            )
-        return table
 
-    def number(
-        self,
-        where: str,
-        value: Any,
-        *,
-        positive: bool = False,
-        nonneg: bool = False,
-        allow_inf: bool = False,
-    ) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(where, f"must be a number, got {value!r}")
-        v = float(value)
-        if math.isnan(v) or (math.isinf(v) and not allow_inf):
-            raise self.fail(where, f"must be a finite number, got {value!r}")
-        if positive and not v > 0:
-            raise self.fail(where, f"must be > 0, got {value!r}")
-        if nonneg and v < 0:
-            raise self.fail(where, f"must be >= 0, got {value!r}")
-        return v
-
-    def count(self, where: str, value: Any, most: int) -> int:
-        """An integer in [0, most]."""
-        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= most:
-            raise self.fail(where, f"must be an integer from 0 to {most}, got {value!r}")
-        return value
-
-    def numbers(self, where: str, value: Any) -> tuple[float, ...]:
-        if not isinstance(value, list):
-            raise self.fail(where, f"must be a list of numbers, got {value!r}")
-        return tuple(self.number(f"{where}[{i}]", v) for i, v in enumerate(value))
-
-    def string(self, where: str, value: Any) -> str:
-        if not isinstance(value, str) or not value:
-            raise self.fail(where, f"must be a non-empty string, got {value!r}")
-        return value
-
-    def strings(self, where: str, value: Any, what: str) -> tuple[str, ...]:
-        """A list of distinct non-empty strings."""
-        if not isinstance(value, list):
-            raise self.fail(where, f"must be a list of {what}, got {value!r}")
-        out = tuple(self.string(f"{where}[{i}]", v) for i, v in enumerate(value))
-        dup = next((x for i, x in enumerate(out) if x in out[:i]), None)
-        if dup is not None:
-            raise self.fail(where, f"{dup!r} is listed twice")
-        return out
-
-    def tables(self, key: str, value: Any, what: str) -> list:
-        if not isinstance(value, list) or not value:
-            raise self.fail(key, f"must be a non-empty {what}")
-        return value
+def _frozen(value: Any) -> Any:
+    """Lists as tuples (nested too): the specs are hashable."""
+    return tuple(_frozen(v) for v in value) if isinstance(value, list) else value
 
 
-def _parse_name(ctx: _Ctx, t: dict) -> str:
-    name = ctx.string("name", t.get("name", Path(ctx.source).stem))
+def _parse_name(ctx: _Ctx, name: str | None) -> str:
+    name = name or Path(ctx.source).stem
     if not SAFE_NAME.fullmatch(name):
         raise ctx.fail(
             "name",
@@ -681,19 +588,17 @@ def _parse_name(ctx: _Ctx, t: dict) -> str:
     return name
 
 
-def _parse_robot(ctx: _Ctx, where: str, entry: Any) -> RobotSpec:
-    """A ``robots`` entry: a bundled robot's name or table, or a ``urdf`` or ``dh`` table."""
-    entry = {"name": entry} if isinstance(entry, str) else entry
-    kinds = [k for k in _ROBOT_SOURCE if isinstance(entry, dict) and k in entry]
-    if len(kinds) > 1:
-        raise ctx.fail(where, "give either 'urdf' or 'dh', not both")
-    kind = kinds[0] if kinds else "named"
-    e = ctx.check_keys(where, entry, _ROBOT | _ROBOT_SOURCE.get(kind, set()))
-    fields: dict[str, Any] = {"source": kind}
-    if kind == "urdf":
-        if "frame" not in e:
-            raise ctx.fail(where, "missing key 'frame' (the URDF's end-effector frame)")
-        raw = Path(ctx.string(f"{where}.urdf", e["urdf"])).expanduser()
+def _robot_spec(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
+    """A ``robots`` entry's spec: a bundled robot's name or table, or a URDF (hashed) or DH
+    robot."""
+    if isinstance(e, str):
+        return RobotSpec(e)
+    fields: dict[str, Any] = {
+        k: _frozen(getattr(e, k)) for k in ("q0", "velocity_limit", "paths", "tool_offset")
+    }
+    name = e.name
+    if isinstance(e, UrdfRobot):
+        raw = Path(e.urdf).expanduser()
         path = (raw if raw.is_absolute() else ctx.folder / raw).resolve()
         if not path.is_file():
             raise ctx.fail(f"{where}.urdf", f"URDF file not found: {path}")
@@ -701,53 +606,20 @@ def _parse_robot(ctx: _Ctx, where: str, entry: Any) -> RobotSpec:
             digest = hashlib.sha256(path.read_bytes()).hexdigest()
         except OSError as exc:
             raise ctx.fail(f"{where}.urdf", f"cannot read {path}: {exc}") from None
-        locked = e.get("locked_joints", [])
-        fields |= {
-            "urdf": str(path),
-            "urdf_sha256": digest,
-            "frame": ctx.string(f"{where}.frame", e["frame"]),
-            "locked_joints": ctx.strings(f"{where}.locked_joints", locked, "joint names"),
-        }
-        name = ctx.string(f"{where}.name", e.get("name", path.stem))
-    elif kind == "dh":
-        if "velocity_limit" not in e:
-            raise ctx.fail(where, "missing key 'velocity_limit' [rad/s] (a DH table has none)")
-        rows = e["dh"]
-        if not isinstance(rows, list) or not rows:
-            raise ctx.fail(f"{where}.dh", "must be a non-empty list of [alpha, a, d, offset] rows")
-        fields["dh"] = tuple(ctx.numbers(f"{where}.dh[{i}]", r) for i, r in enumerate(rows))
-        bad = next((i for i, r in enumerate(fields["dh"]) if len(r) != 4), None)
-        if bad is not None:
-            raise ctx.fail(f"{where}.dh[{bad}]", "must be a row of 4 numbers [alpha, a, d, offset]")
-        name = ctx.string(f"{where}.name", e.get("name"))
-    else:
-        name = ctx.string(f"{where}.name", e.get("name"))
-        if name not in robot_names():
-            raise ctx.fail(
-                f"{where}.name", f"unknown robot {name!r} (known: {', '.join(robot_names())})"
-            )
-    if kind != "named" and name in robot_names():
+        fields |= {"source": "urdf", "urdf": str(path), "urdf_sha256": digest,
+                   "frame": e.frame, "locked_joints": tuple(e.locked_joints)}
+        name = name or path.stem
+    elif isinstance(e, DhRobot):
+        fields |= {"source": "dh", "dh": _frozen(e.dh)}
+    if not isinstance(e, NamedRobot) and name in robot_names():
         raise ctx.fail(f"{where}.name", f"{name!r} is a bundled robot's name; choose another")
-    if "q0" in e:
-        fields["q0"] = ctx.numbers(f"{where}.q0", e["q0"])
-    if "velocity_limit" in e:
-        vl = e["velocity_limit"]
-        key = f"{where}.velocity_limit"
-        if isinstance(vl, list):
-            vals = ctx.numbers(key, vl)
-            for i, v in enumerate(vals):
-                ctx.number(f"{key}[{i}]", v, positive=True)
-            fields["velocity_limit"] = vals
-        else:
-            fields["velocity_limit"] = ctx.number(key, vl, positive=True)
-    if "paths" in e:
-        fields["paths"] = ctx.strings(f"{where}.paths", e["paths"], "path names")
-    if "tool_offset" in e:
-        offset = ctx.numbers(f"{where}.tool_offset", e["tool_offset"])
-        if len(offset) != 3:
-            raise ctx.fail(f"{where}.tool_offset", f"must be [x, y, z] [m], got {offset!r}")
-        fields["tool_offset"] = offset
-    spec = RobotSpec(name, **fields)
+    return RobotSpec(name, **fields)
+
+
+def _parse_robot(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
+    """A ``robots`` entry, checked against its robot: the entries' counts, its position
+    limits, q0 within them."""
+    spec = _robot_spec(ctx, where, e)
 
     def build(spec: RobotSpec) -> Robot:
         try:
@@ -759,11 +631,16 @@ def _parse_robot(ctx: _Ctx, where: str, entry: Any) -> RobotSpec:
 
     n = build(replace(spec, q0=None)).nq
     if spec.q0 is not None and len(spec.q0) != n:
-        raise ctx.fail(f"{where}.q0", f"must have {n} entries for {name}")
+        raise ctx.fail(f"{where}.q0", f"must have {n} entries for {spec.name}")
     if isinstance(spec.velocity_limit, tuple) and len(spec.velocity_limit) != n:
-        raise ctx.fail(f"{where}.velocity_limit", f"must have {n} entries for {name}")
-    if "position_limits" in e:
-        spec = replace(spec, position_limits=_parse_position_limits(ctx, where, e, n))
+        raise ctx.fail(f"{where}.velocity_limit", f"must have {n} entries for {spec.name}")
+    limits = None if isinstance(e, str) else e.position_limits
+    if limits is not None:
+        pairs = [limits] * n if limits and not isinstance(limits[0], list) else limits
+        if len(pairs) != n:
+            raise ctx.fail(f"{where}.position_limits",
+                           f"must be [lower, upper] or {n} such pairs [rad], got {limits!r}")
+        spec = replace(spec, position_limits=_frozen(pairs))
     robot = build(spec)
     q0 = robot.q0
     out = np.flatnonzero((q0 < robot.lower_position) | (q0 > robot.upper_position))
@@ -771,38 +648,14 @@ def _parse_robot(ctx: _Ctx, where: str, entry: Any) -> RobotSpec:
         i = int(out[0])
         raise ctx.fail(
             f"{where}.q0",
-            f"{name}: joint {i + 1} starts at {q0[i]:g}, outside its position limits "
+            f"{spec.name}: joint {i + 1} starts at {q0[i]:g}, outside its position limits "
             f"[{robot.lower_position[i]:g}, {robot.upper_position[i]:g}]"
             + ("" if spec.q0 is not None else " (give q0; the default is zeros)"),
         )
     return spec
 
 
-def _parse_position_limits(
-    ctx: _Ctx, where: str, e: dict, n: int
-) -> tuple[tuple[float, float], ...]:
-    """``position_limits``: [lo, hi] for every joint, or one [lo, hi] per joint [rad]
-    (``inf``/``-inf`` allowed: unlimited)."""
-    key = f"{where}.position_limits"
-    raw = e["position_limits"]
-    if isinstance(raw, list) and len(raw) == 2 and not any(isinstance(x, list) for x in raw):
-        raw = [raw] * n
-    if not isinstance(raw, list) or len(raw) != n:
-        raise ctx.fail(key, f"must be [lower, upper] or {n} such pairs [rad], got {raw!r}")
-    pairs = []
-    for i, pair in enumerate(raw):
-        if not isinstance(pair, list) or len(pair) != 2:
-            raise ctx.fail(f"{key}[{i}]", f"must be [lower, upper] [rad], got {pair!r}")
-        lo, hi = (ctx.number(f"{key}[{i}]", v, allow_inf=True) for v in pair)
-        if not lo < hi:
-            raise ctx.fail(f"{key}[{i}]", f"lower {lo:g} must be below upper {hi:g}")
-        pairs.append((lo, hi))
-    return tuple(pairs)
-
-
-def _parse_robots(ctx: _Ctx, raw: Any, paths: tuple[PathSpec, ...]) -> tuple[RobotSpec, ...]:
-    if not isinstance(raw, list) or not raw:
-        raise ctx.fail("robots", "must be a non-empty list of robot names or tables")
+def _parse_robots(ctx: _Ctx, raw: list, paths: tuple[PathSpec, ...]) -> tuple[RobotSpec, ...]:
     robots = tuple(_parse_robot(ctx, f"robots[{i}]", e) for i, e in enumerate(raw))
     names = {p.name for p in paths}
     for i, robot in enumerate(robots):
@@ -825,54 +678,16 @@ def _parse_robots(ctx: _Ctx, raw: Any, paths: tuple[PathSpec, ...]) -> tuple[Rob
     return robots
 
 
-def _parse_path(ctx: _Ctx, where: str, table: Any) -> PathSpec:
-    t = ctx.check_keys(where, table, _PATH)
-    for key in ("name", "kind", "duration"):
-        if key not in t:
-            raise ctx.fail(where, f"missing key {key!r}")
-    kind = ctx.string(f"{where}.kind", t["kind"])
-    if kind not in PATH_KINDS:
-        raise ctx.fail(
-            f"{where}.kind", f"unknown path kind {kind!r} (known: {', '.join(PATH_KINDS)})"
-        )
-    plane = t.get("plane", "xy")
-    if isinstance(plane, list):
-        plane = tuple(ctx.numbers(f"{where}.plane[{i}]", v) for i, v in enumerate(plane))
-    elif not isinstance(plane, str):
-        raise ctx.fail(f"{where}.plane", f"must be like \"xy\" or two axes, got {plane!r}")
-    waypoints = t.get("waypoints")
-    if waypoints is not None:
-        if not isinstance(waypoints, list):
-            raise ctx.fail(f"{where}.waypoints", "must be a list of [x, y, z] offsets")
-        waypoints = tuple(
-            ctx.numbers(f"{where}.waypoints[{i}]", v) for i, v in enumerate(waypoints)
-        )
-        bad = next((i for i, v in enumerate(waypoints) if len(v) != 3), None)
-        if bad is not None:
-            raise ctx.fail(f"{where}.waypoints[{bad}]", "must be an [x, y, z] offset [m]")
-    elif kind == "polyline":
-        raise ctx.fail(where, "missing key 'waypoints' (a polyline's [x, y, z] offsets [m])")
-    if kind != "polyline" and "size" not in t:
-        raise ctx.fail(where, "missing key 'size' (radius or side [m])")
+def _parse_path(ctx: _Ctx, where: str, t: PathTable) -> PathSpec:
     spec = PathSpec(
-        ctx.string(f"{where}.name", t["name"]),
-        kind,
-        ctx.number(f"{where}.size", t.get("size", 1.0), positive=True),
-        ctx.number(f"{where}.duration", t["duration"], positive=True),
-        plane,
-        waypoints,
+        t.name, t.kind, 1.0 if t.size is None else t.size, t.duration, _frozen(t.plane),
+        _frozen(t.waypoints),
     )
     try:
         spec.build(np.zeros(3))
     except (ToknetError, ValueError) as exc:
         raise ctx.fail(where, str(exc).splitlines()[0]) from None
     return spec
-
-
-def _parse_paths(ctx: _Ctx, raw: Any) -> tuple[PathSpec, ...]:
-    raw = ctx.tables("paths", raw, "array of tables ([[paths]])")
-    items = tuple(_parse_path(ctx, f"paths[{i}]", x) for i, x in enumerate(raw))
-    return _unique(ctx, "paths", items)
 
 
 def _unique(ctx: _Ctx, key: str, items: tuple) -> tuple:
@@ -882,149 +697,44 @@ def _unique(ctx: _Ctx, key: str, items: tuple) -> tuple:
     return items
 
 
-def _parse_harmonic(ctx: _Ctx, where: str, t: dict) -> HarmonicNoise:
-    """The noise of a [[noise]] table: its preset, with the fields it gives replaced."""
+def _parse_noise(ctx: _Ctx, where: str, t: NoiseTable) -> NoiseCase:
+    """A ``[[noise]]`` case: its preset with the fields it gives replaced."""
     base = HarmonicNoise()
-    if "preset" in t:
+    if t.preset is not None:
         try:
-            base = noise_preset(ctx.string(f"{where}.preset", t["preset"]))
+            base = noise_preset(t.preset)
         except ToknetError as exc:
             raise ctx.fail(f"{where}.preset", str(exc)) from None
-    fields: dict[str, Any] = {}
-    for key in ("amplitudes", "frequencies", "phases", "weights"):
-        if key in t:
-            fields[key] = ctx.numbers(f"{where}.{key}", t[key])
-    if "bias" in t:
-        fields["bias"] = ctx.number(f"{where}.bias", t["bias"])
+    keys = ("amplitudes", "frequencies", "phases", "weights", "bias")
     try:
-        return replace(base, **fields)
+        noise = replace(base, **{k: _frozen(getattr(t, k)) for k in keys
+                                 if getattr(t, k) is not None})
     except ToknetError as exc:
         raise ctx.fail(where, str(exc)) from None
-
-
-def _parse_noise(ctx: _Ctx, where: str, table: Any) -> NoiseCase:
-    t = ctx.check_keys(where, table, _NOISE)
-    if "name" not in t:
-        raise ctx.fail(where, "missing key 'name'")
-    name = ctx.string(f"{where}.name", t["name"])
-    channel = t.get("channel", "state")
-    if channel not in CHANNELS:
-        raise ctx.fail(
-            f"{where}.channel", f"unknown channel {channel!r} (known: {', '.join(CHANNELS)})"
-        )
-
-    def optional(key: str) -> float | None:
-        return ctx.number(f"{where}.{key}", t[key], positive=True) if key in t else None
-
-    scale = t.get("design_frequency_scale", 1.0)
-    solvers = t.get("solvers")
-
-    def swept(key: str) -> tuple[float, ...]:
-        return _sweep_values(ctx, f"{where}.{key}", t[key]) if key in t else ()
-
-    limits = tuple((k, _limit_value(ctx, f"{where}.{k}", k, t[k])) for k in _CASE_LIMITS if k in t)
     return NoiseCase(
-        name,
-        channel,
-        _parse_harmonic(ctx, where, t),
-        optional("velocity_limit"),
-        optional("t_max"),
-        ctx.number(f"{where}.design_frequency_scale", scale, positive=True),
-        None if solvers is None else ctx.strings(f"{where}.solvers", solvers, "solver names"),
-        scales=swept("scale"),
-        frequency_scales=swept("frequency_scale"),
-        limits=limits,
+        t.name, t.channel, noise, t.velocity_limit, t.t_max, t.design_frequency_scale,
+        _frozen(t.solvers),
+        scales=_frozen(t.scale or ()),
+        frequency_scales=_frozen(t.frequency_scale or ()),
+        limits=tuple((k, _frozen(getattr(t, k))) for k in _CASE_LIMITS
+                     if getattr(t, k) is not None),
     )
-
-
-def _sweep_values(ctx: _Ctx, where: str, raw: Any, *, zero: bool = False) -> tuple[float, ...]:
-    """A sweep's values: a non-empty list of distinct finite numbers > 0 (>= 0 if ``zero``)."""
-    if not isinstance(raw, list) or not raw:
-        raise ctx.fail(where, f"must be a non-empty list of the swept values, got {raw!r}")
-    values = tuple(
-        ctx.number(f"{where}[{i}]", v, positive=not zero, nonneg=zero) for i, v in enumerate(raw)
-    )
-    dup = next((v for i, v in enumerate(values) if v in values[:i]), None)
-    if dup is not None:
-        raise ctx.fail(where, f"{dup:g} is listed twice")
-    return values
 
 
 def _parse_sweep(
-    ctx: _Ctx, raw: Any, solvers: tuple[str, ...], noises: tuple[NoiseCase, ...]
+    ctx: _Ctx, raw: dict, t: SweepTable, solvers: tuple[str, ...], noises: tuple[NoiseCase, ...]
 ) -> SweepSpec:
-    t = ctx.check_keys("sweep", raw, _SWEEP)
-    axes = tuple(
-        (k, _sweep_values(ctx, f"sweep.{k}", t[k], zero=k == "feedback_gain"))
-        for k in t
-        if k in SUITE_SWEEP_KEYS
-    )
-    if t and not axes:
-        raise ctx.fail("sweep", f"sweeps nothing (give one of: {', '.join(SUITE_SWEEP_KEYS)})")
-    only = ctx.strings("sweep.solvers", t["solvers"], "solver names") if "solvers" in t else None
-    other = [s for s in only or () if s not in solvers]
+    """``[sweep]`` (its axes in file order), checked against the suite's solvers and cases."""
+    axes = tuple((k, _frozen(getattr(t, k))) for k in raw if k in SUITE_SWEEP_KEYS)
+    other = [s for s in t.solvers or () if s not in solvers]
     if other:
         raise ctx.fail("sweep.solvers", f"{other[0]!r} is not one of the suite's solvers")
-    cases = ctx.strings("sweep.noise", t["noise"], "noise case names") if "noise" in t else None
     names = [n.name for n in noises]
-    other = [n for n in cases or () if n not in names]
+    other = [n for n in t.noise or () if n not in names]
     if other:
         known = ", ".join(names)
         raise ctx.fail("sweep.noise", f"unknown noise case {other[0]!r} (known: {known})")
-    return SweepSpec(axes, only, cases)
-
-
-def _parse_breakdown(ctx: _Ctx, raw: Any) -> BreakdownSpec:
-    t = ctx.check_keys("breakdown", raw, _BREAKDOWN)
-    return BreakdownSpec(
-        **{
-            k: ctx.number(f"breakdown.{k}", t[k], nonneg=True, allow_inf=True)
-            for k in _BREAKDOWN
-            if k in t
-        }
-    )
-
-
-def _limit_value(ctx: _Ctx, where: str, key: str, value: Any) -> Any:
-    """A real-controller limit key's value (docs/design.md §5): ``acceleration_limit`` a
-    number or a list of numbers > 0 [rad/s²], ``k_rate_limit`` > 0 [1/s] (inf allowed),
-    ``k_smoothing`` ≥ 0, ``position_gain`` in (0, 1], ``position_limits`` true/false."""
-    if key == "acceleration_limit":
-        if isinstance(value, list):
-            vals = ctx.numbers(where, value)
-            if not vals or min(vals) <= 0:
-                raise ctx.fail(where, f"must be numbers > 0, got {value!r}")
-            return vals
-        return ctx.number(where, value, positive=True)
-    if key == "k_rate_limit":
-        return ctx.number(where, value, positive=True, allow_inf=True)
-    if key == "k_smoothing":
-        return ctx.number(where, value, nonneg=True)
-    if key == "position_gain":
-        v = ctx.number(where, value, positive=True)
-        if v > 1:
-            raise ctx.fail(where, f"must be in (0, 1], got {value!r}")
-        return v
-    if not isinstance(value, bool):
-        raise ctx.fail(where, f"must be true or false, got {value!r}")
-    return value
-
-
-def _parse_noises(ctx: _Ctx, raw: Any) -> tuple[NoiseCase, ...]:
-    raw = ctx.tables("noise", raw, "array of tables ([[noise]])")
-    items = tuple(_parse_noise(ctx, f"noise[{i}]", x) for i, x in enumerate(raw))
-    return _unique(ctx, "noise", items)
-
-
-def _parse_seeds(ctx: _Ctx, raw: Any) -> tuple[int, ...]:
-    ok = isinstance(raw, list) and raw and all(
-        isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in raw
-    )
-    if not ok:
-        raise ctx.fail("seeds", f"must be a non-empty list of integers >= 0, got {raw!r}")
-    if len(set(raw)) != len(raw):
-        raise ctx.fail("seeds", f"each seed must be listed once, got {raw!r}")
-    return tuple(raw)
+    return SweepSpec(axes, _frozen(t.solvers), _frozen(t.noise))
 
 
 def _known_solvers() -> list[str]:
@@ -1041,11 +751,7 @@ def _check_solvers(ctx: _Ctx, where: str, names: tuple[str, ...], known: list[st
 
 def _parse_solvers(ctx: _Ctx, raw: Any, noises: tuple[NoiseCase, ...]) -> tuple[str, ...]:
     known = _known_solvers()
-    if raw == "all":
-        raw = known
-    if not isinstance(raw, list) or not raw:
-        raise ctx.fail("solvers", 'must be a non-empty list of solver names or "all"')
-    solvers = ctx.strings("solvers", raw, "solver names")
+    solvers = tuple(known if raw == "all" else raw)
     _check_solvers(ctx, "solvers", solvers, known)
     for i, n in enumerate(noises):
         where = f"noise[{i}].solvers"
@@ -1056,8 +762,7 @@ def _parse_solvers(ctx: _Ctx, raw: Any, noises: tuple[NoiseCase, ...]) -> tuple[
     return solvers
 
 
-def _parse_profile(ctx: _Ctx, raw: Any) -> Profile:
-    name = ctx.string("profile", raw)
+def _parse_profile(ctx: _Ctx, name: str) -> Profile:
     try:
         profile = load_profile(name)
         validate_profile(profile)
@@ -1066,22 +771,12 @@ def _parse_profile(ctx: _Ctx, raw: Any) -> Profile:
         raise ctx.fail("profile", str(exc)) from None
 
 
-def _parse_settings(ctx: _Ctx, t: dict) -> RolloutSettings:
+def _parse_settings(ctx: _Ctx, f: SuiteFile) -> RolloutSettings:
     """The suite-wide rollout settings (docs/design.md §5)."""
-    orientation = t.get("orientation", False)
-    if not isinstance(orientation, bool):
-        raise ctx.fail("orientation", f"must be true or false, got {orientation!r}")
     settings = RolloutSettings(
-        control_dt=ctx.number("control_dt", t.get("control_dt", 1e-3), positive=True),
-        t_max=ctx.number("t_max", t.get("t_max", 12.0), positive=True),
-        epsilon=ctx.number("epsilon", t.get("epsilon", 1e-4), positive=True),
-        k_max=ctx.number("k_max", t.get("k_max", math.inf), positive=True, allow_inf=True),
-        rho=ctx.number("rho", t.get("rho", 0.0), nonneg=True),
-        feedback_gain=ctx.number("feedback_gain", t.get("feedback_gain", 0.0), nonneg=True),
-        orientation=orientation,
-        **{k: _limit_value(ctx, k, k, t[k]) for k in ("acceleration_limit", "position_limits",
-                                                      "position_gain", "k_rate_limit",
-                                                      "k_smoothing") if k in t},
+        **{k: getattr(f, k) for k in ("control_dt", "t_max", "epsilon", "k_max", "rho",
+                                      "feedback_gain", "orientation")},
+        **{k: _frozen(getattr(f, k)) for k in _LIMITS if getattr(f, k) is not None},
     )
     _check_settings(ctx, settings, "")
     return settings
@@ -1099,14 +794,6 @@ def _check_settings(ctx: _Ctx, settings: RolloutSettings, prefix: str) -> None:
             f"integration steps per control period (h <= epsilon/20); at most "
             f"{MAX_FINE_STEPS_PER_PERIOD} allowed",
         )
-
-
-def _parse_run_options(ctx: _Ctx, t: dict) -> tuple[str, float]:
-    """(failure_policy, q0_jitter [rad])."""
-    policy = t.get("failure_policy", "hold")
-    if policy not in ("hold", "stop"):
-        raise ctx.fail("failure_policy", f"must be \"hold\" or \"stop\", got {policy!r}")
-    return policy, ctx.number("q0_jitter", t.get("q0_jitter", 0.0), nonneg=True)
 
 
 def _check_steps(ctx: _Ctx, settings: RolloutSettings, noises: tuple[NoiseCase, ...]) -> None:
@@ -1133,21 +820,6 @@ def _check_steps(ctx: _Ctx, settings: RolloutSettings, noises: tuple[NoiseCase, 
                 f"(40 per noise period); at most {MAX_FINE_STEPS_PER_PERIOD} allowed "
                 f"(f <= {MAX_FINE_STEPS_PER_PERIOD / (40 * dt):g} Hz)",
             )
-
-
-def _parse_snapshots(ctx: _Ctx, raw: Any, solvers: tuple[str, ...]) -> SnapshotSpec:
-    s = ctx.check_keys("snapshots", raw, _SNAP)
-    names = solvers
-    if "solvers" in s:
-        names = ctx.strings("snapshots.solvers", s["solvers"], "solver names")
-    _check_solvers(ctx, "snapshots.solvers", names, _known_solvers())
-    most = MAX_SNAPSHOT_INSTANCES
-    return SnapshotSpec(
-        ctx.count("snapshots.rollout_instances", s.get("rollout_instances", 0), most),
-        ctx.count("snapshots.random_instances", s.get("random_instances", 0), most),
-        names,
-        ctx.number("snapshots.budget_eps", s.get("budget_eps", 5e4), positive=True),
-    )
 
 
 def _check_runs(ctx: _Ctx, suite: Suite) -> None:
@@ -1184,6 +856,12 @@ def _check_feasible(ctx: _Ctx, robot: Robot, cfg: RunConfig) -> None:
         raise ctx.fail(f"path {cfg.path.name!r}", str(exc)) from None
 
 
+def _parse_snapshots(ctx: _Ctx, s: SnapshotTable, solvers: tuple[str, ...]) -> SnapshotSpec:
+    names = solvers if s.solvers is None else tuple(s.solvers)
+    _check_solvers(ctx, "snapshots.solvers", names, _known_solvers())
+    return SnapshotSpec(s.rollout_instances, s.random_instances, names, s.budget_eps)
+
+
 def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = None) -> Suite:
     """Validate a suite's parsed TOML and build the :class:`Suite` (its runs expanded).
 
@@ -1193,38 +871,37 @@ def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = No
         profile: override the suite's profile (the CLI's ``--profile``).
     """
     ctx = _Ctx(source)
-    t = ctx.check_keys("top level", data, _TOP)
-    description = t.get("description", "")
-    if not isinstance(description, str):
-        raise ctx.fail("description", f"must be a string, got {description!r}")
-    paths = _parse_paths(ctx, t.get("paths"))
-    noises = _parse_noises(ctx, t.get("noise", [{"name": "none"}]))
-    solvers = _parse_solvers(ctx, t.get("solvers", ["exact"]), noises)
-    settings = _parse_settings(ctx, t)
+    f = validate(data, source)
+    paths = _unique(ctx, "paths", tuple(
+        _parse_path(ctx, f"paths[{i}]", t) for i, t in enumerate(f.paths)))
+    noises = _unique(ctx, "noise", tuple(
+        _parse_noise(ctx, f"noise[{i}]", t) for i, t in enumerate(f.noise)))
+    solvers = _parse_solvers(ctx, f.solvers, noises)
+    settings = _parse_settings(ctx, f)
     _check_steps(ctx, settings, noises)
-    sweep = _parse_sweep(ctx, t.get("sweep", {}), solvers, noises)
+    sweep = _parse_sweep(ctx, data.get("sweep", {}), f.sweep, solvers, noises)
     for key, values in sweep.axes:
         if key in ("epsilon", "control_dt"):
             for v in values:
                 swept = replace(settings, **{key: v})
                 _check_settings(ctx, swept, "sweep.")
                 _check_steps(ctx, swept, noises)
-    policy, jitter = _parse_run_options(ctx, t)
     suite = Suite(
-        name=_parse_name(ctx, t),
-        profile=_parse_profile(ctx, profile or t.get("profile", "default")),
+        name=_parse_name(ctx, f.name),
+        profile=_parse_profile(ctx, profile or f.profile),
         settings=settings,
-        robots=_parse_robots(ctx, t.get("robots", ["paper-arm"]), paths),
+        robots=_parse_robots(ctx, f.robots, paths),
         paths=paths,
         noise=noises,
-        seeds=_parse_seeds(ctx, t.get("seeds", [0])),
+        seeds=tuple(f.seeds),
         solvers=solvers,
-        failure_policy=policy,
-        q0_jitter=jitter,
-        snapshots=_parse_snapshots(ctx, t.get("snapshots", {}), solvers),
+        failure_policy=f.failure_policy,
+        q0_jitter=f.q0_jitter,
+        snapshots=_parse_snapshots(ctx, f.snapshots, solvers),
         sweep=sweep,
-        breakdown=_parse_breakdown(ctx, t.get("breakdown", {})),
-        description=description,
+        breakdown=BreakdownSpec(f.breakdown.pos_err_max_m, f.breakdown.vel_violation_max),
+        task=TaskTolerances(**f.task.model_dump(exclude_none=True)),
+        description=f.description,
         source=source,
         digest=hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[
             :16
