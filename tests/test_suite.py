@@ -245,6 +245,9 @@ def test_solver_selection_at_planning():
         ({"sweep": [1]}, "sweep: must be a table"),
         ({"breakdown": {"pos_err": 1e-3}}, "breakdown: unknown key 'pos_err'"),
         ({"breakdown": {"pos_err_max_m": -1.0}}, "breakdown.pos_err_max_m: must be >= 0"),
+        ({"task": {"position": -1e-3}}, r"task.position: must be >= 0, got -0.001"),
+        ({"task": {"velocity_excess": "small"}}, "task.velocity_excess: must be a number"),
+        ({"task": {"pos": 1e-3}}, "task: unknown key 'pos' .allowed: acceleration_excess, "),
         # robots of your own (issue 13, items 2, 5, 6)
         ({"robots": [{"urdf": "/nonexistent/arm.urdf", "frame": "tool0"}]},
          r"robots\[0\].urdf: URDF file not found: /nonexistent/arm.urdf"),
@@ -344,3 +347,47 @@ def test_seeded_start_jitter():
     assert not (a == b).all() and np.abs(a - robot.q0).max() < 0.3
     np.testing.assert_array_equal(a, suite.runs[0].start(robot))  # deterministic per seed
     assert (parse_suite(MINIMAL).runs[0].start(robot) == robot.q0).all()
+
+
+def test_task_table_sets_the_task_tolerances():
+    """``[task]`` gives Suite.task the keys it sets; the others (and a suite without the
+    table) keep TaskTolerances' defaults."""
+    from toknet_bench.task import TaskTolerances
+
+    given = parse_suite({**MINIMAL, "task": {"position": 2e-3, "acceleration_excess": 0.5}})
+    assert given.task == TaskTolerances(position=2e-3, acceleration_excess=0.5)
+    assert given.task.velocity_excess == TaskTolerances().velocity_excess
+    assert parse_suite(MINIMAL).task == TaskTolerances()
+    assert parse_suite({**MINIMAL, "task": {"velocity_excess": 0}}).task.velocity_excess == 0.0
+
+
+def test_bundled_suites_validate_against_the_written_json_schema(tmp_path, capsys):
+    """``toknet-bench schema -o FILE`` writes a JSON Schema that every bundled suite meets and
+    that rejects an unknown key (at the top and in a table) and a wrong type, as editors
+    would flag them."""
+    import tomllib
+
+    import jsonschema
+
+    from toknet_bench.bundled import suites_dir
+    from toknet_bench.cli import main
+
+    out = tmp_path / "suite.schema.json"
+    assert main(["schema", "-o", str(out)]) == 0
+    schema = json.loads(out.read_text())
+    assert main(["schema"]) == 0
+    assert json.loads(capsys.readouterr().out) == schema
+    jsonschema.Draft202012Validator.check_schema(schema)
+    check = jsonschema.Draft202012Validator(schema)
+    files = sorted(suites_dir().glob("*.toml"))
+    assert len(files) == len(suite_names()) >= 4
+    for f in files:
+        data = tomllib.loads(f.read_text())
+        assert not [e.message for e in check.iter_errors(data)], f.name
+    data = tomllib.loads((suites_dir() / "quick.toml").read_text())
+    assert not check.is_valid({**data, "bogus": 1})
+    assert not check.is_valid({**data, "paths": [{**data["paths"][0], "sizee": 0.1}]})
+    assert not check.is_valid({**data, "paths": [{**data["paths"][0], "size": "big"}]})
+    assert not check.is_valid({**data, "robots": [{"name": "paper-arm", "frame": "ee"}]})
+    assert check.is_valid({**data, "robots": ["panda", {"dh": DH, "name": "d",
+                                                        "velocity_limit": 0.3}]})

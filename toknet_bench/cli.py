@@ -1,4 +1,5 @@
-"""The ``toknet-bench`` command line: run, tune, report, list, export, perf (docs/design.md §7).
+"""The ``toknet-bench`` command line: run, tune, report, list, export, claims, perf, schema
+(docs/design.md §7).
 
 Bad input exits non-zero with one line naming what is wrong (``--debug`` shows the traceback).
 """
@@ -162,6 +163,18 @@ def _cmd_claims(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from .suite_schema import json_schema
+
+    text = json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f"wrote the JSON Schema of suite files to {args.out}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def _cmd_perf(args: argparse.Namespace) -> int:
     from .perf import collect_perf
 
@@ -256,6 +269,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
     p.set_defaults(func=_cmd_perf)
+
+    p = sub.add_parser("schema", help="the JSON Schema of suite files (for editors)")
+    p.add_argument("-o", "--out", metavar="FILE", help="write it to FILE (default: stdout)")
+    p.set_defaults(func=_cmd_schema)
     return parser
 
 

@@ -403,6 +403,19 @@ def validate(data: Any, source: str) -> SuiteFile:
 
 
 def json_schema() -> dict[str, Any]:
-    """The JSON Schema of suite files (for editors: taplo / Even Better TOML)."""
-    schema = SuiteFile.model_json_schema()
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema}
+    """The JSON Schema of suite files, for editors (taplo / Even Better TOML): TOML has no
+    null, so the optional keys' null branches and defaults are left out, and JSON no inf."""
+
+    def clean(node: Any) -> Any:
+        if isinstance(node, list):
+            return [clean(x) for x in node if x != {"type": "null"}]
+        if not isinstance(node, dict):
+            return node
+        out = {k: clean(v) for k, v in node.items() if k != "default"
+               or (v is not None and not (isinstance(v, float) and math.isinf(v)))}
+        if "anyOf" in out and len(out["anyOf"]) == 1:
+            out |= out.pop("anyOf")[0]
+        return out
+
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
+            **clean(SuiteFile.model_json_schema())}
