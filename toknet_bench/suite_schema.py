@@ -73,15 +73,17 @@ def _distinct(values: Any) -> Any:
     return values
 
 
-def _is_list(v: Any) -> bool:
-    return isinstance(v, list)
+def _once(seeds: list[int]) -> list[int]:
+    if len(set(seeds)) != len(seeds):
+        raise _fail(f"each seed must be listed once, got {seeds!r}")
+    return seeds
 
 
 def _is_nested(v: Any) -> bool:
     return isinstance(v, list) and bool(v) and isinstance(v[0], list)
 
 
-def _either(one: Any, many: Any, is_many: Any = _is_list) -> Any:
+def _either(one: Any, many: Any, is_many: Any = lambda v: isinstance(v, list)) -> Any:
     """``one`` value or a list ``many``, told apart by ``is_many(input)`` (so that an error
     names the one that was meant)."""
     return Annotated[
@@ -262,17 +264,15 @@ RobotEntry = Annotated[
 ]
 
 
+Count = Annotated[int, Field(ge=0, le=MAX_SNAPSHOT_INSTANCES),
+                  _Msg(f"must be an integer from 0 to {MAX_SNAPSHOT_INSTANCES}")]
+
+
 class SnapshotTable(_Table):
     """``[snapshots]``: open-loop instance sets (docs/design.md §5)."""
 
-    rollout_instances: Annotated[
-        int, Field(ge=0, le=MAX_SNAPSHOT_INSTANCES),
-        _Msg(f"must be an integer from 0 to {MAX_SNAPSHOT_INSTANCES}"),
-    ] = 0
-    random_instances: Annotated[
-        int, Field(ge=0, le=MAX_SNAPSHOT_INSTANCES),
-        _Msg(f"must be an integer from 0 to {MAX_SNAPSHOT_INSTANCES}"),
-    ] = 0
+    rollout_instances: Count = 0
+    random_instances: Count = 0
     solvers: _names("solver names") | None = None
     budget_eps: Positive = 5e4
 
@@ -329,7 +329,7 @@ class SuiteFile(_Table):
         [{"name": "none"}], validate_default=True)
     seeds: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=1),
                      _Msg("must be a non-empty list of integers >= 0", whole=True),
-                     AfterValidator(lambda s: _once(s))] = [0]
+                     AfterValidator(_once)] = [0]
     solvers: Annotated[
         _either(Literal["all"], Annotated[list[Text], Field(min_length=1)]),
         _Msg('must be a non-empty list of solver names or "all"', whole=True),
@@ -354,12 +354,6 @@ class SuiteFile(_Table):
     position_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] | None = None
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
-
-
-def _once(seeds: list[int]) -> list[int]:
-    if len(set(seeds)) != len(seeds):
-        raise _fail(f"each seed must be listed once, got {seeds!r}")
-    return seeds
 
 
 def _where(loc: tuple) -> str:
