@@ -3,7 +3,8 @@
 A :class:`Suite` owns the whole configuration: the profile, the base rollout settings, the
 robots, paths and noise cases, the seeds and solvers. Its runs (``suite.runs``) are their
 product; every run is a :class:`RunConfig` that refers to those objects, and whose ``run_id``
-is a hash of its whole configuration (stable across processes and machines). See
+is a hash of its whole configuration (stable across processes and machines). The file's
+schema is ``suite_schema.py``; here are the checks that need more than the file. See
 ``README.md`` ("Suite files") and docs/design.md §7 for the format.
 """
 
@@ -422,7 +423,8 @@ class BreakdownSpec:
 class Suite:
     """A parsed, validated suite: the whole configuration; ``runs`` is its expanded product
     (robots × their paths × noise cases × seeds × solvers, in file order), each at the
-    nominal point and then at every swept value, one axis at a time (docs/design.md §7)."""
+    nominal point and then at every swept value, one axis at a time (docs/design.md §7);
+    ``task``: the ``[task]`` table's tolerances (its defaults when absent)."""
 
     name: str
     profile: Profile
