@@ -248,6 +248,10 @@ def test_solver_selection_at_planning():
         ({"task": {"position": -1e-3}}, r"task.position: must be >= 0, got -0.001"),
         ({"task": {"velocity_excess": "small"}}, "task.velocity_excess: must be a number"),
         ({"task": {"pos": 1e-3}}, "task: unknown key 'pos' .allowed: acceleration_excess, "),
+        ({"acceleration_limit": []}, r"acceleration_limit: must not be empty, got \[\]"),
+        ({"acceleration_limit": [1.0, -1.0]}, r"acceleration_limit\[1\]: must be > 0, got -1.0"),
+        ({"position_gain": 2}, "position_gain: must be <= 1, got 2"),
+        ({"robots": [3]}, r"robots\[0\]: must be a table, got int"),
         # robots of your own (issue 13, items 2, 5, 6)
         ({"robots": [{"urdf": "/nonexistent/arm.urdf", "frame": "tool0"}]},
          r"robots\[0\].urdf: URDF file not found: /nonexistent/arm.urdf"),

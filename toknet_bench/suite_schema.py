@@ -382,8 +382,10 @@ def _message(error: dict) -> str:
     where = _where(error["loc"]) or "top level"
     if error["type"] == "suite":
         return f"{where}: {error['msg']}"
-    template = _TEMPLATES.get(error["type"])
-    what = template.format(**error.get("ctx", {})) if template else error["msg"]
+    ctx = error.get("ctx", {})
+    empty = error["type"] == "too_short" and ctx.get("min_length") == 1
+    template = "must not be empty" if empty else _TEMPLATES.get(error["type"])
+    what = template.format(**ctx) if template else error["msg"]
     return f"{where}: {what}, got {error['input']!r}"
 
 
