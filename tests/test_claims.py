@@ -67,7 +67,7 @@ def test_slower_claim_compares_the_same_seed(tmp_path):
 
     base = {"suite": "paper", "robot": "paper-arm", "path": "circle", "noise": "none",
             "channel": "state", "profile": "default", "status": "completed", "valid": True,
-            "invalid_reason": "", "pos_err_max_m": 1e-4, "vel_violation_max": 0.0}
+            "solver_invalid_reason": "", "pos_err_max_m": 1e-4, "vel_violation_max": 0.0}
     rows = [
         {**base, "run_id": "p1", "solver": "rnn-nt", "seed": 1, "task_time_s": 8.0},
         {**base, "run_id": "m0", "solver": "pdnn-minnorm", "seed": 0, "task_time_s": 9.0},

@@ -27,8 +27,11 @@ PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
 #: Relative tolerance of float columns [-], and its absolute floor (for values near 0).
 FLOAT_RTOL = 1e-12
 FLOAT_ATOL = 1e-12
-#: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks).
-NEW_COLUMNS = ("kstar_fallbacks",)
+#: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks; issue
+#: 25: the task's judgement and the time-accuracy front, decided from these columns). The
+#: pinned file's ``valid``/``invalid_reason`` are named ``solver_valid``/
+#: ``solver_invalid_reason`` in its header (issue 25's rename; the values are main's).
+NEW_COLUMNS = ("kstar_fallbacks", "meets_task", "task_reason", "pareto")
 
 
 def _read(path: Path) -> tuple[list[str], list[dict[str, str]]]:
@@ -79,10 +82,10 @@ def test_comparison_catches_a_change_in_the_last_digits():
     header, rows = _pinned()
     changed = [dict(r) for r in rows]
     changed[0]["k_opt_mean"] = repr(float(changed[0]["k_opt_mean"]) * (1 + 1e-9))
-    changed[1]["valid"] = "False" if changed[1]["valid"] == "True" else "True"
+    changed[1]["solver_valid"] = "False" if changed[1]["solver_valid"] == "True" else "True"
     changed[2]["steps"] = str(int(changed[2]["steps"]) + 1)
     found = differences(rows, changed, header)
-    assert sorted(f.split()[2].rstrip(":") for f in found) == ["k_opt_mean", "steps", "valid"]
+    assert sorted(f.split()[2].rstrip(":") for f in found) == ["k_opt_mean", "steps", "solver_valid"]
     assert differences(rows, [dict(r) for r in rows], header) == []
 
 

@@ -785,10 +785,10 @@ def test_measurement_noise_judges_k_at_the_true_state_without_the_k_criterion():
         assert tr["k_star"].iat[i] == pytest.approx(true_k, rel=1e-8)
         assert tr["k_cmd"].iat[i] == pytest.approx(seen_k, rel=1e-6)
         assert abs(seen_k - true_k) > 1e-4 * true_k
-    assert m["k_excess_max"] > 1e-4 and m["valid"] and m["invalid_reason"] == ""
+    assert m["k_excess_max"] > 1e-4 and m["solver_valid"] and m["solver_invalid_reason"] == ""
     clean = simulate(ROBOT, path, make_controller("exact"), RolloutSettings(t_max=0.5),
                      velocity_limit=LIMIT).metrics
-    assert clean["valid"] and abs(clean["k_excess_max"]) < 1e-9
+    assert clean["solver_valid"] and abs(clean["k_excess_max"]) < 1e-9
 
 
 def test_smoothing_anchors_k_at_the_previous_command():
@@ -899,8 +899,8 @@ def test_default_seed_and_tolerance():
     assert ctrl.draw == np.random.default_rng(0).random()
     m = res.metrics
     assert m["status"] == "completed" and 0.5 < m["cmd_eq_residual_max"] < 1.0
-    assert not m["valid"] and m["invalid_reason"].startswith("eq residual")
-    assert m["invalid_reason"].endswith("> tol 1e-06")
+    assert not m["solver_valid"] and m["solver_invalid_reason"].startswith("eq residual")
+    assert m["solver_invalid_reason"].endswith("> tol 1e-06")
     simulate(ROBOT, _circle(0.02, 0.01), ctrl, RolloutSettings(t_max=0.002), seed=7,
              velocity_limit=LIMIT)
     assert ctrl.draw == np.random.default_rng(7).random()
@@ -994,10 +994,10 @@ def test_k_above_k_star_makes_a_run_invalid():
     assert m["status"] == "completed" and m["cmd_eq_residual_max"] < 1e-9
     assert 0.0 < m["cmd_bound_violation_max"] <= 0.06 + 1e-9
     assert m["k_excess_max"] == pytest.approx(0.2, rel=1e-6)
-    assert not m["valid"] and m["invalid_reason"] == "k/k* - 1 2.0e-01 > tol 0.1"
+    assert not m["solver_valid"] and m["solver_invalid_reason"] == "k/k* - 1 2.0e-01 > tol 0.1"
     ok = simulate(ROBOT, _circle(0.002, 0.01), Scaled(1.05), RolloutSettings(t_max=1.0),
                   velocity_limit=LIMIT, tolerance=0.1).metrics
-    assert ok["valid"] and ok["k_excess_max"] == pytest.approx(0.05, rel=1e-6)
+    assert ok["solver_valid"] and ok["k_excess_max"] == pytest.approx(0.05, rel=1e-6)
 
 
 @pytest.mark.parametrize("solver, noise, channel, kp", [

@@ -56,10 +56,10 @@ def test_a_command_meeting_the_constraints_is_valid():
     m = _metrics(trace)
     assert m["cmd_eq_residual_max"] < 1e-12 and m["cmd_bound_violation_max"] == 0.0
     assert m["k_excess_max"] == pytest.approx(1.5 / 2.0 - 1.0)
-    assert (m["valid"], m["invalid_reason"]) == (True, "")
+    assert (m["solver_valid"], m["solver_invalid_reason"]) == (True, "")
     for status in ("timeout", "failed"):  # the same command, the run not completed
         m = _metrics(trace, status)
-        assert (m["valid"], m["invalid_reason"]) == (False, f"not completed ({status})")
+        assert (m["solver_valid"], m["solver_invalid_reason"]) == (False, f"not completed ({status})")
 
 
 def test_validity_tolerance_is_inclusive():
@@ -82,20 +82,20 @@ def test_a_command_breaking_the_equality_is_invalid_with_its_residual():
     expected = np.abs(J @ (cmd[:N] + 0.01) - 1.5 * rdot).max()  # ‖Jθ̇ − kṙ_d‖∞ by hand
     m = _metrics(trace)
     assert m["cmd_eq_residual_max"] == pytest.approx(expected, rel=1e-12)
-    assert not m["valid"]
-    assert m["invalid_reason"] == f"eq residual {expected:.1e} m/s > tol 1e-06"
+    assert not m["solver_valid"]
+    assert m["solver_invalid_reason"] == f"eq residual {expected:.1e} m/s > tol 1e-06"
 
 
 def test_bounds_and_k_above_k_star_make_a_run_invalid():
     m = _metrics(_hand_trace(_feasible_command(1.5), k_star=1.0)[0])  # on the equality
-    assert not m["valid"] and m["invalid_reason"] == "k/k* - 1 5.0e-01 > tol 1e-06"
+    assert not m["solver_valid"] and m["solver_invalid_reason"] == "k/k* - 1 5.0e-01 > tol 1e-06"
     big = _feasible_command(1.5) * 100.0  # Jθ̇ = kṙ_d still, θ̇ outside ±0.3 rad/s
     m = _metrics(_hand_trace(big, k_star=1e3)[0])
     assert m["cmd_eq_residual_max"] < 1e-10
     viol = np.abs(big[:N]).max() - 0.3
-    assert m["invalid_reason"] == f"bound violation {viol:.1e} > tol 1e-06"
+    assert m["solver_invalid_reason"] == f"bound violation {viol:.1e} > tol 1e-06"
     m = _metrics(_hand_trace(_feasible_command(-1e-3))[0])  # k < 0
-    assert m["invalid_reason"] == "bound violation 1.0e-03 > tol 1e-06"
+    assert m["solver_invalid_reason"] == "bound violation 1.0e-03 > tol 1e-06"
 
 
 def test_deadline_misses_and_tail_solve_times():
@@ -181,7 +181,7 @@ def test_exact_runs_are_valid_and_a_network_is_not(rnn_run):
     st = RolloutSettings(t_max=0.3)
     ex = simulate(ROBOT, path, make_controller("exact"), st, velocity_limit=0.3)
     # timed out (t_max < S): valid only when completed, and the command still checks out
-    assert ex.metrics["invalid_reason"] == "not completed (timeout)"
+    assert ex.metrics["solver_invalid_reason"] == "not completed (timeout)"
     assert ex.metrics["cmd_eq_residual_max"] < 1e-12 and ex.metrics["k_excess_max"] < 1e-9
     net = rnn_run[0].metrics
     assert net["cmd_eq_residual_max"] > 1e-2  # the start-up transient leaves the equality
@@ -192,11 +192,11 @@ def _summary_runs() -> pd.DataFrame:
             "seed": "0", "profile": "default", "status": "completed"}
     rows = [
         {**base, "run_id": "a", "solver": "exact", "task_time_s": 8.68, "valid": True,
-         "invalid_reason": ""},
+         "solver_invalid_reason": ""},
         {**base, "run_id": "b", "solver": "rnn-nt", "task_time_s": 8.58, "valid": False,
-         "invalid_reason": "eq residual 8.6e-01 m/s > tol 1e-06"},
+         "solver_invalid_reason": "eq residual 8.6e-01 m/s > tol 1e-06"},
         {**base, "run_id": "c", "solver": "daqp", "task_time_s": 8.6805, "valid": True,
-         "invalid_reason": ""},
+         "solver_invalid_reason": ""},
     ]
     return pd.DataFrame(rows)
 
@@ -218,12 +218,12 @@ def _claims_folder(tmp_path, valid: bool):
             "vel_violation_max": 0.0}
     rows = [
         {**base, "run_id": "e0", "solver": "exact", "path": "circle", "noise": "none",
-         "task_time_s": 8.68, "valid": True, "invalid_reason": math.nan},
+         "task_time_s": 8.68, "valid": True, "solver_invalid_reason": math.nan},
         {**base, "run_id": "e1", "solver": "exact", "path": "circle", "noise": "base",
-         "task_time_s": 8.68, "valid": True, "invalid_reason": math.nan},
+         "task_time_s": 8.68, "valid": True, "solver_invalid_reason": math.nan},
         {**base, "run_id": "n1", "solver": "rnn-nt", "path": "circle", "noise": "base",
          "task_time_s": 8.58 if not valid else 8.70, "valid": valid,
-         "invalid_reason": math.nan if valid else "eq residual 8.6e-01 m/s > tol 1e-06"},
+         "solver_invalid_reason": math.nan if valid else "eq residual 8.6e-01 m/s > tol 1e-06"},
     ]
     pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
     return tmp_path

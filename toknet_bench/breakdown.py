@@ -1,8 +1,8 @@
 """Breakdown points of swept runs (docs/design.md §6), from a runs table alone.
 
-A run *holds* when it is valid (the ``valid`` column when runs.csv has one, else
-``status == "completed"``) with ``pos_err_max_m`` and ``vel_violation_max`` at most the suite's
-``[breakdown]`` thresholds. The *curve* of a swept axis, for one (suite, robot, path, noise
+A run *holds* when it meets the task (``meets_task``: completed, the applied motion within the
+suite's ``[task]`` tolerances) with ``pos_err_max_m`` and ``vel_violation_max`` at most the
+suite's ``[breakdown]`` thresholds. The *curve* of a swept axis, for one (suite, robot, path, noise
 case, solver), is its nominal run(s) (``sweep_axis`` empty) and its runs along that axis
 (``sweep_axis`` = the axis); a value holds when every run at it holds (seeds, channels).
 The *breakdown point* is the hardest value up to which the solver held at every value, going
@@ -20,10 +20,11 @@ import numpy as np
 import pandas as pd
 
 from .schema import BREAKDOWN_COLUMNS
+from .task import TaskTolerances, judge_task
 
 #: Group of one curve (the breakdown.csv keys before ``axis``).
 GROUP = ("suite", "robot", "path", "noise", "solver")
-#: Thresholds when the suite gives none (only validity counts).
+#: Thresholds when the suite gives none (only the task counts).
 NO_THRESHOLDS = {"pos_err_max_m": math.inf, "vel_violation_max": math.inf}
 
 
@@ -42,15 +43,30 @@ def reported(axis: str, value: float) -> float:
     return max(value, 1.0 / value) if axis == "frequency_scale" else value
 
 
-def valid_mask(runs: pd.DataFrame) -> pd.Series:
-    """The runs' ``valid`` flags as booleans; a results folder written before the column
-    existed counts its completed runs as valid (the only criterion it can check)."""
+def _flag(runs: pd.DataFrame, col: str, default: pd.Series) -> pd.Series:
+    """Boolean column ``col`` of ``runs`` (text "True"/"1" read as true); ``default`` where
+    the cell is empty or the table lacks the column."""
+    if col not in runs.columns:
+        return default
+    flag = runs[col].map(lambda v: str(v).strip().lower() in ("true", "1", "1.0"))
+    known = runs[col].notna() & (runs[col].astype(str).str.strip() != "")
+    return flag.where(known, default).astype(bool)
+
+
+def solver_valid_mask(runs: pd.DataFrame) -> pd.Series:
+    """The runs' ``solver_valid`` flags as booleans (the command met (5) within the solver
+    tolerance); a results folder written before the rename reads its ``valid`` column, one
+    written before either counts its completed runs (the only criterion it can check)."""
     completed = runs["status"].astype(str) == "completed"
-    if "valid" not in runs.columns:
-        return completed
-    flag = runs["valid"].map(lambda v: str(v).strip().lower() in ("true", "1", "1.0"))
-    known = runs["valid"].notna() & (runs["valid"].astype(str).str.strip() != "")
-    return flag.where(known, completed).astype(bool)
+    return _flag(runs, "solver_valid", _flag(runs, "valid", completed))
+
+
+def task_mask(runs: pd.DataFrame) -> pd.Series:
+    """The runs' ``meets_task`` flags as booleans; a table without the column (or a run
+    without the flag) is judged here with the default task tolerances
+    (:func:`toknet_bench.task.judge_task`)."""
+    meets, _ = judge_task(runs, TaskTolerances())
+    return _flag(runs, "meets_task", pd.Series(meets, index=runs.index, dtype=bool))
 
 
 def _threshold(thresholds: Mapping, key: str) -> float:
@@ -59,9 +75,10 @@ def _threshold(thresholds: Mapping, key: str) -> float:
 
 
 def holds(runs: pd.DataFrame, thresholds: Mapping | None = None) -> np.ndarray:
-    """Per run: valid (or completed) with both metrics within ``thresholds``."""
+    """Per run: it meets the task (:func:`task_mask`) with both metrics within
+    ``thresholds``."""
     t = thresholds or NO_THRESHOLDS
-    valid = valid_mask(runs).to_numpy()
+    valid = task_mask(runs).to_numpy()
     err = pd.to_numeric(runs["pos_err_max_m"], errors="coerce").to_numpy(float)
     vel = pd.to_numeric(runs["vel_violation_max"], errors="coerce").to_numpy(float)
     # NaN compares False: a run without the metric does not hold

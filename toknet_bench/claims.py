@@ -66,7 +66,7 @@ def _verdict(ok: bool | None, *judged: pd.Series | None) -> str:
     invalid: …)"."""
     bad = [r for r in judged if r is not None and not bool(r["valid"])]
     if bad:
-        why = "; ".join(f"{r.solver} {r.path}/{r.noise}: {r.invalid_reason or r.status}"
+        why = "; ".join(f"{r.solver} {r.path}/{r.noise}: {r.solver_invalid_reason or r.status}"
                         for r in bad)
         return f"does not hold (run invalid: {why})" if ok is False else (
             f"not judged: run invalid ({why})"
@@ -184,13 +184,13 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
 
 
 def _judged(store: ResultsStore, runs: pd.DataFrame) -> pd.DataFrame:
-    """``runs`` with ``valid``, ``invalid_reason`` ('' when valid) and ``faster`` (faster than
+    """``runs`` with ``valid``, ``solver_invalid_reason`` ('' when valid) and ``faster`` (faster than
     the exact optimum by more than the run's control period) filled in."""
     runs["valid"] = valid_mask(runs)
-    if "invalid_reason" not in runs.columns:
-        runs["invalid_reason"] = ""
-    why = runs["invalid_reason"].astype(object)
-    runs["invalid_reason"] = why.where(why.notna(), "").astype(str)
+    if "solver_invalid_reason" not in runs.columns:
+        runs["solver_invalid_reason"] = ""
+    why = runs["solver_invalid_reason"].astype(object)
+    runs["solver_invalid_reason"] = why.where(why.notna(), "").astype(str)
 
     def period(run_id: str) -> float:
         rec = store.run_record(run_id) or {}

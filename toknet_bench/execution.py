@@ -149,8 +149,9 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
         record = {c: math.nan for c in RUN_COLUMNS}
         record.update(task.config.keys)
         # no step ran: every cause count is 0 (the crash is in reason)
-        record.update(status="failed", reason=reason, failures=0, steps=0, valid=False,
-                      invalid_reason="not completed (failed)", **dict.fromkeys(COUNT_COLUMNS, 0))
+        record.update(status="failed", reason=reason, failures=0, steps=0, solver_valid=False,
+                      solver_invalid_reason="not completed (failed)",
+                      **dict.fromkeys(COUNT_COLUMNS, 0))
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
 

@@ -60,7 +60,7 @@ def validity(
     status: str, eq_residual_max: float, bound_violation_max: float, k_excess_max: float,
     tolerance: float,
 ) -> tuple[bool, str]:
-    """``(valid, invalid_reason)`` of a run (docs/design.md §6): valid when it completed and its
+    """``(solver_valid, solver_invalid_reason)`` of a run (docs/design.md §6): valid when it completed and its
     pre-noise command met (5)'s constraints within ``tolerance`` [-]: equality residual [m/s],
     bound violation (box [rad/s], 0 ≤ k ≤ k_max) and k ≤ k*(1 + tol); the reason names the
     first failing criterion with its value (NaN values count as met: no step measured them)."""
@@ -87,8 +87,8 @@ def run_metrics(
     period and k* the exact LP optimum at the true state (steps with k* ≤ 0 or undefined are
     left out). Position errors include the final state after the last period.
     ``control_dt`` [s] is the deadline of ``deadline_misses`` (NaN: none counted);
-    ``tolerance`` [-] the profile's, of ``valid``; ``check_k=False`` leaves k ≤ k*(1 + tol)
-    out of ``valid`` (the controller's QP is not the true state's: measurement noise).
+    ``tolerance`` [-] the profile's, of ``solver_valid``; ``check_k=False`` leaves k ≤ k*(1 + tol)
+    out of ``solver_valid`` (the controller's QP is not the true state's: measurement noise).
     """
     # (column by column: for these ten, cheaper than TraceColumns on the fresh frame)
     k_star = trace["k_star"].to_numpy(float)
@@ -127,8 +127,8 @@ def run_metrics(
         "cmd_eq_residual_max": cmd_eq,
         "cmd_bound_violation_max": cmd_viol,
         "k_excess_max": k_excess,
-        "valid": ok,
-        "invalid_reason": why,
+        "solver_valid": ok,
+        "solver_invalid_reason": why,
         "wall_s": float(wall_s),
     }
 

@@ -46,6 +46,11 @@ from .schema import (
     SNAPSHOT_COLUMNS,
     SNAPSHOT_SORT,
 )
+from .stats import pareto
+from .task import task_columns
+
+#: Record keys renamed since (old → new): a results folder written before reads as today's.
+LEGACY_NAMES = {"valid": "solver_valid", "invalid_reason": "solver_invalid_reason"}
 
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
@@ -241,7 +246,11 @@ class ResultsStore:
     def run_records(self) -> pd.DataFrame:
         rows = []
         for p in sorted(self.run_dir.glob("*.json")):
-            rows.append(json.loads(p.read_text()))
+            rec = json.loads(p.read_text())
+            for old, new in LEGACY_NAMES.items():  # a record written before the rename
+                if old in rec and new not in rec:
+                    rec[new] = rec.pop(old)
+            rows.append(rec)
         df = (
             pd.DataFrame(rows, columns=list(RUN_COLUMNS))
             if rows
@@ -276,10 +285,14 @@ class ResultsStore:
     # -- tables --------------------------------------------------------------------------------
     def rebuild_tables(self) -> tuple[pd.DataFrame, pd.DataFrame]:
         """Rebuild runs.csv, snapshots.csv and columns.csv from the records (sorted by keys),
-        and breakdown.csv when some runs are swept (removed when none is)."""
+        and breakdown.csv when some runs are swept (removed when none is). The task's
+        judgement (``meets_task``, ``task_reason``, with each suite's tolerances in meta.json)
+        and the time-accuracy front (``pareto``) are decided here, from the records."""
         runs = self.run_records()
         if len(runs):
             runs = runs.sort_values(list(RUN_SORT), kind="stable")
+        runs = task_columns(runs, self.meta()["suites"])
+        runs["pareto"] = pareto(runs)
         snaps = self.snapshot_records()
         if len(snaps):
             snaps = snaps.sort_values(list(SNAPSHOT_SORT), kind="stable")

@@ -158,12 +158,13 @@ COLUMNS: tuple[Column, ...] = (
     Column("k_excess_max", "-", "float", "runs",
            "max over steps of k_cmd / k* - 1 (command before noise, k* exact at the true "
            "state; > 0: faster than the optimum)", metric=True),
-    Column("valid", "", "bool", "runs",
-           "completed, and the command met the constraints before noise within the "
-           "profile's tolerance (eq residual, bounds, k <= k*(1 + tol))", metric=True),
-    Column("invalid_reason", "", "str", "runs",
-           "the first failing validity criterion with its value and the tolerance "
-           "('' when valid)", metric=True),
+    Column("solver_valid", "", "bool", "runs",
+           "completed, and the command before noise met (5) within the solver tolerance of "
+           "the profile (eq residual, bounds, k <= k*(1 + tol)); not the task's judgement",
+           metric=True),
+    Column("solver_invalid_reason", "", "str", "runs",
+           "the first failing criterion of solver_valid with its value and the tolerance "
+           "('' when solver_valid)", metric=True),
     Column("wall_s", "s", "float", "runs",
            "wall time of the run (simulation loop)", metric=True, timing=True),
     # -- the rest of a run and of a snapshot solve -------------------------------------------------
@@ -212,6 +213,17 @@ COLUMNS: tuple[Column, ...] = (
            "TOPP-RA minimum time of the run's own joint path under its limits (completed)"),
     Column("time_ratio_toppra", "-", "float", "runs",
            "task_time_s / toppra_time_s (1 = time-optimal along this joint path)"),
+    # the task's judgement (docs/design.md §6): set when runs.csv is built from the records,
+    # with the suite's [task] tolerances from meta.json (an edit of a tolerance: no rerun)
+    Column("meets_task", "", "bool", "runs",
+           "completed, and the applied motion over the whole run within the suite's task "
+           "tolerances: pos_err_max_m <= position, vel_violation_max <= velocity_excess, "
+           "accel_excess_max <= acceleration_excess"),
+    Column("task_reason", "", "str", "runs",
+           "the first failing task test with its value and the tolerance ('' when meets_task)"),
+    Column("pareto", "", "bool", "runs",
+           "on the time-accuracy front of its suite and case: no other completed run of the "
+           "case has task_time_s and pos_err_max_m both <= and one < its own (NaN: not on it)"),
     Column("settle_time_eps", "epsilon", "float", "snapshots",
            "networks: simulated time to settle, in units of epsilon"),
     Column("settle_time_s", "s", "float", "snapshots",

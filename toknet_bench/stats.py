@@ -110,6 +110,32 @@ def faster_than_exact(runs: pd.DataFrame, dt: float | pd.Series = 1e-3) -> pd.Se
     return out.fillna(False).astype(bool)
 
 
+#: The two axes of the time-accuracy front (both minimised).
+FRONT_AXES = ("task_time_s", "pos_err_max_m")
+
+
+def pareto(runs: pd.DataFrame) -> pd.Series:
+    """Per run (same index): on the time-accuracy front of its suite and case
+    (:func:`case_keys`): completed, with a finite ``task_time_s`` [s] and ``pos_err_max_m``
+    [m], and no other such run of the case has both at most its own and one below (runs
+    equal in both are on the front together). A run with a NaN on either axis is not on it
+    and dominates none (docs/design.md §6)."""
+    out = pd.Series(False, index=runs.index, dtype=bool)
+    if not len(runs):
+        return out
+    suite = runs["suite"].astype(str) if "suite" in runs.columns else pd.Series("", runs.index)
+    key = pd.Series(list(zip(suite, case_keys(runs), strict=True)), index=runs.index)
+    pts = np.column_stack([pd.to_numeric(runs[c], errors="coerce").to_numpy(float)
+                           for c in FRONT_AXES])
+    ok = (runs["status"].astype(str) == "completed").to_numpy() & np.isfinite(pts).all(axis=1)
+    for _, idx in key[ok].groupby(key[ok], sort=False).groups.items():
+        p = pts[runs.index.get_indexer(idx)]
+        le = (p[None, :, :] <= p[:, None, :]).all(axis=2)  # [i, j]: j at most i on both
+        lt = (p[None, :, :] < p[:, None, :]).any(axis=2)
+        out.loc[idx] = ~(le & lt).any(axis=1)
+    return out
+
+
 def error_identity(trace: pd.DataFrame, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
     """``(e(t) − e(t₁), −ε(λ(t) − λ(t₁)))`` per step, each (steps − 1, 3) [m], for a network
     trace with b = 0, where e = r_d − r (position rows). Row i of the trace holds r at the

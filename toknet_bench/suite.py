@@ -30,6 +30,7 @@ from .profiles import Profile, load_profile
 from .robots import Robot, RobotError, load_robot, robot_from_dh, robot_from_urdf, robot_names
 from .rollout import CHANNELS, NoiseSpec, RolloutSettings
 from .solvers import validate_profile
+from .task import TaskTolerances
 
 _TOP = {
     "name",
@@ -540,11 +541,13 @@ class Suite:
     def describe(self) -> dict[str, Any]:
         """What the results folder's ``meta.json`` records of this suite (docs/design.md §7):
         digest, description, source, the profile as it ran, and the file order of robots,
-        paths, noise cases and solvers; for a suite with sweeps also ``sweep`` (the swept values)
+        paths, noise cases and solvers, the task tolerances (``task``); for a suite with sweeps also ``sweep`` (the swept values)
         and ``breakdown`` (the thresholds)."""
         p = self.profile
         out = {
             "digest": self.digest,
+            # (Suite.task comes with the [task] table's parser; the defaults until then)
+            "task": getattr(self, "task", TaskTolerances()).as_dict(),
             "description": self.description,
             "source": self.source,
             "profile": {

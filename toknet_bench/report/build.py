@@ -215,10 +215,14 @@ def _identity_epsilon(res: Results, run: pd.Series, tr: pd.DataFrame) -> float |
 
 
 def _validity_text(f: pd.Series) -> str:
-    """"valid" or "invalid: <reason>", and the faster-than-exact flag (docs/design.md §6), of
-    a run's row of :func:`run_flags`."""
-    text = "valid" if f["valid"] else f"invalid: {f['invalid_reason'] or 'not completed'}"
-    return text + (f"; {FASTER_TEXT}" if f["faster"] else "")
+    """The task's judgement ("meets the task" or "fails the task: <reason>"), the solver's
+    ("(5) met within the solver tolerance" or "(5) not met: <reason>") and the
+    faster-than-exact flag (docs/design.md §6), of a run's row of :func:`run_flags`."""
+    task = ("meets the task" if f["meets_task"]
+            else f"fails the task: {f['task_reason'] or 'not completed'}")
+    solver = ("(5) met within the solver tolerance" if f["solver_valid"]
+              else f"(5) not met: {f['solver_invalid_reason'] or 'not completed'}")
+    return f"{task}; {solver}" + (f"; {FASTER_TEXT}" if f["faster"] else "")
 
 
 def _realtime_text(res: Results, run: pd.Series) -> str:
@@ -419,8 +423,8 @@ def _run_rows(res: Results) -> list[dict]:
     for i, run in res.runs.iterrows():
         rows.append(
             {
-                "valid": bool(flags.at[i, "valid"]),
-                "invalid_reason": str(flags.at[i, "invalid_reason"]),
+                "valid": bool(flags.at[i, "meets_task"]),
+                "judgement": _validity_text(flags.loc[i]),
                 "faster": bool(flags.at[i, "faster"]),
                 "run_id": run["run_id"],
                 "cols": [

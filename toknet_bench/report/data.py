@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..breakdown import valid_mask
+from ..breakdown import solver_valid_mask, task_mask
 from ..results import ResultsStore
 from ..schema import CAUSES, COUNT_COLUMNS, RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
+from ..task import TESTS
 from ..stats import (
     case_keys,
     dominant,
@@ -228,7 +229,8 @@ def limits_text(limits: np.ndarray) -> str:
 #: (quadprog refuses (5)) never moved, and its zero error must not rank best.
 SUMMARY_SPEC = (
     ("completed", "count", "high"),
-    ("valid", "count", "high"),
+    ("meets_task", "count", "high"),
+    ("solver_valid", "count", "high"),
     ("task_time_s", "median", "low"),
     ("k_opt_mean", "cmedian", "one"),
     ("time_ratio_toppra", "cmedian", "one"),
@@ -245,8 +247,9 @@ SUMMARY_SPEC = (
     ("failures", "sum", "low"),
 )
 #: Summary columns whose best mark every solver may take; the others only solvers whose
-#: every run is valid (docs/design.md §6): leaving the constraints must not rank best.
-ANY_SOLVER_BEST = ("completed", "valid")
+#: every run meets the task (docs/design.md §6): leaving the task's tolerances must not rank
+#: best.
+ANY_SOLVER_BEST = ("completed", "meets_task", "solver_valid")
 #: The flag of a run faster than the exact optimum.
 FASTER_TEXT = "faster than the exact optimum: leaves the constraints"
 
@@ -316,32 +319,45 @@ def snapshot_cause_counts(snaps: pd.DataFrame) -> dict[str, float]:
 
 
 def run_flags(res: Results, runs: pd.DataFrame) -> pd.DataFrame:
-    """Per run (same index): ``valid`` (bool), ``invalid_reason`` and ``faster`` (completed
-    faster than the exact optimum by more than the run's control period, from its record)."""
+    """Per run (same index): ``meets_task`` (bool), ``task_reason``, ``solver_valid`` (bool),
+    ``solver_invalid_reason`` and ``faster`` (completed faster than the exact optimum by more
+    than the run's control period, from its record)."""
     def dt(run_id) -> float:
         rec = res.record(str(run_id)) or {}
         v = _number(rec.get("control_dt"))
         return v if v is not None else 1e-3
 
-    reason = runs["invalid_reason"] if "invalid_reason" in runs.columns else ""
+    def text(col: str) -> pd.Series | str:
+        if col not in runs.columns:
+            return ""
+        return runs[col].astype(object).where(runs[col].notna(), "").astype(str)
+
     periods = pd.Series([dt(r) for r in runs["run_id"]], index=runs.index, dtype=float)
+    meets = task_mask(runs)
+    reason = text("task_reason")
+    if "task_reason" not in runs.columns:  # judged here with the defaults (task_mask)
+        from ..task import TaskTolerances, judge_task
+
+        reason = pd.Series(judge_task(runs, TaskTolerances())[1], index=runs.index)
     return pd.DataFrame(
         {
-            "valid": valid_mask(runs),
-            "invalid_reason": reason,
+            "meets_task": meets,
+            "task_reason": reason,
+            "solver_valid": solver_valid_mask(runs),
+            "solver_invalid_reason": text("solver_invalid_reason"),
             "faster": faster_than_exact(runs, periods) if len(runs) else False,
         },
         index=runs.index,
     )
 
 
-def _cells(g: pd.DataFrame, valid: pd.Series) -> dict[str, dict]:
-    """The SUMMARY_SPEC cells {value, text} of one solver's runs ``g`` (``valid``: their
-    flags)."""
+def _cells(g: pd.DataFrame, flags: pd.DataFrame) -> dict[str, dict]:
+    """The SUMMARY_SPEC cells {value, text} of one solver's runs ``g`` (``flags``: their
+    :func:`run_flags`)."""
     cells = {}
     for col, how, _ in SUMMARY_SPEC:
         if how == "count":
-            ok = valid if col == "valid" else g["status"] == "completed"
+            ok = flags[col] if col in flags.columns else g["status"] == "completed"
             n_ok = int(ok.sum())
             cells[col] = {"value": n_ok / len(g) if len(g) else math.nan,
                           "text": f"{n_ok}/{len(g)}"}
@@ -361,6 +377,18 @@ def _cells(g: pd.DataFrame, valid: pd.Series) -> dict[str, dict]:
     return cells
 
 
+def fails_text(reasons: pd.Series) -> str:
+    """"fails: position error ×2, not completed ×1": the task tests (:data:`~toknet_bench.task.
+    TESTS`) named by the failing runs' ``task_reason``, with how many runs fail each ('' when
+    none fails)."""
+    labels = ("not completed", *(label for _, _, label, _ in TESTS))
+    tests: dict[str, int] = {}
+    for r in map(str, reasons):
+        label = next((x for x in labels if r.startswith(x)), r or "not met")
+        tests[label] = tests.get(label, 0) + 1
+    return ("fails: " + ", ".join(f"{k} ×{n}" for k, n in tests.items())) if tests else ""
+
+
 def summary_rows(res: Results, suite: str) -> list[dict]:
     """The rows of :func:`summary_table`."""
     return summary_table(res, suite)[0]
@@ -369,8 +397,9 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
 def summary_table(res: Results, suite: str) -> tuple[list[dict], list[dict]]:
     """The summary of ``suite``: its rows and the comparisons behind their best marks
     (:func:`summary_marks`). One row per solver: cells {value, text, best, shared} in SUMMARY_SPEC
-    order, and ``invalid`` (no run valid: the row is greyed), ``reasons`` (the invalid runs'
-    reasons), ``faster`` (runs faster than the exact optimum), ``no_mark`` (why the solver
+    order, and ``invalid`` (no run meets the task: the row is greyed), ``reasons`` (per
+    judgement column, ``meets_task`` and ``solver_valid``: each failing run's reason),
+    ``fails`` (the task tests its runs fail, with counts: :func:`fails_text`), ``faster`` (runs faster than the exact optimum), ``no_mark`` (why the solver
     cannot take a best mark; '' when it can). Cells show the aggregate over all the
     solver's runs; best marks compare the solvers on their shared cases only
     (:func:`summary_marks`): ``shared`` is the cell's text over those ('' when they are all
@@ -382,19 +411,22 @@ def summary_table(res: Results, suite: str) -> tuple[list[dict], list[dict]]:
     for solver in solvers:
         g = runs[runs["solver"] == solver]
         f = flags.loc[g.index]
-        bad = g[~f["valid"]]
-        reasons = [
-            f"{r.get('path', '')}/{r.get('noise', '')}: {f.at[i, 'invalid_reason'] or 'invalid'}"
-            for i, r in bad.iterrows()
-        ]
+        reasons = {
+            col: "; ".join(
+                f"{r.get('path', '')}/{r.get('noise', '')}: {f.at[i, why] or 'not met'}"
+                for i, r in g[~f[col]].iterrows())
+            for col, why in (("meets_task", "task_reason"),
+                             ("solver_valid", "solver_invalid_reason"))
+        }
         rows.append(
             {
                 "solver": solver,
                 "runs": len(g),
-                "cells": _cells(g, f["valid"]),
-                "all_valid": bool(len(g)) and bool(f["valid"].all()),
-                "invalid": not f["valid"].any(),
-                "reasons": "; ".join(reasons),
+                "cells": _cells(g, f),
+                "all_meet": bool(len(g)) and bool(f["meets_task"].all()),
+                "invalid": not f["meets_task"].any(),
+                "reasons": reasons,
+                "fails": fails_text(f.loc[~f["meets_task"], "task_reason"]),
                 "faster": int(f["faster"].sum()),
                 "tuned": tuned_fix(res, solver),
                 "no_mark": "",
@@ -417,14 +449,14 @@ def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> 
     groups = []
     for counts in (True, False):
         cols = [c for c, _, _ in SUMMARY_SPEC if (c in ANY_SOLVER_BEST) == counts]
-        eligible = [s for s in order if counts or by[s]["all_valid"]]
+        eligible = [s for s in order if counts or by[s]["all_meet"]]
         own = {s: set(case[runs["solver"] == s]) for s in eligible}
         compared, shared, left_out = shared_cases(own, eligible)
         values: dict[str, dict] = {}
         partial: set[str] = set()
         for s in compared:
             g = runs[(runs["solver"] == s) & case.map(shared.__contains__)]
-            values[s] = _cells(g, flags.loc[g.index, "valid"])
+            values[s] = _cells(g, flags.loc[g.index])
             if len(g) < by[s]["runs"]:
                 partial.add(s)
         for col, _, better in SUMMARY_SPEC:
@@ -456,12 +488,14 @@ def marks_note(groups: list[dict]) -> str:
     if counts["solvers"] < 2:
         return ""
     parts = []
-    for g, what, who in ((counts, "completed and valid", "the {k} solvers"),
-                         (others, "the other columns", "the {k} solvers whose every run is valid")):
+    every = "meets the task"
+    for g, what, who in ((counts, "the completed and judgement counts", "the {k} solvers"),
+                         (others, "the other columns",
+                          f"the {{k}} solvers whose every run {every}")):
         k = len(g["compared"])
         if k < 2:
-            parts.append(f"{what}: {g['compared'][0]} alone, the only solver whose every run is "
-                         f"valid" if k else f"{what}: no solver whose every run is valid")
+            parts.append(f"{what}: {g['compared'][0]} alone, the only solver whose every run "
+                         f"{every}" if k else f"{what}: no solver whose every run {every}")
             continue
         n, m, who = g["shared"], g["cases"], who.format(k=k)
         every = f"all {m} cases" if m > 1 else "the one case"
