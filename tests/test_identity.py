@@ -85,7 +85,8 @@ def test_comparison_catches_a_change_in_the_last_digits():
     changed[1]["solver_valid"] = "False" if changed[1]["solver_valid"] == "True" else "True"
     changed[2]["steps"] = str(int(changed[2]["steps"]) + 1)
     found = differences(rows, changed, header)
-    assert sorted(f.split()[2].rstrip(":") for f in found) == ["k_opt_mean", "steps", "solver_valid"]
+    cols = sorted(f.split()[2].rstrip(":") for f in found)
+    assert cols == ["k_opt_mean", "solver_valid", "steps"]
     assert differences(rows, [dict(r) for r in rows], header) == []
 
 

@@ -59,7 +59,8 @@ def test_a_command_meeting_the_constraints_is_valid():
     assert (m["solver_valid"], m["solver_invalid_reason"]) == (True, "")
     for status in ("timeout", "failed"):  # the same command, the run not completed
         m = _metrics(trace, status)
-        assert (m["solver_valid"], m["solver_invalid_reason"]) == (False, f"not completed ({status})")
+        want = (False, f"not completed ({status})")
+        assert (m["solver_valid"], m["solver_invalid_reason"]) == want
 
 
 def test_validity_tolerance_is_inclusive():

@@ -13,11 +13,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .breakdown import valid_mask
+from .breakdown import solver_valid_mask, task_mask
 from .errors import ToknetError
 from .results import ResultsStore
 from .schema import unit
-from .stats import faster_than_exact, lambda_error_bound
+from .stats import BOUND_FROM_S, faster_than_exact, lambda_error_bound, time_sources
+from .task import TaskTolerances, task_columns
 
 BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
 PROPOSED = "rnn-nt"
@@ -59,19 +60,27 @@ def _pick(runs: pd.DataFrame, solver: str, path: str, noise: str,
     return None if sel.empty else sel.iloc[0]
 
 
-def _verdict(ok: bool | None, *judged: pd.Series | None) -> str:
-    """"holds" / "does not hold" ("n/a" for None) on valid runs (docs/design.md §4). When a run
-    in ``judged`` is not valid, an invalid run cannot support a claim: "not judged: run invalid
-    (…)"; one whose measured figure misses the claim anyway refutes it: "does not hold (run
-    invalid: …)"."""
-    bad = [r for r in judged if r is not None and not bool(r["valid"])]
-    if bad:
-        why = "; ".join(f"{r.solver} {r.path}/{r.noise}: {r.solver_invalid_reason or r.status}"
-                        for r in bad)
-        return f"does not hold (run invalid: {why})" if ok is False else (
-            f"not judged: run invalid ({why})"
-        )
-    return "n/a" if ok is None else ("holds" if ok else "does not hold")
+def _verdict(ok: bool | None, note: str = "") -> str:
+    """A claim's verdict (docs/design.md §4): "holds" or "does not hold" as the measured
+    figures decide (never "not judged"), with ``note`` — the measured detail or the
+    qualifier of a flaw in a run — after a colon or semicolon; "n/a" without data."""
+    if ok is None:
+        return "n/a"
+    head = "holds" if ok else "does not hold"
+    if not note:
+        return head
+    return head + ("" if note.startswith((",", " ", ";", ":")) else ": ") + note
+
+
+def _mm(x: float) -> str:
+    """A path error [m] as text in millimetres."""
+    return f"{x * 1e3:.3g} mm"
+
+
+def _task_flaw(r: pd.Series) -> str:
+    """"; the run fails the task (…)" for a run that does not meet it ('' when it does)."""
+    return "" if bool(r["meets_task"]) else (
+        f"; {r.solver}'s run fails the task ({r.task_reason or r.status})")
 
 
 def _error_bound(store: ResultsStore, run: pd.Series) -> str:
@@ -164,7 +173,9 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     from .breakdown import sweep_axes
 
     swept = sweep_axes(every) != ""
-    runs = _judged(store, every[~swept].copy())
+    suites = store.meta()["suites"]
+    runs = _judged(store, every[~swept].copy(), suites)
+    runs["_vel_tol"] = TaskTolerances.from_meta(suites.get(suite)).velocity_excess
 
     def run(solver, path, noise, like=None):
         return _pick(runs, solver, path, noise, like)
@@ -178,19 +189,23 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
         *future_work_rows(store, everything),
     ]
     if swept.any():
-        meta = store.meta()["suites"].get(suite, {})
-        rows += sweep_claims(every, meta.get("breakdown") or {})
+        meta = suites.get(suite, {})
+        rows += sweep_claims(task_columns(every, suites), meta.get("breakdown") or {})
     return pd.DataFrame(rows, columns=["claim", "paper", "measured", "verdict"])
 
 
-def _judged(store: ResultsStore, runs: pd.DataFrame) -> pd.DataFrame:
-    """``runs`` with ``valid``, ``solver_invalid_reason`` ('' when valid) and ``faster`` (faster than
-    the exact optimum by more than the run's control period) filled in."""
-    runs["valid"] = valid_mask(runs)
-    if "solver_invalid_reason" not in runs.columns:
-        runs["solver_invalid_reason"] = ""
-    why = runs["solver_invalid_reason"].astype(object)
-    runs["solver_invalid_reason"] = why.where(why.notna(), "").astype(str)
+def _judged(store: ResultsStore, runs: pd.DataFrame, suites: dict) -> pd.DataFrame:
+    """``runs`` with ``solver_valid``, ``solver_invalid_reason``, ``meets_task``,
+    ``task_reason`` ('' when met; judged here with ``suites``' tolerances, meta.json's entries,
+    for a runs.csv written before the columns) and ``faster`` (faster than the exact optimum
+    by more than the run's control period) filled in."""
+    runs["solver_valid"] = solver_valid_mask(runs)
+    if "meets_task" not in runs.columns or "task_reason" not in runs.columns:
+        runs = task_columns(runs, suites)
+    runs["meets_task"] = task_mask(runs)
+    for col in ("solver_invalid_reason", "task_reason"):
+        why = runs[col].astype(object) if col in runs.columns else pd.Series("", runs.index)
+        runs[col] = why.where(why.notna(), "").astype(str)
 
     def period(run_id: str) -> float:
         rec = store.run_record(run_id) or {}
@@ -200,6 +215,35 @@ def _judged(store: ResultsStore, runs: pd.DataFrame) -> pd.DataFrame:
     return runs
 
 
+def time_source_text(store: ResultsStore, run: pd.Series) -> str:
+    """Where the time of a run faster than the exact optimum came from
+    (:func:`toknet_bench.stats.time_sources`, from its trace) as text; '' without a trace."""
+    if not (store.trace_dir / f"{run.run_id}.parquet").is_file():
+        return ""
+    f = time_sources(store.trace(run.run_id))
+    return (f"; where the time came from (t ≥ {BOUND_FROM_S:g} s): mean k/k* "
+            f"{_fmt(f['k_ratio_mean'])}, median equality residual "
+            f"{f['eq_residual_median']:.1e} m/s, realized path length / desired "
+            f"{f['path_length_ratio']:.4f}, max path error {_mm(run.pos_err_max_m)}")
+
+
+def _time_verdict(r: pd.Series, ex: pd.Series | None, limit: float) -> str:
+    """The verdict on "done in ``limit`` s" [s] for run ``r``: its own task time decides, but
+    a run faster than the exact optimum ``ex`` gained the difference off its constraints, so
+    the exact optimum's time decides, and the gain qualifies it."""
+    if r.status != "completed":
+        return _verdict(False, f"{r.solver} {r.status}")
+    t = float(r.task_time_s)
+    if not (r.faster and ex is not None and ex.status == "completed"):
+        return _verdict(t <= limit) + _task_flaw(r)
+    t_ex = float(ex.task_time_s)
+    gain = (t_ex - t) / t_ex * 100.0
+    tail = (f"; {r.solver}'s {t:.2f} s includes {gain:.1f} % gained by leaving the path by up "
+            f"to {_mm(r.pos_err_max_m)}")
+    at = "at" if t_ex <= limit else "within the constraints: not at"
+    return _verdict(t_ex <= limit, f" {at} the exact optimum's {t_ex:.2f} s" + tail)
+
+
 def _time_and_error_claims(store: ResultsStore, run) -> list[dict]:
     rows = []
     for path, t_paper, e_paper in (("circle", 8.8, 5e-4), ("square", 10.5, 1e-3)):
@@ -207,28 +251,32 @@ def _time_and_error_claims(store: ResultsStore, run) -> list[dict]:
         if r is None:
             continue
         ex, ex_base = run("exact", path, "none", r), run("exact", path, "base", r)
-        done = r.status == "completed"
         exact_text = "".join(
             f"; exact optimum ({noise}): {_col(e, 'task_time_s')}"
             for noise, e in (("no noise", ex), ("base noise", ex_base)) if e is not None
         )
-        flag = "; faster than the exact optimum: leaves the constraints" if r.faster else ""
+        flag = ("; faster than the exact optimum: leaves the constraints"
+                + time_source_text(store, r)) if r.faster else ""
         rows.append(
             {
                 "claim": f"{path}: done in {t_paper} s of 12 s (base noise, ±0.3 rad/s)",
                 "paper": f"{t_paper} s",
                 "measured": f"{PROPOSED}: {r.status}, {_col(r, 'task_time_s')}"
                 + exact_text + flag,
-                "verdict": _verdict(done and r.task_time_s <= 12.0, r),
+                # the paper's figure has one decimal: 8.8 s stands for up to 8.85 s
+                "verdict": _time_verdict(r, ex_base if ex_base is not None else ex,
+                                         t_paper + 0.05),
             }
         )
+        err = float(r.pos_err_max_m)
         rows.append(
             {
                 "claim": f"{path}: position error within {e_paper:g} m",
                 "paper": f"≤ {e_paper:g} m",
                 "measured": f"{PROPOSED}: max {_col(r, 'pos_err_max_m')}"
                 + _error_bound(store, r),
-                "verdict": _verdict(bool(r.pos_err_max_m <= e_paper), r),
+                "verdict": _verdict(bool(err <= e_paper), "" if err <= e_paper else
+                                    f"{_mm(err)} is {err / e_paper:.1f}× the claim"),
             }
         )
     return rows
@@ -238,35 +286,48 @@ def _velocity_claims(run) -> list[dict]:
     rows = []
     for path in ("circle", "square"):
         r = run(PROPOSED, path, "base")
-        if r is not None:
-            rows.append(
-                {
-                    "claim": f"{path}: joint velocities within ±0.3 rad/s under base noise",
-                    "paper": "within limits",
-                    "measured": f"{PROPOSED}: max violation {_col(r, 'vel_violation_max')}",
-                    "verdict": _verdict(bool(r.vel_violation_max <= 1e-9), r),
-                }
-            )
+        if r is None:
+            continue
+        v = float(r.vel_violation_max)
+        limit = float(pd.to_numeric(r.get("velocity_limit", math.nan), errors="coerce"))
+        share = f" ({v / limit * 100:.1f} %)" if limit > 0 else ""
+        note = "" if v <= 1e-9 else (
+            f" as stated; the limit is exceeded by {v:.1e} rad/s{share}"
+            + ("" if not v <= r.get("_vel_tol", math.nan) else
+               f", within the task's velocity excess {r['_vel_tol']:g} rad/s")
+            + " (noise's, applied after the command)")
+        rows.append(
+            {
+                "claim": f"{path}: joint velocities within ±0.3 rad/s under base noise",
+                "paper": "within limits",
+                "measured": f"{PROPOSED}: max violation {_col(r, 'vel_violation_max')}",
+                "verdict": _verdict(bool(v <= 1e-9), note),
+            }
+        )
     return rows
 
 
 def _level_claims(run) -> list[dict]:
     rows = []
     for level in ("level1", "level2", "level3"):
-        parts, oks, used = [], [], []
+        parts, misses = [], []
         for path in ("circle", "square"):
             r = run(PROPOSED, path, level)
-            if r is not None:
-                used.append(r)
-                parts.append(f"{path} {r.status}, max {_col(r, 'pos_err_max_m')}")
-                oks.append(r.status == "completed" and r.pos_err_max_m <= 1e-3)
+            if r is None:
+                continue
+            parts.append(f"{path} {r.status}, max {_col(r, 'pos_err_max_m')}")
+            if r.status != "completed":
+                misses.append(f"{path} {r.status}")
+            elif not r.pos_err_max_m <= 1e-3:
+                misses.append(f"{path} {_mm(r.pos_err_max_m)}")
         if parts:
             rows.append(
                 {
                     "claim": f"{level}: completed, position error within 1e-4…1e-3 m",
                     "paper": "≤ 1e-3 m",
                     "measured": f"{PROPOSED}: " + "; ".join(parts),
-                    "verdict": _verdict(all(oks), *used),
+                    "verdict": _verdict(not misses, ", ".join(misses) + " > 1 mm"
+                                        if misses else ""),
                 }
             )
     return rows
@@ -282,9 +343,29 @@ def _corner_claims(store: ResultsStore, run) -> list[dict]:
             "claim": "k jumps at the square's corners",
             "paper": "jumps (Fig.)",
             "measured": f"exact: largest step of k near a corner = {_fmt(ratio)}× elsewhere",
-            "verdict": _verdict(bool(ratio > 10), ex),
+            "verdict": _verdict(None if math.isnan(ratio) else bool(ratio > 10))
+            + ("" if math.isnan(ratio) else _task_flaw(ex)),
         }
     ]
+
+
+def _slower_verdict(prop: pd.Series, times: dict[str, float], ex: pd.Series | None) -> str:
+    """The verdict on "(31), (32) slower than rnn-nt" from the others' task ``times`` [s]
+    (inf: never finished): when rnn-nt ran faster than the exact optimum ``ex``, its time was
+    gained off its constraints, so the claim is also judged at the exact optimum's time."""
+    t = float(prop.task_time_s)
+    ok = all(v > t for v in times.values())
+    slow = ", ".join(f"{s} {v:.2f} s" for s, v in times.items() if v <= t)
+    if not (prop.faster and ex is not None and ex.status == "completed"):
+        return _verdict(ok, "" if ok else f"{slow} not slower")
+    t_ex = float(ex.task_time_s)
+    at_ex = all(v > t_ex for v in times.values())
+    if ok and at_ex:
+        return _verdict(True, f", and would hold at the exact optimum's {t_ex:.2f} s")
+    if ok:
+        return _verdict(True, f" only by {prop.solver}'s time gained off its constraints: "
+                              f"not at the exact optimum's {t_ex:.2f} s")
+    return _verdict(False, f"{slow} not slower")
 
 
 def _slower_claims(run) -> list[dict]:
@@ -293,17 +374,15 @@ def _slower_claims(run) -> list[dict]:
         prop = run(PROPOSED, "circle", noise)
         if prop is None:
             continue
-        parts, oks, used, missing = [], [], [prop], []
+        parts, times, missing = [], {}, []
         for other in ("pdnn-minnorm", "pdnn-feedback", "pdnn-minnorm-nt", "pdnn-feedback-nt"):
             r = run(other, "circle", noise, prop)  # the same case as rnn-nt's run
             if r is None and run(other, "circle", noise) is not None:
                 missing.append(other)
             if r is not None:
-                if r.status == "completed":  # a run that never finished is slower anyway
-                    used.append(r)
                 t = r.task_time_s if r.status == "completed" else math.inf
                 parts.append(f"{other} {_col(r, 'task_time_s') if math.isfinite(t) else r.status}")
-                oks.append(t > prop.task_time_s)
+                times[other] = t  # a run that never finished is slower anyway
         if parts:
             rows.append(
                 {
@@ -311,7 +390,7 @@ def _slower_claims(run) -> list[dict]:
                     "paper": "slower",
                     "measured": f"{PROPOSED} {_col(prop, 'task_time_s')}; " + ", ".join(parts)
                     + "".join(f"; {m}: no run on {PROPOSED}'s robot and seed" for m in missing),
-                    "verdict": _verdict(all(oks), *used),
+                    "verdict": _slower_verdict(prop, times, run("exact", "circle", noise, prop)),
                 }
             )
     return rows

@@ -60,8 +60,8 @@ def validity(
     status: str, eq_residual_max: float, bound_violation_max: float, k_excess_max: float,
     tolerance: float,
 ) -> tuple[bool, str]:
-    """``(solver_valid, solver_invalid_reason)`` of a run (docs/design.md §6): valid when it completed and its
-    pre-noise command met (5)'s constraints within ``tolerance`` [-]: equality residual [m/s],
+    """``(solver_valid, solver_invalid_reason)`` of a run (docs/design.md §6): valid when it
+    completed and its pre-noise command met (5)'s constraints within ``tolerance`` [-]: equality residual [m/s],
     bound violation (box [rad/s], 0 ≤ k ≤ k_max) and k ≤ k*(1 + tol); the reason names the
     first failing criterion with its value (NaN values count as met: no step measured them)."""
     if status != "completed":

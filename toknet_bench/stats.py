@@ -197,3 +197,35 @@ def lambda_error_bound(
     u = (pts[i] - pts[j]) / dij
     proj = lam @ u
     return float(epsilon * (proj.max() - proj.min()) / 2), u
+
+
+def time_sources(trace: pd.DataFrame, t_from: float = BOUND_FROM_S) -> dict[str, float]:
+    """Where a run's time came from (docs/design.md §6), from its trace: ``k_ratio_mean``
+    (mean of k_applied/k* over the steps from ``t_from`` [s] on with k* > 0 [-]),
+    ``eq_residual_median`` (median over those steps of the command's ‖Jθ̇ − kṙ_d − b‖_∞
+    before noise [m/s]), ``path_length_ratio`` (length of the realized end-effector path
+    Σ‖Δr‖ over that of the desired one Σ‖Δr_d‖ on the same steps [-]) and ``pos_err_max``
+    (max ‖r_d − r‖ over the trace [m]). NaN where the trace lacks the columns."""
+    nan = math.nan
+    after = trace["t"].to_numpy(float) >= t_from if "t" in trace.columns else None
+    out = {"k_ratio_mean": nan, "eq_residual_median": nan, "path_length_ratio": nan,
+           "pos_err_max": nan}
+    if after is None or not len(trace):
+        return out
+    k, k_star = trace["k"].to_numpy(float), trace["k_star"].to_numpy(float)
+    use = after & np.isfinite(k_star) & (k_star > 0)
+    if use.any():
+        out["k_ratio_mean"] = float(np.mean(k[use] / k_star[use]))
+    res = trace["cmd_eq_residual" if "cmd_eq_residual" in trace.columns else "eq_residual"]
+    res = res.to_numpy(float)[after]
+    if np.isfinite(res).any():
+        out["eq_residual_median"] = float(np.nanmedian(res))
+    if {"r_x", "rd_x"} <= set(trace.columns):
+        r = trace[["r_x", "r_y", "r_z"]].to_numpy(float)
+        rd = trace[["rd_x", "rd_y", "rd_z"]].to_numpy(float)
+        desired = float(np.linalg.norm(np.diff(rd, axis=0), axis=1).sum())
+        if desired > 0:
+            out["path_length_ratio"] = float(
+                np.linalg.norm(np.diff(r, axis=0), axis=1).sum() / desired)
+        out["pos_err_max"] = float(np.max(np.linalg.norm(rd - r, axis=1)))
+    return out

@@ -540,9 +540,9 @@ class Suite:
 
     def describe(self) -> dict[str, Any]:
         """What the results folder's ``meta.json`` records of this suite (docs/design.md §7):
-        digest, description, source, the profile as it ran, and the file order of robots,
-        paths, noise cases and solvers, the task tolerances (``task``); for a suite with sweeps also ``sweep`` (the swept values)
-        and ``breakdown`` (the thresholds)."""
+        digest, description, source, the profile as it ran, the task tolerances (``task``)
+        and the file order of robots, paths, noise cases and solvers; for a suite with sweeps
+        also ``sweep`` (the swept values) and ``breakdown`` (the thresholds)."""
         p = self.profile
         out = {
             "digest": self.digest,

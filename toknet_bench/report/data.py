@@ -19,7 +19,6 @@ import pandas as pd
 from ..breakdown import solver_valid_mask, task_mask
 from ..results import ResultsStore
 from ..schema import CAUSES, COUNT_COLUMNS, RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
-from ..task import TESTS
 from ..stats import (
     case_keys,
     dominant,
@@ -28,6 +27,7 @@ from ..stats import (
     shared_cases,
     shifted_geometric_mean,
 )
+from ..task import TESTS
 
 #: Solver names that are recurrent networks (their traces carry the network state λ).
 NETWORK_PREFIXES = ("rnn", "pdnn")
@@ -399,7 +399,8 @@ def summary_table(res: Results, suite: str) -> tuple[list[dict], list[dict]]:
     (:func:`summary_marks`). One row per solver: cells {value, text, best, shared} in SUMMARY_SPEC
     order, and ``invalid`` (no run meets the task: the row is greyed), ``reasons`` (per
     judgement column, ``meets_task`` and ``solver_valid``: each failing run's reason),
-    ``fails`` (the task tests its runs fail, with counts: :func:`fails_text`), ``faster`` (runs faster than the exact optimum), ``no_mark`` (why the solver
+    ``fails`` (the task tests its runs fail, with counts: :func:`fails_text`), ``faster``
+    (runs faster than the exact optimum), ``no_mark`` (why the solver
     cannot take a best mark; '' when it can). Cells show the aggregate over all the
     solver's runs; best marks compare the solvers on their shared cases only
     (:func:`summary_marks`): ``shared`` is the cell's text over those ('' when they are all
