@@ -36,15 +36,14 @@ def test_claims_table_from_results(folder):
     claims = " ".join(table.claim)
     assert "circle: done in 8.8 s" in claims and "square: position error" in claims
     assert "k jumps at the square's corners" in claims
-    judged = ("holds", "does not hold", "n/a", "not judged: run invalid (",
-              "does not hold (run invalid: ")
-    assert all(v.startswith(judged) for v in table.verdict)
+    assert all(v.startswith(("holds", "does not hold", "n/a")) for v in table.verdict)
+    assert not any("not judged" in v for v in table.verdict)
     row = table[table.claim.str.contains("slower than")].iloc[0]
-    # pdnn-minnorm moves at nominal speed: S = 1 s; rnn-nt faster, but its start-up transient
-    # leaves the equality (docs/design.md §6), so the claim is not judged on it
+    # pdnn-minnorm moves at nominal speed: S = 1 s; rnn-nt faster: the claim holds, judged on
+    # the measured times whatever the networks' solver flag (their start-up transient)
     t_prop, t_other = (float(x) for x in re.findall(r"(\d+\.\d+) s", row.measured)[:2])
     assert t_prop < t_other
-    assert row.verdict.startswith("not judged: run invalid (rnn-nt circle/none: eq residual")
+    assert row.verdict.startswith("holds")
 
 
 def test_readme_block_is_replaced(folder, tmp_path):
@@ -66,7 +65,7 @@ def test_slower_claim_compares_the_same_seed(tmp_path):
     import pandas as pd
 
     base = {"suite": "paper", "robot": "paper-arm", "path": "circle", "noise": "none",
-            "channel": "state", "profile": "default", "status": "completed", "valid": True,
+            "channel": "state", "profile": "default", "status": "completed", "solver_valid": True,
             "solver_invalid_reason": "", "pos_err_max_m": 1e-4, "vel_violation_max": 0.0}
     rows = [
         {**base, "run_id": "p1", "solver": "rnn-nt", "seed": 1, "task_time_s": 8.0},
@@ -79,4 +78,4 @@ def test_slower_claim_compares_the_same_seed(tmp_path):
     row = row[row.claim == "circle/none: (31), (32) slower than rnn-nt"].iloc[0]
     assert row.measured == ("rnn-nt 8.00 s; pdnn-minnorm 7.00 s; "
                             "pdnn-feedback: no run on rnn-nt's robot and seed")
-    assert row.verdict == "does not hold"
+    assert row.verdict == "does not hold: pdnn-minnorm 7.00 s not slower"

@@ -194,13 +194,18 @@ def test_breakdown_points_of_a_hand_table():
     assert got[("f", "epsilon")] == (1e-4, False)
 
 
-def test_breakdown_uses_the_valid_column_when_there_is_one():
-    rows = [_row("a", "", None, 1e-4, valid=True),
-            _row("a", "noise_scale", 10.0, 1e-4, valid=False)]  # completed, but not valid
+def test_breakdown_judges_meets_task():
+    """A run holds when it meets the task (the meets_task column), whatever its solver flag;
+    a table without the column is judged with the default task tolerances (1 mm)."""
+    rows = [_row("a", "", None, 1e-4, meets_task=True, solver_valid=False),
+            _row("a", "noise_scale", 10.0, 1e-4, meets_task=False, solver_valid=True)]
     bd = breakdown_table(pd.DataFrame(rows), {})
     assert (bd.breakdown_value.iloc[0], bd.held_all.iloc[0]) == (1.0, False)
-    rows = [{**r, "valid": True} for r in rows]
+    rows = [{**r, "meets_task": True} for r in rows]
     assert breakdown_table(pd.DataFrame(rows), {}).held_all.iloc[0]
+    rows = [_row("a", "", None, 1e-4), _row("a", "noise_scale", 10.0, 2e-3)]  # 2 mm > 1 mm
+    bd = breakdown_table(pd.DataFrame(rows), {})
+    assert (bd.breakdown_value.iloc[0], bd.held_all.iloc[0]) == (1.0, False)
 
 
 def test_eps_slope_of_a_power_law():

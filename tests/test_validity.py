@@ -1,4 +1,4 @@
-"""Valid runs (the command met (5)'s constraints before noise), real-time figures and the
+"""Solver-valid runs (the command met (5)'s constraints before noise), real-time figures and the
 networks' error identity e(t) − e(0) = −ε(λ(t) − λ(0)) (docs/design.md §6)."""
 
 import math
@@ -190,27 +190,29 @@ def test_exact_runs_are_valid_and_a_network_is_not(rnn_run):
 
 def _summary_runs() -> pd.DataFrame:
     base = {"suite": "s", "robot": "r", "path": "circle", "noise": "none", "channel": "state",
-            "seed": "0", "profile": "default", "status": "completed"}
+            "seed": "0", "profile": "default", "status": "completed", "vel_violation_max": 0.0}
     rows = [
-        {**base, "run_id": "a", "solver": "exact", "task_time_s": 8.68, "valid": True,
-         "solver_invalid_reason": ""},
-        {**base, "run_id": "b", "solver": "rnn-nt", "task_time_s": 8.58, "valid": False,
-         "solver_invalid_reason": "eq residual 8.6e-01 m/s > tol 1e-06"},
-        {**base, "run_id": "c", "solver": "daqp", "task_time_s": 8.6805, "valid": True,
-         "solver_invalid_reason": ""},
+        {**base, "run_id": "a", "solver": "exact", "task_time_s": 8.68, "solver_valid": True,
+         "solver_invalid_reason": "", "pos_err_max_m": 1e-9},
+        {**base, "run_id": "b", "solver": "rnn-nt", "task_time_s": 8.58, "solver_valid": False,
+         "solver_invalid_reason": "eq residual 8.6e-01 m/s > tol 1e-06", "pos_err_max_m": 2.55e-3},
+        {**base, "run_id": "c", "solver": "daqp", "task_time_s": 8.6805, "solver_valid": True,
+         "solver_invalid_reason": "", "pos_err_max_m": 1e-9},
     ]
     return pd.DataFrame(rows)
 
 
-def test_an_invalid_faster_run_is_not_marked_best():
+def test_a_faster_run_failing_the_task_is_not_marked_best():
     res = Results(root=None, runs=_summary_runs(), snaps=pd.DataFrame(), meta={})
     rows = {r["solver"]: r for r in summary_rows(res, "s")}
     assert not rows["rnn-nt"]["cells"]["task_time_s"]["best"]
-    assert rows["exact"]["cells"]["task_time_s"]["best"]  # the lowest among valid solvers
-    assert rows["rnn-nt"]["invalid"] and "eq residual 8.6e-01" in rows["rnn-nt"]["reasons"]
+    assert rows["exact"]["cells"]["task_time_s"]["best"]  # the lowest that meets the task
+    assert rows["rnn-nt"]["invalid"]
+    assert "eq residual 8.6e-01" in rows["rnn-nt"]["reasons"]["solver_valid"]
     assert rows["rnn-nt"]["faster"] == 1  # 0.10 s below exact's: more than one 1 ms period
     assert rows["daqp"]["faster"] == 0  # 0.5 ms above exact: not faster
-    assert rows["rnn-nt"]["cells"]["valid"]["text"] == "0/1"
+    assert rows["rnn-nt"]["cells"]["solver_valid"]["text"] == "0/1"
+    assert rows["rnn-nt"]["cells"]["meets_task"]["text"] == "0/1"
 
 
 def _claims_folder(tmp_path, valid: bool):
@@ -219,38 +221,37 @@ def _claims_folder(tmp_path, valid: bool):
             "vel_violation_max": 0.0}
     rows = [
         {**base, "run_id": "e0", "solver": "exact", "path": "circle", "noise": "none",
-         "task_time_s": 8.68, "valid": True, "solver_invalid_reason": math.nan},
+         "task_time_s": 8.68, "solver_valid": True, "solver_invalid_reason": math.nan},
         {**base, "run_id": "e1", "solver": "exact", "path": "circle", "noise": "base",
-         "task_time_s": 8.68, "valid": True, "solver_invalid_reason": math.nan},
+         "task_time_s": 8.68, "solver_valid": True, "solver_invalid_reason": math.nan},
         {**base, "run_id": "n1", "solver": "rnn-nt", "path": "circle", "noise": "base",
-         "task_time_s": 8.58 if not valid else 8.70, "valid": valid,
+         "task_time_s": 8.58 if not valid else 8.70, "solver_valid": valid,
          "solver_invalid_reason": math.nan if valid else "eq residual 8.6e-01 m/s > tol 1e-06"},
     ]
     pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
     return tmp_path
 
 
-def test_claims_do_not_judge_an_invalid_run(tmp_path):
+def test_claims_judge_a_solver_invalid_run_on_its_figures(tmp_path):
+    """The solver flag cannot change a measured position error: it does not qualify that
+    verdict; the time gained by leaving the constraints is judged at the exact optimum."""
     table = claims_table(_claims_folder(tmp_path, valid=False))
     row = table[table.claim.str.startswith("circle: done")].iloc[0]
-    assert row.verdict == (
-        "not judged: run invalid (rnn-nt circle/base: eq residual 8.6e-01 m/s > tol 1e-06)"
-    )
+    assert row.verdict == ("holds at the exact optimum's 8.68 s; rnn-nt's 8.58 s includes "
+                           "1.2 % gained by leaving the path by up to 0.1 mm")
     assert "faster than the exact optimum: leaves the constraints" in row.measured
     err = table[table.claim.str.startswith("circle: position")].iloc[0]
-    assert err.verdict.startswith("not judged: run invalid")  # 0.1 mm: would hold, not judged
+    assert err.verdict == "holds"  # 0.1 mm of 0.5 mm
 
 
-def test_an_invalid_run_missing_the_claim_refutes_it(tmp_path):
+def test_a_run_missing_the_claim_refutes_it(tmp_path):
     folder = _claims_folder(tmp_path, valid=False)
     runs = pd.read_csv(folder / "runs.csv")
     runs.loc[runs.solver == "rnn-nt", "pos_err_max_m"] = 2.5e-3  # above the claimed 0.5 mm
     runs.to_csv(folder / "runs.csv", index=False)
     err = claims_table(folder)
     err = err[err.claim.str.startswith("circle: position")].iloc[0]
-    assert err.verdict == (
-        "does not hold (run invalid: rnn-nt circle/base: eq residual 8.6e-01 m/s > tol 1e-06)"
-    )
+    assert err.verdict == "does not hold: 2.5 mm is 5.0× the claim"
 
 
 def test_claims_judge_a_valid_run(tmp_path):

@@ -240,8 +240,10 @@ def _time_verdict(r: pd.Series, ex: pd.Series | None, limit: float) -> str:
     gain = (t_ex - t) / t_ex * 100.0
     tail = (f"; {r.solver}'s {t:.2f} s includes {gain:.1f} % gained by leaving the path by up "
             f"to {_mm(r.pos_err_max_m)}")
-    at = "at" if t_ex <= limit else "within the constraints: not at"
-    return _verdict(t_ex <= limit, f" {at} the exact optimum's {t_ex:.2f} s" + tail)
+    if t_ex <= limit:
+        return _verdict(True, f" at the exact optimum's {t_ex:.2f} s" + tail)
+    return _verdict(False, f" within the constraints: the exact optimum takes {t_ex:.2f} s"
+                    + tail)
 
 
 def _time_and_error_claims(store: ResultsStore, run) -> list[dict]:

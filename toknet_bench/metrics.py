@@ -61,9 +61,11 @@ def validity(
     tolerance: float,
 ) -> tuple[bool, str]:
     """``(solver_valid, solver_invalid_reason)`` of a run (docs/design.md §6): valid when it
-    completed and its pre-noise command met (5)'s constraints within ``tolerance`` [-]: equality residual [m/s],
-    bound violation (box [rad/s], 0 ≤ k ≤ k_max) and k ≤ k*(1 + tol); the reason names the
-    first failing criterion with its value (NaN values count as met: no step measured them)."""
+    completed and its pre-noise command met (5)'s constraints within ``tolerance`` [-]:
+    equality residual [m/s], bound violation (box [rad/s], 0 ≤ k ≤ k_max) and
+    k ≤ k*(1 + tol); the reason names the first failing criterion with its value (NaN values
+    count as met: no step measured them). The task's judgement is apart:
+    :mod:`toknet_bench.task`."""
     if status != "completed":
         return False, f"not completed ({status})"
     for label, value, unit_ in (

@@ -67,7 +67,7 @@ def _metric(runs: pd.DataFrame, col: str, missing: float) -> np.ndarray:
     written before it existed)."""
     if col not in runs.columns:
         return np.full(len(runs), missing)
-    return pd.to_numeric(runs[col], errors="coerce").to_numpy(float)
+    return pd.to_numeric(runs[col], errors="coerce").to_numpy(float, copy=True)
 
 
 def judge_task(runs: pd.DataFrame, tol: TaskTolerances) -> tuple[np.ndarray, list[str]]:
@@ -79,9 +79,8 @@ def judge_task(runs: pd.DataFrame, tol: TaskTolerances) -> tuple[np.ndarray, lis
     status = runs["status"].astype(str).to_numpy() if len(runs) else np.array([], dtype=str)
     values = {col: _metric(runs, col, 0.0 if col == "accel_excess_max" else math.nan)
               for col, _, _, _ in TESTS}
-    if "accel_excess_max" in runs.columns:  # an empty cell: a run without the limit
-        a = values["accel_excess_max"]
-        a[np.isnan(a)] = 0.0
+    a = values["accel_excess_max"]  # an empty cell: a run without the limit
+    values["accel_excess_max"] = np.where(np.isnan(a), 0.0, a)
     meets, reasons = np.ones(len(runs), dtype=bool), [""] * len(runs)
     for i in range(len(runs)):
         if status[i] != "completed":
