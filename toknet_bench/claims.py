@@ -17,7 +17,7 @@ from .breakdown import solver_valid_mask, task_mask
 from .errors import ToknetError
 from .results import ResultsStore
 from .schema import unit
-from .stats import BOUND_FROM_S, faster_than_exact, lambda_error_bound, time_sources
+from .stats import faster_than_exact, lambda_error_bound, time_sources_text
 from .task import TaskTolerances, task_columns
 
 BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
@@ -217,14 +217,10 @@ def _judged(store: ResultsStore, runs: pd.DataFrame, suites: dict) -> pd.DataFra
 
 def time_source_text(store: ResultsStore, run: pd.Series) -> str:
     """Where the time of a run faster than the exact optimum came from
-    (:func:`toknet_bench.stats.time_sources`, from its trace) as text; '' without a trace."""
+    (:func:`toknet_bench.stats.time_sources_text`, from its trace); '' without a trace."""
     if not (store.trace_dir / f"{run.run_id}.parquet").is_file():
         return ""
-    f = time_sources(store.trace(run.run_id))
-    return (f"; where the time came from (t ≥ {BOUND_FROM_S:g} s): mean k/k* "
-            f"{_fmt(f['k_ratio_mean'])}, median equality residual "
-            f"{f['eq_residual_median']:.1e} m/s, realized path length / desired "
-            f"{f['path_length_ratio']:.4f}, max path error {_mm(run.pos_err_max_m)}")
+    return "; where the time came from: " + time_sources_text(store.trace(run.run_id))
 
 
 def _time_verdict(r: pd.Series, ex: pd.Series | None, limit: float) -> str:

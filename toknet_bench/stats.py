@@ -229,3 +229,13 @@ def time_sources(trace: pd.DataFrame, t_from: float = BOUND_FROM_S) -> dict[str,
                 np.linalg.norm(np.diff(r, axis=0), axis=1).sum() / desired)
         out["pos_err_max"] = float(np.max(np.linalg.norm(rd - r, axis=1)))
     return out
+
+
+def time_sources_text(trace: pd.DataFrame) -> str:
+    """:func:`time_sources` of a trace as one line of text (the run page's and the claims'
+    "where the time came from")."""
+    f = time_sources(trace)
+    return (f"mean k/k* after start-up (t ≥ {BOUND_FROM_S:g} s) {f['k_ratio_mean']:.4f}, "
+            f"median equality residual {f['eq_residual_median']:.1e} m/s, realized path "
+            f"length / desired {f['path_length_ratio']:.4f}, max path error "
+            f"{f['pos_err_max'] * 1e3:.3g} mm")

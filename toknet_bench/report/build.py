@@ -24,7 +24,13 @@ import pandas as pd
 from ..breakdown import sweep_axes
 from ..results import atomic_write_bytes
 from ..schema import BY_NAME, RUN_COLUMNS, unit
-from ..stats import BOUND_FROM_S, error_identity, lambda_error_bound
+from ..stats import (
+    BOUND_FROM_S,
+    case_keys,
+    error_identity,
+    lambda_error_bound,
+    time_sources_text,
+)
 from . import figures as F
 from .data import (
     AGG_TEXT,
@@ -299,6 +305,7 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                     g, noises, solvers, colors, f"Noise robustness — {robot}, path {path}"
                 )
                 noise_figs.append(fid)
+        front_figs = _front_figures(res, suite, runs, colors, figs) if len(runs) else []
         sweep_figs = []
         for g in sweep_groups(res, suite) if len(runs) else []:
             fid = "sweep-" + "-".join(_slug(x) for x in (suite, g["robot"], g["path"],
@@ -327,6 +334,8 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 "summary": summary,
                 "marks_note": marks_note(marks) if marks else "",
                 "noise_figs": noise_figs,
+                "front_figs": front_figs,
+                "front_cap": FRONT_CAP,
                 "sweep_figs": sweep_figs,
                 "breakdown": breakdown_rows(res, suite) if sweep_figs else [],
                 "thresholds": res.meta["suites"].get(suite, {}).get("breakdown") or {},
@@ -337,6 +346,39 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
             }
         )
     return sections, figs
+
+
+#: Most time-accuracy front figures drawn per suite (cases in suite order; the rest are in
+#: runs.csv's ``pareto`` column).
+FRONT_CAP = 24
+
+
+def _front_figures(res: Results, suite: str, runs: pd.DataFrame, colors: dict[str, str],
+                   figs: dict[str, dict]) -> list[str]:
+    """The time-accuracy front of each nominal case of ``suite`` (robot, path, noise,
+    channel, seed; at most FRONT_CAP) with two or more completed runs, added to ``figs``;
+    their ids."""
+    nominal = runs[sweep_axes(runs) == ""]
+    key = case_keys(nominal)
+    robots = ordered(res, suite, "robots", list(nominal["robot"]))
+    paths = ordered(res, suite, "paths", list(nominal["path"]))
+    noises = noise_order(res, suite, nominal["noise"])
+    rank = {k: (robots.index(k[0]) if k[0] in robots else 0,
+                paths.index(k[1]) if k[1] in paths else 0,
+                noises.index(k[2]) if k[2] in noises else 0, k) for k in set(key)}
+    out = []
+    for k in sorted(rank, key=rank.__getitem__):
+        case = nominal[key == k]
+        if (case["status"].astype(str) == "completed").sum() < 2 or len(out) >= FRONT_CAP:
+            continue
+        robot, path, noise, channel, seed = (list(k) + [""] * 5)[:5]
+        fid = "front-" + "-".join(_slug(str(x)) for x in (suite, *k[:5]) if str(x))
+        figs[fid] = F.front_figure(
+            case, colors, f"Time-accuracy front — {robot}, path {path}, noise {noise}"
+            + (f" ({channel})" if channel and noise != "none" else "")
+            + (f", seed {seed}" if seed else ""))
+        out.append(fid)
+    return out
 
 
 def _penalty(res: Results, suite: str, snaps: pd.DataFrame) -> float:
@@ -505,6 +547,7 @@ def _run_page(ctx: _Pages, i: int, run: pd.Series) -> None:
         validity=_validity_text(flags.loc[run.name]),
         realtime=_realtime_text(res, run),
         identity=_identity_text(res, run, tr) if n_steps else "",
+        time_source=time_sources_text(tr) if n_steps and flags.at[run.name, "faster"] else "",
         title=f"run {run['run_id']} — {run['solver']}",
         prefix="../",
         run=run,

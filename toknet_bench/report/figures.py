@@ -389,67 +389,93 @@ def _sub(digits: str) -> str:
 # -- index figures -----------------------------------------------------------------------------
 
 
+#: Panels of the noise-robustness figure: (runs.csv column, axis title, log axis). Velocity
+#: excess is what the -nt compensators improve (docs/design.md §3).
+NOISE_PANELS = (
+    ("pos_err_max_m", "max position error [m] (log)", True),
+    ("vel_violation_max", "velocity excess [rad/s] (log)", True),
+    ("task_time_s", "task time [s]", False),
+)
+
+
 def noise_figure(
     runs: pd.DataFrame, noises: list[str], solvers: list[str], colors: dict[str, str], title: str
 ) -> dict:
-    """Position error and task time against the noise case, one line per solver.
+    """Position error, velocity excess and task time against the noise case, one line per
+    solver (:data:`NOISE_PANELS`).
 
     Each point is the median over the completed runs of that (solver, noise case) (seeds,
-    channels); no completed run, no point."""
+    channels); no completed run, no point. Zeros on a log panel are drawn at LOG_FLOOR."""
     labels = []
     for n in noises:
         ch = sorted(set(runs.loc[runs["noise"] == n, "channel"]) - {""})
         labels.append(f"{n} ({'/'.join(ch)})" if ch and n != "none" else n)
-    data = []
-    for s in solvers:
-        g = runs[runs["solver"] == s]
-        err, tt = [], []
-        for n in noises:
-            h = g[g["noise"] == n]
-            done = h[h["status"] == "completed"]  # a run that never moved has no error to show
-            e = pd.to_numeric(done["pos_err_max_m"], errors="coerce").dropna()
-            t = pd.to_numeric(done["task_time_s"], errors="coerce").dropna()
-            err.append(float(max(np.median(e), LOG_FLOOR)) if len(e) else None)
-            tt.append(float(np.median(t)) if len(t) else None)
-        style = {"color": colors[s]}
-        data.append(
-            {
-                "type": "scatter",
-                "mode": "lines+markers",
-                "name": s,
-                "x": labels,
-                "y": err,
-                "line": style,
-                "marker": style,
-                "legendgroup": s,
-                "xaxis": "x",
-                "yaxis": "y",
-            }
-        )
-        data.append(
-            {
-                "type": "scatter",
-                "mode": "lines+markers",
-                "name": s,
-                "x": labels,
-                "y": tt,
-                "line": style,
-                "marker": style,
-                "legendgroup": s,
-                "showlegend": False,
-                "xaxis": "x2",
-                "yaxis": "y2",
-            }
-        )
-    lay = layout(
-        title,
-        height=480,
-        xaxis=_axis("noise case", domain=[0, 0.46], type="category"),
-        yaxis=_axis("max position error [m] (log)", log=True),
-        xaxis2=_axis("noise case", domain=[0.56, 1], type="category"),
-        yaxis2=_axis("task time [s] (completed runs)", anchor="x2"),
-        margin={"l": 70, "r": 20, "t": 50, "b": 60},
-    )
+    data, axes = [], {}
+    width = 1.0 / len(NOISE_PANELS)
+    for p, (col, ytitle, log) in enumerate(NOISE_PANELS):
+        sfx = "" if p == 0 else str(p + 1)
+        axes[f"xaxis{sfx}"] = _axis("noise case", domain=[p * width, (p + 1) * width - 0.07],
+                                    type="category", anchor=f"y{sfx}")
+        axes[f"yaxis{sfx}"] = _axis(ytitle, log=log, anchor=f"x{sfx}")
+        for s in solvers:
+            g = runs[runs["solver"] == s]
+            ys = []
+            for n in noises:
+                done = g[(g["noise"] == n) & (g["status"] == "completed")]  # a run that never
+                v = pd.to_numeric(done[col], errors="coerce").dropna()  # moved shows nothing
+                m = float(np.median(v)) if len(v) else None
+                ys.append(max(m, LOG_FLOOR) if log and m is not None else m)
+            style = {"color": colors[s]}
+            data.append({
+                "type": "scatter", "mode": "lines+markers", "name": s, "x": labels, "y": ys,
+                "line": style, "marker": style, "legendgroup": s, "showlegend": p == 0,
+                "xaxis": f"x{sfx}", "yaxis": f"y{sfx}",
+            })
+    lay = layout(title, height=480, margin={"l": 70, "r": 20, "t": 50, "b": 60}, **axes)
+    return figure(data, lay)
+
+
+#: Panels of the time-accuracy front: (runs.csv column on y, axis title).
+FRONT_PANELS = (
+    ("pos_err_max_m", "max position error [m] (log)"),
+    ("vel_violation_max", "velocity excess [rad/s] (log)"),
+)
+
+
+def front_figure(case: pd.DataFrame, colors: dict[str, str], title: str) -> dict:
+    """The time-accuracy front of one case (docs/design.md §6): task time against max
+    position error (left) and velocity excess (right), log y, one marker per completed run
+    (◆ the exact optimum's point, ● a run on the front, ○ off it); the line joins the front's
+    runs (``pareto``) by task time. Zeros are drawn at LOG_FLOOR."""
+    done = case[case["status"].astype(str) == "completed"]
+    front = done["pareto"].map(lambda v: str(v).strip().lower() in ("true", "1", "1.0")) \
+        if "pareto" in done.columns else pd.Series(False, index=done.index)
+    data, axes = [], {}
+    for p, (col, ytitle) in enumerate(FRONT_PANELS):
+        sfx = "" if p == 0 else "2"
+        axes[f"xaxis{sfx}"] = _axis("task time [s]", domain=[p * 0.54, p * 0.54 + 0.46],
+                                    anchor=f"y{sfx}")
+        axes[f"yaxis{sfx}"] = _axis(ytitle, log=True, anchor=f"x{sfx}")
+        t = pd.to_numeric(done["task_time_s"], errors="coerce")
+        y = pd.Series(floor_log(pd.to_numeric(done[col], errors="coerce")), index=done.index)
+        if p == 0 and front.any():
+            f = done.index[front.to_numpy()]
+            order = t[f].sort_values(kind="stable").index
+            data.append({
+                "type": "scatter", "mode": "lines", "name": "front", "x": list(t[order]),
+                "y": list(y[order]), "line": {"color": "#888", "dash": "dot", "shape": "hv"},
+                "hoverinfo": "skip", "xaxis": "x", "yaxis": "y",
+            })
+        for i in done.index:
+            s = str(done.at[i, "solver"])
+            sym = "diamond" if s == "exact" else "circle" if front[i] else "circle-open"
+            data.append({
+                "type": "scatter", "mode": "markers", "name": s, "x": [finite(t[i])],
+                "y": [finite(y[i])], "legendgroup": s, "showlegend": p == 0,
+                "marker": {"color": colors.get(s, "#444"), "symbol": sym, "size": 10},
+                "xaxis": f"x{sfx}", "yaxis": f"y{sfx}",
+            })
+    lay = layout(title, height=420, margin={"l": 70, "r": 20, "t": 50, "b": 60}, **axes)
     return figure(data, lay)
 
 
