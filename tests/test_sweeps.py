@@ -251,6 +251,30 @@ def tiny(tmp_path_factory) -> Path:
     return root / "out"
 
 
+#: Task tolerances the tiny suite's runs are re-judged with (meta.json edited, tables and report
+#: rebuilt, no rerun): 5 mm, 0.1 rad/s. Under the defaults (1 mm, 1e-3 rad/s) no run meets the
+#: task: the state noise pushes exact's applied velocity 2.6e-3…2.1e-2 rad/s past the limit,
+#: and the networks leave the tiny circle by 2.8 mm.
+LENIENT = {"position": 5e-3, "velocity_excess": 0.1, "acceleration_excess": 0.01}
+
+
+@pytest.fixture(scope="module")
+def lenient(tiny, tmp_path_factory) -> Path:
+    import shutil
+
+    from toknet_bench.report import build_report
+    from toknet_bench.results import ResultsStore
+
+    out = tmp_path_factory.mktemp("tiny-lenient") / "out"
+    shutil.copytree(tiny, out)
+    meta = json.loads((out / "meta.json").read_text())
+    meta["suites"]["tiny-sweep"]["task"] = LENIENT
+    (out / "meta.json").write_text(json.dumps(meta))
+    ResultsStore(out).rebuild_tables()
+    build_report(out)
+    return out
+
+
 def test_tiny_sweep_tables(tiny):
     runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False)
     assert list(runs.columns) == list(RUN_COLUMNS)
@@ -264,15 +288,13 @@ def test_tiny_sweep_tables(tiny):
     assert sorted(zip(bd.solver, bd.axis, strict=True)) == [
         ("exact", "noise_scale"), ("rnn", "noise_scale"), ("rnn-nt", "epsilon"),
         ("rnn-nt", "noise_scale")]
-    # thresholds of 1 m and 1 rad/s: a run holds when it is valid; exact's runs are, the
-    # networks' are not (their command leaves Jθ̇ = kṙ_d by more than the tolerance)
-    valid = runs.groupby("solver").valid.apply(lambda v: set(v.astype(str)))
+    # thresholds of 1 m and 1 rad/s: a run holds when it meets the task; under the default
+    # tolerances none does (LENIENT), whatever its solver flag (exact's are solver-valid)
+    valid = runs.groupby("solver").solver_valid.apply(lambda v: set(v.astype(str)))
     assert valid["exact"] == {"True"} and valid["rnn"] == valid["rnn-nt"] == {"False"}
-    held = bd.set_index(["solver", "axis"])
-    assert bool(held.loc[("exact", "noise_scale"), "held_all"])
-    assert held.loc[("exact", "noise_scale"), "breakdown_value"] == 4.0
-    nets = held.drop(index=("exact", "noise_scale"))
-    assert not nets.held_all.any() and nets.breakdown_value.isna().all()
+    assert set(runs.meets_task.astype(str)) == {"False"}
+    assert all(r.startswith("velocity excess") for r in runs[runs.solver == "exact"].task_reason)
+    assert not bd.held_all.any() and bd.breakdown_value.isna().all()
     doc = pd.read_csv(tiny / "columns.csv", keep_default_na=False)
     assert {"axis", "breakdown_value", "held_all"} <= set(doc.column)
     meta = json.loads((tiny / "meta.json").read_text())["suites"]["tiny-sweep"]
@@ -283,7 +305,20 @@ def test_tiny_sweep_tables(tiny):
     assert e[0] < e[2]
 
 
-def test_tiny_sweep_report_section(tiny):
+def test_tiny_sweep_rejudged_with_edited_tolerances(lenient):
+    """meta.json's [task] edited, the tables rebuilt: every run within 5 mm and 0.1 rad/s holds
+    but rnn-nt at ε = 3e-4 (9.0 mm): its ε breakdown point is the nominal 1e-4."""
+    runs = pd.read_csv(lenient / "runs.csv", keep_default_na=False)
+    bad = runs[runs.meets_task.astype(str) == "False"]
+    assert list(zip(bad.solver, bad.epsilon, strict=True)) == [("rnn-nt", 3e-4)]
+    held = pd.read_csv(lenient / "breakdown.csv").set_index(["solver", "axis"])
+    for key in (("exact", "noise_scale"), ("rnn", "noise_scale"), ("rnn-nt", "noise_scale")):
+        assert (held.loc[key, "breakdown_value"], bool(held.loc[key, "held_all"])) == (4.0, True)
+    assert held.loc[("rnn-nt", "epsilon"), "breakdown_value"] == 1e-4
+    assert not held.loc[("rnn-nt", "epsilon"), "held_all"]
+
+
+def test_tiny_sweep_report_section(tiny, lenient):
     html = (tiny / "index.html").read_text()
     assert "Sweeps and breakdown points" in html
     assert 'id="breakdown-tiny-sweep"' in html
@@ -303,8 +338,15 @@ def test_tiny_sweep_report_section(tiny):
         exact = runs[runs.solver == "exact"].sort_values("noise_scale")[col].to_numpy()
         assert lines[0]["y"] == pytest.approx(list(exact))
         stars = [t for t in panel if t["name"].endswith("breakdown")]
-        # exact held up to the largest scale; the networks' runs are invalid: no star
-        assert [(t["name"], t["x"]) for t in stars] == [("exact breakdown", [4.0])]
+        assert stars == []  # the default tolerances: no run meets the task, no star
+    html = (lenient / "index.html").read_text()
+    blob = html.split('<script type="application/json" id="figures">', 1)[1]
+    fig = json.loads(blob.split("</script>", 1)[0].replace("<\\/", "</"))[ids[1]]
+    stars = [(t["name"], t["x"]) for t in fig["data"]
+             if t["name"].endswith("breakdown") and t.get("xaxis") == "x"]
+    # within 5 mm and 0.1 rad/s every solver held up to the largest scale
+    assert stars == [("exact breakdown", [4.0]), ("rnn breakdown", [4.0]),
+                     ("rnn-nt breakdown", [4.0])]
     # the noise-case figure shows the nominal runs only
     runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False)
     nominal = runs[(runs.solver == "exact") & (runs.sweep_axis == "")].pos_err_max_m

@@ -439,24 +439,27 @@ def summary_table(res: Results, suite: str) -> tuple[list[dict], list[dict]]:
 def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> list[dict]:
     """Set the best marks of the summary ``rows`` (one per solver of ``runs``) and return the
     two comparisons made (docs/design.md §6), each {columns, compared, left_out, shared,
-    cases, solvers}: the completed and valid counts (ANY_SOLVER_BEST) compare every solver,
-    the other columns the solvers whose every run is valid. Each comparison is made on the
-    cases (:func:`~toknet_bench.results.case_keys`) that every compared solver ran
-    (:func:`~toknet_bench.results.shared_cases`), the aggregates recomputed over those runs;
-    a solver sharing none of them gets no mark, and ``no_mark`` says why."""
+    cases, solvers}: the completed and judgement counts (ANY_SOLVER_BEST) compare every
+    solver on the cases they all ran; the other columns rank runs that meet the task only,
+    each solver taking the cases where its run meets it. Each comparison is made on the cases
+    (:func:`~toknet_bench.stats.case_keys`) that every compared solver has
+    (:func:`~toknet_bench.stats.shared_cases`), the aggregates recomputed over those runs; a
+    solver sharing none of them gets no mark, and ``no_mark`` says why."""
     case = case_keys(runs)
     order = [r["solver"] for r in rows]
     by = {r["solver"]: r for r in rows}
     groups = []
     for counts in (True, False):
         cols = [c for c, _, _ in SUMMARY_SPEC if (c in ANY_SOLVER_BEST) == counts]
-        eligible = [s for s in order if counts or by[s]["all_meet"]]
-        own = {s: set(case[runs["solver"] == s]) for s in eligible}
+        # the other columns: each solver on the cases where its runs meet the task
+        met = pd.Series(True, index=runs.index) if counts else flags["meets_task"]
+        eligible = [s for s in order if counts or (met[runs["solver"] == s]).any()]
+        own = {s: set(case[(runs["solver"] == s) & met]) for s in eligible}
         compared, shared, left_out = shared_cases(own, eligible)
         values: dict[str, dict] = {}
         partial: set[str] = set()
         for s in compared:
-            g = runs[(runs["solver"] == s) & case.map(shared.__contains__)]
+            g = runs[(runs["solver"] == s) & case.map(shared.__contains__) & met]
             values[s] = _cells(g, flags.loc[g.index])
             if len(g) < by[s]["runs"]:
                 partial.add(s)
@@ -470,7 +473,8 @@ def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> 
                 cell["shared"] = values[s][col]["text"] if s in partial else ""
         for s in left_out:
             by[s]["no_mark"] = by[s]["no_mark"] or (
-                "no best mark: none of its runs is on a case the other solvers all ran")
+                "no best mark: none of its runs is on a case the other solvers all ran"
+                + ("" if counts else " and met the task on"))
         groups.append({
             "columns": cols, "compared": compared, "left_out": left_out,
             "shared": len(shared), "cases": len(set(case)), "solvers": len(order),
@@ -489,20 +493,19 @@ def marks_note(groups: list[dict]) -> str:
     if counts["solvers"] < 2:
         return ""
     parts = []
-    every = "meets the task"
-    for g, what, who in ((counts, "the completed and judgement counts", "the {k} solvers"),
-                         (others, "the other columns",
-                          f"the {{k}} solvers whose every run {every}")):
+    for g, what, verb in ((counts, "the completed and judgement counts", "all ran"),
+                          (others, "the other columns", "all met the task on")):
         k = len(g["compared"])
         if k < 2:
-            parts.append(f"{what}: {g['compared'][0]} alone, the only solver whose every run "
-                         f"{every}" if k else f"{what}: no solver whose every run {every}")
+            parts.append(f"{what}: {g['compared'][0]} alone, the only solver with a run that "
+                         f"meets the task on a shared case" if k else
+                         f"{what}: no solver with a run that meets the task")
             continue
-        n, m, who = g["shared"], g["cases"], who.format(k=k)
+        n, m = g["shared"], g["cases"]
         every = f"all {m} cases" if m > 1 else "the one case"
-        parts.append(f"{what} on {every}, which {who} all ran" if n == m else
+        parts.append(f"{what} on {every}, which the {k} solvers {verb}" if n == m else
                      f"{what} on the {n} {'case' if n == 1 else 'cases'} (of the suite's {m}) "
-                     f"that {who} all ran")
+                     f"that the {k} solvers {verb}")
     text = ("Best marks compare the solvers on the runs they share only: "
             + "; ".join(parts) + f". A case is {CASE_TEXT}.")
     if any(g["shared"] < g["cases"] for g in groups if len(g["compared"]) > 1):
@@ -511,7 +514,7 @@ def marks_note(groups: list[dict]) -> str:
     left = list(dict.fromkeys(s for g in groups for s in g["left_out"]))
     if left:
         text += (f" No mark for {', '.join(left)}: none of {'its' if len(left) == 1 else 'their'}"
-                 f" runs is on a case the compared solvers all ran.")
+                 f" runs is on a case the compared solvers all ran (and met the task on).")
     return text
 
 
