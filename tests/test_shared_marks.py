@@ -46,7 +46,7 @@ def folder(tmp_path_factory):
 
 def test_marks_compare_the_shared_runs(folder):
     runs = pd.read_csv(folder / "runs.csv")
-    assert runs["valid"].all()  # every solver is eligible for every column's mark
+    assert runs["solver_valid"].all()  # every command met (5) within the tolerance
     col = "vel_violation_max"
     vio = {(s, n): v for s, n, v in runs[["solver", "noise", col]].itertuples(index=False)}
     # the scenario, from runs.csv alone: A is worse than B on the case both ran ...
