@@ -193,3 +193,22 @@ def test_time_sources_on_a_hand_made_trace():
     assert f["eq_residual_median"] == pytest.approx(4e-4, rel=1e-12)
     assert f["path_length_ratio"] == pytest.approx(0.998, rel=1e-12)
     assert f["pos_err_max"] == pytest.approx(math.hypot(0.002 * x[-1], 1e-3), rel=1e-12)
+
+
+def test_front_figure_draws_the_front_and_the_exact_point():
+    from toknet_bench.report.figures import front_figure
+
+    rows = [("exact", 8.68, 1e-9), ("rnn-nt", 8.58, 2.55e-3), ("pdnn-minnorm", 12.0, 5e-4)]
+    case = pd.DataFrame([{**BASE, "solver": s, "task_time_s": t, "pos_err_max_m": e,
+                          "vel_violation_max": 6.3e-4 if s == "rnn-nt" else 0.0}
+                         for s, t, e in rows])
+    case["pareto"] = pareto(case)
+    fig = front_figure(case, {}, "front")
+    line = [t for t in fig["data"] if t["name"] == "front"]
+    assert len(line) == 1 and line[0]["x"] == [8.58, 8.68] and line[0]["y"] == [2.55e-3, 1e-9]
+    left = {t["name"]: t for t in fig["data"] if t.get("xaxis") == "x" and t["mode"] == "markers"}
+    assert left["exact"]["marker"]["symbol"] == "diamond"
+    assert left["rnn-nt"]["marker"]["symbol"] == "circle"
+    assert left["pdnn-minnorm"]["marker"]["symbol"] == "circle-open"  # exact beats it on both
+    right = {t["name"]: t for t in fig["data"] if t.get("xaxis") == "x2"}
+    assert right["rnn-nt"]["y"] == [6.3e-4] and right["exact"]["y"] == [1e-16]  # 0 at the floor

@@ -268,10 +268,11 @@ def test_index_page(results):
     assert summary == ["summary-quick"]
     rows = p.tables["summary-quick"]
     assert [r[0][1] for r in rows] == QUICK_SOLVERS  # one row per solver, suite order
-    assert all(len(r) == 17 for r in rows)  # solver + 16 aggregates
+    assert all(len(r) == 18 for r in rows)  # solver + 17 aggregates
     assert all(r[1][1] == "2/2" for r in rows)  # completed
-    # best marked in every numeric column that has a finite entry (among all-valid solvers)
-    for j in range(1, 17):
+    # best marked in every numeric column that has a finite entry (among the runs that meet
+    # the task)
+    for j in range(1, 18):
         assert any("best" in r[j][0] for r in rows), j
     # shifted geometric means: best = 1 per mode, shift stated
     text = index.read_text()
@@ -426,8 +427,10 @@ def test_report_reads_only_the_results_folder():
 
 def test_report_columns_are_schema_columns():
     spec_cols = [c for c, _, _ in SUMMARY_SPEC if c != "completed"]
-    # every summary column is a run metric, or the TOPP-RA ratio computed where runs finish
-    assert set(spec_cols) - {"time_ratio_toppra"} <= set(RUN_METRICS)
+    # every summary column is a run metric, or the TOPP-RA ratio computed where runs finish, or
+    # the task's judgement decided where runs.csv is built
+    assert set(spec_cols) - {"time_ratio_toppra", "meets_task"} <= set(RUN_METRICS)
+    assert BY_NAME["meets_task"].in_table("runs")
     assert BY_NAME["time_ratio_toppra"].in_table("runs")
     assert set(RUN_TABLE_METRICS) <= set(RUN_METRICS)
     assert BY_NAME["pos_err_max_m"].unit == "m" and BY_NAME["task_time_s"].unit == "s"
