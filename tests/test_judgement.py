@@ -77,14 +77,15 @@ def test_editing_a_tolerance_rejudges_without_a_rerun(tmp_path):
 
 def test_front_on_a_hand_made_table():
     """Per case: the completed runs no other run beats on both task time and position error;
-    ties are on the front together, NaN and unfinished runs are not, and a case of its own
-    (another seed) has its own front."""
+    ties (to 1e-6 relative) are on the front together, NaN and unfinished runs are not, and
+    a case of its own (another seed) has its own front."""
     rows = [
         ("exact", 0, "completed", 8.68, 1e-9),
         ("daqp", 0, "completed", 8.68, 1e-9),  # equal to exact on both: both on it
         ("rnn-nt", 0, "completed", 8.58, 2.55e-3),  # faster, less accurate: on it
         ("pdnn-minnorm", 0, "completed", 12.0, 5e-4),  # exact beats it on both
         ("osqp", 0, "completed", 8.68, 2e-9),  # as fast as exact, less accurate
+        ("piqp", 0, "completed", 8.68 * (1 + 1e-9), 1e-9),  # exact's in the last digits: on it
         ("rnn", 0, "completed", math.nan, 1e-4),  # no task time: not on it
         ("quadprog", 0, "failed", 0.001, 0.0),  # never moved: not on it
         ("pdnn-feedback", 1, "completed", 12.0, 5e-4),  # alone on seed 1
@@ -93,7 +94,8 @@ def test_front_on_a_hand_made_table():
                           "pos_err_max_m": e} for s, seed, st, t, e in rows])
     got = dict(zip(runs.solver, pareto(runs), strict=True))
     assert got == {"exact": True, "daqp": True, "rnn-nt": True, "pdnn-minnorm": False,
-                   "osqp": False, "rnn": False, "quadprog": False, "pdnn-feedback": True}
+                   "osqp": False, "piqp": True, "rnn": False, "quadprog": False,
+                   "pdnn-feedback": True}
 
 
 def test_best_marks_rank_runs_that_meet_the_task():

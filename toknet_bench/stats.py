@@ -112,14 +112,19 @@ def faster_than_exact(runs: pd.DataFrame, dt: float | pd.Series = 1e-3) -> pd.Se
 
 #: The two axes of the time-accuracy front (both minimised).
 FRONT_AXES = ("task_time_s", "pos_err_max_m")
+#: Relative difference [-] below which two runs' values on an axis of the front are equal: the
+#: same optimum reached by different exact solvers differs in the last digits (8.680616 s,
+#: 1.06e-4 m to ~1e-10 relative on the paper circle), which must not push one off the front.
+FRONT_RTOL = 1e-6
 
 
 def pareto(runs: pd.DataFrame) -> pd.Series:
     """Per run (same index): on the time-accuracy front of its suite and case
     (:func:`case_keys`): completed, with a finite ``task_time_s`` [s] and ``pos_err_max_m``
-    [m], and no other such run of the case has both at most its own and one below (runs
-    equal in both are on the front together). A run with a NaN on either axis is not on it
-    and dominates none (docs/design.md §6)."""
+    [m], and no other such run of the case has both at most its own and one below. Values
+    within ``FRONT_RTOL`` (relative) of each other are equal: runs equal in both are on the
+    front together. A run with a NaN on either axis is not on it and dominates none
+    (docs/design.md §6)."""
     out = pd.Series(False, index=runs.index, dtype=bool)
     if not len(runs):
         return out
@@ -130,8 +135,10 @@ def pareto(runs: pd.DataFrame) -> pd.Series:
     ok = (runs["status"].astype(str) == "completed").to_numpy() & np.isfinite(pts).all(axis=1)
     for _, idx in key[ok].groupby(key[ok], sort=False).groups.items():
         p = pts[runs.index.get_indexer(idx)]
-        le = (p[None, :, :] <= p[:, None, :]).all(axis=2)  # [i, j]: j at most i on both
-        lt = (p[None, :, :] < p[:, None, :]).any(axis=2)
+        tol = FRONT_RTOL * np.maximum(np.abs(p[None, :, :]), np.abs(p[:, None, :]))
+        diff = p[None, :, :] - p[:, None, :]  # [i, j, axis]: j's value minus i's
+        le = (diff <= tol).all(axis=2)  # j at most i on both (within the tolerance)
+        lt = (diff < -tol).any(axis=2)  # and below it on one
         out.loc[idx] = ~(le & lt).any(axis=1)
     return out
 
