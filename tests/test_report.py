@@ -402,9 +402,9 @@ def test_report_without_snapshots_or_traces(results, tmp_path):
 
 def test_report_reads_only_the_results_folder():
     """report/ imports, of this package, only the results folder (results), the aggregates over
-    its tables (stats, breakdown, metrics), schema and its own modules; of the rest, the
-    standard library, jinja2, numpy and pandas."""
-    allowed_pkg = {"results", "stats", "breakdown", "schema", "metrics", "report"}
+    its tables (stats, breakdown, metrics, task: the task's judgement of a runs table), schema
+    and its own modules; of the rest, the standard library, jinja2, numpy and pandas."""
+    allowed_pkg = {"results", "stats", "breakdown", "schema", "metrics", "task", "report"}
     third_party = {"jinja2", "numpy", "pandas"}
     stdlib = set(__import__("sys").stdlib_module_names)
     for path in sorted((ROOT / "toknet_bench" / "report").glob("*.py")):
