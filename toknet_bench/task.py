@@ -50,7 +50,7 @@ class TaskTolerances:
     def from_meta(cls, entry: Mapping | None) -> TaskTolerances:
         """The tolerances of a meta.json suite entry's ``task`` (the defaults when absent)."""
         task = (entry or {}).get("task") or {}
-        return cls(**{k: float(v) for k, v in task.items() if k in cls.__dataclass_fields__})
+        return cls(**{k: v for k, v in task.items() if k in cls.__dataclass_fields__})
 
 
 #: The tests of the task, in the order ``task_reason`` names the first that fails:
