@@ -214,3 +214,13 @@ def test_front_figure_draws_the_front_and_the_exact_point():
     assert left["pdnn-minnorm"]["marker"]["symbol"] == "circle-open"  # exact beats it on both
     right = {t["name"]: t for t in fig["data"] if t.get("xaxis") == "x2"}
     assert right["rnn-nt"]["y"] == [6.3e-4] and right["exact"]["y"] == [1e-16]  # 0 at the floor
+
+
+def test_a_bad_tolerance_in_meta_is_a_one_line_error():
+    from toknet_bench import ToknetError
+
+    with pytest.raises(ToknetError, match=r"^task.position must be a finite number >= 0, "
+                                          r"got 'abc'$"):
+        TaskTolerances.from_meta({"task": {"position": "abc"}})
+    assert TaskTolerances.from_meta({}) == TaskTolerances()
+    assert TaskTolerances.from_meta({"task": {"position": 5e-4}}).position == 5e-4
