@@ -44,7 +44,7 @@ def test_derived_lists():
     assert RUN_METRICS[0] == "status" and RUN_METRICS[-1] == "wall_s"
     assert set(RUN_STRING_COLUMNS) == {
         "run_id", "suite", "robot", "path", "noise", "channel", "solver", "profile", "status",
-        "reason", "solver_invalid_reason", "sweep_axis",
+        "reason", "solver_invalid_reason", "task_reason", "sweep_axis",
     }
     assert {"mode", "instance_id", "source", "status", "reason"} <= set(SNAPSHOT_STRING_COLUMNS)
     assert not set(SNAPSHOT_STRING_COLUMNS) & {"k", "k_star", "success", "iterations"}
