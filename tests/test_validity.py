@@ -1,4 +1,4 @@
-"""Valid runs (the command met (5)'s constraints before noise), real-time figures and the
+"""Solver-valid runs (the command met (5)'s constraints before noise), real-time figures and the
 networks' error identity e(t) − e(0) = −ε(λ(t) − λ(0)) (docs/design.md §6)."""
 
 import math
@@ -56,10 +56,11 @@ def test_a_command_meeting_the_constraints_is_valid():
     m = _metrics(trace)
     assert m["cmd_eq_residual_max"] < 1e-12 and m["cmd_bound_violation_max"] == 0.0
     assert m["k_excess_max"] == pytest.approx(1.5 / 2.0 - 1.0)
-    assert (m["valid"], m["invalid_reason"]) == (True, "")
+    assert (m["solver_valid"], m["solver_invalid_reason"]) == (True, "")
     for status in ("timeout", "failed"):  # the same command, the run not completed
         m = _metrics(trace, status)
-        assert (m["valid"], m["invalid_reason"]) == (False, f"not completed ({status})")
+        want = (False, f"not completed ({status})")
+        assert (m["solver_valid"], m["solver_invalid_reason"]) == want
 
 
 def test_validity_tolerance_is_inclusive():
@@ -82,20 +83,20 @@ def test_a_command_breaking_the_equality_is_invalid_with_its_residual():
     expected = np.abs(J @ (cmd[:N] + 0.01) - 1.5 * rdot).max()  # ‖Jθ̇ − kṙ_d‖∞ by hand
     m = _metrics(trace)
     assert m["cmd_eq_residual_max"] == pytest.approx(expected, rel=1e-12)
-    assert not m["valid"]
-    assert m["invalid_reason"] == f"eq residual {expected:.1e} m/s > tol 1e-06"
+    assert not m["solver_valid"]
+    assert m["solver_invalid_reason"] == f"eq residual {expected:.1e} m/s > tol 1e-06"
 
 
 def test_bounds_and_k_above_k_star_make_a_run_invalid():
     m = _metrics(_hand_trace(_feasible_command(1.5), k_star=1.0)[0])  # on the equality
-    assert not m["valid"] and m["invalid_reason"] == "k/k* - 1 5.0e-01 > tol 1e-06"
+    assert not m["solver_valid"] and m["solver_invalid_reason"] == "k/k* - 1 5.0e-01 > tol 1e-06"
     big = _feasible_command(1.5) * 100.0  # Jθ̇ = kṙ_d still, θ̇ outside ±0.3 rad/s
     m = _metrics(_hand_trace(big, k_star=1e3)[0])
     assert m["cmd_eq_residual_max"] < 1e-10
     viol = np.abs(big[:N]).max() - 0.3
-    assert m["invalid_reason"] == f"bound violation {viol:.1e} > tol 1e-06"
+    assert m["solver_invalid_reason"] == f"bound violation {viol:.1e} > tol 1e-06"
     m = _metrics(_hand_trace(_feasible_command(-1e-3))[0])  # k < 0
-    assert m["invalid_reason"] == "bound violation 1.0e-03 > tol 1e-06"
+    assert m["solver_invalid_reason"] == "bound violation 1.0e-03 > tol 1e-06"
 
 
 def test_deadline_misses_and_tail_solve_times():
@@ -181,7 +182,7 @@ def test_exact_runs_are_valid_and_a_network_is_not(rnn_run):
     st = RolloutSettings(t_max=0.3)
     ex = simulate(ROBOT, path, make_controller("exact"), st, velocity_limit=0.3)
     # timed out (t_max < S): valid only when completed, and the command still checks out
-    assert ex.metrics["invalid_reason"] == "not completed (timeout)"
+    assert ex.metrics["solver_invalid_reason"] == "not completed (timeout)"
     assert ex.metrics["cmd_eq_residual_max"] < 1e-12 and ex.metrics["k_excess_max"] < 1e-9
     net = rnn_run[0].metrics
     assert net["cmd_eq_residual_max"] > 1e-2  # the start-up transient leaves the equality
@@ -189,27 +190,29 @@ def test_exact_runs_are_valid_and_a_network_is_not(rnn_run):
 
 def _summary_runs() -> pd.DataFrame:
     base = {"suite": "s", "robot": "r", "path": "circle", "noise": "none", "channel": "state",
-            "seed": "0", "profile": "default", "status": "completed"}
+            "seed": "0", "profile": "default", "status": "completed", "vel_violation_max": 0.0}
     rows = [
-        {**base, "run_id": "a", "solver": "exact", "task_time_s": 8.68, "valid": True,
-         "invalid_reason": ""},
-        {**base, "run_id": "b", "solver": "rnn-nt", "task_time_s": 8.58, "valid": False,
-         "invalid_reason": "eq residual 8.6e-01 m/s > tol 1e-06"},
-        {**base, "run_id": "c", "solver": "daqp", "task_time_s": 8.6805, "valid": True,
-         "invalid_reason": ""},
+        {**base, "run_id": "a", "solver": "exact", "task_time_s": 8.68, "solver_valid": True,
+         "solver_invalid_reason": "", "pos_err_max_m": 1e-9},
+        {**base, "run_id": "b", "solver": "rnn-nt", "task_time_s": 8.58, "solver_valid": False,
+         "solver_invalid_reason": "eq residual 8.6e-01 m/s > tol 1e-06", "pos_err_max_m": 2.55e-3},
+        {**base, "run_id": "c", "solver": "daqp", "task_time_s": 8.6805, "solver_valid": True,
+         "solver_invalid_reason": "", "pos_err_max_m": 1e-9},
     ]
     return pd.DataFrame(rows)
 
 
-def test_an_invalid_faster_run_is_not_marked_best():
+def test_a_faster_run_failing_the_task_is_not_marked_best():
     res = Results(root=None, runs=_summary_runs(), snaps=pd.DataFrame(), meta={})
     rows = {r["solver"]: r for r in summary_rows(res, "s")}
     assert not rows["rnn-nt"]["cells"]["task_time_s"]["best"]
-    assert rows["exact"]["cells"]["task_time_s"]["best"]  # the lowest among valid solvers
-    assert rows["rnn-nt"]["invalid"] and "eq residual 8.6e-01" in rows["rnn-nt"]["reasons"]
+    assert rows["exact"]["cells"]["task_time_s"]["best"]  # the lowest that meets the task
+    assert rows["rnn-nt"]["invalid"]
+    assert "eq residual 8.6e-01" in rows["rnn-nt"]["reasons"]["solver_valid"]
     assert rows["rnn-nt"]["faster"] == 1  # 0.10 s below exact's: more than one 1 ms period
     assert rows["daqp"]["faster"] == 0  # 0.5 ms above exact: not faster
-    assert rows["rnn-nt"]["cells"]["valid"]["text"] == "0/1"
+    assert rows["rnn-nt"]["cells"]["solver_valid"]["text"] == "0/1"
+    assert rows["rnn-nt"]["cells"]["meets_task"]["text"] == "0/1"
 
 
 def _claims_folder(tmp_path, valid: bool):
@@ -218,38 +221,37 @@ def _claims_folder(tmp_path, valid: bool):
             "vel_violation_max": 0.0}
     rows = [
         {**base, "run_id": "e0", "solver": "exact", "path": "circle", "noise": "none",
-         "task_time_s": 8.68, "valid": True, "invalid_reason": math.nan},
+         "task_time_s": 8.68, "solver_valid": True, "solver_invalid_reason": math.nan},
         {**base, "run_id": "e1", "solver": "exact", "path": "circle", "noise": "base",
-         "task_time_s": 8.68, "valid": True, "invalid_reason": math.nan},
+         "task_time_s": 8.68, "solver_valid": True, "solver_invalid_reason": math.nan},
         {**base, "run_id": "n1", "solver": "rnn-nt", "path": "circle", "noise": "base",
-         "task_time_s": 8.58 if not valid else 8.70, "valid": valid,
-         "invalid_reason": math.nan if valid else "eq residual 8.6e-01 m/s > tol 1e-06"},
+         "task_time_s": 8.58 if not valid else 8.70, "solver_valid": valid,
+         "solver_invalid_reason": math.nan if valid else "eq residual 8.6e-01 m/s > tol 1e-06"},
     ]
     pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
     return tmp_path
 
 
-def test_claims_do_not_judge_an_invalid_run(tmp_path):
+def test_claims_judge_a_solver_invalid_run_on_its_figures(tmp_path):
+    """The solver flag cannot change a measured position error: it does not qualify that
+    verdict; the time gained by leaving the constraints is judged at the exact optimum."""
     table = claims_table(_claims_folder(tmp_path, valid=False))
     row = table[table.claim.str.startswith("circle: done")].iloc[0]
-    assert row.verdict == (
-        "not judged: run invalid (rnn-nt circle/base: eq residual 8.6e-01 m/s > tol 1e-06)"
-    )
+    assert row.verdict == ("holds at the exact optimum's 8.68 s; rnn-nt's 8.58 s includes "
+                           "1.2 % gained by leaving the path by up to 0.1 mm")
     assert "faster than the exact optimum: leaves the constraints" in row.measured
     err = table[table.claim.str.startswith("circle: position")].iloc[0]
-    assert err.verdict.startswith("not judged: run invalid")  # 0.1 mm: would hold, not judged
+    assert err.verdict == "holds"  # 0.1 mm of 0.5 mm
 
 
-def test_an_invalid_run_missing_the_claim_refutes_it(tmp_path):
+def test_a_run_missing_the_claim_refutes_it(tmp_path):
     folder = _claims_folder(tmp_path, valid=False)
     runs = pd.read_csv(folder / "runs.csv")
     runs.loc[runs.solver == "rnn-nt", "pos_err_max_m"] = 2.5e-3  # above the claimed 0.5 mm
     runs.to_csv(folder / "runs.csv", index=False)
     err = claims_table(folder)
     err = err[err.claim.str.startswith("circle: position")].iloc[0]
-    assert err.verdict == (
-        "does not hold (run invalid: rnn-nt circle/base: eq residual 8.6e-01 m/s > tol 1e-06)"
-    )
+    assert err.verdict == "does not hold: 2.5 mm is 5.0× the claim"
 
 
 def test_claims_judge_a_valid_run(tmp_path):

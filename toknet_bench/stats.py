@@ -110,6 +110,39 @@ def faster_than_exact(runs: pd.DataFrame, dt: float | pd.Series = 1e-3) -> pd.Se
     return out.fillna(False).astype(bool)
 
 
+#: The two axes of the time-accuracy front (both minimised).
+FRONT_AXES = ("task_time_s", "pos_err_max_m")
+#: Relative difference [-] below which two runs' values on an axis of the front are equal: the
+#: same optimum reached by different exact solvers differs in the last digits (8.680616 s,
+#: 1.06e-4 m to ~1e-10 relative on the paper circle), which must not push one off the front.
+FRONT_RTOL = 1e-6
+
+
+def pareto(runs: pd.DataFrame) -> pd.Series:
+    """Per run (same index): on the time-accuracy front of its suite and case
+    (:func:`case_keys`): completed, with a finite ``task_time_s`` [s] and ``pos_err_max_m``
+    [m], and no other such run of the case has both at most its own and one below. Values
+    within ``FRONT_RTOL`` (relative) of each other are equal: runs equal in both are on the
+    front together. A run with a NaN on either axis is not on it and dominates none
+    (docs/design.md §6)."""
+    out = pd.Series(False, index=runs.index, dtype=bool)
+    if not len(runs):
+        return out
+    suite = runs["suite"].astype(str) if "suite" in runs.columns else pd.Series("", runs.index)
+    key = pd.Series(list(zip(suite, case_keys(runs), strict=True)), index=runs.index)
+    pts = np.column_stack([pd.to_numeric(runs[c], errors="coerce").to_numpy(float)
+                           for c in FRONT_AXES])
+    ok = (runs["status"].astype(str) == "completed").to_numpy() & np.isfinite(pts).all(axis=1)
+    for _, idx in key[ok].groupby(key[ok], sort=False).groups.items():
+        p = pts[runs.index.get_indexer(idx)]
+        tol = FRONT_RTOL * np.maximum(np.abs(p[None, :, :]), np.abs(p[:, None, :]))
+        diff = p[None, :, :] - p[:, None, :]  # [i, j, axis]: j's value minus i's
+        le = (diff <= tol).all(axis=2)  # j at most i on both (within the tolerance)
+        lt = (diff < -tol).any(axis=2)  # and below it on one
+        out.loc[idx] = ~(le & lt).any(axis=1)
+    return out
+
+
 def error_identity(trace: pd.DataFrame, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
     """``(e(t) − e(t₁), −ε(λ(t) − λ(t₁)))`` per step, each (steps − 1, 3) [m], for a network
     trace with b = 0, where e = r_d − r (position rows). Row i of the trace holds r at the
@@ -171,3 +204,45 @@ def lambda_error_bound(
     u = (pts[i] - pts[j]) / dij
     proj = lam @ u
     return float(epsilon * (proj.max() - proj.min()) / 2), u
+
+
+def time_sources(trace: pd.DataFrame, t_from: float = BOUND_FROM_S) -> dict[str, float]:
+    """Where a run's time came from (docs/design.md §6), from its trace: ``k_ratio_mean``
+    (mean of k_applied/k* over the steps from ``t_from`` [s] on with k* > 0 [-]),
+    ``eq_residual_median`` (median over those steps of the command's ‖Jθ̇ − kṙ_d − b‖_∞
+    before noise [m/s]), ``path_length_ratio`` (length of the realized end-effector path
+    Σ‖Δr‖ over that of the desired one Σ‖Δr_d‖ on the same steps [-]) and ``pos_err_max``
+    (max ‖r_d − r‖ over the trace [m]). NaN where the trace lacks the columns."""
+    nan = math.nan
+    after = trace["t"].to_numpy(float) >= t_from if "t" in trace.columns else None
+    out = {"k_ratio_mean": nan, "eq_residual_median": nan, "path_length_ratio": nan,
+           "pos_err_max": nan}
+    if after is None or not len(trace):
+        return out
+    k, k_star = trace["k"].to_numpy(float), trace["k_star"].to_numpy(float)
+    use = after & np.isfinite(k_star) & (k_star > 0)
+    if use.any():
+        out["k_ratio_mean"] = float(np.mean(k[use] / k_star[use]))
+    res = trace["cmd_eq_residual" if "cmd_eq_residual" in trace.columns else "eq_residual"]
+    res = res.to_numpy(float)[after]
+    if np.isfinite(res).any():
+        out["eq_residual_median"] = float(np.nanmedian(res))
+    if {"r_x", "rd_x"} <= set(trace.columns):
+        r = trace[["r_x", "r_y", "r_z"]].to_numpy(float)
+        rd = trace[["rd_x", "rd_y", "rd_z"]].to_numpy(float)
+        desired = float(np.linalg.norm(np.diff(rd, axis=0), axis=1).sum())
+        if desired > 0:
+            out["path_length_ratio"] = float(
+                np.linalg.norm(np.diff(r, axis=0), axis=1).sum() / desired)
+        out["pos_err_max"] = float(np.max(np.linalg.norm(rd - r, axis=1)))
+    return out
+
+
+def time_sources_text(trace: pd.DataFrame) -> str:
+    """:func:`time_sources` of a trace as one line of text (the run page's and the claims'
+    "where the time came from")."""
+    f = time_sources(trace)
+    return (f"mean k/k* after start-up (t ≥ {BOUND_FROM_S:g} s) {f['k_ratio_mean']:.4f}, "
+            f"median equality residual {f['eq_residual_median']:.1e} m/s, realized path "
+            f"length / desired {f['path_length_ratio']:.4f}, max path error "
+            f"{f['pos_err_max'] * 1e3:.3g} mm")
