@@ -118,3 +118,81 @@ def test_solver_lookup_is_answered_without_searching_the_path(traces, monkeypatc
     monkeypatch.setattr(importlib.util, "find_spec", no_search)
     assert list(wrappers.available_solvers(output_msg=False)) == expected
     assert math.isfinite(toppra_time(trace, limits, accel))
+
+
+def test_controllable_sets_with_a_free_end_are_toppras(traces):
+    """The backward pass from a free end (any squared speed in [0, x_max]) is toppra's own
+    ``compute_controllable_sets(0, sd_max)``, bit for bit, on the reference's own path."""
+    trace, accel, n = traces["accel"]
+    th = toppra_ref._joint_path(trace, n)
+    th = np.vstack([th, th[-1] + toppra_ref._joint_path(trace, n, "thetadot")[-1] * 1e-3])
+    path, knots = toppra_ref._run_path(th, 1e-3)
+    ss = np.concatenate([knots[:-1:5], knots[-1:]])
+    cons = list(toppra_ref._constraints((V,) * n, (accel,) * n))
+    sd_max = math.sqrt(toppra_ref._squared_speed_bound(cons[0], path, ss[-1]))
+    mine = toppra_ref._toppra_class()(cons, path, gridpoints=ss).compute_controllable_sets(
+        0.0, sd_max)
+    stock = toppra.algorithm.TOPPRA(cons, path, gridpoints=ss).compute_controllable_sets(
+        0.0, sd_max)
+    assert np.isfinite(stock).all() and stock[0, 1] > 0
+    assert np.array_equal(mine, stock)
+
+
+def _duration_fixed_end(trace, n: int, accel, sd_end: float, sd_start: float) -> float:
+    """toppra's own ``compute_parameterization`` (stock class) on the reference's path and
+    grid, from ``sd_start`` to the fixed end speed ``sd_end`` [1/1]; NaN when it fails."""
+    th = toppra_ref._joint_path(trace, n)
+    th = np.vstack([th, th[-1] + toppra_ref._joint_path(trace, n, "thetadot")[-1] * 1e-3])
+    path, knots = toppra_ref._run_path(th, 1e-3)
+    cons = list(toppra_ref._constraints.__wrapped__((V,) * n, (accel,) * n))
+    inst = toppra.algorithm.TOPPRA(cons, path, gridpoints=knots)
+    inst.compute_parameterization(sd_start, sd_end)
+    if inst.problem_data.return_code != toppra.algorithm.ParameterizationReturnCode.Ok:
+        return math.nan
+    return toppra_ref._duration(knots, inst.problem_data.sd_vec)
+
+
+def test_free_end_is_no_slower_than_any_fixed_end(traces):
+    """The reference ends at any speed: it is at most stock toppra's time to each fixed end
+    speed tried (the run's own ṡ = 1 among them), and within 1e-6 of the best of them."""
+    trace, accel, n = traces["accel"]
+    ours = toppra_time(trace, np.full(n, V), accel, grid=len(trace) + 2)  # every knot
+    fixed = [_duration_fixed_end(trace, n, accel, e, 0.999) for e in (0.0, 0.5, 0.9, 0.999)]
+    assert all(math.isfinite(f) for f in fixed[1:])
+    assert all(ours <= f * (1 + 1e-9) for f in fixed if math.isfinite(f))
+    assert ours == pytest.approx(min(fixed), rel=1e-6)
+
+
+def test_limit_respecting_run_is_not_faster_than_its_reference(traces):
+    """DAQP under a 2 rad/s² limit on a path where (5) stays feasible: every step keeps
+    |Δθ̇|/dt ≤ a (from the trace's positions) and the velocity box, so the run is a
+    parameterization of its own path within the limits, and its time is at least the
+    reference's within the bound derived by hand (toppra_ref's docstring): 1.5 dt/T for the
+    half period before the run and the part of the last period after the task, 5e-5 for
+    toppra's forward pass."""
+    trace, accel, n = traces["accel"]
+    dt = 1e-3
+    th = toppra_ref._joint_path(trace, n)
+    v = np.diff(th, axis=0) / dt
+    assert np.abs(v).max() <= V * (1 + 1e-9)
+    assert np.abs(np.diff(np.vstack([np.zeros(n), v]), axis=0)).max() / dt <= accel * (1 + 1e-6)
+    t_run = float(trace["t"].iloc[-1]) + dt  # to the end of the last period: ≥ task time
+    ref = toppra_time(trace, np.full(n, V), accel)
+    assert t_run / ref >= 1 - (0.5 * dt / t_run + 5e-5)
+    assert t_run / ref <= 1 + 1e-3  # and DAQP, greedy on its own path, is near optimal
+
+
+@pytest.mark.parametrize("name", ["exact", "accel"])
+def test_reference_is_smooth_in_the_trace(traces, name):
+    """Machine independence: a relative change of 1e-15 in the trace's θ (a BLAS or SIMD
+    rounding difference) moves the reference by less than 1e-9 relative (the accelerations
+    are second differences of θ over dt²: 1e-15 rad / (1e-3 s)² against 2 rad/s²): no
+    decision in it flips on rounding."""
+    trace, accel, n = traces[name]
+    ref = toppra_time(trace, np.full(n, V), accel)
+    cols = [f"theta_{j}" for j in range(n)]
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        other = trace.copy()
+        other[cols] = other[cols].to_numpy() * (1 + 1e-15 * rng.standard_normal((len(trace), n)))
+        assert toppra_time(other, np.full(n, V), accel) == pytest.approx(ref, rel=1e-9)

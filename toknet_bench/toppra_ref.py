@@ -1,19 +1,28 @@
 """The TOPP-RA reference of a run (docs/design.md §6): the minimum traversal time of the run's
-own realized joint path under the run's joint velocity (and acceleration) limits, with the
-run's boundary speeds: the joint speed ‖θ̇‖ of its first command at the start (rest with
-acceleration limits, the full speed without) and of its last at the end.
+own realized joint path under the run's joint velocity (and acceleration) limits, from rest,
+with the end speed free.
 
-The joint path is the trace's θ samples, parameterized by their cumulative joint-space arc
-length σ [rad] and subsampled at equal arc-length steps to at most ``GRID`` points, through
-which an interpolant is built: a shape-preserving C¹ cubic (PCHIP) under velocity limits only
-(the path has kinks where the exact θ̇ jumps between vertices; only its first derivative
-matters), a cubic spline (``toppra.SplineInterpolator``) under acceleration limits (the path's
-curvature matters, and the limits make it smooth). TOPP-RA (Pham & Pham 2018,
-the ``toppra`` package) then finds the time-optimal σ(t) on that spline (ending at rest when
-the run's final speed is not reachable under the acceleration limits). It bounds the time of
-any parameterization of *this* joint path; another joint path through the same task path
-(other null-space motion) may be faster, which this reference does not cover. With 1000 grid
-points its time is within 1e-3 of the exact solver's on the paper's circle and square.
+The path (:func:`_run_path`) is the run's motion itself, over the run's time: C¹, through
+the state at every period's midpoint with that period's mean velocity Δθ/dt, at constant
+joint acceleration between midpoints, from rest half a period before the first. Along it the
+run is the parameterization ṡ = 1: within the velocity limits, and within the acceleration
+limits wherever its steps' |Δθ̇|/dt are. TOPP-RA (Pham & Pham 2018, the ``toppra``
+package, its seidel LP) finds the time-optimal s(t) on a grid of at most ``GRID`` of the
+path's knots (equal joint arc length apart), from the highest controllable speed at the start
+(the path itself starts at rest: θ'(0) = 0) to any speed the velocity limits allow at the
+end (the run ends moving). No tolerance-dependent retry is left: one backward and one forward
+pass, the same for every trace.
+
+Precision: given the trace, the figure is deterministic and smooth in it (a 1e-15 relative
+change of θ moves it by < 1e-13 relative, tests/test_toppra_ref.py). TOPP-RA checks the
+constraints at the grid points only, so the figure is a relaxation that rises towards the
+continuous optimum as the grid refines: 1e-8 relative under acceleration limits, ≤ 2.5e-4
+under velocity limits only (the paper's circle and square, 4000 points against every knot).
+A run that keeps its limits has ``time_ratio_toppra`` ≥ 1 − (1.5 dt/T + 5e-5): the path
+starts half a period before the run, the trace ends up to a period after the task, and
+toppra's forward pass lowers each stage's speed by ≤ 1e-4 (squared). It bounds only *this*
+joint path; another joint path through the same task path (other null-space motion) may be
+faster, which this reference does not cover.
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ import pandas as pd
 from .metrics import TraceColumns
 
 #: Most grid points along the path (the spline's knots and TOPP-RA's grid).
-GRID = 1000
+GRID = 4000
 
 
 def preload() -> None:
@@ -37,31 +46,47 @@ def preload() -> None:
     import toppra.constraint  # noqa: F401
 
 
-def _geometric_path(ss: np.ndarray, way: np.ndarray):
-    """A C¹ shape-preserving (PCHIP) interpolant of ``way`` over ``ss`` as a toppra path: a
-    cubic spline through the samples of a joint path with kinks (the exact solver's θ̇ jumps
-    between vertices) overshoots between them, a PCHIP does not."""
-    from scipy.interpolate import PchipInterpolator
+def _run_path(theta: np.ndarray, dt: float):
+    """The run's joint path as a toppra path over its own time ``s`` [s], C¹ and exact for
+    the run's motion: ``theta`` (K+2, n) holds the states at the period starts and after the
+    last period, ``dt`` [s] the period. Each period's mean velocity v_k = Δθ_k/dt [rad/s] is
+    put at its midpoint; between midpoints the joint acceleration is constant, (v_{k+1} −
+    v_k)/dt [rad/s²], from rest at s = 0 (the run starts at rest, half a period before the
+    first midpoint) to the last midpoint, then v_K for the last half period. This path passes
+    through every state at every midpoint and at the end, and along it the run's own motion,
+    ṡ = 1, has the joint velocities of its periods (and convex combinations of two adjacent
+    ones) and the finite-difference accelerations |Δθ̇|/dt of its steps: it is feasible for
+    TOPP-RA whenever the run kept its limits (docs/design.md §6)."""
     from toppra.interpolator import AbstractGeometricPath
 
-    class _Pchip(AbstractGeometricPath):
-        def __init__(self) -> None:
-            self._f = {0: PchipInterpolator(ss, way, axis=0)}  # derivatives made when asked
+    v = np.diff(theta, axis=0) / dt  # (K+1, n)
+    vel = np.vstack([np.zeros((1, theta.shape[1])), v, v[-1:]])  # at the knots
+    pos = np.vstack([theta[:1], theta[:-1] + 0.5 * dt * v, theta[-1:]])
+    knots = np.concatenate([np.arange(len(v) + 1) * dt, [(len(v) + 0.5) * dt]])
+    acc = np.vstack([np.diff(vel[:-1], axis=0) / dt, np.zeros((1, theta.shape[1]))])
 
+    class _Path(AbstractGeometricPath):
         def __call__(self, path_positions, order: int = 0) -> np.ndarray:
-            if order not in self._f:
-                self._f[order] = self._f[0].derivative(order)
-            return self._f[order](path_positions)
+            x = np.asarray(path_positions, dtype=float)
+            i = np.searchsorted(knots, x, side="right").clip(1, len(knots) - 1) - 1
+            tau = (x - knots[i])[..., None]
+            if order == 0:
+                return pos[i] + tau * (vel[i] + 0.5 * tau * acc[i])
+            if order == 1:
+                return vel[i] + tau * acc[i]
+            if order == 2:
+                return acc[i]
+            return np.zeros_like(pos[i])
 
         @property
         def dof(self) -> int:
-            return way.shape[1]
+            return theta.shape[1]
 
         @property
         def path_interval(self) -> np.ndarray:
-            return np.array([ss[0], ss[-1]])
+            return np.array([knots[0], knots[-1]])
 
-    return _Pchip()
+    return _Path(), knots
 
 
 def _joint_path(trace: pd.DataFrame | TraceColumns, n: int, name: str = "theta") -> np.ndarray:
@@ -125,14 +150,11 @@ def _toppra_class() -> type:
         def compute_parameterization(self, sd_start: float, sd_end: float,
                                      return_data: bool = False):
             """toppra's ``compute_parameterization``: the controllable sets, then the forward
-            pass from ``sd_start`` [rad/s], each stage to the highest speed controllable at the
-            next (retrying a failed stage from a speed reduced as toppra does); the same solver
-            calls in the same order and the same float operations on Python floats, without
-            its per-stage NumPy indexing and logging. Sets ``problem_data`` (``K``,
-            ``sd_vec``, ``sdd_vec``, ``return_code``) and returns ``(sdd_vec, sd_vec, v_vec)``
-            (and ``K`` with ``return_data``) as toppra's."""
+            pass from ``sd_start`` [rad/s] (:meth:`forward_pass`). Sets ``problem_data``
+            (``K``, ``sd_vec``, ``sdd_vec``, ``return_code``) and returns ``(sdd_vec, sd_vec,
+            v_vec)`` (and ``K`` with ``return_data``) as toppra's."""
             from toppra.algorithm import ParameterizationReturnCode as Code
-            from toppra.constants import MAX_TRIES, SMALL, TINY
+            from toppra.constants import SMALL
 
             if sd_end < 0 or sd_start < 0:
                 return super().compute_parameterization(sd_start, sd_end, return_data)
@@ -145,43 +167,58 @@ def _toppra_class() -> type:
                     data.K = K
                 return (None, None, None, K) if return_data else (None, None, None)
             data.K = K
-            sw, n = self.solver_wrapper, self._N
-            deltas, lo, hi = sw.get_deltas().tolist(), K[:, 0].tolist(), K[:, 1].tolist()
-            g = np.zeros(sw.get_no_vars())
-            g[1] = -1.0
-            solve, isnan = sw.solve_stagewise_optim, math.isnan
-            xs, us = [x] + [math.nan] * n, [0.0] * n
-            v_vec = np.zeros((n, sw.get_no_vars() - 2))
-            tries, i = 0, 0
-            sw.setup_solver()
-            while i < n:
-                x = xs[i]
-                res = None
-                if not isnan(x):
-                    g[0] = -2 * deltas[i]
-                    res = solve(i, None, g, x, x, lo[i + 1], hi[i + 1])
-                if res is None or isnan(res[0]):
-                    if tries >= MAX_TRIES:
-                        break  # xs[i + 1:] stay NaN
-                    xs[i] = max(x - TINY, 0.999 * x)
-                    tries += 1
-                    continue
-                tries = 0
-                u = float(res[0])
-                us[i] = u
-                x_next = x + 2 * deltas[i] * u
-                x_next = max(x_next - TINY, 0.9999 * x_next)
-                xs[i + 1] = min(hi[i + 1], max(lo[i + 1], x_next))
-                if len(res) > 2:
-                    v_vec[i] = res[2:]
-                i += 1
-            sw.close_solver()
-            sd_vec, sdd_vec = np.sqrt(np.array(xs)), np.array(us)
-            data.sd_vec, data.sdd_vec = sd_vec, sdd_vec
-            data.return_code = Code.ErrUnknown if np.isnan(sd_vec).any() else Code.Ok
+            sdd_vec, sd_vec, v_vec = _forward_pass(self, K, x)
             return (sdd_vec, sd_vec, v_vec, K) if return_data else (sdd_vec, sd_vec, v_vec)
 
     return _TOPPRA
+
+
+def _forward_pass(alg: object, K: np.ndarray, x: float) -> tuple:
+    """The forward pass of toppra's TOPPRA ``alg`` through the controllable sets ``K`` from
+    the squared path speed ``x`` [rad²/s²]: each stage to the highest speed controllable at
+    the next (retrying a failed stage from a speed reduced as toppra does); the same solver
+    calls in the same order and the same float operations on Python floats, without its
+    per-stage NumPy indexing and logging. Sets ``problem_data``'s ``sd_vec``, ``sdd_vec``
+    and ``return_code``; returns ``(sdd_vec, sd_vec, v_vec)``."""
+    from toppra.algorithm import ParameterizationReturnCode as Code
+    from toppra.constants import MAX_TRIES, TINY
+
+    data = alg._problem_data
+    sw, n = alg.solver_wrapper, alg._N
+    deltas, lo, hi = sw.get_deltas().tolist(), K[:, 0].tolist(), K[:, 1].tolist()
+    g = np.zeros(sw.get_no_vars())
+    g[1] = -1.0
+    solve, isnan = sw.solve_stagewise_optim, math.isnan
+    xs, us = [x] + [math.nan] * n, [0.0] * n
+    v_vec = np.zeros((n, sw.get_no_vars() - 2))
+    tries, i = 0, 0
+    sw.setup_solver()
+    while i < n:
+        x = xs[i]
+        res = None
+        if not isnan(x):
+            g[0] = -2 * deltas[i]
+            res = solve(i, None, g, x, x, lo[i + 1], hi[i + 1])
+        if res is None or isnan(res[0]):
+            if tries >= MAX_TRIES:
+                break  # xs[i + 1:] stay NaN
+            xs[i] = max(x - TINY, 0.999 * x)
+            tries += 1
+            continue
+        tries = 0
+        u = float(res[0])
+        us[i] = u
+        x_next = x + 2 * deltas[i] * u
+        x_next = max(x_next - TINY, 0.9999 * x_next)
+        xs[i + 1] = min(hi[i + 1], max(lo[i + 1], x_next))
+        if len(res) > 2:
+            v_vec[i] = res[2:]
+        i += 1
+    sw.close_solver()
+    sd_vec, sdd_vec = np.sqrt(np.array(xs)), np.array(us)
+    data.sd_vec, data.sdd_vec = sd_vec, sdd_vec
+    data.return_code = Code.ErrUnknown if np.isnan(sd_vec).any() else Code.Ok
+    return sdd_vec, sd_vec, v_vec
 
 
 @functools.lru_cache(maxsize=32)
@@ -202,15 +239,11 @@ def _constraints(velocity: tuple[float, ...], accel: tuple[float, ...] | None) -
     return tuple(cons)
 
 
-def _start_speed_bound(velocity: object, path: object, s0: float) -> float:
-    """A path speed [rad/s] above which TOPP-RA certainly rejects a start at ``s0``: every
-    controllable squared speed there lies below the velocity constraint's bound
-    ``x ≤ min_j (v_j / |θ'_j(s0)|)²`` (its LP keeps that box), so a start a margin above it
-    fails TOPP-RA's start check (``x_start > K[0, 1] + 1e-10``). Skipping such tries saves a
-    backward pass each and leaves the result as it was."""
-    xbound = velocity.compute_constraint_params(path, np.array([s0]))[-1]
-    x_max = float(xbound[0, 1])
-    return math.sqrt(x_max * (1.0 + 1e-6) + 1e-9) if math.isfinite(x_max) else math.inf
+def _squared_speed_bound(velocity: object, path: object, s: float) -> float:
+    """The highest squared path speed [rad²/s²] the velocity constraint ``velocity`` allows at
+    ``s`` [rad]: ``min_j (v_j / |θ'_j(s)|)²`` (toppra's own box of the constraint)."""
+    xbound = velocity.compute_constraint_params(path, np.array([s]))[-1]
+    return float(xbound[0, 1])
 
 
 def toppra_time(
@@ -231,27 +264,22 @@ def toppra_time(
     if len(th) < 2 or not np.isfinite(th).all():
         return math.nan
     cmd = _joint_path(trace, n, "thetadot")
+    t = trace["t"]
+    if len(th) < 2 or not np.isfinite(cmd[-1]).all():
+        return math.nan
+    dt = float(t[1] - t[0])
     # the state after the last period (zero-order hold of the last command)
-    last = cmd[-1]
-    if np.isfinite(last).all():
-        t = trace["t"]
-        th = np.vstack([th, th[-1] + last * (t[-1] - t[-2])])
-    seg = np.linalg.norm(np.diff(th, axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    th = np.vstack([th, th[-1] + cmd[-1] * dt])
+    path, knots = _run_path(th, dt)
+    # the grid: at most ``grid`` knots, at equal steps of the joint arc length between them
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path(knots), axis=0),
+                                                          axis=1))])
     if arc[-1] <= 0:
         return math.nan
-    keep = np.concatenate([[True], seg > 1e-12 * max(1.0, arc[-1])])
-    th, arc = th[keep], arc[keep]
     targets = np.linspace(0.0, arc[-1], min(grid, len(arc)))
     idx = np.unique(np.searchsorted(arc, targets).clip(0, len(arc) - 1))
-    idx[-1] = len(arc) - 1
-    ss, way = arc[idx], th[idx]
-    if acceleration_limits is None:
-        path = _geometric_path(ss, way)
-    else:
-        import toppra
-
-        path = toppra.SplineInterpolator(ss, way)
+    idx[0], idx[-1] = 0, len(arc) - 1
+    ss = knots[np.unique(idx)]
     accel = None
     if acceleration_limits is not None:
         accel = tuple(np.broadcast_to(np.asarray(acceleration_limits, dtype=float), (n,)).tolist())
@@ -259,20 +287,18 @@ def toppra_time(
     # the grid as a list: toppra checks it is increasing point by point (the same floats)
     inst = _toppra_class()(list(cons), path, gridpoints=ss.tolist(),
                            parametrizer="ParametrizeConstAccel")
-    # 1e-6 below the run's own speeds: they lie on the boundary of the feasible set
-    shrink = 1.0 - 1e-6
-    sd_start = shrink * float(np.linalg.norm(cmd[0])) if np.isfinite(cmd[0]).all() else 0.0
-    sd_end = shrink * float(np.linalg.norm(last)) if np.isfinite(last).all() else 0.0
-    # the spline's end tangents differ slightly from the samples': step down until feasible
-    tries = [(f * sd_start, f * sd_end) for f in (1.0, 0.999, 0.99, 0.9)] + [(0.0, 0.0)]
-    top = _start_speed_bound(cons[0], path, ss[0])
-    for start, end in tries:
-        if start > top:  # TOPP-RA would find the start uncontrollable: skip its ~10 ms
-            continue
-        inst.compute_parameterization(start, end)
-        if inst.problem_data.return_code == ParameterizationReturnCode.Ok:
-            return _duration(inst.problem_data.gridpoints, inst.problem_data.sd_vec)
-    return math.nan
+    # the end free: any speed the velocity limits allow there (the run ends moving)
+    x_end = _squared_speed_bound(cons[0], path, ss[-1])
+    K = inst.compute_controllable_sets(0.0, math.sqrt(max(x_end, 0.0)))
+    if np.isnan(K).any():
+        return math.nan
+    # the start free: the path itself starts at rest (θ'(0) = 0), so any path speed there
+    # is joint rest; the highest controllable one
+    _forward_pass(inst, K, float(K[0, 1]))
+    data = inst.problem_data
+    if data.return_code != ParameterizationReturnCode.Ok:
+        return math.nan
+    return _duration(data.gridpoints, data.sd_vec)
 
 
 def _duration(gridpoints: np.ndarray, speeds: np.ndarray) -> float:
