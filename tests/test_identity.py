@@ -1,8 +1,9 @@
 """Identity: the quick suite's runs.csv equals the one main wrote before the speed work
 (fbbf212), outside the timing columns (issue 15).
 
-``tests/data/quick_runs_main.csv`` is ``toknet-bench run quick`` of that main (in /work/wt/base)
-with every timing column of ``schema.TIMING_COLUMNS`` removed. No other column depends on the
+``tests/data/quick_runs_main.csv`` is ``toknet-bench run quick`` of that main (a checkout of
+fbbf212) with every timing column of ``schema.TIMING_COLUMNS`` removed, its TOPP-RA columns
+since recomputed with the run's own boundary conditions (issue 25). No other column depends on the
 machine or the time of day on this suite: its solvers run far below the profile's 1 s per-solve
 time limit (``fail_time_limit`` 0 everywhere), ``run_id`` hashes the configuration only, and the
 sort order is the key columns'. Strings, booleans and integers are compared exactly, floats to
@@ -10,7 +11,11 @@ sort order is the key columns'. Strings, booleans and integers are compared exac
 k* and the fused network loop round differently from main's DAQP k* and loop, two exact
 computations of the same figures (docs/design.md §8 "Identical results"; measured on this suite:
 at most 7.2e-14 relative, 3.5e-14 absolute). Columns added since main (``NEW_COLUMNS``) are not
-in the pinned file.
+in the pinned file. The TOPP-RA columns (``TOPPRA_COLUMNS``) are compared to ``TOPPRA_RTOL``,
+their precision: the reference is stable to 1e-9 on a given trace, but ``exact``'s joint path
+(its vertex of the optimal face, null-space motion that leaves every other column unchanged)
+moves with a rounding difference, and its reference with it by up to 5e-4 (measured: a 1e-15
+relative change of J; docs/design.md §6).
 """
 
 from __future__ import annotations
@@ -29,6 +34,9 @@ FLOAT_RTOL = 1e-12
 FLOAT_ATOL = 1e-12
 #: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks).
 NEW_COLUMNS = ("kstar_fallbacks",)
+#: The TOPP-RA reference's columns and their relative tolerance [-] (see the docstring).
+TOPPRA_COLUMNS = ("toppra_time_s", "time_ratio_toppra")
+TOPPRA_RTOL = 1e-3
 
 
 def _read(path: Path) -> tuple[list[str], list[dict[str, str]]]:
@@ -58,8 +66,9 @@ def differences(expected: list[dict[str, str]], actual: list[dict[str, str]],
             a, b = want[rid][c], have[rid][c]
             if BY_NAME[c].dtype == "float":
                 x, y = _float(a), _float(b)
+                tol = max(TOPPRA_RTOL, rtol) if c in TOPPRA_COLUMNS else rtol
                 same = (math.isnan(x) and math.isnan(y)) or x == y or (
-                    math.isfinite(x) and abs(y - x) <= max(rtol * abs(x), atol))
+                    math.isfinite(x) and abs(y - x) <= max(tol * abs(x), atol))
             else:  # str, bool, int: exactly the text written
                 same = a == b
             if not same:
@@ -75,14 +84,18 @@ def _pinned() -> tuple[list[str], list[dict[str, str]]]:
 
 
 def test_comparison_catches_a_change_in_the_last_digits():
-    """A k_opt off by 1e-9 (relative), a flipped flag, a changed count: each is reported."""
+    """A k_opt off by 1e-9 (relative), a flipped flag, a changed count, a TOPP-RA time off by
+    2e-3: each is reported; a TOPP-RA ratio off by 1e-4, within its precision, is not."""
     header, rows = _pinned()
     changed = [dict(r) for r in rows]
     changed[0]["k_opt_mean"] = repr(float(changed[0]["k_opt_mean"]) * (1 + 1e-9))
     changed[1]["valid"] = "False" if changed[1]["valid"] == "True" else "True"
     changed[2]["steps"] = str(int(changed[2]["steps"]) + 1)
+    changed[3]["toppra_time_s"] = repr(float(changed[3]["toppra_time_s"]) * (1 + 2e-3))
+    changed[4]["time_ratio_toppra"] = repr(float(changed[4]["time_ratio_toppra"]) * (1 + 1e-4))
     found = differences(rows, changed, header)
-    assert sorted(f.split()[2].rstrip(":") for f in found) == ["k_opt_mean", "steps", "valid"]
+    assert sorted(f.split()[2].rstrip(":") for f in found) == ["k_opt_mean", "steps",
+                                                               "toppra_time_s", "valid"]
     assert differences(rows, [dict(r) for r in rows], header) == []
 
 
