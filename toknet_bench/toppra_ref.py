@@ -254,19 +254,15 @@ def toppra_time(
 ) -> float:
     """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
-    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns` (read once)."""
-    from toppra.algorithm import ParameterizationReturnCode
-
-    logging.getLogger("toppra").setLevel(logging.ERROR)
+    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns` (read once). The
+    start is the highest controllable speed: the path itself starts at rest (θ'(0) = 0)."""
     n = len(velocity_limits)
     trace = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
     th = _joint_path(trace, n)
-    if len(th) < 2 or not np.isfinite(th).all():
-        return math.nan
     cmd = _joint_path(trace, n, "thetadot")
-    t = trace["t"]
-    if len(th) < 2 or not np.isfinite(cmd[-1]).all():
+    if len(th) < 2 or not np.isfinite(th).all() or not np.isfinite(cmd[-1]).all():
         return math.nan
+    t = trace["t"]
     dt = float(t[1] - t[0])
     # the state after the last period (zero-order hold of the last command)
     th = np.vstack([th, th[-1] + cmd[-1] * dt])
@@ -280,25 +276,41 @@ def toppra_time(
     idx = np.unique(np.searchsorted(arc, targets).clip(0, len(arc) - 1))
     idx[0], idx[-1] = 0, len(arc) - 1
     ss = knots[np.unique(idx)]
+    speeds = parameterize(path, ss, velocity_limits, acceleration_limits)
+    return math.nan if speeds is None else _duration(ss, speeds)
+
+
+def parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarray,
+                 acceleration_limits: np.ndarray | float | None = None,
+                 sd_start: float | None = None) -> np.ndarray | None:
+    """The time-optimal path speeds ṡ [1/1 of the path parameter] at ``gridpoints`` of the
+    toppra path ``path`` under the symmetric joint ``velocity_limits`` (n,) [rad/s] and, when
+    given, ``acceleration_limits`` [rad/s²], from the path speed ``sd_start`` (None: the
+    highest controllable one) to any end speed the velocity limits allow; None when TOPP-RA
+    fails. One backward pass (the controllable sets) and one forward pass, toppra's own."""
+    from toppra.algorithm import ParameterizationReturnCode
+
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    n = len(velocity_limits)
     accel = None
     if acceleration_limits is not None:
         accel = tuple(np.broadcast_to(np.asarray(acceleration_limits, dtype=float), (n,)).tolist())
     cons = _constraints(tuple(np.asarray(velocity_limits, dtype=float).tolist()), accel)
+    ss = np.asarray(gridpoints, dtype=float)
     # the grid as a list: toppra checks it is increasing point by point (the same floats)
     inst = _toppra_class()(list(cons), path, gridpoints=ss.tolist(),
                            parametrizer="ParametrizeConstAccel")
-    # the end free: any speed the velocity limits allow there (the run ends moving)
+    # the end free: any speed the velocity limits allow there
     x_end = _squared_speed_bound(cons[0], path, ss[-1])
     K = inst.compute_controllable_sets(0.0, math.sqrt(max(x_end, 0.0)))
     if np.isnan(K).any():
-        return math.nan
-    # the start free: the path itself starts at rest (θ'(0) = 0), so any path speed there
-    # is joint rest; the highest controllable one
-    _forward_pass(inst, K, float(K[0, 1]))
+        return None
+    x0 = float(K[0, 1]) if sd_start is None else min(sd_start**2, float(K[0, 1]))
+    _forward_pass(inst, K, x0)
     data = inst.problem_data
     if data.return_code != ParameterizationReturnCode.Ok:
-        return math.nan
-    return _duration(data.gridpoints, data.sd_vec)
+        return None
+    return data.sd_vec
 
 
 def _duration(gridpoints: np.ndarray, speeds: np.ndarray) -> float:
