@@ -78,6 +78,13 @@ class Controller(ABC):
     #: loop gives the others a relaxed box on such a step (docs/design.md §5, hard stops).
     tolerates_infeasible: bool = False
 
+    def prepare(self, robot, path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                settings) -> None:
+        """Called once before a rollout, before :meth:`reset`, with its robot, desired path,
+        start θ(0) [rad], joint velocity box [rad/s] and ``RolloutSettings``: a planning
+        controller plans here (``toppra-track``); the others need nothing."""
+        return None
+
     @abstractmethod
     def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
         """Start a new rollout with ``n`` joints and ``m`` task rows."""
@@ -311,15 +318,24 @@ def _network_names() -> list[str]:
     return list(NETWORKS)
 
 
+#: The bundled controllers of their own modules (imported when first built): name →
+#: (module, class); the class takes the controller's options as keywords.
+PLANNERS: dict[str, tuple[str, str]] = {"toppra-track": ("toknet_bench.toppra_track",
+                                                         "ToppraTrack")}
+
+
 def controller_names() -> list[str]:
-    """Every solver name the runner accepts: QP solvers, networks, user controllers."""
-    return [*available_solvers(), *_network_names(), *_USER]
+    """Every solver name the runner accepts: QP solvers, networks, planners, user
+    controllers."""
+    return [*available_solvers(), *_network_names(), *PLANNERS, *_USER]
 
 
 def controller_availability() -> dict[str, tuple[bool, str, str]]:
-    """name → (available, reason if not, family: ``qp`` | ``network`` | ``user``)."""
+    """name → (available, reason if not, family: ``qp`` | ``network`` | ``planner`` |
+    ``user``)."""
     out = {name: (ok, why, "qp") for name, (ok, why) in available_solvers().items()}
     out.update({name: (True, "", "network") for name in _network_names()})
+    out.update({name: (True, "", "planner") for name in PLANNERS})
     out.update({name: (True, "", "user") for name in _USER})
     return out
 
@@ -345,6 +361,11 @@ def make_controller(
     policy = str(options.pop("failure_policy", "hold"))
     if name in _USER:
         return _USER[name](profile=profile, epsilon=epsilon, **options)
+    if name in PLANNERS:
+        import importlib
+
+        module, cls = PLANNERS[name]
+        return getattr(importlib.import_module(module), cls)(**options)
     if name in NETWORKS:
         return NetworkController(
             NETWORKS[name](epsilon=epsilon, design_frequencies=design_frequencies, **options)

@@ -753,6 +753,7 @@ def simulate(
     relax_ok = controller.tolerates_infeasible
     kstar = KStarTracker(st.check_every)
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
+    controller.prepare(robot, path, q, lower, upper, st)
     controller.reset(n, m, np.random.default_rng(seed))
     kinematics, clock = robot.kinematics_function(orient), time.perf_counter
     state_noise = channel.state_noise
