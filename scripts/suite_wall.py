@@ -7,8 +7,8 @@ afterwards. Usage (e.g. the old main against the new one, three rounds)::
     python scripts/suite_wall.py paper --repo OLD_CHECKOUT --repo NEW_CHECKOUT --repeat 3
 
 where ``OLD_CHECKOUT`` and ``NEW_CHECKOUT`` are the two checkouts' folders (e.g. two git
-worktrees). It prints each run's wall time [s], the runner's own figures (its suite wall time and the median
-executor overhead per run) and, per checkout, the median over the rounds.
+worktrees). It prints each run's wall time [s], the runner's own figures (its suite wall
+time and the median executor overhead per run) and, per checkout, the median over the rounds.
 """
 
 from __future__ import annotations

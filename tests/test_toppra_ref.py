@@ -156,8 +156,8 @@ def test_free_end_is_no_slower_than_any_fixed_end(traces):
     """The reference ends at any speed: it is at most stock toppra's time to each fixed end
     speed tried (the run's own ṡ = 1 among them), and within 1e-6 of the best of them."""
     trace, accel, n = traces["accel"]
-    ours = toppra_time(trace, np.full(n, V), accel, grid=len(trace) + 2)  # every knot
-    fixed = [_duration_fixed_end(trace, n, accel, e, 0.999) for e in (0.0, 0.5, 0.9, 0.999)]
+    ours = toppra_time(trace, np.full(n, V), accel) - 0.5e-3  # every knot; less its dt/2
+    fixed = [_duration_fixed_end(trace, n, accel, e, 1.0) for e in (0.0, 0.5, 0.9, 0.999)]
     assert all(math.isfinite(f) for f in fixed[1:])
     assert all(ours <= f * (1 + 1e-9) for f in fixed if math.isfinite(f))
     assert ours == pytest.approx(min(fixed), rel=1e-6)
@@ -167,9 +167,9 @@ def test_limit_respecting_run_is_not_faster_than_its_reference(traces):
     """DAQP under a 2 rad/s² limit on a path where (5) stays feasible: every step keeps
     |Δθ̇|/dt ≤ a (from the trace's positions) and the velocity box, so the run is a
     parameterization of its own path within the limits, and its time is at least the
-    reference's within the bound derived by hand (toppra_ref's docstring): 1.5 dt/T for the
-    half period before the run and the part of the last period after the task, 5e-5 for
-    toppra's forward pass."""
+    reference's within the bound derived by hand (toppra_ref's docstring): ṡ = 1 is feasible
+    for TOPP-RA, so the reference is at most the trace's own duration (to the end of its last
+    period), within 5e-5 for toppra's forward pass."""
     trace, accel, n = traces["accel"]
     dt = 1e-3
     th = toppra_ref._joint_path(trace, n)
@@ -178,7 +178,7 @@ def test_limit_respecting_run_is_not_faster_than_its_reference(traces):
     assert np.abs(np.diff(np.vstack([np.zeros(n), v]), axis=0)).max() / dt <= accel * (1 + 1e-6)
     t_run = float(trace["t"].iloc[-1]) + dt  # to the end of the last period: ≥ task time
     ref = toppra_time(trace, np.full(n, V), accel)
-    assert t_run / ref >= 1 - (0.5 * dt / t_run + 5e-5)
+    assert t_run / ref >= 1 - 5e-5
     assert t_run / ref <= 1 + 1e-3  # and DAQP, greedy on its own path, is near optimal
 
 

@@ -1,28 +1,27 @@
 """The TOPP-RA reference of a run (docs/design.md §6): the minimum traversal time of the run's
-own realized joint path under the run's joint velocity (and acceleration) limits, from rest,
-with the end speed free.
+own realized joint path under the run's joint velocity (and acceleration) limits, from the
+run's own start, with the end speed free.
 
-The path (:func:`_run_path`) is the run's motion itself, over the run's time: C¹, through
-the state at every period's midpoint with that period's mean velocity Δθ/dt, at constant
-joint acceleration between midpoints, from rest half a period before the first. Along it the
-run is the parameterization ṡ = 1: within the velocity limits, and within the acceleration
-limits wherever its steps' |Δθ̇|/dt are. TOPP-RA (Pham & Pham 2018, the ``toppra``
-package, its seidel LP) finds the time-optimal s(t) on a grid of at most ``GRID`` of the
-path's knots (equal joint arc length apart), from the highest controllable speed at the start
-(the path itself starts at rest: θ'(0) = 0) to any speed the velocity limits allow at the
-end (the run ends moving). No tolerance-dependent retry is left: one backward and one forward
-pass, the same for every trace.
+The path (:func:`_run_path`) is the run's motion itself, over the run's time: C¹, through the
+state at every period's midpoint with that period's mean velocity Δθ/dt, at constant joint
+acceleration between midpoints. Along it the run is the parameterization ṡ = 1: within the
+velocity limits, and within the acceleration limits wherever its steps' |Δθ̇|/dt are. TOPP-RA
+(Pham & Pham 2018, the ``toppra`` package, its seidel LP) finds the time-optimal s(t) on a
+grid of the path's knots (every knot up to ``GRID``, else ``GRID`` of them equal joint arc
+length apart): from the run's own state at its first midpoint (ṡ = 1, reached from rest in
+dt/2, which the figure adds) to any end speed the velocity limits allow (the run ends
+moving). One backward and one forward pass: no tolerance-dependent retry, the same for every
+trace.
 
 Precision: given the trace, the figure is deterministic and smooth in it (a 1e-15 relative
-change of θ moves it by < 1e-13 relative, tests/test_toppra_ref.py). TOPP-RA checks the
-constraints at the grid points only, so the figure is a relaxation that rises towards the
-continuous optimum as the grid refines: 1e-8 relative under acceleration limits, ≤ 2.5e-4
-under velocity limits only (the paper's circle and square, 4000 points against every knot).
-A run that keeps its limits has ``time_ratio_toppra`` ≥ 1 − (1.5 dt/T + 5e-5): the path
-starts half a period before the run, the trace ends up to a period after the task, and
-toppra's forward pass lowers each stage's speed by ≤ 1e-4 (squared). It bounds only *this*
-joint path; another joint path through the same task path (other null-space motion) may be
-faster, which this reference does not cover.
+change of θ moves it by < 1e-9 relative, the accelerations being second differences over
+dt²; tests/test_toppra_ref.py). TOPP-RA checks the constraints at the grid points only, so the
+figure is a relaxation of the continuous problem on this path: with every knot a grid point,
+only within the periods. A run that keeps its limits has ``time_ratio_toppra`` ≥ 1 − (dt/T
++ 5e-5): ṡ = 1 is feasible, the trace ends up to a period after the task, and toppra's
+forward pass lowers each stage's squared speed by ≤ 1e-4. It bounds only *this* joint path;
+another joint path through the same task path (other null-space motion) may be faster, which
+this reference does not cover.
 """
 
 from __future__ import annotations
@@ -36,8 +35,8 @@ import pandas as pd
 
 from .metrics import TraceColumns
 
-#: Most grid points along the path (the spline's knots and TOPP-RA's grid).
-GRID = 4000
+#: Most grid points along the path (TOPP-RA's grid: every knot of a run up to 20 s at 1 ms).
+GRID = 20000
 
 
 def preload() -> None:
@@ -50,20 +49,20 @@ def _run_path(theta: np.ndarray, dt: float):
     """The run's joint path as a toppra path over its own time ``s`` [s], C¹ and exact for
     the run's motion: ``theta`` (K+2, n) holds the states at the period starts and after the
     last period, ``dt`` [s] the period. Each period's mean velocity v_k = Δθ_k/dt [rad/s] is
-    put at its midpoint; between midpoints the joint acceleration is constant, (v_{k+1} −
-    v_k)/dt [rad/s²], from rest at s = 0 (the run starts at rest, half a period before the
-    first midpoint) to the last midpoint, then v_K for the last half period. This path passes
-    through every state at every midpoint and at the end, and along it the run's own motion,
-    ṡ = 1, has the joint velocities of its periods (and convex combinations of two adjacent
-    ones) and the finite-difference accelerations |Δθ̇|/dt of its steps: it is feasible for
-    TOPP-RA whenever the run kept its limits (docs/design.md §6)."""
+    put at its midpoint s = (k + ½) dt, where the path passes through the run's own position
+    θ_k + v_k dt/2; between midpoints the joint acceleration is constant, (v_{k+1} − v_k)/dt
+    [rad/s²]; the last half period keeps v_K to the final state. Along it the run is the
+    parameterization ṡ = 1: its joint velocities are those of its periods (and convex
+    combinations of two adjacent ones), its accelerations the finite differences |Δθ̇|/dt of
+    its steps: it is feasible for TOPP-RA whenever the run kept its limits (docs/design.md
+    §6). The path starts at the first midpoint: a run from rest reaches it after dt/2."""
     from toppra.interpolator import AbstractGeometricPath
 
     v = np.diff(theta, axis=0) / dt  # (K+1, n)
-    vel = np.vstack([np.zeros((1, theta.shape[1])), v, v[-1:]])  # at the knots
-    pos = np.vstack([theta[:1], theta[:-1] + 0.5 * dt * v, theta[-1:]])
-    knots = np.concatenate([np.arange(len(v) + 1) * dt, [(len(v) + 0.5) * dt]])
-    acc = np.vstack([np.diff(vel[:-1], axis=0) / dt, np.zeros((1, theta.shape[1]))])
+    vel = np.vstack([v, v[-1:]])  # at the knots
+    pos = np.vstack([theta[:-1] + 0.5 * dt * v, theta[-1:]])
+    knots = np.concatenate([(np.arange(len(v)) + 0.5) * dt, [len(v) * dt]])
+    acc = np.vstack([np.diff(v, axis=0) / dt, np.zeros((1, theta.shape[1]))])
 
     class _Path(AbstractGeometricPath):
         def __call__(self, path_positions, order: int = 0) -> np.ndarray:
@@ -254,8 +253,7 @@ def toppra_time(
 ) -> float:
     """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
-    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns` (read once). The
-    start is the highest controllable speed: the path itself starts at rest (θ'(0) = 0)."""
+    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns` (read once)."""
     n = len(velocity_limits)
     trace = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
     th = _joint_path(trace, n)
@@ -276,8 +274,9 @@ def toppra_time(
     idx = np.unique(np.searchsorted(arc, targets).clip(0, len(arc) - 1))
     idx[0], idx[-1] = 0, len(arc) - 1
     ss = knots[np.unique(idx)]
-    speeds = parameterize(path, ss, velocity_limits, acceleration_limits)
-    return math.nan if speeds is None else _duration(ss, speeds)
+    # from the run's own state at its first midpoint (ṡ = 1), reached from rest in dt/2
+    speeds = parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=1.0)
+    return math.nan if speeds is None else 0.5 * dt + _duration(ss, speeds)
 
 
 def parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarray,
