@@ -69,17 +69,18 @@ def test_ik_path_follows_the_task_path(arm, circle_run):
 
 def test_task_time_is_toppras_time_of_the_ik_path(arm, circle_run):
     """The run's task time against stock toppra on the same IK samples (a cubic spline, not
-    the planner's Hermite interpolant), from rest to the best of a scan of end speeds (the
-    plan's end is free): within 0.5 % + 2 dt — the two interpolants of one path, the scan's
-    resolution, and the tracker's lag of a few periods behind its plan."""
+    the planner's Hermite interpolant), from rest to the best of a scan of end speeds, 0 to 1
+    by 0.025 (the plan's end is free): within 2e-3 + 2 dt — the two interpolants of one path
+    (1e-10 apart measured), the scan's resolution (the time is flat near the best end speed)
+    and the tracker's lag of a few periods behind its plan (1e-5 s measured)."""
     path, ctrl, res = circle_run
     assert res.metrics["status"] == "completed"
     ss, th, _ = ik_path(arm, path, arm.q0, ctrl.samples)
-    ends = np.linspace(0.0, float(ctrl.plan["sd"][-1]) * 1.2, 25)
+    ends = np.linspace(0.0, 1.0, 41)
     times = [_stock_time(ss, th, arm.nq, e) for e in ends]
     best = np.nanmin(times)
     assert math.isfinite(best) and best < times[0]  # ending at rest is slower
-    assert res.metrics["task_time_s"] == pytest.approx(best, rel=5e-3, abs=2 * DT)
+    assert res.metrics["task_time_s"] == pytest.approx(best, rel=2e-3, abs=2 * DT)
 
 
 @pytest.mark.parametrize("kind", ["circle", "square"])
