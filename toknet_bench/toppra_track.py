@@ -45,7 +45,7 @@ PLAN_SAMPLES = 2000
 #: Damping λ [m] of the least-squares inverse, and the IK drift gain K_c [1/s].
 DAMPING, K_IK = 1e-3, 10.0
 #: Fraction of the velocity and acceleration limits kept free by the plan [-].
-MARGIN = 0.05
+MARGIN = 0.02
 #: Weights of the tracking step: the task (1), the planned joint velocity μ, the planned k ν.
 MU, NU = 1e-4, 1e-4
 #: Gains: task position K_r [1/s], plan position in time G_s [1/s], joint position K_q [1/s].
