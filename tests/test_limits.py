@@ -225,10 +225,13 @@ def test_smoothed_exact_is_the_smoothed_optimum(arm, short_circle):
 
 
 def test_toppra_ratio_short_circle(arm, short_circle):
+    """The exact solver with velocity limits only is time-optimal on its own joint path,
+    whichever vertex path it takes (its null-space motion moves with rounding): ratio 1 within
+    the reference's 5e-5 (toppra_ref's docstring)."""
     res = simulate(arm, short_circle, make_controller("exact"), RolloutSettings(t_max=6.0),
                    velocity_limit=0.3)
-    t = toppra_time(res.trace, np.full(arm.nq, 0.3))
-    assert res.metrics["task_time_s"] / t == pytest.approx(1.0, abs=1e-3)
+    t = toppra_time(res.trace, np.full(arm.nq, 0.3), task_time=res.metrics["task_time_s"])
+    assert res.metrics["task_time_s"] / t == pytest.approx(1.0, abs=1e-4)
 
 
 @pytest.mark.slow
@@ -237,8 +240,8 @@ def test_toppra_ratio_paper_paths(arm, square, kind):
     path = square if kind == "square" else make_path("circle", arm.position(arm.q0), size=0.15,
                                                      S=12.0)
     res = simulate(arm, path, make_controller("exact"), RolloutSettings(), velocity_limit=0.3)
-    t = toppra_time(res.trace, np.full(arm.nq, 0.3))
-    assert res.metrics["task_time_s"] / t == pytest.approx(1.0, abs=1e-3)
+    t = toppra_time(res.trace, np.full(arm.nq, 0.3), task_time=res.metrics["task_time_s"])
+    assert res.metrics["task_time_s"] / t == pytest.approx(1.0, abs=1e-4)
 
 
 def test_limits_suite_keys_and_ids():

@@ -37,6 +37,7 @@ def traces() -> dict:
     ):
         res = simulate(arm, path, make_controller(solver), st, nz, velocity_limit=V)
         assert res.metrics["status"] == "completed", name
+        res.trace.attrs["task_time_s"] = res.metrics["task_time_s"]
         out[name] = (res.trace, st.acceleration_limit, arm.nq)
     return out
 
@@ -168,18 +169,21 @@ def test_limit_respecting_run_is_not_faster_than_its_reference(traces):
     |Δθ̇|/dt ≤ a (from the trace's positions) and the velocity box, so the run is a
     parameterization of its own path within the limits, and its time is at least the
     reference's within the bound derived by hand (toppra_ref's docstring): ṡ = 1 is feasible
-    for TOPP-RA, so the reference is at most the trace's own duration (to the end of its last
-    period), within 5e-5 for toppra's forward pass."""
+    for TOPP-RA, so the reference (to where the run was at its task time) is at most the task
+    time, within 5e-5 for toppra's forward pass; without the task time, at most the trace's
+    duration (to the end of its last period)."""
     trace, accel, n = traces["accel"]
     dt = 1e-3
     th = toppra_ref._joint_path(trace, n)
     v = np.diff(th, axis=0) / dt
     assert np.abs(v).max() <= V * (1 + 1e-9)
     assert np.abs(np.diff(np.vstack([np.zeros(n), v]), axis=0)).max() / dt <= accel * (1 + 1e-6)
+    task = trace.attrs["task_time_s"]
+    ref = toppra_time(trace, np.full(n, V), accel, task_time=task)
+    assert task / ref >= 1 - 5e-5
+    assert task / ref <= 1 + 1e-3  # and DAQP, greedy on its own path, is near optimal
     t_run = float(trace["t"].iloc[-1]) + dt  # to the end of the last period: ≥ task time
-    ref = toppra_time(trace, np.full(n, V), accel)
-    assert t_run / ref >= 1 - 5e-5
-    assert t_run / ref <= 1 + 1e-3  # and DAQP, greedy on its own path, is near optimal
+    assert t_run / toppra_time(trace, np.full(n, V), accel) >= 1 - 5e-5
 
 
 @pytest.mark.parametrize("name", ["exact", "accel"])

@@ -130,7 +130,7 @@ def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
 
     if metrics.get("status") != "completed":
         return {"toppra_time_s": math.nan, "time_ratio_toppra": math.nan}
-    t = toppra_time(trace, limits, accel)
+    t = toppra_time(trace, limits, accel, task_time=metrics["task_time_s"])
     ratio = metrics["task_time_s"] / t if t > 0 else math.nan
     return {"toppra_time_s": t, "time_ratio_toppra": ratio}
 

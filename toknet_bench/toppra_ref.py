@@ -17,11 +17,11 @@ Precision: given the trace, the figure is deterministic and smooth in it (a 1e-1
 change of θ moves it by < 1e-9 relative, the accelerations being second differences over
 dt²; tests/test_toppra_ref.py). TOPP-RA checks the constraints at the grid points only, so the
 figure is a relaxation of the continuous problem on this path: with every knot a grid point,
-only within the periods. A run that keeps its limits has ``time_ratio_toppra`` ≥ 1 − (dt/T
-+ 5e-5): ṡ = 1 is feasible, the trace ends up to a period after the task, and toppra's
-forward pass lowers each stage's squared speed by ≤ 1e-4. It bounds only *this* joint path;
-another joint path through the same task path (other null-space motion) may be faster, which
-this reference does not cover.
+only within the periods. The path ends where the run was at its task time (inside its last
+period). A run that keeps its limits has ``time_ratio_toppra`` ≥ 1 − 5e-5: ṡ = 1 is
+feasible, and toppra's forward pass lowers each stage's squared speed by ≤ 1e-4. It bounds
+only *this* joint path; another joint path through the same task path (other null-space
+motion) may be faster, which this reference does not cover.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def preload() -> None:
     import toppra.constraint  # noqa: F401
 
 
-def _run_path(theta: np.ndarray, dt: float):
+def _run_path(theta: np.ndarray, dt: float, end: float | None = None):
     """The run's joint path as a toppra path over its own time ``s`` [s], C¹ and exact for
     the run's motion: ``theta`` (K+2, n) holds the states at the period starts and after the
     last period, ``dt`` [s] the period. Each period's mean velocity v_k = Δθ_k/dt [rad/s] is
@@ -55,7 +55,8 @@ def _run_path(theta: np.ndarray, dt: float):
     parameterization ṡ = 1: its joint velocities are those of its periods (and convex
     combinations of two adjacent ones), its accelerations the finite differences |Δθ̇|/dt of
     its steps: it is feasible for TOPP-RA whenever the run kept its limits (docs/design.md
-    §6). The path starts at the first midpoint: a run from rest reaches it after dt/2."""
+    §6). The path starts at the first midpoint: a run from rest reaches it after dt/2. It ends
+    after the last period, or at ``end`` [s] inside it; the knots returned end there."""
     from toppra.interpolator import AbstractGeometricPath
 
     v = np.diff(theta, axis=0) / dt  # (K+1, n)
@@ -63,6 +64,9 @@ def _run_path(theta: np.ndarray, dt: float):
     pos = np.vstack([theta[:-1] + 0.5 * dt * v, theta[-1:]])
     knots = np.concatenate([(np.arange(len(v)) + 0.5) * dt, [len(v) * dt]])
     acc = np.vstack([np.diff(v, axis=0) / dt, np.zeros((1, theta.shape[1]))])
+    grid = knots
+    if end is not None and knots[0] < end < knots[-1]:
+        grid = np.append(knots[knots < end], end)
 
     class _Path(AbstractGeometricPath):
         def __call__(self, path_positions, order: int = 0) -> np.ndarray:
@@ -83,9 +87,9 @@ def _run_path(theta: np.ndarray, dt: float):
 
         @property
         def path_interval(self) -> np.ndarray:
-            return np.array([knots[0], knots[-1]])
+            return np.array([grid[0], grid[-1]])
 
-    return _Path(), knots
+    return _Path(), grid
 
 
 def _joint_path(trace: pd.DataFrame | TraceColumns, n: int, name: str = "theta") -> np.ndarray:
@@ -250,10 +254,13 @@ def toppra_time(
     velocity_limits: np.ndarray,
     acceleration_limits: np.ndarray | float | None = None,
     grid: int = GRID,
+    task_time: float | None = None,
 ) -> float:
     """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
-    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns` (read once)."""
+    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns` (read once). With
+    ``task_time`` [s] (the run's, inside its last period) the path ends where the run was
+    then, else after the last period."""
     n = len(velocity_limits)
     trace = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
     th = _joint_path(trace, n)
@@ -264,7 +271,7 @@ def toppra_time(
     dt = float(t[1] - t[0])
     # the state after the last period (zero-order hold of the last command)
     th = np.vstack([th, th[-1] + cmd[-1] * dt])
-    path, knots = _run_path(th, dt)
+    path, knots = _run_path(th, dt, task_time)
     # the grid: at most ``grid`` knots, at equal steps of the joint arc length between them
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path(knots), axis=0),
                                                           axis=1))])
