@@ -14,8 +14,9 @@ at most 7.2e-14 relative, 3.5e-14 absolute). Columns added since main (``NEW_COL
 in the pinned file. The TOPP-RA columns (``TOPPRA_COLUMNS``) are compared to ``TOPPRA_RTOL``,
 their precision: the reference is stable to 1e-9 on a given trace, but ``exact``'s joint path
 (its vertex of the optimal face, null-space motion that leaves every other column unchanged)
-moves with a rounding difference, and its reference with it by up to 5e-4 (measured: a 1e-15
-relative change of J; docs/design.md §6).
+moves with a rounding difference, and under the base noise its reference with it, by up to
+1.2e-4 (measured: a 1e-15 relative change of J; without noise the reference equals the task
+time on every such path; docs/design.md §6).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ FLOAT_ATOL = 1e-12
 NEW_COLUMNS = ("kstar_fallbacks",)
 #: The TOPP-RA reference's columns and their relative tolerance [-] (see the docstring).
 TOPPRA_COLUMNS = ("toppra_time_s", "time_ratio_toppra")
-TOPPRA_RTOL = 1e-3
+TOPPRA_RTOL = 5e-4
 
 
 def _read(path: Path) -> tuple[list[str], list[dict[str, str]]]:
