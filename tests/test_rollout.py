@@ -160,6 +160,10 @@ def test_every_solver_completes_a_short_rollout_or_says_why(name):
     assert m["steps"] == 100 and m["failures"] <= 10, (name, m["failures"])
     if name.startswith("pdnn"):  # k ≡ 1: no k_opt claim; the nominal-speed path is tracked
         assert m["status"] == "completed" and m["pos_err_max_m"] < 0.05
+    elif name == "toppra-track":  # its plan's minimum-norm path is slower than k* (measured
+        # 0.86 k*), never faster; the path is tracked
+        assert m["status"] == "timeout" and 0.5 < m["k_opt_mean"] <= 1.0 + 1e-3
+        assert m["pos_err_max_m"] < 1e-3
     else:  # measured: within 0.1 % of k* (QP solvers), 2.2 % above (rnn, rnn-nt)
         assert m["status"] == "timeout"
         assert abs(m["k_opt_mean"] - 1.0) < 0.05 and m["pos_err_max_m"] < 1e-3, (name, m)
