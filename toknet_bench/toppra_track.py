@@ -23,7 +23,9 @@ with k_ref = ṡ_p(t) + G_s (s_p(t) − s) ≥ 0 (the plan's speed, and its posi
 = θ_p'(s) k_ref + K_q (θ_p(s) − θ) (the planned joint velocity; θ is the controller's own
 integral of its commands from θ(0)) and e = r_d − r. The task is a cost and the limits are
 hard, so a step is never infeasible: where the box cannot follow, the path gives, not the
-limit (the controller ``tolerates_infeasible``: the loop keeps its box).
+limit (the controller ``tolerates_infeasible``: the loop keeps its box). The plan ignores
+position limits (the step's box keeps them); state noise is not lagged (the command is held);
+there is no snapshot mode (the controller needs its plan).
 """
 
 from __future__ import annotations
