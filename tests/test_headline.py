@@ -17,8 +17,8 @@ from scipy.optimize import linprog
 from toknet_bench import Circle, load_robot
 from toknet_bench.controllers import Controller, StepOutput, make_controller, register_controller
 from toknet_bench.metrics import run_metrics
-from toknet_bench.noise import HarmonicNoise
-from toknet_bench.rollout import KStarTracker, NoiseSpec, RolloutSettings, simulate
+from toknet_bench.noise import HarmonicNoise, NoiseSpec
+from toknet_bench.rollout import KStarTracker, RolloutSettings, simulate
 from toknet_bench.solvers import QPSolver, make_solver, register_solver, verify
 from toknet_bench.solvers.base import failure
 from toknet_bench.solvers.qpsolvers_backend import QpsolversSolver

@@ -10,13 +10,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from toknet_bench import rollout
+from toknet_bench import trace
 from toknet_bench.controllers import make_controller
 from toknet_bench.metrics import TraceColumns, cause_counts, row_max
-from toknet_bench.noise import HarmonicNoise
+from toknet_bench.noise import HarmonicNoise, NoiseSpec
 from toknet_bench.paths import make_path
 from toknet_bench.robots import load_robot
-from toknet_bench.rollout import NoiseSpec, RolloutSettings, simulate
+from toknet_bench.rollout import RolloutSettings, simulate
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
@@ -47,13 +47,13 @@ def test_frame_columns_are_the_numpy_formulas(monkeypatch):
     eq_residual, bound_violation, cmd_eq_residual and cmd_bound_violation equal the
     formulas written with NumPy's reductions, bit for bit."""
     recorders = []
-    frame = rollout.TraceRecorder.frame
+    frame = trace.TraceRecorder.frame
 
     def keep(self, *args, **kw):
         recorders.append((self, args, kw))
         return frame(self, *args, **kw)
 
-    monkeypatch.setattr(rollout.TraceRecorder, "frame", keep)
+    monkeypatch.setattr(trace.TraceRecorder, "frame", keep)
     arm = load_robot("paper-arm")
     path = make_path("circle", arm.position(arm.q0), size=0.05, S=1.0)
     noise = NoiseSpec(HarmonicNoise(0.02, (0.05,), (3.0,), (0.0,)), "actuation")

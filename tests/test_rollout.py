@@ -16,17 +16,17 @@ from toknet_bench.controllers import (
     controller_availability,
     make_controller,
 )
-from toknet_bench.noise import HarmonicNoise, noise_preset
-from toknet_bench.rollout import (
+from toknet_bench.noise import (
     ActuationNoise,
+    HarmonicNoise,
     MeasurementNoise,
     NoiseChannel,
     NoiseSpec,
-    RolloutSettings,
     StateNoise,
     make_channel,
-    simulate,
+    noise_preset,
 )
+from toknet_bench.rollout import RolloutSettings, simulate
 
 ROBOT = load_robot("paper-arm")
 START = ROBOT.position(ROBOT.q0)

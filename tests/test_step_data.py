@@ -312,7 +312,7 @@ def test_the_trace_row_writer_gives_numpys_assignments(feedback):
     (w; the pre-noise command where given), λ (NaN when absent or not m long), iterations
     (NaN for None), ok, and returns the next θ = q + ∫θ̇ dt. An argument it cannot take (a
     scalar θ̇ minimum) falls back to numpy (which broadcasts it) for the rest of the run."""
-    from toknet_bench.rollout import TraceRecorder
+    from toknet_bench.trace import TraceRecorder
 
     lim = np.full(7, 0.3)
     frames = []

@@ -13,10 +13,10 @@ import toppra.constraint as constraint
 
 from toknet_bench import toppra_ref
 from toknet_bench.controllers import make_controller
-from toknet_bench.noise import HarmonicNoise
+from toknet_bench.noise import HarmonicNoise, NoiseSpec
 from toknet_bench.paths import make_path
 from toknet_bench.robots import load_robot
-from toknet_bench.rollout import NoiseSpec, RolloutSettings, simulate
+from toknet_bench.rollout import RolloutSettings, simulate
 from toknet_bench.toppra_ref import toppra_time
 
 V = 0.3  # joint velocity limit [rad/s]

@@ -14,8 +14,9 @@ from toknet_bench.metrics import run_metrics
 from toknet_bench.paths import Circle
 from toknet_bench.report.data import Results, summary_rows
 from toknet_bench.robots import load_robot
-from toknet_bench.rollout import RolloutSettings, TraceRecorder, simulate
+from toknet_bench.rollout import RolloutSettings, simulate
 from toknet_bench.stats import error_identity, lambda_error_bound
+from toknet_bench.trace import TraceRecorder
 
 ROBOT = load_robot("paper-arm")
 N, M, DT, TOL = 7, 3, 1e-3, 1e-6

@@ -14,13 +14,20 @@ The paper's presets (``state`` channel, no bias) are in :data:`PRESETS`; get one
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 
 from .errors import ToknetError
 
-__all__ = ["HarmonicNoise", "PRESETS", "noise_preset"]
+__all__ = [
+    "CHANNELS", "ActuationNoise", "HarmonicNoise", "MeasurementNoise", "NoiseChannel",
+    "NoiseSpec", "PRESETS", "StateNoise", "make_channel", "noise_preset",
+]
+
+#: The places a noise enters the loop (docs/design.md §3).
+CHANNELS = ("state", "actuation", "measurement")
 
 
 def _tuple(name: str, value: object) -> tuple[float, ...]:
@@ -148,3 +155,112 @@ def noise_preset(name: str) -> HarmonicNoise:
         raise ToknetError(
             f"unknown noise preset {name!r}; known: {', '.join(PRESETS)}"
         ) from None
+
+
+# -- where a noise enters the closed loop (docs/design.md §3) ---------------------------------
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Where the noise goes and what it is (docs/design.md §3).
+
+    Attributes:
+        noise: the harmonic noise (units of its channel).
+        channel: ``state`` | ``actuation`` [rad/s] | ``measurement`` [rad].
+        name: label for reports.
+    """
+
+    noise: HarmonicNoise = field(default_factory=HarmonicNoise)
+    channel: str = "state"
+    name: str = "none"
+
+    def __post_init__(self) -> None:
+        if self.channel not in CHANNELS:
+            raise ToknetError(
+                f"unknown noise channel {self.channel!r}; known: {', '.join(CHANNELS)}"
+            )
+
+
+class Command(Protocol):
+    """What a channel reads of a controller's step output
+    (:class:`~toknet_bench.controllers.StepOutput`)."""
+
+    dtheta: np.ndarray  # ∫θ̇ dt over the period [rad]
+    thetadot_min: np.ndarray  # the command's θ̇ extremes over the period [rad/s]
+    thetadot_max: np.ndarray
+
+
+class NoiseChannel:
+    """Where a noise enters the loop; this base class is the noise-free loop.
+
+    The loop asks a channel three things: the θ the controller sees (:meth:`measure`), the
+    noise its command meets on the way to the joints (:attr:`state_noise`: the ε-lag of QP
+    solvers, the networks' own ODE), and the applied motion (:meth:`actuate`).
+    """
+
+    #: The noise given to :meth:`Controller.step` (None = none).
+    state_noise: HarmonicNoise | None = None
+
+    def measure(self, q: np.ndarray, t: float) -> np.ndarray:
+        """The θ [rad] the controller sees at time ``t`` [s]: ``q`` itself (the same object)
+        when its view is exact."""
+        return q
+
+    def actuate(
+        self, out: Command, t: float, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The applied ∫θ̇ dt [rad] over [t, t + dt] and the applied θ̇'s extremes [rad/s]."""
+        return out.dtheta, out.thetadot_min, out.thetadot_max
+
+
+class StateNoise(NoiseChannel):
+    """φ(t) added to the derivative of the command (paper eq. (10))."""
+
+    def __init__(self, noise: HarmonicNoise) -> None:
+        self.state_noise = noise
+
+
+class ActuationNoise(NoiseChannel):
+    """φ(t) [rad/s] added to the applied joint velocity, weighted per joint."""
+
+    def __init__(self, noise: HarmonicNoise, n: int, dt: float) -> None:
+        self.noise = noise
+        self.weights = noise.weight_vector(n)
+        #: Offsets [s] in a period where φ is sampled for the applied θ̇'s extremes.
+        self.samples = np.linspace(0.0, dt, max(9, math.ceil(dt * noise.max_frequency * 16) + 1))
+
+    def actuate(
+        self, out: Command, t: float, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        w, phi = self.weights, self.noise
+        dtheta = out.dtheta + w * phi.integral(t, t + dt)
+        vals = phi.value(t + self.samples)
+        low, high = w * vals.min(), w * vals.max()
+        return (
+            dtheta,
+            out.thetadot_min + np.minimum(low, high),
+            out.thetadot_max + np.maximum(low, high),
+        )
+
+
+class MeasurementNoise(NoiseChannel):
+    """φ(t) [rad] added to the θ the controller sees, weighted per joint."""
+
+    def __init__(self, noise: HarmonicNoise, n: int) -> None:
+        self.noise = noise
+        self.weights = noise.weight_vector(n)
+
+    def measure(self, q: np.ndarray, t: float) -> np.ndarray:
+        return q + self.weights * self.noise.value(t)
+
+
+def make_channel(spec: NoiseSpec, n: int, dt: float) -> NoiseChannel:
+    """The channel of ``spec`` for ``n`` joints and control period ``dt`` [s]."""
+    phi = spec.noise
+    if phi.is_zero:
+        return NoiseChannel()
+    if spec.channel == "state":
+        return StateNoise(phi)
+    if spec.channel == "actuation":
+        return ActuationNoise(phi, n, dt)
+    return MeasurementNoise(phi, n)

@@ -71,8 +71,8 @@ def _timed_rollout(suite, solver: str, noise: str, seconds: float) -> tuple:
     """(result, wall time [s]) of ``solver``'s rollout with T_max = ``seconds`` [s] on the
     suite's circle under the noise case ``noise`` (state channel)."""
     from .controllers import make_controller
-    from .noise import noise_preset
-    from .rollout import NoiseSpec, RolloutSettings, simulate
+    from .noise import NoiseSpec, noise_preset
+    from .rollout import RolloutSettings, simulate
 
     cfg = next(r for r in suite.runs if r.path.name == "circle" and r.noise.name == noise)
     robot = cfg.robot.load()

@@ -7,18 +7,20 @@ divergence or repeated solver failures (failed).
 
 The pieces :func:`simulate` loops over:
 
-* a :class:`NoiseChannel` (:class:`StateNoise`, :class:`ActuationNoise`,
-  :class:`MeasurementNoise`, or the noise-free base), built by :func:`make_channel`;
+* a :class:`~toknet_bench.noise.NoiseChannel` (state, actuation, measurement or the
+  noise-free base), built by :func:`~toknet_bench.noise.make_channel`;
 * :func:`problem_builder`: the QPs of (5) of one step;
+* a :class:`~toknet_bench.limits.StepBounds`: the step's box under the per-step limits
+  (acceleration, position damper, k rate) and what an infeasible step gets;
 * a :class:`KStarTracker`: the exact optimum k* at the true state every step (the closed form,
   DAQP where it falls back), checked by DAQP and HiGHS on every ``check_every``-th step,
   independently of the controller's answer;
-* a :class:`TraceRecorder`: preallocated per-step buffers → the trace DataFrame.
+* a :class:`~toknet_bench.trace.TraceRecorder`: preallocated per-step buffers → the trace
+  DataFrame.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from collections.abc import Callable
@@ -31,8 +33,9 @@ import pandas as pd
 from .controllers import Controller, StepOutput
 from .errors import ToknetError
 from .formulation import KinematicQP
-from .metrics import row_max, run_metrics
-from .noise import HarmonicNoise
+from .limits import StepBounds
+from .metrics import run_metrics
+from .noise import MeasurementNoise, NoiseChannel, NoiseSpec, make_channel
 from .paths import Path, sample_into
 from .reference import (
     FLAT_TOL,
@@ -45,8 +48,8 @@ from .reference import (
     zonotope_k,
 )
 from .robots import Robot
+from .trace import TraceRecorder
 
-CHANNELS = ("state", "actuation", "measurement")
 #: Path progress within this of S counts as done (float accumulation of ds) [s].
 _S_TOL = 1e-9
 
@@ -125,27 +128,6 @@ class RolloutSettings:
                 or math.isfinite(self.k_rate_limit) or self.k_smoothing > 0)
 
 
-@dataclass(frozen=True)
-class NoiseSpec:
-    """Where the noise goes and what it is (docs/design.md §3).
-
-    Attributes:
-        noise: the harmonic noise (units of its channel).
-        channel: ``state`` | ``actuation`` [rad/s] | ``measurement`` [rad].
-        name: label for reports.
-    """
-
-    noise: HarmonicNoise = field(default_factory=HarmonicNoise)
-    channel: str = "state"
-    name: str = "none"
-
-    def __post_init__(self) -> None:
-        if self.channel not in CHANNELS:
-            raise ToknetError(
-                f"unknown noise channel {self.channel!r}; known: {', '.join(CHANNELS)}"
-            )
-
-
 @dataclass
 class RolloutResult:
     """Run metrics (docs/design.md §6 names), the per-step trace and the per-step wall times
@@ -155,85 +137,6 @@ class RolloutResult:
     metrics: dict
     trace: pd.DataFrame
     timings: dict[str, np.ndarray] = field(default_factory=dict)
-
-
-# -- noise channels (docs/design.md §3) ------------------------------------------------------
-
-
-class NoiseChannel:
-    """Where a noise enters the loop; this base class is the noise-free loop.
-
-    The loop asks a channel three things: the θ the controller sees (:meth:`measure`), the
-    noise its command meets on the way to the joints (:attr:`state_noise`: the ε-lag of QP
-    solvers, the networks' own ODE), and the applied motion (:meth:`actuate`).
-    """
-
-    #: The noise given to :meth:`Controller.step` (None = none).
-    state_noise: HarmonicNoise | None = None
-
-    def measure(self, q: np.ndarray, t: float) -> np.ndarray:
-        """The θ [rad] the controller sees at time ``t`` [s]: ``q`` itself (the same object)
-        when its view is exact."""
-        return q
-
-    def actuate(
-        self, out: StepOutput, t: float, dt: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The applied ∫θ̇ dt [rad] over [t, t + dt] and the applied θ̇'s extremes [rad/s]."""
-        return out.dtheta, out.thetadot_min, out.thetadot_max
-
-
-class StateNoise(NoiseChannel):
-    """φ(t) added to the derivative of the command (paper eq. (10))."""
-
-    def __init__(self, noise: HarmonicNoise) -> None:
-        self.state_noise = noise
-
-
-class ActuationNoise(NoiseChannel):
-    """φ(t) [rad/s] added to the applied joint velocity, weighted per joint."""
-
-    def __init__(self, noise: HarmonicNoise, n: int, dt: float) -> None:
-        self.noise = noise
-        self.weights = noise.weight_vector(n)
-        #: Offsets [s] in a period where φ is sampled for the applied θ̇'s extremes.
-        self.samples = np.linspace(0.0, dt, max(9, math.ceil(dt * noise.max_frequency * 16) + 1))
-
-    def actuate(
-        self, out: StepOutput, t: float, dt: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        w, phi = self.weights, self.noise
-        dtheta = out.dtheta + w * phi.integral(t, t + dt)
-        vals = phi.value(t + self.samples)
-        low, high = w * vals.min(), w * vals.max()
-        return (
-            dtheta,
-            out.thetadot_min + np.minimum(low, high),
-            out.thetadot_max + np.maximum(low, high),
-        )
-
-
-class MeasurementNoise(NoiseChannel):
-    """φ(t) [rad] added to the θ the controller sees, weighted per joint."""
-
-    def __init__(self, noise: HarmonicNoise, n: int) -> None:
-        self.noise = noise
-        self.weights = noise.weight_vector(n)
-
-    def measure(self, q: np.ndarray, t: float) -> np.ndarray:
-        return q + self.weights * self.noise.value(t)
-
-
-def make_channel(spec: NoiseSpec, n: int, dt: float) -> NoiseChannel:
-    """The channel of ``spec`` for ``n`` joints and control period ``dt`` [s]."""
-    phi = spec.noise
-    if phi.is_zero:
-        return NoiseChannel()
-    if spec.channel == "state":
-        return StateNoise(phi)
-    if spec.channel == "actuation":
-        return ActuationNoise(phi, n, dt)
-    return MeasurementNoise(phi, n)
 
 
 # -- the loop's parts ------------------------------------------------------------------------
@@ -314,87 +217,6 @@ def problem_builder(
     return at
 
 
-class StepBounds:
-    """The per-step box of (5) under acceleration/position limits and the k rate limit
-    (docs/design.md §5), from the previously applied command ``[θ̇_prev; k_prev]`` (rest, 0, at
-    the start).
-
-    θ̇⁻ = max(v⁻, θ̇_prev − a·dt, γ(θ_min − θ)/dt), θ̇⁺ = min(v⁺, θ̇_prev + a·dt,
-    γ(θ_max − θ)/dt); k ∈ [max(0, k_prev − r·dt), min(k_max, k_prev + r·dt)]. A joint whose
-    interval is empty (the acceleration box lies outside the velocity/position box: a hard stop
-    would be needed) gets the acceleration box's end nearest the other box (the nearest command
-    a bounded deceleration can reach). A step whose box leaves (5) infeasible (the task
-    equality cannot be met within a·dt of θ̇_prev, e.g. at a corner of the square) drops the
-    acceleration and k-rate lower bounds for that step (the velocity/position box and k ≥ 0
-    stay), except for a controller that ``tolerates_infeasible`` (the networks keep the box:
-    their projection never fails, the equality gives). Both count as a hard stop (trace
-    column ``hard_stop``, metric ``hard_stops``).
-    """
-
-    def __init__(self, robot: Robot, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings,
-                 m: int) -> None:
-        n, dt = robot.nq, float(st.control_dt)
-        self.lower, self.upper, self.k_max, self.m = lower, upper, float(st.k_max), m
-        a = st.acceleration_limit
-        self.da = None if a is None else np.broadcast_to(np.asarray(a, float) * dt, (n,)).copy()
-        self.pos = None
-        if st.position_limits:
-            g = st.position_gain / dt
-            self.pos = (robot.lower_position, robot.upper_position, g)
-        self.dk = float(st.k_rate_limit) * dt
-        self.check = self.da is not None or math.isfinite(self.dk)
-        self.prev, self.k_prev = np.zeros(n), 0.0
-
-    def box(self, q: np.ndarray) -> tuple[tuple, bool]:
-        """((θ̇⁻, θ̇⁺, k_min, k_max, k_prev), empty) of the step at θ = ``q`` [rad] (the
-        controller's view); ``empty``: some joint's interval was empty (clipped)."""
-        lo, hi = self.lower, self.upper
-        if self.pos is not None:
-            qmin, qmax, g = self.pos
-            lo, hi = self._damper(lo, hi, q)
-        empty = False
-        if self.da is not None:
-            alo, ahi = self.prev - self.da, self.prev + self.da
-            lo2, hi2 = np.maximum(lo, alo), np.minimum(hi, ahi)
-            bad = lo2 > hi2
-            if bad.any():
-                empty = True
-                near = np.where(alo > hi, alo, ahi)  # the accel box's end nearest the box
-                lo2, hi2 = np.where(bad, near, lo2), np.where(bad, near, hi2)
-            lo, hi = lo2, hi2
-        k_lo = max(0.0, self.k_prev - self.dk)
-        k_hi = min(self.k_max, self.k_prev + self.dk)
-        if k_lo > k_hi:  # k_prev above a lowered k_max
-            k_lo = k_hi
-        return (lo, hi, k_lo, k_hi, self.k_prev), empty
-
-    def _damper(self, lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> tuple:
-        """The velocity box ∩ the position damper (kept inside the velocity box when θ is
-        outside its limits by more than the velocity limit allows to recover in one step)."""
-        qmin, qmax, g = self.pos  # type: ignore[misc]
-        dlo, dhi = np.maximum(lo, g * (qmin - q)), np.minimum(hi, g * (qmax - q))
-        return np.minimum(dlo, self.upper), np.maximum(dhi, self.lower)
-
-    def relaxed(self, q: np.ndarray) -> tuple:
-        """The box without the acceleration and k-rate lower bounds (for an infeasible step)."""
-        lo, hi = self.lower, self.upper
-        if self.pos is not None:
-            lo, hi = self._damper(lo, hi, q)
-        return (lo, hi, 0.0, min(self.k_max, self.k_prev + self.dk), self.k_prev)
-
-    def feasible(self, qp: KinematicQP) -> bool:
-        """Whether (5) has a feasible point under ``qp``'s box (closed form, ~µs for m = 3)."""
-        if not self.check:
-            return True
-        return closed_form(qp)[1] in ("optimal", "unbounded")
-
-    def applied(self, w: np.ndarray) -> None:
-        """Remember the step's applied command ``[θ̇; k]`` (a non-finite one is ignored)."""
-        n = self.prev.shape[0]
-        if np.isfinite(w).all():
-            self.prev, self.k_prev = np.array(w[:n], dtype=float), float(w[n])
-
-
 class KStarTracker:
     """The exact k* at the true state every step, cross-checked on every ``check_every``-th
     step (docs/design.md §1, §5, §8).
@@ -455,219 +277,13 @@ class KStarTracker:
         }
 
 
-@numba.njit(cache=True)
-def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, dtheta, r, J, w, cmd, lo, hi,
-             lam):  # pragma: no cover - compiled
-    """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (its column layout; the
-    step's vectors r_d, ṙ_d, e, b are not written here) and the next θ = ``q`` + ``dtheta``
-    [rad] into row i + 1's, in one call; ``cmd`` None: the command is ``w``, ``hi`` None: the
-    θ̇ maximum is ``lo`` (one array argument fewer to dispatch). False (nothing written) when
-    a shape does not fit that layout."""
-    n, m = q.shape[0], J.shape[0]
-    if (not 0 <= i < F.shape[0] - 1 or dtheta.shape[0] != n or r.shape[0] != 3
-            or J.shape[1] != n or w.shape[0] != n + 1 or lo.shape[0] != n
-            or lam.shape[0] != m
-            or F.shape[1] != 7 + n + 6 + 3 * m + m * n + m + 2 * (n + 1) + 2 * n):
-        return False
-    if cmd is not None:
-        if cmd.shape[0] != n + 1:
-            return False
-    if hi is not None:
-        if hi.shape[0] != n:
-            return False
-    row = F[i]
-    row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (s, ds, k_star, solve, build,
-                                                              ok, iters)
-    o = 7
-    for j in range(n):
-        row[o + j] = q[j]
-        F[i + 1, o + j] = q[j] + dtheta[j]
-    o += n
-    for j in range(3):
-        row[o + j] = r[j]
-    o += 3 + 3 + 3 * m  # past R and the step's vectors (RD, V, E, B)
-    for a in range(m):
-        for j in range(n):
-            row[o + a * n + j] = J[a, j]
-    o += m * n
-    for a in range(m):
-        row[o + a] = lam[a]
-    o += m
-    for j in range(n + 1):
-        row[o + j] = w[j]
-    o += n + 1
-    if cmd is None:
-        for j in range(n + 1):
-            row[o + j] = w[j]
-    else:
-        for j in range(n + 1):
-            row[o + j] = cmd[j]
-    o += n + 1
-    for j in range(n):
-        row[o + j] = lo[j]
-    if hi is None:
-        for j in range(n):
-            row[o + n + j] = lo[j]
-    else:
-        for j in range(n):
-            row[o + n + j] = hi[j]
-    return True
-
-
-def _columns(n: int, m: int) -> tuple[tuple[str, int], ...]:
-    """The trace buffer's columns (name, width) in order, for n joints and m task rows (the
-    layout :func:`_put_row` writes)."""
-    return (("S", 1), ("DS", 1), ("KSTAR", 1), ("SOLVE", 1), ("BUILD", 1), ("OKF", 1),
-            ("ITERS", 1), ("TH", n), ("R", 3), ("RD", 3), ("V", m), ("E", m), ("B", m),
-            ("J", m * n), ("LAM", m), ("W", n + 1), ("CMD", n + 1), ("LO", n), ("HI", n))
-
-
-class TraceRecorder:
-    """Preallocated per-step buffers; one row per control step: the state at its start, the
-    command over it (docs/design.md §6 defines the columns). Step i starts at t = i·dt [s];
-    ``feedback``: record the QP's b (else b = 0).
-
-    The float columns are views into one (steps + 1, K) buffer (the last row holds only the
-    final θ). A step's row is written in two parts, each by one compiled call: its QP's
-    vectors r_d, ṙ_d, e, b by the problem builder (into :attr:`VEC`'s row, m = 3) or by
-    :meth:`record` (given ``rd``), the rest and the next step's θ by :meth:`record`
-    (:func:`_put_row`; numpy's assignments where an argument does not fit it): the same values
-    as one assignment per column (docs/design.md §5, "Step budget")."""
-
-    def __init__(self, steps: int, n: int, m: int, dt: float, feedback: bool) -> None:
-        self.n, self.m, self.dt, self.feedback, self.count = n, m, dt, feedback, 0
-        columns = _columns(n, m)
-        self.F = np.empty((steps + 1, sum(w for _, w in columns)))  # rows past ``count``: unset
-        o = 0
-        for name, width in columns:
-            view = self.F[:, o] if width == 1 else self.F[:, o:o + width]
-            setattr(self, name, view.reshape(steps + 1, m, n) if name == "J" else view)
-            if name == "RD":
-                vec = o
-            o += width
-        #: Row i's (4, 3) view of r_d [m], ṙ_d [m/s], e [m], b [m/s] (m = 3; None for m = 6):
-        #: what the problem builder fills for step i (else :meth:`record` takes them).
-        self.VEC = self.F[:, vec:vec + 12].reshape(steps + 1, 4, 3) if m == 3 else None
-        # W: the command [θ̇; k] at each period's end; CMD: the command before noise; OKF:
-        # ok as 1.0/0.0; ITERS and LAM NaN where the controller gives none; E: r_d − r
-        self.HARD = np.zeros(steps, dtype=bool)  # the step needed a hard stop (StepBounds)
-        self.STATUS: list[str] = []
-        #: Failure cause per step ("" when none; a failure without one counts as "error").
-        self.CAUSE: list[str] = []
-        #: The loop's clock readings [s] a step: its start, k*'s start and end, the
-        #: controller call's end and the harness's end (:meth:`time_steps`).
-        self.stamps: list[tuple[float, float, float, float, float]] = []
-        #: Wall time per step [s] (:meth:`time_steps`): the whole step (``step``, from one
-        #: step's start to the next's), the k* tracker's (``kstar``), the controller's
-        #: ``step`` call (``controller``: its solve, problem build and answer check) and the
-        #: harness (``harness``: the step minus the controller's call; k* included).
-        self.timings: dict[str, np.ndarray] = {}
-        self._zero_b, self._no_lam = np.zeros(m), np.full(m, np.nan)
-        self._compiled = True  # False after an argument the compiled writer cannot type
-
-    def record(
-        self, s: float, q: np.ndarray, dtheta: np.ndarray, r: np.ndarray, rd: np.ndarray | None,
-        k_star: float, qp: KinematicQP, out: StepOutput, lo: np.ndarray, hi: np.ndarray,
-    ) -> np.ndarray:
-        """One step: progress s [s], true θ [rad] and r [m], r_d [m] (None: the row's vectors
-        were filled through :attr:`VEC`), k*, the controller's QP, its output and the
-        applied θ̇'s extremes [rad/s]; returns the next θ = q + ``dtheta`` [rad] (a view of
-        the next row)."""
-        i = self.count
-        w, ok, lam, iters, cmd = out.w, out.ok, out.lam, out.iterations, out.command
-        its = math.nan if iters is None else float(iters)
-        if lam is None or len(lam) != self.m:
-            lam = self._no_lam
-        if rd is not None:
-            e = qp.pos_error if qp.pos_error is not None else self._zero_b
-            self.RD[i], self.V[i], self.E[i] = rd, qp.rdot_d, e
-            self.B[i] = qp.b if self.feedback else self._zero_b
-        done = False
-        if self._compiled:
-            try:
-                done = _put_row(self.F, i, s, out.ds, k_star, out.solve_time_s,
-                                out.build_time_s, bool(ok), its, q, dtheta, r, qp.J, w,
-                                None if cmd is w else cmd, lo, None if hi is lo else hi, lam)
-            except numba.core.errors.TypingError:  # an argument numba cannot type (a
-                # list, ...): numpy's assignments from now on
-                self._compiled = False
-        if not done:
-            self.S[i], self.DS[i], self.KSTAR[i] = s, out.ds, k_star
-            self.SOLVE[i], self.BUILD[i], self.OKF[i], self.ITERS[i] = (
-                out.solve_time_s, out.build_time_s, bool(ok), its)
-            self.TH[i], self.R[i], self.J[i] = q, r, qp.J
-            self.LAM[i], self.W[i], self.CMD[i] = lam, w, w if cmd is None else cmd
-            self.LO[i], self.HI[i] = lo, hi
-            self.TH[i + 1] = q + dtheta
-        self.STATUS.append(out.status)
-        self.CAUSE.append(out.cause or ("" if ok else "error"))
-        self.count = i + 1
-        return self.TH[i + 1]
-
-    def time_steps(self, loop_end: float) -> None:
-        """:attr:`timings` from :attr:`stamps`; ``loop_end`` [s]: the clock when the loop
-        ended (the last step's end)."""
-        c = np.fromiter(itertools.chain.from_iterable(self.stamps), float,
-                        5 * len(self.stamps)).reshape(-1, 5)
-        h0, h1, h2, h3, h4 = c.T
-        self.timings = {"step": np.diff(h0, append=loop_end) if len(h0) else h0,
-                        "kstar": h2 - h1, "controller": h3 - h2,
-                        "harness": (h2 - h0) + (h4 - h3)}
-
-    def harness_median_us(self) -> float:
-        """Median harness time per step [µs] (NaN before any step)."""
-        h = self.timings["harness"]
-        return float(np.median(h) * 1e6) if len(h) else math.nan
-
-    def step_timings(self) -> dict[str, np.ndarray]:
-        """The recorded steps' wall times [s] (:attr:`timings`)."""
-        return {name: v.copy() for name, v in self.timings.items()}
-
-    def _eq_residual(self, W: np.ndarray, JVB: tuple) -> np.ndarray:
-        """‖Jθ̇ − kṙ_d − b‖∞ [m/s] per step of the commands ``W`` (steps, n+1); ``JVB``: the
-        recorded steps' J, ṙ_d and b, contiguous."""
-        J, V, B = JVB
-        JW = np.einsum("tij,tj->ti", J, W[:, :self.n])  # on the layout of one buffer a column
-        return row_max(np.abs(JW - W[:, self.n:] * V - B))
-
-    def frame(
-        self, lower: np.ndarray, upper: np.ndarray, k_max: float = math.inf
-    ) -> pd.DataFrame:
-        """The trace; ``eq_residual`` ‖Jθ̇ − kṙ_d − b‖∞ and ``bound_violation`` of the applied
-        θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized, and so are the
-        pre-noise command's ``cmd_eq_residual`` and ``cmd_bound_violation`` (box, 0 ≤ k ≤
-        ``k_max``) (docs/design.md §6)."""
-        count, sl, n = self.count, slice(0, self.count), self.n
-        W, R, RD, CMD = (np.ascontiguousarray(x[sl]) for x in (self.W, self.R, self.RD, self.CMD))
-        JVB = tuple(np.ascontiguousarray(x[sl]) for x in (self.J, self.V, self.B))
-        viol = np.maximum(
-            0.0, np.maximum(row_max(lower - self.LO[sl]), row_max(self.HI[sl] - upper))
-        )
-        kc = CMD[:, n]
-        cmd_viol = np.maximum.reduce([
-            np.zeros(count), row_max(lower - CMD[:, :n], initial=0.0),
-            row_max(CMD[:, :n] - upper, initial=0.0), -kc,
-            kc - k_max if math.isfinite(k_max) else np.zeros(count),
-        ])
-        cols: dict[str, np.ndarray | list] = {
-            "t": np.arange(count) * self.dt, "s": self.S[sl], "k": self.DS[sl] / self.dt,
-            "k_cmd": W[:, n],
-            "k_star": self.KSTAR[sl],
-        }
-        cols.update({f"theta_{j}": self.TH[sl, j] for j in range(n)})
-        cols.update({f"thetadot_{j}": W[:, j] for j in range(n)})
-        cols.update({f"r_{ax}": R[:, a] for a, ax in enumerate("xyz")})
-        cols.update({f"rd_{ax}": RD[:, a] for a, ax in enumerate("xyz")})
-        cols.update(
-            pos_err=np.linalg.norm(RD - R, axis=1), bound_violation=viol,
-            eq_residual=self._eq_residual(W, JVB), solve_time_s=self.SOLVE[sl],
-            build_time_s=self.BUILD[sl], iterations=self.ITERS[sl], ok=self.OKF[sl] != 0.0,
-            status=self.STATUS, failure_cause=self.CAUSE, cmd_k=kc,
-            cmd_eq_residual=self._eq_residual(CMD, JVB), cmd_bound_violation=cmd_viol,
-            hard_stop=self.HARD[sl],
-        )
-        cols.update({f"lam_{j}": self.LAM[sl, j] for j in range(self.m)})
-        return pd.DataFrame(cols)
+def _bounds(robot: Robot, lower: np.ndarray, upper: np.ndarray,
+            st: RolloutSettings) -> StepBounds:
+    """The rollout's per-step limits (docs/design.md §5) from its settings."""
+    pos = ((robot.lower_position, robot.upper_position, st.position_gain)
+           if st.position_limits else None)
+    return StepBounds.build(lower, upper, float(st.control_dt), st.k_max,
+                            st.acceleration_limit, pos, st.k_rate_limit)
 
 
 def check_reachable(
@@ -749,8 +365,8 @@ def simulate(
     max_steps = math.ceil(st.t_max / dt - 1e-9)
     channel = make_channel(noise or NoiseSpec(), n, dt)
     problems = problem_builder(path, lower, upper, st, m)
-    bounds = StepBounds(robot, lower, upper, st, m) if st.time_varying_box else None
-    relax_ok = controller.tolerates_infeasible
+    bounds = _bounds(robot, lower, upper, st) if st.time_varying_box else None
+    keep_box = controller.tolerates_infeasible
     kstar = KStarTracker(st.check_every)
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.reset(n, m, np.random.default_rng(seed))
@@ -771,8 +387,8 @@ def simulate(
         if bounds is None:
             rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
         else:
-            rd, qp, qp_true, rec.HARD[i] = _bounded(problems, bounds, relax_ok, q_seen,
-                                                    (s, J, r, J_true, r_true), vec)
+            rd, qp, qp_true, rec.HARD[i] = bounds.step(problems, keep_box, q_seen,
+                                                       (s, J, r, J_true, r_true), vec)
         h1 = clock()
         k_star = kstar.update(qp_true)  # first: a QP solver's answer check reuses this k*
         h2 = clock()
@@ -815,18 +431,3 @@ def simulate(
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
                    s_final=float(s), t_final=float(t))
     return RolloutResult(metrics, trace, rec.step_timings())
-
-
-def _bounded(problems, bounds: StepBounds, relax_ok: bool, q_seen: np.ndarray,
-             data: tuple, out: np.ndarray | None) -> tuple[np.ndarray, KinematicQP,
-                                                          KinematicQP, bool]:
-    """The step's QP under the time-varying box (docs/design.md §5) and whether the step is a
-    hard stop: the box was empty, or left (5) infeasible — then a QP solver gets the relaxed
-    box (the networks keep it: their projection never fails)."""
-    box, hard = bounds.box(q_seen)
-    rd, qp, qp_true = problems(*data, box, out)
-    if not bounds.feasible(qp):
-        hard = True
-        if not relax_ok:
-            rd, qp, qp_true = problems(*data, bounds.relaxed(q_seen), out)
-    return rd, qp, qp_true, hard

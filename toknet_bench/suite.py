@@ -23,12 +23,12 @@ import numpy as np
 
 from .bundled import suites_dir
 from .errors import ToknetError
-from .noise import HarmonicNoise, noise_preset
+from .noise import CHANNELS, HarmonicNoise, NoiseSpec, noise_preset
 from .paths import PATH_KINDS, make_path
 from .paths import Path as DesiredPath
 from .profiles import Profile, load_profile
 from .robots import Robot, RobotError, load_robot, robot_from_dh, robot_from_urdf, robot_names
-from .rollout import CHANNELS, NoiseSpec, RolloutSettings
+from .rollout import RolloutSettings
 from .solvers import validate_profile
 
 _TOP = {
