@@ -75,7 +75,8 @@ class Controller(ABC):
     name: str = "controller"
     #: Whether the controller copes with an infeasible (5) by itself (the networks: their
     #: projection keeps θ̇ in the box and the equality is met only as well as it can be). The
-    #: loop gives the others a relaxed box on such a step (docs/design.md §5, hard stops).
+    #: loop gives the others the box-keeping least-squares fallback on such a step
+    #: (:class:`toknet_bench.limits.BoxLeastSquares`, docs/design.md §5).
     tolerates_infeasible: bool = False
 
     @abstractmethod
@@ -181,6 +182,8 @@ class QPController(Controller):
             tol = self.tolerance
             if tol is None:
                 return ""
+            if qp.least_squares:  # the fallback of an infeasible step: its box only
+                return classify("", True, math.nan, qp.residuals(sol.w)[0] <= tol)
             k_star = closed_form(qp)[0]  # cached on qp: no second solve when it is the
             # tracker's (no measurement noise); under it, this is the measured state's k*
             bound, eq = qp.residuals(sol.w)

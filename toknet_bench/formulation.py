@@ -131,6 +131,10 @@ class KinematicQP:
         k_prev: the previous step's k [-], the smoothing term's anchor.
     """
 
+    #: False: (5) itself; True on the box-keeping fallback of an infeasible step
+    #: (:class:`toknet_bench.limits.BoxLeastSquares`, another QP on the same data).
+    least_squares = False
+
     J: np.ndarray
     rdot_d: np.ndarray
     lower: np.ndarray

@@ -76,9 +76,31 @@ def validity(
     return True, ""
 
 
+def smoothness(
+    trace: pd.DataFrame, control_dt: float, acceleration_limit=None
+) -> tuple[float, float, float]:
+    """(``accel_max``, ``accel_rms``, ``accel_excess_max``) [rad/s²] of the applied joint
+    velocity (the trace's ``thetadot_<j>``) over steps of ``control_dt`` [s], from rest
+    (θ̇_{−1} = 0): |Δθ̇|/dt's max over steps and joints, the RMS over steps of its max over
+    joints, and the max of (|Δθ̇_j|/dt − a_j)⁺ against ``acceleration_limit`` a [rad/s²]
+    (scalar or per joint; None: 0.0). NaN (excess: 0.0) without steps or a finite dt."""
+    cols = [c for c in trace.columns if c.startswith("thetadot_")]
+    if not len(trace) or not cols or not math.isfinite(control_dt):
+        return math.nan, math.nan, 0.0
+    W = trace[cols].to_numpy(float)
+    acc = np.abs(np.diff(W, axis=0, prepend=0.0)) / control_dt
+    per_step = row_max(acc)
+    excess = 0.0
+    if acceleration_limit is not None:
+        excess = _nan_stat(np.max, np.maximum(acc - np.asarray(acceleration_limit, float), 0.0))
+    return (_nan_stat(np.max, per_step), _nan_stat(lambda v: np.sqrt(np.mean(v * v)), per_step),
+            excess)
+
+
 def run_metrics(
     trace: pd.DataFrame, status: str, task_time_s: float, final_err: float, wall_s: float,
     *, control_dt: float = math.nan, tolerance: float = 1e-6, check_k: bool = True,
+    acceleration_limit=None,
 ) -> dict:
     """The per-run metrics of docs/design.md §6 from a rollout trace (the columns flagged
     ``metric`` in :mod:`toknet_bench.schema`, in that order).
@@ -88,7 +110,9 @@ def run_metrics(
     left out). Position errors include the final state after the last period.
     ``control_dt`` [s] is the deadline of ``deadline_misses`` (NaN: none counted);
     ``tolerance`` [-] the profile's, of ``valid``; ``check_k=False`` leaves k ≤ k*(1 + tol)
-    out of ``valid`` (the controller's QP is not the true state's: measurement noise).
+    out of ``valid`` (the controller's QP is not the true state's: measurement noise);
+    ``acceleration_limit`` a [rad/s²] (None: none), of ``accel_excess_max``
+    (:func:`smoothness`).
     """
     # (column by column: for these ten, cheaper than TraceColumns on the fresh frame)
     k_star = trace["k_star"].to_numpy(float)
@@ -106,6 +130,7 @@ def run_metrics(
     ok, why = validity(status, cmd_eq, cmd_viol, k_excess if check_k else math.nan, tolerance)
     total = solve + build
     misses = float((total > control_dt).sum()) if math.isfinite(control_dt) else 0.0
+    accel_max, accel_rms, accel_excess = smoothness(trace, control_dt, acceleration_limit)
     return {
         "status": status,
         "task_time_s": float(task_time_s),
@@ -114,6 +139,9 @@ def run_metrics(
         "pos_err_max_m": _nan_stat(np.max, err),
         "pos_err_rms_m": _nan_stat(lambda v: np.sqrt(np.mean(v * v)), err),
         "vel_violation_max": _nan_stat(np.max, trace["bound_violation"].to_numpy(float)),
+        "accel_max": accel_max,
+        "accel_rms": accel_rms,
+        "accel_excess_max": accel_excess,
         "eq_residual_max": _nan_stat(np.max, trace["eq_residual"].to_numpy(float)),
         "solve_time_median_s": _nan_stat(np.median, solve),
         "solve_time_p95_s": _nan_stat(lambda v: np.percentile(v, 95), solve),

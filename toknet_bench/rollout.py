@@ -362,8 +362,7 @@ def simulate(
     check_reachable(robot, path, q, lower, upper)
     n, m, orient = robot.nq, 6 if st.orientation else 3, st.orientation
     dt, S = float(st.control_dt), float(path.S)
-    max_steps = math.ceil(st.t_max / dt - 1e-9)
-    channel = make_channel(noise or NoiseSpec(), n, dt)
+    max_steps, channel = math.ceil(st.t_max / dt - 1e-9), make_channel(noise or NoiseSpec(), n, dt)
     problems = problem_builder(path, lower, upper, st, m)
     bounds = _bounds(robot, lower, upper, st) if st.time_varying_box else None
     keep_box = controller.tolerates_infeasible
@@ -426,8 +425,10 @@ def simulate(
     # Under measurement noise the controller's QP is not the true state's: k ≤ k*(1 + tol)
     # against the true k* is then no validity criterion (docs/design.md §6).
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
-                          tolerance=tolerance, check_k=not isinstance(channel, MeasurementNoise))
+                          tolerance=tolerance, check_k=not isinstance(channel, MeasurementNoise),
+                          acceleration_limit=st.acceleration_limit)
     metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), reason=reason,
+                   fallback_steps=0 if bounds is None else bounds.fallbacks,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
                    s_final=float(s), t_final=float(t))
     return RolloutResult(metrics, trace, rec.step_timings())

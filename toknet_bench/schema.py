@@ -109,6 +109,15 @@ COLUMNS: tuple[Column, ...] = (
            "root mean square of ||r_d(s) - r(theta)||", metric=True),
     Column("vel_violation_max", "rad/s", "float", "runs",
            "largest excursion of an applied joint velocity beyond its limits", metric=True),
+    Column("accel_max", "rad/s^2", "float", "runs",
+           "max over steps and joints of |thetadot_i - thetadot_(i-1)| / dt of the applied "
+           "joint velocity (thetadot_(-1) = 0: the run starts at rest)", metric=True),
+    Column("accel_rms", "rad/s^2", "float", "runs",
+           "root mean square over steps of the per-step max over joints of |d thetadot| / dt",
+           metric=True),
+    Column("accel_excess_max", "rad/s^2", "float", "runs",
+           "max over steps and joints of (|d thetadot_j| / dt - a_j)+ (0: no acceleration "
+           "limit)", metric=True),
     Column("eq_residual_max", "m/s", "float", "runs",
            "max ||J thetadot - k rdot_d - b||_inf of the command", metric=True),
     Column("solve_time_median_s", "s", "float", "runs",
@@ -208,6 +217,9 @@ COLUMNS: tuple[Column, ...] = (
            "position feedback gain of the desired velocity (0: none)"),
     Column("hard_stops", "", "int", "runs",
            "steps whose acceleration/position/k-rate box was empty or left (5) infeasible"),
+    Column("fallback_steps", "", "int", "runs",
+           "steps where (5) under the step's box was infeasible: a QP solver got the "
+           "box-keeping least-squares fallback, a network kept the box"),
     Column("toppra_time_s", "s", "float", "runs",
            "TOPP-RA minimum time of the run's own joint path under its limits (completed)"),
     Column("time_ratio_toppra", "-", "float", "runs",

@@ -113,6 +113,9 @@ class QPSolver(ABC):
     #: no solver state shares (views into one new array count): :meth:`solve` then checks
     #: them without copying them (docs/design.md §5, "Step budget").
     fresh_answers: ClassVar[bool] = False
+    #: The qpsolvers backend that solves this solver's box-keeping fallback ("" = the
+    #: solver's own ``backend``; docs/design.md §5).
+    fallback_backend: ClassVar[str] = ""
 
     def __init__(self, settings: dict | None = None) -> None:
         self.settings: dict = dict(settings or {})
@@ -158,7 +161,10 @@ class QPSolver(ABC):
         """
         t0 = time.perf_counter()
         try:
-            sol = self._solve(qp, warm_start)
+            if qp.least_squares:  # the box-keeping fallback (toknet_bench.limits)
+                sol = self._solve_fallback(qp, warm_start)
+            else:
+                sol = self._solve(qp, warm_start)
         except Exception as exc:  # failures are data
             self._after_failure()
             sol = failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t0,
@@ -167,6 +173,15 @@ class QPSolver(ABC):
             sol = _sanitize(sol, qp.n + 1, self.fresh_answers)
         sol.cause = "" if sol.found else native_cause(sol.status, sol.reason, self.status_causes)
         return sol
+
+    def _solve_fallback(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        """Solve the box-keeping fallback of an infeasible step
+        (:class:`toknet_bench.limits.BoxLeastSquares`: least squares over the box, no
+        equality) by this solver's library, through its cold qpsolvers backend
+        (:attr:`fallback_backend`) with the settings that backend accepts; may raise."""
+        from .qpsolvers_backend import solve_least_squares
+
+        return solve_least_squares(self, qp)
 
     def _after_failure(self) -> None:
         """Hook after an exception: by default drop the kept solver state."""

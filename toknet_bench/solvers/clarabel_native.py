@@ -68,6 +68,7 @@ class ClarabelNative(QPSolver):
     """Clarabel with a persistent solver object and in-place data updates."""
 
     name = "clarabel-native"
+    fallback_backend = "clarabel"
     library = CLARABEL
     status_causes = CLARABEL_STATUS_CAUSES
 

@@ -79,6 +79,7 @@ class OsqpNative(QPSolver):
     """OSQP with a persistent solver object, data updates and warm starts."""
 
     name = "osqp-native"
+    fallback_backend = "osqp"
     library = OSQP
     status_causes = OSQP_STATUS_CAUSES
 

@@ -35,6 +35,7 @@ class ProxqpNative(QPSolver):
     """ProxQP dense with a persistent model, data updates and warm starts."""
 
     name = "proxqp-native"
+    fallback_backend = "proxqp"
     library = PROXQP
     status_causes = PROXQP_STATUS_CAUSES
 

@@ -319,6 +319,21 @@ def _backend_class(backend: str) -> type[QpsolversSolver]:
                  "status_causes": BACKEND_STATUS_CAUSES.get(backend, {})})
 
 
+def solve_least_squares(solver: QPSolver, qp: KinematicQP) -> Solution:
+    """``solver``'s answer to the box-keeping fallback ``qp`` (``qp.to_problem()`` has bounds
+    only): its library's cold qpsolvers backend (:attr:`QPSolver.fallback_backend`, else its
+    ``backend``), with the settings of ``solver`` that backend accepts, kept on the solver."""
+    cold = getattr(solver, "_fallback_solver", None)
+    if cold is None:
+        backend = solver.fallback_backend or getattr(solver, "backend", "")
+        if not backend:
+            return failure("refused", f"{solver.name}: no solver for the box-keeping fallback")
+        cls = _backend_class(backend)
+        cold = cls({k: v for k, v in solver.settings.items() if cls.accepts_setting(k)})
+        solver._fallback_solver = cold  # type: ignore[attr-defined]
+    return QpsolversSolver._solve(cold, qp, None)  # the qpsolvers call, not DaqpCold's own
+
+
 def installed_backends() -> list[str]:
     """The known backends plus any other one qpsolvers reports as installed."""
     try:
