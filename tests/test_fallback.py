@@ -167,10 +167,10 @@ def test_exact_command_is_the_minimum_norm_point_of_the_optimal_face():
 
 
 def test_exact_command_is_smooth_along_a_circle():
-    """On the paper arm's circle (velocity limits only) exact's command moves little from
-    step to step: the median over steps of max_j |Δθ̇_j| is far below the 0.3 rad/s a vertex
-    switch costs (measured 2.4e-4 rad/s, as DAQP's)."""
-    path = make_path("circle", ARM.position(ARM.q0), 0.05, 2.0, "xy")
+    """On the paper's circle (r = 0.15 m, S = 12 s; velocity limits only) exact's command
+    moves little from step to step: the median over steps of max_j |Δθ̇_j| is far below the
+    0.3 rad/s a vertex switch costs (the LP vertex: 0.3; measured 2.4e-4 rad/s, as DAQP's)."""
+    path = make_path("circle", ARM.position(ARM.q0), 0.15, 12.0, "xy")
     res = simulate(ARM, path, make_controller("exact"), RolloutSettings(t_max=0.3),
                    velocity_limit=V)
     W = res.trace[[f"thetadot_{j}" for j in range(ARM.nq)]].to_numpy(float)
