@@ -359,12 +359,15 @@ class Scripted(Controller):
         self.commands = [np.asarray(c, dtype=float) for c in commands]
         self.tolerates_infeasible = tolerates_infeasible
         self.boxes: list[tuple] = []
+        self.fallback: list[bool] = []  # whether the step's QP was the box-keeping fallback
 
     def reset(self, n, m, rng):
         self.boxes.clear()
+        self.fallback.clear()
 
     def step(self, qp, t, dt, state_noise):
         self.boxes.append((qp.lower.copy(), qp.upper.copy(), qp.k_min, qp.k_max))
+        self.fallback.append(qp.least_squares)
         w = self.commands[min(len(self.boxes), len(self.commands)) - 1].copy()
         v = w[:-1]
         return StepOutput(v * dt, w[-1] * dt, w, v.copy(), v.copy(), None, True, "ok", "",
@@ -436,10 +439,11 @@ def test_a_box_touching_the_velocity_limit_is_not_empty():
 
 
 @pytest.mark.parametrize("tolerates", [False, True])
-def test_an_infeasible_box_is_relaxed_for_qp_solvers_only(tolerates):
+def test_an_infeasible_box_is_kept_and_qp_solvers_get_the_fallback(tolerates):
     """a·dt = 1e-3 around θ̇_prev = 0.2 on five joints: Jθ̇ = kṙ_d has no solution in that box
-    (checked here by an LP), a hard stop. A QP solver then gets the velocity box and k ∈
-    [0, k_prev + r·dt]; a network (tolerates_infeasible) keeps the tight box."""
+    (checked here by an LP), a hard stop and a fallback step. Every controller keeps the tight
+    box (k ∈ [k_prev ∓ r·dt]); a QP solver gets it as the least-squares fallback, a network
+    (tolerates_infeasible) as (5)."""
     path = _circle(0.02, 0.1)
     c = np.r_[np.full(5, 0.2), 0.0, 0.0, 0.3]
     ctrl = Scripted([c], tolerates_infeasible=tolerates)
@@ -450,21 +454,16 @@ def test_an_infeasible_box_is_relaxed_for_qp_solvers_only(tolerates):
     tight_hi = np.r_[np.full(5, 0.201), 1e-3, 1e-3]
     J = ROBOT.jacobian(th[1])
     assert not _feasible(J, path.velocity(tr["s"].iat[1]), tight_lo, tight_hi, 0.2, 0.4)
-    box = ctrl.boxes[1]
-    if tolerates:
-        _box_is(box, tight_lo, tight_hi, 0.2, 0.4)
-    else:
-        _box_is(box, np.full(N, -LIMIT), np.full(N, LIMIT), 0.0, 0.4)
+    _box_is(ctrl.boxes[1], tight_lo, tight_hi, 0.2, 0.4)
+    assert ctrl.fallback == [False, not tolerates, not tolerates]
     assert tr["hard_stop"].tolist() == [False, True, True]
+    assert res.metrics["fallback_steps"] == 2
     # the acceleration limit alone (no k rate limit) is checked too
     ctrl = Scripted([c], tolerates_infeasible=tolerates)
     st = RolloutSettings(t_max=0.002, acceleration_limit=1.0)
     res = simulate(ROBOT, path, ctrl, st, velocity_limit=LIMIT)
-    box = ctrl.boxes[1]
-    if tolerates:
-        _box_is(box, tight_lo, tight_hi, 0.0, math.inf)
-    else:
-        _box_is(box, np.full(N, -LIMIT), np.full(N, LIMIT), 0.0, math.inf)
+    _box_is(ctrl.boxes[1], tight_lo, tight_hi, 0.0, math.inf)
+    assert ctrl.fallback == [False, not tolerates]
     assert res.trace["hard_stop"].tolist() == [False, True]
     # and the k rate limit alone: k_prev = 2.4 with r·dt = 0.1 asks k ≥ 2.3, out of reach
     ctrl = Scripted([np.r_[np.zeros(N), 2.4]], tolerates_infeasible=tolerates)
@@ -473,7 +472,8 @@ def test_an_infeasible_box_is_relaxed_for_qp_solvers_only(tolerates):
     vel = np.full(N, LIMIT)
     J = ROBOT.jacobian(_theta(res.trace)[1])
     assert not _feasible(J, path.velocity(res.trace["s"].iat[1]), -vel, vel, 2.3, 2.5)
-    _box_is(ctrl.boxes[1], -vel, vel, 2.3 if tolerates else 0.0, 2.5)
+    _box_is(ctrl.boxes[1], -vel, vel, 2.3, 2.5)
+    assert ctrl.fallback == [False, not tolerates]
     assert res.trace["hard_stop"].tolist() == [False, True]
 
 
@@ -807,7 +807,7 @@ def test_smoothing_anchors_k_at_the_previous_command():
 def test_feasibility_counts_the_feedback_term():
     """Feedback towards a path 5 cm away (b = K_p(r_d − r) = 50 m/s) under a·dt = 0.1: from
     rest θ̇ = 0, k = 0 would meet Jθ̇ = kṙ_d but not Jθ̇ = kṙ_d + b — the step is infeasible
-    (checked here by an LP), a hard stop, and a QP solver gets the velocity box."""
+    (checked here by an LP), a hard stop, and a QP solver gets the fallback over that box."""
     far = Circle(START + np.array([0.05, 0.0, 0.0]), 0.02, 1.0, "xy")
     ctrl = Outputs(lambda i, qp: _out(np.zeros(N), 0.0))
     st = RolloutSettings(t_max=0.002, feedback_gain=1000.0, acceleration_limit=100.0)
@@ -817,9 +817,9 @@ def test_feasibility_counts_the_feedback_term():
     lp = linprog(np.zeros(N + 1), A_eq=A, b_eq=qp.b, bounds=[(-0.1, 0.1)] * N + [(0, None)],
                  method="highs")
     assert lp.status == 2  # infeasible with the tight box
-    np.testing.assert_array_equal(qp.lower, np.full(N, -LIMIT))
-    np.testing.assert_array_equal(qp.upper, np.full(N, LIMIT))
-    assert res.trace["hard_stop"].all()
+    np.testing.assert_array_equal(qp.lower, np.full(N, -0.1))
+    np.testing.assert_array_equal(qp.upper, np.full(N, 0.1))
+    assert qp.least_squares and res.trace["hard_stop"].all()
 
 
 def test_a_stationary_stretch_is_feasible_not_a_hard_stop():
@@ -841,9 +841,11 @@ def test_a_stationary_stretch_is_feasible_not_a_hard_stop():
     assert math.isfinite(tr["k_star"].iat[0]) and tr["k_star"].iloc[1:].isna().all()
 
 
-def test_the_relaxed_box_keeps_the_position_damper():
-    """An infeasible step (a·dt = 1e-3 around θ̇_prev = 0.2) with position limits: the relaxed
-    box is the velocity box ∩ the damper, not the bare velocity box."""
+def test_the_fallback_box_keeps_the_position_damper():
+    """An infeasible step (a·dt = 1e-3 around θ̇_prev = 0.2) with position limits: the
+    fallback's box is the step's own, the velocity box ∩ the damper (with its braking bound
+    √(2a·distance)) ∩ the acceleration box, an empty joint at the acceleration box's nearer
+    end — by hand here."""
     from toknet_bench.robots import Robot
 
     q0 = ROBOT.q0
@@ -856,12 +858,19 @@ def test_the_relaxed_box_keeps_the_position_damper():
     st = RolloutSettings(t_max=0.003, position_limits=True, acceleration_limit=1.0)
     res = simulate(robot, _circle(0.02, 0.1), ctrl, st, velocity_limit=LIMIT)
     assert res.trace["hard_stop"].tolist() == [False, False, True]
+    assert ctrl.fallback == [False, False, True]
     th = _theta(res.trace)[2]
     want_lo, want_hi = np.full(N, -LIMIT), np.full(N, LIMIT)
-    want_lo[1] = max(-LIMIT, 0.5 * (lo[1] - th[1]) / 1e-3)
-    want_hi[3] = min(LIMIT, 0.5 * (hi[3] - th[3]) / 1e-3)
+    want_lo[1] = max(-LIMIT, 0.5 * (lo[1] - th[1]) / 1e-3, -math.sqrt(2 * max(th[1] - lo[1], 0)))
+    want_hi[3] = min(LIMIT, 0.5 * (hi[3] - th[3]) / 1e-3, math.sqrt(2 * max(hi[3] - th[3], 0)))
     assert want_lo[1] > -LIMIT and want_hi[3] < LIMIT
-    _box_is(ctrl.boxes[2], want_lo, want_hi, 0.0, math.inf)
+    prev = c[:N]
+    alo, ahi = prev - 1e-3, prev + 1e-3
+    box_lo, box_hi = np.maximum(want_lo, alo), np.minimum(want_hi, ahi)
+    empty = box_lo > box_hi
+    near = np.where(alo > want_hi, alo, ahi)
+    box_lo, box_hi = np.where(empty, near, box_lo), np.where(empty, near, box_hi)
+    _box_is(ctrl.boxes[2], box_lo, box_hi, 0.0, math.inf)
 
 
 def test_divergence_limit_edges():

@@ -427,8 +427,8 @@ def simulate(
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
                           tolerance=tolerance, check_k=not isinstance(channel, MeasurementNoise),
                           acceleration_limit=st.acceleration_limit)
-    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), reason=reason,
-                   fallback_steps=0 if bounds is None else bounds.fallbacks,
+    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()),
+                   fallback_steps=0 if bounds is None else bounds.fallbacks, reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
                    s_final=float(s), t_final=float(t))
     return RolloutResult(metrics, trace, rec.step_timings())

@@ -452,6 +452,7 @@ RUN_TABLE_METRICS = (
     "k_opt_min",
     "pos_err_max_m",
     "vel_violation_max",
+    "accel_max",
     "eq_residual_max",
     "solve_time_median_s",
     "solve_time_p99_s",

@@ -236,6 +236,7 @@ SUMMARY_SPEC = (
     ("pos_err_max_m", "cmax", "low"),
     ("pos_err_rms_m", "cmedian", "low"),
     ("vel_violation_max", "cmax", "low"),
+    ("accel_max", "cmax", "low"),
     ("eq_residual_max", "cmax", "low"),
     ("solve_time_median_s", "median", "low"),
     ("solve_time_p95_s", "median", "low"),
