@@ -10,7 +10,9 @@ sort order is the key columns'. Strings, booleans and integers are compared exac
 k* and the fused network loop round differently from main's DAQP k* and loop, two exact
 computations of the same figures (docs/design.md §8 "Identical results"; measured on this suite:
 at most 7.2e-14 relative, 3.5e-14 absolute). Columns added since main (``NEW_COLUMNS``) are not
-in the pinned file.
+in the pinned file. The ``exact`` rows' ``toppra_time_s`` and ``time_ratio_toppra`` were
+regenerated when ``exact`` began to return the minimum-norm command (its joint path, which
+TOPP-RA times, changed; its other columns did not move beyond the tolerance).
 """
 
 from __future__ import annotations
@@ -27,8 +29,9 @@ PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
 #: Relative tolerance of float columns [-], and its absolute floor (for values near 0).
 FLOAT_RTOL = 1e-12
 FLOAT_ATOL = 1e-12
-#: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks).
-NEW_COLUMNS = ("kstar_fallbacks",)
+#: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks; issue
+#: 25: the applied acceleration and the fallback steps of infeasible boxes).
+NEW_COLUMNS = ("kstar_fallbacks", "accel_max", "accel_rms", "accel_excess_max", "fallback_steps")
 
 
 def _read(path: Path) -> tuple[list[str], list[dict[str, str]]]:
