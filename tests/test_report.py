@@ -268,10 +268,10 @@ def test_index_page(results):
     assert summary == ["summary-quick"]
     rows = p.tables["summary-quick"]
     assert [r[0][1] for r in rows] == QUICK_SOLVERS  # one row per solver, suite order
-    assert all(len(r) == 17 for r in rows)  # solver + 16 aggregates
+    assert all(len(r) == 18 for r in rows)  # solver + 17 aggregates
     assert all(r[1][1] == "2/2" for r in rows)  # completed
     # best marked in every numeric column that has a finite entry (among all-valid solvers)
-    for j in range(1, 17):
+    for j in range(1, 18):
         assert any("best" in r[j][0] for r in rows), j
     # shifted geometric means: best = 1 per mode, shift stated
     text = index.read_text()
