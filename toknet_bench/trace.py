@@ -2,9 +2,8 @@
 trace DataFrame.
 
 One table, :data:`LAYOUT`, gives the float buffer's columns (name, width, trace column names):
-the recorder's views, the compiled row writer's offsets (:func:`_put_row`, through
-:func:`_offset` on the table's widths), numpy's fallback assignments and :meth:`TraceRecorder.frame`
-all read it.
+the recorder's views, the compiled row writer's offsets (:func:`_put_row`, given
+:func:`offsets`), numpy's fallback assignments and :meth:`TraceRecorder.frame` all read it.
 """
 
 from __future__ import annotations
@@ -45,21 +44,11 @@ LAYOUT: tuple[tuple[str, tuple[int, int, int, int], str, str], ...] = (
     ("LO", (0, 1, 0, 0), "", "the applied θ̇'s minimum over the period [rad/s]"),
     ("HI", (0, 1, 0, 0), "", "the applied θ̇'s maximum over the period [rad/s]"),
 )
-_WIDTHS = np.array([w for _, w, _, _ in LAYOUT], dtype=np.int64)
 _AT = {name: i for i, (name, _, _, _) in enumerate(LAYOUT)}
 (_S, _DS, _KSTAR, _SOLVE, _BUILD, _OKF, _ITERS, _TH, _R, _J, _LAM, _W, _CMD, _LO, _HI) = (
     _AT[x] for x in ("S", "DS", "KSTAR", "SOLVE", "BUILD", "OKF", "ITERS", "TH", "R", "J",
                      "LAM", "W", "CMD", "LO", "HI"))
 _END = len(LAYOUT)
-
-
-@numba.njit(cache=True, inline="always")
-def _offset(k, n, m):  # pragma: no cover - compiled
-    """The first buffer column of :data:`LAYOUT`'s entry ``k`` (k = its length: the width)."""
-    o = 0
-    for i in range(k):
-        o += _WIDTHS[i, 0] + _WIDTHS[i, 1] * n + _WIDTHS[i, 2] * m + _WIDTHS[i, 3] * m * n
-    return o
 
 
 def columns(n: int, m: int) -> tuple[tuple[str, int], ...]:
@@ -68,18 +57,26 @@ def columns(n: int, m: int) -> tuple[tuple[str, int], ...]:
                  for name, (c, cn, cm, cmn), _, _ in LAYOUT)
 
 
+def offsets(n: int, m: int) -> np.ndarray:
+    """Each :data:`LAYOUT` entry's first buffer column, then the buffer's width (int64,
+    len(LAYOUT) + 1): the compiled writer's offsets."""
+    return np.cumsum([0] + [w for _, w in columns(n, m)]).astype(np.int64)
+
+
 @numba.njit(cache=True)
-def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, dtheta, r, J, w, cmd, lo, hi,
-             lam):  # pragma: no cover - compiled
-    """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (:data:`LAYOUT`; the
-    step's vectors r_d, ṙ_d, e, b are not written here) and the next θ = ``q`` + ``dtheta``
-    [rad] into row i + 1's, in one call; ``cmd`` None: the command is ``w``, ``hi`` None: the
-    θ̇ maximum is ``lo`` (one array argument fewer to dispatch). False (nothing written) when
-    a shape does not fit that layout."""
+def _put_row(F, off, i, s, ds, k_star, solve, build, ok, iters, q, dtheta, r, J, w, cmd, lo,
+             hi, lam):  # pragma: no cover - compiled
+    """Write row ``i`` of :class:`TraceRecorder`'s float buffer ``F`` (:data:`LAYOUT`, at the
+    columns ``off`` = :func:`offsets`; the step's vectors r_d, ṙ_d, e, b are not written
+    here) and the next θ = ``q`` + ``dtheta`` [rad] into row i + 1's, in one call; ``cmd``
+    None: the command is ``w``, ``hi`` None: the θ̇ maximum is ``lo`` (one array argument
+    fewer to dispatch). False (nothing written) when a shape does not fit that layout."""
     n, m = q.shape[0], J.shape[0]
     if (not 0 <= i < F.shape[0] - 1 or dtheta.shape[0] != n or r.shape[0] != 3
             or J.shape[1] != n or w.shape[0] != n + 1 or lo.shape[0] != n
-            or lam.shape[0] != m or F.shape[1] != _offset(_END, n, m)):
+            or lam.shape[0] != m or off.shape[0] != _END + 1
+            or F.shape[1] != off[_END] or off[_HI] + n != off[_END]
+            or off[_J + 1] - off[_J] != m * n):
         return False
     if cmd is not None:
         if cmd.shape[0] != n + 1:
@@ -88,35 +85,35 @@ def _put_row(F, i, s, ds, k_star, solve, build, ok, iters, q, dtheta, r, J, w, c
         if hi.shape[0] != n:
             return False
     row = F[i]
-    row[_offset(_S, n, m)], row[_offset(_DS, n, m)] = s, ds
-    row[_offset(_KSTAR, n, m)], row[_offset(_SOLVE, n, m)] = k_star, solve
-    row[_offset(_BUILD, n, m)], row[_offset(_OKF, n, m)] = build, ok
-    row[_offset(_ITERS, n, m)] = iters
-    o = _offset(_TH, n, m)
+    row[off[_S]], row[off[_DS]] = s, ds
+    row[off[_KSTAR]], row[off[_SOLVE]] = k_star, solve
+    row[off[_BUILD]], row[off[_OKF]] = build, ok
+    row[off[_ITERS]] = iters
+    o = off[_TH]
     for j in range(n):
         row[o + j] = q[j]
         F[i + 1, o + j] = q[j] + dtheta[j]
-    o = _offset(_R, n, m)
+    o = off[_R]
     for j in range(3):
         row[o + j] = r[j]
-    o = _offset(_J, n, m)
+    o = off[_J]
     for a in range(m):
         for j in range(n):
             row[o + a * n + j] = J[a, j]
-    o = _offset(_LAM, n, m)
+    o = off[_LAM]
     for a in range(m):
         row[o + a] = lam[a]
-    o = _offset(_W, n, m)
+    o = off[_W]
     for j in range(n + 1):
         row[o + j] = w[j]
-    o = _offset(_CMD, n, m)
+    o = off[_CMD]
     if cmd is None:
         for j in range(n + 1):
             row[o + j] = w[j]
     else:
         for j in range(n + 1):
             row[o + j] = cmd[j]
-    o, o2 = _offset(_LO, n, m), _offset(_HI, n, m)
+    o, o2 = off[_LO], off[_HI]
     for j in range(n):
         row[o + j] = lo[j]
     if hi is None:
@@ -143,7 +140,8 @@ class TraceRecorder:
     def __init__(self, steps: int, n: int, m: int, dt: float, feedback: bool) -> None:
         self.n, self.m, self.dt, self.feedback, self.count = n, m, dt, feedback, 0
         layout = columns(n, m)
-        self.F = np.empty((steps + 1, sum(w for _, w in layout)))  # rows past ``count``: unset
+        self._off = offsets(n, m)  # the compiled writer's column offsets
+        self.F = np.empty((steps + 1, int(self._off[-1])))  # rows past ``count``: unset
         o = 0
         for name, width in layout:
             view = self.F[:, o] if width == 1 else self.F[:, o:o + width]
@@ -189,7 +187,7 @@ class TraceRecorder:
         done = False
         if self._compiled:
             try:
-                done = _put_row(self.F, i, s, out.ds, k_star, out.solve_time_s,
+                done = _put_row(self.F, self._off, i, s, out.ds, k_star, out.solve_time_s,
                                 out.build_time_s, bool(ok), its, q, dtheta, r, qp.J, w,
                                 None if cmd is w else cmd, lo, None if hi is lo else hi, lam)
             except numba.core.errors.TypingError:  # an argument numba cannot type (a
