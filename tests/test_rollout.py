@@ -417,7 +417,7 @@ def test_acceleration_box_and_k_rate_box_by_hand():
     _box_is(b[2], -full, full, 1.0, 1.0)  # k_prev = 2 above k_max: [min(1.95, 1), 1]
     _box_is(b[3], -full, full, 0.45, 0.55)
     th, tr = _theta(res.trace), res.trace
-    for i, box in enumerate(b):  # each tight box was feasible: none relaxed
+    for i, box in enumerate(b):  # each tight box was feasible: no fallback
         J = ROBOT.jacobian(th[i])
         assert _feasible(J, path.velocity(tr["s"].iat[i]), *box), i
     assert tr["hard_stop"].tolist() == [False, True, False, False]

@@ -58,12 +58,14 @@ class ExactSolver(QPSolver):
                 capped = solve_reference(replace(qp, k_max=target), method=method)
                 if capped.status == "optimal":
                     ref = capped
-        w = ref.w
+        w, t_face = ref.w, 0.0
         if ref.status == "optimal" and w is not None:
+            t1 = time.perf_counter()
             w = min_norm_command(qp, float(w[-1]), w)
+            t_face = time.perf_counter() - t1  # a solve too: the face's QP
         elapsed = time.perf_counter() - t0
         found = ref.status == "optimal"
-        solve_time = float(ref.time_s) if ref.time_s is not None else elapsed
+        solve_time = float(ref.time_s) + t_face if ref.time_s is not None else elapsed
         return Solution(
             w=None if w is None else np.array(w, dtype=float), status=ref.status,
             found=found, solve_time_s=solve_time, build_time_s=max(0.0, elapsed - solve_time),
