@@ -179,9 +179,16 @@ class QPSolver(ABC):
         (:class:`toknet_bench.limits.BoxLeastSquares`: least squares over the box, no
         equality) by this solver's library, through its cold qpsolvers backend
         (:attr:`fallback_backend`) with the settings that backend accepts; may raise."""
-        from .qpsolvers_backend import solve_least_squares
-
-        return solve_least_squares(self, qp)
+        cold = getattr(self, "_fallback_solver", None)
+        if cold is None:
+            backend = self.fallback_backend or getattr(self, "backend", "")
+            if not backend:
+                return failure("refused", f"{self.name}: no solver for the box-keeping fallback")
+            entry = solver_entry(backend)  # the cold qpsolvers backend of that name
+            accepts = entry.cls.accepts_setting if entry.cls is not None else (lambda k: True)
+            cold = entry.factory({k: v for k, v in self.settings.items() if accepts(k)})
+            self._fallback_solver = cold
+        return cold._solve(qp, warm_start)
 
     def _after_failure(self) -> None:
         """Hook after an exception: by default drop the kept solver state."""

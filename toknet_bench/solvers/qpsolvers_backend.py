@@ -263,6 +263,8 @@ class DaqpCold(QpsolversSolver):
         return bupper, blower, sense
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        if qp.least_squares:  # the fallback (no equality rows): qpsolvers' own call
+            return super()._solve(qp, warm_start)
         t0 = time.perf_counter()
         n1 = qp.J.shape[1] + 1
         H, f, A = qp.objective()
@@ -317,21 +319,6 @@ def _backend_class(backend: str) -> type[QpsolversSolver]:
     return type(f"Qpsolvers_{backend}", (QpsolversSolver,),
                 {"backend": backend, "library": LIBRARIES.get(backend),
                  "status_causes": BACKEND_STATUS_CAUSES.get(backend, {})})
-
-
-def solve_least_squares(solver: QPSolver, qp: KinematicQP) -> Solution:
-    """``solver``'s answer to the box-keeping fallback ``qp`` (``qp.to_problem()`` has bounds
-    only): its library's cold qpsolvers backend (:attr:`QPSolver.fallback_backend`, else its
-    ``backend``), with the settings of ``solver`` that backend accepts, kept on the solver."""
-    cold = getattr(solver, "_fallback_solver", None)
-    if cold is None:
-        backend = solver.fallback_backend or getattr(solver, "backend", "")
-        if not backend:
-            return failure("refused", f"{solver.name}: no solver for the box-keeping fallback")
-        cls = _backend_class(backend)
-        cold = cls({k: v for k, v in solver.settings.items() if cls.accepts_setting(k)})
-        solver._fallback_solver = cold  # type: ignore[attr-defined]
-    return QpsolversSolver._solve(cold, qp, None)  # the qpsolvers call, not DaqpCold's own
 
 
 def installed_backends() -> list[str]:
