@@ -34,10 +34,12 @@ PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
 FLOAT_RTOL = 1e-12
 FLOAT_ATOL = 1e-12
 #: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks; issue
-#: 25: the task's judgement and the time-accuracy front, decided from these columns). The
+#: 25: the task's judgement and the time-accuracy front, decided from these columns; the
+#: applied acceleration and the fallback steps of infeasible boxes). The
 #: pinned file's ``valid``/``invalid_reason`` are named ``solver_valid``/
 #: ``solver_invalid_reason`` in its header (issue 25's rename; the values are main's).
-NEW_COLUMNS = ("kstar_fallbacks", "meets_task", "task_reason", "pareto")
+NEW_COLUMNS = ("kstar_fallbacks", "meets_task", "task_reason", "pareto", "accel_max",
+               "accel_rms", "accel_excess_max", "fallback_steps")
 #: The TOPP-RA reference's columns and their relative tolerance [-] (see the docstring).
 TOPPRA_COLUMNS = ("toppra_time_s", "time_ratio_toppra")
 TOPPRA_RTOL = 5e-4

@@ -23,12 +23,12 @@ import numpy as np
 
 from .bundled import suites_dir
 from .errors import ToknetError
-from .noise import HarmonicNoise, noise_preset
+from .noise import HarmonicNoise, NoiseSpec, noise_preset
 from .paths import Path as DesiredPath
 from .paths import make_path
 from .profiles import Profile, load_profile
 from .robots import Robot, RobotError, load_robot, robot_from_dh, robot_from_urdf, robot_names
-from .rollout import NoiseSpec, RolloutSettings
+from .rollout import RolloutSettings
 from .solvers import validate_profile
 from .suite_schema import (
     SAFE_NAME,

@@ -26,9 +26,9 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from .errors import ToknetError
+from .noise import CHANNELS
 from .paths import PATH_KINDS
 from .robots import robot_names
-from .rollout import CHANNELS
 
 #: A suite name is a file name: it names the default results folder ``reports/<name>``.
 SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")

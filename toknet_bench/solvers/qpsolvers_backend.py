@@ -263,6 +263,8 @@ class DaqpCold(QpsolversSolver):
         return bupper, blower, sense
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        if qp.least_squares:  # the fallback (no equality rows): qpsolvers' own call
+            return super()._solve(qp, warm_start)
         t0 = time.perf_counter()
         n1 = qp.J.shape[1] + 1
         H, f, A = qp.objective()
