@@ -268,7 +268,7 @@ def test_index_page(results):
     assert summary == ["summary-quick"]
     rows = p.tables["summary-quick"]
     assert [r[0][1] for r in rows] == QUICK_SOLVERS  # one row per solver, suite order
-    assert all(len(r) == 18 for r in rows)  # solver + 17 aggregates
+    assert all(len(r) == 20 for r in rows)  # solver + 19 aggregates
     assert all(r[1][1] == "2/2" for r in rows)  # completed
     # best marked in every numeric column that has a finite entry (among the runs that meet
     # the task)
@@ -428,8 +428,10 @@ def test_report_reads_only_the_results_folder():
 def test_report_columns_are_schema_columns():
     spec_cols = [c for c, _, _ in SUMMARY_SPEC if c != "completed"]
     # every summary column is a run metric, or the TOPP-RA ratio computed where runs finish, or
-    # the task's judgement decided where runs.csv is built
-    assert set(spec_cols) - {"time_ratio_toppra", "meets_task"} <= set(RUN_METRICS)
+    # the task's judgement decided where runs.csv is built, or the fallback steps the loop counts
+    assert set(spec_cols) - {"time_ratio_toppra", "meets_task", "fallback_steps"} <= set(
+        RUN_METRICS)
+    assert BY_NAME["fallback_steps"].in_table("runs")
     assert BY_NAME["meets_task"].in_table("runs")
     assert BY_NAME["time_ratio_toppra"].in_table("runs")
     assert set(RUN_TABLE_METRICS) <= set(RUN_METRICS)

@@ -246,6 +246,7 @@ SUMMARY_SPEC = (
     ("solve_time_max_s", "max", "low"),
     ("deadline_misses", "sum", "low"),
     ("failures", "sum", "low"),
+    ("fallback_steps", "sum", "low"),
 )
 #: Summary columns whose best mark every solver may take; the others only solvers whose
 #: every run meets the task (docs/design.md §6): leaving the task's tolerances must not rank
