@@ -79,3 +79,20 @@ def test_slower_claim_compares_the_same_seed(tmp_path):
     assert row.measured == ("rnn-nt 8.00 s; pdnn-minnorm 7.00 s; "
                             "pdnn-feedback: no run on rnn-nt's robot and seed")
     assert row.verdict == "does not hold: pdnn-minnorm 7.00 s not slower"
+
+
+def test_results_page_names_what_produced_it(folder):
+    """`claims --markdown FILE` writes a page whose provenance lines are meta.json's own values
+    (commit, CPU, the suite's task tolerances) above the claims table."""
+    import json
+
+    from toknet_bench.claims import claims_markdown, results_page
+
+    meta = json.loads((folder / "meta.json").read_text())
+    task = meta["suites"]["paper"]["task"]
+    page = results_page(folder, "paper")
+    assert page.startswith("# The paper's claims, measured (paper suite)")
+    assert f"commit: {meta['git_commit'] or 'unknown'}" in page
+    assert meta["cpu"] in page
+    assert f"position {task['position']:g} m" in page
+    assert page.rstrip().endswith(claims_markdown(folder, "paper").rstrip())

@@ -153,10 +153,14 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_claims(args: argparse.Namespace) -> int:
-    from .claims import claims_markdown, update_block
+    from .claims import claims_markdown, results_page, update_block
 
     md = claims_markdown(args.dir, args.suite)
     print(md)
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(results_page(args.dir, args.suite))
+        print(f"wrote {args.markdown}", file=sys.stderr)
     if args.update:
         update_block(args.update, md)
         print(f"updated the claims block of {args.update}", file=sys.stderr)
@@ -263,6 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="results folder of a paper-suite run")
     p.add_argument("--suite", default="paper", help="suite name in the folder (default paper)")
     p.add_argument("--update", metavar="FILE", help="rewrite the claims block of FILE")
+    p.add_argument("--markdown", metavar="FILE",
+                   help="write the claims page (provenance + table) to FILE, e.g. "
+                        "docs/paper-results.md")
     p.set_defaults(func=_cmd_claims)
 
     p = sub.add_parser("perf", help="this library's own speed figures on this machine")
