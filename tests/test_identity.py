@@ -20,15 +20,16 @@ import math
 from pathlib import Path
 
 from toknet_bench.runner import run_suite
-from toknet_bench.schema import BY_NAME, TIMING_COLUMNS
+from toknet_bench.schema import BY_NAME, PROVENANCE_COLUMNS, TIMING_COLUMNS
 from toknet_bench.suite import load_suite
 
 PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
 #: Relative tolerance of float columns [-], and its absolute floor (for values near 0).
 FLOAT_RTOL = 1e-12
 FLOAT_ATOL = 1e-12
-#: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks).
-NEW_COLUMNS = ("kstar_fallbacks",)
+#: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks; issue
+#: 26: the versions that produced a run).
+NEW_COLUMNS = ("kstar_fallbacks", *PROVENANCE_COLUMNS)
 
 
 def _read(path: Path) -> tuple[list[str], list[dict[str, str]]]:

@@ -12,6 +12,7 @@ from toknet_bench.schema import (
     BY_NAME,
     COLUMNS,
     DOC_COLUMNS,
+    PROVENANCE_COLUMNS,
     RUN_COLUMNS,
     RUN_KEYS,
     RUN_METRICS,
@@ -44,8 +45,11 @@ def test_derived_lists():
     assert RUN_METRICS[0] == "status" and RUN_METRICS[-1] == "wall_s"
     assert set(RUN_STRING_COLUMNS) == {
         "run_id", "suite", "robot", "path", "noise", "channel", "solver", "profile", "status",
-        "reason", "invalid_reason", "sweep_axis",
+        "reason", "invalid_reason", "sweep_axis", "solver_version", "toknet_bench_version",
+        "toknet_bench_commit", "numpy_version", "pinocchio_version",
     }
+    assert PROVENANCE_COLUMNS == ("solver_version", "toknet_bench_version",
+                                  "toknet_bench_commit", "numpy_version", "pinocchio_version")
     assert {"mode", "instance_id", "source", "status", "reason"} <= set(SNAPSHOT_STRING_COLUMNS)
     assert not set(SNAPSHOT_STRING_COLUMNS) & {"k", "k_star", "success", "iterations"}
     assert set(TIMING_COLUMNS) == {

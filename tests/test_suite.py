@@ -90,6 +90,8 @@ def test_run_id_is_the_hash_of_the_documented_configuration():
         "epsilon": 1e-4, "control_dt": 1e-3, "t_max": 12.0, "k_max": math.inf, "rho": 0.0,
         "feedback_gain": 0.0, "orientation": False, "q0": None, "velocity_limit": 0.3,
         "failure_policy": "hold", "q0_jitter": 0.0,
+        # what the solver takes from the profile: exact has no native settings under default
+        "solver_settings": {"tolerance": 1e-6, "native": {}},
     }
     blob = json.dumps(canonical, sort_keys=True)
     assert cfg.run_id == hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 from .errors import ToknetError
 from .metrics import TraceColumns
+from .provenance import git_dirty, run_versions
 from .results import StagedFile, parquet_bytes
 from .schema import COUNT_COLUMNS, RUN_COLUMNS, SNAPSHOT_COLUMNS
 from .suite import RunConfig, Suite
@@ -119,6 +120,7 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         "control_dt": float(cfg.settings.control_dt),
         "epsilon": float(cfg.settings.epsilon),
         "feedback_gain": float(cfg.settings.feedback_gain),
+        **run_versions(cfg.solver),
     }
     return record, payload
 
@@ -148,6 +150,7 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
     if isinstance(task, RunTask):
         record = {c: math.nan for c in RUN_COLUMNS}
         record.update(task.config.keys)
+        record.update(run_versions(task.config.solver))
         # no step ran: every cause count is 0 (the crash is in reason)
         record.update(status="failed", reason=reason, failures=0, steps=0, valid=False,
                       invalid_reason="not completed (failed)", **dict.fromkeys(COUNT_COLUMNS, 0))
@@ -165,6 +168,7 @@ def preload(tasks: Iterable[Task] = ()) -> None:
     from . import controllers, rollout, toppra_ref  # noqa: F401
 
     toppra_ref.preload()
+    git_dirty()  # git subprocesses: once here, not in every worker
     parquet_bytes(pd.DataFrame({"x": [0.0], "s": ["a"]}))  # a trace's kinds of column
     for spec in {t.config.robot for t in tasks if isinstance(t, RunTask)}:
         spec.load()

@@ -24,10 +24,8 @@ import json
 import math
 import os
 import platform
-import subprocess
 import tempfile
 from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +35,7 @@ import pandas as pd
 from .breakdown import breakdown_table
 from .errors import ToknetError
 from .metrics import TraceColumns
+from .provenance import git_commit, git_dirty, package_version
 from .schema import (
     BREAKDOWN_COLUMNS,
     BY_NAME,
@@ -307,9 +306,11 @@ class ResultsStore:
         return True
 
     # -- meta ----------------------------------------------------------------------------------
-    def write_meta(self, suites: dict[str, dict]) -> dict:
-        """meta.json: versions, CPU, date, git commit, and what the report shows of each suite,
-        merged with the suites already there (a suite's entry is replaced whole)::
+    def write_meta(self, suites: dict[str, dict], machine_speed: dict | None = None) -> dict:
+        """meta.json: versions, CPU, date, git commit, the machine speed figure of this run
+        (``machine_speed``, :func:`~toknet_bench.provenance.measure_speed`; the previous one is
+        kept when None) and what the report shows of each suite, merged with the suites already
+        there (a suite's entry is replaced whole)::
 
             {"digest", "description", "source",
              "profile": {"name", "tolerance", "time_limit_s", "description", "solvers"},
@@ -318,9 +319,41 @@ class ResultsStore:
         old = self.meta()
         meta = collect_meta()
         meta["suites"] = {**old.get("suites", {}), **suites}
+        speed = machine_speed if machine_speed is not None else old.get("machine_speed")
+        if speed is not None:
+            meta["machine_speed"] = speed
+        if "run_versions" in old:
+            meta["run_versions"] = old["run_versions"]
+        self._put_meta(meta)
+        return meta
+
+    def record_versions(self, runs: pd.DataFrame) -> dict:
+        """Write into meta.json the versions the folder's runs were made with
+        (``run_versions``): per solver its ``solver_version`` values, and the values of the
+        other version columns over all runs; ``mixed`` lists the columns with more than one
+        value (a solver's: more than one for that solver). Returns ``run_versions``."""
+        from .schema import PROVENANCE_COLUMNS
+
+        def values(col: pd.Series) -> list[str]:
+            return sorted({str(v) for v in col if isinstance(v, str) and v})
+
+        out: dict[str, Any] = {}
+        if len(runs):
+            out["solver_version"] = {str(solver): values(group["solver_version"])
+                                     for solver, group in runs.groupby("solver", sort=True)}
+            for c in PROVENANCE_COLUMNS[1:]:
+                out[c] = values(runs[c])
+        mixed = [c for c, v in out.items()
+                 if (len(v) > 1 if isinstance(v, list) else any(len(x) > 1 for x in v.values()))]
+        out["mixed"] = mixed
+        meta = self.meta()
+        meta["run_versions"] = out
+        self._put_meta(meta)
+        return out
+
+    def _put_meta(self, meta: dict) -> None:
         blob = json.dumps(_clean(meta), indent=1, sort_keys=True)
         atomic_write_bytes(self.root / "meta.json", blob.encode())
-        return meta
 
     def meta(self) -> dict:
         """meta.json (``{}`` when absent) with every ``suites`` entry a dict: the digest string
@@ -390,33 +423,15 @@ def _cpu() -> str:
     return platform.processor() or platform.machine()
 
 
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            cwd=Path(__file__).resolve().parent,
-            timeout=5,
-        )
-        return out.stdout.strip() if out.returncode == 0 else ""
-    except (OSError, subprocess.SubprocessError):
-        return ""
-
-
 def collect_meta() -> dict:
-    versions = {}
-    for name in _PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
+    versions = {name: package_version(name) or None for name in _PACKAGES}
     return {
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "python": platform.python_version(),
         "platform": platform.platform(),
         "cpu": _cpu(),
         "cpu_count": os.cpu_count(),
-        "git_commit": _git_commit(),
+        "git_commit": git_commit(),
+        "git_dirty": git_dirty(),
         "versions": versions,
     }

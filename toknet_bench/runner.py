@@ -146,11 +146,29 @@ def plan_tasks(
         instances = tuple(make_instances(suite))
         tasks += [SnapshotTask(suite, s, instances) for s in todo]
     for cfg in runs:
-        if resume and store.has_run(cfg.run_id):
+        if resume and store.has_run(cfg.run_id) and not _new_version(store, cfg):
             skipped += 1
         else:
             tasks.append(RunTask(cfg))
     return tasks, skipped
+
+
+def _new_version(store: ResultsStore, cfg: RunConfig) -> str:
+    """``"recorded → installed"`` when run ``cfg``'s record names another ``solver_version``
+    than the installed packages' ("" when it is the same, or the record names none: written
+    before versions were recorded). ``--resume`` reruns such a run (docs/design.md §7)."""
+    from .provenance import solver_version
+
+    recorded = (store.run_record(cfg.run_id) or {}).get("solver_version")
+    installed = solver_version(cfg.solver)
+    return f"{recorded} → {installed}" if recorded and recorded != installed else ""
+
+
+def _say_version_reruns(store: ResultsStore, tasks: Sequence[Task]) -> None:
+    """Print how many runs ``--resume`` reruns because their solver's version changed."""
+    changes = [c for t in tasks if isinstance(t, RunTask) and (c := _new_version(store, t.config))]
+    for change, n in sorted({c: changes.count(c) for c in changes}.items()):
+        print(f"rerunning {n} run(s): solver version {change}", file=sys.stderr)
 
 
 def check_timeout(timeout_s: float) -> None:
@@ -241,9 +259,16 @@ def run_suite(
     select(suite, solvers)  # bad --solvers fail before anything is written
     store = _open_store(out)
     _prune_stale(store, suite, quiet=progress is False)
-    store.write_meta({suite.name: suite.describe()})
     t0 = time.monotonic()
     tasks, skipped = plan_tasks(suite, store, resume, solvers)
+    speed = None
+    if tasks:  # the machine speed figure of the runs about to be timed (meta.json)
+        from .provenance import machine_speed
+
+        speed = machine_speed()
+    store.write_meta({suite.name: suite.describe()}, speed)
+    if resume and progress is not False:
+        _say_version_reruns(store, tasks)
     summary = RunSummary(store.root, total=len(tasks) + skipped, skipped=skipped)
     bar = _Progress(len(tasks), progress)
 
@@ -270,7 +295,7 @@ def run_suite(
     finally:
         signal.signal(signal.SIGTERM, previous)
         bar.close()
-        store.rebuild_tables()
+        store.record_versions(store.rebuild_tables()[0])
         summary.wall_s = time.monotonic() - t0
     if report:
         from .report import build_report

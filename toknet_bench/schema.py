@@ -28,6 +28,8 @@ class Column:
     key: bool = False  # identifies the row: the run's configuration, the snapshot instance
     metric: bool = False  # computed by metrics.run_metrics from a rollout trace
     timing: bool = False  # a measured time: differs between otherwise identical runs
+    config: bool = False  # a swept value of the run's configuration (not a key, not a result)
+    provenance: bool = False  # what produced the row (a package version, the commit)
 
     def in_table(self, table: Literal["runs", "snapshots"]) -> bool:
         return self.table in (table, "both")
@@ -194,24 +196,39 @@ COLUMNS: tuple[Column, ...] = (
     # the swept values of a run (docs/design.md §6, §7): one axis moves at a time
     Column("sweep_axis", "", "str", "runs",
            "the axis this run moves off the nominal point: noise_scale | frequency_scale | "
-           "epsilon | control_dt | feedback_gain | velocity_limit ('' : the nominal run)"),
+           "epsilon | control_dt | feedback_gain | velocity_limit ('' : the nominal run)",
+           config=True),
     Column("noise_scale", "-", "float", "runs",
-           "multiplier of the noise case's amplitudes and bias (1.0 when not swept)"),
+           "multiplier of the noise case's amplitudes and bias (1.0 when not swept)",
+           config=True),
     Column("frequency_scale", "-", "float", "runs",
            "multiplier of the noise frequencies; the -nt compensators keep the nominal ones "
-           "(1.0 when not swept)"),
+           "(1.0 when not swept)", config=True),
     Column("epsilon", "s", "float", "runs",
-           "epsilon of the networks and of the state-noise lag"),
+           "epsilon of the networks and of the state-noise lag", config=True),
     Column("control_dt", "s", "float", "runs",
-           "control period"),
+           "control period", config=True),
     Column("feedback_gain", "1/s", "float", "runs",
-           "position feedback gain of the desired velocity (0: none)"),
+           "position feedback gain of the desired velocity (0: none)", config=True),
     Column("hard_stops", "", "int", "runs",
            "steps whose acceleration/position/k-rate box was empty or left (5) infeasible"),
     Column("toppra_time_s", "s", "float", "runs",
            "TOPP-RA minimum time of the run's own joint path under its limits (completed)"),
     Column("time_ratio_toppra", "-", "float", "runs",
            "task_time_s / toppra_time_s (1 = time-optimal along this joint path)"),
+    # -- what produced the run (docs/design.md §7): --resume reruns on a new solver_version ----
+    Column("solver_version", "", "str", "runs",
+           "the package(s) that solved the run with their versions ('osqp 1.1.3', 'cvxpy 1.9.4 "
+           "+ scs 3.4.0'; toknet-bench for exact and the networks)", provenance=True),
+    Column("toknet_bench_version", "", "str", "runs",
+           "toknet-bench's version", provenance=True),
+    Column("toknet_bench_commit", "", "str", "runs",
+           "toknet-bench's git commit ('-dirty': tracked files edited; '' outside git)",
+           provenance=True),
+    Column("numpy_version", "", "str", "runs",
+           "numpy's version", provenance=True),
+    Column("pinocchio_version", "", "str", "runs",
+           "pinocchio's version (the pin package)", provenance=True),
     Column("settle_time_eps", "epsilon", "float", "snapshots",
            "networks: simulated time to settle, in units of epsilon"),
     Column("settle_time_s", "s", "float", "snapshots",
@@ -243,6 +260,8 @@ RUN_STRING_COLUMNS = tuple(n for n in RUN_COLUMNS if BY_NAME[n].dtype == "str")
 SNAPSHOT_STRING_COLUMNS = tuple(n for n in SNAPSHOT_COLUMNS if BY_NAME[n].dtype == "str")
 #: Timing columns (of either table): they differ between otherwise identical runs.
 TIMING_COLUMNS = tuple(c.name for c in COLUMNS if c.timing)
+#: Provenance columns (package versions, commit): what produced a row, not a result.
+PROVENANCE_COLUMNS = tuple(c.name for c in COLUMNS if c.provenance)
 #: Column order of columns.csv: runs.csv's columns, then snapshots.csv's others.
 DOC_COLUMNS = (*RUN_COLUMNS, *(n for n in SNAPSHOT_COLUMNS if n not in RUN_COLUMNS))
 #: Row order of runs.csv and snapshots.csv (diff-friendly).

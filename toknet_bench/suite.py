@@ -29,7 +29,7 @@ from .paths import Path as DesiredPath
 from .profiles import Profile, load_profile
 from .robots import Robot, RobotError, load_robot, robot_from_dh, robot_from_urdf, robot_names
 from .rollout import CHANNELS, NoiseSpec, RolloutSettings
-from .solvers import validate_profile
+from .solvers import run_settings, validate_profile
 
 _TOP = {
     "name",
@@ -349,6 +349,9 @@ class RunConfig:
             "seed": self.seed,
             "solver": self.solver,
             "profile": self.profile.name,
+            # the settings the solver's adapter gets (not only the profile's name): editing
+            # one moves the ids of that solver's runs only (docs/design.md §7)
+            "solver_settings": run_settings(self.solver, self.profile),
             "epsilon": st.epsilon,
             "control_dt": st.control_dt,
             "t_max": st.t_max,

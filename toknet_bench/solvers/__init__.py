@@ -11,6 +11,7 @@ from .base import (
     available_solvers,
     make_solver,
     register_solver,
+    run_settings,
     solver_names,
     validate_profile,
 )
@@ -23,6 +24,7 @@ __all__ = [
     "available_solvers",
     "make_solver",
     "register_solver",
+    "run_settings",
     "solver_names",
     "validate_profile",
     "verify",

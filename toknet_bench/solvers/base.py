@@ -363,6 +363,18 @@ def profile_settings(name: str, profile: Profile) -> dict:
     return settings
 
 
+def run_settings(name: str, profile: Profile) -> dict:
+    """What a run of controller ``name`` takes from ``profile`` (what its ``run_id`` hashes):
+    ``tolerance``, the verification threshold [-], and ``native``, the native settings its
+    adapter is given (:func:`profile_settings`; ``{}`` for the networks and user controllers,
+    which take none)."""
+    try:
+        native = profile_settings(name, profile)
+    except ToknetError:  # not a registered QP solver: a network or a user controller
+        native = {}
+    return {"tolerance": profile.tolerance, "native": native}
+
+
 def validate_profile(profile: Profile, solvers: list[str] | None = None) -> None:
     """Check ``profile``'s tolerance and every solver and parameter name of its sections.
 

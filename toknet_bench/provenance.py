@@ -1,0 +1,166 @@
+"""What produced a result: package versions per run, the commit, and the machine speed figure.
+
+Every run record carries schema.py's ``provenance`` columns (``PROVENANCE_COLUMNS``): the
+package that solved it (:func:`solver_version`), toknet-bench's version and commit, numpy's
+and pinocchio's. ``--resume`` reruns a run whose
+``solver_version`` is not the installed one (docs/design.md §7).
+
+The machine speed figure (:func:`machine_speed`) is a fixed workload timed at the start of a
+``run``: DAQP solves of one fixed instance of (5) through the benchmark's own adapter, and a
+fixed pure-Python loop; ``compare`` divides timing ratios by its ratio between two folders.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import statistics
+import subprocess
+import time
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from .schema import PROVENANCE_COLUMNS
+
+#: The distribution of each solver library (settings.py's :class:`Library` names).
+_DISTRIBUTIONS = {
+    "osqp": "osqp", "proxqp": "proxsuite", "clarabel": "clarabel", "daqp": "daqp",
+    "highs": "highspy", "piqp": "piqp", "scs": "scs", "quadprog": "quadprog",
+}
+
+
+@functools.cache
+def package_version(dist: str) -> str:
+    """The installed version of distribution ``dist`` ("" when it is not installed)."""
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return ""
+
+
+def _git(*args: str) -> subprocess.CompletedProcess | None:
+    try:
+        return subprocess.run(["git", *args], capture_output=True, text=True, timeout=5,
+                              cwd=Path(__file__).resolve().parent)
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+@functools.cache
+def git_commit() -> str:
+    """The commit of this package's checkout ("" outside a git checkout, e.g. a wheel)."""
+    head = _git("rev-parse", "HEAD")
+    return head.stdout.strip() if head is not None and head.returncode == 0 else ""
+
+
+@functools.cache
+def git_dirty() -> bool:
+    """Whether tracked files of this package's checkout differ from its commit."""
+    diff = _git("diff", "--quiet", "HEAD", "--", ".")
+    return bool(git_commit()) and diff is not None and diff.returncode == 1
+
+
+def solver_packages(solver: str) -> tuple[str, ...]:
+    """The distributions whose code solves a run of ``solver``: its library (``osqp-native``
+    → ``osqp``), ``cvxpy`` and its backend for the cvxpy solvers, ``toknet-bench`` for
+    ``exact``, the networks and user controllers."""
+    from .errors import ToknetError
+    from .solvers.base import solver_entry
+
+    if solver == "exact":
+        return ("toknet-bench",)
+    try:
+        entry = solver_entry(solver)
+    except ToknetError:  # a network or a user controller
+        return ("toknet-bench",)
+    lib = getattr(entry.cls, "library", None)
+    dist = _DISTRIBUTIONS.get(lib.name) if lib is not None else None
+    out = ("cvxpy",) if solver.startswith("cvxpy") else ()
+    return (*out, dist) if dist else (out or ("toknet-bench",))
+
+
+def solver_version(solver: str) -> str:
+    """``solver``'s packages with their installed versions: ``"osqp 1.0.4"``,
+    ``"cvxpy 1.7.1 + scs 3.2.7"`` (a missing package: ``"osqp ?"``)."""
+    return " + ".join(f"{d} {package_version(d) or '?'}" for d in solver_packages(solver))
+
+
+def run_versions(solver: str) -> dict[str, str]:
+    """The version columns of a run of ``solver`` in this process (``PROVENANCE_COLUMNS``)."""
+    out = {
+        "solver_version": solver_version(solver),
+        "toknet_bench_version": package_version("toknet-bench"),
+        "toknet_bench_commit": git_commit() + ("-dirty" if git_dirty() else ""),
+        "numpy_version": np.__version__,
+        "pinocchio_version": package_version("pin"),
+    }
+    assert tuple(out) == PROVENANCE_COLUMNS
+    return out
+
+
+# -- the machine speed figure -------------------------------------------------------------------
+
+#: Samples of each workload; each figure is their median.
+SPEED_SAMPLES = 15
+#: DAQP solves per sample, Python loop iterations per sample.
+_SOLVES, _LOOP = 2000, 300_000
+
+
+def _fixed_instance():
+    """A fixed instance of (5): a 6×7 Jacobian and a path velocity drawn from a seeded
+    generator [m/rad, m/s], joint limits ±0.3 rad/s (the same on every machine)."""
+    from .formulation import KinematicQP
+
+    rng = np.random.default_rng(20260101)
+    J = rng.normal(0.0, 0.3, (6, 7))
+    rdot = rng.normal(0.0, 0.05, 6)
+    lim = np.full(7, 0.3)
+    return KinematicQP(J, rdot, -lim, lim)
+
+
+def _python_loop(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += (i * i) % 7
+    return total
+
+
+def _median_time(fn, samples: int) -> float:
+    """The median over ``samples`` calls of ``fn``'s wall time [s]."""
+    out = []
+    for _ in range(samples):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return statistics.median(out)
+
+
+def measure_speed(samples: int = SPEED_SAMPLES) -> dict:
+    """Time the fixed workload now (about a second): ``daqp_solve_s``, the median time of one
+    DAQP solve of :func:`_fixed_instance` through the ``daqp`` adapter [s];
+    ``python_loop_s``, the median time of a fixed pure-Python loop [s]; ``speed_s``, their
+    geometric mean [s] (what ``compare`` normalizes by: smaller is faster)."""
+    from .solvers import make_solver
+
+    solver = make_solver("daqp", "default")
+    qp = _fixed_instance()
+    solver.solve(qp)  # the first call pays the imports
+
+    def solves() -> None:
+        for _ in range(_SOLVES):
+            solver.solve(qp)
+
+    daqp_s = _median_time(solves, samples) / _SOLVES
+    loop_s = _median_time(lambda: _python_loop(_LOOP), samples)
+    return {"daqp_solve_s": daqp_s, "python_loop_s": loop_s,
+            "speed_s": math.sqrt(daqp_s * loop_s), "samples": samples,
+            "daqp_solves_per_sample": _SOLVES, "loop_iterations": _LOOP}
+
+
+@functools.cache
+def machine_speed() -> dict:
+    """:func:`measure_speed`, measured once per process (the first ``run`` of a process;
+    the CLI's every ``run``)."""
+    return measure_speed()
