@@ -1,4 +1,5 @@
-"""The ``toknet-bench`` command line: run, tune, report, list, export, perf (docs/design.md §7).
+"""The ``toknet-bench`` command line: run, tune, report, list, export, compare, perf
+(docs/design.md §7).
 
 Bad input exits non-zero with one line naming what is wrong (``--debug`` shows the traceback).
 """
@@ -162,6 +163,16 @@ def _cmd_claims(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import compare, render_text, write_outputs
+
+    cmp = compare(args.a, args.b)
+    print(render_text(cmp))
+    csv_path, html_path = write_outputs(cmp, args.out)
+    print(f"\nwrote {csv_path} and {html_path}", file=sys.stderr)
+    return cmp.exit_code(fail_on_timing=args.fail_on_timing)
+
+
 def _cmd_perf(args: argparse.Namespace) -> int:
     from .perf import collect_perf
 
@@ -251,6 +262,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--suite", default="paper", help="suite name in the folder (default paper)")
     p.add_argument("--update", metavar="FILE", help="rewrite the claims block of FILE")
     p.set_defaults(func=_cmd_claims)
+
+    p = sub.add_parser("compare", help="what changed between two results folders of a suite "
+                       "(exit 1 when a result changed)")
+    p.add_argument("a", help="results folder A (the reference)")
+    p.add_argument("b", help="results folder B")
+    p.add_argument("--out", default=str(Path("reports") / "compare"),
+                   help="folder of compare.csv and compare.html (default: reports/compare)")
+    p.add_argument("--fail-on-timing", action="store_true",
+                   help="exit 1 also when a timing is outside its scatter band")
+    p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("perf", help="this library's own speed figures on this machine")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")

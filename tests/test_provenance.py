@@ -1,0 +1,148 @@
+"""Provenance (issue 26): run ids that cover each solver's settings, versions per run,
+``--resume`` after an edited profile or an upgraded solver, ``toknet-bench compare``.
+
+Expected values are written out here (which solver's runs, how many) or read from the
+installed packages' own metadata, never from the code under test."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+
+from toknet_bench.cli import main
+from toknet_bench.execution import RunTask
+from toknet_bench.results import ResultsStore
+from toknet_bench.runner import plan_tasks, run_suite
+from toknet_bench.suite import parse_suite
+
+SPEC = {
+    "name": "prov", "solvers": ["exact", "daqp", "osqp-native"], "t_max": 0.05,
+    "paths": [{"name": "c", "kind": "circle", "size": 0.005, "duration": 0.05}],
+    "noise": [{"name": "none", "velocity_limit": 0.3}], "seeds": [0, 1],
+}
+PROFILE = 'name = "mine"\ntolerance = 1e-6\nmap_tolerance = false\ntime_limit_s = 1.0\n'
+#: The edit of the issue: OSQP to 1e-9 (its defaults are eps_abs = eps_rel = 1e-3).
+EDIT = "\n[solvers.osqp]\neps_abs = 1e-9\neps_rel = 0.0\n"
+
+
+def _suite(profile: Path, **extra):
+    return parse_suite({**SPEC, **extra}, profile=str(profile))
+
+
+def _mtimes(folder: Path) -> dict[str, int]:
+    return {p.name: p.stat().st_mtime_ns for p in (folder / "records" / "runs").glob("*.json")}
+
+
+def _solver_of(folder: Path) -> dict[str, str]:
+    return {p.name: json.loads(p.read_text())["solver"]
+            for p in (folder / "records" / "runs").glob("*.json")}
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory):
+    """A: the suite under profile ``mine``; B: A's folder resumed after the edit."""
+    root = tmp_path_factory.mktemp("prov")
+    profile = root / "mine.toml"
+    profile.write_text(PROFILE)
+    a, b = root / "a", root / "b"
+    assert run_suite(_suite(profile), a, progress=False, report=False).failed == 0
+    shutil.copytree(a, b)
+    before = _mtimes(b)
+    profile.write_text(PROFILE + EDIT)
+    edited = _suite(profile)
+    tasks, skipped = plan_tasks(edited, ResultsStore(b), resume=True)
+    summary = run_suite(edited, b, resume=True, progress=False, report=False)
+    return {"a": a, "b": b, "root": root, "before": before, "tasks": tasks,
+            "skipped": skipped, "summary": summary, "edited": edited}
+
+
+def test_edited_profile_reruns_exactly_the_affected_solvers_runs(folders):
+    """The [solvers.osqp] edit reruns the two osqp-native runs (osqp-native takes its twin's
+    section), keeps exact's and daqp's four, and the old osqp-native records are replaced."""
+    assert folders["skipped"] == 4
+    assert sorted(t.config.solver for t in folders["tasks"] if isinstance(t, RunTask)) == [
+        "osqp-native", "osqp-native"]
+    assert folders["summary"].done == 2
+    b, before = folders["b"], folders["before"]
+    after, solvers = _mtimes(b), _solver_of(b)
+    assert len(after) == 6  # the two stale osqp-native records were pruned
+    kept = {n for n in after if n in before and after[n] == before[n]}
+    assert sorted(solvers[n] for n in kept) == ["daqp", "daqp", "exact", "exact"]
+    assert sorted(solvers[n] for n in set(after) - kept) == ["osqp-native", "osqp-native"]
+
+
+def test_each_run_records_the_version_of_the_package_that_solved_it(folders):
+    want = {"osqp-native": f"osqp {metadata.version('osqp')}",
+            "daqp": f"daqp {metadata.version('daqp')}",
+            "exact": f"toknet-bench {metadata.version('toknet-bench')}"}
+    for p in (folders["b"] / "records" / "runs").glob("*.json"):
+        rec = json.loads(p.read_text())
+        assert rec["solver_version"] == want[rec["solver"]]
+        assert rec["numpy_version"] == metadata.version("numpy")
+        assert rec["pinocchio_version"] == metadata.version("pin")
+        assert rec["toknet_bench_version"] == metadata.version("toknet-bench")
+    meta = json.loads((folders["b"] / "meta.json").read_text())
+    assert meta["run_versions"]["solver_version"] == {k: [v] for k, v in want.items()}
+    assert meta["run_versions"]["mixed"] == []
+    speed = meta["machine_speed"]
+    assert 0 < speed["daqp_solve_s"] < 0.1 and 0 < speed["python_loop_s"] < 10
+
+
+def test_resume_reruns_a_run_made_with_another_solver_version(folders, tmp_path):
+    """A record that names another osqp version is run again; the others are skipped."""
+    c = tmp_path / "c"
+    shutil.copytree(folders["b"], c)
+    path = next(p for p, s in _solver_of(c).items() if s == "osqp-native")
+    rec_path = c / "records" / "runs" / path
+    rec = json.loads(rec_path.read_text())
+    rec["solver_version"] = "osqp 0.0.1"
+    rec_path.write_text(json.dumps(rec))
+    tasks, skipped = plan_tasks(folders["edited"], ResultsStore(c), resume=True)
+    assert [t.config.run_id for t in tasks] == [rec["run_id"]] and skipped == 5
+
+
+def test_compare_of_a_folder_with_itself_flags_nothing(folders, tmp_path, capsys):
+    assert main(["compare", str(folders["a"]), str(folders["a"]), "--out",
+                 str(tmp_path / "cmp")]) == 0
+    out = capsys.readouterr().out
+    assert "result columns changed: 0 cells" in out
+    text = (tmp_path / "cmp" / "compare.csv").read_text()
+    rows = [ln for ln in text.splitlines()[1:] if ln.strip()]
+    assert rows and all(",True" not in ln for ln in rows)  # timing rows, none flagged
+
+
+def test_compare_flags_exactly_the_solver_whose_settings_changed(folders, tmp_path, capsys):
+    from toknet_bench.compare import compare
+
+    cmp = compare(folders["a"], folders["b"])
+    changed = cmp.changed
+    assert set(changed["solver"]) == {"osqp-native"}
+    assert sorted(set(changed["case"])) == ["paper-arm/c/none/state/0", "paper-arm/c/none/state/1"]
+    assert not cmp.only["A"] and not cmp.only["B"]  # matched on keys, not on run_id
+    assert main(["compare", str(folders["a"]), str(folders["b"]), "--out",
+                 str(tmp_path / "cmp")]) == 1
+    html = (tmp_path / "cmp" / "compare.html").read_text()
+    assert "osqp-native" in html and (tmp_path / "cmp" / "report.css").is_file()
+
+
+def test_compare_of_two_suites_or_an_unreadable_folder_is_one_line_and_exit_2(
+        folders, tmp_path, capsys):
+    other = tmp_path / "other"
+    spec = {**SPEC, "name": "other", "solvers": ["exact"], "seeds": [0]}
+    run_suite(parse_suite(spec), other, progress=False, report=False)
+    assert main(["compare", str(folders["a"]), str(other), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "prov" in err[0] and "other" in err[0]
+    assert main(["compare", str(folders["a"]), str(tmp_path / "nowhere")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nowhere" in err[0]
+    broken = tmp_path / "broken"
+    shutil.copytree(folders["a"], broken)
+    next((broken / "records" / "runs").glob("*.json")).write_text("{not json")
+    assert main(["compare", str(folders["a"]), str(broken), "--out", str(tmp_path / "y")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "broken" in err[0]
