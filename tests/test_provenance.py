@@ -146,3 +146,18 @@ def test_compare_of_two_suites_or_an_unreadable_folder_is_one_line_and_exit_2(
     assert main(["compare", str(folders["a"]), str(broken), "--out", str(tmp_path / "y")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "broken" in err[0]
+
+
+def test_timings_are_flagged_outside_their_own_scatter_only():
+    """Hand-made ratios: osqp 3x slower on every row is flagged on every row; daqp's rows
+    within +-10 % of 1 are not; a row's ratio is judged after division by the machine ratio."""
+    import pandas as pd
+
+    from toknet_bench.compare import _judge_timings
+
+    rows = [{"table": "runs", "solver": s, "column": "solve_time_median_s", "kind": "timing",
+             "ratio": r * 2.0, "ratio_normalized": r, "flagged": None}
+            for s, rs in (("osqp", (3.0, 3.1, 2.9, 3.05)), ("daqp", (1.1, 0.9, 1.0, 0.95)))
+            for r in rs]
+    cells = _judge_timings(pd.DataFrame(rows))
+    assert cells.groupby("solver")["flagged"].sum().to_dict() == {"daqp": 0, "osqp": 4}

@@ -102,10 +102,12 @@ def run_versions(solver: str) -> dict[str, str]:
 
 # -- the machine speed figure -------------------------------------------------------------------
 
-#: Samples of each workload; each figure is their median.
-SPEED_SAMPLES = 15
-#: DAQP solves per sample, Python loop iterations per sample.
-_SOLVES, _LOOP = 2000, 300_000
+#: Timed calls of each workload; each figure is their median. Each call is short (tens of µs
+#: to a third of a millisecond), as a control step is: a median of short calls, like the
+#: benchmark's median step times, is not moved by the time slices another process takes.
+SPEED_SAMPLES = 3000
+#: Iterations of the pure-Python loop per timed call.
+_LOOP = 2000
 
 
 def _fixed_instance():
@@ -129,11 +131,12 @@ def _python_loop(n: int) -> int:
 
 def _median_time(fn, samples: int) -> float:
     """The median over ``samples`` calls of ``fn``'s wall time [s]."""
-    out = []
-    for _ in range(samples):
-        t0 = time.perf_counter()
+    clock = time.perf_counter
+    out = [0.0] * samples
+    for i in range(samples):
+        t0 = clock()
         fn()
-        out.append(time.perf_counter() - t0)
+        out[i] = clock() - t0
     return statistics.median(out)
 
 
@@ -141,22 +144,21 @@ def measure_speed(samples: int = SPEED_SAMPLES) -> dict:
     """Time the fixed workload now (about a second): ``daqp_solve_s``, the median time of one
     DAQP solve of :func:`_fixed_instance` through the ``daqp`` adapter [s];
     ``python_loop_s``, the median time of a fixed pure-Python loop [s]; ``speed_s``, their
-    geometric mean [s] (what ``compare`` normalizes by: smaller is faster)."""
+    geometric mean [s] (what ``compare`` normalizes by: smaller is faster); ``cpu_share``,
+    this process's CPU time over the wall time of the workload [-] (about 1 on a free core,
+    0.5 when another process shares it: then wall times, not medians, are slowed)."""
     from .solvers import make_solver
 
     solver = make_solver("daqp", "default")
     qp = _fixed_instance()
     solver.solve(qp)  # the first call pays the imports
-
-    def solves() -> None:
-        for _ in range(_SOLVES):
-            solver.solve(qp)
-
-    daqp_s = _median_time(solves, samples) / _SOLVES
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    daqp_s = _median_time(lambda: solver.solve(qp), samples)
     loop_s = _median_time(lambda: _python_loop(_LOOP), samples)
+    share = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
     return {"daqp_solve_s": daqp_s, "python_loop_s": loop_s,
-            "speed_s": math.sqrt(daqp_s * loop_s), "samples": samples,
-            "daqp_solves_per_sample": _SOLVES, "loop_iterations": _LOOP}
+            "speed_s": math.sqrt(daqp_s * loop_s), "cpu_share": share, "samples": samples,
+            "loop_iterations": _LOOP}
 
 
 @functools.cache
