@@ -22,6 +22,7 @@ import pickle
 import select
 import signal
 import struct
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -350,15 +351,36 @@ def _discard(early: object) -> None:
         early.discard()
 
 
-def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
+class _Resident(threading.local):
+    """The worker a thread keeps between :func:`run_isolated` calls with ``reuse``."""
+
+    worker: _Worker | None = None
+
+
+_RESIDENT = _Resident()
+
+
+def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S, reuse: bool = False
+                 ) -> Outcome:
     """Run ``task`` in a forked worker and wait; crashes and hangs become failed outcomes.
 
-    Uses ``os.fork`` directly (not ``multiprocessing``), so it also works inside daemonic
-    Dask worker processes.
+    ``reuse``: keep the worker for this thread's next call (up to :data:`TASKS_PER_WORKER`
+    tasks, as the local pool's workers), so that what a task loads (numba's compiled kernels,
+    robots) is loaded once per worker, not once per task; a worker that crashed or was killed
+    is replaced. Uses ``os.fork`` directly (not ``multiprocessing``), so it also works inside
+    daemonic Dask worker processes.
     """
     preload((task,))
-    worker = _Worker()
-    worker.submit(task)
+    worker = _RESIDENT.worker if reuse else None
+    _RESIDENT.worker = None
+    if worker is None or not worker.alive:
+        worker = _Worker()
+    try:
+        worker.submit(task)
+    except OSError:  # the kept worker is gone: a fresh one
+        worker.kill("worker lost")
+        worker = _Worker()
+        worker.submit(task)
     deadline = worker.start + timeout_s
     while True:
         left = deadline - time.monotonic()
@@ -366,9 +388,19 @@ def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
             return worker.kill(f"timed out after {timeout_s:g} s (hung or too slow)")
         ready, _, _ = select.select([worker.fd], [], [], min(left, 1.0))
         if ready and (outcome := worker.poll()) is not None:
-            if worker.alive:
+            if worker.alive and reuse and worker.runs < TASKS_PER_WORKER:
+                _RESIDENT.worker = worker
+            elif worker.alive:
                 worker.close()
             return outcome
+
+
+def run_dask_task(task: Task, timeout_s: float) -> tuple[Outcome, float]:
+    """What a Dask worker runs: ``task`` isolated in the worker's kept child
+    (:func:`run_isolated` with ``reuse``), and the wall-clock time it started there [s since
+    the epoch], so that the client measures the executor overhead without the queue wait."""
+    started = time.time()
+    return run_isolated(task, timeout_s, reuse=True), started
 
 
 def _reap(pids: list[int], block: bool = False) -> None:
@@ -463,8 +495,13 @@ def run_dask(
 ) -> None:
     """Run tasks on a Dask distributed cluster (``scheduler`` address, or a given ``client``).
 
-    Each task runs isolated in a child of its Dask worker (:func:`run_isolated`); results come
-    back to this process, which writes them. Workers need only this package installed.
+    Each task runs isolated in a child of its Dask worker, kept for the worker's next tasks
+    as the local pool's workers are (:func:`run_dask_task`); a worker plugin pays the imports
+    once in each Dask worker before its first child is forked
+    (:class:`~toknet_bench.dask_plugin.Preload`). Results come back to this process, which
+    writes them; a task's time runs from its start on the worker (the queue wait is not an
+    overhead; across hosts it relies on their clocks agreeing). Workers need only this
+    package installed.
     """
     try:
         from dask.distributed import Client, as_completed
@@ -481,20 +518,22 @@ def run_dask(
         except (OSError, TimeoutError) as exc:
             raise ToknetError(f"cannot connect to Dask scheduler {scheduler}: {exc}") from None
     try:
-        task_list = list(tasks)
+        from .dask_plugin import Preload
+
+        client.register_plugin(Preload())
         futures = {}
-        t0 = {}
-        for task in task_list:
-            fut = client.submit(run_isolated, task, timeout_s, pure=False, key=f"tb-{task.key}")
+        for task in tasks:
+            fut = client.submit(run_dask_task, task, timeout_s, pure=False,
+                                key=f"tb-{task.key}")
             futures[fut] = task
-            t0[fut] = time.monotonic()
         for fut in as_completed(futures):
             task = futures[fut]
+            submitted = time.time()
             try:
-                outcome = fut.result()
+                outcome, submitted = fut.result()
             except Exception as exc:  # a worker lost while running the task, etc.
                 outcome = failure_outcome(task, f"dask: {type(exc).__name__}: {exc}"), None
-            on_done(task, outcome, time.monotonic() - t0[fut])
+            on_done(task, outcome, max(time.time() - submitted, 0.0))
     finally:
         if own:
             client.close()
@@ -506,6 +545,7 @@ __all__ = [
     "SnapshotTask",
     "execute",
     "run_dask",
+    "run_dask_task",
     "run_isolated",
     "run_local",
 ]
