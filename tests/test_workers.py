@@ -146,3 +146,25 @@ def test_a_run_lost_after_its_trace_leaves_no_trace(tmp_path, monkeypatch, fault
     reason = "timed out after 4 s" if fault == "hang" else "RuntimeError: reference broke"
     assert runs["status"].tolist() == ["failed"] and reason in runs["reason"][0]
     assert not list((tmp_path / "traces").iterdir())
+
+
+def test_a_kept_dask_child_runs_the_next_task_and_a_dead_one_is_replaced():
+    """run_isolated with ``reuse`` (the Dask executor's) runs the thread's next task in the
+    same child (its pid unchanged); after that child is killed, the next task still completes
+    on a fresh child; without ``reuse`` no child is kept."""
+    import signal
+
+    suite = parse_suite({**SUITE, "solvers": ["daqp"], "seeds": [0, 1, 2]})
+    tasks = [RunTask(c) for c in suite.runs]
+    resident = execution._RESIDENT
+    assert execution.run_isolated(tasks[0], reuse=True)[0]["status"] == "completed"
+    first = resident.worker.pid
+    assert execution.run_isolated(tasks[1], reuse=True)[0]["status"] == "completed"
+    assert resident.worker.pid == first
+    os.kill(first, signal.SIGKILL)
+    record, _ = execution.run_isolated(tasks[2], reuse=True)
+    assert record["status"] == "completed" and resident.worker.pid != first
+    resident.worker.close()
+    resident.worker = None
+    execution.run_isolated(tasks[0])
+    assert resident.worker is None
