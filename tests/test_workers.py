@@ -6,6 +6,7 @@ lost after it leaves no trace."""
 import io
 import os
 import time
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -162,6 +163,9 @@ def test_a_kept_dask_child_runs_the_next_task_and_a_dead_one_is_replaced():
     assert execution.run_isolated(tasks[1], reuse=True)[0]["status"] == "completed"
     assert resident.worker.pid == first
     os.kill(first, signal.SIGKILL)
+    stat, deadline = Path(f"/proc/{first}/stat"), time.monotonic() + 10
+    while stat.is_file() and stat.read_text().split()[2] != "Z" and time.monotonic() < deadline:
+        time.sleep(0.01)  # until it is dead (a zombie: not yet reaped)
     record, _ = execution.run_isolated(tasks[2], reuse=True)
     assert record["status"] == "completed" and resident.worker.pid != first
     resident.worker.close()

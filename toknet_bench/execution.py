@@ -330,6 +330,13 @@ class _Worker:
         self._close(wait=True)
         return failure_outcome(task, reason), None
 
+    def exited(self) -> bool:
+        """Whether this idle worker has exited (killed between tasks); it is then closed."""
+        if os.waitpid(self.pid, os.WNOHANG)[0] == 0:
+            return False
+        self._close(wait=False)
+        return True
+
     def close(self, late: list[int] | None = None) -> None:
         """Let an idle worker exit (end of its task pipe); its pid goes to ``late`` to be
         reaped by :func:`_reap`, or it is waited for."""
@@ -373,7 +380,7 @@ def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S, reuse: bool =
     preload((task,))
     worker = _RESIDENT.worker if reuse else None
     _RESIDENT.worker = None
-    if worker is None or not worker.alive:
+    if worker is None or not worker.alive or worker.exited():
         worker = _Worker()
     try:
         worker.submit(task)
