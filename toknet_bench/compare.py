@@ -191,8 +191,10 @@ def _table_cells(table: str, a: pd.DataFrame, b: pd.DataFrame, machine: float,
             k = kind(c)
             if k == "timing":
                 r = _ratio(c, x, y)
+                zero = not (_missing(x) or _missing(y)) and float(x) == 0.0 == float(y)
+                norm = r if zero else r / machine if machine == machine else math.nan
                 out.append({**base, "column": c, "kind": k, "a": x, "b": y, "ratio": r,
-                            "ratio_normalized": r / machine if machine == machine else math.nan})
+                            "ratio_normalized": norm})
             elif not same(c, x, y):
                 out.append({**base, "column": c, "kind": k, "a": x, "b": y,
                             "flagged": k == "result"})
@@ -294,7 +296,7 @@ def render_text(cmp: Comparison, limit: int = 40) -> str:
              f"B: {cmp.b.root} ({_speed_text(cmp.b)})",
              f"suite(s): {', '.join(cmp.a.suites)}; machine speed ratio B/A: "
              f"{_fmt(cmp.machine_ratio) or 'unknown'}", *cmp.notes]
-    changed = cmp.changed
+    changed = cmp.changed.sort_values(["table", "solver", "case"], kind="stable")
     lines.append(f"\nresult columns changed: {len(changed)} cells in "
                  f"{changed[['table', 'solver', 'case']].drop_duplicates().shape[0]} rows "
                  f"(floats beyond {FLOAT_RTOL:g} relative)")
