@@ -102,9 +102,10 @@ def run_versions(solver: str) -> dict[str, str]:
 
 # -- the machine speed figure -------------------------------------------------------------------
 
-#: Timed calls of each workload; each figure is their median. Each call is short (tens of µs
-#: to a third of a millisecond), as a control step is: a median of short calls, like the
-#: benchmark's median step times, is not moved by the time slices another process takes.
+#: Timed calls of each workload (interleaved); each figure is their median. Each call is short
+#: (tens of µs to a tenth of a millisecond), as a control step is: a median of short calls,
+#: like the benchmark's median step times, is not moved by the time slices another process
+#: takes.
 SPEED_SAMPLES = 3000
 #: Iterations of the pure-Python loop per timed call.
 _LOOP = 2000
@@ -129,15 +130,18 @@ def _python_loop(n: int) -> int:
     return total
 
 
-def _median_time(fn, samples: int) -> float:
-    """The median over ``samples`` calls of ``fn``'s wall time [s]."""
+def _median_times(fns: tuple, samples: int) -> list[float]:
+    """The median over ``samples`` rounds of each of ``fns``' wall time [s]; the calls are
+    interleaved (one of each per round), so that every median spans the whole workload's
+    time and a slow spell shorter than half of it moves none."""
     clock = time.perf_counter
-    out = [0.0] * samples
+    out = [[0.0] * samples for _ in fns]
     for i in range(samples):
-        t0 = clock()
-        fn()
-        out[i] = clock() - t0
-    return statistics.median(out)
+        for times, fn in zip(out, fns, strict=True):
+            t0 = clock()
+            fn()
+            times[i] = clock() - t0
+    return [statistics.median(t) for t in out]
 
 
 def measure_speed(samples: int = SPEED_SAMPLES) -> dict:
@@ -153,8 +157,8 @@ def measure_speed(samples: int = SPEED_SAMPLES) -> dict:
     qp = _fixed_instance()
     solver.solve(qp)  # the first call pays the imports
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    daqp_s = _median_time(lambda: solver.solve(qp), samples)
-    loop_s = _median_time(lambda: _python_loop(_LOOP), samples)
+    daqp_s, loop_s = _median_times((lambda: solver.solve(qp), lambda: _python_loop(_LOOP)),
+                                   samples)
     share = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
     return {"daqp_solve_s": daqp_s, "python_loop_s": loop_s,
             "speed_s": math.sqrt(daqp_s * loop_s), "cpu_share": share, "samples": samples,
