@@ -1,9 +1,9 @@
 """``toknet-bench compare A B``: what changed between two results folders of one suite.
 
 Rows of the two folders are matched on the columns that say what was run: schema.py's key
-columns (without ``run_id`` and ``profile``, which differ by design between two profiles) and
-its ``config`` columns (the swept values). Every other column is judged by its schema entry
-(docs/design.md §7):
+columns (without ``run_id`` and ``profile``, which differ by design between two profiles;
+``profile`` too when a folder holds several) and its ``config`` columns (the swept values).
+Every other column is judged by its schema entry (docs/design.md §7):
 
 - a result column (neither timing nor provenance) changed when its texts, integers or flags
   differ, or its floats differ by more than ``FLOAT_RTOL`` relative (``FLOAT_ATOL`` absolute
@@ -174,6 +174,8 @@ def _table_cells(table: str, a: pd.DataFrame, b: pd.DataFrame, machine: float,
     keys = [c for c in match_columns(table) if c in a.columns and c in b.columns]
     if not len(a) and not len(b):
         return []
+    if any(x["profile"].nunique() > 1 for x in (a, b) if "profile" in x.columns):
+        keys.append("profile")  # a folder of several profiles: each row matches its own
     a = a.assign(_k=a[keys].astype(str).agg("|".join, axis=1)).drop_duplicates("_k")
     b = b.assign(_k=b[keys].astype(str).agg("|".join, axis=1)).drop_duplicates("_k")
     for side, x, y in (("A", a, b), ("B", b, a)):
