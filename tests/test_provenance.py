@@ -161,3 +161,26 @@ def test_timings_are_flagged_outside_their_own_scatter_only():
             for r in rs]
     cells = _judge_timings(pd.DataFrame(rows))
     assert cells.groupby("solver")["flagged"].sum().to_dict() == {"daqp": 0, "osqp": 4}
+
+
+def test_snapshot_tables_record_versions_and_rerun_on_another(tmp_path):
+    """A snapshot table carries its solver's version on every row; --resume reruns the table
+    whose rows name another version, and only that one."""
+    import pandas as pd
+
+    from toknet_bench.execution import SnapshotTask
+
+    spec = {**SPEC, "solvers": ["exact", "daqp"], "seeds": [0],
+            "snapshots": {"solvers": ["daqp", "osqp-native"], "random_instances": 2}}
+    suite = parse_suite(spec)
+    run_suite(suite, tmp_path, progress=False, report=False)
+    snaps = pd.read_csv(tmp_path / "snapshots.csv")
+    assert set(zip(snaps.solver, snaps.solver_version, strict=True)) == {
+        ("daqp", f"daqp {metadata.version('daqp')}"),
+        ("osqp-native", f"osqp {metadata.version('osqp')}")}
+    path = ResultsStore(tmp_path).snapshot_path("prov", "osqp-native")
+    table = pd.read_parquet(path).assign(solver_version="osqp 0.0.1")
+    table.to_parquet(path, index=False)
+    tasks, skipped = plan_tasks(suite, ResultsStore(tmp_path), resume=True)
+    assert [t.solver for t in tasks if isinstance(t, SnapshotTask)] == ["osqp-native"]
+    assert not [t for t in tasks if isinstance(t, RunTask)] and skipped == 3

@@ -142,7 +142,7 @@ def _execute_snapshots(task: SnapshotTask) -> Outcome:
     from .snapshots import run_snapshots
 
     table = run_snapshots(task.suite, task.solver, list(task.instances))
-    table = table.reindex(columns=list(SNAPSHOT_COLUMNS))
+    table = table.assign(**run_versions(task.solver)).reindex(columns=list(SNAPSHOT_COLUMNS))
     return {"key": task.key, "rows": len(table), "status": "completed"}, parquet_bytes(table)
 
 

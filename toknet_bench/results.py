@@ -262,6 +262,18 @@ class ResultsStore:
     def has_snapshots(self, suite: str, solver: str) -> bool:
         return self.snapshot_path(suite, solver).is_file()
 
+    def snapshot_solver_version(self, suite: str, solver: str) -> str:
+        """The ``solver_version`` of ``solver``'s snapshot table of ``suite`` ("" when the
+        table has none, or cannot be read)."""
+        import pyarrow.parquet as pq
+
+        try:
+            col = pq.read_table(self.snapshot_path(suite, solver), columns=["solver_version"])
+        except (OSError, KeyError, ValueError):  # missing, unreadable, without the column
+            return ""
+        values = col.column(0).drop_null().to_pylist() if col.num_rows else []
+        return str(values[0]) if values else ""
+
     def save_snapshots(self, suite: str, solver: str, table: bytes) -> None:
         atomic_write_bytes(self.snapshot_path(suite, solver), table)
 

@@ -138,7 +138,8 @@ def plan_tasks(
     short ones, so with several workers none idles long at the end (docs/design.md §7)."""
     runs, snap_solvers = select(suite, solvers)
     tasks: list[Task] = []
-    todo = [s for s in snap_solvers if not (resume and store.has_snapshots(suite.name, s))]
+    todo = [s for s in snap_solvers if not (resume and store.has_snapshots(suite.name, s)
+                                            and not _new_snapshot_version(store, suite, s))]
     skipped = len(snap_solvers) - len(todo)
     if todo:
         from .snapshots import make_instances
@@ -164,11 +165,22 @@ def _new_version(store: ResultsStore, cfg: RunConfig) -> str:
     return f"{recorded} → {installed}" if recorded and recorded != installed else ""
 
 
+def _new_snapshot_version(store: ResultsStore, suite: Suite, solver: str) -> str:
+    """:func:`_new_version` of ``solver``'s snapshot table of ``suite`` (its rows' first
+    ``solver_version``; "" for a table without one)."""
+    from .provenance import solver_version
+
+    recorded = store.snapshot_solver_version(suite.name, solver)
+    installed = solver_version(solver)
+    return f"{recorded} → {installed}" if recorded and recorded != installed else ""
+
+
 def _say_version_reruns(store: ResultsStore, tasks: Sequence[Task]) -> None:
-    """Print how many runs ``--resume`` reruns because their solver's version changed."""
-    changes = [c for t in tasks if isinstance(t, RunTask) and (c := _new_version(store, t.config))]
+    """Print how many tasks ``--resume`` reruns because their solver's version changed."""
+    changes = [c for t in tasks if (c := _new_version(store, t.config) if isinstance(t, RunTask)
+                                    else _new_snapshot_version(store, t.suite, t.solver))]
     for change, n in sorted({c: changes.count(c) for c in changes}.items()):
-        print(f"rerunning {n} run(s): solver version {change}", file=sys.stderr)
+        print(f"rerunning {n} task(s): solver version {change}", file=sys.stderr)
 
 
 def check_timeout(timeout_s: float) -> None:

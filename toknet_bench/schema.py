@@ -216,18 +216,19 @@ COLUMNS: tuple[Column, ...] = (
            "TOPP-RA minimum time of the run's own joint path under its limits (completed)"),
     Column("time_ratio_toppra", "-", "float", "runs",
            "task_time_s / toppra_time_s (1 = time-optimal along this joint path)"),
-    # -- what produced the run (docs/design.md §7): --resume reruns on a new solver_version ----
-    Column("solver_version", "", "str", "runs",
+    # -- what produced a run or a snapshot table (docs/design.md §7): --resume reruns on a new
+    # solver_version
+    Column("solver_version", "", "str", "both",
            "the package(s) that solved the run with their versions ('osqp 1.1.3', 'cvxpy 1.9.4 "
            "+ scs 3.4.0'; toknet-bench for exact and the networks)", provenance=True),
-    Column("toknet_bench_version", "", "str", "runs",
+    Column("toknet_bench_version", "", "str", "both",
            "toknet-bench's version", provenance=True),
-    Column("toknet_bench_commit", "", "str", "runs",
+    Column("toknet_bench_commit", "", "str", "both",
            "toknet-bench's git commit ('-dirty': tracked files edited; '' outside git)",
            provenance=True),
-    Column("numpy_version", "", "str", "runs",
+    Column("numpy_version", "", "str", "both",
            "numpy's version", provenance=True),
-    Column("pinocchio_version", "", "str", "runs",
+    Column("pinocchio_version", "", "str", "both",
            "pinocchio's version (the pin package)", provenance=True),
     Column("settle_time_eps", "epsilon", "float", "snapshots",
            "networks: simulated time to settle, in units of epsilon"),

@@ -224,6 +224,7 @@ def _export(instances: list[Instance], fmt: str, out: Path) -> Path:
 
 def failed_snapshot_table(task, reason: str) -> bytes:
     """Parquet rows (one per instance and mode) for a snapshot task that produced nothing."""
+    from .provenance import run_versions
     from .results import parquet_bytes
     from .schema import SNAPSHOT_COLUMNS
 
@@ -232,6 +233,7 @@ def failed_snapshot_table(task, reason: str) -> bytes:
         for mode in MODES if inst.source == "rollout" else ("cold",):
             row = _keys(task.suite.name, inst, task.solver, task.suite.profile.name, mode)
             row.update(k_star=inst.k_star, status="failed", success=False, reason=reason,
-                       failure_cause="error")  # the task crashed: an exception
+                       failure_cause="error",  # the task crashed: an exception
+                       **run_versions(task.solver))
             rows.append(row)
     return parquet_bytes(pd.DataFrame(rows).reindex(columns=list(SNAPSHOT_COLUMNS)))
