@@ -26,7 +26,7 @@ import math
 from pathlib import Path
 
 from toknet_bench.runner import run_suite
-from toknet_bench.schema import BY_NAME, TIMING_COLUMNS
+from toknet_bench.schema import BY_NAME, PROVENANCE_COLUMNS, TIMING_COLUMNS
 from toknet_bench.suite import load_suite
 
 PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
@@ -35,11 +35,12 @@ FLOAT_RTOL = 1e-12
 FLOAT_ATOL = 1e-12
 #: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks; issue
 #: 25: the task's judgement and the time-accuracy front, decided from these columns; the
-#: applied acceleration and the fallback steps of infeasible boxes). The
+#: applied acceleration and the fallback steps of infeasible boxes; 26: the versions that
+#: produced a run). The
 #: pinned file's ``valid``/``invalid_reason`` are named ``solver_valid``/
 #: ``solver_invalid_reason`` in its header (issue 25's rename; the values are main's).
 NEW_COLUMNS = ("kstar_fallbacks", "meets_task", "task_reason", "pareto", "accel_max",
-               "accel_rms", "accel_excess_max", "fallback_steps")
+               "accel_rms", "accel_excess_max", "fallback_steps", *PROVENANCE_COLUMNS)
 #: The TOPP-RA reference's columns and their relative tolerance [-] (see the docstring).
 TOPPRA_COLUMNS = ("toppra_time_s", "time_ratio_toppra")
 TOPPRA_RTOL = 5e-4

@@ -22,6 +22,7 @@ import pickle
 import select
 import signal
 import struct
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -29,6 +30,7 @@ from dataclasses import dataclass
 
 from .errors import ToknetError
 from .metrics import TraceColumns
+from .provenance import git_dirty, run_versions
 from .results import StagedFile, parquet_bytes
 from .schema import COUNT_COLUMNS, RUN_COLUMNS, SNAPSHOT_COLUMNS
 from .suite import RunConfig, Suite
@@ -119,6 +121,7 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         "control_dt": float(cfg.settings.control_dt),
         "epsilon": float(cfg.settings.epsilon),
         "feedback_gain": float(cfg.settings.feedback_gain),
+        **run_versions(cfg.solver),
     }
     return record, payload
 
@@ -139,7 +142,7 @@ def _execute_snapshots(task: SnapshotTask) -> Outcome:
     from .snapshots import run_snapshots
 
     table = run_snapshots(task.suite, task.solver, list(task.instances))
-    table = table.reindex(columns=list(SNAPSHOT_COLUMNS))
+    table = table.assign(**run_versions(task.solver)).reindex(columns=list(SNAPSHOT_COLUMNS))
     return {"key": task.key, "rows": len(table), "status": "completed"}, parquet_bytes(table)
 
 
@@ -148,6 +151,7 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
     if isinstance(task, RunTask):
         record = {c: math.nan for c in RUN_COLUMNS}
         record.update(task.config.keys)
+        record.update(run_versions(task.config.solver))
         # no step ran: every cause count is 0 (the crash is in reason)
         record.update(status="failed", reason=reason, failures=0, steps=0, solver_valid=False,
                       solver_invalid_reason="not completed (failed)",
@@ -166,6 +170,7 @@ def preload(tasks: Iterable[Task] = ()) -> None:
     from . import controllers, rollout, toppra_ref  # noqa: F401
 
     toppra_ref.preload()
+    git_dirty()  # git subprocesses: once here, not in every worker
     parquet_bytes(pd.DataFrame({"x": [0.0], "s": ["a"]}))  # a trace's kinds of column
     for spec in {t.config.robot for t in tasks if isinstance(t, RunTask)}:
         spec.load()
@@ -326,6 +331,13 @@ class _Worker:
         self._close(wait=True)
         return failure_outcome(task, reason), None
 
+    def exited(self) -> bool:
+        """Whether this idle worker has exited (killed between tasks); it is then closed."""
+        if os.waitpid(self.pid, os.WNOHANG)[0] == 0:
+            return False
+        self._close(wait=False)
+        return True
+
     def close(self, late: list[int] | None = None) -> None:
         """Let an idle worker exit (end of its task pipe); its pid goes to ``late`` to be
         reaped by :func:`_reap`, or it is waited for."""
@@ -347,15 +359,36 @@ def _discard(early: object) -> None:
         early.discard()
 
 
-def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
+class _Resident(threading.local):
+    """The worker a thread keeps between :func:`run_isolated` calls with ``reuse``."""
+
+    worker: _Worker | None = None
+
+
+_RESIDENT = _Resident()
+
+
+def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S, reuse: bool = False
+                 ) -> Outcome:
     """Run ``task`` in a forked worker and wait; crashes and hangs become failed outcomes.
 
-    Uses ``os.fork`` directly (not ``multiprocessing``), so it also works inside daemonic
-    Dask worker processes.
+    ``reuse``: keep the worker for this thread's next call (up to :data:`TASKS_PER_WORKER`
+    tasks, as the local pool's workers), so that what a task loads (numba's compiled kernels,
+    robots) is loaded once per worker, not once per task; a worker that crashed or was killed
+    is replaced. Uses ``os.fork`` directly (not ``multiprocessing``), so it also works inside
+    daemonic Dask worker processes.
     """
     preload((task,))
-    worker = _Worker()
-    worker.submit(task)
+    worker = _RESIDENT.worker if reuse else None
+    _RESIDENT.worker = None
+    if worker is None or not worker.alive or worker.exited():
+        worker = _Worker()
+    try:
+        worker.submit(task)
+    except OSError:  # the kept worker is gone: a fresh one
+        worker.kill("worker lost")
+        worker = _Worker()
+        worker.submit(task)
     deadline = worker.start + timeout_s
     while True:
         left = deadline - time.monotonic()
@@ -363,9 +396,19 @@ def run_isolated(task: Task, timeout_s: float = DEFAULT_TIMEOUT_S) -> Outcome:
             return worker.kill(f"timed out after {timeout_s:g} s (hung or too slow)")
         ready, _, _ = select.select([worker.fd], [], [], min(left, 1.0))
         if ready and (outcome := worker.poll()) is not None:
-            if worker.alive:
+            if worker.alive and reuse and worker.runs < TASKS_PER_WORKER:
+                _RESIDENT.worker = worker
+            elif worker.alive:
                 worker.close()
             return outcome
+
+
+def run_dask_task(task: Task, timeout_s: float) -> tuple[Outcome, float]:
+    """What a Dask worker runs: ``task`` isolated in the worker's kept child
+    (:func:`run_isolated` with ``reuse``), and the wall-clock time it started there [s since
+    the epoch], so that the client measures the executor overhead without the queue wait."""
+    started = time.time()
+    return run_isolated(task, timeout_s, reuse=True), started
 
 
 def _reap(pids: list[int], block: bool = False) -> None:
@@ -460,8 +503,13 @@ def run_dask(
 ) -> None:
     """Run tasks on a Dask distributed cluster (``scheduler`` address, or a given ``client``).
 
-    Each task runs isolated in a child of its Dask worker (:func:`run_isolated`); results come
-    back to this process, which writes them. Workers need only this package installed.
+    Each task runs isolated in a child of its Dask worker, kept for the worker's next tasks
+    as the local pool's workers are (:func:`run_dask_task`); a worker plugin pays the imports
+    once in each Dask worker before its first child is forked
+    (:class:`~toknet_bench.dask_plugin.Preload`). Results come back to this process, which
+    writes them; a task's time runs from its start on the worker (the queue wait is not an
+    overhead; across hosts it relies on their clocks agreeing). Workers need only this
+    package installed.
     """
     try:
         from dask.distributed import Client, as_completed
@@ -478,20 +526,22 @@ def run_dask(
         except (OSError, TimeoutError) as exc:
             raise ToknetError(f"cannot connect to Dask scheduler {scheduler}: {exc}") from None
     try:
-        task_list = list(tasks)
+        from .dask_plugin import Preload
+
+        client.register_plugin(Preload())
         futures = {}
-        t0 = {}
-        for task in task_list:
-            fut = client.submit(run_isolated, task, timeout_s, pure=False, key=f"tb-{task.key}")
+        for task in tasks:
+            fut = client.submit(run_dask_task, task, timeout_s, pure=False,
+                                key=f"tb-{task.key}")
             futures[fut] = task
-            t0[fut] = time.monotonic()
         for fut in as_completed(futures):
             task = futures[fut]
+            submitted = time.time()
             try:
-                outcome = fut.result()
+                outcome, submitted = fut.result()
             except Exception as exc:  # a worker lost while running the task, etc.
                 outcome = failure_outcome(task, f"dask: {type(exc).__name__}: {exc}"), None
-            on_done(task, outcome, time.monotonic() - t0[fut])
+            on_done(task, outcome, max(time.time() - submitted, 0.0))
     finally:
         if own:
             client.close()
@@ -503,6 +553,7 @@ __all__ = [
     "SnapshotTask",
     "execute",
     "run_dask",
+    "run_dask_task",
     "run_isolated",
     "run_local",
 ]
