@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -56,10 +57,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         timeout_s=args.timeout,
         progress=None if not args.quiet else False,
     )
+    overhead = summary.overhead_median_s
     print(
         f"done: {summary.done} tasks run, {summary.skipped} skipped (resume), "
-        f"{summary.failed} failed, in {summary.wall_s:.1f} s "
-        f"(executor overhead per run: median {summary.overhead_median_s * 1e3:.0f} ms)"
+        f"{summary.failed} failed, in {summary.wall_s:.1f} s"
+        + (f" (executor overhead per run: median {overhead * 1e3:.0f} ms)"
+           if math.isfinite(overhead) else "")
     )
     for line in summary.failures[:20]:
         print(f"  failed: {line}")
