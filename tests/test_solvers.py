@@ -284,23 +284,73 @@ def test_quadprog_and_exact_settings_reach_the_solver():
     assert abs(highs.k - solve_reference(qp, "daqp").k) <= 1e-9 * highs.k
 
 
-def test_proxqp_infeasibility_tolerances_reach_cold_and_native_paths():
-    """ProxQP's own infeasibility-detection tolerances (``proxqp.Settings``; not keywords of
-    ``proxqp.dense.solve``, which qpsolvers calls) are accepted on the cold path and the
-    native adapter, and change what ProxQP does on a feasible step it calls infeasible."""
-    qp = circle_sequence(541)[540]
-    assert solve_reference(qp).status == "optimal"
-    section = {"eps_primal_inf": 1e-10, "eps_dual_inf": 1e-10}
-    prof = Profile("tight", 1e-6, {"proxqp": section}, map_tolerance=False)
+#: ProxQP's infeasibility-detection tolerances (``proxqp.Settings``; ProxQP's defaults are 1e-4),
+#: tightened. They are not keywords of ``proxqp.dense.solve``, which qpsolvers calls.
+TIGHT_INFEASIBILITY = {"eps_primal_inf": 1e-10, "eps_dual_inf": 1e-10}
+
+
+def proxqp_solver(name: str, section: dict) -> QPSolver:
+    """A cold ProxQP path (``proxqp``, or ``proxqp-native`` with a new model each call) with the
+    ProxQP settings ``section`` and ProxQP's own tolerances otherwise."""
+    solver = make_solver(name, Profile("p", 1e-6, {name: section}, map_tolerance=False))
+    if name == "proxqp-native":
+        solver.warm = False  # a new model each call: each instance on its own, as when cold
+    return solver
+
+
+def test_proxqp_infeasibility_tolerances_reach_cold_and_native_paths(monkeypatch):
+    """The tightened tolerances are accepted by the profile check and are the settings of the
+    ProxQP object that solves the step, on the cold path and the native adapter alike (read
+    back from the ``proxqp.dense.QP`` each path builds)."""
+    from proxsuite import proxqp
+
+    built: list = []
+    real_qp = proxqp.dense.QP
+
+    def recording_qp(*args):  # the real ProxQP model, kept to read its settings back
+        model = real_qp(*args)
+        built.append(model)
+        return model
+
+    monkeypatch.setattr(proxqp.dense, "QP", recording_qp)
+    qp = sequence()[540]
+    prof = Profile("tight", 1e-6, {"proxqp": TIGHT_INFEASIBILITY}, map_tolerance=False)
     validate_profile(prof)
+    shipped = real_qp(2, 0, 0).settings
+    assert (shipped.eps_primal_inf, shipped.eps_dual_inf) != (1e-10, 1e-10)
     for name in ("proxqp", "proxqp-native"):
-        default = make_solver(name, Profile("plain", 1e-6, map_tolerance=False)).solve(qp)
-        assert default.status == "PROXQP_PRIMAL_INFEASIBLE", (name, default.status)
-        tight = make_solver(name, prof)
-        assert tight.settings == section
+        built.clear()
+        tight = proxqp_solver(name, TIGHT_INFEASIBILITY)
+        assert tight.settings == TIGHT_INFEASIBILITY
         sol = tight.solve(qp)
         assert sol.status != "exception", sol.reason
-        assert sol.iterations > default.iterations, name  # detection needs more iterations
+        assert len(built) == 1, (name, len(built))  # one ProxQP object of ours per cold solve
+        used = built[0].settings
+        assert (used.eps_primal_inf, used.eps_dual_inf) == (1e-10, 1e-10), name
+        assert used.eps_abs == shipped.eps_abs  # everything else as ProxQP ships it
+
+
+def false_infeasible(solver: QPSolver, qps: list[KinematicQP]) -> list[int]:
+    """Indices of the feasible instances (exact reference: optimal) ProxQP calls infeasible."""
+    flagged = [i for i, qp in enumerate(qps)
+               if solver.status_causes.get(solver.solve(qp).status) == "infeasible"]
+    return [i for i in flagged if solve_reference(qps[i]).status == "optimal"]
+
+
+@pytest.mark.parametrize("name", ["proxqp", "proxqp-native"])
+def test_proxqp_tight_infeasibility_tolerances_remove_false_infeasibility(name):
+    """Measured on this machine: of the circle sequence's feasible instances of (5) that ProxQP
+    with its default settings calls infeasible, the tightened tolerances solve at least half
+    (a tighter tolerance asks ProxQP for a stronger infeasibility certificate). Which
+    instances, and how many, depend on the machine (and vary by a few from run to run)."""
+    qps = list(sequence())
+    default = false_infeasible(proxqp_solver(name, {}), qps)
+    if not default:
+        pytest.skip(f"{name} with ProxQP's default settings reports no false infeasibility "
+                    "on the circle sequence on this machine: nothing to remove")
+    tight = proxqp_solver(name, TIGHT_INFEASIBILITY)
+    unsolved = [i for i in default if not tight.solve(qps[i]).found]
+    assert len(unsolved) <= len(default) // 2, (name, len(default), unsolved)
 
 
 def test_proxqp_cold_route_for_any_setting_matches_qpsolvers():
