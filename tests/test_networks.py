@@ -188,22 +188,35 @@ def test_dtheta_is_integral_of_w(qp):
 
 
 # API, lag, snapshot, errors ---------------------------------------------------------------------
-def test_all_networks_advance(qp):
-    noise = noise_preset("base")
+#: A network whose RK4 loop no other default test of this module compiles (numba: ≈ 10-15 s of
+#: CPU per loop on a fresh clone) runs under ``-m slow`` only; tests/test_networks_ivp.py's
+#: default cases advance every network against solve_ivp.
+SLOW = pytest.mark.slow
+
+
+def test_the_six_networks_are_registered():
     assert set(NETWORKS) == {"rnn", "rnn-nt", "pdnn-minnorm", "pdnn-feedback",
                              "pdnn-minnorm-nt", "pdnn-feedback-nt"}
-    for name, cls in NETWORKS.items():
-        net = cls()
-        assert net.name == name
-        net.reset(qp.n, qp.m, np.random.default_rng(0))
-        adv = net.advance(qp, 0.0, DT, noise)
-        assert isinstance(adv, Advance)
-        assert adv.dtheta.shape == (7,) and adv.w.shape == (8,) and adv.lam.shape == (3,)
-        assert np.isfinite(adv.w).all() and adv.fine_steps >= 1
-        st = net.state()
-        assert set(st) >= {"w", "lam", "mu0", "mu", "eta"}
-        if net.compensated:
-            assert st["mu"].shape == (3, net.N)
+    assert all(cls.name == name for name, cls in NETWORKS.items())
+
+
+@pytest.mark.parametrize("name", [
+    "rnn", "rnn-nt", "pdnn-minnorm", "pdnn-feedback-nt",
+    pytest.param("pdnn-feedback", marks=SLOW), pytest.param("pdnn-minnorm-nt", marks=SLOW),
+])
+def test_all_networks_advance(qp, name):
+    noise = noise_preset("base")
+    net = NETWORKS[name]()
+    assert net.name == name
+    net.reset(qp.n, qp.m, np.random.default_rng(0))
+    adv = net.advance(qp, 0.0, DT, noise)
+    assert isinstance(adv, Advance)
+    assert adv.dtheta.shape == (7,) and adv.w.shape == (8,) and adv.lam.shape == (3,)
+    assert np.isfinite(adv.w).all() and adv.fine_steps >= 1
+    st = net.state()
+    assert set(st) >= {"w", "lam", "mu0", "mu", "eta"}
+    if net.compensated:
+        assert st["mu"].shape == (3, net.N)
 
 
 def test_lag_filter_tracks_target(qp):
@@ -342,14 +355,18 @@ def test_oscillator_map_is_rk4():
     assert np.allclose(co[1], h * (1 - x**2 / 6), rtol=1e-15)
 
 
-def test_fast_path_matches_generic(qp, monkeypatch):
-    """The m = 3 loops :func:`kernels.integrate` picks (the fused loop; for rnn and rnn-nt at
+@pytest.mark.parametrize("name", [
+    "rnn-nt", "pdnn-feedback-nt", pytest.param("rnn", marks=SLOW),
+    pytest.param("pdnn-minnorm", marks=SLOW),
+])
+def test_fast_path_matches_generic(qp, monkeypatch, name):
+    """The m = 3 loop :func:`kernels.integrate` picks (the fused loop; for rnn and rnn-nt at
     N = 8 the SIMD lanes loop) and the general-m loop (used for m = 6) agree over 200 steps:
     w, λ and μ₀ to 1e-12, the oscillator bank (μᵢ, ηᵢ) to 1e-11 relative. The bank's states
     are sums of much larger cancelling terms (|ηᵢ| ≈ 2e3 here), so their rounding is larger:
     the fused loop already differs from the general one by 8.8e-13 relative there, the lanes
-    loop by 1.3e-12, while w, λ, μ₀ agree to 2e-15. Not slow: tests/test_networks_ivp.py
-    compiles these four general loops anyway."""
+    loop by 1.3e-12, while w, λ, μ₀ agree to 2e-15. By default the two compensated networks
+    (lanes and fused loop with the oscillators); rnn and pdnn-minnorm under ``-m slow``."""
     from toknet_bench.networks import kernels
 
     def general(kind, comp, net, nz, x, span, out):
@@ -358,56 +375,58 @@ def test_fast_path_matches_generic(qp, monkeypatch):
 
     noise = noise_preset("base")
     assert kernels.uses_lanes(kernels.RNN, qp.upsilon)  # rnn, rnn-nt below run in the lanes
-    for name in ("pdnn-feedback-nt", "pdnn-minnorm", "rnn-nt", "rnn"):
-        net = NETWORKS[name](design_frequencies=noise.frequencies)
-        net.reset(qp.n, qp.m, np.random.default_rng(4))
-        net.advance(qp, 0.0, DT, noise)
-        x0 = net._x.copy()
-        fast = net._run(qp, DT, 5e-6, 200, noise)[1]
-        x_fast = net._x.copy()
-        net._x[:] = x0
-        with monkeypatch.context() as mp:
-            mp.setattr(kernels, "integrate", general)
-            slow = net._run(qp, DT, 5e-6, 200, noise)[1]
-        bank = net.N + qp.m + net.N  # w, λ, μ₀ before the oscillators
-        assert np.allclose(net._x[:bank], x_fast[:bank], rtol=1e-12, atol=1e-12), name
-        assert np.allclose(net._x[bank:], x_fast[bank:], rtol=1e-11, atol=1e-12), name
-        assert np.allclose(fast[0], slow[0], rtol=1e-12, atol=1e-15), name
-        assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-14), name
-        assert np.allclose(fast[2], slow[2], rtol=1e-12, atol=1e-14), name
+    net = NETWORKS[name](design_frequencies=noise.frequencies)
+    net.reset(qp.n, qp.m, np.random.default_rng(4))
+    net.advance(qp, 0.0, DT, noise)
+    x0 = net._x.copy()
+    fast = net._run(qp, DT, 5e-6, 200, noise)[1]
+    x_fast = net._x.copy()
+    net._x[:] = x0
+    with monkeypatch.context() as mp:
+        mp.setattr(kernels, "integrate", general)
+        slow = net._run(qp, DT, 5e-6, 200, noise)[1]
+    bank = net.N + qp.m + net.N  # w, λ, μ₀ before the oscillators
+    assert np.allclose(net._x[:bank], x_fast[:bank], rtol=1e-12, atol=1e-12)
+    assert np.allclose(net._x[bank:], x_fast[bank:], rtol=1e-11, atol=1e-12)
+    assert np.allclose(fast[0], slow[0], rtol=1e-12, atol=1e-15)
+    assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-14)
+    assert np.allclose(fast[2], slow[2], rtol=1e-12, atol=1e-14)
 
 
-def test_lanes_loop_stops_where_the_fused_and_general_loops_stop(qp):
+@pytest.mark.parametrize(("name", "other"), [
+    ("rnn", "general"), pytest.param("rnn", "fused", marks=SLOW),
+    pytest.param("rnn-nt", "general", marks=SLOW), pytest.param("rnn-nt", "fused", marks=SLOW),
+])
+def test_lanes_loop_stops_where_the_fused_and_general_loops_stop(qp, name, other):
     """With the stop test on (snapshot mode), the SIMD lanes loop returns the same number of
     steps as the fused and the general loop (the step after which the test first passes), the
     same residuals to 1e-11 absolute (they are differences of nearly equal numbers near the
     equilibrium, so their relative rounding is large; the stop tolerance is 1e-7), and the same
-    state to 1e-11."""
+    state to 1e-11. By default rnn against the general loop (which tests/test_networks_ivp.py
+    and test_m6_runs compile anyway); the fused rnn loops, used for N ≠ 8 only, and rnn-nt
+    under ``-m slow``."""
     from toknet_bench.networks import kernels
 
-    for name in ("rnn", "rnn-nt"):
-        comp = name == "rnn-nt"
-        net = NETWORKS[name](design_frequencies=(100.0, 500.0))
-        net.reset(qp.n, qp.m, np.random.default_rng(2))
-        x0 = net._x.copy()
-        h = net.step_size(qp, None)
-        span = (0.0, h, 400_000, 100, 1e-7, math.nan)
-        got = {}
-        for key, loop in (("lanes", (True, comp, True)), ("fused", (True, comp)),
-                          ("general", (False, comp))):
-            x = x0.copy()
-            out = (np.zeros(net.N), x[:qp.n].copy(), x[:qp.n].copy(), np.full(3, np.inf))
-            steps = kernels.rk4_kernel(kernels.RNN, *loop)(
-                tuple(net._network(qp, comp)), tuple(_forcing(None, net.N, qp.n + 1)), x,
-                span, out)
-            got[key] = steps, x, out[3]
-        steps, x, res = got["lanes"]
-        assert 0 < steps < span[2] and steps % span[3] == 0, (name, steps)
-        for key in ("fused", "general"):
-            assert got[key][0] == steps, (name, key, got[key][0], steps)
-            assert np.allclose(got[key][2], res, rtol=0.0, atol=1e-11), (name, key)
-            assert np.allclose(got[key][1][: 2 * net.N + qp.m], x[: 2 * net.N + qp.m],
-                               rtol=1e-11, atol=1e-12), (name, key)
+    comp = name == "rnn-nt"
+    net = NETWORKS[name](design_frequencies=(100.0, 500.0))
+    net.reset(qp.n, qp.m, np.random.default_rng(2))
+    x0 = net._x.copy()
+    h = net.step_size(qp, None)
+    span = (0.0, h, 400_000, 100, 1e-7, math.nan)
+    got = {}
+    for key, loop in (("lanes", (True, comp, True)), (other, (other == "fused", comp))):
+        x = x0.copy()
+        out = (np.zeros(net.N), x[:qp.n].copy(), x[:qp.n].copy(), np.full(3, np.inf))
+        steps = kernels.rk4_kernel(kernels.RNN, *loop)(
+            tuple(net._network(qp, comp)), tuple(_forcing(None, net.N, qp.n + 1)), x,
+            span, out)
+        got[key] = steps, x, out[3]
+    steps, x, res = got["lanes"]
+    assert 0 < steps < span[2] and steps % span[3] == 0, steps
+    assert got[other][0] == steps, (got[other][0], steps)
+    assert np.allclose(got[other][2], res, rtol=0.0, atol=1e-11)
+    assert np.allclose(got[other][1][: 2 * net.N + qp.m], x[: 2 * net.N + qp.m],
+                       rtol=1e-11, atol=1e-12)
 
 
 def test_nan_state_fails_every_fused_loop(qp):
