@@ -193,6 +193,64 @@ def _phi_rotate(bias, amp, sn, cs, ch, sh):
 
 
 @njit(inline="always", **_OPTS)
+def _phi_half_steps(noisy, nz, sn, cs, ch, sh):
+    """φ at a step's midpoint and end, by two half-step rotations (:func:`_phi_rotate`);
+    (0, 0) when φ ≡ 0 (``noisy`` False). φ at the step's start is the last step's end."""
+    if not noisy:
+        return 0.0, 0.0
+    pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+    return pb, _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+
+
+@njit(inline="always", **_OPTS)
+def _named(net_t, nz_t, span_t, out_t):
+    """A loop's arguments as the named tuples (plain tuples cross the dispatcher: 2x cheaper
+    to type than named ones)."""
+    return Network(*net_t), Forcing(*nz_t), Span(*span_t), Tally(*out_t)
+
+
+@njit(inline="always", **_OPTS)
+def _add3(a, b):
+    """a + b for 3-tuples."""
+    return a[0] + b[0], a[1] + b[1], a[2] + b[2]
+
+
+@njit(inline="always", **_OPTS)
+def _axpy3(a, c, b):
+    """a + c·b for 3-tuples (c a float)."""
+    return a[0] + c * b[0], a[1] + c * b[1], a[2] + c * b[2]
+
+
+@njit(inline="always", **_OPTS)
+def _rk4_3(a, c, k1, k2, k3, k4):
+    """RK4's step a + c (k₁ + 2(k₂ + k₃) + k₄) for 3-tuples (c = h/6)."""
+    return (a[0] + c * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+            a[1] + c * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+            a[2] + c * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]))
+
+
+@njit(inline="always", **_OPTS)
+def _axpy(a, c, b, out):
+    """out ← a + c·b elementwise (c a float)."""
+    for i in range(a.shape[0]):
+        out[i] = a[i] + c * b[i]
+
+
+@njit(inline="always", **_OPTS)
+def _mul3(M, x):
+    """M·x[:N] for M (3, N), as 3 floats."""
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    for j in range(M.shape[1]):
+        xj = x[j]
+        t0 += M[0, j] * xj
+        t1 += M[1, j] * xj
+        t2 += M[2, j] * xj
+    return t0, t1, t2
+
+
+@njit(inline="always", **_OPTS)
 def _clip(z, lo, hi):
     if z < lo:
         return lo
@@ -215,14 +273,7 @@ def _extremes(x, mn, mx):
 def _xi_rnn3(net, ie, x, dx):
     """ξ of eq. (9) into dx[:N], λ̇ into dx[N:N+3] (m = 3: one pass for Υw, one for Υᵀ(Υw+λ))."""
     M, N = net.M, net.M.shape[1]
-    t0 = 0.0
-    t1 = 0.0
-    t2 = 0.0
-    for j in range(N):
-        xj = x[j]
-        t0 += M[0, j] * xj
-        t1 += M[1, j] * xj
-        t2 += M[2, j] * xj
+    t0, t1, t2 = _mul3(M, x)
     dx[N] = (t0 - net.v[0]) * ie
     dx[N + 1] = (t1 - net.v[1]) * ie
     dx[N + 2] = (t2 - net.v[2]) * ie
@@ -376,6 +427,37 @@ def _ended(kind, fused, net, ie, x, dx, tmp, span, out):
         _xi(kind, fused, net, ie, x, dx, tmp)
         _residuals(net, x, dx, out.res)
     return span.nsteps
+
+
+@njit(inline="always", **_OPTS)
+def _due(span, step):
+    """Whether the stop test of :class:`Span` runs after step ``step`` (0-based)."""
+    return span.check_every > 0 and (step + 1) % span.check_every == 0
+
+
+@njit(inline="always", **_OPTS)
+def _stop_code(kind, fused, net, ie, x, dx, tmp, span, res, n, step):
+    """The stop test after step ``step`` (:func:`_due`), with the full state in x: −1 if x is
+    not finite, ``step + 1`` if it passes (residuals into ``res``), else 0 (go on)."""
+    if not np.isfinite(x[0]):
+        return -1
+    _xi(kind, fused, net, ie, x, dx, tmp)  # noise-free ξ, λ̇ at x
+    if _settled(net, x, dx, span, res, n):
+        return step + 1
+    return 0
+
+
+@njit(inline="always", **_OPTS)
+def _osc_setup(comp, om2, h):
+    """A loop's compensator constants: RK4's oscillator map ``co`` (6, p) of
+    :func:`_osc_coefs` and Σₖωₖ² (left unset and 0 without ``comp``)."""
+    co = np.empty((6, om2.shape[0]))
+    om2sum = 0.0
+    if comp:
+        _osc_coefs(om2, h, co)
+        for k in range(om2.shape[0]):
+            om2sum += om2[k]
+    return co, om2sum
 
 
 @njit(inline="always", **_OPTS)
@@ -575,8 +657,7 @@ def _fused_loop(kind: int, comp: bool):
 
     @njit(**_OPTS)
     def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
-        # plain tuples cross the dispatcher (2x cheaper to type than named ones), named inside
-        net, nz, span, out = Network(*net_t), Forcing(*nz_t), Span(*span_t), Tally(*out_t)
+        net, nz, span, out = _named(net_t, nz_t, span_t, out_t)
         N, M = net.M.shape[1], net.M
         h, acc, mn, mx = span.h, out.acc, out.mn, out.mx
         ie = 1.0 / net.eps
@@ -592,67 +673,46 @@ def _fused_loop(kind: int, comp: bool):
         km0 = np.empty((3, nc))
         uu = np.empty((4, nc))
         sums = np.empty((4, nc))
-        co = np.empty((6, p))
-        om2sum = 0.0
+        co, om2sum = _osc_setup(comp, net.om2, h)
         if comp:
-            _osc_coefs(net.om2, h, co)
             _osc_sums(net.om2, mu, eta, sums)
-            for q in range(p):
-                om2sum += net.om2[q]
         dxc = np.empty(N + 3)
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)  # harmonics by exact rotation
-        pb = pc = 0.0
-        l0, l1, l2 = x[N], x[N + 1], x[N + 2]
-        t0 = t1 = t2 = 0.0
-        if kind != FEEDBACK:  # Υw or Jθ̇ at the first stage
-            for j in range(N):
-                t0 += M[0, j] * x[j]
-                t1 += M[1, j] * x[j]
-                t2 += M[2, j] * x[j]
-        t = (t0, t1, t2)
+        l0 = (x[N], x[N + 1], x[N + 2])  # λ at the step's start
+        t = (0.0, 0.0, 0.0) if kind == FEEDBACK else _mul3(M, x)  # Υw or Jθ̇, first stage
         for step in range(span.nsteps):
-            if noisy:
-                pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-                pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-            lam = (l0, l1, l2)
-            tn = _stage(kind, comp, 1, net, ie, nz.wt, pa, h, x, ws, kw, lam,
-                        (t[0] + l0, t[1] + l1, t[2] + l2), m0, m0s, km0, uu, sums, mu, eta, co,
-                        om2sum, acc)
+            pb, pc = _phi_half_steps(noisy, nz, sn, cs, ch, sh)
+            tn = _stage(kind, comp, 1, net, ie, nz.wt, pa, h, x, ws, kw, l0, _add3(t, l0),
+                        m0, m0s, km0, uu, sums, mu, eta, co, om2sum, acc)
             a1 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
-            lam = (l0 + half * a1[0], l1 + half * a1[1], l2 + half * a1[2])
-            tn = _stage(kind, comp, 2, net, ie, nz.wt, pb, h, x, ws, kw, lam,
-                        (t[0] + lam[0], t[1] + lam[1], t[2] + lam[2]), m0, m0s, km0, uu, sums,
-                        mu, eta, co, om2sum, acc)
+            lam = _axpy3(l0, half, a1)
+            tn = _stage(kind, comp, 2, net, ie, nz.wt, pb, h, x, ws, kw, lam, _add3(t, lam),
+                        m0, m0s, km0, uu, sums, mu, eta, co, om2sum, acc)
             a2 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
-            lam = (l0 + half * a2[0], l1 + half * a2[1], l2 + half * a2[2])
-            tn = _stage(kind, comp, 3, net, ie, nz.wt, pb, h, x, ws, kw, lam,
-                        (t[0] + lam[0], t[1] + lam[1], t[2] + lam[2]), m0, m0s, km0, uu, sums,
-                        mu, eta, co, om2sum, acc)
+            lam = _axpy3(l0, half, a2)
+            tn = _stage(kind, comp, 3, net, ie, nz.wt, pb, h, x, ws, kw, lam, _add3(t, lam),
+                        m0, m0s, km0, uu, sums, mu, eta, co, om2sum, acc)
             a3 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
-            lam = (l0 + h * a3[0], l1 + h * a3[1], l2 + h * a3[2])
-            tn = _stage(kind, comp, 4, net, ie, nz.wt, pc, h, x, ws, kw, lam,
-                        (t[0] + lam[0], t[1] + lam[1], t[2] + lam[2]), m0, m0s, km0, uu, sums,
-                        mu, eta, co, om2sum, acc)
+            lam = _axpy3(l0, h, a3)
+            tn = _stage(kind, comp, 4, net, ie, nz.wt, pc, h, x, ws, kw, lam, _add3(t, lam),
+                        m0, m0s, km0, uu, sums, mu, eta, co, om2sum, acc)
             if comp:
                 _osc_step(net.om2, co, uu, mu, eta, sums)
             a4 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
-            l0 += sixth * (a1[0] + 2.0 * (a2[0] + a3[0]) + a4[0])
-            l1 += sixth * (a1[1] + 2.0 * (a2[1] + a3[1]) + a4[1])
-            l2 += sixth * (a1[2] + 2.0 * (a2[2] + a3[2]) + a4[2])
+            l0 = _rk4_3(l0, sixth, a1, a2, a3, a4)
             _extremes(x, mn, mx)
             pa = pc
-            if span.check_every > 0 and (step + 1) % span.check_every == 0:
-                if not np.isfinite(x[0]):
-                    return -1
-                x[N], x[N + 1], x[N + 2] = l0, l1, l2
-                _xi(kind, True, net, ie, x, dxc, dxc)  # noise-free ξ, λ̇ at x
-                if _settled(net, x, dxc, span, out.res, mn.shape[0]):
-                    return step + 1
-        x[N], x[N + 1], x[N + 2] = l0, l1, l2
+            if _due(span, step):
+                x[N], x[N + 1], x[N + 2] = l0
+                code = _stop_code(kind, True, net, ie, x, dxc, dxc, span, out.res, mn.shape[0],
+                                  step)
+                if code != 0:
+                    return code
+        x[N], x[N + 1], x[N + 2] = l0
         return _ended(kind, True, net, ie, x, dxc, dxc, span, out)
 
     return kernel
@@ -805,7 +865,7 @@ def _lanes_loop(comp: bool):
 
     @njit(**_LOPTS)
     def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
-        net, nz, span, out = Network(*net_t), Forcing(*nz_t), Span(*span_t), Tally(*out_t)
+        net, nz, span, out = _named(net_t, nz_t, span_t, out_t)
         h, ie, v = span.h, 1.0 / net.eps, net.v
         half, sixth = 0.5 * h, h / 6.0
         n = LANES - 1  # θ̇'s lanes (lane n holds k)
@@ -813,12 +873,7 @@ def _lanes_loop(comp: bool):
         yb = _upsilon_t(rows, (v[0], v[1], v[2]))  # Υᵀb
         g0, six = vload(net.g0, 0), vsplat(sixth)
         p = net.om2.shape[0] if comp else 0
-        co = np.empty((6, p))
-        om2sum = 0.0
-        if comp:
-            _osc_coefs(net.om2, h, co)
-            for k in range(p):
-                om2sum += net.om2[k]
+        co, om2sum = _osc_setup(comp, net.om2, h)
         C = (vload(net.lb, 0), vload(net.ub, 0), vload(nz.wt, 0), yb,
              vmul(vsplat(6.0), yb), vsplat(ie), vsplat(1.0 - net.rho), vsplat(half), vsplat(h),
              six, vsplat(half * ie), vsplat(h * ie), vsplat(sixth * ie), vsplat(2.0),
@@ -838,13 +893,10 @@ def _lanes_loop(comp: bool):
         ext[:n], ext[LANES:LANES + n] = out.mn, out.mx
         mn, mx, acc = vload(ext, 0), vload(ext, LANES), vload(out.acc, 0)
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)
-        pb = pc = 0.0
         dxc = np.empty(LANES + 3)
         wsum, count, taken = zero, 0, span.nsteps
         for step in range(span.nsteps):
-            if noisy:
-                pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-                pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+            pb, pc = _phi_half_steps(noisy, nz, sn, cs, ch, sh)
             w, e, ws, m0, S = _lanes_step(comp, H, C, w, e, m0, S, (pa, pb, pc), x, imu, ieta,
                                           co, net.om2)
             pa = pc
@@ -853,16 +905,13 @@ def _lanes_loop(comp: bool):
             wsum, count = vadd(wsum, ws), count + 1
             if count == 16:  # λ in blocks of 16 steps (its sums stay short)
                 lam, wsum, count = _lanes_flush(lam, rows, wsum, count, v, sixth, ie), zero, 0
-            if span.check_every > 0 and (step + 1) % span.check_every == 0:
+            if _due(span, step):
                 lam, wsum, count = _lanes_flush(lam, rows, wsum, count, v, sixth, ie), zero, 0
                 vstore(x, 0, w)
                 x[LANES], x[LANES + 1], x[LANES + 2] = lam
-                if not np.isfinite(x[0]):
-                    taken = -1
-                    break
-                _xi(RNN, True, net, ie, x, dxc, dxc)  # noise-free ξ, λ̇ at x
-                if _settled(net, x, dxc, span, out.res, n):
-                    taken = step + 1
+                code = _stop_code(RNN, True, net, ie, x, dxc, dxc, span, out.res, n, step)
+                if code != 0:
+                    taken = code
                     break
         lam = _lanes_flush(lam, rows, wsum, count, v, sixth, ie)
         vstore(x, 0, w)
@@ -886,8 +935,7 @@ def _general_loop(kind: int, comp: bool):
 
     @njit(**_OPTS)
     def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
-        # plain tuples cross the dispatcher (2x cheaper to type than named ones), named inside
-        net, nz, span, out = Network(*net_t), Forcing(*nz_t), Span(*span_t), Tally(*out_t)
+        net, nz, span, out = _named(net_t, nz_t, span_t, out_t)
         N, m, S = net.M.shape[1], net.M.shape[0], x.shape[0]
         h, acc, mn, mx = span.h, out.acc, out.mn, out.mx
         ie = 1.0 / net.eps
@@ -900,21 +948,14 @@ def _general_loop(kind: int, comp: bool):
         half = 0.5 * h
         sixth = h / 6.0
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)  # harmonics by exact rotation
-        pb = 0.0
-        pc = 0.0
         for step in range(span.nsteps):
-            if noisy:
-                pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-                pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+            pb, pc = _phi_half_steps(noisy, nz, sn, cs, ch, sh)
             _f(kind, fused, comp, net, ie, nz.wt, pa, x, k1, tmp)
-            for i in range(S):
-                xt[i] = x[i] + half * k1[i]
+            _axpy(x, half, k1, xt)
             _f(kind, fused, comp, net, ie, nz.wt, pb, xt, k2, tmp)
-            for i in range(S):
-                xt[i] = x[i] + half * k2[i]
+            _axpy(x, half, k2, xt)
             _f(kind, fused, comp, net, ie, nz.wt, pb, xt, k3, tmp)
-            for i in range(S):
-                xt[i] = x[i] + h * k3[i]
+            _axpy(x, h, k3, xt)
             _f(kind, fused, comp, net, ie, nz.wt, pc, xt, k4, tmp)
             # ∫w over the step, RK4-consistent: h/6 (w₁ + 2w₂ + 2w₃ + w₄) = h x + h²/6 (k₁+k₂+k₃)
             for j in range(N):
@@ -923,12 +964,11 @@ def _general_loop(kind: int, comp: bool):
                 x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
             _extremes(x, mn, mx)
             pa = pc
-            if span.check_every > 0 and (step + 1) % span.check_every == 0:
-                if not np.isfinite(x[0]):
-                    return -1
-                _xi(kind, fused, net, ie, x, k1, tmp)  # noise-free ξ, λ̇ at x into k1 (free)
-                if _settled(net, x, k1, span, out.res, mn.shape[0]):
-                    return step + 1
+            if _due(span, step):  # k1 is free: the scratch of ξ, λ̇
+                code = _stop_code(kind, fused, net, ie, x, k1, tmp, span, out.res, mn.shape[0],
+                                  step)
+                if code != 0:
+                    return code
         return _ended(kind, fused, net, ie, x, k1, tmp, span, out)
 
     return kernel
