@@ -193,16 +193,6 @@ def _phi_rotate(bias, amp, sn, cs, ch, sh):
 
 
 @njit(inline="always", **_OPTS)
-def _phi_half_steps(noisy, nz, sn, cs, ch, sh):
-    """φ at a step's midpoint and end, by two half-step rotations (:func:`_phi_rotate`);
-    (0, 0) when φ ≡ 0 (``noisy`` False). φ at the step's start is the last step's end."""
-    if not noisy:
-        return 0.0, 0.0
-    pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-    return pb, _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-
-
-@njit(inline="always", **_OPTS)
 def _named(net_t, nz_t, span_t, out_t):
     """A loop's arguments as the named tuples (plain tuples cross the dispatcher: 2x cheaper
     to type than named ones)."""
@@ -678,10 +668,13 @@ def _fused_loop(kind: int, comp: bool):
             _osc_sums(net.om2, mu, eta, sums)
         dxc = np.empty(N + 3)
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)  # harmonics by exact rotation
+        pb = pc = 0.0
         l0 = (x[N], x[N + 1], x[N + 2])  # λ at the step's start
         t = (0.0, 0.0, 0.0) if kind == FEEDBACK else _mul3(M, x)  # Υw or Jθ̇, first stage
         for step in range(span.nsteps):
-            pb, pc = _phi_half_steps(noisy, nz, sn, cs, ch, sh)
+            if noisy:
+                pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+                pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
             tn = _stage(kind, comp, 1, net, ie, nz.wt, pa, h, x, ws, kw, l0, _add3(t, l0),
                         m0, m0s, km0, uu, sums, mu, eta, co, om2sum, acc)
             a1 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
@@ -893,10 +886,13 @@ def _lanes_loop(comp: bool):
         ext[:n], ext[LANES:LANES + n] = out.mn, out.mx
         mn, mx, acc = vload(ext, 0), vload(ext, LANES), vload(out.acc, 0)
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)
+        pb = pc = 0.0
         dxc = np.empty(LANES + 3)
         wsum, count, taken = zero, 0, span.nsteps
         for step in range(span.nsteps):
-            pb, pc = _phi_half_steps(noisy, nz, sn, cs, ch, sh)
+            if noisy:
+                pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+                pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
             w, e, ws, m0, S = _lanes_step(comp, H, C, w, e, m0, S, (pa, pb, pc), x, imu, ieta,
                                           co, net.om2)
             pa = pc
@@ -948,8 +944,11 @@ def _general_loop(kind: int, comp: bool):
         half = 0.5 * h
         sixth = h / 6.0
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)  # harmonics by exact rotation
+        pb = pc = 0.0
         for step in range(span.nsteps):
-            pb, pc = _phi_half_steps(noisy, nz, sn, cs, ch, sh)
+            if noisy:
+                pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
+                pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
             _f(kind, fused, comp, net, ie, nz.wt, pa, x, k1, tmp)
             _axpy(x, half, k1, xt)
             _f(kind, fused, comp, net, ie, nz.wt, pb, xt, k2, tmp)
