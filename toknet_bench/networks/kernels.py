@@ -48,6 +48,13 @@ rounding (≤ 1e-12 relative over 12 s closed loops). Otherwise :func:`_general_
 full-length k₁…k₄ from :func:`_f`. For rnn with m = 3 and N = 8 (n = 7), ``lanes`` selects
 :func:`_lanes_loop` instead: the fused loop's RK4 with w in one 8-lane SIMD register
 (:mod:`.simd`) and the projection's argument by the Gram matrix, z = H w + χ − Υᵀλ.
+The three loops share their argument naming (:func:`_named`), the forcing's start
+(:func:`_phi_start`, :func:`_phi_rotate`), the stop test (:func:`_due`, :func:`_stop_code`,
+:func:`_settled`, :func:`_ended`), ξ for the stop test (:func:`_xi`) and the compensator's
+set-up (:func:`_osc_setup`); each keeps its own stage arithmetic, whose order is its result
+(to the last bit) and its speed: the fused and lanes loops exist to be faster than the
+general one. (A helper returning the step's two forcing values measured 2x slower in the
+fused loop with the same bits, so the two rotations are written in each loop.)
 The key is a closure constant, so the compiled loop holds
 one ξ and one ẇ (a runtime branch between ξ bodies inside one loop measured 4x slower). The
 closures' constants are plain ints, so numba caches them on disk like module-level
