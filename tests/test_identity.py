@@ -1,22 +1,20 @@
-"""Identity: the quick suite's runs.csv equals the one main wrote before the speed work
-(fbbf212), outside the timing columns (issue 15).
+"""Identity: the quick suite's runs.csv equals the pinned one, outside the timing columns.
 
-``tests/data/quick_runs_main.csv`` is ``toknet-bench run quick`` of that main (a checkout of
-fbbf212) with every timing column of ``schema.TIMING_COLUMNS`` removed, its TOPP-RA columns
-since recomputed with the run's own boundary conditions (issue 25). No other column depends on the
-machine or the time of day on this suite: its solvers run far below the profile's 1 s per-solve
-time limit (``fail_time_limit`` 0 everywhere), ``run_id`` hashes the configuration only, and the
-sort order is the key columns'. Strings, booleans and integers are compared exactly, floats to
-``FLOAT_RTOL`` relative with an absolute floor ``FLOAT_ATOL`` (NaN equals NaN): the closed-form
-k* and the fused network loop round differently from main's DAQP k* and loop, two exact
-computations of the same figures (docs/design.md §8 "Identical results"; measured on this suite:
-at most 7.2e-14 relative, 3.5e-14 absolute). Columns added since main (``NEW_COLUMNS``) are not
-in the pinned file. The TOPP-RA columns (``TOPPRA_COLUMNS``) are compared to ``TOPPRA_RTOL``,
-their precision: the reference is stable to 1e-9 on a given trace, but ``exact``'s joint path
-(its vertex of the optimal face, null-space motion that leaves every other column unchanged)
-moves with a rounding difference, and under the base noise its reference with it, by up to
-1.2e-4 (measured: a 1e-15 relative change of J; without noise the reference equals the task
-time on every such path; docs/design.md §6).
+``tests/data/quick_runs_main.csv`` is ``toknet-bench run quick`` (``run_suite`` of the bundled
+``quick`` suite) with every timing column (``schema.TIMING_COLUMNS``) and every provenance
+column (``schema.PROVENANCE_COLUMNS``: versions and commit) removed. It was last regenerated
+when issue 25 changed results on purpose (``exact``'s minimum-norm command, TOPP-RA with the
+run's own boundary conditions) and issue 26 moved the run ids; the structural moves of issue 27
+(limits.py, trace.py, noise.py, the RK4 loops' shared helpers) left every other column
+bit-identical. No other column depends on the machine or the time of day on this suite: its
+solvers run far below the profile's 1 s per-solve time limit (``fail_time_limit`` 0
+everywhere), ``run_id`` hashes the configuration, and the sort order is the key columns'.
+Strings, booleans and integers are compared exactly, floats to ``FLOAT_RTOL`` relative with an
+absolute floor ``FLOAT_ATOL`` (NaN equals NaN; docs/design.md §8 "Identical results"). The
+TOPP-RA columns (``TOPPRA_COLUMNS``) are compared to ``TOPPRA_RTOL``, their precision: the
+reference is stable to 1e-9 on a given trace, but a rounding difference between machines moves
+a redundant arm's null-space motion, and under the base noise its reference with it, by up to
+1.2e-4 (docs/design.md §6).
 """
 
 from __future__ import annotations
@@ -33,14 +31,8 @@ PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
 #: Relative tolerance of float columns [-], and its absolute floor (for values near 0).
 FLOAT_RTOL = 1e-12
 FLOAT_ATOL = 1e-12
-#: Columns runs.csv gained after the pinned main (issue 15: the closed form's fallbacks; issue
-#: 25: the task's judgement and the time-accuracy front, decided from these columns; the
-#: applied acceleration and the fallback steps of infeasible boxes; 26: the versions that
-#: produced a run). The
-#: pinned file's ``valid``/``invalid_reason`` are named ``solver_valid``/
-#: ``solver_invalid_reason`` in its header (issue 25's rename; the values are main's).
-NEW_COLUMNS = ("kstar_fallbacks", "meets_task", "task_reason", "pareto", "accel_max",
-               "accel_rms", "accel_excess_max", "fallback_steps", *PROVENANCE_COLUMNS)
+#: Columns not pinned: what produced the run (versions, commit), which differ by machine.
+NEW_COLUMNS = PROVENANCE_COLUMNS
 #: The TOPP-RA reference's columns and their relative tolerance [-] (see the docstring).
 TOPPRA_COLUMNS = ("toppra_time_s", "time_ratio_toppra")
 TOPPRA_RTOL = 5e-4
