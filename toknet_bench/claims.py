@@ -522,12 +522,13 @@ _PAGE_PACKAGES = ("toknet-bench", "numpy", "pin", "daqp", "osqp", "clarabel", "p
 
 
 def _speed_text(meta: dict) -> str:
-    """The machine speed figure of meta.json as text ('' without one)."""
+    """The machine speed figure of meta.json (docs/design.md §7) as text ('' without one)."""
     speed = meta.get("machine_speed")
-    if not isinstance(speed, dict):
+    if not isinstance(speed, dict) or not isinstance(speed.get("speed_s"), int | float):
         return ""
-    parts = [f"{k} {v:.3g}" for k, v in speed.items() if isinstance(v, int | float)]
-    return f"; speed figure: {', '.join(parts)}" if parts else ""
+    share = speed.get("cpu_share")
+    text = f"; machine speed figure {speed['speed_s'] * 1e6:.1f} µs"
+    return text + (f" (CPU share {share:.2f})" if isinstance(share, int | float) else "")
 
 
 def _profile_text(profile: object) -> str:
