@@ -3,16 +3,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from distributed import WorkerPlugin
 
 
 class Preload(WorkerPlugin):
     """Pays in each Dask worker, once, what every forked child would pay again: the imports
-    of a run (:func:`toknet_bench.execution.preload`), as the local pool does in its parent."""
+    of a run (``load``: :func:`toknet_bench.execution.preload`, pickled by name), as the local
+    pool does in its parent."""
 
     name = "toknet-bench-preload"
 
-    def setup(self, worker) -> None:  # noqa: ARG002 - the WorkerPlugin interface
-        from .execution import preload
+    def __init__(self, load: Callable[[], None]) -> None:
+        self.load = load
 
-        preload()
+    def setup(self, worker) -> None:  # noqa: ARG002 - the WorkerPlugin interface
+        self.load()

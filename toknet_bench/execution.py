@@ -528,7 +528,7 @@ def run_dask(
     try:
         from .dask_plugin import Preload
 
-        client.register_plugin(Preload())
+        client.register_plugin(Preload(preload))
         futures = {}
         for task in tasks:
             fut = client.submit(run_dask_task, task, timeout_s, pure=False,
