@@ -712,3 +712,17 @@ def test_parquet_bytes_hold_what_pandas_writes(kind):
     if kind != "mixed":  # (a list column reads back as arrays)
         pd.testing.assert_frame_equal(back, df.reset_index(drop=True), check_exact=True,
                                       check_names=kind != "named")
+
+
+def test_an_exact_run_that_gave_on_the_path_sets_no_bound():
+    """An exact run with fallback steps or hard stops (the greedy optimum could not meet an
+    acceleration box) is no time bound: a planner faster than it is not flagged; on a case
+    whose exact run kept k* on every step it is."""
+    keys = {"suite": "s", "robot": "r", "path": "p", "noise": "n", "channel": "state"}
+    rows = [("exact", 0, 4.7, 120, 120), ("toppra-track", 0, 3.6, 0, 0),
+            ("exact", 1, 8.7, 0, 0), ("toppra-track", 1, 8.0, 0, 0),
+            ("exact", 2, 4.7, 3, 0), ("daqp", 2, 4.1, 3, 0)]
+    runs = pd.DataFrame([{**keys, "solver": sol, "seed": seed, "status": "completed",
+                          "task_time_s": t, "fallback_steps": fb, "hard_stops": hs}
+                         for sol, seed, t, fb, hs in rows])
+    assert faster_than_exact(runs).tolist() == [False, False, False, True, False, False]

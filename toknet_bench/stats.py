@@ -97,13 +97,19 @@ def faster_than_exact(runs: pd.DataFrame, dt: float | pd.Series = 1e-3) -> pd.Se
     """Per run: completed with a task time below that of the ``exact`` run on the same suite
     and case (:func:`case_keys`: robot, path, noise, channel, seed and swept value) by more
     than the control period ``dt`` [s] (a scalar or per run). Within the constraints that is
-    impossible: such a run left them. A run without an exact run on its case is not flagged."""
+    impossible: such a run left them. The exact run bounds the time only when it was at k* on
+    every step: one with hard stops or fallback steps (an acceleration box that (5) could not
+    meet: the greedy optimum gave on the path, and a planner may be faster) sets no bound. A
+    run without such an exact run on its case is not flagged."""
     suite = runs["suite"].astype(str) if "suite" in runs.columns else pd.Series("", runs.index)
     key = pd.Series(list(zip(suite, case_keys(runs), strict=True)), index=runs.index,
                     dtype=object)
     t = pd.to_numeric(runs["task_time_s"], errors="coerce")
     done = runs["status"] == "completed"
     ex = (runs["solver"] == "exact") & done
+    for col in ("hard_stops", "fallback_steps"):
+        if col in runs.columns:
+            ex &= pd.to_numeric(runs[col], errors="coerce").fillna(0) == 0
     ref = dict(zip(key[ex][::-1], t[ex][::-1], strict=True))  # the first exact run per case
     t_ex = pd.Series([ref.get(k, math.nan) for k in key], index=runs.index, dtype=float)
     out = done & (runs["solver"] != "exact") & (t < t_ex - dt)
