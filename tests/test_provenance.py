@@ -184,3 +184,22 @@ def test_snapshot_tables_record_versions_and_rerun_on_another(tmp_path):
     tasks, skipped = plan_tasks(suite, ResultsStore(tmp_path), resume=True)
     assert [t.solver for t in tasks if isinstance(t, SnapshotTask)] == ["osqp-native"]
     assert not [t for t in tasks if isinstance(t, RunTask)] and skipped == 3
+
+
+def test_compare_judges_the_task_as_runs_csv_does(tmp_path):
+    """A completed exact run, and the same folder with its suite's position tolerance set to 0
+    in meta.json: the run now fails the task (its position error is > 0), so compare flags
+    its ``meets_task`` and ``task_reason`` and nothing else."""
+    from toknet_bench.compare import compare
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    spec = {**SPEC, "solvers": ["exact"], "seeds": [0], "t_max": 0.3}
+    assert run_suite(parse_suite(spec), a, progress=False, report=False).failed == 0
+    shutil.copytree(a, b)
+    meta = json.loads((b / "meta.json").read_text())
+    meta["suites"]["prov"]["task"]["position"] = 0.0
+    (b / "meta.json").write_text(json.dumps(meta))
+    assert compare(a, a).changed.empty
+    changed = compare(a, b).changed
+    assert sorted(changed["column"]) == ["meets_task", "task_reason"]
+    assert changed.loc[changed["column"] == "meets_task", "a"].astype(str).tolist() == ["True"]

@@ -73,7 +73,7 @@ def load_folder(path: str | Path) -> Folder:
     try:
         meta = store.meta()
         if store.run_dir.is_dir():
-            runs = store.run_records()
+            runs = store.run_table()  # the records with the task's judgement and the front
         else:
             runs = pd.read_csv(store.root / "runs.csv", keep_default_na=False, na_values=[""])
         snaps = store.snapshot_records()

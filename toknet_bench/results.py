@@ -299,11 +299,7 @@ class ResultsStore:
         and breakdown.csv when some runs are swept (removed when none is). The task's
         judgement (``meets_task``, ``task_reason``, with each suite's tolerances in meta.json)
         and the time-accuracy front (``pareto``) are decided here, from the records."""
-        runs = self.run_records()
-        if len(runs):
-            runs = runs.sort_values(list(RUN_SORT), kind="stable")
-        runs = task_columns(runs, self.meta()["suites"])
-        runs["pareto"] = pareto(runs)
+        runs = self.run_table()
         snaps = self.snapshot_records()
         if len(snaps):
             snaps = snaps.sort_values(list(SNAPSHOT_SORT), kind="stable")
@@ -318,6 +314,17 @@ class ResultsStore:
         doc = pd.DataFrame(rows, columns=["column", "unit", "meaning"])
         atomic_write_bytes(self.root / "columns.csv", doc.to_csv(index=False).encode())
         return runs, snaps
+
+    def run_table(self) -> pd.DataFrame:
+        """runs.csv's rows from the records, sorted by keys, with the task's judgement
+        (``meets_task``, ``task_reason``: each suite's tolerances in meta.json) and the
+        time-accuracy front (``pareto``) decided here."""
+        runs = self.run_records()
+        if len(runs):
+            runs = runs.sort_values(list(RUN_SORT), kind="stable")
+        runs = task_columns(runs, self.meta()["suites"])
+        runs["pareto"] = pareto(runs)
+        return runs
 
     def _write_breakdown(self, runs: pd.DataFrame) -> bool:
         """Write breakdown.csv from ``runs`` and meta.json's thresholds; True when written."""
