@@ -332,6 +332,14 @@ def _verdict(
     return None
 
 
+def _final_error(robot: Robot, path: Path, q: np.ndarray, s: float) -> float:
+    """‖r_d(s) − r(θ)‖ [m] of the final state (after the last period), for the error metrics;
+    NaN when θ is not finite."""
+    if not np.isfinite(q).all():
+        return math.nan
+    return float(np.linalg.norm(path.position(s) - robot.position(q)))
+
+
 def simulate(
     robot: Robot,
     path: Path,
@@ -419,9 +427,7 @@ def simulate(
     kstar.finish()  # the scheduled k* checks, inside the rollout's wall time
     wall = time.perf_counter() - wall0
     rec.time_steps(loop_end)
-    final_err = math.nan  # the final state (after the last period) for the error metrics
-    if np.isfinite(q).all():
-        final_err = float(np.linalg.norm(path.position(min(s, S)) - robot.position(q)))
+    final_err = _final_error(robot, path, q, min(s, S))
     trace = rec.frame(lower, upper, st.k_max)
     # Under measurement noise the controller's QP is not the true state's: k ≤ k*(1 + tol)
     # against the true k* is then no validity criterion (docs/design.md §6).
