@@ -327,7 +327,7 @@ def test_network_perf_quick():
 def test_oscillator_map_is_rk4():
     """The fused loop's closed-form oscillator step equals classical RK4 written out stage by
     stage on μ̇ = η + u, η̇ = −ω²μ with the stage inputs u₁…u₄ (level-3 frequencies)."""
-    from toknet_bench.networks.kernels import _osc_coefs
+    from toknet_bench.networks.rk4 import _osc_coefs
 
     h = 5e-6
     om2 = (2 * np.pi * np.array([2000.0, 2500.0, 4000.0])) ** 2

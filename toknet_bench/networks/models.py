@@ -44,7 +44,7 @@ import numpy as np
 from ..errors import ToknetError
 from ..formulation import KinematicQP
 from ..noise import HarmonicNoise
-from . import kernels
+from . import kernels, rk4
 from .gains import (
     KAPPA,
     POINTS_PER_PERIOD,
@@ -117,7 +117,7 @@ _NOISE_CACHE: dict[tuple[int, int, int], tuple] = {}
 
 
 def _forcing(noise: HarmonicNoise | None, size: int, full: int) -> tuple:
-    """The kernel's :class:`~.kernels.Forcing` (as a plain tuple) for ``noise`` on a w of length
+    """The kernel's :class:`~.rk4.Forcing` (as a plain tuple) for ``noise`` on a w of length
     ``size``; ``full`` = len of [θ̇; k]. Cached per noise object (HarmonicNoise is frozen): one
     control period costs µs."""
     key = (id(noise), size, full)
@@ -125,13 +125,13 @@ def _forcing(noise: HarmonicNoise | None, size: int, full: int) -> tuple:
     if hit is not None and hit[0] is noise:
         return hit[1]
     if noise is None or noise.is_zero:
-        out = kernels.Forcing(0.0, _EMPTY, _EMPTY, _EMPTY, np.zeros(size))
+        out = rk4.Forcing(0.0, _EMPTY, _EMPTY, _EMPTY, np.zeros(size))
     else:
         if noise.weights is not None and len(noise.weights) == full and size == full - 1:
             wt = np.asarray(noise.weights[:size], dtype=float)  # k ≡ 1 networks: drop k's weight
         else:
             wt = noise.weight_vector(size)
-        out = kernels.Forcing(
+        out = rk4.Forcing(
             float(noise.bias),
             np.ascontiguousarray(noise.amplitudes, dtype=float),
             2.0 * math.pi * np.asarray(noise.frequencies, dtype=float),
@@ -162,7 +162,7 @@ class NetworkSolver:
     """
 
     name: str = "network"
-    kind: int = kernels.RNN
+    kind: int = rk4.RNN
     compensated: bool = False
     has_k: bool = True
 
@@ -313,13 +313,13 @@ class NetworkSolver:
 
     # -- data for the kernel ----------------------------------------------------------------------
     def _network(self, qp: KinematicQP, comp: bool) -> tuple:
-        """The kernel's :class:`~.kernels.Network` for this QP (M, v, g0 per :mod:`.kernels`),
+        """The kernel's :class:`~.rk4.Network` for this QP (M, v, g0 per :mod:`.kernels`),
         as a plain tuple (cheaper to build and to pass)."""
-        if self.kind == kernels.RNN:
+        if self.kind == rk4.RNN:
             M, v, g0, lb, ub = qp.upsilon, qp.b, qp.chi, qp.lb, qp.ub
         else:
             M, v, lb, ub = qp.J, qp.rdot_d + qp.b, qp.lower, qp.upper
-            if self.kind == kernels.MINNORM:
+            if self.kind == rk4.MINNORM:
                 g0 = np.zeros(qp.n)
             else:
                 g0 = self.kp * (qp.J.T @ qp.pos_error)
@@ -332,7 +332,7 @@ class NetworkSolver:
         """The fine step h [s] the automatic rule gives for this QP and noise (or the user's h)."""
         if self.h is not None:
             return self.h
-        M = qp.upsilon if self.kind == kernels.RNN else qp.J
+        M = qp.upsilon if self.kind == rk4.RNN else qp.J
         s = float(np.linalg.norm(M))
         h = self.epsilon / (STEPS_PER_EPS * max(1.0, s * s + s))
         fmax = 0.0 if noise is None else noise.max_frequency
@@ -357,7 +357,7 @@ class NetworkSolver:
     ) -> tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """``nsteps`` RK4 steps of ``h`` [s] from ``t0`` [s] on the state (see
         :func:`.kernels.integrate`); returns (steps taken or −1, (acc, mn, mx, res) as in
-        :class:`~.kernels.Tally`; res is empty unless ``check_every > 0``)."""
+        :class:`~.rk4.Tally`; res is empty unless ``check_every > 0``)."""
         N, n, x = self.N, self._n, self._x
         comp = x.shape[0] > N + self._m
         mn = x[:n].copy()
@@ -451,7 +451,7 @@ class RNN(NetworkSolver):
     """Time-optimal primal-dual network, paper eq. (9)."""
 
     name = "rnn"
-    kind = kernels.RNN
+    kind = rk4.RNN
 
 
 class RNNNT(RNN):
@@ -465,7 +465,7 @@ class PDNNMinNorm(NetworkSolver):
     """Comparison network (31): minimum velocity norm, k ≡ 1."""
 
     name = "pdnn-minnorm"
-    kind = kernels.MINNORM
+    kind = rk4.MINNORM
     has_k = False
 
 
@@ -473,7 +473,7 @@ class PDNNFeedback(NetworkSolver):
     """Comparison network (32): with position feedback ``K_p Jᵀ(r_d − r)``, k ≡ 1."""
 
     name = "pdnn-feedback"
-    kind = kernels.FEEDBACK
+    kind = rk4.FEEDBACK
     has_k = False
 
 

@@ -166,7 +166,7 @@ def _clip(builder, z, lo, hi, zv, lov, hiv):
 
 @intrinsic
 def vclip(typingctx, z, lo, hi):
-    """clip(z, lo, hi) lanewise, as :func:`.kernels._clip` (NaN passes through)."""
+    """clip(z, lo, hi) lanewise, as :func:`.rk4._clip` (NaN passes through)."""
     sig = vec8(vec8, vec8, vec8)
 
     def codegen(context, builder, sig, args):
