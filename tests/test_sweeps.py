@@ -14,7 +14,8 @@ import pytest
 from toknet_bench.breakdown import breakdown_table
 from toknet_bench.claims import claims_table, eps_slope
 from toknet_bench.schema import BREAKDOWN_COLUMNS, BY_NAME, RUN_COLUMNS
-from toknet_bench.suite import SWEEP_AXES, load_suite, parse_suite, suite_names
+from toknet_bench.suite import load_suite, parse_suite, suite_names
+from toknet_bench.suite_runs import SWEEP_AXES
 
 BASE = {
     "name": "t",

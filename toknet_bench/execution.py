@@ -33,7 +33,8 @@ from .metrics import TraceColumns
 from .provenance import git_dirty, run_versions
 from .results import StagedFile, parquet_bytes
 from .schema import COUNT_COLUMNS, RUN_COLUMNS, SNAPSHOT_COLUMNS
-from .suite import RunConfig, Suite
+from .suite import Suite
+from .suite_runs import RunConfig
 
 #: Default per-task wall-time limit [s].
 DEFAULT_TIMEOUT_S = 900.0

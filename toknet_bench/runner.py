@@ -25,7 +25,8 @@ from .execution import (
     run_local,
 )
 from .results import ResultsStore
-from .suite import RunConfig, Suite
+from .suite import Suite
+from .suite_runs import RunConfig
 
 EXECUTORS = ("local", "dask")
 

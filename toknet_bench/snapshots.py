@@ -22,7 +22,8 @@ from .formulation import KinematicQP
 from .profiles import Profile, load_profile
 from .reference import solve_reference
 from .rollout import simulate
-from .suite import RunConfig, Suite
+from .suite import Suite
+from .suite_runs import RunConfig
 
 MODES = ("cold", "warm")
 

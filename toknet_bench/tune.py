@@ -417,7 +417,7 @@ def _closed_loop(suite: Suite, profile: Profile, solvers: list[str], out: Path, 
     completed runs and failed QP steps (``resume``: runs already in ``out`` are kept)."""
     from .results import ResultsStore
     from .runner import run_suite
-    from .suite import SnapshotSpec
+    from .suite_runs import SnapshotSpec
 
     run = replace(suite, profile=profile, snapshots=SnapshotSpec())
     run_suite(run, out, solvers=solvers, jobs=jobs, report=False, progress=progress,
