@@ -107,9 +107,12 @@ def corner_square():
 
 @pytest.mark.parametrize("solver", ["daqp", "rnn-nt"])
 def test_no_applied_step_breaks_the_acceleration_limit_at_a_corner(solver, corner_square):
-    """Through the square's first corner every applied Δθ̇ stays within a·dt (the trace's own
-    θ̇ differences, from rest), the corner's infeasible steps are counted, and the run's
-    ``accel_max`` / ``accel_excess_max`` say the same."""
+    """Through the square's first corner every command keeps the box: its Δθ̇ stays within
+    a·dt (the trace's period-end θ̇, from rest), and the corner's infeasible steps are
+    counted. ``accel_max`` reads the applied motion itself, the mean velocity Δθ/dt of each
+    period (from the trace's θ): for daqp's held command the same as its θ̇, and within a·dt;
+    for rnn-nt's ODE at least the θ path's own differences, which may exceed a (the network
+    moves inside the period)."""
     st = RolloutSettings(t_max=0.7, acceleration_limit=A)
     res = simulate(ARM, corner_square, make_controller(solver), st, velocity_limit=V)
     n = ARM.nq
@@ -117,8 +120,13 @@ def test_no_applied_step_breaks_the_acceleration_limit_at_a_corner(solver, corne
     dv = np.abs(np.diff(np.vstack([np.zeros(n), W]), axis=0))
     assert res.metrics["fallback_steps"] > 0
     assert dv.max() <= A * DT * (1 + 1e-6)
-    assert res.metrics["accel_max"] == pytest.approx(dv.max() / DT)
-    assert res.metrics["accel_excess_max"] <= A * 1e-6
+    T = res.trace[[f"theta_{j}" for j in range(n)]].to_numpy(float)
+    mean_v = np.vstack([np.zeros(n), np.diff(T, axis=0) / DT])
+    path_acc = np.abs(np.diff(mean_v, axis=0)).max() / DT
+    assert res.metrics["accel_max"] >= path_acc * (1 - 1e-9)
+    if solver == "daqp":
+        assert res.metrics["accel_max"] == pytest.approx(dv.max() / DT, rel=1e-6)
+        assert res.metrics["accel_excess_max"] <= A * 1e-6
 
 
 def test_smoothness_metrics_by_hand():

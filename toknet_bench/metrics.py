@@ -79,17 +79,26 @@ def validity(
 
 
 def smoothness(
-    trace: pd.DataFrame, control_dt: float, acceleration_limit=None
+    trace: pd.DataFrame, control_dt: float, acceleration_limit=None,
+    final_theta: np.ndarray | None = None,
 ) -> tuple[float, float, float]:
     """(``accel_max``, ``accel_rms``, ``accel_excess_max``) [rad/s²] of the applied joint
-    velocity (the trace's ``thetadot_<j>``) over steps of ``control_dt`` [s], from rest
-    (θ̇_{−1} = 0): |Δθ̇|/dt's max over steps and joints, the RMS over steps of its max over
-    joints, and the max of (|Δθ̇_j|/dt − a_j)⁺ against ``acceleration_limit`` a [rad/s²]
-    (scalar or per joint; None: 0.0). NaN (excess: 0.0) without steps or a finite dt."""
+    velocity over steps of ``control_dt`` [s], from rest (θ̇_{−1} = 0): |Δθ̇|/dt's max over
+    steps and joints, the RMS over steps of its max over joints, and the max of
+    (|Δθ̇_j|/dt − a_j)⁺ against ``acceleration_limit`` a [rad/s²] (scalar or per joint; None:
+    0.0). The applied θ̇ of a period is the joint motion's own mean velocity Δθ/dt, from the
+    trace's ``theta_<j>`` and ``final_theta`` [rad] (the state after the last period): a
+    command held over the period (a QP solver's) gives its θ̇, a network's ODE the mean of
+    what it did inside the period. Without ``final_theta`` the trace's period-end commands
+    ``thetadot_<j>`` are read. NaN (excess: 0.0) without steps or a finite dt."""
     cols = [c for c in trace.columns if c.startswith("thetadot_")]
     if not len(trace) or not cols or not math.isfinite(control_dt):
         return math.nan, math.nan, 0.0
-    W = trace[cols].to_numpy(float)
+    if final_theta is not None:
+        T = trace[[f"theta_{j}" for j in range(len(cols))]].to_numpy(float)
+        W = np.diff(np.vstack([T, np.asarray(final_theta, float)]), axis=0) / control_dt
+    else:
+        W = trace[cols].to_numpy(float)
     acc = np.abs(np.diff(W, axis=0, prepend=0.0)) / control_dt
     per_step = row_max(acc)
     excess = 0.0
@@ -102,7 +111,7 @@ def smoothness(
 def run_metrics(
     trace: pd.DataFrame, status: str, task_time_s: float, final_err: float, wall_s: float,
     *, control_dt: float = math.nan, tolerance: float = 1e-6, check_k: bool = True,
-    acceleration_limit=None,
+    acceleration_limit=None, final_theta: np.ndarray | None = None,
 ) -> dict:
     """The per-run metrics of docs/design.md §6 from a rollout trace (the columns flagged
     ``metric`` in :mod:`toknet_bench.schema`, in that order).
@@ -113,7 +122,9 @@ def run_metrics(
     ``control_dt`` [s] is the deadline of ``deadline_misses`` (NaN: none counted);
     ``tolerance`` [-] the profile's, of ``solver_valid``; ``check_k=False`` leaves k ≤ k*(1 + tol)
     out of ``solver_valid`` (the controller's QP is not the true state's: measurement noise);
-    ``acceleration_limit`` a [rad/s²] (None: none), of ``accel_excess_max``
+    ``acceleration_limit`` a [rad/s²] (None: none), of ``accel_excess_max``; ``final_theta``
+    [rad] the state after the last period, for the applied mean velocities of the
+    ``accel_*`` columns
     (:func:`smoothness`).
     """
     # (column by column: for these ten, cheaper than TraceColumns on the fresh frame)
@@ -132,7 +143,8 @@ def run_metrics(
     ok, why = validity(status, cmd_eq, cmd_viol, k_excess if check_k else math.nan, tolerance)
     total = solve + build
     misses = float((total > control_dt).sum()) if math.isfinite(control_dt) else 0.0
-    accel_max, accel_rms, accel_excess = smoothness(trace, control_dt, acceleration_limit)
+    accel_max, accel_rms, accel_excess = smoothness(trace, control_dt, acceleration_limit,
+                                                    final_theta)
     return {
         "status": status,
         "task_time_s": float(task_time_s),

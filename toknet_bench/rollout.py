@@ -433,7 +433,7 @@ def simulate(
     # against the true k* is then no validity criterion (docs/design.md §6).
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
                           tolerance=tolerance, check_k=not isinstance(channel, MeasurementNoise),
-                          acceleration_limit=st.acceleration_limit)
+                          acceleration_limit=st.acceleration_limit, final_theta=q)
     metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()),
                    fallback_steps=0 if bounds is None else bounds.fallbacks, reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
