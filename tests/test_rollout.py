@@ -1049,3 +1049,50 @@ def test_a_formula_path_rolls_out_as_the_same_path_given_by_callables(solver, no
             if key not in TIMING_COLUMNS and key != "harness_overhead_us_median":
                 other = runs[1].metrics[key]
                 assert value == other or (value != value and other != other), key
+
+
+def test_the_end_error_is_taken_where_the_path_ends_not_after_the_overshoot():
+    """Ten steps at k = 1, then one at k = 4 with S a quarter period past the tenth: the last
+    step overshoots S (s_final = S + 3.75e-3). The run ends at the fraction 1/16 of its last
+    period (task_time_s), so the end error is r_d(S) against θ moved by 1/16 of that period's
+    θ̇·dt, computed here from the commands and the forward kinematics; the state after the
+    full step, farther from r_d(S), is not the end."""
+    dt, v = 1e-3, np.full(N, 3.0)  # θ moves away from the small circle: the error grows
+    S = 10.25e-3
+    ctrl = Scripted([np.r_[v, 1.0]] * 10 + [np.r_[v, 4.0]])
+    path = _circle(1e-4, S)
+    res = simulate(ROBOT, path, ctrl, RolloutSettings(t_max=1.0), velocity_limit=LIMIT)
+    m, tr = res.metrics, res.trace
+    assert (m["status"], m["steps"]) == ("completed", 11)
+    assert m["s_final"] == pytest.approx(S + 3.75e-3, abs=1e-15)
+    assert m["task_time_s"] == pytest.approx(10e-3 + dt / 16, abs=1e-15)
+    steps = np.arange(11) * dt  # s and t at each step's start (k = 1), θ = q0 + v·t
+    errs = [np.linalg.norm(path.position(t) - ROBOT.position(ROBOT.q0 + v * t)) for t in steps]
+    end = np.linalg.norm(path.position(S) - ROBOT.position(ROBOT.q0 + v * (10e-3 + dt / 16)))
+    after = np.linalg.norm(path.position(S) - ROBOT.position(ROBOT.q0 + v * 11e-3))
+    assert after > 1.05 * max(*errs, end)  # the post-step error would decide the maximum
+    assert m["pos_err_max_m"] == pytest.approx(max(*errs, end), rel=1e-9)
+    assert m["pos_err_rms_m"] == pytest.approx(np.sqrt(np.mean(np.square([*errs, end]))),
+                                               rel=1e-9)
+    np.testing.assert_allclose(tr["pos_err"], errs, rtol=1e-9)
+
+
+def test_an_exact_run_ends_its_error_at_the_interpolated_instant():
+    """The exact optimum on the xArm7 (URDF limits), a 1 s circle of 0.15 m: its last step, at
+    k ≈ 3, overshoots S by 2.8e-3; the error after that step (2.69 mm) is more than twice
+    the trace's largest (1.13 mm). The end error is r_d(S) − r(θ) at θ = θ_last +
+    frac·dt·θ̇_last, frac = (S − s_last)/(k_last·dt) (the held command, from the trace)."""
+    robot = load_robot("xarm7")
+    path, dt = Circle(robot.position(robot.q0), 0.15, 1.0, "xy"), 1e-3
+    res = simulate(robot, path, make_controller("exact"), RolloutSettings(t_max=1.0))
+    m, tr = res.metrics, res.trace
+    assert m["status"] == "completed" and m["s_final"] > 1.0 + 1e-3
+    last, n = tr.iloc[-1], robot.nq
+    frac = (1.0 - last["s"]) / (last["k"] * dt)
+    assert m["task_time_s"] == pytest.approx(last["t"] + frac * dt, abs=1e-12)
+    q = np.array([last[f"theta_{j}"] for j in range(n)])
+    v = np.array([last[f"thetadot_{j}"] for j in range(n)])
+    end = np.linalg.norm(path.position(1.0) - robot.position(q + frac * dt * v))
+    after = np.linalg.norm(path.position(1.0) - robot.position(q + dt * v))
+    assert after > 2 * max(end, tr["pos_err"].max())
+    assert m["pos_err_max_m"] == pytest.approx(max(end, tr["pos_err"].max()), rel=1e-9)

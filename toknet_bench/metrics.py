@@ -118,7 +118,8 @@ def run_metrics(
 
     ``k_opt`` is ``k_applied / k*(θ)`` per step, with ``k_applied = ∫k dt / dt`` over the
     period and k* the exact LP optimum at the true state (steps with k* ≤ 0 or undefined are
-    left out). Position errors include the final state after the last period.
+    left out). Position errors include ``final_err`` [m], the error at the run's end (a
+    completed run's at ``task_time_s``, not after its overshooting last step: the rollout's).
     ``control_dt`` [s] is the deadline of ``deadline_misses`` (NaN: none counted);
     ``tolerance`` [-] the profile's, of ``solver_valid``; ``check_k=False`` leaves k ≤ k*(1 + tol)
     out of ``solver_valid`` (the controller's QP is not the true state's: measurement noise);

@@ -332,12 +332,20 @@ def _verdict(
     return None
 
 
-def _final_error(robot: Robot, path: Path, q: np.ndarray, s: float) -> float:
-    """‖r_d(s) − r(θ)‖ [m] of the final state (after the last period), for the error metrics;
-    NaN when θ is not finite."""
+def _final_error(robot: Robot, path: Path, q_start: np.ndarray, q: np.ndarray, s: float,
+                 frac: float | None) -> float:
+    """‖r_d − r(θ)‖ [m] at the run's end, for the error metrics: with ``frac`` (a completed
+    run: the fraction of its last period at which s reached S, that of ``task_time_s``) at
+    that instant, r_d(S) against θ = ``q_start`` + frac·(``q`` − ``q_start``) (the last
+    period's start and end states [rad], interpolated as s is; exact for a command held over
+    the period), not after the step overshot S; else (``frac`` None) at the state ``q``
+    after the last period, against r_d(min(``s``, S)). NaN when θ is not finite."""
+    if frac is not None:
+        q = q_start + frac * (q - q_start)
+        s = float(path.S)
     if not np.isfinite(q).all():
         return math.nan
-    return float(np.linalg.norm(path.position(s) - robot.position(q)))
+    return float(np.linalg.norm(path.position(min(s, float(path.S))) - robot.position(q)))
 
 
 def simulate(
@@ -384,7 +392,7 @@ def simulate(
     transparent = kind.measure is NoiseChannel.measure and kind.actuate is NoiseChannel.actuate
     stamp, VEC = rec.stamps.append, rec.VEC
     t, s, consecutive = 0.0, 0.0, 0
-    status, reason, task_time = "timeout", "", math.nan
+    status, reason, task_time, frac = "timeout", "", math.nan, None
     wall0 = clock()
     for i in range(max_steps):
         h0 = clock()
@@ -420,14 +428,14 @@ def simulate(
                 break
         if s >= S - _S_TOL:
             status = "completed"
-            frac = (S - s_prev) / out.ds if out.ds > 0 else 1.0
-            task_time = i * dt + min(max(frac, 0.0), 1.0) * dt
+            frac = min(max((S - s_prev) / out.ds if out.ds > 0 else 1.0, 0.0), 1.0)
+            task_time = i * dt + frac * dt
             break
     loop_end = clock()
     kstar.finish()  # the scheduled k* checks, inside the rollout's wall time
     wall = time.perf_counter() - wall0
     rec.time_steps(loop_end)
-    final_err = _final_error(robot, path, q, min(s, S))
+    final_err = _final_error(robot, path, rec.TH[rec.count - 1] if rec.count else q, q, s, frac)
     trace = rec.frame(lower, upper, st.k_max)
     # Under measurement noise the controller's QP is not the true state's: k ≤ k*(1 + tol)
     # against the true k* is then no validity criterion (docs/design.md §6).

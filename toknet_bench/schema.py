@@ -106,9 +106,12 @@ COLUMNS: tuple[Column, ...] = (
     Column("k_opt_min", "-", "float", "runs",
            "minimum over steps of k_applied / k*(theta)", metric=True),
     Column("pos_err_max_m", "m", "float", "runs",
-           "max of ||r_d(s) - r(theta)||", metric=True),
+           "max of ||r_d(s) - r(theta)|| over the step starts and the end: a completed run's "
+           "end at task_time_s (theta interpolated within the last step, r_d(S)), not after "
+           "the step that overshoots S", metric=True),
     Column("pos_err_rms_m", "m", "float", "runs",
-           "root mean square of ||r_d(s) - r(theta)||", metric=True),
+           "root mean square of ||r_d(s) - r(theta)|| over the step starts and the end "
+           "(as pos_err_max_m)", metric=True),
     Column("vel_violation_max", "rad/s", "float", "runs",
            "largest excursion of an applied joint velocity beyond its limits", metric=True),
     Column("accel_max", "rad/s^2", "float", "runs",
