@@ -29,7 +29,7 @@ def test_quick_run_outputs(quick_run):
     assert f"report:  {out / 'index.html'}" in res.stdout
     runs = pd.read_csv(out / "runs.csv")
     assert list(runs.columns) == list(RUN_COLUMNS)
-    assert len(runs) == 8 and set(runs.status) <= {"completed", "timeout", "failed"}
+    assert len(runs) == 8 and set(runs.status) <= {"completed", "t_max_reached", "failed"}
     assert (runs[runs.solver == "exact"].status == "completed").all()
     snaps = pd.read_csv(out / "snapshots.csv")
     assert list(snaps.columns) == list(SNAPSHOT_COLUMNS)

@@ -133,18 +133,18 @@ def test_run_metrics_on_a_hand_made_trace():
     assert m["failures"] == 3 and m["steps"] == 5
     # distinct ratios: mean and min differ, and a final error larger than all steps wins
     trace["k_star"] = [4.0, 4.0, 1.0, 8.0, 5.0]
-    m = run_metrics(trace, "timeout", math.nan, 9.0, 0.0)
+    m = run_metrics(trace, "t_max_reached", math.nan, 9.0, 0.0)
     assert m["k_opt_mean"] == pytest.approx(np.mean([0.25, 0.5, 3.0, 0.5, 1.0]))
     assert m["k_opt_min"] == pytest.approx(0.25)
     assert m["pos_err_max_m"] == 9.0
     assert math.isnan(m["task_time_s"])
     # a negative k* (infeasible-looking row) is left out too, not counted as a negative ratio
     trace["k_star"] = [4.0, -2.0, 1.0, 8.0, 5.0]
-    m = run_metrics(trace, "timeout", math.nan, 9.0, 0.0)
+    m = run_metrics(trace, "t_max_reached", math.nan, 9.0, 0.0)
     assert m["k_opt_mean"] == pytest.approx(np.mean([0.25, 3.0, 0.5, 1.0]))
     assert m["k_opt_min"] == pytest.approx(0.25)
     # the same trace with object-dtype columns (as from a concat with missing values)
-    again = run_metrics(trace.astype(object), "timeout", math.nan, 9.0, 0.0)
+    again = run_metrics(trace.astype(object), "t_max_reached", math.nan, 9.0, 0.0)
     for key, value in m.items():
         assert again[key] == pytest.approx(value, nan_ok=True), key
     assert again["failures"] == 3
@@ -195,7 +195,7 @@ def test_pos_err_of_a_robot_that_stands_still():
     assert m["pos_err_max_m"] == pytest.approx(final, abs=1e-12)
     assert m["pos_err_rms_m"] == pytest.approx(math.sqrt(np.mean(np.r_[err, final] ** 2)),
                                                abs=1e-12)
-    assert m["status"] == "timeout" and m["steps"] == 50
+    assert m["status"] == "t_max_reached" and m["steps"] == 50
 
 
 def test_vel_violation_and_eq_residual_of_a_known_command():
@@ -342,7 +342,7 @@ def test_hold_reapplies_the_last_command_and_stop_stands_still(policy):
             assert tr["s"].iat[i + 1] == tr["s"].iat[i]
     # after the failures the solver's own answers are applied again
     np.testing.assert_array_equal(vd[7], ctrl.solver.answers[5][:N])
-    assert m["status"] == "timeout"
+    assert m["status"] == "t_max_reached"
 
 
 # -- warm starts, verification of a lying backend ------------------------------------------------

@@ -28,7 +28,7 @@ def test_task_judgement_names_the_first_failing_test():
         {**BASE, "pos_err_max_m": 1e-4, "vel_violation_max": 6.3e-3, "accel_excess_max": 0.0},
         {**BASE, "pos_err_max_m": 1e-4, "vel_violation_max": 0.0, "accel_excess_max": 798.0},
         {**BASE, "pos_err_max_m": 1e-4, "accel_excess_max": math.nan},  # no acceleration limit
-        {**BASE, "status": "timeout", "pos_err_max_m": 1e-4, "accel_excess_max": 0.0},
+        {**BASE, "status": "t_max_reached", "pos_err_max_m": 1e-4, "accel_excess_max": 0.0},
         {**BASE, "pos_err_max_m": math.nan, "accel_excess_max": 0.0},  # never measured
     ])
     meets, reasons = judge_task(runs, tol)
@@ -39,7 +39,7 @@ def test_task_judgement_names_the_first_failing_test():
         "velocity excess 6.30e-03 rad/s > 0.001 rad/s",
         "acceleration excess 7.98e+02 rad/s² > 0.01 rad/s²",
         "",
-        "not completed (timeout)",
+        "not completed (t_max_reached)",
         "position error nan m > 0.001 m",
     ]
     # a table without accel_excess_max: no acceleration limit, 0 excess

@@ -159,7 +159,7 @@ def test_runs_csv_columns_and_dtypes(results):
     assert runs["run_id"].is_unique
     assert runs["run_id"].map(lambda s: bool(re.fullmatch(r"[0-9a-f]{12}", str(s)))).all()
     _check_dtypes(runs, "runs")
-    assert set(runs["status"]) <= {"completed", "timeout", "failed"}
+    assert set(runs["status"]) <= {"completed", "t_max_reached", "failed"}
     done = runs[runs["status"] == "completed"]
     assert (done["pos_err_max_m"] >= done["pos_err_rms_m"]).all()
     assert (runs["solve_time_p95_s"] >= runs["solve_time_median_s"]).all()

@@ -164,7 +164,7 @@ def finished(tmp_path_factory):
     suite = _suite(snapshots=SNAP)
     executed: list[str] = []
     def record(task, outcome):
-        assert outcome[0]["status"] in ("timeout", "completed") and outcome[1]
+        assert outcome[0]["status"] in ("t_max_reached", "completed") and outcome[1]
         executed.append(task.key)
 
     summary = run_suite(suite, out, report=False, progress=False, on_result=record)
@@ -185,7 +185,7 @@ def test_a_finished_folder(finished):
     # sorted by the keys: seed before solver ("daqp" < "exact")
     assert list(zip(runs.seed, runs.solver, strict=True)) == [
         (0, "daqp"), (0, "exact"), (1, "daqp"), (1, "exact")]
-    assert (runs.status == "timeout").all() and (runs.steps == 20).all()
+    assert (runs.status == "t_max_reached").all() and (runs.steps == 20).all()
     snaps = pd.read_csv(out / "snapshots.csv")
     assert len(snaps) == 2 and (snaps.solver == "daqp").all()
     meta = json.loads((out / "meta.json").read_text())
@@ -277,7 +277,7 @@ def test_run_summary_counts_and_overhead():
     assert math.isnan(s.overhead_median_s)
     s.add(runs[0], {"status": "completed", "wall_s": 0.25}, 1.0)
     s.add(runs[1], {"status": "failed", "reason": "boom", "wall_s": math.nan}, 2.0)
-    s.add(runs[2], {"status": "timeout", "wall_s": 1}, 3.0)  # not a float: not counted
+    s.add(runs[2], {"status": "t_max_reached", "wall_s": 1}, 3.0)  # not a float: not counted
     s.add(SnapshotTask(suite, "daqp", ()), {"status": "completed", "wall_s": 0.5}, 4.0)
     s.add(runs[3], {"status": "failed"}, 5.0)  # no reason given
     assert (s.done, s.failed) == (5, 2)
@@ -420,7 +420,7 @@ def test_a_stale_run_is_pruned_when_the_suite_changes(tmp_path, capsys):
     run_suite(suite, tmp_path, report=False, progress=None)
     err = capsys.readouterr().err
     assert "removed 2 stale results of an earlier version of suite 'resume'" in err
-    assert "[1/1] paper-arm/c/none/exact: timeout (" in err  # no terminal: plain lines
+    assert "[1/1] paper-arm/c/none/exact: t_max_reached (" in err  # no terminal: plain lines
     assert [p.stem for p in store.run_dir.glob("*.json")] == [suite.runs[0].run_id]
     store.save_run(_record("0123456789ab", suite="resume"), b"t")
     run_suite(suite, tmp_path, resume=True, report=False, progress=False)
@@ -534,7 +534,7 @@ def test_faster_than_exact_by_more_than_a_period():
         ("scs", 0, "completed", 0.75, {}),  # exactly 0.25 s faster
         ("rnn", 0, "failed", 0.5, {}),  # not completed
         ("piqp", 1, "completed", 0.5, {}),  # no exact run of seed 1 to compare with
-        ("exact", 2, "timeout", math.nan, {}),
+        ("exact", 2, "t_max_reached", math.nan, {}),
         ("clarabel", 2, "completed", 0.5, {}),  # the exact run did not complete
         ("daqp", 3, "completed", 2.0, {}),  # listed before seed 3's exact run
         ("exact", 3, "completed", 1.0, {}),

@@ -117,7 +117,7 @@ def test_state_noise_reaches_qp_solvers_through_the_lag():
     res = simulate(ROBOT, _circle(), make_controller("daqp"), RolloutSettings(t_max=0.2),
                    NoiseSpec(noise_preset("base"), "state", "base"), velocity_limit=0.3)
     assert res.metrics["vel_violation_max"] > 1e-4  # the noise is felt
-    # t_max = 0.2 s < S = 2 s makes "timeout" certain; what matters is that the run went on
+    # t_max = 0.2 s < S = 2 s makes "t_max_reached" certain; what matters is that the run went on
     assert res.metrics["steps"] == 200 and res.metrics["failures"] == 0
     clean = simulate(ROBOT, _circle(), make_controller("daqp"), RolloutSettings(t_max=0.2),
                      velocity_limit=0.3)
@@ -156,16 +156,16 @@ def test_every_solver_completes_a_short_rollout_or_says_why(name):
         assert m["failures"] == m["steps"] == RolloutSettings().max_consecutive_failures
         return
     # every other solver runs the whole 0.1 s (or completes the pdnn's k ≡ 1 path) and tracks
-    assert m["status"] in ("completed", "timeout") and not m["reason"], (name, m["reason"])
+    assert m["status"] in ("completed", "t_max_reached") and not m["reason"], (name, m["reason"])
     assert m["steps"] == 100 and m["failures"] <= 10, (name, m["failures"])
     if name.startswith("pdnn"):  # k ≡ 1: no k_opt claim; the nominal-speed path is tracked
         assert m["status"] == "completed" and m["pos_err_max_m"] < 0.05
     elif name == "toppra-track":  # its plan's minimum-norm path is slower than k* (measured
         # 0.86 k*), never faster; the path is tracked
-        assert m["status"] == "timeout" and 0.5 < m["k_opt_mean"] <= 1.0 + 1e-3
+        assert m["status"] == "t_max_reached" and 0.5 < m["k_opt_mean"] <= 1.0 + 1e-3
         assert m["pos_err_max_m"] < 1e-3
     else:  # measured: within 0.1 % of k* (QP solvers), 2.2 % above (rnn, rnn-nt)
-        assert m["status"] == "timeout"
+        assert m["status"] == "t_max_reached"
         assert abs(m["k_opt_mean"] - 1.0) < 0.05 and m["pos_err_max_m"] < 1e-3, (name, m)
 
 
@@ -641,7 +641,7 @@ def test_the_trace_records_each_step_by_hand():
     assert not tr["hard_stop"].any()
     assert (m["failures"], m["fail_error"], m["fail_max_iter"], m["steps"]) == (2, 1, 1, 6)
     assert m["s_final"] == pytest.approx(sum(K) * dt, abs=1e-15)
-    assert m["t_final"] == pytest.approx(0.006, abs=1e-15) and m["status"] == "timeout"
+    assert m["t_final"] == pytest.approx(0.006, abs=1e-15) and m["status"] == "t_max_reached"
     assert m["reason"] == "" and m["hard_stops"] == 0
     assert math.isfinite(m["harness_overhead_us_median"]) and m["harness_overhead_us_median"] > 0
     final = np.linalg.norm(path.position(sum(K) * dt) - ROBOT.position(th[5] + V[5] * dt))
@@ -711,7 +711,7 @@ def test_verdicts_divergence_nan_and_consecutive_failures():
     assert (m["status"], m["steps"], m["reason"]) == (
         "failed", 5, "3 consecutive solver failures; last: r4")
     m = simulate(ROBOT, path, failing(lambda i: i % 3 == 2), st, velocity_limit=LIMIT).metrics
-    assert (m["status"], m["steps"], m["failures"]) == ("timeout", 12, 8)
+    assert (m["status"], m["steps"], m["failures"]) == ("t_max_reached", 12, 8)
 
 
 def test_start_and_limit_validation():
@@ -891,7 +891,7 @@ def test_divergence_limit_edges():
     m = simulate(ROBOT, Circle(ROBOT.position(small), 0.02, 1.0, "xy"), ctrl,
                  RolloutSettings(t_max=0.012, divergence_limit=0.9), q0=small,
                  velocity_limit=LIMIT).metrics
-    assert (m["status"], m["steps"]) == ("timeout", 12)
+    assert (m["status"], m["steps"]) == ("t_max_reached", 12)
 
 
 class Seeded(Scripted):

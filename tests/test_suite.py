@@ -399,3 +399,53 @@ def test_bundled_suites_validate_against_the_written_json_schema(tmp_path, capsy
     assert not check.is_valid({**data, "robots": [{"name": "paper-arm", "frame": "ee"}]})
     assert check.is_valid({**data, "robots": ["panda", {"dh": DH, "name": "d",
                                                         "velocity_limit": 0.3}]})
+
+
+def test_reach_of_a_planar_arm_by_hand():
+    """A planar arm of links 0.3 and 0.2 m (modified DH, rows (α, a, d, offset)), the end at
+    the last joint's origin, plus a 0.1 m tool along x: it reaches 0.3 + 0.2 + 0.1 = 0.6 m
+    from its first joint at the origin, and exactly that stretched (θ = 0)."""
+    from toknet_bench import robot_from_dh
+    from toknet_bench.rollout import reach
+
+    robot = robot_from_dh("planar", [[0, 0, 0, 0], [0, 0.3, 0, 0], [0, 0.2, 0, 0]], 1.0,
+                          tool_offset=[0.1, 0, 0])
+    center, radius = reach(robot)
+    np.testing.assert_array_equal(center, [0.0, 0.0, 0.0])
+    assert radius == pytest.approx(0.6, abs=1e-15)
+    assert np.linalg.norm(robot.position(np.zeros(3))) == pytest.approx(0.6, abs=1e-15)
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # every configuration within the reach
+        assert np.linalg.norm(robot.position(rng.uniform(-np.pi, np.pi, 3))) <= 0.6 + 1e-12
+
+
+def test_a_path_beyond_reach_is_refused_before_any_run():
+    """The issue's example: a 5 m circle on the paper arm (reach 0.658 m, the sum of its DH
+    link lengths, the first joint at z = 0.082 m) is refused at loading, one line naming the
+    robot, the path and the farthest point against the reach; a 0.1 m circle loads."""
+    from toknet_bench import UnreachablePathError
+
+    dh = np.asarray(PAPER_ARM_DH, float)
+    lengths = np.hypot(dh[1:, 1], dh[1:, 2]).sum()  # a, d of each joint after the first
+    base = {**MINIMAL, "paths": [{"name": "far", "kind": "circle", "size": 5.0, "duration": 2.0}]}
+    with pytest.raises(UnreachablePathError) as info:
+        parse_suite(base)
+    msg = str(info.value)
+    assert "\n" not in msg and "path 'far': leaves the reach of robot 'paper-arm'" in msg
+    assert f"the arm reaches {lengths:.4g} m at most" in msg
+    assert "is 9.7" in msg  # the circle's far side: 2 × 5 m less the start's offset
+    parse_suite({**base, "paths": [{"name": "near", "kind": "circle", "size": 0.1,
+                                    "duration": 2.0}]})
+
+
+def test_the_cli_refuses_a_path_beyond_reach_with_exit_2(tmp_path):
+    src = (Path(__file__).parents[1] / "problems" / "quick.toml").read_text()
+    far = tmp_path / "far.toml"
+    far.write_text(src.replace("size = 0.025", "size = 5.0"))
+    out = tmp_path / "out"
+    res = subprocess.run([sys.executable, "-m", "toknet_bench", "run", str(far), "--out",
+                          str(out)], capture_output=True, text=True, timeout=300)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1, res.stderr
+    assert "path 'circle': leaves the reach of robot 'paper-arm'" in lines[0]
+    assert not out.exists()  # refused before any run

@@ -170,7 +170,7 @@ def test_breakdown_points_of_a_hand_table():
         # "d": velocity limits: smaller is harder; 0.6 and 0.3 hold, 0.1 times out → 0.3
         _row("d", "", None, 1e-4),
         _row("d", "velocity_limit", 0.6, 1e-4),
-        _row("d", "velocity_limit", 0.1, 1e-4, status="timeout"),
+        _row("d", "velocity_limit", 0.1, 1e-4, status="t_max_reached"),
         # "e": frequency mismatch: 0.9 and 1.1 hold, 1.25 holds but 0.8 (same mismatch) does
         # not → the largest mismatch factor held: 1/0.9
         _row("e", "", None, 1e-4),

@@ -58,7 +58,7 @@ def test_a_command_meeting_the_constraints_is_valid():
     assert m["cmd_eq_residual_max"] < 1e-12 and m["cmd_bound_violation_max"] == 0.0
     assert m["k_excess_max"] == pytest.approx(1.5 / 2.0 - 1.0)
     assert (m["solver_valid"], m["solver_invalid_reason"]) == (True, "")
-    for status in ("timeout", "failed"):  # the same command, the run not completed
+    for status in ("t_max_reached", "failed"):  # the same command, the run not completed
         m = _metrics(trace, status)
         want = (False, f"not completed ({status})")
         assert (m["solver_valid"], m["solver_invalid_reason"]) == want
@@ -183,7 +183,7 @@ def test_exact_runs_are_valid_and_a_network_is_not(rnn_run):
     st = RolloutSettings(t_max=0.3)
     ex = simulate(ROBOT, path, make_controller("exact"), st, velocity_limit=0.3)
     # timed out (t_max < S): valid only when completed, and the command still checks out
-    assert ex.metrics["solver_invalid_reason"] == "not completed (timeout)"
+    assert ex.metrics["solver_invalid_reason"] == "not completed (t_max_reached)"
     assert ex.metrics["cmd_eq_residual_max"] < 1e-12 and ex.metrics["k_excess_max"] < 1e-9
     net = rnn_run[0].metrics
     assert net["cmd_eq_residual_max"] > 1e-2  # the start-up transient leaves the equality

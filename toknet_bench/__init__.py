@@ -4,7 +4,7 @@ The library API (see README): robots, paths, formulation (5), the exact referenc
 discrete QP solvers, the paper's recurrent networks, and the benchmark runner.
 """
 
-from .errors import ToknetError
+from .errors import ToknetError, UnreachablePathError
 from .formulation import KinematicQP
 from .paths import CallablePath, Circle, Path, Polyline, Square, make_path
 from .reference import ReferenceSolution, check_reference, optimal_k, solve_reference
@@ -23,6 +23,7 @@ __all__ = [
     "Robot",
     "Square",
     "ToknetError",
+    "UnreachablePathError",
     "check_reference",
     "load_robot",
     "make_path",

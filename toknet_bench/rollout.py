@@ -2,7 +2,7 @@
 
 At each control step (period ``control_dt``): read θ (through the measurement channel), build
 J, r, r_d(s), ṙ_d(s) and b; ask the controller for its command over the period; integrate θ
-and s; record a trace row. Stop when s ≥ S (completed), t ≥ T_max (timeout) or on NaN,
+and s; record a trace row. Stop when s ≥ S (completed), t ≥ T_max (t_max_reached) or on NaN,
 divergence or repeated solver failures (failed).
 
 The pieces :func:`simulate` loops over:
@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from .controllers import Controller, StepOutput
-from .errors import ToknetError
+from .errors import ToknetError, UnreachablePathError
 from .formulation import KinematicQP
 from .limits import StepBounds
 from .metrics import run_metrics
@@ -286,10 +286,58 @@ def _bounds(robot: Robot, lower: np.ndarray, upper: np.ndarray,
                             st.acceleration_limit, pos, st.k_rate_limit)
 
 
+#: Points of a path tested against the robot's reach (and its corners) [-].
+REACH_SAMPLES = 2001
+
+
+def reach(robot: Robot) -> tuple[np.ndarray, float]:
+    """``(center, radius)`` [m]: every end-effector position lies within ``radius`` of
+    ``center``, the origin of the chain's first joint (fixed to the base). A revolute joint
+    turns about an axis through its own origin, so the distance from it to the next joint's
+    origin (or to the end-effector) is that placement's length whatever θ; a prismatic joint
+    adds its largest travel (inf when unlimited). The radius is the sum of these lengths
+    (the triangle inequality): an upper bound on the reach, reached by a stretched chain."""
+    model = robot.model
+    frame = model.frames[robot.frame_id]
+    chain = list(model.supports[frame.parentJoint])[1:]
+    center = np.array(model.jointPlacements[chain[0]].translation)
+    radius = float(np.linalg.norm(frame.placement.translation))
+    for i, j in enumerate(chain):
+        if i + 1 < len(chain):
+            radius += float(np.linalg.norm(model.jointPlacements[chain[i + 1]].translation))
+        if model.joints[j].shortname().startswith("JointModelP"):  # prismatic
+            q = model.joints[j].idx_q
+            radius += max(abs(robot.lower_position[q]), abs(robot.upper_position[q]))
+    return center, radius
+
+
+def check_in_reach(robot: Robot, path: Path) -> None:
+    """Raise :class:`~toknet_bench.errors.UnreachablePathError` when a point of ``path`` (at
+    ``REACH_SAMPLES`` equal steps of s and its corners) lies beyond :func:`reach`: no joint
+    motion gets there, so no run can complete; the message names the farthest point."""
+    center, radius = reach(robot)
+    s = np.unique(np.concatenate([np.linspace(0.0, float(path.S), REACH_SAMPLES),
+                                  np.asarray(path.corners(), float)]))
+    points = np.asarray(path.position(s), float).reshape(len(s), 3)
+    dist = np.linalg.norm(points - center, axis=1)
+    i = int(np.argmax(dist))
+    if dist[i] > radius * (1.0 + 1e-9) + 1e-12:
+        x, y, z = points[i]
+        cx, cy, cz = center
+        raise UnreachablePathError(
+            f"leaves the reach of robot {robot.name!r}: its farthest point ({x:.4g}, {y:.4g}, "
+            f"{z:.4g}) m at s = {s[i]:.4g} s is {dist[i]:.4g} m from the first joint at "
+            f"({cx:.4g}, {cy:.4g}, {cz:.4g}) m; the arm reaches {radius:.4g} m at most"
+        )
+
+
 def check_reachable(
     robot: Robot, path: Path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> None:
-    """Raise :class:`ToknetError` when the path cannot even start: k* = 0 or infeasible at q0."""
+    """Raise :class:`ToknetError` when the path cannot be done: a point beyond the robot's
+    reach (:func:`check_in_reach`, an :class:`~toknet_bench.errors.UnreachablePathError`), or
+    k* = 0 or infeasible at q0."""
+    check_in_reach(robot, path)
     r, J = robot.kinematics(q0)
     qp = KinematicQP(J, path.velocity(0.0), lower, upper)
     sol = solve_reference(qp)
@@ -392,7 +440,7 @@ def simulate(
     transparent = kind.measure is NoiseChannel.measure and kind.actuate is NoiseChannel.actuate
     stamp, VEC = rec.stamps.append, rec.VEC
     t, s, consecutive = 0.0, 0.0, 0
-    status, reason, task_time, frac = "timeout", "", math.nan, None
+    status, reason, task_time, frac = "t_max_reached", "", math.nan, None
     wall0 = clock()
     for i in range(max_steps):
         h0 = clock()

@@ -98,7 +98,8 @@ COLUMNS: tuple[Column, ...] = (
            "solver iterations (networks: fine integration steps)"),
     # -- run metrics (docs/design.md §6): what metrics.run_metrics returns -------------------------
     Column("status", "", "str", "both",
-           "completed | timeout | failed (runs); solver status (snapshots)", metric=True),
+           "completed | t_max_reached (the periods ran out before s reached S) | failed (runs); "
+           "solver status (snapshots). A run killed at --timeout is failed", metric=True),
     Column("task_time_s", "s", "float", "runs",
            "time at which the path parameter s reached S (NaN if not)", metric=True),
     Column("k_opt_mean", "-", "float", "runs",

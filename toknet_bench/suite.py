@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .bundled import suites_dir
-from .errors import ToknetError
+from .errors import ToknetError, UnreachablePathError
 from .noise import HarmonicNoise, noise_preset
 from .profiles import Profile, load_profile
 from .robots import Robot, RobotError, robot_names
@@ -506,6 +506,8 @@ def _check_feasible(ctx: _Ctx, robot: Robot, cfg: RunConfig) -> None:
     limits = cfg.limits(robot)
     try:
         check_reachable(robot, cfg.path.build(robot.position(q0)), q0, -limits, limits)
+    except UnreachablePathError as exc:  # (its class kept)
+        raise UnreachablePathError(str(ctx.fail(f"path {cfg.path.name!r}", str(exc)))) from None
     except ToknetError as exc:
         raise ctx.fail(f"path {cfg.path.name!r}", str(exc)) from None
 
