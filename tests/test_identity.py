@@ -4,13 +4,14 @@
 ``quick`` suite) with every timing column (``schema.TIMING_COLUMNS``) and every provenance
 column (``schema.PROVENANCE_COLUMNS``: versions and commit) removed. It was last regenerated
 when issue 25 changed results on purpose (``exact``'s minimum-norm command, TOPP-RA with the
-run's own boundary conditions) and issue 26 moved the run ids (the structural moves of issue 27,
-limits.py, trace.py, noise.py, the RK4 loops' shared helpers, left every column bit-identical),
-and last when issue 30 took a completed run's end error at ``task_time_s`` (``pos_err_rms_m``
-moved; ``pos_err_max_m`` not on this suite) and gave quick a 0.01 rad/s velocity tolerance
-(``meets_task``, ``task_reason``); every other column stayed bit-identical. No other column depends on the machine or the time of day on this suite: its
-solvers run far below the profile's 1 s per-solve time limit (``fail_time_limit`` 0
-everywhere), ``run_id`` hashes the configuration, and the sort order is the key columns'.
+run's own boundary conditions) and issue 26 moved the run ids (the structural moves of issue
+27, limits.py, trace.py, noise.py, the RK4 loops' shared helpers, left every column
+bit-identical), and last when issue 30 took a completed run's end error at ``task_time_s``
+(``pos_err_rms_m`` moved; ``pos_err_max_m`` not on this suite) and gave quick a 0.01 rad/s
+velocity tolerance (``meets_task``, ``task_reason``); every other column stayed bit-identical.
+No other column depends on the machine or the time of day on this suite: its solvers run far
+below the profile's 1 s per-solve time limit (``fail_time_limit`` 0 everywhere), ``run_id``
+hashes the configuration, and the sort order is the key columns'.
 Strings, booleans and integers are compared exactly, floats to ``FLOAT_RTOL`` relative with an
 absolute floor ``FLOAT_ATOL`` (NaN equals NaN; docs/design.md §8 "Identical results"). The
 TOPP-RA columns (``TOPPRA_COLUMNS``) are compared to ``TOPPRA_RTOL``, their precision: the
