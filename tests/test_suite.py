@@ -123,8 +123,9 @@ def test_describe_is_what_the_report_reads():
     d = suite.describe()
     json.dumps(d)  # meta.json material
     assert set(d) == {"digest", "description", "source", "profile", "order", "task"}
-    # the task tolerances meta.json records (the defaults: the suite has no [task] table)
-    assert d["task"] == {"position": 1e-3, "velocity_excess": 1e-3, "acceleration_excess": 1e-2}
+    # the task tolerances meta.json records: the suite's [task] table, the default for the key
+    # it leaves out (acceleration_excess)
+    assert d["task"] == {"position": 1e-3, "velocity_excess": 4e-2, "acceleration_excess": 1e-2}
     assert d["digest"] == suite.digest and len(d["digest"]) == 16
     assert d["description"].startswith("Actuation and measurement noise")
     assert d["source"].endswith("noise-channels.toml")
