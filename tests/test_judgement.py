@@ -106,13 +106,13 @@ def test_best_marks_rank_runs_that_meet_the_task():
         {**_record("a", "exact", 8.68, 1e-9), "solver_invalid_reason": ""},
         {**_record("b", "rnn-nt", 8.58, 2.55e-3),
          "solver_invalid_reason": "eq residual 8.6e-01 m/s > tol 1e-06"},
-        {**_record("c", "daqp", 8.675, 1e-9),
+        {**_record("c", "daqp", 8.6795, 1e-9),
          "solver_invalid_reason": "eq residual 2.0e-06 m/s > tol 1e-06"},
     ]
     res = Results(root=None, runs=pd.DataFrame(rows), snaps=pd.DataFrame(), meta={})
     by = {r["solver"]: r for r in summary_rows(res, "s")}
     assert not by["rnn-nt"]["cells"]["task_time_s"]["best"]
-    assert by["daqp"]["cells"]["task_time_s"]["best"]  # 8.675 s < exact's 8.68 s
+    assert by["daqp"]["cells"]["task_time_s"]["best"]  # 8.6795 s < 8.68 s, not flagged (< 1 ms)
     assert not by["exact"]["cells"]["task_time_s"]["best"]
     assert by["rnn-nt"]["invalid"] and not by["daqp"]["invalid"]
     assert by["rnn-nt"]["fails"] == "fails: position error ×1"

@@ -252,6 +252,10 @@ SUMMARY_SPEC = (
 #: every run meets the task (docs/design.md §6): leaving the task's tolerances must not rank
 #: best.
 ANY_SOLVER_BEST = ("completed", "meets_task", "solver_valid")
+#: The summary columns a run faster than the exact optimum makes look good: a solver with such a
+#: run is not ranked on them (its speed came from leaving the constraints; the task time cell
+#: carries the flag instead of a mark).
+SPEED_COLUMNS = ("task_time_s", "k_opt_mean", "time_ratio_toppra")
 #: The flag of a run faster than the exact optimum.
 FASTER_TEXT = "faster than the exact optimum: leaves the constraints"
 
@@ -277,11 +281,22 @@ def _agg(values: pd.Series, how: str) -> float:
     return float({"median": np.median, "max": np.max, "min": np.min}[how](v))
 
 
+def can_be_best(value: float, better: str) -> bool:
+    """Whether ``value`` may take a best mark by its column's own rule: finite, and for the
+    k ratios (``one``) not below 0 (the path run backwards: worse than a stop, k = 0, so
+    never best however far the others are from 1), for the counts (``high``) above 0 (no run
+    completed, met the task or was valid)."""
+    if not math.isfinite(value):
+        return False
+    return value >= 0 if better == "one" else value > 0 if better == "high" else True
+
+
 def mark_best(values: list[float], better: str) -> list[bool]:
-    """Flags of the best entries of a column (ties all marked; NaN never best)."""
+    """Flags of the best entries of a column (ties all marked); an entry that
+    :func:`can_be_best` rejects (NaN, a negative k ratio, a zero count) is never best."""
     arr = np.asarray(values, dtype=float)
     score = {"low": arr, "high": -arr, "one": np.abs(arr - 1.0)}[better]
-    ok = np.isfinite(score)
+    ok = np.array([can_be_best(v, better) for v in arr], dtype=bool)
     if not ok.any():
         return [False] * len(values)
     best = score[ok].min()
@@ -441,15 +456,25 @@ def summary_table(res: Results, suite: str) -> tuple[list[dict], list[dict]]:
 def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> list[dict]:
     """Set the best marks of the summary ``rows`` (one per solver of ``runs``) and return the
     two comparisons made (docs/design.md §6), each {columns, compared, left_out, shared,
-    cases, solvers}: the completed and judgement counts (ANY_SOLVER_BEST) compare every
-    solver on the cases they all ran; the other columns rank runs that meet the task only,
-    each solver taking the cases where its run meets it. Each comparison is made on the cases
-    (:func:`~toknet_bench.stats.case_keys`) that every compared solver has
-    (:func:`~toknet_bench.stats.shared_cases`), the aggregates recomputed over those runs; a
-    solver sharing none of them gets no mark, and ``no_mark`` says why."""
+    cases, solvers, meeting}: the completed and judgement counts (ANY_SOLVER_BEST) compare
+    every solver on the cases they all ran; the other columns rank runs that meet the task
+    only, each solver taking the cases where its run meets it. Each comparison is made on the
+    cases (:func:`~toknet_bench.stats.case_keys`) that every compared solver has
+    (:func:`~toknet_bench.stats.shared_cases`), the aggregates recomputed over those runs.
+
+    A mark needs a contest: ``meeting`` (the compared solvers with a run that meets the task
+    on the shared cases) at least 2. It goes to the best value of the column
+    (:func:`mark_best`: a negative k ratio or a zero count never), with two exceptions:
+    a solver with a run that did not complete takes no mark in any column (its aggregates
+    leave that run out), and a solver flagged faster than the exact optimum
+    (:data:`SPEED_COLUMNS`) is not ranked on the speed columns (its speed came from leaving the
+    constraints: the flag, not a mark, is the truth of those cells; the fastest of the others
+    takes the mark). ``no_mark`` says why a solver takes no mark at all."""
     case = case_keys(runs)
     order = [r["solver"] for r in rows]
     by = {r["solver"]: r for r in rows}
+    undone = {s: int((runs.loc[runs["solver"] == s, "status"] != "completed").sum())
+              for s in order}
     groups = []
     for counts in (True, False):
         cols = [c for c, _, _ in SUMMARY_SPEC if (c in ANY_SOLVER_BEST) == counts]
@@ -460,18 +485,22 @@ def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> 
         compared, shared, left_out = shared_cases(own, eligible)
         values: dict[str, dict] = {}
         partial: set[str] = set()
+        meeting = 0
         for s in compared:
             g = runs[(runs["solver"] == s) & case.map(shared.__contains__) & met]
             values[s] = _cells(g, flags.loc[g.index])
-            if len(g) < by[s]["runs"]:
-                partial.add(s)
+            partial |= {s} if len(g) < by[s]["runs"] else set()
+            meeting += bool(flags.loc[g.index, "meets_task"].any())
         for col, _, better in SUMMARY_SPEC:
             if col not in cols:
                 continue
-            vals = [values[s][col]["value"] if s in values else math.nan for s in order]
-            for s, best in zip(order, mark_best(vals, better), strict=True):
+            vals = [values[s][col]["value"] if s in values
+                    and not (col in SPEED_COLUMNS and by[s]["faster"]) else math.nan
+                    for s in order]
+            marks = mark_best(vals, better) if meeting >= 2 else [False] * len(order)
+            for s, best in zip(order, marks, strict=True):
                 cell = by[s]["cells"][col]
-                cell["best"] = best and len(order) > 1
+                cell["best"] = best and not undone[s]
                 cell["shared"] = values[s][col]["text"] if s in partial else ""
         for s in left_out:
             by[s]["no_mark"] = by[s]["no_mark"] or (
@@ -480,7 +509,13 @@ def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> 
         groups.append({
             "columns": cols, "compared": compared, "left_out": left_out,
             "shared": len(shared), "cases": len(set(case)), "solvers": len(order),
+            "meeting": meeting, "unfinished": [x for x in order if undone[x]],
+            "flagged": [x for x in order if by[x]["faster"]],
         })
+    for s in order:
+        if undone[s] and not by[s]["no_mark"]:
+            by[s]["no_mark"] = (f"no best mark: {undone[s]} of its {by[s]['runs']} runs did not "
+                                "complete, and its aggregates leave them out")
     return groups
 
 
@@ -490,7 +525,8 @@ CASE_TEXT = "one robot, path, noise case, channel and seed (a swept value is a c
 
 def marks_note(groups: list[dict]) -> str:
     """The summary's footnote on its best marks: on how many shared cases each comparison of
-    :func:`summary_marks` was made, and which solvers it left out."""
+    :func:`summary_marks` was made, whether it had a contest (two solvers meeting the task on
+    the shared cases), and which solvers take no mark and why."""
     counts, others = groups
     if counts["solvers"] < 2:
         return ""
@@ -498,10 +534,11 @@ def marks_note(groups: list[dict]) -> str:
     for g, what, verb in ((counts, "the completed and judgement counts", "all ran"),
                           (others, "the other columns", "all met the task on")):
         k = len(g["compared"])
-        if k < 2:
-            parts.append(f"{what}: {g['compared'][0]} alone, the only solver with a run that "
-                         f"meets the task on a shared case" if k else
-                         f"{what}: no solver with a run that meets the task")
+        if g["meeting"] < 2:
+            who = (f"{g['compared'][0]} alone" if k == 1 else f"{g['meeting']} of the "
+                   f"{k} solvers" if k else "no solver")
+            parts.append(f"{what}: no mark, no contest: {who} with a run that meets the task "
+                         "on a shared case (a mark needs two)")
             continue
         n, m = g["shared"], g["cases"]
         every = f"all {m} cases" if m > 1 else "the one case"
@@ -510,13 +547,21 @@ def marks_note(groups: list[dict]) -> str:
                      f"that the {k} solvers {verb}")
     text = ("Best marks compare the solvers on the runs they share only: "
             + "; ".join(parts) + f". A case is {CASE_TEXT}.")
-    if any(g["shared"] < g["cases"] for g in groups if len(g["compared"]) > 1):
+    if any(g["shared"] < g["cases"] for g in groups if g["meeting"] > 1):
         text += (" † marks a cell aggregated over more runs than the shared ones: its value on "
                  "the shared runs shows on hover, and below it where it is the best.")
     left = list(dict.fromkeys(s for g in groups for s in g["left_out"]))
     if left:
         text += (f" No mark for {', '.join(left)}: none of {'its' if len(left) == 1 else 'their'}"
                  f" runs is on a case the compared solvers all ran (and met the task on).")
+    undone = [s for s in counts["unfinished"] if s not in left]
+    if undone:
+        text += (f" No mark for {', '.join(undone)}: {'it has' if len(undone) == 1 else 'each has'}"
+                 " a run that did not complete, which its aggregates leave out.")
+    if counts["flagged"]:
+        text += (f" {', '.join(counts['flagged'])}: not ranked on {', '.join(SPEED_COLUMNS)}, "
+                 f"flagged instead: a run faster than the exact optimum left the constraints, "
+                 f"so the flag, not a mark, is the truth of its speed.")
     return text
 
 
@@ -640,12 +685,16 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
                     "shared_success": float(success.get(solver, math.nan)),
                 }
             )
+        # a contest: two solvers solving some shared instance; the raw SGM of a solver that
+        # failed shared instances holds its failed solves' times, not solve times: not ranked
+        contest = sum(r["shared_success"] > 0 for r in rows) > 1
+        raw_failed = set(shared["raw"].loc[~shared["raw"]["ok"], "solver"])
         for key, by, better in (("norm_pen", "norm_pen", "low"), ("norm_raw", "norm_raw", "low"),
                                 ("success", "shared_success", "high")):
-            vals = [r[by] for r in rows]
-            several = sum(math.isfinite(v) for v in vals) > 1
+            vals = [math.nan if key == "norm_raw" and r["solver"] in raw_failed else r[by]
+                    for r in rows]
             for r, f in zip(rows, mark_best(vals, better), strict=True):
-                r[f"best_{key}"] = f and several
+                r[f"best_{key}"] = f and contest
         out.append({"mode": mode, "rows": rows, "notes": notes})
     return out
 
