@@ -38,8 +38,10 @@ PALETTE = (
     "#756bb1",
     "#636363",
 )
-#: Values below this are drawn at it on log axes (zeros would vanish).
+#: Where zeros are drawn on a log axis whose panel has no positive value to place them under.
 LOG_FLOOR = 1e-16
+#: Label of the line at which a log panel draws its zeros (:func:`zero_marks`).
+ZERO_TEXT = "0 (below floor)"
 
 
 def arr(values) -> dict:
@@ -52,9 +54,17 @@ def colors_for(solvers) -> dict[str, str]:
     return {s: PALETTE[i % len(PALETTE)] for i, s in enumerate(sorted(set(solvers)))}
 
 
+#: Gap [px] between an axis title and its tick labels. Setting it makes plotly.js place the
+#: title beyond the labels' own width (without it the title sits at a fixed distance from the
+#: axis line and covers long labels such as 198×10⁻⁵ on a narrow log range); ``automargin``
+#: grows the margin to fit both.
+TITLE_STANDOFF = 6
+
+
 def _axis(title: str, log: bool = False, **kw) -> dict:
     ax = {
-        "title": {"text": title},
+        "title": {"text": title, "standoff": TITLE_STANDOFF},
+        "automargin": True,
         "zeroline": False,
         "gridcolor": "#e5e5e5",
         "linecolor": "#888",
@@ -78,7 +88,7 @@ def layout(title: str, height: int = 340, **kw) -> dict:
         "font": {"family": "system-ui, sans-serif", "size": 12},
         # below the axes: a legend of many solvers wraps to several rows and would cover the
         # title if it sat on top
-        "legend": {"orientation": "h", "x": 0, "y": -0.22, "yanchor": "top"},
+        "legend": {"orientation": "h", "x": 0, "y": 0, "yref": "container", "yanchor": "bottom"},
         "hovermode": "closest",
         "autosize": True,
     }
@@ -90,10 +100,40 @@ def figure(data: list, lay: dict) -> dict:
     return {"data": data, "layout": lay}
 
 
-def floor_log(values) -> np.ndarray:
-    """|values| with zeros (and anything below LOG_FLOOR) drawn at LOG_FLOOR (scatter plots)."""
+def zero_floor(*arrays) -> float:
+    """Where the zeros of a log panel are drawn [the values' unit]: the power of ten a decade
+    below the smallest positive finite |value| in ``arrays`` (LOG_FLOOR when there is none),
+    so a zero sits below every real value instead of passing for one."""
+    v = np.abs(np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in arrays] or [[]]))
+    v = v[np.isfinite(v) & (v > 0)]
+    return 10.0 ** (math.floor(math.log10(v.min())) - 1) if v.size else LOG_FLOOR
+
+
+def at_floor(values, floor: float) -> np.ndarray:
+    """|values| for a log axis, zeros at ``floor`` (:func:`zero_floor`), NaN kept."""
     v = np.abs(np.asarray(values, dtype=float))
-    return np.where(np.isfinite(v), np.maximum(v, LOG_FLOOR), np.nan)
+    return np.where(v > 0, v, np.where(np.isfinite(v), floor, np.nan))
+
+
+def zero_marks(floor: float, sfx: str = "") -> tuple[dict, dict]:
+    """The dotted line across the log panel of axes ``x{sfx}``/``y{sfx}`` at ``floor``, where
+    its zeros are drawn, and its label ZERO_TEXT: (layout shape, layout annotation)."""
+    line = {"type": "line", "xref": f"x{sfx} domain", "x0": 0, "x1": 1, "yref": f"y{sfx}",
+            "y0": floor, "y1": floor, "line": {"color": "#999", "width": 1, "dash": "dot"},
+            "layer": "below"}
+    label = {"xref": f"x{sfx} domain", "x": 1, "xanchor": "right", "yref": f"y{sfx}",
+             "y": math.log10(floor), "yanchor": "bottom", "text": ZERO_TEXT,
+             "showarrow": False, "font": {"size": 10, "color": "#666"}}
+    return line, label
+
+
+def log_values(values, floor: float) -> tuple[list, list[str]]:
+    """Values for a log axis (zeros at ``floor``, NaN as None) and their hover texts ("0" for
+    a zero, so hovering tells the truth the position cannot)."""
+    v = np.asarray(values, dtype=float)
+    y = at_floor(v, floor)
+    text = ["" if not math.isfinite(x) else "0" if x == 0 else f"{x:.3g}" for x in v]
+    return [finite(x) for x in y], text
 
 
 def positive(values) -> np.ndarray:
@@ -361,7 +401,8 @@ def solve_time_figure(tr: pd.DataFrame, buckets: int) -> dict:
     if "ok" in tr.columns:
         bad = ~tr["ok"].to_numpy(bool)
         if bad.any():
-            y = floor_log(tr["solve_time_s"])[bad]
+            times = tr["solve_time_s"].to_numpy(float)
+            y = at_floor(times, zero_floor(times))[bad]
             data.append(
                 {
                     "type": "scatter",
@@ -398,40 +439,71 @@ NOISE_PANELS = (
 )
 
 
+def _medians(runs: pd.DataFrame, solver: str, noises: list[str], col: str) -> list[float]:
+    """Per noise case, the median of ``col`` over the completed runs of ``solver`` (NaN
+    without one: a run that never moved shows nothing)."""
+    g = runs[(runs["solver"] == solver) & (runs["status"] == "completed")]
+    out = []
+    for n in noises:
+        v = pd.to_numeric(g.loc[g["noise"] == n, col], errors="coerce").dropna()
+        out.append(float(np.median(v)) if len(v) else math.nan)
+    return out
+
+
+def _padded_range(*arrays) -> dict:
+    """``{"range": [lo, hi]}`` of a linear axis: the finite values' span and 6 % of it on each
+    side (5 % of the value when they are all equal); ``{}`` without a finite value. Grouped
+    markers (``scattermode="group"``) would otherwise make plotly.js stretch the axis to 0."""
+    v = np.concatenate([np.asarray(a, dtype=float) for a in arrays] or [[]])
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return {}
+    lo, hi = float(v.min()), float(v.max())
+    pad = 0.06 * (hi - lo) if hi > lo else 0.05 * abs(hi) or 1.0
+    return {"range": [lo - pad, hi + pad]}
+
+
 def noise_figure(
     runs: pd.DataFrame, noises: list[str], solvers: list[str], colors: dict[str, str], title: str
 ) -> dict:
-    """Position error, velocity excess and task time against the noise case, one line per
-    solver (:data:`NOISE_PANELS`).
+    """Position error, velocity excess and task time against the noise case, one marker per
+    solver and case (:data:`NOISE_PANELS`).
 
     Each point is the median over the completed runs of that (solver, noise case) (seeds,
-    channels); no completed run, no point. Zeros on a log panel are drawn at LOG_FLOOR."""
+    channels); no completed run, no point. The cases are named settings (noise presets,
+    channels, limits), not a numeric scale: markers side by side per case, no lines between
+    cases (numeric sweeps have their own figure). Zeros on a log panel are drawn on its floor
+    line (:func:`zero_marks`), their hover says 0."""
     labels = []
     for n in noises:
         ch = sorted(set(runs.loc[runs["noise"] == n, "channel"]) - {""})
         labels.append(f"{n} ({'/'.join(ch)})" if ch and n != "none" else n)
-    data, axes = [], {}
+    data, axes, shapes, notes = [], {}, [], []
     width = 1.0 / len(NOISE_PANELS)
     for p, (col, ytitle, log) in enumerate(NOISE_PANELS):
         sfx = "" if p == 0 else str(p + 1)
         axes[f"xaxis{sfx}"] = _axis("noise case", domain=[p * width, (p + 1) * width - 0.07],
                                     type="category", anchor=f"y{sfx}")
-        axes[f"yaxis{sfx}"] = _axis(ytitle, log=log, anchor=f"x{sfx}")
+        meds = {s: _medians(runs, s, noises, col) for s in solvers}
+        axes[f"yaxis{sfx}"] = _axis(ytitle, log=log, anchor=f"x{sfx}",
+                                    **({} if log else _padded_range(*meds.values())))
+        floor = zero_floor(*meds.values())
+        if log and any(m == 0 for v in meds.values() for m in v):
+            shape, note = zero_marks(floor, sfx)
+            shapes.append(shape)
+            notes.append(note)
         for s in solvers:
-            g = runs[runs["solver"] == s]
-            ys = []
-            for n in noises:
-                done = g[(g["noise"] == n) & (g["status"] == "completed")]  # a run that never
-                v = pd.to_numeric(done[col], errors="coerce").dropna()  # moved shows nothing
-                m = float(np.median(v)) if len(v) else None
-                ys.append(max(m, LOG_FLOOR) if log and m is not None else m)
-            style = {"color": colors[s]}
+            ys, text = (log_values(meds[s], floor) if log else
+                        ([finite(m) for m in meds[s]], [f"{m:.4g}" for m in meds[s]]))
+            style = {"color": colors[s], "size": 9}
             data.append({
-                "type": "scatter", "mode": "lines+markers", "name": s, "x": labels, "y": ys,
-                "line": style, "marker": style, "legendgroup": s, "showlegend": p == 0,
+                "type": "scatter", "mode": "markers", "name": s, "x": labels, "y": ys,
+                "text": text, "hovertemplate": f"{s}<br>%{{x}}: %{{text}}<extra></extra>",
+                "marker": style, "legendgroup": s, "showlegend": p == 0, "offsetgroup": s,
                 "xaxis": f"x{sfx}", "yaxis": f"y{sfx}",
             })
-    lay = layout(title, height=480, margin={"l": 70, "r": 20, "t": 50, "b": 60}, **axes)
+    lay = layout(title, height=480, margin={"l": 70, "r": 20, "t": 50, "b": 60},
+                 scattermode="group", scattergap=0.3, shapes=shapes, annotations=notes, **axes)
     return figure(data, lay)
 
 
@@ -446,18 +518,26 @@ def front_figure(case: pd.DataFrame, colors: dict[str, str], title: str) -> dict
     """The time-accuracy front of one case (docs/design.md §6): task time against max
     position error (left) and velocity excess (right), log y, one marker per completed run
     (◆ the exact optimum's point, ● a run on the front, ○ off it); the line joins the front's
-    runs (``pareto``) by task time. Zeros are drawn at LOG_FLOOR."""
+    runs (``pareto``) by task time. Zeros are drawn on the panel's floor line
+    (:func:`zero_marks`), their hover says 0."""
     done = case[case["status"].astype(str) == "completed"]
     front = done["pareto"].map(lambda v: str(v).strip().lower() in ("true", "1", "1.0")) \
         if "pareto" in done.columns else pd.Series(False, index=done.index)
-    data, axes = [], {}
+    data, axes, shapes, notes = [], {}, [], []
     for p, (col, ytitle) in enumerate(FRONT_PANELS):
         sfx = "" if p == 0 else "2"
         axes[f"xaxis{sfx}"] = _axis("task time [s]", domain=[p * 0.54, p * 0.54 + 0.46],
                                     anchor=f"y{sfx}")
         axes[f"yaxis{sfx}"] = _axis(ytitle, log=True, anchor=f"x{sfx}")
         t = pd.to_numeric(done["task_time_s"], errors="coerce")
-        y = pd.Series(floor_log(pd.to_numeric(done[col], errors="coerce")), index=done.index)
+        raw = pd.to_numeric(done[col], errors="coerce")
+        floor = zero_floor(raw)
+        ys, text = log_values(raw, floor)
+        y, text = pd.Series(ys, index=done.index), pd.Series(text, index=done.index)
+        if (raw == 0).any():
+            shape, note = zero_marks(floor, sfx)
+            shapes.append(shape)
+            notes.append(note)
         if p == 0 and front.any():
             f = done.index[front.to_numpy()]
             order = t[f].sort_values(kind="stable").index
@@ -471,11 +551,13 @@ def front_figure(case: pd.DataFrame, colors: dict[str, str], title: str) -> dict
             sym = "diamond" if s == "exact" else "circle" if front[i] else "circle-open"
             data.append({
                 "type": "scatter", "mode": "markers", "name": s, "x": [finite(t[i])],
-                "y": [finite(y[i])], "legendgroup": s, "showlegend": p == 0,
+                "y": [y[i]], "text": [text[i]], "legendgroup": s, "showlegend": p == 0,
+                "hovertemplate": f"{s}<br>%{{x:.6g}} s: %{{text}}<extra></extra>",
                 "marker": {"color": colors.get(s, "#444"), "symbol": sym, "size": 10},
                 "xaxis": f"x{sfx}", "yaxis": f"y{sfx}",
             })
-    lay = layout(title, height=420, margin={"l": 70, "r": 20, "t": 50, "b": 60}, **axes)
+    lay = layout(title, height=420, margin={"l": 70, "r": 20, "t": 50, "b": 60},
+                 shapes=shapes, annotations=notes, **axes)
     return figure(data, lay)
 
 
@@ -485,14 +567,21 @@ def accuracy_figure(
     """Snapshot solve time against |k_gap| and primal residual, per solver (log axes)."""
     symbols = {"cold": "circle", "warm": "triangle-up"}
     data = []
+    cols = ("solve_time_s", "k_gap", "primal_residual")
+    values = {c: pd.to_numeric(snaps[c], errors="coerce") for c in cols}
+    floors = {c: zero_floor(v) for c, v in values.items()}
+    shapes, notes = [], []
+    for c, sfx in (("k_gap", ""), ("primal_residual", "2")):
+        if (values[c] == 0).any():
+            shape, note = zero_marks(floors[c], sfx)
+            shapes.append(shape)
+            notes.append(note)
     for s in solvers:
         for mode in sorted(set(snaps["mode"])):
             g = snaps[(snaps["solver"] == s) & (snaps["mode"] == mode)]
             if not len(g):
                 continue
-            t = floor_log(pd.to_numeric(g["solve_time_s"], errors="coerce"))
-            gap = floor_log(pd.to_numeric(g["k_gap"], errors="coerce"))
-            res = floor_log(pd.to_numeric(g["primal_residual"], errors="coerce"))
+            t, gap, res = (at_floor(values[c][g.index], floors[c]) for c in cols)
             ok = g["success"].to_numpy(bool)
             marker = {
                 "color": colors[s],
@@ -501,15 +590,16 @@ def accuracy_figure(
                 "opacity": 0.75,
                 "line": {"width": 0},
             }
-            text = [
-                f"{i} · {'ok' if o else 'fail'}" for i, o in zip(g["instance_id"], ok, strict=True)
-            ]
+            base = [f"{i} · {'ok' if o else 'fail'}"
+                    for i, o in zip(g["instance_id"], ok, strict=True)]
+            text = {c: [b + (" · value 0, drawn at the floor" if v == 0 else "")
+                        for b, v in zip(base, values[c][g.index], strict=True)]
+                    for c in ("k_gap", "primal_residual")}
             common = {
                 "type": "scatter",
                 "mode": "markers",
                 "marker": marker,
                 "legendgroup": f"{s}-{mode}",
-                "text": text,
                 "hovertemplate": "%{text}<br>t=%{x:.3g} s<br>%{y:.3g}<extra>"
                 f"{s} ({mode})</extra>",
             }
@@ -521,6 +611,7 @@ def accuracy_figure(
                     "name": f"{s} ({mode})",
                     "x": arr(t),
                     "y": arr(gap),
+                    "text": text["k_gap"],
                     "xaxis": "x",
                     "yaxis": "y",
                 }
@@ -531,6 +622,7 @@ def accuracy_figure(
                     "name": f"{s} ({mode})",
                     "x": arr(t),
                     "y": arr(res),
+                    "text": text["primal_residual"],
                     "showlegend": False,
                     "xaxis": "x2",
                     "yaxis": "y2",
@@ -544,6 +636,8 @@ def accuracy_figure(
         xaxis2=_axis("solve time [s] (log)", log=True, domain=[0.56, 1]),
         yaxis2=_axis("primal residual (log)", log=True, anchor="x2"),
         margin={"l": 70, "r": 20, "t": 50, "b": 60},
+        shapes=shapes,
+        annotations=notes,
     )
     return figure(data, lay)
 
@@ -567,6 +661,42 @@ SWEEP_TITLES = {
 }
 
 
+#: The panels of the sweep figure: (runs.csv column, x axis, y axis).
+SWEEP_PANELS = (("pos_err_max_m", "x", "y"), ("vel_violation_max", "x2", "y2"))
+
+
+def _sweep_curve(solver: str, c: pd.DataFrame, point: float, axis: str, color: str,
+                 ys: dict[str, tuple[list, list[str]]]) -> list[dict]:
+    """The traces of one solver's curve in both panels of :func:`sweep_figure`: its medians
+    ``ys`` (per column: values on the log axis and hover texts) against the swept values of
+    ``c``, ● held / × not, and ☆ on the breakdown ``point`` (NaN: none)."""
+    g = c.groupby("value", sort=True)
+    xs = [float(v) for v in g.groups]
+    style = {"color": color}
+    symbols = ["circle" if bool(h["held"].all()) else "x" for _, h in g]
+    marks = [x for x in xs if math.isfinite(point)
+             and abs(reported(axis, x) - point) <= 1e-9 * point]
+    data = []
+    for col, xa, ya in SWEEP_PANELS:
+        y, text = ys[col]
+        unit_ = "m" if col.endswith("_m") else "rad/s"
+        data.append({
+            "type": "scatter", "mode": "lines+markers", "name": solver, "legendgroup": solver,
+            "showlegend": xa == "x", "x": xs, "y": y, "text": text, "xaxis": xa, "yaxis": ya,
+            "line": style, "marker": {**style, "size": 8, "symbol": symbols},
+            "hovertemplate": f"{solver}<br>%{{x:.3g}}: %{{text}} {unit_}<extra></extra>",
+        })
+        if marks:  # the breakdown point (frequency_scale: f and 1/f both stand for it)
+            data.append({
+                "type": "scatter", "mode": "markers", "name": f"{solver} breakdown",
+                "legendgroup": solver, "showlegend": False, "x": marks,
+                "y": [y[xs.index(x)] for x in marks], "xaxis": xa, "yaxis": ya,
+                "marker": {**style, "size": 16, "symbol": "star-open", "line": {"width": 2}},
+                "hovertemplate": f"{solver} breakdown point %{{x:.3g}}<extra></extra>",
+            })
+    return data
+
+
 def sweep_figure(
     curves: list[tuple[str, pd.DataFrame, float]],
     axis: str,
@@ -580,56 +710,27 @@ def sweep_figure(
     ``curves``: (solver, rows with ``value``, the two metrics and a boolean ``held``,
     breakdown value or NaN) per solver. Each point is the median over the runs at that value
     (seeds); ● held, × did not hold; ☆ marks the breakdown point; the dashed lines are the
-    thresholds ``pos_err_max_m`` [m] and ``vel_violation_max`` [rad/s] when finite."""
-    panels = (("pos_err_max_m", "x", "y"), ("vel_violation_max", "x2", "y2"))
-    data = []
+    thresholds ``pos_err_max_m`` [m] and ``vel_violation_max`` [rad/s] when finite. Zeros
+    are drawn on the panel's floor line (:func:`zero_marks`), their hover says 0."""
+    panels = SWEEP_PANELS
+    data, shapes, notes = [], [], []
     x_all: list[float] = []
+    med = {}  # (solver, column): medians per swept value
+    for solver, c, _ in curves:
+        for col, _, _ in panels:
+            med[solver, col] = [float(np.median(pd.to_numeric(h[col], errors="coerce")))
+                                for _, h in c.groupby("value", sort=True)]
+    floors = {col: zero_floor(*(med[s, col] for s, _, _ in curves)) for col, _, _ in panels}
+    for col, xa, _ in panels:
+        if any(v == 0 for s, _, _ in curves for v in med[s, col]):
+            shape, note = zero_marks(floors[col], xa[1:])
+            shapes.append(shape)
+            notes.append(note)
     for solver, c, point in curves:
-        g = c.groupby("value", sort=True)
-        xs = [float(v) for v in g.groups]
-        held = [bool(h["held"].all()) for _, h in g]
+        xs = [float(v) for v in c.groupby("value", sort=True).groups]
         x_all += xs
-        style = {"color": colors[solver]}
-        symbols = ["circle" if h else "x" for h in held]
-        marks = [x for x in xs if math.isfinite(point)
-                 and abs(reported(axis, x) - point) <= 1e-9 * point]
-        for col, xa, ya in panels:
-            med = [finite(np.median(pd.to_numeric(h[col], errors="coerce"))) for _, h in g]
-            ys = [None if e is None else max(e, LOG_FLOOR) for e in med]
-            unit_ = "m" if col.endswith("_m") else "rad/s"
-            data.append(
-                {
-                    "type": "scatter",
-                    "mode": "lines+markers",
-                    "name": solver,
-                    "legendgroup": solver,
-                    "showlegend": xa == "x",
-                    "x": xs,
-                    "y": ys,
-                    "xaxis": xa,
-                    "yaxis": ya,
-                    "line": style,
-                    "marker": {**style, "size": 8, "symbol": symbols},
-                    "hovertemplate": f"{solver}<br>%{{x:.3g}}: %{{y:.3g}} {unit_}<extra></extra>",
-                }
-            )
-            if marks:  # the breakdown point (frequency_scale: f and 1/f both stand for it)
-                data.append(
-                    {
-                        "type": "scatter",
-                        "mode": "markers",
-                        "name": f"{solver} breakdown",
-                        "legendgroup": solver,
-                        "showlegend": False,
-                        "x": marks,
-                        "y": [ys[xs.index(x)] for x in marks],
-                        "xaxis": xa,
-                        "yaxis": ya,
-                        "marker": {**style, "size": 16, "symbol": "star-open",
-                                   "line": {"width": 2}},
-                        "hovertemplate": f"{solver} breakdown point %{{x:.3g}}<extra></extra>",
-                    }
-                )
+        data += _sweep_curve(solver, c, point, axis, colors[solver],
+                             {col: log_values(med[solver, col], floors[col]) for col in floors})
     for col, xa, ya in panels:
         limit = thresholds.get(col, math.inf)
         if math.isfinite(limit) and x_all:
@@ -641,7 +742,7 @@ def sweep_figure(
                     "legendgroup": "thresholds",
                     "showlegend": xa == "x",
                     "x": [min(x_all), max(x_all)],
-                    "y": [max(limit, LOG_FLOOR)] * 2,
+                    "y": [float(at_floor(limit, floors[col]))] * 2,
                     "xaxis": xa,
                     "yaxis": ya,
                     "line": {"color": "#444", "dash": "dash", "width": 1},
@@ -657,5 +758,7 @@ def sweep_figure(
         xaxis2=_axis(x_title, log=log_x, domain=[0.56, 1]),
         yaxis2=_axis("max velocity violation [rad/s] (log)", log=True, anchor="x2"),
         margin={"l": 70, "r": 20, "t": 50, "b": 60},
+        shapes=shapes,
+        annotations=notes,
     )
     return figure(data, lay)
