@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -119,3 +120,58 @@ def test_load_times(pages):
     assert pages["cold"].load_s <= MAX_COLD_LOAD_S, pages["cold"].load_s
     for name in ("index", "run"):
         assert pages[name].load_s <= MAX_LOAD_S, (name, pages[name].load_s)
+
+
+#: The drawn layout's collisions, per plot: an axis title over its own tick labels, the legend
+#: over any axis's tick labels or title (boxes overlapping by more than 1 px).
+OVERLAP_JS = r"""(() => {
+  const bad = [];
+  const hit = (a, b) => a.left < b.right - 1 && b.left < a.right - 1 && a.top < b.bottom - 1
+    && b.top < a.bottom - 1;
+  const boxes = (div, sel) => Array.from(div.querySelectorAll(sel))
+    .map(e => e.getBoundingClientRect()).filter(r => r.width > 0 && r.height > 0);
+  document.querySelectorAll("div.plot").forEach(div => {
+    const axes = new Set();
+    div.querySelectorAll("g").forEach(g => g.classList.forEach(
+      c => { if (/^[xy]\d*tick$/.test(c)) axes.add(c.slice(0, -4)); }));
+    const labels = [];
+    axes.forEach(ax => {
+      const ticks = boxes(div, `g.${ax}tick text`), titles = boxes(div, `g.g-${ax}title text`);
+      titles.forEach(t => ticks.forEach(k => {
+        if (hit(t, k)) bad.push(`${div.id}: ${ax} title on its tick labels`); }));
+      labels.push(...ticks, ...titles);
+    });
+    boxes(div, "g.legend rect.bg").forEach(l => labels.forEach(k => {
+      if (hit(l, k)) bad.push(`${div.id}: legend on an axis label`); }));
+  });
+  return JSON.stringify(Array.from(new Set(bad)));
+})()"""
+
+
+def test_titles_and_legends_clear_the_labels(browser, results, tmp_path):
+    """A narrow log range (errors 9.192–9.198e-5 m: tick labels like 9.198×10⁻⁵) and long
+    noise case names (rotated x labels): no axis title covers its tick labels, no legend covers
+    an axis's labels, on the index and on a run page. The runs.csv values are edited for the
+    drawing only (a rendering input, not a result)."""
+    import json
+    import shutil
+
+    from toknet_bench.report import build_report
+
+    root = tmp_path / "narrow"
+    shutil.copytree(results, root)
+    runs = pd.read_csv(root / "runs.csv")
+    names = {n: f"{n}-noise-case-with-a-long-descriptive-name" for n in ("none", "base")}
+    base = runs["noise"] == "base"
+    runs.loc[base, "pos_err_max_m"] = 9.192e-5 + 3e-8 * np.arange(base.sum())
+    runs["noise"] = runs["noise"].map(names)
+    runs.to_csv(root / "runs.csv", index=False)
+    meta = json.loads((root / "meta.json").read_text())
+    order = meta["suites"]["quick"]["order"]
+    order["noise"] = [names[n] for n in order["noise"]]
+    (root / "meta.json").write_text(json.dumps(meta))
+    build_report(root)
+    pages = [root / "index.html", root / "pages" / f"{runs['run_id'].iloc[0]}.html"]
+    for page in pages:
+        browser.load(page)
+        assert json.loads(browser.evaluate(OVERLAP_JS)) == [], page.name

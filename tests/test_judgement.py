@@ -213,7 +213,11 @@ def test_front_figure_draws_the_front_and_the_exact_point():
     assert left["rnn-nt"]["marker"]["symbol"] == "circle"
     assert left["pdnn-minnorm"]["marker"]["symbol"] == "circle-open"  # exact beats it on both
     right = {t["name"]: t for t in fig["data"] if t.get("xaxis") == "x2"}
-    assert right["rnn-nt"]["y"] == [6.3e-4] and right["exact"]["y"] == [1e-16]  # 0 at the floor
+    # exact's 0 at the floor, a decade below the smallest value (6.3e-4) rounded down: 1e-5,
+    # on the labelled floor line of the right panel; its hover says 0
+    assert right["rnn-nt"]["y"] == [6.3e-4] and right["exact"]["y"] == [pytest.approx(1e-5)]
+    assert right["exact"]["text"] == ["0"]
+    assert [(s["yref"], s["y0"]) for s in fig["layout"]["shapes"]] == [("y2", pytest.approx(1e-5))]
 
 
 def test_a_bad_tolerance_in_meta_is_a_one_line_error():

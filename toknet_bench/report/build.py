@@ -39,8 +39,10 @@ from .data import (
     SGM_SHIFT_S,
     SUMMARY_SPEC,
     Results,
+    acceleration_limits,
     breakdown_rows,
     cause_text,
+    control_period,
     fmt,
     fmt_int,
     is_network,
@@ -60,6 +62,10 @@ from .data import (
     velocity_limits,
 )
 
+#: How the index's log charts draw a zero (figures.zero_floor, figures.zero_marks).
+ZERO_NOTE = (f'A zero cannot sit on a log axis: a panel with zeros draws them on a dotted line '
+             f'labelled "{F.ZERO_TEXT}", a decade below its smallest value (rounded down to a '
+             f'power of ten); hovering a point there says 0.')
 #: Total budget [bytes] for the plot data of all run pages (plotly.min.js is ~1.2 MB more).
 RUN_PAGES_BUDGET = 9_000_000
 #: Per-page plot-data budget bounds [bytes].
@@ -193,7 +199,8 @@ def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
     show_lam = _has_values(tr, lam)
     show_comp = _has_values(tr, comp)
     n_series = (
-        4 + 1 + nq + 1 + 3 + 2 + (len(lam) if show_lam else 0) + (len(comp) if show_comp else 0)
+        4 + 1 + 2 * (nq + 1) + 3 + 2 + (len(lam) if show_lam else 0)
+        + (len(comp) if show_comp else 0)
     )
     budget = _page_budget(n_runs)
     buckets = _buckets(budget, n_series)
@@ -268,6 +275,8 @@ def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp, eps=None) ->
         ("path", F.path_figure(tr, buckets)),
         ("pos_err", F.pos_err_figure(tr, buckets)),
         ("velocity", F.velocity_figure(tr, buckets, limits)),
+        ("acceleration", F.acceleration_figure(tr, buckets, control_period(res, run["run_id"]),
+                                               acceleration_limits(res, run))),
         ("k", F.k_figure(tr, buckets)),
     ]
     if show_lam:
@@ -559,6 +568,8 @@ def _run_page(ctx: _Pages, i: int, run: pd.Series) -> None:
         buckets=buckets,
         n_steps=n_steps,
         limits=None if limits is None else ", ".join(f"{v:g}" for v in limits),
+        accel_limits=None if (a := acceleration_limits(res, run)) is None
+        else ", ".join(f"{v:g}" for v in a),
         limit_src=limit_src,
         prev_id=ids[i - 1] if i > 0 else None,
         next_id=ids[i + 1] if i + 1 < len(ids) else None,
@@ -649,7 +660,7 @@ def build_report(root: Path | str, jobs: int = 1) -> Path:
         run_metrics=[(c, unit(c)) for c in RUN_TABLE_METRICS],
         files=files,
         shift=SGM_SHIFT_S,
-        log_floor=F.LOG_FLOOR,
+        zero_note=ZERO_NOTE,
         faster_text=FASTER_TEXT,
         figs_json=_figs_json(_clean_nan(index_figs)),
     )

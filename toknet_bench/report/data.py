@@ -215,6 +215,22 @@ def velocity_limits(res: Results, run: pd.Series) -> tuple[np.ndarray | None, st
     return None, ""
 
 
+def acceleration_limits(res: Results, run: pd.Series) -> np.ndarray | None:
+    """The run's joint acceleration limits [rad/s²] (per joint, or one for all) from its
+    record's ``acceleration_limits`` (or ``acceleration_limit``); ``None`` when the record
+    states none (no acceleration limit, or a record that does not say)."""
+    rec = res.record(str(run.get("run_id", ""))) or {}
+    v = rec.get("acceleration_limits", rec.get("acceleration_limit"))
+    vals = [_number(x) for x in (v if isinstance(v, list | tuple) else [v])]
+    return np.array(vals) if vals and all(x is not None for x in vals) else None
+
+
+def control_period(res: Results, run_id: str) -> float:
+    """The run's control period [s] from its record (1 ms when the record does not say)."""
+    v = _number((res.record(str(run_id)) or {}).get("control_dt"))
+    return v if v is not None else 1e-3
+
+
 def limits_text(limits: np.ndarray) -> str:
     """``±0.3 rad/s`` when every joint has the same limit, else ``±0.3/0.5/… rad/s``."""
     uniq = np.unique(limits)
@@ -339,17 +355,13 @@ def run_flags(res: Results, runs: pd.DataFrame) -> pd.DataFrame:
     """Per run (same index): ``meets_task`` (bool), ``task_reason``, ``solver_valid`` (bool),
     ``solver_invalid_reason`` and ``faster`` (completed faster than the exact optimum by more
     than the run's control period, from its record)."""
-    def dt(run_id) -> float:
-        rec = res.record(str(run_id)) or {}
-        v = _number(rec.get("control_dt"))
-        return v if v is not None else 1e-3
-
     def text(col: str) -> pd.Series | str:
         if col not in runs.columns:
             return ""
         return runs[col].astype(object).where(runs[col].notna(), "").astype(str)
 
-    periods = pd.Series([dt(r) for r in runs["run_id"]], index=runs.index, dtype=float)
+    periods = pd.Series([control_period(res, r) for r in runs["run_id"]], index=runs.index,
+                        dtype=float)
     meets = task_mask(runs)
     reason = text("task_reason")
     if "task_reason" not in runs.columns:  # judged here with the defaults (task_mask)
@@ -505,7 +517,8 @@ def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> 
         for s in left_out:
             by[s]["no_mark"] = by[s]["no_mark"] or (
                 "no best mark: none of its runs is on a case the other solvers all ran"
-                + ("" if counts else " and met the task on"))
+                if counts else "no best mark outside the counts: none of its runs is on a case "
+                "the other solvers all met the task on")
         groups.append({
             "columns": cols, "compared": compared, "left_out": left_out,
             "shared": len(shared), "cases": len(set(case)), "solvers": len(order),
@@ -513,7 +526,7 @@ def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> 
             "flagged": [x for x in order if by[x]["faster"]],
         })
     for s in order:
-        if undone[s] and not by[s]["no_mark"]:
+        if undone[s] and s not in groups[0]["left_out"]:  # no mark in the counts either
             by[s]["no_mark"] = (f"no best mark: {undone[s]} of its {by[s]['runs']} runs did not "
                                 "complete, and its aggregates leave them out")
     return groups
@@ -550,10 +563,15 @@ def marks_note(groups: list[dict]) -> str:
     if any(g["shared"] < g["cases"] for g in groups if g["meeting"] > 1):
         text += (" † marks a cell aggregated over more runs than the shared ones: its value on "
                  "the shared runs shows on hover, and below it where it is the best.")
-    left = list(dict.fromkeys(s for g in groups for s in g["left_out"]))
+    left = counts["left_out"]
     if left:
         text += (f" No mark for {', '.join(left)}: none of {'its' if len(left) == 1 else 'their'}"
-                 f" runs is on a case the compared solvers all ran (and met the task on).")
+                 f" runs is on a case the compared solvers all ran.")
+    left_q = [s for s in others["left_out"] if s not in left]
+    if left_q and others["meeting"] > 1:
+        text += (f" No mark outside the counts for {', '.join(left_q)}: none of "
+                 f"{'its' if len(left_q) == 1 else 'their'} runs is on a case the compared "
+                 "solvers all met the task on.")
     undone = [s for s in counts["unfinished"] if s not in left]
     if undone:
         text += (f" No mark for {', '.join(undone)}: {'it has' if len(undone) == 1 else 'each has'}"

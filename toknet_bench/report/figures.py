@@ -54,10 +54,10 @@ def colors_for(solvers) -> dict[str, str]:
     return {s: PALETTE[i % len(PALETTE)] for i, s in enumerate(sorted(set(solvers)))}
 
 
-#: Gap [px] between an axis title and its tick labels. Setting it makes plotly.js place the
-#: title beyond the labels' own width (without it the title sits at a fixed distance from the
-#: axis line and covers long labels such as 198×10⁻⁵ on a narrow log range); ``automargin``
-#: grows the margin to fit both.
+#: Gap [px] between an axis title and its tick labels. With ``automargin`` plotly.js places
+#: the title beyond the labels' own width and grows the margin to fit both; without, the title
+#: sits at a fixed distance from the axis line and covers long labels (9.198×10⁻⁵ on a narrow
+#: log range).
 TITLE_STANDOFF = 6
 
 
@@ -292,23 +292,7 @@ def velocity_figure(tr: pd.DataFrame, buckets: int, limits: np.ndarray | None) -
         )
     title = "Joint velocities"
     if limits is not None and len(limits):
-        t0, t1 = float(t[0]), float(t[-1])
-        uniq = np.unique(np.round(np.asarray(limits, float), 12))
-        for j, v in enumerate(uniq):
-            for sign in (1, -1):
-                data.append(
-                    {
-                        "type": "scatter",
-                        "mode": "lines",
-                        "name": "limit ±θ̇⁺" if (j == 0 and sign == 1) else "",
-                        "showlegend": bool(j == 0 and sign == 1),
-                        "legendgroup": "limits",
-                        "x": [t0, t1],
-                        "y": [sign * float(v), sign * float(v)],
-                        "line": {"color": "#000", "width": 1.5, "dash": "dash"},
-                        "hoverinfo": "y",
-                    }
-                )
+        data += _limit_lines(t, limits, "limit ±θ̇⁺")
         title += " with their limits"
     else:
         title += " (limits not recorded for this run: max |θ̇ᵢ| envelope shown)"
@@ -322,6 +306,56 @@ def velocity_figure(tr: pd.DataFrame, buckets: int, limits: np.ndarray | None) -
             margin={"l": 70, "r": 20, "t": 50, "b": 50},
         ),
     )
+
+
+def joint_accelerations(tr: pd.DataFrame, dt: float) -> np.ndarray:
+    """(steps, n) applied joint accelerations [rad/s²], as ``accel_*`` measures them
+    (:func:`toknet_bench.metrics.smoothness`): per period, the change of the joints' own mean
+    velocity Δθ/dt [rad/s] over ``dt`` [s], from rest. The last period's mean velocity needs
+    the state after it, which the trace does not hold: its command θ̇ stands for it."""
+    n = len([c for c in tr.columns if c.startswith("thetadot_")])
+    theta = tr[[f"theta_{j}" for j in range(n)]].to_numpy(float)
+    w = np.vstack([np.diff(theta, axis=0) / dt,
+                   tr[[f"thetadot_{j}" for j in range(n)]].to_numpy(float)[-1:]])
+    return np.diff(w, axis=0, prepend=0.0) / dt
+
+
+def _limit_lines(t, limits, name: str) -> list[dict]:
+    """Dashed ±limit lines over ``t``'s span, one legend entry ``name`` for all."""
+    t0, t1 = float(t[0]), float(t[-1])
+    uniq = np.unique(np.round(np.asarray(limits, float), 12))
+    return [
+        {
+            "type": "scatter", "mode": "lines", "name": name if j == 0 and sign == 1 else "",
+            "showlegend": bool(j == 0 and sign == 1), "legendgroup": "limits",
+            "x": [t0, t1], "y": [sign * float(v), sign * float(v)],
+            "line": {"color": "#000", "width": 1.5, "dash": "dash"}, "hoverinfo": "y",
+        }
+        for j, v in enumerate(uniq) for sign in (1, -1)
+    ]
+
+
+def acceleration_figure(tr: pd.DataFrame, buckets: int, dt: float,
+                        limits: np.ndarray | None) -> dict:
+    """The applied joint accelerations (:func:`joint_accelerations`) against time, the max
+    |θ̈ᵢ| envelope, and ±a when the run had an acceleration limit ``limits`` [rad/s²]."""
+    t = tr["t"].to_numpy(float)
+    acc = joint_accelerations(tr, dt)
+    data = [_line(t, acc[:, j], buckets, f"θ̈{_sub(str(j))}",
+                  line={"color": PALETTE[j % len(PALETTE)], "width": 1})
+            for j in range(acc.shape[1])]
+    if acc.shape[1]:
+        data.append(_line(t, np.nanmax(np.abs(acc), axis=1), buckets, "max |θ̈ᵢ|",
+                          line={"color": "#444", "width": 1, "dash": "dot"}))
+    title = "Applied joint accelerations (change of the mean velocity Δθ/dt per period)"
+    if limits is not None and len(limits):
+        data += _limit_lines(t, limits, "limit ±a")
+        title += " with their limits"
+    else:
+        title += ": no acceleration limit recorded for this run"
+    return figure(data, layout(title, height=460, xaxis=_axis("t [s]"),
+                               yaxis=_axis("θ̈ [rad/s²]"),
+                               margin={"l": 70, "r": 20, "t": 50, "b": 50}))
 
 
 def k_figure(tr: pd.DataFrame, buckets: int) -> dict:
@@ -475,9 +509,9 @@ def noise_figure(
     cases (numeric sweeps have their own figure). Zeros on a log panel are drawn on its floor
     line (:func:`zero_marks`), their hover says 0."""
     labels = []
-    for n in noises:
-        ch = sorted(set(runs.loc[runs["noise"] == n, "channel"]) - {""})
-        labels.append(f"{n} ({'/'.join(ch)})" if ch and n != "none" else n)
+    for n in noises:  # the channel on a second line, unless the name says it
+        ch = "/".join(sorted(set(runs.loc[runs["noise"] == n, "channel"]) - {""}))
+        labels.append(f"{n}<br>({ch})" if ch and n != "none" and ch not in n else n)
     data, axes, shapes, notes = [], {}, [], []
     width = 1.0 / len(NOISE_PANELS)
     for p, (col, ytitle, log) in enumerate(NOISE_PANELS):
