@@ -177,3 +177,23 @@ def test_snapshot_marks_need_a_contest():
     res = Results(root=None, runs=pd.DataFrame(), snaps=snaps[snaps["solver"] != "B"], meta={})
     rows = sgm_rows(res, "s", 1.0, 1e-5)[0]["rows"]
     assert not any(r[f"best_{k}"] for r in rows for k in ("success", "norm_pen", "norm_raw"))
+
+
+def test_left_out_of_the_quality_comparison_keeps_its_count_marks():
+    """A and B meet the task on circle and square, C only on square (2.5 mm on circle): the
+    other columns compare A and B on both (2 × 2 pairs against 3 × 1), C is left out of them
+    but keeps its completed mark (2/2, as A and B); its row and the footnote say it takes no
+    mark outside the counts."""
+    runs = []
+    for path in ("circle", "square"):
+        runs += [_run(f"a-{path}", "A", path, task_time_s=8.6, pos_err_max_m=1e-9),
+                 _run(f"b-{path}", "B", path, task_time_s=8.7, pos_err_max_m=2e-9),
+                 _run(f"c-{path}", "C", path, task_time_s=8.65,
+                      pos_err_max_m=2.5e-3 if path == "circle" else 1e-10)]
+    rows, marks, groups = _table(runs)
+    assert groups[1]["compared"] == ["A", "B"] and groups[1]["left_out"] == ["C"]
+    assert marks.at["C", "completed"] and not marks.at["C", "pos_err_max_m"]
+    assert marks.at["A", "pos_err_max_m"]  # 1e-9 m < B's 2e-9 (C's 1e-10 is not compared)
+    assert rows["C"]["no_mark"].startswith("no best mark outside the counts")
+    assert "No mark outside the counts for C" in marks_note(groups)
+    assert "No mark for C" not in marks_note(groups)
