@@ -337,12 +337,15 @@ def _limit_lines(t, limits, name: str) -> list[dict]:
 
 def acceleration_figure(tr: pd.DataFrame, buckets: int, dt: float,
                         limits: np.ndarray | None) -> dict:
-    """The applied joint accelerations (:func:`joint_accelerations`) against time, the max
-    |θ̈ᵢ| envelope, and ±a when the run had an acceleration limit ``limits`` [rad/s²]."""
+    """The applied joint accelerations (:func:`joint_accelerations`) against time: the max
+    |θ̈ᵢ| envelope, each joint (hidden until clicked in the legend), and ±a when the run had an
+    acceleration limit ``limits`` [rad/s²]."""
     t = tr["t"].to_numpy(float)
     acc = joint_accelerations(tr, dt)
+    # the joints one click on the legend away: the envelope against a is the judgement's, and
+    # the page draws one panel less at load
     data = [_line(t, acc[:, j], buckets, f"θ̈{_sub(str(j))}",
-                  line={"color": PALETTE[j % len(PALETTE)], "width": 1})
+                  line={"color": PALETTE[j % len(PALETTE)], "width": 1}, visible="legendonly")
             for j in range(acc.shape[1])]
     if acc.shape[1]:
         data.append(_line(t, np.nanmax(np.abs(acc), axis=1), buckets, "max |θ̈ᵢ|",
