@@ -349,7 +349,7 @@ def acceleration_figure(tr: pd.DataFrame, buckets: int, dt: float,
             for j in range(acc.shape[1])]
     if acc.shape[1]:
         data.append(_line(t, np.nanmax(np.abs(acc), axis=1), buckets, "max |θ̈ᵢ|",
-                          line={"color": "#444", "width": 1, "dash": "dot"}))
+                          line={"color": "#d62728", "width": 1.2}))
     title = "Applied joint accelerations (change of the mean velocity Δθ/dt per period)"
     if limits is not None and len(limits):
         data += _limit_lines(t, limits, "limit ±a")
