@@ -106,13 +106,13 @@ def test_best_marks_rank_runs_that_meet_the_task():
         {**_record("a", "exact", 8.68, 1e-9), "solver_invalid_reason": ""},
         {**_record("b", "rnn-nt", 8.58, 2.55e-3),
          "solver_invalid_reason": "eq residual 8.6e-01 m/s > tol 1e-06"},
-        {**_record("c", "daqp", 8.675, 1e-9),
+        {**_record("c", "daqp", 8.6795, 1e-9),
          "solver_invalid_reason": "eq residual 2.0e-06 m/s > tol 1e-06"},
     ]
     res = Results(root=None, runs=pd.DataFrame(rows), snaps=pd.DataFrame(), meta={})
     by = {r["solver"]: r for r in summary_rows(res, "s")}
     assert not by["rnn-nt"]["cells"]["task_time_s"]["best"]
-    assert by["daqp"]["cells"]["task_time_s"]["best"]  # 8.675 s < exact's 8.68 s
+    assert by["daqp"]["cells"]["task_time_s"]["best"]  # 8.6795 s < 8.68 s, not flagged (< 1 ms)
     assert not by["exact"]["cells"]["task_time_s"]["best"]
     assert by["rnn-nt"]["invalid"] and not by["daqp"]["invalid"]
     assert by["rnn-nt"]["fails"] == "fails: position error ×1"
@@ -213,7 +213,11 @@ def test_front_figure_draws_the_front_and_the_exact_point():
     assert left["rnn-nt"]["marker"]["symbol"] == "circle"
     assert left["pdnn-minnorm"]["marker"]["symbol"] == "circle-open"  # exact beats it on both
     right = {t["name"]: t for t in fig["data"] if t.get("xaxis") == "x2"}
-    assert right["rnn-nt"]["y"] == [6.3e-4] and right["exact"]["y"] == [1e-16]  # 0 at the floor
+    # exact's 0 at the floor, a decade below the smallest value (6.3e-4) rounded down: 1e-5,
+    # on the labelled floor line of the right panel; its hover says 0
+    assert right["rnn-nt"]["y"] == [6.3e-4] and right["exact"]["y"] == [pytest.approx(1e-5)]
+    assert right["exact"]["text"] == ["0"]
+    assert [(s["yref"], s["y0"]) for s in fig["layout"]["shapes"]] == [("y2", pytest.approx(1e-5))]
 
 
 def test_a_bad_tolerance_in_meta_is_a_one_line_error():
