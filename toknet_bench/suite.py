@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -565,11 +566,20 @@ def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = No
     return suite
 
 
+def is_bundled_name(text: str) -> bool:
+    """Whether a SUITE argument names a bundled suite: no suffix, no path separator, and no
+    *file* of that name (a folder named like a bundled suite, e.g. its results, does not
+    shadow it); anything else is a TOML file's path."""
+    seps = {"/", os.sep, os.altsep} - {None}
+    return not Path(text).suffix and not any(s in text for s in seps) and not Path(text).is_file()
+
+
 def load_suite(name_or_path: str | Path, *, profile: str | None = None) -> Suite:
-    """A bundled suite by name (``paper``, ``quick``, ...) or a TOML file path."""
+    """A bundled suite by name (``paper``, ``quick``, ...) or a TOML file path
+    (:func:`is_bundled_name` tells which)."""
     text_name = str(name_or_path)
     path = Path(text_name)
-    if not path.suffix and not path.exists():
+    if is_bundled_name(text_name):
         path = suites_dir() / f"{text_name}.toml"
         if not path.is_file():
             raise ToknetError(
