@@ -2,18 +2,26 @@
 non-zero with one line naming the problem."""
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from toknet_bench.cli import build_parser, main
+from toknet_bench.errors import ToknetError
 from toknet_bench.schema import RUN_COLUMNS, SNAPSHOT_COLUMNS
+
+#: This checkout's package, also from another working directory (else an installed copy runs).
+ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(
+    [str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
 
 
 def cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "toknet_bench", *args], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
+                          text=True, cwd=cwd, timeout=600, env=ENV)
 
 
 @pytest.fixture(scope="module")
@@ -158,10 +166,11 @@ def test_out_is_an_existing_file(tmp_path):
     (("run", "quick", "--solvers", "nope"), "unknown solver 'nope'"),
     (("run", "quick", "--solvers", "daqp,nope"), "unknown solver 'nope'"),
     (("run", "quick", "--solvers", "rnn"), "--solvers rnn selects no task of suite 'quick'"),
-    (("run", "quick", "--solvers", ","), "--solvers needs at least one solver name"),
+    (("run", "quick", "--solvers", ","), "argument --solvers: needs at least one solver name"),
     (("run", "quick", "--timeout", "0"), "timeout must be > 0 s"),
     (("run", "quick", "--profile", "nope"), "unknown profile 'nope'"),
-    (("run", "quick", "--jobs", "0"), "--jobs must be >= 1"),
+    (("run", "quick", "--jobs", "0"), "argument --jobs: must be an integer >= 1, got '0'"),
+    (("run", "quick", "--no-such-flag"), "unrecognized arguments: --no-such-flag"),
     (("report", "/nonexistent/folder"), "results folder does not exist"),
 ])
 def test_bad_arguments(args, message):
@@ -169,3 +178,59 @@ def test_bad_arguments(args, message):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.stderr
+
+
+@pytest.mark.parametrize("command", [["run", "quick"], ["tune", "quick"], ["report", "."]])
+@pytest.mark.parametrize("jobs", ["0", "-2", "two"])
+def test_jobs_is_checked_alike_by_every_command(command, jobs, capsys):
+    """--jobs is declared once (cli.add_jobs): run, tune and report refuse it alike, in one
+    line, before anything is loaded."""
+    assert main([*command, "--jobs", jobs]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"toknet-bench: error: argument --jobs: must be an integer >= 1, got "
+                   f"{jobs!r} (see toknet-bench {command[0]} --help)"]
+
+
+@pytest.mark.parametrize("command", [["run", "quick"], ["tune", "quick"]])
+def test_solvers_is_one_list(command):
+    args = build_parser().parse_args([*command, "--solvers", " daqp, ,osqp-native,"])
+    assert args.solvers == ["daqp", "osqp-native"]
+    assert build_parser().parse_args(command).solvers is None
+
+
+@pytest.mark.parametrize("where", ["before", "after"])
+def test_debug_before_or_after_the_command(where, capsys):
+    args = ["run", "nosuchsuite"]
+    args = ["--debug", *args] if where == "before" else [*args, "--debug"]
+    with pytest.raises(ToknetError, match="unknown suite 'nosuchsuite'"):
+        main(args)
+    assert main(["run", "nosuchsuite"]) == 2  # without --debug: one line, exit 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_list_without_kind_shows_every_kind():
+    res = cli("list")
+    assert res.returncode == 0, res.stderr
+    out = res.stdout
+    heads = [line for line in out.splitlines() if line.endswith(":") and " " not in line]
+    assert heads == ["solvers:", "robots:", "paths:", "suites:", "profiles:"]
+    for name in ("osqp-native", "rnn-nt", "paper-arm", "xarm7", "polyline", "quick",
+                 "high-accuracy"):
+        assert name in out, name
+    assert cli("list", "paths").stdout.split() == ["circle", "square", "polyline"]
+
+
+def test_a_folder_named_like_a_bundled_suite_does_not_shadow_it(tmp_path):
+    """`export quick --out quick` makes a folder quick/; the bare name still means the
+    bundled suite. A name with a path separator, or an existing file, is a file."""
+    for _ in range(2):
+        res = cli("export", "quick", "--format", "npz", "--out", "quick", cwd=tmp_path)
+        assert res.returncode == 0, res.stderr
+    assert (tmp_path / "quick").is_dir()
+    res = cli("run", "./quick", cwd=tmp_path)
+    assert res.returncode == 2 and "suite file not found: quick" in res.stderr
+    (tmp_path / "mine").write_text("name = 'mine'\n" + PATHS + "[snapshots]\n"
+                                   "random_instances = 1\n")
+    res = cli("export", "mine", "--format", "npz", "--out", "m", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr  # an existing file without suffix: a file
+    assert len(list((tmp_path / "m").glob("*.npz"))) == 1

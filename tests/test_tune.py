@@ -188,8 +188,8 @@ def test_proxqp_false_infeasible_removed_by_its_infeasibility_tolerances(tiny, i
 @pytest.mark.parametrize(
     ("args", "expect"),
     [
-        (["--trials", "0"], "--trials must be an integer >= 1"),
-        (["--trials", "-3"], "--trials must be an integer >= 1"),
+        (["--trials", "0"], "argument --trials: must be an integer >= 1"),
+        (["--trials", "-3"], "argument --trials: must be an integer >= 1"),
         (["--solvers", "nosuch"], "unknown solver 'nosuch'"),
         (["--solvers", "rnn-nt"], "recurrent network"),
         (["--out", "x.json"], "--out must name a .toml file"),

@@ -13,11 +13,90 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from .errors import ToknetError
+from .tune import DEFAULT_TRIALS
 
 DEFAULT_SUITE = "paper"
-DEFAULT_TRIALS = 30  # toknet_bench.tune.DEFAULT_TRIALS (not imported: keeps --help fast)
+#: What a SUITE argument is (``--help`` and README): the one rule of ``suite.load_suite``.
+SUITE_HELP = ("a bundled suite (toknet-bench list suites) or a TOML file: an argument with a "
+              "suffix or a path separator, or naming an existing file, is a file; any other "
+              "is a bundled name (a folder of that name does not shadow it)")
+
+
+# -- the arguments several commands share: each declared and checked once (as asv's
+# commands/common_args.py); a new flag of one command is one add_argument line ---------------
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's one-line errors (exit 2), usage errors included."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"toknet-bench: error: {message} (see {self.prog} --help)\n")
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (``--jobs``, ``--trials``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
+def solver_list(text: str) -> list[str]:
+    """A comma-separated list of solver names, at least one (``--solvers``)."""
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("needs at least one solver name")
+    return names
+
+
+def add_suite(p: argparse.ArgumentParser, default: str | None = None) -> None:
+    """The SUITE positional (optional when it has a default)."""
+    if default is None:
+        p.add_argument("suite", help=SUITE_HELP)
+    else:
+        p.add_argument("suite", nargs="?", default=default,
+                       help=f"{SUITE_HELP} (default: {default})")
+
+
+def add_solvers(p: argparse.ArgumentParser, help_text: str) -> None:
+    """``--solvers a,b``: a list, never empty (None: the suite's own)."""
+    p.add_argument("--solvers", type=solver_list, metavar="A,B", help=help_text)
+
+
+def add_jobs(p: argparse.ArgumentParser, what: str, note: str = "") -> None:
+    """``--jobs N``: ``what`` at a time, default the CPU count."""
+    n = os.cpu_count() or 1
+    p.add_argument("--jobs", type=positive_int, default=n, metavar="N",
+                   help=f"{what} at a time (default: the CPU count, {n} here"
+                        + (f"; {note})" if note else ")"))
+
+
+def add_resume(p: argparse.ArgumentParser, help_text: str) -> None:
+    p.add_argument("--resume", action="store_true", help=help_text)
+
+
+def add_quiet(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress output (default: a progress bar on a terminal, "
+                        "one line per task elsewhere)")
+
+
+def add_debug(p: argparse.ArgumentParser, top: bool = False) -> None:
+    """``--debug``, accepted before and after the command (the command's copy does not
+    overwrite the top one's value when absent)."""
+    p.add_argument("--debug", action="store_true", default=False if top else argparse.SUPPRESS,
+                   help="show tracebacks on errors")
+
+
+def _progress(args: argparse.Namespace) -> bool | None:
+    """``--quiet``: silent; else a progress bar on a terminal, per-task lines elsewhere."""
+    return False if args.quiet else None
 
 
 def _out_dir(args: argparse.Namespace, suite_name: str) -> Path:
@@ -28,18 +107,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .runner import check_results_folder, check_timeout, run_suite, select
     from .suite import load_suite
 
-    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()] if args.solvers else None
-    if args.solvers is not None and not solvers:
-        raise ToknetError("--solvers needs at least one solver name")
-    suite = load_suite(args.suite or DEFAULT_SUITE, profile=args.profile)
+    suite = load_suite(args.suite, profile=args.profile)
     out = _out_dir(args, suite.name)
-    if args.jobs < 1:
-        raise ToknetError(f"--jobs must be >= 1, got {args.jobs}")
     if args.executor == "dask" and not args.scheduler:
         raise ToknetError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
     check_timeout(args.timeout)
     check_results_folder(out)
-    runs, snap_solvers = select(suite, solvers)
+    runs, snap_solvers = select(suite, args.solvers)
     print(
         f"toknet-bench: suite {suite.name!r}: {len(runs)} runs, {len(snap_solvers)} snapshot"
         f" tasks -> {out}",
@@ -49,13 +123,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     summary = run_suite(
         suite,
         out,
-        solvers=solvers,
+        solvers=args.solvers,
         jobs=args.jobs,
         executor=args.executor,
         scheduler=args.scheduler,
         resume=args.resume,
         timeout_s=args.timeout,
-        progress=None if not args.quiet else False,
+        progress=_progress(args),
     )
     overhead = summary.overhead_median_s
     print(
@@ -74,19 +148,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_tune(args: argparse.Namespace) -> int:
     from .suite import load_suite
-    from .tune import check_trials, paths_for, summary_text, tune
+    from .tune import paths_for, summary_text, tune
 
-    check_trials(args.trials)
-    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()] if args.solvers else None
-    if args.solvers is not None and not solvers:
-        raise ToknetError("--solvers needs at least one solver name")
-    if args.jobs < 1:
-        raise ToknetError(f"--jobs must be >= 1, got {args.jobs}")
     suite = load_suite(args.suite)
     out = Path(args.out) if args.out else Path("reports") / f"{suite.name}-tuned.toml"
     paths_for(out)
-    result = tune(suite, solvers, args.trials, out, resume=args.resume, seed=args.seed,
-                  progress=None if not args.quiet else False, jobs=args.jobs,
+    result = tune(suite, args.solvers, args.trials, out, resume=args.resume, seed=args.seed,
+                  progress=_progress(args), jobs=args.jobs,
                   results=args.results)
     print(summary_text(result))
     files = paths_for(out)
@@ -100,8 +168,6 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from .report import build_report
     from .results import ResultsStore
 
-    if args.jobs < 1:
-        raise ToknetError(f"--jobs must be >= 1, got {args.jobs}")
     store = ResultsStore.open_existing(args.dir)
     if store.run_dir.is_dir():
         store.rebuild_tables()
@@ -109,39 +175,59 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _list_robots() -> None:
+    from .robots import load_robot, robot_names
+
+    print(f"{'robot':<10} {'joints':>6}  {'frame':<16} velocity limits [rad/s]")
+    for name in robot_names():
+        r = load_robot(name)
+        lim = ", ".join(f"{v:g}" for v in r.velocity_limit)
+        print(f"{name:<10} {r.nq:>6}  {r.frame:<16} ±[{lim}]")
+
+
+def _list_solvers() -> None:
+    from .controllers import controller_availability
+
+    print(f"{'solver':<20} {'family':<8} available")
+    for name, (ok, why, family) in controller_availability().items():
+        print(f"{name:<20} {family:<8} {'yes' if ok else 'no: ' + why}")
+
+
+def _list_paths() -> None:
+    from .paths import PATH_KINDS
+
+    for kind in PATH_KINDS:
+        print(kind)
+
+
+def _list_suites() -> None:
+    from .suite import load_suite, suite_names
+
+    for name in suite_names():
+        s = load_suite(name)
+        print(f"{name:<16} {len(s.runs):>4} runs  {s.description}")
+
+
+def _list_profiles() -> None:
+    from .profiles import load_profile, profile_names
+
+    for name in profile_names():
+        p = load_profile(name)
+        print(f"{name:<16} tolerance {p.tolerance:g}")
+
+
+#: ``toknet-bench list KIND``: what each kind prints (all of them, in this order, without KIND).
+LISTS = {"solvers": _list_solvers, "robots": _list_robots, "paths": _list_paths,
+         "suites": _list_suites, "profiles": _list_profiles}
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
-    what = args.what
-    if what == "robots":
-        from .robots import load_robot, robot_names
-
-        print(f"{'robot':<10} {'joints':>6}  {'frame':<16} velocity limits [rad/s]")
-        for name in robot_names():
-            r = load_robot(name)
-            lim = ", ".join(f"{v:g}" for v in r.velocity_limit)
-            print(f"{name:<10} {r.nq:>6}  {r.frame:<16} ±[{lim}]")
-    elif what == "solvers":
-        from .controllers import controller_availability
-
-        print(f"{'solver':<20} {'family':<8} available")
-        for name, (ok, why, family) in controller_availability().items():
-            print(f"{name:<20} {family:<8} {'yes' if ok else 'no: ' + why}")
-    elif what == "paths":
-        from .paths import PATH_KINDS
-
-        for kind in PATH_KINDS:
-            print(kind)
-    elif what == "suites":
-        from .suite import load_suite, suite_names
-
-        for name in suite_names():
-            s = load_suite(name)
-            print(f"{name:<16} {len(s.runs):>4} runs  {s.description}")
-    elif what == "profiles":
-        from .profiles import load_profile, profile_names
-
-        for name in profile_names():
-            p = load_profile(name)
-            print(f"{name:<16} tolerance {p.tolerance:g}")
+    if args.what is not None:
+        LISTS[args.what]()
+        return 0
+    for i, (kind, lister) in enumerate(LISTS.items()):
+        print(("\n" if i else "") + f"{kind}:")
+        lister()
     return 0
 
 
@@ -207,108 +293,92 @@ def _cmd_perf(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="toknet-bench",
         description="Benchmark solvers for time-optimal kinematic control of manipulators: "
         "QP solvers and the recurrent networks of Kuang, Li & Li (2025) on formulation (5).",
     )
-    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    add_debug(parser, top=True)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("run", help="run a suite (default: the bundled 'paper' suite)")
-    p.add_argument("suite", nargs="?", help="bundled suite name or a TOML file (default: paper)")
+    def command(name: str, help_text: str, func) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(func=func)
+        add_debug(p)
+        return p
+
+    p = command("run", "run a suite (default: the bundled 'paper' suite)", _cmd_run)
+    add_suite(p, DEFAULT_SUITE)
     p.add_argument("--out", help="results folder (default: reports/<suite>)")
-    p.add_argument(
-        "--solvers",
-        help="comma-separated solver names: run only these solvers' tasks of the suite",
-    )
+    add_solvers(p, "run only these solvers' tasks of the suite")
     p.add_argument("--profile", help="solver settings profile (default, high-accuracy, ...)")
-    p.add_argument(
-        "--jobs",
-        type=int,
-        default=os.cpu_count() or 1,
-        help="tasks at a time on this machine (default: the CPU count, "
-        f"{os.cpu_count()} here; use 1 for the least timing interference)",
-    )
+    add_jobs(p, "tasks", "1 for the least timing interference")
     p.add_argument("--executor", choices=["local", "dask"], default="local")
     p.add_argument("--scheduler", help="Dask scheduler address for --executor dask")
-    p.add_argument("--resume", action="store_true", help="skip runs already in --out")
+    add_resume(p, "skip runs already in --out")
     p.add_argument(
         "--timeout", type=float, default=900.0, help="per-run wall-time limit [s] (default 900)"
     )
-    p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(func=_cmd_run)
+    add_quiet(p)
 
-    p = sub.add_parser("tune", help="tune solver settings on a suite's snapshot instances")
-    p.add_argument("suite", help="bundled suite name or a TOML file")
-    p.add_argument("--solvers", help="comma-separated QP solvers (default: the suite's)")
-    p.add_argument("--trials", type=int, default=DEFAULT_TRIALS,
+    p = command("tune", "tune solver settings on a suite's snapshot instances", _cmd_tune)
+    add_suite(p)
+    add_solvers(p, "the QP solvers to tune (default: the suite's)")
+    p.add_argument("--trials", type=positive_int, default=DEFAULT_TRIALS, metavar="N",
                    help=f"trials per solver, the current settings included "
                    f"(default {DEFAULT_TRIALS})")
     p.add_argument("--out", help="tuned profile FILE.toml (default: reports/<suite>-tuned.toml)")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the studies in FILE.optuna.db (without: start again)")
+    add_resume(p, "continue the studies in FILE.optuna.db (without: start again)")
     p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     p.add_argument("--results", metavar="DIR", help="copy tuning.json into this results folder")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                   help="closed-loop validation runs at a time (default: the CPU count)")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(func=_cmd_tune)
+    add_jobs(p, "closed-loop validation runs")
+    add_quiet(p)
 
-    p = sub.add_parser("report", help="(re)build the HTML report of a results folder")
+    p = command("report", "(re)build the HTML report of a results folder", _cmd_report)
     p.add_argument("dir", help="results folder")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                   help="processes writing the run pages (default: one per CPU)")
-    p.set_defaults(func=_cmd_report)
+    add_jobs(p, "processes writing the run pages")
 
-    p = sub.add_parser("list", help="list what is available")
-    p.add_argument(
-        "what",
-        nargs="?",
-        default="solvers",
-        choices=["solvers", "robots", "paths", "suites", "profiles"],
-    )
-    p.set_defaults(func=_cmd_list)
+    p = command("list", "list what is available (every kind without KIND)", _cmd_list)
+    p.add_argument("what", nargs="?", default=None, choices=list(LISTS), metavar="KIND",
+                   help=f"one of {', '.join(LISTS)} (default: all)")
 
-    p = sub.add_parser("export", help="export a suite's snapshot instances")
-    p.add_argument("suite", help="bundled suite name or a TOML file")
+    p = command("export", "export a suite's snapshot instances", _cmd_export)
+    add_suite(p)
     p.add_argument("--format", choices=["qpbenchmark", "npz"], required=True)
     p.add_argument("--out", required=True, help="output file (.parquet) or folder (npz)")
-    p.set_defaults(func=_cmd_export)
 
-    p = sub.add_parser("claims", help="the paper's claims beside the measured figures")
+    p = command("claims", "the paper's claims beside the measured figures", _cmd_claims)
     p.add_argument("dir", help="results folder of a paper-suite run")
     p.add_argument("--suite", default="paper", help="suite name in the folder (default paper)")
     p.add_argument("--update", metavar="FILE", help="rewrite the claims block of FILE")
     p.add_argument("--markdown", metavar="FILE",
                    help="write the claims page (provenance + table) to FILE, e.g. "
                         "docs/paper-results.md")
-    p.set_defaults(func=_cmd_claims)
 
-    p = sub.add_parser("compare", help="what changed between two results folders of a suite "
-                       "(exit 1 when a result changed)")
+    p = command("compare", "what changed between two results folders of a suite "
+                "(exit 1 when a result changed)", _cmd_compare)
     p.add_argument("a", help="results folder A (the reference)")
     p.add_argument("b", help="results folder B")
     p.add_argument("--out", default=str(Path("reports") / "compare"),
                    help="folder of compare.csv and compare.html (default: reports/compare)")
     p.add_argument("--fail-on-timing", action="store_true",
                    help="exit 1 also when a timing is outside its scatter band")
-    p.set_defaults(func=_cmd_compare)
 
-    p = sub.add_parser("perf", help="this library's own speed figures on this machine")
+    p = command("perf", "this library's own speed figures on this machine", _cmd_perf)
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
-    p.set_defaults(func=_cmd_perf)
 
-    p = sub.add_parser("schema", help="the JSON Schema of suite files (for editors)")
+    p = command("schema", "the JSON Schema of suite files (for editors)", _cmd_schema)
     p.add_argument("-o", "--out", metavar="FILE", help="write it to FILE (default: stdout)")
-    p.set_defaults(func=_cmd_schema)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the command line; returns the exit code (a usage error too: 2, one line)."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2), already printed
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except ToknetError as exc:
