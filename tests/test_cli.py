@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -82,6 +83,23 @@ def test_list_and_export(tmp_path):
     assert len(files) == len(df)
     problem = qpsolvers.Problem.load(str(files[0]))
     assert problem.P.shape == (n, n)
+    # a plain np.load reads every array (no pickled objects): floats, G and h with zero rows
+    with np.load(files[0], allow_pickle=False) as data:
+        arrays = {key: data[key] for key in data.files}
+    assert sorted(arrays) == sorted(["P", "q", "G", "h", "A", "b", "lb", "ub"])
+    assert all(a.dtype == np.float64 for a in arrays.values())
+    assert arrays["G"].shape == (0, n) and arrays["h"].shape == (0,)
+    (same,) = df.P[df.name == files[0].stem]  # the same instance as in the parquet export
+    assert np.array_equal(arrays["P"].ravel(), same)
+    # and the problem still solves to its k*: maximize k (q = -e_k) s.t. A w = b, lb <= w <= ub,
+    # checked against an LP of the same arrays
+    from scipy.optimize import linprog
+
+    lp = linprog(arrays["q"], A_eq=arrays["A"], b_eq=arrays["b"],
+                 bounds=list(zip(arrays["lb"], arrays["ub"], strict=True)))
+    sol = qpsolvers.solve_problem(problem, solver="daqp")
+    assert lp.status == 0 and sol.found
+    assert abs(sol.x[-1] - lp.x[-1]) <= 1e-6 * abs(lp.x[-1])
 
 
 BAD_SUITE = {

@@ -188,7 +188,7 @@ EXPORT_FORMATS = ("qpbenchmark", "npz")
 def export_instances(instances: list[Instance], fmt: str, out: Path) -> Path:
     """Write the instances as a qpbenchmark Parquet problem list (one file; columns P, q, G,
     h, A, b, lb, ub, name; matrices flattened row-major) or as qpsolvers ``.npz`` files (one
-    per instance, in the folder ``out``)."""
+    per instance, in the folder ``out``; :func:`npz_arrays`)."""
     if fmt not in EXPORT_FORMATS:
         raise ToknetError(f"unknown export format {fmt!r}; known: {', '.join(EXPORT_FORMATS)}")
     if not instances:
@@ -219,8 +219,20 @@ def _export(instances: list[Instance], fmt: str, out: Path) -> Path:
         return out
     out.mkdir(parents=True, exist_ok=True)
     for inst in instances:
-        inst.qp.to_problem().save(str(out / f"{inst.instance_id}.npz"))
+        np.savez(out / f"{inst.instance_id}.npz", **npz_arrays(inst.qp))
     return out
+
+
+def npz_arrays(qp: KinematicQP) -> dict[str, np.ndarray]:
+    """The arrays of ``qpsolvers.Problem.save`` (P, q, G, h, A, b, lb, ub) as plain float
+    arrays: (5) has no inequality rows, so G is (0, n+1) and h is (0,), not ``None`` (whose
+    object arrays a plain ``np.load``, ``allow_pickle=False``, cannot read).
+    ``qpsolvers.Problem.load`` reads them back."""
+    pb = qp.to_problem()
+    n1 = pb.q.size
+    arrays = {key: np.asarray(getattr(pb, key), dtype=float)
+              for key in ("P", "q", "A", "b", "lb", "ub")}
+    return {**arrays, "G": np.zeros((0, n1)), "h": np.zeros(0)}
 
 
 def failed_snapshot_table(task, reason: str) -> bytes:
