@@ -90,3 +90,57 @@ def test_unbounded_instance_is_not_a_success():
     w[-1] = 1e6
     v = verify(qp, Solution(w=w, status="ok", found=True), math.inf, 1e-6)
     assert not v.success and "unbounded" in v.reason
+
+
+def _one_joint(u: float) -> KinematicQP:
+    """θ̇ = k (J = e_x, ṙ_d = e_x), |θ̇| ≤ u: k* = u, w* = (u, u); P = ΥᵀΥ, q = (0, −1); the
+    multipliers y = (−1, 0, 0), z_box = (1, 0) by hand (q + Υᵀy + z = 0, Pw* = 0)."""
+    J = np.array([[1.0], [0.0], [0.0]])
+    return KinematicQP(J, np.array([1.0, 0.0, 0.0]), np.array([-u]), np.array([u]))
+
+
+def _answer(u: float, y1: float, z: tuple[float, float]) -> Solution:
+    return Solution(w=np.array([u, u]), status="solved", found=True,
+                    y=np.array([y1, 0.0, 0.0]), z_box=np.array(z))
+
+
+def test_duality_gap_within_what_the_residual_tolerance_allows():
+    """Exact w, multipliers off by δ = 0.9e-6 < tol: dual residual δ, duality gap u·δ = 2.7e-6
+    (by hand: |wᵀPw + qᵀw + ubᵀz⁺| = |0 − u + u(1 + δ)|). The answer is as good as the
+    tolerance asks (gap = wᵀr, r the dual residual's vector): a success, although the gap
+    exceeds 1e-6 in absolute terms (DAQP's case on the xArm7)."""
+    u, d, tol = 3.0, 0.9e-6, 1e-6
+    qp = _one_joint(u)
+    assert solve_reference(qp).k == pytest.approx(u, rel=1e-12)
+    v = verify(qp, _answer(u, -1.0, (1.0 + d, 0.0)), u, tol)
+    assert v.dual_residual == pytest.approx(d, rel=1e-6)
+    assert v.duality_gap == pytest.approx(u * d, rel=1e-6) and v.duality_gap > tol
+    assert v.success and v.cause == "", v.reason
+
+
+def test_duality_gap_flags_a_complementarity_violation():
+    """Multipliers with zero dual residual but c = 1e-4 on k's inactive lower bound (k = u > 0):
+    y1 = −1 − c, z = (1 + c, −c). Gap by hand: |−u + u(1 + c)| = u·c = 3e-4, all of it
+    complementarity ((0 − k)·z_k⁻): inaccurate, whatever the scaling of the residuals."""
+    u, c, tol = 3.0, 1e-4, 1e-6
+    v = verify(_one_joint(u), _answer(u, -1.0 - c, (1.0 + c, -c)), u, tol)
+    assert v.dual_residual <= 1e-15 and v.primal_residual <= 1e-15 and v.k_gap == 0.0
+    assert v.duality_gap == pytest.approx(u * c, rel=1e-9)
+    assert not v.success and v.cause == "inaccurate" and "duality_gap" in v.reason
+
+
+def test_daqp_exact_answers_at_large_velocity_limits_are_successes():
+    """DAQP (defaults) on 200 random xArm7 states (±3.14 rad/s): every answer whose k, primal
+    and dual residuals are within 1e-6 verifies; 4 of them have an absolute duality gap above
+    1e-6 (1.1-2.6e-6, counted 'inaccurate' by an absolute gap test)."""
+    tol = 1e-6
+    daqp = make_solver("daqp", "default")
+    above = 0
+    for qp in random_instances("xarm7", 200, seed=3):
+        k_star = solve_reference(qp).k
+        v = verify(qp, daqp.solve(qp), k_star, tol)
+        good = abs(v.k_gap) <= tol and v.primal_residual <= tol and v.dual_residual <= tol
+        if good:
+            above += v.duality_gap > tol
+            assert v.success, v.reason
+    assert above >= 3

@@ -4,9 +4,18 @@ Definitions: docs/design.md §6.
 
 ``primal_residual`` = max(bound violation, ‖Υw − b‖∞); ``k_gap = (k* − k)/k*``; dual residual
 and duality gap in qpsolvers' definitions (``qpsolvers.Solution.dual_residual`` and
-``duality_gap``) when the solver gave multipliers, else NaN. ``success`` requires the solver's
-claim (``found``), every available measure under the tolerance, and a finite ``k``;
-``cause`` says why it failed (:func:`.causes.classify`).
+``duality_gap``, the columns qpbenchmark reports) when the solver gave multipliers, else NaN.
+``success`` requires the solver's claim (``found``), a finite ``k``, the primal and dual
+residuals ≤ the tolerance (absolute), |k_gap| ≤ it (relative), and the duality gap ≤ the
+tolerance times :func:`gap_scale`, ``max(1, ‖w‖₁ + ‖y‖₁ + ‖z_box‖₁)``. With r the dual
+residual's vector and e = Υw − b, the gap is exactly ``wᵀr − eᵀy + c``, c the
+complementarity term ``Σ (ub − w)·z⁺ + (lb − w)·z⁻``: an answer within the tolerance on both
+residuals, with exact complementarity, has a gap up to tol·(‖w‖₁ + ‖y‖₁) (+ tol·‖z‖₁ from a
+bound violation), so the gap's own test is on what only it measures, c. qpbenchmark tests
+the gap absolutely, but at a tolerance it asks every solver to meet (``eps_abs``,
+``eps_rel = 0``, gap checks on); the profiles here keep the solvers' own defaults, and an
+absolute test failed exact answers at large velocity limits (design §6).
+``cause`` says why a solve failed (:func:`.causes.classify`).
 """
 
 from __future__ import annotations
@@ -32,8 +41,8 @@ class Verification:
         primal_residual: max(bound violation, ‖Υw − b‖∞) [rad/s, m/s] (inf without an answer).
         dual_residual: ‖Pw + q + Υᵀy + z_box‖∞, NaN without multipliers.
         duality_gap: qpsolvers' duality gap, NaN without multipliers.
-        success: found, finite k, primal residual, |k_gap| and (when defined) dual residual and
-            duality gap all ≤ ``tol``.
+        success: found, finite k, primal residual, |k_gap| and (when defined) dual residual
+            ≤ ``tol``, and duality gap ≤ ``tol`` × :func:`gap_scale`.
         reason: ``""`` when successful, else what failed (the solver's reason first).
         tol: the tolerance used.
         cause: ``""`` when successful, else the failure cause (:data:`.causes.CAUSES`).
@@ -69,14 +78,22 @@ def k_gap(k: float, k_star: float) -> float:
     return (k_star - k) / k_star
 
 
-def _dual_measures(qp: KinematicQP, sol: Solution) -> tuple[float, float]:
+def gap_scale(w: np.ndarray, y: np.ndarray, z_box: np.ndarray) -> float:
+    """``max(1, ‖w‖₁ + ‖y‖₁ + ‖z_box‖₁)``: the duality gap that residuals within a tolerance
+    of 1 allow a complementary answer (module docstring); the gap's tolerance is relative to
+    it [-]."""
+    return float(max(1.0, np.abs(w).sum() + np.abs(y).sum() + np.abs(z_box).sum()))
+
+
+def _dual_measures(qp: KinematicQP, sol: Solution) -> tuple[float, float, float]:
+    """(dual residual, duality gap, :func:`gap_scale`); NaN without usable multipliers."""
     n1 = qp.n + 1
     if sol.w is None or sol.y is None or sol.z_box is None:
-        return math.nan, math.nan
+        return math.nan, math.nan, 1.0
     if sol.y.shape != (qp.m,) or sol.z_box.shape != (n1,) or sol.w.shape != (n1,):
-        return math.nan, math.nan
+        return math.nan, math.nan, 1.0
     if not (np.isfinite(sol.y).all() and np.isfinite(sol.z_box).all()):
-        return math.inf, math.inf
+        return math.inf, math.inf, 1.0
     import qpsolvers
 
     problem = qp.to_problem()
@@ -84,9 +101,11 @@ def _dual_measures(qp: KinematicQP, sol: Solution) -> tuple[float, float]:
     qs.x, qs.y, qs.z, qs.z_box = sol.w, sol.y, np.empty(0), sol.z_box
     qs.found = True
     try:
-        return float(qs.dual_residual()), float(qs.duality_gap())
+        dual, gap = float(qs.dual_residual()), float(qs.duality_gap())
     except Exception:  # a malformed multiplier: report as undefined
-        return math.nan, math.nan
+        return math.nan, math.nan, 1.0
+    scale = gap_scale(sol.w, sol.y, sol.z_box) if np.isfinite(sol.w).all() else 1.0
+    return dual, gap, scale
 
 
 def verify(qp: KinematicQP, sol: Solution, k_star: float, tol: float) -> Verification:
@@ -103,7 +122,7 @@ def verify(qp: KinematicQP, sol: Solution, k_star: float, tol: float) -> Verific
     bound, eq = qp.residuals(w) if w is not None else (math.inf, math.inf)
     primal = max(bound, eq)
     gap = k_gap(k, float(k_star))
-    dual, dgap = _dual_measures(qp, sol)
+    dual, dgap, scale = _dual_measures(qp, sol)
     problems: list[str] = []
     if not sol.found:
         problems.append(sol.reason or f"solver status: {sol.status}")
@@ -120,8 +139,8 @@ def verify(qp: KinematicQP, sol: Solution, k_star: float, tol: float) -> Verific
         problems.append(f"|k_gap| {abs(gap):.3g} > tol {tol:g}")
     if not math.isnan(dual) and not dual <= tol:
         problems.append(f"dual_residual {dual:.3g} > tol {tol:g}")
-    if not math.isnan(dgap) and not dgap <= tol:
-        problems.append(f"duality_gap {dgap:.3g} > tol {tol:g}")
+    if not math.isnan(dgap) and not dgap <= tol * scale:
+        problems.append(f"duality_gap {dgap:.3g} > tol {tol:g} × gap scale {scale:.3g}")
     success = not problems
     ok = sol.found and math.isfinite(k)
     return Verification(
