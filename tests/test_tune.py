@@ -99,42 +99,42 @@ def test_misspelled_space_entry_is_rejected():
 
 def test_seeded_resumable_and_used_by_run(tiny, tmp_path, capsys):
     a, b = tmp_path / "a.toml", tmp_path / "b.toml"
-    tune(tiny, ["daqp"], trials=3, out=a, seed=7, progress=False)
-    tune(tiny, ["daqp"], trials=3, out=b, seed=7, progress=False)
-    ta, tb = _trials(tmp_path / "a.optuna.db", "tiny:daqp"), \
-        _trials(tmp_path / "b.optuna.db", "tiny:daqp")
+    tune(tiny, ["proxqp-native"], trials=3, out=a, seed=7, progress=False)
+    tune(tiny, ["proxqp-native"], trials=3, out=b, seed=7, progress=False)
+    ta, tb = _trials(tmp_path / "a.optuna.db", "tiny:proxqp-native"), \
+        _trials(tmp_path / "b.optuna.db", "tiny:proxqp-native")
     assert [t.params for t in ta] == [t.params for t in tb]
     assert ta[0].params == {} and ta[0].user_attrs["baseline"]  # trial 0: current settings
-    assert len(ta[1].params) == len(search_space("daqp"))
-    tune(tiny, ["daqp"], trials=3, out=tmp_path / "c.toml", seed=8, progress=False)
-    assert [t.params for t in _trials(tmp_path / "c.optuna.db", "tiny:daqp")][1:] != \
+    assert len(ta[1].params) == len(search_space("proxqp-native"))
+    tune(tiny, ["proxqp-native"], trials=3, out=tmp_path / "c.toml", seed=8, progress=False)
+    assert [t.params for t in _trials(tmp_path / "c.optuna.db", "tiny:proxqp-native")][1:] != \
         [t.params for t in ta][1:]
 
     # --resume continues: 3 -> 5 trials, the first 3 not recomputed
-    assert cli.main(["tune", tiny, "--solvers", "daqp", "--trials", "5", "--out", str(a),
+    assert cli.main(["tune", tiny, "--solvers", "proxqp-native", "--trials", "5", "--out", str(a),
                      "--seed", "7", "--resume", "--quiet"]) == 0
-    after = _trials(tmp_path / "a.optuna.db", "tiny:daqp")
+    after = _trials(tmp_path / "a.optuna.db", "tiny:proxqp-native")
     assert len(after) == 5
     assert [(t.datetime_start, t.value) for t in after[:3]] == \
         [(t.datetime_start, t.value) for t in ta]
     # without --resume the study starts again
-    tune(tiny, ["daqp"], trials=2, out=a, seed=7, progress=False)
-    again = _trials(tmp_path / "a.optuna.db", "tiny:daqp")
+    tune(tiny, ["proxqp-native"], trials=2, out=a, seed=7, progress=False)
+    again = _trials(tmp_path / "a.optuna.db", "tiny:proxqp-native")
     assert len(again) == 2 and again[0].datetime_start > after[-1].datetime_start
 
     # the output profile loads, validates, keeps the suite profile's figures
-    res = tune(tiny, ["daqp"], trials=4, out=a, seed=7, progress=False)
+    res = tune(tiny, ["proxqp-native"], trials=4, out=a, seed=7, progress=False)
     prof = load_profile(str(a))
     validate_profile(prof)
     base = load_profile("default")
     assert (prof.tolerance, prof.time_limit_s, prof.map_tolerance, prof.description) == \
         (base.tolerance, base.time_limit_s, base.map_tolerance, base.description)
     (row,) = res.solvers
-    assert prof.section("daqp") == row.settings
+    assert prof.section("proxqp-native") == row.settings
     doc = json.loads((tmp_path / "a.tuning.json").read_text())
-    assert doc["solvers"][0]["solver"] == "daqp" and doc["mode"] == "cold"
-    assert pd.read_csv(tmp_path / "a.tuning.csv")["solver"].tolist() == ["daqp"]
-    if row.changed:  # validated on the closed loop: the suite's one daqp run, twice
+    assert doc["solvers"][0]["solver"] == "proxqp-native" and doc["mode"] == "cold"
+    assert pd.read_csv(tmp_path / "a.tuning.csv")["solver"].tolist() == ["proxqp-native"]
+    if row.changed:  # validated on the closed loop: the suite's one run, twice
         assert row.closed_loop["runs"] == 1
         assert (tmp_path / "a.default" / "runs.csv").is_file()
         assert (tmp_path / "a.tuned" / "runs.csv").is_file()
@@ -144,14 +144,14 @@ def test_seeded_resumable_and_used_by_run(tiny, tmp_path, capsys):
     capsys.readouterr()
 
     # run --profile FILE.toml uses it
-    assert row.changed  # default daqp misses the 1e-6 tolerance on some of these states
+    assert row.changed  # default proxqp-native: false infeasibility on 7 of 10 states
     out = tmp_path / "res"
-    assert cli.main(["run", tiny, "--profile", str(a), "--out", str(out), "--solvers", "daqp",
-                     "--quiet"]) == 0
+    assert cli.main(["run", tiny, "--profile", str(a), "--out", str(out), "--solvers",
+                     "proxqp-native", "--quiet"]) == 0
     assert set(pd.read_csv(out / "runs.csv")["profile"]) == {"a"}
     meta = json.loads((out / "meta.json").read_text())
     assert json.dumps(meta, sort_keys=True).count(json.dumps(row.settings, sort_keys=True)[1:-1])
-    solver = make_solver("daqp", load_profile(str(a)))
+    solver = make_solver("proxqp-native", load_profile(str(a)))
     assert {k: solver.settings[k] for k in row.settings} == row.settings
 
 
@@ -211,15 +211,108 @@ def test_suite_without_snapshots_exit_2(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "no snapshot instances" in err
 
 
-def test_objective_is_lexicographic():
-    """One more success beats any time gain: failures + sgm / (sgm + penalty)."""
-    from toknet_bench.tune import Score, gains
+def test_pick_is_the_earliest_within_the_scatter_of_the_fastest():
+    """Hand cases of tune.pick: trial numbers → their re-timed SGMs [s]."""
+    from toknet_bench.tune import TIME_FLOOR, pick
 
-    slow_ok = Score(10, 10, 0.9, 0 + 0.9 / 1.9)
-    fast_bad = Score(10, 9, 1e-6, 1 + 1e-6 / (1e-6 + 1.0))
-    assert slow_ok.objective < fast_bad.objective and gains(fast_bad, slow_ok)
-    assert not gains(Score(10, 10, 1e-4, 0.0), Score(10, 10, 0.95e-4, 0.0))  # within margin
-    assert np.isclose(Score(4, 3, 0.0, 1.0).success, 0.75)
+    assert TIME_FLOOR == 1.5  # compare's floor: single timings scatter by up to 1.5x
+    flat = [1.0] * 5
+    # no scatter: the band is its floor; 1/0.7 = 1.43x faster is no gain, 1/0.6 = 1.67x is
+    assert pick({0: flat, 3: [0.7] * 5})[:2] == (0, 1.5)
+    assert pick({0: flat, 3: [0.6] * 5})[0] == 3
+    assert pick({0: flat, 3: [0.6] * 5, 5: [0.45] * 5})[0] == 3  # 3 is within 1.5 of 5
+    # scatter: rounds 1.0, 1.2, 0.8, 1.1, 0.9 (x 0.75 for trial 1); logs about the median 0,
+    # ±0.182/0.223/0.095/0.105: MAD 0.1054, σ = 0.1562, band e^(3σ) = 1.598 > 1/0.75
+    noisy = [1.0, 1.2, 0.8, 1.1, 0.9]
+    number, band, medians = pick({0: noisy, 1: [0.75 * x for x in noisy]})
+    assert number == 0 and band == pytest.approx(1.598, abs=1e-3)
+    assert medians == {0: 1.0, 1: pytest.approx(0.75)}
+
+
+def test_pick_does_not_flip_under_timing_noise():
+    """Trials 0, 4, 9 with true SGMs 1.0, 0.97, 0.5, measured with 5 % log-normal noise, five
+    rounds: the pick is 9 on every draw (and 0 without trial 9), where the fastest single
+    measurement (the former rule) flips between 0 and 4."""
+    from toknet_bench.tune import pick
+
+    truth = {0: 1.0, 4: 0.97, 9: 0.5}
+    picks, picks_no9, single = set(), set(), set()
+    for seed in range(50):
+        rng = np.random.default_rng(seed)
+        sgms = {n: list(v * np.exp(rng.normal(0.0, 0.05, 5))) for n, v in truth.items()}
+        picks.add(pick(sgms)[0])
+        picks_no9.add(pick({n: v for n, v in sgms.items() if n != 9})[0])
+        single.add(min((v[0], n) for n, v in sgms.items() if n != 9)[1])
+    assert picks == {9} and picks_no9 == {0}
+    assert single == {0, 4}
+
+
+def test_the_same_seed_draws_the_same_trials_beyond_the_start_up(tiny, tmp_path):
+    """The study minimizes the failures alone (no timing), so TPE's trials after its 10
+    random start-up trials repeat too: two studies of 13 trials with the same seed."""
+    runs = []
+    for name in ("a", "b"):
+        tune(tiny, ["daqp"], trials=13, out=tmp_path / f"{name}.toml", seed=3, progress=False)
+        runs.append(_trials(tmp_path / f"{name}.optuna.db", "tiny:daqp"))
+    a, b = runs
+    assert len(a) == 13 and [t.params for t in a] == [t.params for t in b]
+    assert all(t.value == int(t.value) for t in a)  # failure counts
+
+
+def test_judge_the_closed_loop_rule():
+    """tune.judge: fewer completed runs, more failed steps, fewer solver_valid or meets_task
+    runs reject; a slower median solve alone warns when accuracy was gained, else rejects."""
+    from toknet_bench.tune import Score, SolverTuning, judge
+
+    def case(default: dict, tuned: dict, snap_gain: bool = False) -> tuple[str, list[str]]:
+        base = {"completed": 2, "failures": 0, "solver_valid": 0, "meets_task": 0,
+                "solve_time_median_s": 2e-5}
+        loop = {"runs": 2, **{f"default_{k}": v for k, v in {**base, **default}.items()},
+                **{f"tuned_{k}": v for k, v in {**base, **tuned}.items()}}
+        d, t = Score(10, 0, 1.0, 10.0), Score(10, 10 if snap_gain else 0, 1e-4, 0.0)
+        return judge(SolverTuning("osqp-native", True, "", {}, 30, d, t, closed_loop=loop))
+
+    # the issue's osqp-native: 2/2 → 2/2 completed, but 0 → 3 failed steps, 18 → 180 µs
+    verdict, worse = case({"solve_time_median_s": 1.8e-5}, {"failures": 3,
+                                                            "solve_time_median_s": 1.8e-4},
+                          snap_gain=True)
+    assert verdict == "rejected"
+    assert worse == ["failed steps 0 → 3", "median solve time 1.8e-05 → 0.00018 s (10.0×)"]
+    assert case({}, {"completed": 1})[0] == "rejected"
+    assert case({"solver_valid": 2}, {"solver_valid": 1})[0] == "rejected"
+    assert case({"meets_task": 1}, {"meets_task": 0})[0] == "rejected"
+    slower = {"solve_time_median_s": 4e-5}  # 2x: beyond the 1.5 factor
+    assert case({}, slower, snap_gain=True)[0] == "adopted with warning"
+    assert case({}, {**slower, "meets_task": 1})[0] == "adopted with warning"
+    assert case({}, slower)[0] == "rejected"
+    assert case({}, {"solve_time_median_s": 2.9e-5}) == ("adopted", [])  # 1.45x: scatter
+    assert case({"failures": 5}, {"failures": 0}) == ("adopted", [])
+
+
+def test_a_setting_worse_in_closed_loop_is_rejected(tiny, tmp_path):
+    """Settings that lose the closed loop (proxqp-native with 3 iterations: the run stops after
+    50 consecutive failed steps) are validated on the suite's run, rejected, and absent from
+    the profile; the JSON and the terminal table say what got worse."""
+    from toknet_bench.runner import _Progress
+    from toknet_bench.tune import SolverTuning, TuneResult, _profile, _validate, summary_text
+
+    suite = load_suite(tiny)
+    bad = {"max_iter": 3, "eps_primal_inf": 1e-12}
+    o = SolverTuning("proxqp-native", True, "tuned: trial 7", bad, 7, tried=dict(bad), trial=7)
+    profile = _profile(suite, [o], "t")
+    assert profile.section("proxqp-native") == bad
+    bar = _Progress(1, False)
+    assert _validate(suite, profile, [o], None, 1, None, False, bar) is True
+    c = o.closed_loop
+    assert c["runs"] == 1 and (c["default_completed"], c["tuned_completed"]) == (1, 0)
+    assert o.verdict == "rejected" and not o.changed and o.settings == {} and o.tried == bad
+    assert o.worse[0] == "completed runs 1 → 0"
+    assert _profile(suite, [o], "t").section("proxqp-native") == {}
+    text = summary_text(TuneResult("tiny", profile, [o], 0))
+    assert "rejected" in text and "keeps its defaults" in text
+    assert "warning: proxqp-native: worse in closed loop: completed runs 1 → 0" in text
+    doc = TuneResult("tiny", profile, [o], 0).as_json()["solvers"][0]
+    assert doc["verdict"] == "rejected" and doc["worse"] == o.worse and doc["settings"] == {}
 
 
 def test_twin_keeps_its_settings_when_only_the_twin_is_tuned():
@@ -240,18 +333,23 @@ def test_twin_keeps_its_settings_when_only_the_twin_is_tuned():
 
 def test_results_folder_gets_tuning_json_and_lends_its_default_runs(tiny, tmp_path):
     res_dir = tmp_path / "results"
-    assert cli.main(["run", tiny, "--out", str(res_dir), "--solvers", "daqp", "--quiet"]) == 0
+    assert cli.main(["run", tiny, "--out", str(res_dir), "--solvers", "proxqp-native",
+                     "--quiet"]) == 0
     (record,) = (res_dir / "records" / "runs").glob("*.json")
     out = tmp_path / "t.toml"
-    res = tune(tiny, ["daqp"], trials=4, out=out, seed=7, progress=False, results=res_dir)
+    res = tune(tiny, ["proxqp-native"], trials=4, out=out, seed=7, progress=False,
+               results=res_dir)
     doc = json.loads((res_dir / "tuning.json").read_text())
     assert doc == json.loads((tmp_path / "t.tuning.json").read_text())
     (row,) = res.solvers
-    if row.changed:  # the default side is the results folder's run, not run again
-        copied = tmp_path / "t.default" / "records" / "runs" / record.name
-        assert json.loads(copied.read_text())["wall_s"] == json.loads(record.read_text())["wall_s"]
-        status = json.loads(record.read_text())["status"]
-        assert row.closed_loop["default_completed"] == (status == "completed")
+    assert row.closed_loop is not None  # the default side is the results folder's run
+    copied = tmp_path / "t.default" / "records" / "runs" / record.name
+    assert json.loads(copied.read_text())["wall_s"] == json.loads(record.read_text())["wall_s"]
+    status = json.loads(record.read_text())["status"]
+    assert row.closed_loop["default_completed"] == (status == "completed")
+    runs = pd.read_csv(res_dir / "runs.csv")
+    assert row.closed_loop["default_failures"] == runs.failures.sum()
+    assert row.closed_loop["default_meets_task"] == runs.meets_task.sum()
 
 
 def test_cli_default_trials_is_the_library_default():

@@ -91,6 +91,13 @@ class _Progress:
                 flush=True,
             )
 
+    def grow(self, n: int) -> None:
+        """``n`` more tasks than announced (negative: fewer), e.g. tune's validation runs."""
+        self.total += n
+        if self.bar is not None:
+            self.bar.total = self.total
+            self.bar.refresh()
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()

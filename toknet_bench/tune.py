@@ -3,28 +3,34 @@
 For every solver, one Optuna study searches the native settings its adapter declares
 (:attr:`toknet_bench.solvers.settings.Library.search_space`) on the suite's snapshot
 instances, solved **cold** (every solve from scratch, as the ``cold`` rows of
-``snapshots.csv``). The objective, minimized, is lexicographic in one number::
+``snapshots.csv``). The study minimizes the count of instances not solved to the profile's
+tolerance (verified by :func:`toknet_bench.solvers.verify`): a number that does not depend
+on the machine, so the TPE sampler (seeded with ``seed``) draws the same trials on every run.
 
-    objective = failures + sgm / (sgm + penalty)
+**The pick is stable under timing noise.** Among the trials with the fewest failures (trial
+0, the current settings, included when it is one of them), time decides, and only beyond its
+measured scatter: those whose study SGM is within :data:`RETIME_WITHIN` of the fastest are
+solved again, :data:`RETIME_ROUNDS` interleaved rounds each (:func:`retime`); the kept trial is
+the *earliest* whose median SGM is within the band of the fastest median, the band
+``max(TIME_FLOOR, exp(3σ))``, σ the rounds' robust spread (:func:`pick`). Trial 0 is the
+earliest, so the defaults stay unless a setting is faster beyond the scatter or fails less.
+``sgm`` [s] is the shifted geometric mean of the solve times, a failure charged ``max(its
+time, penalty)``, with the shift and the penalty of the report's SGM table (``SGM_SHIFT_S``;
+the profile's time limit, ``DEFAULT_PENALTY_S`` without one).
 
-``failures`` is the count of instances not solved to the profile's tolerance (verified by
-:func:`toknet_bench.solvers.verify`); ``sgm`` [s] is the shifted geometric mean of the solve
-times with a failure charged ``max(its time, penalty)``, the shift and the penalty of the
-report's SGM table (``SGM_SHIFT_S``; the profile's time limit, ``DEFAULT_PENALTY_S`` without
-one). The time term lies in [0, 1), so one more success always outweighs any time gain.
+A trial is given up (pruned) as soon as it has failed on more instances than the best trial
+so far: it cannot win, and a setting that makes every solve run into the time limit would
+otherwise cost instances × limit. Studies are kept in an SQLite file next to the output
+(``FILE.toml`` → ``FILE.optuna.db``): ``resume=True`` continues them up to ``trials``
+finished trials each, without it an existing study is replaced.
 
-Trial 0 of every study is the solver's current profile settings (enqueued, with no sampled
-parameter); the sampler is TPE seeded with ``seed``. A trial is given up (pruned) as soon as
-it has failed on more instances than the best trial so far: it cannot win, and a setting that
-makes every solve run into the time limit would otherwise cost instances × limit. Studies
-are kept in an SQLite file next to the output (``FILE.toml`` → ``FILE.optuna.db``):
-``resume=True`` continues them up to ``trials`` finished trials each, without it an existing
-study is replaced.
-
-A solver keeps its defaults unless its best trial solves more instances than trial 0, or as
-many at an SGM at least :data:`TIME_MARGIN` lower (timing noise is not a gain). The tuned
-profile is then validated on held-out work: the suite's closed-loop runs of the changed
-solvers, with the default and the tuned profile side by side.
+**Held-out validation.** The suite's closed-loop runs of the changed solvers are run with
+the default and the tuned profile side by side (:func:`judge`): a setting that completes
+fewer runs, fails more steps, or has fewer runs ``solver_valid`` or ``meets_task`` is
+rejected (the profile keeps that solver's defaults); one whose only loss is a median solve
+time slower beyond :data:`TIME_FLOOR` is adopted with a warning if it gained accuracy
+(snapshots or closed loop), else rejected. The terminal table and ``FILE.tuning.json`` say
+which, and what got worse.
 """
 
 from __future__ import annotations
@@ -43,7 +49,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pandas as pd
 
+from .compare import TIMING_FLOOR
 from .errors import ToknetError
 from .profiles import Profile
 from .stats import shifted_geometric_mean
@@ -53,8 +61,18 @@ if TYPE_CHECKING:  # the suite module loads the solvers: imported where used
 
 #: Default number of trials per study (trial 0, the current settings, included).
 DEFAULT_TRIALS = 30
-#: Relative SGM improvement a tuned trial needs at equal success to count as a gain [-].
-TIME_MARGIN = 0.10
+#: Interleaved re-timing rounds of the trials tied on the fewest failures [-].
+RETIME_ROUNDS = 5
+#: Tied trials whose study SGM is within this factor of the fastest one's are re-timed [-].
+RETIME_WITHIN = 3.0
+#: The smallest timing ratio that counts [-], in the pick (the band's floor) and in the
+#: closed loop (a median solve time this many times the default's is worse): the run-to-run
+#: scatter of single timings on one machine, as ``compare`` judges timings.
+TIME_FLOOR = TIMING_FLOOR
+#: Written into each study: a study of another objective is not resumed.
+OBJECTIVE = "failures"
+#: The closed-loop figures compared, default → tuned (:func:`judge`), per solver.
+LOOP_FIGURES = ("completed", "failures", "solver_valid", "meets_task", "solve_time_median_s")
 
 
 @dataclass(frozen=True)
@@ -64,8 +82,9 @@ class Score:
     Attributes:
         instances: instances solved.
         successes: instances solved to the profile's tolerance.
-        sgm_s: shifted geometric mean solve time, failures at the penalty [s].
-        objective: the lexicographic objective (module docstring).
+        sgm_s: shifted geometric mean solve time, failures at the penalty [s] (the median of
+            the re-timing rounds when re-timed).
+        objective: what the study minimized: the failures (module docstring).
         failed_statuses: the solver's status → count over the failed instances.
     """
 
@@ -91,9 +110,16 @@ class SolverTuning:
         note: why it keeps its defaults, or what changed.
         settings: the tuned native settings written into ``[solvers.NAME]`` (``{}``: none).
         trials: completed trials of its study.
-        default, tuned: the snapshot figures of trial 0 and of the kept settings.
-        closed_loop: ``{"runs", "default_completed", "tuned_completed",
-            "default_failures", "tuned_failures"}`` for a changed solver with suite runs.
+        default, tuned: the snapshot figures of trial 0 and of the picked settings.
+        tried: the picked settings as validated (kept when the validation rejects them).
+        trial: the picked trial's number (0: the current settings).
+        retime: how the pick was timed: ``{"rounds", "band", "trials": {number: median SGM
+            [s]}, "picked"}`` (None: no tie on the fewest failures to break).
+        closed_loop: per side (``default_``, ``tuned_``): ``completed``, ``failures`` (failed
+            steps), ``solver_valid`` and ``meets_task`` (runs), ``solve_time_median_s`` (the
+            median over runs of a run's median), and ``runs``; None without validation.
+        verdict: ``adopted``, ``adopted with warning``, ``rejected`` or ``""`` (not validated).
+        worse: what got worse in the closed loop, e.g. ``"failed steps 0 → 3"``.
     """
 
     solver: str
@@ -103,7 +129,12 @@ class SolverTuning:
     trials: int = 0
     default: Score | None = None
     tuned: Score | None = None
+    tried: dict = field(default_factory=dict)
+    trial: int = 0
+    retime: dict | None = None
     closed_loop: dict | None = None
+    verdict: str = ""
+    worse: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -122,18 +153,21 @@ class TuneResult:
         rows = []
         for s in self.solvers:
             d, t, c = s.default, s.tuned, s.closed_loop or {}
-            rows.append({
+            row = {
                 "solver": s.solver, "changed": s.changed, "trials": s.trials,
                 "success_default": d.success if d else math.nan,
                 "success_tuned": t.success if t else math.nan,
                 "sgm_default_s": d.sgm_s if d else math.nan,
                 "sgm_tuned_s": t.sgm_s if t else math.nan,
                 "runs": c.get("runs", 0),
-                "completed_default": c.get("default_completed", ""),
-                "completed_tuned": c.get("tuned_completed", ""),
-                "settings": json.dumps(s.settings, sort_keys=True),
-                "note": s.note,
-            })
+            }
+            for key in LOOP_FIGURES:
+                row[f"{key}_default"] = c.get(f"default_{key}", "")
+                row[f"{key}_tuned"] = c.get(f"tuned_{key}", "")
+            row.update(verdict=s.verdict, worse="; ".join(s.worse),
+                       settings=json.dumps(s.settings, sort_keys=True),
+                       tried=json.dumps(s.tried, sort_keys=True), note=s.note)
+            rows.append(row)
         return rows
 
     def as_json(self) -> dict:
@@ -191,15 +225,42 @@ def score(suite: Suite, solver: str, instances: list, profile: Profile,
     charged = np.where(ok & np.isfinite(t), t, np.fmax(np.nan_to_num(t, nan=0.0), pen))
     sgm = shifted_geometric_mean(charged, SGM_SHIFT_S)
     statuses = Counter(str(r["status"]) for r, good in zip(rows, ok, strict=True) if not good)
-    return Score(len(rows), int(ok.sum()), sgm, failures + sgm / (sgm + pen), dict(statuses))
+    return Score(len(rows), int(ok.sum()), sgm, float(failures), dict(statuses))
 
 
-def gains(default: Score, tuned: Score) -> bool:
-    """Whether ``tuned`` beats ``default``: more successes, or as many at an SGM at least
-    :data:`TIME_MARGIN` lower."""
-    if tuned.successes != default.successes:
-        return tuned.successes > default.successes
-    return tuned.sgm_s <= (1.0 - TIME_MARGIN) * default.sgm_s
+def pick(sgms: dict[int, Sequence[float]]) -> tuple[int, float, dict[int, float]]:
+    """The trial kept among trials tied on failures, from their re-timed SGMs.
+
+    Args:
+        sgms: trial number → its SGMs [s], one per interleaved round.
+
+    Returns:
+        ``(number, band, medians)``: the *earliest* trial whose median SGM is within ``band``
+        times the fastest median, ``band = max(TIME_FLOOR, exp(3σ))`` with σ the robust
+        spread (1.4826·MAD) of every round's log(SGM / its trial's median); the medians [s].
+    """
+    medians = {n: float(np.median(v)) for n, v in sgms.items()}
+    logs = np.concatenate([np.log(np.asarray(v, dtype=float) / medians[n])
+                           for n, v in sgms.items()])
+    sigma = 1.4826 * float(np.median(np.abs(logs - np.median(logs))))
+    band = max(TIME_FLOOR, math.exp(3.0 * sigma))
+    fastest = min(medians.values())
+    return min(n for n, m in medians.items() if m <= band * fastest), band, medians
+
+
+def retime(suite: Suite, solver: str, instances: list, profiles: dict[int, Profile],
+           rounds: int = RETIME_ROUNDS, bar=None) -> dict[int, list[float]]:
+    """Each trial's SGM on ``instances`` (cold), ``rounds`` times, the trials interleaved
+    (round r solves them in a rotated order, so a drift of the machine hits all alike)."""
+    numbers = sorted(profiles)
+    out: dict[int, list[float]] = {n: [] for n in numbers}
+    for r in range(rounds):
+        t0 = time.monotonic()
+        for n in numbers[r % len(numbers):] + numbers[:r % len(numbers)]:
+            out[n].append(score(suite, solver, instances, profiles[n]).sgm_s)
+        if bar is not None:
+            bar.update(f"{solver} re-timing {r + 1}/{rounds}", "done", time.monotonic() - t0)
+    return out
 
 
 # -- input checks -------------------------------------------------------------------------------
@@ -270,7 +331,7 @@ def _study(solver: str, suite: Suite, storage, seed: int, resume: bool):
     study = optuna.create_study(study_name=name, storage=storage, direction="minimize",
                                 sampler=optuna.samplers.TPESampler(seed=seed),
                                 load_if_exists=True)
-    key = {"suite_digest": suite.digest, "profile": suite.profile.name}
+    key = {"suite_digest": suite.digest, "profile": suite.profile.name, "objective": OBJECTIVE}
     if exists and resume:
         old = {k: study.user_attrs.get(k) for k in key}
         if old != key:
@@ -301,8 +362,9 @@ def _score_of(trial) -> Score:
 
 
 def _run_study(suite: Suite, solver: str, instances: list, trials: int, storage, seed: int,
-               resume: bool, bar) -> tuple[Score, Score, dict, int]:
-    """One solver's study: (default score, best score, best settings, completed trials)."""
+               resume: bool, bar) -> tuple[list[tuple[int, dict, Score]], int]:
+    """One solver's study: its completed trials as (number, settings, score), trial 0 (the
+    current settings, number 0) first, and the count of finished trials."""
     import optuna
 
     space = search_space(solver)
@@ -332,19 +394,19 @@ def _run_study(suite: Suite, solver: str, instances: list, trials: int, storage,
     todo = max(trials - len(done), 0) if space else (0 if has_baseline else 1)
 
     def tick(study, trial) -> None:
-        value = trial.state.name.lower() if trial.value is None else f"{trial.value:.4g}"
+        value = ("failed" if trial.state == optuna.trial.TrialState.FAIL else
+                 trial.state.name.lower() if trial.value is None else
+                 f"{trial.value:g} failed instances")
         bar.update(f"{solver} trial {trial.number}", value, trial.duration.total_seconds()
                    if trial.duration else 0.0)
 
     if todo:
         study.optimize(objective, n_trials=todo, callbacks=[tick], catch=(Exception,))
     n = len(_finished(study))
-    done = _complete(study)
-    baseline = next((t for t in done if t.user_attrs.get("baseline")), None)
-    if baseline is None:
+    done = sorted(_complete(study), key=lambda t: (not t.user_attrs.get("baseline"), t.number))
+    if not done or not done[0].user_attrs.get("baseline"):
         raise ToknetError(f"{solver}: trial 0 (the current settings) did not complete")
-    best = min(done, key=lambda t: t.value)
-    return _score_of(baseline), _score_of(best), dict(best.params), n
+    return [(t.number, dict(t.params), _score_of(t)) for t in done], n
 
 
 # -- the output profile -------------------------------------------------------------------------
@@ -412,28 +474,38 @@ def profile_toml(profile: Profile, header: str = "") -> str:
 
 
 def _closed_loop(suite: Suite, profile: Profile, solvers: list[str], out: Path, jobs: int,
-                 progress: bool | None, resume: bool) -> dict[str, dict]:
-    """The suite's runs of ``solvers`` with ``profile`` into ``out``: per solver, runs,
-    completed runs and failed QP steps (``resume``: runs already in ``out`` are kept)."""
+                 bar, resume: bool) -> dict[str, dict]:
+    """The suite's runs of ``solvers`` with ``profile`` into ``out`` (``resume``: runs already
+    there are kept), each run ticking ``bar``: per solver, ``runs`` and the
+    :data:`LOOP_FIGURES` (counts over runs; the median over runs of ``solve_time_median_s``)."""
     from .results import ResultsStore
     from .runner import run_suite
     from .suite_runs import SnapshotSpec
 
     run = replace(suite, profile=profile, snapshots=SnapshotSpec())
-    run_suite(run, out, solvers=solvers, jobs=jobs, report=False, progress=progress,
-              resume=resume)
-    store = ResultsStore(out)
-    counts: dict[str, dict] = {s: {"runs": 0, "completed": 0, "failures": 0} for s in solvers}
-    for cfg in run.runs:
-        record = store.run_record(cfg.run_id) if cfg.solver in counts else None
-        if record is None:
-            continue
-        c = counts[cfg.solver]
-        c["runs"] += 1
-        c["completed"] += record.get("status") == "completed"
-        f = record.get("failures")
-        c["failures"] += int(f) if isinstance(f, int | float) and f == f else 0
-    return counts
+    planned = sum(cfg.solver in solvers for cfg in run.runs)
+    bar.grow(planned)
+    summary = run_suite(run, out, solvers=solvers, jobs=jobs, report=False, progress=False,
+                        resume=resume, on_result=lambda task, outcome: bar.update(
+                            task.label, outcome[0].get("status", ""),
+                            float(outcome[0].get("wall_s") or 0.0)))
+    bar.grow(-summary.skipped)  # kept from an earlier run: nothing to wait for
+    ids = {cfg.run_id for cfg in run.runs if cfg.solver in solvers}
+    table = ResultsStore(out).run_table()
+    table = table[table["run_id"].isin(ids)]
+    figures: dict[str, dict] = {}
+    for s in solvers:
+        rows = table[table["solver"] == s]
+        times = pd.to_numeric(rows["solve_time_median_s"], errors="coerce").dropna()
+        figures[s] = {
+            "runs": len(rows),
+            "completed": int((rows["status"] == "completed").sum()),
+            "failures": int(pd.to_numeric(rows["failures"], errors="coerce").fillna(0).sum()),
+            "solver_valid": int((rows["solver_valid"] == True).sum()),  # noqa: E712 (NaN, bool)
+            "meets_task": int((rows["meets_task"] == True).sum()),  # noqa: E712
+            "solve_time_median_s": float(times.median()) if len(times) else math.nan,
+        }
+    return figures
 
 
 def _reuse_runs(suite: Suite, solvers: list[str], results: Path, out: Path) -> int:
@@ -518,28 +590,21 @@ def tune(
     storage = None if files is None else f"sqlite:///{files['db'].resolve()}"
     instances = make_instances(suite)
 
-    outcomes = _studies(suite, names, instances, trials, storage, seed, resume, progress)
-    tuned = {o.solver: o.settings for o in outcomes if o.changed}
+    from .runner import _Progress
 
-    name = suite.profile.name + "-tuned" if files is None else files["toml"].stem
-    from .solvers import solver_names
-
-    qp = set(solver_names())
-    others = [s for s in dict.fromkeys([*suite.solvers, *suite.snapshots.solvers]) if s in qp]
-    profile, unpinned = merged_profile(suite.profile, tuned, others, name)
-    for o in outcomes:
-        if o.solver in unpinned:
-            o.note += f" (inherits its twin's tuned {unpinned[o.solver]})"
-    from .solvers import validate_profile
-
-    validate_profile(profile)
-    result = TuneResult(suite.name, profile, outcomes, len(instances),
-                        None if files is None else files["toml"])
-    if files is not None:  # the tuned profile is kept even if the validation is interrupted
-        _write(result, suite, files, trials, seed)
-
-    _validate(suite, profile, [o.solver for o in outcomes if o.changed], outcomes, files,
-              jobs, results, progress, resume)
+    bar = _Progress(sum(trials if search_space(s) else 1 for s in names), progress)
+    try:
+        outcomes = _studies(suite, names, instances, trials, storage, seed, resume, bar)
+        name = suite.profile.name + "-tuned" if files is None else files["toml"].stem
+        profile = _profile(suite, outcomes, name)
+        result = TuneResult(suite.name, profile, outcomes, len(instances),
+                            None if files is None else files["toml"])
+        if files is not None:  # the tuned profile is kept even if the validation is interrupted
+            _write(result, suite, files, trials, seed)
+        if _validate(suite, profile, outcomes, files, jobs, results, resume, bar):
+            result.profile = _profile(suite, outcomes, name)  # without the rejected settings
+    finally:
+        bar.close()
     result.wall_s = time.monotonic() - t0
     if files is not None:
         _write(result, suite, files, trials, seed)
@@ -548,39 +613,77 @@ def tune(
     return result
 
 
-def _studies(suite: Suite, names: list[str], instances, trials: int, storage: str | None,
-             seed: int, resume: bool, progress: bool | None) -> list[SolverTuning]:
-    """One study per solver; each solver's outcome (tuned, or why it keeps its defaults)."""
-    from .runner import _Progress
+def _profile(suite: Suite, outcomes: list[SolverTuning], name: str) -> Profile:
+    """The suite's profile with the changed solvers' settings (checked by the solvers)."""
+    from .solvers import solver_names, validate_profile
 
-    bar = _Progress(sum(trials if search_space(s) else 1 for s in names), progress)
+    qp = set(solver_names())
+    others = [s for s in dict.fromkeys([*suite.solvers, *suite.snapshots.solvers]) if s in qp]
+    tuned = {o.solver: o.settings for o in outcomes if o.changed}
+    profile, unpinned = merged_profile(suite.profile, tuned, others, name)
+    for o in outcomes:
+        if o.solver in unpinned and "inherits its twin" not in o.note:
+            o.note += f" (inherits its twin's tuned {unpinned[o.solver]})"
+    validate_profile(profile)
+    return profile
+
+
+def _studies(suite: Suite, names: list[str], instances, trials: int, storage: str | None,
+             seed: int, resume: bool, bar) -> list[SolverTuning]:
+    """One study per solver; each solver's outcome (tuned, or why it keeps its defaults)."""
     outcomes: list[SolverTuning] = []
-    try:
-        for solver in names:
-            default, best, params, n = _run_study(suite, solver, instances, trials, storage,
-                                                  seed, resume, bar)
-            if not search_space(solver):
-                note = "keeps defaults: no search space (nothing to tune)"
-                outcomes.append(SolverTuning(solver, False, note, {}, n, default, default))
-            elif params and gains(default, best):
-                outcomes.append(SolverTuning(solver, True, "tuned", params, n, default, best))
-            else:
-                note = (f"keeps defaults: no gain in {n} trials (best: {best.successes}/"
-                        f"{best.instances} solved, SGM {best.sgm_s:.3g} s)")
-                outcomes.append(SolverTuning(solver, False, note, {}, n, default, default))
-    finally:
-        bar.close()
+    for solver in names:
+        done, n = _run_study(suite, solver, instances, trials, storage, seed, resume, bar)
+        default = done[0][2]
+        if not search_space(solver):
+            note = "keeps defaults: no search space (nothing to tune)"
+            outcomes.append(SolverTuning(solver, False, note, {}, n, default, default))
+            continue
+        outcomes.append(_choose(suite, solver, instances, done, n, bar))
     return outcomes
 
 
-def _validate(suite: Suite, profile: Profile, changed: list[str], outcomes: list[SolverTuning],
+def _choose(suite: Suite, solver: str, instances: list, done: list[tuple[int, dict, Score]],
+            n: int, bar) -> SolverTuning:
+    """The pick among a study's completed trials (``done[0]``: trial 0), module docstring."""
+    fewest = min(sc.instances - sc.successes for _, _, sc in done)
+    tied = [i for i, (_, _, sc) in enumerate(done) if sc.instances - sc.successes == fewest]
+    quickest = min(done[i][2].sgm_s for i in tied)
+    tied = [i for i in tied if done[i][2].sgm_s <= RETIME_WITHIN * quickest]
+    scores = {i: done[i][2] for i in tied}
+    retimed = None
+    if len(tied) > 1:
+        bar.grow(RETIME_ROUNDS)
+        base = suite.profile
+        profiles = {i: base.with_overrides(solver, **done[i][1]) if i else base for i in tied}
+        got, band, medians = pick(retime(suite, solver, instances, profiles, bar=bar))
+        scores = {i: replace(sc, sgm_s=medians[i]) for i, sc in scores.items()}
+        retimed = {"rounds": RETIME_ROUNDS, "band": band, "picked": done[got][0],
+                   "trials": {done[i][0]: medians[i] for i in tied}}
+    else:
+        got = tied[0]
+    default = scores.get(0, done[0][2])
+    if got == 0:
+        why = ("no trial solved more instances" if 0 in tied and len(tied) == 1 else
+               "no trial solved more instances, or as many faster beyond the timing scatter")
+        note = f"keeps defaults: {why} ({n} trials)"
+        return SolverTuning(solver, False, note, {}, n, default, default, retime=retimed)
+    number, params, _ = done[got]
+    note = f"tuned: trial {number}"
+    return SolverTuning(solver, True, note, params, n, default, scores[got], tried=dict(params),
+                        trial=number, retime=retimed)
+
+
+def _validate(suite: Suite, profile: Profile, outcomes: list[SolverTuning],
               files: dict[str, Path] | None, jobs: int | None, results: str | Path | None,
-              progress: bool | None, resume: bool) -> None:
+              resume: bool, bar) -> bool:
     """Held-out work: the suite's closed-loop runs of the changed solvers, with the default
-    and the tuned profile; fills each outcome's ``closed_loop``."""
+    and the tuned profile; fills each outcome's ``closed_loop``, ``verdict`` and ``worse``,
+    and undoes a rejected solver's change. Returns whether any was rejected."""
+    changed = [o.solver for o in outcomes if o.changed]
     with_runs = [s for s in changed if any(r.solver == s for r in suite.runs)]
     if not with_runs:
-        return
+        return False
     tmp = None
     if files is None:
         tmp = tempfile.mkdtemp(prefix="toknet-tune-")
@@ -591,18 +694,55 @@ def _validate(suite: Suite, profile: Profile, changed: list[str], outcomes: list
         jobs = jobs or os.cpu_count() or 1
         reused = 0 if results is None else _reuse_runs(suite, with_runs, Path(results),
                                                        folders["default"])
-        before = _closed_loop(suite, suite.profile, with_runs, folders["default"], jobs,
-                              progress, resume or reused > 0)
-        after = _closed_loop(suite, profile, with_runs, folders["tuned"], jobs, progress, False)
+        before = _closed_loop(suite, suite.profile, with_runs, folders["default"], jobs, bar,
+                              resume or reused > 0)
+        after = _closed_loop(suite, profile, with_runs, folders["tuned"], jobs, bar, False)
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+    rejected = False
     for o in outcomes:
-        if o.solver in before:
-            b, a = before[o.solver], after[o.solver]
-            o.closed_loop = {"runs": b["runs"], "default_completed": b["completed"],
-                             "tuned_completed": a["completed"],
-                             "default_failures": b["failures"], "tuned_failures": a["failures"]}
+        if o.solver not in before:
+            continue
+        b, a = before[o.solver], after[o.solver]
+        o.closed_loop = {"runs": b["runs"], **{f"default_{k}": b[k] for k in LOOP_FIGURES},
+                         **{f"tuned_{k}": a[k] for k in LOOP_FIGURES}}
+        o.verdict, o.worse = judge(o)
+        if o.verdict == "rejected":
+            rejected = True
+            o.changed, o.settings = False, {}
+            o.note = (f"keeps defaults: trial {o.trial}'s settings were rejected in closed "
+                      "loop")
+    return rejected
+
+
+def judge(o: SolverTuning) -> tuple[str, list[str]]:
+    """The verdict on a changed solver's closed-loop validation (``o.closed_loop``) and what
+    got worse: ``rejected`` when completed runs, runs ``solver_valid`` or ``meets_task``
+    fell or failed steps rose; when only the median solve time rose beyond
+    :data:`TIME_FLOOR`, ``adopted with warning`` if the settings gained accuracy (more
+    snapshots solved, or a closed-loop count better), else ``rejected``; else ``adopted``."""
+    c = o.closed_loop or {}
+    worse, better = [], False
+    for key, label, lower_is_better in (("completed", "completed runs", False),
+                                        ("failures", "failed steps", True),
+                                        ("solver_valid", "runs solver_valid", False),
+                                        ("meets_task", "runs meeting the task", False)):
+        d, t = c[f"default_{key}"], c[f"tuned_{key}"]
+        if (t > d) if lower_is_better else (t < d):
+            worse.append(f"{label} {d} → {t}")
+        better |= (t < d) if lower_is_better else (t > d)
+    d, t = c["default_solve_time_median_s"], c["tuned_solve_time_median_s"]
+    slower = d > 0 and t > TIME_FLOOR * d
+    if slower:
+        worse.append(f"median solve time {d:.3g} → {t:.3g} s ({t / d:.1f}×)")
+    if len(worse) > slower:  # a count got worse
+        return "rejected", worse
+    if slower:
+        gained = better or (o.tuned is not None and o.default is not None
+                            and o.tuned.successes > o.default.successes)
+        return ("adopted with warning" if gained else "rejected"), worse
+    return "adopted", worse
 
 
 def _write(result: TuneResult, suite: Suite, files: dict[str, Path], trials: int,
@@ -627,22 +767,40 @@ def _write(result: TuneResult, suite: Suite, files: dict[str, Path], trials: int
 
 
 def summary_text(result: TuneResult) -> str:
-    """The printed side-by-side table: snapshots (cold) and closed loop, default → tuned."""
-
-    def pct(x: float) -> str:
-        return "–" if x != x else f"{100 * x:.0f}%"
-
-    head = (f"{'solver':<16} {'success':>13} {'SGM [s]':>21} {'closed loop':>13}  "
-            "settings")
-    lines = [head]
+    """The printed tables, default → tuned: the snapshots (cold) and settings per solver,
+    then the closed-loop validation with its verdict, and a line per setting not adopted
+    silently (what got worse)."""
+    lines = [f"{'solver':<16} {'solved (cold)':>15} {'SGM [s]':>21}  settings"]
     for s in result.solvers:
         d, t = s.default, s.tuned
-        succ = f"{pct(d.success)} → {pct(t.success)}" if d and t else "–"
+        succ = f"{d.successes}/{d.instances} → {t.successes}/{t.instances}" if d and t else "–"
         sgm = f"{d.sgm_s:.3g} → {t.sgm_s:.3g}" if d and t else "–"
-        c = s.closed_loop
-        loop = (f"{c['default_completed']}/{c['runs']} → {c['tuned_completed']}/{c['runs']}"
-                if c else "–")
+        shown = s.settings or s.tried
         what = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
-                         for k, v in sorted(s.settings.items())) if s.changed else s.note
-        lines.append(f"{s.solver:<16} {succ:>13} {sgm:>21} {loop:>13}  {what}")
+                         for k, v in sorted(shown.items())) if shown else ""
+        tail = "; ".join(filter(None, [what, "" if s.changed else s.note]))
+        lines.append(f"{s.solver:<16} {succ:>15} {sgm:>21}  {tail}")
+    validated = [s for s in result.solvers if s.closed_loop]
+    if not validated:
+        return "\n".join(lines)
+    lines += ["", "closed loop, the suite's runs (default → tuned):",
+              f"{'solver':<16} {'runs':>4} {'completed':>10} {'failed steps':>14} "
+              f"{'solver_valid':>13} {'meets_task':>11} {'median solve [s]':>21}  verdict"]
+    for s in validated:
+        c = s.closed_loop
+
+        def pair(key: str, width: int, c: dict = c) -> str:
+            d, t = c[f"default_{key}"], c[f"tuned_{key}"]
+            text = f"{d:.3g} → {t:.3g}" if isinstance(d, float) else f"{d} → {t}"
+            return f"{text:>{width}}"
+
+        lines.append(f"{s.solver:<16} {c['runs']:>4} {pair('completed', 10)} "
+                     f"{pair('failures', 14)} {pair('solver_valid', 13)} "
+                     f"{pair('meets_task', 11)} {pair('solve_time_median_s', 21)}  {s.verdict}")
+    for s in validated:
+        if s.worse:
+            keeps = ("the profile keeps its defaults" if s.verdict == "rejected" else
+                     "adopted for its accuracy gain")
+            lines.append(f"warning: {s.solver}: worse in closed loop: {'; '.join(s.worse)}; "
+                         f"{keeps}")
     return "\n".join(lines)
