@@ -221,30 +221,32 @@ def test_pick_is_the_earliest_within_the_scatter_of_the_fastest():
     assert pick({0: flat, 3: [0.7] * 5})[:2] == (0, 1.5)
     assert pick({0: flat, 3: [0.6] * 5})[0] == 3
     assert pick({0: flat, 3: [0.6] * 5, 5: [0.45] * 5})[0] == 3  # 3 is within 1.5 of 5
-    # scatter: rounds 1.0, 1.2, 0.8, 1.1, 0.9 (x 0.75 for trial 1); logs about the median 0,
-    # ±0.182/0.223/0.095/0.105: MAD 0.1054, σ = 0.1562, band e^(3σ) = 1.598 > 1/0.75
+    # scatter: rounds 1.0, 1.2, 0.8, 1.1, 0.9 (x 0.7 for trial 1); logs about the median 0,
+    # ±0.182/0.223/0.095/0.105: MAD 0.1054, σ = 0.1562, band e^(3σ) = 1.598 > 0.8/0.56
     noisy = [1.0, 1.2, 0.8, 1.1, 0.9]
-    number, band, medians = pick({0: noisy, 1: [0.75 * x for x in noisy]})
+    number, band, best = pick({0: noisy, 1: [0.7 * x for x in noisy]})
     assert number == 0 and band == pytest.approx(1.598, abs=1e-3)
-    assert medians == {0: 1.0, 1: pytest.approx(0.75)}
+    assert best == {0: 0.8, 1: pytest.approx(0.56)}  # the best round: load only adds time
+    assert pick({0: noisy, 1: [0.6 * x for x in noisy]})[0] == 1  # 1/0.6 = 1.67 > 1.598
 
 
 def test_pick_does_not_flip_under_timing_noise():
     """Trials 0, 4, 9 with true SGMs 1.0, 0.97, 0.5, measured with 5 % log-normal noise, five
     rounds: the pick is 9 on every draw (and 0 without trial 9), where the fastest single
-    measurement (the former rule) flips between 0 and 4."""
+    measurement (the former rule) flips between 0 and 4, and so does the fastest best round."""
     from toknet_bench.tune import pick
 
     truth = {0: 1.0, 4: 0.97, 9: 0.5}
-    picks, picks_no9, single = set(), set(), set()
+    picks, picks_no9, single, fastest = set(), set(), set(), set()
     for seed in range(50):
         rng = np.random.default_rng(seed)
         sgms = {n: list(v * np.exp(rng.normal(0.0, 0.05, 5))) for n, v in truth.items()}
         picks.add(pick(sgms)[0])
         picks_no9.add(pick({n: v for n, v in sgms.items() if n != 9})[0])
         single.add(min((v[0], n) for n, v in sgms.items() if n != 9)[1])
+        fastest.add(min((min(v), n) for n, v in sgms.items() if n != 9)[1])
     assert picks == {9} and picks_no9 == {0}
-    assert single == {0, 4}
+    assert single == {0, 4} and fastest == {0, 4}
 
 
 def test_the_same_seed_draws_the_same_trials_beyond_the_start_up(tiny, tmp_path):

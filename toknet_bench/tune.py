@@ -11,7 +11,7 @@ on the machine, so the TPE sampler (seeded with ``seed``) draws the same trials 
 0, the current settings, included when it is one of them), time decides, and only beyond its
 measured scatter: those whose study SGM is within :data:`RETIME_WITHIN` of the fastest are
 solved again, :data:`RETIME_ROUNDS` interleaved rounds each (:func:`retime`); the kept trial is
-the *earliest* whose median SGM is within the band of the fastest median, the band
+the *earliest* whose best round is within the band of the fastest one's, the band
 ``max(TIME_FLOOR, exp(3σ))``, σ the rounds' robust spread (:func:`pick`). Trial 0 is the
 earliest, so the defaults stay unless a setting is faster beyond the scatter or fails less.
 ``sgm`` [s] is the shifted geometric mean of the solve times, a failure charged ``max(its
@@ -62,7 +62,7 @@ if TYPE_CHECKING:  # the suite module loads the solvers: imported where used
 #: Default number of trials per study (trial 0, the current settings, included).
 DEFAULT_TRIALS = 30
 #: Interleaved re-timing rounds of the trials tied on the fewest failures [-].
-RETIME_ROUNDS = 5
+RETIME_ROUNDS = 7
 #: Tied trials whose study SGM is within this factor of the fastest one's are re-timed [-].
 RETIME_WITHIN = 3.0
 #: The smallest timing ratio that counts [-], in the pick (the band's floor) and in the
@@ -82,8 +82,8 @@ class Score:
     Attributes:
         instances: instances solved.
         successes: instances solved to the profile's tolerance.
-        sgm_s: shifted geometric mean solve time, failures at the penalty [s] (the median of
-            the re-timing rounds when re-timed).
+        sgm_s: shifted geometric mean solve time, failures at the penalty [s] (the best
+            re-timing round when re-timed).
         objective: what the study minimized: the failures (module docstring).
         failed_statuses: the solver's status → count over the failed instances.
     """
@@ -113,8 +113,8 @@ class SolverTuning:
         default, tuned: the snapshot figures of trial 0 and of the picked settings.
         tried: the picked settings as validated (kept when the validation rejects them).
         trial: the picked trial's number (0: the current settings).
-        retime: how the pick was timed: ``{"rounds", "band", "trials": {number: median SGM
-            [s]}, "picked"}`` (None: no tie on the fewest failures to break).
+        retime: how the pick was timed: ``{"rounds", "band", "trials": {number: best round's
+            SGM [s]}, "picked"}`` (None: no tie on the fewest failures to break).
         closed_loop: per side (``default_``, ``tuned_``): ``completed``, ``failures`` (failed
             steps), ``solver_valid`` and ``meets_task`` (runs), ``solve_time_median_s`` (the
             median over runs of a run's median), and ``runs``; None without validation.
@@ -235,17 +235,18 @@ def pick(sgms: dict[int, Sequence[float]]) -> tuple[int, float, dict[int, float]
         sgms: trial number → its SGMs [s], one per interleaved round.
 
     Returns:
-        ``(number, band, medians)``: the *earliest* trial whose median SGM is within ``band``
-        times the fastest median, ``band = max(TIME_FLOOR, exp(3σ))`` with σ the robust
-        spread (1.4826·MAD) of every round's log(SGM / its trial's median); the medians [s].
+        ``(number, band, best)``: the *earliest* trial whose best round (the minimum: a busy
+        machine only adds time) is within ``band`` times the fastest one's, ``band =
+        max(TIME_FLOOR, exp(3σ))`` with σ the robust spread (1.4826·MAD) of every round's
+        log(SGM / its trial's median); the best rounds [s].
     """
-    medians = {n: float(np.median(v)) for n, v in sgms.items()}
-    logs = np.concatenate([np.log(np.asarray(v, dtype=float) / medians[n])
-                           for n, v in sgms.items()])
+    best = {n: float(np.min(v)) for n, v in sgms.items()}
+    logs = np.concatenate([np.log(np.asarray(v, dtype=float) / np.median(v))
+                           for v in sgms.values()])
     sigma = 1.4826 * float(np.median(np.abs(logs - np.median(logs))))
     band = max(TIME_FLOOR, math.exp(3.0 * sigma))
-    fastest = min(medians.values())
-    return min(n for n, m in medians.items() if m <= band * fastest), band, medians
+    fastest = min(best.values())
+    return min(n for n, b in best.items() if b <= band * fastest), band, best
 
 
 def retime(suite: Suite, solver: str, instances: list, profiles: dict[int, Profile],
@@ -656,10 +657,10 @@ def _choose(suite: Suite, solver: str, instances: list, done: list[tuple[int, di
         bar.grow(RETIME_ROUNDS)
         base = suite.profile
         profiles = {i: base.with_overrides(solver, **done[i][1]) if i else base for i in tied}
-        got, band, medians = pick(retime(suite, solver, instances, profiles, bar=bar))
-        scores = {i: replace(sc, sgm_s=medians[i]) for i, sc in scores.items()}
+        got, band, best = pick(retime(suite, solver, instances, profiles, bar=bar))
+        scores = {i: replace(sc, sgm_s=best[i]) for i, sc in scores.items()}
         retimed = {"rounds": RETIME_ROUNDS, "band": band, "picked": done[got][0],
-                   "trials": {done[i][0]: medians[i] for i in tied}}
+                   "trials": {done[i][0]: best[i] for i in tied}}
     else:
         got = tied[0]
     default = scores.get(0, done[0][2])
@@ -748,10 +749,15 @@ def judge(o: SolverTuning) -> tuple[str, list[str]]:
 def _write(result: TuneResult, suite: Suite, files: dict[str, Path], trials: int,
            seed: int) -> None:
     changed = [s.solver for s in result.solvers if s.changed]
+    has_runs = {r.solver for r in suite.runs}
+    verdicts = [f"{s.solver} " + (s.verdict or ("not validated yet" if s.solver in has_runs
+                                                else "no runs in the suite"))
+                for s in result.solvers if s.changed or s.verdict]
     header = (f"Solver settings tuned by `toknet-bench tune {suite.name}` ({trials} trials per "
               f"solver, seed {seed}) on the suite's {result.instances} snapshot instances, "
               f"cold,\nstarting from profile {suite.profile.name!r}. Tuned: "
-              f"{', '.join(changed) or 'none'}. Side by side: {files['json'].name}.")
+              f"{', '.join(changed) or 'none'}. Closed loop: {'; '.join(verdicts) or '-'}.\n"
+              f"Side by side: {files['json'].name}.")
     try:
         files["toml"].write_text(profile_toml(result.profile, header), encoding="utf-8")
         doc = result.as_json()
