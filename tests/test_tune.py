@@ -360,3 +360,19 @@ def test_cli_default_trials_is_the_library_default():
     assert cli.DEFAULT_TRIALS == DEFAULT_TRIALS
     args = cli.build_parser().parse_args(["tune", "quick"])
     assert args.trials == DEFAULT_TRIALS and args.seed == 0 and not args.resume
+
+
+def test_one_progress_bar_for_trials_and_validation(tiny, capfd, monkeypatch):
+    """On a terminal (progress=True) the trials, the re-timing and both sides of the
+    closed-loop validation tick one tqdm bar (it grows), with the failures and an ETA."""
+    from tqdm import tqdm
+
+    monkeypatch.setattr(tqdm, "monitor_interval", 0)  # no monitor thread: the runs fork
+    res = tune(tiny, ["proxqp-native"], trials=3, seed=7, progress=True, jobs=1)
+    assert res.solvers[0].closed_loop is not None  # validation ran: 2 runs on the same bar
+    err = capfd.readouterr().err
+    frames = [f for f in err.replace("\r", "\n").splitlines() if "task" in f and "|" in f]
+    assert sum(" 0%|" in f for f in frames) == 1  # one bar started
+    # 3 trials + 7 re-timing rounds (a tie on the fewest failures) + 2 validation runs
+    assert frames[-1].lstrip().startswith("100%|") and "12/12" in frames[-1]
+    assert "failed=0" in frames[-1] and "<" in frames[-1]  # failures, time left
