@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tests.paper_setup import write_records
 from toknet_bench.breakdown import task_mask
 from toknet_bench.claims import claims_table
 from toknet_bench.report.data import Results, summary_rows
@@ -141,7 +142,10 @@ def _paper_runs(exact_time: float = 8.68, pdnn_time: float = 12.0) -> list[dict]
 
 
 def _verdicts(tmp_path, rows) -> dict[str, str]:
+    """The claims' verdicts on hand-made runs ``rows``, each recorded with the paper suite's
+    configuration of its case (the paper's set-up: every claim applies)."""
     pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
+    write_records(tmp_path, rows)
     table = claims_table(tmp_path)
     return dict(zip(table.claim, table.verdict, strict=True))
 

@@ -29,6 +29,176 @@ NT_TWINS = {"rnn-nt": "rnn", "pdnn-minnorm-nt": "pdnn-minnorm", "pdnn-feedback-n
 #: The ε-scaling claim holds when the fitted log-log slope of the error against ε is in here.
 EPS_SLOPE_RANGE = (0.5, 1.5)
 
+# -- the paper's Sec. 3.1 set-up (docs/design.md §4), against which a run's recorded ----------
+# configuration (its record's ``config``) is compared: the paper's own figures, and where the
+# paper gives none the paper suite's choice (problems/paper.toml). Written out here, not read
+# from the suite or noise modules: the claims read results only (tests/test_claims.py checks
+# these against problems/paper.toml and noise.PRESETS).
+#: The paper's robot, its T_task [s] (the path's nominal duration and T_max) and ε [s].
+PAPER_ROBOT, PAPER_T, PAPER_EPSILON = "paper-arm", 12.0, 1e-4
+#: The paper's noise cases (``state`` channel, no bias): amplitudes, frequencies [Hz], phases
+#: [rad], and the joint velocity limit [rad/s] the paper pairs with each.
+PAPER_NOISE: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], float]] = {
+    "none": ((), (), (), 0.3),
+    "base": ((20.0, 30.0, 10.0), (1000.0, 500.0, 100.0), (1.5, 2.0, 5.0), 0.3),
+    "level1": ((20.0, 30.0, 50.0), (50.0, 100.0, 200.0), (3.0, 4.0, 5.0), 0.6),
+    "level2": ((200.0, 300.0, 500.0), (1000.0, 1500.0, 2000.0), (3.0, 4.0, 5.0), 0.6),
+    "level3": ((500.0, 600.0, 1000.0), (2000.0, 2500.0, 4000.0), (3.0, 4.0, 5.0), 0.6),
+}
+#: The paper's two paths: kind, and the paper suite's size [m] (circle: radius, square: side)
+#: and plane (the paper gives neither).
+PAPER_PATHS: dict[str, tuple[str, float, object]] = {
+    "circle": ("circle", 0.15, "xy"),
+    "square": ("square", 0.28, [[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]]),
+}
+#: The paper suite's control period [s] (the paper's simulations give none).
+PAPER_SUITE_DT = 1e-3
+#: What the paper leaves out of (5): position feedback gain [1/s], ρ, k's upper bound, the
+#: orientation task (m = 6).
+PAPER_FORMULATION = {"feedback_gain": 0.0, "rho": 0.0, "k_max": math.inf, "orientation": False}
+#: Configuration keys the set-up does not cover: the solver and its settings, the seed, the
+#: failure policy, and the start pose (the paper's θ₀ is random).
+NOT_SETUP = ("suite", "seed", "solver", "profile", "solver_settings", "failure_policy", "q0",
+             "q0_jitter")
+
+
+def _number(v: object) -> float | None:
+    """A recorded number as a float ("inf"/"-inf" as ±∞); None for anything else."""
+    if isinstance(v, bool):
+        return None
+    if isinstance(v, int | float):
+        return float(v)
+    return {"inf": math.inf, "-inf": -math.inf}.get(v) if isinstance(v, str) else None
+
+
+def _same(a: object, b: object) -> bool:
+    """Whether a recorded configuration value ``a`` is ``b`` (numbers to 1e-12 relative, lists
+    item by item)."""
+    if isinstance(a, list | tuple) or isinstance(b, list | tuple):
+        return (isinstance(a, list | tuple) and isinstance(b, list | tuple) and len(a) == len(b)
+                and all(_same(x, y) for x, y in zip(a, b, strict=True)))
+    x, y = _number(a), _number(b)
+    if x is not None and y is not None:
+        return x == y or math.isclose(x, y, rel_tol=1e-12)
+    return a == b
+
+
+def _g(v: object) -> str:
+    """A recorded value as text: a number as ``:g``, a list item by item."""
+    if isinstance(v, list | tuple):
+        return "(" + ", ".join(map(_g, v)) + ")"
+    x = _number(v)
+    return str(v) if x is None else f"{x:g}"
+
+
+def _noise_text(bias: object, amps: object, freqs: object, phases: object,
+                weights: object = None) -> str:
+    """A harmonic noise as text: "none", or its amplitudes, frequencies [Hz] and phases."""
+    if not amps and not _number(bias):
+        return "none"
+    text = f"A = {_g(amps)}, f = {_g(freqs)} Hz, ψ = {_g(phases)}"
+    text += f", bias {float(bias):g}" if _number(bias) else ""
+    return text + (f", weights {_g(weights)}" if weights else "")
+
+
+def _robot_differences(cfg: dict) -> list[str]:
+    if cfg.get("robot") != PAPER_ROBOT:
+        return [f"the suite's robot is {cfg.get('robot')}, the paper's the 7-joint ARM "
+                f"({PAPER_ROBOT})"]
+    model = cfg.get("robot_model")
+    return [f"the suite changes {PAPER_ROBOT}'s model ({', '.join(sorted(model))})"] if model \
+        else []
+
+
+def _path_differences(cfg: dict, path: str) -> list[str]:
+    p = cfg.get("path") if isinstance(cfg.get("path"), dict) else {}
+    kind, size, plane = PAPER_PATHS[path]
+    if p.get("kind") != kind:
+        return [f"the suite's {path} is a {p.get('kind')}, the paper's a {kind}"]
+    out = []
+    if not _same(p.get("duration"), PAPER_T):
+        out.append(f"the suite's {path} lasts {_g(p.get('duration'))} s, the paper's {PAPER_T:g} s")
+    if not _same(p.get("size"), size):
+        word = "radius" if kind == "circle" else "side"
+        out.append(f"the suite's {path} has a {word} of {_g(p.get('size'))} m, the paper suite's "
+                   f"{size:g} m (the paper gives none)")
+    if not _same(p.get("plane"), plane):
+        out.append(f"the suite's {path} lies in the plane {_g(p.get('plane'))}, the paper suite's "
+                   f"in {_g(plane)} (the paper gives none)")
+    return out
+
+
+def _noise_differences(record: dict, noise: str) -> list[str]:
+    cfg = record["config"]
+    n = cfg.get("noise") if isinstance(cfg.get("noise"), dict) else {}
+    amps, freqs, phases, limit = PAPER_NOISE[noise]
+    out = []
+    if n.get("channel") != "state":
+        out.append(f"the suite's {noise} noise enters the {n.get('channel')} channel, the "
+                   "paper's the state channel")
+    own = (n.get("bias"), n.get("amplitudes"), n.get("frequencies"), n.get("phases"))
+    if not (_same(own, (0.0, amps, freqs, phases)) and n.get("weights") is None):
+        out.append(f"the suite's {noise} noise is {_noise_text(*own, n.get('weights'))}, the "
+                   f"paper's {_noise_text(0.0, amps, freqs, phases)}")
+    for key, what in (("noise_scale", "amplitudes"), ("frequency_scale", "frequencies")):
+        if key in n:
+            out.append(f"the suite scales the noise's {what} by {_g(n[key])}")
+    if not _same(n.get("design_frequency_scale", 1.0), 1.0):
+        out.append(f"the -nt compensators are designed for {_g(n['design_frequency_scale'])}× the "
+                   "noise's frequencies, the paper's for its own")
+    limits = record.get("velocity_limits") or [cfg.get("velocity_limit")]
+    if not all(_same(v, limit) for v in limits):
+        shown = "/".join(dict.fromkeys(map(_g, limits)))
+        out.append(f"the joint velocity limits are ±{shown} rad/s, the paper's ±{limit:g} "
+                   f"rad/s under its {noise} noise")
+    return out
+
+
+def _settings_differences(cfg: dict) -> list[str]:
+    out = []
+    for key, paper, text in (
+        ("t_max", PAPER_T, "T_max is {} s, the paper's {:g} s"),
+        ("epsilon", PAPER_EPSILON, "ε is {} s, the paper's {:g} s"),
+        ("control_dt", PAPER_SUITE_DT,
+         "the control period is {} s, the paper suite's {:g} s (the paper gives none)"),
+    ):
+        if not _same(cfg.get(key), paper):
+            out.append(text.format(_g(cfg.get(key)), paper))
+    for key, paper in PAPER_FORMULATION.items():
+        if not _same(cfg.get(key, paper), paper):
+            out.append(f"the suite sets {key} = {_g(cfg[key])} in (5), the paper's {_g(paper)}")
+    known = {"robot", "robot_model", "path", "noise", "t_max", "epsilon", "control_dt",
+             "velocity_limit", *PAPER_FORMULATION, *NOT_SETUP}
+    out += [f"the suite sets {k} = {_g(v)}, the paper none"
+            for k, v in cfg.items() if k not in known]
+    return out
+
+
+def setup_differences(record: dict | None, path: str, noise: str) -> list[str]:
+    """How the set-up of a run on the paper's ``path`` and ``noise`` case differs from the
+    paper's Sec. 3.1 (docs/design.md §4), one text per difference ([]: none), from the run's
+    ``record`` (its recorded ``config`` and ``velocity_limits``): robot, path kind, duration,
+    size and plane, T_max, noise channel and preset, velocity limits, ε, control period and
+    the terms of (5). The solver, its settings, the seed and the start pose are not compared."""
+    if not isinstance((record or {}).get("config"), dict):
+        return ["the run's record has no configuration (written before records kept it): "
+                "run the suite again"]
+    cfg = record["config"]
+    return (_robot_differences(cfg) + _path_differences(cfg, path)
+            + _noise_differences(record, noise) + _settings_differences(cfg))
+
+
+def _applicability(store: ResultsStore, rows: list[dict]) -> list[dict]:
+    """``rows`` with the verdict of each claim whose judged runs (its ``judges``) ran another
+    set-up than the paper's replaced by "not applicable: <the differences>"."""
+    for row in rows:
+        judged = row.pop("judges", ())
+        diffs = [d for r in judged
+                 for d in setup_differences(store.run_record(r.run_id), r.path, r.noise)]
+        if diffs:
+            row["verdict"] = "not applicable: " + "; ".join(dict.fromkeys(diffs))
+    return rows
+
 
 def _fmt(x: float, unit: str = "") -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
@@ -63,7 +233,8 @@ def _pick(runs: pd.DataFrame, solver: str, path: str, noise: str,
 def _verdict(ok: bool | None, note: str = "") -> str:
     """A claim's verdict (docs/design.md §4): "holds" or "does not hold" as the measured
     figures decide (never "not judged"), with ``note`` — the measured detail or the
-    qualifier of a flaw in a run — after a colon or semicolon; "n/a" without data."""
+    qualifier of a flaw in a run — after a colon or semicolon; "n/a" without data (a run of
+    another set-up than the paper's: "not applicable", :func:`_applicability`)."""
     if ok is None:
         return "n/a"
     head = "holds" if ok else "does not hold"
@@ -162,7 +333,8 @@ def future_work_rows(store: ResultsStore, runs: pd.DataFrame) -> list[dict]:
 
 
 def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
-    """One row per claim: claim, paper's figure, measured figure(s), verdict."""
+    """One row per claim: claim, paper's figure, measured figure(s), verdict ("not
+    applicable: …" where the judged runs' recorded set-up is not the paper's Sec. 3.1)."""
     store = ResultsStore.open_existing(root)
     every = pd.read_csv(store.root / "runs.csv")
     everything = every
@@ -180,14 +352,13 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     def run(solver, path, noise, like=None):
         return _pick(runs, solver, path, noise, like)
 
-    rows = [
+    rows = _applicability(store, [
         *_time_and_error_claims(store, run),
         *_velocity_claims(run),
         *_level_claims(run),
         *_corner_claims(store, run),
         *_slower_claims(run),
-        *future_work_rows(store, everything),
-    ]
+    ]) + future_work_rows(store, everything)
     if swept.any():
         meta = suites.get(suite, {})
         rows += sweep_claims(task_columns(every, suites), meta.get("breakdown") or {})
@@ -264,6 +435,7 @@ def _time_and_error_claims(store: ResultsStore, run) -> list[dict]:
                 # the paper's figure has one decimal: 8.8 s stands for up to 8.85 s
                 "verdict": _time_verdict(r, ex_base if ex_base is not None else ex,
                                          t_paper + 0.05),
+                "judges": [r],
             }
         )
         err = float(r.pos_err_max_m)
@@ -275,6 +447,7 @@ def _time_and_error_claims(store: ResultsStore, run) -> list[dict]:
                 + _error_bound(store, r),
                 "verdict": _verdict(bool(err <= e_paper), "" if err <= e_paper else
                                     f"{_mm(err)} is {err / e_paper:.1f}× the claim"),
+                "judges": [r],
             }
         )
     return rows
@@ -300,6 +473,7 @@ def _velocity_claims(run) -> list[dict]:
                 "paper": "within limits",
                 "measured": f"{PROPOSED}: max violation {_col(r, 'vel_violation_max')}",
                 "verdict": _verdict(bool(v <= 1e-9), note),
+                "judges": [r],
             }
         )
     return rows
@@ -308,11 +482,12 @@ def _velocity_claims(run) -> list[dict]:
 def _level_claims(run) -> list[dict]:
     rows = []
     for level in ("level1", "level2", "level3"):
-        parts, misses = [], []
+        parts, misses, judged = [], [], []
         for path in ("circle", "square"):
             r = run(PROPOSED, path, level)
             if r is None:
                 continue
+            judged.append(r)
             parts.append(f"{path} {r.status}, max {_col(r, 'pos_err_max_m')}")
             if r.status != "completed":
                 misses.append(f"{path} {r.status}")
@@ -326,6 +501,7 @@ def _level_claims(run) -> list[dict]:
                     "measured": f"{PROPOSED}: " + "; ".join(parts),
                     "verdict": _verdict(not misses, ", ".join(misses) + " > 1 mm"
                                         if misses else ""),
+                    "judges": judged,
                 }
             )
     return rows
@@ -343,6 +519,7 @@ def _corner_claims(store: ResultsStore, run) -> list[dict]:
             "measured": f"exact: largest step of k near a corner = {_fmt(ratio)}× elsewhere",
             "verdict": _verdict(None if math.isnan(ratio) else bool(ratio > 10))
             + ("" if math.isnan(ratio) else _task_flaw(ex)),
+            "judges": [ex],
         }
     ]
 
@@ -389,6 +566,7 @@ def _slower_claims(run) -> list[dict]:
                     "measured": f"{PROPOSED} {_col(prop, 'task_time_s')}; " + ", ".join(parts)
                     + "".join(f"; {m}: no run on {PROPOSED}'s robot and seed" for m in missing),
                     "verdict": _slower_verdict(prop, times, run("exact", "circle", noise, prop)),
+                    "judges": [prop],
                 }
             )
     return rows

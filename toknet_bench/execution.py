@@ -122,6 +122,7 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         "control_dt": float(cfg.settings.control_dt),
         "epsilon": float(cfg.settings.epsilon),
         "feedback_gain": float(cfg.settings.feedback_gain),
+        "config": cfg.canonical(),  # record only: the set-up the claims compare (§4)
         **run_versions(cfg.solver),
     }
     return record, payload
@@ -151,7 +152,7 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
     """The record of a task that produced no result (crash, hang, exception)."""
     if isinstance(task, RunTask):
         record = {c: math.nan for c in RUN_COLUMNS}
-        record.update(task.config.keys)
+        record.update(task.config.keys, config=task.config.canonical())
         record.update(run_versions(task.config.solver))
         # no step ran: every cause count is 0 (the crash is in reason)
         record.update(status="failed", reason=reason, failures=0, steps=0, solver_valid=False,
