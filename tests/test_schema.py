@@ -45,7 +45,8 @@ def test_derived_lists():
     assert RUN_METRICS[0] == "status" and RUN_METRICS[-1] == "wall_s"
     assert set(RUN_STRING_COLUMNS) == {
         "run_id", "suite", "robot", "path", "noise", "channel", "solver", "profile", "status",
-        "reason", "solver_invalid_reason", "task_reason", "sweep_axis", "solver_version",
+        "reason", "solver_invalid_reason", "task_reason", "toppra_reason", "sweep_axis",
+        "solver_version",
         "toknet_bench_version",
         "toknet_bench_commit", "numpy_version", "pinocchio_version",
     }

@@ -4,6 +4,7 @@ constraints give toppra's own results, bit for bit."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -200,3 +201,53 @@ def test_reference_is_smooth_in_the_trace(traces, name):
         other = trace.copy()
         other[cols] = other[cols].to_numpy() * (1 + 1e-15 * rng.standard_normal((len(trace), n)))
         assert toppra_time(other, np.full(n, V), accel) == pytest.approx(ref, rel=1e-9)
+
+
+def test_a_failed_reference_says_where_and_why():
+    """Seven steps of the exact solver on Panda's circle under a 2 rad/s² limit (the `limits`
+    suite, tests/data/toppra_degenerate_stage.csv; URDF velocity limits): five joints change
+    their mean velocity by exactly a·dt between two periods. Every stage LP of velocity and
+    acceleration limits is feasible (ṡ² = 0, s̈ = 0 meets each row, and the next stage's
+    controllable set holds 0), so the failure is toppra's solver's on a degenerate stage:
+    NaN, with where and the joints at the limit (counted here from θ by hand)."""
+    import pandas as pd
+
+    from toknet_bench.toppra_ref import toppra_reference
+
+    trace = pd.read_csv(Path(__file__).parent / "data" / "toppra_degenerate_stage.csv")
+    limits, a, dt = np.array([2.175] * 4 + [2.61] * 3), 2.0, 1e-3
+    t, why = toppra_reference(trace, limits, a)
+    assert math.isnan(t)
+    assert why == ("TOPP-RA's backward pass found no solution at s = 0.0035 s (grid point 3 "
+                   "of 8), 5 joints at their acceleration limit there")
+    # grid point 3 is the midpoint of period 3 (every knot a grid point): the change of the
+    # mean velocity from period 3 to 4 [rad/s per dt]
+    th = trace[[f"theta_{j}" for j in range(7)]].to_numpy()
+    th = np.vstack([th, th[-1] + dt * trace[[f"thetadot_{j}" for j in range(7)]].to_numpy()[-1]])
+    v = np.diff(th, axis=0) / dt
+    assert int((np.abs(v[4] - v[3]) / dt >= (1 - 1e-9) * a).sum()) == 5
+    # without the acceleration limit the reference is made, and no slower than the run's own
+    # 6.5 ms along its path (6 periods and the half period from rest)
+    t_v, why_v = toppra_reference(trace, limits)
+    assert why_v == "" and 0 < t_v <= 6.5e-3 * (1 + 5e-5)
+
+
+def test_a_reference_that_cannot_be_made_says_why():
+    """A trace of one step, one that does not move and one with a NaN angle: NaN with the
+    reason; a run that did not complete gets none (execution._toppra_columns)."""
+    import pandas as pd
+
+    from toknet_bench.execution import _toppra_columns
+    from toknet_bench.toppra_ref import toppra_reference
+
+    cols = {"t": [0.0, 1e-3, 2e-3], "theta_0": [0.1, 0.1, 0.1], "thetadot_0": [0.0, 0.0, 0.0]}
+    still = pd.DataFrame(cols)
+    lim = np.array([V])
+    assert toppra_reference(still.iloc[:1], lim) == (pytest.approx(math.nan, nan_ok=True),
+                                                      "fewer than 2 steps")
+    assert toppra_reference(still, lim)[1] == "the joint path does not move"
+    assert toppra_reference(still.assign(theta_0=[0.1, math.nan, 0.1]), lim)[1] == (
+        "the joint path is not finite")
+    out = _toppra_columns({"status": "failed", "task_time_s": math.nan}, still, lim, None)
+    assert math.isnan(out["toppra_time_s"]) and math.isnan(out["time_ratio_toppra"])
+    assert out["toppra_reason"] == "not completed (failed)"

@@ -129,15 +129,18 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
 
 
 def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
-    """``toppra_time_s`` and ``time_ratio_toppra`` of a completed run (docs/design.md §6),
-    NaN otherwise (``trace``: the run's trace, or its :class:`TraceColumns`)."""
-    from .toppra_ref import toppra_time  # toppra itself is imported before the fork (below)
+    """``toppra_time_s``, ``time_ratio_toppra`` (the task time over TOPP-RA's) and
+    ``toppra_reason`` of a run (docs/design.md §6): NaN with the reason for a run that did not
+    complete or whose reference failed (``trace``: the run's trace, or its
+    :class:`TraceColumns`)."""
+    from .toppra_ref import toppra_reference  # toppra itself is imported before the fork
 
     if metrics.get("status") != "completed":
-        return {"toppra_time_s": math.nan, "time_ratio_toppra": math.nan}
-    t = toppra_time(trace, limits, accel, task_time=metrics["task_time_s"])
+        return {"toppra_time_s": math.nan, "time_ratio_toppra": math.nan,
+                "toppra_reason": f"not completed ({metrics.get('status')})"}
+    t, why = toppra_reference(trace, limits, accel, task_time=metrics["task_time_s"])
     ratio = metrics["task_time_s"] / t if t > 0 else math.nan
-    return {"toppra_time_s": t, "time_ratio_toppra": ratio}
+    return {"toppra_time_s": t, "time_ratio_toppra": ratio, "toppra_reason": why}
 
 
 def _execute_snapshots(task: SnapshotTask) -> Outcome:
@@ -157,6 +160,7 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
         # no step ran: every cause count is 0 (the crash is in reason)
         record.update(status="failed", reason=reason, failures=0, steps=0, solver_valid=False,
                       solver_invalid_reason="not completed (failed)",
+                      toppra_reason="not completed (failed)",
                       **dict.fromkeys(COUNT_COLUMNS, 0))
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}

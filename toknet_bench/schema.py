@@ -229,6 +229,10 @@ COLUMNS: tuple[Column, ...] = (
            "TOPP-RA minimum time of the run's own joint path under its limits (completed)"),
     Column("time_ratio_toppra", "-", "float", "runs",
            "task_time_s / toppra_time_s (1 = time-optimal along this joint path)"),
+    Column("toppra_reason", "", "str", "runs",
+           "why toppra_time_s is NaN: not completed, or where TOPP-RA's stage LP found no "
+           "solution and how many joints are at their acceleration limit there ('' when it "
+           "is not NaN)"),
     # the task's judgement (docs/design.md §6): set when runs.csv is built from the records,
     # with the suite's [task] tolerances from meta.json (an edit of a tolerance: no rerun)
     Column("meets_task", "", "bool", "runs",

@@ -258,15 +258,31 @@ def toppra_time(
 ) -> float:
     """Minimum traversal time [s] of the trace's joint path under ``velocity_limits`` (n,)
     [rad/s] and, when given, ``acceleration_limits`` [rad/s²]; NaN when the path does not move
-    or TOPP-RA fails. ``trace`` may be given as its :class:`TraceColumns` (read once). With
-    ``task_time`` [s] (the run's, inside its last period) the path ends where the run was
-    then, else after the last period."""
+    or TOPP-RA fails (:func:`toppra_reference` says why). ``trace`` may be given as its
+    :class:`TraceColumns` (read once). With ``task_time`` [s] (the run's, inside its last
+    period) the path ends where the run was then, else after the last period."""
+    return toppra_reference(trace, velocity_limits, acceleration_limits, grid, task_time)[0]
+
+
+def toppra_reference(
+    trace: pd.DataFrame | TraceColumns,
+    velocity_limits: np.ndarray,
+    acceleration_limits: np.ndarray | float | None = None,
+    grid: int = GRID,
+    task_time: float | None = None,
+) -> tuple[float, str]:
+    """(:func:`toppra_time`, why it is NaN: '' when it is not). The reasons: the trace has
+    fewer than 2 steps or a non-finite joint path, the path does not move, or a TOPP-RA stage
+    LP found no solution (:func:`_parameterize`: where, and how many joints are at their
+    acceleration limit there)."""
     n = len(velocity_limits)
     trace = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
     th = _joint_path(trace, n)
     cmd = _joint_path(trace, n, "thetadot")
-    if len(th) < 2 or not np.isfinite(th).all() or not np.isfinite(cmd[-1]).all():
-        return math.nan
+    if len(th) < 2:
+        return math.nan, "fewer than 2 steps"
+    if not np.isfinite(th).all() or not np.isfinite(cmd[-1]).all():
+        return math.nan, "the joint path is not finite"
     t = trace["t"]
     dt = float(t[1] - t[0])
     # the state after the last period (zero-order hold of the last command)
@@ -276,14 +292,14 @@ def toppra_time(
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path(knots), axis=0),
                                                           axis=1))])
     if arc[-1] <= 0:
-        return math.nan
+        return math.nan, "the joint path does not move"
     targets = np.linspace(0.0, arc[-1], min(grid, len(arc)))
     idx = np.unique(np.searchsorted(arc, targets).clip(0, len(arc) - 1))
     idx[0], idx[-1] = 0, len(arc) - 1
     ss = knots[np.unique(idx)]
     # from the run's own state at its first midpoint (ṡ = 1), reached from rest in dt/2
-    speeds = parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=1.0)
-    return math.nan if speeds is None else 0.5 * dt + _duration(ss, speeds)
+    speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=1.0)
+    return (math.nan, why) if speeds is None else (0.5 * dt + _duration(ss, speeds), "")
 
 
 def parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarray,
@@ -294,6 +310,13 @@ def parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarr
     given, ``acceleration_limits`` [rad/s²], from the path speed ``sd_start`` (None: the
     highest controllable one) to any end speed the velocity limits allow; None when TOPP-RA
     fails. One backward pass (the controllable sets) and one forward pass, toppra's own."""
+    return _parameterize(path, gridpoints, velocity_limits, acceleration_limits, sd_start)[0]
+
+
+def _parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarray,
+                  acceleration_limits: np.ndarray | float | None = None,
+                  sd_start: float | None = None) -> tuple[np.ndarray | None, str]:
+    """(:func:`parameterize`, why it is None: '' when it is not)."""
     from toppra.algorithm import ParameterizationReturnCode
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
@@ -309,14 +332,32 @@ def parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarr
     # the end free: any speed the velocity limits allow there
     x_end = _squared_speed_bound(cons[0], path, ss[-1])
     K = inst.compute_controllable_sets(0.0, math.sqrt(max(x_end, 0.0)))
-    if np.isnan(K).any():
-        return None
+    failed = np.flatnonzero(np.isnan(K).any(axis=1))
+    if failed.size:  # the backward pass stops at the stage that found no solution
+        return None, _stage_failure("backward", path, ss, int(failed[-1]), accel)
     x0 = float(K[0, 1]) if sd_start is None else min(sd_start**2, float(K[0, 1]))
     _forward_pass(inst, K, x0)
     data = inst.problem_data
     if data.return_code != ParameterizationReturnCode.Ok:
-        return None
-    return data.sd_vec
+        stage = int(np.flatnonzero(np.isnan(data.sd_vec))[0]) - 1
+        return None, _stage_failure("forward", path, ss, max(stage, 0), accel)
+    return data.sd_vec, ""
+
+
+def _stage_failure(which: str, path: object, gridpoints: np.ndarray, stage: int,
+                   accel: tuple[float, ...] | None) -> str:
+    """Why TOPP-RA failed: its ``which`` pass found no solution of the LP of grid point
+    ``stage`` of ``gridpoints`` [s], with how many joints of ``path`` are at their
+    acceleration limit ``accel`` [rad/s²] there at ṡ = 1 (|θ''| ≥ (1 − 1e-9) a: several at
+    once make the stage LP degenerate, and toppra's seidel solver, as its cvxpy one, then
+    finds no solution of a stage that has one; docs/design.md §6)."""
+    s = float(gridpoints[stage])
+    text = (f"TOPP-RA's {which} pass found no solution at s = {s:.4f} s (grid point {stage} "
+            f"of {len(gridpoints)})")
+    if accel is None:
+        return text
+    at = np.abs(path(np.array([s]), 2)[0]) >= (1.0 - 1e-9) * np.asarray(accel)
+    return text + f", {int(at.sum())} joints at their acceleration limit there"
 
 
 def _duration(gridpoints: np.ndarray, speeds: np.ndarray) -> float:
