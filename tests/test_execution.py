@@ -169,3 +169,44 @@ def test_stale_runs_of_an_edited_suite_are_removed(tmp_path):
     after = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "records" / "runs").iterdir()}
     daqp = next(r.run_id for r in full.runs if r.solver == "daqp")
     assert after[f"{daqp}.json"] == before[f"{daqp}.json"]  # not re-run, not removed
+
+
+class ScaledExact(QPSolver):
+    """The exact optimum slowed to 90 % (README's library example): k = 0.9 k*, θ̇ = 0.9 θ̇*."""
+
+    name = "test-exact-90"
+
+    def _solve(self, qp, warm_start):
+        from toknet_bench import solve_reference
+        from toknet_bench.solvers import Solution
+
+        ref = solve_reference(qp)
+        w = None if ref.w is None else 0.9 * ref.w
+        return Solution(w=w, status=ref.status, found=ref.w is not None,
+                        solve_time_s=ref.time_s)
+
+
+def test_time_ratio_toppra_is_the_task_time_over_toppras():
+    """A run at 90 % of the exact optimum follows the exact run's joint path (dθ/ds = θ̇*/k*)
+    at 0.9 of its speed, so TOPP-RA traverses that path in the exact run's time and the ratio
+    task time / TOPP-RA time is 1/0.9 (0.9 if inverted); the exact run sits at 1. Measured:
+    1.11098 (1.2e-4 below 1/0.9: the start from rest)."""
+    from toknet_bench.execution import RunTask, execute
+    from toknet_bench.solvers import base
+
+    register_solver(ScaledExact.name, ScaledExact)
+    try:
+        suite = parse_suite({
+            "name": "ratio", "solvers": ["exact", ScaledExact.name], "t_max": 3.0,
+            "paths": [{"name": "c", "kind": "circle", "size": 0.025, "duration": 2.0}],
+            "noise": [{"name": "none", "velocity_limit": 0.3}]})
+        rec = {cfg.solver: execute(RunTask(cfg))[0] for cfg in suite.runs}
+    finally:
+        base._REGISTRY.pop(ScaledExact.name, None)
+    exact, slow = rec["exact"], rec[ScaledExact.name]
+    assert exact["status"] == slow["status"] == "completed"
+    assert slow["task_time_s"] == pytest.approx(exact["task_time_s"] / 0.9, rel=1e-3)
+    assert slow["toppra_time_s"] == pytest.approx(exact["task_time_s"], rel=1e-3)
+    assert slow["time_ratio_toppra"] == pytest.approx(1 / 0.9, rel=1e-3)
+    assert exact["time_ratio_toppra"] == pytest.approx(1.0, rel=1e-6)
+    assert slow["toppra_reason"] == exact["toppra_reason"] == ""
