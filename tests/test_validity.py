@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tests.paper_setup import write_records
 from toknet_bench.claims import claims_table
 from toknet_bench.controllers import StepOutput, make_controller
 from toknet_bench.formulation import KinematicQP
@@ -230,6 +231,7 @@ def _claims_folder(tmp_path, valid: bool):
          "solver_invalid_reason": math.nan if valid else "eq residual 8.6e-01 m/s > tol 1e-06"},
     ]
     pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
+    write_records(tmp_path, rows)  # the paper's set-up: the claims apply
     return tmp_path
 
 
