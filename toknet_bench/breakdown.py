@@ -53,12 +53,29 @@ def _flag(runs: pd.DataFrame, col: str, default: pd.Series) -> pd.Series:
     return flag.where(known, default).astype(bool)
 
 
+#: How ``solver_invalid_reason`` starts where ``solver_valid`` does not apply (NA): the
+#: controller does not solve (5) (``toppra-track``).
+NOT_APPLICABLE = "n/a"
+
+
+def solver_check_applies(runs: pd.DataFrame) -> pd.Series:
+    """Per run: whether ``solver_valid`` applies (False where its reason starts with
+    :data:`NOT_APPLICABLE`: the controller does not solve (5))."""
+    if "solver_invalid_reason" not in runs.columns:
+        return pd.Series(True, index=runs.index)
+    why = runs["solver_invalid_reason"].astype(object).where(
+        runs["solver_invalid_reason"].notna(), "")
+    return ~why.astype(str).str.startswith(NOT_APPLICABLE)
+
+
 def solver_valid_mask(runs: pd.DataFrame) -> pd.Series:
     """The runs' ``solver_valid`` flags as booleans (the command met (5) within the solver
-    tolerance); a results folder written before the rename reads its ``valid`` column, one
-    written before either counts its completed runs (the only criterion it can check)."""
+    tolerance; False where the check does not apply, :func:`solver_check_applies`); a
+    results folder written before the rename reads its ``valid`` column, one written before
+    either counts its completed runs (the only criterion it can check)."""
     completed = runs["status"].astype(str) == "completed"
-    return _flag(runs, "solver_valid", _flag(runs, "valid", completed))
+    flag = _flag(runs, "solver_valid", _flag(runs, "valid", completed))
+    return flag & solver_check_applies(runs)
 
 
 def task_mask(runs: pd.DataFrame) -> pd.Series:

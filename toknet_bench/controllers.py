@@ -78,6 +78,10 @@ class Controller(ABC):
     #: loop gives the others the box-keeping least-squares fallback on such a step
     #: (:class:`toknet_bench.limits.BoxLeastSquares`, docs/design.md §5).
     tolerates_infeasible: bool = False
+    #: Whether each step solves (5) (QP solvers, the networks): its run's ``solver_valid``
+    #: judges the command against (5). False for a controller that does not (``toppra-track``
+    #: tracks its plan by least squares): ``solver_valid`` is then n/a (docs/design.md §6).
+    solves_formulation: bool = True
 
     def prepare(self, robot, path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                 settings) -> None:
@@ -341,6 +345,17 @@ def controller_availability() -> dict[str, tuple[bool, str, str]]:
     out.update({name: (True, "", "planner") for name in PLANNERS})
     out.update({name: (True, "", "user") for name in _USER})
     return out
+
+
+def solves_formulation(name: str) -> bool:
+    """Whether controller ``name`` solves (5) each step (:attr:`Controller.solves_formulation`
+    of its class, without building it; True for the QP solvers and the networks)."""
+    if name in PLANNERS:
+        import importlib
+
+        module, cls = PLANNERS[name]
+        return bool(getattr(importlib.import_module(module), cls).solves_formulation)
+    return bool(getattr(_USER.get(name), "solves_formulation", True))
 
 
 def make_controller(

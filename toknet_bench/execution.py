@@ -28,6 +28,7 @@ import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from .breakdown import NOT_APPLICABLE
 from .errors import ToknetError
 from .metrics import TraceColumns
 from .provenance import git_dirty, run_versions
@@ -125,7 +126,17 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         "config": cfg.canonical(),  # record only: the set-up the claims compare (§4)
         **run_versions(cfg.solver),
     }
+    if not ctrl.solves_formulation:
+        record.update(_check_not_applicable(cfg.solver))
     return record, payload
+
+
+def _check_not_applicable(solver: str) -> dict:
+    """``solver_valid`` NA (empty in runs.csv) and its reason, for a controller that does not
+    solve (5): the check judges a command against (5), which such a command never claims to
+    meet (docs/design.md §6)."""
+    return {"solver_valid": None,
+            "solver_invalid_reason": f"{NOT_APPLICABLE}: {solver} does not solve (5)"}
 
 
 def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
@@ -162,6 +173,10 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
                       solver_invalid_reason="not completed (failed)",
                       toppra_reason="not completed (failed)",
                       **dict.fromkeys(COUNT_COLUMNS, 0))
+        from .controllers import solves_formulation
+
+        if not solves_formulation(task.config.solver):
+            record.update(_check_not_applicable(task.config.solver))
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
 

@@ -171,11 +171,13 @@ COLUMNS: tuple[Column, ...] = (
            "state; > 0: faster than the optimum)", metric=True),
     Column("solver_valid", "", "bool", "runs",
            "completed, and the command before noise met (5) within the solver tolerance of "
-           "the profile (eq residual, bounds, k <= k*(1 + tol)); not the task's judgement",
-           metric=True),
+           "the profile (eq residual, bounds, k <= k*(1 + tol)); not the task's judgement. "
+           "Empty (NA, a null bool in Parquet) for a controller that does not solve (5): "
+           "toppra-track", metric=True),
     Column("solver_invalid_reason", "", "str", "runs",
            "the first failing criterion of solver_valid with its value and the tolerance "
-           "('' when solver_valid)", metric=True),
+           "('' when solver_valid; 'n/a: <solver> does not solve (5)' when it is NA)",
+           metric=True),
     Column("wall_s", "s", "float", "runs",
            "wall time of the run (simulation loop)", metric=True, timing=True),
     # -- the rest of a run and of a snapshot solve -------------------------------------------------

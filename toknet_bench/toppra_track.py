@@ -124,6 +124,7 @@ class ToppraTrack(Controller):
 
     name = "toppra-track"
     tolerates_infeasible = True
+    solves_formulation = False  # a least-squares tracking step, not (5): solver_valid is n/a
 
     def __init__(self, samples: int = PLAN_SAMPLES, margin: float = MARGIN) -> None:
         if samples < 2 or not 0.0 <= margin < 1.0:

@@ -227,6 +227,7 @@ def _validity_text(f: pd.Series) -> str:
     task = ("meets the task" if f["meets_task"]
             else f"fails the task: {f['task_reason'] or 'not completed'}")
     solver = ("(5) met within the solver tolerance" if f["solver_valid"]
+              else f"solver check {f['solver_invalid_reason']}" if not f["solver_applies"]
               else f"(5) not met: {f['solver_invalid_reason'] or 'not completed'}")
     return f"{task}; {solver}" + (f"; {FASTER_TEXT}" if f["faster"] else "")
 

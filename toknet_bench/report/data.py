@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..breakdown import solver_valid_mask, task_mask
+from ..breakdown import solver_check_applies, solver_valid_mask, task_mask
 from ..results import ResultsStore
 from ..schema import CAUSES, COUNT_COLUMNS, RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
 from ..stats import (
@@ -322,6 +322,7 @@ def snapshot_cause_counts(snaps: pd.DataFrame) -> dict[str, float]:
 
 def run_flags(res: Results, runs: pd.DataFrame) -> pd.DataFrame:
     """Per run (same index): ``meets_task`` (bool), ``task_reason``, ``solver_valid`` (bool),
+    ``solver_applies`` (False: the controller does not solve (5), ``solver_valid`` is n/a),
     ``solver_invalid_reason`` and ``faster`` (completed faster than the exact optimum by more
     than the run's control period, from its record)."""
     def dt(run_id) -> float:
@@ -346,6 +347,7 @@ def run_flags(res: Results, runs: pd.DataFrame) -> pd.DataFrame:
             "meets_task": meets,
             "task_reason": reason,
             "solver_valid": solver_valid_mask(runs),
+            "solver_applies": solver_check_applies(runs),
             "solver_invalid_reason": text("solver_invalid_reason"),
             "faster": faster_than_exact(runs, periods) if len(runs) else False,
         },
@@ -360,9 +362,11 @@ def _cells(g: pd.DataFrame, flags: pd.DataFrame) -> dict[str, dict]:
     for col, how, _ in SUMMARY_SPEC:
         if how == "count":
             ok = flags[col] if col in flags.columns else g["status"] == "completed"
+            # solver_valid counts the runs it applies to; "n/a" when none (toppra-track)
+            n = int(flags["solver_applies"].sum()) if col == "solver_valid" else len(g)
             n_ok = int(ok.sum())
-            cells[col] = {"value": n_ok / len(g) if len(g) else math.nan,
-                          "text": f"{n_ok}/{len(g)}"}
+            cells[col] = ({"value": n_ok / n, "text": f"{n_ok}/{n}"} if n else
+                          {"value": math.nan, "text": "n/a" if len(g) else "0/0"})
             continue
         src = g[g["status"] == "completed"] if how.startswith("c") else g
         val = _agg(src[col], how.removeprefix("c")) if col in g.columns else math.nan
@@ -417,10 +421,14 @@ def summary_table(res: Results, suite: str) -> tuple[list[dict], list[dict]]:
         reasons = {
             col: "; ".join(
                 f"{r.get('path', '')}/{r.get('noise', '')}: {f.at[i, why] or 'not met'}"
-                for i, r in g[~f[col]].iterrows())
+                for i, r in g[~f[col] & (f["solver_applies"] | (col != "solver_valid"))]
+                .iterrows())
             for col, why in (("meets_task", "task_reason"),
                              ("solver_valid", "solver_invalid_reason"))
         }
+        # where the check does not apply, its reason once ("n/a: toppra-track does not …")
+        na = dict.fromkeys(f.loc[~f["solver_applies"], "solver_invalid_reason"])
+        reasons["solver_valid"] = "; ".join(x for x in (*na, reasons["solver_valid"]) if x)
         rows.append(
             {
                 "solver": solver,
