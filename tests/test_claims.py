@@ -58,6 +58,18 @@ def test_claims_table_from_results(folder):
     assert t_prop < t_other
 
 
+def test_claims_command_prints_not_applicable(folder, capsys):
+    """`toknet-bench claims DIR` prints the table with the "not applicable" verdicts."""
+    from toknet_bench.cli import main
+
+    assert main(["claims", str(folder)]) == 0
+    lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("| circle: done")]
+    assert len(lines) == 1
+    assert lines[0].endswith("| not applicable: the suite's circle lasts 1 s, the paper's 12 s; "
+                             "the suite's circle has a radius of 0.01 m, the paper suite's "
+                             "0.15 m (the paper gives none); T_max is 1.5 s, the paper's 12 s |")
+
+
 def test_readme_block_is_replaced(folder, tmp_path):
     md = claims_markdown(folder)
     f = tmp_path / "README.md"
