@@ -28,6 +28,7 @@ import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from .breakdown import NOT_APPLICABLE
 from .errors import ToknetError
 from .metrics import TraceColumns
 from .provenance import git_dirty, run_versions
@@ -122,21 +123,35 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         "control_dt": float(cfg.settings.control_dt),
         "epsilon": float(cfg.settings.epsilon),
         "feedback_gain": float(cfg.settings.feedback_gain),
+        "config": cfg.canonical(),  # record only: the set-up the claims compare (§4)
         **run_versions(cfg.solver),
     }
+    if not ctrl.solves_formulation:
+        record.update(_check_not_applicable(cfg.solver))
     return record, payload
 
 
+def _check_not_applicable(solver: str) -> dict:
+    """``solver_valid`` NA (empty in runs.csv) and its reason, for a controller that does not
+    solve (5): the check judges a command against (5), which such a command never claims to
+    meet (docs/design.md §6)."""
+    return {"solver_valid": None,
+            "solver_invalid_reason": f"{NOT_APPLICABLE}: {solver} does not solve (5)"}
+
+
 def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
-    """``toppra_time_s`` and ``time_ratio_toppra`` of a completed run (docs/design.md §6),
-    NaN otherwise (``trace``: the run's trace, or its :class:`TraceColumns`)."""
-    from .toppra_ref import toppra_time  # toppra itself is imported before the fork (below)
+    """``toppra_time_s``, ``time_ratio_toppra`` (the task time over TOPP-RA's) and
+    ``toppra_reason`` of a run (docs/design.md §6): NaN with the reason for a run that did not
+    complete or whose reference failed (``trace``: the run's trace, or its
+    :class:`TraceColumns`)."""
+    from .toppra_ref import toppra_reference  # toppra itself is imported before the fork
 
     if metrics.get("status") != "completed":
-        return {"toppra_time_s": math.nan, "time_ratio_toppra": math.nan}
-    t = toppra_time(trace, limits, accel, task_time=metrics["task_time_s"])
+        return {"toppra_time_s": math.nan, "time_ratio_toppra": math.nan,
+                "toppra_reason": f"not completed ({metrics.get('status')})"}
+    t, why = toppra_reference(trace, limits, accel, task_time=metrics["task_time_s"])
     ratio = metrics["task_time_s"] / t if t > 0 else math.nan
-    return {"toppra_time_s": t, "time_ratio_toppra": ratio}
+    return {"toppra_time_s": t, "time_ratio_toppra": ratio, "toppra_reason": why}
 
 
 def _execute_snapshots(task: SnapshotTask) -> Outcome:
@@ -151,12 +166,17 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
     """The record of a task that produced no result (crash, hang, exception)."""
     if isinstance(task, RunTask):
         record = {c: math.nan for c in RUN_COLUMNS}
-        record.update(task.config.keys)
+        record.update(task.config.keys, config=task.config.canonical())
         record.update(run_versions(task.config.solver))
         # no step ran: every cause count is 0 (the crash is in reason)
         record.update(status="failed", reason=reason, failures=0, steps=0, solver_valid=False,
                       solver_invalid_reason="not completed (failed)",
+                      toppra_reason="not completed (failed)",
                       **dict.fromkeys(COUNT_COLUMNS, 0))
+        from .controllers import solves_formulation
+
+        if not solves_formulation(task.config.solver):
+            record.update(_check_not_applicable(task.config.solver))
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
 
