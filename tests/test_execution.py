@@ -210,3 +210,18 @@ def test_time_ratio_toppra_is_the_task_time_over_toppras():
     assert slow["time_ratio_toppra"] == pytest.approx(1 / 0.9, rel=1e-3)
     assert exact["time_ratio_toppra"] == pytest.approx(1.0, rel=1e-6)
     assert slow["toppra_reason"] == exact["toppra_reason"] == ""
+
+
+def test_a_run_record_states_its_acceleration_limits(tmp_path):
+    """The record carries the suite's acceleration limit per joint [rad/s²] (the run page's
+    ±a lines), and None without one."""
+    import json
+
+    for a, want in ((2.0, [2.0] * 7), (None, None)):
+        extra = {} if a is None else {"acceleration_limit": a}
+        suite = parse_suite({**SUITE, **extra, "seeds": [0], "noise": SUITE["noise"][:1],
+                             "solvers": ["exact"]})
+        out = tmp_path / str(a)
+        run_suite(suite, out, jobs=1, report=False, progress=False)
+        (rec,) = (out / "records" / "runs").glob("*.json")
+        assert json.loads(rec.read_text())["acceleration_limits"] == want

@@ -28,6 +28,8 @@ import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+import numpy as np
+
 from .breakdown import NOT_APPLICABLE
 from .errors import ToknetError
 from .metrics import TraceColumns
@@ -119,6 +121,7 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         **_toppra_columns(res.metrics, cols, limits, cfg.settings.acceleration_limit),
         "velocity_limit": float(limits.max()),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
+        "acceleration_limits": _per_joint(cfg.settings.acceleration_limit, len(limits)),
         # for the report's checks (record only): the period [s], ε [s], K_p [1/s]
         "control_dt": float(cfg.settings.control_dt),
         "epsilon": float(cfg.settings.epsilon),
@@ -129,6 +132,13 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
     if not ctrl.solves_formulation:
         record.update(_check_not_applicable(cfg.solver))
     return record, payload
+
+
+def _per_joint(a: float | tuple[float, ...] | None, n: int) -> list[float] | None:
+    """A scalar or per-joint limit as one float per joint (record only); None stays None."""
+    if a is None:
+        return None
+    return [float(v) for v in np.broadcast_to(np.asarray(a, float), (n,))]
 
 
 def _check_not_applicable(solver: str) -> dict:
