@@ -169,3 +169,34 @@ def test_bad_arguments(args, message):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.stderr
+
+
+def test_a_run_into_results_of_another_version_stops_until_overwrite(tmp_path, capsys):
+    """Run a suite file into a folder, edit its path's size, run again: exit 2, one line
+    naming the folder and the edited key, every file intact; with --overwrite the old run's
+    record and trace are replaced by the edited suite's, and how many were removed is said."""
+    from toknet_bench.cli import main
+
+    suite, out = tmp_path / "s.toml", tmp_path / "out"
+    text = ("name = 's'\nsolvers = ['exact']\nt_max = 0.02\n[[noise]]\nname = 'none'\n"
+            "velocity_limit = 0.3\n[[paths]]\nname = 'c'\nkind = 'circle'\nsize = 0.005\n"
+            "duration = 0.05\n")
+    suite.write_text(text)
+    assert main(["run", str(suite), "--out", str(out), "--quiet"]) == 0
+    (old,) = [p.stem for p in (out / "records" / "runs").glob("*.json")]
+    files = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    suite.write_text(text.replace("size = 0.005", "size = 0.006"))
+    capsys.readouterr()
+    for extra in ([], ["--resume"]):
+        assert main(["run", str(suite), "--out", str(out), "--quiet", *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 2 and err[1].startswith(f"toknet-bench: error: results folder {out} ")
+        assert "holds 1 results of another version of suite 's' (paths.c.size 0.005 → 0.006)"\
+            in err[1] and "--overwrite" in err[1]
+        assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == files
+    assert main(["run", str(suite), "--out", str(out), "--overwrite"]) == 0
+    err = capsys.readouterr().err
+    assert "removed 1 results of another version of suite 's' (paths.c.size 0.005 → 0.006)" in err
+    (new,) = [p.stem for p in (out / "records" / "runs").glob("*.json")]
+    assert new != old and [p.stem for p in (out / "traces").glob("*.parquet")] == [new]
+    assert pd.read_csv(out / "runs.csv").run_id.tolist() == [new]

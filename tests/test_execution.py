@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from toknet_bench.errors import ToknetError
 from toknet_bench.runner import run_suite
 from toknet_bench.schema import TIMING_COLUMNS
 from toknet_bench.solvers import QPSolver, register_solver
@@ -151,11 +152,13 @@ def test_dask_executor_equals_local(tmp_path):
     assert np.isfinite(a["pos_err_max_m"]).all()
 
 
-def test_stale_runs_of_an_edited_suite_are_removed(tmp_path):
+def test_stale_runs_of_an_edited_suite_are_removed_with_overwrite(tmp_path):
     base = {**SUITE, "seeds": [0], "noise": SUITE["noise"][:1]}
     run_suite(parse_suite(base), tmp_path, report=False, progress=False)
     edited = {**base, "control_dt": 5e-4}  # same suite name, other configuration
-    run_suite(parse_suite(edited), tmp_path, report=False, progress=False)
+    with pytest.raises(ToknetError, match=r"settings\.control_dt 0\.001 → 0\.0005\)"):
+        run_suite(parse_suite(edited), tmp_path, report=False, progress=False)
+    run_suite(parse_suite(edited), tmp_path, report=False, progress=False, overwrite=True)
     runs = pd.read_csv(tmp_path / "runs.csv")
     assert sorted(runs.run_id) == sorted(r.run_id for r in parse_suite(edited).runs)
     assert len(list((tmp_path / "traces").glob("*.parquet"))) == len(runs)

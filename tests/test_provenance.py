@@ -55,7 +55,7 @@ def folders(tmp_path_factory):
     profile.write_text(PROFILE + EDIT)
     edited = _suite(profile)
     tasks, skipped = plan_tasks(edited, ResultsStore(b), resume=True)
-    summary = run_suite(edited, b, resume=True, progress=False, report=False)
+    summary = run_suite(edited, b, resume=True, progress=False, report=False, overwrite=True)
     return {"a": a, "b": b, "root": root, "before": before, "tasks": tasks,
             "skipped": skipped, "summary": summary, "edited": edited}
 
@@ -203,3 +203,17 @@ def test_compare_judges_the_task_as_runs_csv_does(tmp_path):
     changed = compare(a, b).changed
     assert sorted(changed["column"]) == ["meets_task", "task_reason"]
     assert changed.loc[changed["column"] == "meets_task", "a"].astype(str).tolist() == ["True"]
+
+
+def test_definition_changes_name_each_edit():
+    """Three edits of SPEC (t_max, the path renamed, a solver dropped) read as five changes,
+    in the definition's order; the same suite, and its JSON round trip, as none."""
+    from toknet_bench.provenance import definition_changes, suite_definition
+
+    a = suite_definition(parse_suite(SPEC))
+    assert definition_changes(a, json.loads(json.dumps(a))) == []
+    b = suite_definition(parse_suite({**SPEC, "solvers": ["exact", "daqp"], "t_max": 0.06,
+                                      "paths": [{**SPEC["paths"][0], "name": "d"}]}))
+    assert definition_changes(a, b) == [
+        "settings.t_max 0.05 → 0.06", "paths.c removed", "paths.d added",
+        "solvers osqp-native removed", "snapshots.solvers osqp-native removed"]

@@ -408,22 +408,30 @@ def test_pruning_removes_only_the_stale_runs_of_the_same_suite_and_profile(tmp_p
     assert store.has_snapshots("resume", "a") and not store.has_snapshots("resume", "b")
 
 
-def test_a_stale_run_is_pruned_when_the_suite_changes(tmp_path, capsys):
-    """run_suite removes a record of the same suite that its runs no longer have, and says so."""
+def test_stale_results_stop_the_run_unless_overwrite(tmp_path, capsys):
+    """A record of the same suite that its runs no longer have stops run_suite (with and
+    without resume) before anything is deleted or written; with overwrite it is removed, and
+    said so."""
     suite = _suite(solvers=["exact"], seeds=[0])
     store = ResultsStore(tmp_path)
     store.save_run(_record("0123456789ab", suite="resume"), b"t")
     store.save_run(_record("fedcba987654", suite="resume"), None)  # a failed run: no trace
     run_suite(suite, tmp_path / "new" / "nested", report=False, progress=False)  # mkdir -p
     assert capsys.readouterr().err == ""  # progress=False: silent
-    store.save_run(_record("0123456789ab", suite="resume"), b"t")
-    run_suite(suite, tmp_path, report=False, progress=None)
+    files = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    for resume in (False, True):
+        with pytest.raises(ToknetError, match=r"^results folder .* holds 2 results of another "
+                           r"version of suite 'resume' \(the folder records no definition"):
+            run_suite(suite, tmp_path, resume=resume, report=False, progress=None)
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == files
+    run_suite(suite, tmp_path, report=False, progress=None, overwrite=True)
     err = capsys.readouterr().err
-    assert "removed 2 stale results of an earlier version of suite 'resume'" in err
+    assert "removed 2 results of another version of suite 'resume'" in err
     assert "[1/1] paper-arm/c/none/exact: timeout (" in err  # no terminal: plain lines
     assert [p.stem for p in store.run_dir.glob("*.json")] == [suite.runs[0].run_id]
+    assert not store.trace_path("0123456789ab").exists()
     store.save_run(_record("0123456789ab", suite="resume"), b"t")
-    run_suite(suite, tmp_path, resume=True, report=False, progress=False)
+    run_suite(suite, tmp_path, resume=True, report=False, progress=False, overwrite=True)
     assert capsys.readouterr().err == ""  # quiet: removed without a word
     assert not store.has_run("0123456789ab")
     old = parquet_bytes(pd.DataFrame({"suite": ["resume"], "solver": ["old"]}))
@@ -431,11 +439,14 @@ def test_a_stale_run_is_pruned_when_the_suite_changes(tmp_path, capsys):
     run_suite(suite, tmp_path, resume=True, report=False, progress=None)
     assert "removed" not in capsys.readouterr().err  # nothing stale: nothing said
     assert store.has_snapshots("resume", "old")
-    # a stale record and a stale snapshot table: both removed, both counted
+    # a stale record and a stale snapshot table: both counted, both removed
     store.save_run(_record("ba9876543210", suite="resume"), b"t")
-    summary = run_suite(_suite(solvers=["exact"], seeds=[0], snapshots=SNAP), tmp_path,
-                        resume=True, report=False, progress=None, solvers=["exact"])
-    assert "removed 2 stale results" in capsys.readouterr().err
+    snap = _suite(solvers=["exact"], seeds=[0], snapshots=SNAP)
+    with pytest.raises(ToknetError, match="holds 2 results"):
+        run_suite(snap, tmp_path, resume=True, report=False, progress=False, solvers=["exact"])
+    summary = run_suite(snap, tmp_path, resume=True, report=False, progress=None,
+                        solvers=["exact"], overwrite=True)
+    assert "removed 2 results" in capsys.readouterr().err
     assert (summary.total, summary.skipped) == (1, 1)  # --solvers exact: no snapshot task
     assert not store.has_snapshots("resume", "old")  # the snapshot set no longer has it
     assert not store.has_run("ba9876543210")

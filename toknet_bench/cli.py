@@ -54,6 +54,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         executor=args.executor,
         scheduler=args.scheduler,
         resume=args.resume,
+        overwrite=args.overwrite,
         timeout_s=args.timeout,
         progress=None if not args.quiet else False,
     )
@@ -233,6 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--executor", choices=["local", "dask"], default="local")
     p.add_argument("--scheduler", help="Dask scheduler address for --executor dask")
     p.add_argument("--resume", action="store_true", help="skip runs already in --out")
+    p.add_argument("--overwrite", action="store_true",
+                   help="delete results of another version of the suite in --out")
     p.add_argument(
         "--timeout", type=float, default=900.0, help="per-run wall-time limit [s] (default 900)"
     )

@@ -12,13 +12,16 @@ fixed pure-Python loop; ``compare`` divides timing ratios by its ratio between t
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import json
 import math
 import statistics
 import subprocess
 import time
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -98,6 +101,80 @@ def run_versions(solver: str) -> dict[str, str]:
     }
     assert tuple(out) == PROVENANCE_COLUMNS
     return out
+
+
+# -- the suite's definition ---------------------------------------------------------------------
+
+#: Fields (class, field) that do not define a suite's results: where its file and profile
+#: were read from, their texts, the file's digest, a URDF's path (its ``urdf_sha256`` is kept).
+_NOT_DEFINING = frozenset({("Suite", "source"), ("Suite", "description"), ("Suite", "digest"),
+                           ("Profile", "source"), ("Profile", "description"),
+                           ("RobotSpec", "urdf")})
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as the JSON data meta.json stores (±inf as "inf"/"-inf", NaN as None): a
+    dataclass as its init fields (without :data:`_NOT_DEFINING` ones), a sequence of uniquely
+    named dataclasses as a mapping name → the rest (so that a change reads
+    ``paths.circle.size``)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        cls = type(value).__name__
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if f.init and (cls, f.name) not in _NOT_DEFINING}
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | np.ndarray):
+        items = [_plain(v) for v in value]
+        names = [x.get("name") if isinstance(x, dict) else None for x in items]
+        if items and all(isinstance(n, str) for n in names) and len(set(names)) == len(names):
+            return {n: {k: v for k, v in x.items() if k != "name"} for n, x in zip(
+                names, items, strict=True)}
+        return items
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):  # as meta.json stores it
+        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    return value if value is None or isinstance(value, bool | int | float | str) else str(value)
+
+
+def suite_definition(suite: Any) -> dict:
+    """What defines a suite's results (meta.json's ``definition`` of the suite): its robots,
+    paths and noise cases by name, settings, seeds, solvers, profile (name and settings),
+    snapshot set, sweeps and task tolerances, as JSON data; what ``run`` names when a results
+    folder holds results of another version of the suite (:func:`definition_changes`)."""
+    return _plain(suite)
+
+
+def _short(value: Any, width: int = 40) -> str:
+    text = json.dumps(value, sort_keys=True, ensure_ascii=False)
+    return text if len(text) <= width else text[: width - 1] + "…"
+
+
+def definition_changes(old: Any, new: Any, key: str = "") -> list[str]:
+    """The changes from definition ``old`` to ``new`` (:func:`suite_definition`), one text
+    each: ``paths.circle.size 0.025 → 0.03``, ``paths.square added``, ``noise.base removed``."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in [*old, *(k for k in new if k not in old)]:
+            sub = f"{key}.{k}" if key else str(k)
+            if k not in new:
+                out.append(f"{sub} removed")
+            elif k not in old:
+                out.append(f"{sub} added")
+            else:
+                out += definition_changes(old[k], new[k], sub)
+        return out
+    if old == new:
+        return []
+    key = key or "definition"
+    if isinstance(old, list) and isinstance(new, list) and all(
+            isinstance(x, str) for x in [*old, *new]):
+        gone, more = [x for x in old if x not in new], [x for x in new if x not in old]
+        out = [f"{key} {', '.join(gone)} removed"] if gone else []
+        out += [f"{key} {', '.join(more)} added"] if more else []
+        if out:  # else: the same names in another order
+            return out
+    return [f"{key} {_short(old)} → {_short(new)}"]
 
 
 # -- the machine speed figure -------------------------------------------------------------------

@@ -217,11 +217,11 @@ class ResultsStore:
         blob = json.dumps(_clean(record), sort_keys=True, indent=1)
         atomic_write_bytes(self.run_dir / f"{record['run_id']}.json", blob.encode())
 
-    def prune_suite(self, suite: str, profile: str, keep: set[str]) -> int:
-        """Remove the records and traces of ``suite`` run with ``profile`` whose run_id is not
-        in ``keep``: runs of an earlier version of the suite file, which would otherwise mix
-        into its tables (runs with another profile are kept). Returns how many were removed."""
-        removed = 0
+    def stale_runs(self, suite: str, profile: str, keep: set[str]) -> list[tuple[Path, dict]]:
+        """The record files (and records) of ``suite`` run with ``profile`` whose run_id is not
+        in ``keep``: runs of another version of the suite file, which would otherwise mix into
+        its tables (runs with another profile, and unreadable files, are not stale)."""
+        out = []
         for p in self.run_dir.glob("*.json"):
             try:
                 rec = json.loads(p.read_text())
@@ -229,15 +229,25 @@ class ResultsStore:
                 continue
             stale = rec.get("run_id") not in keep and rec.get("profile") == profile
             if rec.get("suite") == suite and stale:
-                (self.trace_dir / f"{rec.get('run_id')}.parquet").unlink(missing_ok=True)
-                p.unlink(missing_ok=True)
-                removed += 1
-        return removed
+                out.append((p, rec))
+        return out
+
+    def prune_suite(self, suite: str, profile: str, keep: set[str]) -> int:
+        """Remove the :meth:`stale_runs` records and their traces. Returns how many."""
+        stale = self.stale_runs(suite, profile, keep)
+        for p, rec in stale:
+            self.trace_path(str(rec.get("run_id"))).unlink(missing_ok=True)
+            p.unlink(missing_ok=True)
+        return len(stale)
+
+    def stale_snapshots(self, suite: str, keep_solvers: set[str]) -> list[Path]:
+        """``suite``'s snapshot tables of solvers not in ``keep_solvers``."""
+        keep = {self.snapshot_path(suite, s).name for s in keep_solvers}
+        return [p for p in self.snap_dir.glob(f"{suite}__*.parquet") if p.name not in keep]
 
     def prune_snapshots(self, suite: str, keep_solvers: set[str]) -> int:
-        """Remove ``suite``'s snapshot tables of solvers not in ``keep_solvers``."""
-        keep = {self.snapshot_path(suite, s).name for s in keep_solvers}
-        stale = [p for p in self.snap_dir.glob(f"{suite}__*.parquet") if p.name not in keep]
+        """Remove the :meth:`stale_snapshots` tables. Returns how many."""
+        stale = self.stale_snapshots(suite, keep_solvers)
         for p in stale:
             p.unlink(missing_ok=True)
         return len(stale)

@@ -24,6 +24,7 @@ from .execution import (
     run_dask,
     run_local,
 )
+from .provenance import definition_changes, suite_definition
 from .results import ResultsStore
 from .suite import Suite
 from .suite_runs import RunConfig
@@ -210,17 +211,53 @@ def _open_store(out: str | Path) -> ResultsStore:
     return ResultsStore(path)
 
 
-def _prune_stale(store: ResultsStore, suite: Suite, quiet: bool) -> None:
-    """Remove results of an earlier version of ``suite`` (same name and profile): run records
-    not among its runs, snapshot tables of solvers it no longer has."""
-    pruned = store.prune_suite(suite.name, suite.profile.name, {r.run_id for r in suite.runs})
-    if suite.snapshots.rollout_instances or suite.snapshots.random_instances:
-        pruned += store.prune_snapshots(suite.name, set(suite.snapshots.solvers))
-    if pruned and not quiet:
-        print(
-            f"removed {pruned} stale results of an earlier version of suite {suite.name!r}",
-            file=sys.stderr,
-        )
+#: How many of the changes a stale-results message names.
+_CHANGES_SHOWN = 3
+
+
+def _stale_difference(store: ResultsStore, suite: Suite) -> str:
+    """What differs between the version of ``suite`` whose results ``store`` holds (meta.json's
+    ``definition``) and ``suite``: its first changes, or the digests when meta.json has no
+    definition (a folder written before definitions were recorded)."""
+    entry = store.meta()["suites"].get(suite.name, {})
+    if "definition" not in entry:
+        return (f"the folder records no definition of it; suite file digest "
+                f"{entry.get('digest') or 'unknown'} → {suite.digest}")
+    changes = definition_changes(entry["definition"], suite_definition(suite))
+    if not changes:
+        return "the same definition, other run ids: made by another version of toknet-bench"
+    more = len(changes) - _CHANGES_SHOWN
+    return "; ".join(changes[:_CHANGES_SHOWN]) + (f"; and {more} more" if more > 0 else "")
+
+
+def _check_stale(store: ResultsStore, suite: Suite, overwrite: bool, quiet: bool) -> None:
+    """Results of another version of ``suite`` (same name and profile) in ``store``: run
+    records not among its runs, snapshot tables of solvers it no longer has. Without
+    ``overwrite`` they stop the run (nothing deleted); with it they are removed, and said so.
+
+    Raises:
+        ToknetError: stale results and not ``overwrite`` (one line: the folder, how many, and
+            what changed).
+    """
+    keep = {r.run_id for r in suite.runs}
+    n = len(store.stale_runs(suite.name, suite.profile.name, keep))
+    snapshots = bool(suite.snapshots.rollout_instances or suite.snapshots.random_instances)
+    if snapshots:
+        n += len(store.stale_snapshots(suite.name, set(suite.snapshots.solvers)))
+    if not n:
+        return
+    what = (f"{n} results of another version of suite {suite.name!r} "
+            f"({_stale_difference(store, suite)})")
+    if not overwrite:
+        raise ToknetError(
+            f"results folder {store.root} holds {what}; nothing was deleted: give --overwrite "
+            "to replace them, another --out, or compare the two versions' folders with "
+            "`toknet-bench compare`")
+    store.prune_suite(suite.name, suite.profile.name, keep)
+    if snapshots:
+        store.prune_snapshots(suite.name, set(suite.snapshots.solvers))
+    if not quiet:
+        print(f"removed {what}", file=sys.stderr)
 
 
 def _save(store: ResultsStore, task: Task, outcome: Outcome) -> None:
@@ -251,6 +288,7 @@ def run_suite(
     client=None,
     on_result: Callable[[Task, Outcome], None] | None = None,
     solvers: Sequence[str] | None = None,
+    overwrite: bool = False,
 ) -> RunSummary:
     """Run every task of ``suite`` into the results folder ``out`` and build the report.
 
@@ -262,16 +300,18 @@ def run_suite(
         progress: progress bar (None: on a terminal only; False: silent).
         report: build the HTML report at the end.
         solvers: run only the tasks of these solvers (the CLI's ``--solvers``); the suite's
-            other results already in ``out`` are kept. Records of a suite of the same name
-            and profile that are not among the suite's runs (an earlier version of the file)
-            are removed, as are its snapshot tables of solvers it no longer has.
+            other results already in ``out`` are kept.
+        overwrite: remove results of another version of the suite in ``out`` (records of
+            the same suite name and profile that are not among its runs, its snapshot tables
+            of solvers it no longer has); without it such results stop the run before
+            anything is deleted or run (:class:`ToknetError`).
     """
     if executor not in EXECUTORS:
         raise ToknetError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
     check_timeout(timeout_s)
     select(suite, solvers)  # bad --solvers fail before anything is written
     store = _open_store(out)
-    _prune_stale(store, suite, quiet=progress is False)
+    _check_stale(store, suite, overwrite, quiet=progress is False)
     t0 = time.monotonic()
     tasks, skipped = plan_tasks(suite, store, resume, solvers)
     speed = None
@@ -279,7 +319,8 @@ def run_suite(
         from .provenance import machine_speed
 
         speed = machine_speed()
-    store.write_meta({suite.name: suite.describe()}, speed)
+    store.write_meta({suite.name: {**suite.describe(), "definition": suite_definition(suite)}},
+                     speed)
     if resume and progress is not False:
         _say_version_reruns(store, tasks)
     summary = RunSummary(store.root, total=len(tasks) + skipped, skipped=skipped)

@@ -421,7 +421,7 @@ def _closed_loop(suite: Suite, profile: Profile, solvers: list[str], out: Path, 
 
     run = replace(suite, profile=profile, snapshots=SnapshotSpec())
     run_suite(run, out, solvers=solvers, jobs=jobs, report=False, progress=progress,
-              resume=resume)
+              resume=resume, overwrite=True)  # tune's own folders: its earlier profiles' runs
     store = ResultsStore(out)
     counts: dict[str, dict] = {s: {"runs": 0, "completed": 0, "failures": 0} for s in solvers}
     for cfg in run.runs:
