@@ -217,3 +217,40 @@ def test_definition_changes_name_each_edit():
     assert definition_changes(a, b) == [
         "settings.t_max 0.05 → 0.06", "paths.c removed", "paths.d added",
         "solvers osqp-native removed", "snapshots.solvers osqp-native removed"]
+
+
+def test_speed_figure_is_the_fastest_measurement_and_stable_within_5_percent():
+    """Hand-made measurements [s]: the figure is the fastest one's, the spread max/min − 1."""
+    from toknet_bench.provenance import speed_figure
+
+    def m(s: float, share: float = 1.0) -> dict:
+        return {"speed_s": s, "daqp_solve_s": s / 3, "python_loop_s": 3 * s, "cpu_share": share}
+
+    fig = speed_figure([m(2.06e-5, 0.5), m(2.0e-5)])
+    assert (fig["speed_s"], fig["daqp_solve_s"], fig["cpu_share"]) == (2.0e-5, 2.0e-5 / 3, 0.5)
+    assert fig["spread"] == pytest.approx(0.03, rel=1e-12) and fig["stable"]
+    assert not speed_figure([m(2.0e-5), m(2.2e-5)])["stable"]  # 10 % apart
+    one = speed_figure([m(2.0e-5)])
+    assert one["spread"] == 0.0 and not one["stable"]  # a single measurement: no spread
+
+
+def test_a_run_measures_the_speed_at_its_start_and_end_and_keeps_those_of_kept_results(
+        tmp_path):
+    """A fresh run: two measurements (start, end); --resume with one run to redo keeps them
+    and adds two; a run that redoes every result starts again from its own two."""
+    suite = parse_suite({**SPEC, "solvers": ["exact"], "seeds": [0, 1]})
+
+    def measured() -> list[str]:
+        speed = json.loads((tmp_path / "meta.json").read_text())["machine_speed"]
+        assert speed["speed_s"] == min(x["speed_s"] for x in speed["measurements"])
+        return [x["at"] for x in speed["measurements"]]
+
+    run_suite(suite, tmp_path, progress=False, report=False)
+    assert measured() == ["start", "end"]
+    run_suite(suite, tmp_path, progress=False, report=False, resume=True)  # nothing to do
+    assert measured() == ["start", "end"]
+    next((tmp_path / "records" / "runs").glob("*.json")).unlink()
+    run_suite(suite, tmp_path, progress=False, report=False, resume=True)
+    assert measured() == ["start", "end", "start", "end"]
+    run_suite(suite, tmp_path, progress=False, report=False)
+    assert measured() == ["start", "end"]

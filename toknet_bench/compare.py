@@ -20,6 +20,7 @@ The exit status is 1 when a result column changed (``fail_on_timing``: a flagged
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,10 @@ from .schema import BY_NAME, RUN_COLUMNS, SNAPSHOT_COLUMNS
 #: Relative tolerance of float result columns [-], and its absolute floor near 0.
 FLOAT_RTOL = 1e-9
 FLOAT_ATOL = 1e-12
+#: Solver packages known not to be bit-reproducible run to run (docs/design.md §8), with the
+#: relative tolerance [-] and absolute floor their rows' float result columns are compared to:
+#: ProxQP's last-bit differences grow to ~1e-3 relative in the closed loop.
+NOT_REPRODUCIBLE = {"proxsuite": (1e-2, 1e-9)}
 #: The smallest timing band: a ratio within [1/1.5, 1.5] is never flagged (the run-to-run
 #: scatter of single runs of the quick suite on one idle machine, docs/design.md §7).
 TIMING_FLOOR = 1.5
@@ -60,11 +65,35 @@ class Folder:
         return sorted(names)
 
     @property
+    def speed(self) -> dict:
+        """meta.json's ``machine_speed`` ({} when the folder has none)."""
+        speed = self.meta.get("machine_speed")
+        return speed if isinstance(speed, dict) else {}
+
+    @property
     def speed_s(self) -> float:
         """meta.json's machine speed figure [s] (NaN when the folder has none)."""
-        speed = self.meta.get("machine_speed") or {}
-        value = speed.get("speed_s") if isinstance(speed, dict) else None
+        value = self.speed.get("speed_s")
         return float(value) if isinstance(value, int | float) else math.nan
+
+    @property
+    def speed_unstable(self) -> str:
+        """Why the machine speed figure cannot normalize timings ("" when it is stable: at
+        least two measurements within ``provenance.SPEED_STABLE``)."""
+        from .provenance import SPEED_STABLE
+
+        speed = self.speed
+        if math.isnan(self.speed_s):
+            return "no machine speed figure"
+        if "stable" not in speed:
+            return "its figure has no spread: written before spreads were measured"
+        n = len(speed.get("measurements") or [])
+        if n < 2:
+            return f"{n} measurement of the figure (an interrupted run?), no spread"
+        if not speed["stable"]:
+            return (f"the figure's {n} measurements spread {100 * speed['spread']:.0f} % "
+                    f"(stable: within {100 * SPEED_STABLE:.0f} %)")
+        return ""
 
 
 def load_folder(path: str | Path) -> Folder:
@@ -102,8 +131,23 @@ def _missing(v: object) -> bool:
     return v is None or (isinstance(v, float) and math.isnan(v)) or v is pd.NA or v == ""
 
 
-def same(column: str, a: object, b: object) -> bool:
-    """Whether a result or provenance cell is unchanged (floats to ``FLOAT_RTOL``)."""
+@functools.cache
+def tolerance(solver: str) -> tuple[float, float]:
+    """The relative tolerance [-] and absolute floor of ``solver``'s float result columns:
+    :data:`NOT_REPRODUCIBLE`'s for a solver of such a package, else ``FLOAT_RTOL``,
+    ``FLOAT_ATOL``."""
+    from .provenance import solver_packages
+
+    for dist in solver_packages(solver):
+        if dist in NOT_REPRODUCIBLE:
+            return NOT_REPRODUCIBLE[dist]
+    return FLOAT_RTOL, FLOAT_ATOL
+
+
+def same(column: str, a: object, b: object, rtol: float = FLOAT_RTOL,
+         atol: float = FLOAT_ATOL) -> bool:
+    """Whether a result or provenance cell is unchanged (floats to ``rtol`` relative, ``atol``
+    absolute near 0)."""
     if _missing(a) or _missing(b):
         return _missing(a) and _missing(b)
     if BY_NAME[column].dtype == "float":
@@ -111,7 +155,7 @@ def same(column: str, a: object, b: object) -> bool:
         if x == y:
             return True
         return math.isfinite(x) and math.isfinite(y) and (
-            abs(y - x) <= FLOAT_RTOL * max(abs(x), abs(y)) + FLOAT_ATOL)
+            abs(y - x) <= rtol * max(abs(x), abs(y)) + atol)
     if BY_NAME[column].dtype == "bool":
         return str(a).lower() == str(b).lower()
     if BY_NAME[column].dtype == "int":
@@ -143,6 +187,9 @@ class Comparison:
     only: dict[str, list[str]] = field(default_factory=dict)  # "A"/"B" → row labels
     machine_ratio: float = math.nan  # B's speed figure / A's [-]
     notes: list[str] = field(default_factory=list)
+    normalized: bool = False  # timing ratios divided by machine_ratio (both figures stable)
+    #: solver → (relative tolerance, absolute floor) of the solvers compared loosely
+    loose: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     @property
     def changed(self) -> pd.DataFrame:
@@ -188,6 +235,7 @@ def _table_cells(table: str, a: pd.DataFrame, b: pd.DataFrame, machine: float,
     for _, row in both.iterrows():
         base = {"table": table, **{k: row[f"{k}_a"] for k in keys}}
         base["case"] = _label(pd.Series({k: row[f"{k}_a"] for k in keys}), keys)
+        rtol, atol = tolerance(str(base["solver"]))
         for c in judged:
             x, y = row[f"{c}_a"], row[f"{c}_b"]
             k = kind(c)
@@ -197,7 +245,7 @@ def _table_cells(table: str, a: pd.DataFrame, b: pd.DataFrame, machine: float,
                 norm = r if zero else r / machine if machine == machine else math.nan
                 out.append({**base, "column": c, "kind": k, "a": x, "b": y, "ratio": r,
                             "ratio_normalized": norm})
-            elif not same(c, x, y):
+            elif not same(c, x, y, *((rtol, atol) if k == "result" else ())):
                 out.append({**base, "column": c, "kind": k, "a": x, "b": y,
                             "flagged": k == "result"})
     return out
@@ -251,16 +299,23 @@ def compare(a_path: str | Path, b_path: str | Path) -> Comparison:
         if da and db and da != db:
             notes.append(f"suite {name!r}: the suite files differ (digest {da} vs {db})")
     machine = b.speed_s / a.speed_s
+    unstable = [f"{side}: {why}" for side, f in (("A", a), ("B", b)) if (why := f.speed_unstable)]
+    if unstable:
+        notes.append(f"timing ratios not normalized by the machine speed figures ("
+                     f"{'; '.join(unstable)})")
     only: dict[str, list[str]] = {"A": [], "B": []}
     rows = []
     for table in ("runs", "snapshots"):
-        rows += _table_cells(table, a.tables[table], b.tables[table], machine, only)
+        rows += _table_cells(table, a.tables[table], b.tables[table],
+                             math.nan if unstable else machine, only)
     cols = ["table", "suite", "solver", "case", "column", "kind", "a", "b", "ratio",
             "ratio_normalized", "flagged"]
     cells = pd.DataFrame(rows)
     cells = cells.reindex(columns=[*cols, *[c for c in cells.columns if c not in cols]])
     cells = _judge_timings(cells)
-    return Comparison(a, b, cells, only, machine, notes)
+    solvers = {str(x) for f in (a, b) for t in f.tables.values() for x in t.get("solver", ())}
+    loose = {x: tol for x in sorted(solvers) if (tol := tolerance(x)) != (FLOAT_RTOL, FLOAT_ATOL)}
+    return Comparison(a, b, cells, only, machine, notes, not unstable, loose)
 
 
 # -- output ------------------------------------------------------------------------------------
@@ -287,8 +342,32 @@ def _fmt(v: object) -> str:
 
 
 def _speed_text(f: Folder) -> str:
-    s = f.speed_s
-    return "no machine speed figure" if math.isnan(s) else f"machine speed {s * 1e3:.3g} ms"
+    """A folder's machine speed figure, with its spread when it has one."""
+    s, speed = f.speed_s, f.speed
+    if math.isnan(s):
+        return "no machine speed figure"
+    n = len(speed.get("measurements") or [])
+    spread = (f", spread {100 * speed['spread']:.1f} % over {n} measurements"
+              if isinstance(speed.get("spread"), int | float) and n else "")
+    return f"machine speed {s * 1e3:.3g} ms{spread}"
+
+
+def _table_lines(rows: list[dict], head: list[str]) -> list[str]:
+    """``rows`` (``head`` keys, formatted by :func:`_fmt`) as aligned text lines, each column
+    as wide as its widest cell: no cell is cut."""
+    cells = [[_fmt(r[h]) for h in head] for r in rows]
+    width = [max([len(h), *(len(c[i]) for c in cells)]) for i, h in enumerate(head)]
+    return ["  ".join(x.ljust(w) for x, w in zip(line, width, strict=True)).rstrip()
+            for line in [head, *cells]]
+
+
+def tolerance_text(cmp: Comparison) -> str:
+    """Which solvers were compared loosely, and to what ("" when none was)."""
+    if not cmp.loose:
+        return ""
+    parts = [f"{solver} to {rtol:g} relative ({atol:g} absolute)"
+             for solver, (rtol, atol) in cmp.loose.items()]
+    return ("compared loosely, not bit-reproducible (docs/design.md §8): " + ", ".join(parts))
 
 
 def render_text(cmp: Comparison, limit: int = 40) -> str:
@@ -302,11 +381,11 @@ def render_text(cmp: Comparison, limit: int = 40) -> str:
     lines.append(f"\nresult columns changed: {len(changed)} cells in "
                  f"{changed[['table', 'solver', 'case']].drop_duplicates().shape[0]} rows "
                  f"(floats beyond {FLOAT_RTOL:g} relative)")
-    width = {"solver": 16, "case": 34, "column": 26, "a": 14, "b": 14}
+    if cmp.loose:
+        lines.append(tolerance_text(cmp))
     if len(changed):
-        lines.append("  ".join(k.ljust(w) for k, w in width.items()))
-        for _, r in changed.head(limit).iterrows():
-            lines.append("  ".join(_fmt(r[k])[:w].ljust(w) for k, w in width.items()))
+        lines += _table_lines(changed.head(limit).to_dict("records"),
+                              ["solver", "case", "column", "a", "b"])
         if len(changed) > limit:
             lines.append(f"... {len(changed) - limit} more in compare.csv")
     prov = cmp.cells[cmp.cells["kind"] == "provenance"]
@@ -317,14 +396,13 @@ def render_text(cmp: Comparison, limit: int = 40) -> str:
             lines.append(f"  {col}: {x} -> {y} ({len(g)} rows: {who})")
     summ = timing_summary(cmp)
     if len(summ):
-        lines.append("\ntimings B/A, median over rows (normalized: / machine speed ratio); "
-                     "flagged: outside the band of the solver's own scatter")
-        head = ["table", "solver", "column", "runs", "ratio", "ratio_normalized", "band",
-                "flagged"]
-        w = {"table": 9, "solver": 16, "column": 26, "ratio_normalized": 16}
-        lines.append("  ".join(h.ljust(w.get(h, 8)) for h in head))
-        for _, r in summ.iterrows():
-            lines.append("  ".join(_fmt(r[h])[:w.get(h, 8)].ljust(w.get(h, 8)) for h in head))
+        how = ("normalized: / machine speed ratio" if cmp.normalized
+               else "not normalized: see the note above")
+        lines.append(f"\ntimings B/A, median over rows ({how}); flagged: outside the band of "
+                     "the solver's own scatter")
+        lines += _table_lines(summ.to_dict("records"), ["table", "solver", "column", "runs",
+                                                       "ratio", "ratio_normalized", "band",
+                                                       "flagged"])
     for side in ("A", "B"):
         if cmp.only[side]:
             lines.append(f"\nonly in {side} ({len(cmp.only[side])}):")
@@ -332,12 +410,23 @@ def render_text(cmp: Comparison, limit: int = 40) -> str:
     return "\n".join(lines)
 
 
+def _report_links(cmp: Comparison, out: Path) -> list[tuple[str, str]]:
+    """(label, relative href) of A's and B's report index pages, where they exist."""
+    import os
+
+    return [(f"{side}'s report", os.path.relpath(f.root / "index.html", out))
+            for side, f in (("A", cmp.a), ("B", cmp.b)) if (f.root / "index.html").is_file()]
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, int | float | np.number) and not isinstance(v, bool)
+
+
 def write_outputs(cmp: Comparison, out: str | Path) -> tuple[Path, Path]:
     """Write ``compare.csv`` (every cell row, then the rows of one folder only) and
-    ``compare.html`` (in the report's style) into the folder ``out``."""
-    import jinja2
-
-    from .report.build import _static_text
+    ``compare.html`` (the report's base template and stylesheet; its navigation links to
+    the two folders' reports where they exist) into the folder ``out``."""
+    from .report.build import _env, _static_text
 
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
@@ -348,13 +437,11 @@ def write_outputs(cmp: Comparison, out: str | Path) -> tuple[Path, Path]:
     table = table.reindex(columns=cmp.cells.columns)
     csv_path, html_path = root / "compare.csv", root / "compare.html"
     atomic_write_bytes(csv_path, table.to_csv(index=False).encode())
-    env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(Path(__file__).parent / "report" / "templates")),
-        autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined)
-    html = env.get_template("compare.html").render(
-        cmp=cmp, changed=cmp.changed, fmt=_fmt, speed=_speed_text, rtol=FLOAT_RTOL,
+    html = _env().get_template("compare.html").render(
+        title="toknet-bench compare", prefix="", meta={}, cmp=cmp, changed=cmp.changed,
+        fmt=_fmt, speed=_speed_text, rtol=FLOAT_RTOL, loose=tolerance_text(cmp),
         provenance=cmp.cells[cmp.cells["kind"] == "provenance"], timings=timing_summary(cmp),
-        floor=TIMING_FLOOR)
+        floor=TIMING_FLOOR, reports=_report_links(cmp, root.resolve()), is_number=_is_number)
     atomic_write_bytes(html_path, html.encode())
     atomic_write_bytes(root / "report.css", _static_text("report.css"))
     return csv_path, html_path

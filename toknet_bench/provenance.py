@@ -1,13 +1,17 @@
-"""What produced a result: package versions per run, the commit, and the machine speed figure.
+"""What produced a result: package versions per run, the commit, the suite's definition and
+the machine speed figure.
 
 Every run record carries schema.py's ``provenance`` columns (``PROVENANCE_COLUMNS``): the
 package that solved it (:func:`solver_version`), toknet-bench's version and commit, numpy's
 and pinocchio's. ``--resume`` reruns a run whose
-``solver_version`` is not the installed one (docs/design.md §7).
+``solver_version`` is not the installed one (docs/design.md §7). meta.json keeps each suite's
+definition (:func:`suite_definition`), so that a ``run`` can name what changed in a folder
+holding results of another version of it (:func:`definition_changes`).
 
-The machine speed figure (:func:`machine_speed`) is a fixed workload timed at the start of a
-``run``: DAQP solves of one fixed instance of (5) through the benchmark's own adapter, and a
-fixed pure-Python loop; ``compare`` divides timing ratios by its ratio between two folders.
+The machine speed figure (:func:`measure_speed`, :func:`speed_figure`) is a fixed workload
+timed at the start and the end of a ``run``: DAQP solves of one fixed instance of (5) through
+the benchmark's own adapter, and a fixed pure-Python loop; ``compare`` divides timing ratios
+by its ratio between two folders when both figures are stable.
 """
 
 from __future__ import annotations
@@ -179,11 +183,19 @@ def definition_changes(old: Any, new: Any, key: str = "") -> list[str]:
 
 # -- the machine speed figure -------------------------------------------------------------------
 
-#: Timed calls of each workload (interleaved); each figure is their median. Each call is short
-#: (tens of µs to a tenth of a millisecond), as a control step is: a median of short calls,
-#: like the benchmark's median step times, is not moved by the time slices another process
-#: takes.
-SPEED_SAMPLES = 3000
+#: Timed calls of each workload per block (interleaved); each block's figure is their median.
+#: Each call is short (tens of µs to a tenth of a millisecond), as a control step is: a median
+#: of short calls, like the benchmark's median step times, is not moved by the time slices
+#: another process takes.
+SPEED_SAMPLES = 500
+#: Blocks per measurement; a measurement's figure is the smallest block median of each
+#: workload (a block slowed by another process's burst, or a core's sibling at work, is
+#: passed over: the figure is the machine's own speed, not its load's).
+SPEED_BLOCKS = 5
+#: A folder's figure is stable when its measurements (a run's start and end, and those of
+#: earlier runs whose results it keeps) agree to this relative spread [-]; ``compare``
+#: normalizes timing ratios by the figures only when both folders' are stable.
+SPEED_STABLE = 0.05
 #: Iterations of the pure-Python loop per timed call.
 _LOOP = 2000
 
@@ -221,29 +233,46 @@ def _median_times(fns: tuple, samples: int) -> list[float]:
     return [statistics.median(t) for t in out]
 
 
-def measure_speed(samples: int = SPEED_SAMPLES) -> dict:
-    """Time the fixed workload now (about a second): ``daqp_solve_s``, the median time of one
-    DAQP solve of :func:`_fixed_instance` through the ``daqp`` adapter [s];
-    ``python_loop_s``, the median time of a fixed pure-Python loop [s]; ``speed_s``, their
-    geometric mean [s] (what ``compare`` normalizes by: smaller is faster); ``cpu_share``,
-    this process's CPU time over the wall time of the workload [-] (about 1 on a free core,
-    0.5 when another process shares it: then wall times, not medians, are slowed)."""
+def measure_speed(samples: int = SPEED_SAMPLES, blocks: int = SPEED_BLOCKS) -> dict:
+    """Time the fixed workload now (about half a second), in ``blocks`` blocks of ``samples``
+    interleaved calls: ``daqp_solve_s``, the smallest block median of one DAQP solve of
+    :func:`_fixed_instance` through the ``daqp`` adapter [s]; ``python_loop_s``, that of a
+    fixed pure-Python loop [s]; ``speed_s``, their geometric mean [s] (what ``compare``
+    normalizes by: smaller is faster); ``block_spread``, the largest block's geometric mean
+    over the smallest's, minus 1 [-]; ``cpu_share``, this process's CPU time over the wall
+    time of the workload [-] (about 1 on a free core, 0.5 when another process shares it:
+    then wall times, not medians, are slowed); ``date``, when (UTC, ISO 8601)."""
+    from datetime import UTC, datetime
+
     from .solvers import make_solver
 
     solver = make_solver("daqp", "default")
     qp = _fixed_instance()
     solver.solve(qp)  # the first call pays the imports
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    daqp_s, loop_s = _median_times((lambda: solver.solve(qp), lambda: _python_loop(_LOOP)),
-                                   samples)
+    medians = [_median_times((lambda: solver.solve(qp), lambda: _python_loop(_LOOP)), samples)
+               for _ in range(blocks)]
     share = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+    daqp_s, loop_s = (min(m[i] for m in medians) for i in (0, 1))
+    means = [math.sqrt(d * lp) for d, lp in medians]
     return {"daqp_solve_s": daqp_s, "python_loop_s": loop_s,
-            "speed_s": math.sqrt(daqp_s * loop_s), "cpu_share": share, "samples": samples,
-            "loop_iterations": _LOOP}
+            "speed_s": math.sqrt(daqp_s * loop_s), "block_spread": max(means) / min(means) - 1,
+            "cpu_share": share, "samples": samples, "blocks": blocks, "loop_iterations": _LOOP,
+            "date": datetime.now(UTC).isoformat(timespec="seconds")}
 
 
-@functools.cache
-def machine_speed() -> dict:
-    """:func:`measure_speed`, measured once per process (the first ``run`` of a process;
-    the CLI's every ``run``)."""
-    return measure_speed()
+def speed_figure(measurements: list[dict]) -> dict:
+    """A results folder's machine speed figure (meta.json ``machine_speed``) from its
+    :func:`measure_speed` ``measurements`` (a run's start and end, and those of earlier runs
+    whose results the folder keeps): the fastest one's figures (``speed_s``, ``daqp_solve_s``,
+    ``python_loop_s``, ``samples``, ``blocks``), the smallest ``cpu_share``, ``spread`` (the
+    largest ``speed_s`` over the smallest, minus 1 [-]; 0 for one) and ``stable``: at least
+    two measurements, within :data:`SPEED_STABLE`."""
+    fastest = min(measurements, key=lambda m: m["speed_s"])
+    speeds = [m["speed_s"] for m in measurements]
+    spread = max(speeds) / min(speeds) - 1
+    return {**{k: fastest[k] for k in ("speed_s", "daqp_solve_s", "python_loop_s", "samples",
+                                        "blocks", "loop_iterations") if k in fastest},
+            "cpu_share": min(m.get("cpu_share", 1.0) for m in measurements),
+            "spread": spread, "stable": len(speeds) >= 2 and spread <= SPEED_STABLE,
+            "measurements": list(measurements)}

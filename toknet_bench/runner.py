@@ -24,7 +24,7 @@ from .execution import (
     run_dask,
     run_local,
 )
-from .provenance import definition_changes, suite_definition
+from .provenance import definition_changes, measure_speed, speed_figure, suite_definition
 from .results import ResultsStore
 from .suite import Suite
 from .suite_runs import RunConfig
@@ -260,6 +260,26 @@ def _check_stale(store: ResultsStore, suite: Suite, overwrite: bool, quiet: bool
         print(f"removed {what}", file=sys.stderr)
 
 
+def _measure(at: str) -> dict:
+    """:func:`~.provenance.measure_speed` now, labelled ``at`` (``start``, ``end``)."""
+    return {**measure_speed(), "at": at}
+
+
+def _kept_measurements(store: ResultsStore, tasks: Sequence[Task]) -> list[dict]:
+    """The machine speed measurements of ``store``'s meta.json under which the results that a
+    run of ``tasks`` keeps were timed: none when the tasks rewrite every run record and
+    snapshot table the folder holds; a figure without ``measurements`` (written before they
+    were kept) as one measurement."""
+    rewritten = {f"{t.config.run_id}.json" for t in tasks if isinstance(t, RunTask)}
+    rewritten |= {store.snapshot_path(t.suite.name, t.solver).name
+                  for t in tasks if isinstance(t, SnapshotTask)}
+    held = {p.name for d in (store.run_dir, store.snap_dir) if d.is_dir() for p in d.iterdir()}
+    old = store.meta().get("machine_speed")
+    if held <= rewritten or not isinstance(old, dict) or "speed_s" not in old:
+        return []
+    return list(old.get("measurements") or [{**old, "at": "earlier"}])
+
+
 def _save(store: ResultsStore, task: Task, outcome: Outcome) -> None:
     """Write one task's outcome (a failed snapshot task gets failed rows)."""
     record, payload = outcome
@@ -314,13 +334,10 @@ def run_suite(
     _check_stale(store, suite, overwrite, quiet=progress is False)
     t0 = time.monotonic()
     tasks, skipped = plan_tasks(suite, store, resume, solvers)
-    speed = None
-    if tasks:  # the machine speed figure of the runs about to be timed (meta.json)
-        from .provenance import machine_speed
-
-        speed = machine_speed()
-    store.write_meta({suite.name: {**suite.describe(), "definition": suite_definition(suite)}},
-                     speed)
+    entry = {suite.name: {**suite.describe(), "definition": suite_definition(suite)}}
+    # the machine speed figure of the runs about to be timed, and of those kept (meta.json)
+    speeds = [*_kept_measurements(store, tasks), _measure("start")] if tasks else []
+    store.write_meta(entry, speed_figure(speeds) if speeds else None)
     if resume and progress is not False:
         _say_version_reruns(store, tasks)
     summary = RunSummary(store.root, total=len(tasks) + skipped, skipped=skipped)
@@ -346,6 +363,8 @@ def run_suite(
                       stage=lambda task, trace: store.stage_trace(task.key, trace))
         else:
             run_dask(tasks, scheduler, done, timeout_s, client=client)
+        if tasks:  # the figure at the end too: its spread says whether it held
+            store.write_meta(entry, speed_figure([*speeds, _measure("end")]))
     finally:
         signal.signal(signal.SIGTERM, previous)
         bar.close()
