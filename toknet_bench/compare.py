@@ -7,9 +7,10 @@ Every other column is judged by its schema entry (docs/design.md §7):
 
 - a result column (neither timing nor provenance) changed when its texts, integers or flags
   differ, or its floats differ by more than ``FLOAT_RTOL`` relative (``FLOAT_ATOL`` absolute
-  near 0; NaN equals NaN);
+  near 0; NaN equals NaN); the rows of a solver known not to be bit-reproducible
+  (:data:`NOT_REPRODUCIBLE`) to its stated tolerance, and the output names those solvers;
 - a timing column is a ratio B/A, raw and divided by the ratio of the two folders' machine
-  speed figures (meta.json); it is flagged when the (normalized) ratio leaves the band of its
+  speed figures (meta.json) when both are stable (else raw, with a note); it is flagged when the (normalized) ratio leaves the band of its
   own run-to-run scatter: ``exp(±max(3 σ, log TIMING_FLOOR))``, σ the robust spread
   (1.4826·MAD) of the column's log(B/A) about each solver's median (:func:`_judge_timings`);
 - a provenance column (a package version, the commit) is listed when it differs, never judged.
