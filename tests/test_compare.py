@@ -117,7 +117,7 @@ def test_timings_are_normalized_only_by_two_stable_figures(base, tmp_path):
     assert not cmp.normalized and cell["ratio_normalized"] != cell["ratio_normalized"]  # NaN
     assert cell["flagged"]
     (note,) = [n for n in cmp.notes if "not normalized" in n]
-    assert "B: the figure's 2 measurements spread 12 %" in note and "A:" not in note
+    assert "B: the figure's 2 measurements spread 12.0 %" in note and "A:" not in note
     _set_speed(b, 2e-5, (0.0,))  # one measurement (an interrupted run): no spread, not used
     assert "B: 1 measurement" in next(n for n in compare(a, b).notes if "not normalized" in n)
 
@@ -164,3 +164,17 @@ def test_compare_html_uses_the_base_template_and_links_only_what_exists(base, tm
             assert (out / href).is_file(), href
     assert any(h.endswith("a/index.html") for h in hrefs)
     assert not any(h.endswith("b/index.html") for h in hrefs)
+
+
+def test_a_text_is_unchanged_but_for_its_numbers_within_the_tolerance():
+    """A reason's figure 9.02e-06 → 9.03e-06 (1.1e-3 relative): unchanged at 1e-2, changed
+    at the strict 1e-9; another word, or another count of numbers, is always a change."""
+    from toknet_bench.compare import same
+
+    a = "duality_gap 9.02e-06 > tol 1e-06"
+    assert same("reason", a, "duality_gap 9.03e-06 > tol 1e-06", 1e-2, 1e-8)
+    assert not same("reason", a, "duality_gap 9.03e-06 > tol 1e-06")
+    assert not same("reason", a, "duality_gap 9.2e-06 > tol 1e-06", 1e-2, 1e-8)  # 2 %
+    assert not same("reason", a, "primal_residual 9.02e-06 > tol 1e-06", 1e-2, 1e-8)
+    assert not same("reason", a, "duality_gap 9.02e-06 > tol 1e-06 1", 1e-2, 1e-8)
+    assert same("reason", a, a) and not same("reason", a, "")

@@ -5,14 +5,16 @@ columns (without ``run_id`` and ``profile``, which differ by design between two 
 ``profile`` too when a folder holds several) and its ``config`` columns (the swept values).
 Every other column is judged by its schema entry (docs/design.md §7):
 
-- a result column (neither timing nor provenance) changed when its texts, integers or flags
-  differ, or its floats differ by more than ``FLOAT_RTOL`` relative (``FLOAT_ATOL`` absolute
-  near 0; NaN equals NaN); the rows of a solver known not to be bit-reproducible
-  (:data:`NOT_REPRODUCIBLE`) to its stated tolerance, and the output names those solvers;
+- a result column (neither timing nor provenance) changed when its integers or flags differ,
+  its floats differ by more than ``FLOAT_RTOL`` relative (``FLOAT_ATOL`` absolute near 0;
+  NaN equals NaN), or its texts differ but for the numbers in them, which are floats so; the
+  rows of a solver known not to be bit-reproducible (:data:`NOT_REPRODUCIBLE`) to its stated
+  tolerance, and the output names those solvers;
 - a timing column is a ratio B/A, raw and divided by the ratio of the two folders' machine
-  speed figures (meta.json) when both are stable (else raw, with a note); it is flagged when the (normalized) ratio leaves the band of its
-  own run-to-run scatter: ``exp(±max(3 σ, log TIMING_FLOOR))``, σ the robust spread
-  (1.4826·MAD) of the column's log(B/A) about each solver's median (:func:`_judge_timings`);
+  speed figures (meta.json) when both are stable (else raw, with a note); it is flagged
+  when the (normalized) ratio leaves the band of its own run-to-run scatter:
+  ``exp(±max(3 σ, log TIMING_FLOOR))``, σ the robust spread (1.4826·MAD) of the column's
+  log(B/A) about each solver's median (:func:`_judge_timings`);
 - a provenance column (a package version, the commit) is listed when it differs, never judged.
 
 The exit status is 1 when a result column changed (``fail_on_timing``: a flagged timing too),
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,14 +40,20 @@ from .schema import BY_NAME, RUN_COLUMNS, SNAPSHOT_COLUMNS
 FLOAT_RTOL = 1e-9
 FLOAT_ATOL = 1e-12
 #: Solver packages known not to be bit-reproducible run to run (docs/design.md §8), with the
-#: relative tolerance [-] and absolute floor their rows' float result columns are compared to:
-#: ProxQP's last-bit differences grow to ~1e-3 relative in the closed loop.
-NOT_REPRODUCIBLE = {"proxsuite": (1e-2, 1e-9)}
+#: relative tolerance [-] and absolute floor their rows' float result columns (and the
+#: numbers in their texts) are compared to. ProxQP's last-bit differences grow to ~1e-3
+#: relative in the closed loop; two identical runs of the robots suite differed in 267 cells
+#: of 121 rows, by at most 4.1e-4 relative (values above 1e-6) and 2.3e-9 absolute (below).
+#: The floor, 1e-8, is 1 % of the default verification tolerance (1e-6) that residuals and
+#: gaps are judged against.
+NOT_REPRODUCIBLE = {"proxsuite": (1e-2, 1e-8)}
 #: The smallest timing band: a ratio within [1/1.5, 1.5] is never flagged (the run-to-run
 #: scatter of single runs of the quick suite on one idle machine, docs/design.md §7).
 TIMING_FLOOR = 1.5
 #: Rows a timing column needs before its scatter widens its band.
 MIN_SCATTER_ROWS = 3
+#: A number inside a text: a reason's measured figure (``duality_gap 9.02e-06 > tol 1e-06``).
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 #: Columns that identify a row but differ by design between the two folders.
 _UNMATCHED = ("run_id", "profile")
 
@@ -92,8 +101,8 @@ class Folder:
         if n < 2:
             return f"{n} measurement of the figure (an interrupted run?), no spread"
         if not speed["stable"]:
-            return (f"the figure's {n} measurements spread {100 * speed['spread']:.0f} % "
-                    f"(stable: within {100 * SPEED_STABLE:.0f} %)")
+            return (f"the figure's {n} measurements spread {100 * speed['spread']:.1f} % "
+                    f"(stable: within {100 * SPEED_STABLE:g} %)")
         return ""
 
 
@@ -147,21 +156,28 @@ def tolerance(solver: str) -> tuple[float, float]:
 
 def same(column: str, a: object, b: object, rtol: float = FLOAT_RTOL,
          atol: float = FLOAT_ATOL) -> bool:
-    """Whether a result or provenance cell is unchanged (floats to ``rtol`` relative, ``atol``
-    absolute near 0)."""
+    """Whether a result or provenance cell is unchanged: floats to ``rtol`` relative (``atol``
+    absolute near 0), texts equal but for the numbers in them, which are floats so."""
     if _missing(a) or _missing(b):
         return _missing(a) and _missing(b)
     if BY_NAME[column].dtype == "float":
-        x, y = float(a), float(b)
-        if x == y:
-            return True
-        return math.isfinite(x) and math.isfinite(y) and (
-            abs(y - x) <= rtol * max(abs(x), abs(y)) + atol)
+        return _close(float(a), float(b), rtol, atol)
     if BY_NAME[column].dtype == "bool":
         return str(a).lower() == str(b).lower()
     if BY_NAME[column].dtype == "int":
         return float(a) == float(b)
-    return str(a) == str(b)
+    x, y = str(a), str(b)
+    if x == y:
+        return True
+    nx, ny = _NUMBER.findall(x), _NUMBER.findall(y)  # a reason's figures, to the tolerance
+    return (_NUMBER.sub("#", x) == _NUMBER.sub("#", y) and len(nx) == len(ny)
+            and all(_close(float(p), float(q), rtol, atol) for p, q in zip(nx, ny, strict=True)))
+
+
+def _close(x: float, y: float, rtol: float, atol: float) -> bool:
+    """``x`` and ``y`` equal to ``rtol`` relative and ``atol`` absolute."""
+    return x == y or (math.isfinite(x) and math.isfinite(y)
+                      and abs(y - x) <= rtol * max(abs(x), abs(y)) + atol)
 
 
 def _ratio(column: str, a: object, b: object) -> float:
