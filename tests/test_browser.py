@@ -119,3 +119,38 @@ def test_load_times(pages):
     assert pages["cold"].load_s <= MAX_COLD_LOAD_S, pages["cold"].load_s
     for name in ("index", "run"):
         assert pages[name].load_s <= MAX_LOAD_S, (name, pages[name].load_s)
+
+
+def test_compare_page_reads_at_1280_px(results, tmp_path):
+    """compare.html of two copies of the quick results, B judged with a 1e-5 m position
+    tolerance (every run's task_reason becomes another text) and one run's reason set to
+    failure texts of 80-odd characters in both: at a 1280 px wide window nothing overflows the
+    page, every A and B cell of the changed table ends inside the window, and the page logs
+    no error (no missing script or stylesheet)."""
+    import json
+    import shutil
+
+    from toknet_bench.cli import main
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    for side, status in ((a, "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE"),
+                         (b, "PROXQP_PRIMAL_INFEASIBLE")):
+        shutil.copytree(results, side)
+        record = sorted((side / "records" / "runs").glob("*.json"))[0]
+        rec = json.loads(record.read_text())
+        rec["reason"] = f"50 consecutive solver failures; last: proxqp status: {status}"
+        record.write_text(json.dumps(rec))
+    meta = json.loads((b / "meta.json").read_text())
+    for entry in meta["suites"].values():
+        entry["task"]["position"] = 1e-5
+    (b / "meta.json").write_text(json.dumps(meta))
+    out = tmp_path / "cmp"
+    assert main(["compare", str(a), str(b), "--out", str(out)]) == 1
+    with Browser(width=1280, height=900) as narrow:
+        page = narrow.load(out / "compare.html")
+        assert page.errors == []
+        width = narrow.evaluate("document.documentElement.scrollWidth")
+        rights = json.loads(narrow.evaluate("""JSON.stringify(Array.from(
+            document.querySelectorAll('#changed tbody tr')).flatMap(r => Array.from(r.cells)
+            .slice(4).map(c => c.getBoundingClientRect().right)))"""))
+    assert width <= 1280 and len(rights) >= 8 and max(rights) <= 1280, (width, max(rights))
