@@ -59,6 +59,7 @@ def _set_speed(folder: Path, speed_s: float, spreads: tuple[float, ...]) -> None
     ms = [{"speed_s": speed_s * (1 + x), "at": "start"} for x in spreads]
     spread = max(spreads) - min(spreads)
     meta["machine_speed"] = {"speed_s": speed_s, "spread": spread, "measurements": ms,
+                             "single": int(len(ms) == 1),
                              "stable": len(ms) >= 2 and spread <= 0.05}
     (folder / "meta.json").write_text(json.dumps(meta))
 
@@ -117,9 +118,11 @@ def test_timings_are_normalized_only_by_two_stable_figures(base, tmp_path):
     assert not cmp.normalized and cell["ratio_normalized"] != cell["ratio_normalized"]  # NaN
     assert cell["flagged"]
     (note,) = [n for n in cmp.notes if "not normalized" in n]
-    assert "B: the figure's 2 measurements spread 12.0 %" in note and "A:" not in note
+    assert "B: its 2 measurements confirm the figure to 12.0 % only" in note
+    assert "A:" not in note
     _set_speed(b, 2e-5, (0.0,))  # one measurement (an interrupted run): no spread, not used
-    assert "B: 1 measurement" in next(n for n in compare(a, b).notes if "not normalized" in n)
+    note = next(n for n in compare(a, b).notes if "not normalized" in n)
+    assert "B: 1 of its runs measured the figure once only" in note
 
 
 def test_the_terminal_table_cuts_no_cell(base, tmp_path):

@@ -219,38 +219,71 @@ def test_definition_changes_name_each_edit():
         "solvers osqp-native removed", "snapshots.solvers osqp-native removed"]
 
 
-def test_speed_figure_is_the_fastest_measurement_and_stable_within_5_percent():
-    """Hand-made measurements [s]: the figure is the fastest one's, the spread max/min − 1."""
+def test_speed_figure_is_the_fastest_measurement_confirmed_within_5_percent():
+    """Hand-made measurements [s] of runs 1 and 2: the figure is the fastest one's; a run's
+    second fastest measurement must confirm its fastest, and the runs' figures each other,
+    within 5 %; a slow spell that slowed one measurement twofold is passed over."""
     from toknet_bench.provenance import speed_figure
 
-    def m(s: float, share: float = 1.0) -> dict:
-        return {"speed_s": s, "daqp_solve_s": s / 3, "python_loop_s": 3 * s, "cpu_share": share}
+    def m(s: float, run: int, share: float = 1.0) -> dict:
+        return {"speed_s": s, "daqp_solve_s": s / 3, "python_loop_s": 3 * s,
+                "cpu_share": share, "run": run}
 
-    fig = speed_figure([m(2.06e-5, 0.5), m(2.0e-5)])
+    fig = speed_figure([m(2.06e-5, 1, 0.5), m(2.0e-5, 1)])
     assert (fig["speed_s"], fig["daqp_solve_s"], fig["cpu_share"]) == (2.0e-5, 2.0e-5 / 3, 0.5)
     assert fig["spread"] == pytest.approx(0.03, rel=1e-12) and fig["stable"]
-    assert not speed_figure([m(2.0e-5), m(2.2e-5)])["stable"]  # 10 % apart
-    one = speed_figure([m(2.0e-5)])
-    assert one["spread"] == 0.0 and not one["stable"]  # a single measurement: no spread
+    spell = speed_figure([m(2.0e-5, 1), m(4.0e-5, 1), m(2.05e-5, 1)])
+    assert spell["spread"] == pytest.approx(0.025, rel=1e-12) and spell["stable"]
+    assert not speed_figure([m(2.0e-5, 1), m(2.2e-5, 1)])["stable"]  # 10 % apart
+    two = speed_figure([m(2.0e-5, 1), m(2.02e-5, 1), m(2.2e-5, 2), m(2.21e-5, 2)])
+    assert two["spread"] == pytest.approx(0.1, rel=1e-12) and not two["stable"]
+    cut = speed_figure([m(2.0e-5, 1), m(2.01e-5, 1), m(2.0e-5, 2)])  # run 2 interrupted
+    assert cut["single"] == 1 and not cut["stable"]
+    one = speed_figure([m(2.0e-5, 1)])
+    assert one["spread"] == 0.0 and one["single"] == 1 and not one["stable"]
+
+
+def _measured(folder: Path) -> list[tuple[int, str]]:
+    """(run, at) of meta.json's speed measurements, an end's retries as one."""
+    speed = json.loads((folder / "meta.json").read_text())["machine_speed"]
+    assert speed["speed_s"] == min(x["speed_s"] for x in speed["measurements"])
+    pairs = [(x["run"], x["at"]) for x in speed["measurements"]]
+    assert all(pairs.count(p) <= 3 for p in pairs)  # an end: at most 2 retries
+    return list(dict.fromkeys(pairs))
 
 
 def test_a_run_measures_the_speed_at_its_start_and_end_and_keeps_those_of_kept_results(
         tmp_path):
-    """A fresh run: two measurements (start, end); --resume with one run to redo keeps them
-    and adds two; a run that redoes every result starts again from its own two."""
+    """A fresh run: its start and end; --resume with one run to redo keeps them and adds its
+    own; a run that redoes every result starts again from its own."""
     suite = parse_suite({**SPEC, "solvers": ["exact"], "seeds": [0, 1]})
-
-    def measured() -> list[str]:
-        speed = json.loads((tmp_path / "meta.json").read_text())["machine_speed"]
-        assert speed["speed_s"] == min(x["speed_s"] for x in speed["measurements"])
-        return [x["at"] for x in speed["measurements"]]
-
     run_suite(suite, tmp_path, progress=False, report=False)
-    assert measured() == ["start", "end"]
+    assert _measured(tmp_path) == [(1, "start"), (1, "end")]
     run_suite(suite, tmp_path, progress=False, report=False, resume=True)  # nothing to do
-    assert measured() == ["start", "end"]
+    assert _measured(tmp_path) == [(1, "start"), (1, "end")]
     next((tmp_path / "records" / "runs").glob("*.json")).unlink()
     run_suite(suite, tmp_path, progress=False, report=False, resume=True)
-    assert measured() == ["start", "end", "start", "end"]
+    assert _measured(tmp_path) == [(1, "start"), (1, "end"), (2, "start"), (2, "end")]
     run_suite(suite, tmp_path, progress=False, report=False)
-    assert measured() == ["start", "end"]
+    assert _measured(tmp_path) == [(1, "start"), (1, "end")]
+
+
+@pytest.mark.parametrize("figures, stable", [
+    ((25e-6, 54e-6, 25.5e-6), True),  # a slow spell at the end: measured again, passed over
+    ((25e-6, 54e-6, 54e-6, 54e-6), False),  # the machine slower at the end: 2 retries, no more
+    ((25e-6, 25.2e-6), True),  # start and end agree: no retry
+])
+def test_a_disagreeing_end_is_measured_again_twice_at_most(tmp_path, monkeypatch, figures,
+                                                           stable):
+    """The measurements a run takes, scripted: the run's end is measured again while its
+    measurements do not confirm each other, at most twice more; all are kept."""
+    import toknet_bench.runner as runner
+
+    todo = list(figures)
+    monkeypatch.setattr(runner, "measure_speed", lambda: {"speed_s": todo.pop(0)})
+    run_suite(parse_suite({**SPEC, "solvers": ["exact"], "seeds": [0]}), tmp_path,
+              progress=False, report=False)
+    speed = json.loads((tmp_path / "meta.json").read_text())["machine_speed"]
+    assert [x["speed_s"] for x in speed["measurements"]] == list(figures) and not todo
+    assert [x["at"] for x in speed["measurements"]] == ["start"] + ["end"] * (len(figures) - 1)
+    assert speed["stable"] is stable and speed["speed_s"] == 25e-6

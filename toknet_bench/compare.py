@@ -98,11 +98,12 @@ class Folder:
         if "stable" not in speed:
             return "its figure has no spread: written before spreads were measured"
         n = len(speed.get("measurements") or [])
-        if n < 2:
-            return f"{n} measurement of the figure (an interrupted run?), no spread"
+        if speed.get("single") or n < 2:
+            return (f"{speed.get('single') or 1} of its runs measured the figure once only "
+                    "(interrupted?): unconfirmed")
         if not speed["stable"]:
-            return (f"the figure's {n} measurements spread {100 * speed['spread']:.1f} % "
-                    f"(stable: within {100 * SPEED_STABLE:g} %)")
+            return (f"its {n} measurements confirm the figure to {100 * speed['spread']:.1f} % "
+                    f"only (stable: within {100 * SPEED_STABLE:g} %)")
         return ""
 
 
@@ -364,7 +365,7 @@ def _speed_text(f: Folder) -> str:
     if math.isnan(s):
         return "no machine speed figure"
     n = len(speed.get("measurements") or [])
-    spread = (f", spread {100 * speed['spread']:.1f} % over {n} measurements"
+    spread = (f", confirmed to {100 * speed['spread']:.1f} % by {n} measurements"
               if isinstance(speed.get("spread"), int | float) and n else "")
     return f"machine speed {s * 1e3:.3g} ms{spread}"
 

@@ -193,9 +193,14 @@ SPEED_SAMPLES = 500
 #: passed over: the figure is the machine's own speed, not its load's).
 SPEED_BLOCKS = 5
 #: A folder's figure is stable when its measurements (a run's start and end, and those of
-#: earlier runs whose results it keeps) agree to this relative spread [-]; ``compare``
-#: normalizes timing ratios by the figures only when both folders' are stable.
+#: earlier runs whose results it keeps) confirm it to this relative spread [-]
+#: (:func:`speed_figure`); ``compare`` normalizes timing ratios by the figures only when both
+#: folders' are stable.
 SPEED_STABLE = 0.05
+#: Measurements more at a run's end when its start and end disagree (a slow spell of the
+#: machine, e.g. another process's burst on the core's sibling, can slow one whole
+#: measurement twofold).
+SPEED_RETRIES = 2
 #: Iterations of the pure-Python loop per timed call.
 _LOOP = 2000
 
@@ -263,16 +268,27 @@ def measure_speed(samples: int = SPEED_SAMPLES, blocks: int = SPEED_BLOCKS) -> d
 
 def speed_figure(measurements: list[dict]) -> dict:
     """A results folder's machine speed figure (meta.json ``machine_speed``) from its
-    :func:`measure_speed` ``measurements`` (a run's start and end, and those of earlier runs
-    whose results the folder keeps): the fastest one's figures (``speed_s``, ``daqp_solve_s``,
-    ``python_loop_s``, ``samples``, ``blocks``), the smallest ``cpu_share``, ``spread`` (the
-    largest ``speed_s`` over the smallest, minus 1 [-]; 0 for one) and ``stable``: at least
-    two measurements, within :data:`SPEED_STABLE`."""
+    :func:`measure_speed` ``measurements`` (each run's, named by their ``run``: its start,
+    its end, and a retry or two where they disagree; a folder keeps those of every run whose
+    results it holds): the fastest one's figures (``speed_s``, ``daqp_solve_s``,
+    ``python_loop_s``, ``samples``, ``blocks``), the smallest ``cpu_share``; ``spread`` [-],
+    how far the figure is from confirmed: the largest, over the runs, of the second fastest
+    measurement over the fastest, and over all, of the slowest run's fastest over the fastest
+    run's, minus 1 (a slow spell that slowed one measurement is passed over; a machine that
+    changed speed between or during runs is not); ``single``: the runs with one measurement
+    only (interrupted before their end); ``stable``: none such, and ``spread`` within
+    :data:`SPEED_STABLE`."""
+    runs: dict[object, list[float]] = {}
+    for i, m in enumerate(measurements):
+        runs.setdefault(m.get("run", f"#{i}"), []).append(m["speed_s"])
+    best = [min(v) for v in runs.values()]
+    spread = max([max(best) / min(best) - 1,
+                  *(sorted(v)[1] / min(v) - 1 for v in runs.values() if len(v) > 1)])
+    single = sum(len(v) == 1 for v in runs.values())
     fastest = min(measurements, key=lambda m: m["speed_s"])
-    speeds = [m["speed_s"] for m in measurements]
-    spread = max(speeds) / min(speeds) - 1
     return {**{k: fastest[k] for k in ("speed_s", "daqp_solve_s", "python_loop_s", "samples",
                                         "blocks", "loop_iterations") if k in fastest},
             "cpu_share": min(m.get("cpu_share", 1.0) for m in measurements),
-            "spread": spread, "stable": len(speeds) >= 2 and spread <= SPEED_STABLE,
+            "spread": spread, "single": single,
+            "stable": single == 0 and spread <= SPEED_STABLE,
             "measurements": list(measurements)}

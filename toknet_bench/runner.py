@@ -24,7 +24,13 @@ from .execution import (
     run_dask,
     run_local,
 )
-from .provenance import definition_changes, measure_speed, speed_figure, suite_definition
+from .provenance import (
+    SPEED_RETRIES,
+    definition_changes,
+    measure_speed,
+    speed_figure,
+    suite_definition,
+)
 from .results import ResultsStore
 from .suite import Suite
 from .suite_runs import RunConfig
@@ -260,9 +266,22 @@ def _check_stale(store: ResultsStore, suite: Suite, overwrite: bool, quiet: bool
         print(f"removed {what}", file=sys.stderr)
 
 
-def _measure(at: str) -> dict:
-    """:func:`~.provenance.measure_speed` now, labelled ``at`` (``start``, ``end``)."""
-    return {**measure_speed(), "at": at}
+def _measure(at: str, run: int) -> dict:
+    """:func:`~.provenance.measure_speed` now, labelled ``at`` (``start``, ``end``) of the
+    folder's ``run``-th run."""
+    return {**measure_speed(), "at": at, "run": run}
+
+
+def _measure_end(speeds: list[dict], run: int) -> list[dict]:
+    """``speeds`` and the measurements at the end of run ``run``: one, and up to
+    ``SPEED_RETRIES`` more while the run's own measurements do not confirm each other."""
+    ours = [m for m in speeds if m.get("run") == run]
+    out = [*speeds, _measure("end", run)]
+    for _ in range(SPEED_RETRIES):
+        if speed_figure([*ours, *out[len(speeds):]])["stable"]:
+            break
+        out.append(_measure("end", run))
+    return out
 
 
 def _kept_measurements(store: ResultsStore, tasks: Sequence[Task]) -> list[dict]:
@@ -336,7 +355,9 @@ def run_suite(
     tasks, skipped = plan_tasks(suite, store, resume, solvers)
     entry = {suite.name: {**suite.describe(), "definition": suite_definition(suite)}}
     # the machine speed figure of the runs about to be timed, and of those kept (meta.json)
-    speeds = [*_kept_measurements(store, tasks), _measure("start")] if tasks else []
+    speeds = _kept_measurements(store, tasks) if tasks else []
+    run = 1 + max([m["run"] for m in speeds if isinstance(m.get("run"), int)], default=0)
+    speeds += [_measure("start", run)] if tasks else []
     store.write_meta(entry, speed_figure(speeds) if speeds else None)
     if resume and progress is not False:
         _say_version_reruns(store, tasks)
@@ -364,7 +385,7 @@ def run_suite(
         else:
             run_dask(tasks, scheduler, done, timeout_s, client=client)
         if tasks:  # the figure at the end too: its spread says whether it held
-            store.write_meta(entry, speed_figure([*speeds, _measure("end")]))
+            store.write_meta(entry, speed_figure(_measure_end(speeds, run)))
     finally:
         signal.signal(signal.SIGTERM, previous)
         bar.close()
