@@ -117,7 +117,7 @@ def test_state_noise_reaches_qp_solvers_through_the_lag():
     res = simulate(ROBOT, _circle(), make_controller("daqp"), RolloutSettings(t_max=0.2),
                    NoiseSpec(noise_preset("base"), "state", "base"), velocity_limit=0.3)
     assert res.metrics["vel_violation_max"] > 1e-4  # the noise is felt
-    # t_max = 0.2 s < S = 2 s makes "timeout" certain; what matters is that the run went on
+    # t_max = 0.2 s < S = 2 s makes "t_max_reached" certain; what matters is that the run went on
     assert res.metrics["steps"] == 200 and res.metrics["failures"] == 0
     clean = simulate(ROBOT, _circle(), make_controller("daqp"), RolloutSettings(t_max=0.2),
                      velocity_limit=0.3)
@@ -156,16 +156,16 @@ def test_every_solver_completes_a_short_rollout_or_says_why(name):
         assert m["failures"] == m["steps"] == RolloutSettings().max_consecutive_failures
         return
     # every other solver runs the whole 0.1 s (or completes the pdnn's k ≡ 1 path) and tracks
-    assert m["status"] in ("completed", "timeout") and not m["reason"], (name, m["reason"])
+    assert m["status"] in ("completed", "t_max_reached") and not m["reason"], (name, m["reason"])
     assert m["steps"] == 100 and m["failures"] <= 10, (name, m["failures"])
     if name.startswith("pdnn"):  # k ≡ 1: no k_opt claim; the nominal-speed path is tracked
         assert m["status"] == "completed" and m["pos_err_max_m"] < 0.05
     elif name == "toppra-track":  # its plan's minimum-norm path is slower than k* (measured
         # 0.86 k*), never faster; the path is tracked
-        assert m["status"] == "timeout" and 0.5 < m["k_opt_mean"] <= 1.0 + 1e-3
+        assert m["status"] == "t_max_reached" and 0.5 < m["k_opt_mean"] <= 1.0 + 1e-3
         assert m["pos_err_max_m"] < 1e-3
     else:  # measured: within 0.1 % of k* (QP solvers), 2.2 % above (rnn, rnn-nt)
-        assert m["status"] == "timeout"
+        assert m["status"] == "t_max_reached"
         assert abs(m["k_opt_mean"] - 1.0) < 0.05 and m["pos_err_max_m"] < 1e-3, (name, m)
 
 
@@ -641,7 +641,7 @@ def test_the_trace_records_each_step_by_hand():
     assert not tr["hard_stop"].any()
     assert (m["failures"], m["fail_error"], m["fail_max_iter"], m["steps"]) == (2, 1, 1, 6)
     assert m["s_final"] == pytest.approx(sum(K) * dt, abs=1e-15)
-    assert m["t_final"] == pytest.approx(0.006, abs=1e-15) and m["status"] == "timeout"
+    assert m["t_final"] == pytest.approx(0.006, abs=1e-15) and m["status"] == "t_max_reached"
     assert m["reason"] == "" and m["hard_stops"] == 0
     assert math.isfinite(m["harness_overhead_us_median"]) and m["harness_overhead_us_median"] > 0
     final = np.linalg.norm(path.position(sum(K) * dt) - ROBOT.position(th[5] + V[5] * dt))
@@ -711,7 +711,7 @@ def test_verdicts_divergence_nan_and_consecutive_failures():
     assert (m["status"], m["steps"], m["reason"]) == (
         "failed", 5, "3 consecutive solver failures; last: r4")
     m = simulate(ROBOT, path, failing(lambda i: i % 3 == 2), st, velocity_limit=LIMIT).metrics
-    assert (m["status"], m["steps"], m["failures"]) == ("timeout", 12, 8)
+    assert (m["status"], m["steps"], m["failures"]) == ("t_max_reached", 12, 8)
 
 
 def test_start_and_limit_validation():
@@ -891,7 +891,7 @@ def test_divergence_limit_edges():
     m = simulate(ROBOT, Circle(ROBOT.position(small), 0.02, 1.0, "xy"), ctrl,
                  RolloutSettings(t_max=0.012, divergence_limit=0.9), q0=small,
                  velocity_limit=LIMIT).metrics
-    assert (m["status"], m["steps"]) == ("timeout", 12)
+    assert (m["status"], m["steps"]) == ("t_max_reached", 12)
 
 
 class Seeded(Scripted):
@@ -1049,3 +1049,50 @@ def test_a_formula_path_rolls_out_as_the_same_path_given_by_callables(solver, no
             if key not in TIMING_COLUMNS and key != "harness_overhead_us_median":
                 other = runs[1].metrics[key]
                 assert value == other or (value != value and other != other), key
+
+
+def test_the_end_error_is_taken_where_the_path_ends_not_after_the_overshoot():
+    """Ten steps at k = 1, then one at k = 4 with S a quarter period past the tenth: the last
+    step overshoots S (s_final = S + 3.75e-3). The run ends at the fraction 1/16 of its last
+    period (task_time_s), so the end error is r_d(S) against θ moved by 1/16 of that period's
+    θ̇·dt, computed here from the commands and the forward kinematics; the state after the
+    full step, farther from r_d(S), is not the end."""
+    dt, v = 1e-3, np.full(N, 3.0)  # θ moves away from the small circle: the error grows
+    S = 10.25e-3
+    ctrl = Scripted([np.r_[v, 1.0]] * 10 + [np.r_[v, 4.0]])
+    path = _circle(1e-4, S)
+    res = simulate(ROBOT, path, ctrl, RolloutSettings(t_max=1.0), velocity_limit=LIMIT)
+    m, tr = res.metrics, res.trace
+    assert (m["status"], m["steps"]) == ("completed", 11)
+    assert m["s_final"] == pytest.approx(S + 3.75e-3, abs=1e-15)
+    assert m["task_time_s"] == pytest.approx(10e-3 + dt / 16, abs=1e-15)
+    steps = np.arange(11) * dt  # s and t at each step's start (k = 1), θ = q0 + v·t
+    errs = [np.linalg.norm(path.position(t) - ROBOT.position(ROBOT.q0 + v * t)) for t in steps]
+    end = np.linalg.norm(path.position(S) - ROBOT.position(ROBOT.q0 + v * (10e-3 + dt / 16)))
+    after = np.linalg.norm(path.position(S) - ROBOT.position(ROBOT.q0 + v * 11e-3))
+    assert after > 1.05 * max(*errs, end)  # the post-step error would decide the maximum
+    assert m["pos_err_max_m"] == pytest.approx(max(*errs, end), rel=1e-9)
+    assert m["pos_err_rms_m"] == pytest.approx(np.sqrt(np.mean(np.square([*errs, end]))),
+                                               rel=1e-9)
+    np.testing.assert_allclose(tr["pos_err"], errs, rtol=1e-9)
+
+
+def test_an_exact_run_ends_its_error_at_the_interpolated_instant():
+    """The exact optimum on the xArm7 (URDF limits), a 1 s circle of 0.15 m: its last step, at
+    k ≈ 3, overshoots S by 2.8e-3; the error after that step (2.69 mm) is more than twice
+    the trace's largest (1.13 mm). The end error is r_d(S) − r(θ) at θ = θ_last +
+    frac·dt·θ̇_last, frac = (S − s_last)/(k_last·dt) (the held command, from the trace)."""
+    robot = load_robot("xarm7")
+    path, dt = Circle(robot.position(robot.q0), 0.15, 1.0, "xy"), 1e-3
+    res = simulate(robot, path, make_controller("exact"), RolloutSettings(t_max=1.0))
+    m, tr = res.metrics, res.trace
+    assert m["status"] == "completed" and m["s_final"] > 1.0 + 1e-3
+    last, n = tr.iloc[-1], robot.nq
+    frac = (1.0 - last["s"]) / (last["k"] * dt)
+    assert m["task_time_s"] == pytest.approx(last["t"] + frac * dt, abs=1e-12)
+    q = np.array([last[f"theta_{j}"] for j in range(n)])
+    v = np.array([last[f"thetadot_{j}"] for j in range(n)])
+    end = np.linalg.norm(path.position(1.0) - robot.position(q + frac * dt * v))
+    after = np.linalg.norm(path.position(1.0) - robot.position(q + dt * v))
+    assert after > 2 * max(end, tr["pos_err"].max())
+    assert m["pos_err_max_m"] == pytest.approx(max(end, tr["pos_err"].max()), rel=1e-9)

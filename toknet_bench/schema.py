@@ -98,7 +98,8 @@ COLUMNS: tuple[Column, ...] = (
            "solver iterations (networks: fine integration steps)"),
     # -- run metrics (docs/design.md §6): what metrics.run_metrics returns -------------------------
     Column("status", "", "str", "both",
-           "completed | timeout | failed (runs); solver status (snapshots)", metric=True),
+           "completed | t_max_reached (the periods ran out before s reached S) | failed (runs); "
+           "solver status (snapshots). A run killed at --timeout is failed", metric=True),
     Column("task_time_s", "s", "float", "runs",
            "time at which the path parameter s reached S (NaN if not)", metric=True),
     Column("k_opt_mean", "-", "float", "runs",
@@ -106,9 +107,12 @@ COLUMNS: tuple[Column, ...] = (
     Column("k_opt_min", "-", "float", "runs",
            "minimum over steps of k_applied / k*(theta)", metric=True),
     Column("pos_err_max_m", "m", "float", "runs",
-           "max of ||r_d(s) - r(theta)||", metric=True),
+           "max of ||r_d(s) - r(theta)|| over the step starts and the end: a completed run's "
+           "end at task_time_s (theta interpolated within the last step, r_d(S)), not after "
+           "the step that overshoots S", metric=True),
     Column("pos_err_rms_m", "m", "float", "runs",
-           "root mean square of ||r_d(s) - r(theta)||", metric=True),
+           "root mean square of ||r_d(s) - r(theta)|| over the step starts and the end "
+           "(as pos_err_max_m)", metric=True),
     Column("vel_violation_max", "rad/s", "float", "runs",
            "largest excursion of an applied joint velocity beyond its limits", metric=True),
     Column("accel_max", "rad/s^2", "float", "runs",
