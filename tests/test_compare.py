@@ -53,6 +53,15 @@ def _scale(folder: Path, solver: str, column: str, factor: float) -> float:
     raise AssertionError(f"no {solver} record")
 
 
+def _add(folder: Path, solver: str, column: str, count: int) -> None:
+    """Add ``count`` to the count ``column`` of ``solver``'s record in ``folder``."""
+    for p in (folder / "records" / "runs").glob("*.json"):
+        rec = json.loads(p.read_text())
+        if rec["solver"] == solver:
+            rec[column] = rec[column] + count
+            p.write_text(json.dumps(rec))
+
+
 def _set_speed(folder: Path, speed_s: float, spreads: tuple[float, ...]) -> None:
     """meta.json's machine speed figure: ``speed_s`` [s], measurements ``speed_s·(1+x)``."""
     meta = json.loads((folder / "meta.json").read_text())
@@ -79,22 +88,25 @@ def test_a_float_result_is_reported_beyond_its_tolerance_only(base, tmp_path, fa
 
 
 def test_proxqp_is_compared_to_its_stated_tolerance_and_said_so(base, tmp_path, capsys):
-    """A 0.1 % change of ProxQP's position error compares as unchanged (exit 0), the output
-    names proxqp-native as compared loosely to 1e-2; a 0.1 % change of daqp's mean k ratio is
-    a change, and a 5 % change of ProxQP's is one too."""
+    """A 1 % change of ProxQP's position error and one failed step more compare as unchanged
+    (exit 0), and the output names proxqp-native as compared loosely, to 5 %; a 0.1 % change
+    of daqp's mean k ratio is a change, and so are a 20 % change of ProxQP's and two failed
+    steps more."""
     b = _copy(base, tmp_path / "b")
-    _scale(b, "proxqp-native", "pos_err_max_m", 1 + 1e-3)
+    _scale(b, "proxqp-native", "pos_err_max_m", 1.01)
+    _add(b, "proxqp-native", "failures", 1)
     assert main(["compare", str(base), str(b), "--out", str(tmp_path / "o")]) == 0
     out = capsys.readouterr().out
-    assert re.search(r"compared loosely, not bit-reproducible .*: proxqp-native to 0\.01 "
-                     r"relative", out)
+    assert re.search(r"compared loosely, not bit-reproducible .*: proxqp-native to 0\.05 "
+                     r"relative \(1e-08 absolute, counts ±1\)", out)
     assert "daqp to" not in out and "exact to" not in out
-    assert "proxqp-native to 0.01 relative" in (tmp_path / "o" / "compare.html").read_text()
+    assert "proxqp-native to 0.05 relative" in (tmp_path / "o" / "compare.html").read_text()
     _scale(b, "daqp", "k_opt_mean", 1 + 1e-3)
-    _scale(b, "proxqp-native", "k_opt_mean", 1.05)
+    _scale(b, "proxqp-native", "k_opt_mean", 1.2)
+    _add(b, "proxqp-native", "failures", 1)
     changed = compare(base, b).changed
     assert sorted(changed[["solver", "column"]].values.tolist()) == [
-        ["daqp", "k_opt_mean"], ["proxqp-native", "k_opt_mean"]]
+        ["daqp", "k_opt_mean"], ["proxqp-native", "failures"], ["proxqp-native", "k_opt_mean"]]
 
 
 def test_timings_are_normalized_only_by_two_stable_figures(base, tmp_path):
@@ -171,13 +183,17 @@ def test_compare_html_uses_the_base_template_and_links_only_what_exists(base, tm
 
 def test_a_text_is_unchanged_but_for_its_numbers_within_the_tolerance():
     """A reason's figure 9.02e-06 → 9.03e-06 (1.1e-3 relative): unchanged at 1e-2, changed
-    at the strict 1e-9; another word, or another count of numbers, is always a change."""
-    from toknet_bench.compare import same
+    at the strict 1e-9; another word, or another count of numbers, is always a change; a
+    count 39 → 38 within ±1, not 39 → 37, and exactly at the strict tolerance."""
+    from toknet_bench.compare import Tolerance, same
 
+    loose = Tolerance(1e-2, 1e-8, 1.0)
     a = "duality_gap 9.02e-06 > tol 1e-06"
-    assert same("reason", a, "duality_gap 9.03e-06 > tol 1e-06", 1e-2, 1e-8)
+    assert same("reason", a, "duality_gap 9.03e-06 > tol 1e-06", loose)
     assert not same("reason", a, "duality_gap 9.03e-06 > tol 1e-06")
-    assert not same("reason", a, "duality_gap 9.2e-06 > tol 1e-06", 1e-2, 1e-8)  # 2 %
-    assert not same("reason", a, "primal_residual 9.02e-06 > tol 1e-06", 1e-2, 1e-8)
-    assert not same("reason", a, "duality_gap 9.02e-06 > tol 1e-06 1", 1e-2, 1e-8)
+    assert not same("reason", a, "duality_gap 9.2e-06 > tol 1e-06", loose)  # 2 %
+    assert not same("reason", a, "primal_residual 9.02e-06 > tol 1e-06", loose)
+    assert not same("reason", a, "duality_gap 9.02e-06 > tol 1e-06 1", loose)
     assert same("reason", a, a) and not same("reason", a, "")
+    assert same("failures", 39, 38, loose) and not same("failures", 39, 37, loose)
+    assert not same("failures", 39, 38) and same("failures", 39, 39.0)

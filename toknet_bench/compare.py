@@ -28,6 +28,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -36,17 +37,30 @@ from .errors import ToknetError
 from .results import ResultsStore, atomic_write_bytes
 from .schema import BY_NAME, RUN_COLUMNS, SNAPSHOT_COLUMNS
 
+
+class Tolerance(NamedTuple):
+    """How close two result cells must be: floats (and the numbers inside texts) to ``rtol``
+    relative [-] with an absolute floor ``atol``, counts to ``rtol`` relative with a floor of
+    ``counts`` (0: exactly)."""
+
+    rtol: float
+    atol: float
+    counts: float = 0.0
+
+
 #: Relative tolerance of float result columns [-], and its absolute floor near 0.
 FLOAT_RTOL = 1e-9
 FLOAT_ATOL = 1e-12
-#: Solver packages known not to be bit-reproducible run to run (docs/design.md §8), with the
-#: relative tolerance [-] and absolute floor their rows' float result columns (and the
-#: numbers in their texts) are compared to. ProxQP's last-bit differences grow to ~1e-3
-#: relative in the closed loop; two identical runs of the robots suite differed in 267 cells
-#: of 121 rows, by at most 4.1e-4 relative (values above 1e-6) and 2.3e-9 absolute (below).
-#: The floor, 1e-8, is 1 % of the default verification tolerance (1e-6) that residuals and
-#: gaps are judged against.
-NOT_REPRODUCIBLE = {"proxsuite": (1e-2, 1e-8)}
+STRICT = Tolerance(FLOAT_RTOL, FLOAT_ATOL)
+#: Solver packages known not to be bit-reproducible run to run (docs/design.md §8) and the
+#: tolerance their rows' result columns are compared to. ProxQP's last-bit differences grow in
+#: the closed loop: four pairs of identical runs of the robots suite differed in 109-284 cells,
+#: all of proxqp's and proxqp-native's rows, by at most 1.3 % relative (a closed-loop run's
+#: k_excess_max, 1.502e-3 → 1.483e-3), 4.4e-4 in the snapshots, 2.7e-9 absolute below 1e-6,
+#: and in the count of failed steps of a run by one (39 → 38, 13 → 12); no verdict changed.
+#: 5 % relative (4 times that), 1e-8 absolute (1 % of the default verification tolerance,
+#: 1e-6, that residuals and gaps are judged against), counts ±1.
+NOT_REPRODUCIBLE = {"proxsuite": Tolerance(5e-2, 1e-8, 1.0)}
 #: The smallest timing band: a ratio within [1/1.5, 1.5] is never flagged (the run-to-run
 #: scatter of single runs of the quick suite on one idle machine, docs/design.md §7).
 TIMING_FLOOR = 1.5
@@ -143,36 +157,35 @@ def _missing(v: object) -> bool:
 
 
 @functools.cache
-def tolerance(solver: str) -> tuple[float, float]:
-    """The relative tolerance [-] and absolute floor of ``solver``'s float result columns:
-    :data:`NOT_REPRODUCIBLE`'s for a solver of such a package, else ``FLOAT_RTOL``,
-    ``FLOAT_ATOL``."""
+def tolerance(solver: str) -> Tolerance:
+    """The :class:`Tolerance` of ``solver``'s result columns: :data:`NOT_REPRODUCIBLE`'s for a
+    solver of such a package, else :data:`STRICT`."""
     from .provenance import solver_packages
 
     for dist in solver_packages(solver):
         if dist in NOT_REPRODUCIBLE:
             return NOT_REPRODUCIBLE[dist]
-    return FLOAT_RTOL, FLOAT_ATOL
+    return STRICT
 
 
-def same(column: str, a: object, b: object, rtol: float = FLOAT_RTOL,
-         atol: float = FLOAT_ATOL) -> bool:
-    """Whether a result or provenance cell is unchanged: floats to ``rtol`` relative (``atol``
-    absolute near 0), texts equal but for the numbers in them, which are floats so."""
+def same(column: str, a: object, b: object, tol: Tolerance = STRICT) -> bool:
+    """Whether a result or provenance cell is unchanged to ``tol``: floats and counts, and
+    texts equal but for the numbers in them, which are floats so; flags exactly."""
     if _missing(a) or _missing(b):
         return _missing(a) and _missing(b)
     if BY_NAME[column].dtype == "float":
-        return _close(float(a), float(b), rtol, atol)
+        return _close(float(a), float(b), tol.rtol, tol.atol)
     if BY_NAME[column].dtype == "bool":
         return str(a).lower() == str(b).lower()
     if BY_NAME[column].dtype == "int":
-        return float(a) == float(b)
+        return _close(float(a), float(b), tol.rtol if tol.counts else 0.0, tol.counts)
     x, y = str(a), str(b)
     if x == y:
         return True
     nx, ny = _NUMBER.findall(x), _NUMBER.findall(y)  # a reason's figures, to the tolerance
     return (_NUMBER.sub("#", x) == _NUMBER.sub("#", y) and len(nx) == len(ny)
-            and all(_close(float(p), float(q), rtol, atol) for p, q in zip(nx, ny, strict=True)))
+            and all(_close(float(p), float(q), tol.rtol, tol.atol)
+                    for p, q in zip(nx, ny, strict=True)))
 
 
 def _close(x: float, y: float, rtol: float, atol: float) -> bool:
@@ -206,8 +219,8 @@ class Comparison:
     machine_ratio: float = math.nan  # B's speed figure / A's [-]
     notes: list[str] = field(default_factory=list)
     normalized: bool = False  # timing ratios divided by machine_ratio (both figures stable)
-    #: solver → (relative tolerance, absolute floor) of the solvers compared loosely
-    loose: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: solver → its :class:`Tolerance`, of the solvers compared loosely
+    loose: dict[str, Tolerance] = field(default_factory=dict)
 
     @property
     def changed(self) -> pd.DataFrame:
@@ -253,7 +266,7 @@ def _table_cells(table: str, a: pd.DataFrame, b: pd.DataFrame, machine: float,
     for _, row in both.iterrows():
         base = {"table": table, **{k: row[f"{k}_a"] for k in keys}}
         base["case"] = _label(pd.Series({k: row[f"{k}_a"] for k in keys}), keys)
-        rtol, atol = tolerance(str(base["solver"]))
+        tol = tolerance(str(base["solver"]))
         for c in judged:
             x, y = row[f"{c}_a"], row[f"{c}_b"]
             k = kind(c)
@@ -263,7 +276,7 @@ def _table_cells(table: str, a: pd.DataFrame, b: pd.DataFrame, machine: float,
                 norm = r if zero else r / machine if machine == machine else math.nan
                 out.append({**base, "column": c, "kind": k, "a": x, "b": y, "ratio": r,
                             "ratio_normalized": norm})
-            elif not same(c, x, y, *((rtol, atol) if k == "result" else ())):
+            elif not same(c, x, y, tol if k == "result" else STRICT):
                 out.append({**base, "column": c, "kind": k, "a": x, "b": y,
                             "flagged": k == "result"})
     return out
@@ -332,7 +345,7 @@ def compare(a_path: str | Path, b_path: str | Path) -> Comparison:
     cells = cells.reindex(columns=[*cols, *[c for c in cells.columns if c not in cols]])
     cells = _judge_timings(cells)
     solvers = {str(x) for f in (a, b) for t in f.tables.values() for x in t.get("solver", ())}
-    loose = {x: tol for x in sorted(solvers) if (tol := tolerance(x)) != (FLOAT_RTOL, FLOAT_ATOL)}
+    loose = {x: tol for x in sorted(solvers) if (tol := tolerance(x)) != STRICT}
     return Comparison(a, b, cells, only, machine, notes, not unstable, loose)
 
 
@@ -383,8 +396,8 @@ def tolerance_text(cmp: Comparison) -> str:
     """Which solvers were compared loosely, and to what ("" when none was)."""
     if not cmp.loose:
         return ""
-    parts = [f"{solver} to {rtol:g} relative ({atol:g} absolute)"
-             for solver, (rtol, atol) in cmp.loose.items()]
+    parts = [f"{solver} to {t.rtol:g} relative ({t.atol:g} absolute, counts ±{t.counts:g})"
+             for solver, t in cmp.loose.items()]
     return ("compared loosely, not bit-reproducible (docs/design.md §8): " + ", ".join(parts))
 
 
