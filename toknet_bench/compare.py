@@ -5,13 +5,16 @@ columns (without ``run_id`` and ``profile``, which differ by design between two 
 ``profile`` too when a folder holds several) and its ``config`` columns (the swept values).
 Every other column is judged by its schema entry (docs/design.md §7):
 
-- a result column (neither timing nor provenance) changed when its texts, integers or flags
-  differ, or its floats differ by more than ``FLOAT_RTOL`` relative (``FLOAT_ATOL`` absolute
-  near 0; NaN equals NaN);
+- a result column (neither timing nor provenance) changed when its integers or flags differ,
+  its floats differ by more than ``FLOAT_RTOL`` relative (``FLOAT_ATOL`` absolute near 0;
+  NaN equals NaN), or its texts differ but for the numbers in them, which are floats so; the
+  rows of a solver known not to be bit-reproducible (:data:`NOT_REPRODUCIBLE`) to its stated
+  tolerance, and the output names those solvers;
 - a timing column is a ratio B/A, raw and divided by the ratio of the two folders' machine
-  speed figures (meta.json); it is flagged when the (normalized) ratio leaves the band of its
-  own run-to-run scatter: ``exp(±max(3 σ, log TIMING_FLOOR))``, σ the robust spread
-  (1.4826·MAD) of the column's log(B/A) about each solver's median (:func:`_judge_timings`);
+  speed figures (meta.json) when both are stable (else raw, with a note); it is flagged
+  when the (normalized) ratio leaves the band of its own run-to-run scatter:
+  ``exp(±max(3 σ, log TIMING_FLOOR))``, σ the robust spread (1.4826·MAD) of the column's
+  log(B/A) about each solver's median (:func:`_judge_timings`);
 - a provenance column (a package version, the commit) is listed when it differs, never judged.
 
 The exit status is 1 when a result column changed (``fail_on_timing``: a flagged timing too),
@@ -20,9 +23,12 @@ The exit status is 1 when a result column changed (``fail_on_timing``: a flagged
 
 from __future__ import annotations
 
+import functools
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -31,14 +37,37 @@ from .errors import ToknetError
 from .results import ResultsStore, atomic_write_bytes
 from .schema import BY_NAME, RUN_COLUMNS, SNAPSHOT_COLUMNS
 
+
+class Tolerance(NamedTuple):
+    """How close two result cells must be: floats (and the numbers inside texts) to ``rtol``
+    relative [-] with an absolute floor ``atol``, counts to ``rtol`` relative with a floor of
+    ``counts`` (0: exactly)."""
+
+    rtol: float
+    atol: float
+    counts: float = 0.0
+
+
 #: Relative tolerance of float result columns [-], and its absolute floor near 0.
 FLOAT_RTOL = 1e-9
 FLOAT_ATOL = 1e-12
+STRICT = Tolerance(FLOAT_RTOL, FLOAT_ATOL)
+#: Solver packages known not to be bit-reproducible run to run (docs/design.md §8) and the
+#: tolerance their rows' result columns are compared to. ProxQP's last-bit differences grow in
+#: the closed loop: four pairs of identical runs of the robots suite differed in 109-284 cells,
+#: all of proxqp's and proxqp-native's rows, by at most 1.3 % relative (a closed-loop run's
+#: k_excess_max, 1.502e-3 → 1.483e-3), 4.4e-4 in the snapshots, 2.7e-9 absolute below 1e-6,
+#: and in the count of failed steps of a run by one (39 → 38, 13 → 12); no verdict changed.
+#: 5 % relative (4 times that), 1e-8 absolute (1 % of the default verification tolerance,
+#: 1e-6, that residuals and gaps are judged against), counts ±1.
+NOT_REPRODUCIBLE = {"proxsuite": Tolerance(5e-2, 1e-8, 1.0)}
 #: The smallest timing band: a ratio within [1/1.5, 1.5] is never flagged (the run-to-run
 #: scatter of single runs of the quick suite on one idle machine, docs/design.md §7).
 TIMING_FLOOR = 1.5
 #: Rows a timing column needs before its scatter widens its band.
 MIN_SCATTER_ROWS = 3
+#: A number inside a text: a reason's measured figure (``duality_gap 9.02e-06 > tol 1e-06``).
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 #: Columns that identify a row but differ by design between the two folders.
 _UNMATCHED = ("run_id", "profile")
 
@@ -60,11 +89,36 @@ class Folder:
         return sorted(names)
 
     @property
+    def speed(self) -> dict:
+        """meta.json's ``machine_speed`` ({} when the folder has none)."""
+        speed = self.meta.get("machine_speed")
+        return speed if isinstance(speed, dict) else {}
+
+    @property
     def speed_s(self) -> float:
         """meta.json's machine speed figure [s] (NaN when the folder has none)."""
-        speed = self.meta.get("machine_speed") or {}
-        value = speed.get("speed_s") if isinstance(speed, dict) else None
+        value = self.speed.get("speed_s")
         return float(value) if isinstance(value, int | float) else math.nan
+
+    @property
+    def speed_unstable(self) -> str:
+        """Why the machine speed figure cannot normalize timings ("" when it is stable: at
+        least two measurements within ``provenance.SPEED_STABLE``)."""
+        from .provenance import SPEED_STABLE
+
+        speed = self.speed
+        if math.isnan(self.speed_s):
+            return "no machine speed figure"
+        if "stable" not in speed:
+            return "its figure has no spread: written before spreads were measured"
+        n = len(speed.get("measurements") or [])
+        if speed.get("single") or n < 2:
+            return (f"{speed.get('single') or 1} of its runs measured the figure once only "
+                    "(interrupted?): unconfirmed")
+        if not speed["stable"]:
+            return (f"its {n} measurements confirm the figure to {100 * speed['spread']:.1f} % "
+                    f"only (stable: within {100 * SPEED_STABLE:g} %)")
+        return ""
 
 
 def load_folder(path: str | Path) -> Folder:
@@ -102,21 +156,42 @@ def _missing(v: object) -> bool:
     return v is None or (isinstance(v, float) and math.isnan(v)) or v is pd.NA or v == ""
 
 
-def same(column: str, a: object, b: object) -> bool:
-    """Whether a result or provenance cell is unchanged (floats to ``FLOAT_RTOL``)."""
+@functools.cache
+def tolerance(solver: str) -> Tolerance:
+    """The :class:`Tolerance` of ``solver``'s result columns: :data:`NOT_REPRODUCIBLE`'s for a
+    solver of such a package, else :data:`STRICT`."""
+    from .provenance import solver_packages
+
+    for dist in solver_packages(solver):
+        if dist in NOT_REPRODUCIBLE:
+            return NOT_REPRODUCIBLE[dist]
+    return STRICT
+
+
+def same(column: str, a: object, b: object, tol: Tolerance = STRICT) -> bool:
+    """Whether a result or provenance cell is unchanged to ``tol``: floats and counts, and
+    texts equal but for the numbers in them, which are floats so; flags exactly."""
     if _missing(a) or _missing(b):
         return _missing(a) and _missing(b)
     if BY_NAME[column].dtype == "float":
-        x, y = float(a), float(b)
-        if x == y:
-            return True
-        return math.isfinite(x) and math.isfinite(y) and (
-            abs(y - x) <= FLOAT_RTOL * max(abs(x), abs(y)) + FLOAT_ATOL)
+        return _close(float(a), float(b), tol.rtol, tol.atol)
     if BY_NAME[column].dtype == "bool":
         return str(a).lower() == str(b).lower()
     if BY_NAME[column].dtype == "int":
-        return float(a) == float(b)
-    return str(a) == str(b)
+        return _close(float(a), float(b), tol.rtol if tol.counts else 0.0, tol.counts)
+    x, y = str(a), str(b)
+    if x == y:
+        return True
+    nx, ny = _NUMBER.findall(x), _NUMBER.findall(y)  # a reason's figures, to the tolerance
+    return (_NUMBER.sub("#", x) == _NUMBER.sub("#", y) and len(nx) == len(ny)
+            and all(_close(float(p), float(q), tol.rtol, tol.atol)
+                    for p, q in zip(nx, ny, strict=True)))
+
+
+def _close(x: float, y: float, rtol: float, atol: float) -> bool:
+    """``x`` and ``y`` equal to ``rtol`` relative and ``atol`` absolute."""
+    return x == y or (math.isfinite(x) and math.isfinite(y)
+                      and abs(y - x) <= rtol * max(abs(x), abs(y)) + atol)
 
 
 def _ratio(column: str, a: object, b: object) -> float:
@@ -143,6 +218,9 @@ class Comparison:
     only: dict[str, list[str]] = field(default_factory=dict)  # "A"/"B" → row labels
     machine_ratio: float = math.nan  # B's speed figure / A's [-]
     notes: list[str] = field(default_factory=list)
+    normalized: bool = False  # timing ratios divided by machine_ratio (both figures stable)
+    #: solver → its :class:`Tolerance`, of the solvers compared loosely
+    loose: dict[str, Tolerance] = field(default_factory=dict)
 
     @property
     def changed(self) -> pd.DataFrame:
@@ -188,6 +266,7 @@ def _table_cells(table: str, a: pd.DataFrame, b: pd.DataFrame, machine: float,
     for _, row in both.iterrows():
         base = {"table": table, **{k: row[f"{k}_a"] for k in keys}}
         base["case"] = _label(pd.Series({k: row[f"{k}_a"] for k in keys}), keys)
+        tol = tolerance(str(base["solver"]))
         for c in judged:
             x, y = row[f"{c}_a"], row[f"{c}_b"]
             k = kind(c)
@@ -197,7 +276,7 @@ def _table_cells(table: str, a: pd.DataFrame, b: pd.DataFrame, machine: float,
                 norm = r if zero else r / machine if machine == machine else math.nan
                 out.append({**base, "column": c, "kind": k, "a": x, "b": y, "ratio": r,
                             "ratio_normalized": norm})
-            elif not same(c, x, y):
+            elif not same(c, x, y, tol if k == "result" else STRICT):
                 out.append({**base, "column": c, "kind": k, "a": x, "b": y,
                             "flagged": k == "result"})
     return out
@@ -251,16 +330,23 @@ def compare(a_path: str | Path, b_path: str | Path) -> Comparison:
         if da and db and da != db:
             notes.append(f"suite {name!r}: the suite files differ (digest {da} vs {db})")
     machine = b.speed_s / a.speed_s
+    unstable = [f"{side}: {why}" for side, f in (("A", a), ("B", b)) if (why := f.speed_unstable)]
+    if unstable:
+        notes.append(f"timing ratios not normalized by the machine speed figures ("
+                     f"{'; '.join(unstable)})")
     only: dict[str, list[str]] = {"A": [], "B": []}
     rows = []
     for table in ("runs", "snapshots"):
-        rows += _table_cells(table, a.tables[table], b.tables[table], machine, only)
+        rows += _table_cells(table, a.tables[table], b.tables[table],
+                             math.nan if unstable else machine, only)
     cols = ["table", "suite", "solver", "case", "column", "kind", "a", "b", "ratio",
             "ratio_normalized", "flagged"]
     cells = pd.DataFrame(rows)
     cells = cells.reindex(columns=[*cols, *[c for c in cells.columns if c not in cols]])
     cells = _judge_timings(cells)
-    return Comparison(a, b, cells, only, machine, notes)
+    solvers = {str(x) for f in (a, b) for t in f.tables.values() for x in t.get("solver", ())}
+    loose = {x: tol for x in sorted(solvers) if (tol := tolerance(x)) != STRICT}
+    return Comparison(a, b, cells, only, machine, notes, not unstable, loose)
 
 
 # -- output ------------------------------------------------------------------------------------
@@ -287,8 +373,32 @@ def _fmt(v: object) -> str:
 
 
 def _speed_text(f: Folder) -> str:
-    s = f.speed_s
-    return "no machine speed figure" if math.isnan(s) else f"machine speed {s * 1e3:.3g} ms"
+    """A folder's machine speed figure, with its spread when it has one."""
+    s, speed = f.speed_s, f.speed
+    if math.isnan(s):
+        return "no machine speed figure"
+    n = len(speed.get("measurements") or [])
+    spread = (f", confirmed to {100 * speed['spread']:.1f} % by {n} measurements"
+              if isinstance(speed.get("spread"), int | float) and n else "")
+    return f"machine speed {s * 1e3:.3g} ms{spread}"
+
+
+def _table_lines(rows: list[dict], head: list[str]) -> list[str]:
+    """``rows`` (``head`` keys, formatted by :func:`_fmt`) as aligned text lines, each column
+    as wide as its widest cell: no cell is cut."""
+    cells = [[_fmt(r[h]) for h in head] for r in rows]
+    width = [max([len(h), *(len(c[i]) for c in cells)]) for i, h in enumerate(head)]
+    return ["  ".join(x.ljust(w) for x, w in zip(line, width, strict=True)).rstrip()
+            for line in [head, *cells]]
+
+
+def tolerance_text(cmp: Comparison) -> str:
+    """Which solvers were compared loosely, and to what ("" when none was)."""
+    if not cmp.loose:
+        return ""
+    parts = [f"{solver} to {t.rtol:g} relative ({t.atol:g} absolute, counts ±{t.counts:g})"
+             for solver, t in cmp.loose.items()]
+    return ("compared loosely, not bit-reproducible (docs/design.md §8): " + ", ".join(parts))
 
 
 def render_text(cmp: Comparison, limit: int = 40) -> str:
@@ -302,11 +412,11 @@ def render_text(cmp: Comparison, limit: int = 40) -> str:
     lines.append(f"\nresult columns changed: {len(changed)} cells in "
                  f"{changed[['table', 'solver', 'case']].drop_duplicates().shape[0]} rows "
                  f"(floats beyond {FLOAT_RTOL:g} relative)")
-    width = {"solver": 16, "case": 34, "column": 26, "a": 14, "b": 14}
+    if cmp.loose:
+        lines.append(tolerance_text(cmp))
     if len(changed):
-        lines.append("  ".join(k.ljust(w) for k, w in width.items()))
-        for _, r in changed.head(limit).iterrows():
-            lines.append("  ".join(_fmt(r[k])[:w].ljust(w) for k, w in width.items()))
+        lines += _table_lines(changed.head(limit).to_dict("records"),
+                              ["solver", "case", "column", "a", "b"])
         if len(changed) > limit:
             lines.append(f"... {len(changed) - limit} more in compare.csv")
     prov = cmp.cells[cmp.cells["kind"] == "provenance"]
@@ -317,14 +427,13 @@ def render_text(cmp: Comparison, limit: int = 40) -> str:
             lines.append(f"  {col}: {x} -> {y} ({len(g)} rows: {who})")
     summ = timing_summary(cmp)
     if len(summ):
-        lines.append("\ntimings B/A, median over rows (normalized: / machine speed ratio); "
-                     "flagged: outside the band of the solver's own scatter")
-        head = ["table", "solver", "column", "runs", "ratio", "ratio_normalized", "band",
-                "flagged"]
-        w = {"table": 9, "solver": 16, "column": 26, "ratio_normalized": 16}
-        lines.append("  ".join(h.ljust(w.get(h, 8)) for h in head))
-        for _, r in summ.iterrows():
-            lines.append("  ".join(_fmt(r[h])[:w.get(h, 8)].ljust(w.get(h, 8)) for h in head))
+        how = ("normalized: / machine speed ratio" if cmp.normalized
+               else "not normalized: see the note above")
+        lines.append(f"\ntimings B/A, median over rows ({how}); flagged: outside the band of "
+                     "the solver's own scatter")
+        lines += _table_lines(summ.to_dict("records"), ["table", "solver", "column", "runs",
+                                                       "ratio", "ratio_normalized", "band",
+                                                       "flagged"])
     for side in ("A", "B"):
         if cmp.only[side]:
             lines.append(f"\nonly in {side} ({len(cmp.only[side])}):")
@@ -332,12 +441,23 @@ def render_text(cmp: Comparison, limit: int = 40) -> str:
     return "\n".join(lines)
 
 
+def _report_links(cmp: Comparison, out: Path) -> list[tuple[str, str]]:
+    """(label, relative href) of A's and B's report index pages, where they exist."""
+    import os
+
+    return [(f"{side}'s report", os.path.relpath(f.root / "index.html", out))
+            for side, f in (("A", cmp.a), ("B", cmp.b)) if (f.root / "index.html").is_file()]
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, int | float | np.number) and not isinstance(v, bool)
+
+
 def write_outputs(cmp: Comparison, out: str | Path) -> tuple[Path, Path]:
     """Write ``compare.csv`` (every cell row, then the rows of one folder only) and
-    ``compare.html`` (in the report's style) into the folder ``out``."""
-    import jinja2
-
-    from .report.build import _static_text
+    ``compare.html`` (the report's base template and stylesheet; its navigation links to
+    the two folders' reports where they exist) into the folder ``out``."""
+    from .report.build import _env, _static_text
 
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
@@ -348,13 +468,11 @@ def write_outputs(cmp: Comparison, out: str | Path) -> tuple[Path, Path]:
     table = table.reindex(columns=cmp.cells.columns)
     csv_path, html_path = root / "compare.csv", root / "compare.html"
     atomic_write_bytes(csv_path, table.to_csv(index=False).encode())
-    env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(Path(__file__).parent / "report" / "templates")),
-        autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined)
-    html = env.get_template("compare.html").render(
-        cmp=cmp, changed=cmp.changed, fmt=_fmt, speed=_speed_text, rtol=FLOAT_RTOL,
+    html = _env().get_template("compare.html").render(
+        title="toknet-bench compare", prefix="", meta={}, cmp=cmp, changed=cmp.changed,
+        fmt=_fmt, speed=_speed_text, rtol=FLOAT_RTOL, loose=tolerance_text(cmp),
         provenance=cmp.cells[cmp.cells["kind"] == "provenance"], timings=timing_summary(cmp),
-        floor=TIMING_FLOOR)
+        floor=TIMING_FLOOR, reports=_report_links(cmp, root.resolve()), is_number=_is_number)
     atomic_write_bytes(html_path, html.encode())
     atomic_write_bytes(root / "report.css", _static_text("report.css"))
     return csv_path, html_path

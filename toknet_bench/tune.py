@@ -487,7 +487,8 @@ def _closed_loop(suite: Suite, profile: Profile, solvers: list[str], out: Path, 
     planned = sum(cfg.solver in solvers for cfg in run.runs)
     bar.grow(planned)
     summary = run_suite(run, out, solvers=solvers, jobs=jobs, report=False, progress=False,
-                        resume=resume, on_result=lambda task, outcome: bar.update(
+                        resume=resume, overwrite=True,  # tune's own folders
+                        on_result=lambda task, outcome: bar.update(
                             task.label, outcome[0].get("status", ""),
                             float(outcome[0].get("wall_s") or 0.0)))
     bar.grow(-summary.skipped)  # kept from an earlier run: nothing to wait for
