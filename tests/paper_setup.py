@@ -14,15 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
-from toknet_bench.results import _clean
-from toknet_bench.suite import load_suite
-from toknet_bench.suite_runs import RunConfig
+from toknet_bench.results.store import _clean
+from toknet_bench.suite.load import load_suite
+from toknet_bench.suite.runs import RunConfig
 
 
 def recorded_setup(cfg: RunConfig) -> dict:
     """The ``config`` and ``velocity_limits`` that run ``cfg``'s record holds, as the store
     writes them (JSON: tuples as lists, ∞ as "inf")."""
-    limits = cfg.limits(cfg.robot.load())
+    limits = cfg.velocity_limits(cfg.robot.load())
     rec = {"config": cfg.canonical(), "velocity_limits": np.asarray(limits).tolist()}
     return json.loads(json.dumps(_clean(rec)))
 

@@ -14,15 +14,15 @@ import pytest
 from scipy.optimize import linprog
 
 from toknet_bench import Circle, load_robot
-from toknet_bench.controllers import make_controller
-from toknet_bench.formulation import KinematicQP
-from toknet_bench.profiles import Profile
-from toknet_bench.rollout import RolloutSettings, simulate
-from toknet_bench.schema import BY_NAME, CAUSES, COUNT_COLUMNS, RUN_METRICS, SNAPSHOT_COLUMNS
+from toknet_bench.columns import BY_NAME, CAUSES, COUNT_COLUMNS, RUN_METRICS, SNAPSHOT_COLUMNS
+from toknet_bench.loop.controllers import make_controller
+from toknet_bench.loop.rollout import RolloutSettings, simulate
+from toknet_bench.problem.formulation import KinematicQP
+from toknet_bench.results.stats import dominant
 from toknet_bench.solvers import make_solver, verify
 from toknet_bench.solvers.causes import classify
-from toknet_bench.solvers.perf import CIRCLE_PLANE, CIRCLE_RADIUS_M, CIRCLE_S, circle_sequence
-from toknet_bench.stats import dominant
+from toknet_bench.solvers.profiles import Profile
+from toknet_bench.solvers.timing import CIRCLE_PLANE, CIRCLE_RADIUS_M, CIRCLE_S, circle_sequence
 
 
 @cache
@@ -211,9 +211,9 @@ def test_report_summary_shows_the_dominant_cause(tmp_path):
 
 
 def test_crashed_tasks_get_causes():
-    from toknet_bench.execution import RunTask, SnapshotTask, failure_outcome
-    from toknet_bench.snapshots import Instance, failed_snapshot_table
-    from toknet_bench.suite import load_suite
+    from toknet_bench.run.execution import RunTask, SnapshotTask, failure_outcome
+    from toknet_bench.run.snapshots import Instance, failed_snapshot_table
+    from toknet_bench.suite.load import load_suite
 
     suite = load_suite("quick")
     record = failure_outcome(RunTask(suite.runs[0]), "crashed: SIGSEGV")

@@ -6,9 +6,9 @@ import pytest
 
 from tests.paper_setup import write_records
 from toknet_bench import ToknetError
-from toknet_bench.claims import BEGIN, END, claims_markdown, claims_table, update_block
-from toknet_bench.runner import run_suite
-from toknet_bench.suite import parse_suite
+from toknet_bench.report.claims import BEGIN, END, claims_markdown, claims_table, update_block
+from toknet_bench.run.runner import run_suite
+from toknet_bench.suite.load import parse_suite
 
 SUITE = {
     "name": "paper",
@@ -111,7 +111,7 @@ def test_results_page_names_what_produced_it(folder):
     (commit, CPU, the suite's task tolerances) above the claims table."""
     import json
 
-    from toknet_bench.claims import claims_markdown, results_page
+    from toknet_bench.report.claims import claims_markdown, results_page
 
     meta = json.loads((folder / "meta.json").read_text())
     task = meta["suites"]["paper"]["task"]
@@ -128,8 +128,8 @@ def test_the_paper_suite_is_the_papers_set_up():
     paper's Sec. 3.1 set-up as its record holds it; quick's and paper-feedback's differ by
     what their suite files change (the expected texts from those files)."""
     from tests.paper_setup import recorded_setup
-    from toknet_bench.claims import PAPER_NOISE, PAPER_PATHS, setup_differences
-    from toknet_bench.suite import load_suite
+    from toknet_bench.report.claims import PAPER_NOISE, PAPER_PATHS, setup_differences
+    from toknet_bench.suite.load import load_suite
 
     runs = [c for c in load_suite("paper").runs if not c.sweep_axis]
     assert {(c.path.name, c.noise.name) for c in runs} == {
@@ -155,7 +155,7 @@ def test_a_changed_noise_limit_or_epsilon_is_named():
     """The paper's circle under base noise with the noise moved to the actuation channel at
     half its amplitudes, ±0.4 rad/s and ε = 1e-3: each difference is named."""
     from tests.paper_setup import paper_config
-    from toknet_bench.claims import setup_differences
+    from toknet_bench.report.claims import setup_differences
 
     rec = paper_config("circle", "base", "rnn-nt")
     rec["config"]["epsilon"] = 1e-3

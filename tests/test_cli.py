@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 
 from toknet_bench.cli import build_parser, main
+from toknet_bench.columns import RUN_COLUMNS, SNAPSHOT_COLUMNS
 from toknet_bench.errors import ToknetError
-from toknet_bench.schema import RUN_COLUMNS, SNAPSHOT_COLUMNS
 
 #: This checkout's package, also from another working directory (else an installed copy runs).
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(

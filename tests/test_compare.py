@@ -18,9 +18,9 @@ from pathlib import Path
 import pytest
 
 from toknet_bench.cli import main
-from toknet_bench.compare import compare, render_text
-from toknet_bench.runner import run_suite
-from toknet_bench.suite import parse_suite
+from toknet_bench.report.compare import compare, render_text
+from toknet_bench.run.runner import run_suite
+from toknet_bench.suite.load import parse_suite
 
 SPEC = {
     "name": "cmp", "solvers": ["exact", "daqp", "proxqp-native"], "t_max": 0.3,
@@ -185,7 +185,7 @@ def test_a_text_is_unchanged_but_for_its_numbers_within_the_tolerance():
     """A reason's figure 9.02e-06 → 9.03e-06 (1.1e-3 relative): unchanged at 1e-2, changed
     at the strict 1e-9; another word, or another count of numbers, is always a change; a
     count 39 → 38 within ±1, not 39 → 37, and exactly at the strict tolerance."""
-    from toknet_bench.compare import Tolerance, same
+    from toknet_bench.report.compare import Tolerance, same
 
     loose = Tolerance(1e-2, 1e-8, 1.0)
     a = "duality_gap 9.02e-06 > tol 1e-06"

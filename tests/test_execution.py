@@ -11,11 +11,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from toknet_bench.columns import TIMING_COLUMNS
 from toknet_bench.errors import ToknetError
-from toknet_bench.runner import run_suite
-from toknet_bench.schema import TIMING_COLUMNS
+from toknet_bench.run.runner import run_suite
 from toknet_bench.solvers import QPSolver, register_solver
-from toknet_bench.suite import parse_suite
+from toknet_bench.suite.load import parse_suite
 
 
 class AbortSolver(QPSolver):
@@ -194,7 +194,7 @@ def test_time_ratio_toppra_is_the_task_time_over_toppras():
     at 0.9 of its speed, so TOPP-RA traverses that path in the exact run's time and the ratio
     task time / TOPP-RA time is 1/0.9 (0.9 if inverted); the exact run sits at 1. Measured:
     1.11098 (1.2e-4 below 1/0.9: the start from rest)."""
-    from toknet_bench.execution import RunTask, execute
+    from toknet_bench.run.execution import RunTask, execute
     from toknet_bench.solvers import base
 
     register_solver(ScaledExact.name, ScaledExact)

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog, lsq_linear
 
-from toknet_bench.controllers import make_controller
-from toknet_bench.formulation import KinematicQP
-from toknet_bench.limits import Box, PositionDamper, StepBounds
-from toknet_bench.metrics import smoothness
-from toknet_bench.paths import make_path
-from toknet_bench.robots import load_robot
-from toknet_bench.rollout import RolloutSettings, simulate
+from toknet_bench.loop.controllers import make_controller
+from toknet_bench.loop.limits import Box, PositionDamper, StepBounds
+from toknet_bench.loop.metrics import smoothness
+from toknet_bench.loop.rollout import RolloutSettings, simulate
+from toknet_bench.problem.formulation import KinematicQP
+from toknet_bench.problem.paths import make_path
+from toknet_bench.problem.robots import load_robot
 
 DT, A, V = 1e-3, 2.0, 0.3  # control period [s], acceleration limit [rad/s²], velocity limit
 ARM = load_robot("paper-arm")

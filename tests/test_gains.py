@@ -6,7 +6,7 @@ import pytest
 from toknet_bench.errors import ToknetError
 from toknet_bench.networks import decay_rates, error_eigenvalues, tune_gains
 from toknet_bench.networks.gains import KAPPA, base_step
-from toknet_bench.noise import noise_preset
+from toknet_bench.problem.noise import noise_preset
 
 EPS = 1e-4
 BASE_F = (100.0, 500.0, 1000.0)

@@ -15,10 +15,15 @@ from scipy.integrate import quad, solve_ivp
 from scipy.optimize import linprog
 
 from toknet_bench import Circle, load_robot
-from toknet_bench.controllers import Controller, StepOutput, make_controller, register_controller
-from toknet_bench.metrics import run_metrics
-from toknet_bench.noise import HarmonicNoise, NoiseSpec
-from toknet_bench.rollout import KStarTracker, RolloutSettings, simulate
+from toknet_bench.loop.controllers import (
+    Controller,
+    StepOutput,
+    make_controller,
+    register_controller,
+)
+from toknet_bench.loop.metrics import run_metrics
+from toknet_bench.loop.rollout import KStarTracker, RolloutSettings, simulate
+from toknet_bench.problem.noise import HarmonicNoise, NoiseSpec
 from toknet_bench.solvers import QPSolver, make_solver, register_solver, verify
 from toknet_bench.solvers.base import failure
 from toknet_bench.solvers.qpsolvers_backend import QpsolversSolver
@@ -352,7 +357,7 @@ def test_osqp_native_warm_start_cuts_iterations():
     """On the same 300-step circle sequence, the kept, warm-started OSQP needs far fewer
     iterations (median) than OSQP set up cold every step (measured: 25 vs 450)."""
     from toknet_bench.solvers.osqp_native import OsqpNative
-    from toknet_bench.solvers.perf import circle_sequence
+    from toknet_bench.solvers.timing import circle_sequence
 
     seq = list(circle_sequence(300))
     medians = {}
@@ -389,7 +394,7 @@ class TruncatedAnswer(QpsolversSolver):
 
 
 def test_verification_catches_a_backend_returning_half_its_answer():
-    from toknet_bench.formulation import KinematicQP
+    from toknet_bench.problem.formulation import KinematicQP
 
     J = ROBOT.jacobian(ROBOT.q0)
     rdot, b = np.array([0.05, -0.02, 0.01]), np.array([0.002, 0.0, -0.001])
@@ -412,7 +417,7 @@ def test_verification_catches_a_backend_returning_half_its_answer():
 
 
 def test_kstar_tracker_checks_every_nth_step_and_matches_the_lp():
-    from toknet_bench.formulation import KinematicQP
+    from toknet_bench.problem.formulation import KinematicQP
 
     tracker = KStarTracker(check_every=3)
     rng = np.random.default_rng(3)
@@ -431,8 +436,8 @@ def test_kstar_checks_are_of_the_scheduled_steps_qps_even_when_their_arrays_are_
     """The checks run when the loop ends (KStarTracker.finish), on the QPs of the scheduled
     steps as they were then: a caller that reuses its J buffer after a step does not change
     what is checked. Expected: the same LPs checked one by one, built here."""
-    from toknet_bench.formulation import KinematicQP
-    from toknet_bench.reference import check_reference
+    from toknet_bench.problem.formulation import KinematicQP
+    from toknet_bench.reference.kstar import check_reference
 
     tracker = KStarTracker(check_every=2)
     rng = np.random.default_rng(5)
@@ -453,8 +458,8 @@ def test_kstar_checks_are_of_the_scheduled_steps_qps_even_when_their_arrays_are_
 
 
 def test_resume_reruns_nothing(tmp_path):
-    from toknet_bench.runner import run_suite
-    from toknet_bench.suite import parse_suite
+    from toknet_bench.run.runner import run_suite
+    from toknet_bench.suite.load import parse_suite
 
     suite = parse_suite({
         "name": "resume", "solvers": ["exact", "daqp"], "t_max": 0.05,
@@ -478,7 +483,7 @@ def test_resume_reruns_nothing(tmp_path):
 
 
 def test_shifted_geometric_means_by_hand():
-    from toknet_bench.stats import normalized_sgm, shifted_geometric_mean
+    from toknet_bench.results.stats import normalized_sgm, shifted_geometric_mean
 
     # exp(mean(log(t + 1))) − 1 of [1, 3]: √(2·4) − 1; NaN ignored; nothing left → NaN
     assert shifted_geometric_mean(np.array([1.0, 3.0, math.nan]), 1.0) == \
@@ -538,8 +543,8 @@ def test_closed_form_route_and_its_fallback_at_m6():
     equal the LP built here — finite k_max included."""
     import inspect
 
-    from toknet_bench.formulation import KinematicQP
-    from toknet_bench.reference import check_reference, fast_optimal_k, solve_reference
+    from toknet_bench.problem.formulation import KinematicQP
+    from toknet_bench.reference.kstar import check_reference, fast_optimal_k, solve_reference
 
     rng = np.random.default_rng(8)
     q = ROBOT.q0 + 0.1 * rng.normal(size=N)
@@ -564,8 +569,8 @@ def test_closed_form_route_and_its_fallback_at_m6():
 def test_highs_reports_infeasible_and_the_comparison_edges():
     """HiGHS on an LP with b outside Z = {Jθ̇}: infeasible, said by HiGHS; the relative
     difference of a NaN or an infinite k* is inf; agreement includes rel = rtol."""
-    from toknet_bench.formulation import KinematicQP
-    from toknet_bench.reference import (
+    from toknet_bench.problem.formulation import KinematicQP
+    from toknet_bench.reference.kstar import (
         ReferenceSolution,
         compare_solutions,
         relative_difference,

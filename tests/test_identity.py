@@ -26,9 +26,9 @@ import csv
 import math
 from pathlib import Path
 
-from toknet_bench.runner import run_suite
-from toknet_bench.schema import BY_NAME, PROVENANCE_COLUMNS, TIMING_COLUMNS
-from toknet_bench.suite import load_suite
+from toknet_bench.columns import BY_NAME, PROVENANCE_COLUMNS, TIMING_COLUMNS
+from toknet_bench.run.runner import run_suite
+from toknet_bench.suite.load import load_suite
 
 PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
 #: Relative tolerance of float columns [-], and its absolute floor (for values near 0).

@@ -10,12 +10,12 @@ import pandas as pd
 import pytest
 
 from tests.paper_setup import write_records
-from toknet_bench.breakdown import task_mask
-from toknet_bench.claims import claims_table
+from toknet_bench.report.claims import claims_table
 from toknet_bench.report.data import Results, summary_rows
-from toknet_bench.results import ResultsStore
-from toknet_bench.stats import pareto, time_sources
-from toknet_bench.task import TaskTolerances, judge_task
+from toknet_bench.results.breakdown import task_mask
+from toknet_bench.results.judge import TaskTolerances, judge_task
+from toknet_bench.results.stats import pareto, time_sources
+from toknet_bench.results.store import ResultsStore
 
 BASE = {"suite": "s", "robot": "r", "path": "circle", "noise": "none", "channel": "state",
         "seed": 0, "profile": "default", "status": "completed", "vel_violation_max": 0.0}

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from toknet_bench.controllers import make_controller
-from toknet_bench.formulation import KinematicQP
-from toknet_bench.paths import make_path
-from toknet_bench.reference import fast_optimal_k, solve_reference
-from toknet_bench.robots import Robot, load_robot
-from toknet_bench.rollout import RolloutSettings, simulate
-from toknet_bench.suite import load_suite
-from toknet_bench.toppra_ref import toppra_time
+from toknet_bench.loop.controllers import make_controller
+from toknet_bench.loop.rollout import RolloutSettings, simulate
+from toknet_bench.problem.formulation import KinematicQP
+from toknet_bench.problem.paths import make_path
+from toknet_bench.problem.robots import Robot, load_robot
+from toknet_bench.reference.kstar import fast_optimal_k, solve_reference
+from toknet_bench.reference.toppra import toppra_time
+from toknet_bench.suite.load import load_suite
 
 DT = 1e-3
 #: The QP solvers of the limits suite, and cvxpy (Clarabel through cvxpy's Parameters). ProxQP

@@ -10,13 +10,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from toknet_bench import trace
-from toknet_bench.controllers import make_controller
-from toknet_bench.metrics import TraceColumns, cause_counts, row_max
-from toknet_bench.noise import HarmonicNoise, NoiseSpec
-from toknet_bench.paths import make_path
-from toknet_bench.robots import load_robot
-from toknet_bench.rollout import RolloutSettings, simulate
+from toknet_bench.columns import TraceColumns
+from toknet_bench.loop import trace
+from toknet_bench.loop.controllers import make_controller
+from toknet_bench.loop.metrics import cause_counts, row_max
+from toknet_bench.loop.rollout import RolloutSettings, simulate
+from toknet_bench.problem.noise import HarmonicNoise, NoiseSpec
+from toknet_bench.problem.paths import make_path
+from toknet_bench.problem.robots import load_robot
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:

@@ -17,13 +17,13 @@ import pytest
 import scipy.sparse as sp
 
 from toknet_bench import KinematicQP, load_robot
-from toknet_bench.profiles import Profile
-from toknet_bench.reference import solve_reference
+from toknet_bench.reference.kstar import solve_reference
 from toknet_bench.solvers import make_solver
 from toknet_bench.solvers.clarabel_native import ClarabelNative
 from toknet_bench.solvers.osqp_native import OsqpNative
-from toknet_bench.solvers.perf import circle_sequence
+from toknet_bench.solvers.profiles import Profile
 from toknet_bench.solvers.proxqp_native import ProxqpNative
+from toknet_bench.solvers.timing import circle_sequence
 
 PAPER = load_robot("paper-arm")
 LIM = np.asarray(PAPER.velocity_limit, dtype=float)

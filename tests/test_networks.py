@@ -9,10 +9,10 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import linprog
 
 from toknet_bench.errors import ToknetError
-from toknet_bench.formulation import KinematicQP
 from toknet_bench.networks import NETWORKS, Advance, LagFilter
 from toknet_bench.networks.models import _forcing
-from toknet_bench.noise import HarmonicNoise, noise_preset
+from toknet_bench.problem.formulation import KinematicQP
+from toknet_bench.problem.noise import HarmonicNoise, noise_preset
 
 EPS = 1e-4
 DT = 1e-3
@@ -58,7 +58,7 @@ def converged(qp):
 # (a) ------------------------------------------------------------------------------------------
 def test_rnn_converges_to_k_star(qp, converged):
     try:
-        from toknet_bench.reference import optimal_k
+        from toknet_bench.reference.kstar import optimal_k
 
         k_star = optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper)
     except ImportError:  # pragma: no cover
@@ -317,7 +317,7 @@ def test_lag_filter_bad_input(qp):
 
 
 def test_network_perf_quick():
-    from toknet_bench.networks.perf import network_perf
+    from toknet_bench.networks.throughput import network_perf
 
     perf = network_perf(quick=True)
     for key in ("rnn_steps_per_s", "rnn_nt_steps_per_s", "rnn_nt_level3_12s_wall_s"):
@@ -451,7 +451,7 @@ def test_kernels_load_from_disk_cache(tmp_path):
     code = (
         "import numpy as np\n"
         "from toknet_bench.networks import NETWORKS, kernels\n"
-        "from toknet_bench.networks.perf import _arm_like_qp\n"
+        "from toknet_bench.networks.throughput import _arm_like_qp\n"
         "qp = _arm_like_qp()\n"
         "net = NETWORKS['rnn']()\n"
         "net.reset(qp.n, qp.m, np.random.default_rng(0))\n"

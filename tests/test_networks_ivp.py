@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from toknet_bench.formulation import KinematicQP
 from toknet_bench.networks import NETWORKS
-from toknet_bench.noise import noise_preset
+from toknet_bench.problem.formulation import KinematicQP
+from toknet_bench.problem.noise import noise_preset
 
 EPS = 1e-4
 DT = 1e-3

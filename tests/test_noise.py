@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import quad
 
 from toknet_bench.errors import ToknetError
-from toknet_bench.noise import PRESETS, HarmonicNoise, noise_preset
+from toknet_bench.problem.noise import PRESETS, HarmonicNoise, noise_preset
 
 
 def test_presets_match_design_table():

@@ -23,5 +23,5 @@ def test_wheel_ships_suites_profiles_and_templates(tmp_path):
         assert f"toknet_bench/bundled_profiles/{profile.name}" in names
     assert any(n.startswith("toknet_bench/report/templates/") for n in names)
     assert "toknet_bench/report/static/plotly-basic.min.js" in names
-    assert "toknet_bench/schema.py" in names
+    assert "toknet_bench/columns.py" in names
     assert not any("browser" in n or "chromium" in n for n in names)  # test tooling stays out

@@ -2,7 +2,7 @@
 
 import pytest
 
-from toknet_bench.perf import reference_perf, rollout_perf
+from toknet_bench.run.perf import reference_perf, rollout_perf
 
 
 def test_rollout_perf_reports_the_daqp_step():

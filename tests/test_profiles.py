@@ -9,7 +9,9 @@ from pathlib import Path
 import pytest
 
 from toknet_bench.errors import ToknetError
-from toknet_bench.profiles import (
+from toknet_bench.solvers import available_solvers, make_solver, validate_profile
+from toknet_bench.solvers.base import profile_settings, solver_names
+from toknet_bench.solvers.profiles import (
     BUNDLED_PROFILES,
     Profile,
     _bundled_dir,
@@ -17,9 +19,7 @@ from toknet_bench.profiles import (
     parse_profile,
     profile_names,
 )
-from toknet_bench.solvers import available_solvers, make_solver, validate_profile
-from toknet_bench.solvers.base import profile_settings, solver_names
-from toknet_bench.solvers.perf import random_instances
+from toknet_bench.solvers.timing import random_instances
 
 REPO = Path(__file__).resolve().parent.parent
 #: Each solver's native per-solve time-limit name [s] (from the solvers' own docs).
@@ -246,7 +246,7 @@ def test_twins_inherit_sections():
 
 def test_profiles_module_is_plain_data():
     """Importing profiles loads no solver code (no import cycle with solvers)."""
-    code = ("import sys, toknet_bench.profiles as p; p.load_profile('high-accuracy'); "
+    code = ("import sys, toknet_bench.solvers.profiles as p; p.load_profile('high-accuracy'); "
             "print(sorted(m for m in sys.modules if m.startswith('toknet_bench.solvers')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=REPO)

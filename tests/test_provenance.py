@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 
 from toknet_bench.cli import main
-from toknet_bench.execution import RunTask
-from toknet_bench.results import ResultsStore
-from toknet_bench.runner import plan_tasks, run_suite
-from toknet_bench.suite import parse_suite
+from toknet_bench.results.store import ResultsStore
+from toknet_bench.run.execution import RunTask
+from toknet_bench.run.runner import plan_tasks, run_suite
+from toknet_bench.suite.load import parse_suite
 
 SPEC = {
     "name": "prov", "solvers": ["exact", "daqp", "osqp-native"], "t_max": 0.05,
@@ -116,7 +116,7 @@ def test_compare_of_a_folder_with_itself_flags_nothing(folders, tmp_path, capsys
 
 
 def test_compare_flags_exactly_the_solver_whose_settings_changed(folders, tmp_path, capsys):
-    from toknet_bench.compare import compare
+    from toknet_bench.report.compare import compare
 
     cmp = compare(folders["a"], folders["b"])
     changed = cmp.changed
@@ -153,7 +153,7 @@ def test_timings_are_flagged_outside_their_own_scatter_only():
     within +-10 % of 1 are not; a row's ratio is judged after division by the machine ratio."""
     import pandas as pd
 
-    from toknet_bench.compare import _judge_timings
+    from toknet_bench.report.compare import _judge_timings
 
     rows = [{"table": "runs", "solver": s, "column": "solve_time_median_s", "kind": "timing",
              "ratio": r * 2.0, "ratio_normalized": r, "flagged": None}
@@ -168,7 +168,7 @@ def test_snapshot_tables_record_versions_and_rerun_on_another(tmp_path):
     whose rows name another version, and only that one."""
     import pandas as pd
 
-    from toknet_bench.execution import SnapshotTask
+    from toknet_bench.run.execution import SnapshotTask
 
     spec = {**SPEC, "solvers": ["exact", "daqp"], "seeds": [0],
             "snapshots": {"solvers": ["daqp", "osqp-native"], "random_instances": 2}}
@@ -190,7 +190,7 @@ def test_compare_judges_the_task_as_runs_csv_does(tmp_path):
     """A completed exact run, and the same folder with its suite's position tolerance set to 0
     in meta.json: the run now fails the task (its position error is > 0), so compare flags
     its ``meets_task`` and ``task_reason`` and nothing else."""
-    from toknet_bench.compare import compare
+    from toknet_bench.report.compare import compare
 
     a, b = tmp_path / "a", tmp_path / "b"
     spec = {**SPEC, "solvers": ["exact"], "seeds": [0], "t_max": 0.3}
@@ -208,7 +208,7 @@ def test_compare_judges_the_task_as_runs_csv_does(tmp_path):
 def test_definition_changes_name_each_edit():
     """Three edits of SPEC (t_max, the path renamed, a solver dropped) read as five changes,
     in the definition's order; the same suite, and its JSON round trip, as none."""
-    from toknet_bench.provenance import definition_changes, suite_definition
+    from toknet_bench.results.provenance import definition_changes, suite_definition
 
     a = suite_definition(parse_suite(SPEC))
     assert definition_changes(a, json.loads(json.dumps(a))) == []
@@ -223,7 +223,7 @@ def test_speed_figure_is_the_fastest_measurement_confirmed_within_5_percent():
     """Hand-made measurements [s] of runs 1 and 2: the figure is the fastest one's; a run's
     second fastest measurement must confirm its fastest, and the runs' figures each other,
     within 5 %; a slow spell that slowed one measurement twofold is passed over."""
-    from toknet_bench.provenance import speed_figure
+    from toknet_bench.results.provenance import speed_figure
 
     def m(s: float, run: int, share: float = 1.0) -> dict:
         return {"speed_s": s, "daqp_solve_s": s / 3, "python_loop_s": 3 * s,
@@ -277,7 +277,7 @@ def test_a_disagreeing_end_is_measured_again_twice_at_most(tmp_path, monkeypatch
                                                            stable):
     """The measurements a run takes, scripted: the run's end is measured again while its
     measurements do not confirm each other, at most twice more; all are kept."""
-    import toknet_bench.runner as runner
+    import toknet_bench.run.runner as runner
 
     todo = list(figures)
     monkeypatch.setattr(runner, "measure_speed", lambda: {"speed_s": todo.pop(0)})

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from toknet_bench import KinematicQP, ToknetError, load_robot, optimal_k, robot_names
-from toknet_bench.reference import (
+from toknet_bench.reference.kstar import (
     FLAT_TOL,
     ReferenceSolution,
     check_reference,

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from toknet_bench import KinematicQP, load_robot
-from toknet_bench.reference import (
+from toknet_bench.reference.kstar import (
     EXACT_TOL,
     ReferenceSolution,
     _clip,

@@ -19,6 +19,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from toknet_bench.columns import (
+    BY_NAME,
+    DOC_COLUMNS,
+    RUN_COLUMNS,
+    RUN_METRICS,
+    RUN_SORT,
+    SNAPSHOT_COLUMNS,
+    SNAPSHOT_SORT,
+)
 from toknet_bench.report import build_report, downsample, minmax_indices
 from toknet_bench.report.build import RUN_TABLE_METRICS
 from toknet_bench.report.data import (
@@ -28,16 +37,7 @@ from toknet_bench.report.data import (
     sgm_rows,
     summary_rows,
 )
-from toknet_bench.results import ResultsStore
-from toknet_bench.schema import (
-    BY_NAME,
-    DOC_COLUMNS,
-    RUN_COLUMNS,
-    RUN_METRICS,
-    RUN_SORT,
-    SNAPSHOT_COLUMNS,
-    SNAPSHOT_SORT,
-)
+from toknet_bench.results.store import ResultsStore
 
 ROOT = Path(__file__).resolve().parent.parent
 QUICK_SOLVERS = ["exact", "daqp", "rnn-nt"]
@@ -49,8 +49,8 @@ _CACHE: dict[str, Path] = {}
 def quick_results(tmp_path_factory) -> Path:
     """A results folder of the `quick` suite with the report built (made once)."""
     if "root" not in _CACHE:
-        from toknet_bench.runner import run_suite
-        from toknet_bench.suite import load_suite
+        from toknet_bench.run.runner import run_suite
+        from toknet_bench.suite.load import load_suite
 
         root = tmp_path_factory.mktemp("quick-results")
         run_suite(load_suite("quick"), root, solvers=QUICK_SOLVERS, report=False, progress=False)

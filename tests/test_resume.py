@@ -22,12 +22,24 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from toknet_bench import results as results_mod
+from toknet_bench.columns import (
+    DOC_COLUMNS,
+    RUN_COLUMNS,
+    SNAPSHOT_COLUMNS,
+    TIMING_COLUMNS,
+    TraceColumns,
+)
 from toknet_bench.errors import ToknetError
-from toknet_bench.execution import RunTask, SnapshotTask
-from toknet_bench.metrics import TraceColumns
-from toknet_bench.results import ResultsStore, atomic_write_bytes, collect_meta, parquet_bytes
-from toknet_bench.runner import (
+from toknet_bench.results import store as results_mod
+from toknet_bench.results.stats import (
+    dominant,
+    error_identity,
+    faster_than_exact,
+    lambda_error_bound,
+)
+from toknet_bench.results.store import ResultsStore, atomic_write_bytes, collect_meta, parquet_bytes
+from toknet_bench.run.execution import RunTask, SnapshotTask
+from toknet_bench.run.runner import (
     RunSummary,
     _Progress,
     _save,
@@ -37,9 +49,7 @@ from toknet_bench.runner import (
     run_suite,
     select,
 )
-from toknet_bench.schema import DOC_COLUMNS, RUN_COLUMNS, SNAPSHOT_COLUMNS, TIMING_COLUMNS
-from toknet_bench.stats import dominant, error_identity, faster_than_exact, lambda_error_bound
-from toknet_bench.suite import parse_suite
+from toknet_bench.suite.load import parse_suite
 
 SPEC = {
     "name": "resume", "solvers": ["exact", "daqp"], "t_max": 0.02,

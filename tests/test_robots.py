@@ -12,7 +12,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from toknet_bench import ToknetError, load_robot, robot_from_dh, robot_from_urdf, robot_names
-from toknet_bench.robots import PAPER_ARM_DH, URDF_ROBOTS, RobotError, example_robot_data_dir
+from toknet_bench.problem.robots import (
+    PAPER_ARM_DH,
+    URDF_ROBOTS,
+    RobotError,
+    example_robot_data_dir,
+)
 
 ROBOTS = robot_names()
 
@@ -282,8 +287,8 @@ def test_urdf_in_a_suite_runs_through_the_pipeline(tmp_path):
     """A UR5 by a path relative to the suite file and the hand-written arm (continuous joint)
     run, snapshot and report; the report is rebuilt from the results folder alone."""
     from toknet_bench.report import build_report
-    from toknet_bench.runner import run_suite
-    from toknet_bench.suite import load_suite
+    from toknet_bench.run.runner import run_suite
+    from toknet_bench.suite.load import load_suite
 
     folder = tmp_path / "suite"
     (folder / "urdf").mkdir(parents=True)
@@ -316,7 +321,7 @@ def test_urdf_in_a_suite_runs_through_the_pipeline(tmp_path):
 def test_robot_table_run_ids(tmp_path):
     """A URDF's run ids follow its content, not its folder; a tool offset or position limits
     change the paper arm's ids; the plain entry keeps the id it had (no new keys hashed)."""
-    from toknet_bench.suite import load_suite, parse_suite
+    from toknet_bench.suite.load import load_suite, parse_suite
 
     ids = []
     for sub in ("a", "b"):
@@ -340,7 +345,7 @@ def test_robot_table_run_ids(tmp_path):
 
 
 def test_suite_robot_tables_set_the_model(tmp_path):
-    from toknet_bench.suite import parse_suite
+    from toknet_bench.suite.load import parse_suite
 
     data = tomllib.loads(_suite_text("[]"))
     dh = [list(row) for row in PAPER_ARM_DH]
@@ -363,12 +368,12 @@ def test_suite_robot_tables_set_the_model(tmp_path):
     np.testing.assert_allclose(a.position(q), load_robot("paper-arm").with_tool_offset(
         [0.05, 0, 0.1]).position(q), atol=1e-15)
     assert suite.runs[2].velocity_limit == (0.3,) * 7
-    np.testing.assert_array_equal(suite.runs[2].limits(b), [0.3] * 7)
+    np.testing.assert_array_equal(suite.runs[2].velocity_limits(b), [0.3] * 7)
     assert a is not suite.robots[0].load()  # a copy per call, its own pinocchio data
 
 
 def test_suite_urdf_errors(tmp_path):
-    from toknet_bench.suite import load_suite
+    from toknet_bench.suite.load import load_suite
 
     _write_urdf(tmp_path, j2_limit="")
     f = tmp_path / "s.toml"

@@ -10,13 +10,14 @@ from scipy.integrate import quad
 from scipy.optimize import linprog
 
 from toknet_bench import Circle, KinematicQP, Square, ToknetError, load_robot
-from toknet_bench.controllers import (
+from toknet_bench.loop.controllers import (
     Controller,
     StepOutput,
     controller_availability,
     make_controller,
 )
-from toknet_bench.noise import (
+from toknet_bench.loop.rollout import RolloutSettings, simulate
+from toknet_bench.problem.noise import (
     ActuationNoise,
     HarmonicNoise,
     MeasurementNoise,
@@ -26,7 +27,6 @@ from toknet_bench.noise import (
     make_channel,
     noise_preset,
 )
-from toknet_bench.rollout import RolloutSettings, simulate
 
 ROBOT = load_robot("paper-arm")
 START = ROBOT.position(ROBOT.q0)
@@ -485,7 +485,7 @@ def test_position_damper_box_by_hand():
     """θ̇ ∈ [γ(θ_min − θ)/dt, γ(θ_max − θ)/dt] ∩ ±0.3 with γ = 0.5: a lower limit 1e-4 rad
     behind joint 1 gives θ̇₁ ≥ −0.05, an upper one 2e-4 rad ahead of joint 3 gives θ̇₃ ≤ 0.1,
     and joint 2, 0.01 rad beyond its upper limit (γ(θ_max − θ)/dt = −5), is held at −0.3."""
-    from toknet_bench.robots import Robot
+    from toknet_bench.problem.robots import Robot
 
     q0 = ROBOT.q0
     lo = np.full(N, -np.inf)
@@ -829,7 +829,7 @@ def test_feasibility_counts_the_feedback_term():
 def test_a_stationary_stretch_is_feasible_not_a_hard_stop():
     """Where ṙ_d = 0 (a path that stops after s = 1 ms) with k_max = inf, (5) is unbounded in
     k, not infeasible: the step keeps its box and is no hard stop; k* is undefined there."""
-    from toknet_bench.paths import CallablePath
+    from toknet_bench.problem.paths import CallablePath
 
     v0 = np.array([0.01, 0.0, 0.0])
     path = CallablePath(lambda s: START + v0 * min(s, 1e-3),
@@ -850,7 +850,7 @@ def test_the_fallback_box_keeps_the_position_damper():
     fallback's box is the step's own, the velocity box ∩ the damper (with its braking bound
     √(2a·distance)) ∩ the acceleration box, an empty joint at the acceleration box's nearer
     end — by hand here."""
-    from toknet_bench.robots import Robot
+    from toknet_bench.problem.robots import Robot
 
     q0 = ROBOT.q0
     lo, hi = np.full(N, -np.inf), np.full(N, np.inf)
@@ -1026,8 +1026,8 @@ def test_a_formula_path_rolls_out_as_the_same_path_given_by_callables(solver, no
     numpy route gives for the same path handed over as plain callables (a ``CallablePath``,
     which has no compiled sample): every trace column and metric bit for bit, timings aside,
     past a square's corners and the path's end."""
-    from toknet_bench.paths import CallablePath
-    from toknet_bench.schema import TIMING_COLUMNS
+    from toknet_bench.columns import TIMING_COLUMNS
+    from toknet_bench.problem.paths import CallablePath
 
     phi = noise_preset(noise)
     st = RolloutSettings(t_max=0.8, feedback_gain=kp)

@@ -7,8 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from toknet_bench.metrics import run_metrics
-from toknet_bench.schema import (
+from toknet_bench.columns import (
     BY_NAME,
     COLUMNS,
     DOC_COLUMNS,
@@ -21,6 +20,7 @@ from toknet_bench.schema import (
     SNAPSHOT_STRING_COLUMNS,
     TIMING_COLUMNS,
 )
+from toknet_bench.loop.metrics import run_metrics
 
 
 def test_table_is_well_formed():

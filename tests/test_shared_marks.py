@@ -19,9 +19,9 @@ import pytest
 
 from toknet_bench.report import build_report
 from toknet_bench.report.data import fmt, load_results, summary_rows
-from toknet_bench.runner import run_suite
-from toknet_bench.stats import faster_than_exact
-from toknet_bench.suite import parse_suite
+from toknet_bench.results.stats import faster_than_exact
+from toknet_bench.run.runner import run_suite
+from toknet_bench.suite.load import parse_suite
 
 A, B, C = "clarabel-native", "exact", "daqp"
 SUITE = {
@@ -82,7 +82,7 @@ def test_report_states_the_shared_runs(folder):
 
 
 def test_shared_cases_keeps_the_most_solver_case_pairs():
-    from toknet_bench.stats import shared_cases
+    from toknet_bench.results.stats import shared_cases
 
     cases = {"a": {1}, "b": {1, 2}, "c": {2}, "d": set()}
     assert shared_cases(cases, ["a", "b", "c", "d"]) == (["a", "b"], {1}, ["c", "d"])
@@ -116,7 +116,7 @@ def test_faster_than_exact_compares_the_same_swept_value():
          "task_time_s": 4.5},
     ])
     assert list(faster_than_exact(runs, 1e-3)) == [False, False, True, False]
-    from toknet_bench.stats import case_keys
+    from toknet_bench.results.stats import case_keys
 
     keys = case_keys(runs)
     assert keys[0] == keys[3] and keys[1] == keys[2] and keys[0] != keys[1]

@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 
 from toknet_bench.errors import ToknetError
-from toknet_bench.formulation import KinematicQP
-from toknet_bench.profiles import Profile, load_profile
-from toknet_bench.reference import solve_reference
+from toknet_bench.problem.formulation import KinematicQP
+from toknet_bench.reference.kstar import solve_reference
 from toknet_bench.solvers import (
     QPSolver,
     Solution,
@@ -23,7 +22,8 @@ from toknet_bench.solvers import (
     validate_profile,
     verify,
 )
-from toknet_bench.solvers.perf import circle_sequence, random_instances
+from toknet_bench.solvers.profiles import Profile, load_profile
+from toknet_bench.solvers.timing import circle_sequence, random_instances
 
 REQUIRED = (
     "osqp", "clarabel", "proxqp", "daqp", "highs", "piqp", "scs", "quadprog",

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from toknet_bench.controllers import QPController
-from toknet_bench.formulation import KinematicQP
-from toknet_bench.paths import Circle, Polyline, Square
-from toknet_bench.reference import closed_form
-from toknet_bench.robots import load_robot
-from toknet_bench.rollout import RolloutSettings, problem_builder
+from toknet_bench.loop.controllers import QPController
+from toknet_bench.loop.rollout import RolloutSettings, problem_builder
+from toknet_bench.problem.formulation import KinematicQP
+from toknet_bench.problem.paths import Circle, Polyline, Square
+from toknet_bench.problem.robots import load_robot
+from toknet_bench.reference.kstar import closed_form
 from toknet_bench.solvers import Solution, make_solver
 from toknet_bench.solvers.base import QPSolver
 from toknet_bench.solvers.qpsolvers_backend import writable_problem
@@ -160,7 +160,7 @@ def test_compiled_step_vectors_keep_the_bits_of_the_numpy_route(kp):
     true state's QP under a measured θ gets its own vectors and k*, and s ≥ S the end's."""
     from scipy.optimize import linprog
 
-    from toknet_bench.reference import fast_optimal_k
+    from toknet_bench.reference.kstar import fast_optimal_k
 
     robot, rng = load_robot("paper-arm"), np.random.default_rng(11)
     lim = robot.velocity_limit
@@ -275,7 +275,7 @@ def test_a_non_finite_answer_is_a_failure(bad):
 
 def _record_steps(rec, rng, lo_scalar: bool = False) -> list[dict]:
     """Three hand-made steps into ``rec`` (n = 7, m = 3); returns what was recorded."""
-    from toknet_bench.controllers import StepOutput
+    from toknet_bench.loop.controllers import StepOutput
 
     steps = []
     for i, (iters, lam, cmd) in enumerate([(None, rng.normal(size=3), None),
@@ -312,7 +312,7 @@ def test_the_trace_row_writer_gives_numpys_assignments(feedback):
     (w; the pre-noise command where given), λ (NaN when absent or not m long), iterations
     (NaN for None), ok, and returns the next θ = q + ∫θ̇ dt. An argument it cannot take (a
     scalar θ̇ minimum) falls back to numpy (which broadcasts it) for the rest of the run."""
-    from toknet_bench.trace import TraceRecorder
+    from toknet_bench.loop.trace import TraceRecorder
 
     lim = np.full(7, 0.3)
     frames = []

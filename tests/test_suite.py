@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from toknet_bench import ToknetError
-from toknet_bench.profiles import load_profile
-from toknet_bench.robots import PAPER_ARM_DH, URDF_ROBOTS, example_robot_data_dir
-from toknet_bench.runner import select
-from toknet_bench.suite import load_suite, parse_suite, suite_names
+from toknet_bench.problem.robots import PAPER_ARM_DH, URDF_ROBOTS, example_robot_data_dir
+from toknet_bench.run.runner import select
+from toknet_bench.solvers.profiles import load_profile
+from toknet_bench.suite.load import load_suite, parse_suite, suite_names
 
 UR5 = str(example_robot_data_dir() / URDF_ROBOTS["ur5"].urdf)
 UR5_Q0 = list(URDF_ROBOTS["ur5"].q0)
@@ -54,7 +54,7 @@ def limits_names():
 def test_run_id_is_stable_across_processes():
     ids = [r.run_id for r in load_suite("quick").runs]
     code = (
-        "from toknet_bench.suite import load_suite; "
+        "from toknet_bench.suite.load import load_suite; "
         "print(' '.join(r.run_id for r in load_suite('quick').runs))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -363,7 +363,7 @@ def test_seeded_start_jitter():
 def test_task_table_sets_the_task_tolerances():
     """``[task]`` gives Suite.task the keys it sets; the others (and a suite without the
     table) keep TaskTolerances' defaults."""
-    from toknet_bench.task import TaskTolerances
+    from toknet_bench.results.judge import TaskTolerances
 
     given = parse_suite({**MINIMAL, "task": {"position": 2e-3, "acceleration_excess": 0.5}})
     assert given.task == TaskTolerances(position=2e-3, acceleration_excess=0.5)
@@ -409,7 +409,7 @@ def test_reach_of_a_planar_arm_by_hand():
     the last joint's origin, plus a 0.1 m tool along x: it reaches 0.3 + 0.2 + 0.1 = 0.6 m
     from its first joint at the origin, and exactly that stretched (θ = 0)."""
     from toknet_bench import robot_from_dh
-    from toknet_bench.rollout import reach
+    from toknet_bench.loop.rollout import reach
 
     robot = robot_from_dh("planar", [[0, 0, 0, 0], [0, 0.3, 0, 0], [0, 0.2, 0, 0]], 1.0,
                           tool_offset=[0.1, 0, 0])

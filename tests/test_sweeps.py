@@ -11,11 +11,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from toknet_bench.breakdown import breakdown_table
-from toknet_bench.claims import claims_table, eps_slope
-from toknet_bench.schema import BREAKDOWN_COLUMNS, BY_NAME, RUN_COLUMNS
-from toknet_bench.suite import load_suite, parse_suite, suite_names
-from toknet_bench.suite_runs import SWEEP_AXES
+from toknet_bench.columns import BREAKDOWN_COLUMNS, BY_NAME, RUN_COLUMNS
+from toknet_bench.report.claims import claims_table, eps_slope
+from toknet_bench.results.breakdown import breakdown_table
+from toknet_bench.suite.load import load_suite, parse_suite, suite_names
+from toknet_bench.suite.runs import SWEEP_AXES
 
 BASE = {
     "name": "t",
@@ -243,7 +243,7 @@ vel_violation_max = 1.0
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:
-    from toknet_bench.runner import run_suite
+    from toknet_bench.run.runner import run_suite
 
     root = tmp_path_factory.mktemp("tiny-sweep")
     src = root / "tiny-sweep.toml"
@@ -264,7 +264,7 @@ def lenient(tiny, tmp_path_factory) -> Path:
     import shutil
 
     from toknet_bench.report import build_report
-    from toknet_bench.results import ResultsStore
+    from toknet_bench.results.store import ResultsStore
 
     out = tmp_path_factory.mktemp("tiny-lenient") / "out"
     shutil.copytree(tiny, out)
@@ -370,7 +370,7 @@ def test_tiny_sweep_claims(tiny):
 
 
 def test_sweeps_do_not_multiply_snapshot_sets():
-    from toknet_bench.snapshots import instance_sets
+    from toknet_bench.run.snapshots import instance_sets
 
     data = {**BASE, "sweep": {"velocity_limit": [0.5], "epsilon": [3e-4]},
             "snapshots": {"rollout_instances": 1}}

@@ -12,13 +12,13 @@ import toppra
 import toppra.algorithm
 import toppra.constraint as constraint
 
-from toknet_bench import toppra_ref
-from toknet_bench.controllers import make_controller
-from toknet_bench.noise import HarmonicNoise, NoiseSpec
-from toknet_bench.paths import make_path
-from toknet_bench.robots import load_robot
-from toknet_bench.rollout import RolloutSettings, simulate
-from toknet_bench.toppra_ref import toppra_time
+from toknet_bench.loop.controllers import make_controller
+from toknet_bench.loop.rollout import RolloutSettings, simulate
+from toknet_bench.problem.noise import HarmonicNoise, NoiseSpec
+from toknet_bench.problem.paths import make_path
+from toknet_bench.problem.robots import load_robot
+from toknet_bench.reference import toppra as toppra_ref
+from toknet_bench.reference.toppra import toppra_time
 
 V = 0.3  # joint velocity limit [rad/s]
 
@@ -212,7 +212,7 @@ def test_a_failed_reference_says_where_and_why():
     NaN, with where and the joints at the limit (counted here from θ by hand)."""
     import pandas as pd
 
-    from toknet_bench.toppra_ref import toppra_reference
+    from toknet_bench.reference.toppra import toppra_reference
 
     trace = pd.read_csv(Path(__file__).parent / "data" / "toppra_degenerate_stage.csv")
     limits, a, dt = np.array([2.175] * 4 + [2.61] * 3), 2.0, 1e-3
@@ -237,8 +237,8 @@ def test_a_reference_that_cannot_be_made_says_why():
     reason; a run that did not complete gets none (execution._toppra_columns)."""
     import pandas as pd
 
-    from toknet_bench.execution import _toppra_columns
-    from toknet_bench.toppra_ref import toppra_reference
+    from toknet_bench.reference.toppra import toppra_reference
+    from toknet_bench.run.execution import _toppra_columns
 
     cols = {"t": [0.0, 1e-3, 2e-3], "theta_0": [0.1, 0.1, 0.1], "thetadot_0": [0.0, 0.0, 0.0]}
     still = pd.DataFrame(cols)

@@ -12,12 +12,12 @@ import toppra
 import toppra.algorithm
 import toppra.constraint as constraint
 
-from toknet_bench.controllers import controller_names, make_controller
-from toknet_bench.paths import make_path
-from toknet_bench.robots import load_robot
-from toknet_bench.rollout import RolloutSettings, simulate
-from toknet_bench.suite import load_suite
-from toknet_bench.toppra_track import MARGIN, ToppraTrack, ik_path
+from toknet_bench.loop.controllers import controller_names, make_controller
+from toknet_bench.loop.rollout import RolloutSettings, simulate
+from toknet_bench.loop.toppra_track import MARGIN, ToppraTrack, ik_path
+from toknet_bench.problem.paths import make_path
+from toknet_bench.problem.robots import load_robot
+from toknet_bench.suite.load import load_suite
 
 V, A, DT = 0.3, 2.0, 1e-3  # joint velocity [rad/s], acceleration [rad/s²] limits; period [s]
 

@@ -11,12 +11,12 @@ import pandas as pd
 import pytest
 
 from toknet_bench import cli
-from toknet_bench.profiles import load_profile
-from toknet_bench.snapshots import make_instances
+from toknet_bench.run.snapshots import make_instances
+from toknet_bench.run.tune import search_space, tune
 from toknet_bench.solvers import make_solver, validate_profile, verify
+from toknet_bench.solvers.profiles import load_profile
 from toknet_bench.solvers.settings import LIBRARIES
-from toknet_bench.suite import load_suite
-from toknet_bench.tune import search_space, tune
+from toknet_bench.suite.load import load_suite
 
 #: A tiny suite on the paper arm: one 2 s circle, noise-free, 5 + 5 snapshot instances.
 TINY = """
@@ -213,7 +213,7 @@ def test_suite_without_snapshots_exit_2(tmp_path, capsys):
 
 def test_pick_is_the_earliest_within_the_scatter_of_the_fastest():
     """Hand cases of tune.pick: trial numbers → their re-timed SGMs [s]."""
-    from toknet_bench.tune import TIME_FLOOR, pick
+    from toknet_bench.run.tune import TIME_FLOOR, pick
 
     assert TIME_FLOOR == 1.5  # compare's floor: single timings scatter by up to 1.5x
     flat = [1.0] * 5
@@ -234,7 +234,7 @@ def test_pick_does_not_flip_under_timing_noise():
     """Trials 0, 4, 9 with true SGMs 1.0, 0.97, 0.5, measured with 5 % log-normal noise, five
     rounds: the pick is 9 on every draw (and 0 without trial 9), where the fastest single
     measurement (the former rule) flips between 0 and 4, and so does the fastest best round."""
-    from toknet_bench.tune import pick
+    from toknet_bench.run.tune import pick
 
     truth = {0: 1.0, 4: 0.97, 9: 0.5}
     picks, picks_no9, single, fastest = set(), set(), set(), set()
@@ -264,7 +264,7 @@ def test_the_same_seed_draws_the_same_trials_beyond_the_start_up(tiny, tmp_path)
 def test_judge_the_closed_loop_rule():
     """tune.judge: fewer completed runs, more failed steps, fewer solver_valid or meets_task
     runs reject; a slower median solve alone warns when accuracy was gained, else rejects."""
-    from toknet_bench.tune import Score, SolverTuning, judge
+    from toknet_bench.run.tune import Score, SolverTuning, judge
 
     def case(default: dict, tuned: dict, snap_gain: bool = False) -> tuple[str, list[str]]:
         base = {"completed": 2, "failures": 0, "solver_valid": 0, "meets_task": 0,
@@ -295,8 +295,8 @@ def test_a_setting_worse_in_closed_loop_is_rejected(tiny, tmp_path):
     """Settings that lose the closed loop (proxqp-native with 3 iterations: the run stops after
     50 consecutive failed steps) are validated on the suite's run, rejected, and absent from
     the profile; the JSON and the terminal table say what got worse."""
-    from toknet_bench.runner import _Progress
-    from toknet_bench.tune import SolverTuning, TuneResult, _profile, _validate, summary_text
+    from toknet_bench.run.runner import _Progress
+    from toknet_bench.run.tune import SolverTuning, TuneResult, _profile, _validate, summary_text
 
     suite = load_suite(tiny)
     bad = {"max_iter": 3, "eps_primal_inf": 1e-12}
@@ -320,8 +320,8 @@ def test_a_setting_worse_in_closed_loop_is_rejected(tiny, tmp_path):
 def test_twin_keeps_its_settings_when_only_the_twin_is_tuned():
     """[solvers.proxqp] is inherited by proxqp-native: the merged profile pins the inherited
     key to ProxQP's documented default (eps_primal_inf = 1e-4) in proxqp-native's section."""
+    from toknet_bench.run.tune import merged_profile
     from toknet_bench.solvers.base import profile_settings
-    from toknet_bench.tune import merged_profile
 
     base = load_profile("default")
     prof, unpinned = merged_profile(base, {"proxqp": {"eps_primal_inf": 1e-9}},
@@ -355,7 +355,7 @@ def test_results_folder_gets_tuning_json_and_lends_its_default_runs(tiny, tmp_pa
 
 
 def test_cli_default_trials_is_the_library_default():
-    from toknet_bench.tune import DEFAULT_TRIALS
+    from toknet_bench.run.tune import DEFAULT_TRIALS
 
     assert cli.DEFAULT_TRIALS == DEFAULT_TRIALS
     args = cli.build_parser().parse_args(["tune", "quick"])

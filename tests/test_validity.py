@@ -8,16 +8,16 @@ import pandas as pd
 import pytest
 
 from tests.paper_setup import write_records
-from toknet_bench.claims import claims_table
-from toknet_bench.controllers import StepOutput, make_controller
-from toknet_bench.formulation import KinematicQP
-from toknet_bench.metrics import run_metrics
-from toknet_bench.paths import Circle
+from toknet_bench.loop.controllers import StepOutput, make_controller
+from toknet_bench.loop.metrics import run_metrics
+from toknet_bench.loop.rollout import RolloutSettings, simulate
+from toknet_bench.loop.trace import TraceRecorder
+from toknet_bench.problem.formulation import KinematicQP
+from toknet_bench.problem.paths import Circle
+from toknet_bench.problem.robots import load_robot
+from toknet_bench.report.claims import claims_table
 from toknet_bench.report.data import Results, summary_rows
-from toknet_bench.robots import load_robot
-from toknet_bench.rollout import RolloutSettings, simulate
-from toknet_bench.stats import error_identity, lambda_error_bound
-from toknet_bench.trace import TraceRecorder
+from toknet_bench.results.stats import error_identity, lambda_error_bound
 
 ROBOT = load_robot("paper-arm")
 N, M, DT, TOL = 7, 3, 1e-3, 1e-6
@@ -68,7 +68,7 @@ def test_a_command_meeting_the_constraints_is_valid():
 def test_validity_tolerance_is_inclusive():
     """A figure equal to the tolerance passes, the next float above it fails, for each of the
     three criteria; NaN (not measured) passes (docs/design.md §6)."""
-    from toknet_bench.metrics import validity
+    from toknet_bench.loop.metrics import validity
 
     above = math.nextafter(TOL, 1.0)
     assert validity("completed", TOL, TOL, TOL, TOL) == (True, "")
@@ -164,7 +164,7 @@ def test_the_farthest_pair_is_numpys_first_argmax_bit_for_bit(rnn_run):
     """The λ diameter's pair and length: the same (i, j) and bits as the full NumPy matrix's
     first argmax, on a network's λ, on random points and on tie-heavy sets (a grid, repeated
     rows, a regular polygon, all equal)."""
-    from toknet_bench.stats import _farthest_pair
+    from toknet_bench.results.stats import _farthest_pair
 
     lam = rnn_run[0].trace[["lam_0", "lam_1", "lam_2"]].to_numpy(float)
     rng = np.random.default_rng(11)

@@ -9,11 +9,11 @@ import math
 import pandas as pd
 import pyarrow as pa
 
-from toknet_bench.execution import RunTask, execute, failure_outcome
 from toknet_bench.report.build import _validity_text
 from toknet_bench.report.data import Results, run_flags, summary_rows
-from toknet_bench.results import ResultsStore
-from toknet_bench.suite import parse_suite
+from toknet_bench.results.store import ResultsStore
+from toknet_bench.run.execution import RunTask, execute, failure_outcome
+from toknet_bench.suite.load import parse_suite
 
 SUITE = {"name": "na", "solvers": ["exact", "toppra-track"], "t_max": 3.0,
          "paths": [{"name": "c", "kind": "circle", "size": 0.025, "duration": 2.0}],

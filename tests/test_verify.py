@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from toknet_bench.formulation import KinematicQP
-from toknet_bench.reference import solve_reference
+from toknet_bench.problem.formulation import KinematicQP
+from toknet_bench.reference.kstar import solve_reference
 from toknet_bench.solvers import Solution, make_solver, verify
-from toknet_bench.solvers.perf import random_instances
+from toknet_bench.solvers.timing import random_instances
 from toknet_bench.solvers.verify import k_gap
 
 

@@ -11,13 +11,13 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from toknet_bench import execution
-from toknet_bench.execution import RunTask, run_local
-from toknet_bench.results import ResultsStore, StagedFile
-from toknet_bench.runner import run_suite
-from toknet_bench.schema import TIMING_COLUMNS
+from toknet_bench.columns import TIMING_COLUMNS
+from toknet_bench.results.store import ResultsStore, StagedFile
+from toknet_bench.run import execution
+from toknet_bench.run.execution import RunTask, run_local
+from toknet_bench.run.runner import run_suite
 from toknet_bench.solvers import QPSolver, register_solver
-from toknet_bench.suite import parse_suite
+from toknet_bench.suite.load import parse_suite
 
 SUITE = {
     "name": "workers",

@@ -5,11 +5,11 @@ discrete QP solvers, the paper's recurrent networks, and the benchmark runner.
 """
 
 from .errors import ToknetError, UnreachablePathError
-from .formulation import KinematicQP
-from .paths import CallablePath, Circle, Path, Polyline, Square, make_path
-from .reference import ReferenceSolution, check_reference, optimal_k, solve_reference
-from .robots import Robot, load_robot, robot_from_dh, robot_from_urdf, robot_names
-from .tune import tune
+from .problem.formulation import KinematicQP
+from .problem.paths import CallablePath, Circle, Path, Polyline, Square, make_path
+from .problem.robots import Robot, load_robot, robot_from_dh, robot_from_urdf, robot_names
+from .reference.kstar import ReferenceSolution, check_reference, optimal_k, solve_reference
+from .run.tune import tune
 
 __version__ = "0.1.0"
 

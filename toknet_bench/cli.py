@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from .errors import ToknetError
-from .tune import DEFAULT_TRIALS
+from .run.tune import DEFAULT_TRIALS
 
 DEFAULT_SUITE = "paper"
 #: What a SUITE argument is (``--help`` and README): the one rule of ``suite.load_suite``.
@@ -104,8 +104,8 @@ def _out_dir(args: argparse.Namespace, suite_name: str) -> Path:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .runner import check_results_folder, check_timeout, run_suite, select
-    from .suite import load_suite
+    from .run.runner import check_results_folder, check_timeout, run_suite, select
+    from .suite.load import load_suite
 
     suite = load_suite(args.suite, profile=args.profile)
     out = _out_dir(args, suite.name)
@@ -148,8 +148,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from .suite import load_suite
-    from .tune import paths_for, summary_text, tune
+    from .run.tune import paths_for, summary_text, tune
+    from .suite.load import load_suite
 
     suite = load_suite(args.suite)
     out = Path(args.out) if args.out else Path("reports") / f"{suite.name}-tuned.toml"
@@ -167,7 +167,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from .report import build_report
-    from .results import ResultsStore
+    from .results.store import ResultsStore
 
     store = ResultsStore.open_existing(args.dir)
     if store.run_dir.is_dir():
@@ -177,7 +177,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _list_robots() -> None:
-    from .robots import load_robot, robot_names
+    from .problem.robots import load_robot, robot_names
 
     print(f"{'robot':<10} {'joints':>6}  {'frame':<16} velocity limits [rad/s]")
     for name in robot_names():
@@ -187,7 +187,7 @@ def _list_robots() -> None:
 
 
 def _list_solvers() -> None:
-    from .controllers import controller_availability
+    from .loop.controllers import controller_availability
 
     print(f"{'solver':<20} {'family':<8} available")
     for name, (ok, why, family) in controller_availability().items():
@@ -195,14 +195,14 @@ def _list_solvers() -> None:
 
 
 def _list_paths() -> None:
-    from .paths import PATH_KINDS
+    from .problem.paths import PATH_KINDS
 
     for kind in PATH_KINDS:
         print(kind)
 
 
 def _list_suites() -> None:
-    from .suite import load_suite, suite_names
+    from .suite.load import load_suite, suite_names
 
     for name in suite_names():
         s = load_suite(name)
@@ -210,7 +210,7 @@ def _list_suites() -> None:
 
 
 def _list_profiles() -> None:
-    from .profiles import load_profile, profile_names
+    from .solvers.profiles import load_profile, profile_names
 
     for name in profile_names():
         p = load_profile(name)
@@ -233,8 +233,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from .snapshots import export_instances, make_instances
-    from .suite import load_suite
+    from .run.snapshots import export_instances, make_instances
+    from .suite.load import load_suite
 
     suite = load_suite(args.suite)
     path = export_instances(make_instances(suite), args.format, Path(args.out))
@@ -243,7 +243,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_claims(args: argparse.Namespace) -> int:
-    from .claims import claims_markdown, results_page, update_block
+    from .report.claims import claims_markdown, results_page, update_block
 
     md = claims_markdown(args.dir, args.suite)
     print(md)
@@ -258,7 +258,7 @@ def _cmd_claims(args: argparse.Namespace) -> int:
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
-    from .suite_schema import json_schema
+    from .suite.schema import json_schema
 
     text = json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
     if args.out:
@@ -270,7 +270,7 @@ def _cmd_schema(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from .compare import compare, render_text, write_outputs
+    from .report.compare import compare, render_text, write_outputs
 
     cmp = compare(args.a, args.b)
     print(render_text(cmp))
@@ -280,7 +280,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_perf(args: argparse.Namespace) -> int:
-    from .perf import collect_perf
+    from .run.perf import collect_perf
 
     figures = collect_perf(quick=args.quick)
     if not args.json:

@@ -4,6 +4,8 @@
 ``pdnn-minnorm-nt``, ``pdnn-feedback-nt``) to their classes; :class:`LagFilter` is the lag
 model through which discrete QP solvers meet ``state`` noise. See :mod:`.models` (equations,
 step rule), :mod:`.kernels` (integrator) and :mod:`.gains` (compensator gains).
+
+Imports: ``problem``.
 """
 
 from .gains import (

@@ -42,8 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ToknetError
-from ..formulation import KinematicQP
-from ..noise import HarmonicNoise
+from ..problem.formulation import KinematicQP
+from ..problem.noise import HarmonicNoise
 from . import kernels, rk4
 from .gains import (
     KAPPA,

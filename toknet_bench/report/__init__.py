@@ -1,4 +1,11 @@
-"""The HTML report of a results folder (jinja2 + plotly.js, fully offline)."""
+"""The report wing: a results folder for a reader.
+
+The HTML report (:mod:`.build`, :mod:`.data`, :mod:`.figures`; jinja2 + plotly.js, fully
+offline), the paper's claims beside the measured figures (:mod:`.claims`) and what changed
+between two folders (:mod:`.compare`).
+
+Imports: ``results`` only: it reads results, nothing else.
+"""
 
 from .build import build_report
 from .downsample import downsample, minmax_indices

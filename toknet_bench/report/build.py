@@ -21,16 +21,16 @@ import jinja2
 import numpy as np
 import pandas as pd
 
-from ..breakdown import sweep_axes
-from ..results import atomic_write_bytes
-from ..schema import BY_NAME, RUN_COLUMNS, unit
-from ..stats import (
+from ..columns import BY_NAME, RUN_COLUMNS, unit
+from ..results.breakdown import sweep_axes
+from ..results.stats import (
     BOUND_FROM_S,
     case_keys,
     error_identity,
     lambda_error_bound,
     time_sources_text,
 )
+from ..results.store import atomic_write_bytes
 from . import figures as F
 from .data import (
     AGG_TEXT,

@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..breakdown import solver_check_applies, solver_valid_mask, task_mask
-from ..results import ResultsStore
-from ..schema import CAUSES, COUNT_COLUMNS, RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
-from ..stats import (
+from ..columns import CAUSES, COUNT_COLUMNS, RUN_STRING_COLUMNS, SNAPSHOT_STRING_COLUMNS
+from ..results.breakdown import solver_check_applies, solver_valid_mask, task_mask
+from ..results.judge import TESTS
+from ..results.stats import (
     case_keys,
     dominant,
     faster_than_exact,
@@ -27,7 +27,7 @@ from ..stats import (
     shared_cases,
     shifted_geometric_mean,
 )
-from ..task import TESTS
+from ..results.store import ResultsStore
 
 #: Solver names that are recurrent networks (their traces carry the network state λ).
 NETWORK_PREFIXES = ("rnn", "pdnn")
@@ -366,7 +366,7 @@ def run_flags(res: Results, runs: pd.DataFrame) -> pd.DataFrame:
     meets = task_mask(runs)
     reason = text("task_reason")
     if "task_reason" not in runs.columns:  # judged here with the defaults (task_mask)
-        from ..task import TaskTolerances, judge_task
+        from ..results.judge import TaskTolerances, judge_task
 
         reason = pd.Series(judge_task(runs, TaskTolerances())[1], index=runs.index)
     return pd.DataFrame(
@@ -411,9 +411,9 @@ def _cells(g: pd.DataFrame, flags: pd.DataFrame) -> dict[str, dict]:
 
 
 def fails_text(reasons: pd.Series) -> str:
-    """"fails: position error ×2, not completed ×1": the task tests (:data:`~toknet_bench.task.
-    TESTS`) named by the failing runs' ``task_reason``, with how many runs fail each ('' when
-    none fails)."""
+    """"fails: position error ×2, not completed ×1": the task tests
+    (:data:`~toknet_bench.results.judge.TESTS`) named by the failing runs' ``task_reason``,
+    with how many runs fail each ('' when none fails)."""
     labels = ("not completed", *(label for _, _, label, _ in TESTS))
     tests: dict[str, int] = {}
     for r in map(str, reasons):
@@ -479,8 +479,8 @@ def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> 
     cases, solvers, meeting}: the completed and judgement counts (ANY_SOLVER_BEST) compare
     every solver on the cases they all ran; the other columns rank runs that meet the task
     only, each solver taking the cases where its run meets it. Each comparison is made on the
-    cases (:func:`~toknet_bench.stats.case_keys`) that every compared solver has
-    (:func:`~toknet_bench.stats.shared_cases`), the aggregates recomputed over those runs.
+    cases (:func:`~toknet_bench.results.stats.case_keys`) that every compared solver has
+    (:func:`~toknet_bench.results.stats.shared_cases`), the aggregates recomputed over those runs.
 
     A mark needs a contest: ``meeting`` (the compared solvers with a run that meets the task
     on the shared cases) at least 2. It goes to the best value of the column
@@ -599,7 +599,7 @@ def sweep_groups(res: Results, suite: str) -> list[dict]:
     (``pos_err_max_m`` [m], ``vel_violation_max`` [rad/s]; inf: none) and per solver (suite
     order) its curve (rows with ``value`` and ``held``) and breakdown value (NaN: none), as
     breakdown.py defines them."""
-    from ..breakdown import breakdown_point, curves, holds
+    from ..results.breakdown import breakdown_point, curves, holds
 
     runs = res.runs[res.runs["suite"] == suite] if len(res.runs) else res.runs
     if "sweep_axis" not in runs.columns:
@@ -655,7 +655,7 @@ def sgm_rows(res: Results, suite: str, penalty_s: float, shift_s: float = SGM_SH
     """Per mode: per solver, instances, success rate, SGM of solve times (failures at
     ``penalty_s``) and of raw times, each over all its instances, and the same SGMs
     normalized so the best solver of the mode is 1.0. The normalized SGMs and the best marks
-    compare the solvers on the instances they all solved (:func:`~toknet_bench.results.
+    compare the solvers on the instances they all solved (:func:`~toknet_bench.results.store.
     shared_cases`; raw: those with a measured time for every solver), ``notes`` says on how
     many when some solver has others, and why a solver left out gets no figure."""
     snaps = res.snaps[res.snaps["suite"] == suite] if len(res.snaps) else res.snaps

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..breakdown import reported
+from ..results.breakdown import reported
 from .downsample import minmax_indices
 
 PALETTE = (
@@ -244,7 +244,7 @@ def pos_err_figure(tr: pd.DataFrame, buckets: int) -> dict:
 def error_identity_figure(tr: pd.DataFrame, buckets: int, epsilon: float) -> dict:
     """Per axis, the position error e = r_d − r [m] (solid) and its prediction from the
     network state, e(t₁) − ε(λ(t) − λ(t₁)) (dashed): equal for b = 0 (docs/design.md §6)."""
-    from ..stats import error_identity
+    from ..results.stats import error_identity
 
     de, dl = error_identity(tr, epsilon)
     t = tr["t"].to_numpy(float)[1:]
@@ -310,7 +310,7 @@ def velocity_figure(tr: pd.DataFrame, buckets: int, limits: np.ndarray | None) -
 
 def joint_accelerations(tr: pd.DataFrame, dt: float) -> np.ndarray:
     """(steps, n) applied joint accelerations [rad/s²], as ``accel_*`` measures them
-    (:func:`toknet_bench.metrics.smoothness`): per period, the change of the joints' own mean
+    (:func:`toknet_bench.loop.metrics.smoothness`): per period, the change of the joints' own mean
     velocity Δθ/dt [rad/s] over ``dt`` [s], from rest. The last period's mean velocity needs
     the state after it, which the trace does not hold: its command θ̇ stands for it."""
     n = len([c for c in tr.columns if c.startswith("thetadot_")])

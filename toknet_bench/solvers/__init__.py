@@ -2,7 +2,9 @@
 
 ``make_solver(name, profile)`` builds one; ``available_solvers()`` lists them all with their
 availability; ``register_solver`` adds user solvers; ``verify`` checks any answer
-independently of what the solver claims.
+independently of what the solver claims. :mod:`.profiles` loads settings profiles.
+
+Imports: ``problem`` and ``reference`` (``exact`` is the closed form).
 """
 
 from .base import (

@@ -2,7 +2,7 @@
 
 Every solver — a ``qpsolvers`` backend called cold, a native adapter that keeps its solver
 object across control steps, cvxpy, the exact reference — is a :class:`QPSolver` whose
-:meth:`QPSolver.solve` takes a :class:`~toknet_bench.formulation.KinematicQP` and returns a
+:meth:`QPSolver.solve` takes a :class:`~toknet_bench.problem.formulation.KinematicQP` and returns a
 :class:`Solution`. ``solve`` never raises: exceptions, refusals (quadprog's "P is not positive
 definite"), iteration or time limits and NaN come back as ``found=False`` with a ``reason``.
 
@@ -25,11 +25,11 @@ import numba
 import numpy as np
 
 from ..errors import ToknetError
-from ..formulation import KinematicQP
+from ..problem.formulation import KinematicQP
 from .causes import native_cause
 
 if TYPE_CHECKING:
-    from ..profiles import Profile
+    from .profiles import Profile
     from .settings import Library
 
 
@@ -161,7 +161,7 @@ class QPSolver(ABC):
         """
         t0 = time.perf_counter()
         try:
-            if qp.least_squares:  # the box-keeping fallback (toknet_bench.limits)
+            if qp.least_squares:  # the box-keeping fallback (toknet_bench.loop.limits)
                 sol = self._solve_fallback(qp, warm_start)
             else:
                 sol = self._solve(qp, warm_start)
@@ -176,7 +176,7 @@ class QPSolver(ABC):
 
     def _solve_fallback(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         """Solve the box-keeping fallback of an infeasible step
-        (:class:`toknet_bench.limits.BoxLeastSquares`: least squares over the box, no
+        (:class:`toknet_bench.loop.limits.BoxLeastSquares`: least squares over the box, no
         equality) by this solver's library, through its cold qpsolvers backend
         (:attr:`fallback_backend`) with the settings that backend accepts; may raise."""
         cold = getattr(self, "_fallback_solver", None)
@@ -412,7 +412,7 @@ def validate_profile(profile: Profile, solvers: list[str] | None = None) -> None
         ToknetError: one line naming the profile, the solver and the parameter, and listing
             the valid names.
     """
-    from ..profiles import check_tolerance
+    from .profiles import check_tolerance
 
     check_tolerance(profile)
     for solver, settings in profile.solvers.items():
@@ -445,7 +445,7 @@ def make_solver(name: str, profile: Profile | str = "default") -> QPSolver:
         ToknetError: unknown solver (the message lists the known ones), a solver whose package
             is missing, or a bad profile (its sections for ``name`` and its twins are checked).
     """
-    from ..profiles import load_profile
+    from .profiles import load_profile
 
     entry = solver_entry(name)
     ok, why = _importable(entry.modules)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-from ..schema import CAUSES
+from ..columns import CAUSES
 
 #: The claim an adapter maps an infeasibility status to (resolved by :func:`classify`).
 INFEASIBLE = "infeasible"

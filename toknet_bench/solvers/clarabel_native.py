@@ -16,7 +16,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from ..formulation import KinematicQP
+from ..problem.formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
 from .osqp_native import triu_pattern
 from .settings import CLARABEL

@@ -20,7 +20,7 @@ import warnings
 
 import numpy as np
 
-from ..formulation import KinematicQP
+from ..problem.formulation import KinematicQP
 from .base import QPSolver, Solution, SolverEntry, register_prefix, register_solver
 from .osqp_native import osqp_module
 from .settings import LIBRARIES

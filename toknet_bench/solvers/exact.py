@@ -1,6 +1,6 @@
 """``exact``: the reference ``k*`` (the LP equivalent of (5), docs/design.md §1) as a solver.
 
-Wraps :func:`toknet_bench.reference.solve_reference` (DAQP's active set by default, HiGHS's
+Wraps :func:`toknet_bench.reference.kstar.solve_reference` (DAQP's active set by default, HiGHS's
 simplex with ``method = "highs"``) for k*, then picks one point of the optimal face: the
 minimum-norm θ̇ at k = k* (docs/design.md §5),
 
@@ -29,7 +29,7 @@ from dataclasses import replace
 import daqp
 import numpy as np
 
-from ..formulation import KinematicQP
+from ..problem.formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
 from .settings import parameters
 
@@ -42,12 +42,12 @@ class ExactSolver(QPSolver):
 
     @classmethod
     def valid_settings(cls) -> frozenset[str] | None:
-        from ..reference import solve_reference
+        from ..reference.kstar import solve_reference
 
         return parameters(solve_reference, {"qp"})
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
-        from ..reference import solve_reference
+        from ..reference.kstar import solve_reference
 
         method = str(self.settings.get("method", "daqp"))
         t0 = time.perf_counter()

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from ..formulation import KinematicQP
+from ..problem.formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
 from .settings import OSQP
 

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from ..formulation import KinematicQP
+from ..problem.formulation import KinematicQP
 from .base import QPSolver, Solution, register_solver
 from .settings import PROXQP
 

@@ -22,7 +22,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from ..formulation import KinematicQP
+from ..problem.formulation import KinematicQP
 from .base import QPSolver, Solution, failure, one_line, register_solver
 from .clarabel_native import CLARABEL_STATUS_CAUSES
 from .osqp_native import OSQP_STATUS_CAUSES, osqp_module

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formulation import KinematicQP
+from ..problem.formulation import KinematicQP
 from .base import Solution
 from .causes import classify
 
@@ -114,7 +114,7 @@ def verify(qp: KinematicQP, sol: Solution, k_star: float, tol: float) -> Verific
     Args:
         qp: the instance.
         sol: any solver's answer.
-        k_star: the exact optimal k of ``qp`` (from :mod:`toknet_bench.reference`).
+        k_star: the exact optimal k of ``qp`` (from :mod:`toknet_bench.reference.kstar`).
         tol: tolerance [-], absolute on residuals, relative on k (the profile's ``tolerance``).
     """
     w = sol.w

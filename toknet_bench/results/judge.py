@@ -1,0 +1,109 @@
+"""Task tolerances (docs/design.md §6): what the robot's applied motion must meet over a run,
+apart from the solver's accuracy.
+
+A suite's ``[task]`` table sets them (``position``, ``velocity_excess``,
+``acceleration_excess``); a suite without it gets these defaults. ``meets_task`` and
+``task_reason`` are decided when runs.csv is built from the run records
+(:meth:`toknet_bench.results.store.ResultsStore.rebuild_tables`), with the tolerances meta.json
+records per suite, so that editing a tolerance needs a rebuild of the tables, not a rerun.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..errors import ToknetError
+
+
+@dataclass(frozen=True)
+class TaskTolerances:
+    """Tolerances of the task, on the applied motion over the whole run.
+
+    Attributes:
+        position: max end-effector position error ‖r_d − r‖ [m].
+        velocity_excess: max excess of the applied joint velocity over its limit [rad/s].
+        acceleration_excess: max excess of the applied joint acceleration |Δθ̇|/dt over the
+            acceleration limit [rad/s²] (runs with an acceleration limit only).
+    """
+
+    position: float = 1e-3
+    velocity_excess: float = 1e-3
+    acceleration_excess: float = 1e-2
+
+    def __post_init__(self) -> None:
+        for name in ("position", "velocity_excess", "acceleration_excess"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and not isinstance(v, bool)
+                    and math.isfinite(v) and v >= 0):
+                raise ToknetError(f"task.{name} must be a finite number >= 0, got {v!r}")
+
+    def as_dict(self) -> dict[str, float]:
+        """The tolerances as meta.json records them (``[task]``'s keys)."""
+        return {k: float(v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_meta(cls, entry: Mapping | None) -> TaskTolerances:
+        """The tolerances of a meta.json suite entry's ``task`` (the defaults when absent)."""
+        task = (entry or {}).get("task") or {}
+        return cls(**{k: v for k, v in task.items() if k in cls.__dataclass_fields__})
+
+
+#: The tests of the task, in the order ``task_reason`` names the first that fails:
+#: (runs.csv column, tolerance attribute, label, unit).
+TESTS = (
+    ("pos_err_max_m", "position", "position error", "m"),
+    ("vel_violation_max", "velocity_excess", "velocity excess", "rad/s"),
+    ("accel_excess_max", "acceleration_excess", "acceleration excess", "rad/s²"),
+)
+
+
+def _metric(runs: pd.DataFrame, col: str, missing: float) -> np.ndarray:
+    """Column ``col`` as floats; ``missing`` where the table lacks it (a results folder
+    written before it existed)."""
+    if col not in runs.columns:
+        return np.full(len(runs), missing)
+    return pd.to_numeric(runs[col], errors="coerce").to_numpy(float, copy=True)
+
+
+def judge_task(runs: pd.DataFrame, tol: TaskTolerances) -> tuple[np.ndarray, list[str]]:
+    """``(meets_task, task_reason)`` per run of ``runs`` under ``tol``: a run meets the task
+    when it completed and its applied motion stayed within every tolerance of :data:`TESTS`
+    over the whole run; the reason names the first failing test with its value and the
+    tolerance ('' when met). A run without ``accel_excess_max`` had no acceleration limit
+    (0 excess); a NaN position error or velocity excess (never measured) fails."""
+    status = runs["status"].astype(str).to_numpy() if len(runs) else np.array([], dtype=str)
+    values = {col: _metric(runs, col, 0.0 if col == "accel_excess_max" else math.nan)
+              for col, _, _, _ in TESTS}
+    a = values["accel_excess_max"]  # an empty cell: a run without the limit
+    values["accel_excess_max"] = np.where(np.isnan(a), 0.0, a)
+    meets, reasons = np.ones(len(runs), dtype=bool), [""] * len(runs)
+    for i in range(len(runs)):
+        if status[i] != "completed":
+            meets[i], reasons[i] = False, f"not completed ({status[i]})"
+            continue
+        for col, attr, label, unit_ in TESTS:
+            v, limit = values[col][i], getattr(tol, attr)
+            if not v <= limit:  # NaN fails
+                meets[i], reasons[i] = False, f"{label} {v:.2e} {unit_} > {limit:.2g} {unit_}"
+                break
+    return meets, reasons
+
+
+def task_columns(runs: pd.DataFrame, suites: Mapping[str, Mapping]) -> pd.DataFrame:
+    """``runs`` with ``meets_task`` and ``task_reason`` set, each run judged with its suite's
+    tolerances (``suites``: meta.json's suite entries; defaults for a suite without
+    ``task``)."""
+    runs = runs.copy()
+    meets = pd.Series(False, index=runs.index, dtype=bool)
+    reason = pd.Series("", index=runs.index, dtype=object)
+    if len(runs):
+        for name, g in runs.groupby(runs["suite"].astype(str), sort=False):
+            m, r = judge_task(g, TaskTolerances.from_meta(suites.get(name)))
+            meets.loc[g.index], reason.loc[g.index] = m, r
+    runs["meets_task"], runs["task_reason"] = meets, reason
+    return runs
