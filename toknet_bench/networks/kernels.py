@@ -77,6 +77,7 @@ from .rk4 import (
     RNN,
     Forcing,
     Network,
+    Scratch,
     Span,
     Tally,
     _add3,
@@ -150,20 +151,16 @@ def _fused_loop(kind: int, comp: bool):
         h, acc, mn, mx = span.h, out.acc, out.mn, out.mx
         ie = 1.0 / net.eps
         half, sixth = 0.5 * h, h / 6.0
-        ws, kw = np.empty(N), np.empty((3, N))
         p = net.om2.shape[0]
         nc = N if comp else 0
         i0 = N + 3
-        m0 = x[i0:i0 + nc]
         mu = x[i0 + nc:i0 + nc + p * nc]
         eta = x[i0 + nc + p * nc:i0 + nc + 2 * p * nc]
-        m0s = np.empty(nc)
-        km0 = np.empty((3, nc))
-        uu = np.empty((4, nc))
-        sums = np.empty((4, nc))
         co, om2sum = _osc_setup(comp, net.om2, h)
+        scratch = Scratch(np.empty(N), np.empty((3, N)), x[i0:i0 + nc], np.empty(nc),
+                          np.empty((3, nc)), np.empty((4, nc)), np.empty((4, nc)), om2sum)
         if comp:
-            _osc_sums(net.om2, mu, eta, sums)
+            _osc_sums(net.om2, mu, eta, scratch.osc_sums)
         dxc = np.empty(N + 3)
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)  # harmonics by exact rotation
         pb = pc = 0.0
@@ -173,25 +170,21 @@ def _fused_loop(kind: int, comp: bool):
             if noisy:
                 pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
                 pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-            tn = _stage(kind, comp, 1, net, ie, nz.wt, pa, h, x, ws, kw, l0, _add3(t, l0),
-                        m0, m0s, km0, uu, sums, mu, eta, co, om2sum, acc)
+            tn = _stage(kind, comp, 1, net, ie, nz.wt, pa, h, x, l0, _add3(t, l0), scratch, acc)
             a1 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             lam = _axpy3(l0, half, a1)
-            tn = _stage(kind, comp, 2, net, ie, nz.wt, pb, h, x, ws, kw, lam, _add3(t, lam),
-                        m0, m0s, km0, uu, sums, mu, eta, co, om2sum, acc)
+            tn = _stage(kind, comp, 2, net, ie, nz.wt, pb, h, x, lam, _add3(t, lam), scratch, acc)
             a2 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             lam = _axpy3(l0, half, a2)
-            tn = _stage(kind, comp, 3, net, ie, nz.wt, pb, h, x, ws, kw, lam, _add3(t, lam),
-                        m0, m0s, km0, uu, sums, mu, eta, co, om2sum, acc)
+            tn = _stage(kind, comp, 3, net, ie, nz.wt, pb, h, x, lam, _add3(t, lam), scratch, acc)
             a3 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             lam = _axpy3(l0, h, a3)
-            tn = _stage(kind, comp, 4, net, ie, nz.wt, pc, h, x, ws, kw, lam, _add3(t, lam),
-                        m0, m0s, km0, uu, sums, mu, eta, co, om2sum, acc)
+            tn = _stage(kind, comp, 4, net, ie, nz.wt, pc, h, x, lam, _add3(t, lam), scratch, acc)
             if comp:
-                _osc_step(net.om2, co, uu, mu, eta, sums)
+                _osc_step(net.om2, co, scratch.osc_inputs, mu, eta, scratch.osc_sums)
             a4 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             l0 = _rk4_3(l0, sixth, a1, a2, a3, a4)

@@ -1,6 +1,6 @@
 """The pieces of the compiled RK4 integrator that its three loops (:mod:`.kernels`) share:
 the argument tuples (:class:`Network`, :class:`Forcing`, :class:`Span`, :class:`Tally`), the
-network kinds, the forcing φ(t) and its rotations, ξ and ẇ per kind (:func:`_f`), the
+fused loop's stage arrays (:class:`Scratch`), the network kinds, the forcing φ(t) and its rotations, ξ and ẇ per kind (:func:`_f`), the
 residuals and stop tests, the compensator's oscillator bank and the fused loop's stage
 (:func:`_stage`). The equations are in :mod:`.kernels`' docstring and docs/design.md §2.
 """
@@ -445,37 +445,84 @@ def _osc_step(om2, co, uu, mu, eta, sums):
             sums[3, j] += w2 * eq_n
 
 
-@njit(inline="always", **_OPTS)
-def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, uu, sums,
-           mu, eta, co, om2sum, acc):
-    """RK4 stage ``s`` (1–4, a constant) of the fused m = 3 loop: one pass over the components.
+class Scratch(NamedTuple):
+    """The fused loop's arrays that its four RK4 stages (:func:`_stage`) read and write, made
+    once per kernel call (N = len(w); the compensator's have length 0 without it).
 
-    Stage state: w = ``x[:N]`` for s = 1, else ``ws``; λ = ``lam`` (3 floats); ``y`` = Υw + λ
-    (rnn). Writes kₛ of w into ``kw[s−1]`` and, for s < 4, the next stage state into ``ws``;
-    s = 4 ends the step in place (w in x, ∫w into ``acc``, μ₀, the oscillators). Returns the
-    3-vector (as floats) M·(next stage w) for rnn/minnorm (the next Υw or Jθ̇), M·Jᵀλ for
-    feedback (this stage's JJᵀλ). With ``comp``, eq. (11): μ₀ (``m0``/``m0s``/``km0``) like w;
-    the oscillators (``mu``, ``eta``) by :func:`_osc_coefs`, their stage sums Σₖμₖ from the
-    step-start ``sums`` and the stage inputs uₛ kept in ``uu``; ``om2sum`` = Σₖωₖ².
-    Written as kₛ = (f − w/ε) + P_Ω(·)/ε with f = wt·φ (+ φ̂/ε), and the next
-    w = (x + d (f − w/ε)) + (d/ε) P_Ω(·), so only the projection and one FMA lie between this
+    Attributes:
+        w_next: (N,) the next stage's w [rad/s; -].
+        k_w: (3, N) k₁, k₂, k₃ of w (its derivative at the first three stages).
+        mu0: (N,) μ₀, a view into the state x (updated at the step's end).
+        mu0_next: (N,) the next stage's μ₀.
+        k_mu0: (3, N) k₁, k₂, k₃ of μ₀ (ξ at the first three stages).
+        osc_inputs: (4, N) the oscillators' stage inputs uₛ = c₁(εw + μ₀), combined at the
+            step's end into :func:`_osc_step`'s rows.
+        osc_sums: (4, N) Σₖμₖ, Σₖηₖ, Σₖωₖ²μₖ, Σₖωₖ²ηₖ at the step's start.
+        omega2_sum: Σₖωₖ² [rad²/s²] (0 without the compensator).
+    """
+
+    w_next: np.ndarray
+    k_w: np.ndarray
+    mu0: np.ndarray
+    mu0_next: np.ndarray
+    k_mu0: np.ndarray
+    osc_inputs: np.ndarray
+    osc_sums: np.ndarray
+    omega2_sum: float
+
+
+@njit(inline="always", **_OPTS)
+def _osc_stage_sum(stage, sums, inputs, j, h, p, omega2_sum):
+    """Σₖμₖ of component j at RK4 stage ``stage`` (a constant) from the step-start sums
+    (:class:`Scratch` ``osc_sums``) and the earlier stages' inputs (``osc_inputs``):
+    RK4's own stage states of the oscillators (:func:`_osc_coefs`), summed over the p of them."""
+    half = 0.5 * h
+    if stage == 1:
+        return sums[0, j]
+    if stage == 2:
+        return sums[0, j] + half * sums[1, j] + p * half * inputs[0, j]
+    if stage == 3:
+        return (sums[0, j] + half * sums[1, j] - (half * half) * sums[2, j]
+                + p * half * inputs[1, j])
+    h3 = 0.25 * h * h * h
+    return (sums[0, j] + h * sums[1, j] - (half * h) * sums[2, j]
+            - h3 * (sums[3, j] + omega2_sum * inputs[0, j]) + p * h * inputs[2, j])
+
+
+@njit(inline="always", **_OPTS)
+def _stage(kind, comp, stage, net, inv_eps, noise_weights, phi, h, x, lam, y, scratch,
+           integral):
+    """RK4 stage ``stage`` (1–4, a constant) of the fused m = 3 loop: one pass over the
+    components.
+
+    Stage state: w = ``x[:N]`` for stage 1, else ``scratch.w_next``; λ = ``lam`` (3 floats);
+    ``y`` = Υw + λ (rnn). ``inv_eps`` = 1/ε [1/s]; the state noise is ``noise_weights``·``phi``
+    (φ at this stage's time); ``h`` the step [s]. Writes kₛ of w into ``scratch.k_w[stage−1]``
+    and, for stages 1–3, the next stage state into ``scratch.w_next``; stage 4 ends the step
+    in place (w in x, ∫w dt into ``integral``, μ₀, the oscillators' inputs for
+    :func:`_osc_step`). Returns the 3-vector (as floats) M·(next stage w) for rnn/minnorm
+    (the next Υw or Jθ̇), M·Jᵀλ for feedback (this stage's JJᵀλ). With ``comp``, eq. (11):
+    μ₀ like w, and the oscillators' stage sums by :func:`_osc_stage_sum`.
+    Written as kₛ = q + P_Ω(·)/ε with q = f − w/ε, f = wt·φ (+ φ̂/ε), and the next
+    w = (x + d·q) + (d/ε) P_Ω(·), so only the projection and one FMA lie between this
     stage's y/λ and the next stage's 3-sums (d = h/2, h/2, h, h/6).
     """
     M, N = net.M, net.M.shape[1]
-    l0, l1, l2 = lam
+    lam0, lam1, lam2 = lam
     y0, y1, y2 = y
     rho, eps, c0, c1 = net.rho, net.eps, net.c0, net.c1
-    half = 0.5 * h
+    w_next, k_w, mu0, mu0_next = scratch.w_next, scratch.k_w, scratch.mu0, scratch.mu0_next
+    k_mu0, inputs = scratch.k_mu0, scratch.osc_inputs
     sixth = h / 6.0
-    cn = half if s < 3 else h  # the next stage's offset
-    d = cn if s < 4 else sixth  # the weight of this stage's k in the next w
-    die = d * ie
+    offset = 0.5 * h if stage < 3 else h  # the next stage's time offset in the step
+    weight = offset if stage < 4 else sixth  # the weight of this stage's k in the next w
+    weight_ie = weight * inv_eps
     p = net.om2.shape[0]
     t0 = 0.0
     t1 = 0.0
     t2 = 0.0
     for j in range(N):
-        w = x[j] if s == 1 else ws[j]
+        w = x[j] if stage == 1 else w_next[j]
         # the chain from y (or λ) to the next w is kept short: everything that does not
         # depend on y/λ (the w terms, the noise, φ̂) goes into f and into the next w's base
         if kind == RNN:
@@ -483,7 +530,7 @@ def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, 
             z = (1.0 - rho) * w + net.g0[j] - M[0, j] * y0 - M[1, j] * y1 - M[2, j] * y2
             c = _clip(z, net.lb[j], net.ub[j])
         else:
-            jl = M[0, j] * l0 + M[1, j] * l1 + M[2, j] * l2
+            jl = M[0, j] * lam0 + M[1, j] * lam1 + M[2, j] * lam2
             # min(max()) is _clip's own selects (numba: max(a, b) = b if b > a else a, so
             # NaN passes through) without its branches: the same bits, pdnn ≈ 10 % faster;
             # in the rnn branch above it changes LLVM's reassociation (bits) and gains nothing
@@ -495,43 +542,34 @@ def _stage(kind, comp, s, net, ie, wt, phi, h, x, ws, kw, lam, y, m0, m0s, km0, 
         xi = w - c  # k = f − ξ/ε = (f − w/ε) + c/ε
         u = 0.0
         if comp:
-            mz = m0[j] if s == 1 else m0s[j]
-            if s == 1:
-                smu = sums[0, j]
-            elif s == 2:
-                smu = sums[0, j] + half * sums[1, j] + p * half * uu[0, j]
-            elif s == 3:
-                smu = (sums[0, j] + half * sums[1, j] - (half * half) * sums[2, j]
-                       + p * half * uu[1, j])
-            else:
-                h3 = 0.25 * h * h * h
-                smu = (sums[0, j] + h * sums[1, j] - (half * h) * sums[2, j]
-                       - h3 * (sums[3, j] + om2sum * uu[0, j]) + p * h * uu[2, j])
+            mz = mu0[j] if stage == 1 else mu0_next[j]
+            smu = _osc_stage_sum(stage, scratch.osc_sums, inputs, j, h, p, scratch.omega2_sum)
             phihat = -c0 * eps * w - c0 * mz - eps * smu
-            f = phihat * ie + wt[j] * phi
+            f = phihat * inv_eps + noise_weights[j] * phi
             u = c1 * (eps * w + mz)
         else:
-            f = wt[j] * phi
-        k = (f - w * ie) + c * ie
-        if s < 4:
-            wn = (x[j] + d * (f - w * ie)) + die * c
-            kw[s - 1, j] = k
-            ws[j] = wn
+            f = noise_weights[j] * phi
+        q = f - w * inv_eps
+        k = q + c * inv_eps
+        if stage < 4:
+            wn = (x[j] + weight * q) + weight_ie * c
+            k_w[stage - 1, j] = k
+            w_next[j] = wn
             if comp:
-                km0[s - 1, j] = xi
-                m0s[j] = m0[j] + cn * xi
-                uu[s - 1, j] = u
+                k_mu0[stage - 1, j] = xi
+                mu0_next[j] = mu0[j] + offset * xi
+                inputs[stage - 1, j] = u
         else:
-            k1, k2, k3 = kw[0, j], kw[1, j], kw[2, j]
-            acc[j] += h * x[j] + h * sixth * (k1 + k2 + k3)
-            wn = (x[j] + sixth * (k1 + 2.0 * (k2 + k3)) + d * (f - w * ie)) + die * c
+            k1, k2, k3 = k_w[0, j], k_w[1, j], k_w[2, j]
+            integral[j] += h * x[j] + h * sixth * (k1 + k2 + k3)
+            wn = (x[j] + sixth * (k1 + 2.0 * (k2 + k3)) + weight * q) + weight_ie * c
             x[j] = wn
             if comp:
-                m0[j] += sixth * (km0[0, j] + 2.0 * (km0[1, j] + km0[2, j]) + xi)
-                u1, u2, u3 = uu[0, j], uu[1, j], uu[2, j]
-                uu[1, j] = u1 + u2
-                uu[2, j] = u1 + u2 + u3
-                uu[3, j] = sixth * (u1 + 2.0 * (u2 + u3) + u)
+                mu0[j] += sixth * (k_mu0[0, j] + 2.0 * (k_mu0[1, j] + k_mu0[2, j]) + xi)
+                u1, u2, u3 = inputs[0, j], inputs[1, j], inputs[2, j]
+                inputs[1, j] = u1 + u2
+                inputs[2, j] = u1 + u2 + u3
+                inputs[3, j] = sixth * (u1 + 2.0 * (u2 + u3) + u)
         if kind != FEEDBACK:
             t0 += M[0, j] * wn
             t1 += M[1, j] * wn
