@@ -1,8 +1,9 @@
 """The pieces of the compiled RK4 integrator that its three loops (:mod:`.kernels`) share:
 the argument tuples (:class:`Network`, :class:`Forcing`, :class:`Span`, :class:`Tally`), the
-fused loop's stage arrays (:class:`Scratch`), the network kinds, the forcing φ(t) and its rotations, ξ and ẇ per kind (:func:`_f`), the
-residuals and stop tests, the compensator's oscillator bank and the fused loop's stage
-(:func:`_stage`). The equations are in :mod:`.kernels`' docstring and docs/design.md §2.
+fused loop's stage arrays (:class:`Scratch`), the network kinds, the forcing φ(t) and its
+rotations, ξ and ẇ per kind (:func:`_f`), the residuals and stop tests, the compensator's
+oscillator bank and the fused loop's stage (:func:`_stage`). The equations are in
+:mod:`.kernels`' docstring and docs/design.md §2.
 """
 
 from __future__ import annotations
