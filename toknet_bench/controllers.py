@@ -83,7 +83,8 @@ class Controller(ABC):
                 settings) -> None:
         """Called once before a rollout, before :meth:`reset`, with its robot, desired path,
         start θ(0) [rad], joint velocity box [rad/s] and ``RolloutSettings``: a planning
-        controller plans here (``toppra-track``); the others need nothing."""
+        controller plans here (``toppra-track``), a network takes the acceleration limit; the QP
+        solvers need nothing."""
         return None
 
     @abstractmethod
@@ -232,6 +233,12 @@ class NetworkController(Controller):
     def __init__(self, network) -> None:  # a toknet_bench.networks.NetworkSolver
         self.network = network
         self.name = network.name
+
+    def prepare(self, robot, path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                settings) -> None:
+        """The run's acceleration limit bounds the network's θ̇ rate inside each period
+        (:meth:`~toknet_bench.networks.NetworkSolver.limit_acceleration`)."""
+        self.network.limit_acceleration(settings.acceleration_limit)
 
     def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
         self.network.reset(n, m, rng)

@@ -59,8 +59,9 @@ The key is a closure constant, so the compiled loop holds
 one ξ and one ẇ (a runtime branch between ξ bodies inside one loop measured 4x slower). The
 closures' constants are plain ints, so numba caches them on disk like module-level
 functions: the first process on a machine compiles (≈ 10–15 s CPU per loop here), later ones
-load them (≈ 0.1 s). :func:`lag_exact` solves the lag model of discrete solvers under state
-noise (docs/design.md §3) in closed form.
+load them (≈ 0.1 s).
+:func:`lag_exact` solves the lag model of discrete solvers under state noise
+(docs/design.md §3) in closed form.
 """
 
 from __future__ import annotations
@@ -118,20 +119,21 @@ from .simd import (
 
 
 @cache
-def rk4_kernel(kind: int, fused: bool, comp: bool, lanes: bool = False):
+def rk4_kernel(kind: int, fused: bool, comp: bool, lanes: bool = False, rate: bool = False):
     """The compiled RK4 loop ``kernel(net, nz, x, span, out) -> steps`` for one ξ (``kind``),
     the fused m = 3 loop or the general one (``fused``), with or without compensator (``comp``);
-    ``lanes``: the rnn loop for N = 8, m = 3 in SIMD lanes (:func:`_lanes_loop`).
+    ``lanes``: the rnn loop for N = 8, m = 3 in SIMD lanes (:func:`_lanes_loop`); ``rate``:
+    every stage's ẇ within ±``net.rate`` (the rate-limited ODE, docs/design.md §2).
 
     See :func:`integrate` for the semantics. Built once per key and process; numba caches
     the compiled code on disk (the closure's constants are plain ints).
     """
-    kind, fused, comp = int(kind), bool(fused), bool(comp)
+    kind, fused, comp, rate = int(kind), bool(fused), bool(comp), bool(rate)
     if lanes:
         if kind != RNN:
             raise ValueError("the lanes loop is the rnn network's (kind RNN) only")
-        return _lanes_loop(comp)
-    return _fused_loop(kind, comp) if fused else _general_loop(kind, comp)
+        return _lanes_loop(comp, rate)
+    return _fused_loop(kind, comp, rate) if fused else _general_loop(kind, comp, rate)
 
 
 def uses_lanes(kind: int, M: np.ndarray) -> bool:
@@ -140,7 +142,7 @@ def uses_lanes(kind: int, M: np.ndarray) -> bool:
     return kind == RNN and M.shape == (3, LANES)
 
 
-def _fused_loop(kind: int, comp: bool):
+def _fused_loop(kind: int, comp: bool, rate: bool):
     """The m = 3 loop: one pass over the components per RK4 stage (:func:`_stage`), λ and
     Υw in registers, the compensator's oscillators by RK4's closed-form map."""
 
@@ -170,19 +172,23 @@ def _fused_loop(kind: int, comp: bool):
             if noisy:
                 pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
                 pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-            tn = _stage(kind, comp, 1, net, ie, nz.wt, pa, h, x, l0, _add3(t, l0), scratch, acc)
+            tn = _stage(kind, comp, rate, 1, net, ie, nz.wt, pa, h, x, l0, _add3(t, l0),
+                        scratch, acc)
             a1 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             lam = _axpy3(l0, half, a1)
-            tn = _stage(kind, comp, 2, net, ie, nz.wt, pb, h, x, lam, _add3(t, lam), scratch, acc)
+            tn = _stage(kind, comp, rate, 2, net, ie, nz.wt, pb, h, x, lam, _add3(t, lam),
+                        scratch, acc)
             a2 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             lam = _axpy3(l0, half, a2)
-            tn = _stage(kind, comp, 3, net, ie, nz.wt, pb, h, x, lam, _add3(t, lam), scratch, acc)
+            tn = _stage(kind, comp, rate, 3, net, ie, nz.wt, pb, h, x, lam, _add3(t, lam),
+                        scratch, acc)
             a3 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             lam = _axpy3(l0, h, a3)
-            tn = _stage(kind, comp, 4, net, ie, nz.wt, pc, h, x, lam, _add3(t, lam), scratch, acc)
+            tn = _stage(kind, comp, rate, 4, net, ie, nz.wt, pc, h, x, lam, _add3(t, lam),
+                        scratch, acc)
             if comp:
                 _osc_step(net.om2, co, scratch.osc_inputs, mu, eta, scratch.osc_sums)
             a4 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
@@ -241,17 +247,29 @@ def _upsilon_t(rows, y):
 
 
 @njit(inline="always", **_LOPTS)
-def _lanes_stage(H, s, e, ecy, cnie, q, base, d, die, ie, rho1, lb, ub):
+def _lanes_stage(rate, H, s, e, ecy, cnie, q, base, d, die, ie, rho1, bounds):
     """One RK4 stage at state ``s`` (docs/design.md §2 "Lanes"): z = H s + e (the projection's
     argument), c = clip(z), k = q + c/ε (q = f − s/ε), the next stage state
     (base + d q) + (d/ε) c, z and F = ρ₁s + e (G s = ΥᵀΥ s = F − z), and the next stage's
-    e' = ecy − (cn/ε) G s (ecy = e + (cn/ε) Υᵀb: Υᵀλ at the next stage, by the Gram matrix)."""
+    e' = ecy − (cn/ε) G s (ecy = e + (cn/ε) Υᵀb: Υᵀλ at the next stage, by the Gram matrix).
+    Returns ξ = s − c first (the compensator's μ̇₀). ``bounds``: (lb, ub) of w, (−r, r) of
+    ẇ and ε; with ``rate``, k within ±r, the next stage state base + d k, and ξ plus the cut
+    ε(k − k bounded) (:func:`.rk4._f`)."""
+    lb, ub, r_lo, r_hi, eps = bounds
     z = _hz(H, s, e)
-    nxt = vclipfma(z, lb, ub, die, vfma(d, q, base))
     c = vclip(z, lb, ub)
+    if rate:
+        k_free = vfma(c, ie, q)
+        k = vclip(k_free, r_lo, r_hi)
+        nxt = vfma(d, k, base)
+        xi = vfma(eps, vsub(k_free, k), vsub(s, c))
+    else:
+        nxt = vclipfma(z, lb, ub, die, vfma(d, q, base))
+        k = vfma(c, ie, q)
+        xi = vsub(s, c)
     F = vfma(rho1, s, e)
     e_next = vfma(cnie, z, vsub(ecy, vmul(cnie, F)))
-    return c, vfma(c, ie, q), nxt, z, F, e_next
+    return xi, k, nxt, z, F, e_next
 
 
 @njit(inline="always", **_LOPTS)
@@ -293,12 +311,12 @@ def _lanes_flush(lam, rows, wsum, count, v, sixth, ie):
 
 
 @njit(inline="always", **_LOPTS)
-def _lanes_step(comp, H, C, w, e, m0, S, phis, x, imu, ieta, co, om2):
-    """One RK4 step of the N = 8 rnn network (the compensator too when ``comp``) from w and
-    e = χ − Υᵀλ: returns the new w, the new e (Υᵀλ carried by the Gram matrix),
-    w₁+2w₂+2w₃+w₄, μ₀ and the oscillators' sums (the oscillators themselves are updated in x).
-    ``C``: the constants of :func:`_lanes_loop`."""
-    (lb, ub, wt, yb, yb6, ie, rho1, half, h, six, hie, fie, sie, two, nc0e, c0, eps, c1,
+def _lanes_step(comp, rate, H, C, w, e, m0, S, phis, x, imu, ieta, co, om2):
+    """One RK4 step of the N = 8 rnn network (the compensator too when ``comp``, ẇ within
+    ±r when ``rate``) from w and e = χ − Υᵀλ: returns the new w, the new e (Υᵀλ carried by
+    the Gram matrix), w₁+2w₂+2w₃+w₄, μ₀ and the oscillators' sums (the oscillators themselves
+    are updated in x). ``C``: the constants of :func:`_lanes_loop`."""
+    (box, wt, yb, yb6, ie, rho1, half, h, six, hie, fie, sie, two, nc0e, c0, eps, c1,
      p_half, p_h, hh, half_h, h3, om2sum) = C
     S0, S1, S2, S3 = S
     ehy, efy = vfma(hie, yb, e), vfma(fie, yb, e)
@@ -308,42 +326,43 @@ def _lanes_step(comp, H, C, w, e, m0, S, phis, x, imu, ieta, co, om2):
         q1, u1 = _lanes_comp_f(w, m0, S0, wa, nc0e, c0, eps, ie, c1)
     else:
         q1 = vsub(wa, vmul(w, ie))
-    c1_, k1, s2, z1, F1, e2 = _lanes_stage(H, w, e, ehy, hie, q1, w, half, hie, ie, rho1, lb, ub)
+    xi1, k1, s2, z1, F1, e2 = _lanes_stage(rate, H, w, e, ehy, hie, q1, w, half, hie, ie, rho1, box)
     if comp:
         smu = vfma(p_half, u1, vfma(half, S1, S0))
-        q2, u2 = _lanes_comp_f(s2, vfma(half, vsub(w, c1_), m0), smu, wb, nc0e, c0, eps, ie, c1)
+        q2, u2 = _lanes_comp_f(s2, vfma(half, xi1, m0), smu, wb, nc0e, c0, eps, ie, c1)
     else:
         q2 = vsub(wb, vmul(s2, ie))
-    c2_, k2, s3, z2, F2, e3 = _lanes_stage(H, s2, e2, ehy, hie, q2, w, half, hie, ie, rho1, lb, ub)
+    xi2, k2, s3, z2, F2, e3 = _lanes_stage(rate, H, s2, e2, ehy, hie, q2, w, half, hie, ie, rho1,
+                                           box)
     if comp:
         smu = vfma(p_half, u2, vsub(vfma(half, S1, S0), vmul(hh, S2)))
-        q3, u3 = _lanes_comp_f(s3, vfma(half, vsub(s2, c2_), m0), smu, wb, nc0e, c0, eps, ie, c1)
+        q3, u3 = _lanes_comp_f(s3, vfma(half, xi2, m0), smu, wb, nc0e, c0, eps, ie, c1)
     else:
         q3 = vsub(wb, vmul(s3, ie))
-    c3_, k3, s4, z3, F3, e4 = _lanes_stage(H, s3, e3, efy, fie, q3, w, h, fie, ie, rho1, lb, ub)
+    xi3, k3, s4, z3, F3, e4 = _lanes_stage(rate, H, s3, e3, efy, fie, q3, w, h, fie, ie, rho1, box)
     if comp:
         smu = vfma(p_h, u3, vsub(vsub(vfma(h, S1, S0), vmul(half_h, S2)),
                                  vmul(h3, vfma(om2sum, u1, S3))))
-        q4, u4 = _lanes_comp_f(s4, vfma(h, vsub(s3, c3_), m0), smu, wc, nc0e, c0, eps, ie, c1)
+        q4, u4 = _lanes_comp_f(s4, vfma(h, xi3, m0), smu, wc, nc0e, c0, eps, ie, c1)
     else:
         q4 = vsub(wc, vmul(s4, ie))
     base = vfma(six, vfma(two, vadd(k2, k3), k1), w)
-    c4_, _, w_new, z4, F4, _ = _lanes_stage(H, s4, e4, efy, fie, q4, base, six, sie, ie, rho1,
-                                            lb, ub)
+    xi4, _, w_new, z4, F4, _ = _lanes_stage(rate, H, s4, e4, efy, fie, q4, base, six, sie, ie,
+                                            rho1, box)
     ws = vadd(vadd(w, s4), vmul(two, vadd(s2, s3)))
     # e ← e − (h/6)(G(w₁+2w₂+2w₃+w₄) − 6Υᵀb)/ε, with G w₄ = F₄ − z₄ last (z₄ ends the chain)
     g13 = vfma(two, vadd(vsub(F2, z2), vsub(F3, z3)), vsub(F1, z1))
     e = vfma(sie, z4, vsub(e, vmul(sie, vsub(vadd(g13, F4), yb6))))
     if comp:
-        xi = vfma(two, vadd(vsub(s2, c2_), vsub(s3, c3_)), vsub(w, c1_))
-        m0 = vfma(six, vadd(xi, vsub(s4, c4_)), m0)
+        xi = vfma(two, vadd(xi2, xi3), xi1)
+        m0 = vfma(six, vadd(xi, xi4), m0)
         u12 = vadd(u1, u2)
         uq = vmul(six, vadd(vfma(two, vadd(u2, u3), u1), u4))
         S = _lanes_osc(x, imu, ieta, co, om2, u1, u12, vadd(u12, u3), uq)
     return w_new, e, ws, m0, S
 
 
-def _lanes_loop(comp: bool):
+def _lanes_loop(comp: bool, rate: bool):
     """The rnn loop for N = 8, m = 3 (paper arm, Panda, xArm7) in 8-wide SIMD registers, in
     the Gram form (docs/design.md §2 "Lanes"); the same ODE and RK4 as :func:`_fused_loop`."""
 
@@ -358,7 +377,10 @@ def _lanes_loop(comp: bool):
         g0, six = vload(net.g0, 0), vsplat(sixth)
         p = net.om2.shape[0] if comp else 0
         co, om2sum = _osc_setup(comp, net.om2, h)
-        C = (vload(net.lb, 0), vload(net.ub, 0), vload(nz.wt, 0), yb,
+        r_hi = vload(net.rate, 0) if rate else vsplat(0.0)  # |ẇ| ≤ r (rate loops only)
+        box = (vload(net.lb, 0), vload(net.ub, 0), vsub(vsplat(0.0), r_hi), r_hi,
+               vsplat(net.eps))
+        C = (box, vload(nz.wt, 0), yb,
              vmul(vsplat(6.0), yb), vsplat(ie), vsplat(1.0 - net.rho), vsplat(half), vsplat(h),
              six, vsplat(half * ie), vsplat(h * ie), vsplat(sixth * ie), vsplat(2.0),
              vsplat(-net.c0 * net.eps), vsplat(net.c0), vsplat(net.eps), vsplat(net.c1),
@@ -384,7 +406,7 @@ def _lanes_loop(comp: bool):
             if noisy:
                 pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
                 pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-            w, e, ws, m0, S = _lanes_step(comp, H, C, w, e, m0, S, (pa, pb, pc), x, imu, ieta,
+            w, e, ws, m0, S = _lanes_step(comp, rate, H, C, w, e, m0, S, (pa, pb, pc), x, imu, ieta,
                                           co, net.om2)
             pa = pc
             acc = vfma(six, ws, acc)  # ∫w += h/6 (w₁ + 2w₂ + 2w₃ + w₄)
@@ -416,7 +438,7 @@ def _lanes_loop(comp: bool):
     return kernel
 
 
-def _general_loop(kind: int, comp: bool):
+def _general_loop(kind: int, comp: bool, rate: bool):
     """The any-m loop: stage derivatives by :func:`_f` into full-length k₁…k₄."""
     fused = False
 
@@ -440,13 +462,13 @@ def _general_loop(kind: int, comp: bool):
             if noisy:
                 pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
                 pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-            _f(kind, fused, comp, net, ie, nz.wt, pa, x, k1, tmp)
+            _f(kind, fused, comp, rate, net, ie, nz.wt, pa, x, k1, tmp)
             _axpy(x, half, k1, xt)
-            _f(kind, fused, comp, net, ie, nz.wt, pb, xt, k2, tmp)
+            _f(kind, fused, comp, rate, net, ie, nz.wt, pb, xt, k2, tmp)
             _axpy(x, half, k2, xt)
-            _f(kind, fused, comp, net, ie, nz.wt, pb, xt, k3, tmp)
+            _f(kind, fused, comp, rate, net, ie, nz.wt, pb, xt, k3, tmp)
             _axpy(x, h, k3, xt)
-            _f(kind, fused, comp, net, ie, nz.wt, pc, xt, k4, tmp)
+            _f(kind, fused, comp, rate, net, ie, nz.wt, pc, xt, k4, tmp)
             # ∫w over the step, RK4-consistent: h/6 (w₁ + 2w₂ + 2w₃ + w₄) = h x + h²/6 (k₁+k₂+k₃)
             for j in range(N):
                 acc[j] += h * x[j] + h * sixth * (k1[j] + k2[j] + k3[j])
@@ -477,7 +499,7 @@ def integrate(
     Python floats/ints as typed in the named tuples (one compiled signature).
     """
     M = net[0]
-    kernel = rk4_kernel(kind, M.shape[0] == 3, comp, uses_lanes(kind, M))
+    kernel = rk4_kernel(kind, M.shape[0] == 3, comp, uses_lanes(kind, M), net[-1].shape[0] > 0)
     return kernel(tuple(net), tuple(nz), x, tuple(span), tuple(out))
 
 

@@ -37,6 +37,7 @@ the noise passed (its harmonics with non-zero amplitude; none → a bias-only co
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -204,6 +205,37 @@ class NetworkSolver:
         self._n = self._m = 0
         self._p = 0
         self._om2 = _EMPTY
+        self._accel: np.ndarray | float | None = None
+        self._rate = _EMPTY
+
+    # -- acceleration limit ------------------------------------------------------------------
+    def limit_acceleration(self, acceleration: float | Sequence[float] | None) -> None:
+        """Bound the joints' acceleration in :meth:`advance` (docs/design.md §2 "Acceleration
+        limit"): |θ̈_j| = |ẇ_j| ≤ a_j at every RK4 stage, ``acceleration`` a [rad/s²] (scalar
+        or one per joint; None: none). k's rate stays free. The rollout sets it from its
+        ``acceleration_limit`` (:meth:`~toknet_bench.controllers.Controller.prepare`);
+        snapshots solve (5) without it."""
+        if acceleration is not None:
+            a = np.asarray(acceleration, dtype=float)
+            if a.ndim > 1 or not (np.isfinite(a).all() and (a > 0).all()):
+                raise ToknetError(f"acceleration must be finite and > 0, got {acceleration!r}")
+            acceleration = float(a) if a.ndim == 0 else a.copy()
+        self._accel, self._rate = acceleration, _EMPTY
+
+    def _rates(self) -> np.ndarray:
+        """The kernel's :attr:`~.rk4.Network.rate` for w: (N,) [rad/s²], a per joint and inf
+        for k; empty without an acceleration limit (the unlimited loops)."""
+        if self._accel is None:
+            return _EMPTY
+        if self._rate.shape[0] != self.N:
+            n = self._n
+            try:
+                r = np.broadcast_to(np.asarray(self._accel, dtype=float), (n,))
+            except ValueError:
+                raise ToknetError(f"{self.name}: acceleration limit has {np.size(self._accel)} "
+                                  f"entries for {n} joints") from None
+            self._rate = np.ascontiguousarray(np.append(r, np.inf) if self.has_k else r)
+        return self._rate
 
     # -- sizes ----------------------------------------------------------------------------------
     @property
@@ -312,9 +344,10 @@ class NetworkSolver:
         return w if self.has_k else np.append(w, 1.0)
 
     # -- data for the kernel ----------------------------------------------------------------------
-    def _network(self, qp: KinematicQP, comp: bool) -> tuple:
+    def _network(self, qp: KinematicQP, comp: bool, limited: bool = False) -> tuple:
         """The kernel's :class:`~.rk4.Network` for this QP (M, v, g0 per :mod:`.kernels`),
-        as a plain tuple (cheaper to build and to pass)."""
+        as a plain tuple (cheaper to build and to pass); ``limited``: with the acceleration limit
+        (:meth:`limit_acceleration`)."""
         if self.kind == rk4.RNN:
             M, v, g0, lb, ub = qp.upsilon, qp.b, qp.chi, qp.lb, qp.ub
         else:
@@ -326,7 +359,7 @@ class NetworkSolver:
         c = [np.ascontiguousarray(a, dtype=float) for a in (M, v, g0, lb, ub)]
         g = self.gains if comp else None
         return (*c, float(qp.rho), self.epsilon, g.c0 if g else 0.0, g.c1 if g else 0.0,
-                self._om2)
+                self._om2, self._rates() if limited else _EMPTY)
 
     def step_size(self, qp: KinematicQP, noise: HarmonicNoise | None) -> float:
         """The fine step h [s] the automatic rule gives for this QP and noise (or the user's h)."""
@@ -354,17 +387,19 @@ class NetworkSolver:
         check_every: int = 0,
         tol: float = 0.0,
         k_ref: float = math.nan,
+        limited: bool = False,
     ) -> tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """``nsteps`` RK4 steps of ``h`` [s] from ``t0`` [s] on the state (see
-        :func:`.kernels.integrate`); returns (steps taken or −1, (acc, mn, mx, res) as in
-        :class:`~.rk4.Tally`; res is empty unless ``check_every > 0``)."""
+        :func:`.kernels.integrate`), with the acceleration limit when ``limited``; returns (steps
+        taken or −1, (acc, mn, mx, res) as in :class:`~.rk4.Tally`; res is empty unless
+        ``check_every > 0``)."""
         N, n, x = self.N, self._n, self._x
         comp = x.shape[0] > N + self._m
         mn = x[:n].copy()
         # plain tuples in the field order of kernels.Span / Tally (a third of the named cost)
         span = (float(t0), float(h), int(nsteps), int(check_every), float(tol), float(k_ref))
         out = (np.zeros(N), mn, mn.copy(), np.full(3, math.inf) if check_every > 0 else _EMPTY)
-        steps = kernels.integrate(self.kind, comp, self._network(qp, comp),
+        steps = kernels.integrate(self.kind, comp, self._network(qp, comp, limited),
                                   _forcing(noise, N, n + 1), x, span, out)
         return steps, out
 
@@ -375,12 +410,12 @@ class NetworkSolver:
         """Integrate one control period [t0, t0+dt] [s] with the QP data held.
 
         Non-finite states are not raised: the returned arrays carry NaN and the runner
-        classifies the run as failed.
+        classifies the run as failed. :meth:`limit_acceleration` bounds θ̇'s rate.
         """
         self._require(qp, noise)
         dt = _period(dt)
         nsteps = max(1, math.ceil(dt / self.step_size(qp, noise) - 1e-9))
-        steps, (acc, mn, mx, _) = self._run(qp, t0, dt / nsteps, nsteps, noise)
+        steps, (acc, mn, mx, _) = self._run(qp, t0, dt / nsteps, nsteps, noise, limited=True)
         n, N = self._n, self.N
         if steps < 0:
             acc[:] = np.nan

@@ -36,6 +36,8 @@ class Network(NamedTuple):
         M: (m, N) [-]. v: (m,). g0, lb, ub: (N,), lb/ub the bounds of w [rad/s; -].
         rho: ρ of eq. (9) [-]. eps: ε [s]. c0 [1/s], c1: compensator gains.
         om2: compensator ωᵢ² (p,) [rad²/s²] (c0, c1, om2 unused without compensator).
+        rate: (N,) the bound r on |ẇ| per component [rad/s² for θ̇; 1/s for k] (inf: none),
+            read by the loops built with ``rate`` (:func:`_bound`); empty otherwise.
     """
 
     M: np.ndarray
@@ -48,6 +50,7 @@ class Network(NamedTuple):
     c0: float
     c1: float
     om2: np.ndarray
+    rate: np.ndarray
 
 
 class Forcing(NamedTuple):
@@ -182,6 +185,12 @@ def _clip(z, lo, hi):
 
 
 @njit(inline="always", **_OPTS)
+def _bound(v, r):
+    """v within [−r, r] (r ≥ 0; inf: v itself; a NaN v stays NaN)."""
+    return min(max(v, -r), r)
+
+
+@njit(inline="always", **_OPTS)
 def _extremes(x, mn, mx):
     """mn/mx (n) ← elementwise min/max with x[:n] (NaN leaves them unchanged)."""
     for j in range(mn.shape[0]):
@@ -278,14 +287,17 @@ def _xi(kind, fused, net, ie, x, dx, tmp):
 
 
 @njit(inline="always", **_OPTS)
-def _f(kind, fused, comp, net, ie, wt, phi, x, dx, tmp):
+def _f(kind, fused, comp, rate, net, ie, wt, phi, x, dx, tmp):
     """dx = f(x) at noise value φ: ξ (in dx[:N]) turned into ẇ, and, with ``comp``, the
-    compensator of eq. (11): φ̂ in ẇ and μ₀', μᵢ', ηᵢ'."""
+    compensator of eq. (11): φ̂ in ẇ and μ₀', μᵢ', ηᵢ'. With ``rate``, ẇ within ±``net.rate``
+    (:func:`_bound`), and μ₀' = ξ + ε(ẇ − ẇ_bounded) (docs/design.md §2 "Rate limits")."""
     _xi(kind, fused, net, ie, x, dx, tmp)
     m, N = net.M.shape[0], net.M.shape[1]
     if not comp:
         for j in range(N):
             dx[j] = wt[j] * phi - dx[j] * ie
+            if rate:
+                dx[j] = _bound(dx[j], net.rate[j])
         return
     p, eps, c0, c1, om2 = net.om2.shape[0], net.eps, net.c0, net.c1, net.om2
     i0 = N + m
@@ -298,6 +310,10 @@ def _f(kind, fused, comp, net, ie, wt, phi, x, dx, tmp):
             smu += x[imu + k * N + j]
         phihat = -c0 * eps * x[j] - c0 * x[i0 + j] - eps * smu
         dx[j] = (phihat - xi) * ie + wt[j] * phi
+        if rate:  # ẇ bounded; μ₀ takes the cut ε(ẇ − ẇ_bounded): εw + μ₀ as without the bound
+            kept = _bound(dx[j], net.rate[j])
+            xi += eps * (dx[j] - kept)
+            dx[j] = kept
         dx[i0 + j] = xi
         base = c1 * (eps * x[j] + x[i0 + j])
         for k in range(p):
@@ -491,7 +507,7 @@ def _osc_stage_sum(stage, sums, inputs, j, h, p, omega2_sum):
 
 
 @njit(inline="always", **_OPTS)
-def _stage(kind, comp, stage, net, inv_eps, noise_weights, phi, h, x, lam, y, scratch,
+def _stage(kind, comp, rate, stage, net, inv_eps, noise_weights, phi, h, x, lam, y, scratch,
            integral):
     """RK4 stage ``stage`` (1–4, a constant) of the fused m = 3 loop: one pass over the
     components.
@@ -504,6 +520,8 @@ def _stage(kind, comp, stage, net, inv_eps, noise_weights, phi, h, x, lam, y, sc
     :func:`_osc_step`). Returns the 3-vector (as floats) M·(next stage w) for rnn/minnorm
     (the next Υw or Jθ̇), M·Jᵀλ for feedback (this stage's JJᵀλ). With ``comp``, eq. (11):
     μ₀ like w, and the oscillators' stage sums by :func:`_osc_stage_sum`.
+    With ``rate``, kₛ within ±``net.rate`` (:func:`_bound`), the next w = x + d·kₛ, and μ₀'s
+    ξ plus the cut ε(kₛ − kₛ bounded) (:func:`_f`).
     Written as kₛ = q + P_Ω(·)/ε with q = f − w/ε, f = wt·φ (+ φ̂/ε), and the next
     w = (x + d·q) + (d/ε) P_Ω(·), so only the projection and one FMA lie between this
     stage's y/λ and the next stage's 3-sums (d = h/2, h/2, h, h/6).
@@ -552,8 +570,13 @@ def _stage(kind, comp, stage, net, inv_eps, noise_weights, phi, h, x, lam, y, sc
             f = noise_weights[j] * phi
         q = f - w * inv_eps
         k = q + c * inv_eps
+        if rate:
+            kept = _bound(k, net.rate[j])
+            if comp:  # μ₀ takes the cut (:func:`_f`)
+                xi += eps * (k - kept)
+            k = kept
         if stage < 4:
-            wn = (x[j] + weight * q) + weight_ie * c
+            wn = x[j] + weight * k if rate else (x[j] + weight * q) + weight_ie * c
             k_w[stage - 1, j] = k
             w_next[j] = wn
             if comp:
@@ -563,7 +586,10 @@ def _stage(kind, comp, stage, net, inv_eps, noise_weights, phi, h, x, lam, y, sc
         else:
             k1, k2, k3 = k_w[0, j], k_w[1, j], k_w[2, j]
             integral[j] += h * x[j] + h * sixth * (k1 + k2 + k3)
-            wn = (x[j] + sixth * (k1 + 2.0 * (k2 + k3)) + weight * q) + weight_ie * c
+            if rate:
+                wn = x[j] + sixth * (k1 + 2.0 * (k2 + k3) + k)
+            else:
+                wn = (x[j] + sixth * (k1 + 2.0 * (k2 + k3)) + weight * q) + weight_ie * c
             x[j] = wn
             if comp:
                 mu0[j] += sixth * (k_mu0[0, j] + 2.0 * (k_mu0[1, j] + k_mu0[2, j]) + xi)
