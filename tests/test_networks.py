@@ -465,6 +465,25 @@ def test_kernels_load_from_disk_cache(tmp_path):
     assert int(runs[1].stdout.strip()) >= 1, runs[1].stderr
 
 
+def test_loops_cache_keys_carry_the_inlined_sources():
+    """numba keys a loop's disk cache by kernels.py's text and the closure's constants: each
+    loop's closure holds the SHA-256 digest of rk4.py and simd.py (the code it inlines), so an
+    edit there cannot load a stale compiled loop (building the dispatchers compiles nothing)."""
+    import hashlib
+    from pathlib import Path
+
+    from toknet_bench.networks import kernels
+
+    folder = Path(kernels.__file__).parent
+    sha = hashlib.sha256((folder / "rk4.py").read_bytes() + (folder / "simd.py").read_bytes())
+    digest = int.from_bytes(sha.digest()[:8], "little") >> 2
+    for key in [(kernels.RNN, True, True, True, rate) for rate in (False, True)] + [
+            (kind, fused, comp, False, rate) for kind in (kernels.RNN, kernels.FEEDBACK)
+            for fused in (False, True) for comp in (False, True) for rate in (False, True)]:
+        loop = kernels.rk4_kernel(*key)
+        assert digest in [c.cell_contents for c in loop.py_func.__closure__], key
+
+
 def test_m6_runs(qp):
     """Orientation rows (m = 6) go through the generic kernel."""
     rng = np.random.default_rng(7)

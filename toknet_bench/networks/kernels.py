@@ -59,15 +59,19 @@ The key is a closure constant, so the compiled loop holds
 one ξ and one ẇ (a runtime branch between ξ bodies inside one loop measured 4x slower). The
 closures' constants are plain ints, so numba caches them on disk like module-level
 functions: the first process on a machine compiles (≈ 10–15 s CPU per loop here), later ones
-load them (≈ 0.1 s).
+load them (≈ 0.1 s). numba keys that cache by this file's text and the closure's constants,
+not by the modules it inlines: :data:`SOURCES_DIGEST` (of rk4.py and simd.py) is one of the
+constants, so an edit there recompiles the loops instead of loading stale ones.
 :func:`lag_exact` solves the lag model of discrete solvers under state noise
 (docs/design.md §3) in closed form.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -118,6 +122,20 @@ from .simd import (
 )
 
 
+def _sources_digest() -> int:
+    """A 62-bit digest of rk4.py and simd.py, whose functions every loop inlines. numba keys a
+    loop's on-disk cache by this file's text and the closure's constants only: the digest,
+    one of those constants, makes the cache miss when those files change."""
+    sha = hashlib.sha256()
+    for name in ("rk4.py", "simd.py"):
+        sha.update(Path(__file__).with_name(name).read_bytes())
+    return int.from_bytes(sha.digest()[:8], "little") >> 2
+
+
+#: :func:`_sources_digest`, read by every loop (a constant branch that compiles away).
+SOURCES_DIGEST = _sources_digest()
+
+
 @cache
 def rk4_kernel(kind: int, fused: bool, comp: bool, lanes: bool = False, rate: bool = False):
     """The compiled RK4 loop ``kernel(net, nz, x, span, out) -> steps`` for one ξ (``kind``),
@@ -145,9 +163,12 @@ def uses_lanes(kind: int, M: np.ndarray) -> bool:
 def _fused_loop(kind: int, comp: bool, rate: bool):
     """The m = 3 loop: one pass over the components per RK4 stage (:func:`_stage`), λ and
     Υw in registers, the compensator's oscillators by RK4's closed-form map."""
+    digest = SOURCES_DIGEST
 
     @njit(**_OPTS)
     def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
+        if digest < 0:  # never; it makes the digest a closure constant (the cache key)
+            return -1
         net, nz, span, out = _named(net_t, nz_t, span_t, out_t)
         N, M = net.M.shape[1], net.M
         h, acc, mn, mx = span.h, out.acc, out.mn, out.mx
@@ -365,9 +386,12 @@ def _lanes_step(comp, rate, H, C, w, e, m0, S, phis, x, imu, ieta, co, om2):
 def _lanes_loop(comp: bool, rate: bool):
     """The rnn loop for N = 8, m = 3 (paper arm, Panda, xArm7) in 8-wide SIMD registers, in
     the Gram form (docs/design.md §2 "Lanes"); the same ODE and RK4 as :func:`_fused_loop`."""
+    digest = SOURCES_DIGEST
 
     @njit(**_LOPTS)
     def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
+        if digest < 0:  # never; it makes the digest a closure constant (the cache key)
+            return -1
         net, nz, span, out = _named(net_t, nz_t, span_t, out_t)
         h, ie, v = span.h, 1.0 / net.eps, net.v
         half, sixth = 0.5 * h, h / 6.0
@@ -440,10 +464,13 @@ def _lanes_loop(comp: bool, rate: bool):
 
 def _general_loop(kind: int, comp: bool, rate: bool):
     """The any-m loop: stage derivatives by :func:`_f` into full-length k₁…k₄."""
+    digest = SOURCES_DIGEST
     fused = False
 
     @njit(**_OPTS)
     def kernel(net_t, nz_t, x, span_t, out_t):  # pragma: no cover - compiled
+        if digest < 0:  # never; it makes the digest a closure constant (the cache key)
+            return -1
         net, nz, span, out = _named(net_t, nz_t, span_t, out_t)
         N, m, S = net.M.shape[1], net.M.shape[0], x.shape[0]
         h, acc, mn, mx = span.h, out.acc, out.mn, out.mx
