@@ -35,9 +35,12 @@ def make_qp(m: int, feedback: bool, gain: float = 0.0) -> KinematicQP:
                        pos_error=pos_error)
 
 
-def rhs(name: str, qp: KinematicQP, gains: tuple[float, float] | None, freqs, kp: float = 1.0):
+def rhs(name: str, qp: KinematicQP, gains: tuple[float, float] | None, freqs, kp: float = 1.0,
+        accel: float | np.ndarray | None = None):
     """ẋ of network ``name`` with state x = [w; λ; μ₀; μ₁..μ_p; η₁..η_p] (compensator blocks
-    only with ``gains``). w = [θ̇; k] for rnn (N = n+1), w = θ̇ for the pdnn (N = n)."""
+    only with ``gains``). w = [θ̇; k] for rnn (N = n+1), w = θ̇ for the pdnn (N = n).
+    ``accel`` a [rad/s²] (scalar or per joint): θ̇' clipped to ±a (k' free), and
+    μ₀' = ξ + ε(w' − w' clipped) (docs/design.md §2 "Acceleration limit")."""
     J, rdot, b, n, m = qp.J, qp.rdot_d, qp.b, qp.J.shape[1], qp.J.shape[0]
     pdnn = name.startswith("pdnn")
     N = n if pdnn else n + 1
@@ -49,6 +52,7 @@ def rhs(name: str, qp: KinematicQP, gains: tuple[float, float] | None, freqs, kp
     p = len(om2)
     feedback = name.startswith("pdnn-feedback")
     g0 = kp * J.T @ qp.pos_error if feedback else np.zeros(n)
+    r = np.r_[np.broadcast_to(np.inf if accel is None else accel, (n,)), np.inf][:N]
 
     def phi(t: float) -> float:
         return NOISE.bias + sum(a * np.sin(2 * np.pi * f * t + ph) for a, f, ph in
@@ -67,13 +71,15 @@ def rhs(name: str, qp: KinematicQP, gains: tuple[float, float] | None, freqs, kp
             xi = w - np.clip(J.T @ lam, lo, hi)
             dlam = (rdot + b - J @ w) / EPS
         if gains is None:
-            return np.concatenate([-xi / EPS + phi(t), dlam])
+            return np.concatenate([np.clip(-xi / EPS + phi(t), -r, r), dlam])
         c0, c1 = gains  # (11): the harmonic compensator
         mu0 = x[N + m:2 * N + m]
         mu = x[2 * N + m:2 * N + m + p * N].reshape(p, N)
         eta = x[2 * N + m + p * N:].reshape(p, N)
         phihat = -c0 * EPS * w - c0 * mu0 - EPS * mu.sum(axis=0)
-        dw = (-xi + phihat) / EPS + phi(t)
+        free = (-xi + phihat) / EPS + phi(t)
+        dw = np.clip(free, -r, r)
+        xi = xi + EPS * (free - dw)  # μ₀ takes what the clip cut
         dmu = eta + c1 * (EPS * w + mu0)
         deta = -om2[:, None] * mu
         return np.concatenate([dw, dlam, xi, dmu.ravel(), deta.ravel()])
@@ -127,3 +133,43 @@ def test_network_matches_solve_ivp(name, m, gain):
     else:
         k_int = np.trapezoid(sol.sol(ts)[qp.n], ts)
         assert advs[1].ds == pytest.approx(k_int, rel=1e-5)
+
+
+#: The loops under an acceleration limit: the SIMD lanes loop (rnn, rnn-nt at n = 7), the fused
+#: m = 3 loop (the pdnn networks), the general loop (m = 6).
+RATE_CASES = [("rnn", 3), ("rnn-nt", 3), ("pdnn-minnorm", 3), ("pdnn-feedback-nt", 3),
+              ("rnn-nt", 6), ("pdnn-minnorm", 6)]
+
+
+@pytest.mark.parametrize(("name", "m"), RATE_CASES)
+def test_acceleration_limited_network_matches_solve_ivp(name, m):
+    """With an acceleration limit a_j = 8 + 2j rad/s² per joint, two control periods from the
+    state after one period (10 ε from the random start: the transient and the base noise's
+    ẇ ≈ εφ̇, up to 23 rad/s², make the clip bind) equal Radau on the clipped equations written
+    here, to 1e-5 relative, and differ from the unclipped ones by more than 1e-3."""
+    pdnn, a = name.startswith("pdnn"), 8.0 + 2.0 * np.arange(7)
+    qp = make_qp(m, feedback=name.startswith("pdnn-feedback"))
+    net = NETWORKS[name](epsilon=EPS, design_frequencies=NOISE.frequencies)
+    net.limit_acceleration(a)
+    net.reset(qp.n, qp.m, np.random.default_rng(5))
+    net.advance(qp, 0.0, DT, NOISE)  # 10 ε: mid-transient, the clip binds
+    gains = (net.gains.c0, net.gains.c1) if net.compensated else None
+    freqs = NOISE.frequencies if gains else ()
+    f, N = rhs(name, qp, gains, freqs, accel=a)
+    x0 = flat(net.state(), N, pdnn)
+    t0, T = DT, 2 * DT
+    advs = [net.advance(qp, t0 + i * DT, DT, NOISE) for i in range(2)]
+    sol = solve_ivp(f, (t0, t0 + T), x0, method="Radau", rtol=1e-10, atol=1e-12,
+                    dense_output=True)
+    ref, got = sol.y[:, -1], flat(net.state(), N, pdnn)
+    rel_w = np.abs(got[:N] - ref[:N]).max() / np.abs(ref[:N]).max()
+    rel_all = np.abs(got - ref).max() / np.abs(ref).max()
+    free = solve_ivp(rhs(name, qp, gains, freqs)[0], (t0, t0 + T), x0, method="Radau",
+                     rtol=1e-10, atol=1e-12).y[:, -1]
+    print(f"{name} m={m}: rel err w {rel_w:.2e}, state {rel_all:.2e}; "
+          f"unclipped differs by {np.abs(free[:N] - ref[:N]).max() / np.abs(ref[:N]).max():.2e}")
+    assert rel_w < 1e-5 and rel_all < 1e-5, (rel_w, rel_all)
+    assert np.abs(free[:N] - ref[:N]).max() > 1e-3 * np.abs(ref[:N]).max()
+    ts = np.linspace(t0 + DT, t0 + T, 4001)
+    integral = np.trapezoid(sol.sol(ts)[:qp.n], ts, axis=1)
+    assert np.abs(advs[1].dtheta - integral).max() < 1e-5 * np.abs(integral).max()
