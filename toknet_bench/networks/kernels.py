@@ -136,17 +136,22 @@ def _sources_digest() -> int:
 SOURCES_DIGEST = _sources_digest()
 
 
-@cache
 def rk4_kernel(kind: int, fused: bool, comp: bool, lanes: bool = False, rate: bool = False):
     """The compiled RK4 loop ``kernel(net, nz, x, span, out) -> steps`` for one ξ (``kind``),
     the fused m = 3 loop or the general one (``fused``), with or without compensator (``comp``);
     ``lanes``: the rnn loop for N = 8, m = 3 in SIMD lanes (:func:`_lanes_loop`); ``rate``:
     every stage's ẇ within ±``net.rate`` (the rate-limited ODE, docs/design.md §2).
 
-    See :func:`integrate` for the semantics. Built once per key and process; numba caches
-    the compiled code on disk (the closure's constants are plain ints).
+    See :func:`integrate` for the semantics. Built once per key and process (the same loop
+    however the key is spelled); numba caches the compiled code on disk (the closure's
+    constants are plain ints).
     """
-    kind, fused, comp, rate = int(kind), bool(fused), bool(comp), bool(rate)
+    return _built(int(kind), bool(fused), bool(comp), bool(lanes), bool(rate))
+
+
+@cache
+def _built(kind: int, fused: bool, comp: bool, lanes: bool, rate: bool):
+    """:func:`rk4_kernel` for a normalized key (:func:`integrate` calls it directly)."""
     if lanes:
         if kind != RNN:
             raise ValueError("the lanes loop is the rnn network's (kind RNN) only")
@@ -526,7 +531,7 @@ def integrate(
     Python floats/ints as typed in the named tuples (one compiled signature).
     """
     M = net[0]
-    kernel = rk4_kernel(kind, M.shape[0] == 3, comp, uses_lanes(kind, M), net[-1].shape[0] > 0)
+    kernel = _built(kind, M.shape[0] == 3, comp, uses_lanes(kind, M), net[-1].shape[0] > 0)
     return kernel(tuple(net), tuple(nz), x, tuple(span), tuple(out))
 
 
