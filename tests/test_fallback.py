@@ -111,8 +111,8 @@ def test_no_applied_step_breaks_the_acceleration_limit_at_a_corner(solver, corne
     a·dt (the trace's period-end θ̇, from rest), and the corner's infeasible steps are
     counted. ``accel_max`` reads the applied motion itself, the mean velocity Δθ/dt of each
     period (from the trace's θ): for daqp's held command the same as its θ̇, and within a·dt;
-    for rnn-nt's ODE at least the θ path's own differences, which may exceed a (the network
-    moves inside the period)."""
+    for rnn-nt's ODE at least the θ path's own differences, which keep a too (the network's
+    θ̇ rate is bounded at every RK4 stage, design §2)."""
     st = RolloutSettings(t_max=0.7, acceleration_limit=A)
     res = simulate(ARM, corner_square, make_controller(solver), st, velocity_limit=V)
     n = ARM.nq
@@ -124,6 +124,7 @@ def test_no_applied_step_breaks_the_acceleration_limit_at_a_corner(solver, corne
     mean_v = np.vstack([np.zeros(n), np.diff(T, axis=0) / DT])
     path_acc = np.abs(np.diff(mean_v, axis=0)).max() / DT
     assert res.metrics["accel_max"] >= path_acc * (1 - 1e-9)
+    assert path_acc <= A * (1 + 1e-3)
     if solver == "daqp":
         assert res.metrics["accel_max"] == pytest.approx(dv.max() / DT, rel=1e-6)
         assert res.metrics["accel_excess_max"] <= A * 1e-6
