@@ -1,8 +1,8 @@
 """Identity: the quick suite's runs.csv equals the pinned one, outside the timing columns.
 
 ``tests/data/quick_runs_main.csv`` is ``toknet-bench run quick`` (``run_suite`` of the bundled
-``quick`` suite) with every timing column (``schema.TIMING_COLUMNS``) and every provenance
-column (``schema.PROVENANCE_COLUMNS``: versions and commit) removed. It was last regenerated
+``quick`` suite) with every timing column (``columns.TIMING_COLUMNS``) and every provenance
+column (``columns.PROVENANCE_COLUMNS``: versions and commit) removed. It was last regenerated
 when issue 25 changed results on purpose (``exact``'s minimum-norm command, TOPP-RA with the
 run's own boundary conditions) and issue 26 moved the run ids (the structural moves of issue
 27, limits.py, trace.py, noise.py, the RK4 loops' shared helpers, left every column

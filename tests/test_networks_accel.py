@@ -15,14 +15,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from toknet_bench.controllers import make_controller
 from toknet_bench.errors import ToknetError
+from toknet_bench.loop.controllers import make_controller
+from toknet_bench.loop.rollout import RolloutSettings, simulate
 from toknet_bench.networks import NETWORKS
-from toknet_bench.noise import NoiseSpec, noise_preset
-from toknet_bench.paths import make_path
-from toknet_bench.robots import load_robot
-from toknet_bench.rollout import RolloutSettings, simulate
-from toknet_bench.toppra_ref import toppra_time
+from toknet_bench.problem.noise import NoiseSpec, noise_preset
+from toknet_bench.problem.paths import make_path
+from toknet_bench.problem.robots import load_robot
+from toknet_bench.reference.toppra import toppra_time
 
 A = 2.0  # [rad/s²]
 V = 0.4  # [rad/s]

@@ -245,15 +245,14 @@ def test_twins_inherit_sections():
 
 
 def test_profiles_module_is_plain_data():
-    """Importing profiles loads no solver code (no import cycle with solvers)."""
-    code = ("import sys, toknet_bench.solvers.profiles as p; p.load_profile('high-accuracy'); "
-            "print(sorted(m for m in sys.modules if m.startswith('toknet_bench.solvers')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=REPO)
-    assert out.stdout.strip() == "[]"
-    src = (REPO / "toknet_bench" / "profiles.py").read_text()
-    assert "solvers." not in "".join(line for line in src.splitlines()
-                                     if line.lstrip().startswith(("import", "from")))
+    """The profiles module is plain data: of this package it imports only ``bundled`` and
+    ``errors``, none of the solver adapters that read its profiles (no import cycle)."""
+    import ast
+
+    src = (REPO / "toknet_bench" / "solvers" / "profiles.py").read_text()
+    ours = [node for node in ast.walk(ast.parse(src))
+            if isinstance(node, ast.ImportFrom) and node.level]
+    assert ours and {(n.level, n.module) for n in ours} <= {(2, "bundled"), (2, "errors")}
 
 
 def test_every_bundled_setting_is_accepted_by_its_solver():

@@ -9,6 +9,7 @@ README = Path(__file__).resolve().parent.parent / "README.md"
 def test_library_example_runs(capsys):
     text = README.read_text()
     block = re.search(r"## Library API\n\n```python\n(.*?)```", text, re.S).group(1)
+    assert re.findall(r"^(?:from|import) .*", block, re.M) == ["import toknet_bench as tb"]
     exec(compile(block, "README.md", "exec"), {})
     out = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in out] == ["exact", "exact-90", "rnn-nt"]

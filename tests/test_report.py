@@ -401,10 +401,10 @@ def test_report_without_snapshots_or_traces(results, tmp_path):
 
 
 def test_report_reads_only_the_results_folder():
-    """report/ imports, of this package, only the results folder (results), the aggregates over
-    its tables (stats, breakdown, metrics, task: the task's judgement of a runs table), schema
-    and its own modules; of the rest, the standard library, jinja2, numpy and pandas."""
-    allowed_pkg = {"results", "stats", "breakdown", "schema", "metrics", "task", "report"}
+    """report/ imports, of this package, only the results wing (the store, its aggregates and
+    the task's judgement), the columns, the errors and its own modules; of the rest, the
+    standard library, jinja2, numpy and pandas (tests/test_house.py holds every wing so)."""
+    allowed_pkg = {"results", "columns", "errors"}
     third_party = {"jinja2", "numpy", "pandas"}
     stdlib = set(__import__("sys").stdlib_module_names)
     for path in sorted((ROOT / "toknet_bench" / "report").glob("*.py")):

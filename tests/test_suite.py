@@ -354,10 +354,10 @@ def test_seeded_start_jitter():
 
     suite = parse_suite({**MINIMAL, "seeds": [0, 1], "q0_jitter": 0.05})
     robot = load_robot("paper-arm")
-    a, b = (r.start(robot) for r in suite.runs)
+    a, b = (r.start_pose(robot) for r in suite.runs)
     assert not (a == b).all() and np.abs(a - robot.q0).max() < 0.3
-    np.testing.assert_array_equal(a, suite.runs[0].start(robot))  # deterministic per seed
-    assert (parse_suite(MINIMAL).runs[0].start(robot) == robot.q0).all()
+    np.testing.assert_array_equal(a, suite.runs[0].start_pose(robot))  # deterministic per seed
+    assert (parse_suite(MINIMAL).runs[0].start_pose(robot) == robot.q0).all()
 
 
 def test_task_table_sets_the_task_tolerances():

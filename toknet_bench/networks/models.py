@@ -213,7 +213,7 @@ class NetworkSolver:
         """Bound the joints' acceleration in :meth:`advance` (docs/design.md §2 "Acceleration
         limit"): |θ̈_j| = |ẇ_j| ≤ a_j at every RK4 stage, ``acceleration`` a [rad/s²] (scalar
         or one per joint; None: none). k's rate stays free. The rollout sets it from its
-        ``acceleration_limit`` (:meth:`~toknet_bench.controllers.Controller.prepare`);
+        ``acceleration_limit`` (:meth:`~toknet_bench.loop.controllers.Controller.prepare`);
         snapshots solve (5) without it."""
         if acceleration is not None:
             a = np.asarray(acceleration, dtype=float)

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 import numba
 import numpy as np
 
-from .errors import ToknetError
+from ..errors import ToknetError
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 

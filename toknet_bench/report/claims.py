@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .breakdown import solver_valid_mask, task_mask
-from .errors import ToknetError
-from .results import ResultsStore
-from .schema import unit
-from .stats import faster_than_exact, lambda_error_bound, time_sources_text
-from .task import TaskTolerances, task_columns
+from ..columns import unit
+from ..errors import ToknetError
+from ..results.breakdown import solver_valid_mask, task_mask
+from ..results.judge import TaskTolerances, task_columns
+from ..results.stats import faster_than_exact, lambda_error_bound, time_sources_text
+from ..results.store import ResultsStore
 
 BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
 PROPOSED = "rnn-nt"
@@ -256,7 +256,7 @@ def _task_flaw(r: pd.Series) -> str:
 
 def _error_bound(store: ResultsStore, run: pd.Series) -> str:
     """The measured lower bound ε·(max − min of λᵀu)/2 on the max error of a b = 0 network run
-    (:func:`toknet_bench.metrics.lambda_error_bound`), as text; "" without trace or λ."""
+    (:func:`toknet_bench.loop.metrics.lambda_error_bound`), as text; "" without trace or λ."""
     rec = store.run_record(run.run_id) or {}
     if float(rec.get("feedback_gain", 0.0)) != 0.0:
         return ""
@@ -342,7 +342,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     if every.empty:
         raise ToknetError(f"{root}: no runs of suite {suite!r} in runs.csv")
     # the paper's lines read the nominal runs; swept runs feed the sweep lines
-    from .breakdown import sweep_axes
+    from ..results.breakdown import sweep_axes
 
     swept = sweep_axes(every) != ""
     suites = store.meta()["suites"]
@@ -388,7 +388,7 @@ def _judged(store: ResultsStore, runs: pd.DataFrame, suites: dict) -> pd.DataFra
 
 def time_source_text(store: ResultsStore, run: pd.Series) -> str:
     """Where the time of a run faster than the exact optimum came from
-    (:func:`toknet_bench.stats.time_sources_text`, from its trace); '' without a trace."""
+    (:func:`toknet_bench.results.stats.time_sources_text`, from its trace); '' without a trace."""
     if not (store.trace_dir / f"{run.run_id}.parquet").is_file():
         return ""
     return "; where the time came from: " + time_sources_text(store.trace(run.run_id))
@@ -599,7 +599,7 @@ def sweep_claims(runs: pd.DataFrame, thresholds: dict) -> list[dict]:
     reaches the joints through the lag, docs/design.md §3) — with both breakdown points; and
     per solver swept in ε, the log-log slope of its ``pos_err_max_m`` against ε (the error
     bound ε/‖ṙ_d‖ of docs/design.md §8 is linear in ε)."""
-    from .breakdown import breakdown_point, curves, holds
+    from ..results.breakdown import breakdown_point, curves, holds
 
     found: dict[tuple, tuple[pd.DataFrame, float]] = {}
     for (_, _robot, path, noise, solver), axis, c in curves(runs):

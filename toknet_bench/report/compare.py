@@ -1,6 +1,6 @@
 """``toknet-bench compare A B``: what changed between two results folders of one suite.
 
-Rows of the two folders are matched on the columns that say what was run: schema.py's key
+Rows of the two folders are matched on the columns that say what was run: columns.py's key
 columns (without ``run_id`` and ``profile``, which differ by design between two profiles;
 ``profile`` too when a folder holds several) and its ``config`` columns (the swept values).
 Every other column is judged by its schema entry (docs/design.md §7):

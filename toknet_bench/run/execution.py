@@ -103,7 +103,7 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
     from ..loop.rollout import simulate
 
     robot = cfg.robot.load()
-    q0 = cfg.start(robot)
+    q0 = cfg.start_pose(robot)
     path = cfg.path.build(robot.position(q0))
     ctrl = make_controller(cfg.solver, cfg.profile, cfg.settings.epsilon,
                            cfg.noise.design_frequencies, failure_policy=cfg.failure_policy)
@@ -198,7 +198,7 @@ def preload(tasks: Iterable[Task] = ()) -> None:
     use, ~3 ms) and the robots of ``tasks`` (built once per spec and process)."""
     import pandas as pd
 
-    from ..reference import toppra as toppra_ref  # noqa: F401
+    from ..reference import toppra as toppra_ref
 
     toppra_ref.preload()
     git_dirty()  # git subprocesses: once here, not in every worker

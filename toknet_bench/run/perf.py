@@ -76,7 +76,7 @@ def _timed_rollout(suite, solver: str, noise: str, seconds: float) -> tuple:
 
     cfg = next(r for r in suite.runs if r.path.name == "circle" and r.noise.name == noise)
     robot = cfg.robot.load()
-    q0 = cfg.start(robot)
+    q0 = cfg.start_pose(robot)
     phi = noise_preset(noise)
     ctrl = make_controller(solver, suite.profile, suite.epsilon, phi.frequencies or None)
     settings = RolloutSettings(

@@ -72,7 +72,7 @@ def make_instances(suite: Suite) -> list[Instance]:
         return instances
     for set_id, cfg in instance_sets(suite).items():
         robot = cfg.robot.load()
-        q0 = cfg.start(robot)
+        q0 = cfg.start_pose(robot)
         upper = cfg.velocity_limits(robot)
         path = cfg.path.build(robot.position(q0))
         if spec.rollout_instances:

@@ -4,8 +4,8 @@ A :class:`Suite` owns the whole configuration: the profile, the base rollout set
 robots, paths and noise cases, the seeds and solvers. Its runs (``suite.runs``) are their
 product; every run is a :class:`RunConfig` that refers to those objects, and whose ``run_id``
 is a hash of its whole configuration (stable across processes and machines; the run and its
-parts are `suite_runs.py`). The file's
-schema is ``suite_schema.py``; here are the checks that need more than the file. See
+parts are :mod:`.runs`). The file's
+schema is :mod:`.schema`; here are the checks that need more than the file. See
 ``README.md`` ("Suite files") and docs/design.md §7 for the format.
 """
 
@@ -212,7 +212,7 @@ def _nominal_value(cfg: RunConfig, axis: str) -> float | None:
     return getattr(cfg.settings, axis)
 
 
-# -- parsing: the file's schema is suite_schema.py; here the checks that need more than it ------
+# -- parsing: the file's schema is schema.py; here the checks that need more than it -----------
 
 
 class _Ctx:

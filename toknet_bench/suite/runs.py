@@ -334,7 +334,7 @@ class RunConfig:
         v = robot.velocity_limit if self.velocity_limit is None else self.velocity_limit
         return np.broadcast_to(np.asarray(v, dtype=float), (robot.nq,)).copy()
 
-    def start(self, robot: Robot) -> np.ndarray:
+    def start_pose(self, robot: Robot) -> np.ndarray:
         """The start configuration [rad]: the robot's (or the suite's) nominal pose, perturbed
         by a normal jitter of std ``q0_jitter`` seeded by the run's seed, within the position
         limits. Whether the path can start from it is checked when the run starts."""
