@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from toknet_bench.errors import ToknetError
-from toknet_bench.profiles import (
+from toknet_bench.solvers import available_solvers, make_solver, validate_profile
+from toknet_bench.solvers.base import profile_settings, solver_names
+from toknet_bench.solvers.profiles import (
     BUNDLED_PROFILES,
     Profile,
     _bundled_dir,
@@ -17,9 +17,7 @@ from toknet_bench.profiles import (
     parse_profile,
     profile_names,
 )
-from toknet_bench.solvers import available_solvers, make_solver, validate_profile
-from toknet_bench.solvers.base import profile_settings, solver_names
-from toknet_bench.solvers.perf import random_instances
+from toknet_bench.solvers.timing import random_instances
 
 REPO = Path(__file__).resolve().parent.parent
 #: Each solver's native per-solve time-limit name [s] (from the solvers' own docs).
@@ -245,15 +243,14 @@ def test_twins_inherit_sections():
 
 
 def test_profiles_module_is_plain_data():
-    """Importing profiles loads no solver code (no import cycle with solvers)."""
-    code = ("import sys, toknet_bench.profiles as p; p.load_profile('high-accuracy'); "
-            "print(sorted(m for m in sys.modules if m.startswith('toknet_bench.solvers')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=REPO)
-    assert out.stdout.strip() == "[]"
-    src = (REPO / "toknet_bench" / "profiles.py").read_text()
-    assert "solvers." not in "".join(line for line in src.splitlines()
-                                     if line.lstrip().startswith(("import", "from")))
+    """The profiles module is plain data: of this package it imports only ``bundled`` and
+    ``errors``, none of the solver adapters that read its profiles (no import cycle)."""
+    import ast
+
+    src = (REPO / "toknet_bench" / "solvers" / "profiles.py").read_text()
+    ours = [node for node in ast.walk(ast.parse(src))
+            if isinstance(node, ast.ImportFrom) and node.level]
+    assert ours and {(n.level, n.module) for n in ours} <= {(2, "bundled"), (2, "errors")}
 
 
 def test_every_bundled_setting_is_accepted_by_its_solver():
