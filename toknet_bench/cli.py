@@ -177,13 +177,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _list_robots() -> None:
+    from .problem.chains import CHAIN_MAX, CHAIN_MIN, CHAIN_VELOCITY_LIMIT
     from .problem.robots import load_robot, robot_names
 
-    print(f"{'robot':<10} {'joints':>6}  {'frame':<16} velocity limits [rad/s]")
+    print(f"{'robot':<12} {'joints':>7}  {'frame':<16} velocity limits [rad/s; base m/s]")
     for name in robot_names():
         r = load_robot(name)
         lim = ", ".join(f"{v:g}" for v in r.velocity_limit)
-        print(f"{name:<10} {r.nq:>6}  {r.frame:<16} ±[{lim}]")
+        print(f"{name:<12} {r.nq:>7}  {r.frame:<16} ±[{lim}]")
+    print(f"{'chain-N':<12} {f'{CHAIN_MIN}-{CHAIN_MAX}':>7}  {'ee_tool':<16} "
+          f"±{CHAIN_VELOCITY_LIMIT:g} each (generated: N joints, 1 m reach)")
 
 
 def _list_solvers() -> None:

@@ -34,6 +34,17 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ToknetError
+from .chains import (
+    CHAIN_MAX,
+    CHAIN_MIN,
+    CHAIN_VELOCITY_LIMIT,
+    MOBILE_BASE_VELOCITY_LIMIT,
+    chain_dh,
+    chain_q0,
+    chain_size,
+    chain_tool,
+    mobile_base,
+)
 
 #: The paper's Table 1 (modified DH): (α_{i−1} [rad], a_{i−1} [m], d_i [m], θ offset [rad]).
 PAPER_ARM_DH: tuple[tuple[float, float, float, float], ...] = (
@@ -95,7 +106,7 @@ class Robot:
         n = model.nq
         self.name = name
         self.model = model
-        self.data = model.createData()
+        self._data: pin.Data | None = None  # :attr:`data`, made on first use
         self._kinematics: dict[bool, Callable] = {}  # kinematics_function's, per orientation
         self.frame = frame
         self.frame_id = model.getFrameId(frame)
@@ -120,8 +131,17 @@ class Robot:
         self.q0 = np.zeros(n) if q0 is None else _vector("q0", name, q0, n)
 
     def __getstate__(self) -> dict:
-        """Pickled without :meth:`kinematics_function`'s functions (rebuilt on use)."""
-        return {**self.__dict__, "_kinematics": {}}
+        """Pickled without :meth:`kinematics_function`'s functions and the pinocchio data
+        (both rebuilt on use)."""
+        return {**self.__dict__, "_kinematics": {}, "_data": None}
+
+    @property
+    def data(self) -> pin.Data:
+        """The robot's own pinocchio data, made on first use: its size grows as n³ (663 MB,
+        1.3 s to make for 224 joints), so a robot that never calls pinocchio has none."""
+        if self._data is None:
+            self._data = self.model.createData()
+        return self._data
 
     @property
     def nq(self) -> int:
@@ -435,25 +455,68 @@ URDF_ROBOTS: dict[str, _UrdfSpec] = {
 PAPER_ARM_Q0: tuple[float, ...] = (0.0, -1.6, 1.4, -0.2, -1.9, -0.4, 0.0)
 
 
+#: The generated robots (:mod:`.chains`) besides the chain family: name → its builder.
+GENERATED_ROBOTS = ("mobile-panda",)
+
+
 def robot_names() -> list[str]:
-    """Names accepted by :func:`load_robot`."""
-    return ["paper-arm", *URDF_ROBOTS]
+    """The names :func:`load_robot` accepts, apart from the chain family ``chain-N``
+    (N from 3 to 256, :func:`robot_name_problem`)."""
+    return ["paper-arm", *URDF_ROBOTS, *GENERATED_ROBOTS]
+
+
+def robot_name_problem(name: str) -> str | None:
+    """None when :func:`load_robot` knows ``name`` (a bundled name or ``chain-N`` with N
+    from 3 to 256), else what is wrong with it, in one line."""
+    try:
+        if name in robot_names() or chain_size(name) is not None:
+            return None
+    except ValueError as exc:
+        return str(exc)
+    return (f"unknown robot {name!r}; known robots: {', '.join(robot_names())}, "
+            f"chain-N (N from {CHAIN_MIN} to {CHAIN_MAX})")
+
+
+def _chain(name: str, n: int) -> Robot:
+    """``chain-n`` (:mod:`.chains`): its DH table, tool point, limits and start pose."""
+    return robot_from_dh(name, chain_dh(n), CHAIN_VELOCITY_LIMIT, chain_q0(n), chain_tool(n))
+
+
+def _mobile_panda() -> Robot:
+    """The Panda on the planar base (:func:`.chains.mobile_base`): the base's velocity limits
+    and unlimited position, then the Panda's own; start: the base at the origin, the Panda at
+    its nominal pose."""
+    arm = _load("panda")
+    model = mobile_base(arm.model)
+    inf = np.full(3, np.inf)
+    return Robot("mobile-panda", model, arm.frame,
+                 np.concatenate([MOBILE_BASE_VELOCITY_LIMIT, arm.velocity_limit]),
+                 np.concatenate([np.zeros(3), arm.q0]),
+                 np.concatenate([-inf, arm.lower_position]),
+                 np.concatenate([inf, arm.upper_position]))
 
 
 @cache
 def _load(name: str) -> Robot:
+    problem = robot_name_problem(name)
+    if problem is not None:
+        raise ToknetError(problem)
     if name == "paper-arm":
         return robot_from_dh("paper-arm", PAPER_ARM_DH, 0.3, PAPER_ARM_Q0)
-    spec = URDF_ROBOTS.get(name)
-    if spec is None:
-        raise ToknetError(f"unknown robot {name!r}; known robots: {', '.join(robot_names())}")
+    if name == "mobile-panda":
+        return _mobile_panda()
+    n = chain_size(name)
+    if n is not None:
+        return _chain(name, n)
+    spec = URDF_ROBOTS[name]
     return robot_from_urdf(
         example_robot_data_dir() / spec.urdf, spec.frame, name, spec.lock, spec.q0
     )
 
 
 def load_robot(name: str) -> Robot:
-    """A named robot (``paper-arm``, ``panda``, ``ur3``, ``ur5``, ``ur10``, ``xarm7``, ``z1``).
+    """A named robot: ``paper-arm``, ``panda``, ``ur3``, ``ur5``, ``ur10``, ``xarm7``, ``z1``,
+    ``mobile-panda`` or ``chain-N`` (N from 3 to 256; :mod:`.chains`).
 
     Each call returns a fresh object (own pinocchio data), so robots can be used concurrently.
     """
