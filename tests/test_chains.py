@@ -58,7 +58,7 @@ def test_chain_follows_the_documented_dh_pattern(n):
     np.testing.assert_allclose(robot.position(q), tip[:3], atol=1e-14)
     i = np.arange(1, n + 1)
     np.testing.assert_array_equal(robot.q0, np.where(i % 2 == 1, 0.4, 0.5 * np.sin(2.4 * i)))
-    np.testing.assert_array_equal(robot.velocity_limit, np.ones(n))
+    np.testing.assert_array_equal(robot.velocity_limit, np.full(n, 7 / n))
     center, radius = reach(robot)
     np.testing.assert_allclose(center, [0, 0, 1 / n], atol=1e-15)
     assert radius == pytest.approx(1.0, rel=1e-12)

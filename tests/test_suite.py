@@ -125,7 +125,8 @@ def test_describe_is_what_the_report_reads():
     assert set(d) == {"digest", "description", "source", "profile", "order", "task"}
     # the task tolerances meta.json records: the suite's [task] table, the default for the key
     # it leaves out (acceleration_excess)
-    assert d["task"] == {"position": 1e-3, "velocity_excess": 4e-2, "acceleration_excess": 1e-2}
+    assert d["task"] == {"position": 1e-3, "velocity_excess": 4e-2, "acceleration_excess": 1e-2,
+                         "orientation": 1e-2}
     assert d["digest"] == suite.digest and len(d["digest"]) == 16
     assert d["description"].startswith("Actuation and measurement noise")
     assert d["source"].endswith("noise-channels.toml")

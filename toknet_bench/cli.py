@@ -177,7 +177,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _list_robots() -> None:
-    from .problem.chains import CHAIN_MAX, CHAIN_MIN, CHAIN_VELOCITY_LIMIT
+    from .problem.chains import CHAIN_MAX, CHAIN_MIN, CHAIN_SPEED_BUDGET
     from .problem.robots import load_robot, robot_names
 
     print(f"{'robot':<12} {'joints':>7}  {'frame':<16} velocity limits [rad/s; base m/s]")
@@ -186,7 +186,7 @@ def _list_robots() -> None:
         lim = ", ".join(f"{v:g}" for v in r.velocity_limit)
         print(f"{name:<12} {r.nq:>7}  {r.frame:<16} ±[{lim}]")
     print(f"{'chain-N':<12} {f'{CHAIN_MIN}-{CHAIN_MAX}':>7}  {'ee_tool':<16} "
-          f"±{CHAIN_VELOCITY_LIMIT:g} each (generated: N joints, 1 m reach)")
+          f"±{CHAIN_SPEED_BUDGET:g}/N each (generated: N joints, 1 m reach)")
 
 
 def _list_solvers() -> None:

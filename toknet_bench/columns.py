@@ -235,6 +235,10 @@ COLUMNS: tuple[Column, ...] = (
     Column("fallback_steps", "", "int", "runs",
            "steps where (5) under the step's box was infeasible: a QP solver got the "
            "box-keeping least-squares fallback, a network kept the box"),
+    Column("orient_err_max_rad", "rad", "float", "runs",
+           "pose tasks (task_dim 6): max angle between the end effector's orientation and its "
+           "start orientation, which the task holds, over the step starts and the end (NaN: a "
+           "position task)"),
     Column("toppra_time_s", "s", "float", "runs",
            "TOPP-RA minimum time of the run's own joint path under its limits (completed)"),
     Column("time_ratio_toppra", "-", "float", "runs",
@@ -248,7 +252,8 @@ COLUMNS: tuple[Column, ...] = (
     Column("meets_task", "", "bool", "runs",
            "completed, and the applied motion over the whole run within the suite's task "
            "tolerances: pos_err_max_m <= position, vel_violation_max <= velocity_excess, "
-           "accel_excess_max <= acceleration_excess"),
+           "accel_excess_max <= acceleration_excess, orient_err_max_rad <= orientation (pose "
+           "tasks)"),
     Column("task_reason", "", "str", "runs",
            "the first failing task test with its value and the tolerance ('' when meets_task)"),
     Column("pareto", "", "bool", "runs",

@@ -332,14 +332,16 @@ def check_in_reach(robot: Robot, path: Path) -> None:
 
 
 def check_reachable(
-    robot: Robot, path: Path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray
+    robot: Robot, path: Path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+    orientation: bool = False,
 ) -> None:
     """Raise :class:`ToknetError` when the path cannot be done: a point beyond the robot's
     reach (:func:`check_in_reach`, an :class:`~toknet_bench.errors.UnreachablePathError`), or
-    k* = 0 or infeasible at q0."""
+    k* = 0 or infeasible at q0 (of the pose task's (5) with ``orientation``)."""
     check_in_reach(robot, path)
-    r, J = robot.kinematics(q0)
-    qp = KinematicQP(J, path.velocity(0.0), lower, upper)
+    r, J = robot.kinematics(q0, orientation)
+    v = path.velocity(0.0)
+    qp = KinematicQP(J, np.concatenate([v, np.zeros(3)]) if orientation else v, lower, upper)
     sol = solve_reference(qp)
     if sol.status != "optimal" or not sol.k > 1e-9:
         raise ToknetError(
@@ -423,7 +425,7 @@ def simulate(
     st = settings or RolloutSettings()
     q, upper = _start(robot, q0, velocity_limit)
     lower = -upper
-    check_reachable(robot, path, q, lower, upper)
+    check_reachable(robot, path, q, lower, upper, st.orientation)
     n, m, orient = robot.nq, 6 if st.orientation else 3, st.orientation
     dt, S = float(st.control_dt), float(path.S)
     max_steps, channel = math.ceil(st.t_max / dt - 1e-9), make_channel(noise or NoiseSpec(), n, dt)
@@ -490,7 +492,10 @@ def simulate(
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
                           tolerance=tolerance, check_k=not isinstance(channel, MeasurementNoise),
                           acceleration_limit=st.acceleration_limit, final_theta=q)
-    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()),
+    # the pose task's orientation error: true θ at the step starts and the end
+    orient_err = float(np.nanmax(robot.orientation_errors(rec.TH[: rec.count + 1], rec.TH[0]))
+                       ) if orient else math.nan
+    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), orient_err_max_rad=orient_err,
                    fallback_steps=0 if bounds is None else bounds.fallbacks, reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
                    s_final=float(s), t_final=float(t))

@@ -10,8 +10,11 @@ and its end effector is the point (ℓ, 0, 0) in joint N's frame. Each link is a
 length ℓ along its joint's own axis, the next axis at right angles to it, alternately twisted
 by ±π/2: a three-dimensional snake whose axes are never all parallel, so J (6 × N, N ≥ 6) has
 full row rank away from singular poses. Reach: N segments of ℓ, 1 m from joint 1 (at height ℓ
-over the base) whatever N. Velocity limits :data:`CHAIN_VELOCITY_LIMIT` [rad/s] on every
-joint, no position limits. Start pose :func:`chain_q0`: q_i = 0.4 rad for odd i,
+over the base) whatever N. Velocity limits ±7/N rad/s on every joint
+(:func:`chain_velocity_limit`; 1 rad/s for chain-7), no position limits: the joints' limits
+add up to the same 7 rad/s at every N, so that the end effector's reachable speeds, and the
+time a path takes at k*, stay of one order across N (k* of a 0.1 m/s start velocity along
+x, y or z: 0.4–11.6 at N = 3…224, m = 3 and 6) instead of growing with N. Start pose :func:`chain_q0`: q_i = 0.4 rad for odd i,
 0.5·sin(2.4·i) rad for even i, a bent pose away from the stretched (singular) one: there the
 smallest singular value of the 6-row J is 0.023–0.25 m/rad (N = 6…256; of the 3-row J
 0.11–0.31 m/rad, N = 3…256; at N = 3…32, every 16th N to 248, 224 and 256), against
@@ -37,8 +40,9 @@ import pinocchio as pin
 
 #: The fewest and most joints of ``chain-N``.
 CHAIN_MIN, CHAIN_MAX = 3, 256
-#: Every chain joint's velocity limit [rad/s].
-CHAIN_VELOCITY_LIMIT = 1.0
+#: The sum of a chain's joint velocity limits [rad/s]: each of its N joints gets 1/N of it
+#: (:func:`chain_velocity_limit`).
+CHAIN_SPEED_BUDGET = 7.0
 #: A chain's total length [m]: its reach from joint 1.
 CHAIN_LENGTH = 1.0
 #: ``chain-<digits>``: a name of the chain family (its N checked by :func:`chain_size`).
@@ -78,6 +82,11 @@ def chain_dh(n: int) -> tuple[tuple[float, float, float, float], ...]:
 def chain_tool(n: int) -> tuple[float, float, float]:
     """``chain-n``'s end effector in joint n's frame [m]: one segment along its x axis."""
     return (CHAIN_LENGTH / n, 0.0, 0.0)
+
+
+def chain_velocity_limit(n: int) -> float:
+    """Each joint's velocity limit of ``chain-n`` [rad/s]: :data:`CHAIN_SPEED_BUDGET` / n."""
+    return CHAIN_SPEED_BUDGET / n
 
 
 def chain_q0(n: int) -> np.ndarray:

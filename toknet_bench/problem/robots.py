@@ -37,12 +37,12 @@ from ..errors import ToknetError
 from .chains import (
     CHAIN_MAX,
     CHAIN_MIN,
-    CHAIN_VELOCITY_LIMIT,
     MOBILE_BASE_VELOCITY_LIMIT,
     chain_dh,
     chain_q0,
     chain_size,
     chain_tool,
+    chain_velocity_limit,
     mobile_base,
 )
 
@@ -161,6 +161,22 @@ class Robot:
         q = self._check_q(q)
         pin.forwardKinematics(self.model, self.data, q)
         return pin.updateFramePlacement(self.model, self.data, self.frame_id).translation.copy()
+
+    def rotation(self, q: np.ndarray) -> np.ndarray:
+        """End-effector orientation R(q) in the world frame, (3, 3)."""
+        q = self._check_q(q)
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, self.frame_id).rotation.copy()
+
+    def orientation_errors(self, qs: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+        """The angle [rad] between the end effector's orientation at each row of ``qs``
+        (k, n) and at ``q_ref``: ‖log₃(R(q) R(q_ref)ᵀ)‖ (NaN for a row that is not finite)."""
+        R_ref = self.rotation(q_ref)
+        out = np.full(len(qs), np.nan)
+        for i, q in enumerate(np.asarray(qs, dtype=float)):
+            if np.isfinite(q).all():
+                out[i] = np.linalg.norm(pin.log3(self.rotation(q) @ R_ref.T))
+        return out
 
     def jacobian(self, q: np.ndarray, orientation: bool = False) -> np.ndarray:
         """World-aligned end-effector Jacobian: (3, n) [m/rad], or (6, n) with angular rows."""
@@ -479,7 +495,8 @@ def robot_name_problem(name: str) -> str | None:
 
 def _chain(name: str, n: int) -> Robot:
     """``chain-n`` (:mod:`.chains`): its DH table, tool point, limits and start pose."""
-    return robot_from_dh(name, chain_dh(n), CHAIN_VELOCITY_LIMIT, chain_q0(n), chain_tool(n))
+    return robot_from_dh(name, chain_dh(n), chain_velocity_limit(n), chain_q0(n),
+                         chain_tool(n))
 
 
 def _mobile_panda() -> Robot:

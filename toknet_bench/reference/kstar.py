@@ -7,8 +7,8 @@ methods solve it:
 
 - ``closed-form`` (:func:`fast_optimal_k`, m = 3): the largest ``k`` with ``kṙ_d + b`` in the
   zonotope ``Z = {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}``, from Z's facets (compiled, about a microsecond). It
-  falls back to ``daqp`` when Z is not full-dimensional (rank-deficient or nearly flat J) and
-  for m = 6, and says so. It returns k only, no ``w``.
+  falls back to ``daqp`` when Z is not full-dimensional (rank-deficient or nearly flat J),
+  for m = 6 and for n > :data:`CLOSED_FORM_MAX_JOINTS` joints, and says so. It returns k only, no ``w``.
 - ``daqp``: DAQP's active-set method, with ``w*`` snapped to an optimal vertex.
 - ``highs``: HiGHS's dual simplex.
 
@@ -40,6 +40,11 @@ EXACT_TOL = 1e-10
 #: The closed form falls back to DAQP when Z is flatter than this: the largest
 #: |det(gᵢ, gⱼ, gₗ)| over generator triples, divided by (max ‖gₗ‖)³, is below it [-].
 FLAT_TOL = 1e-9
+#: The closed form enumerates Z's facet normals, n² pairs of columns at O(n) each: past this
+#: many joints DAQP's LP is the faster exact method and the closed form falls back to it
+#: (best of 5 on chain-N's start pose, one core: closed form 31 µs, DAQP 50 µs at n = 28;
+#: 83 and 53 µs at n = 40; 29 ms and 2.2 ms at n = 224).
+CLOSED_FORM_MAX_JOINTS = 32
 _DAQP_EQ = 5  # DAQP's "equality constraint" sense flag
 _OPTIMAL, _UNBOUNDED, _INFEASIBLE, _FALLBACK = 0, 1, 2, 3
 _STATUS = ("optimal", "unbounded", "infeasible")
@@ -197,9 +202,12 @@ def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no 
     ``k cᵀṙ_d ≤ h(c) − cᵀb`` on k. For a full-dimensional Z these normals include every facet
     normal, so the conditions are exact: k ranges over an interval [lo, hi] ∩ [k_min, k_max].
     Pairs involving a zero generator (a zero column or θ̇⁺ₗ = θ̇⁻ₗ) or two parallel columns are
-    skipped; a flat Z (flatness below ``flat_tol``) returns code ``_FALLBACK``.
+    skipped; a flat Z (flatness below ``flat_tol``) returns code ``_FALLBACK``, and so does a
+    J of more than :data:`CLOSED_FORM_MAX_JOINTS` columns (without computing anything).
     """
     n = J.shape[1]
+    if n > CLOSED_FORM_MAX_JOINTS:
+        return math.nan, _FALLBACK
     cn = np.empty(n)  # column norms
     gw = np.empty(n)  # generator norms ‖Jₗ‖(θ̇⁺ₗ − θ̇⁻ₗ)/2
     zscale = 0.0
@@ -273,8 +281,9 @@ def fast_optimal_k(
     ``k``: the largest k in [k_min, k_max] (0 ≤ k_min ≤ k_max) with
     ``kṙ_d + b ∈ Z = {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}`` (``inf`` when unbounded, ``nan`` when infeasible);
     ``status``: ``optimal`` | ``unbounded`` | ``infeasible`` (| ``error`` from DAQP);
-    ``fell_back``: DAQP computed it because J has 6 rows or Z is not full-dimensional
-    (J of rank < 3, or Z flatter than :data:`FLAT_TOL`).
+    ``fell_back``: DAQP computed it because J has 6 rows, more than
+    :data:`CLOSED_FORM_MAX_JOINTS` columns, or Z is not full-dimensional (J of rank < 3, or
+    Z flatter than :data:`FLAT_TOL`).
     Zero columns, parallel columns, asymmetric limits, b ≠ 0, ṙ_d = 0 and finite ``k_max`` are
     handled exactly. Inputs are float arrays of matching shapes (J (m, n) [m/rad], ṙ_d and b
     (m,) [m/s], limits (n,) [rad/s]) and are not validated; :func:`optimal_k` validates.

@@ -29,14 +29,17 @@ class TaskTolerances:
         velocity_excess: max excess of the applied joint velocity over its limit [rad/s].
         acceleration_excess: max excess of the applied joint acceleration |Δθ̇|/dt over the
             acceleration limit [rad/s²] (runs with an acceleration limit only).
+        orientation: max angle between the end effector's orientation and its start
+            orientation [rad] (pose tasks only: a position task leaves it free).
     """
 
     position: float = 1e-3
     velocity_excess: float = 1e-3
     acceleration_excess: float = 1e-2
+    orientation: float = 1e-2
 
     def __post_init__(self) -> None:
-        for name in ("position", "velocity_excess", "acceleration_excess"):
+        for name in ("position", "velocity_excess", "acceleration_excess", "orientation"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and not isinstance(v, bool)
                     and math.isfinite(v) and v >= 0):
@@ -59,7 +62,11 @@ TESTS = (
     ("pos_err_max_m", "position", "position error", "m"),
     ("vel_violation_max", "velocity_excess", "velocity excess", "rad/s"),
     ("accel_excess_max", "acceleration_excess", "acceleration excess", "rad/s²"),
+    ("orient_err_max_rad", "orientation", "orientation error", "rad"),
 )
+#: The tests whose empty cell passes: the run had no such requirement (no acceleration limit;
+#: a position task's orientation).
+_OPTIONAL = ("accel_excess_max", "orient_err_max_rad")
 
 
 def _metric(runs: pd.DataFrame, col: str, missing: float) -> np.ndarray:
@@ -75,12 +82,13 @@ def judge_task(runs: pd.DataFrame, tol: TaskTolerances) -> tuple[np.ndarray, lis
     when it completed and its applied motion stayed within every tolerance of :data:`TESTS`
     over the whole run; the reason names the first failing test with its value and the
     tolerance ('' when met). A run without ``accel_excess_max`` had no acceleration limit
-    (0 excess); a NaN position error or velocity excess (never measured) fails."""
+    (0 excess), one without ``orient_err_max_rad`` a position task; a NaN position error or
+    velocity excess (never measured) fails."""
     status = runs["status"].astype(str).to_numpy() if len(runs) else np.array([], dtype=str)
-    values = {col: _metric(runs, col, 0.0 if col == "accel_excess_max" else math.nan)
+    values = {col: _metric(runs, col, 0.0 if col in _OPTIONAL else math.nan)
               for col, _, _, _ in TESTS}
-    a = values["accel_excess_max"]  # an empty cell: a run without the limit
-    values["accel_excess_max"] = np.where(np.isnan(a), 0.0, a)
+    for col in _OPTIONAL:  # an empty cell: a run without the limit, a position task
+        values[col] = np.where(np.isnan(values[col]), 0.0, values[col])
     meets, reasons = np.ones(len(runs), dtype=bool), [""] * len(runs)
     for i in range(len(runs)):
         if status[i] != "completed":

@@ -26,7 +26,7 @@ from ..bundled import suites_dir
 from ..errors import ToknetError, UnreachablePathError
 from ..loop.rollout import RolloutSettings
 from ..problem.noise import HarmonicNoise, noise_preset
-from ..problem.robots import Robot, RobotError, robot_names
+from ..problem.robots import Robot, RobotError, robot_name_problem
 from ..results.judge import TaskTolerances
 from ..solvers import validate_profile
 from ..solvers.profiles import Profile, load_profile
@@ -83,6 +83,7 @@ class Suite:
     robots: tuple[RobotSpec, ...]
     paths: tuple[PathSpec, ...]
     noise: tuple[NoiseCase, ...]
+    tasks: tuple[str, ...] = ("position",)
     seeds: tuple[int, ...] = (0,)
     solvers: tuple[str, ...] = ("exact",)
     failure_policy: str = "hold"
@@ -110,16 +111,24 @@ class Suite:
                         settings = replace(settings, t_max=noise.t_max)
                     if noise.setting_overrides:
                         settings = replace(settings, **dict(noise.setting_overrides))
-                    for seed in self.seeds:
-                        for solver in self.solvers:
-                            if noise.solvers is not None and solver not in noise.solvers:
-                                continue
-                            nominal = RunConfig(
-                                self.name, robot, path, noise, seed, solver, settings,
-                                self.profile, self.failure_policy, self.q0_jitter,
-                            )
-                            yield nominal
-                            yield from self._swept(nominal)
+                    for task in self.tasks:
+                        yield from self._seeded(robot, path, noise,
+                                                replace(settings, orientation=task == "pose"))
+
+    def _seeded(self, robot: RobotSpec, path: PathSpec, noise: NoiseCase,
+                settings: RolloutSettings):
+        """The runs of one robot, path, noise case and task: seeds × solvers, each nominal run
+        followed by its swept ones."""
+        for seed in self.seeds:
+            for solver in self.solvers:
+                if noise.solvers is not None and solver not in noise.solvers:
+                    continue
+                nominal = RunConfig(
+                    self.name, robot, path, noise, seed, solver, settings,
+                    self.profile, self.failure_policy, self.q0_jitter,
+                )
+                yield nominal
+                yield from self._swept(nominal)
 
     def _swept(self, nominal: RunConfig):
         """The runs of ``nominal`` with one swept axis moved to each of its values (a value
@@ -179,6 +188,8 @@ class Suite:
                 "solvers": list(self.solvers),
             },
         }
+        if self.tasks != ("position",):  # only then: meta.json of position suites as it was
+            out["order"]["tasks"] = list(self.tasks)
         if self.swept:  # only then: meta.json of unswept suites stays as it was
             out["sweep"] = {
                 "noise": {
@@ -266,7 +277,7 @@ def _robot_spec(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
         name = name or path.stem
     elif isinstance(e, DhRobot):
         fields |= {"source": "dh", "dh": _frozen(e.dh)}
-    if not isinstance(e, NamedRobot) and name in robot_names():
+    if not isinstance(e, NamedRobot) and robot_name_problem(name) is None:
         raise ctx.fail(f"{where}.name", f"{name!r} is a bundled robot's name; choose another")
     return RobotSpec(name, **fields)
 
@@ -483,7 +494,7 @@ def _check_runs(ctx: _Ctx, suite: Suite) -> None:
         raise ctx.fail("noise", "no runs: no noise case's solvers are among the suite's")
     seen: set[tuple] = set()
     for cfg in suite.runs:
-        key = (cfg.robot, cfg.path, cfg.noise.name, cfg.velocity_limit)
+        key = (cfg.robot, cfg.path, cfg.noise.name, cfg.velocity_limit, cfg.settings.orientation)
         if key in seen:
             continue
         seen.add(key)
@@ -497,7 +508,30 @@ def _check_runs(ctx: _Ctx, suite: Suite) -> None:
                 f"has {len(weights)} entries; the {cfg.noise.channel} channel of "
                 f"{robot.name} needs {size}" + (" ([θ̇; k])" if size > robot.nq else ""),
             )
+        if cfg.settings.orientation:
+            _check_pose(ctx, robot, cfg, suite.robots.index(cfg.robot))
         _check_feasible(ctx, robot, cfg)
+
+
+#: A pose task's J at the start pose must have a singular value above this [m/rad] (rank 6).
+POSE_RANK_TOL = 1e-9
+
+
+def _check_pose(ctx: _Ctx, robot: Robot, cfg: RunConfig, i: int) -> None:
+    """A pose task needs an end effector whose orientation the joints can hold: J (6 × n) of
+    rank 6 at the start pose (fewer than 6 joints, or a frame whose angular rows are
+    degenerate, cannot)."""
+    q0 = robot.q0 if cfg.robot.q0 is None else np.asarray(cfg.robot.q0)
+    J = robot.jacobian(q0, orientation=True)
+    rank = int((np.linalg.svd(J, compute_uv=False) > POSE_RANK_TOL).sum())
+    if rank < 6:
+        rot = int((np.linalg.svd(J[3:], compute_uv=False) > POSE_RANK_TOL).sum())
+        raise ctx.fail(
+            "tasks",
+            f'"pose" on robots[{i}] ({robot.name}): its end effector\'s orientation cannot be '
+            f"held: J at the start pose has rank {rank} < 6 ({robot.nq} joints; its angular "
+            f"rows rank {rot} of 3); give this robot position tasks only",
+        )
 
 
 def _check_feasible(ctx: _Ctx, robot: Robot, cfg: RunConfig) -> None:
@@ -506,7 +540,8 @@ def _check_feasible(ctx: _Ctx, robot: Robot, cfg: RunConfig) -> None:
     q0 = robot.q0 if cfg.robot.q0 is None else np.asarray(cfg.robot.q0)
     limits = cfg.velocity_limits(robot)
     try:
-        check_reachable(robot, cfg.path.build(robot.position(q0)), q0, -limits, limits)
+        check_reachable(robot, cfg.path.build(robot.position(q0)), q0, -limits, limits,
+                        cfg.settings.orientation)
     except UnreachablePathError as exc:  # (its class kept)
         raise UnreachablePathError(str(ctx.fail(f"path {cfg.path.name!r}", str(exc)))) from None
     except ToknetError as exc:
@@ -543,6 +578,8 @@ def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = No
                 swept = replace(settings, **{key: v})
                 _check_settings(ctx, swept, "sweep.")
                 _check_steps(ctx, swept, noises)
+    tasks = tuple(f.tasks) if f.tasks is not None else ("pose",) if f.orientation else (
+        "position",)
     suite = Suite(
         name=_parse_name(ctx, f.name),
         profile=_parse_profile(ctx, profile or f.profile),
@@ -550,6 +587,7 @@ def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = No
         robots=_parse_robots(ctx, f.robots, paths),
         paths=paths,
         noise=noises,
+        tasks=tasks,
         seeds=tuple(f.seeds),
         solvers=solvers,
         failure_policy=f.failure_policy,

@@ -28,12 +28,14 @@ from pydantic_core import PydanticCustomError
 from ..errors import ToknetError
 from ..problem.noise import CHANNELS
 from ..problem.paths import PATH_KINDS
-from ..problem.robots import robot_names
+from ..problem.robots import robot_name_problem, robot_names
 
 #: A suite name is a file name: it names the default results folder ``reports/<name>``.
 SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")
 #: The keys a top-level ``[sweep]`` table may sweep (each a list of values).
 SUITE_SWEEP_KEYS = ("epsilon", "control_dt", "feedback_gain", "velocity_limit")
+#: The tasks a run can have: ``position`` (m = 3) and ``pose`` (m = 6, docs/design.md §1).
+TASKS = ("position", "pose")
 #: Most snapshot instances of one kind per instance set.
 MAX_SNAPSHOT_INSTANCES = 10_000
 
@@ -215,10 +217,24 @@ class _RobotTable(_Table):
     tool_offset: Annotated[Vec3, _Msg("must be [x, y, z] [m]")] | None = None
 
 
+def _robot_name(name: str) -> str:
+    problem = robot_name_problem(name)
+    if problem is not None:
+        raise _fail(problem)
+    return name
+
+
+#: A bundled robot's name: one of :func:`robot_names` or ``chain-N`` (N from 3 to 256).
+RobotName = Annotated[
+    str, _Msg("must be a robot name"), AfterValidator(_robot_name),
+    Field(json_schema_extra={"pattern": "^(" + "|".join(robot_names()) + "|chain-[0-9]+)$"}),
+]
+
+
 class NamedRobot(_RobotTable):
     """A bundled robot with the suite's overrides."""
 
-    name: _choice("robot", tuple(robot_names()))
+    name: RobotName
 
 
 class UrdfRobot(_RobotTable):
@@ -256,7 +272,7 @@ def _robot_kind(v: Any) -> str:
 
 
 RobotEntry = Annotated[
-    Annotated[_choice("robot", tuple(robot_names())), Tag("name")]
+    Annotated[RobotName, Tag("name")]
     | Annotated[NamedRobot, Tag("<named>")]
     | Annotated[UrdfRobot, Tag("<urdf>")]
     | Annotated[DhRobot, Tag("<dh>")],
@@ -310,6 +326,8 @@ class TaskTable(_Table):
     position: NonNegative | None = Field(None, description="max position error [m]")
     velocity_excess: NonNegative | None = Field(None, description="[rad/s]")
     acceleration_excess: NonNegative | None = Field(None, description="[rad/s²]")
+    orientation: NonNegative | None = Field(
+        None, description="max orientation error of a pose task [rad]")
 
 
 class SuiteFile(_Table):
@@ -342,7 +360,14 @@ class SuiteFile(_Table):
     k_max: Annotated[float, Field(gt=0)] = Field(math.inf, description="most k [-]")
     rho: NonNegative = 0.0
     feedback_gain: NonNegative = Field(0.0, description="[1/s]")
-    orientation: Flag = False
+    orientation: Flag = Field(False, description='true: every run is a pose task, as '
+                              'tasks = ["pose"]')
+    tasks: Annotated[
+        list[Annotated[Literal[TASKS], _Msg(f"unknown task {{got}} (known: {', '.join(TASKS)})")]],
+        Field(min_length=1), _Msg("must be a non-empty list of tasks"), AfterValidator(_distinct),
+    ] | None = Field(None, description='the task of each run, each a run of its own: "position" '
+                     '(m = 3, the end effector\'s position) and/or "pose" (m = 6: its position '
+                     'and its start orientation, held); default ["position"]')
     snapshots: SnapshotTable = SnapshotTable()
     failure_policy: Annotated[Literal["hold", "stop"], _Msg('must be "hold" or "stop"')] = "hold"
     q0_jitter: NonNegative = Field(0.0, description="std of the start perturbation [rad]")
@@ -354,6 +379,12 @@ class SuiteFile(_Table):
     position_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] | None = None
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
+
+    @model_validator(mode="after")
+    def _one_task_key(self) -> SuiteFile:
+        if self.tasks is not None and "orientation" in self.model_fields_set:
+            raise _fail("give either 'orientation' or 'tasks', not both")
+        return self
 
 
 def _where(loc: tuple) -> str:
