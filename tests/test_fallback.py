@@ -29,9 +29,8 @@ def _problems(J: np.ndarray, rdot: np.ndarray):
     """A hand-made problem builder (``problem_builder``'s call signature): (5) of ``J``,
     ``rdot`` (b = 0) under the box it is given."""
     def at(s, J_, r, J_true, r_true, box, out):
-        lo, hi, k_lo, k_hi, k_prev = box
-        qp = KinematicQP.trusted(J, rdot, lo, hi, np.zeros(3), k_hi, 0.0, np.zeros(3), k_lo,
-                                 0.0, k_prev)
+        qp = KinematicQP.trusted(J, rdot, box.lo, box.hi, np.zeros(3), box.k_hi, 0.0,
+                                 np.zeros(3), box.k_lo, 0.0, box.k_prev)
         return np.zeros(3), qp, qp
     return at
 

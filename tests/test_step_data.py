@@ -9,6 +9,7 @@ import pytest
 import qpsolvers
 
 from toknet_bench.loop.controllers import QPController
+from toknet_bench.loop.limits import Box
 from toknet_bench.loop.rollout import RolloutSettings, problem_builder
 from toknet_bench.problem.formulation import KinematicQP
 from toknet_bench.problem.paths import Circle, Polyline, Square
@@ -174,15 +175,17 @@ def test_compiled_step_vectors_keep_the_bits_of_the_numpy_route(kp):
             s = float(rng.uniform(0.0, path.S)) if i < 28 else path.S + 0.5 * (i - 28)
             box = None
             if i % 3 == 1:  # a step box: other bounds, k_min > 0, a finite k_max
-                box = (-0.7 * lim, 0.9 * lim, 0.01, 1.5, 0.2)
+                box = Box(-0.7 * lim, 0.9 * lim, 0.01, 1.5, 0.2)
             rd, qp, qp_true = at(s, J, r, J2, r2, box)
-            lo, hi, k_lo, k_hi = (neg, lim, 0.0, 2.5) if box is None else box[:4]
+            lo, hi, k_lo, k_hi = ((neg, lim, 0.0, 2.5) if box is None else
+                                  (box.lo, box.hi, box.k_lo, box.k_hi))
             want_rd, want_v = path.position(s), path.velocity(s)
             assert _bits(rd) == _bits(want_rd)
             for q_, J_, r_ in ((qp, J, r), (qp_true, J2, r2)):
                 e = want_rd - r_
                 assert q_.J is J_ and q_.lower is lo and q_.upper is hi
                 assert (q_.k_min, q_.k_max) == (k_lo, k_hi)
+                assert q_.k_prev == (0.0 if box is None else box.k_prev)
                 assert _bits(q_.rdot_d) == _bits(want_v)
                 assert _bits(q_.pos_error) == _bits(e)
                 assert _bits(q_.b) == _bits(kp * e if kp > 0 else np.zeros(3))
@@ -341,3 +344,29 @@ def test_the_trace_row_writer_gives_numpys_assignments(feedback):
     rec = TraceRecorder(5, 7, 3, 1e-3, feedback)
     _record_steps(rec, np.random.default_rng(11), lo_scalar=True)
     assert rec._compiled is False and (rec.LO[:3] == 0.25).all()
+
+
+@pytest.mark.parametrize("m", [3, 6])
+def test_the_recorders_declared_columns_are_the_layouts_slots(m):
+    """Each column ``TraceRecorder`` declares is a view of its :data:`LAYOUT` slot in the
+    float buffer, at the offsets the compiled writer uses: the buffer filled with its column
+    numbers, a column's first row reads the slot's numbers; the declarations list LAYOUT's
+    names in its order (the widths by hand: n = 7 joints, m task rows)."""
+    from toknet_bench.loop.trace import LAYOUT, TraceRecorder
+
+    n = 7
+    width = {"TH": n, "R": 3, "RD": 3, "V": m, "E": m, "B": m, "J": m * n, "LAM": m,
+             "W": n + 1, "CMD": n + 1, "LO": n, "HI": n}
+    names = [name for name, *_ in LAYOUT]
+    assert [k for k in TraceRecorder.__annotations__ if k.isupper()] == names
+    rec = TraceRecorder(4, n, m, 1e-3, False)
+    rec.F[:] = np.arange(rec.F.shape[1])
+    start = 0
+    for name in names:
+        w = width.get(name, 1)
+        view = getattr(rec, name)
+        assert view.shape[0] == 5 and np.shares_memory(view, rec.F)
+        assert list(np.ravel(view[0])) == list(range(start, start + w)), name
+        start += w
+    assert start == rec.F.shape[1]
+    assert rec.J.shape == (5, m, n)

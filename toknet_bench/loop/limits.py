@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import qpsolvers
@@ -29,14 +31,34 @@ from ..problem.formulation import KinematicQP
 from ..reference.kstar import closed_form
 
 
+@dataclass(slots=True)
 class Box:
-    """A step's box of (5): θ̇ ∈ [``lo``, ``hi``] [rad/s], k ∈ [``k_lo``, ``k_hi``] [-];
-    ``empty``: some joint's interval came out empty (a limit clipped it)."""
+    """A step's constraints on the command w = [θ̇; k] of (5), as the rollout passes them to the
+    step's QP: θ̇ ∈ [``lo``, ``hi``] [rad/s], k ∈ [``k_lo``, ``k_hi``] [-], and ``k_prev`` [-]
+    (the previous applied k: the k smoothing term's centre). ``empty``: some joint's interval
+    came out empty (a limit clipped it; the step is a hard stop).
 
-    __slots__ = ("lo", "hi", "k_lo", "k_hi", "empty")
+    The :class:`Limit` s narrow it in place, in order; the problem builder reads it by name
+    (:func:`~toknet_bench.loop.rollout.problem_builder`). Limits beyond a box (general rows
+    G w ≤ h, e.g. torque limits) belong here as further named fields with defaults: its
+    readers need not change."""
 
-    def __init__(self, lo: np.ndarray, hi: np.ndarray, k_lo: float, k_hi: float) -> None:
-        self.lo, self.hi, self.k_lo, self.k_hi, self.empty = lo, hi, k_lo, k_hi, False
+    lo: np.ndarray
+    hi: np.ndarray
+    k_lo: float
+    k_hi: float
+    k_prev: float = 0.0
+    empty: bool = False
+
+
+class BoundedStep(NamedTuple):
+    """:meth:`StepBounds.step`'s result: the step's r_d(s) [m], the controller's QP, the true
+    state's QP, and whether the step is a hard stop (``hard``)."""
+
+    rd: np.ndarray
+    qp: KinematicQP
+    qp_true: KinematicQP
+    hard: bool
 
 
 class Limit(ABC):
@@ -220,13 +242,13 @@ class StepBounds:
             limits.append(KRateLimit(k_rate, dt))
         return cls(limits, n)
 
-    def box(self, q: np.ndarray) -> tuple[tuple, bool]:
-        """((θ̇⁻, θ̇⁺, k_min, k_max, k_prev), empty) of the step at θ = ``q`` [rad] (the
-        controller's view); ``empty``: some joint's interval was empty (clipped)."""
-        b = Box(self.prev, self.prev, 0.0, 0.0)
+    def box(self, q: np.ndarray) -> Box:
+        """The step's :class:`Box` at θ = ``q`` [rad] (the controller's view): θ̇⁻, θ̇⁺, k_min,
+        k_max, k_prev and whether some joint's interval was empty (clipped)."""
+        b = Box(self.prev, self.prev, 0.0, 0.0, self.k_prev)
         for lim in self.limits:
             lim.narrow(b, q, self.prev, self.k_prev)
-        return (b.lo, b.hi, b.k_lo, b.k_hi, self.k_prev), b.empty
+        return b
 
     def feasible(self, qp: KinematicQP) -> bool:
         """Whether (5) has a feasible point under ``qp``'s box (closed form, ~µs for m = 3)."""
@@ -235,20 +257,20 @@ class StepBounds:
         return closed_form(qp)[1] in ("optimal", "unbounded")
 
     def step(self, problems, keep_box: bool, q_seen: np.ndarray, data: tuple,
-             out: np.ndarray | None) -> tuple[np.ndarray, KinematicQP, KinematicQP, bool]:
+             out: np.ndarray | None) -> BoundedStep:
         """The step's QPs (``problems(*data, box, out)``: :func:`~toknet_bench.loop.rollout.
         problem_builder`'s) under the step's box and whether the step is a hard stop: the box
         was empty, or left (5) infeasible — then a controller that does not ``keep_box``
         gets the box's :class:`BoxLeastSquares` fallback (the networks keep (5) under the
         box: their projection never fails). The true state's QP stays (5) (its k*: NaN)."""
-        box, hard = self.box(q_seen)
+        box = self.box(q_seen)
         rd, qp, qp_true = problems(*data, box, out)
         if self.feasible(qp):
-            return rd, qp, qp_true, hard
+            return BoundedStep(rd, qp, qp_true, box.empty)
         self.fallbacks += 1
         if not keep_box:
             qp = BoxLeastSquares.of(qp, np.append(self.prev, self.k_prev))
-        return rd, qp, qp_true, True
+        return BoundedStep(rd, qp, qp_true, True)
 
     def applied(self, w: np.ndarray) -> None:
         """Remember the step's applied command ``[θ̇; k]`` (a non-finite one is ignored)."""

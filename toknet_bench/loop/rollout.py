@@ -46,7 +46,7 @@ from ..reference.kstar import (
     zonotope_k,
 )
 from .controllers import Controller, StepOutput
-from .limits import StepBounds
+from .limits import Box, StepBounds
 from .metrics import run_metrics
 from .trace import TraceRecorder
 
@@ -165,47 +165,49 @@ def problem_builder(
     ``at(s, J, r, J_true, r_true, box=None, out=None) -> (r_d, qp, qp_true)`` giving r_d(s)
     (3,) [m] at progress ``s`` [s] (clamped to S), the controller's QP from its view (``J``,
     ``r`` [m]) and the QP at the true state (the same object when ``J is J_true``). ``box``:
-    the step's :meth:`StepBounds.box` (θ̇⁻, θ̇⁺, k_min, k_max, k_prev), else the fixed
-    limits. ``out`` (m = 3): a (4, 3) array that receives the controller's QP's r_d, ṙ_d,
-    e = r_d − r and b (a row of :attr:`TraceRecorder.VEC`).
+    the step's :class:`~toknet_bench.loop.limits.Box` (:meth:`StepBounds.box`), else the
+    fixed limits. ``out`` (m = 3): a (4, 3) array that receives the controller's QP's r_d,
+    ṙ_d, e = r_d − r and b (a row of :attr:`TraceRecorder.VEC`).
 
     For m = 3 and a path with a compiled sample (:attr:`Path.table`), while s < S, one
     compiled call (:func:`_step_vectors`) gives each QP's vectors (rows of ``out``) and its
     closed-form k* (kept on the QP, :func:`~toknet_bench.reference.kstar.keep_closed_form`): the
     operations of the route below, the same bits (docs/design.md §5, "Step budget")."""
-    S, kp, k_max, rho, sigma = float(path.S), st.feedback_gain, st.k_max, st.rho, st.k_smoothing
+    S, kp, rho, sigma = float(path.S), st.feedback_gain, st.rho, st.k_smoothing
     zeros_m, zeros3 = np.zeros(m), np.zeros(3)
     sample, trusted, empty = path.sample, KinematicQP.trusted, np.empty
-    fixed, k_max_f = (lower, upper, 0.0, k_max, 0.0), float(k_max)
+    fixed = Box(lower, upper, 0.0, float(st.k_max))
     kind, table = path.table if m == 3 and path.table is not None else (-1, None)
 
-    def qp(J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray, box) -> KinematicQP:
+    def boxed(J: np.ndarray, rdot: np.ndarray, b: np.ndarray, pos_e: np.ndarray,
+              box: Box) -> KinematicQP:
+        return trusted(J, rdot, box.lo, box.hi, b, box.k_hi, rho, pos_e, box.k_lo, sigma,
+                       box.k_prev)
+
+    def qp(J: np.ndarray, r: np.ndarray, rd: np.ndarray, rdot: np.ndarray,
+           box: Box) -> KinematicQP:
         e = rd - r
         pos_e = np.concatenate([e, zeros3]) if m == 6 else e
-        lo, hi, k_lo, k_hi, k_prev = box
-        return trusted(J, rdot, lo, hi, kp * pos_e if kp > 0 else zeros_m, k_hi, rho, pos_e,
-                       k_lo, sigma, k_prev)
+        return boxed(J, rdot, kp * pos_e if kp > 0 else zeros_m, pos_e, box)
 
-    def compiled(s: float, J: np.ndarray, r: np.ndarray, box, v: np.ndarray,
-                 k_lo: float, k_hi: float):
-        lo, hi = box[0], box[1]
-        k, code = _step_vectors(kind, table, s, r, kp, J, lo, hi, k_hi, k_lo, v)
+    def compiled(s: float, J: np.ndarray, r: np.ndarray, box: Box, v: np.ndarray):
+        k, code = _step_vectors(kind, table, s, r, kp, J, box.lo, box.hi, float(box.k_hi),
+                                float(box.k_lo), v)
         if code < 0:
             return None
-        step_qp = trusted(J, v[1], lo, hi, v[3], box[3], rho, v[2], box[2], sigma, box[4])
+        step_qp = boxed(J, v[1], v[3], v[2], box)
         keep_closed_form(step_qp, k, code)
         return step_qp
 
     def at(s: float, J: np.ndarray, r: np.ndarray, J_true: np.ndarray, r_true: np.ndarray,
-           box: tuple | None = None, out: np.ndarray | None = None):
+           box: Box | None = None, out: np.ndarray | None = None):
         bx = fixed if box is None else box
         if table is not None and s < S:
-            k_lo, k_hi = (0.0, k_max_f) if box is None else (float(box[2]), float(box[3]))
             v = empty((4, 3)) if out is None else out
-            step_qp = compiled(s, J, r, bx, v, k_lo, k_hi)
+            step_qp = compiled(s, J, r, bx, v)
             if step_qp is not None:  # (s in [0, S): then the true state's QP is compiled too)
                 true_qp = step_qp if J is J_true else compiled(s, J_true, r_true, bx,
-                                                                empty((4, 3)), k_lo, k_hi)
+                                                                empty((4, 3)))
                 return v[0], step_qp, true_qp
         rd, vd = sample(min(s, S))
         rdot = np.concatenate([vd, zeros3]) if m == 6 else vd

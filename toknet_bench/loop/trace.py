@@ -49,6 +49,7 @@ _AT = {name: i for i, (name, _, _, _) in enumerate(LAYOUT)}
     _AT[x] for x in ("S", "DS", "KSTAR", "SOLVE", "BUILD", "OKF", "ITERS", "TH", "R", "J",
                      "LAM", "W", "CMD", "LO", "HI"))
 _END = len(LAYOUT)
+_NAMES = tuple(_AT)
 
 
 def columns(n: int, m: int) -> tuple[tuple[str, int], ...]:
@@ -137,20 +138,37 @@ class TraceRecorder:
     (:func:`_put_row`; numpy's assignments where an argument does not fit it): the same values
     as one assignment per column (docs/design.md §5, "Step budget")."""
 
+    # The float buffer's columns (:data:`LAYOUT`, in its order; rows: steps + 1).
+    S: np.ndarray  #: path progress s at the step's start [s]
+    DS: np.ndarray  #: the step's progress ds = k·dt [s]
+    KSTAR: np.ndarray  #: k* at the true state [-]
+    SOLVE: np.ndarray  #: the controller's solve time [s]
+    BUILD: np.ndarray  #: its problem build time [s]
+    OKF: np.ndarray  #: ok as 1.0/0.0
+    ITERS: np.ndarray  #: iterations (NaN where none given)
+    TH: np.ndarray  #: (·, n) θ at the step's start [rad]
+    R: np.ndarray  #: (·, 3) r at the true state [m]
+    RD: np.ndarray  #: (·, 3) r_d(s) [m]
+    V: np.ndarray  #: (·, m) ṙ_d(s) [m/s]
+    E: np.ndarray  #: (·, m) e = r_d − r [m]
+    B: np.ndarray  #: (·, m) b [m/s]
+    J: np.ndarray  #: (·, m, n) J of the controller's view [m/rad]
+    LAM: np.ndarray  #: (·, m) λ
+    W: np.ndarray  #: (·, n + 1) the command [θ̇; k] at the period's end [rad/s; -]
+    CMD: np.ndarray  #: (·, n + 1) the command before noise [rad/s; -]
+    LO: np.ndarray  #: (·, n) the applied θ̇'s minimum over the period [rad/s]
+    HI: np.ndarray  #: (·, n) the applied θ̇'s maximum over the period [rad/s]
+
     def __init__(self, steps: int, n: int, m: int, dt: float, feedback: bool) -> None:
         self.n, self.m, self.dt, self.feedback, self.count = n, m, dt, feedback, 0
-        layout = columns(n, m)
         self._off = offsets(n, m)  # the compiled writer's column offsets
         self.F = np.empty((steps + 1, int(self._off[-1])))  # rows past ``count``: unset
-        o = 0
-        for name, width in layout:
-            view = self.F[:, o] if width == 1 else self.F[:, o:o + width]
-            setattr(self, name, view.reshape(steps + 1, m, n) if name == "J" else view)
-            if name == "RD":
-                vec = o
-            o += width
+        (self.S, self.DS, self.KSTAR, self.SOLVE, self.BUILD, self.OKF, self.ITERS, self.TH,
+         self.R, self.RD, self.V, self.E, self.B, self.J, self.LAM, self.W, self.CMD, self.LO,
+         self.HI) = (self._column(name) for name in _NAMES)
         #: Row i's (4, 3) view of r_d [m], ṙ_d [m/s], e [m], b [m/s] (m = 3; None for m = 6):
         #: what the problem builder fills for step i (else :meth:`record` takes them).
+        vec = self._off[_AT["RD"]]
         self.VEC = self.F[:, vec:vec + 12].reshape(steps + 1, 4, 3) if m == 3 else None
         self.HARD = np.zeros(steps, dtype=bool)  # the step needed a hard stop (StepBounds)
         self.STATUS: list[str] = []
@@ -166,6 +184,16 @@ class TraceRecorder:
         self.timings: dict[str, np.ndarray] = {}
         self._zero_b, self._no_lam = np.zeros(m), np.full(m, np.nan)
         self._compiled = True  # False after an argument the compiled writer cannot type
+
+    def _column(self, name: str) -> np.ndarray:
+        """The view of :data:`LAYOUT`'s column ``name`` in the float buffer: (steps + 1,) for
+        a one-wide column, (steps + 1, m, n) for J, else (steps + 1, width)."""
+        i = _AT[name]
+        o, width = int(self._off[i]), int(self._off[i + 1] - self._off[i])
+        if LAYOUT[i][1] == (1, 0, 0, 0):
+            return self.F[:, o]
+        view = self.F[:, o:o + width]
+        return view.reshape(len(self.F), self.m, self.n) if name == "J" else view
 
     def record(
         self, s: float, q: np.ndarray, dtheta: np.ndarray, r: np.ndarray, rd: np.ndarray | None,
