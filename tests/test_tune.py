@@ -12,7 +12,8 @@ import pytest
 
 from toknet_bench import cli
 from toknet_bench.run.snapshots import make_instances
-from toknet_bench.run.tune import search_space, tune
+from toknet_bench.run.tune import tune
+from toknet_bench.run.tune_study import search_space
 from toknet_bench.solvers import make_solver, validate_profile, verify
 from toknet_bench.solvers.profiles import load_profile
 from toknet_bench.solvers.settings import LIBRARIES
@@ -212,8 +213,8 @@ def test_suite_without_snapshots_exit_2(tmp_path, capsys):
 
 
 def test_pick_is_the_earliest_within_the_scatter_of_the_fastest():
-    """Hand cases of tune.pick: trial numbers → their re-timed SGMs [s]."""
-    from toknet_bench.run.tune import TIME_FLOOR, pick
+    """Hand cases of tune_study.pick: trial numbers → their re-timed SGMs [s]."""
+    from toknet_bench.run.tune_study import TIME_FLOOR, pick
 
     assert TIME_FLOOR == 1.5  # compare's floor: single timings scatter by up to 1.5x
     flat = [1.0] * 5
@@ -234,7 +235,7 @@ def test_pick_does_not_flip_under_timing_noise():
     """Trials 0, 4, 9 with true SGMs 1.0, 0.97, 0.5, measured with 5 % log-normal noise, five
     rounds: the pick is 9 on every draw (and 0 without trial 9), where the fastest single
     measurement (the former rule) flips between 0 and 4, and so does the fastest best round."""
-    from toknet_bench.run.tune import pick
+    from toknet_bench.run.tune_study import pick
 
     truth = {0: 1.0, 4: 0.97, 9: 0.5}
     picks, picks_no9, single, fastest = set(), set(), set(), set()
@@ -262,9 +263,11 @@ def test_the_same_seed_draws_the_same_trials_beyond_the_start_up(tiny, tmp_path)
 
 
 def test_judge_the_closed_loop_rule():
-    """tune.judge: fewer completed runs, more failed steps, fewer solver_valid or meets_task
-    runs reject; a slower median solve alone warns when accuracy was gained, else rejects."""
-    from toknet_bench.run.tune import Score, SolverTuning, judge
+    """tune_validation.closed_loop_verdict: fewer completed runs, more failed steps, fewer
+    solver_valid or meets_task runs reject; a slower median solve alone warns when accuracy
+    was gained, else rejects."""
+    from toknet_bench.run.tune_study import Score, SolverTuning
+    from toknet_bench.run.tune_validation import closed_loop_verdict
 
     def case(default: dict, tuned: dict, snap_gain: bool = False) -> tuple[str, list[str]]:
         base = {"completed": 2, "failures": 0, "solver_valid": 0, "meets_task": 0,
@@ -272,7 +275,8 @@ def test_judge_the_closed_loop_rule():
         loop = {"runs": 2, **{f"default_{k}": v for k, v in {**base, **default}.items()},
                 **{f"tuned_{k}": v for k, v in {**base, **tuned}.items()}}
         d, t = Score(10, 0, 1.0, 10.0), Score(10, 10 if snap_gain else 0, 1e-4, 0.0)
-        return judge(SolverTuning("osqp-native", True, "", {}, 30, d, t, closed_loop=loop))
+        o = SolverTuning("osqp-native", True, "", {}, 30, d, t, closed_loop=loop)
+        return closed_loop_verdict(o)
 
     # the issue's osqp-native: 2/2 → 2/2 completed, but 0 → 3 failed steps, 18 → 180 µs
     verdict, worse = case({"solve_time_median_s": 1.8e-5}, {"failures": 3,
@@ -296,7 +300,9 @@ def test_a_setting_worse_in_closed_loop_is_rejected(tiny, tmp_path):
     50 consecutive failed steps) are validated on the suite's run, rejected, and absent from
     the profile; the JSON and the terminal table say what got worse."""
     from toknet_bench.run.runner import _Progress
-    from toknet_bench.run.tune import SolverTuning, TuneResult, _profile, _validate, summary_text
+    from toknet_bench.run.tune import TuneResult, _profile, summary_text
+    from toknet_bench.run.tune_study import SolverTuning
+    from toknet_bench.run.tune_validation import rejected_in_closed_loop
 
     suite = load_suite(tiny)
     bad = {"max_iter": 3, "eps_primal_inf": 1e-12}
@@ -304,7 +310,7 @@ def test_a_setting_worse_in_closed_loop_is_rejected(tiny, tmp_path):
     profile = _profile(suite, [o], "t")
     assert profile.section("proxqp-native") == bad
     bar = _Progress(1, False)
-    assert _validate(suite, profile, [o], None, 1, None, False, bar) is True
+    assert rejected_in_closed_loop(suite, profile, [o], None, 1, None, False, bar) is True
     c = o.closed_loop
     assert c["runs"] == 1 and (c["default_completed"], c["tuned_completed"]) == (1, 0)
     assert o.verdict == "rejected" and not o.changed and o.settings == {} and o.tried == bad
