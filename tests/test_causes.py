@@ -20,7 +20,7 @@ from toknet_bench.loop.rollout import RolloutSettings, simulate
 from toknet_bench.problem.formulation import KinematicQP
 from toknet_bench.results.stats import dominant
 from toknet_bench.solvers import make_solver, verify
-from toknet_bench.solvers.causes import classify
+from toknet_bench.solvers.causes import failure_cause
 from toknet_bench.solvers.profiles import Profile
 from toknet_bench.solvers.timing import CIRCLE_PLANE, CIRCLE_RADIUS_M, CIRCLE_S, circle_sequence
 
@@ -132,12 +132,12 @@ def test_nan_answer():
 
 
 def test_classify_by_hand():
-    assert classify("", True, 1.0, True) == ""
-    assert classify("", True, 1.0, False) == "inaccurate"
-    assert classify("infeasible", False, 0.7, False) == "false_infeasible"
-    assert classify("infeasible", False, math.nan, False) == "infeasible"
-    assert classify("max_iter", False, 0.7, False) == "max_iter"
-    assert classify("whatever", False, 0.7, False) == "error"
+    assert failure_cause("", True, 1.0, True) == ""
+    assert failure_cause("", True, 1.0, False) == "inaccurate"
+    assert failure_cause("infeasible", False, 0.7, False) == "false_infeasible"
+    assert failure_cause("infeasible", False, math.nan, False) == "infeasible"
+    assert failure_cause("max_iter", False, 0.7, False) == "max_iter"
+    assert failure_cause("whatever", False, 0.7, False) == "error"
     assert dominant({"max_iter": 2, "false_infeasible": 5, "nan": math.nan}) == "false_infeasible"
     assert dominant({}) == ""
 

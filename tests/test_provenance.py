@@ -153,13 +153,13 @@ def test_timings_are_flagged_outside_their_own_scatter_only():
     within +-10 % of 1 are not; a row's ratio is judged after division by the machine ratio."""
     import pandas as pd
 
-    from toknet_bench.report.compare import _judge_timings
+    from toknet_bench.report.compare import _judged_timings
 
     rows = [{"table": "runs", "solver": s, "column": "solve_time_median_s", "kind": "timing",
              "ratio": r * 2.0, "ratio_normalized": r, "flagged": None}
             for s, rs in (("osqp", (3.0, 3.1, 2.9, 3.05)), ("daqp", (1.1, 0.9, 1.0, 0.95)))
             for r in rs]
-    cells = _judge_timings(pd.DataFrame(rows))
+    cells = _judged_timings(pd.DataFrame(rows))
     assert cells.groupby("solver")["flagged"].sum().to_dict() == {"daqp": 0, "osqp": 4}
 
 

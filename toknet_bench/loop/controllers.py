@@ -25,7 +25,7 @@ from ..problem.formulation import KinematicQP
 from ..problem.noise import HarmonicNoise
 from ..reference.kstar import closed_form
 from ..solvers import QPSolver, Solution, available_solvers, make_solver, verify
-from ..solvers.causes import INFEASIBLE, classify
+from ..solvers.causes import INFEASIBLE, failure_cause
 from ..solvers.profiles import Profile, load_profile
 from ..solvers.verify import k_gap
 
@@ -195,16 +195,16 @@ class QPController(Controller):
             if tol is None:
                 return ""
             if qp.least_squares:  # the fallback of an infeasible step: its box only
-                return classify("", True, math.nan, qp.residuals(sol.w)[0] <= tol)
+                return failure_cause("", True, math.nan, qp.residuals(sol.w)[0] <= tol)
             k_star = closed_form(qp)[0]  # cached on qp: no second solve when it is the
             # tracker's (no measurement noise); under it, this is the measured state's k*
             bound, eq = qp.residuals(sol.w)
             gap = k_gap(float(sol.w[-1]), k_star)
             accurate = max(bound, eq) <= tol and (math.isnan(gap) or abs(gap) <= tol)
-            return classify("", True, k_star, accurate)
+            return failure_cause("", True, k_star, accurate)
         if sol.cause != INFEASIBLE:
-            return classify(sol.cause, False, math.nan, False)
-        return classify(sol.cause, False, closed_form(qp)[0], True)
+            return failure_cause(sol.cause, False, math.nan, False)
+        return failure_cause(sol.cause, False, closed_form(qp)[0], True)
 
     def snapshot(
         self, qp: KinematicQP, k_star: float, tol: float, *, cold: bool, budget_eps: float

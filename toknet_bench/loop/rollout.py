@@ -242,7 +242,7 @@ class KStarTracker:
         self._step = 0
         self._due: list[tuple[KinematicQP, float, str, bool]] = []
 
-    def update(self, qp: KinematicQP) -> float:
+    def k_star(self, qp: KinematicQP) -> float:
         """k* of ``qp`` (NaN unless optimal); every ``check_every``-th call's QP is kept for a
         check by :meth:`finish`."""
         k, status, fell_back = closed_form(qp)
@@ -350,7 +350,7 @@ def check_reachable(
         )
 
 
-def _start(
+def _start_and_limits(
     robot: Robot, q0: np.ndarray | None, velocity_limit: np.ndarray | float | None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The validated start θ [rad] and upper joint velocity limits [rad/s]."""
@@ -423,7 +423,7 @@ def simulate(
         tolerance: the profile's tolerance [-] of the validity check (docs/design.md §6).
     """
     st = settings or RolloutSettings()
-    q, upper = _start(robot, q0, velocity_limit)
+    q, upper = _start_and_limits(robot, q0, velocity_limit)
     lower = -upper
     check_reachable(robot, path, q, lower, upper)
     n, m, orient = robot.nq, 6 if st.orientation else 3, st.orientation
@@ -456,7 +456,7 @@ def simulate(
             rd, qp, qp_true, rec.HARD[i] = bounds.step(problems, keep_box, q_seen,
                                                        (s, J, r, J_true, r_true), vec)
         h1 = clock()
-        k_star = kstar.update(qp_true)  # first: a QP solver's answer check reuses this k*
+        k_star = kstar.k_star(qp_true)  # first: a QP solver's answer check reuses this k*
         h2 = clock()
         out = controller.step(qp, t, dt, state_noise)
         h3 = clock()

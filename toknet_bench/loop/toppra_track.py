@@ -177,7 +177,7 @@ class ToppraTrack(Controller):
         self, qp: KinematicQP, t: float, dt: float, state_noise: HarmonicNoise | None
     ) -> StepOutput:
         t0 = time.perf_counter()
-        w, status = self._track(qp, t)
+        w, status = self._tracking_command(qp, t)
         elapsed = time.perf_counter() - t0
         n = qp.J.shape[1]
         thd, k = w[:n], float(w[n])
@@ -186,7 +186,7 @@ class ToppraTrack(Controller):
         return StepOutput(thd * dt, k * dt, w, thd, thd, None, True, status, "", elapsed, 0.0,
                           None, "", w)
 
-    def _track(self, qp: KinematicQP, t: float) -> tuple[np.ndarray, str]:
+    def _tracking_command(self, qp: KinematicQP, t: float) -> tuple[np.ndarray, str]:
         """The tracking step's ``[θ̇; k]`` within the box and the solver's status."""
         import qpsolvers
 

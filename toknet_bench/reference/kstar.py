@@ -81,8 +81,9 @@ class ReferenceCheck:
     agree: bool
 
 
-def _trivial(qp: KinematicQP, method: str, t0: float) -> ReferenceSolution | None:
-    """Handle ṙ_d = 0 with k_max = inf: the LP is unbounded if θ̇ can meet b at all."""
+def _trivial_solution(qp: KinematicQP, method: str, t0: float) -> ReferenceSolution | None:
+    """The LP's solution when ṙ_d = 0 with k_max = inf (unbounded if θ̇ can meet b at all),
+    else None (not that case)."""
     if math.isfinite(qp.k_max) or qp.rdot_d.any():  # .any(): some ṙ_d entry ≠ 0
         return None
     if not np.any(qp.b != 0) and (qp.lower <= 0).all() and (qp.upper >= 0).all():
@@ -454,7 +455,7 @@ def solve_reference(qp: KinematicQP, method: str = "daqp") -> ReferenceSolution:
         raise ToknetError(f"unknown reference method {method!r}; known: {', '.join(METHODS)}")
     if method == "closed-form":
         return _solve_closed_form(qp)
-    trivial = _trivial(qp, method, time.perf_counter())  # ṙ_d = 0 with k_max = inf
+    trivial = _trivial_solution(qp, method, time.perf_counter())  # ṙ_d = 0 with k_max = inf
     if trivial is not None:
         return trivial
     return _solve_daqp(qp) if method == "daqp" else _solve_highs(qp)

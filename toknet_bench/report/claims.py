@@ -217,8 +217,8 @@ def _col(run: pd.Series, col: str) -> str:
     return _fmt(run[col], unit(col))
 
 
-def _pick(runs: pd.DataFrame, solver: str, path: str, noise: str,
-          like: pd.Series | None = None) -> pd.Series | None:
+def _first_run(runs: pd.DataFrame, solver: str, path: str, noise: str,
+               like: pd.Series | None = None) -> pd.Series | None:
     """The first run of ``solver`` on ``path``/``noise``; with ``like``, the one on the same
     robot and seed as ``like`` (and channel, on ``like``'s noise case), so that two solvers
     are compared on the same case (docs/design.md §4); None when there is none."""
@@ -308,7 +308,7 @@ def future_work_rows(store: ResultsStore, runs: pd.DataFrame) -> list[dict]:
     task-time cost and the largest step of k near a corner."""
     sel = runs[(runs.suite == "limits") & (runs.robot == "paper-arm") & (runs.path == "square")
                & (runs.solver == "exact")]
-    base = _pick(sel, "exact", "square", "accel")
+    base = _first_run(sel, "exact", "square", "accel")
     if base is None:
         return []
     corners, S = np.array([3.0, 6.0, 9.0]), 12.0
@@ -316,7 +316,7 @@ def future_work_rows(store: ResultsStore, runs: pd.DataFrame) -> list[dict]:
     j0 = corner_jump(store, base.run_id, corners, S) if have else math.nan
     rows = []
     for case, label in FUTURE_WORK:
-        r = _pick(sel, "exact", "square", case)
+        r = _first_run(sel, "exact", "square", case)
         if r is None or r.status != "completed":
             continue
         j = corner_jump(store, r.run_id, corners, S) if have else math.nan
@@ -350,7 +350,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     runs["_vel_tol"] = TaskTolerances.from_meta(suites.get(suite)).velocity_excess
 
     def run(solver, path, noise, like=None):
-        return _pick(runs, solver, path, noise, like)
+        return _first_run(runs, solver, path, noise, like)
 
     rows = _applicability(store, [
         *_time_and_error_claims(store, run),

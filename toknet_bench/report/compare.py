@@ -14,7 +14,7 @@ Every other column is judged by its schema entry (docs/design.md §7):
   speed figures (meta.json) when both are stable (else raw, with a note); it is flagged
   when the (normalized) ratio leaves the band of its own run-to-run scatter:
   ``exp(±max(3 σ, log TIMING_FLOOR))``, σ the robust spread (1.4826·MAD) of the column's
-  log(B/A) about each solver's median (:func:`_judge_timings`);
+  log(B/A) about each solver's median (:func:`_judged_timings`);
 - a provenance column (a package version, the commit) is listed when it differs, never judged.
 
 The exit status is 1 when a result column changed (``fail_on_timing``: a flagged timing too),
@@ -280,10 +280,10 @@ def _table_cells(table: str, a: pd.DataFrame, b: pd.DataFrame, machine: float,
     return out
 
 
-def _judge_timings(cells: pd.DataFrame) -> pd.DataFrame:
-    """Set ``scatter``, ``band`` and ``flagged`` of the timing cells. ``scatter`` σ of a
-    column: the robust spread (1.4826·MAD) of log(B/A) about its solver's median, pooled over
-    the solvers (what run-to-run scatter does to one run's figure); the band is
+def _judged_timings(cells: pd.DataFrame) -> pd.DataFrame:
+    """The cells (a copy) with ``scatter``, ``band`` and ``flagged`` of the timing cells set.
+    ``scatter`` σ of a column: the robust spread (1.4826·MAD) of log(B/A) about its solver's
+    median, pooled over the solvers (what run-to-run scatter does to one run's figure); the band is
     ``exp(max(3σ, log TIMING_FLOOR))`` around 1 (normalized ratios when both folders have a
     speed figure)."""
     cells = cells.copy()
@@ -341,7 +341,7 @@ def compare(a_path: str | Path, b_path: str | Path) -> Comparison:
             "ratio_normalized", "flagged"]
     cells = pd.DataFrame(rows)
     cells = cells.reindex(columns=[*cols, *[c for c in cells.columns if c not in cols]])
-    cells = _judge_timings(cells)
+    cells = _judged_timings(cells)
     versions = {(str(s), str(v)) for f in (a, b) for t in f.tables.values() if "solver" in t
                 for s, v in zip(t["solver"], t.get("solver_version", [""] * len(t)), strict=True)}
     loose = {s: tol for s, v in sorted(versions) if (tol := tolerance(v)) != STRICT}

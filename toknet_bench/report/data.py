@@ -429,14 +429,14 @@ def summary_rows(res: Results, suite: str) -> list[dict]:
 
 def summary_table(res: Results, suite: str) -> tuple[list[dict], list[dict]]:
     """The summary of ``suite``: its rows and the comparisons behind their best marks
-    (:func:`summary_marks`). One row per solver: cells {value, text, best, shared} in SUMMARY_SPEC
-    order, and ``invalid`` (no run meets the task: the row is greyed), ``reasons`` (per
+    (:func:`summary_comparisons`). One row per solver: cells {value, text, best, shared} in
+    SUMMARY_SPEC order, and ``invalid`` (no run meets the task: the row is greyed), ``reasons`` (per
     judgement column, ``meets_task`` and ``solver_valid``: each failing run's reason),
     ``fails`` (the task tests its runs fail, with counts: :func:`fails_text`), ``faster``
     (runs faster than the exact optimum), ``no_mark`` (why the solver
     cannot take a best mark; '' when it can). Cells show the aggregate over all the
     solver's runs; best marks compare the solvers on their shared cases only
-    (:func:`summary_marks`): ``shared`` is the cell's text over those ('' when they are all
+    (:func:`summary_comparisons`): ``shared`` is the cell's text over those ('' when they are all
     its runs or it is not compared)."""
     runs = res.runs[res.runs["suite"] == suite]
     flags = run_flags(res, runs)
@@ -470,12 +470,13 @@ def summary_table(res: Results, suite: str) -> tuple[list[dict], list[dict]]:
                 "no_mark": "",
             }
         )
-    return rows, summary_marks(runs, flags, rows)
+    return rows, summary_comparisons(runs, flags, rows)
 
 
-def summary_marks(runs: pd.DataFrame, flags: pd.DataFrame, rows: list[dict]) -> list[dict]:
-    """Set the best marks of the summary ``rows`` (one per solver of ``runs``) and return the
-    two comparisons made (docs/design.md §6), each {columns, compared, left_out, shared,
+def summary_comparisons(runs: pd.DataFrame, flags: pd.DataFrame,
+                        rows: list[dict]) -> list[dict]:
+    """The two comparisons behind the best marks of the summary ``rows`` (one per solver of
+    ``runs``), whose marks it sets (docs/design.md §6), each {columns, compared, left_out, shared,
     cases, solvers, meeting}: the completed and judgement counts (ANY_SOLVER_BEST) compare
     every solver on the cases they all ran; the other columns rank runs that meet the task
     only, each solver taking the cases where its run meets it. Each comparison is made on the
@@ -546,7 +547,7 @@ CASE_TEXT = "one robot, path, noise case, channel and seed (a swept value is a c
 
 def marks_note(groups: list[dict]) -> str:
     """The summary's footnote on its best marks: on how many shared cases each comparison of
-    :func:`summary_marks` was made, whether it had a contest (two solvers meeting the task on
+    :func:`summary_comparisons` was made, whether it had a contest (two solvers meeting the task on
     the shared cases), and which solvers take no mark and why."""
     counts, others = groups
     if counts["solvers"] < 2:

@@ -130,7 +130,7 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         **run_versions(cfg.solver),
     }
     if not ctrl.solves_formulation:
-        record.update(_check_not_applicable(cfg.solver))
+        record.update(_not_applicable_columns(cfg.solver))
     return record, payload
 
 
@@ -141,7 +141,7 @@ def _per_joint(a: float | tuple[float, ...] | None, n: int) -> list[float] | Non
     return [float(v) for v in np.broadcast_to(np.asarray(a, float), (n,))]
 
 
-def _check_not_applicable(solver: str) -> dict:
+def _not_applicable_columns(solver: str) -> dict:
     """``solver_valid`` NA (empty in runs.csv) and its reason, for a controller that does not
     solve (5): the check judges a command against (5), which such a command never claims to
     meet (docs/design.md §6)."""
@@ -186,7 +186,7 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
         from ..loop.controllers import solves_formulation
 
         if not solves_formulation(task.config.solver):
-            record.update(_check_not_applicable(task.config.solver))
+            record.update(_not_applicable_columns(task.config.solver))
         return record
     return {"key": task.key, "rows": 0, "status": "failed", "reason": reason, "detail": detail}
 

@@ -270,7 +270,7 @@ def _measure(at: str, run: int) -> dict:
     return {**measure_speed(), "at": at, "run": run}
 
 
-def _measure_end(speeds: list[dict], run: int) -> list[dict]:
+def _end_measurements(speeds: list[dict], run: int) -> list[dict]:
     """``speeds`` and the measurements at the end of run ``run``: one, and up to
     ``SPEED_RETRIES`` more while the run's own measurements do not confirm each other."""
     ours = [m for m in speeds if m.get("run") == run]
@@ -383,7 +383,7 @@ def run_suite(
         else:
             run_dask(tasks, scheduler, done, timeout_s, client=client)
         if tasks:  # the figure at the end too: its spread says whether it held
-            store.write_meta(entry, speed_figure(_measure_end(speeds, run)))
+            store.write_meta(entry, speed_figure(_end_measurements(speeds, run)))
     finally:
         signal.signal(signal.SIGTERM, previous)
         bar.close()

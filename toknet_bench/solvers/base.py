@@ -50,7 +50,7 @@ class Solution:
         reason: ``""`` or why the solve failed (exception text, time limit, NaN, ...).
         info: raw solver information (JSON-friendly scalars where possible).
         cause: ``""`` on a claimed success, else the adapter's claim of why it failed (one of
-            :data:`.causes.CLAIMS`, set by :meth:`QPSolver.solve`; :func:`.causes.classify`
+            :data:`.causes.CLAIMS`, set by :meth:`QPSolver.solve`; :func:`.causes.failure_cause`
             turns the claim ``infeasible`` into ``false_infeasible`` when k* exists).
     """
 

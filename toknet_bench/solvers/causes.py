@@ -7,7 +7,7 @@ Two stages:
    claim (one of :data:`CLAIMS`); an exception, a refusal or a NaN answer is classified
    generically, and an unknown status by keywords (:func:`cause_from_status`). The claim is
    stored in ``Solution.cause``.
-2. **The verdict** (:func:`classify`): the claim ``infeasible`` (the solver reports the QP
+2. **The verdict** (:func:`failure_cause`): the claim ``infeasible`` (the solver reports the QP
    infeasible or unbounded) becomes ``false_infeasible`` when k* of the QP the solver was
    given exists, else ``infeasible``; a solve the solver calls a success whose residual or
    |k_gap| exceeds the tolerance becomes ``inaccurate``.
@@ -19,7 +19,7 @@ import math
 
 from ..columns import CAUSES
 
-#: The claim an adapter maps an infeasibility status to (resolved by :func:`classify`).
+#: The claim an adapter maps an infeasibility status to (resolved by :func:`failure_cause`).
 INFEASIBLE = "infeasible"
 #: What an adapter's ``status_causes`` may map to.
 CLAIMS = frozenset(CAUSES) - {"false_infeasible"}
@@ -67,7 +67,7 @@ def native_cause(status: str, reason: str, status_causes: dict[str, str]) -> str
     return cause_from_status(status)
 
 
-def classify(claim: str, ok: bool, k_star: float, accurate: bool) -> str:
+def failure_cause(claim: str, ok: bool, k_star: float, accurate: bool) -> str:
     """The failure cause of one solve ("" when it is a success).
 
     Args:

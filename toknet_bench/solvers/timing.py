@@ -81,8 +81,9 @@ def _median_us(values: Iterable[float]) -> float:
     return statistics.median(vals) * 1e6 if vals else math.nan
 
 
-def run_sequence(solver: object, seq: list[KinematicQP]) -> list:
-    """Solve ``seq`` in order with one solver object (warm state carries over)."""
+def sequence_solutions(solver: object, seq: list[KinematicQP]) -> list:
+    """The solutions of ``seq``, solved in order by one solver object (warm state carries
+    over)."""
     return [solver.solve(qp) for qp in seq]  # type: ignore[attr-defined]
 
 
@@ -112,11 +113,11 @@ def solver_perf(steps: int = 1000, profile: str = "default",
 
     for name in names:
         solver = make_solver(name, profile)
-        record(name, run_sequence(solver, seq))
+        record(name, sequence_solutions(solver, seq))
         if name in NATIVE:
             cold = make_solver(name, profile)
             cold.warm = False  # type: ignore[attr-defined]
-            record(f"{name}-cold", run_sequence(cold, seq))
+            record(f"{name}-cold", sequence_solutions(cold, seq))
     for fam in ("osqp", "proxqp", "clarabel"):
         warm = out.get(f"solve_us_median_{fam}-native")
         if warm is None:

@@ -15,7 +15,7 @@ bound violation), so the gap's own test is on what only it measures, c. qpbenchm
 the gap absolutely, but at a tolerance it asks every solver to meet (``eps_abs``,
 ``eps_rel = 0``, gap checks on); the profiles here keep the solvers' own defaults, and an
 absolute test failed exact answers at large velocity limits (design §6).
-``cause`` says why a solve failed (:func:`.causes.classify`).
+``cause`` says why a solve failed (:func:`.causes.failure_cause`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import numpy as np
 
 from ..problem.formulation import KinematicQP
 from .base import Solution
-from .causes import classify
+from .causes import failure_cause
 
 
 @dataclass(frozen=True)
@@ -146,5 +146,5 @@ def verify(qp: KinematicQP, sol: Solution, k_star: float, tol: float) -> Verific
     return Verification(
         k=k, k_star=float(k_star), k_gap=gap, primal_residual=primal, dual_residual=dual,
         duality_gap=dgap, success=success, reason="; ".join(problems), tol=float(tol),
-        cause=classify(sol.cause, ok, float(k_star), success),
+        cause=failure_cause(sol.cause, ok, float(k_star), success),
     )
