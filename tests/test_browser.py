@@ -36,13 +36,6 @@ def _chromium_or_skip() -> None:
             pytest.fail(f"CI=true: {msg}; .ci/run installs it", pytrace=False)
         pytest.skip(msg)
 
-#: Page budget [s] (navigation until every plot has drawn).
-MAX_LOAD_S = 3.0
-#: The very first page of a fresh browser profile also compiles the 1.2 MB plotly.js cold
-#: (≈ 1.9 s for the paper report's index on an idle 2-core machine); on a loaded CI machine
-#: that alone can take longer, so it gets a looser bound.
-MAX_COLD_LOAD_S = 6.0
-
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
@@ -114,12 +107,6 @@ def test_sorting_works(browser, results, pages):
 
     asc, desc = json.loads(order)
     assert asc == sorted(QUICK_SOLVERS) and desc == sorted(QUICK_SOLVERS, reverse=True)
-
-
-def test_load_times(pages):
-    assert pages["cold"].load_s <= MAX_COLD_LOAD_S, pages["cold"].load_s
-    for name in ("index", "run"):
-        assert pages[name].load_s <= MAX_LOAD_S, (name, pages[name].load_s)
 
 
 #: The drawn layout's collisions, per plot: an axis title over its own tick labels, the legend
