@@ -107,3 +107,49 @@ def test_chain_sizes_outside_the_range_are_refused(name):
         load_robot(name)
     assert robot_name_problem("chain-3") is None and robot_name_problem("chain-256") is None
     assert "chain-N (N from 3 to 256)" in robot_name_problem("chainsaw")
+
+
+def _rotation(robot, q):
+    return _pose(robot, q)[1]
+
+
+def test_a_pose_task_holds_the_orientation_a_position_task_lets_drift():
+    """chain-7 on a 5 cm circle: the pose task (m = 6) keeps the end effector's start
+    orientation, the angle recomputed here from the trace's θ by pinocchio's forward
+    kinematics (the metric also sees the final θ); the position task (m = 3) turns it by
+    half a radian and leaves the metric empty."""
+    from toknet_bench import Circle
+    from toknet_bench.loop.controllers import make_controller
+    from toknet_bench.loop.rollout import RolloutSettings, simulate
+
+    robot = load_robot("chain-7")
+    errors = {}
+    for pose in (False, True):
+        res = simulate(robot, Circle(robot.position(robot.q0), 0.05, 1.0, "xy"),
+                       make_controller("exact"), RolloutSettings(t_max=6.0, orientation=pose))
+        assert res.metrics["status"] == "completed"
+        theta = res.trace[[f"theta_{j}" for j in range(7)]].to_numpy()
+        R0 = _rotation(robot, robot.q0)
+        errors[pose] = max(np.linalg.norm(pin.log3(_rotation(robot, q) @ R0.T)) for q in theta)
+        if pose:
+            assert errors[pose] <= res.metrics["orient_err_max_rad"] <= errors[pose] + 1e-5
+        else:
+            assert math.isnan(res.metrics["orient_err_max_rad"])
+    assert errors[True] < 2e-3 and errors[False] > 0.4
+
+
+def test_the_cli_refuses_a_chain_size_out_of_range_in_one_line(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = (Path(__file__).parents[1] / "problems" / "quick.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(src.replace('robots = ["paper-arm"]', 'robots = ["chain-1"]'))
+    assert bad.read_text() != src
+    res = subprocess.run([sys.executable, "-m", "toknet_bench", "run", str(bad), "--out",
+                          str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1, res.stderr
+    assert lines[0].endswith("bad.toml: robots[0].name: robot 'chain-1': a chain has 3 to 256 "
+                             "joints (chain-N with N from 3 to 256), got N = 1")

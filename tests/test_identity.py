@@ -34,8 +34,9 @@ PINNED = Path(__file__).parent / "data" / "quick_runs_main.csv"
 #: Relative tolerance of float columns [-], and its absolute floor (for values near 0).
 FLOAT_RTOL = 1e-12
 FLOAT_ATOL = 1e-12
-#: Columns not pinned: what produced the run (versions, commit), which differ by machine.
-NEW_COLUMNS = PROVENANCE_COLUMNS
+#: Columns not pinned: what produced the run (versions, commit), which differ by machine, and
+#: the pose task's orientation error (issue 34: empty for the quick suite's position tasks).
+NEW_COLUMNS = PROVENANCE_COLUMNS + ("orient_err_max_rad",)
 #: The TOPP-RA reference's columns and their relative tolerance [-] (see the docstring).
 TOPPRA_COLUMNS = ("toppra_time_s", "time_ratio_toppra")
 TOPPRA_RTOL = 5e-4

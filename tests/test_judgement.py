@@ -48,6 +48,20 @@ def test_task_judgement_names_the_first_failing_test():
     assert list(judge_task(no_acc, tol)[0]) == [True]
 
 
+def test_a_pose_task_is_judged_on_its_orientation_too():
+    """orient_err_max_rad against the orientation tolerance; an empty cell (a position task,
+    or a table without the column) passes that test."""
+    tol = TaskTolerances(orientation=1e-2)
+    ok = {**BASE, "pos_err_max_m": 1e-4, "accel_excess_max": 0.0}
+    runs = pd.DataFrame([{**ok, "orient_err_max_rad": 9e-3}, {**ok, "orient_err_max_rad": 0.5},
+                         {**ok, "orient_err_max_rad": math.nan}])
+    meets, reasons = judge_task(runs, tol)
+    assert list(meets) == [True, False, True]
+    assert reasons == ["", "orientation error 5.00e-01 rad > 0.01 rad", ""]
+    assert list(judge_task(runs.drop(columns="orient_err_max_rad"), tol)[0]) == [True] * 3
+    assert TaskTolerances().orientation == 1e-2
+
+
 def _record(run_id: str, solver: str, t: float, err: float) -> dict:
     return {**BASE, "run_id": run_id, "solver": solver, "task_time_s": t, "pos_err_max_m": err,
             "solver_valid": solver == "exact", "accel_excess_max": 0.0}

@@ -671,3 +671,16 @@ def test_daqp_w_star_lies_exactly_inside_the_bounds():
         assert np.all(th >= lower) and np.all(th <= upper), i
         assert 0.0 <= k <= k_max, i
         assert np.abs(J @ th - k * rdot - b).max() <= 1e-9, i
+
+
+def test_many_joints_fall_back_to_daqp_past_the_closed_forms_size():
+    """chain-N at its start pose: the closed form up to CLOSED_FORM_MAX_JOINTS = 32 joints,
+    DAQP beyond (the facet enumeration costs n³), both equal to the LP."""
+    from toknet_bench.reference.kstar import CLOSED_FORM_MAX_JOINTS
+
+    assert CLOSED_FORM_MAX_JOINTS == 32
+    for n, falls in ((32, False), (33, True), (112, True)):
+        robot = load_robot(f"chain-{n}")
+        J = robot.jacobian(robot.q0)
+        lim = robot.velocity_limit
+        assert_routes_match_lp(J, np.array([0.1, -0.05, 0.02]), -lim, lim, fell_back=falls)

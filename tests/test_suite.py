@@ -306,6 +306,20 @@ def test_solver_selection_at_planning():
          r"robots\[0\].q0: panda: joint 4 starts at 0, outside its position limits \[-3.07"),
         ({"robots": ["paper-arm", {"name": "paper-arm", "tool_offset": [0, 0, 0.1]}]},
          r"robots\[1\].name: 'paper-arm' names robots\[0\] too, a different model"),
+        # robots of any size and pose tasks (issue 34)
+        ({"robots": ["chain-1"]}, r"robots\[0\].name: robot 'chain-1': a chain has 3 to 256 "
+         r"joints \(chain-N with N from 3 to 256\), got N = 1$"),
+        ({"robots": ["chain-0"]}, r"robots\[0\].name: robot 'chain-0': .* got N = 0$"),
+        ({"robots": [{"name": "chain-257"}]}, r"robots\[0\].name: robot 'chain-257': a chain has "
+         r"3 to 256 joints .* got N = 257$"),
+        ({"robots": ["chain-5"], "tasks": ["pose"]},
+         r'my.toml: tasks: "pose" on robots\[0\] \(chain-5\): its end effector\'s orientation '
+         r"cannot be held: J at the start pose has rank 5 < 6 \(5 joints"),
+        ({"robots": ["chain-5"], "orientation": True}, r'my.toml: orientation: "pose" on robots'),
+        ({"tasks": ["yaw"]}, r"tasks\[0\]: unknown task 'yaw' \(known: position, pose\)"),
+        ({"tasks": []}, "tasks: must be a non-empty list of tasks"),
+        ({"tasks": ["pose", "pose"]}, "tasks: 'pose' is listed twice"),
+        ({"tasks": ["pose"], "orientation": True}, "give either 'orientation' or 'tasks'"),
     ],
 )
 def test_bad_suites_name_the_problem(change, match):
@@ -453,3 +467,17 @@ def test_the_cli_refuses_a_path_beyond_reach_with_exit_2(tmp_path):
     assert res.returncode == 2 and len(lines) == 1, res.stderr
     assert "path 'circle': leaves the reach of robot 'paper-arm'" in lines[0]
     assert not out.exists()  # refused before any run
+
+
+def test_tasks_make_a_run_each_and_say_which():
+    """``tasks = ["position", "pose"]``: each robot × path × noise × seed × solver twice, the
+    pose run with orientation (m = 6) and an id of its own; meta.json's order lists them."""
+    suite = parse_suite({**MINIMAL, "robots": ["chain-7", "mobile-panda"],
+                         "tasks": ["position", "pose"]})
+    assert [(r.robot.name, r.settings.orientation) for r in suite.runs] == [
+        ("chain-7", False), ("chain-7", True), ("mobile-panda", False), ("mobile-panda", True)]
+    assert len({r.run_id for r in suite.runs}) == 4
+    assert suite.describe()["order"]["tasks"] == ["position", "pose"]
+    legacy = parse_suite({**MINIMAL, "orientation": True})
+    assert [r.settings.orientation for r in legacy.runs] == [True]
+    assert "tasks" not in parse_suite(MINIMAL).describe()["order"]  # meta.json as it was

@@ -309,6 +309,35 @@ class NetworkController(Controller):
         }
 
 
+class NullController(Controller):
+    """The harness's floor (``null``): solves nothing and returns the previous command, which
+    is the safe stop ``w = 0`` from the first step on (the robot stands at θ(0), s stays 0,
+    the run ends at ``t_max``). Every other part of a step runs as for a solver: the
+    kinematics, the QP build, the k* tracker, the trace; so its median step time is what a
+    step costs outside the solver, per robot size (docs/design.md §5). Its
+    ``solve_time_s`` is 0 (nothing is solved) and ``solver_valid`` is n/a; it has no
+    snapshot mode."""
+
+    name = "null"
+    #: It never asks for the least-squares fallback of an infeasible step.
+    tolerates_infeasible = True
+    solves_formulation = False
+
+    def __init__(self) -> None:
+        self._w = np.zeros(1)
+
+    def reset(self, n: int, m: int, rng: np.random.Generator) -> None:
+        self._w = np.zeros(n + 1)
+
+    def step(
+        self, qp: KinematicQP, t: float, dt: float, state_noise: HarmonicNoise | None
+    ) -> StepOutput:
+        w = self._w  # the previous command, held: never changed
+        v = w[:-1]
+        return StepOutput(v * dt, float(w[-1]) * dt, w, v, v, None, True, "null", "", 0.0,
+                          0.0, 0)
+
+
 # -- registry ---------------------------------------------------------------------------------
 
 ControllerFactory = Callable[..., Controller]
@@ -336,20 +365,23 @@ def _network_names() -> list[str]:
 #: (module, class); the class takes the controller's options as keywords.
 PLANNERS: dict[str, tuple[str, str]] = {"toppra-track": ("toknet_bench.loop.toppra_track",
                                                          "ToppraTrack")}
+#: The bundled baselines that solve nothing: name → class (no options).
+BASELINES: dict[str, type[Controller]] = {"null": NullController}
 
 
 def controller_names() -> list[str]:
     """Every solver name the runner accepts: QP solvers, networks, planners, user
     controllers."""
-    return [*available_solvers(), *_network_names(), *PLANNERS, *_USER]
+    return [*available_solvers(), *_network_names(), *PLANNERS, *BASELINES, *_USER]
 
 
 def controller_availability() -> dict[str, tuple[bool, str, str]]:
     """name → (available, reason if not, family: ``qp`` | ``network`` | ``planner`` |
-    ``user``)."""
+    ``baseline`` | ``user``)."""
     out = {name: (ok, why, "qp") for name, (ok, why) in available_solvers().items()}
     out.update({name: (True, "", "network") for name in _network_names()})
     out.update({name: (True, "", "planner") for name in PLANNERS})
+    out.update({name: (True, "", "baseline") for name in BASELINES})
     out.update({name: (True, "", "user") for name in _USER})
     return out
 
@@ -362,6 +394,8 @@ def solves_formulation(name: str) -> bool:
 
         module, cls = PLANNERS[name]
         return bool(getattr(importlib.import_module(module), cls).solves_formulation)
+    if name in BASELINES:
+        return BASELINES[name].solves_formulation
     return bool(getattr(_USER.get(name), "solves_formulation", True))
 
 
@@ -391,6 +425,10 @@ def make_controller(
 
         module, cls = PLANNERS[name]
         return getattr(importlib.import_module(module), cls)(**options)
+    if name in BASELINES:
+        if options:
+            raise ToknetError(f"solver {name!r} takes no options {sorted(options)}")
+        return BASELINES[name]()
     if name in NETWORKS:
         return NetworkController(
             NETWORKS[name](epsilon=epsilon, design_frequencies=design_frequencies, **options)

@@ -13,8 +13,9 @@ full row rank away from singular poses. Reach: N segments of ℓ, 1 m from joint
 over the base) whatever N. Velocity limits ±7/N rad/s on every joint
 (:func:`chain_velocity_limit`; 1 rad/s for chain-7), no position limits: the joints' limits
 add up to the same 7 rad/s at every N, so that the end effector's reachable speeds, and the
-time a path takes at k*, stay of one order across N (k* of a 0.1 m/s start velocity along
-x, y or z: 0.4–11.6 at N = 3…224, m = 3 and 6) instead of growing with N. Start pose :func:`chain_q0`: q_i = 0.4 rad for odd i,
+time a path takes at k*, stay of one order across N (k* at the start pose of a 0.1 m/s
+velocity along x, y or z, the pose task's angular velocity 0: 0.44–13.2 over N = 3…224)
+instead of growing with N. Start pose :func:`chain_q0`: q_i = 0.4 rad for odd i,
 0.5·sin(2.4·i) rad for even i, a bent pose away from the stretched (singular) one: there the
 smallest singular value of the 6-row J is 0.023–0.25 m/rad (N = 6…256; of the 3-row J
 0.11–0.31 m/rad, N = 3…256; at N = 3…32, every 16th N to 248, 224 and 256), against

@@ -8,7 +8,8 @@ methods solve it:
 - ``closed-form`` (:func:`fast_optimal_k`, m = 3): the largest ``k`` with ``kṙ_d + b`` in the
   zonotope ``Z = {Jθ̇ : θ̇⁻ ≤ θ̇ ≤ θ̇⁺}``, from Z's facets (compiled, about a microsecond). It
   falls back to ``daqp`` when Z is not full-dimensional (rank-deficient or nearly flat J),
-  for m = 6 and for n > :data:`CLOSED_FORM_MAX_JOINTS` joints, and says so. It returns k only, no ``w``.
+  for m = 6 and for n > :data:`CLOSED_FORM_MAX_JOINTS` joints, and says so. It returns k
+  only, no ``w``.
 - ``daqp``: DAQP's active-set method, with ``w*`` snapped to an optimal vertex.
 - ``highs``: HiGHS's dual simplex.
 

@@ -233,6 +233,8 @@ class _Ctx:
         self.source = source
         #: Relative paths in the suite (a robot's ``urdf``) resolve against the file's folder.
         self.folder = Path(source).parent
+        #: The key that set the runs' tasks: ``tasks``, or the older ``orientation`` flag.
+        self.task_key = "tasks"
 
     def fail(self, where: str, what: str) -> ToknetError:
         return ToknetError(f"{self.source}: {where}: {what}")
@@ -527,7 +529,7 @@ def _check_pose(ctx: _Ctx, robot: Robot, cfg: RunConfig, i: int) -> None:
     if rank < 6:
         rot = int((np.linalg.svd(J[3:], compute_uv=False) > POSE_RANK_TOL).sum())
         raise ctx.fail(
-            "tasks",
+            ctx.task_key,
             f'"pose" on robots[{i}] ({robot.name}): its end effector\'s orientation cannot be '
             f"held: J at the start pose has rank {rank} < 6 ({robot.nq} joints; its angular "
             f"rows rank {rot} of 3); give this robot position tasks only",
@@ -580,6 +582,8 @@ def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = No
                 _check_steps(ctx, swept, noises)
     tasks = tuple(f.tasks) if f.tasks is not None else ("pose",) if f.orientation else (
         "position",)
+    if f.tasks is None and f.orientation:
+        ctx.task_key = "orientation"
     suite = Suite(
         name=_parse_name(ctx, f.name),
         profile=_parse_profile(ctx, profile or f.profile),
