@@ -384,6 +384,13 @@ def _verdict(
     return None
 
 
+def _orientation_error(robot: Robot, thetas: np.ndarray, pose: bool) -> float:
+    """A pose task's ``orient_err_max_rad``: the largest angle [rad] between the end
+    effector's orientation at ``thetas`` (the true θ at the step starts and the end) and at
+    the first of them; NaN for a position task."""
+    return float(np.nanmax(robot.orientation_errors(thetas, thetas[0]))) if pose else math.nan
+
+
 def _final_error(robot: Robot, path: Path, q_start: np.ndarray, q: np.ndarray, s: float,
                  frac: float | None) -> float:
     """‖r_d − r(θ)‖ [m] at the run's end, for the error metrics: with ``frac`` (a completed
@@ -494,10 +501,8 @@ def simulate(
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
                           tolerance=tolerance, check_k=not isinstance(channel, MeasurementNoise),
                           acceleration_limit=st.acceleration_limit, final_theta=q)
-    # the pose task's orientation error: true θ at the step starts and the end
-    orient_err = float(np.nanmax(robot.orientation_errors(rec.TH[: rec.count + 1], rec.TH[0]))
-                       ) if orient else math.nan
-    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), orient_err_max_rad=orient_err,
+    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()),
+                   orient_err_max_rad=_orientation_error(robot, rec.TH[: rec.count + 1], orient),
                    fallback_steps=0 if bounds is None else bounds.fallbacks, reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
                    s_final=float(s), t_final=float(t))
