@@ -320,6 +320,10 @@ def test_solver_selection_at_planning():
         ({"tasks": []}, "tasks: must be a non-empty list of tasks"),
         ({"tasks": ["pose", "pose"]}, "tasks: 'pose' is listed twice"),
         ({"tasks": ["pose"], "orientation": True}, "give either 'orientation' or 'tasks'"),
+        ({"robots": [{"name": "chain-7", "solvers": ["osqp"]}]},
+         r"robots\[0\].solvers: chain-7: 'osqp' is not one of the suite's solvers"),
+        ({"robots": [{"name": "chain-7", "solvers": "exact"}]},
+         r"robots\[0\].solvers: must be a list of solver names"),
     ],
 )
 def test_bad_suites_name_the_problem(change, match):
@@ -481,3 +485,15 @@ def test_tasks_make_a_run_each_and_say_which():
     legacy = parse_suite({**MINIMAL, "orientation": True})
     assert [r.settings.orientation for r in legacy.runs] == [True]
     assert "tasks" not in parse_suite(MINIMAL).describe()["order"]  # meta.json as it was
+
+
+def test_a_robots_solvers_select_its_runs_and_keep_their_ids():
+    """``robots[i].solvers``: that robot runs only those of the suite's solvers; the runs it
+    keeps have the ids they have without the key."""
+    base = {**MINIMAL, "solvers": ["exact", "daqp"]}
+    full = parse_suite({**base, "robots": ["chain-7", "chain-14"]})
+    some = parse_suite({**base, "robots": [{"name": "chain-7", "solvers": ["daqp"]},
+                                           "chain-14"]})
+    assert [(r.robot.name, r.solver) for r in some.runs] == [
+        ("chain-7", "daqp"), ("chain-14", "exact"), ("chain-14", "daqp")]
+    assert [r.run_id for r in some.runs] == [r.run_id for r in full.runs[1:]]

@@ -109,8 +109,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     suite = load_suite(args.suite, profile=args.profile)
     out = _out_dir(args, suite.name)
-    if args.executor == "dask" and not args.scheduler:
-        raise ToknetError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
     check_timeout(args.timeout)
     check_results_folder(out)
     runs, snap_solvers = select(suite, args.solvers)
@@ -318,7 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", help="solver settings profile (default, high-accuracy, ...)")
     add_jobs(p, "tasks", "1 for the least timing interference")
     p.add_argument("--executor", choices=["local", "dask"], default="local")
-    p.add_argument("--scheduler", help="Dask scheduler address for --executor dask")
+    p.add_argument("--scheduler", help="Dask scheduler address for --executor dask (default: "
+                   "a local Dask cluster of --jobs worker processes)")
     add_resume(p, "skip runs already in --out")
     p.add_argument("--overwrite", action="store_true",
                    help="delete results of another version of the suite in --out")

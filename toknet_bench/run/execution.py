@@ -531,8 +531,11 @@ def run_dask(
     on_done: OnDone,
     timeout_s: float = DEFAULT_TIMEOUT_S,
     client=None,
+    jobs: int = 1,
 ) -> None:
-    """Run tasks on a Dask distributed cluster (``scheduler`` address, or a given ``client``).
+    """Run tasks on a Dask distributed cluster: at the ``scheduler`` address, through a given
+    ``client``, or (neither given) on a local Dask cluster of ``jobs`` worker processes with
+    one thread each, started for these tasks and closed after them.
 
     Each task runs isolated in a child of its Dask worker, kept for the worker's next tasks
     as the local pool's workers are (:func:`run_dask_task`); a worker plugin pays the imports
@@ -548,10 +551,16 @@ def run_dask(
         raise ToknetError(
             "the dask executor needs dask[distributed]: pip install 'toknet-bench[dist]'"
         ) from None
-    own = client is None
-    if own:
-        if not scheduler:
-            raise ToknetError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+    own, cluster = client is None, None
+    if own and not scheduler:
+        if jobs < 1:
+            raise ToknetError(f"--jobs must be >= 1, got {jobs}")
+        from dask.distributed import LocalCluster
+
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None)
+        client = Client(cluster)
+    elif own:
         try:
             client = Client(scheduler, timeout=10)
         except (OSError, TimeoutError) as exc:
@@ -576,6 +585,8 @@ def run_dask(
     finally:
         if own:
             client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 __all__ = [

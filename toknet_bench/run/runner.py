@@ -330,8 +330,10 @@ def run_suite(
     """Run every task of ``suite`` into the results folder ``out`` and build the report.
 
     Args:
-        jobs: local worker processes (``executor="local"``).
-        executor: ``local`` or ``dask`` (then ``scheduler`` address or a ``client``).
+        jobs: worker processes (``executor="local"``; ``dask`` without ``scheduler`` or
+            ``client``: those of the local Dask cluster it starts).
+        executor: ``local`` or ``dask`` (a ``scheduler`` address, a ``client``, or neither:
+            a local Dask cluster).
         resume: skip tasks whose results are already in ``out``.
         timeout_s: per-task wall-time limit [s]; a task past it is killed and recorded failed.
         progress: progress bar (None: on a terminal only; False: silent).
@@ -381,7 +383,7 @@ def run_suite(
             run_local(tasks, jobs, done, timeout_s,
                       stage=lambda task, trace: store.stage_trace(task.key, trace))
         else:
-            run_dask(tasks, scheduler, done, timeout_s, client=client)
+            run_dask(tasks, scheduler, done, timeout_s, client=client, jobs=jobs)
         if tasks:  # the figure at the end too: its spread says whether it held
             store.write_meta(entry, speed_figure(_end_measurements(speeds, run)))
     finally:

@@ -123,6 +123,8 @@ class Suite:
             for solver in self.solvers:
                 if noise.solvers is not None and solver not in noise.solvers:
                     continue
+                if robot.solvers is not None and solver not in robot.solvers:
+                    continue
                 nominal = RunConfig(
                     self.name, robot, path, noise, seed, solver, settings,
                     self.profile, self.failure_policy, self.q0_jitter,
@@ -262,7 +264,8 @@ def _robot_spec(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
     if isinstance(e, str):
         return RobotSpec(e)
     fields: dict[str, Any] = {
-        k: _frozen(getattr(e, k)) for k in ("q0", "velocity_limit", "paths", "tool_offset")
+        k: _frozen(getattr(e, k))
+        for k in ("q0", "velocity_limit", "paths", "solvers", "tool_offset")
     }
     name = e.name
     if isinstance(e, UrdfRobot):
@@ -323,13 +326,18 @@ def _parse_robot(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
     return spec
 
 
-def _parse_robots(ctx: _Ctx, raw: list, paths: tuple[PathSpec, ...]) -> tuple[RobotSpec, ...]:
+def _parse_robots(ctx: _Ctx, raw: list, paths: tuple[PathSpec, ...],
+                  solvers: tuple[str, ...]) -> tuple[RobotSpec, ...]:
     robots = tuple(_parse_robot(ctx, f"robots[{i}]", e) for i, e in enumerate(raw))
     names = {p.name for p in paths}
     for i, robot in enumerate(robots):
         unknown = [p for p in robot.paths or () if p not in names]
         if unknown:
             raise ctx.fail(f"robots[{i}].paths", f"{robot.name}: unknown path {unknown[0]!r}")
+        other = [s for s in robot.solvers or () if s not in solvers]
+        if other:
+            raise ctx.fail(f"robots[{i}].solvers",
+                           f"{robot.name}: {other[0]!r} is not one of the suite's solvers")
         if robot in robots[:i]:
             raise ctx.fail(f"robots[{i}]", f"same as an earlier entry ({robot.name})")
         other = next(
@@ -588,7 +596,7 @@ def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = No
         name=_parse_name(ctx, f.name),
         profile=_parse_profile(ctx, profile or f.profile),
         settings=settings,
-        robots=_parse_robots(ctx, f.robots, paths),
+        robots=_parse_robots(ctx, f.robots, paths, solvers),
         paths=paths,
         noise=noises,
         tasks=tasks,

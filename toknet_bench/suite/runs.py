@@ -50,6 +50,7 @@ class RobotSpec:
         velocity_limit: joint velocity limit [rad/s], one for all joints or one per joint
             (None: the robot's own).
         paths: names of the suite's paths this robot runs (None: all).
+        solvers: names of the suite's solvers this robot runs (None: all).
         source: ``named`` | ``urdf`` | ``dh``.
         urdf: absolute path of the URDF file (``source == "urdf"``).
         urdf_sha256: SHA-256 of the URDF file's bytes (what ``run_id`` hashes, not the path).
@@ -66,6 +67,7 @@ class RobotSpec:
     velocity_limit: float | tuple[float, ...] | None = None
     paths: tuple[str, ...] | None = None
     source: str = "named"
+    solvers: tuple[str, ...] | None = None
     urdf: str | None = None
     urdf_sha256: str | None = None
     frame: str | None = None

@@ -210,6 +210,8 @@ class _RobotTable(_Table):
     q0: Numbers | None = Field(None, description="start configuration [rad]")
     velocity_limit: VelocityLimit | None = None
     paths: _names("path names") | None = None
+    solvers: _names("solver names") | None = Field(
+        None, description="the suite's solvers this robot runs (default: all of them)")
     position_limits: Annotated[
         _either(Pair, list[Pair], _is_nested),
         Field(description="[lower, upper] or one per joint [rad]"),
