@@ -18,7 +18,7 @@ from ..errors import ToknetError
 from ..results.breakdown import solver_valid_mask, task_mask
 from ..results.judge import TaskTolerances, task_columns
 from ..results.stats import faster_than_exact, lambda_error_bound, time_sources_text
-from ..results.store import ResultsStore
+from ..results.store import ResultsStore, read_table
 
 BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
 PROPOSED = "rnn-nt"
@@ -336,7 +336,7 @@ def claims_table(root: str | Path, suite: str = "paper") -> pd.DataFrame:
     """One row per claim: claim, paper's figure, measured figure(s), verdict ("not
     applicable: …" where the judged runs' recorded set-up is not the paper's Sec. 3.1)."""
     store = ResultsStore.open_existing(root)
-    every = pd.read_csv(store.root / "runs.csv")
+    every = read_table(store.root / "runs.csv")
     everything = every
     every = every[every.suite == suite]
     if every.empty:

@@ -34,7 +34,7 @@ import pandas as pd
 
 from ..columns import BY_NAME, RUN_COLUMNS, SNAPSHOT_COLUMNS
 from ..errors import ToknetError
-from ..results.store import ResultsStore, atomic_write_bytes
+from ..results.store import ResultsStore, atomic_write_bytes, read_table
 
 
 class Tolerance(NamedTuple):
@@ -128,7 +128,7 @@ def load_folder(path: str | Path) -> Folder:
         if store.run_dir.is_dir():
             runs = store.run_table()  # the records with the task's judgement and the front
         else:
-            runs = pd.read_csv(store.root / "runs.csv", keep_default_na=False, na_values=[""])
+            runs = read_table(store.root / "runs.csv")
         snaps = store.snapshot_records()
     except (OSError, ValueError, KeyError) as exc:
         raise ToknetError(f"cannot read results folder {store.root}: {exc}") from None

@@ -27,7 +27,7 @@ from ..results.stats import (
     shared_cases,
     shifted_geometric_mean,
 )
-from ..results.store import ResultsStore
+from ..results.store import ResultsStore, read_table
 
 #: Solver names that are recurrent networks (their traces carry the network state λ).
 NETWORK_PREFIXES = ("rnn", "pdnn")
@@ -90,7 +90,7 @@ def _read_csv(path: Path) -> pd.DataFrame:
     if not path.is_file() or path.stat().st_size == 0:
         return pd.DataFrame()
     try:
-        return pd.read_csv(path, keep_default_na=True)
+        return read_table(path)
     except pd.errors.EmptyDataError:
         return pd.DataFrame()
 

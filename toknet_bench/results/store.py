@@ -55,6 +55,13 @@ _UMASK = os.umask(0o022)
 os.umask(_UMASK)
 
 
+def read_table(path: Path | str) -> pd.DataFrame:
+    """A CSV table of a results folder (``runs.csv``, ``snapshots.csv``, ...) as written: only
+    an empty cell is missing. pandas' default would also read the text ``null``, ``NA`` or
+    ``None`` as missing, and with it a controller of that name (``null``)."""
+    return pd.read_csv(path, keep_default_na=False, na_values=[""])
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (temporary file in the same folder, fsync, rename)."""
     stage_bytes(path, data).publish()
