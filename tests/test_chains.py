@@ -153,3 +153,21 @@ def test_the_cli_refuses_a_chain_size_out_of_range_in_one_line(tmp_path):
     assert res.returncode == 2 and len(lines) == 1, res.stderr
     assert lines[0].endswith("bad.toml: robots[0].name: robot 'chain-1': a chain has 3 to 256 "
                              "joints (chain-N with N from 3 to 256), got N = 1")
+
+
+def test_mobile_panda_runs_both_tasks_and_uses_its_base():
+    """The exact reference on a 20 cm circle in 1 s: both tasks complete within the base's own limits, the base moves (y and yaw), and the
+    pose task holds the orientation."""
+    from toknet_bench import Circle
+    from toknet_bench.loop.controllers import make_controller
+    from toknet_bench.loop.rollout import RolloutSettings, simulate
+
+    robot = load_robot("mobile-panda")
+    for pose in (False, True):
+        res = simulate(robot, Circle(robot.position(robot.q0), 0.2, 1.0, "xy"),
+                       make_controller("exact"), RolloutSettings(t_max=2.0, orientation=pose))
+        m = res.metrics
+        assert m["status"] == "completed" and m["vel_violation_max"] == 0.0
+        theta = res.trace[[f"theta_{j}" for j in range(10)]].to_numpy()
+        assert (np.abs(theta[-1, 1:3] - theta[0, 1:3]) > 0.05).all()  # base y [m], yaw [rad]
+        assert (m["orient_err_max_rad"] < 2e-3) if pose else math.isnan(m["orient_err_max_rad"])
