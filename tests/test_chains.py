@@ -156,8 +156,8 @@ def test_the_cli_refuses_a_chain_size_out_of_range_in_one_line(tmp_path):
 
 
 def test_mobile_panda_runs_both_tasks_and_uses_its_base():
-    """The exact reference on a 20 cm circle in 1 s: both tasks complete within the base's own limits, the base moves (y and yaw), and the
-    pose task holds the orientation."""
+    """The exact reference on a 20 cm circle in 1 s: both tasks complete within the base's
+    own limits, the base moves (y and yaw), and the pose task holds the orientation."""
     from toknet_bench import Circle
     from toknet_bench.loop.controllers import make_controller
     from toknet_bench.loop.rollout import RolloutSettings, simulate
