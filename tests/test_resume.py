@@ -591,6 +591,20 @@ def test_faster_than_exact_by_more_than_a_period():
     assert faster_than_exact(missing).tolist() == [w and i != 2 for i, w in enumerate(want)]
 
 
+def test_a_solver_valid_run_faster_than_exact_is_not_flagged():
+    """Under noise and feedback a run whose every command met (5) takes another path, on which
+    the greedy exact run bounds nothing: only a run that is not solver_valid (or has no such
+    record) is flagged."""
+    runs = pd.DataFrame({"suite": "s", "seed": 0, "status": "completed",
+                         "solver": ["exact", "piqp", "rnn", "daqp"],
+                         "task_time_s": [1.0, 0.9, 0.9, 0.9],
+                         "solver_valid": [True, True, False, False],
+                         "solver_invalid_reason": ["", "", "k above k*", "n/a: not (5)"]})
+    assert faster_than_exact(runs).tolist() == [False, False, True, True]
+    assert faster_than_exact(runs.drop(columns="solver_valid")).tolist() == [False, True, True,
+                                                                            True]
+
+
 def _lam_trace(lam: np.ndarray, t0: float = 0.1) -> pd.DataFrame:
     return pd.DataFrame({"t": t0 + 1e-3 * np.arange(len(lam)),
                          **{f"lam_{i}": lam[:, i] for i in range(3)}})

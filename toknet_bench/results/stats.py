@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..columns import CAUSES
-from .breakdown import sweep_axes
+from .breakdown import solver_valid_mask, sweep_axes
 
 
 def shifted_geometric_mean(times: np.ndarray, shift: float) -> float:
@@ -96,11 +96,14 @@ def shared_cases(cases: dict[str, set], order: list[str]) -> tuple[list[str], se
 def faster_than_exact(runs: pd.DataFrame, dt: float | pd.Series = 1e-3) -> pd.Series:
     """Per run: completed with a task time below that of the ``exact`` run on the same suite
     and case (:func:`case_keys`: robot, path, noise, channel, seed and swept value) by more
-    than the control period ``dt`` [s] (a scalar or per run). Within the constraints that is
-    impossible: such a run left them. The exact run bounds the time only when it was at k* on
+    than the control period ``dt`` [s] (a scalar or per run). On the exact run's own path that is
+    impossible within the constraints. The exact run bounds the time only when it was at k* on
     every step: one with hard stops or fallback steps (an acceleration box that (5) could not
     meet: the greedy optimum gave on the path, and a planner may be faster) sets no bound. A
-    run without such an exact run on its case is not flagged."""
+    run without such an exact run on its case is not flagged, nor is one recorded
+    ``solver_valid``: every command it applied met (5) within the solver tolerance, so it did
+    not leave the constraints; under noise and feedback it took another path, on which the
+    greedy per-step optimum (k* at each step, not the run's time optimum) bounds nothing."""
     suite = runs["suite"].astype(str) if "suite" in runs.columns else pd.Series("", runs.index)
     key = pd.Series(list(zip(suite, case_keys(runs), strict=True)), index=runs.index,
                     dtype=object)
@@ -113,6 +116,8 @@ def faster_than_exact(runs: pd.DataFrame, dt: float | pd.Series = 1e-3) -> pd.Se
     ref = dict(zip(key[ex][::-1], t[ex][::-1], strict=True))  # the first exact run per case
     t_ex = pd.Series([ref.get(k, math.nan) for k in key], index=runs.index, dtype=float)
     out = done & (runs["solver"] != "exact") & (t < t_ex - dt)
+    if "solver_valid" in runs.columns:
+        out &= ~solver_valid_mask(runs)
     return out.fillna(False).astype(bool)
 
 
