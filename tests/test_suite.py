@@ -316,6 +316,11 @@ def test_solver_selection_at_planning():
          r'my.toml: tasks: "pose" on robots\[0\] \(chain-5\): its end effector\'s orientation '
          r"cannot be held: J at the start pose has rank 5 < 6 \(5 joints"),
         ({"robots": ["chain-5"], "orientation": True}, r'my.toml: orientation: "pose" on robots'),
+        # a planar arm: seven parallel axes turn its frame about z only
+        ({"robots": [{"dh": [[0, 0.1 if i else 0, 0, 0] for i in range(7)], "name": "planar7",
+                      "velocity_limit": 1.0, "q0": [0.3] * 7}], "tasks": ["pose"]},
+         r"tasks: \"pose\" on robots\[0\] \(planar7\): .* rank 3 < 6 \(7 joints; its angular "
+         r"rows rank 1 of 3\)"),
         ({"tasks": ["yaw"]}, r"tasks\[0\]: unknown task 'yaw' \(known: position, pose\)"),
         ({"tasks": []}, "tasks: must be a non-empty list of tasks"),
         ({"tasks": ["pose", "pose"]}, "tasks: 'pose' is listed twice"),
