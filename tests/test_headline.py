@@ -425,7 +425,7 @@ def test_kstar_tracker_checks_every_nth_step_and_matches_the_lp():
         q = ROBOT.q0 + 0.05 * rng.normal(size=N)
         J = ROBOT.jacobian(q)
         rdot, b = np.array([0.04, 0.01, -0.02]), 1e-3 * rng.normal(size=3)
-        k = tracker.update(KinematicQP(J, rdot, -LIMIT * np.ones(N), LIMIT * np.ones(N), b))
+        k = tracker.k_star(KinematicQP(J, rdot, -LIMIT * np.ones(N), LIMIT * np.ones(N), b))
         assert k == pytest.approx(lp_w(J, rdot, b, LIMIT)[-1], rel=1e-7)
     s = tracker.summary()
     assert s["kstar_checks"] == 4 and s["kstar_disagreements"] == 0  # steps 0, 3, 6, 9
@@ -449,7 +449,7 @@ def test_kstar_checks_are_of_the_scheduled_steps_qps_even_when_their_arrays_are_
                                  LIMIT * np.ones(N), np.zeros(3), math.inf, 0.0, np.zeros(3))
         if i % 2 == 0:
             expected.append(check_reference(qp.copy()).rel_diff)
-        tracker.update(qp)
+        tracker.k_star(qp)
     J_buf[:] = 0.0  # the buffer's last use: a QP of it has no feasible k > 0 left to check
     s = tracker.summary()
     assert s["kstar_checks"] == 3 and s["kstar_disagreements"] == 0
