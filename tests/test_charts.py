@@ -15,6 +15,7 @@ import pytest
 
 from toknet_bench.report import build_report
 from toknet_bench.report import figures as F
+from toknet_bench.report import run_figures as RF
 
 try:  # the quick run made once by test_report.py
     from test_report import quick_results
@@ -50,7 +51,7 @@ def test_joint_accelerations_of_a_constant_acceleration():
     for j in range(2):
         tr[f"theta_{j}"] = 0.5 * a[j] * t**2
         tr[f"thetadot_{j}"] = a[j] * (t + 0.5 * dt)
-    acc = F.joint_accelerations(tr, dt)
+    acc = RF.joint_accelerations(tr, dt)
     assert acc.shape == (n, 2)
     assert acc[0] == pytest.approx(a / 2, rel=1e-9)
     assert acc[1:] == pytest.approx(np.tile(a, (n - 1, 1)), rel=1e-6)

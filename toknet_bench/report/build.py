@@ -32,6 +32,7 @@ from ..results.stats import (
 )
 from ..results.store import atomic_write_bytes
 from . import figures as F
+from . import run_figures as RF
 from .data import (
     AGG_TEXT,
     DEFAULT_PENALTY_S,
@@ -273,23 +274,23 @@ def _identity_text(res: Results, run: pd.Series, tr: pd.DataFrame) -> str:
 
 def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp, eps=None) -> list:
     figs = [
-        ("path", F.path_figure(tr, buckets)),
-        ("pos_err", F.pos_err_figure(tr, buckets)),
-        ("velocity", F.velocity_figure(tr, buckets, limits)),
-        ("acceleration", F.acceleration_figure(tr, buckets, control_period(res, run["run_id"]),
+        ("path", RF.path_figure(tr, buckets)),
+        ("pos_err", RF.pos_err_figure(tr, buckets)),
+        ("velocity", RF.velocity_figure(tr, buckets, limits)),
+        ("acceleration", RF.acceleration_figure(tr, buckets, control_period(res, run["run_id"]),
                                                acceleration_limits(res, run))),
-        ("k", F.k_figure(tr, buckets)),
+        ("k", RF.k_figure(tr, buckets)),
     ]
     if show_lam:
         title = (
             "Network state λ" if is_network(run["solver"]) else "Equality multipliers λ (QP duals)"
         )
-        figs.append(("lambda", F.state_figure(tr, buckets, "lam_", title, "λ")))
+        figs.append(("lambda", RF.state_figure(tr, buckets, "lam_", title, "λ")))
     if eps:
-        figs.append(("error_identity", F.error_identity_figure(tr, buckets, eps)))
+        figs.append(("error_identity", RF.error_identity_figure(tr, buckets, eps)))
     if show_comp:
-        figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states", "state")))
-    figs.append(("solve_time", F.solve_time_figure(tr, buckets)))
+        figs.append(("comp", RF.state_figure(tr, buckets, "comp_", "Compensator states", "state")))
+    figs.append(("solve_time", RF.solve_time_figure(tr, buckets)))
     return figs
 
 
