@@ -213,6 +213,10 @@ COLUMNS: tuple[Column, ...] = (
            "path parameter at the end of the run"),
     Column("velocity_limit", "rad/s", "float", "runs",
            "largest joint velocity limit of the run (symmetric ±)"),
+    Column("n_joints", "", "int", "both",
+           "the robot's joints N (its nq): the columns of J"),
+    Column("task_dim", "", "int", "both",
+           "task dimension m: the rows of J (3: position task; 6: position and orientation)"),
     # the swept values of a run (docs/design.md §6, §7): one axis moves at a time
     Column("sweep_axis", "", "str", "runs",
            "the axis this run moves off the nominal point: noise_scale | frequency_scale | "
@@ -323,6 +327,22 @@ BREAKDOWN_COLUMNS: tuple[tuple[str, str, str], ...] = (
      "(largest; velocity_limit: smallest; frequency_scale: the mismatch factor max(f, 1/f)); "
      "empty when it did not hold at the easiest"),
     ("held_all", "", "true when the solver held at every swept value of the axis"),
+)
+
+#: Columns of performance_profiles.csv (docs/design.md §6, ``results.perf_profiles``): one row
+#: per (suite, problem set, mode, solver, τ), the Dolan–Moré profile of the snapshot instances
+#: and of the closed-loop cases.
+PROFILE_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("suite", "", "suite name"),
+    ("set", "", "the problems: the snapshot instances of a source (rollout | random) or all of "
+                "the mode's (all); cases: the suite's closed-loop cases (robot, path, noise, "
+                "channel, seed, swept value)"),
+    ("mode", "", "cold | warm (snapshots); closed-loop (the runs' median solver time per step)"),
+    ("solver", "", "solver name"),
+    ("tau", "-", "performance ratio bound: 1, then 2^(j/8), the powers of ten, and the largest "
+                 "finite ratio of the set"),
+    ("rho", "-", "share of the set's problems the solver solved (snapshots: success; closed "
+                 "loop: solver_valid) within tau x the fastest solver's time on each"),
 )
 
 

@@ -9,6 +9,8 @@ Layout of a results folder::
     runs.csv, snapshots.csv             rebuilt from the records (sorted, diff cleanly)
     breakdown.csv                       breakdown points of the swept runs (suites with
                                         sweeps only; docs/design.md §6)
+    performance_profiles.csv            Dolan–Moré profiles of the snapshot instances and
+                                        the closed-loop cases (docs/design.md §6)
     columns.csv                         column dictionary with units (and breakdown.csv's
                                         own columns when there is one)
     meta.json                           versions, CPU, date, git commit, per suite: digest,
@@ -36,6 +38,7 @@ from ..columns import (
     BREAKDOWN_COLUMNS,
     BY_NAME,
     DOC_COLUMNS,
+    PROFILE_COLUMNS,
     RUN_COLUMNS,
     RUN_SORT,
     SNAPSHOT_COLUMNS,
@@ -45,6 +48,7 @@ from ..columns import (
 from ..errors import ToknetError
 from .breakdown import breakdown_table
 from .judge import task_columns
+from .perf_profiles import profile_table, run_profiles, snapshot_profiles
 from .provenance import git_commit, git_dirty, package_version
 from .stats import pareto
 
@@ -321,6 +325,9 @@ class ResultsStore:
             rows += [
                 (n, u, f"breakdown.csv: {m}") for n, u, m in BREAKDOWN_COLUMNS if n not in BY_NAME
             ]
+        if self._write_profiles(runs, snaps):
+            rows += [(n, u, f"performance_profiles.csv: {m}") for n, u, m in PROFILE_COLUMNS
+                     if n not in BY_NAME]
         doc = pd.DataFrame(rows, columns=["column", "unit", "meaning"])
         atomic_write_bytes(self.root / "columns.csv", doc.to_csv(index=False).encode())
         return runs, snaps
@@ -341,6 +348,20 @@ class ResultsStore:
         thresholds = {n: e.get("breakdown") or {} for n, e in self.meta()["suites"].items()}
         table = breakdown_table(runs, thresholds)
         path = self.root / "breakdown.csv"
+        if not len(table):
+            path.unlink(missing_ok=True)
+            return False
+        atomic_write_bytes(path, table.to_csv(index=False).encode())
+        return True
+
+    def _write_profiles(self, runs: pd.DataFrame, snaps: pd.DataFrame) -> bool:
+        """Write performance_profiles.csv (:mod:`.perf_profiles`: the snapshot instances' and
+        the closed-loop cases' profiles, solvers in each suite's display order); True when
+        written (removed when there is no profile)."""
+        orders = {n: list((e.get("order") or {}).get("solvers") or [])
+                  for n, e in self.meta()["suites"].items()}
+        table = profile_table(snapshot_profiles(snaps, orders) + run_profiles(runs, orders))
+        path = self.root / "performance_profiles.csv"
         if not len(table):
             path.unlink(missing_ok=True)
             return False

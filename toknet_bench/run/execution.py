@@ -120,6 +120,7 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         **res.metrics,
         **_toppra_columns(res.metrics, cols, limits, cfg.settings.acceleration_limit),
         "velocity_limit": float(limits.max()),
+        **_run_size(cfg, robot.nq),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
         "acceleration_limits": _per_joint(cfg.settings.acceleration_limit, len(limits)),
         # for the report's checks (record only): the period [s], ε [s], K_p [1/s]
@@ -132,6 +133,17 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
     if not ctrl.solves_formulation:
         record.update(_check_not_applicable(cfg.solver))
     return record, payload
+
+
+def _run_size(cfg: RunConfig, n_joints: int | None = None) -> dict:
+    """``n_joints`` (the robot's nq; loaded from ``cfg`` when not given, NaN when it cannot
+    be) and ``task_dim`` (m: 6 with orientation rows, else 3, as the rollout poses (5))."""
+    if n_joints is None:
+        try:
+            n_joints = cfg.robot.load().nq
+        except Exception:  # the robot itself may be what failed; its size is then unknown
+            n_joints = math.nan
+    return {"n_joints": n_joints, "task_dim": 6 if cfg.settings.orientation else 3}
 
 
 def _per_joint(a: float | tuple[float, ...] | None, n: int) -> list[float] | None:
@@ -177,6 +189,7 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
     if isinstance(task, RunTask):
         record = {c: math.nan for c in RUN_COLUMNS}
         record.update(task.config.keys, config=task.config.canonical())
+        record.update(_run_size(task.config))
         record.update(run_versions(task.config.solver))
         # no step ran: every cause count is 0 (the crash is in reason)
         record.update(status="failed", reason=reason, failures=0, steps=0, solver_valid=False,

@@ -151,7 +151,9 @@ def run_snapshots(
 
 
 def _keys(suite: str, inst: Instance, solver: str, profile: str, mode: str) -> dict:
-    """The key columns of a snapshot row (open loop: noise-free, no channel)."""
+    """The key columns of a snapshot row (open loop: noise-free, no channel) and the
+    instance's size (``n_joints``, ``task_dim``: J's columns and rows)."""
+    m, n = inst.qp.J.shape
     return {
         "run_id": "",
         "suite": suite,
@@ -164,6 +166,8 @@ def _keys(suite: str, inst: Instance, solver: str, profile: str, mode: str) -> d
         "solver": solver,
         "profile": profile,
         "mode": mode,
+        "n_joints": n,
+        "task_dim": m,
     }
 
 
