@@ -147,3 +147,37 @@ def test_closed_loop_profiles_over_the_cases():
     np.testing.assert_allclose(p.ratios["B"].sort_values().to_numpy(), [1.0, 3.0])
     assert [float(p.rho("A", t)) for t in (1, 2, 10)] == [0.5, 0.5, 0.5]
     assert [float(p.rho("B", t)) for t in (1, 2, 10)] == [0.5, 0.5, 1.0]
+
+
+def test_report_draws_the_hand_profiles_beside_the_sgm_table(tmp_path):
+    """index.html: per mode a figure with a panel per set (all, rollout, random; warm: the
+    rollout's only), each solver's step curve through the hand-computed ρ at 1 and at each
+    ratio, and the table of ρ at τ = 1, 2, 10."""
+    import json
+    import re
+
+    from toknet_bench.report import build_report
+
+    store = ResultsStore(tmp_path)
+    store.snap_dir.mkdir(parents=True)
+    _snaps().assign(profile="default", robot="r", path="p", noise="none", channel="").to_parquet(
+        store.snapshot_path("hand", "all"), index=False)
+    store.rebuild_tables()
+    html = build_report(tmp_path).read_text()
+    figs = json.loads(re.search(r'id="figures">(.*?)</script>', html, re.S).group(1))
+    cold, warm = figs["profile-hand-cold"], figs["profile-hand-warm"]
+    panels = {"x": ("all", "cold"), "x2": ("rollout", "cold"), "x3": ("random", "cold")}
+    assert len(cold["data"]) == 9 and len(warm["data"]) == 3
+    for tr in cold["data"] + warm["data"]:
+        key = panels[tr["xaxis"]] if tr in cold["data"] else ("rollout", "warm")
+        ratios = HAND[key][tr["name"]]
+        assert tr["x"][0] == 1.0 and tr["line"]["shape"] == "hv"
+        assert tr["y"] == [hand_rho(ratios, t) for t in tr["x"]]
+        assert {r for r in ratios if 1 < r < INF} <= set(tr["x"])
+    assert cold["layout"]["xaxis"]["type"] == "log"
+    table = html.split('id="profile-hand-cold-all"', 1)[1].split("</table>", 1)[0]
+    cells = re.findall(r'<td class="num"[^>]*>([0-9.]+)</td>', table)
+    # A, B, C: ρ(1), ρ(2), ρ(10), solved
+    assert cells == ["0.250", "0.500", "0.500", "0.500", "0.250", "0.500", "0.750", "0.750",
+                     "0.500", "0.500", "0.500", "0.500"]
+    assert html.index('id="sgm-hand-cold"') < html.index('id="profile-hand-cold"')

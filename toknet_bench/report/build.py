@@ -62,6 +62,7 @@ from .data import (
     tuning_rows,
     velocity_limits,
 )
+from .profile_figures import profile_sections
 
 #: How the index's log charts draw a zero (figures.zero_floor, figures.zero_marks).
 ZERO_NOTE = (f'A zero cannot sit on a log axis: a panel with zeros draws them on a dotted line '
@@ -338,9 +339,13 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 "Snapshots: solve time vs accuracy",
             )
             acc_fig = fid
+        order = solver_order(res, suite, [*runs.get("solver", []), *snaps.get("solver", [])])
+        prof_figs, profiles = profile_sections(suite, snaps, runs, order, colors, slug)
+        figs.update(prof_figs)
         sections.append(
             {
                 "name": suite,
+                "profiles": profiles,
                 "slug": slug,
                 "summary": summary,
                 "marks_note": marks_note(marks) if marks else "",
@@ -646,7 +651,8 @@ def build_report(root: Path | str, jobs: int = 1) -> Path:
     ]
     files = [
         f
-        for f in ("runs.csv", "snapshots.csv", "breakdown.csv", "columns.csv", "meta.json")
+        for f in ("runs.csv", "snapshots.csv", "breakdown.csv", "performance_profiles.csv",
+                  "columns.csv", "meta.json")
         if (root / f).is_file()
     ]
     index = env.get_template("index.html").render(
