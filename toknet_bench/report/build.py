@@ -8,7 +8,6 @@ of the same results diff cleanly.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import multiprocessing
@@ -62,7 +61,9 @@ from .data import (
     tuning_rows,
     velocity_limits,
 )
+from .data import slug as _slug
 from .profile_figures import profile_sections
+from .scaling_page import write_scaling_page
 
 #: How the index's log charts draw a zero (figures.zero_floor, figures.zero_marks).
 ZERO_NOTE = (f'A zero cannot sit on a log axis: a panel with zeros draws them on a dotted line '
@@ -429,11 +430,6 @@ def _noise_limits(res: Results, runs: pd.DataFrame) -> str:
     return "; ".join(dict.fromkeys(texts))
 
 
-def _slug(text: str) -> str:
-    s = "".join(c if c.isalnum() else "-" for c in str(text).lower()).strip("-")
-    return s or hashlib.sha1(str(text).encode()).hexdigest()[:8]
-
-
 def _what_was_run(res: Results) -> list[dict]:
     out = []
     runs, snaps = res.runs, res.snaps
@@ -655,7 +651,10 @@ def build_report(root: Path | str, jobs: int = 1) -> Path:
                   "columns.csv", "meta.json")
         if (root / f).is_file()
     ]
+    scaling = write_scaling_page(root, res, env, colors, _write_if_changed,
+                                 lambda figs: _figs_json(_clean_nan(figs)))
     index = env.get_template("index.html").render(
+        scaling=scaling,
         title="toknet-bench report",
         prefix="",
         meta=meta,

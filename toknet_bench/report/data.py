@@ -9,6 +9,7 @@ HTML diffs cleanly between builds.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -753,6 +754,13 @@ def fmt_int(v) -> str:
     except (TypeError, ValueError):
         return str(v)
     return "–" if math.isnan(x) else str(int(round(x)))
+
+
+def slug(text: str) -> str:
+    """``text`` as an HTML id part: lower case, runs of other characters than letters and
+    digits as ``-`` (a text with none: its SHA-1's first 8 hex digits)."""
+    s = "".join(c if c.isalnum() else "-" for c in str(text).lower()).strip("-")
+    return s or hashlib.sha1(str(text).encode()).hexdigest()[:8]
 
 
 def sort_key(v) -> str:
