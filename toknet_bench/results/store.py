@@ -310,7 +310,8 @@ class ResultsStore:
     # -- tables --------------------------------------------------------------------------------
     def rebuild_tables(self) -> tuple[pd.DataFrame, pd.DataFrame]:
         """Rebuild runs.csv, snapshots.csv and columns.csv from the records (sorted by keys),
-        and breakdown.csv when some runs are swept (removed when none is). The task's
+        breakdown.csv when some runs are swept (removed when none is) and
+        performance_profiles.csv when there is a profile (removed when not). The task's
         judgement (``meets_task``, ``task_reason``, with each suite's tolerances in meta.json)
         and the time-accuracy front (``pareto``) are decided here, from the records."""
         runs = self.run_table()
