@@ -129,7 +129,8 @@ def test_a_zero_time_is_the_timer_floor_and_unsolved_problems_are_inf():
 def test_closed_loop_profiles_over_the_cases():
     """Per case, each solver's median solver time per step against the fastest run that is
     solver_valid; a run that is not counts as unsolved; toppra-track (solver_valid n/a) is
-    not profiled."""
+    not profiled. C ran one case only: left out of the first profile, the second compares
+    every solver on that case."""
     base = {"suite": "hand", "robot": "panda", "path": "circle", "noise": "none",
             "channel": "state", "status": "completed", "solver_invalid_reason": ""}
     rows = [  # case seed 0: A 10 µs, B 30 µs; seed 1: A 40 µs (not valid), B 20 µs
@@ -139,10 +140,14 @@ def test_closed_loop_profiles_over_the_cases():
         dict(base, seed=1, solver="B", solve_time_median_s=2e-5, solver_valid=True),
         dict(base, seed=0, solver="toppra-track", solve_time_median_s=1e-9, solver_valid=None,
              solver_invalid_reason="n/a: toppra-track does not solve (5)"),
+        dict(base, seed=0, solver="C", solve_time_median_s=5e-6, solver_valid=True),
     ]
     runs = pd.DataFrame(rows)
-    (p,) = run_profiles(runs)
-    assert (p.set, p.mode, p.solvers) == ("cases", "closed-loop", ["A", "B"])
+    p, every = run_profiles(runs)
+    assert (p.set, p.mode, p.solvers, p.left_out) == ("cases", "closed-loop", ["A", "B"], ["C"])
+    assert (every.set, every.solvers, every.problems) == ("cases-of-every-solver",
+                                                         ["A", "B", "C"], 1)
+    assert every.ratios.iloc[0].tolist() == pytest.approx([2.0, 6.0, 1.0], rel=1e-12)
     np.testing.assert_allclose(p.ratios["A"].sort_values().to_numpy(), [1.0, INF])
     np.testing.assert_allclose(p.ratios["B"].sort_values().to_numpy(), [1.0, 3.0])
     assert [float(p.rho("A", t)) for t in (1, 2, 10)] == [0.5, 0.5, 0.5]

@@ -22,6 +22,7 @@ import pytest
 from toknet_bench.columns import (
     BY_NAME,
     DOC_COLUMNS,
+    PROFILE_COLUMNS,
     RUN_COLUMNS,
     RUN_METRICS,
     RUN_SORT,
@@ -199,11 +200,16 @@ def test_column_dictionary_covers_the_csvs(results):
     units = dict(zip(doc["column"], doc["unit"], strict=True))
     assert units["pos_err_max_m"] == "m" and units["task_time_s"] == "s"
     assert units["vel_violation_max"] == "rad/s" and units["harness_overhead_us_median"] == "us"
-    # runs.csv's columns, then snapshots.csv's others; units and meanings of the schema
-    assert list(doc["column"]) == list(DOC_COLUMNS)
-    assert list(doc["column"]) == [*runs.columns, *(c for c in snaps.columns if c not in runs)]
+    # runs.csv's columns, then snapshots.csv's others, then performance_profiles.csv's own;
+    # units and meanings of the schema
+    own = {n: (u, f"performance_profiles.csv: {m}") for n, u, m in PROFILE_COLUMNS
+           if n not in BY_NAME}
+    assert list(doc["column"]) == [*DOC_COLUMNS, *own] and list(own) == ["set", "tau", "rho"]
+    assert list(doc["column"])[:len(DOC_COLUMNS)] == [
+        *runs.columns, *(c for c in snaps.columns if c not in runs)]
     for name, u, text in doc.itertuples(index=False):
-        assert (u, text) == (BY_NAME[name].unit, BY_NAME[name].meaning), name
+        want = own[name] if name in own else (BY_NAME[name].unit, BY_NAME[name].meaning)
+        assert (u, text) == want, name
         assert text, name
 
 

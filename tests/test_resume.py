@@ -479,7 +479,8 @@ def test_tables_are_rebuilt_sorted_with_their_dictionary(tmp_path):
     assert list(pd.read_csv(tmp_path / "snapshots.csv").columns) == list(SNAPSHOT_COLUMNS)
     doc = pd.read_csv(tmp_path / "columns.csv", keep_default_na=False)
     assert list(doc.columns) == ["column", "unit", "meaning"]  # no index column
-    assert doc.column.tolist() == list(DOC_COLUMNS)
+    # then performance_profiles.csv's own columns: the daqp table is a profile (unsolved)
+    assert doc.column.tolist() == [*DOC_COLUMNS, "set", "tau", "rho"]
     row = doc.set_index("column").loc["pos_err_max_m"]
     assert row.unit == "m" and row.meaning
     assert not (tmp_path / "breakdown.csv").exists()  # no swept runs: removed

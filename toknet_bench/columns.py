@@ -336,7 +336,9 @@ PROFILE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("suite", "", "suite name"),
     ("set", "", "the problems: the snapshot instances of a source (rollout | random) or all of "
                 "the mode's (all); cases: the suite's closed-loop cases (robot, path, noise, "
-                "channel, seed, swept value)"),
+                "channel, seed, swept value) of the solvers that share the most; "
+                "cases-of-every-solver: every solver on the cases they all ran (when the "
+                "first leaves some out)"),
     ("mode", "", "cold | warm (snapshots); closed-loop (the runs' median solver time per step)"),
     ("solver", "", "solver name"),
     ("tau", "-", "performance ratio bound: 1, then 2^(j/8), the powers of ten, and the largest "

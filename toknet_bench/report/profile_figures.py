@@ -11,6 +11,8 @@ import pandas as pd
 
 from ..results.perf_profiles import (
     ALL_SET,
+    LOOP_EVERY_SET,
+    LOOP_SET,
     READ_TAUS,
     Profile,
     run_profiles,
@@ -35,13 +37,15 @@ def steps(p: Profile, solver: str) -> tuple[list[float], list[float]]:
     return [float(t) for t in taus], [float(x) for x in p.rho(solver, taus)]
 
 
-def _panel(p: Profile, colors: dict[str, str], sfx: str, first: bool) -> list[dict]:
+def _panel(p: Profile, colors: dict[str, str], sfx: str, shown: set[str]) -> list[dict]:
+    """The step curves of ``p``'s solvers on axes ``x{sfx}``/``y{sfx}``; a solver's legend
+    entry on its first panel (``shown``: the solvers with one, updated)."""
     data = []
     for s in p.solvers:
         x, y = steps(p, s)
         data.append({
             "type": "scatter", "mode": "lines", "name": s, "legendgroup": s,
-            "showlegend": first, "x": x, "y": y, "xaxis": f"x{sfx}", "yaxis": f"y{sfx}",
+            "showlegend": s not in shown, "x": x, "y": y, "xaxis": f"x{sfx}", "yaxis": f"y{sfx}",
             "line": {"color": colors.get(s, "#444"), "shape": "hv", "width": 1.6},
             "hovertemplate": f"{s}<br>ρ(%{{x:.3g}}) = %{{y:.3f}}<extra></extra>",
         })
@@ -52,16 +56,19 @@ def profile_figure(profiles: list[Profile], colors: dict[str, str], title: str,
                    what: str) -> dict:
     """ρ_s(τ) of each solver, one panel per profile of ``profiles`` (log τ axis; y: the share
     of the ``what`` solved within τ × the fastest solver's time)."""
-    data, axes = [], {}
+    data, axes, shown = [], {}, set()
     width = 1.0 / len(profiles)
     for i, p in enumerate(profiles):
         sfx = "" if i == 0 else str(i + 1)
-        label = f"{p.set}: {p.problems} {what}" if p.set != "cases" else f"{p.problems} {what}"
+        label = (f"{p.problems} {what}" if p.set == LOOP_SET else
+                 f"every solver: {p.problems} {what}" if p.set == LOOP_EVERY_SET else
+                 f"{p.set}: {p.problems} {what}")
         axes[f"xaxis{sfx}"] = axis(f"τ (log), {label}", log=True, anchor=f"y{sfx}",
                                    domain=[i * width, (i + 1) * width - 0.06])
         axes[f"yaxis{sfx}"] = axis("ρ(τ): share solved within τ × fastest" if i == 0 else "",
                                    anchor=f"x{sfx}", range=[0, 1.03])
-        data += _panel(p, colors, sfx, i == 0)
+        data += _panel(p, colors, sfx, shown)
+        shown |= set(p.solvers)
     lay = layout(title, height=420, margin={"l": 70, "r": 20, "t": 50, "b": 60}, **axes)
     return figure(data, lay)
 
@@ -95,11 +102,13 @@ def profile_sections(suite: str, snaps: pd.DataFrame, runs: pd.DataFrame, order:
                                                                     for s in p.left_out}),
                       "tables": [{"set": p.set, "n": p.problems, "rows": _rows(p)} for p in ps]})
     loop = None
-    loop_ps = [p for p in (run_profiles(runs, {suite: order}) if len(runs) else []) if p.problems]
-    if loop_ps and len(loop_ps[0].solvers) > 1:
-        p = loop_ps[0]
+    loop_ps = [p for p in (run_profiles(runs, {suite: order}) if len(runs) else [])
+               if p.problems and len(p.solvers) > 1]
+    if loop_ps:
         fid = f"profile-{slug}-loop"
-        figs[fid] = profile_figure([p], colors, "Performance profile, closed loop: median "
+        figs[fid] = profile_figure(loop_ps, colors, "Performance profiles, closed loop: median "
                                    "solver time per step", "cases")
-        loop = {"fig": fid, "n": p.problems, "rows": _rows(p), "left_out": p.left_out}
+        loop = {"fig": fid, "left_out": loop_ps[0].left_out,
+                "tables": [{"set": p.set, "n": p.problems, "solvers": len(p.solvers),
+                            "rows": _rows(p)} for p in loop_ps]}
     return figs, {"snapshots": modes, "loop": loop, "taus": list(READ_TAUS)}

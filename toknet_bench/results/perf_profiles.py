@@ -18,6 +18,8 @@ problem no solver solved counts in |P| and for no one.
   (median solver time per control step); solved = ``solver_valid`` (completed, and the
   command met (5) within the profile's tolerance: the snapshots' criterion, on every step).
   Controllers that do not solve (5) (``solver_valid`` n/a: toppra-track) are not profiled.
+  The networks track (5) only asymptotically: their commands rarely meet it within the
+  tolerance, so they rarely count as solving a case (the task's judgement is the summary's).
 
 The solvers compared and the problems they are compared on are those of
 :func:`~toknet_bench.results.stats.shared_cases` (the problems every compared solver has a
@@ -38,8 +40,10 @@ from .stats import case_keys, shared_cases
 
 #: The ``set`` of the rows over every instance of a mode.
 ALL_SET = "all"
-#: The ``set`` and ``mode`` of the closed-loop profiles' rows.
-LOOP_SET, LOOP_MODE = "cases", "closed-loop"
+#: The ``set`` and ``mode`` of the closed-loop profiles' rows; where that profile leaves
+#: solvers out (they ran fewer cases), ``LOOP_EVERY_SET``: every solver on the cases they
+#: all ran.
+LOOP_SET, LOOP_MODE, LOOP_EVERY_SET = "cases", "closed-loop", "cases-of-every-solver"
 #: A solved problem's time below this [s] counts as this (perf_counter's resolution, 1 ns).
 TIME_FLOOR_S = 1e-9
 #: Points of :func:`tau_grid` per doubling of τ.
@@ -144,7 +148,8 @@ def snapshot_profiles(snaps: pd.DataFrame, orders: dict[str, list[str]] | None =
     solved = _flag(snaps, "success", pd.Series(False, index=snaps.index))
     rows = pd.DataFrame({
         "suite": snaps["suite"].astype(str), "mode": snaps["mode"].astype(str),
-        "source": snaps["source"].astype(str), "problem": snaps["instance_id"].astype(str),
+        "source": snaps["source"].astype(object).where(snaps["source"].notna(), "").astype(str),
+        "problem": snaps["instance_id"].astype(str),
         "solver": snaps["solver"].astype(str),
         "time": pd.to_numeric(snaps["solve_time_s"], errors="coerce"), "solved": solved,
     })
@@ -153,7 +158,7 @@ def snapshot_profiles(snaps: pd.DataFrame, orders: dict[str, list[str]] | None =
         order = _order(s_rows["solver"], (orders or {}).get(suite))
         for mode in sorted(set(s_rows["mode"])):
             m = s_rows[s_rows["mode"] == mode]
-            for set_ in [*sorted(set(m["source"])), ALL_SET]:
+            for set_ in [*sorted(set(m["source"]) - {""}), ALL_SET]:  # no source: all only
                 part = m if set_ == ALL_SET else m[m["source"] == set_]
                 out.append(_profile(suite, set_, mode, part, order))
     return out
@@ -178,6 +183,12 @@ def run_profiles(runs: pd.DataFrame, orders: dict[str, list[str]] | None = None
         s_rows = rows[rows["suite"] == suite]
         order = _order(s_rows["solver"], (orders or {}).get(suite))
         out.append(_profile(suite, LOOP_SET, LOOP_MODE, s_rows, order))
+        if out[-1].left_out:  # and every solver, on the cases they all ran
+            common = set.intersection(*(set(s_rows.loc[s_rows["solver"] == s, "problem"])
+                                        for s in order))
+            if common:
+                out.append(_profile(suite, LOOP_EVERY_SET, LOOP_MODE,
+                                    s_rows[s_rows["problem"].isin(common)], order))
     return out
 
 
