@@ -186,3 +186,18 @@ def test_report_draws_the_hand_profiles_beside_the_sgm_table(tmp_path):
     assert cells == ["0.250", "0.500", "0.500", "0.500", "0.250", "0.500", "0.750", "0.750",
                      "0.500", "0.500", "0.500", "0.500"]
     assert html.index('id="sgm-hand-cold"') < html.index('id="profile-hand-cold"')
+
+
+def test_a_problem_a_solver_ran_twice_is_solved_when_both_were_at_the_slower_time():
+    """Two rows of one instance and solver (e.g. two profiles in one folder): solved only
+    when both solved, at the larger of their times."""
+    snaps = pd.DataFrame({
+        "suite": "hand", "mode": "cold", "source": "rollout",
+        "instance_id": ["p", "p", "p", "q", "q", "q"],
+        "solver": ["A", "A", "B", "A", "A", "B"],
+        "solve_time_s": [1e-3, 3e-3, 2e-3, 1e-3, 1e-3, 2e-3],
+        "success": [True, True, True, True, False, True],
+    })
+    p = {x.set: x for x in snapshot_profiles(snaps)}["rollout"]
+    assert p.ratios.loc["p"].tolist() == pytest.approx([1.5, 1.0], rel=1e-12)
+    assert p.ratios.loc["q"].tolist() == [INF, 1.0]
