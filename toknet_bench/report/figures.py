@@ -81,9 +81,6 @@ def axis(title: str, log: bool = False, **kw) -> dict:
     return ax
 
 
-_axis = axis  # the name before the run figures moved to .run_figures
-
-
 def layout(title: str, height: int = 340, **kw) -> dict:
     lay = {
         "title": {"text": title, "x": 0.01, "xanchor": "left", "font": {"size": 15}},
