@@ -417,7 +417,7 @@ def _sweep_curve(solver: str, c: pd.DataFrame, point: float, axis: str, color: s
 
 def sweep_figure(
     curves: list[tuple[str, pd.DataFrame, float]],
-    axis: str,
+    swept: str,
     colors: dict[str, str],
     title: str,
     thresholds: dict[str, float],
@@ -447,7 +447,7 @@ def sweep_figure(
     for solver, c, point in curves:
         xs = [float(v) for v in c.groupby("value", sort=True).groups]
         x_all += xs
-        data += _sweep_curve(solver, c, point, axis, colors[solver],
+        data += _sweep_curve(solver, c, point, swept, colors[solver],
                              {col: log_values(med[solver, col], floors[col]) for col in floors})
     for col, xa, ya in panels:
         limit = thresholds.get(col, math.inf)
@@ -467,7 +467,7 @@ def sweep_figure(
                 }
             )
     log_x = bool(x_all) and min(x_all) > 0
-    x_title = SWEEP_TITLES.get(axis, axis) + (" (log)" if log_x else "")
+    x_title = SWEEP_TITLES.get(swept, swept) + (" (log)" if log_x else "")
     lay = layout(
         title,
         height=480,
