@@ -91,6 +91,20 @@ def test_size_table_takes_medians_of_the_completed_nominal_runs():
     assert table.loc[16, "solver_share"] == pytest.approx(0.25, rel=1e-12)
 
 
+def test_the_null_floor_counts_at_t_max_and_has_no_share():
+    """The null controller's runs end at t_max by design: they are the floor (harness time
+    per N) and have no solver share; another solver's t_max_reached run stays out."""
+    runs = pd.DataFrame([
+        _run("null", 8, 0, 0.0, status="t_max_reached", harness_overhead_us_median=7.0),
+        _run("null", 8, 1, 0.0, status="failed"),  # failed: left out, as any solver's
+        _run("daqp", 8, 0, 1e-5, status="t_max_reached"),
+    ])
+    table = size_table(runs)
+    assert table["solver"].tolist() == ["null"] and table["runs"].tolist() == [1]
+    assert table["harness_s"].iat[0] == pytest.approx(7e-6, rel=1e-12)
+    assert math.isnan(table["solver_share"].iat[0])
+
+
 def _folder(tmp_path, sizes: tuple[int, ...]) -> ResultsStore:
     store = ResultsStore(tmp_path)
     store.run_dir.mkdir(parents=True)

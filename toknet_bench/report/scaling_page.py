@@ -13,7 +13,15 @@ from pathlib import Path
 import jinja2
 import pandas as pd
 
-from ..results.scaling import LEVEL, PowerFit, fine_step_table, fits, size_table, sizes
+from ..results.scaling import (
+    FLOOR,
+    LEVEL,
+    PowerFit,
+    fine_step_table,
+    fits,
+    size_table,
+    sizes,
+)
 from .data import Results, is_network, slug, solver_order
 from .figures import axis, figure, layout
 
@@ -104,16 +112,18 @@ def _task_section(suite: str, m: int, table: pd.DataFrame, steps: pd.DataFrame,
                   order: list[str], colors: dict[str, str], figs: dict) -> dict:
     """The figures (added to ``figs``) and fit table of one suite and task dimension."""
     solvers = [s for s in order if s in set(table["solver"])]
+    timed = [s for s in solvers if s != FLOOR]  # the floor solves nothing: no solver time
     fitted = {key[1]: f for key, f in fits(table).items()}
     fid = f"scaling-{slug(suite)}-m{m}"
-    figs[f"{fid}-time"] = time_figure(table, fitted, solvers, colors,
+    figs[f"{fid}-time"] = time_figure(table, fitted, timed, colors,
                                       f"Median solver time per step against N (m = {m})")
     figs[f"{fid}-harness"] = panels_figure(
         [("harness_s", "harness time per step [s] (log)", True),
          ("solver_share", "solver's share of the step [-]", False)],
-        table, solvers, colors, f"The harness and the solver's share of a step (m = {m})")
+        table, solvers, colors, f"The harness and the solver's share of a step (m = {m})"
+        + (f"; {FLOOR}: the floor, a step without a solver" if FLOOR in solvers else ""))
     nets = [s for s in solvers if is_network(s)]
-    out = {"m": m, "fid": fid, "fits": _fit_rows(fitted, table, solvers), "networks": None}
+    out = {"m": m, "fid": fid, "fits": _fit_rows(fitted, table, timed), "networks": None}
     if nets:
         cost = table[table["solver"].isin(nets)].merge(
             steps, on=["suite", "solver", "task_dim", "n_joints"], how="left")

@@ -74,17 +74,22 @@ def sizes(runs: pd.DataFrame) -> dict[str, list[int]]:
     return out
 
 
+#: The controller that solves nothing (``null``, docs/design.md §5): the floor of a step. Its
+#: runs stand still and end at ``t_max`` by design; they count as completed ones do.
+FLOOR = "null"
 #: The columns of :func:`size_table` besides its keys (suite, solver, task_dim, n_joints).
 SIZE_VALUES = ("runs", "solve_time_s", "harness_s", "step_s", "solver_share")
 
 
 def size_table(runs: pd.DataFrame) -> pd.DataFrame:
     """Per (suite, solver, task_dim, n_joints), over the completed nominal runs (no swept
-    value): ``runs``, and the medians over them of ``solve_time_s`` (the run's median solver
-    time per step, ``solve_time_median_s``), ``harness_s`` (its median time per step outside
-    the controller's call, ``harness_overhead_us_median``), ``step_s`` (its wall time per step,
-    ``wall_s / steps``: loop, scheduled k* checks and trace included) and ``solver_share``
-    (solve_time_median_s / (wall_s / steps) [-]) [s]."""
+    value; :data:`FLOOR`'s runs that reached t_max): ``runs``, and the medians over them of
+    ``solve_time_s`` (the run's median solver time per step, ``solve_time_median_s``),
+    ``harness_s`` (its median time per step outside the controller's call,
+    ``harness_overhead_us_median``), ``step_s`` (its wall time per step, ``wall_s / steps``:
+    loop, scheduled k* checks and trace included) and ``solver_share``
+    (solve_time_median_s / (wall_s / steps) [-]; NaN for :data:`FLOOR`, which has no solver)
+    [s]."""
     keys = ["suite", "solver", "task_dim", "n_joints"]
     if not len(runs) or not {"n_joints", "task_dim"} <= set(runs.columns):
         return pd.DataFrame(columns=[*keys, *SIZE_VALUES])
@@ -100,7 +105,10 @@ def size_table(runs: pd.DataFrame) -> pd.DataFrame:
         "harness_s": num["harness_overhead_us_median"] * 1e-6,
         "step_s": step, "solver_share": num["solve_time_median_s"] / step,
     })
-    use = ((runs["status"].astype(str) == "completed") & (sweep_axes(runs) == "")
+    status, floor = runs["status"].astype(str), runs["solver"].astype(str) == FLOOR
+    table.loc[floor.to_numpy(), "solver_share"] = np.nan
+    use = (((status == "completed") | (floor & (status == "t_max_reached")))
+           & (sweep_axes(runs) == "")
            & table["n_joints"].notna() & table["task_dim"].notna())
     g = table[use.to_numpy()].groupby(keys, sort=True)
     out = g[list(SIZE_VALUES[1:])].median()
