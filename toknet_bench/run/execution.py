@@ -55,8 +55,9 @@ class RunTask:
 
     @property
     def label(self) -> str:
-        c = self.config
-        return f"{c.robot.name}/{c.path.name}/{c.noise.name}/{c.solver}"
+        c = self.config  # a pose task says so (its position twin has the same names)
+        pose = "/pose" if c.settings.orientation else ""
+        return f"{c.robot.name}/{c.path.name}/{c.noise.name}{pose}/{c.solver}"
 
 
 @dataclass(frozen=True)
