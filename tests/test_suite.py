@@ -386,6 +386,7 @@ def test_bundled_suites_validate_against_the_written_json_schema(tmp_path, capsy
     out = tmp_path / "suite.schema.json"
     assert main(["schema", "-o", str(out)]) == 0
     schema = json.loads(out.read_text())
+    json.dumps(schema, allow_nan=False)  # strict JSON (no Infinity) that any editor reads
     assert main(["schema"]) == 0
     assert json.loads(capsys.readouterr().out) == schema
     jsonschema.Draft202012Validator.check_schema(schema)

@@ -1,5 +1,5 @@
-"""The ``toknet-bench`` command line: run, tune, report, list, export, claims, compare, perf, schema
-(docs/design.md §7).
+"""The ``toknet-bench`` command line: run, tune, report, list, export, claims, compare, perf,
+schema, reference (docs/design.md §7; every command and flag: docs/reference.md).
 
 Bad input exits non-zero with one line naming what is wrong (``--debug`` shows the traceback).
 """
@@ -70,11 +70,12 @@ def add_solvers(p: argparse.ArgumentParser, help_text: str) -> None:
 
 
 def add_jobs(p: argparse.ArgumentParser, what: str, note: str = "") -> None:
-    """``--jobs N``: ``what`` at a time, default the CPU count."""
-    n = os.cpu_count() or 1
-    p.add_argument("--jobs", type=positive_int, default=n, metavar="N",
-                   help=f"{what} at a time (default: the CPU count, {n} here"
-                        + (f"; {note})" if note else ")"))
+    """``--jobs N``: ``what`` at a time, default the CPU count (``default_text``: the default
+    in words, for the reference, which must not depend on the machine)."""
+    action = p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
+                            metavar="N", help=f"{what} at a time (default: the CPU count"
+                                              + (f"; {note})" if note else ")"))
+    action.default_text = "the CPU count"
 
 
 def add_resume(p: argparse.ArgumentParser, help_text: str) -> None:
@@ -293,6 +294,231 @@ def _cmd_perf(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- toknet-bench reference: docs/reference.md, generated from the code ------------------------
+# It lives here because the CLI is the one layer that may read all three sources (the columns,
+# the suite schema and this parser) and the package's top holds no room for another module.
+
+#: The command that regenerates docs/reference.md (tests/test_reference_doc.py names it).
+REFERENCE_COMMAND = "python -m toknet_bench reference -o docs/reference.md"
+
+
+def _cell(text: object) -> str:
+    """``text`` as one Markdown table cell: pipes escaped, RST ````code```` as `code`."""
+    return " ".join(str(text).replace("``", "`").replace("|", "\\|").split())
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return lines + ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
+
+
+def _columns_reference() -> list[str]:
+    """The result columns (toknet_bench/columns.py), one table per file, in file order."""
+    from .columns import BREAKDOWN_COLUMNS, BY_NAME, RUN_COLUMNS, SNAPSHOT_COLUMNS
+
+    def kind(name: str) -> str:
+        c = BY_NAME[name]
+        return next((k for k in ("key", "config", "provenance", "timing") if getattr(c, k)),
+                    "result")
+
+    lines = ["## Result columns", "",
+             "From `toknet_bench/columns.py` (one table, from which every column list and "
+             "each folder's `columns.csv` derive). Unit: empty for names, counts and flags, "
+             "`-` for a dimensionless ratio. Kind: `key` identifies the row, `config` is a "
+             "swept value of the run's configuration, `provenance` names what produced it, "
+             "`timing` is a measured time (it differs between otherwise identical runs); "
+             "`toknet-bench compare` judges the `result` columns exactly (ProxQP's to a "
+             "tolerance), timings as ratios, and lists provenance.", ""]
+    for title, names in (("runs.csv", RUN_COLUMNS), ("snapshots.csv", SNAPSHOT_COLUMNS)):
+        rows = [(f"`{n}`", BY_NAME[n].unit, BY_NAME[n].dtype, kind(n), BY_NAME[n].meaning)
+                for n in names]
+        lines += [f"### {title}", "", f"{len(rows)} columns, in file order.", "",
+                  *_table(("column", "unit", "type", "kind", "meaning"), rows), ""]
+    rows = [(f"`{n}`", u, m) for n, u, m in BREAKDOWN_COLUMNS]
+    lines += ["### breakdown.csv", "", "Written beside runs.csv for a suite with sweeps.", "",
+              *_table(("column", "unit", "meaning"), rows), ""]
+    return lines
+
+
+#: JSON Schema types in words, one and many.
+_TYPE_WORDS = {"number": "numbers", "integer": "integers", "string": "strings",
+               "boolean": "booleans", "array": "lists"}
+
+
+def _schema_type(node: dict, titles: dict[str, str], many: bool = False) -> str:
+    """A JSON Schema node's type in words (`number > 0`, `list of 3 numbers`); ``titles``
+    names each table ($defs entry), ``many``: the items of a list."""
+    if "$ref" in node:
+        return f"{titles[node['$ref'].rsplit('/', 1)[-1]]} table" + ("s" if many else "")
+    if "oneOf" in node or "anyOf" in node:
+        alts = [_schema_type(n, titles, many) for n in node.get("oneOf") or node["anyOf"]]
+        return ("(" if many else "") + " or ".join(alts) + (")" if many else "")
+    if "enum" in node:
+        return " | ".join(json.dumps(v) for v in node["enum"])
+    if "const" in node:
+        return json.dumps(node["const"])
+    kind = node.get("type", "any")
+    if kind == "array":
+        lo, hi = node.get("minItems"), node.get("maxItems")
+        count = f"{lo} " if lo is not None and lo == hi else ""
+        items = _schema_type(node.get("items", {}), titles, many=True)
+        text = ("non-empty " if lo == 1 and hi is None else "") + f"list of {count}{items}"
+        return ("lists" + text[4:] if text.startswith("list") else text) if many else text
+    if many:
+        kind = _TYPE_WORDS.get(kind, kind)
+    if node.get("minLength") == 1:
+        kind = f"non-empty {kind}"
+    bounds = (("exclusiveMinimum", ">"), ("minimum", "≥"), ("exclusiveMaximum", "<"),
+              ("maximum", "≤"))
+    kind += "".join(f" {op} {node[k]:g}" for k, op in bounds if k in node)
+    return kind + (f" matching `{node['pattern']}`" if "pattern" in node else "")
+
+
+def _toml(value: object) -> str:
+    """A default as TOML writes it."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + " }"
+    return json.dumps(value, ensure_ascii=False)
+
+
+def _key_rows(table: dict, prefix: str, titles: dict[str, str]) -> list[tuple[str, ...]]:
+    required = set(table.get("required", ()))
+    return [(f"`{prefix}{key}`", _schema_type(node, titles),
+             "required" if key in required else _toml(node["default"]) if "default" in node
+             else "", node.get("description", "")) for key, node in table["properties"].items()]
+
+
+def _suite_reference() -> list[str]:
+    """Every key of a suite file, from its JSON Schema (``toknet-bench schema``)."""
+    from .suite.schema import json_schema
+
+    schema = json_schema()
+    defs = schema["$defs"]
+    tables = []  # (title, key prefix, $defs name), in the order of the top level's keys
+    for key, node in schema["properties"].items():
+        items = node.get("items", {})
+        for ref in [node] if "$ref" in node else [items] if "$ref" in items else [
+                n for n in items.get("oneOf", ()) if "$ref" in n]:
+            name = ref["$ref"].rsplit("/", 1)[-1]
+            title = (f"[{key}]" if ref is node else f"[[{key}]]" if ref is items
+                     else f"{key} entry: {defs[name]['title']}")
+            tables.append((title, f"{key}." if ref is node else f"{key}[].", name))
+    titles = {name: f"`{title}`" if title.startswith("[") else defs[name]["title"]
+              for title, _, name in tables}
+    lines = ["## Suite files", "",
+             "From the JSON Schema of suite files (`toknet-bench schema`, from the pydantic "
+             "models of `toknet_bench/suite/schema.py`): each key with its type, its default "
+             "(empty: not set, the description says what that means) and its description "
+             "with its unit in brackets. What needs more than the file (a URDF's bytes, the "
+             "names, reachability) is checked when the suite loads (docs/design.md §7).", "",
+             "### Top level", "", *_table(("key", "type", "default", "description"),
+                                          _key_rows(schema, "", titles)), ""]
+    for title, prefix, name in tables:
+        lines += [f"### {title}", "", _cell(defs[name].get("description", "")), "",
+                  *_table(("key", "type", "default", "description"),
+                          _key_rows(defs[name], prefix, titles)), ""]
+    return lines
+
+
+def _usage(p: argparse.ArgumentParser, actions: Sequence[argparse.Action]) -> str:
+    """``prog [--flag VALUE] positional …`` (argparse's own usage wraps at the terminal's
+    width)."""
+    parts = [p.prog]
+    for a in actions:
+        if not a.option_strings:
+            parts.append(f"[{a.dest}]" if a.nargs == "?" else a.dest)
+            continue
+        flag = a.option_strings[-1]
+        text = flag if a.nargs == 0 else f"{flag} {_metavar(a)}"
+        parts.append(text if a.required else f"[{text}]")
+    return " ".join(parts)
+
+
+def _metavar(a: argparse.Action) -> str:
+    if a.nargs == 0:
+        return ""
+    if a.choices is not None and a.metavar is None:
+        return "{" + ",".join(map(str, a.choices)) + "}"
+    return a.metavar or a.dest.upper()
+
+
+def _arg_rows(actions: Sequence[argparse.Action]) -> list[tuple[str, ...]]:
+    rows = []
+    for a in actions:
+        if getattr(a, "default_text", None):
+            default = a.default_text
+        elif a.default is None or a.default is False or a.default == argparse.SUPPRESS \
+                or a.required:
+            default = ""
+        else:
+            default = _toml(a.default) if not isinstance(a.default, str) else a.default
+        name = ", ".join(f"`{o}`" for o in a.option_strings) or f"`{a.dest}`"
+        text = (a.help or "") % {**vars(a), "default": default}
+        rows.append((name, _metavar(a) if a.option_strings else "", default, text))
+    return rows
+
+
+def _cli_reference(parser: argparse.ArgumentParser) -> list[str]:
+    """Every command and flag, from the argparse parser (``toknet-bench COMMAND --help``)."""
+    def shown(p: argparse.ArgumentParser) -> list[argparse.Action]:
+        # argparse keeps a parser's arguments in _actions (no public accessor); a command's
+        # copy of a top-level flag (--debug) is the top one's row
+        return [a for a in p._actions if not isinstance(
+            a, (argparse._HelpAction, argparse._SubParsersAction))
+            and (p is parser or not set(a.option_strings) & top)]
+
+    top = {o for a in parser._actions for o in a.option_strings}
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    lines = ["## Command line", "",
+             f"`{parser.prog}` or `python -m toknet_bench`: {parser.description} Every "
+             "command takes `-h`/`--help`. Exit codes: 0 when the command finished, whatever "
+             "the solvers did; 1 from `compare` when a result changed; 2 on bad input, with "
+             "one line naming the problem; 130 on Ctrl-C (docs/design.md §7).", "",
+             f"Before or after the command: `{_usage(parser, shown(parser))} COMMAND …`.",
+             "",
+             *_table(("argument", "value", "default", "meaning"), _arg_rows(shown(parser))),
+             ""]
+    for name, p in sub.choices.items():
+        lines += [f"### {name}", "", _cell(p.description) + ".", "", "```text",
+                  _usage(p, shown(p)), "```", "",
+                  *_table(("argument", "value", "default", "meaning"), _arg_rows(shown(p))),
+                  ""]
+    return lines
+
+
+def reference_markdown() -> str:
+    """docs/reference.md: the result columns, the suite keys and the CLI, generated from the
+    code (the same text on every machine)."""
+    head = ["# toknet-bench: reference", "",
+            f"<!-- generated by `{REFERENCE_COMMAND}`: do not edit by hand -->", "",
+            "Every result column, every key of a suite file and every command and flag, "
+            "generated from the code that defines them (`toknet_bench/columns.py`, the suite "
+            "files' JSON Schema, the argparse parser of `toknet_bench/cli.py`); "
+            "`tests/test_reference_doc.py` fails when this page is stale. What the figures "
+            "mean in depth, and why: [design.md](design.md).", "",
+            "- [Result columns](#result-columns): [runs.csv](#runscsv), "
+            "[snapshots.csv](#snapshotscsv), [breakdown.csv](#breakdowncsv)",
+            "- [Suite files](#suite-files)", "- [Command line](#command-line)", ""]
+    body = [*_columns_reference(), *_suite_reference(), *_cli_reference(build_parser())]
+    return "\n".join(head + body).rstrip("\n") + "\n"
+
+
+def _cmd_reference(args: argparse.Namespace) -> int:
+    text = reference_markdown()
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f"wrote the reference to {args.out}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="toknet-bench",
@@ -314,7 +540,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_solvers(p, "run only these solvers' tasks of the suite")
     p.add_argument("--profile", help="solver settings profile (default, high-accuracy, ...)")
     add_jobs(p, "tasks", "1 for the least timing interference")
-    p.add_argument("--executor", choices=["local", "dask"], default="local")
+    p.add_argument("--executor", choices=["local", "dask"], default="local",
+                   help="where the tasks run: local worker processes, or a Dask cluster "
+                        "(--scheduler)")
     p.add_argument("--scheduler", help="Dask scheduler address for --executor dask")
     add_resume(p, "skip runs already in --out")
     p.add_argument("--overwrite", action="store_true",
@@ -347,7 +575,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("export", "export a suite's snapshot instances", _cmd_export)
     add_suite(p)
-    p.add_argument("--format", choices=["qpbenchmark", "npz"], required=True)
+    p.add_argument("--format", choices=["qpbenchmark", "npz"], required=True,
+                   help="qpbenchmark: one Parquet problem list; npz: one qpsolvers .npz "
+                        "file per instance")
     p.add_argument("--out", required=True, help="output file (.parquet) or folder (npz)")
 
     p = command("claims", "the paper's claims beside the measured figures", _cmd_claims)
@@ -372,6 +602,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
 
     p = command("schema", "the JSON Schema of suite files (for editors)", _cmd_schema)
+    p.add_argument("-o", "--out", metavar="FILE", help="write it to FILE (default: stdout)")
+
+    p = command("reference", "the reference of result columns, suite keys and commands "
+                "(docs/reference.md), in Markdown", _cmd_reference)
     p.add_argument("-o", "--out", metavar="FILE", help="write it to FILE (default: stdout)")
     return parser
 

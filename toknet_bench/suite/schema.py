@@ -26,9 +26,11 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from ..errors import ToknetError
+from ..loop.rollout import RolloutSettings
 from ..problem.noise import CHANNELS
 from ..problem.paths import PATH_KINDS
 from ..problem.robots import robot_names
+from ..results.judge import TaskTolerances
 
 #: A suite name is a file name: it names the default results folder ``reports/<name>``.
 SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")
@@ -128,10 +130,14 @@ Pair = Annotated[list[Annotated[float, Field(allow_inf_nan=True)]],
 #: A real-controller limit (docs/design.md §5), suite-wide or per noise case.
 AccelerationLimit = Annotated[
     _either(Positive, Annotated[list[Positive], Field(min_length=1)]),
-    Field(description="joint acceleration limit [rad/s²], one or one per joint"),
+    Field(description="joint acceleration limit [rad/s²], one or one per joint (default: "
+                      "none; a noise case's overrides the suite's)"),
 ]
-KRateLimit = Annotated[float, Field(gt=0, description="most |Δk|/dt [1/s] (inf: none)")]
-KSmoothing = Annotated[NonNegative, Field(description="low-pass time constant of k [s]")]
+KRateLimit = Annotated[float, Field(gt=0, description="most |Δk|/dt [1/s] (default inf: none; "
+                                                      "a noise case's overrides the suite's)")]
+KSmoothing = Annotated[NonNegative, Field(
+    description="weight σ of the smoothing term (σ/2)(k − k_prev)² of (5) [-] (default 0: "
+                "none; a noise case's overrides the suite's)")]
 VelocityLimit = Annotated[
     _either(Positive, list[Positive]),
     Field(description="joint velocity limit [rad/s], one or one per joint"),
@@ -162,17 +168,19 @@ class _Table(BaseModel):
 class PathTable(_Table):
     """A ``[[paths]]`` entry."""
 
-    name: Text
-    kind: _choice("path kind", PATH_KINDS)
-    size: Positive | None = Field(None, description="radius or side [m]")
-    duration: Positive = Field(description="time of the path [s]")
+    name: Text = Field(description="the path's name (runs.csv `path`)")
+    kind: _choice("path kind", PATH_KINDS) = Field(description="the path's shape "
+                                                   "(docs/design.md §4)")
+    size: Positive | None = Field(None, description="radius (circle) or side (square) [m]")
+    duration: Positive = Field(description="nominal duration S of the path [s]")
     plane: Annotated[
         _either(str, list[Numbers]), _Msg('must be like "xy" or two axes')
-    ] = "xy"
+    ] = Field("xy", description='two axis letters ("xy") or two 3-vectors, orthonormalized '
+                                "[-]")
     waypoints: Annotated[
         list[Annotated[Vec3, _Msg("must be an [x, y, z] offset [m]")]],
         _Msg("must be a list of [x, y, z] offsets"),
-    ] | None = Field(None, description="a polyline's [x, y, z] offsets [m]")
+    ] | None = Field(None, description="a polyline's [x, y, z] offsets from the start [m]")
 
     @model_validator(mode="after")
     def _needs(self) -> PathTable:
@@ -185,60 +193,89 @@ class PathTable(_Table):
 class NoiseTable(_Table):
     """A ``[[noise]]`` case (docs/design.md §3)."""
 
-    name: Text
-    preset: Text | None = None
-    channel: _choice("channel", CHANNELS) = "state"
-    bias: Number | None = None
-    amplitudes: Numbers | None = None
-    frequencies: Numbers | None = Field(None, description="[Hz]")
-    phases: Numbers | None = Field(None, description="[rad]")
-    weights: Numbers | None = None
-    velocity_limit: Positive | None = Field(None, description="symmetric joint limit [rad/s]")
-    t_max: Positive | None = Field(None, description="allocated time [s]")
-    design_frequency_scale: Positive = 1.0
-    solvers: _names("solver names") | None = None
-    scale: _swept(Positive) | None = None
-    frequency_scale: _swept(Positive) | None = None
+    name: Text = Field(description="the case's name (runs.csv `noise`)")
+    preset: Text | None = Field(None, description="one of the paper's presets: none, base, "
+                                "level1, level2, level3 (the keys below override it)")
+    channel: _choice("channel", CHANNELS) = Field(
+        "state", description="where the noise enters (docs/design.md §3)")
+    bias: Number | None = Field(None, description="φ₀ [the channel's unit: w per s (state), "
+                                "rad/s (actuation), rad (measurement)]")
+    amplitudes: Numbers | None = Field(None, description="Aᵢ [the channel's unit]")
+    frequencies: Numbers | None = Field(None, description="fᵢ [Hz]")
+    phases: Numbers | None = Field(None, description="ψᵢ [rad]")
+    weights: Numbers | None = Field(None, description="component j gets weights[j]·φ(t) [-] "
+                                    "(n + 1 entries for state, n otherwise; default ones)")
+    velocity_limit: Positive | None = Field(
+        None, description="symmetric joint limit of the case's runs [rad/s] (default: the "
+                          "robot entry's, else the robot's)")
+    t_max: Positive | None = Field(None, description="allocated time of the case's runs [s] "
+                                   "(default: the suite's)")
+    design_frequency_scale: Positive = Field(
+        1.0, description="the -nt compensators' design frequencies over the noise's [-] "
+                         "(1.1: designed 10 % off)")
+    solvers: _names("solver names") | None = Field(
+        None, description="only these of the suite's solvers run the case (default: all)")
+    scale: _swept(Positive) | None = Field(
+        None, description="sweep: multipliers of the amplitudes and the bias [-]")
+    frequency_scale: _swept(Positive) | None = Field(
+        None, description="sweep: multipliers of the frequencies [-] (the -nt compensators "
+                          "keep nominal × design_frequency_scale)")
     acceleration_limit: AccelerationLimit | None = None
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
 
 
 class _RobotTable(_Table):
-    q0: Numbers | None = Field(None, description="start configuration [rad]")
+    q0: Numbers | None = Field(None, description="start configuration, one angle per joint, "
+                               "within the position limits [rad] (default: the robot's)")
     velocity_limit: VelocityLimit | None = None
-    paths: _names("path names") | None = None
+    paths: _names("path names") | None = Field(
+        None, description="only these of the suite's paths for this robot (default: all)")
     position_limits: Annotated[
         _either(Pair, list[Pair], _is_nested),
-        Field(description="[lower, upper] or one per joint [rad]"),
+        Field(description="[lower, upper] for every joint or one pair per joint [rad] "
+                          "(inf, -inf: unlimited; default: the robot's)"),
     ] | None = None
-    tool_offset: Annotated[Vec3, _Msg("must be [x, y, z] [m]")] | None = None
+    tool_offset: Annotated[Vec3, _Msg("must be [x, y, z] [m]")] | None = Field(
+        None, description="the end-effector point in the last joint's frame [m] "
+                          "(docs/design.md §4)")
 
 
 class NamedRobot(_RobotTable):
     """A bundled robot with the suite's overrides."""
 
-    name: _choice("robot", tuple(robot_names()))
+    model_config = ConfigDict(title="bundled robot")
+
+    name: _choice("robot", tuple(robot_names())) = Field(
+        description="a bundled robot (toknet-bench list robots)")
 
 
 class UrdfRobot(_RobotTable):
     """A robot of a URDF file (a path relative to the suite file's folder)."""
 
-    urdf: Text
+    model_config = ConfigDict(title="URDF robot")
+
+    urdf: Text = Field(description="the URDF file: absolute, ~, or relative to the suite "
+                       "file's folder (its SHA-256 enters run_id)")
     frame: Text = Field(description="the URDF's end-effector frame")
-    locked_joints: _names("joint names") = ()
-    name: Text | None = None
+    locked_joints: _names("joint names") = Field((), description="joints fixed at 0")
+    name: Text | None = Field(None, description="the robot's name, not a bundled robot's "
+                              "(default: the file's stem)")
 
 
 class DhRobot(_RobotTable):
     """A robot of a modified-DH table."""
 
+    model_config = ConfigDict(title="DH robot")
+
     dh: Annotated[
         list[Annotated[list[Number], Field(min_length=4, max_length=4),
                        _Msg("must be a row of 4 numbers [alpha, a, d, offset]")]],
-        Field(min_length=1), _Msg("must be a non-empty list of [alpha, a, d, offset] rows"),
+        Field(min_length=1, description="modified-DH rows [α_{i−1} rad, a_{i−1} m, d_i m, "
+                                        "offset rad] (docs/design.md §4)"),
+        _Msg("must be a non-empty list of [alpha, a, d, offset] rows"),
     ]
-    name: Text
+    name: Text = Field(description="the robot's name, not a bundled robot's")
     velocity_limit: VelocityLimit = Field(description="[rad/s]; a DH table has none")
 
     @model_validator(mode="before")
@@ -271,21 +308,28 @@ Count = Annotated[int, Field(ge=0, le=MAX_SNAPSHOT_INSTANCES),
 class SnapshotTable(_Table):
     """``[snapshots]``: open-loop instance sets (docs/design.md §5)."""
 
-    rollout_instances: Count = 0
-    random_instances: Count = 0
-    solvers: _names("solver names") | None = None
-    budget_eps: Positive = 5e4
+    rollout_instances: Count = Field(0, description="states of the exact rollout per "
+                                     "instance set, at evenly spaced steps")
+    random_instances: Count = Field(0, description="random states per instance set")
+    solvers: _names("solver names") | None = Field(
+        None, description="only these of the suite's solvers (default: all)")
+    budget_eps: Positive = Field(5e4, description="a network's settling budget [ε of "
+                                 "simulated time]")
 
 
 class SweepTable(_Table):
     """``[sweep]``: values swept one at a time (docs/design.md §7)."""
 
-    epsilon: _swept(Positive) | None = Field(None, description="[s]")
-    control_dt: _swept(Positive) | None = Field(None, description="[s]")
-    feedback_gain: _swept(NonNegative) | None = Field(None, description="[1/s]")
-    velocity_limit: _swept(Positive) | None = Field(None, description="[rad/s]")
-    solvers: _names("solver names") | None = None
-    noise: _names("noise case names") | None = None
+    epsilon: _swept(Positive) | None = Field(None, description="swept ε [s]")
+    control_dt: _swept(Positive) | None = Field(None, description="swept control periods [s]")
+    feedback_gain: _swept(NonNegative) | None = Field(None, description="swept feedback gains "
+                                                      "[1/s]")
+    velocity_limit: _swept(Positive) | None = Field(None, description="swept velocity limits "
+                                                    "[rad/s]")
+    solvers: _names("solver names") | None = Field(
+        None, description="only these solvers are swept (default: all)")
+    noise: _names("noise case names") | None = Field(
+        None, description="only these noise cases are swept (default: all)")
 
     @model_validator(mode="after")
     def _sweeps(self) -> SweepTable:
@@ -295,21 +339,30 @@ class SweepTable(_Table):
 
 
 NonNegativeOrInf = Annotated[float, Field(ge=0)]
+_TASK = TaskTolerances()
 
 
 class BreakdownTable(_Table):
     """``[breakdown]``: thresholds of a run that *holds* (docs/design.md §6; inf: none)."""
 
-    pos_err_max_m: NonNegativeOrInf = Field(math.inf, description="[m]")
-    vel_violation_max: NonNegativeOrInf = Field(math.inf, description="[rad/s]")
+    pos_err_max_m: NonNegativeOrInf = Field(
+        math.inf, description="a run holds with pos_err_max_m at most this [m] (default inf)")
+    vel_violation_max: NonNegativeOrInf = Field(
+        math.inf, description="a run holds with vel_violation_max at most this [rad/s] "
+                              "(default inf)")
 
 
 class TaskTable(_Table):
     """``[task]``: the task tolerances on the applied motion (toknet_bench.results.judge)."""
 
-    position: NonNegative | None = Field(None, description="max position error [m]")
-    velocity_excess: NonNegative | None = Field(None, description="[rad/s]")
-    acceleration_excess: NonNegative | None = Field(None, description="[rad/s²]")
+    position: NonNegative | None = Field(
+        None, description=f"max position error [m] (default {_TASK.position:g})")
+    velocity_excess: NonNegative | None = Field(
+        None, description="max excess of an applied joint velocity over its limit [rad/s] "
+                          f"(default {_TASK.velocity_excess:g})")
+    acceleration_excess: NonNegative | None = Field(
+        None, description="max excess of an applied joint acceleration over its limit "
+                          f"[rad/s²] (default {_TASK.acceleration_excess:g})")
 
 
 class SuiteFile(_Table):
@@ -319,39 +372,57 @@ class SuiteFile(_Table):
 
     name: Annotated[Text, Field(json_schema_extra={"pattern": SAFE_NAME.pattern})] | None = (
         Field(None, description="names the results folder (default: the file's name)"))
-    description: Annotated[str, _Msg("must be a string")] = ""
+    description: Annotated[str, _Msg("must be a string")] = Field(
+        "", description="what the suite is for (the report, toknet-bench list suites)")
     robots: Annotated[list[RobotEntry], Field(min_length=1),
-                      _Msg("must be a non-empty list of robot names or tables")] = ["paper-arm"]
+                      _Msg("must be a non-empty list of robot names or tables")] = Field(
+        ["paper-arm"], description="bundled robot names or robot tables (below)")
     paths: Annotated[list[PathTable], Field(min_length=1),
-                     _Msg("must be a non-empty array of tables ([[paths]])")]
+                     _Msg("must be a non-empty array of tables ([[paths]])")] = Field(
+        description="the desired paths ([[paths]] tables)")
     noise: Annotated[list[NoiseTable], Field(min_length=1),
                      _Msg("must be a non-empty array of tables ([[noise]])")] = Field(
-        [{"name": "none"}], validate_default=True)
+        [{"name": "none"}], validate_default=True,
+        description="the noise cases ([[noise]] tables)")
     seeds: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=1),
                      _Msg("must be a non-empty list of integers >= 0", whole=True),
-                     AfterValidator(_once)] = [0]
+                     AfterValidator(_once)] = Field(
+        [0], description="one run per seed: the networks' random initial state, q0_jitter")
     solvers: Annotated[
         _either(Literal["all"], Annotated[list[Text], Field(min_length=1)]),
         _Msg('must be a non-empty list of solver names or "all"', whole=True),
         AfterValidator(_distinct),
-    ] = ["exact"]
+    ] = Field(["exact"], description='solver names, or "all": every registered solver '
+                                     "(toknet-bench list solvers)")
     profile: Text = Field("default", description="a bundled profile or a .toml file")
     epsilon: Positive = Field(1e-4, description="ε of the networks and the state lag [s]")
-    control_dt: Positive = Field(1e-3, description="control period [s]")
-    t_max: Positive = Field(12.0, description="allocated time [s]")
-    k_max: Annotated[float, Field(gt=0)] = Field(math.inf, description="most k [-]")
-    rho: NonNegative = 0.0
-    feedback_gain: NonNegative = Field(0.0, description="[1/s]")
-    orientation: Flag = False
-    snapshots: SnapshotTable = SnapshotTable()
-    failure_policy: Annotated[Literal["hold", "stop"], _Msg('must be "hold" or "stop"')] = "hold"
-    q0_jitter: NonNegative = Field(0.0, description="std of the start perturbation [rad]")
-    sweep: SweepTable = SweepTable()
-    breakdown: BreakdownTable = BreakdownTable()
-    task: TaskTable = TaskTable()
+    control_dt: Positive = Field(1e-3, description="control period [s], at most t_max")
+    t_max: Positive = Field(12.0, description="allocated time T_max [s]")
+    k_max: Annotated[float, Field(gt=0)] = Field(math.inf, description="most k [-] "
+                                                 "(default inf: unbounded)")
+    rho: NonNegative = Field(0.0, description="weight ρ of the proximal term (ρ/2)‖w‖² of (5) "
+                                              "[-]")
+    feedback_gain: NonNegative = Field(0.0, description="position feedback gain K_p of "
+                                       "b = K_p (r_d − r) [1/s] (0: none)")
+    orientation: Flag = Field(False, description="m = 6: the orientation rows too (angular "
+                              "velocity 0)")
+    snapshots: SnapshotTable = Field(SnapshotTable(), description="open-loop instances "
+                                     "([snapshots] table)")
+    failure_policy: Annotated[Literal["hold", "stop"], _Msg('must be "hold" or "stop"')] = Field(
+        "hold", description="after a failed solve: hold the last valid command, or stop "
+                            "(w = 0)")
+    q0_jitter: NonNegative = Field(0.0, description="std of a seeded normal perturbation of "
+                                   "the start pose, per seed [rad]")
+    sweep: SweepTable = Field(SweepTable(), description="values swept one at a time ([sweep] "
+                              "table)")
+    breakdown: BreakdownTable = Field(BreakdownTable(), description="thresholds of a run that "
+                                      "holds ([breakdown] table)")
+    task: TaskTable = Field(TaskTable(), description="the task tolerances ([task] table)")
     acceleration_limit: AccelerationLimit | None = None
-    position_limits: Flag | None = None
-    position_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] | None = None
+    position_limits: Flag | None = Field(None, description="keep the robots' position limits "
+                                         "by the velocity damper (default false)")
+    position_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] | None = Field(
+        None, description=f"the damper's gain γ [-] (default {RolloutSettings.position_gain})")
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
 
@@ -400,15 +471,22 @@ def validate(data: Any, source: str) -> SuiteFile:
 
 def json_schema() -> dict[str, Any]:
     """The JSON Schema of suite files, for editors (taplo / Even Better TOML): TOML has no
-    null, so the optional keys' null branches and defaults are left out, and JSON no inf."""
+    null, so the optional keys' null branches and defaults are left out, and JSON no inf: a
+    default holding either (a table's, whose keys state their own) is left out too."""
+
+    def plain(value: Any) -> bool:
+        if isinstance(value, dict):
+            return all(plain(v) for v in value.values())
+        if isinstance(value, list):
+            return all(plain(v) for v in value)
+        return value is not None and not (isinstance(value, float) and math.isinf(value))
 
     def clean(node: Any) -> Any:
         if isinstance(node, list):
             return [clean(x) for x in node if x != {"type": "null"}]
         if not isinstance(node, dict):
             return node
-        out = {k: clean(v) for k, v in node.items() if k != "default"
-               or (v is not None and not (isinstance(v, float) and math.isinf(v)))}
+        out = {k: clean(v) for k, v in node.items() if k != "default" or plain(v)}
         if "anyOf" in out and len(out["anyOf"]) == 1:
             out |= out.pop("anyOf")[0]
         return out
