@@ -576,8 +576,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("export", "export a suite's snapshot instances", _cmd_export)
     add_suite(p)
     p.add_argument("--format", choices=["qpbenchmark", "npz"], required=True,
-                   help="qpbenchmark: one Parquet problem list; npz: one qpsolvers .npz "
-                        "file per instance")
+                   help="qpbenchmark: one Parquet problem list (columns P, q, G, h, A, b, "
+                        "lb, ub, name; matrices row-major, G and h empty); npz: one qpsolvers "
+                        ".npz file per instance (plain float arrays that np.load(f, "
+                        "allow_pickle=False) and Problem.load read)")
     p.add_argument("--out", required=True, help="output file (.parquet) or folder (npz)")
 
     p = command("claims", "the paper's claims beside the measured figures", _cmd_claims)
