@@ -13,7 +13,7 @@ import pytest
 from pydantic import BaseModel
 
 from toknet_bench.cli import REFERENCE_COMMAND, build_parser, main, reference_markdown
-from toknet_bench.columns import BREAKDOWN_COLUMNS, COLUMNS
+from toknet_bench.columns import BREAKDOWN_COLUMNS, COLUMNS, PROFILE_COLUMNS
 from toknet_bench.suite.schema import SuiteFile
 
 REFERENCE = Path(__file__).resolve().parent.parent / "docs" / "reference.md"
@@ -55,7 +55,7 @@ def test_reference_is_current(text):
 
 def test_every_column_is_in_its_tables(text):
     """Each column of the column table is a row of each file it belongs to, with its unit
-    and meaning; breakdown.csv's too."""
+    and meaning; breakdown.csv's and performance_profiles.csv's too."""
     runs, snaps = rows(section(text, "### runs.csv")), rows(section(text, "### snapshots.csv"))
     for c in COLUMNS:
         for table, got in (("runs", runs), ("snapshots", snaps)):
@@ -65,6 +65,8 @@ def test_every_column_is_in_its_tables(text):
                 assert got[c.name][0] == c.unit and got[c.name][-1] == meaning, c.name
     breakdown = rows(section(text, "### breakdown.csv"))
     assert list(breakdown) == [name for name, _, _ in BREAKDOWN_COLUMNS]
+    profiles = rows(section(text, "### performance_profiles.csv"))
+    assert list(profiles) == [name for name, _, _ in PROFILE_COLUMNS]
 
 
 def _models(annotation: object) -> list[type[BaseModel]]:

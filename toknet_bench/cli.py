@@ -314,7 +314,7 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str]
 
 def _columns_reference() -> list[str]:
     """The result columns (toknet_bench/columns.py), one table per file, in file order."""
-    from .columns import BREAKDOWN_COLUMNS, BY_NAME, RUN_COLUMNS, SNAPSHOT_COLUMNS
+    from .columns import BREAKDOWN_COLUMNS, BY_NAME, PROFILE_COLUMNS, RUN_COLUMNS, SNAPSHOT_COLUMNS
 
     def kind(name: str) -> str:
         c = BY_NAME[name]
@@ -334,9 +334,13 @@ def _columns_reference() -> list[str]:
                 for n in names]
         lines += [f"### {title}", "", f"{len(rows)} columns, in file order.", "",
                   *_table(("column", "unit", "type", "kind", "meaning"), rows), ""]
-    rows = [(f"`{n}`", u, m) for n, u, m in BREAKDOWN_COLUMNS]
-    lines += ["### breakdown.csv", "", "Written beside runs.csv for a suite with sweeps.", "",
-              *_table(("column", "unit", "meaning"), rows), ""]
+    for title, note, cols in (
+            ("breakdown.csv", "Written beside runs.csv for a suite with sweeps.",
+             BREAKDOWN_COLUMNS),
+            ("performance_profiles.csv", "The Dolan–Moré performance profiles of the snapshot "
+             "instances and the closed-loop cases (docs/design.md §6).", PROFILE_COLUMNS)):
+        rows = [(f"`{n}`", u, m) for n, u, m in cols]
+        lines += [f"### {title}", "", note, "", *_table(("column", "unit", "meaning"), rows), ""]
     return lines
 
 
