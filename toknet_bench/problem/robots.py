@@ -471,7 +471,7 @@ URDF_ROBOTS: dict[str, _UrdfSpec] = {
 PAPER_ARM_Q0: tuple[float, ...] = (0.0, -1.6, 1.4, -0.2, -1.9, -0.4, 0.0)
 
 
-#: The generated robots (:mod:`.chains`) besides the chain family: name → its builder.
+#: The generated robots (:mod:`.chains`) besides the chain family ``chain-N``.
 GENERATED_ROBOTS = ("mobile-panda",)
 
 
