@@ -160,6 +160,9 @@ def test_every_solver_completes_a_short_rollout_or_says_why(name):
     assert m["steps"] == 100 and m["failures"] <= 10, (name, m["failures"])
     if name.startswith("pdnn"):  # k ≡ 1: no k_opt claim; the nominal-speed path is tracked
         assert m["status"] == "completed" and m["pos_err_max_m"] < 0.05
+    elif name == "null":  # the harness's floor: solves nothing, stands still at θ(0)
+        assert m["status"] == "t_max_reached" and m["k_opt_mean"] == 0.0
+        assert m["s_final"] == 0.0 and m["vel_violation_max"] == 0.0
     elif name == "toppra-track":  # its plan's minimum-norm path is slower than k* (measured
         # 0.86 k*), never faster; the path is tracked
         assert m["status"] == "t_max_reached" and 0.5 < m["k_opt_mean"] <= 1.0 + 1e-3
