@@ -418,7 +418,7 @@ def test_lanes_loop_stops_where_the_fused_and_general_loops_stop(qp, name, other
         x = x0.copy()
         out = (np.zeros(net.N), x[:qp.n].copy(), x[:qp.n].copy(), np.full(3, np.inf))
         steps = kernels.rk4_kernel(kernels.RNN, *loop)(
-            tuple(net._network(qp, comp)), tuple(_forcing(None, net.N, qp.n + 1)), x,
+            tuple(net._network(qp, comp)), _forcing(None, net.N, qp.n + 1)[0], x,
             span, out)
         got[key] = steps, x, out[3]
     steps, x, res = got["lanes"]

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import ToknetError
 from ..problem.formulation import KinematicQP
-from ..problem.noise import HarmonicNoise
+from ..problem.noise import NoiseSignal
 from ..reference.kstar import closed_form
 from ..solvers import QPSolver, Solution, available_solvers, make_solver, verify
 from ..solvers.causes import INFEASIBLE, classify
@@ -97,7 +97,7 @@ class Controller(ABC):
 
     @abstractmethod
     def step(
-        self, qp: KinematicQP, t: float, dt: float, state_noise: HarmonicNoise | None
+        self, qp: KinematicQP, t: float, dt: float, state_noise: NoiseSignal | None
     ) -> StepOutput:
         """The command over [t, t + dt] [s] for the held QP data ``qp``."""
 
@@ -161,7 +161,7 @@ class QPController(Controller):
         self._prev = None
 
     def step(
-        self, qp: KinematicQP, t: float, dt: float, state_noise: HarmonicNoise | None
+        self, qp: KinematicQP, t: float, dt: float, state_noise: NoiseSignal | None
     ) -> StepOutput:
         sol: Solution = self.solver.solve(qp, warm_start=self._prev)
         w = sol.w
@@ -248,7 +248,7 @@ class NetworkController(Controller):
         self.network.reset(n, m, rng)
 
     def step(
-        self, qp: KinematicQP, t: float, dt: float, state_noise: HarmonicNoise | None
+        self, qp: KinematicQP, t: float, dt: float, state_noise: NoiseSignal | None
     ) -> StepOutput:
         t0 = time.perf_counter()
         adv = self.network.advance(qp, t, dt, state_noise)

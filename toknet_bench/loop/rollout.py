@@ -396,6 +396,15 @@ def _final_error(robot: Robot, path: Path, q_start: np.ndarray, q: np.ndarray, s
     return float(np.linalg.norm(path.position(min(s, float(path.S))) - robot.position(q)))
 
 
+def _with_noise(trace: pd.DataFrame, channel: NoiseChannel, dt: float) -> pd.DataFrame:
+    """``trace`` with the noise as applied per component, ``noise_<j>``
+    (:meth:`~toknet_bench.problem.noise.NoiseChannel.applied`; none without noise)."""
+    applied = channel.applied(trace["t"].to_numpy(), dt)
+    if applied is None:
+        return trace
+    return trace.assign(**{f"noise_{j}": applied[:, j] for j in range(applied.shape[1])})
+
+
 def simulate(
     robot: Robot,
     path: Path,
@@ -484,7 +493,7 @@ def simulate(
     wall = time.perf_counter() - wall0
     rec.time_steps(loop_end)
     final_err = _final_error(robot, path, rec.TH[rec.count - 1] if rec.count else q, q, s, frac)
-    trace = rec.frame(lower, upper, st.k_max)
+    trace = _with_noise(rec.frame(lower, upper, st.k_max), channel, dt)
     # Under measurement noise the controller's QP is not the true state's: k ≤ k*(1 + tol)
     # against the true k* is then no validity criterion (docs/design.md §6).
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,

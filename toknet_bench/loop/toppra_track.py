@@ -39,7 +39,7 @@ from toppra.interpolator import AbstractGeometricPath
 
 from ..errors import ToknetError
 from ..problem.formulation import KinematicQP
-from ..problem.noise import HarmonicNoise
+from ..problem.noise import NoiseSignal
 from .controllers import Controller, StepOutput
 
 #: RK4 steps of the IK path per smooth piece of the task path [-].
@@ -174,7 +174,7 @@ class ToppraTrack(Controller):
         self._s, self._theta = 0.0, self.plan["q0"].copy()
 
     def step(
-        self, qp: KinematicQP, t: float, dt: float, state_noise: HarmonicNoise | None
+        self, qp: KinematicQP, t: float, dt: float, state_noise: NoiseSignal | None
     ) -> StepOutput:
         t0 = time.perf_counter()
         w, status = self._track(qp, t)

@@ -103,6 +103,7 @@ from .rk4 import (
     _rk4_3,
     _stage,
     _stop_code,
+    _tabled,
 )
 from .simd import (
     LANES,
@@ -192,28 +193,31 @@ def _fused_loop(kind: int, comp: bool, rate: bool):
         dxc = np.empty(N + 3)
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)  # harmonics by exact rotation
         pb = pc = 0.0
+        tab = nz.table  # the rest of φ at the stage times (docs/design.md §2)
+        tabled = tab.shape[0] > 0
         l0 = (x[N], x[N + 1], x[N + 2])  # λ at the step's start
         t = (0.0, 0.0, 0.0) if kind == FEEDBACK else _mul3(M, x)  # Υw or Jθ̇, first stage
         for step in range(span.nsteps):
             if noisy:
                 pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
                 pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-            tn = _stage(kind, comp, rate, 1, net, ie, nz.wt, pa, h, x, l0, _add3(t, l0),
+            fa, fb, fc = _tabled(tab, step, pa, pb, pc) if tabled else (pa, pb, pc)
+            tn = _stage(kind, comp, rate, 1, net, ie, nz.wt, fa, h, x, l0, _add3(t, l0),
                         scratch, acc)
             a1 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             lam = _axpy3(l0, half, a1)
-            tn = _stage(kind, comp, rate, 2, net, ie, nz.wt, pb, h, x, lam, _add3(t, lam),
+            tn = _stage(kind, comp, rate, 2, net, ie, nz.wt, fb, h, x, lam, _add3(t, lam),
                         scratch, acc)
             a2 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             lam = _axpy3(l0, half, a2)
-            tn = _stage(kind, comp, rate, 3, net, ie, nz.wt, pb, h, x, lam, _add3(t, lam),
+            tn = _stage(kind, comp, rate, 3, net, ie, nz.wt, fb, h, x, lam, _add3(t, lam),
                         scratch, acc)
             a3 = _dlam(kind, net, ie, tn if kind == FEEDBACK else t)
             t = tn
             lam = _axpy3(l0, h, a3)
-            tn = _stage(kind, comp, rate, 4, net, ie, nz.wt, pc, h, x, lam, _add3(t, lam),
+            tn = _stage(kind, comp, rate, 4, net, ie, nz.wt, fc, h, x, lam, _add3(t, lam),
                         scratch, acc)
             if comp:
                 _osc_step(net.om2, co, scratch.osc_inputs, mu, eta, scratch.osc_sums)
@@ -429,13 +433,16 @@ def _lanes_loop(comp: bool, rate: bool):
         mn, mx, acc = vload(ext, 0), vload(ext, LANES), vload(out.acc, 0)
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)
         pb = pc = 0.0
+        tab = nz.table
+        tabled = tab.shape[0] > 0
         dxc = np.empty(LANES + 3)
         wsum, count, taken = zero, 0, span.nsteps
         for step in range(span.nsteps):
             if noisy:
                 pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
                 pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-            w, e, ws, m0, S = _lanes_step(comp, rate, H, C, w, e, m0, S, (pa, pb, pc), x, imu, ieta,
+            phis = _tabled(tab, step, pa, pb, pc) if tabled else (pa, pb, pc)
+            w, e, ws, m0, S = _lanes_step(comp, rate, H, C, w, e, m0, S, phis, x, imu, ieta,
                                           co, net.om2)
             pa = pc
             acc = vfma(six, ws, acc)  # ∫w += h/6 (w₁ + 2w₂ + 2w₃ + w₄)
@@ -490,17 +497,20 @@ def _general_loop(kind: int, comp: bool, rate: bool):
         sixth = h / 6.0
         noisy, sn, cs, ch, sh, pa = _phi_start(nz, span.t0, h)  # harmonics by exact rotation
         pb = pc = 0.0
+        tab = nz.table
+        tabled = tab.shape[0] > 0
         for step in range(span.nsteps):
             if noisy:
                 pb = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
                 pc = _phi_rotate(nz.bias, nz.amp, sn, cs, ch, sh)
-            _f(kind, fused, comp, rate, net, ie, nz.wt, pa, x, k1, tmp)
+            fa, fb, fc = _tabled(tab, step, pa, pb, pc) if tabled else (pa, pb, pc)
+            _f(kind, fused, comp, rate, net, ie, nz.wt, fa, x, k1, tmp)
             _axpy(x, half, k1, xt)
-            _f(kind, fused, comp, rate, net, ie, nz.wt, pb, xt, k2, tmp)
+            _f(kind, fused, comp, rate, net, ie, nz.wt, fb, xt, k2, tmp)
             _axpy(x, half, k2, xt)
-            _f(kind, fused, comp, rate, net, ie, nz.wt, pb, xt, k3, tmp)
+            _f(kind, fused, comp, rate, net, ie, nz.wt, fb, xt, k3, tmp)
             _axpy(x, h, k3, xt)
-            _f(kind, fused, comp, rate, net, ie, nz.wt, pc, xt, k4, tmp)
+            _f(kind, fused, comp, rate, net, ie, nz.wt, fc, xt, k4, tmp)
             # ∫w over the step, RK4-consistent: h/6 (w₁ + 2w₂ + 2w₃ + w₄) = h x + h²/6 (k₁+k₂+k₃)
             for j in range(N):
                 acc[j] += h * x[j] + h * sixth * (k1[j] + k2[j] + k3[j])
@@ -547,7 +557,11 @@ def lag_exact(
     the period is analytic too. Into ``out`` (:class:`Tally`, ``res`` unused): ∫w, and the
     extremes of θ̇ over ``nsamples`` equally spaced sample times (plus the start). Returns
     ``nsamples``. ``eps`` [s], ``target`` (N) [rad/s; -], ``w`` (N) updated in place.
+    With a ``table`` in ``nz`` (its 2·nsamples + 1 values at t0 + i·dt/(2·nsamples)), the
+    lag's response to it is added, exact for its linear interpolant (:func:`_lag_table`).
     """
+    if nz[-1].shape[0] > 0:
+        return _lag_table(eps, target, tuple(nz), w, t0, dt, nsamples, tuple(out))
     return _lag_exact(eps, target, tuple(nz), w, t0, dt, nsamples, tuple(out))
 
 
@@ -601,4 +615,64 @@ def _lag_exact(eps, target, nz_t, w, t0, dt, nsamples, out_t):  # pragma: no cov
     for j in range(N):
         w[j] = target[j] + nz.wt[j] * P1 + c[j] * decay
     _extremes(w, acc_min, acc_max)
+    return nsamples
+
+
+@njit(**_OPTS)
+def _lag_table(eps, target, nz_t, w, t0, dt, nsamples, out_t):  # pragma: no cover - compiled
+    """:func:`lag_exact` with a table: w = target + wt·(P(t) + y(t)) + c·e^{−(t−t0)/ε}, P
+    the closed form's particular solution (:func:`_lag_exact`), y' = −y/ε + g(t), y(t0) = 0,
+    g the table linearly interpolated on its grid of δ = dt/(2·nsamples): on a cell from
+    g₀ to g₁ (slope β = (g₁ − g₀)/δ, decay a = e^{−δ/ε}) exactly
+    y₁ = a(y₀ − εg₀ + ε²β) + εg₁ − ε²β and ∫y = (y₀ − εg₀ + ε²β)ε(1 − a) + εδ(g₀ + g₁)/2
+    − ε²(g₁ − g₀). The θ̇ extremes are taken at every grid point."""
+    nz, out = Forcing(*nz_t), Tally(*out_t)
+    N, n_theta, p, tab = w.shape[0], out.mn.shape[0], nz.amp.shape[0], nz.table
+    a = np.empty(p)
+    for i in range(p):
+        a[i] = nz.amp[i] * eps / (1.0 + (nz.om[i] * eps) ** 2)
+    cells = 2 * nsamples
+    step = dt / cells
+    decay = math.exp(-step / eps)
+    eps2 = eps * eps
+    P = np.empty(cells + 1)  # the closed form's P at the grid points
+    for s in range(cells + 1):
+        t = t0 + s * step
+        v = eps * nz.bias
+        for i in range(p):
+            th = nz.om[i] * t + nz.ph[i]
+            v += a[i] * (math.sin(th) - nz.om[i] * eps * math.cos(th))
+        P[s] = v
+    IP = eps * nz.bias * dt  # ∫P over the period
+    for i in range(p):
+        om = nz.om[i]
+        th0, th1 = om * t0 + nz.ph[i], om * (t0 + dt) + nz.ph[i]
+        if om == 0.0:
+            IP += a[i] * math.sin(nz.ph[i]) * dt
+        else:
+            IP += a[i] * ((math.cos(th0) - math.cos(th1)) / om
+                          - om * eps * (math.sin(th1) - math.sin(th0)) / om)
+    c = np.empty(N)
+    for j in range(N):
+        c[j] = w[j] - target[j] - nz.wt[j] * P[0]
+    y, iy = 0.0, 0.0
+    for s in range(cells):
+        g0, g1 = tab[s], tab[s + 1]
+        beta = (g1 - g0) / step
+        r = y - eps * g0 + eps2 * beta
+        iy += r * eps * (1.0 - decay) + eps * step * 0.5 * (g0 + g1) - eps2 * (g1 - g0)
+        y = decay * r + eps * g1 - eps2 * beta
+        if s + 1 < cells:
+            e = math.exp(-((s + 1) * step) / eps)
+            for j in range(n_theta):
+                v = target[j] + nz.wt[j] * (P[s + 1] + y) + c[j] * e
+                if v < out.mn[j]:
+                    out.mn[j] = v
+                if v > out.mx[j]:
+                    out.mx[j] = v
+    fall = math.exp(-dt / eps)
+    for j in range(N):
+        out.acc[j] += target[j] * dt + nz.wt[j] * (IP + iy) + c[j] * eps * (1.0 - fall)
+        w[j] = target[j] + nz.wt[j] * (P[cells] + y) + c[j] * fall
+    _extremes(w, out.mn, out.mx)
     return nsamples

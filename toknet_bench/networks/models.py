@@ -18,7 +18,9 @@ name                      eq.     w            ξ
 track ``ṙ_d + b`` like (5) does. ``K_p`` (keyword ``kp``, default 1 as in the paper) scales the
 built-in feedback of (32).
 
-Noise (``state`` channel, eq. 10) enters every component of w: ``ẇ = (−ξ + φ̂)/ε + φ(t)``.
+Noise (``state`` channel, eq. 10) enters every component of w: ``ẇ = (−ξ + φ̂)/ε + φ(t)``, any
+family (:mod:`..problem.noise_families`): its harmonics and bias in closed form, the rest read
+from a table of its values at every RK4 stage time of the period (:func:`_forcing`).
 
 **Step rule** (``h=None``): ``h = min(ε/(20·max(1, s² + s)), 1/(40 f_max), 0.25/|λ_c|)`` with
 ``s = ‖M‖_F`` (M = Υ for rnn, J for pdnn, a cheap bound on the network's stiffness), ``f_max``
@@ -44,7 +46,7 @@ import numpy as np
 
 from ..errors import ToknetError
 from ..problem.formulation import KinematicQP
-from ..problem.noise import HarmonicNoise
+from ..problem.noise import HarmonicNoise, NoiseSignal, stage_values
 from . import kernels, rk4
 from .gains import (
     KAPPA,
@@ -70,6 +72,8 @@ __all__ = [
 ]
 
 _EMPTY = np.empty(0)
+#: The closed-form part of a noise that has none.
+_SILENT = HarmonicNoise()
 
 
 @dataclass
@@ -117,33 +121,48 @@ def _positive(name: str, value: float | None) -> float | None:
 _NOISE_CACHE: dict[tuple[int, int, int], tuple] = {}
 
 
-def _forcing(noise: HarmonicNoise | None, size: int, full: int) -> tuple:
-    """The kernel's :class:`~.rk4.Forcing` (as a plain tuple) for ``noise`` on a w of length
-    ``size``; ``full`` = len of [θ̇; k]. Cached per noise object (HarmonicNoise is frozen): one
-    control period costs µs."""
+def _forcing(noise: NoiseSignal | None, size: int, full: int) -> tuple[tuple, NoiseSignal | None]:
+    """The kernel's :class:`~.rk4.Forcing` (as a plain tuple, its table empty) of the part of
+    ``noise`` the kernels take in closed form, and the rest (None: none), which
+    :func:`_with_table` tabulates per call (:meth:`~..problem.noise.NoiseSignal.kernel_parts`),
+    for a w of length ``size``; ``full`` = len of [θ̇; k]. Cached per noise object (the
+    families are frozen): one control period costs µs."""
     key = (id(noise), size, full)
     hit = _NOISE_CACHE.get(key)
     if hit is not None and hit[0] is noise:
         return hit[1]
+    rest = None
     if noise is None or noise.is_zero:
-        out = rk4.Forcing(0.0, _EMPTY, _EMPTY, _EMPTY, np.zeros(size))
+        out = rk4.Forcing(0.0, _EMPTY, _EMPTY, _EMPTY, np.zeros(size), _EMPTY)
     else:
         if noise.weights is not None and len(noise.weights) == full and size == full - 1:
             wt = np.asarray(noise.weights[:size], dtype=float)  # k ≡ 1 networks: drop k's weight
         else:
             wt = noise.weight_vector(size)
+        closed, rest = noise.kernel_parts()
+        if closed is None:
+            closed = _SILENT
         out = rk4.Forcing(
-            float(noise.bias),
-            np.ascontiguousarray(noise.amplitudes, dtype=float),
-            2.0 * math.pi * np.asarray(noise.frequencies, dtype=float),
-            np.ascontiguousarray(noise.phases, dtype=float),
+            float(closed.bias),
+            np.ascontiguousarray(closed.amplitudes, dtype=float),
+            2.0 * math.pi * np.asarray(closed.frequencies, dtype=float),
+            np.ascontiguousarray(closed.phases, dtype=float),
             np.ascontiguousarray(wt, dtype=float),
+            _EMPTY,
         )
     if len(_NOISE_CACHE) > 64:
         _NOISE_CACHE.clear()
-    out = tuple(out)
-    _NOISE_CACHE[key] = (noise, out)
-    return out
+    value = (tuple(out), rest)
+    _NOISE_CACHE[key] = (noise, value)
+    return value
+
+
+def _with_table(nz: tuple, rest: NoiseSignal | None, t0: float, h: float, nsteps: int) -> tuple:
+    """``nz`` with its table: ``rest`` at every RK4 stage time of ``nsteps`` steps of ``h``
+    [s] from ``t0`` [s] (:func:`~..problem.noise.stage_values`; ``nz`` itself without rest)."""
+    if rest is None:
+        return nz
+    return (*nz[:5], stage_values(rest, t0, h, nsteps))
 
 
 class NetworkSolver:
@@ -281,7 +300,7 @@ class NetworkSolver:
         x[: N + m] = self._x[: N + m]
         self._x = x
 
-    def _require(self, qp: KinematicQP, noise: HarmonicNoise | None) -> None:
+    def _require(self, qp: KinematicQP, noise: NoiseSignal | None) -> None:
         if self._x is None:
             raise ToknetError(f"{self.name}: call reset(n, m, rng) before advance/snapshot")
         if qp.n != self._n or qp.m != self._m:
@@ -290,11 +309,7 @@ class NetworkSolver:
                 f"n={self._n}, m={self._m}"
             )
         if self.compensated and self.gains is None:
-            freqs = () if noise is None else tuple(
-                f for a, f in zip(noise.amplitudes, noise.frequencies, strict=True)
-                if a != 0.0 and f > 0.0
-            )
-            self._setup_compensator(freqs)
+            self._setup_compensator(() if noise is None else noise.design_frequencies)
 
     def state(self) -> dict[str, np.ndarray]:
         """Copies of w ([θ̇; k], with k = 1 for pdnn-*), λ and the compensator states
@@ -361,14 +376,15 @@ class NetworkSolver:
         return (*c, float(qp.rho), self.epsilon, g.c0 if g else 0.0, g.c1 if g else 0.0,
                 self._om2, self._rates() if limited else _EMPTY)
 
-    def step_size(self, qp: KinematicQP, noise: HarmonicNoise | None) -> float:
-        """The fine step h [s] the automatic rule gives for this QP and noise (or the user's h)."""
+    def step_size(self, qp: KinematicQP, noise: NoiseSignal | None, until: float = 0.0) -> float:
+        """The fine step h [s] the automatic rule gives for this QP and noise up to time
+        ``until`` [s] (a chirp's frequency grows; or the user's h)."""
         if self.h is not None:
             return self.h
         M = qp.upsilon if self.kind == rk4.RNN else qp.J
         s = float(np.linalg.norm(M))
         h = self.epsilon / (STEPS_PER_EPS * max(1.0, s * s + s))
-        fmax = 0.0 if noise is None else noise.max_frequency
+        fmax = 0.0 if noise is None else noise.frequency_bound(until)
         if self.compensated and self.design_frequencies:
             fmax = max(fmax, max(self.design_frequencies))
         if fmax > 0:
@@ -383,7 +399,7 @@ class NetworkSolver:
         t0: float,
         h: float,
         nsteps: int,
-        noise: HarmonicNoise | None,
+        noise: NoiseSignal | None,
         check_every: int = 0,
         tol: float = 0.0,
         k_ref: float = math.nan,
@@ -399,13 +415,14 @@ class NetworkSolver:
         # plain tuples in the field order of kernels.Span / Tally (a third of the named cost)
         span = (float(t0), float(h), int(nsteps), int(check_every), float(tol), float(k_ref))
         out = (np.zeros(N), mn, mn.copy(), np.full(3, math.inf) if check_every > 0 else _EMPTY)
+        nz, rest = _forcing(noise, N, n + 1)
         steps = kernels.integrate(self.kind, comp, self._network(qp, comp, limited),
-                                  _forcing(noise, N, n + 1), x, span, out)
+                                  _with_table(nz, rest, t0, h, nsteps), x, span, out)
         return steps, out
 
     # -- public API -------------------------------------------------------------------------------
     def advance(
-        self, qp: KinematicQP, t0: float, dt: float, noise: HarmonicNoise | None
+        self, qp: KinematicQP, t0: float, dt: float, noise: NoiseSignal | None
     ) -> Advance:
         """Integrate one control period [t0, t0+dt] [s] with the QP data held.
 
@@ -414,7 +431,7 @@ class NetworkSolver:
         """
         self._require(qp, noise)
         dt = _period(dt)
-        nsteps = max(1, math.ceil(dt / self.step_size(qp, noise) - 1e-9))
+        nsteps = max(1, math.ceil(dt / self.step_size(qp, noise, t0 + dt) - 1e-9))
         steps, (acc, mn, mx, _) = self._run(qp, t0, dt / nsteps, nsteps, noise, limited=True)
         n, N = self._n, self.N
         if steps < 0:
@@ -535,7 +552,8 @@ class LagFilter:
     k = 0); with ``start_at_target=True`` w jumps to the first target instead. The lag is
     linear with harmonic forcing, so it is solved exactly (:func:`.kernels.lag_exact`:
     closed-form w(t) and ∫w; θ̇ extremes sampled at the networks' step rule
-    :func:`~.gains.base_step`).
+    :func:`~.gains.base_step`); the part of another family that is not harmonic, exactly for
+    its linear interpolant between the half steps of that rule.
     """
 
     def __init__(self, epsilon: float = 1e-4, start_at_target: bool = False) -> None:
@@ -558,7 +576,7 @@ class LagFilter:
         qp: KinematicQP,
         t0: float,
         dt: float,
-        noise: HarmonicNoise | None,
+        noise: NoiseSignal | None,
         target: np.ndarray | None = None,
     ) -> Advance:
         """The lag over [t0, t0+dt] [s] toward ``target`` = w_QP (n+1) [rad/s; -]."""
@@ -577,12 +595,13 @@ class LagFilter:
             self._w[:] = target
         self._fresh = False
         dt = _period(dt)
-        fmax = 0.0 if noise is None else noise.max_frequency
+        fmax = 0.0 if noise is None else noise.frequency_bound(t0 + dt)
         nsamples = max(1, math.ceil(dt / base_step(self.epsilon, fmax) - 1e-9))
         mn = self._w[:n].copy()
         acc, mx = np.zeros(n + 1), mn.copy()
-        kernels.lag_exact(self.epsilon, target, _forcing(noise, n + 1, n + 1), self._w,
-                          float(t0), dt, nsamples, (acc, mn, mx, _EMPTY))
+        nz, rest = _forcing(noise, n + 1, n + 1)
+        kernels.lag_exact(self.epsilon, target, _with_table(nz, rest, t0, dt / nsamples, nsamples),
+                          self._w, float(t0), dt, nsamples, (acc, mn, mx, _EMPTY))
         return Advance(
             dtheta=acc[:n].copy(), ds=float(acc[n]), w=self._w.copy(), thetadot_min=mn,
             thetadot_max=mx, lam=np.zeros(self._m), fine_steps=nsamples,

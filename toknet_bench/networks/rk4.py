@@ -54,13 +54,16 @@ class Network(NamedTuple):
 
 
 class Forcing(NamedTuple):
-    """State noise ``wt·φ(t)``, ``φ(t) = bias + Σ amp·sin(om·t + ph)``, om [rad/s], wt (N,)."""
+    """State noise ``wt·φ(t)``, ``φ(t) = bias + Σ amp·sin(om·t + ph) + table``, om [rad/s],
+    wt (N,): the closed-form part and ``table``, the rest of φ at every RK4 stage time of the
+    call, t₀ + i·h/2 (2·nsteps + 1 values; step s reads 2s, 2s + 1, 2s + 2; empty: none)."""
 
     bias: float
     amp: np.ndarray
     om: np.ndarray
     ph: np.ndarray
     wt: np.ndarray
+    table: np.ndarray
 
 
 class Span(NamedTuple):
@@ -125,6 +128,14 @@ def _phi_rotate(bias, amp, sn, cs, ch, sh):
         sn[i] = a
         s += amp[i] * a
     return s
+
+
+@njit(inline="always", **_OPTS)
+def _tabled(tab, step, pa, pb, pc):
+    """φ at the three stage times of step ``step``: the closed form's ``pa, pb, pc`` plus the
+    table's entries 2·step, 2·step + 1, 2·step + 2 (:class:`Forcing`)."""
+    i = 2 * step
+    return pa + tab[i], pb + tab[i + 1], pc + tab[i + 2]
 
 
 @njit(inline="always", **_OPTS)

@@ -16,7 +16,7 @@ import json
 import math
 import os
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +25,9 @@ import numpy as np
 from ..bundled import suites_dir
 from ..errors import ToknetError, UnreachablePathError
 from ..loop.rollout import RolloutSettings
-from ..problem.noise import HarmonicNoise, noise_preset
+from ..networks.gains import base_step
+from ..problem.noise import HarmonicNoise, NoiseSignal, noise_preset
+from ..problem.noise_families import ColoredNoise, NoiseSum, make_noise
 from ..problem.robots import Robot, RobotError, robot_names
 from ..results.judge import TaskTolerances
 from ..solvers import validate_profile
@@ -43,13 +45,15 @@ from .runs import (
 )
 from .schema import (
     SAFE_NAME,
+    SIGNALS,
     SUITE_SWEEP_KEYS,
     DhRobot,
+    HarmonicSignal,
     NamedRobot,
-    NoiseTable,
     PathTable,
     SnapshotTable,
     SuiteFile,
+    SumCase,
     SweepTable,
     UrdfRobot,
     validate,
@@ -156,8 +160,10 @@ class Suite:
     def describe(self) -> dict[str, Any]:
         """What the results folder's ``meta.json`` records of this suite (docs/design.md §7):
         digest, description, source, the profile as it ran, the task tolerances (``task``)
-        and the file order of robots, paths, noise cases and solvers; for a suite with sweeps
-        also ``sweep`` (the swept values) and ``breakdown`` (the thresholds)."""
+        and the file order of robots, paths, noise cases and solvers; for a suite with noise
+        other than harmonic ``noise_signals`` (each such case's kind, channel and parameters);
+        for a suite with sweeps also ``sweep`` (the swept values) and ``breakdown`` (the
+        thresholds)."""
         p = self.profile
         out = {
             "digest": self.digest,
@@ -179,6 +185,10 @@ class Suite:
                 "solvers": list(self.solvers),
             },
         }
+        signals = {n.name: {"kind": n.noise.kind, "channel": n.channel, **n.noise.parameters()}
+                   for n in self.noise if not isinstance(n.noise, HarmonicNoise)}
+        if signals:  # only then: meta.json of harmonic suites stays as it was
+            out["noise_signals"] = signals
         if self.swept:  # only then: meta.json of unswept suites stays as it was
             out["sweep"] = {
                 "noise": {
@@ -352,20 +362,50 @@ def _unique(ctx: _Ctx, key: str, items: tuple) -> tuple:
     return items
 
 
-def _parse_noise(ctx: _Ctx, where: str, t: NoiseTable) -> NoiseCase:
-    """A ``[[noise]]`` case: its preset with the fields it gives replaced."""
+def _harmonic(ctx: _Ctx, where: str, t: HarmonicSignal) -> HarmonicNoise:
+    """A harmonic table: its preset with the fields it gives replaced."""
     base = HarmonicNoise()
     if t.preset is not None:
         try:
             base = noise_preset(t.preset)
         except ToknetError as exc:
             raise ctx.fail(f"{where}.preset", str(exc)) from None
-    keys = ("amplitudes", "frequencies", "phases", "weights", "bias")
+    keys = ("amplitudes", "frequencies", "phases", "bias")
     try:
-        noise = replace(base, **{k: _frozen(getattr(t, k)) for k in keys
-                                 if getattr(t, k) is not None})
+        return replace(base, **{k: _frozen(getattr(t, k)) for k in keys
+                                if getattr(t, k) is not None})
     except ToknetError as exc:
         raise ctx.fail(where, str(exc)) from None
+
+
+def _signal(ctx: _Ctx, where: str, t: Any, weights: Any = None) -> NoiseSignal:
+    """The noise of one table (a case's or a term's; docs/design.md §3 "Noise families"):
+    a harmonic one by :func:`_harmonic`, a sum of its ``terms``, another family from its
+    keys; ``weights`` of the case."""
+    if isinstance(t, SumCase):
+        terms = tuple(_signal(ctx, f"{where}.terms[{i}]", x) for i, x in enumerate(t.terms))
+        params: dict[str, Any] = {"terms": terms}
+        kind = "sum"
+    elif isinstance(t, HarmonicSignal):
+        params = asdict(_harmonic(ctx, where, t)) | {"weights": None}
+        kind = "harmonic"
+    else:
+        kind = t.kind
+        params = {k: _frozen(getattr(t, k)) for k in SIGNALS[kind].model_fields if k != "kind"}
+    try:
+        return NoiseSum(**params, weights=weights) if kind == "sum" else make_noise(
+            kind, **(params | {"weights": weights}))
+    except ToknetError as exc:
+        key = next((k for k in (*params, "weights") if str(exc).startswith(k)), None)
+        raise ctx.fail(f"{where}.{key}" if key else where, str(exc)) from None
+
+
+def _parse_noise(ctx: _Ctx, where: str, t: Any) -> NoiseCase:
+    """A ``[[noise]]`` case: its noise (:func:`_signal`) and the keys every kind shares."""
+    noise = _signal(ctx, where, t, _frozen(t.weights))
+    if t.frequency_scale is not None and not noise.has_frequencies:
+        raise ctx.fail(f"{where}.frequency_scale",
+                       f"a {noise.kind!r} noise has no frequencies to scale")
     return NoiseCase(
         t.name, t.channel, noise, t.velocity_limit, t.t_max, t.design_frequency_scale,
         _frozen(t.solvers),
@@ -464,17 +504,41 @@ def _check_steps(ctx: _Ctx, settings: RolloutSettings, noises: tuple[NoiseCase, 
                 f"{t_max:g} s is {steps} control periods of {dt:g} s; at most "
                 f"{MAX_CONTROL_STEPS} allowed",
             )
-        f_run = n.noise.max_frequency * max((1.0, *n.frequency_scales))
+        nominal = n.noise.frequency_bound(t_max)
+        f_run = nominal * max((1.0, *n.frequency_scales))
         f = max(f_run, *(n.design_frequencies or (0.0,)))
         fine = math.ceil(dt * 40 * f - 1e-9)  # the networks' and the lag's h <= 1/(40 f_max)
         if fine > MAX_FINE_STEPS_PER_PERIOD:
             raise ctx.fail(
-                f"noise[{i}].frequency_scale" if f_run > n.noise.max_frequency
-                else f"noise[{i}].frequencies",
+                f"noise[{i}].frequency_scale" if f_run > nominal
+                else f"noise[{i}].{_FREQUENCY_KEYS.get(n.noise.kind, 'frequencies')}",
                 f"{f:g} Hz needs {fine} integration steps per {dt:g} s control period "
                 f"(40 per noise period); at most {MAX_FINE_STEPS_PER_PERIOD} allowed "
                 f"(f <= {MAX_FINE_STEPS_PER_PERIOD / (40 * dt):g} Hz)",
             )
+        _check_band(ctx, f"noise[{i}]", n, settings.epsilon)
+
+
+#: The key that names a family's frequencies in messages.
+_FREQUENCY_KEYS = {"harmonic": "frequencies", "chirp": "frequency", "colored": "band",
+                   "uniform": "period", "sum": "terms"}
+
+
+def _check_band(ctx: _Ctx, where: str, case: NoiseCase, epsilon: float) -> None:
+    """A coloured noise's band (× its largest ``frequency_scale``) below the Nyquist
+    frequency 1/(2h) of the networks' fine step h = ε/20 (:func:`~..networks.gains.base_step`):
+    a table at that step could not carry it."""
+    h = base_step(epsilon)
+    terms = case.noise.terms if isinstance(case.noise, NoiseSum) else (case.noise,)
+    for j, term in enumerate(terms):
+        if not isinstance(term, ColoredNoise):
+            continue
+        hi = term.band[1] * max((1.0, *case.frequency_scales))
+        if hi >= 0.5 / h:
+            sub = f".terms[{j}]" if isinstance(case.noise, NoiseSum) else ""
+            raise ctx.fail(f"{where}{sub}.band",
+                           f"f_hi = {hi:g} Hz is above the Nyquist frequency {0.5 / h:g} Hz "
+                           f"of the fine step h = {h:g} s (epsilon/20)")
 
 
 def _check_runs(ctx: _Ctx, suite: Suite) -> None:

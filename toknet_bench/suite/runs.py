@@ -9,14 +9,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from functools import cache
 from typing import Any
 
 import numpy as np
 
 from ..loop.rollout import RolloutSettings
-from ..problem.noise import HarmonicNoise, NoiseSpec
+from ..problem.noise import HarmonicNoise, NoiseSignal, NoiseSpec
 from ..problem.paths import Path as DesiredPath
 from ..problem.paths import make_path
 from ..problem.robots import Robot, load_robot, robot_from_dh, robot_from_urdf
@@ -144,12 +144,12 @@ class NoiseCase:
     Attributes:
         name: label of the case.
         channel: ``state`` | ``actuation`` | ``measurement`` (docs/design.md §3).
-        noise: the harmonic noise (units of its channel).
+        noise: the noise, any family (units of its channel).
         velocity_limit: symmetric joint limit [rad/s] of this case (None: the robot's).
         t_max: allocated time [s] of this case (None: the suite's).
         design_frequency_scale: the -nt compensators' design frequencies ÷ the nominal ones.
         solvers: only these of the suite's solvers run this case (None: all).
-        scale: this run's multiplier of the amplitudes and the bias (1: nominal).
+        scale: this run's multiplier of the amplitudes (1: nominal; :attr:`applied`).
         frequency_scale: this run's multiplier of the noise frequencies; the -nt compensators
             stay designed for the nominal ones (× design_frequency_scale).
         scales, frequency_scales: the swept values of ``scale`` and ``frequency_scale`` (the
@@ -160,7 +160,7 @@ class NoiseCase:
 
     name: str
     channel: str = "state"
-    noise: HarmonicNoise = field(default_factory=HarmonicNoise)
+    noise: NoiseSignal = field(default_factory=HarmonicNoise)
     velocity_limit: float | None = None
     t_max: float | None = None
     design_frequency_scale: float = 1.0
@@ -172,18 +172,15 @@ class NoiseCase:
     setting_overrides: tuple[tuple[str, Any], ...] = ()
 
     @property
-    def applied(self) -> HarmonicNoise:
-        """The noise this run applies: bias and amplitudes × ``scale``, frequencies ×
-        ``frequency_scale`` (phases and weights as given)."""
+    def applied(self) -> NoiseSignal:
+        """The noise this run applies: its amplitudes × ``scale``
+        (:meth:`~toknet_bench.problem.noise.NoiseSignal.scaled`: bias and amplitudes, a
+        ramp's slope, a uniform's bound, an RMS, σ), its frequencies × ``frequency_scale``
+        (phases, seeds and weights as given)."""
         n, a, f = self.noise, self.scale, self.frequency_scale
         if a == 1.0 and f == 1.0:
             return n
-        return replace(
-            n,
-            bias=n.bias * a,
-            amplitudes=tuple(x * a for x in n.amplitudes),
-            frequencies=tuple(x * f for x in n.frequencies),
-        )
+        return n.scaled(a).frequency_scaled(f)
 
     @property
     def spec(self) -> NoiseSpec:
@@ -192,21 +189,22 @@ class NoiseCase:
     @property
     def design_frequencies(self) -> tuple[float, ...] | None:
         """The -nt compensators' design frequencies [Hz]: the nominal ones (whatever the
-        run's ``frequency_scale``) × ``design_frequency_scale``."""
-        freqs = tuple(f * self.design_frequency_scale for f in self.noise.frequencies)
+        run's ``frequency_scale``) × ``design_frequency_scale``; a harmonic case's every listed
+        frequency, another family's ``design_frequencies`` (a chirp's start frequency)."""
+        n = self.noise
+        nominal = n.frequencies if isinstance(n, HarmonicNoise) else n.design_frequencies
+        freqs = tuple(f * self.design_frequency_scale for f in nominal)
         return freqs or None
 
     def canonical(self) -> dict[str, Any]:
-        """The case as the flat dict its runs' ``run_id`` hashes (field order irrelevant)."""
+        """The case as the flat dict its runs' ``run_id`` hashes (field order irrelevant): a
+        harmonic noise's keys flat, as in every earlier version (their ids stay), another
+        family's under ``signal``."""
         n = self.noise
         return {
             "name": self.name,
             "channel": self.channel,
-            "bias": n.bias,
-            "amplitudes": n.amplitudes,
-            "frequencies": n.frequencies,
-            "phases": n.phases,
-            "weights": n.weights,
+            **(n.canonical() if isinstance(n, HarmonicNoise) else {"signal": n.canonical()}),
             "velocity_limit": self.velocity_limit,
             "t_max": self.t_max,
             "design_frequency_scale": self.design_frequency_scale,

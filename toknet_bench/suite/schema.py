@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
     AfterValidator,
@@ -182,26 +182,159 @@ class PathTable(_Table):
         return self
 
 
-class NoiseTable(_Table):
-    """A ``[[noise]]`` case (docs/design.md §3)."""
+Seed = Annotated[int, Field(ge=0), _Msg("must be an integer >= 0")]
+Beta = Annotated[float, Field(ge=0, le=2, allow_inf_nan=False),
+                 _Msg("must be in [0, 2] (0 white, 1 pink, 2 brown)")]
+Band = Annotated[list[Annotated[float, Field(gt=0, allow_inf_nan=False)]],
+                 Field(min_length=2, max_length=2),
+                 _Msg("must be [f_lo, f_hi] with 0 < f_lo < f_hi [Hz]"), AfterValidator(_below)]
+#: What a noise's units are: its channel's (docs/design.md §3).
+_UNITS = "channel units: state [rad/s²], actuation [rad/s], measurement [rad]"
+
+
+class HarmonicSignal(_Table):
+    """A harmonic noise φ₀ + Σ Aᵢ sin(2π fᵢ t + ψᵢ) (``kind = "harmonic"``, the default)."""
+
+    kind: Literal["harmonic"] = "harmonic"
+    preset: Text | None = Field(None, description="a preset of the paper (none, base, level1-3)")
+    bias: Number | None = Field(None, description=f"constant bias φ₀ [{_UNITS}]")
+    amplitudes: Numbers | None = Field(None, description="amplitudes Aᵢ [channel units]")
+    frequencies: Numbers | None = Field(None, description="frequencies fᵢ [Hz]")
+    phases: Numbers | None = Field(None, description="phases ψᵢ [rad]")
+
+
+class ConstantSignal(_Table):
+    """A constant noise φ₀ (``kind = "constant"``)."""
+
+    kind: Literal["constant"]
+    bias: Number = Field(description=f"the constant φ₀ [{_UNITS}]")
+
+
+class RampSignal(_Table):
+    """A ramp φ₀ + c·t (``kind = "ramp"``)."""
+
+    kind: Literal["ramp"]
+    bias: Number = Field(0.0, description="φ₀ at t = 0 [channel units]")
+    slope: Number = Field(description="slope c [channel units/s]")
+
+
+class UniformSignal(_Table):
+    """Bounded uniform random noise held over a sample period (``kind = "uniform"``)."""
+
+    kind: Literal["uniform"]
+    bound: NonNegative = Field(description="bound B: φ uniform on [−B, B] [channel units]")
+    period: Positive = Field(description="sample period: each value held this long [s]")
+    seed: Seed = Field(0, description="seed of the realization")
+
+
+class ColoredSignal(_Table):
+    """Coloured Gaussian noise, PSD ∝ 1/f^β over a band (``kind = "colored"``)."""
+
+    kind: Literal["colored"]
+    rms: NonNegative = Field(description="RMS over the realization's period [channel units]")
+    beta: Beta = Field(description="β of PSD ∝ 1/f^β [-] (0 white, 1 pink, 2 brown)")
+    band: Band = Field(description="[f_lo, f_hi] [Hz]")
+    seed: Seed = Field(0, description="seed of the realization")
+
+
+class ChirpSignal(_Table):
+    """A linear chirp A sin(2π(f₀t + ḟt²/2) + ψ + σ_ψ W(t)) (``kind = "chirp"``)."""
+
+    kind: Literal["chirp"]
+    amplitude: Number = Field(description="amplitude A [channel units]")
+    frequency: NonNegative = Field(description="start frequency f₀ [Hz]")
+    rate: Number = Field(0.0, description="frequency rate ḟ [Hz/s]")
+    phase: Number = Field(0.0, description="phase ψ at t = 0 [rad]")
+    phase_walk: NonNegative = Field(0.0, description="random-walk phase σ_ψ [rad/√s] (0: none)")
+    seed: Seed = Field(0, description="seed of the phase walk")
+
+
+class RandomWalkSignal(_Table):
+    """A random-walk bias σ W(t), W(0) = 0 (``kind = "random-walk"``)."""
+
+    kind: Literal["random-walk"]
+    sigma: NonNegative = Field(description="σ [channel units/√s]")
+    seed: Seed = Field(0, description="seed of the realization")
+
+
+#: The noise families by kind (their tables; a sum is a case's ``terms``).
+SIGNALS: dict[str, type[_Table]] = {
+    "harmonic": HarmonicSignal, "constant": ConstantSignal, "ramp": RampSignal,
+    "uniform": UniformSignal, "colored": ColoredSignal, "chirp": ChirpSignal,
+    "random-walk": RandomWalkSignal,
+}
+NOISE_KINDS = tuple(SIGNALS)
+
+
+class _UnknownKind(BaseModel):
+    """What an entry of an unknown ``kind`` is checked as: its ``kind``, which fails."""
+
+    model_config = ConfigDict(strict=True, extra="ignore", frozen=True)
+    kind: _choice("noise kind", NOISE_KINDS)
+
+
+def _kind_of(v: Any) -> str:
+    """The union tag of a noise table: ``<kind>`` (``<harmonic>`` without a kind)."""
+    kind = v.get("kind", "harmonic") if isinstance(v, dict) else "harmonic"
+    return f"<{kind}>" if isinstance(kind, str) and kind in SIGNALS else "<unknown>"
+
+
+def _by_kind(models: dict[str, Any], tag: Any = _kind_of) -> Any:
+    """The tables of ``models`` (by kind) told apart by ``tag`` (an unknown kind fails on
+    its ``kind`` key)."""
+    return Annotated[
+        Union[tuple(Annotated[m, Tag(k if k.startswith("<") else f"<{k}>")]  # noqa: UP007
+                    for k, m in models.items())
+              + (Annotated[_UnknownKind, Tag("<unknown>")],)],
+        Discriminator(tag),
+    ]
+
+
+#: A ``terms`` entry: one family's table.
+Term = _by_kind(SIGNALS)
+
+
+class _CaseKeys(_Table):
+    """The keys of a ``[[noise]]`` case that every kind shares (docs/design.md §3)."""
 
     name: Text
-    preset: Text | None = None
     channel: _choice("channel", CHANNELS) = "state"
-    bias: Number | None = None
-    amplitudes: Numbers | None = None
-    frequencies: Numbers | None = Field(None, description="[Hz]")
-    phases: Numbers | None = Field(None, description="[rad]")
-    weights: Numbers | None = None
+    weights: Numbers | None = Field(None, description="per-component scale of φ [-]")
     velocity_limit: Positive | None = Field(None, description="symmetric joint limit [rad/s]")
     t_max: Positive | None = Field(None, description="allocated time [s]")
-    design_frequency_scale: Positive = 1.0
+    design_frequency_scale: Positive = Field(
+        1.0, description="the -nt compensators' design frequencies ÷ the nominal ones [-]")
     solvers: _names("solver names") | None = None
-    scale: _swept(Positive) | None = None
-    frequency_scale: _swept(Positive) | None = None
+    scale: _swept(Positive) | None = Field(None, description="swept amplitude scales [-]")
+    frequency_scale: _swept(Positive) | None = Field(
+        None, description="swept frequency scales [-]")
     acceleration_limit: AccelerationLimit | None = None
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
+
+
+class SumCase(_CaseKeys):
+    """A noise case that sums ``terms``, each one family's table."""
+
+    terms: Annotated[list[Term], Field(min_length=1),
+                     _Msg("must be a non-empty list of noise tables")] = Field(
+        description="the summed noises, e.g. [{ kind = \"ramp\", … }, { kind = \"harmonic\", … }]")
+
+
+#: A ``[[noise]]`` case of each kind: the shared keys and the family's own.
+CASES: dict[str, type[_Table]] = {
+    k: type(f"{m.__name__.removesuffix('Signal')}Case", (_CaseKeys, m),
+            {"__doc__": f"A ``[[noise]]`` case of kind {k!r}: {m.__doc__}",
+             "__module__": __name__})
+    for k, m in SIGNALS.items()
+}
+
+
+def _case_kind(v: Any) -> str:
+    return "<sum>" if isinstance(v, dict) and "terms" in v else _kind_of(v)
+
+
+NoiseTable = _by_kind({**CASES, "<sum>": SumCase}, _case_kind)
 
 
 class _RobotTable(_Table):
@@ -402,9 +535,11 @@ def json_schema() -> dict[str, Any]:
     """The JSON Schema of suite files, for editors (taplo / Even Better TOML): TOML has no
     null, so the optional keys' null branches and defaults are left out, and JSON no inf."""
 
+    unknown = {"$ref": f"#/$defs/{_UnknownKind.__name__}"}  # the parser's, not a file's
+
     def clean(node: Any) -> Any:
         if isinstance(node, list):
-            return [clean(x) for x in node if x != {"type": "null"}]
+            return [clean(x) for x in node if x not in ({"type": "null"}, unknown)]
         if not isinstance(node, dict):
             return node
         out = {k: clean(v) for k, v in node.items() if k != "default"
@@ -413,5 +548,6 @@ def json_schema() -> dict[str, Any]:
             out |= out.pop("anyOf")[0]
         return out
 
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
-            **clean(SuiteFile.model_json_schema())}
+    schema = clean(SuiteFile.model_json_schema())
+    schema.get("$defs", {}).pop(_UnknownKind.__name__, None)
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema}
