@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from toknet_bench.networks import NETWORKS
+from toknet_bench.networks import NETWORKS, LagFilter
 from toknet_bench.problem.formulation import KinematicQP
 from toknet_bench.problem.noise import noise_preset
+from toknet_bench.problem.noise_families import ChirpNoise, NoiseSum, RampNoise
 
 EPS = 1e-4
 DT = 1e-3
@@ -35,12 +36,19 @@ def make_qp(m: int, feedback: bool, gain: float = 0.0) -> KinematicQP:
                        pos_error=pos_error)
 
 
+def harmonic_phi(t: float) -> float:
+    """NOISE's φ(t), written here."""
+    return NOISE.bias + sum(a * np.sin(2 * np.pi * f * t + ph) for a, f, ph in
+                            zip(NOISE.amplitudes, NOISE.frequencies, NOISE.phases, strict=True))
+
+
 def rhs(name: str, qp: KinematicQP, gains: tuple[float, float] | None, freqs, kp: float = 1.0,
-        accel: float | np.ndarray | None = None):
+        accel: float | np.ndarray | None = None, phi=harmonic_phi):
     """ẋ of network ``name`` with state x = [w; λ; μ₀; μ₁..μ_p; η₁..η_p] (compensator blocks
     only with ``gains``). w = [θ̇; k] for rnn (N = n+1), w = θ̇ for the pdnn (N = n).
     ``accel`` a [rad/s²] (scalar or per joint): θ̇' clipped to ±a (k' free), and
-    μ₀' = ξ + ε(w' − w' clipped) (docs/design.md §2 "Acceleration limit")."""
+    μ₀' = ξ + ε(w' − w' clipped) (docs/design.md §2 "Acceleration limit"); ``phi``: the state
+    noise φ(t)."""
     J, rdot, b, n, m = qp.J, qp.rdot_d, qp.b, qp.J.shape[1], qp.J.shape[0]
     pdnn = name.startswith("pdnn")
     N = n if pdnn else n + 1
@@ -53,11 +61,6 @@ def rhs(name: str, qp: KinematicQP, gains: tuple[float, float] | None, freqs, kp
     feedback = name.startswith("pdnn-feedback")
     g0 = kp * J.T @ qp.pos_error if feedback else np.zeros(n)
     r = np.r_[np.broadcast_to(np.inf if accel is None else accel, (n,)), np.inf][:N]
-
-    def phi(t: float) -> float:
-        return NOISE.bias + sum(a * np.sin(2 * np.pi * f * t + ph) for a, f, ph in
-                                zip(NOISE.amplitudes, NOISE.frequencies, NOISE.phases,
-                                    strict=True))
 
     def f(t, x):
         w, lam = x[:N], x[N:N + m]
@@ -173,3 +176,68 @@ def test_acceleration_limited_network_matches_solve_ivp(name, m):
     ts = np.linspace(t0 + DT, t0 + T, 4001)
     integral = np.trapezoid(sol.sol(ts)[:qp.n], ts, axis=1)
     assert np.abs(advs[1].dtheta - integral).max() < 1e-5 * np.abs(integral).max()
+
+
+#: Every loop with a table of the noise: the lanes loop (rnn, rnn-nt at n = 7), the fused m = 3
+#: loop (the pdnn networks), the general loop (m = 6).
+TABLE_CASES = [("rnn", 3), ("rnn-nt", 3), ("pdnn-minnorm", 3), ("pdnn-feedback-nt", 3),
+               ("rnn", 6), ("rnn-nt", 6)]
+#: A ramp plus a chirp (issue 33): no closed form in the kernels, so a table of φ at the stage
+#: times; and its φ written here.
+RAMP_CHIRP = NoiseSum((RampNoise(5.0, 2000.0), ChirpNoise(30.0, 300.0, 2e4, 0.3)))
+
+
+def ramp_chirp_phi(t: float) -> float:
+    return 5.0 + 2000.0 * t + 30.0 * np.sin(2 * np.pi * (300.0 * t + 1e4 * t * t) + 0.3)
+
+
+@pytest.mark.parametrize(("name", "m"), TABLE_CASES)
+def test_tabled_noise_matches_solve_ivp(name, m):
+    """Under a ramp plus a chirp (the kernels read φ from a table at every RK4 stage time),
+    two control periods from the state after ten equal Radau on the equations written here
+    with φ written here, to 1e-5 relative, as under harmonic noise."""
+    pdnn = name.startswith("pdnn")
+    qp = make_qp(m, feedback=name.startswith("pdnn-feedback"))
+    net = NETWORKS[name](epsilon=EPS, design_frequencies=(300.0,))
+    net.reset(qp.n, qp.m, np.random.default_rng(5))
+    for i in range(10):
+        net.advance(qp, i * DT, DT, RAMP_CHIRP)
+    gains = (net.gains.c0, net.gains.c1) if net.compensated else None
+    f, N = rhs(name, qp, gains, (300.0,) if gains else (), phi=ramp_chirp_phi)
+    x0 = flat(net.state(), N, pdnn)
+    t0, T = 10 * DT, 2 * DT
+    advs = [net.advance(qp, t0 + i * DT, DT, RAMP_CHIRP) for i in range(2)]
+    sol = solve_ivp(f, (t0, t0 + T), x0, method="Radau", rtol=1e-10, atol=1e-12,
+                    dense_output=True)
+    ref, got = sol.y[:, -1], flat(net.state(), N, pdnn)
+    rel_w = np.abs(got[:N] - ref[:N]).max() / np.abs(ref[:N]).max()
+    rel_all = np.abs(got - ref).max() / np.abs(ref).max()
+    assert rel_w < 1e-5 and rel_all < 1e-5, (rel_w, rel_all)
+    ts = np.linspace(t0 + DT, t0 + T, 4001)
+    integral = np.trapezoid(sol.sol(ts)[:qp.n], ts, axis=1)
+    assert np.abs(advs[1].dtheta - integral).max() < 1e-5 * np.abs(integral).max()
+
+
+def test_tabled_lag_matches_solve_ivp():
+    """The discrete solvers' lag ẇ = (w_QP − w)/ε + φ(t) under the ramp plus chirp (its
+    response to the table exact for the table's linear interpolant): w at the period's end
+    and ∫w equal Radau to 1e-5 of the noise's effect ε·max|φ| (the interpolation's error at
+    δ = 2.5 µs, (2π f δ)²/8 ≈ 1e-5 of the chirp's 560 Hz amplitude; measured 2.6e-6), and the
+    extremes of θ̇ bracket Radau's trajectory."""
+    lag = LagFilter(epsilon=EPS)
+    lag.reset(7, 3)
+    target = np.r_[np.linspace(-0.2, 0.2, 7), 0.5]
+    t0 = 0.013
+    for i in range(3):
+        lag.advance(make_qp(3, False), i * DT, DT, RAMP_CHIRP, target=target)
+    w0 = lag._w.copy()
+    adv = lag.advance(make_qp(3, False), t0, DT, RAMP_CHIRP, target=target)
+    sol = solve_ivp(lambda t, w: (target - w) / EPS + ramp_chirp_phi(t), (t0, t0 + DT), w0,
+                    method="Radau", rtol=1e-11, atol=1e-13, dense_output=True)
+    scale = EPS * 60.0
+    assert np.abs(adv.w - sol.y[:, -1]).max() < 1e-5 * scale
+    ts = np.linspace(t0, t0 + DT, 20001)
+    traj = sol.sol(ts)
+    assert np.abs(adv.dtheta - np.trapezoid(traj[:7], ts, axis=1)).max() < 1e-5 * scale * DT
+    assert (adv.thetadot_max >= traj[:7].max(axis=1) - 1e-5 * scale).all()
+    assert (adv.thetadot_min <= traj[:7].min(axis=1) + 1e-5 * scale).all()
