@@ -62,7 +62,7 @@ _BLOCK = 4096
 #: One generator stream per family, so that equal seeds of two families do not correlate.
 _STREAM = {"uniform": 1, "colored": 2, "random-walk": 3, "chirp": 4}
 #: Gauss–Legendre nodes and weights on [−1, 1] of the chirp's integral.
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(3)
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(10)
 
 
 def _seed(value: object) -> int:
