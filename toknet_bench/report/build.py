@@ -61,6 +61,7 @@ from .data import (
     tuning_rows,
     velocity_limits,
 )
+from .noise_figures import family_figures
 
 #: How the index's log charts draw a zero (figures.zero_floor, figures.zero_marks).
 ZERO_NOTE = (f'A zero cannot sit on a log axis: a panel with zeros draws them on a dotted line '
@@ -316,6 +317,8 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 )
                 noise_figs.append(fid)
         front_figs = _front_figures(res, suite, runs, colors, figs) if len(runs) else []
+        families, family_figs = family_figures(res, suite, slug)
+        figs.update(family_figs)
         sweep_figs = []
         for g in sweep_groups(res, suite) if len(runs) else []:
             fid = "sweep-" + "-".join(_slug(x) for x in (suite, g["robot"], g["path"],
@@ -345,6 +348,7 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 "marks_note": marks_note(marks) if marks else "",
                 "noise_figs": noise_figs,
                 "front_figs": front_figs,
+                "families": families,
                 "front_cap": FRONT_CAP,
                 "sweep_figs": sweep_figs,
                 "breakdown": breakdown_rows(res, suite) if sweep_figs else [],
