@@ -220,10 +220,11 @@ def test_tabled_noise_matches_solve_ivp(name, m):
 
 def test_tabled_lag_matches_solve_ivp():
     """The discrete solvers' lag ẇ = (w_QP − w)/ε + φ(t) under the ramp plus chirp (its
-    response to the table exact for the table's linear interpolant): w at the period's end
-    and ∫w equal Radau to 1e-5 of the noise's effect ε·max|φ| (the interpolation's error at
-    δ = 2.5 µs, (2π f δ)²/8 ≈ 1e-5 of the chirp's 560 Hz amplitude; measured 2.6e-6), and the
-    extremes of θ̇ bracket Radau's trajectory."""
+    response to the table exact for the table's linear interpolant, the table at the lag's
+    sample times): w at the period's end and ∫w equal Radau to 4e-5 of the noise's effect
+    ε·max|φ| (the interpolation's error at δ = dt/nsamples = 5 µs, (2π f δ)²/8 ≈ 3.9e-5 of
+    the chirp's 560 Hz amplitude; measured 1.05e-5), and the extremes of θ̇ bracket Radau's
+    trajectory."""
     lag = LagFilter(epsilon=EPS)
     lag.reset(7, 3)
     target = np.r_[np.linspace(-0.2, 0.2, 7), 0.5]
@@ -234,10 +235,10 @@ def test_tabled_lag_matches_solve_ivp():
     adv = lag.advance(make_qp(3, False), t0, DT, RAMP_CHIRP, target=target)
     sol = solve_ivp(lambda t, w: (target - w) / EPS + ramp_chirp_phi(t), (t0, t0 + DT), w0,
                     method="Radau", rtol=1e-11, atol=1e-13, dense_output=True)
-    scale = EPS * 60.0
-    assert np.abs(adv.w - sol.y[:, -1]).max() < 1e-5 * scale
+    scale, TOL = EPS * 60.0, 4e-5
+    assert np.abs(adv.w - sol.y[:, -1]).max() < TOL * scale
     ts = np.linspace(t0, t0 + DT, 20001)
     traj = sol.sol(ts)
-    assert np.abs(adv.dtheta - np.trapezoid(traj[:7], ts, axis=1)).max() < 1e-5 * scale * DT
-    assert (adv.thetadot_max >= traj[:7].max(axis=1) - 1e-5 * scale).all()
-    assert (adv.thetadot_min <= traj[:7].min(axis=1) + 1e-5 * scale).all()
+    assert np.abs(adv.dtheta - np.trapezoid(traj[:7], ts, axis=1)).max() < TOL * scale * DT
+    assert (adv.thetadot_max >= traj[:7].max(axis=1) - TOL * scale).all()
+    assert (adv.thetadot_min <= traj[:7].min(axis=1) + TOL * scale).all()

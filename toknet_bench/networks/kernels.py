@@ -557,7 +557,7 @@ def lag_exact(
     the period is analytic too. Into ``out`` (:class:`Tally`, ``res`` unused): ∫w, and the
     extremes of θ̇ over ``nsamples`` equally spaced sample times (plus the start). Returns
     ``nsamples``. ``eps`` [s], ``target`` (N) [rad/s; -], ``w`` (N) updated in place.
-    With a ``table`` in ``nz`` (its 2·nsamples + 1 values at t0 + i·dt/(2·nsamples)), the
+    With a ``table`` in ``nz`` (its nsamples + 1 values at t0 + i·dt/nsamples), the
     lag's response to it is added, exact for its linear interpolant (:func:`_lag_table`).
     """
     if nz[-1].shape[0] > 0:
@@ -618,31 +618,35 @@ def _lag_exact(eps, target, nz_t, w, t0, dt, nsamples, out_t):  # pragma: no cov
     return nsamples
 
 
+@njit(inline="always", **_OPTS)
+def _lag_particular(eps, bias, a, om, ph, t):  # pragma: no cover - compiled
+    """The lag's particular solution P(t) of the closed-form noise (:func:`_lag_exact`), a
+    the amplitudes Aᵢε/(1 + ωᵢ²ε²)."""
+    v = eps * bias
+    for i in range(a.shape[0]):
+        th = om[i] * t + ph[i]
+        v += a[i] * (math.sin(th) - om[i] * eps * math.cos(th))
+    return v
+
+
 @njit(**_OPTS)
 def _lag_table(eps, target, nz_t, w, t0, dt, nsamples, out_t):  # pragma: no cover - compiled
     """:func:`lag_exact` with a table: w = target + wt·(P(t) + y(t)) + c·e^{−(t−t0)/ε}, P
     the closed form's particular solution (:func:`_lag_exact`), y' = −y/ε + g(t), y(t0) = 0,
-    g the table linearly interpolated on its grid of δ = dt/(2·nsamples): on a cell from
+    g the table linearly interpolated on its grid of δ = dt/nsamples: on a cell from
     g₀ to g₁ (slope β = (g₁ − g₀)/δ, decay a = e^{−δ/ε}) exactly
     y₁ = a(y₀ − εg₀ + ε²β) + εg₁ − ε²β and ∫y = (y₀ − εg₀ + ε²β)ε(1 − a) + εδ(g₀ + g₁)/2
-    − ε²(g₁ − g₀). The θ̇ extremes are taken at every grid point."""
+    − ε²(g₁ − g₀). The θ̇ extremes are taken at the grid points, :func:`_lag_exact`'s
+    sample times."""
     nz, out = Forcing(*nz_t), Tally(*out_t)
     N, n_theta, p, tab = w.shape[0], out.mn.shape[0], nz.amp.shape[0], nz.table
     a = np.empty(p)
     for i in range(p):
         a[i] = nz.amp[i] * eps / (1.0 + (nz.om[i] * eps) ** 2)
-    cells = 2 * nsamples
+    cells = nsamples
     step = dt / cells
     decay = math.exp(-step / eps)
     eps2 = eps * eps
-    P = np.empty(cells + 1)  # the closed form's P at the grid points
-    for s in range(cells + 1):
-        t = t0 + s * step
-        v = eps * nz.bias
-        for i in range(p):
-            th = nz.om[i] * t + nz.ph[i]
-            v += a[i] * (math.sin(th) - nz.om[i] * eps * math.cos(th))
-        P[s] = v
     IP = eps * nz.bias * dt  # ∫P over the period
     for i in range(p):
         om = nz.om[i]
@@ -653,8 +657,9 @@ def _lag_table(eps, target, nz_t, w, t0, dt, nsamples, out_t):  # pragma: no cov
             IP += a[i] * ((math.cos(th0) - math.cos(th1)) / om
                           - om * eps * (math.sin(th1) - math.sin(th0)) / om)
     c = np.empty(N)
+    P0 = _lag_particular(eps, nz.bias, a, nz.om, nz.ph, t0)
     for j in range(N):
-        c[j] = w[j] - target[j] - nz.wt[j] * P[0]
+        c[j] = w[j] - target[j] - nz.wt[j] * P0
     y, iy = 0.0, 0.0
     for s in range(cells):
         g0, g1 = tab[s], tab[s + 1]
@@ -663,16 +668,18 @@ def _lag_table(eps, target, nz_t, w, t0, dt, nsamples, out_t):  # pragma: no cov
         iy += r * eps * (1.0 - decay) + eps * step * 0.5 * (g0 + g1) - eps2 * (g1 - g0)
         y = decay * r + eps * g1 - eps2 * beta
         if s + 1 < cells:
+            P = _lag_particular(eps, nz.bias, a, nz.om, nz.ph, t0 + (s + 1) * step)
             e = math.exp(-((s + 1) * step) / eps)
             for j in range(n_theta):
-                v = target[j] + nz.wt[j] * (P[s + 1] + y) + c[j] * e
+                v = target[j] + nz.wt[j] * (P + y) + c[j] * e
                 if v < out.mn[j]:
                     out.mn[j] = v
                 if v > out.mx[j]:
                     out.mx[j] = v
+    P1 = _lag_particular(eps, nz.bias, a, nz.om, nz.ph, t0 + cells * step)
     fall = math.exp(-dt / eps)
     for j in range(N):
         out.acc[j] += target[j] * dt + nz.wt[j] * (IP + iy) + c[j] * eps * (1.0 - fall)
-        w[j] = target[j] + nz.wt[j] * (P[cells] + y) + c[j] * fall
+        w[j] = target[j] + nz.wt[j] * (P1 + y) + c[j] * fall
     _extremes(w, out.mn, out.mx)
     return nsamples

@@ -46,7 +46,7 @@ import numpy as np
 
 from ..errors import ToknetError
 from ..problem.formulation import KinematicQP
-from ..problem.noise import HarmonicNoise, NoiseSignal, stage_values
+from ..problem.noise import HarmonicNoise, NoiseSignal, grid_values, stage_values
 from . import kernels, rk4
 from .gains import (
     KAPPA,
@@ -600,8 +600,10 @@ class LagFilter:
         mn = self._w[:n].copy()
         acc, mx = np.zeros(n + 1), mn.copy()
         nz, rest = _forcing(noise, n + 1, n + 1)
-        kernels.lag_exact(self.epsilon, target, _with_table(nz, rest, t0, dt / nsamples, nsamples),
-                          self._w, float(t0), dt, nsamples, (acc, mn, mx, _EMPTY))
+        if rest is not None:  # the rest of φ at the lag's sample times (kernels._lag_table)
+            nz = (*nz[:5], grid_values(rest, t0, dt / nsamples, nsamples))
+        kernels.lag_exact(self.epsilon, target, nz, self._w, float(t0), dt, nsamples,
+                          (acc, mn, mx, _EMPTY))
         return Advance(
             dtheta=acc[:n].copy(), ds=float(acc[n]), w=self._w.copy(), thetadot_min=mn,
             thetadot_max=mx, lam=np.zeros(self._m), fine_steps=nsamples,

@@ -15,6 +15,13 @@ import numpy as np
 
 from ..problem.formulation import KinematicQP
 from ..problem.noise import noise_preset
+from ..problem.noise_families import (
+    ChirpNoise,
+    ColoredNoise,
+    NoiseSum,
+    RampNoise,
+    UniformNoise,
+)
 from .models import NETWORKS, LagFilter
 
 
@@ -64,7 +71,8 @@ def network_perf(quick: bool = False) -> dict:
     ``rnn_nt_level3_12s_wall_s`` (wall time of a 12 s rnn-nt
     segment at ``level3`` noise with 1-ms control periods on a frozen QP),
     ``rnn_nt_level3_fine_step_s`` (its fine step), ``lag_level3_12s_wall_s`` (the exact lag
-    of discrete solvers under the same noise), ``load_average_1min`` (context: other load on
+    of discrete solvers under the same noise), the table path's figures beside the
+    harmonic ones (:func:`_family_perf`), ``load_average_1min`` (context: other load on
     the machine slows every figure).
     ``quick=True`` shortens the long measurements (for tests).
     """
@@ -112,8 +120,40 @@ def network_perf(quick: bool = False) -> dict:
     target = np.append(np.zeros(qp.n), 0.5)
     wall, _ = _rollout(lag, qp, lv3, seg, target=target)
     out["lag_level3_12s_wall_s"] = wall * 12.0 / seg
+    out.update(_family_perf(qp, rng, quick))
     out["quick"] = quick
     out["load_average_1min"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    return out
+
+
+def families_noise() -> NoiseSum:
+    """The base preset plus a ramp, a chirp, a held uniform and a coloured noise (issue 33):
+    the kernels take the harmonics in closed form and the rest from the stage-time table."""
+    return NoiseSum((noise_preset("base"), RampNoise(0.0, 10.0),
+                     ChirpNoise(20.0, 10.0, 20.0, 0.0, 0.5, seed=3), UniformNoise(20.0, 1e-3, 1),
+                     ColoredNoise(20.0, 1.0, (1.0, 200.0), seed=2)))
+
+
+def _family_perf(qp: KinematicQP, rng: np.random.Generator, quick: bool) -> dict:
+    """The table path's figures beside the harmonic path's (rnn-nt designed for the base
+    preset's frequencies; the exact lag): ``rnn_nt_families_steps_per_s`` (kernel only, as
+    ``rnn_nt_steps_per_s``), ``{rnn_nt,lag}_{base,families}_2s_wall_s`` (2 s of 1-ms
+    ``advance`` calls under the base preset and under :func:`families_noise`)."""
+    base, fam = noise_preset("base"), families_noise()
+    out: dict = {}
+    nt = NETWORKS["rnn-nt"](design_frequencies=base.frequencies)
+    nt.reset(qp.n, qp.m, rng)
+    nt.advance(qp, 0.0, 1e-3, fam)
+    out["rnn_nt_families_steps_per_s"] = _kernel_rate(nt, qp, fam, 0.05 if quick else 0.5)
+    dur = 0.2 if quick else 2.0
+    target = np.append(np.zeros(qp.n), 0.5)
+    for name, noise in (("base", base), ("families", fam)):
+        net = NETWORKS["rnn-nt"](design_frequencies=base.frequencies)
+        net.reset(qp.n, qp.m, rng)
+        out[f"rnn_nt_{name}_2s_wall_s"] = _rollout(net, qp, noise, dur)[0] * 2.0 / dur
+        lag = LagFilter()
+        lag.reset(qp.n, qp.m)
+        out[f"lag_{name}_2s_wall_s"] = _rollout(lag, qp, noise, dur, target=target)[0] * 2.0 / dur
     return out
 
 

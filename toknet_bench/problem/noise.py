@@ -30,6 +30,7 @@ from ..errors import ToknetError
 __all__ = [
     "CHANNELS", "ActuationNoise", "HarmonicNoise", "MeasurementNoise", "NoiseChannel",
     "NoiseSignal", "NoiseSpec", "PRESETS", "StateNoise", "make_channel", "noise_preset",
+    "grid_values",
     "stage_values",
 ]
 
@@ -167,12 +168,56 @@ class NoiseSignal:
         object.__setattr__(self, "weights", weights)
 
 
+#: Grid points of one cached block of :func:`stage_values` [-].
+_BLOCK_POINTS = 16384
+#: The cached blocks of :func:`stage_values` by signal (id → (the signal, its blocks by
+#: (h/2, block index))): keyed by identity, not the dataclass's hash (which walks every
+#: field on each call); the signal is held so that its id stays its own.
+_BLOCKS: dict[int, tuple[NoiseSignal, dict[tuple[float, int], np.ndarray]]] = {}
+
+
+def _stage_block(signal: NoiseSignal, half: float, block: int) -> np.ndarray:
+    """φ at the grid times (block·B + j)·``half`` [s] (the grid step), j < B = :data:`_BLOCK_POINTS`: a block
+    depends on nothing but its arguments, so every call sequence reads the same values."""
+    entry = _BLOCKS.get(id(signal))
+    if entry is None or entry[0] is not signal:
+        if len(_BLOCKS) >= 8:
+            _BLOCKS.clear()
+        entry = _BLOCKS[id(signal)] = (signal, {})
+    blocks = entry[1]
+    key = (half, block)
+    out = blocks.get(key)
+    if out is None:
+        if len(blocks) >= 16:
+            blocks.clear()
+        t = (block * _BLOCK_POINTS + np.arange(_BLOCK_POINTS)) * half
+        out = blocks[key] = np.ascontiguousarray(signal.value(t), dtype=float)
+    return out
+
+
+def grid_values(signal: NoiseSignal, t0: float, step: float, cells: int) -> np.ndarray:
+    """φ at the ``cells`` + 1 times t0 + i·``step`` [s] (the table the kernels read: docs/
+    design.md §2 "Noise in the kernels"). When t0 ≥ 0 lies on the grid of ``step`` (to 1e-9
+    of a step: the loop's periods of a whole number of fine steps), the values are those at
+    the grid times K·step, read from cached blocks of the grid (the same times to rounding,
+    ~1e-19 s; one vectorized evaluation per 16384 points instead of one per call)."""
+    k = round(t0 / step) if step > 0 and t0 >= 0 else -1
+    if k < 0 or abs(t0 - k * step) > 1e-9 * step:
+        t = t0 + np.arange(cells + 1) * step
+        return np.ascontiguousarray(signal.value(t), dtype=float)
+    b0, b1 = k // _BLOCK_POINTS, (k + cells) // _BLOCK_POINTS
+    lo = k - b0 * _BLOCK_POINTS
+    if b0 == b1:
+        return _stage_block(signal, step, b0)[lo:lo + cells + 1].copy()
+    parts = np.concatenate([_stage_block(signal, step, b) for b in range(b0, b1 + 1)])
+    return parts[lo:lo + cells + 1]
+
+
 def stage_values(signal: NoiseSignal, t0: float, h: float, nsteps: int) -> np.ndarray:
     """φ at every RK4 stage time of ``nsteps`` steps of ``h`` [s] from ``t0`` [s]: the
-    (2·nsteps + 1,) values at t0 + i·h/2 (step s reads entries 2s, 2s + 1, 2s + 2), the table
-    the kernels read (docs/design.md §2 "Noise in the kernels")."""
-    t = t0 + np.arange(2 * nsteps + 1) * (0.5 * h)
-    return np.ascontiguousarray(signal.value(t), dtype=float)
+    (2·nsteps + 1,) values at t0 + i·h/2 (step s reads entries 2s, 2s + 1, 2s + 2;
+    :func:`grid_values`)."""
+    return grid_values(signal, t0, 0.5 * h, 2 * nsteps)
 
 
 @dataclass(frozen=True)
