@@ -553,7 +553,7 @@ class LagFilter:
     linear with harmonic forcing, so it is solved exactly (:func:`.kernels.lag_exact`:
     closed-form w(t) and ∫w; θ̇ extremes sampled at the networks' step rule
     :func:`~.gains.base_step`); the part of another family that is not harmonic, exactly for
-    its linear interpolant between the half steps of that rule.
+    its linear interpolant between those sample times (:func:`.kernels._lag_table`).
     """
 
     def __init__(self, epsilon: float = 1e-4, start_at_target: bool = False) -> None:

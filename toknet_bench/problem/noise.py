@@ -146,7 +146,7 @@ class NoiseSignal:
         return {"kind": self.kind, **self.parameters(), "weights": self.weights}
 
     def kernel_parts(self) -> tuple[HarmonicNoise | None, NoiseSignal | None]:
-        """How the compiled kernels take φ (docs/design.md §2 "Noise in the kernels"): the
+        """How the compiled kernels take φ (docs/design.md §3 "Noise families"): the
         part they evaluate in closed form (harmonics and a constant bias, a
         :class:`HarmonicNoise`) and the rest, which they read from a table of its values at
         every RK4 stage time (:func:`stage_values`); either may be None, neither has weights."""
@@ -197,7 +197,7 @@ def _stage_block(signal: NoiseSignal, half: float, block: int) -> np.ndarray:
 
 def grid_values(signal: NoiseSignal, t0: float, step: float, cells: int) -> np.ndarray:
     """φ at the ``cells`` + 1 times t0 + i·``step`` [s] (the table the kernels read: docs/
-    design.md §2 "Noise in the kernels"). When t0 ≥ 0 lies on the grid of ``step`` (to 1e-9
+    design.md §3 "Noise families"). When t0 ≥ 0 lies on the grid of ``step`` (to 1e-9
     of a step: the loop's periods of a whole number of fine steps), the values are those at
     the grid times K·step, read from cached blocks of the grid (the same times to rounding,
     ~1e-19 s; one vectorized evaluation per 16384 points instead of one per call)."""
