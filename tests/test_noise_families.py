@@ -194,10 +194,20 @@ def test_same_realization_in_a_forked_and_a_fresh_process():
 
 
 def test_stage_values_at_every_rk4_stage_time():
-    """The kernels' table: φ at t₀ + i·h/2, i = 0 … 2n."""
+    """The kernels' table: φ at t₀ + i·h/2, i = 0 … 2n, on the grid of h/2 (cached blocks,
+    here across a block's end: 16384 grid points) and off it; the same values in any order
+    of calls."""
     r = RampNoise(1.0, 2.0)
     tab = stage_values(r, 0.5, 1e-4, 3)
     assert tab.shape == (7,) and np.allclose(tab, 1.0 + 2.0 * (0.5 + 0.5e-4 * np.arange(7)))
+    off = stage_values(r, 0.50001, 1e-4, 3)
+    assert np.allclose(off, 1.0 + 2.0 * (0.50001 + 0.5e-4 * np.arange(7)), rtol=0, atol=1e-13)
+    c = RANDOM["chirp"]
+    h, n, t0 = 1e-5, 200, 16300 * 0.5e-5  # the grid points 16300 … 16700
+    first = stage_values(c, t0, h, n)
+    assert np.allclose(first, c.value(t0 + 0.5 * h * np.arange(2 * n + 1)), rtol=0, atol=1e-12)
+    stage_values(c, 0.0, h, n)
+    assert np.array_equal(stage_values(c, t0, h, n), first)
 
 
 def test_channels_record_the_applied_noise():

@@ -171,26 +171,27 @@ class NoiseSignal:
 #: Grid points of one cached block of :func:`stage_values` [-].
 _BLOCK_POINTS = 16384
 #: The cached blocks of :func:`stage_values` by signal (id → (the signal, its blocks by
-#: (h/2, block index))): keyed by identity, not the dataclass's hash (which walks every
+#: (grid step, block index))): keyed by identity, not the dataclass's hash (which walks every
 #: field on each call); the signal is held so that its id stays its own.
 _BLOCKS: dict[int, tuple[NoiseSignal, dict[tuple[float, int], np.ndarray]]] = {}
 
 
-def _stage_block(signal: NoiseSignal, half: float, block: int) -> np.ndarray:
-    """φ at the grid times (block·B + j)·``half`` [s] (the grid step), j < B = :data:`_BLOCK_POINTS`: a block
-    depends on nothing but its arguments, so every call sequence reads the same values."""
+def _stage_block(signal: NoiseSignal, step: float, block: int) -> np.ndarray:
+    """φ at the grid times (block·B + j)·``step`` [s], j < B = :data:`_BLOCK_POINTS`: a
+    block depends on nothing but its arguments, so every call sequence reads the same
+    values."""
     entry = _BLOCKS.get(id(signal))
     if entry is None or entry[0] is not signal:
         if len(_BLOCKS) >= 8:
             _BLOCKS.clear()
         entry = _BLOCKS[id(signal)] = (signal, {})
     blocks = entry[1]
-    key = (half, block)
+    key = (step, block)
     out = blocks.get(key)
     if out is None:
         if len(blocks) >= 16:
             blocks.clear()
-        t = (block * _BLOCK_POINTS + np.arange(_BLOCK_POINTS)) * half
+        t = (block * _BLOCK_POINTS + np.arange(_BLOCK_POINTS)) * step
         out = blocks[key] = np.ascontiguousarray(signal.value(t), dtype=float)
     return out
 
