@@ -18,7 +18,7 @@ import pandas as pd
 from scipy import signal
 
 from .data import Results, noise_order
-from .figures import PALETTE, _axis, arr, figure, layout
+from .figures import PALETTE, arr, axis, figure, layout
 
 #: Welch segment length [samples] (at most; a shorter trace uses its whole length).
 WELCH_SEGMENT = 512
@@ -87,7 +87,7 @@ def _figures(name: str, t: np.ndarray, x: np.ndarray, params: dict, color: str):
         [{"type": "scattergl", "mode": "lines", "name": name, "x": arr(t), "y": arr(x),
           "line": {"color": color, "width": 1}}],
         layout(f"{name}: the applied noise φ(t) (component 0)", height=300,
-               xaxis=_axis("t [s]"), yaxis=_axis("φ [channel unit]")),
+               xaxis=axis("t [s]"), yaxis=axis("φ [channel unit]")),
     )
     data = [{"type": "scatter", "mode": "lines", "name": "Welch PSD", "x": arr(f), "y": arr(p),
              "line": {"color": color, "width": 1.5}}]
@@ -98,8 +98,8 @@ def _figures(name: str, t: np.ndarray, x: np.ndarray, params: dict, color: str):
         data.append({"type": "scatter", "mode": "lines", "name": f"fit, slope {slope:.2f}",
                      "x": arr(fb), "y": arr(10.0 ** np.polyval(c, np.log10(fb))),
                      "line": {"color": "#333", "width": 1, "dash": "dash"}})
-    psd = figure(data, layout(f"{name}: Welch PSD", height=300, xaxis=_axis("f [Hz]", log=True),
-                              yaxis=_axis("PSD [unit²/Hz]", log=True)))
+    psd = figure(data, layout(f"{name}: Welch PSD", height=300, xaxis=axis("f [Hz]", log=True),
+                              yaxis=axis("PSD [unit²/Hz]", log=True)))
     return sig, psd, slope
 
 
