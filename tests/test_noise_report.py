@@ -23,7 +23,8 @@ DT = 1e-3
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     """A 0.3 s circle under a ramp on the state channel (weights 1, 2 on θ̇₀, θ̇₁, 0 on the
-    rest) and a coloured noise on the actuation channel, the exact optimum only."""
+    rest), a coloured noise on the actuation channel and a chirp on the measurement channel,
+    the exact optimum only."""
     root = tmp_path_factory.mktemp("nr")
     suite = parse_suite({
         "name": "nr", "solvers": ["exact"], "t_max": 0.5, "epsilon": 1e-4, "control_dt": DT,
@@ -33,6 +34,8 @@ def out(tmp_path_factory):
              "weights": [1.0, 2.0, 0, 0, 0, 0, 0, 0], "velocity_limit": 0.3},
             {"name": "pink", "kind": "colored", "rms": 0.01, "beta": 1.0,
              "band": [5.0, 200.0], "seed": 5, "channel": "actuation", "velocity_limit": 0.3},
+            {"name": "chirp", "kind": "chirp", "amplitude": 1e-4, "frequency": 5.0,
+             "rate": 20.0, "phase": 0.5, "channel": "measurement", "velocity_limit": 0.3},
         ]}, "nr.toml")
     run_suite(suite, root, progress=False, jobs=1)
     return root
@@ -46,7 +49,8 @@ def _trace(root, noise: str) -> pd.DataFrame:
 
 def test_trace_records_the_applied_noise_per_component(out):
     """State channel: weights·φ(t) at each period's start, φ = 1 + 40 t by hand, one column
-    per component of [θ̇; k] (8 for the 7-joint arm); actuation: one per joint."""
+    per component of [θ̇; k] (8 for the 7-joint arm); actuation: one per joint; measurement:
+    the chirp A sin(2π(f₀t + ḟt²/2) + ψ) by hand on every joint."""
     tr = _trace(out, "ramp")
     t = tr["t"].to_numpy()
     cols = [c for c in tr.columns if c.startswith("noise_")]
@@ -57,6 +61,12 @@ def test_trace_records_the_applied_noise_per_component(out):
     pink = _trace(out, "pink")
     assert [c for c in pink.columns if c.startswith("noise_")] == [f"noise_{j}" for j in range(7)]
     assert np.ptp(pink["noise_0"]) > 0 and np.allclose(pink["noise_0"], pink["noise_6"])
+    ch = _trace(out, "chirp")
+    tc = ch["t"].to_numpy()
+    phi = 1e-4 * np.sin(2 * np.pi * (5.0 * tc + 10.0 * tc**2) + 0.5)
+    for j in range(7):
+        assert np.allclose(ch[f"noise_{j}"], phi, rtol=0, atol=1e-15)
+    assert "noise_7" not in ch.columns
 
 
 def test_report_draws_each_family_signal_and_spectrum(out):
@@ -65,14 +75,13 @@ def test_report_draws_each_family_signal_and_spectrum(out):
     html = (out / "index.html").read_text()
     assert 'id="families-nr"' in html
     ids = re.findall(r'id="(family-nr-\d-(?:signal|psd))"', html)
-    assert sorted(ids) == ["family-nr-0-psd", "family-nr-0-signal", "family-nr-1-psd",
-                           "family-nr-1-signal"]
+    assert sorted(ids) == [f"family-nr-{i}-{f}" for i in range(3) for f in ("psd", "signal")]
     assert re.search(r"pink: colored \(.*Welch slope over the band -?\d\.\d\d \(−β = -1\.00\)",
                      html)
     figs = json.loads(re.search(r'id="figures">(.*?)</script>', html, re.S).group(1))
     y = figs["family-nr-0-signal"]["data"][0]["y"]
     signal = np.frombuffer(base64.b64decode(y["bdata"]), dtype=np.float32)
-    expect = _trace(out, "ramp")["noise_0"].to_numpy(np.float32)
+    expect = _trace(out, "ramp")["noise_0"].to_numpy(np.float32)  # the suite's first family
     assert np.array_equal(signal, expect)
     assert figs["family-nr-1-psd"]["layout"]["xaxis"]["type"] == "log"
     assert len(figs["family-nr-1-psd"]["data"]) == 2  # the PSD and the fitted line
