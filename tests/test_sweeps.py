@@ -116,9 +116,10 @@ def test_swept_columns_in_the_schema():
 
 
 def test_bundled_suites_without_sweeps_have_no_swept_runs():
+    """Only robustness and noise-families (its scales per family, issue 33) sweep."""
     for name in suite_names():
         s = load_suite(name)
-        assert s.swept == (name == "robustness"), name
+        assert s.swept == (name in ("robustness", "noise-families")), name
         if not s.swept:
             assert all(r.sweep_axis == "" for r in s.runs)
 

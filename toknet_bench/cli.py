@@ -399,6 +399,21 @@ def _key_rows(table: dict, prefix: str, titles: dict[str, str]) -> list[tuple[st
              else "", node.get("description", "")) for key, node in table["properties"].items()]
 
 
+def _nested_tables(defs: dict, tables: list[tuple[str, str, str]]) -> list[tuple[str, str, str]]:
+    """The tables a list key of ``tables`` holds, one of several kinds (a noise sum's
+    ``terms``), not listed yet: (title, key prefix, $defs name)."""
+    seen, out = {name for _, _, name in tables}, []
+    for _, prefix, parent in [*tables]:
+        for key, node in defs[parent].get("properties", {}).items():
+            for ref in (n for n in node.get("items", {}).get("oneOf", ()) if "$ref" in n):
+                name = ref["$ref"].rsplit("/", 1)[-1]
+                if name not in seen:
+                    seen.add(name)
+                    out.append((f"{prefix}{key} entry: {defs[name]['title']}",
+                                f"{prefix}{key}[].", name))
+    return out
+
+
 def _suite_reference() -> list[str]:
     """Every key of a suite file, from its JSON Schema (``toknet-bench schema``)."""
     from .suite.schema import json_schema
@@ -414,6 +429,7 @@ def _suite_reference() -> list[str]:
             title = (f"[{key}]" if ref is node else f"[[{key}]]" if ref is items
                      else f"{key} entry: {defs[name]['title']}")
             tables.append((title, f"{key}." if ref is node else f"{key}[].", name))
+    tables += _nested_tables(defs, tables)
     titles = {name: f"`{title}`" if title.startswith("[") else defs[name]["title"]
               for title, _, name in tables}
     lines = ["## Suite files", "",
