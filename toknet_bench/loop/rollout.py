@@ -31,6 +31,13 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ToknetError, UnreachablePathError
+from ..problem.dynamics import (
+    check_dynamics,
+    dynamics_missing,
+    effort_missing,
+    joint_torques,
+    torque_figures,
+)
 from ..problem.formulation import KinematicQP
 from ..problem.noise import MeasurementNoise, NoiseChannel, NoiseSpec, make_channel
 from ..problem.paths import Path, sample_into
@@ -48,10 +55,13 @@ from ..reference.kstar import (
 from .controllers import Controller, StepOutput
 from .limits import StepBounds
 from .metrics import run_metrics
+from .plant import DynamicPlant
 from .trace import TraceRecorder
 
 #: Path progress within this of S counts as done (float accumulation of ds) [s].
 _S_TOL = 1e-9
+#: The plants a rollout drives (docs/design.md §5, "Plants").
+PLANTS = ("kinematic", "dynamic")
 
 
 @dataclass(frozen=True)
@@ -76,6 +86,8 @@ class RolloutSettings:
         position_gain: the damper's γ ∈ (0, 1] [-] (0.5, pink's default).
         k_rate_limit: r [1/s]: |k − k_prev| ≤ r·dt (inf = none).
         k_smoothing: σ ≥ 0: adds (σ/2)(k − k_prev)² to the objective (0 = none).
+        plant: ``"kinematic"`` (the joints move exactly as commanded) | ``"dynamic"`` (the
+            rigid-body model under a velocity servo, :mod:`toknet_bench.loop.plant`).
     """
 
     control_dt: float = 1e-3
@@ -93,6 +105,7 @@ class RolloutSettings:
     position_gain: float = 0.5
     k_rate_limit: float = math.inf
     k_smoothing: float = 0.0
+    plant: str = "kinematic"
 
     def __post_init__(self) -> None:
         for name in ("control_dt", "t_max", "epsilon", "divergence_limit"):
@@ -119,6 +132,8 @@ class RolloutSettings:
             raise ToknetError(f"k_rate_limit must be > 0 (inf allowed), got {self.k_rate_limit!r}")
         if not (math.isfinite(self.k_smoothing) and self.k_smoothing >= 0):
             raise ToknetError(f"k_smoothing must be a finite number >= 0, got {self.k_smoothing!r}")
+        if self.plant not in PLANTS:
+            raise ToknetError(f"unknown plant {self.plant!r}; known: {', '.join(PLANTS)}")
 
     @property
     def time_varying_box(self) -> bool:
@@ -363,6 +378,18 @@ def _start(
     return q, upper
 
 
+def _checked_start(robot: Robot, path: Path, q0: np.ndarray | None,
+                   velocity_limit: np.ndarray | float | None,
+                   st: RolloutSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The start θ [rad] and the velocity box [rad/s], checked: the path can start from there
+    (:func:`check_reachable`) and the robot has the dynamics the settings ask for
+    (:func:`~toknet_bench.problem.dynamics.check_dynamics`)."""
+    q, upper = _start(robot, q0, velocity_limit)
+    check_reachable(robot, path, q, -upper, upper)
+    check_dynamics(robot, q, st.plant, False)
+    return q, -upper, upper
+
+
 def _verdict(
     i: int, q: np.ndarray, s: float, consecutive: int, out: StepOutput, st: RolloutSettings
 ) -> tuple[str, str] | None:
@@ -421,15 +448,13 @@ def simulate(
         tolerance: the profile's tolerance [-] of the validity check (docs/design.md §6).
     """
     st = settings or RolloutSettings()
-    q, upper = _start(robot, q0, velocity_limit)
-    lower = -upper
-    check_reachable(robot, path, q, lower, upper)
+    q, lower, upper = _checked_start(robot, path, q0, velocity_limit, st)
     n, m, orient = robot.nq, 6 if st.orientation else 3, st.orientation
     dt, S = float(st.control_dt), float(path.S)
     max_steps, channel = math.ceil(st.t_max / dt - 1e-9), make_channel(noise or NoiseSpec(), n, dt)
+    plant = DynamicPlant(robot, dt, max_steps) if st.plant == "dynamic" else None
     problems = problem_builder(path, lower, upper, st, m)
     bounds = _bounds(robot, lower, upper, st) if st.time_varying_box else None
-    keep_box = controller.tolerates_infeasible
     kstar = KStarTracker(st.check_every)
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.prepare(robot, path, q, lower, upper, st)
@@ -451,14 +476,16 @@ def simulate(
         if bounds is None:
             rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
         else:
-            rd, qp, qp_true, rec.HARD[i] = bounds.step(problems, keep_box, q_seen,
-                                                       (s, J, r, J_true, r_true), vec)
+            rd, qp, qp_true, rec.HARD[i] = bounds.step(
+                problems, controller.tolerates_infeasible, q_seen, (s, J, r, J_true, r_true), vec)
         h1 = clock()
         k_star = kstar.update(qp_true)  # first: a QP solver's answer check reuses this k*
         h2 = clock()
         out = controller.step(qp, t, dt, state_noise)
         h3 = clock()
-        if transparent:  # NoiseChannel.actuate, without the call
+        if plant is not None:  # the servo tracks the command; actuation noise joins it there
+            dtheta, lo, hi = plant.advance(i, q, out.dtheta / dt, t, channel)
+        elif transparent:  # NoiseChannel.actuate, without the call
             dtheta, lo, hi = out.dtheta, out.thetadot_min, out.thetadot_max
         else:
             dtheta, lo, hi = channel.actuate(out, t, dt)
@@ -484,7 +511,8 @@ def simulate(
     wall = time.perf_counter() - wall0
     rec.time_steps(loop_end)
     final_err = _final_error(robot, path, rec.TH[rec.count - 1] if rec.count else q, q, s, frac)
-    trace = rec.frame(lower, upper, st.k_max)
+    columns, figures = dynamics_figures(robot, rec.TH[: rec.count + 1], dt, plant)
+    trace = rec.frame(lower, upper, st.k_max, columns)
     # Under measurement noise the controller's QP is not the true state's: k ≤ k*(1 + tol)
     # against the true k* is then no validity criterion (docs/design.md §6).
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
@@ -493,5 +521,38 @@ def simulate(
     metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()),
                    fallback_steps=0 if bounds is None else bounds.fallbacks, reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
-                   s_final=float(s), t_final=float(t))
+                   s_final=float(s), t_final=float(t), **figures)
     return RolloutResult(metrics, trace, rec.step_timings())
+
+
+def dynamics_figures(robot: Robot, theta: np.ndarray, dt: float,
+                     plant: DynamicPlant | None) -> tuple[dict, dict]:
+    """A run's torque and its plant's figures: the trace columns and the metrics
+    (docs/design.md §6). The torque: under the kinematic plant the torque the applied motion
+    ``theta`` needs (the period starts and the final state [rad], periods of ``dt`` [s]:
+    :func:`~toknet_bench.problem.dynamics.joint_torques`), under the dynamic plant the torque
+    its servo applied (saturated at the effort limits; its period mean, and its largest |τ|
+    over the substeps for the figures). Columns: ``tau_<j>`` [N·m] for a robot with dynamics;
+    under the dynamic plant ``vel_tracking_err`` [rad/s] and ``saturated_substeps``. Metrics:
+    ``torque_ratio_max``, ``torque_excess_max`` [N·m], ``torque_reason``,
+    ``vel_tracking_err_max`` [rad/s], ``torque_saturated_share`` (NaN under the kinematic
+    plant) and ``plant``."""
+    columns: dict[str, np.ndarray] = {}
+    why = dynamics_missing(robot)
+    ratio = excess = math.nan
+    steps = len(theta) - 1
+    if not why and steps > 0:
+        tau = joint_torques(robot, theta, dt) if plant is None else plant.torques[:steps]
+        columns = {f"tau_{j}": tau[:, j].copy() for j in range(robot.nq)}
+        peaks = np.abs(tau) if plant is None else plant.peaks[:steps]
+        ratio, excess = torque_figures(peaks, robot.effort_limit)
+        why = effort_missing(robot) if math.isnan(ratio) else ""
+    figures = {"torque_ratio_max": ratio, "torque_excess_max": excess, "torque_reason": why,
+               "vel_tracking_err_max": math.nan, "torque_saturated_share": math.nan,
+               "plant": "kinematic" if plant is None else "dynamic"}
+    if plant is not None:
+        columns.update(vel_tracking_err=plant.errors[:steps].copy(),
+                       saturated_substeps=plant.saturations[:steps].copy())
+        figures.update(vel_tracking_err_max=plant.err_max,
+                       torque_saturated_share=plant.saturated_share)
+    return columns, figures

@@ -248,12 +248,14 @@ class TraceRecorder:
         return {label.format(p): values[:, j] for j, p in enumerate(parts)}
 
     def frame(
-        self, lower: np.ndarray, upper: np.ndarray, k_max: float = math.inf
+        self, lower: np.ndarray, upper: np.ndarray, k_max: float = math.inf,
+        extra: dict[str, np.ndarray] | None = None,
     ) -> pd.DataFrame:
         """The trace; ``eq_residual`` ‖Jθ̇ − kṙ_d − b‖∞ and ``bound_violation`` of the applied
         θ̇ against ``lower``/``upper`` [rad/s] are computed here, vectorized, and so are the
         pre-noise command's ``cmd_eq_residual`` and ``cmd_bound_violation`` (box, 0 ≤ k ≤
-        ``k_max``) (docs/design.md §6)."""
+        ``k_max``) (docs/design.md §6). ``extra``: more columns, one value per step (the
+        torques ``tau_<j>``, the plant's), appended after these."""
         count, sl, n = self.count, slice(0, self.count), self.n
         W, R, RD, CMD = (np.ascontiguousarray(x[sl]) for x in (self.W, self.R, self.RD, self.CMD))
         JVB = tuple(np.ascontiguousarray(x[sl]) for x in (self.J, self.V, self.B))
@@ -282,4 +284,5 @@ class TraceRecorder:
             hard_stop=self.HARD[sl],
         )
         cols.update(named("LAM", self.LAM[sl]))
+        cols.update(extra or {})
         return pd.DataFrame(cols)

@@ -3,10 +3,11 @@
 Built from a modified-DH table (the paper's 7-joint arm, ``paper-arm``, or any table) or from
 a URDF (the robots that ``example-robot-data`` ships, or any file). Both go through one code
 path: a ``pinocchio.Model`` whose kinematics give ``position(q)`` [m] and ``jacobian(q)``
-[m/rad]. Only the kinematic model is read from a URDF: meshes (``package://`` URIs included)
-are never opened. Continuous joints become revolute joints without position limits (one
-angle [rad] each, as for every other joint); joints with more than one degree of freedom are
-an error.
+[m/rad]. A URDF's links also give the rigid-body dynamics (masses, centres of mass, inertias)
+and its joints' effort limits (:mod:`.dynamics`); a DH table has none unless its links are
+given (``links``). Meshes (``package://`` URIs included) are never opened. Continuous
+joints become revolute joints without position limits (one angle [rad] each, as for every
+other joint); joints with more than one degree of freedom are an error.
 
 Position limits: every robot has ``lower_position``/``upper_position`` [rad]: a URDF's own,
 or ±inf (unlimited) for a DH table unless given (the paper gives none for its arm).
@@ -50,7 +51,8 @@ PAPER_ARM_DH: tuple[tuple[float, float, float, float], ...] = (
 class RobotError(ToknetError):
     """A bad robot definition; ``key`` names the input it comes from (a suite's robot-table
     key: ``urdf``, ``frame``, ``locked_joints``, ``dh``, ``velocity_limit``, ``q0``,
-    ``position_limits``, ``tool_offset``)."""
+    ``position_limits``, ``tool_offset``, ``links``, ``effort_limit``, ``plant``,
+    ``torque_limit``)."""
 
     def __init__(self, key: str, message: str) -> None:
         super().__init__(message)
@@ -69,6 +71,9 @@ class Robot:
         lower_position, upper_position: joint position limits, (n,) [rad] (±inf: unlimited;
             a URDF's own limits, none for a DH table unless given).
         q0: nominal start configuration, (n,) [rad].
+        effort_limit: joint torque limits τ_max, (n,) [N·m] (force [N] for a prismatic
+            joint; inf: none). A URDF's ``<limit effort>`` (0 or missing: none); none for a
+            DH table unless given.
     """
 
     def __init__(
@@ -80,6 +85,7 @@ class Robot:
         q0: Sequence[float] | np.ndarray | None = None,
         lower_position: Sequence[float] | np.ndarray | None = None,
         upper_position: Sequence[float] | np.ndarray | None = None,
+        effort_limit: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         for i in range(1, model.njoints):
             j = model.joints[i]
@@ -118,6 +124,7 @@ class Robot:
             )
         self.lower_position, self.upper_position = lo, hi
         self.q0 = np.zeros(n) if q0 is None else _vector("q0", name, q0, n)
+        self.effort_limit = _effort(name, model, effort_limit)
 
     def __getstate__(self) -> dict:
         """Pickled without :meth:`kinematics_function`'s functions (rebuilt on use)."""
@@ -184,13 +191,15 @@ class Robot:
 
     def replace(self, **changes: object) -> Robot:
         """A copy with its own pinocchio data and any of ``name``, ``velocity_limit``, ``q0``,
-        ``lower_position``, ``upper_position`` replaced (the model is shared)."""
+        ``lower_position``, ``upper_position``, ``effort_limit`` replaced (the model is
+        shared)."""
         fields: dict[str, object] = {
             "name": self.name,
             "velocity_limit": self.velocity_limit,
             "q0": self.q0,
             "lower_position": self.lower_position,
             "upper_position": self.upper_position,
+            "effort_limit": self.effort_limit,
         }
         unknown = set(changes) - set(fields)
         if unknown:
@@ -219,6 +228,7 @@ class Robot:
             self.q0,
             self.lower_position,
             self.upper_position,
+            self.effort_limit,
         )
 
     def __repr__(self) -> str:
@@ -242,12 +252,64 @@ def _vector(key: str, robot: str, value: object, n: int, allow_inf: bool = False
     return arr.copy()
 
 
-def dh_model(dh: Sequence[Sequence[float]]) -> pin.Model:
+#: Joint effort limits at or above this [N·m] mean none (pinocchio's default is DBL_MAX).
+_NO_EFFORT = 1e300
+
+
+def _effort(robot: str, model: pin.Model, value: object) -> np.ndarray:
+    """The effort limits (n,) [N·m]: ``value`` (a scalar or n numbers, each > 0; inf: none),
+    else the model's own (0, missing or pinocchio's DBL_MAX default: none, inf)."""
+    n = model.nq
+    if value is None:
+        lim = np.asarray(model.effortLimit, dtype=float).copy()
+        return np.where((lim > 0) & (lim < _NO_EFFORT), lim, np.inf)
+    lim = _vector("effort_limit", robot, value, n, allow_inf=True)
+    if (lim <= 0).any():
+        raise RobotError("effort_limit",
+                         f"robot {robot!r}: effort_limit must be > 0 for every joint")
+    return lim
+
+
+#: A link's inertial data: (mass [kg], centre of mass (3,) [m] in the joint's frame, inertia
+#: about the centre of mass (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) [kg·m²] in that frame's axes).
+LinkInertia = tuple[float, Sequence[float], Sequence[float]]
+
+
+def link_inertia(robot: str, i: int, link: LinkInertia) -> pin.Inertia:
+    """The pinocchio inertia of link ``i`` (0-based) of a DH table from ``link``; raises
+    :class:`RobotError` (key ``links``) naming what is wrong (mass ≤ 0, an inertia that is
+    not positive semi-definite or breaks the triangle inequality)."""
+    where = f"robot {robot!r}: links[{i}]"
+    try:
+        mass, com, inertia = link
+        mass = float(mass)
+        com = np.asarray(com, dtype=float).reshape(3)
+        ixx, iyy, izz, ixy, ixz, iyz = np.asarray(inertia, dtype=float).reshape(6)
+    except (TypeError, ValueError):
+        raise RobotError("links", f"{where} must be (mass, [x, y, z], [Ixx, Iyy, Izz, Ixy, "
+                                  "Ixz, Iyz])") from None
+    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    if not (math.isfinite(mass) and mass > 0 and np.isfinite(com).all()
+            and np.isfinite(I).all()):
+        raise RobotError("links", f"{where}: mass must be > 0 and every entry finite")
+    eig = np.linalg.eigvalsh(I)
+    tol = 1e-12 * max(1.0, float(np.abs(eig).max()))
+    if eig[0] < -tol or eig[2] > eig[0] + eig[1] + tol:
+        raise RobotError("links", f"{where}: the inertia about the centre of mass is not "
+                         f"physical (principal moments {eig[0]:g}, {eig[1]:g}, {eig[2]:g} "
+                         "kg·m²: each must be >= 0 and at most the sum of the other two)")
+    return pin.Inertia(mass, com, I)
+
+
+def dh_model(dh: Sequence[Sequence[float]],
+             links: Sequence[LinkInertia] | None = None) -> pin.Model:
     """A pinocchio model of revolute-z joints from a modified-DH table.
 
     Each row is ``(α_{i−1} [rad], a_{i−1} [m], d_i [m], θ offset [rad])``; joint i is placed
     by ``Rx(α)·Tx(a)·Rz(offset)·Tz(d)`` in its parent and rotates about its own z axis. The
-    frame ``ee`` is the last joint's frame.
+    frame ``ee`` is the last joint's frame. ``links``: one :data:`LinkInertia` per joint, the
+    body it moves (in joint i's frame); without them the bodies have no inertia (no
+    dynamics: :func:`~toknet_bench.problem.dynamics.dynamics_missing`).
     """
     try:
         rows = np.asarray(dh, dtype=float)
@@ -259,6 +321,9 @@ def dh_model(dh: Sequence[Sequence[float]]) -> pin.Model:
         )
     if not np.isfinite(rows).all():
         raise RobotError("dh", "DH table contains NaN or inf")
+    if links is not None and len(links) != rows.shape[0]:
+        raise RobotError("links", f"links must have one entry per joint ({rows.shape[0]}), "
+                                  f"got {len(links)}")
     model = pin.Model()
     parent = 0
     for i, (alpha, a, d, offset) in enumerate(rows, start=1):
@@ -269,7 +334,8 @@ def dh_model(dh: Sequence[Sequence[float]]) -> pin.Model:
             * pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
         )
         parent = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i}")
-        model.appendBodyToJoint(parent, pin.Inertia.FromSphere(1.0, 0.05), pin.SE3.Identity())
+        body = pin.Inertia.Zero() if links is None else link_inertia("dh", i - 1, links[i - 1])
+        model.appendBodyToJoint(parent, body, pin.SE3.Identity())
     model.addFrame(pin.Frame("ee", parent, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     return model
 
@@ -282,11 +348,19 @@ def robot_from_dh(
     tool_offset: Sequence[float] | None = None,
     lower_position: Sequence[float] | None = None,
     upper_position: Sequence[float] | None = None,
+    links: Sequence[LinkInertia] | None = None,
+    effort_limit: float | Sequence[float] | None = None,
 ) -> Robot:
     """A robot from a modified-DH table (:func:`dh_model`); its end-effector is the last
     joint's origin ``ee``, or the point ``tool_offset`` [m] in that frame
-    (:meth:`Robot.with_tool_offset`). Position limits [rad]: none (±inf) unless given."""
-    robot = Robot(name, dh_model(dh), "ee", velocity_limit, q0, lower_position, upper_position)
+    (:meth:`Robot.with_tool_offset`). Position limits [rad]: none (±inf) unless given; link
+    inertias (``links``) and effort limits [N·m]: none unless given."""
+    try:
+        model = dh_model(dh, links)
+    except RobotError as exc:
+        raise RobotError(exc.key, str(exc).replace("robot 'dh'", f"robot {name!r}")) from None
+    robot = Robot(name, model, "ee", velocity_limit, q0, lower_position, upper_position,
+                  effort_limit)
     return robot if tool_offset is None else robot.with_tool_offset(tool_offset)
 
 
@@ -335,7 +409,8 @@ def robot_from_urdf(
 
     Velocity [rad/s] and position [rad] limits come from the URDF (continuous joints: no
     position limits); ``velocity_limit`` overrides the velocity limits, and is needed when a
-    joint's ``<limit velocity>`` is missing or 0. Only the kinematic model is read.
+    joint's ``<limit velocity>`` is missing or 0. Effort limits [N·m] and the links' inertias
+    come from the URDF too (the locked joints' links merged into their parents').
     """
     path = Path(urdf)
     if not path.is_file():
