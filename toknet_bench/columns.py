@@ -235,6 +235,27 @@ COLUMNS: tuple[Column, ...] = (
     Column("fallback_steps", "", "int", "runs",
            "steps where (5) under the step's box was infeasible: a QP solver got the "
            "box-keeping least-squares fallback, a network kept the box"),
+    # the robot's dynamics (docs/design.md §5, "Dynamics", "Plants"; §6)
+    Column("plant", "", "str", "runs",
+           "how the robot follows the command: kinematic (the joints move exactly as "
+           "commanded) | dynamic (the rigid-body model under a velocity servo saturated at "
+           "the effort limits)"),
+    Column("torque_ratio_max", "-", "float", "runs",
+           "max over steps and joints of |tau_j| / tau_max,j: kinematic plant: tau = "
+           "RNEA(theta, qdot, qddot) of the applied motion (velocities and accelerations as "
+           "accel_max takes them, gravity included); dynamic plant: the servo's torque "
+           "(<= 1). NaN without dynamics or effort limits (torque_reason)"),
+    Column("torque_excess_max", "N*m", "float", "runs",
+           "max over steps and joints of (|tau_j| - tau_max,j)+ (as torque_ratio_max)"),
+    Column("torque_reason", "", "str", "runs",
+           "why torque_ratio_max is NaN: the robot has no inertial data or no effort limits "
+           "('' when it is not)"),
+    Column("vel_tracking_err_max", "rad/s", "float", "runs",
+           "dynamic plant: max over control periods of |qdot_servo_cmd_j - qdot_j| at the "
+           "period's end (NaN under the kinematic plant)"),
+    Column("torque_saturated_share", "-", "float", "runs",
+           "dynamic plant: share of the plant's substeps where some joint's servo torque was "
+           "at its effort limit (NaN under the kinematic plant)"),
     Column("toppra_time_s", "s", "float", "runs",
            "TOPP-RA minimum time of the run's own joint path under its limits (completed)"),
     Column("time_ratio_toppra", "-", "float", "runs",
@@ -243,14 +264,26 @@ COLUMNS: tuple[Column, ...] = (
            "why toppra_time_s is NaN: not completed, or where TOPP-RA's stage LP found no "
            "solution and how many joints are at their acceleration limit there ('' when it "
            "is not NaN)"),
+    Column("toppra_time_torque_s", "s", "float", "runs",
+           "TOPP-RA minimum time of the run's own joint path under its limits and the joint "
+           "torque limits (toppra's JointTorqueConstraint, pinocchio's RNEA), from rest "
+           "(completed runs of robots with dynamics and effort limits)"),
+    Column("time_ratio_toppra_torque", "-", "float", "runs",
+           "task_time_s / toppra_time_torque_s (< 1: faster than the motors allow along this "
+           "joint path)"),
+    Column("toppra_torque_reason", "", "str", "runs",
+           "why toppra_time_torque_s is NaN: not completed, no dynamics or effort limits, or "
+           "where TOPP-RA's stage LP found no solution ('' when it is not NaN)"),
     # the task's judgement (docs/design.md §6): set when runs.csv is built from the records,
     # with the suite's [task] tolerances from meta.json (an edit of a tolerance: no rerun)
     Column("meets_task", "", "bool", "runs",
            "completed, and the applied motion over the whole run within the suite's task "
            "tolerances: pos_err_max_m <= position, vel_violation_max <= velocity_excess, "
-           "accel_excess_max <= acceleration_excess"),
+           "accel_excess_max <= acceleration_excess, torque_excess_max <= torque_excess "
+           "(judged where the robot has dynamics and effort limits)"),
     Column("task_reason", "", "str", "runs",
-           "the first failing task test with its value and the tolerance ('' when meets_task)"),
+           "the first failing task test with its value and the tolerance; for a run that "
+           "meets the task '', or 'met; torque not judged: <torque_reason>'"),
     Column("pareto", "", "bool", "runs",
            "on the time-accuracy front of its suite and case: no other completed run of the "
            "case has task_time_s and pos_err_max_m both <= and one < its own (NaN: not on it)"),

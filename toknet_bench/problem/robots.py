@@ -301,15 +301,16 @@ def link_inertia(robot: str, i: int, link: LinkInertia) -> pin.Inertia:
     return pin.Inertia(mass, com, I)
 
 
-def dh_model(dh: Sequence[Sequence[float]],
-             links: Sequence[LinkInertia] | None = None) -> pin.Model:
+def dh_model(dh: Sequence[Sequence[float]], links: Sequence[LinkInertia] | None = None,
+             name: str = "dh") -> pin.Model:
     """A pinocchio model of revolute-z joints from a modified-DH table.
 
     Each row is ``(α_{i−1} [rad], a_{i−1} [m], d_i [m], θ offset [rad])``; joint i is placed
     by ``Rx(α)·Tx(a)·Rz(offset)·Tz(d)`` in its parent and rotates about its own z axis. The
     frame ``ee`` is the last joint's frame. ``links``: one :data:`LinkInertia` per joint, the
     body it moves (in joint i's frame); without them the bodies have no inertia (no
-    dynamics: :func:`~toknet_bench.problem.dynamics.dynamics_missing`).
+    dynamics: :func:`~toknet_bench.problem.dynamics.dynamics_missing`). ``name``: the robot's,
+    for the messages.
     """
     try:
         rows = np.asarray(dh, dtype=float)
@@ -322,8 +323,8 @@ def dh_model(dh: Sequence[Sequence[float]],
     if not np.isfinite(rows).all():
         raise RobotError("dh", "DH table contains NaN or inf")
     if links is not None and len(links) != rows.shape[0]:
-        raise RobotError("links", f"links must have one entry per joint ({rows.shape[0]}), "
-                                  f"got {len(links)}")
+        raise RobotError("links", f"robot {name!r}: links must have one entry per joint "
+                                  f"({rows.shape[0]}), got {len(links)}")
     model = pin.Model()
     parent = 0
     for i, (alpha, a, d, offset) in enumerate(rows, start=1):
@@ -334,7 +335,7 @@ def dh_model(dh: Sequence[Sequence[float]],
             * pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
         )
         parent = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i}")
-        body = pin.Inertia.Zero() if links is None else link_inertia("dh", i - 1, links[i - 1])
+        body = pin.Inertia.Zero() if links is None else link_inertia(name, i - 1, links[i - 1])
         model.appendBodyToJoint(parent, body, pin.SE3.Identity())
     model.addFrame(pin.Frame("ee", parent, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     return model
@@ -355,12 +356,8 @@ def robot_from_dh(
     joint's origin ``ee``, or the point ``tool_offset`` [m] in that frame
     (:meth:`Robot.with_tool_offset`). Position limits [rad]: none (±inf) unless given; link
     inertias (``links``) and effort limits [N·m]: none unless given."""
-    try:
-        model = dh_model(dh, links)
-    except RobotError as exc:
-        raise RobotError(exc.key, str(exc).replace("robot 'dh'", f"robot {name!r}")) from None
-    robot = Robot(name, model, "ee", velocity_limit, q0, lower_position, upper_position,
-                  effort_limit)
+    robot = Robot(name, dh_model(dh, links, name), "ee", velocity_limit, q0, lower_position,
+                  upper_position, effort_limit)
     return robot if tool_offset is None else robot.with_tool_offset(tool_offset)
 
 

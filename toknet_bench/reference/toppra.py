@@ -22,6 +22,12 @@ period). A run that keeps its limits has ``time_ratio_toppra`` ≥ 1 − 5e-5: �
 feasible, and toppra's forward pass lowers each stage's squared speed by ≤ 1e-4. It bounds
 only *this* joint path; another joint path through the same task path (other null-space
 motion) may be faster, which this reference does not cover.
+
+Under torque limits (:func:`toppra_torque_reference`, ``toppra_time_torque_s``) the same path
+and grid get toppra's ``JointTorqueConstraint`` too, with pinocchio's RNEA as the inverse
+dynamics (gravity included, no friction; collocation, toppra's default), from rest at the
+first midpoint (the run's own jump to ṡ = 1 within dt/2 is no motion a torque-limited motor
+makes) plus that half period: at least ``toppra_time_s`` (more constraints, a lower start).
 """
 
 from __future__ import annotations
@@ -275,14 +281,47 @@ def toppra_reference(
     fewer than 2 steps or a non-finite joint path, the path does not move, or a TOPP-RA stage
     LP found no solution (:func:`_parameterize`: where, and how many joints are at their
     acceleration limit there)."""
-    n = len(velocity_limits)
+    built, why = _run_grid(trace, len(velocity_limits), grid, task_time)
+    if built is None:
+        return math.nan, why
+    path, ss, dt = built
+    # from the run's own state at its first midpoint (ṡ = 1), reached from rest in dt/2
+    speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=1.0)
+    return (math.nan, why) if speeds is None else (0.5 * dt + _duration(ss, speeds), "")
+
+
+def toppra_torque_reference(
+    trace: pd.DataFrame | TraceColumns,
+    robot: object,
+    velocity_limits: np.ndarray,
+    acceleration_limits: np.ndarray | float | None = None,
+    grid: int = GRID,
+    task_time: float | None = None,
+) -> tuple[float, str]:
+    """(``toppra_time_torque_s`` [s], why it is NaN): :func:`toppra_reference`'s path and grid
+    under its limits and the torque limits of ``robot`` (its effort limits, pinocchio's RNEA:
+    :func:`torque_constraint`), from rest at the path's start (its first midpoint) plus the
+    half period before it (module docstring)."""
+    built, why = _run_grid(trace, len(velocity_limits), grid, task_time)
+    if built is None:
+        return math.nan, why
+    path, ss, dt = built
+    speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=0.0,
+                                torque=torque_constraint(robot))
+    return (math.nan, why) if speeds is None else (0.5 * dt + _duration(ss, speeds), "")
+
+
+def _run_grid(trace: pd.DataFrame | TraceColumns, n: int, grid: int,
+              task_time: float | None) -> tuple[tuple | None, str]:
+    """((the run's toppra path, its grid [s], the period dt [s]), '') of a trace, or (None,
+    why not): fewer than 2 steps, a non-finite joint path, or a path that does not move."""
     trace = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
     th = _joint_path(trace, n)
     cmd = _joint_path(trace, n, "thetadot")
     if len(th) < 2:
-        return math.nan, "fewer than 2 steps"
+        return None, "fewer than 2 steps"
     if not np.isfinite(th).all() or not np.isfinite(cmd[-1]).all():
-        return math.nan, "the joint path is not finite"
+        return None, "the joint path is not finite"
     t = trace["t"]
     dt = float(t[1] - t[0])
     # the state after the last period (zero-order hold of the last command)
@@ -292,30 +331,50 @@ def toppra_reference(
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path(knots), axis=0),
                                                           axis=1))])
     if arc[-1] <= 0:
-        return math.nan, "the joint path does not move"
+        return None, "the joint path does not move"
     targets = np.linspace(0.0, arc[-1], min(grid, len(arc)))
     idx = np.unique(np.searchsorted(arc, targets).clip(0, len(arc) - 1))
     idx[0], idx[-1] = 0, len(arc) - 1
-    ss = knots[np.unique(idx)]
-    # from the run's own state at its first midpoint (ṡ = 1), reached from rest in dt/2
-    speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=1.0)
-    return (math.nan, why) if speeds is None else (0.5 * dt + _duration(ss, speeds), "")
+    return (path, knots[np.unique(idx)], dt), ""
+
+
+def torque_constraint(robot: object, effort_limits: np.ndarray | None = None) -> object:
+    """toppra's ``JointTorqueConstraint`` for ``robot`` (a
+    :class:`~toknet_bench.problem.robots.Robot`): |τ| ≤ τ_max (``effort_limits`` [N·m],
+    default the robot's), τ = pinocchio's RNEA(q, q̇, q̈) (gravity included), no dry friction,
+    collocation (toppra's default)."""
+    import pinocchio as pin
+    import toppra.constraint as constraint
+
+    model, data = robot.model, robot.model.createData()
+    tau = np.asarray(robot.effort_limit if effort_limits is None else effort_limits, float)
+
+    def inverse_dynamics(q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return pin.rnea(model, data, q, v, a).copy()  # (pinocchio returns its own buffer)
+
+    return constraint.JointTorqueConstraint(inverse_dynamics, np.column_stack([-tau, tau]),
+                                            np.zeros(len(tau)))
 
 
 def parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarray,
                  acceleration_limits: np.ndarray | float | None = None,
-                 sd_start: float | None = None) -> np.ndarray | None:
+                 sd_start: float | None = None, torque: object = None,
+                 sd_end: float | None = None) -> np.ndarray | None:
     """The time-optimal path speeds ṡ [1/1 of the path parameter] at ``gridpoints`` of the
     toppra path ``path`` under the symmetric joint ``velocity_limits`` (n,) [rad/s] and, when
-    given, ``acceleration_limits`` [rad/s²], from the path speed ``sd_start`` (None: the
-    highest controllable one) to any end speed the velocity limits allow; None when TOPP-RA
-    fails. One backward pass (the controllable sets) and one forward pass, toppra's own."""
-    return _parameterize(path, gridpoints, velocity_limits, acceleration_limits, sd_start)[0]
+    given, ``acceleration_limits`` [rad/s²] and the torque constraint ``torque``
+    (:func:`torque_constraint`), from the path speed ``sd_start`` (None: the highest
+    controllable one) to the end speed ``sd_end`` (None: any the velocity limits allow); None
+    when TOPP-RA fails. One backward pass (the controllable sets) and one forward pass,
+    toppra's own."""
+    return _parameterize(path, gridpoints, velocity_limits, acceleration_limits, sd_start,
+                         torque, sd_end)[0]
 
 
 def _parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarray,
                   acceleration_limits: np.ndarray | float | None = None,
-                  sd_start: float | None = None) -> tuple[np.ndarray | None, str]:
+                  sd_start: float | None = None, torque: object = None,
+                  sd_end: float | None = None) -> tuple[np.ndarray | None, str]:
     """(:func:`parameterize`, why it is None: '' when it is not)."""
     from toppra.algorithm import ParameterizationReturnCode
 
@@ -325,13 +384,17 @@ def _parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndar
     if acceleration_limits is not None:
         accel = tuple(np.broadcast_to(np.asarray(acceleration_limits, dtype=float), (n,)).tolist())
     cons = _constraints(tuple(np.asarray(velocity_limits, dtype=float).tolist()), accel)
+    if torque is not None:
+        cons = (*cons, torque)
     ss = np.asarray(gridpoints, dtype=float)
     # the grid as a list: toppra checks it is increasing point by point (the same floats)
     inst = _toppra_class()(list(cons), path, gridpoints=ss.tolist(),
                            parametrizer="ParametrizeConstAccel")
-    # the end free: any speed the velocity limits allow there
-    x_end = _squared_speed_bound(cons[0], path, ss[-1])
-    K = inst.compute_controllable_sets(0.0, math.sqrt(max(x_end, 0.0)))
+    if sd_end is None:  # the end free: any speed the velocity limits allow there
+        x_end = _squared_speed_bound(cons[0], path, ss[-1])
+        K = inst.compute_controllable_sets(0.0, math.sqrt(max(x_end, 0.0)))
+    else:
+        K = inst.compute_controllable_sets(sd_end, sd_end)
     failed = np.flatnonzero(np.isnan(K).any(axis=1))
     if failed.size:  # the backward pass stops at the stage that found no solution
         return None, _stage_failure("backward", path, ss, int(failed[-1]), accel)

@@ -2,8 +2,8 @@
 apart from the solver's accuracy.
 
 A suite's ``[task]`` table sets them (``position``, ``velocity_excess``,
-``acceleration_excess``); a suite without it gets these defaults. ``meets_task`` and
-``task_reason`` are decided when runs.csv is built from the run records
+``acceleration_excess``, ``torque_excess``); a suite without it gets these defaults.
+``meets_task`` and ``task_reason`` are decided when runs.csv is built from the run records
 (:meth:`toknet_bench.results.store.ResultsStore.rebuild_tables`), with the tolerances meta.json
 records per suite, so that editing a tolerance needs a rebuild of the tables, not a rerun.
 """
@@ -29,14 +29,17 @@ class TaskTolerances:
         velocity_excess: max excess of the applied joint velocity over its limit [rad/s].
         acceleration_excess: max excess of the applied joint acceleration |Δθ̇|/dt over the
             acceleration limit [rad/s²] (runs with an acceleration limit only).
+        torque_excess: max excess of the joint torque over the effort limit [N·m] (robots
+            with dynamics and effort limits only; ``torque_excess_max``).
     """
 
     position: float = 1e-3
     velocity_excess: float = 1e-3
     acceleration_excess: float = 1e-2
+    torque_excess: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("position", "velocity_excess", "acceleration_excess"):
+        for name in ("position", "velocity_excess", "acceleration_excess", "torque_excess"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and not isinstance(v, bool)
                     and math.isfinite(v) and v >= 0):
@@ -59,7 +62,11 @@ TESTS = (
     ("pos_err_max_m", "position", "position error", "m"),
     ("vel_violation_max", "velocity_excess", "velocity excess", "rad/s"),
     ("accel_excess_max", "acceleration_excess", "acceleration excess", "rad/s²"),
+    ("torque_excess_max", "torque_excess", "torque excess", "N·m"),
 )
+#: Tests a run skips where its value is NaN (not measured: the robot has no dynamics or no
+#: effort limits), with the column that says why.
+SKIPPED_WHEN_NAN = {"torque_excess_max": ("torque", "torque_reason")}
 
 
 def _metric(runs: pd.DataFrame, col: str, missing: float) -> np.ndarray:
@@ -75,22 +82,34 @@ def judge_task(runs: pd.DataFrame, tol: TaskTolerances) -> tuple[np.ndarray, lis
     when it completed and its applied motion stayed within every tolerance of :data:`TESTS`
     over the whole run; the reason names the first failing test with its value and the
     tolerance ('' when met). A run without ``accel_excess_max`` had no acceleration limit
-    (0 excess); a NaN position error or velocity excess (never measured) fails."""
+    (0 excess); a NaN position error or velocity excess (never measured) fails. A NaN torque
+    excess (no dynamics or no effort limits: :data:`SKIPPED_WHEN_NAN`) skips that test, and a
+    run that meets the task says so: 'met; torque not judged: <torque_reason>'."""
     status = runs["status"].astype(str).to_numpy() if len(runs) else np.array([], dtype=str)
     values = {col: _metric(runs, col, 0.0 if col == "accel_excess_max" else math.nan)
               for col, _, _, _ in TESTS}
     a = values["accel_excess_max"]  # an empty cell: a run without the limit
     values["accel_excess_max"] = np.where(np.isnan(a), 0.0, a)
+    why = {col: (runs[src].astype(object).where(runs[src].notna(), "").astype(str).to_numpy()
+                 if src in runs.columns else np.full(len(runs), "", dtype=object))
+           for col, (_, src) in SKIPPED_WHEN_NAN.items()}
     meets, reasons = np.ones(len(runs), dtype=bool), [""] * len(runs)
     for i in range(len(runs)):
         if status[i] != "completed":
             meets[i], reasons[i] = False, f"not completed ({status[i]})"
             continue
+        skipped = []
         for col, attr, label, unit_ in TESTS:
             v, limit = values[col][i], getattr(tol, attr)
+            if col in SKIPPED_WHEN_NAN and math.isnan(v):
+                what = SKIPPED_WHEN_NAN[col][0]
+                skipped.append(f"{what} not judged" + (f": {why[col][i]}" if why[col][i] else ""))
+                continue
             if not v <= limit:  # NaN fails
                 meets[i], reasons[i] = False, f"{label} {v:.2e} {unit_} > {limit:.2g} {unit_}"
                 break
+        if meets[i] and skipped:
+            reasons[i] = "met; " + "; ".join(skipped)
     return meets, reasons
 
 

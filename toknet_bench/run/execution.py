@@ -119,6 +119,8 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         **cfg.keys,
         **res.metrics,
         **_toppra_columns(res.metrics, cols, limits, cfg.settings.acceleration_limit),
+        **_toppra_torque_columns(res.metrics, cols, robot, limits,
+                                 cfg.settings.acceleration_limit),
         "velocity_limit": float(limits.max()),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
         "acceleration_limits": _per_joint(cfg.settings.acceleration_limit, len(limits)),
@@ -164,6 +166,24 @@ def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
     return {"toppra_time_s": t, "time_ratio_toppra": ratio, "toppra_reason": why}
 
 
+def _toppra_torque_columns(metrics: dict, trace, robot, limits, accel) -> dict:
+    """``toppra_time_torque_s``, ``time_ratio_toppra_torque`` and ``toppra_torque_reason`` of
+    a run (docs/design.md §6): NaN with the reason for a run that did not complete, a robot
+    without dynamics or effort limits, or a reference that failed."""
+    from ..problem.dynamics import dynamics_missing, effort_missing
+    from ..reference.toppra import toppra_torque_reference
+
+    why = "" if metrics.get("status") == "completed" else f"not completed ({metrics.get('status')})"
+    why = why or dynamics_missing(robot) or effort_missing(robot)
+    t = math.nan
+    if not why:
+        t, why = toppra_torque_reference(trace, robot, limits, accel,
+                                         task_time=metrics["task_time_s"])
+    ratio = metrics["task_time_s"] / t if t > 0 else math.nan
+    return {"toppra_time_torque_s": t, "time_ratio_toppra_torque": ratio,
+            "toppra_torque_reason": why}
+
+
 def _execute_snapshots(task: SnapshotTask) -> Outcome:
     from .snapshots import run_snapshots
 
@@ -182,6 +202,7 @@ def failure_outcome(task: Task, reason: str, detail: str = "") -> dict:
         record.update(status="failed", reason=reason, failures=0, steps=0, solver_valid=False,
                       solver_invalid_reason="not completed (failed)",
                       toppra_reason="not completed (failed)",
+                      toppra_torque_reason="not completed (failed)",
                       **dict.fromkeys(COUNT_COLUMNS, 0))
         from ..loop.controllers import solves_formulation
 

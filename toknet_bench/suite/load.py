@@ -249,7 +249,8 @@ def _robot_spec(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
     if isinstance(e, str):
         return RobotSpec(e)
     fields: dict[str, Any] = {
-        k: _frozen(getattr(e, k)) for k in ("q0", "velocity_limit", "paths", "tool_offset")
+        k: _frozen(getattr(e, k))
+        for k in ("q0", "velocity_limit", "paths", "tool_offset", "effort_limit")
     }
     name = e.name
     if isinstance(e, UrdfRobot):
@@ -266,6 +267,8 @@ def _robot_spec(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
         name = name or path.stem
     elif isinstance(e, DhRobot):
         fields |= {"source": "dh", "dh": _frozen(e.dh)}
+        if e.links is not None:
+            fields["links"] = tuple((x.mass, tuple(x.com), tuple(x.inertia)) for x in e.links)
     if not isinstance(e, NamedRobot) and name in robot_names():
         raise ctx.fail(f"{where}.name", f"{name!r} is a bundled robot's name; choose another")
     return RobotSpec(name, **fields)
@@ -287,8 +290,10 @@ def _parse_robot(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
     n = build(replace(spec, q0=None)).nq
     if spec.q0 is not None and len(spec.q0) != n:
         raise ctx.fail(f"{where}.q0", f"must have {n} entries for {spec.name}")
-    if isinstance(spec.velocity_limit, tuple) and len(spec.velocity_limit) != n:
-        raise ctx.fail(f"{where}.velocity_limit", f"must have {n} entries for {spec.name}")
+    for key in ("velocity_limit", "effort_limit", "links"):
+        value = getattr(spec, key)
+        if isinstance(value, tuple) and len(value) != n:
+            raise ctx.fail(f"{where}.{key}", f"must have {n} entries for {spec.name}")
     limits = None if isinstance(e, str) else e.position_limits
     if limits is not None:
         pairs = [limits] * n if limits and not isinstance(limits[0], list) else limits
@@ -498,6 +503,26 @@ def _check_runs(ctx: _Ctx, suite: Suite) -> None:
                 f"{robot.name} needs {size}" + (" ([θ̇; k])" if size > robot.nq else ""),
             )
         _check_feasible(ctx, robot, cfg)
+        _check_dynamics(ctx, suite, robot, cfg)
+
+
+def _check_dynamics(ctx: _Ctx, suite: Suite, robot: Robot, cfg: RunConfig) -> None:
+    """The robot has the dynamics its runs' plant and torque limit ask for
+    (:func:`~toknet_bench.problem.dynamics.check_dynamics`): one line naming the key (the
+    noise case's or the suite's plant or torque limit, the robot's effort limits)."""
+    from ..problem.dynamics import check_dynamics
+
+    st = cfg.settings
+    try:
+        check_dynamics(robot, cfg.start_pose(robot), st.plant, False)
+    except RobotError as exc:
+        if exc.key == "effort_limit":
+            where = f"robots[{suite.robots.index(cfg.robot)}].effort_limit"
+        else:
+            i = [n.name for n in suite.noise].index(cfg.noise.name)
+            own = dict(cfg.noise.setting_overrides)
+            where = f"noise[{i}].{exc.key}" if exc.key in own else exc.key
+        raise ctx.fail(where, str(exc)) from None
 
 
 def _check_feasible(ctx: _Ctx, robot: Robot, cfg: RunConfig) -> None:

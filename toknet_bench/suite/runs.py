@@ -27,10 +27,10 @@ from .schema import (
 )
 
 #: The real-controller limits a noise case may set for its runs (docs/design.md §5).
-_CASE_LIMITS = ("acceleration_limit", "k_rate_limit", "k_smoothing")
-#: The suite-wide real-controller limits (RolloutSettings names).
+_CASE_LIMITS = ("acceleration_limit", "k_rate_limit", "k_smoothing", "plant")
+#: The suite-wide real-controller limits and the plant (RolloutSettings names).
 _LIMITS = ("acceleration_limit", "position_limits", "position_gain", "k_rate_limit",
-           "k_smoothing")
+           "k_smoothing", "plant")
 #: Every sweep axis, by its runs.csv column (docs/design.md §6): a noise case's ``scale`` is
 #: ``noise_scale``, its ``frequency_scale`` keeps its name; the ``[sweep]`` keys theirs.
 SWEEP_AXES = ("noise_scale", "frequency_scale", *SUITE_SWEEP_KEYS)
@@ -59,6 +59,10 @@ class RobotSpec:
         tool_offset: end-effector offset [m] in the end-effector frame (None: none).
         position_limits: (lower, upper) [rad] per joint, replacing the robot's (None: the
             URDF's; unlimited for a DH table).
+        effort_limit: joint torque limits [N·m], one or one per joint, replacing the robot's
+            (None: the URDF's; none for a DH table).
+        links: a DH table's link inertias, one (mass [kg], com [m], (Ixx, Iyy, Izz, Ixy, Ixz,
+            Iyz) [kg·m²]) per joint (None: no dynamics).
     """
 
     name: str
@@ -73,6 +77,8 @@ class RobotSpec:
     dh: tuple[tuple[float, ...], ...] | None = None
     tool_offset: tuple[float, ...] | None = None
     position_limits: tuple[tuple[float, float], ...] | None = None
+    effort_limit: float | tuple[float, ...] | None = None
+    links: tuple[tuple[float, tuple[float, ...], tuple[float, ...]], ...] | None = None
 
     def load(self) -> Robot:
         """The robot (built once per process and spec; each call a copy with its own data)."""
@@ -82,7 +88,7 @@ class RobotSpec:
     def model_key(self) -> tuple:
         """What defines the robot's model and limits (entries of one name must agree on it)."""
         return (self.source, self.urdf_sha256, self.frame, self.locked_joints, self.dh,
-                self.tool_offset, self.position_limits)
+                self.tool_offset, self.position_limits, self.effort_limit, self.links)
 
     def canonical(self) -> dict[str, Any]:
         """The keys this robot adds to its runs' canonical configuration: none for a bundled
@@ -95,6 +101,8 @@ class RobotSpec:
             "dh": self.dh,
             "tool_offset": self.tool_offset,
             "position_limits": self.position_limits,
+            "effort_limit": self.effort_limit,
+            "links": self.links,
         }
         extra = {k: v for k, v in extra.items() if v is not None}
         return {"robot_model": extra} if extra else {}
@@ -109,7 +117,7 @@ def _build_robot(spec: RobotSpec) -> Robot:
         )
     elif spec.source == "dh":
         assert spec.dh is not None and spec.velocity_limit is not None
-        robot = robot_from_dh(spec.name, spec.dh, spec.velocity_limit)
+        robot = robot_from_dh(spec.name, spec.dh, spec.velocity_limit, links=spec.links)
     else:
         robot = load_robot(spec.name)
     if spec.position_limits is not None:
@@ -117,6 +125,8 @@ def _build_robot(spec: RobotSpec) -> Robot:
         robot = robot.replace(lower_position=lo, upper_position=hi)
     if spec.q0 is not None:
         robot = robot.replace(q0=spec.q0)
+    if spec.effort_limit is not None:
+        robot = robot.replace(effort_limit=spec.effort_limit)
     if spec.tool_offset is not None:
         robot = robot.with_tool_offset(spec.tool_offset)
     return robot
@@ -327,6 +337,7 @@ class RunConfig:
             "epsilon": self.settings.epsilon,
             "control_dt": self.settings.control_dt,
             "feedback_gain": self.settings.feedback_gain,
+            "plant": self.settings.plant,
         }
 
     def velocity_limits(self, robot: Robot) -> np.ndarray:

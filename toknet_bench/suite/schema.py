@@ -136,6 +136,19 @@ VelocityLimit = Annotated[
     _either(Positive, list[Positive]),
     Field(description="joint velocity limit [rad/s], one or one per joint"),
 ]
+EffortLimit = Annotated[
+    _either(Positive, list[Positive]),
+    Field(description="joint torque limits tau_max [N·m] ([N] for a prismatic joint), one or "
+                      "one per joint (default: the URDF's <limit effort>; a DH table has none)"),
+]
+#: How the robot follows the command (docs/design.md §5, "Plants").
+PLANTS = ("kinematic", "dynamic")
+Plant = Annotated[
+    Literal[PLANTS], _Msg(f"unknown plant {{got}} (known: {', '.join(PLANTS)})"),
+    Field(description="how the robot follows the command: kinematic (the joints move exactly "
+                      "as commanded) | dynamic (the rigid-body model, ABA at 0.1 ms substeps, "
+                      "under a velocity servo saturated at the effort limits)"),
+]
 
 
 class _Table(BaseModel):
@@ -202,6 +215,7 @@ class NoiseTable(_Table):
     acceleration_limit: AccelerationLimit | None = None
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
+    plant: Plant | None = None
 
 
 class _RobotTable(_Table):
@@ -213,6 +227,20 @@ class _RobotTable(_Table):
         Field(description="[lower, upper] or one per joint [rad]"),
     ] | None = None
     tool_offset: Annotated[Vec3, _Msg("must be [x, y, z] [m]")] | None = None
+    effort_limit: EffortLimit | None = None
+
+
+class LinkTable(_Table):
+    """A DH robot's ``links`` entry: the inertial data of the body joint i moves, in joint i's
+    frame (docs/design.md §5, "Dynamics")."""
+
+    mass: Positive = Field(description="mass [kg]")
+    com: Annotated[Vec3, _Msg("must be [x, y, z] [m]")] = Field(
+        description="centre of mass [m] in the joint's frame")
+    inertia: Annotated[list[Number], Field(min_length=6, max_length=6),
+                       _Msg("must be [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] [kg·m²]")] = Field(
+        description="inertia about the centre of mass [kg·m²], [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] "
+                    "in the joint frame's axes")
 
 
 class NamedRobot(_RobotTable):
@@ -240,6 +268,10 @@ class DhRobot(_RobotTable):
     ]
     name: Text
     velocity_limit: VelocityLimit = Field(description="[rad/s]; a DH table has none")
+    links: Annotated[list[LinkTable], Field(min_length=1),
+                     _Msg("must be an array of tables ([[robots.links]]), one per joint")
+                     ] | None = Field(None, description="one per joint: the bodies' inertial "
+                                                        "data (without them: no dynamics)")
 
     @model_validator(mode="before")
     @classmethod
@@ -310,6 +342,9 @@ class TaskTable(_Table):
     position: NonNegative | None = Field(None, description="max position error [m]")
     velocity_excess: NonNegative | None = Field(None, description="[rad/s]")
     acceleration_excess: NonNegative | None = Field(None, description="[rad/s²]")
+    torque_excess: NonNegative | None = Field(
+        None, description="max joint torque over the effort limit [N·m] (default 0; judged "
+                          "where the robot has dynamics and effort limits)")
 
 
 class SuiteFile(_Table):
@@ -354,6 +389,7 @@ class SuiteFile(_Table):
     position_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] | None = None
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
+    plant: Plant | None = None
 
 
 def _where(loc: tuple) -> str:
