@@ -1,0 +1,228 @@
+"""Dynamics (docs/design.md §5, "Dynamics", "Plants"): independent checks.
+
+* RNEA, the mass matrix and ABA (pinocchio's and the plant's compiled kernels) against a
+  hand-derived two-link planar arm in a vertical plane (closed-form M, C, g);
+* the compiled kernels against pinocchio's ``rnea``/``aba`` on every bundled robot;
+* the plant's integrator on an unforced, undamped pendulum: its energy (pinocchio's) stays
+  within O(h) of the start, without drift;
+* the servo under a feasible command: its period-end error follows the linear closed loop's
+  recursion and stays within its stated bound;
+* the torque of a run against the definition, bad input named by robot and key.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from toknet_bench import RolloutSettings, load_robot, make_controller, make_path, simulate
+from toknet_bench.errors import ToknetError
+from toknet_bench.loop.plant import SERVO_GAIN, DynamicPlant, servo_bound, substeps
+from toknet_bench.problem.dynamics import (
+    Chain,
+    aba_kernel,
+    check_dynamics,
+    dynamics_missing,
+    inverse_dynamics,
+    joint_torques,
+    mass_matrix,
+    rnea_kernel,
+    workspace,
+)
+from toknet_bench.problem.noise import NoiseChannel
+from toknet_bench.problem.robots import RobotError, robot_from_dh
+
+G = 9.81
+#: The two-link arm: link lengths, centres of mass (along each link) [m], masses [kg], Izz
+#: about the centres of mass [kg·m²].
+L1, LC1, LC2, M1, M2, I1, I2 = 0.5, 0.2, 0.3, 3.0, 2.0, 0.04, 0.03
+
+
+def two_link():
+    """Joint 1 about a horizontal axis (α = π/2: the arm moves in the vertical x-z plane, its
+    y₁ axis up), joint 2 at L1 along link 1; q = 0: both links horizontal."""
+    links = [(M1, (LC1, 0.0, 0.0), (0.01, I1, I1, 0.0, 0.0, 0.0)),
+             (M2, (LC2, 0.0, 0.0), (0.01, I2, I2, 0.0, 0.0, 0.0))]
+    return robot_from_dh("two-link", [[math.pi / 2, 0.0, 0.0, 0.0], [0.0, L1, 0.0, 0.0]],
+                         1.0, links=links, effort_limit=[100.0, 50.0])
+
+
+def closed_form(q, v):
+    """(M, C(q, q̇)q̇, g) of the planar two-link arm (Spong, Robot Modeling and Control §7.4),
+    gravity along −y₁."""
+    c1, c2, s2, c12 = math.cos(q[0]), math.cos(q[1]), math.sin(q[1]), math.cos(q[0] + q[1])
+    M = np.array([
+        [I1 + I2 + M1 * LC1**2 + M2 * (L1**2 + LC2**2 + 2 * L1 * LC2 * c2),
+         I2 + M2 * (LC2**2 + L1 * LC2 * c2)],
+        [I2 + M2 * (LC2**2 + L1 * LC2 * c2), I2 + M2 * LC2**2]])
+    h = -M2 * L1 * LC2 * s2
+    Cv = np.array([h * (2 * v[0] * v[1] + v[1] ** 2), -h * v[0] ** 2])
+    g = np.array([(M1 * LC1 + M2 * L1) * G * c1 + M2 * LC2 * G * c12, M2 * LC2 * G * c12])
+    return M, Cv, g
+
+
+def test_rnea_mass_matrix_and_aba_match_the_two_link_arm():
+    robot = two_link()
+    chain, ws = Chain.of(robot.model).flat(), workspace(2)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q, v, a = rng.uniform(-3, 3, 2), rng.normal(size=2), rng.normal(size=2)
+        M, Cv, g = closed_form(q, v)
+        tau = M @ a + Cv + g
+        np.testing.assert_allclose(inverse_dynamics(robot, q, v, a), tau, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(mass_matrix(robot, q), M, rtol=1e-12, atol=1e-14)
+        out = np.empty(2)
+        rnea_kernel(chain, ws, q, v, a, out)
+        np.testing.assert_allclose(out, tau, rtol=1e-12, atol=1e-12)
+        aba_kernel(chain, ws, q, v, tau, out)
+        np.testing.assert_allclose(out, a, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "xarm7", "z1"])
+def test_compiled_kernels_are_pinocchios(name):
+    """The plant's kernels give pinocchio's rnea and aba (to rounding), and ABA inverts RNEA:
+    ABA(q, q̇, RNEA(q, q̇, a)) = a, the identity the servo's stated error rests on."""
+    robot = load_robot(name)
+    m, d, n = robot.model, robot.model.createData(), robot.nq
+    chain, ws = Chain.of(m).flat(), workspace(n)
+    rng = np.random.default_rng(5)
+    out = np.empty(n)
+    for _ in range(10):
+        q, v, a = robot.random_configuration(rng), rng.normal(size=n), rng.normal(size=n)
+        tau = pin.rnea(m, d, q, v, a).copy()
+        rnea_kernel(chain, ws, q, v, a, out)
+        np.testing.assert_allclose(out, tau, rtol=1e-12, atol=1e-12 * np.abs(tau).max())
+        u = 10 * rng.normal(size=n)
+        aba_kernel(chain, ws, q, v, u, out)
+        ref = pin.aba(m, d, q, v, u)
+        np.testing.assert_allclose(out, ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
+        aba_kernel(chain, ws, q, v, tau, out)
+        np.testing.assert_allclose(out, a, rtol=1e-9, atol=1e-10)
+
+
+def pendulum():
+    return robot_from_dh("pendulum", [[math.pi / 2, 0.0, 0.0, 0.0]], 1.0,
+                         links=[(2.0, (0.4, 0.0, 0.0), (0.01, 0.02, 0.02, 0.0, 0.0, 0.0))],
+                         effort_limit=[1.0])
+
+
+def _energy_deviation(substep: float, seconds: float = 4.0) -> np.ndarray:
+    """|E(t) − E(0)| [J] per period of the unforced pendulum from 0.3 rad at rest (the servo's
+    torque limit set to 0: its every torque is clipped to none)."""
+    robot, dt = pendulum(), 1e-3
+    m, d = robot.model, robot.model.createData()
+    steps = round(seconds / dt)
+    plant = DynamicPlant(robot, dt, steps, substep=substep)
+    plant.tmax[:] = 0.0
+    q = np.array([0.3])
+    e0 = pin.computePotentialEnergy(m, d, q)
+    dev = np.empty(steps)
+    for i in range(steps):
+        q = q + plant.advance(i, q, np.zeros(1), i * dt, NoiseChannel())[0]
+        dev[i] = abs(pin.computeKineticEnergy(m, d, q, plant.v)
+                     + pin.computePotentialEnergy(m, d, q) - e0)
+    assert plant.saturated_share == 1.0 and abs(q[0]) > 1.0  # it swung, under no torque
+    return dev
+
+
+def test_unforced_pendulum_keeps_its_energy_to_the_integrators_order():
+    """Semi-implicit Euler is symplectic and first order: the energy error (of a 2.3 J swing)
+    halves with the substep and does not grow over the run."""
+    coarse, fine = _energy_deviation(1e-4), _energy_deviation(5e-5)
+    assert coarse.max() < 5e-3
+    assert coarse.max() / fine.max() == pytest.approx(2.0, rel=0.02)
+    half = len(coarse) // 2
+    assert coarse[half:].max() <= 1.05 * coarse[:half].max()  # bounded, no drift
+
+
+def test_servo_tracks_a_feasible_command_within_its_stated_error():
+    """Panda under a smooth command (0.2 rad/s sines, no joint near its effort limit): the
+    period-end error follows the linear closed loop's recursion e_i = c(e_{i−1} + Δv_i),
+    c = (1 − K_v h)^N, exactly, and stays within :func:`servo_bound`."""
+    robot, dt, steps = load_robot("panda"), 1e-3, 600
+    plant = DynamicPlant(robot, dt, steps)
+    n_sub = substeps(dt)
+    c = (1.0 - SERVO_GAIN * dt / n_sub) ** n_sub
+    t = dt * np.arange(steps)
+    cmd = 0.2 * np.sin(2 * np.pi * (1.0 + 0.1 * np.arange(7))[None, :] * t[:, None])
+    q, v_pred = robot.q0.copy(), np.zeros(7)
+    for i in range(steps):
+        q = q + plant.advance(i, q, cmd[i], t[i], NoiseChannel())[0]
+        v_pred = cmd[i] - c * (cmd[i] - v_pred)
+        np.testing.assert_allclose(plant.v, v_pred, rtol=0, atol=1e-12)
+    assert plant.saturated == 0
+    jump = np.abs(np.diff(cmd, axis=0, prepend=0.0)).max()
+    assert plant.err_max <= servo_bound(jump, dt)
+    assert plant.err_max == pytest.approx(np.abs(plant.errors).max())
+
+
+def test_dynamic_plant_run_under_a_slow_command():
+    """A slow circle (k ≤ 1, 8 s) on the Panda from rest: the dynamic plant completes it, the
+    servo never saturates, its error is within the bound of the command's own jumps, and
+    the robot stays within 1 mm of the kinematic plant's path."""
+    robot = load_robot("panda")
+    path = make_path("circle", robot.position(robot.q0), 0.05, 8.0, "xy")
+    st = RolloutSettings(t_max=8.1, k_max=1.0, acceleration_limit=0.5, plant="dynamic")
+    res = simulate(robot, path, make_controller("daqp"), st)
+    m, tr = res.metrics, res.trace
+    assert m["status"] == "completed" and m["plant"] == "dynamic"
+    assert m["torque_saturated_share"] == 0.0
+    W = tr[[f"thetadot_{j}" for j in range(7)]].to_numpy()
+    jump = np.abs(np.diff(W, axis=0, prepend=0.0)).max()
+    assert 0 < m["vel_tracking_err_max"] <= servo_bound(jump, 1e-3)
+    assert m["pos_err_max_m"] < 1e-3
+    assert 0 < m["torque_ratio_max"] < 1 and m["torque_excess_max"] == 0.0
+
+
+def test_kinematic_run_torque_is_rnea_of_its_applied_motion():
+    """τ_i = RNEA(θ_i, W_{i−1}, (W_i − W_{i−1})/dt) with W_i = Δθ_i/dt from rest: the trace's
+    tau columns, and torque_ratio_max its max |τ|/τ_max."""
+    robot = load_robot("ur5")
+    path = make_path("circle", robot.position(robot.q0), 0.05, 2.0, "xy")
+    res = simulate(robot, path, make_controller("daqp"),
+                   RolloutSettings(t_max=0.05, k_max=1.0))
+    tr, dt = res.trace, 1e-3
+    th = tr[[f"theta_{j}" for j in range(6)]].to_numpy()
+    final = th[-1] + tr[[f"thetadot_{j}" for j in range(6)]].to_numpy()[-1] * dt
+    W = np.diff(np.vstack([th, final]), axis=0) / dt
+    Wp = np.vstack([np.zeros(6), W[:-1]])
+    m, d = robot.model, robot.model.createData()
+    for i in (0, 1, 17, len(tr) - 1):
+        tau = pin.rnea(m, d, th[i], Wp[i], (W[i] - Wp[i]) / dt)
+        np.testing.assert_allclose(tr[[f"tau_{j}" for j in range(6)]].iloc[i], tau, rtol=1e-9)
+    taus = tr[[f"tau_{j}" for j in range(6)]].to_numpy()
+    assert res.metrics["torque_ratio_max"] == pytest.approx(
+        (np.abs(taus) / robot.effort_limit).max(), rel=1e-12)
+    np.testing.assert_allclose(joint_torques(robot, np.vstack([th, final]), dt), taus,
+                               rtol=1e-12)
+
+
+def test_no_dynamics_no_torque_with_the_reason():
+    robot = load_robot("paper-arm")
+    assert "no inertial data" in dynamics_missing(robot)
+    path = make_path("circle", robot.position(robot.q0), 0.02, 2.0, "xy")
+    res = simulate(robot, path, make_controller("daqp"), RolloutSettings(t_max=0.02),
+                   velocity_limit=0.3)
+    assert math.isnan(res.metrics["torque_ratio_max"])
+    assert "paper-arm has no inertial data" in res.metrics["torque_reason"]
+    assert not any(c.startswith("tau_") for c in res.trace.columns)
+
+
+@pytest.mark.parametrize("make, plant, key, text", [
+    (lambda: load_robot("paper-arm"), "dynamic", "plant", "no inertial data"),
+    (lambda: load_robot("panda").replace(effort_limit=[87, 3, 87, 87, 12, 12, 12]), "dynamic",
+     "effort_limit", "joint 2's effort limit 3 N·m cannot hold the start pose"),
+])
+def test_bad_dynamics_named_by_robot_and_key(make, plant, key, text):
+    robot = make()
+    with pytest.raises(RobotError) as err:
+        check_dynamics(robot, robot.q0, plant, False)
+    assert err.value.key == key and text in str(err.value)
+    assert f"robot {robot.name!r}" in str(err.value)
+    with pytest.raises(ToknetError, match=text):
+        path = make_path("circle", robot.position(robot.q0), 0.02, 2.0, "xy")
+        simulate(robot, path, make_controller("daqp"),
+                 RolloutSettings(t_max=0.01, plant=plant), velocity_limit=0.3)
