@@ -226,3 +226,53 @@ def test_bad_dynamics_named_by_robot_and_key(make, plant, key, text):
         path = make_path("circle", robot.position(robot.q0), 0.02, 2.0, "xy")
         simulate(robot, path, make_controller("daqp"),
                  RolloutSettings(t_max=0.01, plant=plant), velocity_limit=0.3)
+
+
+def test_toppra_time_torque_is_stock_toppra_under_rnea_torque_limits():
+    """UR5 on a fast circle (k* from rest, its torque far above the URDF's limits): TOPP-RA's
+    torque-limited time is longer than its velocity-only time, and it is stock toppra's own
+    TOPPRA set up here by hand (velocity and torque constraints, pinocchio's RNEA as the
+    inverse dynamics, from rest on the run's joint path): at most its time to each fixed end
+    speed tried, and equal (to 1e-11) to stock toppra with the free end (its backward pass
+    from any end speed the velocity limits allow)."""
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint as constraint
+
+    from toknet_bench.reference import toppra as toppra_ref
+
+    robot = load_robot("ur5")
+    path = make_path("circle", robot.position(robot.q0), 0.1, 0.3, "xy")
+    res = simulate(robot, path, make_controller("daqp"), RolloutSettings(t_max=2.0))
+    m, n, dt = res.metrics, robot.nq, 1e-3
+    vmax, tmax = robot.velocity_limit, robot.effort_limit
+    plain, _ = toppra_ref.toppra_reference(res.trace, vmax, task_time=m["task_time_s"])
+    ours, why = toppra_ref.toppra_torque_reference(res.trace, robot, vmax,
+                                                   task_time=m["task_time_s"])
+    assert why == "" and ours > 1.1 * plain > 0
+
+    # the run's joint path and grid as the reference takes them (tests/test_toppra_ref.py)
+    (jpath, knots, _), _ = toppra_ref._run_grid(res.trace, n, toppra_ref.GRID, m["task_time_s"])
+    model, data = robot.model, robot.model.createData()
+    cons = [constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
+            constraint.JointTorqueConstraint(
+                lambda q, v, a: pin.rnea(model, data, q, v, a).copy(),
+                np.column_stack([-tmax, tmax]), np.zeros(n))]
+    # the free end as toppra's own backward pass takes it: any speed the velocity limits
+    # allow at the end, sd_max = min_j v_j / |θ'_j(s_end)|
+    sd_max = float(np.min(vmax / np.abs(jpath(np.array([knots[-1]]), 1)[0])))
+
+    class FreeEnd(toppra.algorithm.TOPPRA):
+        def compute_controllable_sets(self, sdmin, sdmax):
+            return super().compute_controllable_sets(0.0, sd_max)
+
+    def stock(cls, sd_end: float) -> float:
+        algo = cls(cons, jpath, gridpoints=knots, parametrizer="ParametrizeConstAccel")
+        traj = algo.compute_trajectory(0.0, sd_end)
+        return math.nan if traj is None else 0.5 * dt + float(traj.duration)
+
+    free = stock(FreeEnd, 0.0)
+    fixed = [stock(toppra.algorithm.TOPPRA, sd_end) for sd_end in (0.0, 0.5, 1.0, 2.0)]
+    assert sum(math.isfinite(t) for t in fixed) >= 2
+    assert ours <= np.nanmin(fixed) * (1 + 1e-11)  # (the durations summed in other orders)
+    assert ours == pytest.approx(free, rel=1e-11)
