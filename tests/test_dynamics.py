@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -215,17 +216,22 @@ def test_no_dynamics_no_torque_with_the_reason():
     (lambda: load_robot("paper-arm"), "dynamic", "plant", "no inertial data"),
     (lambda: load_robot("panda").replace(effort_limit=[87, 3, 87, 87, 12, 12, 12]), "dynamic",
      "effort_limit", "joint 2's effort limit 3 N·m cannot hold the start pose"),
+    (lambda: load_robot("panda").replace(effort_limit=[87, 87, 87, 87, 12, 12, math.inf]),
+     "torque", "torque_limit",
+     "torque_limit = true needs effort limits: panda has no effort limit on joint(s) 7"),
 ])
 def test_bad_dynamics_named_by_robot_and_key(make, plant, key, text):
     robot = make()
+    torque = plant == "torque"
+    plant = "kinematic" if torque else plant
     with pytest.raises(RobotError) as err:
-        check_dynamics(robot, robot.q0, plant, False)
+        check_dynamics(robot, robot.q0, plant, torque)
     assert err.value.key == key and text in str(err.value)
     assert f"robot {robot.name!r}" in str(err.value)
-    with pytest.raises(ToknetError, match=text):
+    with pytest.raises(ToknetError, match=re.escape(text)):
         path = make_path("circle", robot.position(robot.q0), 0.02, 2.0, "xy")
         simulate(robot, path, make_controller("daqp"),
-                 RolloutSettings(t_max=0.01, plant=plant), velocity_limit=0.3)
+                 RolloutSettings(t_max=0.01, plant=plant, torque_limit=torque), velocity_limit=0.3)
 
 
 def test_toppra_time_torque_is_stock_toppra_under_rnea_torque_limits():
@@ -276,3 +282,48 @@ def test_toppra_time_torque_is_stock_toppra_under_rnea_torque_limits():
     assert sum(math.isfinite(t) for t in fixed) >= 2
     assert ours <= np.nanmin(fixed) * (1 + 1e-11)  # (the durations summed in other orders)
     assert ours == pytest.approx(free, rel=1e-11)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "xarm7"])
+def test_torque_box_keeps_every_command_within_the_effort_limits(name):
+    """Every corner of the torque limit's box (and its centre) needs, by pinocchio's RNEA
+    over the period, |τ| ≤ τ_max, and some corner uses a limit fully (the box is the
+    largest of its shape); at moderate speeds it contains the previous command."""
+    from toknet_bench.problem.dynamics import torque_box
+
+    robot, dt = load_robot(name), 1e-3
+    m, d, n = robot.model, robot.model.createData(), robot.nq
+    rng = np.random.default_rng(11)
+    corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * n)).reshape(n, -1).T
+    for scale in (0.0, 0.5, 3.0):
+        q, v = robot.random_configuration(rng), scale * rng.normal(size=n)
+        centre, half = torque_box(robot, q, v, dt)
+        assert (half > 0).all()
+        worst = 0.0
+        for sign in corners:
+            w = centre + sign * half
+            tau = pin.rnea(m, d, q, v, (w - v) / dt)
+            worst = max(worst, float(np.max(np.abs(tau) / robot.effort_limit)))
+        assert worst <= 1 + 1e-9
+        h = pin.nonLinearEffects(m, d, q, v)
+        if (np.abs(h) < robot.effort_limit).all():
+            np.testing.assert_array_equal(centre, v)
+            assert worst == pytest.approx(1.0, rel=1e-9)
+
+
+def test_torque_limit_keeps_the_runs_torque_within_the_effort_limits():
+    """The Panda on a fast circle (0.8 s, k ramped at 2 1/s): unlimited, its applied motion
+    needs up to ~38× the effort limits; under the torque limit the trace's τ (RNEA of the
+    applied motion) stays within them at every step, and the run completes."""
+    robot = load_robot("panda")
+    path = make_path("circle", robot.position(robot.q0), 0.15, 0.8, "xy")
+    ratios = {}
+    for limit in (False, True):
+        st = RolloutSettings(t_max=2.0, k_max=1.0, k_rate_limit=2.0, feedback_gain=10.0,
+                             torque_limit=limit)
+        res = simulate(robot, path, make_controller("daqp"), st)
+        assert res.metrics["status"] == "completed"
+        taus = res.trace[[f"tau_{j}" for j in range(7)]].to_numpy()
+        ratios[limit] = float((np.abs(taus) / robot.effort_limit).max())
+        assert ratios[limit] == pytest.approx(res.metrics["torque_ratio_max"], rel=1e-12)
+    assert ratios[False] > 10 and ratios[True] <= 1 + 1e-9

@@ -240,6 +240,9 @@ COLUMNS: tuple[Column, ...] = (
            "how the robot follows the command: kinematic (the joints move exactly as "
            "commanded) | dynamic (the rigid-body model under a velocity servo saturated at "
            "the effort limits)"),
+    Column("torque_limit", "", "bool", "runs",
+           "the step's box kept the motor limit |M (qdot - qdot_prev)/dt + h| <= tau_max "
+           "(the largest per-joint box inside it, for every controller)"),
     Column("torque_ratio_max", "-", "float", "runs",
            "max over steps and joints of |tau_j| / tau_max,j: kinematic plant: tau = "
            "RNEA(theta, qdot, qddot) of the applied motion (velocities and accelerations as "

@@ -8,7 +8,9 @@ gives the inequalities G Δq ≤ h of a step; here every limit is a box on the c
 * :class:`PositionDamper`: θ̇ ∈ [γ(θ_min − θ)/dt, γ(θ_max − θ)/dt] [rad/s], and under an
   acceleration limit the braking-distance bound |θ̇| ≤ √(2a·(distance to the limit));
 * :class:`AccelerationLimit`: θ̇ ∈ [θ̇_prev − a·dt, θ̇_prev + a·dt] [rad/s];
-* :class:`KRateLimit`: k ∈ [k_prev − r·dt, k_prev + r·dt] [-].
+* :class:`KRateLimit`: k ∈ [k_prev − r·dt, k_prev + r·dt] [-];
+* :class:`TorqueLimit`: the motor limit |M(θ̇ − θ̇_prev)/dt + h| ≤ τ_max as the largest
+  per-joint box inside it.
 
 :class:`StepBounds` composes them, from the previously applied command, decides whether (5) is
 feasible under the step's box and what the step's controller gets: (5), or on an infeasible
@@ -27,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 import qpsolvers
 
+from ..problem.dynamics import torque_box
 from ..problem.formulation import KinematicQP
 from ..reference.kstar import closed_form
 
@@ -72,6 +75,10 @@ class Limit(ABC):
     def narrow(self, box: Box, q: np.ndarray, prev: np.ndarray, k_prev: float) -> None:
         """Intersect ``box`` with this limit at θ = ``q`` [rad], after the applied command
         θ̇_prev = ``prev`` [rad/s], k_prev [-]."""
+
+    def moved(self, velocity: np.ndarray) -> None:  # noqa: B027 - a no-op by default
+        """The last period's mean applied joint velocity Δθ/dt [rad/s] (a limit that needs
+        it keeps it)."""
 
 
 class VelocityBox(Limit):
@@ -128,14 +135,48 @@ class AccelerationLimit(Limit):
         self.da = np.broadcast_to(np.asarray(acceleration, float) * dt, (n,)).copy()
 
     def narrow(self, box: Box, q: np.ndarray, prev: np.ndarray, k_prev: float) -> None:
-        alo, ahi = prev - self.da, prev + self.da
-        lo2, hi2 = np.maximum(box.lo, alo), np.minimum(box.hi, ahi)
-        bad = lo2 > hi2
-        if bad.any():
-            box.empty = True
-            near = np.where(alo > box.hi, alo, ahi)  # the accel box's end nearest the box
-            lo2, hi2 = np.where(bad, near, lo2), np.where(bad, near, hi2)
-        box.lo, box.hi = lo2, hi2
+        intersect(box, prev - self.da, prev + self.da)
+
+
+def intersect(box: Box, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Narrow ``box``'s θ̇ interval to [``lo``, ``hi``] [rad/s] (a moving limit's box): a joint
+    whose interval comes out empty gets the end of [lo, hi] nearest the box's (the nearest
+    command the limit allows) and marks the box ``empty`` (a hard stop)."""
+    lo2, hi2 = np.maximum(box.lo, lo), np.minimum(box.hi, hi)
+    bad = lo2 > hi2
+    if bad.any():
+        box.empty = True
+        near = np.where(lo > box.hi, lo, hi)  # the limit's end nearest the box
+        lo2, hi2 = np.where(bad, near, lo2), np.where(bad, near, hi2)
+    box.lo, box.hi = lo2, hi2
+
+
+class TorqueLimit(Limit):
+    """The motor limit over the coming period, |M(θ)(θ̇ − θ̇_prev)/dt + h(θ, θ̇_prev)| ≤ τ_max
+    [N·m] (linearized at the step's state; M, h: the robot's pinocchio model), as the largest
+    per-joint box inside that polytope of its shape
+    (:func:`~toknet_bench.problem.dynamics.torque_box`: centred at the zero-torque command,
+    ~30 µs a step for 7 joints). θ̇_prev is the last period's mean applied velocity Δθ/dt
+    (:meth:`moved`), so that a command held over the period (a QP solver's) keeps the
+    torque a run's trace records, τ = RNEA(θ, θ̇_prev, (θ̇ − θ̇_prev)/dt), within τ_max; a
+    network's command varies within the period, and its mean velocity is in the box where
+    its path is. A joint whose interval
+    comes out empty gets the torque box's end nearest the other limits' (as
+    :class:`AccelerationLimit`)."""
+
+    moving = True
+
+    def __init__(self, robot: object, dt: float) -> None:
+        self.robot, self.dt = robot, float(dt)
+        self.velocity = np.zeros(robot.nq)  # the last period's Δθ/dt [rad/s] (rest first)
+
+    def moved(self, velocity: np.ndarray) -> None:
+        if np.isfinite(velocity).all():
+            self.velocity = np.array(velocity, dtype=float)
+
+    def narrow(self, box: Box, q: np.ndarray, prev: np.ndarray, k_prev: float) -> None:
+        centre, half = torque_box(self.robot, q, self.velocity, self.dt)
+        intersect(box, centre - half, centre + half)
 
 
 class KRateLimit(Limit):
@@ -227,11 +268,11 @@ class StepBounds:
     def build(cls, lower: np.ndarray, upper: np.ndarray, dt: float, k_max: float,
               acceleration: float | Sequence[float] | None = None,
               position: tuple[np.ndarray, np.ndarray, float] | None = None,
-              k_rate: float = math.inf) -> StepBounds:
+              k_rate: float = math.inf, torque: object = None) -> StepBounds:
         """The bounds of a rollout: the velocity box [rad/s] and ``k_max``, then the position
         damper (``position``: θ_min, θ_max [rad], γ; with the braking bound under an
-        acceleration limit), the acceleration limit a [rad/s²] and the k rate limit r [1/s]
-        where given (dt [s])."""
+        acceleration limit), the acceleration limit a [rad/s²], the k rate limit r [1/s] and
+        the torque limit of the robot ``torque`` where given (dt [s])."""
         n = len(upper)
         limits: list[Limit] = [VelocityBox(lower, upper, k_max)]
         if position is not None:
@@ -240,6 +281,8 @@ class StepBounds:
             limits.append(AccelerationLimit(acceleration, dt, n))
         if math.isfinite(k_rate):
             limits.append(KRateLimit(k_rate, dt))
+        if torque is not None:
+            limits.append(TorqueLimit(torque, dt))
         return cls(limits, n)
 
     def box(self, q: np.ndarray) -> Box:
@@ -272,8 +315,12 @@ class StepBounds:
             qp = BoxLeastSquares.of(qp, np.append(self.prev, self.k_prev))
         return BoundedStep(rd, qp, qp_true, True)
 
-    def applied(self, w: np.ndarray) -> None:
-        """Remember the step's applied command ``[θ̇; k]`` (a non-finite one is ignored)."""
+    def applied(self, w: np.ndarray, velocity: np.ndarray | None = None) -> None:
+        """Remember the step's applied command ``[θ̇; k]`` (a non-finite one is ignored) and
+        the period's mean applied joint ``velocity`` Δθ/dt [rad/s] (:meth:`Limit.moved`)."""
         n = self.prev.shape[0]
         if np.isfinite(w).all():
             self.prev, self.k_prev = np.array(w[:n], dtype=float), float(w[n])
+        if velocity is not None:
+            for lim in self.limits:
+                lim.moved(velocity)

@@ -88,6 +88,8 @@ class RolloutSettings:
         k_smoothing: σ ≥ 0: adds (σ/2)(k − k_prev)² to the objective (0 = none).
         plant: ``"kinematic"`` (the joints move exactly as commanded) | ``"dynamic"`` (the
             rigid-body model under a velocity servo, :mod:`toknet_bench.loop.plant`).
+        torque_limit: the motor limit |M(θ̇ − θ̇_prev)/dt + h| ≤ τ_max in each step's box
+            (:class:`~toknet_bench.loop.limits.TorqueLimit`; the robot's effort limits).
     """
 
     control_dt: float = 1e-3
@@ -106,6 +108,7 @@ class RolloutSettings:
     k_rate_limit: float = math.inf
     k_smoothing: float = 0.0
     plant: str = "kinematic"
+    torque_limit: bool = False
 
     def __post_init__(self) -> None:
         for name in ("control_dt", "t_max", "epsilon", "divergence_limit"):
@@ -140,7 +143,8 @@ class RolloutSettings:
         """Whether the bounds of (5) change per step (acceleration/position limits, k rate
         limit or smoothing), docs/design.md §5."""
         return (self.acceleration_limit is not None or self.position_limits
-                or math.isfinite(self.k_rate_limit) or self.k_smoothing > 0)
+                or math.isfinite(self.k_rate_limit) or self.k_smoothing > 0
+                or self.torque_limit)
 
 
 @dataclass
@@ -300,7 +304,8 @@ def _bounds(robot: Robot, lower: np.ndarray, upper: np.ndarray,
     pos = ((robot.lower_position, robot.upper_position, st.position_gain)
            if st.position_limits else None)
     return StepBounds.build(lower, upper, float(st.control_dt), st.k_max,
-                            st.acceleration_limit, pos, st.k_rate_limit)
+                            st.acceleration_limit, pos, st.k_rate_limit,
+                            robot if st.torque_limit else None)
 
 
 #: Points of a path tested against the robot's reach (and its corners) [-].
@@ -388,7 +393,7 @@ def _checked_start(robot: Robot, path: Path, q0: np.ndarray | None,
     (:func:`~toknet_bench.problem.dynamics.check_dynamics`)."""
     q, upper = _start_and_limits(robot, q0, velocity_limit)
     check_reachable(robot, path, q, -upper, upper)
-    check_dynamics(robot, q, st.plant, False)
+    check_dynamics(robot, q, st.plant, st.torque_limit)
     return q, -upper, upper
 
 
@@ -494,7 +499,7 @@ def simulate(
         q_next = rec.record(s, q, dtheta, r_true, None if vec is not None else rd, k_star, qp,
                             out, lo, hi)
         if bounds is not None:
-            bounds.applied(out.w)
+            bounds.applied(out.w, dtheta / dt)
         consecutive = 0 if out.ok else consecutive + 1
         s_prev, q, s, t = s, q_next, s + out.ds, (i + 1) * dt
         stamp((h0, h1, h2, h3, clock()))  # the harness ends at the last reading

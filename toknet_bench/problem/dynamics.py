@@ -109,6 +109,34 @@ def torque_figures(tau: np.ndarray, limit: np.ndarray) -> tuple[float, float]:
     return float(np.max(mag / lim)), float(np.max(np.maximum(mag - lim, 0.0)))
 
 
+def torque_box(robot: Robot, q: np.ndarray, v_prev: np.ndarray,
+               dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """A per-joint box (centre, half-widths) [rad/s] of commands θ̇ inside the step's motor
+    limit |M(q)(θ̇ − θ̇_prev)/dt + h(q, θ̇_prev)| ≤ τ_max (linearized at q [rad], θ̇_prev =
+    ``v_prev`` [rad/s], period ``dt`` [s]; the effort limits τ_max [N·m]).
+
+    Its shape is s_j = τ_max,j / M_jj (what joint j could do alone). It is centred at θ̇_prev
+    (continuing the motion, which needs τ = h): half-widths r = α·dt·s with the largest scale
+    that keeps every row, α = min_i (τ_max,i − |h_i|) / (|M| s)_i, so that |τ_i| ≤ |h_i| +
+    Σ_j |M_ij| r_j / dt ≤ τ_max,i for every command in it. Where even continuing exceeds a
+    limit (|h_i| ≥ τ_max,i) it is the largest box of the shape inside the polytope, centred
+    at the zero-torque command c = θ̇_prev − dt·M⁻¹h (the polytope is symmetric about c),
+    with α = min_i τ_max,i / (|M| s)_i. (The centre at θ̇_prev keeps the command that holds
+    the arm against gravity in the box; the box about c, larger, need not contain it.) Cost:
+    one CRBA, one RNEA, and the solve for c where used (pinocchio, numpy)."""
+    q, v = np.asarray(q, dtype=float), np.asarray(v_prev, dtype=float)
+    M = mass_matrix(robot, q)
+    h = bias_torque(robot, q, v)
+    tmax = robot.effort_limit
+    shape = tmax / np.diag(M)
+    reach = np.abs(M) @ shape
+    alpha = float(np.min((tmax - np.abs(h)) / reach))
+    if alpha > 0:
+        return v.copy(), alpha * dt * shape
+    centre = v - dt * np.linalg.solve(M, h)
+    return centre, float(np.min(tmax / reach)) * dt * shape
+
+
 def check_dynamics(robot: Robot, q0: np.ndarray, plant: str, torque_limit: bool) -> None:
     """Raise :class:`~toknet_bench.problem.robots.RobotError` (one line naming the robot, the
     key and the problem) when a run cannot have the dynamics it asks for: a dynamic plant or

@@ -514,7 +514,7 @@ def _check_dynamics(ctx: _Ctx, suite: Suite, robot: Robot, cfg: RunConfig) -> No
 
     st = cfg.settings
     try:
-        check_dynamics(robot, cfg.start_pose(robot), st.plant, False)
+        check_dynamics(robot, cfg.start_pose(robot), st.plant, st.torque_limit)
     except RobotError as exc:
         if exc.key == "effort_limit":
             where = f"robots[{suite.robots.index(cfg.robot)}].effort_limit"

@@ -27,10 +27,10 @@ from .schema import (
 )
 
 #: The real-controller limits a noise case may set for its runs (docs/design.md §5).
-_CASE_LIMITS = ("acceleration_limit", "k_rate_limit", "k_smoothing", "plant")
+_CASE_LIMITS = ("acceleration_limit", "k_rate_limit", "k_smoothing", "plant", "torque_limit")
 #: The suite-wide real-controller limits and the plant (RolloutSettings names).
 _LIMITS = ("acceleration_limit", "position_limits", "position_gain", "k_rate_limit",
-           "k_smoothing", "plant")
+           "k_smoothing", "plant", "torque_limit")
 #: Every sweep axis, by its runs.csv column (docs/design.md §6): a noise case's ``scale`` is
 #: ``noise_scale``, its ``frequency_scale`` keeps its name; the ``[sweep]`` keys theirs.
 SWEEP_AXES = ("noise_scale", "frequency_scale", *SUITE_SWEEP_KEYS)
@@ -164,7 +164,8 @@ class NoiseCase:
             stay designed for the nominal ones (× design_frequency_scale).
         scales, frequency_scales: the swept values of ``scale`` and ``frequency_scale`` (the
             suite file's ``scale = [...]``, ``frequency_scale = [...]``; empty: not swept).
-        setting_overrides: the case's own ``acceleration_limit``/``k_rate_limit``/``k_smoothing``
+        setting_overrides: the case's own ``acceleration_limit``/``k_rate_limit``/``k_smoothing``/
+            ``plant``/``torque_limit``
             (RolloutSettings names), overriding the suite's (docs/design.md §5).
     """
 
@@ -338,6 +339,7 @@ class RunConfig:
             "control_dt": self.settings.control_dt,
             "feedback_gain": self.settings.feedback_gain,
             "plant": self.settings.plant,
+            "torque_limit": self.settings.torque_limit,
         }
 
     def velocity_limits(self, robot: Robot) -> np.ndarray:

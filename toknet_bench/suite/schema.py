@@ -141,6 +141,12 @@ EffortLimit = Annotated[
     Field(description="joint torque limits tau_max [N·m] ([N] for a prismatic joint), one or "
                       "one per joint (default: the URDF's <limit effort>; a DH table has none)"),
 ]
+TorqueLimit = Annotated[
+    bool, _Msg("must be true or false"),
+    Field(description="the motor limit |M (qdot - qdot_prev)/dt + h| <= tau_max [N·m] in each "
+                      "step's box (the largest per-joint box inside it; the robot's effort "
+                      "limits)"),
+]
 #: How the robot follows the command (docs/design.md §5, "Plants").
 PLANTS = ("kinematic", "dynamic")
 Plant = Annotated[
@@ -216,6 +222,7 @@ class NoiseTable(_Table):
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
     plant: Plant | None = None
+    torque_limit: TorqueLimit | None = None
 
 
 class _RobotTable(_Table):
@@ -390,6 +397,7 @@ class SuiteFile(_Table):
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
     plant: Plant | None = None
+    torque_limit: TorqueLimit | None = None
 
 
 def _where(loc: tuple) -> str:
