@@ -9,6 +9,9 @@ run's own boundary conditions) and issue 26 moved the run ids (the structural mo
 bit-identical), and last when issue 30 took a completed run's end error at ``task_time_s``
 (``pos_err_rms_m`` moved; ``pos_err_max_m`` not on this suite) and gave quick a 0.01 rad/s
 velocity tolerance (``meets_task``, ``task_reason``); every other column stayed bit-identical.
+Issue 32 added the dynamics columns (``plant`` … ``toppra_torque_reason``: the paper arm has
+no dynamics, so NaN and the reason) and the met runs' ``task_reason`` says the torque was not
+judged; every other column stayed bit-identical.
 No other column depends on the machine or the time of day on this suite: its solvers run far
 below the profile's 1 s per-solve time limit (``fail_time_limit`` 0 everywhere), ``run_id``
 hashes the configuration, and the sort order is the key columns'.

@@ -72,7 +72,7 @@ def test_run_ids_match_main():
     """Every run of every bundled suite keeps the run_id main's code gave it (the ids were
     dumped from main before the Suite/RunConfig restructuring, tests/data/run_ids_main.json;
     issue 30 moved robots' ids on purpose, its feedback_gain 10 1/s, and added robustness's
-    noise scale ×5)."""
+    noise scale ×5; issue 32 added the dynamics suite)."""
     want = json.loads((Path(__file__).parent / "data" / "run_ids_main.json").read_text())
     assert set(want) == set(suite_names())
     for name, ids in want.items():
@@ -125,7 +125,8 @@ def test_describe_is_what_the_report_reads():
     assert set(d) == {"digest", "description", "source", "profile", "order", "task"}
     # the task tolerances meta.json records: the suite's [task] table, the default for the key
     # it leaves out (acceleration_excess)
-    assert d["task"] == {"position": 1e-3, "velocity_excess": 4e-2, "acceleration_excess": 1e-2}
+    assert d["task"] == {"position": 1e-3, "velocity_excess": 4e-2, "acceleration_excess": 1e-2,
+                         "torque_excess": 0.0}
     assert d["digest"] == suite.digest and len(d["digest"]) == 16
     assert d["description"].startswith("Actuation and measurement noise")
     assert d["source"].endswith("noise-channels.toml")

@@ -10,8 +10,9 @@ Before the run (:meth:`ToppraTrack.prepare`):
    cubic Hermite through the samples and their θ_p'), unlike the exact solver's vertex path;
    a corner of the task path is a corner of θ_p, rounded over one sample.
 2. *Plan*: TOPP-RA (:func:`toknet_bench.reference.toppra.parameterize`) on θ_p under the velocity
-   and acceleration limits, each lowered by ``MARGIN`` (the tracker's headroom), from rest to
-   a free end speed: the planned speed ṡ_p(s) = k, and the plan in time s_p(t), ṡ_p(t).
+   and acceleration limits and, under ``torque_limit``, the torque limits (toppra's
+   ``JointTorqueConstraint``, pinocchio's RNEA), each lowered by ``MARGIN`` (the tracker's
+   headroom), from rest to a free end speed: the planned speed ṡ_p(s) = k, and the plan in time s_p(t), ṡ_p(t).
 
 In the loop (:meth:`ToppraTrack.step`), a least-squares tracking step over the step's own box
 (the QP it is given: ``qp.lower``/``qp.upper`` hold the velocity, acceleration and position
@@ -137,9 +138,10 @@ class ToppraTrack(Controller):
     def prepare(self, robot, path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                 settings) -> None:
         """Plan the run (module docstring): the IK path from ``q0`` [rad] and its TOPP-RA
-        speeds under the velocity box [``lower``, ``upper``] [rad/s] and ``settings``'s
-        acceleration limit, both lowered by the margin."""
-        from ..reference.toppra import parameterize
+        speeds under the velocity box [``lower``, ``upper``] [rad/s], ``settings``'s
+        acceleration limit and (``torque_limit``) the robot's effort limits, all lowered by
+        the margin."""
+        from ..reference.toppra import parameterize, torque_constraint
 
         ss, th, dth = ik_path(robot, path, q0, self.samples)
         geo = _HermitePath(ss, th, dth)
@@ -147,7 +149,11 @@ class ToppraTrack(Controller):
         a = settings.acceleration_limit
         acc = None if a is None else (1.0 - self.margin) * np.broadcast_to(
             np.asarray(a, float), v.shape)
-        sd = parameterize(geo, ss, v, acc, sd_start=0.0 if acc is not None else None)
+        torque = None
+        if getattr(settings, "torque_limit", False):
+            torque = torque_constraint(robot, (1.0 - self.margin) * robot.effort_limit)
+        rest = acc is not None or torque is not None
+        sd = parameterize(geo, ss, v, acc, sd_start=0.0 if rest else None, torque=torque)
         if sd is None:
             raise ToknetError("toppra-track: TOPP-RA found no parameterization of the IK path")
         t, u = plan_in_time(ss, sd)

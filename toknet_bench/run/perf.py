@@ -14,6 +14,7 @@ import math
 import os
 import statistics
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -142,6 +143,42 @@ def rollout_perf(seconds: float = 12.0) -> dict:
     return out
 
 
+def plant_perf(seconds: float = 3.0, repeats: int = 3) -> dict:
+    """A 7-joint control step under each plant, side by side (docs/design.md §5, "Plants"):
+    daqp on the Panda on the dynamics suite's slow circle for ``seconds`` [s] of the run,
+    under the kinematic plant, the dynamic plant and the kinematic plant with the torque
+    limit, one right after the other, ``repeats`` times (after one warm-up run of each: the
+    compiled kernels loaded). ``step_us_median_<plant>_panda`` is the median end-to-end
+    step [µs] over all repeats (the plant's substeps are in the step), and
+    ``dynamic_step_cost_ratio`` / ``torque_limit_step_cost_ratio`` the ratios to the
+    kinematic step [-]."""
+    from ..loop.controllers import make_controller
+    from ..loop.rollout import RolloutSettings, simulate
+    from ..suite.load import load_suite
+
+    suite = load_suite("dynamics")
+    cfg = next(r for r in suite.runs if r.robot.name == "panda" and r.path.name == "slow")
+    robot = cfg.robot.load()
+    q0 = cfg.start_pose(robot)
+    path = cfg.path.build(robot.position(q0))
+    base = replace(suite.settings, t_max=seconds)
+    cases = {"kinematic": base, "dynamic": replace(base, plant="dynamic"),
+             "torque_limit": replace(base, torque_limit=True)}
+    steps: dict[str, list] = {name: [] for name in cases}
+    for rep in range(repeats + 1):
+        for name, st in cases.items():
+            res = simulate(robot, path, make_controller("daqp", suite.profile, suite.epsilon),
+                           st, None, q0, 0, cfg.velocity_limits(robot))
+            if rep:  # the first round warms up
+                steps[name].append(res.timings["step"])
+    med = {name: float(np.median(np.concatenate(v))) * 1e6 for name, v in steps.items()}
+    return {"step_us_median_kinematic_panda": med["kinematic"],
+            "step_us_median_dynamic_panda": med["dynamic"],
+            "step_us_median_torque_limit_panda": med["torque_limit"],
+            "dynamic_step_cost_ratio": med["dynamic"] / med["kinematic"],
+            "torque_limit_step_cost_ratio": med["torque_limit"] / med["kinematic"]}
+
+
 def executor_perf(seeds: int = 4) -> dict:
     """Executor overhead per run [ms] (docs/design.md §7): the local runner's time from a run's
     start (its child forked) to its result written to the results folder, minus the rollout's
@@ -176,6 +213,7 @@ def collect_perf(quick: bool = False) -> dict:
     figures: dict = {}
     figures.update(reference_perf(100 if quick else 300))
     figures.update(rollout_perf(1.2 if quick else 12.0))
+    figures.update(plant_perf(0.5 if quick else 3.0, 1 if quick else 3))
     figures.update(network_perf(quick=quick))
     figures.update(solver_perf(steps=200 if quick else 1000))
     figures.update(executor_perf(2 if quick else 4))
