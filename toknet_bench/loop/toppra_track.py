@@ -12,7 +12,8 @@ Before the run (:meth:`ToppraTrack.prepare`):
 2. *Plan*: TOPP-RA (:func:`toknet_bench.reference.toppra.parameterize`) on θ_p under the velocity
    and acceleration limits and, under ``torque_limit``, the torque limits (toppra's
    ``JointTorqueConstraint``, pinocchio's RNEA), each lowered by ``MARGIN`` (the tracker's
-   headroom), from rest to a free end speed: the planned speed ṡ_p(s) = k, and the plan in time s_p(t), ṡ_p(t).
+   headroom), from rest to a free end speed: the planned speed ṡ_p(s) = k, and the plan in
+   time s_p(t), ṡ_p(t).
 
 In the loop (:meth:`ToppraTrack.step`), a least-squares tracking step over the step's own box
 (the QP it is given: ``qp.lower``/``qp.upper`` hold the velocity, acceleration and position

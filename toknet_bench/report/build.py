@@ -61,6 +61,7 @@ from .data import (
     tuning_rows,
     velocity_limits,
 )
+from .torque import OVER_LIMIT_LINE, effort_limits, over_limit, torque_figure
 
 #: How the index's log charts draw a zero (figures.zero_floor, figures.zero_marks).
 ZERO_NOTE = (f'A zero cannot sit on a log axis: a panel with zeros draws them on a dotted line '
@@ -199,7 +200,8 @@ def _run_figures(res: Results, run: pd.Series, tr: pd.DataFrame, n_runs: int):
     show_lam = _has_values(tr, lam)
     show_comp = _has_values(tr, comp)
     n_series = (
-        4 + 1 + 2 * (nq + 1) + 3 + 2 + (len(lam) if show_lam else 0)
+        4 + 1 + 2 * (nq + 1) + 3 + 2 + len(_trace_columns(tr.columns, "tau_"))
+        + (len(lam) if show_lam else 0)
         + (len(comp) if show_comp else 0)
     )
     budget = _page_budget(n_runs)
@@ -280,6 +282,9 @@ def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp, eps=None) ->
                                                acceleration_limits(res, run))),
         ("k", F.k_figure(tr, buckets)),
     ]
+    torque = torque_figure(tr, buckets, effort_limits(res, run))
+    if torque is not None:
+        figs.insert(4, ("torque", torque))
     if show_lam:
         title = (
             "Network state λ" if is_network(run["solver"]) else "Equality multipliers λ (QP duals)"
@@ -383,10 +388,13 @@ def _front_figures(res: Results, suite: str, runs: pd.DataFrame, colors: dict[st
             continue
         robot, path, noise, channel, seed = (list(k) + [""] * 5)[:5]
         fid = "front-" + "-".join(_slug(str(x)) for x in (suite, *k[:5]) if str(x))
+        over = over_limit(case)
         figs[fid] = F.front_figure(
             case, colors, f"Time-accuracy front — {robot}, path {path}, noise {noise}"
             + (f" ({channel})" if channel and noise != "none" else "")
-            + (f", seed {seed}" if seed else ""))
+            + (f", seed {seed}" if seed else "")
+            + (" (red outline: torque over the effort limits)" if over.any() else ""),
+            over, OVER_LIMIT_LINE)
         out.append(fid)
     return out
 

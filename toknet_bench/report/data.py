@@ -250,11 +250,13 @@ SUMMARY_SPEC = (
     ("task_time_s", "median", "low"),
     ("k_opt_mean", "cmedian", "one"),
     ("time_ratio_toppra", "cmedian", "one"),
+    ("time_ratio_toppra_torque", "cmedian", "one"),
     ("k_opt_min", "cmin", "one"),
     ("pos_err_max_m", "cmax", "low"),
     ("pos_err_rms_m", "cmedian", "low"),
     ("vel_violation_max", "cmax", "low"),
     ("accel_max", "cmax", "low"),
+    ("torque_ratio_max", "cmax", "low"),
     ("eq_residual_max", "cmax", "low"),
     ("solve_time_median_s", "median", "low"),
     ("solve_time_p95_s", "median", "low"),
@@ -271,7 +273,7 @@ ANY_SOLVER_BEST = ("completed", "meets_task", "solver_valid")
 #: The summary columns a run faster than the exact optimum makes look good: a solver with such a
 #: run is not ranked on them (its speed came from leaving the constraints; the task time cell
 #: carries the flag instead of a mark).
-SPEED_COLUMNS = ("task_time_s", "k_opt_mean", "time_ratio_toppra")
+SPEED_COLUMNS = ("task_time_s", "k_opt_mean", "time_ratio_toppra", "time_ratio_toppra_torque")
 #: The flag of a run faster than the exact optimum.
 FASTER_TEXT = "faster than the exact optimum: leaves the constraints"
 
@@ -403,7 +405,7 @@ def _cells(g: pd.DataFrame, flags: pd.DataFrame) -> dict[str, dict]:
             else fmt_int(val)
             if col == "deadline_misses"
             else fmt(val, 6)
-            if col.startswith("k_opt") or col == "time_ratio_toppra"
+            if col.startswith("k_opt") or col.startswith("time_ratio_toppra")
             else fmt(val)
         )
         cells[col] = {"value": val, "text": text}

@@ -551,12 +551,14 @@ FRONT_PANELS = (
 )
 
 
-def front_figure(case: pd.DataFrame, colors: dict[str, str], title: str) -> dict:
+def front_figure(case: pd.DataFrame, colors: dict[str, str], title: str,
+                 outlined: pd.Series | None = None, outline: dict | None = None) -> dict:
     """The time-accuracy front of one case (docs/design.md §6): task time against max
     position error (left) and velocity excess (right), log y, one marker per completed run
     (◆ the exact optimum's point, ● a run on the front, ○ off it); the line joins the front's
     runs (``pareto``) by task time. Zeros are drawn on the panel's floor line
-    (:func:`zero_marks`), their hover says 0."""
+    (:func:`zero_marks`), their hover says 0. The runs ``outlined`` marks (a bool per row of
+    ``case``: the torque over the effort limits) get the marker line ``outline``."""
     done = case[case["status"].astype(str) == "completed"]
     front = done["pareto"].map(lambda v: str(v).strip().lower() in ("true", "1", "1.0")) \
         if "pareto" in done.columns else pd.Series(False, index=done.index)
@@ -586,12 +588,14 @@ def front_figure(case: pd.DataFrame, colors: dict[str, str], title: str) -> dict
         for i in done.index:
             s = str(done.at[i, "solver"])
             sym = "diamond" if s == "exact" else "circle" if front[i] else "circle-open"
+            marker = {"color": colors.get(s, "#444"), "symbol": sym, "size": 10}
+            if outlined is not None and bool(outlined.get(i, False)):
+                marker["line"] = outline
             data.append({
                 "type": "scatter", "mode": "markers", "name": s, "x": [finite(t[i])],
                 "y": [y[i]], "text": [text[i]], "legendgroup": s, "showlegend": p == 0,
                 "hovertemplate": f"{s}<br>%{{x:.6g}} s: %{{text}}<extra></extra>",
-                "marker": {"color": colors.get(s, "#444"), "symbol": sym, "size": 10},
-                "xaxis": f"x{sfx}", "yaxis": f"y{sfx}",
+                "marker": marker, "xaxis": f"x{sfx}", "yaxis": f"y{sfx}",
             })
     lay = layout(title, height=420, margin={"l": 70, "r": 20, "t": 50, "b": 60},
                  shapes=shapes, annotations=notes, **axes)

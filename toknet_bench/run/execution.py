@@ -124,6 +124,8 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
         "velocity_limit": float(limits.max()),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
         "acceleration_limits": _per_joint(cfg.settings.acceleration_limit, len(limits)),
+        # per joint [N·m] (None: none); for the report's torque panel (record only)
+        "effort_limits": [float(v) if math.isfinite(v) else None for v in robot.effort_limit],
         # for the report's checks (record only): the period [s], ε [s], K_p [1/s]
         "control_dt": float(cfg.settings.control_dt),
         "epsilon": float(cfg.settings.epsilon),

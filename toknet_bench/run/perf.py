@@ -153,7 +153,7 @@ def plant_perf(seconds: float = 3.0, repeats: int = 3) -> dict:
     ``dynamic_step_cost_ratio`` / ``torque_limit_step_cost_ratio`` the ratios to the
     kinematic step [-]."""
     from ..loop.controllers import make_controller
-    from ..loop.rollout import RolloutSettings, simulate
+    from ..loop.rollout import simulate
     from ..suite.load import load_suite
 
     suite = load_suite("dynamics")
