@@ -327,3 +327,26 @@ def test_torque_limit_keeps_the_runs_torque_within_the_effort_limits():
         ratios[limit] = float((np.abs(taus) / robot.effort_limit).max())
         assert ratios[limit] == pytest.approx(res.metrics["torque_ratio_max"], rel=1e-12)
     assert ratios[False] > 10 and ratios[True] <= 1 + 1e-9
+
+
+def test_torque_panel_draws_each_joint_against_its_limit():
+    """The run page's torque panel: τ_j / τ_max,j per joint with a limit, ±1 lines; none
+    without torque columns or limits. The front outlines the runs over the limits only."""
+    import pandas as pd
+
+    from toknet_bench.report.torque import over_limit, torque_figure
+
+    t = np.arange(5) * 1e-3
+    tr = pd.DataFrame({"t": t, "tau_0": [0.0, 10, -20, 5, 1], "tau_1": [1.0, 2, 3, 4, 5]})
+    fig = torque_figure(tr, 100, np.array([40.0, math.nan]))
+    lines = [d for d in fig["data"] if d.get("legendgroup") != "limits"]
+    assert len(lines) == 1  # joint 2 has no limit: not drawn
+    y = lines[0]["y"]
+    y = np.frombuffer(__import__("base64").b64decode(y["bdata"]), dtype=y["dtype"]) \
+        if isinstance(y, dict) else np.asarray(y, float)
+    np.testing.assert_allclose(y, [0.0, 0.25, -0.5, 0.125, 0.025])
+    assert sorted(d["y"][0] for d in fig["data"] if d.get("legendgroup") == "limits") == [-1, 1]
+    assert torque_figure(tr.drop(columns=["tau_0", "tau_1"]), 100, np.ones(2)) is None
+    assert torque_figure(tr, 100, None) is None
+    runs = pd.DataFrame({"torque_excess_max": [0.0, 2.5, math.nan]})
+    assert list(over_limit(runs)) == [False, True, False]
