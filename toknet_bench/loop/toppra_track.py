@@ -12,8 +12,8 @@ Before the run (:meth:`ToppraTrack.prepare`):
 2. *Plan*: TOPP-RA (:func:`toknet_bench.reference.toppra.parameterize`) on θ_p under the velocity
    and acceleration limits and, under ``torque_limit``, the torque limits (toppra's
    ``JointTorqueConstraint``, pinocchio's RNEA), each lowered by ``MARGIN`` (the tracker's
-   headroom), from rest to a free end speed: the planned speed ṡ_p(s) = k, and the plan in
-   time s_p(t), ṡ_p(t).
+   headroom), from rest to a free end speed, capped at the loop's ``k_max``: the planned
+   speed ṡ_p(s) = k, and the plan in time s_p(t), ṡ_p(t).
 
 In the loop (:meth:`ToppraTrack.step`), a least-squares tracking step over the step's own box
 (the QP it is given: ``qp.lower``/``qp.upper`` hold the velocity, acceleration and position
@@ -157,6 +157,8 @@ class ToppraTrack(Controller):
         sd = parameterize(geo, ss, v, acc, sd_start=0.0 if rest else None, torque=torque)
         if sd is None:
             raise ToknetError("toppra-track: TOPP-RA found no parameterization of the IK path")
+        # at most the loop's k_max: a plan the step's k bound cannot follow is no plan
+        sd = np.minimum(sd, float(getattr(settings, "k_max", math.inf)))
         t, u = plan_in_time(ss, sd)
         self.plan = {"geo": geo, "ss": ss, "sd": sd, "t": t, "u": u, "q0": np.array(q0, float)}
 
