@@ -8,7 +8,6 @@ of the same results diff cleanly.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import multiprocessing
@@ -32,6 +31,7 @@ from ..results.stats import (
 )
 from ..results.store import atomic_write_bytes
 from . import figures as F
+from . import run_figures as RF
 from .data import (
     AGG_TEXT,
     DEFAULT_PENALTY_S,
@@ -61,6 +61,9 @@ from .data import (
     tuning_rows,
     velocity_limits,
 )
+from .data import slug as _slug
+from .profile_figures import profile_sections
+from .scaling_page import write_scaling_page
 from .torque import OVER_LIMIT_LINE, effort_limits, over_limit, torque_figure
 
 #: How the index's log charts draw a zero (figures.zero_floor, figures.zero_marks).
@@ -275,12 +278,12 @@ def _identity_text(res: Results, run: pd.Series, tr: pd.DataFrame) -> str:
 
 def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp, eps=None) -> list:
     figs = [
-        ("path", F.path_figure(tr, buckets)),
-        ("pos_err", F.pos_err_figure(tr, buckets)),
-        ("velocity", F.velocity_figure(tr, buckets, limits)),
-        ("acceleration", F.acceleration_figure(tr, buckets, control_period(res, run["run_id"]),
+        ("path", RF.path_figure(tr, buckets)),
+        ("pos_err", RF.pos_err_figure(tr, buckets)),
+        ("velocity", RF.velocity_figure(tr, buckets, limits)),
+        ("acceleration", RF.acceleration_figure(tr, buckets, control_period(res, run["run_id"]),
                                                acceleration_limits(res, run))),
-        ("k", F.k_figure(tr, buckets)),
+        ("k", RF.k_figure(tr, buckets)),
     ]
     torque = torque_figure(tr, buckets, effort_limits(res, run))
     if torque is not None:
@@ -289,12 +292,12 @@ def _figures_at(res, run, tr, buckets, limits, show_lam, show_comp, eps=None) ->
         title = (
             "Network state λ" if is_network(run["solver"]) else "Equality multipliers λ (QP duals)"
         )
-        figs.append(("lambda", F.state_figure(tr, buckets, "lam_", title, "λ")))
+        figs.append(("lambda", RF.state_figure(tr, buckets, "lam_", title, "λ")))
     if eps:
-        figs.append(("error_identity", F.error_identity_figure(tr, buckets, eps)))
+        figs.append(("error_identity", RF.error_identity_figure(tr, buckets, eps)))
     if show_comp:
-        figs.append(("comp", F.state_figure(tr, buckets, "comp_", "Compensator states", "state")))
-    figs.append(("solve_time", F.solve_time_figure(tr, buckets)))
+        figs.append(("comp", RF.state_figure(tr, buckets, "comp_", "Compensator states", "state")))
+    figs.append(("solve_time", RF.solve_time_figure(tr, buckets)))
     return figs
 
 
@@ -342,9 +345,13 @@ def _suite_sections(res: Results, colors: dict[str, str]) -> tuple[list[dict], d
                 "Snapshots: solve time vs accuracy",
             )
             acc_fig = fid
+        order = solver_order(res, suite, [*runs.get("solver", []), *snaps.get("solver", [])])
+        prof_figs, profiles = profile_sections(suite, snaps, runs, order, colors, slug)
+        figs.update(prof_figs)
         sections.append(
             {
                 "name": suite,
+                "profiles": profiles,
                 "slug": slug,
                 "summary": summary,
                 "marks_note": marks_note(marks) if marks else "",
@@ -429,11 +436,6 @@ def _noise_limits(res: Results, runs: pd.DataFrame) -> str:
             per_joint = src.startswith("run record")
             texts.append(limits_text(limits) + ("" if per_joint else " (largest joint)"))
     return "; ".join(dict.fromkeys(texts))
-
-
-def _slug(text: str) -> str:
-    s = "".join(c if c.isalnum() else "-" for c in str(text).lower()).strip("-")
-    return s or hashlib.sha1(str(text).encode()).hexdigest()[:8]
 
 
 def _what_was_run(res: Results) -> list[dict]:
@@ -653,10 +655,14 @@ def build_report(root: Path | str, jobs: int = 1) -> Path:
     ]
     files = [
         f
-        for f in ("runs.csv", "snapshots.csv", "breakdown.csv", "columns.csv", "meta.json")
+        for f in ("runs.csv", "snapshots.csv", "breakdown.csv", "performance_profiles.csv",
+                  "columns.csv", "meta.json")
         if (root / f).is_file()
     ]
+    scaling = write_scaling_page(root, res, env, colors, _write_if_changed,
+                                 lambda figs: _figs_json(_clean_nan(figs)))
     index = env.get_template("index.html").render(
+        scaling=scaling,
         title="toknet-bench report",
         prefix="",
         meta=meta,

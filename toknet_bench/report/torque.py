@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 
 from .data import Results
-from .figures import PALETTE, _axis, _line, _sub, figure, layout
+from .figures import PALETTE, axis, figure, layout
+from .run_figures import _line, _sub
 
 #: The front's outline of a run whose applied motion exceeded the effort limits.
 OVER_LIMIT_LINE = {"color": "#d62728", "width": 2.5}
@@ -49,7 +50,7 @@ def torque_figure(tr: pd.DataFrame, buckets: int, limits: np.ndarray | None) -> 
                      "x": [t0, t1], "y": [sign, sign], "hoverinfo": "y",
                      "line": {"color": "#000", "width": 1.5, "dash": "dash"}})
     return figure(data, layout("Joint torques against their effort limits", height=420,
-                               xaxis=_axis("t [s]"), yaxis=_axis("τ / τ_max [-]"),
+                               xaxis=axis("t [s]"), yaxis=axis("τ / τ_max [-]"),
                                margin={"l": 70, "r": 20, "t": 50, "b": 50}))
 
 
