@@ -350,3 +350,29 @@ def test_torque_panel_draws_each_joint_against_its_limit():
     assert torque_figure(tr, 100, None) is None
     runs = pd.DataFrame({"torque_excess_max": [0.0, 2.5, math.nan]})
     assert list(over_limit(runs)) == [False, True, False]
+
+
+def test_meets_task_judges_the_torque_where_it_is_measured():
+    """torque_excess_max over the task's torque_excess fails the task; NaN (no dynamics)
+    skips the test and a met run says why; a table without the columns is judged as
+    before."""
+    import pandas as pd
+
+    from toknet_bench.results.judge import TaskTolerances, judge_task
+
+    base = {"status": "completed", "pos_err_max_m": 1e-4, "vel_violation_max": 0.0,
+            "accel_excess_max": 0.0}
+    runs = pd.DataFrame([
+        {**base, "torque_excess_max": 0.0, "torque_reason": ""},
+        {**base, "torque_excess_max": 0.5, "torque_reason": ""},
+        {**base, "torque_excess_max": math.nan, "torque_reason": "arm has no inertial data"},
+    ])
+    meets, reasons = judge_task(runs, TaskTolerances())
+    assert list(meets) == [True, False, True]
+    assert reasons == ["", "torque excess 5.00e-01 N·m > 0 N·m",
+                       "met; torque not judged: arm has no inertial data"]
+    meets, _ = judge_task(runs, TaskTolerances(torque_excess=1.0))
+    assert list(meets) == [True, True, True]
+    meets, reasons = judge_task(runs.drop(columns=["torque_excess_max", "torque_reason"]),
+                                TaskTolerances())
+    assert list(meets) == [True] * 3 and reasons == [""] * 3

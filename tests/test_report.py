@@ -274,12 +274,16 @@ def test_index_page(results):
     assert summary == ["summary-quick"]
     rows = p.tables["summary-quick"]
     assert [r[0][1] for r in rows] == QUICK_SOLVERS  # one row per solver, suite order
-    assert all(len(r) == 20 for r in rows)  # solver + 19 aggregates
+    assert all(len(r) == 22 for r in rows)  # solver + 21 aggregates
     assert all(r[1][1] == "2/2" for r in rows)  # completed
     # best marked in every numeric column that has a finite entry (among the runs that meet
-    # the task)
-    for j in range(1, 18):
-        assert any("best" in r[j][0] for r in rows), j
+    # the task; the paper arm has no dynamics: its torque columns have none)
+    names = [c for c, _, _ in SUMMARY_SPEC]
+    torque = {"torque_ratio_max", "time_ratio_toppra_torque"}
+    for j in [1 + i for i, c in enumerate(names[:19]) if c not in torque]:
+        assert any("best" in r[j][0] for r in rows), names[j - 1]
+    for c in torque:
+        assert all(r[1 + names.index(c)][1] == "–" for r in rows), c  # fmt(NaN)
     # shifted geometric means: best = 1 per mode, shift stated
     text = index.read_text()
     assert "shift <b>sh = 1.000e-05 s</b>" in text
@@ -435,8 +439,11 @@ def test_report_columns_are_schema_columns():
     spec_cols = [c for c, _, _ in SUMMARY_SPEC if c != "completed"]
     # every summary column is a run metric, or the TOPP-RA ratio computed where runs finish, or
     # the task's judgement decided where runs.csv is built, or the fallback steps the loop counts
-    assert set(spec_cols) - {"time_ratio_toppra", "meets_task", "fallback_steps"} <= set(
-        RUN_METRICS)
+    # (and the torque columns of the robot's dynamics, computed where the loop ends)
+    late = {"time_ratio_toppra", "meets_task", "fallback_steps", "torque_ratio_max",
+            "time_ratio_toppra_torque"}
+    assert set(spec_cols) - late <= set(RUN_METRICS)
+    assert all(BY_NAME[c].in_table("runs") for c in late)
     assert BY_NAME["fallback_steps"].in_table("runs")
     assert BY_NAME["meets_task"].in_table("runs")
     assert BY_NAME["time_ratio_toppra"].in_table("runs")

@@ -46,7 +46,7 @@ def test_derived_lists():
     assert set(RUN_STRING_COLUMNS) == {
         "run_id", "suite", "robot", "path", "noise", "channel", "solver", "profile", "status",
         "reason", "solver_invalid_reason", "task_reason", "toppra_reason", "sweep_axis",
-        "solver_version",
+        "plant", "torque_reason", "toppra_torque_reason", "solver_version",
         "toknet_bench_version",
         "toknet_bench_commit", "numpy_version", "pinocchio_version",
     }

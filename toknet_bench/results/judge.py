@@ -84,7 +84,8 @@ def judge_task(runs: pd.DataFrame, tol: TaskTolerances) -> tuple[np.ndarray, lis
     tolerance ('' when met). A run without ``accel_excess_max`` had no acceleration limit
     (0 excess); a NaN position error or velocity excess (never measured) fails. A NaN torque
     excess (no dynamics or no effort limits: :data:`SKIPPED_WHEN_NAN`) skips that test, and a
-    run that meets the task says so: 'met; torque not judged: <torque_reason>'."""
+    run that meets the task says why when the table gives a reason: 'met; torque not judged:
+    <torque_reason>'."""
     status = runs["status"].astype(str).to_numpy() if len(runs) else np.array([], dtype=str)
     values = {col: _metric(runs, col, 0.0 if col == "accel_excess_max" else math.nan)
               for col, _, _, _ in TESTS}
@@ -102,8 +103,8 @@ def judge_task(runs: pd.DataFrame, tol: TaskTolerances) -> tuple[np.ndarray, lis
         for col, attr, label, unit_ in TESTS:
             v, limit = values[col][i], getattr(tol, attr)
             if col in SKIPPED_WHEN_NAN and math.isnan(v):
-                what = SKIPPED_WHEN_NAN[col][0]
-                skipped.append(f"{what} not judged" + (f": {why[col][i]}" if why[col][i] else ""))
+                if why[col][i]:  # (a table without the column: no reason, nothing to say)
+                    skipped.append(f"{SKIPPED_WHEN_NAN[col][0]} not judged: {why[col][i]}")
                 continue
             if not v <= limit:  # NaN fails
                 meets[i], reasons[i] = False, f"{label} {v:.2e} {unit_} > {limit:.2g} {unit_}"
