@@ -72,7 +72,7 @@ def test_run_ids_match_main():
     """Every run of every bundled suite keeps the run_id main's code gave it (the ids were
     dumped from main before the Suite/RunConfig restructuring, tests/data/run_ids_main.json;
     issue 30 moved robots' ids on purpose, its feedback_gain 10 1/s, and added robustness's
-    noise scale ×5; issue 32 added the dynamics suite)."""
+    noise scale ×5; issue 33 added the noise-families suite, issue 32 the dynamics suite)."""
     want = json.loads((Path(__file__).parent / "data" / "run_ids_main.json").read_text())
     assert set(want) == set(suite_names())
     for name, ids in want.items():
@@ -387,6 +387,7 @@ def test_bundled_suites_validate_against_the_written_json_schema(tmp_path, capsy
     out = tmp_path / "suite.schema.json"
     assert main(["schema", "-o", str(out)]) == 0
     schema = json.loads(out.read_text())
+    json.dumps(schema, allow_nan=False)  # strict JSON (no Infinity) that any editor reads
     assert main(["schema"]) == 0
     assert json.loads(capsys.readouterr().out) == schema
     jsonschema.Draft202012Validator.check_schema(schema)
