@@ -398,13 +398,23 @@ def _key_rows(table: dict, prefix: str, titles: dict[str, str]) -> list[tuple[st
              else "", node.get("description", "")) for key, node in table["properties"].items()]
 
 
+def _list_refs(node: dict) -> list[dict]:
+    """The table refs a list key's items take: one kind (a DH robot's ``links``) or one of
+    several (a noise sum's ``terms``), the list optional or not (anyOf with null)."""
+    refs = []
+    for alt in node.get("anyOf", [node]):
+        items = alt.get("items", {})
+        refs += [items] if "$ref" in items else [n for n in items.get("oneOf", ()) if "$ref" in n]
+    return refs
+
+
 def _nested_tables(defs: dict, tables: list[tuple[str, str, str]]) -> list[tuple[str, str, str]]:
-    """The tables a list key of ``tables`` holds, one of several kinds (a noise sum's
-    ``terms``), not listed yet: (title, key prefix, $defs name)."""
+    """The tables a list key of ``tables`` holds (a noise sum's ``terms``, a DH robot's
+    ``links``), not listed yet: (title, key prefix, $defs name)."""
     seen, out = {name for _, _, name in tables}, []
     for _, prefix, parent in [*tables]:
         for key, node in defs[parent].get("properties", {}).items():
-            for ref in (n for n in node.get("items", {}).get("oneOf", ()) if "$ref" in n):
+            for ref in _list_refs(node):
                 name = ref["$ref"].rsplit("/", 1)[-1]
                 if name not in seen:
                     seen.add(name)

@@ -419,6 +419,8 @@ class LinkTable(_Table):
     """A DH robot's ``links`` entry: the inertial data of the body joint i moves, in joint i's
     frame (docs/design.md §5, "Dynamics")."""
 
+    model_config = ConfigDict(**_Table.model_config, title="DH link")
+
     mass: Positive = Field(description="mass [kg]")
     com: Annotated[Vec3, _Msg("must be [x, y, z] [m]")] = Field(
         description="centre of mass [m] in the joint's frame")
