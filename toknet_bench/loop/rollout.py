@@ -416,11 +416,13 @@ def _verdict(
     return None
 
 
-def _orientation_error(robot: Robot, thetas: np.ndarray, pose: bool) -> float:
+def _pose_error(robot: Robot, rec: TraceRecorder, pose: bool) -> dict[str, float]:
     """A pose task's ``orient_err_max_rad``: the largest angle [rad] between the end
-    effector's orientation at ``thetas`` (the true θ at the step starts and the end) and at
-    the first of them; NaN for a position task."""
-    return float(np.nanmax(robot.orientation_errors(thetas, thetas[0]))) if pose else math.nan
+    effector's orientation at the true θ of the step starts and the end and at the first of
+    them; NaN for a position task."""
+    thetas = rec.TH[: rec.count + 1]
+    err = float(np.nanmax(robot.orientation_errors(thetas, thetas[0]))) if pose else math.nan
+    return {"orient_err_max_rad": err}
 
 
 def _final_error(robot: Robot, path: Path, q_start: np.ndarray, q: np.ndarray, s: float,
@@ -543,8 +545,7 @@ def simulate(
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
                           tolerance=tolerance, check_k=not isinstance(channel, MeasurementNoise),
                           acceleration_limit=st.acceleration_limit, final_theta=q)
-    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()),
-                   orient_err_max_rad=_orientation_error(robot, rec.TH[: rec.count + 1], orient),
+    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), **_pose_error(robot, rec, orient),
                    fallback_steps=0 if bounds is None else bounds.fallbacks, reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
                    s_final=float(s), t_final=float(t), **figures)
