@@ -227,7 +227,7 @@ def test_smoothed_exact_is_the_smoothed_optimum(arm, short_circle):
 def test_toppra_ratio_short_circle(arm, short_circle):
     """The exact solver with velocity limits only is time-optimal on its own joint path,
     whichever vertex path it takes (its null-space motion moves with rounding): ratio 1 within
-    the reference's 5e-5 (toppra_ref's docstring)."""
+    the reference's 5e-5 (reference/toppra.py's docstring)."""
     res = simulate(arm, short_circle, make_controller("exact"), RolloutSettings(t_max=6.0),
                    velocity_limit=0.3)
     t = toppra_time(res.trace, np.full(arm.nq, 0.3), task_time=res.metrics["task_time_s"])

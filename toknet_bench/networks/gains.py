@@ -34,9 +34,9 @@ level2     1000, 1500, 2000       3.98e4     1.00e12    977               3.1e4
 level3     2000, 2500, 4000       3.98e4     1.26e12    764               3.06e4
 =========  =====================  =========  =========  ================  =============
 
-in line with the design point of docs/design.md §2 (c₀ ≈ 1e4, c₁ ≈ 1e11 → ≈ 500/s for the
-base frequencies). The slowest rate saturates (≈ 540/s for the base frequencies however large
-the gains), so bigger gains would only cost step size.
+in line with the first eigenvalue scan (docs/validation.md, "The networks": c₀ ≈ 1e4,
+c₁ ≈ 1e11 → ≈ 500/s for the base frequencies). The slowest rate saturates (≈ 540/s for
+the base frequencies however large the gains), so bigger gains would only cost step size.
 """
 
 from __future__ import annotations

@@ -301,7 +301,7 @@ def _xi(kind, fused, net, ie, x, dx, tmp):
 def _f(kind, fused, comp, rate, net, ie, wt, phi, x, dx, tmp):
     """dx = f(x) at noise value φ: ξ (in dx[:N]) turned into ẇ, and, with ``comp``, the
     compensator of eq. (11): φ̂ in ẇ and μ₀', μᵢ', ηᵢ'. With ``rate``, ẇ within ±``net.rate``
-    (:func:`_bound`), and μ₀' = ξ + ε(ẇ − ẇ_bounded) (docs/design.md §2 "Rate limits")."""
+    (:func:`_bound`), and μ₀' = ξ + ε(ẇ − ẇ_bounded) (docs/design.md §2 "Acceleration limit")."""
     _xi(kind, fused, net, ie, x, dx, tmp)
     m, N = net.M.shape[0], net.M.shape[1]
     if not comp:

@@ -598,7 +598,7 @@ def sweep_claims(runs: pd.DataFrame, thresholds: dict) -> list[dict]:
     mismatch — the ratio twin / nt of ``vel_violation_max``, where state noise shows (it
     reaches the joints through the lag, docs/design.md §3) — with both breakdown points; and
     per solver swept in ε, the log-log slope of its ``pos_err_max_m`` against ε (the error
-    bound ε/‖ṙ_d‖ of docs/design.md §8 is linear in ε)."""
+    bound ε/‖ṙ_d‖ of docs/design.md §6 is linear in ε)."""
     from ..results.breakdown import breakdown_point, curves, holds
 
     found: dict[tuple, tuple[pd.DataFrame, float]] = {}
@@ -645,7 +645,7 @@ def sweep_claims(runs: pd.DataFrame, thresholds: dict) -> list[dict]:
         rows.append(
             {
                 "claim": f"{path}/{noise}: {solver}'s position error scales with ε",
-                "paper": "ε: the networks' time scale; e = e(0) − ε(λ − λ(0)) (docs/design.md §8)",
+                "paper": "ε: the networks' time scale; e = e(0) − ε(λ − λ(0)) (docs/design.md §6)",
                 "measured": f"log-log slope {slope:.2f} (ε {pts})",
                 "verdict": _verdict(None if math.isnan(slope) else bool(lo <= slope <= hi)),
             }

@@ -6,7 +6,7 @@ product; every run is a :class:`RunConfig` that refers to those objects, and who
 is a hash of its whole configuration (stable across processes and machines; the run and its
 parts are :mod:`.runs`). The file's
 schema is :mod:`.schema`; here are the checks that need more than the file. See
-``README.md`` ("Suite files") and docs/design.md §7 for the format.
+``README.md`` ("Suite files") and docs/reference.md ("Suite files") for the format.
 """
 
 from __future__ import annotations

@@ -40,7 +40,7 @@ SWEEP_AXES = ("noise_scale", "frequency_scale", *SUITE_SWEEP_KEYS)
 @dataclass(frozen=True)
 class RobotSpec:
     """A robot of the suite: a bundled robot, a URDF file or a DH table, and the suite's
-    overrides (docs/design.md §7, "robots entry").
+    overrides (docs/reference.md, "robots entry").
 
     Attributes:
         name: robot name (a bundled robot's, ``toknet-bench list robots``, when
