@@ -82,3 +82,24 @@ def test_readme_links_into_design_have_anchors():
     bare = [m.group(1) for m in LINK.finditer(text)
             if m.group(2) == "docs/design.md" and m.group(1) != "docs/design.md"]
     assert not bare, f"README links into docs/design.md without an anchor: {bare}"
+
+
+DESIGN_MAX_LINES = 800  # issue 31: design.md stays readable; details go to reference/validation
+
+
+def test_design_is_short_and_has_contents_of_its_sections():
+    """docs/design.md has at most 800 lines and opens with a table of contents: one list entry
+    per ## heading, in order, each entry's first link that heading's anchor; every other link of
+    the contents lands on a heading of the page."""
+    path = ROOT / "docs" / "design.md"
+    text = path.read_text()
+    assert len(text.splitlines()) <= DESIGN_MAX_LINES, f"design.md: {len(text.splitlines())} lines"
+    toc = re.search(r"^\*\*Contents\*\*\n((?:- .*\n)+)", text, re.M)
+    assert toc, "design.md has no '**Contents**' list"
+    body = re.sub(r"^```.*?^```", "", text, flags=re.M | re.S)
+    sections = [github_anchor(h) for h in re.findall(r"^## +(.+?) *$", body, re.M)]
+    entries = [LINK.search(line) for line in toc.group(1).splitlines()]
+    firsts = [m.group(2).removeprefix("#") if m else None for m in entries]
+    assert firsts == sections, f"contents {firsts} against ## headings {sections}"
+    targets = [m.group(2) for m in LINK.finditer(toc.group(1))]
+    assert all(t.startswith("#") and t[1:] in anchors(path) for t in targets), targets
