@@ -1,5 +1,5 @@
 """What theory says of the noise families, on the closed loop (issue 33; derived in
-docs/design.md §3 "What the families do to each solver"): hand-derived expectations, not
+docs/validation.md "The noise families' theory"): hand-derived expectations, not
 figures of the code under test.
 
 The set-up: the quick suite's paper-arm circle (radius 25 mm, S = 2 s, ±0.3 rad/s, ε = 1e-4,

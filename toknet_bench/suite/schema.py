@@ -142,6 +142,25 @@ VelocityLimit = Annotated[
     _either(Positive, list[Positive]),
     Field(description="joint velocity limit [rad/s], one or one per joint"),
 ]
+EffortLimit = Annotated[
+    _either(Positive, list[Positive]),
+    Field(description="joint torque limits tau_max [N·m] ([N] for a prismatic joint), one or "
+                      "one per joint (default: the URDF's <limit effort>; a DH table has none)"),
+]
+TorqueLimit = Annotated[
+    bool, _Msg("must be true or false"),
+    Field(description="the motor limit |M (qdot - qdot_prev)/dt + h| <= tau_max [N·m] in each "
+                      "step's box (the largest per-joint box inside it; the robot's effort "
+                      "limits)"),
+]
+#: How the robot follows the command (docs/design.md §5, "Plants").
+PLANTS = ("kinematic", "dynamic")
+Plant = Annotated[
+    Literal[PLANTS], _Msg(f"unknown plant {{got}} (known: {', '.join(PLANTS)})"),
+    Field(description="how the robot follows the command: kinematic (the joints move exactly "
+                      "as commanded) | dynamic (the rigid-body model, ABA at 0.1 ms substeps, "
+                      "under a velocity servo saturated at the effort limits)"),
+]
 
 
 class _Table(BaseModel):
@@ -348,6 +367,8 @@ class _CaseKeys(_Table):
     acceleration_limit: AccelerationLimit | None = None
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
+    plant: Plant | None = None
+    torque_limit: TorqueLimit | None = None
 
 
 class SumCase(_CaseKeys):
@@ -391,6 +412,22 @@ class _RobotTable(_Table):
     tool_offset: Annotated[Vec3, _Msg("must be [x, y, z] [m]")] | None = Field(
         None, description="the end-effector point in the last joint's frame [m] "
                           "(docs/design.md §4)")
+    effort_limit: EffortLimit | None = None
+
+
+class LinkTable(_Table):
+    """A DH robot's ``links`` entry: the inertial data of the body joint i moves, in joint i's
+    frame (docs/design.md §5, "Dynamics")."""
+
+    model_config = ConfigDict(**_Table.model_config, title="DH link")
+
+    mass: Positive = Field(description="mass [kg]")
+    com: Annotated[Vec3, _Msg("must be [x, y, z] [m]")] = Field(
+        description="centre of mass [m] in the joint's frame")
+    inertia: Annotated[list[Number], Field(min_length=6, max_length=6),
+                       _Msg("must be [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] [kg·m²]")] = Field(
+        description="inertia about the centre of mass [kg·m²], [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] "
+                    "in the joint frame's axes")
 
 
 class NamedRobot(_RobotTable):
@@ -429,6 +466,10 @@ class DhRobot(_RobotTable):
     ]
     name: Text = Field(description="the robot's name, not a bundled robot's")
     velocity_limit: VelocityLimit = Field(description="[rad/s]; a DH table has none")
+    links: Annotated[list[LinkTable], Field(min_length=1),
+                     _Msg("must be an array of tables ([[robots.links]]), one per joint")
+                     ] | None = Field(None, description="one per joint: the bodies' inertial "
+                                                        "data (without them: no dynamics)")
 
     @model_validator(mode="before")
     @classmethod
@@ -515,6 +556,10 @@ class TaskTable(_Table):
     acceleration_excess: NonNegative | None = Field(
         None, description="max excess of an applied joint acceleration over its limit "
                           f"[rad/s²] (default {_TASK.acceleration_excess:g})")
+    torque_excess: NonNegative | None = Field(
+        None, description="max excess of a joint torque over its effort limit [N·m] (default "
+                          f"{_TASK.torque_excess:g}; judged where the robot has dynamics and "
+                          "effort limits)")
 
 
 class SuiteFile(_Table):
@@ -577,6 +622,8 @@ class SuiteFile(_Table):
         None, description=f"the damper's gain γ [-] (default {RolloutSettings.position_gain})")
     k_rate_limit: KRateLimit | None = None
     k_smoothing: KSmoothing | None = None
+    plant: Plant | None = None
+    torque_limit: TorqueLimit | None = None
 
 
 def _where(loc: tuple) -> str:
