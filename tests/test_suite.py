@@ -126,7 +126,7 @@ def test_describe_is_what_the_report_reads():
     # the task tolerances meta.json records: the suite's [task] table, the default for the key
     # it leaves out (acceleration_excess)
     assert d["task"] == {"position": 1e-3, "velocity_excess": 4e-2, "acceleration_excess": 1e-2,
-                         "torque_excess": 0.0}
+                         "orientation": 1e-2, "torque_excess": 0.0}
     assert d["digest"] == suite.digest and len(d["digest"]) == 16
     assert d["description"].startswith("Actuation and measurement noise")
     assert d["source"].endswith("noise-channels.toml")
@@ -306,6 +306,29 @@ def test_solver_selection_at_planning():
          r"robots\[0\].q0: panda: joint 4 starts at 0, outside its position limits \[-3.07"),
         ({"robots": ["paper-arm", {"name": "paper-arm", "tool_offset": [0, 0, 0.1]}]},
          r"robots\[1\].name: 'paper-arm' names robots\[0\] too, a different model"),
+        # robots of any size and pose tasks (issue 34)
+        ({"robots": ["chain-1"]}, r"robots\[0\].name: robot 'chain-1': a chain has 3 to 256 "
+         r"joints \(chain-N with N from 3 to 256\), got N = 1$"),
+        ({"robots": ["chain-0"]}, r"robots\[0\].name: robot 'chain-0': .* got N = 0$"),
+        ({"robots": [{"name": "chain-257"}]}, r"robots\[0\].name: robot 'chain-257': a chain has "
+         r"3 to 256 joints .* got N = 257$"),
+        ({"robots": ["chain-5"], "tasks": ["pose"]},
+         r'my.toml: tasks: "pose" on robots\[0\] \(chain-5\): its end effector\'s orientation '
+         r"cannot be held: J at the start pose has rank 5 < 6 \(5 joints"),
+        ({"robots": ["chain-5"], "orientation": True}, r'my.toml: orientation: "pose" on robots'),
+        # a planar arm: seven parallel axes turn its frame about z only
+        ({"robots": [{"dh": [[0, 0.1 if i else 0, 0, 0] for i in range(7)], "name": "planar7",
+                      "velocity_limit": 1.0, "q0": [0.3] * 7}], "tasks": ["pose"]},
+         r"tasks: \"pose\" on robots\[0\] \(planar7\): .* rank 3 < 6 \(7 joints; its angular "
+         r"rows rank 1 of 3\)"),
+        ({"tasks": ["yaw"]}, r"tasks\[0\]: unknown task 'yaw' \(known: position, pose\)"),
+        ({"tasks": []}, "tasks: must be a non-empty list of tasks"),
+        ({"tasks": ["pose", "pose"]}, "tasks: 'pose' is listed twice"),
+        ({"tasks": ["pose"], "orientation": True}, "give either 'orientation' or 'tasks'"),
+        ({"robots": [{"name": "chain-7", "solvers": ["osqp"]}]},
+         r"robots\[0\].solvers: chain-7: 'osqp' is not one of the suite's solvers"),
+        ({"robots": [{"name": "chain-7", "solvers": "exact"}]},
+         r"robots\[0\].solvers: must be a list of solver names"),
     ],
 )
 def test_bad_suites_name_the_problem(change, match):
@@ -454,3 +477,29 @@ def test_the_cli_refuses_a_path_beyond_reach_with_exit_2(tmp_path):
     assert res.returncode == 2 and len(lines) == 1, res.stderr
     assert "path 'circle': leaves the reach of robot 'paper-arm'" in lines[0]
     assert not out.exists()  # refused before any run
+
+
+def test_tasks_make_a_run_each_and_say_which():
+    """``tasks = ["position", "pose"]``: each robot × path × noise × seed × solver twice, the
+    pose run with orientation (m = 6) and an id of its own; meta.json's order lists them."""
+    suite = parse_suite({**MINIMAL, "robots": ["chain-7", "mobile-panda"],
+                         "tasks": ["position", "pose"]})
+    assert [(r.robot.name, r.settings.orientation) for r in suite.runs] == [
+        ("chain-7", False), ("chain-7", True), ("mobile-panda", False), ("mobile-panda", True)]
+    assert len({r.run_id for r in suite.runs}) == 4
+    assert suite.describe()["order"]["tasks"] == ["position", "pose"]
+    legacy = parse_suite({**MINIMAL, "orientation": True})
+    assert [r.settings.orientation for r in legacy.runs] == [True]
+    assert "tasks" not in parse_suite(MINIMAL).describe()["order"]  # meta.json as it was
+
+
+def test_a_robots_solvers_select_its_runs_and_keep_their_ids():
+    """``robots[i].solvers``: that robot runs only those of the suite's solvers; the runs it
+    keeps have the ids they have without the key."""
+    base = {**MINIMAL, "solvers": ["exact", "daqp"]}
+    full = parse_suite({**base, "robots": ["chain-7", "chain-14"]})
+    some = parse_suite({**base, "robots": [{"name": "chain-7", "solvers": ["daqp"]},
+                                           "chain-14"]})
+    assert [(r.robot.name, r.solver) for r in some.runs] == [
+        ("chain-7", "daqp"), ("chain-14", "exact"), ("chain-14", "daqp")]
+    assert [r.run_id for r in some.runs] == [r.run_id for r in full.runs[1:]]

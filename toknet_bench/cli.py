@@ -110,8 +110,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     suite = load_suite(args.suite, profile=args.profile)
     out = _out_dir(args, suite.name)
-    if args.executor == "dask" and not args.scheduler:
-        raise ToknetError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
     check_timeout(args.timeout)
     check_results_folder(out)
     runs, snap_solvers = select(suite, args.solvers)
@@ -178,13 +176,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _list_robots() -> None:
+    from .problem.chains import CHAIN_MAX, CHAIN_MIN, CHAIN_SPEED_BUDGET
     from .problem.robots import load_robot, robot_names
 
-    print(f"{'robot':<10} {'joints':>6}  {'frame':<16} velocity limits [rad/s]")
+    print(f"{'robot':<12} {'joints':>7}  {'frame':<16} velocity limits [rad/s; base m/s]")
     for name in robot_names():
         r = load_robot(name)
         lim = ", ".join(f"{v:g}" for v in r.velocity_limit)
-        print(f"{name:<10} {r.nq:>6}  {r.frame:<16} ±[{lim}]")
+        print(f"{name:<12} {r.nq:>7}  {r.frame:<16} ±[{lim}]")
+    print(f"{'chain-N':<12} {f'{CHAIN_MIN}-{CHAIN_MAX}':>7}  {'ee_tool':<16} "
+          f"±{CHAIN_SPEED_BUDGET:g}/N each (generated: N joints, 1 m reach)")
 
 
 def _list_solvers() -> None:
@@ -572,8 +573,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_jobs(p, "tasks", "1 for the least timing interference")
     p.add_argument("--executor", choices=["local", "dask"], default="local",
                    help="where the tasks run: local worker processes, or a Dask cluster "
-                        "(--scheduler)")
-    p.add_argument("--scheduler", help="Dask scheduler address for --executor dask")
+                        "(--scheduler; without it, a local one of --jobs worker processes)")
+    p.add_argument("--scheduler", help="Dask scheduler address for --executor dask (default: "
+                   "a local Dask cluster of --jobs worker processes)")
     add_resume(p, "skip runs already in --out")
     p.add_argument("--overwrite", action="store_true",
                    help="delete results of another version of the suite in --out")

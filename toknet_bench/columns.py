@@ -239,6 +239,10 @@ COLUMNS: tuple[Column, ...] = (
     Column("fallback_steps", "", "int", "runs",
            "steps where (5) under the step's box was infeasible: a QP solver got the "
            "box-keeping least-squares fallback, a network kept the box"),
+    Column("orient_err_max_rad", "rad", "float", "runs",
+           "pose tasks (task_dim 6): max angle between the end effector's orientation and its "
+           "start orientation, which the task holds, over the step starts and the end (NaN: a "
+           "position task)"),
     # the robot's dynamics (docs/design.md §5, "Dynamics", "Plants"; §6)
     Column("plant", "", "str", "runs",
            "how the robot follows the command: kinematic (the joints move exactly as "
@@ -287,7 +291,8 @@ COLUMNS: tuple[Column, ...] = (
            "completed, and the applied motion over the whole run within the suite's task "
            "tolerances: pos_err_max_m <= position, vel_violation_max <= velocity_excess, "
            "accel_excess_max <= acceleration_excess, torque_excess_max <= torque_excess "
-           "(judged where the robot has dynamics and effort limits)"),
+           "(judged where the robot has dynamics and effort limits), orient_err_max_rad <= "
+           "orientation (pose tasks)"),
     Column("task_reason", "", "str", "runs",
            "the first failing task test with its value and the tolerance; for a run that "
            "meets the task '', or 'met; torque not judged: <torque_reason>'"),

@@ -354,14 +354,16 @@ def check_in_reach(robot: Robot, path: Path) -> None:
 
 
 def check_reachable(
-    robot: Robot, path: Path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray
+    robot: Robot, path: Path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+    orientation: bool = False,
 ) -> None:
     """Raise :class:`ToknetError` when the path cannot be done: a point beyond the robot's
     reach (:func:`check_in_reach`, an :class:`~toknet_bench.errors.UnreachablePathError`), or
-    k* = 0 or infeasible at q0."""
+    k* = 0 or infeasible at q0 (of the pose task's (5) with ``orientation``)."""
     check_in_reach(robot, path)
-    r, J = robot.kinematics(q0)
-    qp = KinematicQP(J, path.velocity(0.0), lower, upper)
+    r, J = robot.kinematics(q0, orientation)
+    v = path.velocity(0.0)
+    qp = KinematicQP(J, np.concatenate([v, np.zeros(3)]) if orientation else v, lower, upper)
     sol = solve_reference(qp)
     if sol.status != "optimal" or not sol.k > 1e-9:
         raise ToknetError(
@@ -392,7 +394,7 @@ def _checked_start(robot: Robot, path: Path, q0: np.ndarray | None,
     (:func:`check_reachable`) and the robot has the dynamics the settings ask for
     (:func:`~toknet_bench.problem.dynamics.check_dynamics`)."""
     q, upper = _start_and_limits(robot, q0, velocity_limit)
-    check_reachable(robot, path, q, -upper, upper)
+    check_reachable(robot, path, q, -upper, upper, st.orientation)
     check_dynamics(robot, q, st.plant, st.torque_limit)
     return q, -upper, upper
 
@@ -412,6 +414,15 @@ def _verdict(
     if consecutive >= st.max_consecutive_failures:
         return "failed", f"{consecutive} consecutive solver failures; last: {out.reason}"
     return None
+
+
+def _pose_error(robot: Robot, rec: TraceRecorder, pose: bool) -> dict[str, float]:
+    """A pose task's ``orient_err_max_rad``: the largest angle [rad] between the end
+    effector's orientation at the true θ of the step starts and the end and at the first of
+    them; NaN for a position task."""
+    thetas = rec.TH[: rec.count + 1]
+    err = float(np.nanmax(robot.orientation_errors(thetas, thetas[0]))) if pose else math.nan
+    return {"orient_err_max_rad": err}
 
 
 def _final_error(robot: Robot, path: Path, q_start: np.ndarray, q: np.ndarray, s: float,
@@ -534,7 +545,7 @@ def simulate(
     metrics = run_metrics(trace, status, task_time, final_err, wall, control_dt=dt,
                           tolerance=tolerance, check_k=not isinstance(channel, MeasurementNoise),
                           acceleration_limit=st.acceleration_limit, final_theta=q)
-    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()),
+    metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), **_pose_error(robot, rec, orient),
                    fallback_steps=0 if bounds is None else bounds.fallbacks, reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
                    s_final=float(s), t_final=float(t), **figures)

@@ -28,7 +28,7 @@ from ..loop.rollout import RolloutSettings
 from ..networks.gains import base_step
 from ..problem.noise import HarmonicNoise, NoiseSignal, noise_preset
 from ..problem.noise_families import ColoredNoise, NoiseSum, make_noise
-from ..problem.robots import Robot, RobotError, robot_names
+from ..problem.robots import Robot, RobotError, robot_name_problem
 from ..results.judge import TaskTolerances
 from ..solvers import validate_profile
 from ..solvers.profiles import Profile, load_profile
@@ -87,6 +87,7 @@ class Suite:
     robots: tuple[RobotSpec, ...]
     paths: tuple[PathSpec, ...]
     noise: tuple[NoiseCase, ...]
+    tasks: tuple[str, ...] = ("position",)
     seeds: tuple[int, ...] = (0,)
     solvers: tuple[str, ...] = ("exact",)
     failure_policy: str = "hold"
@@ -114,16 +115,26 @@ class Suite:
                         settings = replace(settings, t_max=noise.t_max)
                     if noise.setting_overrides:
                         settings = replace(settings, **dict(noise.setting_overrides))
-                    for seed in self.seeds:
-                        for solver in self.solvers:
-                            if noise.solvers is not None and solver not in noise.solvers:
-                                continue
-                            nominal = RunConfig(
-                                self.name, robot, path, noise, seed, solver, settings,
-                                self.profile, self.failure_policy, self.q0_jitter,
-                            )
-                            yield nominal
-                            yield from self._swept(nominal)
+                    for task in self.tasks:
+                        yield from self._seeded(robot, path, noise,
+                                                replace(settings, orientation=task == "pose"))
+
+    def _seeded(self, robot: RobotSpec, path: PathSpec, noise: NoiseCase,
+                settings: RolloutSettings):
+        """The runs of one robot, path, noise case and task: seeds × solvers, each nominal run
+        followed by its swept ones."""
+        for seed in self.seeds:
+            for solver in self.solvers:
+                if noise.solvers is not None and solver not in noise.solvers:
+                    continue
+                if robot.solvers is not None and solver not in robot.solvers:
+                    continue
+                nominal = RunConfig(
+                    self.name, robot, path, noise, seed, solver, settings,
+                    self.profile, self.failure_policy, self.q0_jitter,
+                )
+                yield nominal
+                yield from self._swept(nominal)
 
     def _swept(self, nominal: RunConfig):
         """The runs of ``nominal`` with one swept axis moved to each of its values (a value
@@ -185,6 +196,8 @@ class Suite:
                 "solvers": list(self.solvers),
             },
         }
+        if self.tasks != ("position",):  # only then: meta.json of position suites as it was
+            out["order"]["tasks"] = list(self.tasks)
         signals = {n.name: {"kind": n.noise.kind, "channel": n.channel, **n.noise.parameters()}
                    for n in self.noise if not isinstance(n.noise, HarmonicNoise)}
         if signals:  # only then: meta.json of harmonic suites stays as it was
@@ -232,6 +245,8 @@ class _Ctx:
         self.source = source
         #: Relative paths in the suite (a robot's ``urdf``) resolve against the file's folder.
         self.folder = Path(source).parent
+        #: The key that set the runs' tasks: ``tasks``, or the older ``orientation`` flag.
+        self.task_key = "tasks"
 
     def fail(self, where: str, what: str) -> ToknetError:
         return ToknetError(f"{self.source}: {where}: {what}")
@@ -260,7 +275,7 @@ def _robot_spec(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
         return RobotSpec(e)
     fields: dict[str, Any] = {
         k: _frozen(getattr(e, k))
-        for k in ("q0", "velocity_limit", "paths", "tool_offset", "effort_limit")
+        for k in ("q0", "velocity_limit", "paths", "solvers", "tool_offset", "effort_limit")
     }
     name = e.name
     if isinstance(e, UrdfRobot):
@@ -279,7 +294,7 @@ def _robot_spec(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
         fields |= {"source": "dh", "dh": _frozen(e.dh)}
         if e.links is not None:
             fields["links"] = tuple((x.mass, tuple(x.com), tuple(x.inertia)) for x in e.links)
-    if not isinstance(e, NamedRobot) and name in robot_names():
+    if not isinstance(e, NamedRobot) and robot_name_problem(name) is None:
         raise ctx.fail(f"{where}.name", f"{name!r} is a bundled robot's name; choose another")
     return RobotSpec(name, **fields)
 
@@ -325,13 +340,18 @@ def _parse_robot(ctx: _Ctx, where: str, e: Any) -> RobotSpec:
     return spec
 
 
-def _parse_robots(ctx: _Ctx, raw: list, paths: tuple[PathSpec, ...]) -> tuple[RobotSpec, ...]:
+def _parse_robots(ctx: _Ctx, raw: list, paths: tuple[PathSpec, ...],
+                  solvers: tuple[str, ...]) -> tuple[RobotSpec, ...]:
     robots = tuple(_parse_robot(ctx, f"robots[{i}]", e) for i, e in enumerate(raw))
     names = {p.name for p in paths}
     for i, robot in enumerate(robots):
         unknown = [p for p in robot.paths or () if p not in names]
         if unknown:
             raise ctx.fail(f"robots[{i}].paths", f"{robot.name}: unknown path {unknown[0]!r}")
+        other = [s for s in robot.solvers or () if s not in solvers]
+        if other:
+            raise ctx.fail(f"robots[{i}].solvers",
+                           f"{robot.name}: {other[0]!r} is not one of the suite's solvers")
         if robot in robots[:i]:
             raise ctx.fail(f"robots[{i}]", f"same as an earlier entry ({robot.name})")
         other = next(
@@ -552,7 +572,7 @@ def _check_runs(ctx: _Ctx, suite: Suite) -> None:
         raise ctx.fail("noise", "no runs: no noise case's solvers are among the suite's")
     seen: set[tuple] = set()
     for cfg in suite.runs:
-        key = (cfg.robot, cfg.path, cfg.noise.name, cfg.velocity_limit)
+        key = (cfg.robot, cfg.path, cfg.noise.name, cfg.velocity_limit, cfg.settings.orientation)
         if key in seen:
             continue
         seen.add(key)
@@ -566,6 +586,8 @@ def _check_runs(ctx: _Ctx, suite: Suite) -> None:
                 f"has {len(weights)} entries; the {cfg.noise.channel} channel of "
                 f"{robot.name} needs {size}" + (" ([θ̇; k])" if size > robot.nq else ""),
             )
+        if cfg.settings.orientation:
+            _check_pose(ctx, robot, cfg, suite.robots.index(cfg.robot))
         _check_feasible(ctx, robot, cfg)
         _check_dynamics(ctx, suite, robot, cfg)
 
@@ -589,13 +611,35 @@ def _check_dynamics(ctx: _Ctx, suite: Suite, robot: Robot, cfg: RunConfig) -> No
         raise ctx.fail(where, str(exc)) from None
 
 
+#: A pose task's J at the start pose must have a singular value above this [m/rad] (rank 6).
+POSE_RANK_TOL = 1e-9
+
+
+def _check_pose(ctx: _Ctx, robot: Robot, cfg: RunConfig, i: int) -> None:
+    """A pose task needs an end effector whose orientation the joints can hold: J (6 × n) of
+    rank 6 at the start pose (fewer than 6 joints, or a frame whose angular rows are
+    degenerate, cannot)."""
+    q0 = robot.q0 if cfg.robot.q0 is None else np.asarray(cfg.robot.q0)
+    J = robot.jacobian(q0, orientation=True)
+    rank = int((np.linalg.svd(J, compute_uv=False) > POSE_RANK_TOL).sum())
+    if rank < 6:
+        rot = int((np.linalg.svd(J[3:], compute_uv=False) > POSE_RANK_TOL).sum())
+        raise ctx.fail(
+            ctx.task_key,
+            f'"pose" on robots[{i}] ({robot.name}): its end effector\'s orientation cannot be '
+            f"held: J at the start pose has rank {rank} < 6 ({robot.nq} joints; its angular "
+            f"rows rank {rot} of 3); give this robot position tasks only",
+        )
+
+
 def _check_feasible(ctx: _Ctx, robot: Robot, cfg: RunConfig) -> None:
     from ..loop.rollout import check_reachable
 
     q0 = robot.q0 if cfg.robot.q0 is None else np.asarray(cfg.robot.q0)
     limits = cfg.velocity_limits(robot)
     try:
-        check_reachable(robot, cfg.path.build(robot.position(q0)), q0, -limits, limits)
+        check_reachable(robot, cfg.path.build(robot.position(q0)), q0, -limits, limits,
+                        cfg.settings.orientation)
     except UnreachablePathError as exc:  # (its class kept)
         raise UnreachablePathError(str(ctx.fail(f"path {cfg.path.name!r}", str(exc)))) from None
     except ToknetError as exc:
@@ -632,13 +676,18 @@ def parse_suite(data: dict, source: str = "<suite>", *, profile: str | None = No
                 swept = replace(settings, **{key: v})
                 _check_settings(ctx, swept, "sweep.")
                 _check_steps(ctx, swept, noises)
+    tasks = tuple(f.tasks) if f.tasks is not None else ("pose",) if f.orientation else (
+        "position",)
+    if f.tasks is None and f.orientation:
+        ctx.task_key = "orientation"
     suite = Suite(
         name=_parse_name(ctx, f.name),
         profile=_parse_profile(ctx, profile or f.profile),
         settings=settings,
-        robots=_parse_robots(ctx, f.robots, paths),
+        robots=_parse_robots(ctx, f.robots, paths, solvers),
         paths=paths,
         noise=noises,
+        tasks=tasks,
         seeds=tuple(f.seeds),
         solvers=solvers,
         failure_policy=f.failure_policy,

@@ -29,13 +29,15 @@ from ..errors import ToknetError
 from ..loop.rollout import RolloutSettings
 from ..problem.noise import CHANNELS
 from ..problem.paths import PATH_KINDS
-from ..problem.robots import robot_names
+from ..problem.robots import robot_name_problem, robot_names
 from ..results.judge import TaskTolerances
 
 #: A suite name is a file name: it names the default results folder ``reports/<name>``.
 SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")
 #: The keys a top-level ``[sweep]`` table may sweep (each a list of values).
 SUITE_SWEEP_KEYS = ("epsilon", "control_dt", "feedback_gain", "velocity_limit")
+#: The tasks a run can have: ``position`` (m = 3) and ``pose`` (m = 6, docs/design.md §1).
+TASKS = ("position", "pose")
 #: Most snapshot instances of one kind per instance set.
 MAX_SNAPSHOT_INSTANCES = 10_000
 
@@ -404,6 +406,8 @@ class _RobotTable(_Table):
     velocity_limit: VelocityLimit | None = None
     paths: _names("path names") | None = Field(
         None, description="only these of the suite's paths for this robot (default: all)")
+    solvers: _names("solver names") | None = Field(
+        None, description="only these of the suite's solvers for this robot (default: all)")
     position_limits: Annotated[
         _either(Pair, list[Pair], _is_nested),
         Field(description="[lower, upper] for every joint or one pair per joint [rad] "
@@ -430,13 +434,28 @@ class LinkTable(_Table):
                     "in the joint frame's axes")
 
 
+def _robot_name(name: str) -> str:
+    problem = robot_name_problem(name)
+    if problem is not None:
+        raise _fail(problem)
+    return name
+
+
+#: A bundled robot's name: one of :func:`robot_names` or ``chain-N`` (N from 3 to 256).
+RobotName = Annotated[
+    str, _Msg("must be a robot name"), AfterValidator(_robot_name),
+    Field(json_schema_extra={"pattern": "^(" + "|".join(robot_names()) + "|chain-[0-9]+)$"}),
+]
+
+
 class NamedRobot(_RobotTable):
     """A bundled robot with the suite's overrides."""
 
     model_config = ConfigDict(title="bundled robot")
 
-    name: _choice("robot", tuple(robot_names())) = Field(
-        description="a bundled robot (toknet-bench list robots)")
+    name: RobotName = Field(
+        description="a bundled robot (toknet-bench list robots), or chain-N with N from 3 to "
+                    "256")
 
 
 class UrdfRobot(_RobotTable):
@@ -486,7 +505,7 @@ def _robot_kind(v: Any) -> str:
 
 
 RobotEntry = Annotated[
-    Annotated[_choice("robot", tuple(robot_names())), Tag("name")]
+    Annotated[RobotName, Tag("name")]
     | Annotated[NamedRobot, Tag("<named>")]
     | Annotated[UrdfRobot, Tag("<urdf>")]
     | Annotated[DhRobot, Tag("<dh>")],
@@ -556,6 +575,9 @@ class TaskTable(_Table):
     acceleration_excess: NonNegative | None = Field(
         None, description="max excess of an applied joint acceleration over its limit "
                           f"[rad/s²] (default {_TASK.acceleration_excess:g})")
+    orientation: NonNegative | None = Field(
+        None, description="max angle between a pose task's end-effector orientation and its "
+                          f"start orientation [rad] (default {_TASK.orientation:g})")
     torque_excess: NonNegative | None = Field(
         None, description="max excess of a joint torque over its effort limit [N·m] (default "
                           f"{_TASK.torque_excess:g}; judged where the robot has dynamics and "
@@ -602,7 +624,13 @@ class SuiteFile(_Table):
     feedback_gain: NonNegative = Field(0.0, description="position feedback gain K_p of "
                                        "b = K_p (r_d − r) [1/s] (0: none)")
     orientation: Flag = Field(False, description="m = 6: the orientation rows too (angular "
-                              "velocity 0)")
+                              "velocity 0); the same as tasks = [\"pose\"]")
+    tasks: Annotated[
+        list[Annotated[Literal[TASKS], _Msg(f"unknown task {{got}} (known: {', '.join(TASKS)})")]],
+        Field(min_length=1), _Msg("must be a non-empty list of tasks"), AfterValidator(_distinct),
+    ] | None = Field(None, description='the task of each run, each a run of its own: "position" '
+                     '(m = 3, the end effector\'s position) and/or "pose" (m = 6: its position '
+                     'and its start orientation, held); default ["position"]')
     snapshots: SnapshotTable = Field(SnapshotTable(), description="open-loop instances "
                                      "([snapshots] table)")
     failure_policy: Annotated[Literal["hold", "stop"], _Msg('must be "hold" or "stop"')] = Field(
@@ -624,6 +652,12 @@ class SuiteFile(_Table):
     k_smoothing: KSmoothing | None = None
     plant: Plant | None = None
     torque_limit: TorqueLimit | None = None
+
+    @model_validator(mode="after")
+    def _one_task_key(self) -> SuiteFile:
+        if self.tasks is not None and "orientation" in self.model_fields_set:
+            raise _fail("give either 'orientation' or 'tasks', not both")
+        return self
 
 
 def _where(loc: tuple) -> str:
