@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from toknet_bench.report.noise_figures import fitted_slope, welch_psd
+from toknet_bench.report.noise_figures import fitted_slope, has_spectrum, welch_psd
 from toknet_bench.run.runner import run_suite
 from toknet_bench.suite.load import parse_suite
 
@@ -70,12 +70,16 @@ def test_trace_records_the_applied_noise_per_component(out):
 
 
 def test_report_draws_each_family_signal_and_spectrum(out):
-    """The index has a signal and a PSD figure per family; the signal is the trace's noise_0
+    """The index has a signal figure per family and a PSD figure where the detrended signal
+    has power; the signal is the trace's noise_0
     and the coloured noise's caption gives its fitted slope beside −β."""
     html = (out / "index.html").read_text()
     assert 'id="families-nr"' in html
     ids = re.findall(r'id="(family-nr-\d-(?:signal|psd))"', html)
-    assert sorted(ids) == [f"family-nr-{i}-{f}" for i in range(3) for f in ("psd", "signal")]
+    # the ramp (family 0) has no spectrum left after Welch's linear detrending: none is drawn
+    assert sorted(ids) == ["family-nr-0-signal", *(f"family-nr-{i}-{f}" for i in (1, 2)
+                                                  for f in ("psd", "signal"))]
+    assert "no spectrum: the linear detrending" in html
     assert re.search(r"pink: colored \(.*Welch slope over the band -?\d\.\d\d \(−β = -1\.00\)",
                      html)
     figs = json.loads(re.search(r'id="figures">(.*?)</script>', html, re.S).group(1))
@@ -100,3 +104,17 @@ def test_fitted_slope_of_a_synthesized_power_law(beta):
     fw, p = welch_psd(t, x)
     assert fitted_slope(fw, p, (8.0, 300.0)) == pytest.approx(-beta, abs=0.15)
     assert np.isnan(fitted_slope(fw, p, (0.1, 1.0)))
+
+
+def test_a_constant_or_a_ramp_has_no_spectrum_to_draw():
+    """Welch's linear detrending removes a constant and a ramp whole: what is left is rounding
+    (~1e-30 of the signal's power), not a spectrum; a sine of the same size keeps its power
+    (A²/2 spread over the bins)."""
+    t = np.arange(2000) * 1e-3
+    for x in (np.full_like(t, 20.0), 3.0 + 10.0 * t):
+        f, p = welch_psd(t, x)
+        assert not has_spectrum(f, p, x)
+    x = 20.0 * np.sin(2 * np.pi * 50.0 * t)
+    f, p = welch_psd(t, x)
+    assert has_spectrum(f, p, x)
+    assert np.sum(p) * (f[1] - f[0]) == pytest.approx(200.0, rel=0.1)  # A²/2 = 200

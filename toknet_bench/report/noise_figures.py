@@ -79,6 +79,19 @@ def _caption(name: str, params: dict, slope: float) -> str:
     return out
 
 
+#: Relative power [-] below which a detrended signal has no spectrum to draw: Welch's total
+#: power under this share of the signal's mean square is rounding (a constant or a ramp is
+#: removed whole by the linear detrending; its "spectrum" is ~1e-30 of numerical dust).
+NO_SPECTRUM = 1e-20
+
+
+def has_spectrum(f: np.ndarray, p: np.ndarray, x: np.ndarray) -> bool:
+    """Whether the Welch PSD ``p`` [unit²/Hz] at ``f`` [Hz] of the samples ``x`` holds more
+    than rounding: its total power above :data:`NO_SPECTRUM` × the mean square of ``x``."""
+    power = float(np.sum(p) * (f[1] - f[0])) if len(f) > 1 else 0.0
+    return power > NO_SPECTRUM * max(float(np.mean(np.square(x))), np.finfo(float).tiny)
+
+
 def _figures(name: str, t: np.ndarray, x: np.ndarray, params: dict, color: str):
     f, p = welch_psd(t, x)
     band = params.get("band")
@@ -100,7 +113,7 @@ def _figures(name: str, t: np.ndarray, x: np.ndarray, params: dict, color: str):
                      "line": {"color": "#333", "width": 1, "dash": "dash"}})
     psd = figure(data, layout(f"{name}: Welch PSD", height=300, xaxis=axis("f [Hz]", log=True),
                               yaxis=axis("PSD [unit²/Hz]", log=True)))
-    return sig, psd, slope
+    return sig, psd if has_spectrum(f, p, x) else None, slope
 
 
 def family_figures(res: Results, suite: str, slug: str) -> tuple[list[dict], dict]:
@@ -119,8 +132,12 @@ def family_figures(res: Results, suite: str, slug: str) -> tuple[list[dict], dic
             continue
         sig, psd, slope = _figures(name, *samples, signals[name], PALETTE[i % len(PALETTE)])
         fid = f"family-{slug}-{i}"
-        figs[f"{fid}-signal"], figs[f"{fid}-psd"] = sig, psd
-        rows.append({"signal": f"{fid}-signal", "psd": f"{fid}-psd",
+        figs[f"{fid}-signal"] = sig
+        if psd is not None:
+            figs[f"{fid}-psd"] = psd
+        rows.append({"signal": f"{fid}-signal", "psd": f"{fid}-psd" if psd is not None else "",
                      "caption": _caption(name, signals[name], slope) +
-                     f"; shown: run {run['run_id']} ({run['solver']}, path {run['path']})"})
+                     f"; shown: run {run['run_id']} ({run['solver']}, path {run['path']})" +
+                     ("" if psd is not None else "; no spectrum: the linear detrending of "
+                      "Welch's method removes it whole (a constant or a ramp)")})
     return rows, figs
