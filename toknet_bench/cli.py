@@ -259,16 +259,21 @@ def _cmd_claims(args: argparse.Namespace) -> int:
     return 0
 
 
+def _write_text(text: str, out: str | None, what: str) -> int:
+    """Write ``text`` to the file ``out`` (saying so on stderr) or to stdout; exit code 0."""
+    if out:
+        Path(out).write_text(text)
+        print(f"wrote {what} to {out}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def _cmd_schema(args: argparse.Namespace) -> int:
     from .suite.schema import json_schema
 
     text = json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
-    if args.out:
-        Path(args.out).write_text(text)
-        print(f"wrote the JSON Schema of suite files to {args.out}", file=sys.stderr)
-    else:
-        sys.stdout.write(text)
-    return 0
+    return _write_text(text, args.out, "the JSON Schema of suite files")
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -541,13 +546,7 @@ def reference_markdown() -> str:
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
-    text = reference_markdown()
-    if args.out:
-        Path(args.out).write_text(text)
-        print(f"wrote the reference to {args.out}", file=sys.stderr)
-    else:
-        sys.stdout.write(text)
-    return 0
+    return _write_text(reference_markdown(), args.out, "the reference")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -389,6 +389,16 @@ def _joint_velocity(axis, rev, qd, out):  # pragma: no cover - compiled
     out[o], out[o + 1], out[o + 2] = axis[0] * qd, axis[1] * qd, axis[2] * qd
 
 
+@numba.njit(cache=True, inline="always")
+def _base_at_rest(gravity, base_v, base_a):  # pragma: no cover - compiled
+    """The fixed base's spatial velocity 0 and acceleration −g (6,) [m/s, rad/s; m/s², rad/s²]:
+    gravity enters both recursions as the base accelerating upwards (Featherstone)."""
+    for k in range(6):
+        base_v[k] = 0.0
+        base_a[k] = 0.0
+    base_a[0], base_a[1], base_a[2] = -gravity[0], -gravity[1], -gravity[2]
+
+
 @numba.njit(cache=True)
 def rnea_kernel(c, w, q, v, a, tau):  # pragma: no cover - compiled
     """τ = RNEA(q, q̇, q̈) into ``tau`` (n,) [N·m], gravity included (pinocchio's ``rnea``),
@@ -397,10 +407,7 @@ def rnea_kernel(c, w, q, v, a, tau):  # pragma: no cover - compiled
     R, p, V, A, F, _, _, _, _, _, small, _ = _ws_views(w, n)
     vj, tmp, base_v, base_a = small[0], small[1], small[2], small[3]
     _joint_frames(PR, Pp, axis, rev, q, R, p)
-    for k in range(6):
-        base_v[k] = 0.0
-        base_a[k] = 0.0
-    base_a[0], base_a[1], base_a[2] = -gravity[0], -gravity[1], -gravity[2]
+    _base_at_rest(gravity, base_v, base_a)
     for i in range(n):
         o = 3 if rev[i] > 0.5 else 0
         _joint_velocity(axis[i], rev[i], v[i], vj)
@@ -472,10 +479,7 @@ def aba_kernel(c, w, q, v, tau, qdd):  # pragma: no cover - compiled
     R, p, V, A, C, PA, IA, U, D, u, small, T = _ws_views(w, n)
     vj, pa, base_v, base_a = small[0], small[1], small[2], small[3]
     _joint_frames(PR, Pp, axis, rev, q, R, p)
-    for k in range(6):
-        base_v[k] = 0.0
-        base_a[k] = 0.0
-    base_a[0], base_a[1], base_a[2] = -gravity[0], -gravity[1], -gravity[2]
+    _base_at_rest(gravity, base_v, base_a)
     for i in range(n):
         _joint_velocity(axis[i], rev[i], v[i], vj)
         pv = base_v if parent[i] < 0 else V[int(parent[i])]
