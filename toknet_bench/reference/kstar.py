@@ -195,6 +195,29 @@ def _vertex(U, lb, ub, b, w, tol, feas_tol):  # pragma: no cover - compiled
     return np.minimum(np.maximum(v, lb), ub), True
 
 
+@numba.njit(cache=True, inline="always")
+def _support_sums(C, H, cnt, J, upper, lower, fw):  # pragma: no cover - compiled
+    """For the ``cnt`` unit normals c in ``C``'s rows 0-2: ``H[0]`` += h(c) = Σₗ max(aθ̇⁺ₗ,
+    aθ̇⁻ₗ), ``H[1]`` += h(−c) = −Σₗ min(aθ̇⁺ₗ, aθ̇⁻ₗ) (a = cᵀJₗ, summed in the order of l), and
+    ``H[2]`` (fⱼ on entry) becomes fⱼ · maxₗ |a|·fₗ: the pair's largest |det(gᵢ, gⱼ, gₗ)| over
+    ‖cᵢⱼ‖fᵢ. The loop over l is the outer one, so that the normals' sums run side by side
+    (independent chains, the same bits as one normal at a time)."""
+    for p in range(cnt):
+        H[3, p] = 0.0  # maxₗ |a|·fₗ
+    for l in range(J.shape[1]):
+        j0, j1, j2, u, w, f = J[0, l], J[1, l], J[2, l], upper[l], lower[l], fw[l]
+        for p in range(cnt):
+            a = C[0, p] * j0 + C[1, p] * j1 + C[2, p] * j2
+            au, al = a * u, a * w
+            big = au >= al  # max and min as selects (the same values: no NaN here)
+            H[0, p] += au if big else al
+            H[1, p] -= al if big else au
+            v = abs(a) * f
+            H[3, p] = v if v > H[3, p] else H[3, p]
+    for p in range(cnt):
+        H[2, p] *= H[3, p]
+
+
 @numba.njit(cache=True)
 def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no cover
     """Compiled core of :func:`fast_optimal_k` for a 3-row J; returns (k, code).
@@ -212,11 +235,13 @@ def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no 
         return math.nan, _FALLBACK
     cn = np.empty(n)  # column norms
     gw = np.empty(n)  # generator norms ‖Jₗ‖(θ̇⁺ₗ − θ̇⁻ₗ)/2
+    fw = np.empty(n)  # gwₗ/‖Jₗ‖ (0 for a zero generator): |det(gᵢ, gⱼ, gₗ)| = ‖cᵢⱼ‖|a|fᵢfⱼfₗ
     zscale = 0.0
     gmax = 0.0
     for l in range(n):
         cn[l] = math.sqrt(J[0, l] ** 2 + J[1, l] ** 2 + J[2, l] ** 2)
         gw[l] = 0.5 * cn[l] * (upper[l] - lower[l])
+        fw[l] = gw[l] / cn[l] if gw[l] > 0.0 else 0.0
         gmax = max(gmax, gw[l])
         zscale += cn[l] * max(abs(lower[l]), abs(upper[l]))
     rn = math.sqrt(rdot[0] ** 2 + rdot[1] ** 2 + rdot[2] ** 2)
@@ -225,9 +250,12 @@ def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no 
     lo, hi = k_min, k_max
     feasible = True
     flat = 0.0
+    C = np.empty((4, n))  # one i's unit normals c = cᵢⱼ/‖cᵢⱼ‖ (rows 0-2) and ‖cᵢⱼ‖ (row 3)
+    H = np.empty((4, n))  # their h(c), h(−c), fⱼ·maxₗ |a|·fₗ and work (_support_sums)
     for i in range(n):
         if gw[i] == 0.0:
             continue
+        cnt = 0
         for j in range(i + 1, n):
             if gw[j] == 0.0:
                 continue
@@ -237,17 +265,15 @@ def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no 
             norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
             if norm == 0.0:
                 continue
-            c0, c1, c2 = c0 / norm, c1 / norm, c2 / norm
-            hp = 0.0  # h(c)
-            hm = 0.0  # h(−c)
-            for l in range(n):
-                a = c0 * J[0, l] + c1 * J[1, l] + c2 * J[2, l]
-                au, al = a * upper[l], a * lower[l]
-                hp += max(au, al)
-                hm -= min(au, al)
-                if gw[l] > 0.0:  # |det(gᵢ, gⱼ, gₗ)|
-                    vol = norm * abs(a) * gw[i] * gw[j] * gw[l] / (cn[i] * cn[j] * cn[l])
-                    flat = max(flat, vol)
+            C[0, cnt], C[1, cnt], C[2, cnt], C[3, cnt] = c0 / norm, c1 / norm, c2 / norm, norm
+            fw_j = fw[j]
+            H[0, cnt], H[1, cnt], H[2, cnt] = 0.0, 0.0, fw_j  # (row 2 keeps fⱼ until the end)
+            cnt += 1
+        _support_sums(C, H, cnt, J, upper, lower, fw)
+        for p in range(cnt):
+            c0, c1, c2 = C[0, p], C[1, p], C[2, p]
+            hp, hm = H[0, p], H[1, p]
+            flat = max(flat, C[3, p] * fw[i] * H[2, p])
             cr = c0 * rdot[0] + c1 * rdot[1] + c2 * rdot[2]
             cb = c0 * b[0] + c1 * b[1] + c2 * b[2]
             for sign in (1.0, -1.0):
