@@ -12,7 +12,12 @@ velocity tolerance (``meets_task``, ``task_reason``); every other column stayed 
 Issue 34 added the columns ``n_joints`` and ``task_dim`` (7 and 3 here); every other column
 stayed bit-identical. Issue 32 added the dynamics columns (``plant`` … ``toppra_torque_reason``:
 the paper arm has no dynamics, so NaN and the reason) and the met runs' ``task_reason`` says
-the torque was not judged; every other column stayed bit-identical.
+the torque was not judged; every other column stayed bit-identical. Issue 34's faster
+harness (compiled kinematics, P = ΥᵀΥ summed in one compiled order) moved the last bits of
+every run: daqp, exact and rnn-nt stayed within 1e-9 relative (1e-9 absolute for values at
+rounding level: k_excess_max ~1e-9), integer and text columns exactly; osqp-native moved by up
+to 1.1e-4 (k_opt_mean), ±1 inaccurate step and one failure (base noise), as it does on the
+old code when J is rounded one ulp up (its answers are accurate to its tolerance only).
 No other column depends on the machine or the time of day on this suite: its solvers run far
 below the profile's 1 s per-solve time limit (``fail_time_limit`` 0 everywhere), ``run_id``
 hashes the configuration, and the sort order is the key columns'.

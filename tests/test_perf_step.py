@@ -19,7 +19,8 @@ def test_rollout_perf_reports_the_daqp_step():
     assert out["rollout_outside_loop_us_per_step_daqp"] > 0
     assert out["rollout_first_step_ms_daqp"] > 0
     # the median step holds the controller's call and the harness, k* inside the harness
-    assert 0 < out["kstar_us_median"] < out["harness_overhead_us_median_daqp"]
+    # (0 on the compiled route, loop/fast.py: k* is computed in the build)
+    assert 0 <= out["kstar_us_median"] < out["harness_overhead_us_median_daqp"]
     assert 0 < out["controller_us_median_daqp"] < out["step_us_median_daqp"]
     assert 0 < out["solver_share_daqp"] < 1
 

@@ -338,13 +338,14 @@ def test_kstar_fallbacks_count_the_m6_steps_and_none_on_the_paper_arm():
 
 def test_step_timings_add_up():
     """The per-step wall times: the harness is the step minus the controller's call, k*
-    inside it; every step's time is positive and they sum to about the loop's wall time."""
+    inside it (on the compiled route, loop/fast.py, k* is part of the build: 0); every
+    step's time is positive and they sum to about the loop's wall time."""
     res = simulate(ROBOT, _circle(), make_controller("daqp"), RolloutSettings(t_max=0.05),
                    velocity_limit=0.3)
     t = res.timings
     assert set(t) == {"step", "kstar", "controller", "harness"}
     assert all(len(v) == res.metrics["steps"] == 50 for v in t.values())
-    assert (t["step"] > 0).all() and (t["kstar"] > 0).all()
+    assert (t["step"] > 0).all() and (t["kstar"] >= 0).all() and (t["harness"] > 0).all()
     assert (t["harness"] >= t["kstar"]).all()
     assert (t["harness"] + t["controller"] <= t["step"] + 1e-9).all()
     assert t["step"].sum() <= res.metrics["wall_s"] + 1e-9

@@ -91,7 +91,10 @@ def test_objective_is_the_cached_properties_and_formulation_5():
     whichever is asked first."""
     for i, qp in enumerate(_qps(10)):
         U = np.hstack([qp.J, -qp.rdot_d[:, None]])
-        P = U.T @ U + qp.rho * np.eye(qp.n + 1) if qp.rho > 0 else U.T @ U
+        m, n1 = U.shape  # ΥᵀΥ summed over the rows in order, then + ρ on the diagonal
+        P = np.array([[sum(U[i, a] * U[i, b] for i in range(m)) for b in range(n1)]
+                      for a in range(n1)])
+        P = P + qp.rho * np.eye(qp.n + 1) if qp.rho > 0 else P
         P[-1, -1] += qp.sigma
         q = -np.r_[np.zeros(qp.n), 1.0]
         q[-1] -= qp.sigma * qp.k_prev

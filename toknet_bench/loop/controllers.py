@@ -123,6 +123,14 @@ class Controller(ABC):
 FAILURE_POLICIES = ("hold", "stop")
 
 
+def accurate_answer(bound: float, eq: float, k: float, k_star: float, tol: float) -> bool:
+    """Whether a solver's answer is within the tolerance ``tol`` [-]: its bound violation
+    ``bound`` and equality residual ``eq`` (:meth:`KinematicQP.residuals`), and |k_gap| of its
+    ``k`` against the QP's closed-form ``k_star`` (not judged where the gap is NaN)."""
+    gap = k_gap(k, k_star)
+    return max(bound, eq) <= tol and (math.isnan(gap) or abs(gap) <= tol)
+
+
 class QPController(Controller):
     """A discrete QP solver in the loop: solve (5) once per period, warm-started from the
     previous answer, and apply it (zero-order hold, or the ε-lag under ``state`` noise).
@@ -188,6 +196,11 @@ class QPController(Controller):
             sol.solve_time_s, sol.build_time_s, sol.iterations, self._cause(qp, sol, ok), command,
         )
 
+    def hold(self, w: np.ndarray) -> None:
+        """Keep ``w`` as the last valid command (what :meth:`step` keeps after a successful
+        solve; the loop's compiled step, :mod:`toknet_bench.loop.fast`, solves for it)."""
+        self._prev = w
+
     def _cause(self, qp: KinematicQP, sol: Solution, ok: bool) -> str:
         """The step's failure cause: ``""``, a failed solve's, or ``inaccurate`` (see class)."""
         if ok:
@@ -199,9 +212,8 @@ class QPController(Controller):
             k_star = closed_form(qp)[0]  # cached on qp: no second solve when it is the
             # tracker's (no measurement noise); under it, this is the measured state's k*
             bound, eq = qp.residuals(sol.w)
-            gap = k_gap(float(sol.w[-1]), k_star)
-            accurate = max(bound, eq) <= tol and (math.isnan(gap) or abs(gap) <= tol)
-            return failure_cause("", True, k_star, accurate)
+            return failure_cause("", True, k_star,
+                                 accurate_answer(bound, eq, float(sol.w[-1]), k_star, tol))
         if sol.cause != INFEASIBLE:
             return failure_cause(sol.cause, False, math.nan, False)
         return failure_cause(sol.cause, False, closed_form(qp)[0], True)

@@ -26,7 +26,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 import pandas as pd
 
@@ -40,19 +39,18 @@ from ..problem.dynamics import (
 )
 from ..problem.formulation import KinematicQP
 from ..problem.noise import MeasurementNoise, NoiseChannel, NoiseSpec, make_channel
-from ..problem.paths import Path, sample_into
+from ..problem.paths import Path
 from ..problem.robots import Robot
 from ..reference.kstar import (
-    FLAT_TOL,
     ReferenceSolution,
     check_reference,
     closed_form,
     compare_solutions,
     keep_closed_form,
     solve_reference,
-    zonotope_k,
 )
 from .controllers import Controller, StepOutput
+from .fast import FastStep, step_vectors
 from .limits import Box, StepBounds
 from .metrics import run_metrics
 from .plant import DynamicPlant
@@ -62,6 +60,9 @@ from .trace import TraceRecorder
 _S_TOL = 1e-9
 #: The plants a rollout drives (docs/design.md §5, "Plants").
 PLANTS = ("kinematic", "dynamic")
+#: Whether a rollout takes the compiled step (:mod:`toknet_bench.loop.fast`) where it applies
+#: (False: every step by the general route; tests/test_fast.py compares the two).
+FAST_ROUTE = True
 
 
 @dataclass(frozen=True)
@@ -161,22 +162,6 @@ class RolloutResult:
 # -- the loop's parts ------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
-def _step_vectors(kind, table, s, r, kp, J, lower, upper, k_max, k_min,
-                  out):  # pragma: no cover - compiled
-    """The vectors of one step's QP for a path with a compiled sample (m = 3), in one call:
-    ``out[0]`` r_d(s) [m], ``out[1]`` ṙ_d(s) [m/s], ``out[2]`` e = r_d − r [m], ``out[3]``
-    b = K_p e [m/s] (0 when K_p ≤ 0); returns ``zonotope_k``'s (k*, code) of that QP, or
-    (NaN, −1) with nothing written when s is outside [0, S)."""
-    if not sample_into(kind, table, s, out):
-        return math.nan, -1
-    for j in range(3):
-        e = out[0, j] - r[j]
-        out[2, j] = e
-        out[3, j] = kp * e if kp > 0 else 0.0
-    return zonotope_k(J, out[1], lower, upper, out[3], k_max, FLAT_TOL, k_min)
-
-
 def problem_builder(
     path: Path, lower: np.ndarray, upper: np.ndarray, st: RolloutSettings, m: int
 ) -> Callable[..., tuple[np.ndarray, KinematicQP, KinematicQP]]:
@@ -189,9 +174,10 @@ def problem_builder(
     ṙ_d, e = r_d − r and b (a row of :attr:`TraceRecorder.VEC`).
 
     For m = 3 and a path with a compiled sample (:attr:`Path.table`), while s < S, one
-    compiled call (:func:`_step_vectors`) gives each QP's vectors (rows of ``out``) and its
-    closed-form k* (kept on the QP, :func:`~toknet_bench.reference.kstar.keep_closed_form`): the
-    operations of the route below, the same bits (docs/design.md §5, "Step budget")."""
+    compiled call (:func:`~toknet_bench.loop.fast.step_vectors`) gives each QP's vectors (rows
+    of ``out``) and its closed-form k* (kept on the QP,
+    :func:`~toknet_bench.reference.kstar.keep_closed_form`): the operations of the route
+    below, the same bits (docs/design.md §5, "Step budget")."""
     S, kp, rho, sigma = float(path.S), st.feedback_gain, st.rho, st.k_smoothing
     zeros_m, zeros3 = np.zeros(m), np.zeros(3)
     sample, trusted, empty = path.sample, KinematicQP.trusted, np.empty
@@ -210,7 +196,7 @@ def problem_builder(
         return boxed(J, rdot, kp * pos_e if kp > 0 else zeros_m, pos_e, box)
 
     def compiled(s: float, J: np.ndarray, r: np.ndarray, box: Box, v: np.ndarray):
-        k, code = _step_vectors(kind, table, s, r, kp, J, box.lo, box.hi, float(box.k_hi),
+        k, code = step_vectors(kind, table, s, r, kp, J, box.lo, box.hi, float(box.k_hi),
                                 float(box.k_lo), v)
         if code < 0:
             return None
@@ -265,10 +251,22 @@ class KStarTracker:
         """k* of ``qp`` (NaN unless optimal); every ``check_every``-th call's QP is kept for a
         check by :meth:`finish`."""
         k, status, fell_back = closed_form(qp)
+        return self.observe(k, status, fell_back, qp.copy)
+
+    def observe(self, k: float, status: str, fell_back: bool,
+                copy: Callable[[], KinematicQP]) -> float:
+        """Count one step's closed form ``(k, status, fell_back)`` (:func:`closed_form`'s) and
+        return the k* it uses (:meth:`used`); on every ``check_every``-th step ``copy()`` gives
+        the step's QP (on copies of its arrays) to keep for :meth:`finish`."""
         self.fallbacks += fell_back
         if self._step % self.check_every == 0:
-            self._due.append((qp.copy(), k, status, fell_back))
+            self._due.append((copy(), k, status, fell_back))
         self._step += 1
+        return self.used(k, status)
+
+    @staticmethod
+    def used(k: float, status: str) -> float:
+        """The k* a step uses: ``k`` when the LP is optimal, else NaN."""
         return k if status == "optimal" else math.nan
 
     def finish(self) -> None:
@@ -400,13 +398,15 @@ def _checked_start(robot: Robot, path: Path, q0: np.ndarray | None,
 
 
 def _verdict(
-    i: int, q: np.ndarray, s: float, consecutive: int, out: StepOutput, st: RolloutSettings
+    i: int, q: np.ndarray, s: float, consecutive: int, out: StepOutput | None,
+    st: RolloutSettings
 ) -> tuple[str, str] | None:
     """("failed", reason) when step ``i`` leaves θ or s diverged/non-finite (|θ| is checked
     every 10 steps and after a failed step: a network whose state is no longer finite fails
     its step) or ends ``max_consecutive_failures`` failures in a row, else None (the loop
-    calls it on every 10th step, on a failed step and when s is not finite)."""
-    qmax = np.abs(q).max() if i % 10 == 0 or not out.ok else 0.0
+    calls it on every 10th step, on a failed step and when s is not finite; ``out`` None: a
+    step of the compiled route, a success)."""
+    qmax = np.abs(q).max() if i % 10 == 0 or not (out is None or out.ok) else 0.0
     if not (qmax < st.divergence_limit and math.isfinite(s)):  # NaN fails the comparison
         if qmax >= st.divergence_limit:
             return "failed", f"diverged: |theta| > {st.divergence_limit:g} rad"
@@ -491,52 +491,77 @@ def simulate(
     kind = type(channel)  # a channel with the base class's measure and actuate: both skipped
     transparent = kind.measure is NoiseChannel.measure and kind.actuate is NoiseChannel.actuate
     stamp, VEC = rec.stamps.append, rec.VEC
+    fast = FastStep.build(robot, path, controller, lower, upper, st, channel, plant, bounds,
+                          rec, kstar) if FAST_ROUTE else None
     t, s, consecutive = 0.0, 0.0, 0
     status, reason, task_time, frac = "t_max_reached", "", math.nan, None
     wall0 = clock()
     for i in range(max_steps):
         h0 = clock()
-        r_true, J_true = kinematics(q)
-        q_seen = q if transparent else channel.measure(q, t)
-        r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen)
-        vec = None if VEC is None else VEC[i]  # the row's r_d, ṙ_d, e, b: the builder fills them
-        if bounds is None:
-            rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
+        done = None if fast is None else fast.step(i, q, s, h0)
+        if done is not None:  # the compiled route did the step (loop/fast.py)
+            (ds, h1, h2, h3), q_next, out = done, rec.TH[i + 1], None
         else:
-            rd, qp, qp_true, rec.HARD[i] = bounds.step(
-                problems, controller.tolerates_infeasible, q_seen, (s, J, r, J_true, r_true), vec)
-        h1 = clock()
-        k_star = kstar.k_star(qp_true)  # first: a QP solver's answer check reuses this k*
-        h2 = clock()
-        out = controller.step(qp, t, dt, state_noise)
-        h3 = clock()
-        if plant is not None:  # the servo tracks the command; actuation noise joins it there
-            dtheta, lo, hi = plant.advance(i, q, out.dtheta / dt, t, channel)
-        elif transparent:  # NoiseChannel.actuate, without the call
-            dtheta, lo, hi = out.dtheta, out.thetadot_min, out.thetadot_max
-        else:
-            dtheta, lo, hi = channel.actuate(out, t, dt)
-        q_next = rec.record(s, q, dtheta, r_true, None if vec is not None else rd, k_star, qp,
-                            out, lo, hi)
-        if bounds is not None:
-            bounds.applied(out.w, dtheta / dt)
-        consecutive = 0 if out.ok else consecutive + 1
-        s_prev, q, s, t = s, q_next, s + out.ds, (i + 1) * dt
+            r_true, J_true = kinematics(q)
+            q_seen = q if transparent else channel.measure(q, t)
+            r, J = (r_true, J_true) if q_seen is q else kinematics(q_seen)
+            vec = None if VEC is None else VEC[i]  # the row's r_d, ṙ_d, e, b: the builder's
+            if bounds is None:
+                rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
+            else:
+                rd, qp, qp_true, rec.HARD[i] = bounds.step(
+                    problems, controller.tolerates_infeasible, q_seen, (s, J, r, J_true, r_true),
+                    vec)
+            h1 = clock()
+            k_star = kstar.k_star(qp_true)  # first: a QP solver's answer check reuses this k*
+            h2 = clock()
+            out = controller.step(qp, t, dt, state_noise)
+            h3 = clock()
+            if plant is not None:  # the servo tracks the command; actuation noise joins it
+                dtheta, lo, hi = plant.advance(i, q, out.dtheta / dt, t, channel)
+            elif transparent:  # NoiseChannel.actuate, without the call
+                dtheta, lo, hi = out.dtheta, out.thetadot_min, out.thetadot_max
+            else:
+                dtheta, lo, hi = channel.actuate(out, t, dt)
+            q_next = rec.record(s, q, dtheta, r_true, None if vec is not None else rd, k_star,
+                                qp, out, lo, hi)
+            if bounds is not None:
+                bounds.applied(out.w, dtheta / dt)
+            ds = out.ds
+        ok = out is None or out.ok
+        consecutive = 0 if ok else consecutive + 1
+        s_prev, q, s, t = s, q_next, s + ds, (i + 1) * dt
         stamp((h0, h1, h2, h3, clock()))  # the harness ends at the last reading
-        if i % 10 == 0 or not out.ok or not math.isfinite(s):
+        if i % 10 == 0 or not ok or not math.isfinite(s):
             verdict = _verdict(i, q, s, consecutive, out, st)
             if verdict is not None:
                 status, reason = verdict
                 break
         if s >= S - _S_TOL:
-            status = "completed"
-            frac = min(max((S - s_prev) / out.ds if out.ds > 0 else 1.0, 0.0), 1.0)
-            task_time = i * dt + frac * dt
+            status, frac, task_time = "completed", *_completion(S, s_prev, ds, i, dt)
             break
     loop_end = clock()
     kstar.finish()  # the scheduled k* checks, inside the rollout's wall time
     wall = time.perf_counter() - wall0
     rec.time_steps(loop_end)
+    return _result(robot, path, st, rec, kstar, channel, plant, bounds, lower, upper, q, s, t,
+                   status, reason, task_time, frac, wall, tolerance)
+
+
+def _completion(S: float, s_prev: float, ds: float, i: int, dt: float) -> tuple[float, float]:
+    """``(frac, task_time_s)`` of the step ``i`` that reached S [s] from ``s_prev`` by ``ds``:
+    the fraction of its period at which s reached S, and the time then [s]."""
+    frac = min(max((S - s_prev) / ds if ds > 0 else 1.0, 0.0), 1.0)
+    return frac, i * dt + frac * dt
+
+
+def _result(robot: Robot, path: Path, st: RolloutSettings, rec: TraceRecorder,
+            kstar: KStarTracker, channel: NoiseChannel, plant: DynamicPlant | None,
+            bounds: StepBounds | None, lower: np.ndarray, upper: np.ndarray, q: np.ndarray,
+            s: float, t: float, status: str, reason: str, task_time: float,
+            frac: float | None, wall: float, tolerance: float) -> RolloutResult:
+    """The rollout's result from its loop's end state (:func:`simulate`)."""
+    dt, orient = float(st.control_dt), st.orientation
     final_err = _final_error(robot, path, rec.TH[rec.count - 1] if rec.count else q, q, s, frac)
     columns, figures = dynamics_figures(robot, rec.TH[: rec.count + 1], dt, plant)
     trace = _with_noise(rec.frame(lower, upper, st.k_max, columns), channel, dt)

@@ -185,6 +185,11 @@ class TraceRecorder:
         self._zero_b, self._no_lam = np.zeros(m), np.full(m, np.nan)
         self._compiled = True  # False after an argument the compiled writer cannot type
 
+    @property
+    def off(self) -> np.ndarray:
+        """The float buffer's column offsets (:func:`offsets`), for the compiled writers."""
+        return self._off
+
     def _column(self, name: str) -> np.ndarray:
         """The view of :data:`LAYOUT`'s column ``name`` in the float buffer: (steps + 1,) for
         a one-wide column, (steps + 1, m, n) for J, else (steps + 1, width)."""

@@ -82,25 +82,49 @@ def _finite(name: str, arr: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _upsilon(J: np.ndarray, rdot_d: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """``Υ = [J, −ṙ_d]``, a new (m, n+1) C-contiguous array (copies and negations: the bits
-    of numpy's ``U[:, :-1], U[:, -1] = J, -rdot_d``, in one call instead of three)."""
+    """``Υ = [J, −ṙ_d]``, a new (m, n+1) C-contiguous array (:func:`upsilon_into`)."""
+    U = np.empty((J.shape[0], J.shape[1] + 1))
+    upsilon_into(J, rdot_d, U)
+    return U
+
+
+@numba.njit(cache=True, inline="always")
+def upsilon_into(J, rdot_d, U):  # pragma: no cover - compiled
+    """``U[:] = Υ = [J, −ṙ_d]`` (copies and negations: the bits of numpy's ``U[:, :-1],
+    U[:, -1] = J, -rdot_d``)."""
     m, n = J.shape
-    U = np.empty((m, n + 1))
     for i in range(m):
         for j in range(n):
             U[i, j] = J[i, j]
         U[i, n] = -rdot_d[i]
-    return U
 
 
-def _hessian(U: np.ndarray, rho: float, sigma: float) -> np.ndarray:
-    """P = ΥᵀΥ + ρI, plus σ at [k, k], a new array."""
-    P = U.T @ U
-    if rho > 0:
-        P = P + rho * np.eye(U.shape[1])
-    if sigma > 0:
-        P[-1, -1] += sigma
+@numba.njit(cache=True)
+def _hessian(U: np.ndarray, rho: float, sigma: float) -> np.ndarray:  # pragma: no cover
+    """P = ΥᵀΥ + ρI, plus σ at [k, k], a new array (:func:`hessian_into`)."""
+    P = np.empty((U.shape[1], U.shape[1]))
+    hessian_into(U, rho, sigma, P)
     return P
+
+
+@numba.njit(cache=True, inline="always")
+def hessian_into(U, rho, sigma, P):  # pragma: no cover - compiled
+    """``P[:] = ΥᵀΥ + ρI``, plus σ at [k, k]: each entry ``Σᵢ Υᵢₐ Υᵢᵦ`` summed over the rows
+    in order, P exactly symmetric (the loop's compiled step and every QP's
+    :attr:`KinematicQP.hessian` are this one code: the same bits)."""
+    m, n1 = U.shape
+    for a in range(n1):
+        for b in range(a, n1):
+            v = 0.0
+            for i in range(m):
+                v += U[i, a] * U[i, b]
+            P[a, b] = v
+            P[b, a] = v
+    if rho > 0:
+        for a in range(n1):
+            P[a, a] += rho
+    if sigma > 0:
+        P[n1 - 1, n1 - 1] += sigma
 
 
 def _linear(size: int, sigma: float, k_prev: float) -> np.ndarray:

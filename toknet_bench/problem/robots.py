@@ -46,6 +46,7 @@ from .chains import (
     chain_velocity_limit,
     mobile_base,
 )
+from .serial import SerialChain, serial_chain, serial_kinematics
 
 #: The paper's Table 1 (modified DH): (α_{i−1} [rad], a_{i−1} [m], d_i [m], θ offset [rad]).
 PAPER_ARM_DH: tuple[tuple[float, float, float, float], ...] = (
@@ -114,6 +115,7 @@ class Robot:
         self.model = model
         self._data: pin.Data | None = None  # :attr:`data`, made on first use
         self._kinematics: dict[bool, Callable] = {}  # kinematics_function's, per orientation
+        self._serial: SerialChain | None | bool = False  # :attr:`serial` (False: not made yet)
         self.frame = frame
         self.frame_id = model.getFrameId(frame)
         self.velocity_limit = _vector("velocity_limit", name, velocity_limit, n)
@@ -140,7 +142,7 @@ class Robot:
     def __getstate__(self) -> dict:
         """Pickled without :meth:`kinematics_function`'s functions and the pinocchio data
         (both rebuilt on use)."""
-        return {**self.__dict__, "_kinematics": {}, "_data": None}
+        return {**self.__dict__, "_kinematics": {}, "_data": None, "_serial": False}
 
     @property
     def data(self) -> pin.Data:
@@ -164,8 +166,10 @@ class Robot:
         return q
 
     def position(self, q: np.ndarray) -> np.ndarray:
-        """End-effector position r(q) in the world frame, (3,) [m]."""
+        """End-effector position r(q) in the world frame, (3,) [m] (:meth:`kinematics`'s)."""
         q = self._check_q(q)
+        if self.serial is not None:  # the compiled kinematics, as the loop's
+            return self.kinematics_function(False)(q)[0]
         pin.forwardKinematics(self.model, self.data, q)
         return pin.updateFramePlacement(self.model, self.data, self.frame_id).translation.copy()
 
@@ -203,21 +207,38 @@ class Robot:
     def kinematics_function(
         self, orientation: bool = False
     ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
-        """:meth:`kinematics` without the check, as a function of θ [rad] alone, its pinocchio
-        arguments bound once (kept per ``orientation``)."""
+        """:meth:`kinematics` without the check, as a function of θ [rad] alone (kept per
+        ``orientation``): the compiled :class:`~toknet_bench.problem.serial.SerialChain`'s
+        where the model has one (:attr:`serial`), else pinocchio's, its arguments bound once."""
         fn = self._kinematics.get(orientation)
         if fn is None:
-            model, data, fid = self.model, self.data, self.frame_id
-            jacobian, placement = pin.computeFrameJacobian, pin.updateFramePlacement
-            frame, rows = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, 6 if orientation else 3
+            rows, chain = 6 if orientation else 3, self.serial
+            if chain is not None:
+                spec, compiled = chain.spec, serial_kinematics
 
-            def fn(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-                J = jacobian(model, data, q, fid, frame)[:rows]
-                r = placement(model, data, fid).translation.copy()
-                return r, J if J.flags.c_contiguous else J.copy()
+                def fn(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                    r, J = compiled(spec, q)
+                    return r, J if orientation else J[:3]
+            else:
+                model, data, fid = self.model, self.data, self.frame_id
+                jacobian, placement = pin.computeFrameJacobian, pin.updateFramePlacement
+                frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+                def fn(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                    J = jacobian(model, data, q, fid, frame)[:rows]
+                    r = placement(model, data, fid).translation.copy()
+                    return r, J if J.flags.c_contiguous else J.copy()
 
             self._kinematics[orientation] = fn
         return fn
+
+    @property
+    def serial(self) -> SerialChain | None:
+        """The model's compiled kinematics (:func:`~toknet_bench.problem.serial.serial_chain`;
+        None when a joint of the end effector's chain is of another kind), made on first use."""
+        if self._serial is False:
+            self._serial = serial_chain(self.model, self.frame_id)
+        return self._serial
 
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
         """A uniform random configuration within the position limits (±π where unbounded)."""

@@ -103,11 +103,13 @@ def rollout_perf(seconds: float = 12.0) -> dict:
     ``step_us_median_daqp`` (median end-to-end step [µs]), ``solver_share_daqp`` (median DAQP
     solve time over the median step [-]), ``kstar_us_median`` (median k* tracker time per step
     in that rollout [µs]: it takes the closed-form k* that the step's QP build computed, in
-    the same compiled call as the QP's vectors, and keeps the scheduled checks; the closed
+    the same compiled call as the QP's vectors, and keeps the scheduled checks; 0 on the
+    compiled step of :mod:`toknet_bench.loop.fast`, whose build includes k*; the closed
     form's own cost is :func:`reference_perf`'s ``kstar_closed_form_us_median``; the
     DAQP/HiGHS checks of every 100th step run when the loop ends, inside the rollout's wall
     time)
-    and ``controller_us_median_daqp`` (median ``Controller.step`` call [µs]). The cold figure's
+    and ``controller_us_median_daqp`` (median ``Controller.step`` call [µs]; on the compiled
+    step: DAQP's call, the answer check and the trace row). The cold figure's
     parts, which add up to it: ``step_us_mean_daqp`` (the loop's steps' mean [µs]: the median
     plus the slow steps, the first one included) and
     ``rollout_outside_loop_us_per_step_daqp`` (the rest of the wall time over the steps [µs]:

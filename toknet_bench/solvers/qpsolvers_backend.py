@@ -262,6 +262,18 @@ class DaqpCold(QpsolversSolver):
         _fill_bounds(bupper, blower, qp.upper, qp.lower, float(qp.k_max), float(qp.k_min), qp.b)
         return bupper, blower, sense
 
+    def call(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bupper: np.ndarray,
+             blower: np.ndarray, sense: np.ndarray) -> tuple[Any, int, Any, float]:
+        """``daqp.solve`` on these arrays with the settings, timed: ``(x, exitflag, info,
+        solve_time [s])``; an exception is ``(None, 0, the exception, time)``."""
+        t1 = time.perf_counter()
+        try:
+            x, _, exitflag, info = _daqp().solve(H, f, A, bupper, blower, sense,
+                                                 primal_start=None, **self.settings)
+        except Exception as exc:
+            return None, 0, exc, time.perf_counter() - t1
+        return x, exitflag, info, time.perf_counter() - t1
+
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         if qp.least_squares:  # the fallback (no equality rows): qpsolvers' own call
             return super()._solve(qp, warm_start)
@@ -270,13 +282,10 @@ class DaqpCold(QpsolversSolver):
         H, f, A = qp.objective()
         bupper, blower, sense = self._data(qp)
         t1 = time.perf_counter()
-        try:
-            x, _, exitflag, info = _daqp().solve(H, f, A, bupper, blower, sense,
-                                                 primal_start=None, **self.settings)
-        except Exception as exc:
-            return failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t1,
+        x, exitflag, info, solve_time = self.call(H, f, A, bupper, blower, sense)
+        if x is None and isinstance(info, Exception):
+            return failure("exception", one_line(info), solve_time_s=solve_time,
                            build_time_s=t1 - t0)
-        solve_time = time.perf_counter() - t1
         if exitflag > 0:
             lam = info["lam"]
             return Solution(x, "found", True, solve_time, t1 - t0, None, lam[n1:], lam[:n1],
