@@ -53,9 +53,9 @@ def test_the_compiled_step_gives_the_general_routes_bits(name, kp, monkeypatch):
     path = make_path(kind, r0, size=0.01, S=0.3)
     st = RolloutSettings(t_max=0.4, feedback_gain=kp, check_every=7)
     fast, ctrl = _run(True, robot, path, st, monkeypatch)
-    assert FastStep.build(robot, path, ctrl, -robot.velocity_limit, robot.velocity_limit, st,
-                          _channel(robot, st), None, None, _recorder(robot, st),
-                          rollout.KStarTracker(7)) is not None
+    box = (robot.q0, -robot.velocity_limit, robot.velocity_limit)
+    assert FastStep.build(robot, path, ctrl, *box, st, _channel(robot, st), None, None,
+                          _recorder(robot, st), rollout.KStarTracker(7)) is not None
     general, _ = _run(False, robot, path, st, monkeypatch)
     a, b = fast.trace.drop(columns=list(TIMED)), general.trace.drop(columns=list(TIMED))
     pd.testing.assert_frame_equal(a, b, check_exact=True)
@@ -93,7 +93,7 @@ def test_the_route_does_not_apply_outside_its_case(monkeypatch):
     """A pose task, a per-step limit or another solver: no compiled route."""
     robot = load_robot("paper-arm")
     path = make_path("circle", robot.position(robot.q0), size=0.01, S=0.3)
-    args = (-robot.velocity_limit, robot.velocity_limit)
+    args = (robot.q0, -robot.velocity_limit, robot.velocity_limit)
     for st, solver in ((RolloutSettings(orientation=True), "daqp"),
                        (RolloutSettings(), "osqp-native")):
         assert FastStep.build(robot, path, make_controller(solver), *args, st,

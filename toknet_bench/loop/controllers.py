@@ -123,11 +123,11 @@ class Controller(ABC):
 FAILURE_POLICIES = ("hold", "stop")
 
 
-def accurate_answer(bound: float, eq: float, k: float, k_star: float, tol: float) -> bool:
+def accurate_answer(bound: float, eq: float, gap: float, tol: float) -> bool:
     """Whether a solver's answer is within the tolerance ``tol`` [-]: its bound violation
-    ``bound`` and equality residual ``eq`` (:meth:`KinematicQP.residuals`), and |k_gap| of its
-    ``k`` against the QP's closed-form ``k_star`` (not judged where the gap is NaN)."""
-    gap = k_gap(k, k_star)
+    ``bound`` and equality residual ``eq`` (:meth:`KinematicQP.residuals`), and its
+    :func:`~toknet_bench.solvers.verify.k_gap` ``gap`` against the QP's closed-form k* (not
+    judged where the gap is NaN). Plain arithmetic: the compiled step compiles this code."""
     return max(bound, eq) <= tol and (math.isnan(gap) or abs(gap) <= tol)
 
 
@@ -212,8 +212,8 @@ class QPController(Controller):
             k_star = closed_form(qp)[0]  # cached on qp: no second solve when it is the
             # tracker's (no measurement noise); under it, this is the measured state's k*
             bound, eq = qp.residuals(sol.w)
-            return failure_cause("", True, k_star,
-                                 accurate_answer(bound, eq, float(sol.w[-1]), k_star, tol))
+            gap = k_gap(float(sol.w[-1]), k_star)
+            return failure_cause("", True, k_star, accurate_answer(bound, eq, gap, tol))
         if sol.cause != INFEASIBLE:
             return failure_cause(sol.cause, False, math.nan, False)
         return failure_cause(sol.cause, False, closed_form(qp)[0], True)

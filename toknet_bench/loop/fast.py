@@ -37,11 +37,26 @@ from ..problem.paths import sample_into
 from ..problem.serial import serial_into
 from ..reference.kstar import _FALLBACK, _STATUS, FLAT_TOL, zonotope_k
 from ..solvers.qpsolvers_backend import DaqpCold, _fill_bounds
+from ..solvers.verify import k_gap
 from .controllers import QPController, accurate_answer
-from .trace import _put_row
+from .trace import LAYOUT, _put_row
 
-#: ``cfg``'s scalars after the box: k_max, k_min, K_p, ρ.
-_K_MAX, _K_MIN, _KP, _RHO = range(4)
+#: :func:`~toknet_bench.solvers.verify.k_gap` and
+#: :func:`~toknet_bench.loop.controllers.accurate_answer` compiled: the same code.
+_k_gap = numba.njit(cache=True)(k_gap)
+_accurate = numba.njit(cache=True)(accurate_answer)
+
+#: The buffer's header: n, the kinematics' rows, the path table's length, its kind, dt [s],
+#: the answer check's tolerance, k_max, k_min, K_p [1/s], ρ; then the trace's column offsets
+#: (:func:`~toknet_bench.loop.trace.offsets`), θ̇⁻, θ̇⁺ (n each), the kinematics
+#: (:attr:`~toknet_bench.problem.serial.SerialChain.spec`, flat), the path's table, and the
+#: step's work: r (3,), J₆ (6, n), J (3, n), Υ (3, n+1), P (n+1, n+1), q (n+1,), bupper and
+#: blower (n+4,) (:func:`_parts`).
+_HEAD = 10
+_N, _ROWS, _TLEN, _KIND, _DT, _TOL, _K_MAX, _K_MIN, _KP, _RHO = range(_HEAD)
+_OFFS = len(LAYOUT) + 1
+#: The trace buffer's θ and r_d (then ṙ_d, e, b) columns (:data:`~toknet_bench.loop.trace.LAYOUT`).
+_TH, _RD = (next(i for i, c in enumerate(LAYOUT) if c[0] == name) for name in ("TH", "RD"))
 
 
 @numba.njit(cache=True)
@@ -60,43 +75,75 @@ def step_vectors(kind, table, s, r, kp, J, lower, upper, k_max, k_min,
     return zonotope_k(J, out[1], lower, upper, out[3], k_max, FLAT_TOL, k_min)
 
 
+def buffer(n: int, spec: np.ndarray, kind: int, table: np.ndarray, dt: float, tol: float,
+           k_max: float, kp: float, rho: float, off: np.ndarray, lower: np.ndarray,
+           upper: np.ndarray) -> np.ndarray:
+    """The step's one buffer (its layout: :data:`_HEAD`), its work part zeroed."""
+    n1 = n + 1
+    head = [n, spec.shape[0], table.shape[0], kind, dt, tol, k_max, 0.0, kp, rho]
+    work = 3 + 6 * n + 3 * n + 3 * n1 + n1 * n1 + n1 + 2 * (n1 + 3)
+    return np.concatenate([np.asarray(head, float), off.astype(float), lower, upper,
+                           spec.ravel(), table, np.zeros(work)])
+
+
 @numba.njit(cache=True, inline="always")
-def _views(ws, n):  # pragma: no cover - compiled
-    """The work buffer's parts for n joints (m = 3): r (3,), J₆ (6, n), J (3, n), Υ (3, n+1),
-    P (n+1, n+1), q (n+1,), bupper and blower (n+4,)."""
+def _parts(ws):  # pragma: no cover - compiled
+    """The buffer's parts (:data:`_HEAD`): (off, θ̇⁻, θ̇⁺, spec, table, r, J₆, J, Υ, P, q,
+    bupper, blower)."""
+    n, rows, tlen = int(ws[_N]), int(ws[_ROWS]), int(ws[_TLEN])
     n1 = n + 1
-    o = np.cumsum(np.array([0, 3, 6 * n, 3 * n, 3 * n1, n1 * n1, n1, n1 + 3, n1 + 3]))
-    return (ws[o[0]:o[1]], ws[o[1]:o[2]].reshape(6, n), ws[o[2]:o[3]].reshape(3, n),
-            ws[o[3]:o[4]].reshape(3, n1), ws[o[4]:o[5]].reshape(n1, n1), ws[o[5]:o[6]],
-            ws[o[6]:o[7]], ws[o[7]:o[8]])
-
-
-def buffer_size(n: int) -> int:
-    """The work buffer's length for n joints (:func:`_views`)."""
-    n1 = n + 1
-    return 3 + 6 * n + 3 * n + 3 * n1 + n1 * n1 + n1 + 2 * (n1 + 3)
+    o1 = _HEAD + _OFFS
+    o2 = o1 + n
+    o3 = o2 + n
+    o4 = o3 + rows * 17
+    o5 = o4 + tlen
+    o6 = o5 + 3
+    o7 = o6 + 6 * n
+    o8 = o7 + 3 * n
+    o9 = o8 + 3 * n1
+    o10 = o9 + n1 * n1
+    o11 = o10 + n1
+    o12 = o11 + n1 + 3
+    off = ws[_HEAD:o1].astype(np.int64)
+    return (off, ws[o1:o2], ws[o2:o3], ws[o3:o4].reshape(rows, 17), ws[o4:o5], ws[o5:o6],
+            ws[o6:o7].reshape(6, n), ws[o7:o8].reshape(3, n), ws[o8:o9].reshape(3, n1),
+            ws[o9:o10].reshape(n1, n1), ws[o10:o11], ws[o11:o12], ws[o12:o12 + n1 + 3])
 
 
 @numba.njit(cache=True)
-def prepare(spec, kind, table, cfg, q, s, ws, vec):  # pragma: no cover - compiled
-    """Step part 1 at θ = ``q`` [rad], progress ``s`` [s]: r, J, the vectors into ``vec``
-    (a (4, 3) trace row, :func:`step_vectors`) and DAQP's data into ``ws`` (:func:`_views`);
-    ``cfg`` = [θ̇⁻ (n); θ̇⁺ (n); k_max, k_min, K_p, ρ]. Returns the closed form's (k*, code);
-    code −1 (s outside [0, S)) or the fallback code leave the QP's data unwritten."""
+def solver_arrays(ws):  # pragma: no cover - compiled
+    """DAQP's arrays in the buffer: (Υ, P, q, bupper, blower), views."""
+    _, _, _, _, _, _, _, _, U, P, f, bu, bl = _parts(ws)
+    return U, P, f, bu, bl
+
+
+@numba.njit(cache=True, inline="always")
+def _row(ws, F, off, i):  # pragma: no cover - compiled
+    """θ (n,) [rad] of trace row ``i`` and its (4, 3) vectors r_d, ṙ_d, e, b."""
+    n = int(ws[_N])
+    return F[i, off[_TH]:off[_TH] + n], F[i, off[_RD]:off[_RD] + 12].reshape(4, 3)
+
+
+@numba.njit(cache=True)
+def prepare(ws, F, i, s):  # pragma: no cover - compiled
+    """Step part 1 at θ = trace row ``i``'s [rad] and progress ``s`` [s]: r, J, the row's
+    vectors (:func:`step_vectors`) and DAQP's data (:func:`_parts`). Returns the closed
+    form's (k*, code); code −1 (s outside [0, S)) or the fallback code leave the QP's data
+    unwritten."""
+    off, lower, upper, spec, table, r, J6, J, U, P, f, bu, bl = _parts(ws)
+    q, vec = _row(ws, F, off, i)
     n = q.shape[0]
-    r, J6, J, U, P, f, bu, bl = _views(ws, n)
     serial_into(spec, q, r, J6)
     for a in range(3):
         for j in range(n):
             J[a, j] = J6[a, j]
-    lower, upper = cfg[:n], cfg[n:2 * n]
-    k_max, k_min = cfg[2 * n + _K_MAX], cfg[2 * n + _K_MIN]
-    k, code = step_vectors(kind, table, s, r, cfg[2 * n + _KP], J, lower, upper, k_max,
+    k_max, k_min = ws[_K_MAX], ws[_K_MIN]
+    k, code = step_vectors(int(ws[_KIND]), table, s, r, ws[_KP], J, lower, upper, k_max,
                            k_min, vec)
     if code < 0 or code == _FALLBACK:  # outside the sample, or the closed form's fallback
         return k, code
     upsilon_into(J, vec[1], U)
-    hessian_into(U, cfg[2 * n + _RHO], 0.0, P)
+    hessian_into(U, ws[_RHO], 0.0, P)
     for j in range(n):
         f[j] = -0.0  # q = −χ (its signed zeros)
     f[n] = -1.0
@@ -105,53 +152,52 @@ def prepare(spec, kind, table, cfg, q, s, ws, vec):  # pragma: no cover - compil
 
 
 @numba.njit(cache=True)
-def finish(F, off, i, s, k_star, solve, build, q, ws, vec, cfg, x, lam,
-           dt):  # pragma: no cover - compiled
+def finish(ws, F, i, s, k_star, solve, build, x, lam, k):  # pragma: no cover - compiled
     """Step part 3: for DAQP's answer ``x`` (n+1,) and multipliers ``lam``, write trace row
     ``i`` as :meth:`~toknet_bench.loop.trace.TraceRecorder.record` does for a held answer
-    (:func:`~toknet_bench.loop.trace._put_row`) and return (written, ds [s], bound
-    violation, ‖Υx − b‖∞); nothing is written (False) when ``x`` is not a finite (n+1,)
-    vector."""
+    (:func:`~toknet_bench.loop.trace._put_row`) and return (written, ds [s], accurate: the
+    answer check of :meth:`~toknet_bench.loop.controllers.QPController.step` against the
+    closed-form ``k``); nothing is written (False) when ``x`` is not a finite (n+1,) vector."""
+    off, lower, upper, _, _, r, _, J, _, _, _, _, _ = _parts(ws)
+    q, vec = _row(ws, F, off, i)
     n = q.shape[0]
     if x.shape[0] != n + 1 or lam.shape[0] != n + 4:
-        return False, math.nan, math.nan, math.nan
+        return False, math.nan, False
     for v in x:
         if not math.isfinite(v):
-            return False, math.nan, math.nan, math.nan
-    r, _, J, _, _, _, _, _ = _views(ws, n)
+            return False, math.nan, False
+    dt = ws[_DT]
     ds = x[n] * dt
     lo = x[:n]
     _put_row(F, off, i, s, ds, k_star, solve, build, True, math.nan, q, lo * dt, r, J, x, None,
-            lo, None, lam[n + 1:])
-    lower, upper = cfg[:n], cfg[n:2 * n]
-    bound, eq = _residuals(J, vec[1], vec[3], lower, upper, cfg[2 * n + _K_MIN],
-                             cfg[2 * n + _K_MAX], x)
-    return True, ds, bound, eq
+             lo, None, lam[n + 1:])
+    bound, eq = _residuals(J, vec[1], vec[3], lower, upper, ws[_K_MIN], ws[_K_MAX], x)
+    return True, ds, _accurate(bound, eq, _k_gap(x[n], k), ws[_TOL])
 
 
 class FastStep:
     """The compiled route of one rollout (module docstring): :meth:`build` gives one where it
     applies, :meth:`step` does a step."""
 
-    def __init__(self, robot, path, controller: QPController, lower: np.ndarray,
-                 upper: np.ndarray, st, rec, kstar) -> None:
-        n = robot.nq
-        self.spec, (self.kind, self.table) = robot.serial.spec, path.table
-        self.cfg = np.concatenate([lower, upper, [float(st.k_max), 0.0,
-                                                  float(st.feedback_gain), float(st.rho)]])
-        self.ws = np.zeros(buffer_size(n))
-        r, J6, J, U, P, f, bu, bl = _views(self.ws, n)
+    def __init__(self, robot, path, controller: QPController, q: np.ndarray,
+                 lower: np.ndarray, upper: np.ndarray, st, rec, kstar) -> None:
+        n, (kind, table) = robot.nq, path.table
+        tol = math.inf if controller.tolerance is None else float(controller.tolerance)
+        self.ws = buffer(n, robot.serial.spec, kind, table, float(st.control_dt), tol,
+                         float(st.k_max), float(st.feedback_gain), float(st.rho), rec.off,
+                         lower, upper)
+        self.U, self.P, self.f, self.bu, bl = solver_arrays(self.ws)
         bl[n + 1:] = -1e30  # the equality rows' lower bounds (DAQP reads bupper there)
-        self.J, self.U, self.P, self.f, self.bu, self.bl, self.r = J, U, P, f, bu, bl, r
+        self.bl = bl
         self.sense = np.zeros(n + 4, dtype=np.intc)
         self.sense[n + 1:] = 5  # DAQP's equality flag
-        self.controller, self.solver = controller, controller.solver
-        self.rec, self.kstar = rec, kstar
-        self.lower, self.upper, self.st, self.n = lower, upper, st, n
-        self.tol = math.inf if controller.tolerance is None else float(controller.tolerance)
+        self.controller, self.call = controller, controller.solver.call
+        self.rec, self.kstar, self.F = rec, kstar, rec.F
+        self.lower, self.upper, self.st = lower, upper, st
+        rec.TH[0] = q  # step i reads its θ from trace row i (the loop's q is that row after)
 
     @classmethod
-    def build(cls, robot, path, controller, lower, upper, st, channel, plant, bounds, rec,
+    def build(cls, robot, path, controller, q, lower, upper, st, channel, plant, bounds, rec,
               kstar) -> FastStep | None:
         """The route for this rollout, or None where it does not apply (module docstring)."""
         from ..problem.noise import NoiseChannel
@@ -161,42 +207,41 @@ class FastStep:
                 and plant is None and bounds is None and not st.orientation
                 and path.table is not None and robot.serial is not None and rec.VEC is not None):
             return None
-        return cls(robot, path, controller, lower, upper, st, rec, kstar)
+        return cls(robot, path, controller, q, lower, upper, st, rec, kstar)
 
-    def _qp(self, vec: np.ndarray):
-        """The step's QP on copies of its arrays (as the general route's ``qp.copy()``), for a
+    def _qp(self, i: int):
+        """Step ``i``'s QP on copies of its arrays (as the general route's ``qp.copy()``), for a
         scheduled k* check."""
         from ..problem.formulation import KinematicQP
 
-        st = self.st
-        return KinematicQP.trusted(self.J.copy(), vec[1].copy(), self.lower.copy(),
+        st, vec = self.st, self.rec.VEC[i]
+        return KinematicQP.trusted(self.rec.J[i].copy(), vec[1].copy(), self.lower.copy(),
                                    self.upper.copy(), vec[3].copy(), float(st.k_max),
                                    float(st.rho), vec[2].copy(), 0.0, 0.0, 0.0)
 
     def step(self, i: int, q: np.ndarray, s: float, t0: float):
-        """Step ``i`` at θ = ``q``, progress ``s``, started at clock ``t0`` [s]: ``(ds, h1,
-        h2, h3)``, the step's progress [s] and the loop's clock stamps (h1 = h2: k* is part of
-        the build; the controller's part is DAQP's call, the answer check and the trace row),
-        the row recorded; or None: the general route does this step."""
-        clock, vec, rec = time.perf_counter, self.rec.VEC[i], self.rec
-        k, code = prepare(self.spec, self.kind, self.table, self.cfg, q, s, self.ws, vec)
+        """Step ``i`` at θ = ``q`` (trace row i's), progress ``s``, started at clock ``t0``
+        [s]: ``(ds, h1, h2, h3)``, the step's progress [s] and the loop's clock stamps (h1 =
+        h2: k* is part of the build; the controller's part is DAQP's call, the answer check
+        and the trace row), the row recorded; or None: the general route does this step."""
+        ws, F = self.ws, self.F
+        k, code = prepare(ws, F, i, s)
         if code < 0 or code == _FALLBACK:
             return None
-        t1 = clock()
-        x, exitflag, info, solve = self.solver.call(self.P, self.f, self.U, self.bu, self.bl,
-                                                    self.sense)
+        t1 = time.perf_counter()
+        x, exitflag, info, solve = self.call(self.P, self.f, self.U, self.bu, self.bl,
+                                             self.sense)
         if x is None or exitflag <= 0:
             return None
-        status = _STATUS[code]
-        done, ds, bound, eq = finish(rec.F, rec.off, i, s, self.kstar.used(k, status), solve,
-                                     t1 - t0, q, self.ws, vec, self.cfg, x, info["lam"],
-                                     self.st.control_dt)
+        status, kstar = _STATUS[code], self.kstar
+        done, ds, accurate = finish(ws, F, i, s, kstar.used(k, status), solve, t1 - t0, x,
+                                    info["lam"], k)
         if not done:
             return None
-        self.kstar.observe(k, status, False, lambda: self._qp(vec))
+        kstar.observe(k, status, False, lambda: self._qp(i))
         self.controller.hold(x)
-        accurate = accurate_answer(bound, eq, float(x[self.n]), k, self.tol)
+        rec = self.rec
         rec.STATUS.append("found")
         rec.CAUSE.append("" if accurate else "inaccurate")
         rec.count = i + 1
-        return ds, t1, t1, clock()
+        return ds, t1, t1, time.perf_counter()

@@ -491,8 +491,8 @@ def simulate(
     kind = type(channel)  # a channel with the base class's measure and actuate: both skipped
     transparent = kind.measure is NoiseChannel.measure and kind.actuate is NoiseChannel.actuate
     stamp, VEC = rec.stamps.append, rec.VEC
-    fast = FastStep.build(robot, path, controller, lower, upper, st, channel, plant, bounds,
-                          rec, kstar) if FAST_ROUTE else None
+    fast = FastStep.build(robot, path, controller, q, lower, upper, st, channel, plant,
+                          bounds, rec, kstar) if FAST_ROUTE else None
     t, s, consecutive = 0.0, 0.0, 0
     status, reason, task_time, frac = "t_max_reached", "", math.nan, None
     wall0 = clock()

@@ -233,9 +233,10 @@ def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no 
     n = J.shape[1]
     if n > CLOSED_FORM_MAX_JOINTS:
         return math.nan, _FALLBACK
-    cn = np.empty(n)  # column norms
-    gw = np.empty(n)  # generator norms ‖Jₗ‖(θ̇⁺ₗ − θ̇⁻ₗ)/2
-    fw = np.empty(n)  # gwₗ/‖Jₗ‖ (0 for a zero generator): |det(gᵢ, gⱼ, gₗ)| = ‖cᵢⱼ‖|a|fᵢfⱼfₗ
+    work = np.empty((11, n))  # one allocation for the rows below
+    cn = work[0]  # column norms
+    gw = work[1]  # generator norms ‖Jₗ‖(θ̇⁺ₗ − θ̇⁻ₗ)/2
+    fw = work[2]  # gwₗ/‖Jₗ‖ (0 for a zero generator): |det(gᵢ, gⱼ, gₗ)| = ‖cᵢⱼ‖|a|fᵢfⱼfₗ
     zscale = 0.0
     gmax = 0.0
     for l in range(n):
@@ -250,8 +251,8 @@ def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no 
     lo, hi = k_min, k_max
     feasible = True
     flat = 0.0
-    C = np.empty((4, n))  # one i's unit normals c = cᵢⱼ/‖cᵢⱼ‖ (rows 0-2) and ‖cᵢⱼ‖ (row 3)
-    H = np.empty((4, n))  # their h(c), h(−c), fⱼ·maxₗ |a|·fₗ and work (_support_sums)
+    C = work[3:7]  # one i's unit normals c = cᵢⱼ/‖cᵢⱼ‖ (rows 0-2) and ‖cᵢⱼ‖ (row 3)
+    H = work[7:11]  # their h(c), h(−c), fⱼ·maxₗ |a|·fₗ and work (_support_sums)
     for i in range(n):
         if gw[i] == 0.0:
             continue

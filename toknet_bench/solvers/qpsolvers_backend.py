@@ -266,10 +266,11 @@ class DaqpCold(QpsolversSolver):
              blower: np.ndarray, sense: np.ndarray) -> tuple[Any, int, Any, float]:
         """``daqp.solve`` on these arrays with the settings, timed: ``(x, exitflag, info,
         solve_time [s])``; an exception is ``(None, 0, the exception, time)``."""
+        solve, settings = _daqp().solve, self.settings
         t1 = time.perf_counter()
         try:
-            x, _, exitflag, info = _daqp().solve(H, f, A, bupper, blower, sense,
-                                                 primal_start=None, **self.settings)
+            x, _, exitflag, info = solve(H, f, A, bupper, blower, sense, primal_start=None,
+                                         **settings)
         except Exception as exc:
             return None, 0, exc, time.perf_counter() - t1
         return x, exitflag, info, time.perf_counter() - t1
