@@ -196,14 +196,27 @@ def _vertex(U, lb, ub, b, w, tol, feas_tol):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def _support_sums(C, H, cnt, J, upper, lower, fw):  # pragma: no cover - compiled
+def _support_sums(C, H, cnt, J, upper, lower, fw, sym):  # pragma: no cover - compiled
     """For the ``cnt`` unit normals c in ``C``'s rows 0-2: ``H[0]`` += h(c) = Σₗ max(aθ̇⁺ₗ,
     aθ̇⁻ₗ), ``H[1]`` += h(−c) = −Σₗ min(aθ̇⁺ₗ, aθ̇⁻ₗ) (a = cᵀJₗ, summed in the order of l), and
     ``H[2]`` (fⱼ on entry) becomes fⱼ · maxₗ |a|·fₗ: the pair's largest |det(gᵢ, gⱼ, gₗ)| over
     ‖cᵢⱼ‖fᵢ. The loop over l is the outer one, so that the normals' sums run side by side
-    (independent chains, the same bits as one normal at a time)."""
+    (independent chains, the same bits as one normal at a time). ``sym``: θ̇⁻ = −θ̇⁺, where
+    a·θ̇⁻ₗ = −(a·θ̇⁺ₗ) exactly, so both sums are Σₗ |aθ̇⁺ₗ|, summed once (the same bits)."""
     for p in range(cnt):
         H[3, p] = 0.0  # maxₗ |a|·fₗ
+    if sym:
+        for l in range(J.shape[1]):
+            j0, j1, j2, u, f = J[0, l], J[1, l], J[2, l], upper[l], fw[l]
+            for p in range(cnt):
+                a = C[0, p] * j0 + C[1, p] * j1 + C[2, p] * j2
+                H[0, p] += abs(a * u)
+                v = abs(a) * f
+                H[3, p] = v if v > H[3, p] else H[3, p]
+        for p in range(cnt):
+            H[1, p] = H[0, p]
+            H[2, p] *= H[3, p]
+        return
     for l in range(J.shape[1]):
         j0, j1, j2, u, w, f = J[0, l], J[1, l], J[2, l], upper[l], lower[l], fw[l]
         for p in range(cnt):
@@ -234,6 +247,9 @@ def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no 
     if n > CLOSED_FORM_MAX_JOINTS:
         return math.nan, _FALLBACK
     work = np.empty((11, n))  # one allocation for the rows below
+    sym = True  # a box symmetric about 0 (_support_sums)
+    for l in range(n):
+        sym = sym and lower[l] == -upper[l]
     cn = work[0]  # column norms
     gw = work[1]  # generator norms ‖Jₗ‖(θ̇⁺ₗ − θ̇⁻ₗ)/2
     fw = work[2]  # gwₗ/‖Jₗ‖ (0 for a zero generator): |det(gᵢ, gⱼ, gₗ)| = ‖cᵢⱼ‖|a|fᵢfⱼfₗ
@@ -270,7 +286,7 @@ def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no 
             fw_j = fw[j]
             H[0, cnt], H[1, cnt], H[2, cnt] = 0.0, 0.0, fw_j  # (row 2 keeps fⱼ until the end)
             cnt += 1
-        _support_sums(C, H, cnt, J, upper, lower, fw)
+        _support_sums(C, H, cnt, J, upper, lower, fw, sym)
         for p in range(cnt):
             c0, c1, c2 = C[0, p], C[1, p], C[2, p]
             hp, hm = H[0, p], H[1, p]
