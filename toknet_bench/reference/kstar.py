@@ -196,13 +196,14 @@ def _vertex(U, lb, ub, b, w, tol, feas_tol):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def _support_sums(C, H, cnt, J, upper, lower, fw, sym):  # pragma: no cover - compiled
+def _support_sums(C, H, cnt, J, upper, lower, fw, sym, flat):  # pragma: no cover - compiled
     """For the ``cnt`` unit normals c in ``C``'s rows 0-2: ``H[0]`` += h(c) = Σₗ max(aθ̇⁺ₗ,
     aθ̇⁻ₗ), ``H[1]`` += h(−c) = −Σₗ min(aθ̇⁺ₗ, aθ̇⁻ₗ) (a = cᵀJₗ, summed in the order of l), and
     ``H[2]`` (fⱼ on entry) becomes fⱼ · maxₗ |a|·fₗ: the pair's largest |det(gᵢ, gⱼ, gₗ)| over
     ‖cᵢⱼ‖fᵢ. The loop over l is the outer one, so that the normals' sums run side by side
     (independent chains, the same bits as one normal at a time). ``sym``: θ̇⁻ = −θ̇⁺, where
-    a·θ̇⁻ₗ = −(a·θ̇⁺ₗ) exactly, so both sums are Σₗ |aθ̇⁺ₗ|, summed once (the same bits)."""
+    a·θ̇⁻ₗ = −(a·θ̇⁺ₗ) exactly, so both sums are Σₗ |aθ̇⁺ₗ|, summed once (the same bits).
+    ``flat`` False: Z is known to be full-dimensional already; ``H[2]`` is left as it is."""
     for p in range(cnt):
         H[3, p] = 0.0  # maxₗ |a|·fₗ
     if sym:
@@ -211,8 +212,9 @@ def _support_sums(C, H, cnt, J, upper, lower, fw, sym):  # pragma: no cover - co
             for p in range(cnt):
                 a = C[0, p] * j0 + C[1, p] * j1 + C[2, p] * j2
                 H[0, p] += abs(a * u)
-                v = abs(a) * f
-                H[3, p] = v if v > H[3, p] else H[3, p]
+                if flat:
+                    v = abs(a) * f
+                    H[3, p] = v if v > H[3, p] else H[3, p]
         for p in range(cnt):
             H[1, p] = H[0, p]
             H[2, p] *= H[3, p]
@@ -225,8 +227,9 @@ def _support_sums(C, H, cnt, J, upper, lower, fw, sym):  # pragma: no cover - co
             big = au >= al  # max and min as selects (the same values: no NaN here)
             H[0, p] += au if big else al
             H[1, p] -= al if big else au
-            v = abs(a) * f
-            H[3, p] = v if v > H[3, p] else H[3, p]
+            if flat:
+                v = abs(a) * f
+                H[3, p] = v if v > H[3, p] else H[3, p]
     for p in range(cnt):
         H[2, p] *= H[3, p]
 
@@ -286,11 +289,13 @@ def zonotope_k(J, rdot, lower, upper, b, k_max, flat_tol, k_min):  # pragma: no 
             fw_j = fw[j]
             H[0, cnt], H[1, cnt], H[2, cnt] = 0.0, 0.0, fw_j  # (row 2 keeps fⱼ until the end)
             cnt += 1
-        _support_sums(C, H, cnt, J, upper, lower, fw, sym)
+        check = flat < flat_tol * gmax**3  # the flatness test still open
+        _support_sums(C, H, cnt, J, upper, lower, fw, sym, check)
         for p in range(cnt):
             c0, c1, c2 = C[0, p], C[1, p], C[2, p]
             hp, hm = H[0, p], H[1, p]
-            flat = max(flat, C[3, p] * fw[i] * H[2, p])
+            if check:
+                flat = max(flat, C[3, p] * fw[i] * H[2, p])
             cr = c0 * rdot[0] + c1 * rdot[1] + c2 * rdot[2]
             cb = c0 * b[0] + c1 * b[1] + c2 * b[2]
             for sign in (1.0, -1.0):
