@@ -2,7 +2,7 @@
 
 import pytest
 
-from toknet_bench.run.perf import reference_perf, rollout_perf
+from toknet_bench.run.perf import reference_perf, rollout_perf, scaling_perf
 
 
 def test_rollout_perf_reports_the_daqp_step():
@@ -29,3 +29,12 @@ def test_reference_perf_keeps_the_closed_form_apart_from_the_loop():
     out = reference_perf(5)
     assert out["kstar_fallbacks"] == 0  # the paper arm's m = 3 states
     assert "kstar_us_median" not in out and out["kstar_closed_form_us_median"] > 0
+
+
+def test_scaling_perf_measures_the_share_on_the_suites_run():
+    """The scaling suite's chain-7 position run: its share (solve median over wall per step,
+    as results/scaling.py takes it) and wall per step."""
+    out = scaling_perf(1, (7,))
+    assert set(out) == {"solver_share_daqp_chain7", "step_us_daqp_chain7"}
+    assert 0 < out["solver_share_daqp_chain7"] < 1
+    assert out["step_us_daqp_chain7"] > 0

@@ -145,6 +145,39 @@ def rollout_perf(seconds: float = 12.0) -> dict:
     return out
 
 
+def scaling_perf(repeats: int = 3, sizes: tuple[int, ...] = (7, 28)) -> dict:
+    """DAQP's share of a step as the ``scaling`` suite measures it
+    (:func:`~toknet_bench.results.scaling.size_table`: a run's ``solve_time_median_s`` over
+    its ``wall_s`` / ``steps``, the scheduled k* checks inside ``wall_s``) on the suite's own
+    position-task runs of ``chain-<N>`` for N in ``sizes`` (its 2 mm circle: 19-26 steps, so
+    the run's k* check weighs in): ``solver_share_daqp_chain<N>`` and the run's wall time per
+    step ``step_us_daqp_chain<N>`` [µs], medians of ``repeats`` runs after one warm-up."""
+    from ..loop.controllers import make_controller
+    from ..loop.rollout import simulate
+    from ..suite.load import load_suite
+
+    suite = load_suite("scaling")
+    out: dict = {}
+    for n in sizes:
+        cfg = next(r for r in suite.runs if r.robot.name == f"chain-{n}" and r.solver == "daqp"
+                   and not r.settings.orientation)
+        robot = cfg.robot.load()
+        q0 = cfg.start_pose(robot)
+        path = cfg.path.build(robot.position(q0))
+        shares, steps = [], []
+        for rep in range(repeats + 1):
+            ctrl = make_controller(cfg.solver, cfg.profile, cfg.settings.epsilon)
+            m = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed,
+                         cfg.velocity_limits(robot), tolerance=cfg.profile.tolerance).metrics
+            if rep:  # the first run warms up
+                step = m["wall_s"] / m["steps"]
+                shares.append(m["solve_time_median_s"] / step)
+                steps.append(step * 1e6)
+        out[f"solver_share_daqp_chain{n}"] = statistics.median(shares)
+        out[f"step_us_daqp_chain{n}"] = statistics.median(steps)
+    return out
+
+
 def plant_perf(seconds: float = 3.0, repeats: int = 3) -> dict:
     """A 7-joint control step under each plant, side by side (docs/design.md §5, "Plants"):
     daqp on the Panda on the dynamics suite's slow circle for ``seconds`` [s] of the run,
@@ -216,6 +249,7 @@ def collect_perf(quick: bool = False) -> dict:
     figures.update(reference_perf(100 if quick else 300))
     figures.update(rollout_perf(1.2 if quick else 12.0))
     figures.update(plant_perf(0.5 if quick else 3.0, 1 if quick else 3))
+    figures.update(scaling_perf(3 if quick else 9))
     figures.update(network_perf(quick=quick))
     figures.update(solver_perf(steps=200 if quick else 1000))
     figures.update(executor_perf(2 if quick else 4))
