@@ -432,6 +432,8 @@ def _highs() -> highspy.Highs:
         os.close(saved)
     h.setOptionValue("output_flag", False)
     h.setOptionValue("solver", "simplex")
+    h.setOptionValue("presolve", "off")  # m ≤ 6 dense rows: presolve finds nothing to remove
+    # and took half the check's time (118 µs of it at chain-28)
     h.setOptionValue("primal_feasibility_tolerance", EXACT_TOL)
     h.setOptionValue("dual_feasibility_tolerance", EXACT_TOL)
     h.setOptionValue("time_limit", 10.0)
