@@ -17,6 +17,7 @@ from toknet_bench.solvers.profiles import (
     parse_profile,
     profile_names,
 )
+from toknet_bench.solvers.settings import DAQP_EPS_PROX
 from toknet_bench.solvers.timing import random_instances
 
 REPO = Path(__file__).resolve().parent.parent
@@ -25,20 +26,21 @@ TIME_LIMIT_KEY = {"osqp": "time_limit", "clarabel": "time_limit", "daqp": "time_
                   "highs": "time_limit", "scs": "time_limit_secs"}
 
 #: Effective settings of every registered solver under each bundled profile, as dumped from
-#: main before the mapping moved into the adapters (the contract of this change).
+#: main before the mapping moved into the adapters (the contract of this change); since issue
+#: 34 DAQP's also carry its required eps_prox (settings.DAQP_EPS_PROX).
 EFFECTIVE = {
     "default": {
         "clarabel": {"time_limit": 1.0},
         "clarabel-native": {"time_limit": 1.0},
         "cvxpy": {"time_limit": 1.0},
         "cvxpy:clarabel": {"time_limit": 1.0},
-        "cvxpy:daqp": {"time_limit": 1.0},
+        "cvxpy:daqp": {"eps_prox": 1e-06, "time_limit": 1.0},
         "cvxpy:highs": {"time_limit": 1.0},
         "cvxpy:osqp": {"time_limit": 1.0},
         "cvxpy:piqp": {},
         "cvxpy:proxqp": {},
         "cvxpy:scs": {"time_limit_secs": 1.0},
-        "daqp": {"time_limit": 1.0},
+        "daqp": {"eps_prox": 1e-06, "time_limit": 1.0},
         "exact": {},
         "highs": {"time_limit": 1.0},
         "osqp": {"time_limit": 1.0},
@@ -60,7 +62,7 @@ EFFECTIVE = {
         "cvxpy:clarabel": {
             "time_limit": 1.0, "tol_feas": 1e-09, "tol_gap_abs": 1e-09, "tol_gap_rel": 1e-09,
         },
-        "cvxpy:daqp": {"primal_tol": 1e-09, "time_limit": 1.0},
+        "cvxpy:daqp": {"eps_prox": 1e-06, "primal_tol": 1e-09, "time_limit": 1.0},
         "cvxpy:highs": {
             "dual_feasibility_tolerance": 1e-09, "primal_feasibility_tolerance": 1e-09,
             "time_limit": 1.0,
@@ -78,7 +80,7 @@ EFFECTIVE = {
             "eps_duality_gap_rel": 0.0, "eps_rel": 0.0,
         },
         "cvxpy:scs": {"eps_abs": 1e-09, "eps_rel": 0.0, "time_limit_secs": 1.0},
-        "daqp": {"primal_tol": 1e-09, "time_limit": 1.0},
+        "daqp": {"eps_prox": 1e-06, "primal_tol": 1e-09, "time_limit": 1.0},
         "exact": {},
         "highs": {
             "dual_feasibility_tolerance": 1e-09, "primal_feasibility_tolerance": 1e-09,
@@ -118,7 +120,7 @@ EFFECTIVE = {
         "cvxpy:clarabel": {
             "time_limit": 1.0, "tol_feas": 0.001, "tol_gap_abs": 0.001, "tol_gap_rel": 0.001,
         },
-        "cvxpy:daqp": {"primal_tol": 0.001, "time_limit": 1.0},
+        "cvxpy:daqp": {"eps_prox": 1e-06, "primal_tol": 0.001, "time_limit": 1.0},
         "cvxpy:highs": {
             "dual_feasibility_tolerance": 0.001, "primal_feasibility_tolerance": 0.001,
             "time_limit": 1.0,
@@ -133,7 +135,7 @@ EFFECTIVE = {
             "eps_duality_gap_rel": 0.0, "eps_rel": 0.0,
         },
         "cvxpy:scs": {"eps_abs": 0.001, "eps_rel": 0.0, "time_limit_secs": 1.0},
-        "daqp": {"primal_tol": 0.001, "time_limit": 1.0},
+        "daqp": {"eps_prox": 1e-06, "primal_tol": 0.001, "time_limit": 1.0},
         "exact": {},
         "highs": {
             "dual_feasibility_tolerance": 0.001, "primal_feasibility_tolerance": 0.001,
@@ -214,13 +216,19 @@ def test_mapping_follows_the_profile_values():
     assert profile_settings("cvxpy", prof) == {"tol_feas": 1e-7, "tol_gap_abs": 1e-7,
                                                "tol_gap_rel": 1e-7, "time_limit": 0.25}
     no_limit = parse_profile("tolerance = 1e-7\nmap_tolerance = false\n")
-    assert all(profile_settings(n, no_limit) == {} for n in solver_names())
+    # nothing mapped: only what (5) requires of a library (DAQP's proximal regularization)
+    assert all(profile_settings(n, no_limit) == _required(n) for n in solver_names())
+
+
+def _required(solver: str) -> dict:
+    """What every profile gives ``solver`` besides its mapping: DAQP's eps_prox."""
+    return {"eps_prox": DAQP_EPS_PROX} if solver in ("daqp", "cvxpy:daqp") else {}
 
 
 def test_default_profile_keeps_solver_defaults_but_limits_time():
     prof = load_profile("default")
     for solver, key in TIME_LIMIT_KEY.items():
-        assert profile_settings(solver, prof) == {key: prof.time_limit_s}
+        assert profile_settings(solver, prof) == {key: prof.time_limit_s, **_required(solver)}
     for solver in ("proxqp", "piqp", "quadprog", "exact"):
         assert profile_settings(solver, prof) == {}
 

@@ -22,7 +22,7 @@ from toknet_bench.solvers import (
     validate_profile,
     verify,
 )
-from toknet_bench.solvers.profiles import Profile, load_profile
+from toknet_bench.solvers.profiles import Profile, load_profile, parse_profile
 from toknet_bench.solvers.timing import circle_sequence, random_instances
 
 REQUIRED = (
@@ -416,3 +416,25 @@ def test_osqp_paths_resolve_the_algebra_once(name, monkeypatch):
     again = cold_solver().solve(qp)
     assert searched and set(searched) == {chosen}  # a new OSQP confirms the chosen one
     assert first.found and np.array_equal(first.w, again.w)
+
+
+@pytest.mark.parametrize("name", ["chain-14", "chain-28", "chain-56"])
+def test_daqp_solves_pose_tasks_with_its_required_proximal_regularization(name):
+    """(5)'s H = ΥᵀΥ is singular (rank 6 < n + 1): DAQP factors H + eps_prox·I, so eps_prox =
+    0 fails (not found) and every profile gives DAQP a positive eps_prox; with it the pose
+    task's start QP is solved to its exact k* (the LP by HiGHS) with Υw = b."""
+    from toknet_bench.problem.robots import load_robot
+
+    robot = load_robot(name)
+    _, J = robot.kinematics(robot.q0, orientation=True)
+    lim = robot.velocity_limit
+    qp = KinematicQP(J, np.r_[0.05, 0.0, 0.0, 0.0, 0.0, 0.0], -lim, lim)
+    k_star = solve_reference(qp, "highs").k
+    for prof in ("default", "high-accuracy", "low-accuracy"):
+        sol = make_solver("daqp", prof).solve(qp)
+        assert sol.found, (prof, sol.reason)
+        assert sol.w[-1] == pytest.approx(k_star, rel=1e-9)
+        assert qp.residuals(sol.w)[1] <= 1e-9
+    unregularized = make_solver("daqp", parse_profile("tolerance = 1e-6\n[solvers.daqp]\n"
+                                                      "eps_prox = 0.0\n"))
+    assert not unregularized.solve(qp).found

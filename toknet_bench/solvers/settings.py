@@ -97,6 +97,8 @@ class Library:
         search_space: the settings ``toknet-bench tune`` searches (empty: nothing to tune).
         read_defaults: returns the installed library's own default values (``None``: it
             cannot tell them).
+        required: native settings that formulation (5) needs from this library under every
+            profile (a profile's own value for one of them overrides it).
     """
 
     name: str
@@ -106,6 +108,7 @@ class Library:
     probe: Callable[[str], bool] | None = None
     search_space: tuple[Param, ...] = ()
     read_defaults: Callable[[], dict] | None = None
+    required: tuple[tuple[str, Any], ...] = ()
 
     def defaults(self) -> dict:
         """The installed library's default values of its settings (``{}``: unknown)."""
@@ -125,7 +128,9 @@ class Library:
         ``tolerance=None`` keeps the library's own default tolerances; ``time_limit_s=None``
         sets no limit.
         """
-        out = {} if tolerance is None else self.tolerance(float(tolerance))
+        out = dict(self.required)
+        if tolerance is not None:
+            out.update(self.tolerance(float(tolerance)))
         if time_limit_s is not None and self.time_limit_key is not None:
             out[self.time_limit_key] = float(time_limit_s)
         return out
@@ -311,12 +316,19 @@ CLARABEL = Library("clarabel", _clarabel,
                        _b("equilibrate_enable"), _i("equilibrate_max_iter", 0, 50),
                        _i("max_iter", 50, 1000, log=True)),
                    read_defaults=_clarabel_defaults)
+#: DAQP's proximal-point regularization [-] under every profile. DAQP factors H + eps_prox·I
+#: (Cholesky); (5)'s H = ΥᵀΥ (+ ρI) has rank m < n + 1 at ρ = 0, so eps_prox = 0 fails every
+#: step (EXIT_NONCONVEX), and DAQP 0.11's default −1e-6 (a regularization only where the
+#: factorization needs one) solves position tasks but reports pose tasks (m = 6) of chain-14 to
+#: chain-56 infeasible or cycling; a positive eps_prox regularizes every direction and iterates
+#: the proximal point to the unregularized optimum (tests/test_solvers.py).
+DAQP_EPS_PROX = 1e-6
 DAQP = Library("daqp", _daqp, lambda t: {"primal_tol": t}, "time_limit",
                search_space=(
                    _f("primal_tol", *_TOL), _f("dual_tol", 1e-14, 1e-8),
                    _f("zero_tol", 1e-14, 1e-9), _f("pivot_tol", 1e-10, 1e-6),
                    _i("cycle_tol", 1, 50), _i("iter_limit", 1000, 100_000, log=True)),
-               read_defaults=_daqp_defaults)
+               read_defaults=_daqp_defaults, required=(("eps_prox", DAQP_EPS_PROX),))
 HIGHS = Library("highs", _highs, lambda t: {
     "primal_feasibility_tolerance": t, "dual_feasibility_tolerance": t}, "time_limit",
     search_space=(
