@@ -18,8 +18,10 @@ every run: daqp, exact and rnn-nt stayed within 1e-9 relative (1e-9 absolute for
 rounding level: k_excess_max ~1e-9), integer and text columns exactly; osqp-native moved by up
 to 1.1e-4 (k_opt_mean), ±1 inaccurate step and one failure (base noise), as it does on the
 old code when J is rounded one ulp up (its answers are accurate to its tolerance only).
-Then DAQP's required eps_prox = 1e-6 (solvers/settings.py) moved the daqp runs' run_ids (the
-settings are hashed), every value of theirs bit-identical, and HiGHS without presolve moved
+Then DAQP's required eps_prox = 1e-5 (solvers/settings.py) moved the daqp runs' run_ids (the
+settings are hashed) and their values by at most 1e-11 relative but vel_violation_max under
+base noise (5.7e-8), its answers' rounding-level figures shrinking (cmd_bound_violation_max
+6.2e-10 → 8.4e-11, k_excess_max 1.0e-9 → 1.1e-10); HiGHS without presolve moved
 kstar_check_max_rel_diff at rounding level (1.9e-14 → 1.85e-14 and alike).
 No other column depends on the machine or the time of day on this suite: its solvers run far
 below the profile's 1 s per-solve time limit (``fail_time_limit`` 0 everywhere), ``run_id``

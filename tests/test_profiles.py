@@ -34,13 +34,13 @@ EFFECTIVE = {
         "clarabel-native": {"time_limit": 1.0},
         "cvxpy": {"time_limit": 1.0},
         "cvxpy:clarabel": {"time_limit": 1.0},
-        "cvxpy:daqp": {"eps_prox": 1e-06, "time_limit": 1.0},
+        "cvxpy:daqp": {"eps_prox": 1e-05, "time_limit": 1.0},
         "cvxpy:highs": {"time_limit": 1.0},
         "cvxpy:osqp": {"time_limit": 1.0},
         "cvxpy:piqp": {},
         "cvxpy:proxqp": {},
         "cvxpy:scs": {"time_limit_secs": 1.0},
-        "daqp": {"eps_prox": 1e-06, "time_limit": 1.0},
+        "daqp": {"eps_prox": 1e-05, "time_limit": 1.0},
         "exact": {},
         "highs": {"time_limit": 1.0},
         "osqp": {"time_limit": 1.0},
@@ -62,7 +62,7 @@ EFFECTIVE = {
         "cvxpy:clarabel": {
             "time_limit": 1.0, "tol_feas": 1e-09, "tol_gap_abs": 1e-09, "tol_gap_rel": 1e-09,
         },
-        "cvxpy:daqp": {"eps_prox": 1e-06, "primal_tol": 1e-09, "time_limit": 1.0},
+        "cvxpy:daqp": {"eps_prox": 1e-05, "primal_tol": 1e-09, "time_limit": 1.0},
         "cvxpy:highs": {
             "dual_feasibility_tolerance": 1e-09, "primal_feasibility_tolerance": 1e-09,
             "time_limit": 1.0,
@@ -80,7 +80,7 @@ EFFECTIVE = {
             "eps_duality_gap_rel": 0.0, "eps_rel": 0.0,
         },
         "cvxpy:scs": {"eps_abs": 1e-09, "eps_rel": 0.0, "time_limit_secs": 1.0},
-        "daqp": {"eps_prox": 1e-06, "primal_tol": 1e-09, "time_limit": 1.0},
+        "daqp": {"eps_prox": 1e-05, "primal_tol": 1e-09, "time_limit": 1.0},
         "exact": {},
         "highs": {
             "dual_feasibility_tolerance": 1e-09, "primal_feasibility_tolerance": 1e-09,
@@ -120,7 +120,7 @@ EFFECTIVE = {
         "cvxpy:clarabel": {
             "time_limit": 1.0, "tol_feas": 0.001, "tol_gap_abs": 0.001, "tol_gap_rel": 0.001,
         },
-        "cvxpy:daqp": {"eps_prox": 1e-06, "primal_tol": 0.001, "time_limit": 1.0},
+        "cvxpy:daqp": {"eps_prox": 1e-05, "primal_tol": 0.001, "time_limit": 1.0},
         "cvxpy:highs": {
             "dual_feasibility_tolerance": 0.001, "primal_feasibility_tolerance": 0.001,
             "time_limit": 1.0,
@@ -135,7 +135,7 @@ EFFECTIVE = {
             "eps_duality_gap_rel": 0.0, "eps_rel": 0.0,
         },
         "cvxpy:scs": {"eps_abs": 0.001, "eps_rel": 0.0, "time_limit_secs": 1.0},
-        "daqp": {"eps_prox": 1e-06, "primal_tol": 0.001, "time_limit": 1.0},
+        "daqp": {"eps_prox": 1e-05, "primal_tol": 0.001, "time_limit": 1.0},
         "exact": {},
         "highs": {
             "dual_feasibility_tolerance": 0.001, "primal_feasibility_tolerance": 0.001,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import optuna
@@ -296,29 +297,32 @@ def test_judge_the_closed_loop_rule():
 
 
 def test_a_setting_worse_in_closed_loop_is_rejected(tiny, tmp_path):
-    """Settings that lose the closed loop (proxqp-native with 3 iterations: the run stops after
-    50 consecutive failed steps) are validated on the suite's run, rejected, and absent from
-    the profile; the JSON and the terminal table say what got worse."""
+    """Settings that lose the closed loop (DAQP with 2 iterations: the run stops after 50
+    consecutive failed steps; its defaults complete without a failure) are validated on the
+    suite's run, rejected, and absent from the profile; the JSON and the terminal table say
+    what got worse. (proxqp-native with 3 iterations was the case until issue 34: its default
+    run here fails about 150 of 1200 steps and went over 50 in a row when J changed by one
+    ulp.)"""
     from toknet_bench.run.runner import _Progress
     from toknet_bench.run.tune import TuneResult, _profile, summary_text
     from toknet_bench.run.tune_study import SolverTuning
     from toknet_bench.run.tune_validation import rejected_in_closed_loop
 
     suite = load_suite(tiny)
-    bad = {"max_iter": 3, "eps_primal_inf": 1e-12}
-    o = SolverTuning("proxqp-native", True, "tuned: trial 7", bad, 7, tried=dict(bad), trial=7)
+    bad = {"iter_limit": 2}
+    o = SolverTuning("daqp", True, "tuned: trial 7", bad, 7, tried=dict(bad), trial=7)
     profile = _profile(suite, [o], "t")
-    assert profile.section("proxqp-native") == bad
+    assert profile.section("daqp") == bad
     bar = _Progress(1, False)
     assert rejected_in_closed_loop(suite, profile, [o], None, 1, None, False, bar) is True
     c = o.closed_loop
     assert c["runs"] == 1 and (c["default_completed"], c["tuned_completed"]) == (1, 0)
     assert o.verdict == "rejected" and not o.changed and o.settings == {} and o.tried == bad
     assert o.worse[0] == "completed runs 1 → 0"
-    assert _profile(suite, [o], "t").section("proxqp-native") == {}
+    assert _profile(suite, [o], "t").section("daqp") == {}
     text = summary_text(TuneResult("tiny", profile, [o], 0))
     assert "rejected" in text and "keeps its defaults" in text
-    assert "warning: proxqp-native: worse in closed loop: completed runs 1 → 0" in text
+    assert "warning: daqp: worse in closed loop: completed runs 1 → 0" in text
     doc = TuneResult("tiny", profile, [o], 0).as_json()["solvers"][0]
     assert doc["verdict"] == "rejected" and doc["worse"] == o.worse and doc["settings"] == {}
 
@@ -381,4 +385,6 @@ def test_one_progress_bar_for_trials_and_validation(tiny, capfd, monkeypatch):
     assert sum(" 0%|" in f for f in frames) == 1  # one bar started
     # 3 trials + 7 re-timing rounds (a tie on the fewest failures) + 2 validation runs
     assert frames[-1].lstrip().startswith("100%|") and "12/12" in frames[-1]
-    assert "failed=0" in frames[-1] and "<" in frames[-1]  # failures, time left
+    # failures (the count of failed runs: proxqp-native's default run here is marginal, ~150
+    # of its 1200 steps fail, and one ulp in J decides whether 50 come in a row) and time left
+    assert re.search(r"failed=\d+", frames[-1]) and "<" in frames[-1]

@@ -319,10 +319,15 @@ CLARABEL = Library("clarabel", _clarabel,
 #: DAQP's proximal-point regularization [-] under every profile. DAQP factors H + eps_prox·I
 #: (Cholesky); (5)'s H = ΥᵀΥ (+ ρI) has rank m < n + 1 at ρ = 0, so eps_prox = 0 fails every
 #: step (EXIT_NONCONVEX), and DAQP 0.11's default −1e-6 (a regularization only where the
-#: factorization needs one) solves position tasks but reports pose tasks (m = 6) of chain-14 to
-#: chain-56 infeasible or cycling; a positive eps_prox regularizes every direction and iterates
-#: the proximal point to the unregularized optimum (tests/test_solvers.py).
-DAQP_EPS_PROX = 1e-6
+#: factorization needs one) failed 29 of 120 random states (paper-arm, panda, chain-14, chain-28;
+#: m = 3 and 6: infeasible or cycling, the pose tasks of chain-14 to chain-56 among them) and
+#: left bound violations up to 3.8e-6 relative. A positive eps_prox regularizes every direction
+#: and iterates the proximal point to the unregularized optimum: 1e-6, 1e-5 and 1e-4 solved all
+#: 120, to bound violations of 4e-10, 6e-11 and 4e-12 relative and |k − k*|/k* of 2.5e-10,
+#: 3e-11 and 5e-12. 1e-5: at 1e-4 the limits suite's DAQP run sits on its velocity limits so
+#: exactly that TOPP-RA's reference fails on a 1e-15 perturbation of its trace
+#: (tests/test_toppra_ref.py), at 1e-6 it exceeds them by 1.05e-9 (tests/test_solvers.py).
+DAQP_EPS_PROX = 1e-5
 DAQP = Library("daqp", _daqp, lambda t: {"primal_tol": t}, "time_limit",
                search_space=(
                    _f("primal_tol", *_TOL), _f("dual_tol", 1e-14, 1e-8),
