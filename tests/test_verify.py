@@ -130,9 +130,10 @@ def test_duality_gap_flags_a_complementarity_violation():
 
 
 def test_daqp_exact_answers_at_large_velocity_limits_are_successes():
-    """DAQP (defaults) on 200 random xArm7 states (±3.14 rad/s): every answer whose k, primal
-    and dual residuals are within 1e-6 verifies; 4 of them have an absolute duality gap above
-    1e-6 (1.1-2.6e-6, counted 'inaccurate' by an absolute gap test)."""
+    """DAQP (the default profile) on 200 random xArm7 states (±3.14 rad/s): every answer whose
+    k, primal and dual residuals are within 1e-6 verifies (all 200); one of them has an
+    absolute duality gap above 1e-6 (1.9e-6, counted 'inaccurate' by an absolute gap test;
+    4 of 1.1-2.6e-6 before issue 34 gave DAQP its eps_prox)."""
     tol = 1e-6
     daqp = make_solver("daqp", "default")
     above = 0
@@ -143,4 +144,4 @@ def test_daqp_exact_answers_at_large_velocity_limits_are_successes():
         if good:
             above += v.duality_gap > tol
             assert v.success, v.reason
-    assert above >= 3
+    assert above >= 1
