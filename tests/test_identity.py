@@ -12,7 +12,9 @@ velocity tolerance (``meets_task``, ``task_reason``); every other column stayed 
 Issue 34 added the columns ``n_joints`` and ``task_dim`` (7 and 3 here); every other column
 stayed bit-identical. Issue 32 added the dynamics columns (``plant`` … ``toppra_torque_reason``:
 the paper arm has no dynamics, so NaN and the reason) and the met runs' ``task_reason`` says
-the torque was not judged; every other column stayed bit-identical.
+the torque was not judged; every other column stayed bit-identical. DAQP's explicit
+proximal weight (``eps_prox``, issue 34) moved the daqp runs' ``run_id`` (it hashes their
+native settings); every other column stayed bit-identical.
 No other column depends on the machine or the time of day on this suite: its solvers run far
 below the profile's 1 s per-solve time limit (``fail_time_limit`` 0 everywhere), ``run_id``
 hashes the configuration, and the sort order is the key columns'.

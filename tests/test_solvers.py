@@ -416,3 +416,27 @@ def test_osqp_paths_resolve_the_algebra_once(name, monkeypatch):
     again = cold_solver().solve(qp)
     assert searched and set(searched) == {chosen}  # a new OSQP confirms the chosen one
     assert first.found and np.array_equal(first.w, again.w)
+
+
+def test_daqp_solves_large_pose_tasks_whose_hessian_is_singular():
+    """(5)'s Hessian ΥᵀΥ has rank m < n + 1: on chain-14 pose QPs (m = 6) DAQP's automatic
+    proximal choice exits "nonconvex" (49 of 50 random states); the explicit proximal weight
+    every profile gives it solves them to the LP's k* (scipy's HiGHS, built from J here)."""
+    from scipy.optimize import linprog
+
+    from toknet_bench.problem.robots import load_robot
+
+    robot, rng = load_robot("chain-14"), np.random.default_rng(3)
+    lim, kin = robot.velocity_limit, robot.kinematics_function(True)
+    solver = make_solver("daqp", load_profile("default"))
+    for _ in range(8):
+        _, J = kin(robot.random_configuration(rng))
+        d = rng.normal(size=6)
+        qp = KinematicQP(J, 0.08 * d / np.linalg.norm(d), -lim, lim)
+        c = np.zeros(15)
+        c[-1] = -1.0
+        lp = linprog(c, A_eq=np.hstack([J, -qp.rdot_d[:, None]]), b_eq=np.zeros(6),
+                     bounds=[(-v, v) for v in lim] + [(0.0, None)], method="highs")
+        sol = solver.solve(qp)
+        assert sol.found, sol.reason
+        assert sol.w[-1] == pytest.approx(lp.x[-1], rel=1e-8)

@@ -97,6 +97,8 @@ class Library:
         search_space: the settings ``toknet-bench tune`` searches (empty: nothing to tune).
         read_defaults: returns the installed library's own default values (``None``: it
             cannot tell them).
+        required: (name, value) pairs: native settings (5) needs from this library under
+            every profile (a profile's section overrides them; docs/design.md §7).
     """
 
     name: str
@@ -106,6 +108,7 @@ class Library:
     probe: Callable[[str], bool] | None = None
     search_space: tuple[Param, ...] = ()
     read_defaults: Callable[[], dict] | None = None
+    required: tuple[tuple[str, object], ...] = ()
 
     def defaults(self) -> dict:
         """The installed library's default values of its settings (``{}``: unknown)."""
@@ -125,7 +128,9 @@ class Library:
         ``tolerance=None`` keeps the library's own default tolerances; ``time_limit_s=None``
         sets no limit.
         """
-        out = {} if tolerance is None else self.tolerance(float(tolerance))
+        out = dict(self.required)
+        if tolerance is not None:
+            out.update(self.tolerance(float(tolerance)))
         if time_limit_s is not None and self.time_limit_key is not None:
             out[self.time_limit_key] = float(time_limit_s)
         return out
@@ -316,7 +321,13 @@ DAQP = Library("daqp", _daqp, lambda t: {"primal_tol": t}, "time_limit",
                    _f("primal_tol", *_TOL), _f("dual_tol", 1e-14, 1e-8),
                    _f("zero_tol", 1e-14, 1e-9), _f("pivot_tol", 1e-10, 1e-6),
                    _i("cycle_tol", 1, 50), _i("iter_limit", 1000, 100_000, log=True)),
-               read_defaults=_daqp_defaults)
+               read_defaults=_daqp_defaults,
+               # (5)'s Hessian ΥᵀΥ is singular (rank m < n + 1 at ρ = 0): DAQP's proximal
+               # point iterations with an explicit weight. Its automatic choice (eps_prox < 0,
+               # the default) misjudges it for pose tasks at n ≥ 14 and exits -5 (nonconvex)
+               # on 49 of 50 random chain-14 pose QPs; eps_prox = 1e-6 solves all of them to
+               # HiGHS's k* (docs/design.md §7).
+               required=(("eps_prox", 1e-6),))
 HIGHS = Library("highs", _highs, lambda t: {
     "primal_feasibility_tolerance": t, "dual_feasibility_tolerance": t}, "time_limit",
     search_space=(
