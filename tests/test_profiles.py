@@ -21,6 +21,9 @@ from toknet_bench.solvers.timing import random_instances
 
 REPO = Path(__file__).resolve().parent.parent
 #: Each solver's native per-solve time-limit name [s] (from the solvers' own docs).
+#: What every profile gives a solver (``Library.required``): DAQP's proximal weight, as
+#: (5)'s Hessian is singular (docs/design.md §7 "Profiles").
+REQUIRED = {"daqp": {"eps_prox": 1e-6}, "cvxpy:daqp": {"eps_prox": 1e-6}}
 TIME_LIMIT_KEY = {"osqp": "time_limit", "clarabel": "time_limit", "daqp": "time_limit",
                   "highs": "time_limit", "scs": "time_limit_secs"}
 
@@ -32,13 +35,13 @@ EFFECTIVE = {
         "clarabel-native": {"time_limit": 1.0},
         "cvxpy": {"time_limit": 1.0},
         "cvxpy:clarabel": {"time_limit": 1.0},
-        "cvxpy:daqp": {"time_limit": 1.0},
+        "cvxpy:daqp": {"eps_prox": 1e-06, "time_limit": 1.0},
         "cvxpy:highs": {"time_limit": 1.0},
         "cvxpy:osqp": {"time_limit": 1.0},
         "cvxpy:piqp": {},
         "cvxpy:proxqp": {},
         "cvxpy:scs": {"time_limit_secs": 1.0},
-        "daqp": {"time_limit": 1.0},
+        "daqp": {"eps_prox": 1e-06, "time_limit": 1.0},
         "exact": {},
         "highs": {"time_limit": 1.0},
         "osqp": {"time_limit": 1.0},
@@ -60,7 +63,7 @@ EFFECTIVE = {
         "cvxpy:clarabel": {
             "time_limit": 1.0, "tol_feas": 1e-09, "tol_gap_abs": 1e-09, "tol_gap_rel": 1e-09,
         },
-        "cvxpy:daqp": {"primal_tol": 1e-09, "time_limit": 1.0},
+        "cvxpy:daqp": {"eps_prox": 1e-06, "primal_tol": 1e-09, "time_limit": 1.0},
         "cvxpy:highs": {
             "dual_feasibility_tolerance": 1e-09, "primal_feasibility_tolerance": 1e-09,
             "time_limit": 1.0,
@@ -78,7 +81,7 @@ EFFECTIVE = {
             "eps_duality_gap_rel": 0.0, "eps_rel": 0.0,
         },
         "cvxpy:scs": {"eps_abs": 1e-09, "eps_rel": 0.0, "time_limit_secs": 1.0},
-        "daqp": {"primal_tol": 1e-09, "time_limit": 1.0},
+        "daqp": {"eps_prox": 1e-06, "primal_tol": 1e-09, "time_limit": 1.0},
         "exact": {},
         "highs": {
             "dual_feasibility_tolerance": 1e-09, "primal_feasibility_tolerance": 1e-09,
@@ -118,7 +121,7 @@ EFFECTIVE = {
         "cvxpy:clarabel": {
             "time_limit": 1.0, "tol_feas": 0.001, "tol_gap_abs": 0.001, "tol_gap_rel": 0.001,
         },
-        "cvxpy:daqp": {"primal_tol": 0.001, "time_limit": 1.0},
+        "cvxpy:daqp": {"eps_prox": 1e-06, "primal_tol": 0.001, "time_limit": 1.0},
         "cvxpy:highs": {
             "dual_feasibility_tolerance": 0.001, "primal_feasibility_tolerance": 0.001,
             "time_limit": 1.0,
@@ -133,7 +136,7 @@ EFFECTIVE = {
             "eps_duality_gap_rel": 0.0, "eps_rel": 0.0,
         },
         "cvxpy:scs": {"eps_abs": 0.001, "eps_rel": 0.0, "time_limit_secs": 1.0},
-        "daqp": {"primal_tol": 0.001, "time_limit": 1.0},
+        "daqp": {"eps_prox": 1e-06, "primal_tol": 0.001, "time_limit": 1.0},
         "exact": {},
         "highs": {
             "dual_feasibility_tolerance": 0.001, "primal_feasibility_tolerance": 0.001,
@@ -214,13 +217,14 @@ def test_mapping_follows_the_profile_values():
     assert profile_settings("cvxpy", prof) == {"tol_feas": 1e-7, "tol_gap_abs": 1e-7,
                                                "tol_gap_rel": 1e-7, "time_limit": 0.25}
     no_limit = parse_profile("tolerance = 1e-7\nmap_tolerance = false\n")
-    assert all(profile_settings(n, no_limit) == {} for n in solver_names())
+    assert all(profile_settings(n, no_limit) == REQUIRED.get(n, {}) for n in solver_names())
 
 
 def test_default_profile_keeps_solver_defaults_but_limits_time():
     prof = load_profile("default")
     for solver, key in TIME_LIMIT_KEY.items():
-        assert profile_settings(solver, prof) == {key: prof.time_limit_s}
+        assert profile_settings(solver, prof) == {**REQUIRED.get(solver, {}),
+                                                  key: prof.time_limit_s}
     for solver in ("proxqp", "piqp", "quadprog", "exact"):
         assert profile_settings(solver, prof) == {}
 
