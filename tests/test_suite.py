@@ -72,7 +72,8 @@ def test_run_ids_match_main():
     """Every run of every bundled suite keeps the run_id main's code gave it (the ids were
     dumped from main before the Suite/RunConfig restructuring, tests/data/run_ids_main.json;
     issue 30 moved robots' ids on purpose, its feedback_gain 10 1/s, and added robustness's
-    noise scale ×5; issue 33 added the noise-families suite, issue 32 the dynamics suite)."""
+    noise scale ×5; issue 33 added the noise-families suite, issue 32 the dynamics suite;
+    DAQP's required eps_prox moved the daqp runs' ids, and only theirs)."""
     want = json.loads((Path(__file__).parent / "data" / "run_ids_main.json").read_text())
     assert set(want) == set(suite_names())
     for name, ids in want.items():
