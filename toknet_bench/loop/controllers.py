@@ -82,6 +82,11 @@ class Controller(ABC):
     #: judges the command against (5). False for a controller that does not (``toppra-track``
     #: tracks its plan by least squares): ``solver_valid`` is then n/a (docs/design.md §6).
     solves_formulation: bool = True
+    #: Whether the controller takes general linear rows G w ≤ h_G in its QP (the QP solvers:
+    #: the torque limit's polytope, :class:`toknet_bench.loop.limits.TorqueLimit`); False: it
+    #: can only keep a box (the networks, toppra-track, user controllers), and such a limit
+    #: reaches it as the largest box inside its rows.
+    takes_rows: bool = False
 
     def prepare(self, robot, path, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                 settings) -> None:
@@ -135,8 +140,11 @@ class QPController(Controller):
     Every step gets a failure cause (docs/design.md §6): a failed solve its classified cause;
     with ``tolerance`` [-] set, an answer the solver calls a success is checked against the
     QP it was given (primal residual, and |k_gap| against that QP's closed-form k*) and is
-    ``inaccurate`` above the tolerance: counted, but applied as usual.
+    ``inaccurate`` above the tolerance: counted, but applied as usual. The check includes the
+    QP's rows G w ≤ h_G where it has them (:meth:`KinematicQP.residuals`).
     """
+
+    takes_rows = True
 
     def __init__(self, solver: QPSolver, epsilon: float = 1e-4, failure_policy: str = "hold",
                  tolerance: float | None = None):

@@ -9,8 +9,10 @@ gives the inequalities G Δq ≤ h of a step; here every limit is a box on the c
   acceleration limit the braking-distance bound |θ̇| ≤ √(2a·(distance to the limit));
 * :class:`AccelerationLimit`: θ̇ ∈ [θ̇_prev − a·dt, θ̇_prev + a·dt] [rad/s];
 * :class:`KRateLimit`: k ∈ [k_prev − r·dt, k_prev + r·dt] [-];
-* :class:`TorqueLimit`: the motor limit |M(θ̇ − θ̇_prev)/dt + h| ≤ τ_max as the largest
-  per-joint box inside it.
+* :class:`TorqueLimit`: the motor limit |M(θ̇ − θ̇_prev)/dt + h| ≤ τ_max: for a controller
+  that takes general rows (a QP solver: :attr:`Box.rows`) as the 2n rows G w ≤ h_G of that
+  polytope, for one that can only project onto a box (the networks, toppra-track) as the
+  largest per-joint box inside it.
 
 :class:`StepBounds` composes them, from the previously applied command, decides whether (5) is
 feasible under the step's box and what the step's controller gets: (5), or on an infeasible
@@ -29,9 +31,9 @@ from typing import NamedTuple
 import numpy as np
 import qpsolvers
 
-from ..problem.dynamics import torque_box
+from ..problem.dynamics import torque_box, torque_rows
 from ..problem.formulation import KinematicQP
-from ..reference.kstar import closed_form
+from ..reference.kstar import closed_form, rows_feasible
 
 
 @dataclass(slots=True)
@@ -39,7 +41,10 @@ class Box:
     """A step's constraints on the command w = [θ̇; k] of (5), as the rollout passes them to the
     step's QP: θ̇ ∈ [``lo``, ``hi``] [rad/s], k ∈ [``k_lo``, ``k_hi``] [-], and ``k_prev`` [-]
     (the previous applied k: the k smoothing term's centre). ``empty``: some joint's interval
-    came out empty (a limit clipped it; the step is a hard stop).
+    came out empty (a limit clipped it; the step is a hard stop). ``rows``: the step's
+    controller takes general rows (a QP solver); then a limit beyond a box may set ``G``,
+    ``h_G``: rows G w ≤ h_G on w (:class:`TorqueLimit`), which the step's QPs carry
+    (:meth:`StepBounds.step`).
 
     The :class:`Limit` s narrow it in place, in order; the problem builder reads it by name
     (:func:`~toknet_bench.loop.rollout.problem_builder`). Limits beyond a box (general rows
@@ -52,6 +57,9 @@ class Box:
     k_hi: float
     k_prev: float = 0.0
     empty: bool = False
+    rows: bool = False
+    G: np.ndarray | None = None
+    h_G: np.ndarray | None = None
 
 
 class BoundedStep(NamedTuple):
@@ -162,7 +170,12 @@ class TorqueLimit(Limit):
     network's command varies within the period, and its mean velocity is in the box where
     its path is. A joint whose interval
     comes out empty gets the torque box's end nearest the other limits' (as
-    :class:`AccelerationLimit`)."""
+    :class:`AccelerationLimit`).
+
+    For a controller that takes rows (``box.rows``: the QP solvers) the limit is the
+    polytope itself, :func:`~toknet_bench.problem.dynamics.torque_rows`'s 2n rows (scaled to
+    rad/s), set on the box (``G``, ``h_G``) instead of narrowing it; :meth:`narrow_box` is
+    the box form for a step whose rows leave no command in the other limits' box."""
 
     moving = True
 
@@ -175,6 +188,13 @@ class TorqueLimit(Limit):
             self.velocity = np.array(velocity, dtype=float)
 
     def narrow(self, box: Box, q: np.ndarray, prev: np.ndarray, k_prev: float) -> None:
+        if box.rows:
+            box.G, box.h_G = torque_rows(self.robot, q, self.velocity, self.dt)
+            return
+        self.narrow_box(box, q)
+
+    def narrow_box(self, box: Box, q: np.ndarray) -> None:
+        """The box form: narrow ``box`` to the largest torque box at θ = ``q`` [rad]."""
         centre, half = torque_box(self.robot, q, self.velocity, self.dt)
         intersect(box, centre - half, centre + half)
 
@@ -220,7 +240,8 @@ class BoxLeastSquares(KinematicQP):
         """The fallback of ``qp`` (its data and box), anchored at w_prev = ``anchor``."""
         d = qp.__dict__
         ls = cls.trusted(d["J"], d["rdot_d"], d["lower"], d["upper"], d["b"], d["k_max"],
-                         d["rho"], d["pos_error"], d["k_min"], d["sigma"], d["k_prev"])
+                         d["rho"], d["pos_error"], d["k_min"], d["sigma"], d["k_prev"],
+                         d.get("G"), d.get("h_G"))
         ls.__dict__["anchor"] = anchor
         return ls
 
@@ -236,9 +257,21 @@ class BoxLeastSquares(KinematicQP):
         return P, -(U.T @ self.b) - self.DELTA * self.anchor
 
     def to_problem(self) -> qpsolvers.Problem:
-        """The fallback as a ``qpsolvers.Problem``: bounds only, no equality."""
+        """The fallback as a ``qpsolvers.Problem``: bounds (and the step's rows G w ≤ h_G, where
+        it has them: the motor limit stays a constraint), no equality."""
         P, q = self.least_squares_objective()
-        return qpsolvers.Problem(P, q, None, None, None, None, self.lb, self.ub)
+        G, h = (None, None) if self.G is None else (self.G.copy(), self.h_G.copy())
+        return qpsolvers.Problem(P, q, G, h, None, None, self.lb, self.ub)
+
+
+def with_rows(qp: KinematicQP, G: np.ndarray, h_G: np.ndarray) -> KinematicQP:
+    """``qp`` (built by the loop, :meth:`KinematicQP.trusted`) with the rows G w ≤ h_G: the
+    same object, its rows set and a k* kept without them dropped (its k* is the LP's with
+    them, :func:`~toknet_bench.reference.kstar.closed_form`)."""
+    d = qp.__dict__
+    d["G"], d["h_G"] = G, h_G
+    d.pop("_closed_form", None)
+    return qp
 
 
 class StepBounds:
@@ -285,35 +318,63 @@ class StepBounds:
             limits.append(TorqueLimit(torque, dt))
         return cls(limits, n)
 
-    def box(self, q: np.ndarray) -> Box:
+    def box(self, q: np.ndarray, rows: bool = False) -> Box:
         """The step's :class:`Box` at θ = ``q`` [rad] (the controller's view): θ̇⁻, θ̇⁺, k_min,
-        k_max, k_prev and whether some joint's interval was empty (clipped)."""
-        b = Box(self.prev, self.prev, 0.0, 0.0, self.k_prev)
+        k_max, k_prev and whether some joint's interval was empty (clipped); ``rows``: the
+        controller takes general rows (:attr:`Box.rows`)."""
+        b = Box(self.prev, self.prev, 0.0, 0.0, self.k_prev, rows=rows)
         for lim in self.limits:
             lim.narrow(b, q, self.prev, self.k_prev)
         return b
 
     def feasible(self, qp: KinematicQP) -> bool:
-        """Whether (5) has a feasible point under ``qp``'s box (closed form, ~µs for m = 3)."""
+        """Whether (5) has a feasible point under ``qp``'s box (closed form, ~µs for m = 3;
+        with rows, the status of their LP by HiGHS)."""
         if not self.check:
             return True
         return closed_form(qp)[1] in ("optimal", "unbounded")
 
     def step(self, problems, keep_box: bool, q_seen: np.ndarray, data: tuple,
-             out: np.ndarray | None) -> BoundedStep:
+             out: np.ndarray | None, rows: bool = False) -> BoundedStep:
         """The step's QPs (``problems(*data, box, out)``: :func:`~toknet_bench.loop.rollout.
         problem_builder`'s) under the step's box and whether the step is a hard stop: the box
         was empty, or left (5) infeasible — then a controller that does not ``keep_box``
         gets the box's :class:`BoxLeastSquares` fallback (the networks keep (5) under the
-        box: their projection never fails). The true state's QP stays (5) (its k*: NaN)."""
-        box = self.box(q_seen)
+        box: their projection never fails). The true state's QP stays (5) (its k*: NaN).
+
+        ``rows``: the controller takes general rows (a QP solver): the box's rows (the torque
+        limit's) go into both QPs (:func:`with_rows`), feasibility is their LP's, and the
+        fallback keeps them; where the rows leave no command in the box at all
+        (:func:`~toknet_bench.reference.kstar.rows_feasible`), the step falls back to the box
+        form of the limit (:meth:`TorqueLimit.narrow_box`) and is a hard stop."""
+        box = self.box(q_seen, rows)
         rd, qp, qp_true = problems(*data, box, out)
+        if box.G is not None:
+            rd, qp, qp_true, box = self._with_rows(problems, data, out, q_seen, box, rd, qp,
+                                                   qp_true)
         if self.feasible(qp):
             return BoundedStep(rd, qp, qp_true, box.empty)
         self.fallbacks += 1
         if not keep_box:
             qp = BoxLeastSquares.of(qp, np.append(self.prev, self.k_prev))
         return BoundedStep(rd, qp, qp_true, True)
+
+    def _with_rows(self, problems, data: tuple, out: np.ndarray | None, q_seen: np.ndarray,
+                   box: Box, rd: np.ndarray, qp: KinematicQP, qp_true: KinematicQP) -> tuple:
+        """The step's QPs with the box's rows, or, where the rows and the box have no common
+        point, rebuilt under the torque box (``box.empty`` set: a hard stop); returns
+        (r_d, qp, qp_true, box)."""
+        if rows_feasible(qp.lb, qp.ub, box.G, box.h_G):
+            rowed = with_rows(qp, box.G, box.h_G)
+            true = rowed if qp_true is qp else with_rows(qp_true, box.G, box.h_G)
+            return rd, rowed, true, box
+        box.G = box.h_G = None
+        box.empty = True
+        for lim in self.limits:
+            if isinstance(lim, TorqueLimit):
+                lim.narrow_box(box, q_seen)
+        rd, qp, qp_true = problems(*data, box, out)
+        return rd, qp, qp_true, box
 
     def applied(self, w: np.ndarray, velocity: np.ndarray | None = None) -> None:
         """Remember the step's applied command ``[θ̇; k]`` (a non-finite one is ignored) and

@@ -504,7 +504,8 @@ def simulate(
             rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
         else:
             rd, qp, qp_true, rec.HARD[i] = bounds.step(
-                problems, controller.tolerates_infeasible, q_seen, (s, J, r, J_true, r_true), vec)
+                problems, controller.tolerates_infeasible, q_seen, (s, J, r, J_true, r_true), vec,
+                controller.takes_rows)
         h1 = clock()
         k_star = kstar.k_star(qp_true)  # first: a QP solver's answer check reuses this k*
         h2 = clock()

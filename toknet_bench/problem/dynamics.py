@@ -137,6 +137,28 @@ def torque_box(robot: Robot, q: np.ndarray, v_prev: np.ndarray,
     return centre, float(np.min(tmax / reach)) * dt * shape
 
 
+def torque_rows(robot: Robot, q: np.ndarray, v_prev: np.ndarray,
+                dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The step's motor limit |M(q)(θ̇ − θ̇_prev)/dt + h(q, θ̇_prev)| ≤ τ_max (linearized at q
+    [rad], θ̇_prev = ``v_prev`` [rad/s], period ``dt`` [s]) as the 2n rows G w ≤ h_G on the
+    command w = [θ̇; k] (a zero k column): G = [DM; −DM], h_G = [D(dt(τ_max − h) + Mθ̇_prev);
+    D(dt(τ_max + h) − Mθ̇_prev)], each row scaled by D = diag(1/M_jj) so that its residual is
+    in rad/s (a row's violation x [rad/s] is a torque excess M_jj·x/dt [N·m]). Returns
+    (G (2n, n+1), h_G (2n,)), new arrays. Cost: one CRBA and one RNEA (pinocchio)."""
+    q, v = np.asarray(q, dtype=float), np.asarray(v_prev, dtype=float)
+    M = mass_matrix(robot, q)
+    h = bias_torque(robot, q, v)
+    tmax = robot.effort_limit
+    n = M.shape[0]
+    d = 1.0 / np.diag(M)
+    DM = d[:, None] * M
+    G = np.zeros((2 * n, n + 1))
+    G[:n, :n], G[n:, :n] = DM, -DM
+    Mv = M @ v
+    h_G = np.concatenate((d * (dt * (tmax - h) + Mv), d * (dt * (tmax + h) - Mv)))
+    return G, h_G
+
+
 def check_dynamics(robot: Robot, q0: np.ndarray, plant: str, torque_limit: bool) -> None:
     """Raise :class:`~toknet_bench.problem.robots.RobotError` (one line naming the robot, the
     key and the problem) when a run cannot have the dynamics it asks for: a dynamic plant or

@@ -129,6 +129,10 @@ class KinematicQP:
         k_min: lower bound on k [-], 0 ≤ k_min ≤ k_max (0 in the paper).
         sigma: smoothing weight σ ≥ 0 of the optional ``(σ/2)(k − k_prev)²`` term.
         k_prev: the previous step's k [-], the smoothing term's anchor.
+        G, h_G: optional general inequality rows ``G w ≤ h_G`` on ``w = [θ̇; k]``, (r, n+1)
+            and (r,) (the torque limit's polytope under ``torque_limit``, rows in rad/s:
+            :func:`~toknet_bench.problem.dynamics.torque_rows`); ``None``: no rows, (5) as
+            above.
     """
 
     #: False: (5) itself; True on the box-keeping fallback of an infeasible step
@@ -146,6 +150,8 @@ class KinematicQP:
     k_min: float = 0.0
     sigma: float = 0.0
     k_prev: float = 0.0
+    G: np.ndarray | None = None
+    h_G: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         J = np.asarray(self.J, dtype=float)
@@ -191,12 +197,14 @@ class KinematicQP:
             ("k_prev", k_prev),
         ):
             object.__setattr__(self, name, value)
+        _check_rows(self)
 
     @classmethod
     def trusted(
         cls, J: np.ndarray, rdot_d: np.ndarray, lower: np.ndarray, upper: np.ndarray,
         b: np.ndarray, k_max: float, rho: float, pos_error: np.ndarray,
         k_min: float = 0.0, sigma: float = 0.0, k_prev: float = 0.0,
+        G: np.ndarray | None = None, h_G: np.ndarray | None = None,
     ) -> KinematicQP:
         """Build without validation, for the control loop's hot path (float arrays of the
         right shapes, checked once by the caller)."""
@@ -204,14 +212,16 @@ class KinematicQP:
         _set(qp, "__dict__", {"J": J, "rdot_d": rdot_d, "lower": lower, "upper": upper,
                               "b": b, "k_max": k_max, "rho": rho, "pos_error": pos_error,
                               "k_min": k_min, "sigma": sigma, "k_prev": k_prev})
+        if G is not None:  # rows present (without them G, h_G are the class's None)
+            qp.__dict__.update(G=G, h_G=h_G)
         return qp
 
     def copy(self) -> KinematicQP:
         """The same QP on copies of its arrays, without the cached derived ones (for work
         deferred past the step that built it: the loop's buffers may be reused)."""
-        d = self.__dict__
-        return KinematicQP.trusted(**{f.name: d[f.name].copy() if isinstance(d[f.name], np.ndarray)
-                                      else d[f.name] for f in fields(self)})
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        return KinematicQP.trusted(**{k: v.copy() if isinstance(v, np.ndarray) else v
+                                      for k, v in d.items()})
 
     @property
     def n(self) -> int:
@@ -274,14 +284,18 @@ class KinematicQP:
 
     def to_problem(self) -> qpsolvers.Problem:
         """Formulation (5) as a ``qpsolvers.Problem`` (P = :attr:`hessian`, q = :attr:`linear`,
-        A = Υ)."""
+        A = Υ; with rows, G = :attr:`G`, h = :attr:`h_G`)."""
+        if self.G is not None:
+            return qpsolvers.Problem(self.hessian.copy(), self.linear.copy(), self.G.copy(),
+                                     self.h_G.copy(), self.upsilon, self.b.copy(), self.lb,
+                                     self.ub)
         return qpsolvers.Problem(self.hessian.copy(), self.linear.copy(), None, None,
                                  self.upsilon, self.b.copy(), self.lb, self.ub)
 
     def residuals(self, w: np.ndarray) -> tuple[float, float]:
         """Return (bound violation, ‖Υw − b‖∞) of a candidate ``w``; NaN → inf. Computed from
         J, ṙ_d and the bounds directly (no Υ, lb, ub built, compiled): the loop calls it every
-        step."""
+        step. With rows, the bound violation includes theirs, max(G w − h_G)⁺ [rad/s]."""
         if type(w) is not np.ndarray or w.dtype != np.float64:
             w = np.asarray(w, dtype=float)
         J = self.J
@@ -289,8 +303,37 @@ class KinematicQP:
             return math.inf, math.inf
         if not J.flags.c_contiguous:
             J = np.ascontiguousarray(J)
-        return _residuals(J, self.rdot_d, self.b, self.lower, self.upper, float(self.k_min),
-                          float(self.k_max), w)
+        res = _residuals(J, self.rdot_d, self.b, self.lower, self.upper, float(self.k_min),
+                         float(self.k_max), w)
+        if self.G is not None:
+            return max(res[0], self.row_violation(w)), res[1]
+        return res
+
+    def row_violation(self, w: np.ndarray) -> float:
+        """max(G w − h_G)⁺ of a candidate ``w`` [the rows' units; rad/s for the torque rows]
+        (0.0 without rows, inf for a non-finite or misshapen ``w``)."""
+        if self.G is None:
+            return 0.0
+        w = np.asarray(w, dtype=float)
+        if w.shape != (self.G.shape[1],) or not np.isfinite(w).all():
+            return math.inf
+        return float(max(0.0, np.max(self.G @ w - self.h_G, initial=0.0)))
+
+
+def _check_rows(qp: KinematicQP) -> None:
+    """Validate and set ``qp``'s rows G (r, n+1), h_G (r,): both or neither, G finite, h_G
+    without NaN (+inf: a row that never binds); raises :class:`ToknetError` naming the field."""
+    G, h = qp.G, qp.h_G
+    if G is None and h is None:
+        return
+    if G is None or h is None:
+        raise ToknetError("G and h_G must be given together")
+    G = _finite("G", np.asarray(G, dtype=float))
+    if G.ndim != 2 or G.shape[1] != qp.n + 1:
+        raise ToknetError(f"G must have shape (r, {qp.n + 1}), got {G.shape}")
+    h = _vector("h_G", h, G.shape[0])
+    _set(qp, "G", G)
+    _set(qp, "h_G", h)
 
 
 @numba.njit(cache=True)

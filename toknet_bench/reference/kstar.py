@@ -46,6 +46,10 @@ FLAT_TOL = 1e-9
 #: (best of 5 on chain-N's start pose, one core: closed form 31 µs, DAQP 50 µs at n = 28;
 #: 83 and 53 µs at n = 40; 29 ms and 2.2 ms at n = 224).
 CLOSED_FORM_MAX_JOINTS = 32
+#: DAQP's proximal-iterate tolerance for an LP with rows (its default 1e-6 stopped 2e-7 to
+#: 2e-6 relative short of HiGHS's k* on torque-limited Panda steps; at 1e-12 the two agree
+#: to ~1e-16, measured on those steps).
+ROWS_ETA_PROX = 1e-12
 _DAQP_EQ = 5  # DAQP's "equality constraint" sense flag
 _OPTIMAL, _UNBOUNDED, _INFEASIBLE, _FALLBACK = 0, 1, 2, 3
 _STATUS = ("optimal", "unbounded", "infeasible")
@@ -434,6 +438,85 @@ def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
     return ReferenceSolution(math.nan, None, "error", "highs", text, dt)
 
 
+def _solve_highs_rows(qp: KinematicQP) -> ReferenceSolution:
+    """HiGHS's simplex on ``min −k s.t. Υw = b, G w ≤ h_G, lb ≤ w ≤ ub`` (the LP of a QP with
+    rows, :attr:`KinematicQP.G`; rows [Υ; G] dense, column-wise)."""
+    t0 = time.perf_counter()
+    n1, m, r = qp.n + 1, qp.m, qp.G.shape[0]
+    h = _highs()
+    A = np.vstack((qp.upsilon, qp.G))
+    inf = highspy.kHighsInf
+    row_lo = np.concatenate((qp.b, np.full(r, -inf)))
+    row_hi = np.concatenate((qp.b, np.where(np.isfinite(qp.h_G), qp.h_G, inf)))
+    rows = m + r
+    start = np.arange(0, rows * n1 + 1, rows, dtype=np.int32)
+    index = np.tile(np.arange(rows, dtype=np.int32), n1)
+    ub = qp.ub
+    h.passModel(n1, rows, rows * n1, _COLWISE, _MINIMIZE, 0.0, _neg_chi(n1), qp.lb,
+                np.where(np.isfinite(ub), ub, inf), row_lo, row_hi, start, index,
+                A.T.ravel(), np.zeros(n1, dtype=np.int32))
+    h.run()
+    return _highs_result(h, time.perf_counter() - t0)
+
+
+def rows_feasible(lb: np.ndarray, ub: np.ndarray, G: np.ndarray, h_G: np.ndarray) -> bool:
+    """Whether some w has lb ≤ w ≤ ub and G w ≤ h_G (HiGHS's simplex on a zero objective;
+    the box and the rows of a step, without its equality)."""
+    n1, r = G.shape[1], G.shape[0]
+    h = _highs()
+    inf = highspy.kHighsInf
+    h.passModel(n1, r, r * n1, _COLWISE, _MINIMIZE, 0.0, np.zeros(n1), lb,
+                np.where(np.isfinite(ub), ub, inf), np.full(r, -inf),
+                np.where(np.isfinite(h_G), h_G, inf), np.arange(0, r * n1 + 1, r, dtype=np.int32),
+                np.tile(np.arange(r, dtype=np.int32), n1), G.T.ravel(),
+                np.zeros(n1, dtype=np.int32))
+    h.run()
+    return h.getModelStatus() == _H_OPTIMAL
+
+
+def _highs_result(h: highspy.Highs, dt: float) -> ReferenceSolution:
+    """The :class:`ReferenceSolution` of the model HiGHS ``h`` just solved (``dt`` [s])."""
+    status = h.getModelStatus()
+    text = h.modelStatusToString(status)
+    if status == _H_OPTIMAL:
+        w = np.array(h.getSolution().col_value, dtype=float)
+        return ReferenceSolution(float(w[-1]), w, "optimal", "highs", text, dt)
+    if status == _H_INFEASIBLE:
+        return ReferenceSolution(math.nan, None, "infeasible", "highs", text, dt)
+    if status in _H_UNBOUNDED:
+        return ReferenceSolution(math.inf, None, "unbounded", "highs", text, dt)
+    return ReferenceSolution(math.nan, None, "error", "highs", text, dt)
+
+
+def _solve_daqp_rows(qp: KinematicQP) -> ReferenceSolution:
+    """DAQP's LP on ``min −k s.t. Υw = b, G w ≤ h_G, lb ≤ w ≤ ub`` (a finite k bound as in
+    :func:`_solve_daqp` when k_max = inf; no vertex polish: the purification knows bounds
+    and equalities only; instead the proximal iterations run to :data:`ROWS_ETA_PROX`)."""
+    t0 = time.perf_counter()
+    n1, m, r = qp.n + 1, qp.m, qp.G.shape[0]
+    ub = qp.ub.copy()
+    if not math.isfinite(qp.k_max):
+        vmax = _norm(np.maximum(np.abs(qp.lower), np.abs(qp.upper)))
+        ub[n1 - 1] = 2.0 * (_norm(qp.J) * vmax + _norm(qp.b)) / _norm(qp.rdot_d) + 1.0
+    sense = np.zeros(n1 + m + r, dtype=np.int32)
+    sense[n1:n1 + m] = _DAQP_EQ
+    A = np.ascontiguousarray(np.vstack((qp.upsilon, qp.G)))
+    upper = np.concatenate((ub, qp.b, np.minimum(qp.h_G, 1e30)))
+    lower = np.concatenate((qp.lb, qp.b, np.full(r, -1e30)))
+    x, _, flag, _ = daqp.solve(None, _neg_chi(n1).copy(), A, upper, lower, sense,
+                               primal_tol=EXACT_TOL, iter_limit=10000, eta_prox=ROWS_ETA_PROX)
+    dt = time.perf_counter() - t0
+    if flag == 1:
+        w = np.clip(x, qp.lb, qp.ub)
+        return ReferenceSolution(float(w[-1]), w, "optimal", "daqp", "optimal", dt)
+    if flag == -1:
+        return ReferenceSolution(math.nan, None, "infeasible", "daqp", "infeasible (exitflag -1)",
+                                 dt)
+    if flag == -3:
+        return ReferenceSolution(math.inf, None, "unbounded", "daqp", "unbounded (exitflag -3)", dt)
+    return ReferenceSolution(math.nan, None, "error", "daqp", f"DAQP exitflag {flag}", dt)
+
+
 def keep_closed_form(qp: KinematicQP, k: float, code: int) -> None:
     """Keep a :func:`zonotope_k` result ``(k, code)`` of ``qp``'s LP (computed by the caller's
     compiled code on ``qp``'s own arrays) as its :func:`closed_form`; a fallback code keeps
@@ -449,6 +532,9 @@ def closed_form(qp: KinematicQP) -> tuple[float, str, bool]:
     one value."""
     d = qp.__dict__
     value = d.get("_closed_form")
+    if value is None and qp.G is not None:  # rows: the closed form does not apply
+        sol = _solve_highs_rows(qp)
+        value = d["_closed_form"] = (sol.k, sol.status, False)
     if value is None:
         value = d["_closed_form"] = fast_optimal_k(qp.J, qp.rdot_d, qp.lower, qp.upper, qp.b,
                                                    qp.k_max, qp.k_min)
@@ -463,6 +549,8 @@ def solve_reference(qp: KinematicQP, method: str = "daqp") -> ReferenceSolution:
     """
     if method not in METHODS:
         raise ToknetError(f"unknown reference method {method!r}; known: {', '.join(METHODS)}")
+    if qp.G is not None:  # rows G w ≤ h_G: the LP by HiGHS or DAQP (no closed form)
+        return _solve_daqp_rows(qp) if method == "daqp" else _solve_highs_rows(qp)
     if method == "closed-form":
         return _solve_closed_form(qp)
     trivial = _trivial_solution(qp, method, time.perf_counter())  # ṙ_d = 0 with k_max = inf

@@ -52,6 +52,8 @@ class Solution:
         cause: ``""`` on a claimed success, else the adapter's claim of why it failed (one of
             :data:`.causes.CLAIMS`, set by :meth:`QPSolver.solve`; :func:`.causes.failure_cause`
             turns the claim ``infeasible`` into ``false_infeasible`` when k* exists).
+        z: the multipliers of the QP's rows G w ≤ h_G (r,), qpsolvers' convention (≥ 0),
+            when it has rows and the solver gives them.
     """
 
     w: np.ndarray | None
@@ -65,6 +67,7 @@ class Solution:
     reason: str = ""
     info: dict = field(default_factory=dict)
     cause: str = ""
+    z: np.ndarray | None = None
 
     @property
     def k(self) -> float:

@@ -6,7 +6,9 @@ triangle) and A patterns are fixed, so each step only overwrites the values with
 ``solver.update(P=, q=, A=, b=)``; this needs ``presolve_enable = False`` and
 ``input_sparse_dropzeros = False``, which the adapter forces. Clarabel is an interior-point
 method and does not warm-start from a previous iterate: the saving is the skipped setup.
-With ``warm=False`` the solver is rebuilt every call.
+With ``warm=False`` the solver is rebuilt every call. Rows G w ≤ h_G (the torque limit) join
+the nonnegative cone ahead of the bounds (``h_G − G w ≥ 0``; G's every entry stored, so the
+pattern stays fixed while their number does).
 """
 
 from __future__ import annotations
@@ -22,9 +24,19 @@ from .osqp_native import triu_pattern
 from .settings import CLARABEL
 
 
+def _dense_rows(qp: KinematicQP) -> tuple[np.ndarray, np.ndarray]:
+    """The dense block of A and its right-hand side: ``(Υ, b)``, or with rows
+    ``([Υ; G], [b; h_G])`` (an infinite h_G entry as 1e20)."""
+    if qp.G is None:
+        return qp.upsilon, qp.b
+    return np.vstack((qp.upsilon, qp.G)), np.concatenate((qp.b, np.minimum(qp.h_G, 1e20)))
+
+
 def _constraints(qp: KinematicQP) -> tuple[sp.csc_matrix, np.ndarray, int, np.ndarray, np.ndarray]:
-    """``A = [Υ; G]``, ``b = [b; h]`` with G the finite-bound rows; returns (A, b, m_eq, iu, il)."""
-    U = qp.upsilon
+    """``A = [Υ; G]``, ``b = [b; h]`` with G the finite-bound rows (the QP's own rows G w ≤ h_G,
+    where it has them, in the dense block first: :func:`_dense_rows`); returns (A, b, m_eq,
+    iu, il)."""
+    U, rhs = _dense_rows(qp)
     m, N = U.shape
     iu = np.flatnonzero(np.isfinite(qp.ub))
     il = np.flatnonzero(np.isfinite(qp.lb))
@@ -32,7 +44,7 @@ def _constraints(qp: KinematicQP) -> tuple[sp.csc_matrix, np.ndarray, int, np.nd
     # keep every Υ entry stored even if it is exactly zero (fixed pattern for updates)
     A = sp.csc_matrix(_dense_block_pattern(U, G.tocsc()), shape=(m + len(iu) + len(il), N))
     h = np.concatenate([qp.ub[iu], -qp.lb[il]])
-    return A, np.concatenate([qp.b, h]), m, iu, il
+    return A, np.concatenate([rhs, h]), qp.m, iu, il
 
 
 def _dense_block_pattern(U: np.ndarray, G: sp.csc_matrix) -> tuple:
@@ -92,14 +104,16 @@ class ClarabelNative(QPSolver):
         Px = P[rows, cols]
         iu = np.flatnonzero(np.isfinite(qp.ub))
         il = np.flatnonzero(np.isfinite(qp.lb))
-        key = (qp.m, N, tuple(iu), tuple(il))
+        r = 0 if qp.G is None else qp.G.shape[0]
+        key = (qp.m, N, tuple(iu), tuple(il), r)
         fresh = (not self.warm) or self._solver is None or self._key != key
         m = qp.m
-        b = np.concatenate([qp.b, qp.ub[iu], -qp.lb[il]])
+        D, rhs = _dense_rows(qp) if r else (U, qp.b)
+        b = np.concatenate([rhs, qp.ub[iu], -qp.lb[il]])
         if fresh:
             A, b, m, iu, il = _constraints(qp)
             # where Υ's entries sit in A's CSC data (column-major, Υ first in each column)
-            self._u_pos = np.concatenate([A.indptr[j] + np.arange(m) for j in range(N)])
+            self._u_pos = np.concatenate([A.indptr[j] + np.arange(m + r) for j in range(N)])
             self._a_data = A.data.copy()
             settings = clarabel.DefaultSettings()
             settings.verbose = False
@@ -108,14 +122,14 @@ class ClarabelNative(QPSolver):
             settings.presolve_enable = False
             settings.input_sparse_dropzeros = False
             cones = [clarabel.ZeroConeT(m)]
-            if len(iu) + len(il):
-                cones.append(clarabel.NonnegativeConeT(len(iu) + len(il)))
+            if r + len(iu) + len(il):
+                cones.append(clarabel.NonnegativeConeT(r + len(iu) + len(il)))
             Pm = sp.csc_matrix((Px, rows, indptr), shape=(N, N))
             self._solver = clarabel.DefaultSolver(Pm, qp.linear, A, b, cones, settings)
             self._key = key
         else:
             a_data = self._a_data.copy()
-            a_data[self._u_pos] = U.ravel(order="F")  # the bound rows' ±1 entries stay
+            a_data[self._u_pos] = D.ravel(order="F")  # the bound rows' ±1 entries stay
             self._solver.update(P=Px, q=qp.linear, A=a_data, b=b)
         t1 = time.perf_counter()
         res = self._solver.solve()
@@ -125,8 +139,8 @@ class ClarabelNative(QPSolver):
         x = np.array(res.x, dtype=float)
         z = np.array(res.z, dtype=float)
         z_box = np.zeros(N)
-        z_box[iu] += z[m : m + len(iu)]
-        z_box[il] -= z[m + len(iu) :]
+        z_box[iu] += z[m + r : m + r + len(iu)]
+        z_box[il] -= z[m + r + len(iu) :]
         return Solution(
             w=x,
             status=status,
@@ -138,6 +152,7 @@ class ClarabelNative(QPSolver):
             z_box=z_box,
             reason="" if found else f"clarabel status: {status}",
             info={"status": status, "setup": fresh, "solver_solve_time_s": float(res.solve_time)},
+            z=z[m:m + r] if r else None,
         )
 
 

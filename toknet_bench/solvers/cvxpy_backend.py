@@ -3,7 +3,8 @@
 The objective is written ``½‖Υw‖² − k (+ ρ/2 ‖w‖²)`` with ``Υ`` a Parameter (P = ΥᵀΥ), which
 is DPP, so cvxpy compiles the problem on the first call and each later step only sets
 parameter values (Υ, b, the bounds) and re-solves (``warm_start=True``). One compiled problem
-is kept per structure (m, n, ρ > 0, finite k_max). ``cvxpy`` alone uses Clarabel. Settings are
+is kept per structure (m, n, ρ > 0, finite k_max, σ > 0, the number r of rows G w ≤ h_G: the
+torque limit's, Parameters G and h_G). ``cvxpy`` alone uses Clarabel. Settings are
 the backend's native names (a ``cvxpy:<backend>`` profile section, else the backend's own
 section), passed through cvxpy's ``solve(**solver_opts)``. cvxpy's interface forwards every
 setting to most backends, but only some to two of them (:func:`cvxpy_forwarded`): a
@@ -59,7 +60,8 @@ def cvxpy_forwarded(backend: str) -> frozenset[str] | None:
 class _Compiled:
     """A parametrized cvxpy problem for one structure."""
 
-    def __init__(self, m: int, n: int, rho: bool, kmax: bool, sigma: bool = False) -> None:
+    def __init__(self, m: int, n: int, rho: bool, kmax: bool, sigma: bool = False,
+                 rows: int = 0) -> None:
         import cvxpy as cp
 
         N = n + 1
@@ -88,6 +90,12 @@ class _Compiled:
         if self.kmax is not None:
             self.c_kmax = self.w[n] <= self.kmax
             cons.append(self.c_kmax)
+        self.G = cp.Parameter((rows, N)) if rows else None
+        self.h_G = cp.Parameter(rows) if rows else None
+        self.c_rows = None
+        if self.G is not None:
+            self.c_rows = self.G @ self.w <= self.h_G
+            cons.append(self.c_rows)
         self.problem = cp.Problem(cp.Minimize(obj), cons)
 
     def set(self, qp: KinematicQP) -> None:
@@ -102,6 +110,8 @@ class _Compiled:
             self.sigma.value, self.sk.value = qp.sigma, qp.sigma * qp.k_prev
         if self.kmax is not None:
             self.kmax.value = qp.k_max
+        if self.G is not None:
+            self.G.value, self.h_G.value = qp.G, np.minimum(qp.h_G, 1e20)
 
     def multipliers(self, n: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         """(y, z_box) in qpsolvers' convention, or Nones when cvxpy has no duals."""
@@ -163,7 +173,8 @@ class CvxpySolver(QPSolver):
 
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         t0 = time.perf_counter()
-        key = (qp.m, qp.n, qp.rho > 0, bool(np.isfinite(qp.k_max)), qp.sigma > 0)
+        key = (qp.m, qp.n, qp.rho > 0, bool(np.isfinite(qp.k_max)), qp.sigma > 0,
+               0 if qp.G is None else qp.G.shape[0])
         comp = self._compiled.get(key)
         if comp is None:
             comp = self._compiled[key] = _Compiled(*key)
@@ -189,6 +200,7 @@ class CvxpySolver(QPSolver):
             reason = f"cvxpy ({cvx_name}): time limit of {float(limit):g} s reached ({status})"
         w = comp.w.value
         y, z_box = comp.multipliers(qp.n) if found else (None, None)
+        z = None if comp.c_rows is None or not found else comp.c_rows.dual_value
         iters = getattr(stats, "num_iters", None)
         return Solution(
             w=None if w is None else np.array(w, dtype=float), status=status, found=found,
@@ -197,6 +209,7 @@ class CvxpySolver(QPSolver):
             reason=reason,
             info={"status": status, "backend": cvx_name, "call_time_s": t2 - t1,
                   "solver_time_reported": solver_time is not None},
+            z=None if z is None else np.array(z, dtype=float),
         )
 
 

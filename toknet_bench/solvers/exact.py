@@ -12,7 +12,9 @@ corner of it, a different one from step to step. The minimum-norm point is uniqu
 convex QP), depends on the step's data only (no history: snapshots cold and warm agree) and
 moves continuously with them, so the command is one a robot can follow. Where that QP fails
 (it does not on a feasible face: the LP's vertex is a feasible point) the vertex is returned.
-It returns ``[θ̇; k*]``, no multipliers.
+It returns ``[θ̇; k*]``, no multipliers. With rows G w ≤ h_G (the torque limit) the LP is
+solved with them (HiGHS or DAQP: no closed form) and the face's QP keeps them
+(:func:`min_norm_rows`).
 
 With smoothing σ > 0 (docs/design.md §1) ``exact`` solves the smoothed problem exactly: on the
 feasible set the objective is ``−k + (σ/2)(k − k_prev)² + const``, maximal at
@@ -77,6 +79,8 @@ class ExactSolver(QPSolver):
 def min_norm_command(qp: KinematicQP, k: float, vertex: np.ndarray) -> np.ndarray:
     """``[θ̇; k]`` with θ̇ [rad/s] the minimum-norm point of {Jθ̇ = kṙ_d + b, θ̇ in the box}
     (DAQP; ``vertex``, a point of that set, where DAQP does not return one)."""
+    if qp.G is not None:
+        return min_norm_rows(qp, k, vertex)
     m, n = qp.J.shape
     rhs = k * qp.rdot_d + qp.b
     sense = np.zeros(n + m, dtype=np.int32)
@@ -84,6 +88,24 @@ def min_norm_command(qp: KinematicQP, k: float, vertex: np.ndarray) -> np.ndarra
     x, _, flag, _ = daqp.solve(
         np.eye(n), np.zeros(n), np.ascontiguousarray(qp.J, dtype=float),
         np.concatenate((qp.upper, rhs)), np.concatenate((qp.lower, rhs)), sense)
+    if flag != 1 or not np.isfinite(x).all():
+        return vertex
+    return np.append(np.clip(x, qp.lower, qp.upper), k)
+
+
+def min_norm_rows(qp: KinematicQP, k: float, vertex: np.ndarray) -> np.ndarray:
+    """:func:`min_norm_command` of a QP with rows: the minimum-norm θ̇ [rad/s] of {Jθ̇ = kṙ_d +
+    b, θ̇ in the box, G_θ θ̇ ≤ h_G − G_k k} (DAQP; ``vertex`` where it returns no point)."""
+    m, n = qp.J.shape
+    r = qp.G.shape[0]
+    rhs = k * qp.rdot_d + qp.b
+    sense = np.zeros(n + m + r, dtype=np.int32)
+    sense[n:n + m] = 5  # DAQP's equality flag
+    A = np.ascontiguousarray(np.vstack((qp.J, qp.G[:, :n])), dtype=float)
+    h = np.minimum(qp.h_G - qp.G[:, n] * k, 1e30)
+    x, _, flag, _ = daqp.solve(
+        np.eye(n), np.zeros(n), A, np.concatenate((qp.upper, rhs, h)),
+        np.concatenate((qp.lower, rhs, np.full(r, -1e30))), sense)
     if flag != 1 or not np.isfinite(x).all():
         return vertex
     return np.append(np.clip(x, qp.lower, qp.upper), k)

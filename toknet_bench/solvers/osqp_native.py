@@ -6,6 +6,11 @@ m×(n+1) block; each step only writes new values (``update(Px=, Ax=, q=, l=, u=)
 refactors the KKT matrix) and OSQP warm-starts from its previous primal-dual iterate (or from
 ``warm_start`` when given). With ``warm=False`` the adapter sets OSQP up from scratch every
 call (the cold native path).
+
+With rows G w ≤ h_G (the torque limit) they are stacked under Υ, ``[Υ; G; I]`` with
+``l = [b; −inf; lb]``, ``u = [b; h_G; ub]`` (G's every entry stored), in a second solver object
+kept for that shape: a step with rows and one without each warm-start from their own last
+iterate.
 """
 
 from __future__ import annotations
@@ -90,10 +95,12 @@ class OsqpNative(QPSolver):
         self._solver = None
         self._shape: tuple[int, int] | None = None
         self._pattern: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._rows: tuple | None = None
 
     def reset(self) -> None:
         self._solver = None
         self._shape = None
+        self._rows: tuple | None = None  # (solver, (m, N, r)) of the QPs with rows
 
     def _data(self, qp: KinematicQP) -> tuple[np.ndarray, ...]:
         P, q, U = qp.objective()  # P, q include ρ and the smoothing σ
@@ -105,6 +112,8 @@ class OsqpNative(QPSolver):
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         import osqp
 
+        if qp.G is not None:
+            return self._solve_rows(qp, warm_start)
         t0 = time.perf_counter()
         N, m = qp.n + 1, qp.m
         if self._pattern is None or len(self._pattern[2]) != N + 1:
@@ -139,6 +148,49 @@ class OsqpNative(QPSolver):
             z_box=None if y is None else y[m:], reason="" if found else f"osqp status: {status}",
             info={"status": status, "setup": fresh, "run_time_s": float(info.run_time),
                   "obj_val": float(info.obj_val)},
+        )
+
+
+
+    def _solve_rows(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
+        """(5) with rows G w ≤ h_G (module docstring): the rows' solver object, updated in
+        place while the shape (m, N, r) stays."""
+        import osqp
+
+        t0 = time.perf_counter()
+        N, m, r = qp.n + 1, qp.m, qp.G.shape[0]
+        P, q, U = qp.objective()
+        rows, cols, indptr = triu_pattern(N)
+        D = np.vstack((U, qp.G))  # the dense block [Υ; G]
+        l = np.concatenate([qp.b, np.full(r, -np.inf), qp.lb])
+        u = np.concatenate([qp.b, qp.h_G, qp.ub])
+        key = (m, N, r)
+        fresh = (not self.warm) or self._rows is None or self._rows[1] != key
+        if fresh:
+            solver = osqp.OSQP()
+            solver.setup(P=sp.csc_matrix((P[rows, cols], rows, indptr), shape=(N, N)), q=q,
+                         A=upsilon_identity_csc(D), l=l, u=u,
+                         **{"verbose": False, **self.settings})
+            self._rows = (solver, key)
+        else:
+            solver = self._rows[0]
+            solver.update(Px=P[rows, cols], Ax=ax_values(D), q=q, l=l, u=u)
+        if warm_start is not None:
+            solver.warm_start(x=np.asarray(warm_start, dtype=float))
+        t1 = time.perf_counter()
+        res = solver.solve(raise_error=False)
+        t2 = time.perf_counter()
+        info = res.info
+        found = info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        x = None if res.x is None else np.array(res.x, dtype=float)
+        y = None if res.y is None else np.array(res.y, dtype=float)
+        status = str(info.status)
+        return Solution(
+            w=x, status=status, found=found, solve_time_s=t2 - t1, build_time_s=t1 - t0,
+            iterations=int(info.iter), y=None if y is None else y[:m],
+            z_box=None if y is None else y[m + r:], reason="" if found else
+            f"osqp status: {status}", info={"status": status, "setup": fresh},
+            z=None if y is None else y[m:m + r],
         )
 
 

@@ -5,7 +5,8 @@ equalities (Υ, b), box (lb, ub). Each step calls ``update`` with the new data a
 ``initial_guess = WARM_START_WITH_PREVIOUS_RESULT`` (or ``WARM_START`` from ``warm_start``).
 With ``warm=False`` a new QP is initialized every call with ProxQP's default initial guess
 (as ``qpsolvers`` does): the cold native path. Infinite bounds (k_max = ∞) are passed as
-``±1e20``.
+``±1e20``. Rows G w ≤ h_G (the torque limit) are ProxQP's inequalities (C = G, l = −1e20,
+u = h_G); the model is rebuilt when their number changes.
 """
 
 from __future__ import annotations
@@ -63,7 +64,10 @@ class ProxqpNative(QPSolver):
         H, g, U = qp.objective()  # H, g include ρ and the smoothing σ
         lb = np.clip(qp.lb, -_BIG, _BIG)
         ub = np.clip(qp.ub, -_BIG, _BIG)
-        fresh = (not self.warm) or self._qp is None or self._shape != (m, N)
+        r = 0 if qp.G is None else qp.G.shape[0]
+        C, l, u = (None, None, None) if r == 0 else (
+            qp.G, np.full(r, -_BIG), np.clip(qp.h_G, -_BIG, _BIG))
+        fresh = (not self.warm) or self._qp is None or self._shape != (m, N, r)
         guess = proxqp.InitialGuess
         # The initial-guess mode must be set BEFORE init/update: switching it to
         # WARM_START_WITH_PREVIOUS_RESULT only after an update left ProxQP 0.8 in a state where
@@ -75,15 +79,18 @@ class ProxqpNative(QPSolver):
         else:
             mode = guess.WARM_START_WITH_PREVIOUS_RESULT
         if fresh:
-            model = proxqp.dense.QP(N, m, 0, True)
+            model = proxqp.dense.QP(N, m, r, True)
             self._apply_settings(model)
             model.settings.initial_guess = mode
-            model.init(H, g, U, qp.b, None, None, None, lb, ub)
-            self._qp, self._shape = model, (m, N)
+            model.init(H, g, U, qp.b, C, l, u, lb, ub)
+            self._qp, self._shape = model, (m, N, r)
         else:
             model = self._qp
             model.settings.initial_guess = mode
-            model.update(H=H, g=g, A=U, b=qp.b, l_box=lb, u_box=ub)
+            if r:
+                model.update(H=H, g=g, A=U, b=qp.b, C=C, l=l, u=u, l_box=lb, u_box=ub)
+            else:
+                model.update(H=H, g=g, A=U, b=qp.b, l_box=lb, u_box=ub)
         t1 = time.perf_counter()
         if warm_start is not None:
             model.solve(np.asarray(warm_start, dtype=float), None, None)
@@ -101,6 +108,7 @@ class ProxqpNative(QPSolver):
             z_box=z[-N:] if z.size >= N else None,
             reason="" if found else f"proxqp status: {status}",
             info={"status": status, "init": fresh, "iter_ext": int(info.iter_ext)},
+            z=z[:r] if r and z.size >= N + r else None,
         )
 
 

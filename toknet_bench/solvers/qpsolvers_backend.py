@@ -67,14 +67,15 @@ BACKEND_STATUS_CAUSES: dict[str, dict[str, str]] = {
 
 
 def writable_problem(qp: KinematicQP) -> Any:
-    """``qp.to_problem()`` with every array a fresh, writable, C-contiguous float copy."""
+    """``qp.to_problem()`` with every array a fresh, writable, C-contiguous float copy (its
+    rows G w ≤ h_G as qpsolvers' (G, h) where it has them)."""
     import qpsolvers
 
     p = qp.to_problem()
     def c(a: np.ndarray | None) -> np.ndarray | None:
         return None if a is None else np.array(a, dtype=float, order="C", copy=True)
 
-    return qpsolvers.Problem(c(p.P), c(p.q), None, None, c(p.A), c(p.b), c(p.lb), c(p.ub))
+    return qpsolvers.Problem(c(p.P), c(p.q), c(p.G), c(p.h), c(p.A), c(p.b), c(p.lb), c(p.ub))
 
 
 def _status_and_iterations(backend: str, extras: dict) -> tuple[str | None, int | None]:
@@ -153,6 +154,7 @@ class QpsolversSolver(QPSolver):
             build_time_s=t_problem + float(res.build_time or 0.0),
             iterations=iters,
             y=res.y, z_box=res.z_box, reason=reason, info=info,
+            z=res.z if qp.G is not None else None,
         )
 
 
@@ -265,6 +267,8 @@ class DaqpCold(QpsolversSolver):
     def _solve(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         if qp.least_squares:  # the fallback (no equality rows): qpsolvers' own call
             return super()._solve(qp, warm_start)
+        if qp.G is not None:
+            return self._solve_rows(qp)
         t0 = time.perf_counter()
         n1 = qp.J.shape[1] + 1
         H, f, A = qp.objective()
@@ -287,6 +291,36 @@ class DaqpCold(QpsolversSolver):
             reason = f"daqp: time limit of {float(limit):g} s reached (not found)"
         return Solution(None, "not found", False, solve_time, t1 - t0, None, None, None, reason,
                         {"status": "not found"})
+
+
+    def _solve_rows(self, qp: KinematicQP) -> Solution:
+        """(5) with rows G w ≤ h_G: the same call with A = [Υ; G], ``bupper = [ub; b; h_G]``,
+        ``blower = [lb; −1e30; −1e30]`` (sense 5 on the m equality rows, 0 on the rows), the
+        row multipliers returned as ``z``."""
+        t0 = time.perf_counter()
+        m, n = qp.J.shape
+        n1, r = n + 1, qp.G.shape[0]
+        H, f, U = qp.objective()
+        A = np.vstack((U, qp.G))
+        bupper = np.concatenate((qp.ub, qp.b, np.minimum(qp.h_G, 1e30)))
+        blower = np.concatenate((qp.lb, np.full(m + r, -1e30)))
+        sense = np.zeros(n1 + m + r, dtype=np.intc)
+        sense[n1:n1 + m] = 5  # DAQP's equality flag
+        t1 = time.perf_counter()
+        try:
+            x, _, exitflag, info = _daqp().solve(H, f, A, np.minimum(bupper, 1e30),
+                                                 np.maximum(blower, -1e30), sense,
+                                                 primal_start=None, **self.settings)
+        except Exception as exc:
+            return failure("exception", one_line(exc), solve_time_s=time.perf_counter() - t1,
+                           build_time_s=t1 - t0)
+        solve_time = time.perf_counter() - t1
+        if exitflag > 0:
+            lam = info["lam"]
+            return Solution(x, "found", True, solve_time, t1 - t0, None, lam[n1:n1 + m],
+                            lam[:n1], "", {"status": "found"}, z=lam[n1 + m:])
+        return Solution(None, "not found", False, solve_time, t1 - t0, None, None, None,
+                        "daqp status: not found", {"status": "not found"})
 
 
 @numba.njit(cache=True)

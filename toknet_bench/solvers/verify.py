@@ -16,6 +16,9 @@ the gap absolutely, but at a tolerance it asks every solver to meet (``eps_abs``
 ``eps_rel = 0``, gap checks on); the profiles here keep the solvers' own defaults, and an
 absolute test failed exact answers at large velocity limits (design §6).
 ``cause`` says why a solve failed (:func:`.causes.failure_cause`).
+With rows G w ≤ h_G (the torque limit) the bound violation includes theirs
+(:meth:`~toknet_bench.problem.formulation.KinematicQP.residuals`), and the dual measures need
+the rows' multipliers (``Solution.z``; NaN without them).
 """
 
 from __future__ import annotations
@@ -92,19 +95,24 @@ def _dual_measures(qp: KinematicQP, sol: Solution) -> tuple[float, float, float]
         return math.nan, math.nan, 1.0
     if sol.y.shape != (qp.m,) or sol.z_box.shape != (n1,) or sol.w.shape != (n1,):
         return math.nan, math.nan, 1.0
-    if not (np.isfinite(sol.y).all() and np.isfinite(sol.z_box).all()):
+    r = 0 if qp.G is None else qp.G.shape[0]
+    z = np.empty(0) if r == 0 else sol.z
+    if z is None or np.shape(z) != (r,):
+        return math.nan, math.nan, 1.0
+    if not (np.isfinite(sol.y).all() and np.isfinite(sol.z_box).all() and np.isfinite(z).all()):
         return math.inf, math.inf, 1.0
     import qpsolvers
 
     problem = qp.to_problem()
     qs = qpsolvers.Solution(problem)
-    qs.x, qs.y, qs.z, qs.z_box = sol.w, sol.y, np.empty(0), sol.z_box
+    qs.x, qs.y, qs.z, qs.z_box = sol.w, sol.y, np.asarray(z, dtype=float), sol.z_box
     qs.found = True
     try:
         dual, gap = float(qs.dual_residual()), float(qs.duality_gap())
     except Exception:  # a malformed multiplier: report as undefined
         return math.nan, math.nan, 1.0
-    scale = gap_scale(sol.w, sol.y, sol.z_box) if np.isfinite(sol.w).all() else 1.0
+    y_all = sol.y if r == 0 else np.concatenate((sol.y, z))  # the rows' multipliers count
+    scale = gap_scale(sol.w, y_all, sol.z_box) if np.isfinite(sol.w).all() else 1.0
     return dual, gap, scale
 
 
