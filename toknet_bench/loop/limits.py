@@ -296,16 +296,20 @@ class StepBounds:
         self.prev, self.k_prev = np.zeros(n), 0.0
         #: Steps whose box left (5) infeasible (the fallback's).
         self.fallbacks = 0
+        #: Whether the step's controller takes general rows (a QP solver: :meth:`step`).
+        self.rows = False
 
     @classmethod
     def build(cls, lower: np.ndarray, upper: np.ndarray, dt: float, k_max: float,
               acceleration: float | Sequence[float] | None = None,
               position: tuple[np.ndarray, np.ndarray, float] | None = None,
-              k_rate: float = math.inf, torque: object = None) -> StepBounds:
+              k_rate: float = math.inf, torque: object = None,
+              rows: bool = False) -> StepBounds:
         """The bounds of a rollout: the velocity box [rad/s] and ``k_max``, then the position
         damper (``position``: θ_min, θ_max [rad], γ; with the braking bound under an
         acceleration limit), the acceleration limit a [rad/s²], the k rate limit r [1/s] and
-        the torque limit of the robot ``torque`` where given (dt [s])."""
+        the torque limit of the robot ``torque`` where given (dt [s]); ``rows``: the
+        controller takes general rows (:meth:`step`)."""
         n = len(upper)
         limits: list[Limit] = [VelocityBox(lower, upper, k_max)]
         if position is not None:
@@ -316,7 +320,9 @@ class StepBounds:
             limits.append(KRateLimit(k_rate, dt))
         if torque is not None:
             limits.append(TorqueLimit(torque, dt))
-        return cls(limits, n)
+        bounds = cls(limits, n)
+        bounds.rows = rows
+        return bounds
 
     def box(self, q: np.ndarray, rows: bool = False) -> Box:
         """The step's :class:`Box` at θ = ``q`` [rad] (the controller's view): θ̇⁻, θ̇⁺, k_min,
@@ -335,19 +341,19 @@ class StepBounds:
         return closed_form(qp)[1] in ("optimal", "unbounded")
 
     def step(self, problems, keep_box: bool, q_seen: np.ndarray, data: tuple,
-             out: np.ndarray | None, rows: bool = False) -> BoundedStep:
+             out: np.ndarray | None) -> BoundedStep:
         """The step's QPs (``problems(*data, box, out)``: :func:`~toknet_bench.loop.rollout.
         problem_builder`'s) under the step's box and whether the step is a hard stop: the box
         was empty, or left (5) infeasible — then a controller that does not ``keep_box``
         gets the box's :class:`BoxLeastSquares` fallback (the networks keep (5) under the
         box: their projection never fails). The true state's QP stays (5) (its k*: NaN).
 
-        ``rows``: the controller takes general rows (a QP solver): the box's rows (the torque
+        :attr:`rows`: the controller takes general rows (a QP solver): the box's rows (the torque
         limit's) go into both QPs (:func:`with_rows`), feasibility is their LP's, and the
         fallback keeps them; where the rows leave no command in the box at all
         (:func:`~toknet_bench.reference.kstar.rows_feasible`), the step falls back to the box
         form of the limit (:meth:`TorqueLimit.narrow_box`) and is a hard stop."""
-        box = self.box(q_seen, rows)
+        box = self.box(q_seen, self.rows)
         rd, qp, qp_true = problems(*data, box, out)
         if box.G is not None:
             rd, qp, qp_true, box = self._with_rows(problems, data, out, q_seen, box, rd, qp,

@@ -299,13 +299,15 @@ class KStarTracker:
 
 
 def _bounds(robot: Robot, lower: np.ndarray, upper: np.ndarray,
-            st: RolloutSettings) -> StepBounds:
-    """The rollout's per-step limits (docs/design.md §5) from its settings."""
+            st: RolloutSettings, controller: Controller | None = None) -> StepBounds:
+    """The rollout's per-step limits (docs/design.md §5) from its settings; general rows (the
+    torque limit's polytope) where the ``controller`` :attr:`~Controller.takes_rows`."""
     pos = ((robot.lower_position, robot.upper_position, st.position_gain)
            if st.position_limits else None)
     return StepBounds.build(lower, upper, float(st.control_dt), st.k_max,
                             st.acceleration_limit, pos, st.k_rate_limit,
-                            robot if st.torque_limit else None)
+                            robot if st.torque_limit else None,
+                            bool(getattr(controller, "takes_rows", False)))
 
 
 #: Points of a path tested against the robot's reach (and its corners) [-].
@@ -481,7 +483,7 @@ def simulate(
     max_steps, channel = math.ceil(st.t_max / dt - 1e-9), make_channel(noise or NoiseSpec(), n, dt)
     plant = DynamicPlant(robot, dt, max_steps) if st.plant == "dynamic" else None
     problems = problem_builder(path, lower, upper, st, m)
-    bounds = _bounds(robot, lower, upper, st) if st.time_varying_box else None
+    bounds = _bounds(robot, lower, upper, st, controller) if st.time_varying_box else None
     kstar = KStarTracker(st.check_every)
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.prepare(robot, path, q, lower, upper, st)
@@ -504,8 +506,7 @@ def simulate(
             rd, qp, qp_true = problems(s, J, r, J_true, r_true, None, vec)
         else:
             rd, qp, qp_true, rec.HARD[i] = bounds.step(
-                problems, controller.tolerates_infeasible, q_seen, (s, J, r, J_true, r_true), vec,
-                controller.takes_rows)
+                problems, controller.tolerates_infeasible, q_seen, (s, J, r, J_true, r_true), vec)
         h1 = clock()
         k_star = kstar.k_star(qp_true)  # first: a QP solver's answer check reuses this k*
         h2 = clock()
