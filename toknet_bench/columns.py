@@ -268,7 +268,8 @@ COLUMNS: tuple[Column, ...] = (
            "dynamic plant: share of the plant's substeps where some joint's servo torque was "
            "at its effort limit (NaN under the kinematic plant)"),
     Column("toppra_time_s", "s", "float", "runs",
-           "TOPP-RA minimum time of the run's own joint path under its limits (completed)"),
+           "TOPP-RA minimum time of the run's own joint path under its limits, and under a "
+           "finite k_max the same path speed bound k <= k_max as the loop (completed)"),
     Column("time_ratio_toppra", "-", "float", "runs",
            "task_time_s / toppra_time_s (1 = time-optimal along this joint path)"),
     Column("toppra_reason", "", "str", "runs",
@@ -277,8 +278,9 @@ COLUMNS: tuple[Column, ...] = (
            "is not NaN)"),
     Column("toppra_time_torque_s", "s", "float", "runs",
            "TOPP-RA minimum time of the run's own joint path under its limits and the joint "
-           "torque limits (toppra's JointTorqueConstraint, pinocchio's RNEA), from rest "
-           "(completed runs of robots with dynamics and effort limits)"),
+           "torque limits (toppra's JointTorqueConstraint, pinocchio's RNEA), from rest, "
+           "under a finite k_max with k <= k_max too (completed runs of robots with dynamics "
+           "and effort limits)"),
     Column("time_ratio_toppra_torque", "-", "float", "runs",
            "task_time_s / toppra_time_torque_s (< 1: faster than the motors allow along this "
            "joint path)"),

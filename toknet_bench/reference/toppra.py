@@ -28,6 +28,13 @@ and grid get toppra's ``JointTorqueConstraint`` too, with pinocchio's RNEA as th
 dynamics (gravity included, no friction; collocation, toppra's default), from rest at the
 first midpoint (the run's own jump to ṡ = 1 within dt/2 is no motion a torque-limited motor
 makes) plus that half period: at least ``toppra_time_s`` (more constraints, a lower start).
+
+Under a finite ``k_max`` (the suite's bound on the path speed k = ds/dt, which caps the loop and
+toppra-track's plan) both references honour it too: along the run's path the desired path
+advances at the run's own k(t) (the trace's ``k``, Δs/dt per period), so a reparameterization
+of path speed ṡ advances it at k(t)·ṡ, and the bound is ṡ ≤ k_max / k(t) at each grid point
+(:func:`speed_cap`, a velocity-type constraint beside the joint velocity limits: TOPP-RA
+plans the accelerations and torques with it, no cap applied afterwards).
 """
 
 from __future__ import annotations
@@ -231,6 +238,37 @@ def _forward_pass(alg: object, K: np.ndarray, x: float) -> tuple:
 
 
 @functools.lru_cache(maxsize=32)
+def speed_cap(trace: TraceColumns, k_max: float) -> object:
+    """The bound ṡ ≤ k_max / k(s) [-] on the path speed of a run's own path (module docstring)
+    as a function of its parameter s [s] (the run's time; k(s): the trace's ``k`` of the period
+    holding s, ≤ 0 read as no bound), or None when ``k_max`` is infinite."""
+    if not math.isfinite(k_max):
+        return None
+    k = np.asarray(trace["k"], dtype=float)
+    dt = float(trace["t"][1] - trace["t"][0])
+    bound = np.where(k > 0, k_max / np.where(k > 0, k, 1.0), 1e12)
+
+    def cap(x: np.ndarray) -> np.ndarray:
+        return bound[np.clip((np.asarray(x, float) / dt).astype(int), 0, len(bound) - 1)]
+
+    return cap
+
+
+def _capped(velocity: object, cap: object) -> object:
+    """toppra's joint velocity constraint ``velocity`` with its squared speed bound at each
+    grid point lowered to cap(s)² (:func:`speed_cap`)."""
+    import toppra.constraint as constraint
+
+    class _Capped(constraint.JointVelocityConstraint):
+        def compute_constraint_params(self, path, gridpoints):
+            params = list(super().compute_constraint_params(path, gridpoints))
+            xbound = params[-1]
+            xbound[:, 1] = np.minimum(xbound[:, 1], cap(np.asarray(gridpoints)) ** 2)
+            return tuple(params)
+
+    return _Capped(velocity.vlim)
+
+
 def _constraints(velocity: tuple[float, ...], accel: tuple[float, ...] | None) -> tuple:
     """toppra's joint velocity constraint for the limits ``velocity`` [rad/s] (and, when given,
     its acceleration constraint for ``accel`` [rad/s²], interpolation scheme), made once per
@@ -276,8 +314,10 @@ def toppra_reference(
     acceleration_limits: np.ndarray | float | None = None,
     grid: int = GRID,
     task_time: float | None = None,
+    k_max: float = math.inf,
 ) -> tuple[float, str]:
-    """(:func:`toppra_time`, why it is NaN: '' when it is not). The reasons: the trace has
+    """(:func:`toppra_time`, why it is NaN: '' when it is not); under a finite ``k_max`` [-]
+    with the path speed cap (module docstring, :func:`speed_cap`). The reasons: the trace has
     fewer than 2 steps or a non-finite joint path, the path does not move, or a TOPP-RA stage
     LP found no solution (:func:`_parameterize`: where, and how many joints are at their
     acceleration limit there)."""
@@ -286,7 +326,9 @@ def toppra_reference(
         return math.nan, why
     path, ss, dt = built
     # from the run's own state at its first midpoint (ṡ = 1), reached from rest in dt/2
-    speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=1.0)
+    cols = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
+    speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=1.0,
+                                cap=speed_cap(cols, k_max))
     return (math.nan, why) if speeds is None else (0.5 * dt + _duration(ss, speeds), "")
 
 
@@ -297,17 +339,20 @@ def toppra_torque_reference(
     acceleration_limits: np.ndarray | float | None = None,
     grid: int = GRID,
     task_time: float | None = None,
+    k_max: float = math.inf,
 ) -> tuple[float, str]:
     """(``toppra_time_torque_s`` [s], why it is NaN): :func:`toppra_reference`'s path and grid
-    under its limits and the torque limits of ``robot`` (its effort limits, pinocchio's RNEA:
+    under its limits (the path speed cap under a finite ``k_max``) and the torque limits of
+    ``robot`` (its effort limits, pinocchio's RNEA:
     :func:`torque_constraint`), from rest at the path's start (its first midpoint) plus the
     half period before it (module docstring)."""
     built, why = _run_grid(trace, len(velocity_limits), grid, task_time)
     if built is None:
         return math.nan, why
     path, ss, dt = built
+    cols = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
     speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=0.0,
-                                torque=torque_constraint(robot))
+                                torque=torque_constraint(robot), cap=speed_cap(cols, k_max))
     return (math.nan, why) if speeds is None else (0.5 * dt + _duration(ss, speeds), "")
 
 
@@ -374,8 +419,9 @@ def parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarr
 def _parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndarray,
                   acceleration_limits: np.ndarray | float | None = None,
                   sd_start: float | None = None, torque: object = None,
-                  sd_end: float | None = None) -> tuple[np.ndarray | None, str]:
-    """(:func:`parameterize`, why it is None: '' when it is not)."""
+                  sd_end: float | None = None, cap: object = None) -> tuple[np.ndarray | None, str]:
+    """(:func:`parameterize`, why it is None: '' when it is not); ``cap``: a path speed bound
+    (:func:`speed_cap`) joining the velocity constraint."""
     from toppra.algorithm import ParameterizationReturnCode
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
@@ -386,6 +432,8 @@ def _parameterize(path: object, gridpoints: np.ndarray, velocity_limits: np.ndar
     cons = _constraints(tuple(np.asarray(velocity_limits, dtype=float).tolist()), accel)
     if torque is not None:
         cons = (*cons, torque)
+    if cap is not None:
+        cons = (_capped(cons[0], cap), *cons[1:])
     ss = np.asarray(gridpoints, dtype=float)
     # the grid as a list: toppra checks it is increasing point by point (the same floats)
     inst = _toppra_class()(list(cons), path, gridpoints=ss.tolist(),

@@ -119,9 +119,10 @@ def _execute_run(cfg: RunConfig, on_trace: Callable[[bytes], None] | None = None
     record = {
         **cfg.keys,
         **res.metrics,
-        **_toppra_columns(res.metrics, cols, limits, cfg.settings.acceleration_limit),
+        **_toppra_columns(res.metrics, cols, limits, cfg.settings.acceleration_limit,
+                          cfg.settings.k_max),
         **_toppra_torque_columns(res.metrics, cols, robot, limits,
-                                 cfg.settings.acceleration_limit),
+                                 cfg.settings.acceleration_limit, cfg.settings.k_max),
         "velocity_limit": float(limits.max()),
         **_run_size(cfg, robot.nq),
         "velocity_limits": [float(v) for v in limits],  # per joint [rad/s]
@@ -166,22 +167,25 @@ def _not_applicable_columns(solver: str) -> dict:
             "solver_invalid_reason": f"{NOT_APPLICABLE}: {solver} does not solve (5)"}
 
 
-def _toppra_columns(metrics: dict, trace, limits, accel) -> dict:
+def _toppra_columns(metrics: dict, trace, limits, accel, k_max: float = math.inf) -> dict:
     """``toppra_time_s``, ``time_ratio_toppra`` (the task time over TOPP-RA's) and
     ``toppra_reason`` of a run (docs/design.md §6): NaN with the reason for a run that did not
     complete or whose reference failed (``trace``: the run's trace, or its
-    :class:`TraceColumns`)."""
+    :class:`TraceColumns`; ``k_max``: the suite's path speed bound, which the reference
+    honours too)."""
     from ..reference.toppra import toppra_reference  # toppra itself is imported before the fork
 
     if metrics.get("status") != "completed":
         return {"toppra_time_s": math.nan, "time_ratio_toppra": math.nan,
                 "toppra_reason": f"not completed ({metrics.get('status')})"}
-    t, why = toppra_reference(trace, limits, accel, task_time=metrics["task_time_s"])
+    t, why = toppra_reference(trace, limits, accel, task_time=metrics["task_time_s"],
+                              k_max=k_max)
     ratio = metrics["task_time_s"] / t if t > 0 else math.nan
     return {"toppra_time_s": t, "time_ratio_toppra": ratio, "toppra_reason": why}
 
 
-def _toppra_torque_columns(metrics: dict, trace, robot, limits, accel) -> dict:
+def _toppra_torque_columns(metrics: dict, trace, robot, limits, accel,
+                           k_max: float = math.inf) -> dict:
     """``toppra_time_torque_s``, ``time_ratio_toppra_torque`` and ``toppra_torque_reason`` of
     a run (docs/design.md §6): NaN with the reason for a run that did not complete, a robot
     without dynamics or effort limits, or a reference that failed."""
@@ -193,7 +197,7 @@ def _toppra_torque_columns(metrics: dict, trace, robot, limits, accel) -> dict:
     t = math.nan
     if not why:
         t, why = toppra_torque_reference(trace, robot, limits, accel,
-                                         task_time=metrics["task_time_s"])
+                                         task_time=metrics["task_time_s"], k_max=k_max)
     ratio = metrics["task_time_s"] / t if t > 0 else math.nan
     return {"toppra_time_torque_s": t, "time_ratio_toppra_torque": ratio,
             "toppra_torque_reason": why}
