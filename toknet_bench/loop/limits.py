@@ -356,8 +356,7 @@ class StepBounds:
         box = self.box(q_seen, self.rows)
         rd, qp, qp_true = problems(*data, box, out)
         if box.G is not None:
-            rd, qp, qp_true, box = self._with_rows(problems, data, out, q_seen, box, rd, qp,
-                                                   qp_true)
+            qp, qp_true = self._with_rows(problems, data, out, q_seen, box, qp, qp_true)
         if self.feasible(qp):
             return BoundedStep(rd, qp, qp_true, box.empty)
         self.fallbacks += 1
@@ -366,21 +365,20 @@ class StepBounds:
         return BoundedStep(rd, qp, qp_true, True)
 
     def _with_rows(self, problems, data: tuple, out: np.ndarray | None, q_seen: np.ndarray,
-                   box: Box, rd: np.ndarray, qp: KinematicQP, qp_true: KinematicQP) -> tuple:
-        """The step's QPs with the box's rows, or, where the rows and the box have no common
-        point, rebuilt under the torque box (``box.empty`` set: a hard stop); returns
-        (r_d, qp, qp_true, box)."""
-        if rows_feasible(qp.lb, qp.ub, box.G, box.h_G):
-            rowed = with_rows(qp, box.G, box.h_G)
-            true = rowed if qp_true is qp else with_rows(qp_true, box.G, box.h_G)
-            return rd, rowed, true, box
+                   box: Box, qp: KinematicQP, qp_true: KinematicQP) -> tuple:
+        """The step's QPs (qp, qp_true) with the box's rows; where their LP is infeasible and
+        the rows and the box have no common point at all, rebuilt under the torque box
+        instead (``box.empty`` set: a hard stop)."""
+        rowed = with_rows(qp, box.G, box.h_G)
+        true = rowed if qp_true is qp else with_rows(qp_true, box.G, box.h_G)
+        if self.feasible(rowed) or rows_feasible(qp.lb, qp.ub, box.G, box.h_G):
+            return rowed, true
         box.G = box.h_G = None
         box.empty = True
         for lim in self.limits:
             if isinstance(lim, TorqueLimit):
                 lim.narrow_box(box, q_seen)
-        rd, qp, qp_true = problems(*data, box, out)
-        return rd, qp, qp_true, box
+        return problems(*data, box, out)[1:]
 
     def applied(self, w: np.ndarray, velocity: np.ndarray | None = None) -> None:
         """Remember the step's applied command ``[θ̇; k]`` (a non-finite one is ignored) and
