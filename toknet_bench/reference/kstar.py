@@ -449,14 +449,23 @@ def _solve_highs_rows(qp: KinematicQP) -> ReferenceSolution:
     row_lo = np.concatenate((qp.b, np.full(r, -inf)))
     row_hi = np.concatenate((qp.b, np.where(np.isfinite(qp.h_G), qp.h_G, inf)))
     rows = m + r
-    start = np.arange(0, rows * n1 + 1, rows, dtype=np.int32)
-    index = np.tile(np.arange(rows, dtype=np.int32), n1)
+    start, index, continuous = _highs_pattern(rows, n1)
     ub = qp.ub
     h.passModel(n1, rows, rows * n1, _COLWISE, _MINIMIZE, 0.0, _neg_chi(n1), qp.lb,
                 np.where(np.isfinite(ub), ub, inf), row_lo, row_hi, start, index,
-                A.T.ravel(), np.zeros(n1, dtype=np.int32))
-    h.run()
+                A.T.ravel(), continuous)
+    _run_without_presolve(h)
     return _highs_result(h, time.perf_counter() - t0)
+
+
+def _run_without_presolve(h: highspy.Highs) -> None:
+    """``h.run()`` with HiGHS's presolve off (a step's LP with rows is small and dense:
+    presolve cost ~160 of its ~220 µs on the Panda, measured), then its default back."""
+    h.setOptionValue("presolve", "off")
+    try:
+        h.run()
+    finally:
+        h.setOptionValue("presolve", "choose")
 
 
 def rows_feasible(lb: np.ndarray, ub: np.ndarray, G: np.ndarray, h_G: np.ndarray) -> bool:
@@ -465,12 +474,11 @@ def rows_feasible(lb: np.ndarray, ub: np.ndarray, G: np.ndarray, h_G: np.ndarray
     n1, r = G.shape[1], G.shape[0]
     h = _highs()
     inf = highspy.kHighsInf
+    start, index, continuous = _highs_pattern(r, n1)
     h.passModel(n1, r, r * n1, _COLWISE, _MINIMIZE, 0.0, np.zeros(n1), lb,
                 np.where(np.isfinite(ub), ub, inf), np.full(r, -inf),
-                np.where(np.isfinite(h_G), h_G, inf), np.arange(0, r * n1 + 1, r, dtype=np.int32),
-                np.tile(np.arange(r, dtype=np.int32), n1), G.T.ravel(),
-                np.zeros(n1, dtype=np.int32))
-    h.run()
+                np.where(np.isfinite(h_G), h_G, inf), start, index, G.T.ravel(), continuous)
+    _run_without_presolve(h)
     return h.getModelStatus() == _H_OPTIMAL
 
 
