@@ -147,11 +147,12 @@ def plant_perf(seconds: float = 3.0, repeats: int = 3) -> dict:
     """A 7-joint control step under each plant, side by side (docs/design.md §5, "Plants"):
     daqp on the Panda on the dynamics suite's slow circle for ``seconds`` [s] of the run,
     under the kinematic plant, the dynamic plant and the kinematic plant with the torque
-    limit, one right after the other, ``repeats`` times (after one warm-up run of each: the
-    compiled kernels loaded). ``step_us_median_<plant>_panda`` is the median end-to-end
-    step [µs] over all repeats (the plant's substeps are in the step), and
-    ``dynamic_step_cost_ratio`` / ``torque_limit_step_cost_ratio`` the ratios to the
-    kinematic step [-]."""
+    limit (as DAQP takes it, its rows, and as the networks take it, its box:
+    ``torque_box``), one right after the other, ``repeats`` times (after one warm-up run of
+    each: the compiled kernels loaded). ``step_us_median_<case>_panda`` is the median
+    end-to-end step [µs] over all repeats (the plant's substeps are in the step), and
+    ``dynamic_step_cost_ratio`` / ``torque_limit_step_cost_ratio`` /
+    ``torque_box_step_cost_ratio`` the ratios to the kinematic step [-]."""
     from ..loop.controllers import make_controller
     from ..loop.rollout import simulate
     from ..suite.load import load_suite
@@ -163,12 +164,14 @@ def plant_perf(seconds: float = 3.0, repeats: int = 3) -> dict:
     path = cfg.path.build(robot.position(q0))
     base = replace(suite.settings, t_max=seconds)
     cases = {"kinematic": base, "dynamic": replace(base, plant="dynamic"),
-             "torque_limit": replace(base, torque_limit=True)}
+             "torque_limit": replace(base, torque_limit=True),
+             "torque_box": replace(base, torque_limit=True)}
     steps: dict[str, list] = {name: [] for name in cases}
     for rep in range(repeats + 1):
         for name, st in cases.items():
-            res = simulate(robot, path, make_controller("daqp", suite.profile, suite.epsilon),
-                           st, None, q0, 0, cfg.velocity_limits(robot))
+            ctrl = make_controller("daqp", suite.profile, suite.epsilon)
+            ctrl.takes_rows = name != "torque_box"  # the box form, as a network gets it
+            res = simulate(robot, path, ctrl, st, None, q0, 0, cfg.velocity_limits(robot))
             if rep:  # the first round warms up
                 steps[name].append(res.timings["step"])
     med = {name: float(np.median(np.concatenate(v))) * 1e6 for name, v in steps.items()}
@@ -176,7 +179,9 @@ def plant_perf(seconds: float = 3.0, repeats: int = 3) -> dict:
             "step_us_median_dynamic_panda": med["dynamic"],
             "step_us_median_torque_limit_panda": med["torque_limit"],
             "dynamic_step_cost_ratio": med["dynamic"] / med["kinematic"],
-            "torque_limit_step_cost_ratio": med["torque_limit"] / med["kinematic"]}
+            "torque_limit_step_cost_ratio": med["torque_limit"] / med["kinematic"],
+            "step_us_median_torque_box_panda": med["torque_box"],
+            "torque_box_step_cost_ratio": med["torque_box"] / med["kinematic"]}
 
 
 def executor_perf(seeds: int = 4) -> dict:
