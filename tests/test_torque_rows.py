@@ -64,7 +64,8 @@ def _linprog_kstar(robot, q, v, J, rdot, b, upper, k_max: float) -> float:
     h = pin.nonLinearEffects(m, d, q, v)
     tmax = robot.effort_limit
     n = len(q)
-    A_ub = np.vstack([np.hstack([M / DT, np.zeros((n, 1))]), np.hstack([-M / DT, np.zeros((n, 1))])])
+    zero = np.zeros((n, 1))
+    A_ub = np.vstack([np.hstack([M / DT, zero]), np.hstack([-M / DT, zero])])
     b_ub = np.concatenate([tmax - h + M @ v / DT, tmax + h - M @ v / DT])
     A_eq = np.hstack([J, -rdot[:, None]])
     c = np.zeros(n + 1)
