@@ -88,8 +88,9 @@ class RolloutSettings:
         k_smoothing: σ ≥ 0: adds (σ/2)(k − k_prev)² to the objective (0 = none).
         plant: ``"kinematic"`` (the joints move exactly as commanded) | ``"dynamic"`` (the
             rigid-body model under a velocity servo, :mod:`toknet_bench.loop.plant`).
-        torque_limit: the motor limit |M(θ̇ − θ̇_prev)/dt + h| ≤ τ_max in each step's box
-            (:class:`~toknet_bench.loop.limits.TorqueLimit`; the robot's effort limits).
+        torque_limit: the motor limit |M(θ̇ − θ̇_prev)/dt + h| ≤ τ_max in each step
+            (:class:`~toknet_bench.loop.limits.TorqueLimit`; the robot's effort limits): rows
+            G w ≤ h_G for a controller that ``takes_rows``, else a box inside them.
     """
 
     control_dt: float = 1e-3

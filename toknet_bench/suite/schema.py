@@ -152,8 +152,9 @@ EffortLimit = Annotated[
 TorqueLimit = Annotated[
     bool, _Msg("must be true or false"),
     Field(description="the motor limit |M (qdot - qdot_prev)/dt + h| <= tau_max [N·m] in each "
-                      "step's box (the largest per-joint box inside it; the robot's effort "
-                      "limits)"),
+                      "step (the robot's effort limits): the QP solvers and exact get its 2n "
+                      "rows G w <= h_G, the networks and toppra-track the largest per-joint "
+                      "box inside them"),
 ]
 #: How the robot follows the command (docs/design.md §5, "Plants").
 PLANTS = ("kinematic", "dynamic")
