@@ -164,3 +164,22 @@ def test_rows_keep_the_runs_torque_within_the_effort_limits(panda, name, profile
         assert box.metrics["status"] == "completed"
         assert res.metrics["task_time_s"] <= box.metrics["task_time_s"] + 1e-9
         assert math.isfinite(res.metrics["task_time_s"])
+
+
+def test_highs_keeps_solving_after_its_time_limit_in_total(panda, monkeypatch):
+    """HiGHS's ``time_limit`` counts against the instance's run clock, which adds up over the
+    process-wide instance's solves: each solve gets the limit anew (a per-solve limit of
+    0.05 s here, 0.2 s of solves), and every one is optimal, with the rows and without."""
+    from dataclasses import replace
+
+    from toknet_bench.reference import kstar
+
+    monkeypatch.setattr(kstar, "HIGHS_TIME_LIMIT", 0.05)
+    h = kstar._highs()
+    h.setOptionValue("time_limit", kstar.HIGHS_TIME_LIMIT)  # as the instance is set up
+    qp, _ = _step(panda, 0.05, 0.5)
+    plain = replace(qp, G=None, h_G=None)
+    start = h.getRunTime()
+    while h.getRunTime() < start + 0.2:
+        assert kstar.solve_reference(qp, "highs").status == "optimal"
+        assert kstar.solve_reference(plain, "highs").status == "optimal"

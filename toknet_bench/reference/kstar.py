@@ -390,7 +390,7 @@ def _highs() -> highspy.Highs:
     h.setOptionValue("solver", "simplex")
     h.setOptionValue("primal_feasibility_tolerance", EXACT_TOL)
     h.setOptionValue("dual_feasibility_tolerance", EXACT_TOL)
-    h.setOptionValue("time_limit", 10.0)
+    h.setOptionValue("time_limit", HIGHS_TIME_LIMIT)
     return h
 
 
@@ -424,7 +424,7 @@ def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
     h.passModel(n1, m, m * n1, _COLWISE, _MINIMIZE, 0.0, _neg_chi(n1), qp.lb,
                 np.where(np.isfinite(ub), ub, highspy.kHighsInf), qp.b, qp.b, start, index,
                 qp.upsilon.T.ravel(), continuous)
-    h.run()
+    run_highs(h)
     status = h.getModelStatus()
     text = h.modelStatusToString(status)
     dt = time.perf_counter() - t0
@@ -459,13 +459,28 @@ def _solve_highs_rows(qp: KinematicQP) -> ReferenceSolution:
 
 
 def _run_without_presolve(h: highspy.Highs) -> None:
-    """``h.run()`` with HiGHS's presolve off (a step's LP with rows is small and dense:
+    """:func:`run_highs` with HiGHS's presolve off (a step's LP with rows is small and dense:
     presolve cost ~160 of its ~220 µs on the Panda, measured), then its default back."""
     h.setOptionValue("presolve", "off")
     try:
-        h.run()
+        run_highs(h)
     finally:
         h.setOptionValue("presolve", "choose")
+
+
+#: HiGHS's time limit per solve [s].
+HIGHS_TIME_LIMIT = 10.0
+
+
+def run_highs(h: highspy.Highs) -> None:
+    """``h.run()`` within :data:`HIGHS_TIME_LIMIT` of this solve. HiGHS's ``time_limit``
+    counts against the instance's run clock, which adds up over every ``run`` of the one
+    process-wide instance (``getRunTime``; highspy has no call that zeroes it): after 10 s
+    of HiGHS time in one process every later solve stopped at once with "Time limit
+    reached" (measured: a dynamics suite worker's torque-limited runs). The limit is moved
+    to the clock's reading plus the per-solve limit before each solve."""
+    h.setOptionValue("time_limit", h.getRunTime() + HIGHS_TIME_LIMIT)
+    h.run()
 
 
 def rows_feasible(lb: np.ndarray, ub: np.ndarray, G: np.ndarray, h_G: np.ndarray) -> bool:
