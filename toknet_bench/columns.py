@@ -249,8 +249,9 @@ COLUMNS: tuple[Column, ...] = (
            "commanded) | dynamic (the rigid-body model under a velocity servo saturated at "
            "the effort limits)"),
     Column("torque_limit", "", "bool", "runs",
-           "the step's box kept the motor limit |M (qdot - qdot_prev)/dt + h| <= tau_max "
-           "(the largest per-joint box inside it, for every controller)"),
+           "each step kept the motor limit |M (qdot - qdot_prev)/dt + h| <= tau_max: its "
+           "rows for the QP solvers and exact, the largest per-joint box inside them for "
+           "the networks and toppra-track"),
     Column("torque_ratio_max", "-", "float", "runs",
            "max over steps and joints of |tau_j| / tau_max,j: kinematic plant: tau = "
            "RNEA(theta, qdot, qddot) of the applied motion (velocities and accelerations as "
