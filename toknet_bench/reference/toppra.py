@@ -237,7 +237,6 @@ def _forward_pass(alg: object, K: np.ndarray, x: float) -> tuple:
     return sdd_vec, sd_vec, v_vec
 
 
-@functools.lru_cache(maxsize=32)
 def speed_cap(trace: TraceColumns, k_max: float) -> object:
     """The bound ṡ ≤ k_max / k(s) [-] on the path speed of a run's own path (module docstring)
     as a function of its parameter s [s] (the run's time; k(s): the trace's ``k`` of the period
@@ -269,6 +268,7 @@ def _capped(velocity: object, cap: object) -> object:
     return _Capped(velocity.vlim)
 
 
+@functools.lru_cache(maxsize=32)
 def _constraints(velocity: tuple[float, ...], accel: tuple[float, ...] | None) -> tuple:
     """toppra's joint velocity constraint for the limits ``velocity`` [rad/s] (and, when given,
     its acceleration constraint for ``accel`` [rad/s²], interpolation scheme), made once per
