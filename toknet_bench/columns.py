@@ -249,8 +249,9 @@ COLUMNS: tuple[Column, ...] = (
            "commanded) | dynamic (the rigid-body model under a velocity servo saturated at "
            "the effort limits)"),
     Column("torque_limit", "", "bool", "runs",
-           "the step's box kept the motor limit |M (qdot - qdot_prev)/dt + h| <= tau_max "
-           "(the largest per-joint box inside it, for every controller)"),
+           "each step kept the motor limit |M (qdot - qdot_prev)/dt + h| <= tau_max: its "
+           "rows for the QP solvers and exact, the largest per-joint box inside them for "
+           "the networks and toppra-track"),
     Column("torque_ratio_max", "-", "float", "runs",
            "max over steps and joints of |tau_j| / tau_max,j: kinematic plant: tau = "
            "RNEA(theta, qdot, qddot) of the applied motion (velocities and accelerations as "
@@ -268,7 +269,8 @@ COLUMNS: tuple[Column, ...] = (
            "dynamic plant: share of the plant's substeps where some joint's servo torque was "
            "at its effort limit (NaN under the kinematic plant)"),
     Column("toppra_time_s", "s", "float", "runs",
-           "TOPP-RA minimum time of the run's own joint path under its limits (completed)"),
+           "TOPP-RA minimum time of the run's own joint path under its limits, and under a "
+           "finite k_max the same path speed bound k <= k_max as the loop (completed)"),
     Column("time_ratio_toppra", "-", "float", "runs",
            "task_time_s / toppra_time_s (1 = time-optimal along this joint path)"),
     Column("toppra_reason", "", "str", "runs",
@@ -277,8 +279,9 @@ COLUMNS: tuple[Column, ...] = (
            "is not NaN)"),
     Column("toppra_time_torque_s", "s", "float", "runs",
            "TOPP-RA minimum time of the run's own joint path under its limits and the joint "
-           "torque limits (toppra's JointTorqueConstraint, pinocchio's RNEA), from rest "
-           "(completed runs of robots with dynamics and effort limits)"),
+           "torque limits (toppra's JointTorqueConstraint, pinocchio's RNEA), from rest, "
+           "under a finite k_max with k <= k_max too (completed runs of robots with dynamics "
+           "and effort limits)"),
     Column("time_ratio_toppra_torque", "-", "float", "runs",
            "task_time_s / toppra_time_torque_s (< 1: faster than the motors allow along this "
            "joint path)"),
