@@ -89,8 +89,9 @@ class RolloutSettings:
         k_smoothing: σ ≥ 0: adds (σ/2)(k − k_prev)² to the objective (0 = none).
         plant: ``"kinematic"`` (the joints move exactly as commanded) | ``"dynamic"`` (the
             rigid-body model under a velocity servo, :mod:`toknet_bench.loop.plant`).
-        torque_limit: the motor limit |M(θ̇ − θ̇_prev)/dt + h| ≤ τ_max in each step's box
-            (:class:`~toknet_bench.loop.limits.TorqueLimit`; the robot's effort limits).
+        torque_limit: the motor limit |M(θ̇ − θ̇_prev)/dt + h| ≤ τ_max in each step
+            (:class:`~toknet_bench.loop.limits.TorqueLimit`; the robot's effort limits): rows
+            G w ≤ h_G for a controller that ``takes_rows``, else a box inside them.
     """
 
     control_dt: float = 1e-3
@@ -297,13 +298,15 @@ class KStarTracker:
 
 
 def _bounds(robot: Robot, lower: np.ndarray, upper: np.ndarray,
-            st: RolloutSettings) -> StepBounds:
-    """The rollout's per-step limits (docs/design.md §5) from its settings."""
+            st: RolloutSettings, controller: Controller | None = None) -> StepBounds:
+    """The rollout's per-step limits (docs/design.md §5) from its settings; general rows (the
+    torque limit's polytope) where the ``controller`` :attr:`~Controller.takes_rows`."""
     pos = ((robot.lower_position, robot.upper_position, st.position_gain)
            if st.position_limits else None)
     return StepBounds.build(lower, upper, float(st.control_dt), st.k_max,
                             st.acceleration_limit, pos, st.k_rate_limit,
-                            robot if st.torque_limit else None)
+                            robot if st.torque_limit else None,
+                            bool(getattr(controller, "takes_rows", False)))
 
 
 #: Points of a path tested against the robot's reach (and its corners) [-].
@@ -481,7 +484,7 @@ def simulate(
     max_steps, channel = math.ceil(st.t_max / dt - 1e-9), make_channel(noise or NoiseSpec(), n, dt)
     plant = DynamicPlant(robot, dt, max_steps) if st.plant == "dynamic" else None
     problems = problem_builder(path, lower, upper, st, m)
-    bounds = _bounds(robot, lower, upper, st) if st.time_varying_box else None
+    bounds = _bounds(robot, lower, upper, st, controller) if st.time_varying_box else None
     kstar = KStarTracker(st.check_every)
     rec = TraceRecorder(max_steps, n, m, dt, feedback=st.feedback_gain > 0)
     controller.prepare(robot, path, q, lower, upper, st)
