@@ -74,9 +74,13 @@ def upsilon(qp: KinematicQP) -> np.ndarray:
 
 
 def objective(qp: KinematicQP) -> tuple[np.ndarray, np.ndarray]:
-    """P = ΥᵀΥ + σe_ke_kᵀ and q = −(1 + σk_prev)e_k of (5) with smoothing, written out."""
+    """P = ΥᵀΥ + σe_ke_kᵀ and q = −(1 + σk_prev)e_k of (5) with smoothing, written out (ΥᵀΥ
+    as the sum of the rows' outer products in row order: each entry's sum in the order
+    ``KinematicQP.hessian`` takes, so that a warm-started ProxQP sees the same bits)."""
     U = upsilon(qp)
-    P = U.T @ U
+    P = np.zeros((U.shape[1], U.shape[1]))
+    for row in U:
+        P += np.outer(row, row)
     P[-1, -1] += qp.sigma
     q = np.zeros(U.shape[1])
     q[-1] = -1.0 - qp.sigma * qp.k_prev
