@@ -32,9 +32,11 @@ def test_reference_perf_keeps_the_closed_form_apart_from_the_loop():
 
 
 def test_scaling_perf_measures_the_share_on_the_suites_run():
-    """The scaling suite's chain-7 position run: its share (solve median over wall per step,
-    as results/scaling.py takes it) and wall per step."""
+    """The scaling suite's chain-7 position run: its share (solve median over the loop step's
+    median, as results/scaling.py takes it), the median step and the wall per step (set-up and
+    the k* check after the loop in it: above the step)."""
     out = scaling_perf(1, (7,))
-    assert set(out) == {"solver_share_daqp_chain7", "step_us_daqp_chain7"}
+    assert set(out) == {"solver_share_daqp_chain7", "step_us_daqp_chain7",
+                        "wall_us_per_step_daqp_chain7"}
     assert 0 < out["solver_share_daqp_chain7"] < 1
-    assert out["step_us_daqp_chain7"] > 0
+    assert 0 < out["step_us_daqp_chain7"] < out["wall_us_per_step_daqp_chain7"]

@@ -224,9 +224,10 @@ def test_trace_columns_in_order():
         *[f"lam_{j}" for j in range(6)],
     ]
     assert len(res.trace) == 10
-    assert list(res.metrics)[-14:] == [
+    assert list(res.metrics)[-15:] == [
         "reason", "kstar_checks", "kstar_disagreements", "kstar_check_max_rel_diff",
-        "kstar_fallbacks", "harness_overhead_us_median", "s_final", "t_final",
+        "kstar_fallbacks", "harness_overhead_us_median", "step_time_median_s", "s_final",
+        "t_final",
         "torque_ratio_max", "torque_excess_max", "torque_reason", "vel_tracking_err_max",
         "torque_saturated_share", "plant",
     ]

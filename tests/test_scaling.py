@@ -91,6 +91,18 @@ def test_size_table_takes_medians_of_the_completed_nominal_runs():
     assert table.loc[16, "solver_share"] == pytest.approx(0.25, rel=1e-12)
 
 
+def test_the_share_is_of_the_loop_step_where_the_run_records_it():
+    """solver_share = solve_time_median_s / step_time_median_s (the loop step's median, not the
+    wall time per step with the run's set-up and its k* checks); a run without the column (an
+    older results folder) falls back to wall_s / steps."""
+    runs = pd.DataFrame([_run("daqp", 8, 0, 1e-5, step_time_median_s=2e-5),
+                         _run("daqp", 16, 0, 1e-5, step_time_median_s=math.nan)])
+    table = size_table(runs).set_index("n_joints")
+    assert table.loc[8, "solver_share"] == pytest.approx(0.5, rel=1e-12)
+    assert table.loc[8, "step_s"] == pytest.approx(4e-5, rel=1e-12)  # wall per step
+    assert table.loc[16, "solver_share"] == pytest.approx(0.25, rel=1e-12)  # wall 4·t per step
+
+
 def test_the_null_floor_counts_at_t_max_and_has_no_share():
     """The null controller's runs end at t_max by design: they are the floor (harness time
     per N) and have no solver share; another solver's t_max_reached run stays out."""

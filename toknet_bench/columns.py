@@ -209,6 +209,10 @@ COLUMNS: tuple[Column, ...] = (
     Column("harness_overhead_us_median", "us", "float", "runs",
            "median time per step outside the controller's step call (k* reference included)",
            timing=True),
+    Column("step_time_median_s", "s", "float", "runs",
+           "median wall time of one control step of the loop (kinematics, the QP, k*, the "
+           "controller, the plant, the trace row); the run's set-up and the scheduled k* "
+           "checks after the loop are not in it (they are in wall_s)", timing=True),
     Column("s_final", "s", "float", "runs",
            "path parameter at the end of the run"),
     Column("velocity_limit", "rad/s", "float", "runs",

@@ -576,6 +576,7 @@ def _result(robot: Robot, path: Path, st: RolloutSettings, rec: TraceRecorder,
     metrics.update(hard_stops=int(rec.HARD[: rec.count].sum()), **_pose_error(robot, rec, orient),
                    fallback_steps=0 if bounds is None else bounds.fallbacks, reason=reason,
                    **kstar.summary(), harness_overhead_us_median=rec.harness_median_us(),
+                   step_time_median_s=rec.step_median_s(),
                    s_final=float(s), t_final=float(t), **figures)
     return RolloutResult(metrics, trace, rec.step_timings())
 

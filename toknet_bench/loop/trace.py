@@ -259,6 +259,11 @@ class TraceRecorder:
         h = self.timings["harness"]
         return float(np.median(h) * 1e6) if len(h) else math.nan
 
+    def step_median_s(self) -> float:
+        """Median wall time of one loop step [s] (NaN before any step)."""
+        s = self.timings["step"]
+        return float(np.median(s)) if len(s) else math.nan
+
     def step_timings(self) -> dict[str, np.ndarray]:
         """The recorded steps' wall times [s] (:attr:`timings`)."""
         return {name: v.copy() for name, v in self.timings.items()}

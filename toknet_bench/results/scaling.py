@@ -87,9 +87,10 @@ def size_table(runs: pd.DataFrame) -> pd.DataFrame:
     ``solve_time_s`` (the run's median solver time per step, ``solve_time_median_s``),
     ``harness_s`` (its median time per step outside the controller's call,
     ``harness_overhead_us_median``), ``step_s`` (its wall time per step, ``wall_s / steps``:
-    loop, scheduled k* checks and trace included) and ``solver_share``
-    (solve_time_median_s / (wall_s / steps) [-]; NaN for :data:`FLOOR`, which has no solver)
-    [s]."""
+    loop, scheduled k* checks and trace included) and ``solver_share`` (the solver's share
+    of a control step: solve_time_median_s / step_time_median_s, the loop step's median, as
+    ``toknet-bench perf`` measures it; wall_s / steps in a results folder without that
+    column [-]; NaN for :data:`FLOOR`, which has no solver) [s]."""
     keys = ["suite", "solver", "task_dim", "n_joints"]
     if not len(runs) or not {"n_joints", "task_dim"} <= set(runs.columns):
         return pd.DataFrame(columns=[*keys, *SIZE_VALUES])
@@ -98,12 +99,14 @@ def size_table(runs: pd.DataFrame) -> pd.DataFrame:
             "wall_s", "steps")}
     with np.errstate(divide="ignore", invalid="ignore"):
         step = num["wall_s"] / num["steps"].where(num["steps"] > 0)
+    loop_step = (pd.to_numeric(runs["step_time_median_s"], errors="coerce")
+                 if "step_time_median_s" in runs.columns else step * np.nan).fillna(step)
     table = pd.DataFrame({
         "suite": runs["suite"].astype(str), "solver": runs["solver"].astype(str),
         "task_dim": num["task_dim"], "n_joints": num["n_joints"],
         "solve_time_s": num["solve_time_median_s"],
         "harness_s": num["harness_overhead_us_median"] * 1e-6,
-        "step_s": step, "solver_share": num["solve_time_median_s"] / step,
+        "step_s": step, "solver_share": num["solve_time_median_s"] / loop_step,
     })
     status, floor = runs["status"].astype(str), runs["solver"].astype(str) == FLOOR
     table.loc[floor.to_numpy(), "solver_share"] = np.nan

@@ -148,10 +148,12 @@ def rollout_perf(seconds: float = 12.0) -> dict:
 def scaling_perf(repeats: int = 3, sizes: tuple[int, ...] = (7, 28)) -> dict:
     """DAQP's share of a step as the ``scaling`` suite measures it
     (:func:`~toknet_bench.results.scaling.size_table`: a run's ``solve_time_median_s`` over
-    its ``wall_s`` / ``steps``, the scheduled k* checks inside ``wall_s``) on the suite's own
-    position-task runs of ``chain-<N>`` for N in ``sizes`` (its 2 mm circle: 19-26 steps, so
-    the run's k* check weighs in): ``solver_share_daqp_chain<N>`` and the run's wall time per
-    step ``step_us_daqp_chain<N>`` [µs], medians of ``repeats`` runs after one warm-up."""
+    its ``step_time_median_s``, the loop step's median) on the suite's own position-task runs
+    of ``chain-<N>`` for N in ``sizes`` (its 2 mm circle: 19-26 steps):
+    ``solver_share_daqp_chain<N>``, the median step ``step_us_daqp_chain<N>`` [µs] and the
+    run's wall time per step ``wall_us_per_step_daqp_chain<N>`` [µs] (its set-up and its
+    scheduled k* check after the loop, one in a run this short, included), medians of
+    ``repeats`` runs after one warm-up."""
     from ..loop.controllers import make_controller
     from ..loop.rollout import simulate
     from ..suite.load import load_suite
@@ -164,17 +166,18 @@ def scaling_perf(repeats: int = 3, sizes: tuple[int, ...] = (7, 28)) -> dict:
         robot = cfg.robot.load()
         q0 = cfg.start_pose(robot)
         path = cfg.path.build(robot.position(q0))
-        shares, steps = [], []
+        shares, steps, walls = [], [], []
         for rep in range(repeats + 1):
             ctrl = make_controller(cfg.solver, cfg.profile, cfg.settings.epsilon)
             m = simulate(robot, path, ctrl, cfg.settings, cfg.noise.spec, q0, cfg.seed,
                          cfg.velocity_limits(robot), tolerance=cfg.profile.tolerance).metrics
             if rep:  # the first run warms up
-                step = m["wall_s"] / m["steps"]
-                shares.append(m["solve_time_median_s"] / step)
-                steps.append(step * 1e6)
+                shares.append(m["solve_time_median_s"] / m["step_time_median_s"])
+                steps.append(m["step_time_median_s"] * 1e6)
+                walls.append(m["wall_s"] / m["steps"] * 1e6)
         out[f"solver_share_daqp_chain{n}"] = statistics.median(shares)
         out[f"step_us_daqp_chain{n}"] = statistics.median(steps)
+        out[f"wall_us_per_step_daqp_chain{n}"] = statistics.median(walls)
     return out
 
 
