@@ -57,7 +57,7 @@ def test_derived_lists():
     assert set(TIMING_COLUMNS) == {
         "solve_time_median_s", "solve_time_p95_s", "build_time_median_s", "wall_s",
         "solve_time_p99_s", "solve_time_max_s", "deadline_misses",
-        "harness_overhead_us_median", "solve_time_s", "build_time_s",
+        "harness_overhead_us_median", "step_time_median_s", "solve_time_s", "build_time_s",
     }
     assert len(DOC_COLUMNS) == len(COLUMNS) == len(set(RUN_COLUMNS) | set(SNAPSHOT_COLUMNS))
     shared = [c for c in SNAPSHOT_COLUMNS if c in RUN_COLUMNS]
