@@ -475,17 +475,7 @@ def _solve_highs(qp: KinematicQP) -> ReferenceSolution:
                 np.where(np.isfinite(ub), ub, highspy.kHighsInf), qp.b, qp.b, start, index,
                 qp.upsilon.T.ravel(), continuous)
     run_highs(h)
-    status = h.getModelStatus()
-    text = h.modelStatusToString(status)
-    dt = time.perf_counter() - t0
-    if status == _H_OPTIMAL:
-        w = np.array(h.getSolution().col_value, dtype=float)
-        return ReferenceSolution(float(w[-1]), w, "optimal", "highs", text, dt)
-    if status == _H_INFEASIBLE:
-        return ReferenceSolution(math.nan, None, "infeasible", "highs", text, dt)
-    if status in _H_UNBOUNDED:
-        return ReferenceSolution(math.inf, None, "unbounded", "highs", text, dt)
-    return ReferenceSolution(math.nan, None, "error", "highs", text, dt)
+    return _highs_result(h, time.perf_counter() - t0)
 
 
 def _solve_highs_rows(qp: KinematicQP) -> ReferenceSolution:

@@ -321,15 +321,8 @@ def toppra_reference(
     fewer than 2 steps or a non-finite joint path, the path does not move, or a TOPP-RA stage
     LP found no solution (:func:`_parameterize`: where, and how many joints are at their
     acceleration limit there)."""
-    built, why = _run_grid(trace, len(velocity_limits), grid, task_time)
-    if built is None:
-        return math.nan, why
-    path, ss, dt = built
     # from the run's own state at its first midpoint (ṡ = 1), reached from rest in dt/2
-    cols = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
-    speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=1.0,
-                                cap=speed_cap(cols, k_max))
-    return (math.nan, why) if speeds is None else (0.5 * dt + _duration(ss, speeds), "")
+    return _reference(trace, velocity_limits, acceleration_limits, grid, task_time, k_max, 1.0)
 
 
 def toppra_torque_reference(
@@ -346,13 +339,24 @@ def toppra_torque_reference(
     ``robot`` (its effort limits, pinocchio's RNEA:
     :func:`torque_constraint`), from rest at the path's start (its first midpoint) plus the
     half period before it (module docstring)."""
+    return _reference(trace, velocity_limits, acceleration_limits, grid, task_time, k_max, 0.0,
+                      torque_constraint(robot))
+
+
+def _reference(trace: pd.DataFrame | TraceColumns, velocity_limits: np.ndarray,
+               acceleration_limits: np.ndarray | float | None, grid: int,
+               task_time: float | None, k_max: float, sd_start: float,
+               torque: object = None) -> tuple[float, str]:
+    """TOPP-RA's time [s] on the run's path (:func:`_run_grid`) from ṡ = ``sd_start`` at its
+    first midpoint, plus the half period before it, under the limits, the path speed cap of
+    ``k_max`` and the ``torque`` constraint where given; and why it is NaN ('' when not)."""
     built, why = _run_grid(trace, len(velocity_limits), grid, task_time)
     if built is None:
         return math.nan, why
     path, ss, dt = built
     cols = trace if isinstance(trace, TraceColumns) else TraceColumns(trace)
-    speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits, sd_start=0.0,
-                                torque=torque_constraint(robot), cap=speed_cap(cols, k_max))
+    speeds, why = _parameterize(path, ss, velocity_limits, acceleration_limits,
+                                sd_start=sd_start, torque=torque, cap=speed_cap(cols, k_max))
     return (math.nan, why) if speeds is None else (0.5 * dt + _duration(ss, speeds), "")
 
 

@@ -136,21 +136,7 @@ class OsqpNative(QPSolver):
             self._solver, self._shape = solver, (m, N)
         t1 = time.perf_counter()
         res = self._solver.solve(raise_error=False)
-        t2 = time.perf_counter()
-        info = res.info
-        found = info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        x = None if res.x is None else np.array(res.x, dtype=float)
-        y = None if res.y is None else np.array(res.y, dtype=float)
-        status = str(info.status)
-        return Solution(
-            w=x, status=status, found=found, solve_time_s=t2 - t1, build_time_s=t1 - t0,
-            iterations=int(info.iter), y=None if y is None else y[:m],
-            z_box=None if y is None else y[m:], reason="" if found else f"osqp status: {status}",
-            info={"status": status, "setup": fresh, "run_time_s": float(info.run_time),
-                  "obj_val": float(info.obj_val)},
-        )
-
-
+        return _solution(res, t0, t1, time.perf_counter(), m, 0, fresh)
 
     def _solve_rows(self, qp: KinematicQP, warm_start: np.ndarray | None) -> Solution:
         """(5) with rows G w ≤ h_G (module docstring): the rows' solver object, updated in
@@ -179,19 +165,28 @@ class OsqpNative(QPSolver):
             solver.warm_start(x=np.asarray(warm_start, dtype=float))
         t1 = time.perf_counter()
         res = solver.solve(raise_error=False)
-        t2 = time.perf_counter()
-        info = res.info
-        found = info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        x = None if res.x is None else np.array(res.x, dtype=float)
-        y = None if res.y is None else np.array(res.y, dtype=float)
-        status = str(info.status)
-        return Solution(
-            w=x, status=status, found=found, solve_time_s=t2 - t1, build_time_s=t1 - t0,
-            iterations=int(info.iter), y=None if y is None else y[:m],
-            z_box=None if y is None else y[m + r:], reason="" if found else
-            f"osqp status: {status}", info={"status": status, "setup": fresh},
-            z=None if y is None else y[m:m + r],
-        )
+        return _solution(res, t0, t1, time.perf_counter(), m, r, fresh)
+
+
+def _solution(res, t0: float, t1: float, t2: float, m: int, r: int, fresh: bool) -> Solution:
+    """The :class:`Solution` of OSQP's result ``res`` on a problem of m equality rows, then r
+    general rows (the torque limit's; 0 without), then the bounds: build t0 → t1, solve
+    t1 → t2 [s]; ``fresh``: the solver object was set up for it."""
+    import osqp
+
+    info = res.info
+    found = info.status_val == osqp.SolverStatus.OSQP_SOLVED
+    x = None if res.x is None else np.array(res.x, dtype=float)
+    y = None if res.y is None else np.array(res.y, dtype=float)
+    status = str(info.status)
+    return Solution(
+        w=x, status=status, found=found, solve_time_s=t2 - t1, build_time_s=t1 - t0,
+        iterations=int(info.iter), y=None if y is None else y[:m],
+        z_box=None if y is None else y[m + r:], reason="" if found else f"osqp status: {status}",
+        info={"status": status, "setup": fresh, "run_time_s": float(info.run_time),
+              "obj_val": float(info.obj_val)},
+        z=None if y is None or not r else y[m:m + r],
+    )
 
 
 register_solver("osqp-native", OsqpNative, modules=("osqp",), twin="osqp")
