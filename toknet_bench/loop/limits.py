@@ -168,9 +168,8 @@ class TorqueLimit(Limit):
     (:meth:`moved`), so that a command held over the period (a QP solver's) keeps the
     torque a run's trace records, τ = RNEA(θ, θ̇_prev, (θ̇ − θ̇_prev)/dt), within τ_max; a
     network's command varies within the period, and its mean velocity is in the box where
-    its path is. A joint whose interval
-    comes out empty gets the torque box's end nearest the other limits' (as
-    :class:`AccelerationLimit`).
+    its path is. A joint whose interval comes out empty gets the torque box's end nearest the
+    other limits' (as :class:`AccelerationLimit`).
 
     For a controller that takes rows (``box.rows``: the QP solvers) the limit is the
     polytope itself, :func:`~toknet_bench.problem.dynamics.torque_rows`'s 2n rows (scaled to
